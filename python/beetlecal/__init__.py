@@ -1,0 +1,25 @@
+"""beetlecal: in-field calibration of triaxial accelerometers from static orientations and the
+magnitude of gravity, with the Beetle Antennae Search (BAS) and Beetle Swarm Antenna Search (BSAS)
+optimizers, after Sensors 2020, 20, 947. The numerical core is Rust (``beetlecal._core``)."""
+
+from importlib.metadata import PackageNotFoundError, version as _version
+
+from ._calibrate import AccelCalibration, calibrate_accelerometer, calibrate_many
+from ._model import (
+    STANDARD_GRAVITY, Observability, cost, jacobian, observability, positions, residuals, simulate_static,
+)
+from ._optimize import Bas, Bsas, OptimizeResult
+from ._params import INVARIANT_NAMES, PAPER_BSAS_SETTINGS, PAPER_TRUE_PARAMS, AccelParams
+
+try:
+    __version__ = _version("beetlecal")
+except PackageNotFoundError:  # pragma: no cover - running from a source tree without metadata
+    __version__ = "0.0.0"
+
+__all__ = [
+    "__version__",
+    "Bas", "Bsas", "OptimizeResult",
+    "AccelParams", "PAPER_TRUE_PARAMS", "PAPER_BSAS_SETTINGS", "INVARIANT_NAMES", "STANDARD_GRAVITY",
+    "positions", "simulate_static", "residuals", "cost", "jacobian", "observability", "Observability",
+    "calibrate_accelerometer", "calibrate_many", "AccelCalibration",
+]

@@ -1,0 +1,256 @@
+"""Positions, simulation, residuals, cost and observability (Sensors 2020, 20, 947, Sec. 3.1-3.3)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal, Optional, Union
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import _core
+from ._optimize import _seed
+from ._params import INVARIANT_NAMES, AccelParams, _as_rows
+
+__all__ = [
+    "positions", "simulate_static", "residuals", "cost", "jacobian", "observability",
+    "Observability", "STANDARD_GRAVITY",
+]
+
+#: Standard gravity (m/s^2), the default g.
+STANDARD_GRAVITY = 9.80665
+
+ParamsLike = Union[AccelParams, ArrayLike]
+
+
+def _theta(params: ParamsLike, name: str = "params") -> NDArray[np.float64]:
+    if isinstance(params, AccelParams):
+        return params.to_array()
+    array = np.array(params, dtype=np.float64).reshape(-1)
+    if array.size != 15:
+        raise ValueError(f"{name}: got {array.size} values, expected an AccelParams or 15 values in Table 1 order")
+    return array
+
+
+def _g(g: float) -> float:
+    g = float(g)
+    if not (np.isfinite(g) and g > 0):
+        raise ValueError(f"g: got {g}, expected a finite local gravity > 0 (m/s^2)")
+    return g
+
+
+def positions(step_deg: float = 45.0) -> NDArray[np.float64]:
+    """Unit specific-force directions ("up", the reaction to gravity) in the sensor frame for the
+    paper's multi-position scheme (Sec. 3.3, Fig. 1).
+
+    Three groups, each turning the sensor about one of its own axes held horizontal, in steps of
+    ``step_deg``: first about x, rows (0, cos t, sin t); then about y, (sin t, 0, cos t); then about
+    z, (cos t, sin t, 0); t = 0, step, 2 step, ... < 360 degrees. 45 degrees gives the paper's 24
+    positions, 30 degrees the 36 of Sec. 5.1. Every axis points up and down twice, and each pair of
+    axes is seen at +-45 degrees, where the misalignment terms are most sensitive (Eq. 20).
+    """
+    return _core.positions(float(step_deg))
+
+
+def simulate_static(params: ParamsLike, directions: ArrayLike, *, g: float = STANDARD_GRAVITY,
+                    noise: float = 10e-6, samples: int = 1, seed: Optional[int] = None) -> NDArray[np.float64]:
+    """Raw outputs (pulses, (n, 3)) of a sensor held still at ``directions``.
+
+    Each sample is ``forward(g*u + noise*g*xi)`` with xi standard normal per axis: ``noise`` is the
+    white noise of each axis in units of g, in the specific-force domain (the paper's 10 micro-g).
+    ``samples > 1`` averages that many samples per position, as a static interval of a recording
+    does. Seeded and repeatable; ``seed=None`` draws a fresh seed.
+    """
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
+        raise ValueError(f"samples: got {samples!r}, expected an integer >= 1")
+    return _core.simulate_static(_theta(params), _as_rows(directions, "directions"), _g(g), float(noise),
+                                 int(samples), _seed(seed))
+
+
+def residuals(params: ParamsLike, N: ArrayLike, g: float = STANDARD_GRAVITY) -> NDArray[np.float64]:
+    """e_i = |A_i| - g for each raw row N_i (Eq. 12), with A_i the exact inverse of the model."""
+    return _core.residuals(_theta(params), _as_rows(N, "N"), _g(g))
+
+
+def cost(params: ParamsLike, N: ArrayLike, g: float = STANDARD_GRAVITY,
+         loss: Literal["l1", "l2"] = "l1") -> float:
+    """Eq. (13)'s L1 cost sum |e_i| (``loss="l1"``), or the sum of e_i^2 (``"l2"``): the
+    maximum-likelihood cost under Gaussian noise, the one scipy's least squares minimises.
+    +inf where the model cannot be inverted."""
+    if loss not in ("l1", "l2"):
+        raise ValueError(f"loss: got {loss!r}, expected 'l1' or 'l2'")
+    return float(_core.cost(_theta(params), _as_rows(N, "N"), _g(g), loss))
+
+
+def jacobian(params: ParamsLike, N: ArrayLike, g: float = STANDARD_GRAVITY) -> NDArray[np.float64]:
+    """d e_i / d theta, shape (n, 15), by implicit differentiation of the model."""
+    jac, _ = _core.jacobian(_theta(params), _as_rows(N, "N"), _g(g))
+    return jac
+
+
+# --------------------------------------------------------------------------------------------
+# Covariance and observability
+# --------------------------------------------------------------------------------------------
+
+_PRESET_GAUGE_PAIRS = ((6, 8), (7, 10), (9, 11))
+
+
+def _gauge_basis_preset() -> NDArray[np.float64]:
+    """B for the preset gauge with nothing fixed: K, b, the three symmetric sums, K2."""
+    b = np.zeros((15, 12))
+    for c, i in enumerate([0, 1, 2, 3, 4, 5]):
+        b[i, c] = 1.0
+    for c, (i, j) in enumerate(_PRESET_GAUGE_PAIRS):
+        b[i, 6 + c] = b[j, 6 + c] = 0.5
+    for c, i in enumerate([12, 13, 14]):
+        b[i, 9 + c] = 1.0
+    return b
+
+
+def _covariance(jac: NDArray[np.float64], basis: NDArray[np.float64], sigma_e: float) -> NDArray[np.float64]:
+    """sigma_e^2 B (B^T J^T J B)^+ B^T: the covariance of theta = theta0 + B z under residual noise
+    sigma_e (the Cramer-Rao bound when sigma_e is the true noise)."""
+    jz = jac @ basis
+    norms = np.linalg.norm(jz, axis=0)
+    norms[norms == 0] = 1.0
+    scaled = jz / norms
+    inv = np.linalg.pinv(scaled.T @ scaled, rcond=1e-13, hermitian=True) / np.outer(norms, norms)
+    return sigma_e**2 * basis @ inv @ basis.T
+
+
+def _invariant_jacobian(theta: NDArray[np.float64]) -> NDArray[np.float64]:
+    """d invariants / d theta (12 x 15), by central differences."""
+    out = np.empty((12, 15))
+    for j in range(15):
+        h = 1e-7 * max(abs(theta[j]), 1e-3)
+        up, down = theta.copy(), theta.copy()
+        up[j] += h
+        down[j] -= h
+        out[:, j] = (AccelParams.from_array(up).invariants() - AccelParams.from_array(down).invariants()) / (2 * h)
+    return out
+
+
+def _sym_std(cov: NDArray[np.float64]) -> NDArray[np.float64]:
+    out = []
+    for i, j in _PRESET_GAUGE_PAIRS:
+        out.append(np.sqrt(max(cov[i, i] + cov[j, j] + 2 * cov[i, j], 0.0)))
+    return np.array(out)
+
+
+@dataclass(frozen=True)
+class Observability:
+    """What a set of static positions can tell about the 15 parameters (see :func:`observability`).
+
+    Attributes
+    ----------
+    jacobian : (n, 15) d e_i / d theta at the given parameters.
+    singular_values : (15,) singular values of the Jacobian with unit-norm columns, descending.
+    relative_singular_values : the same divided by the largest.
+    rank : numerical rank (relative singular value > 1e-4 counts).
+    null_directions : for each relative singular value <= 1e-4, the direction in parameter terms.
+    unobservable : plain statements of what the data cannot determine.
+    crlb : Cramer-Rao standard deviations of the observable quantities, keyed by name:
+        K_ax.. (pulses/(m/s^2)), b_x0.. (m/s^2), the sums "S_axz+S_ayz", "S_axy+S_azy",
+        "S_ayx+S_azx", and K2_ax.. (pulses/(m/s^2)^2), under the preset gauge.
+    crlb_invariants : Cramer-Rao standard deviations of the 12 rotation invariants (INVARIANT_NAMES).
+    covariance : (15, 15) Cramer-Rao covariance of theta under the preset gauge.
+    noise : the noise per axis in units of g used.
+    """
+
+    jacobian: NDArray[np.float64]
+    singular_values: NDArray[np.float64]
+    relative_singular_values: NDArray[np.float64]
+    rank: int
+    null_directions: list[str]
+    unobservable: list[str]
+    crlb: dict[str, float]
+    crlb_invariants: dict[str, float]
+    covariance: NDArray[np.float64] = field(repr=False)
+    noise: float = 10e-6
+
+    def __str__(self) -> str:
+        lines = [f"Observability: rank {self.rank} of 15 (relative singular values down to "
+                 f"{self.relative_singular_values[-1]:.2e})"]
+        lines += [f"  not observable: {u}" for u in self.unobservable]
+        lines.append(f"  Cramer-Rao standard deviations at noise {self.noise:g} g:")
+        lines += [f"    {k:<12} {v:.3e}" for k, v in self.crlb.items()]
+        return "\n".join(lines)
+
+
+_NULL_THRESHOLD = 1e-4
+
+
+def _describe(vector: NDArray[np.float64]) -> str:
+    big = np.argsort(-np.abs(vector))
+    terms = [f"{vector[i]:+.2f}*{AccelParams.NAMES[i]}" for i in big if abs(vector[i]) >= 0.1]
+    return " ".join(terms)
+
+
+def observability(params: ParamsLike, directions_or_N: ArrayLike, *, g: float = STANDARD_GRAVITY,
+                  noise: float = 10e-6, kind: Literal["auto", "directions", "raw"] = "auto") -> Observability:
+    """The Jacobian of the residuals, its singular values, what cannot be observed, and the
+    Cramer-Rao bounds, for a set of static positions.
+
+    From |A| alone, two things can never be observed, whatever the positions: a rotation of the
+    sensor frame (Ta -> Ta R leaves every norm unchanged, so only the three symmetric sums
+    S_axz+S_ayz, S_axy+S_azy, S_ayx+S_azx are observable, not the three antisymmetric
+    differences; the K2 term breaks this only at the 1e-5 level), and the sign of each scale
+    factor (flipping K_j with b_j and the S terms of row and column j leaves every norm unchanged).
+    Positions that leave more than that unobservable (all in one plane, fewer than the free
+    parameters) show further null directions, reported in ``unobservable``.
+
+    Parameters
+    ----------
+    params : AccelParams or 15 values
+    directions_or_N : (n, 3)
+        Unit directions (as :func:`positions` gives; then N = forward(g u)) or raw outputs N.
+        ``kind="auto"`` takes rows of unit length as directions.
+    g : float
+    noise : float
+        White noise per axis in units of g; the residual noise is noise * g.
+    """
+    theta = _theta(params)
+    rows = _as_rows(directions_or_N, "directions_or_N")
+    if kind == "auto":
+        kind = "directions" if np.allclose(np.linalg.norm(rows, axis=1), 1.0, atol=1e-6) else "raw"
+    if kind not in ("directions", "raw"):
+        raise ValueError(f"kind: got {kind!r}, expected 'auto', 'directions' or 'raw'")
+    g = _g(g)
+    noise = float(noise)
+    if not (np.isfinite(noise) and noise > 0):
+        raise ValueError(f"noise: got {noise}, expected a finite noise > 0 (units of g)")
+    raw = AccelParams.from_array(theta).forward(g * rows) if kind == "directions" else rows
+    jac = jacobian(theta, raw, g)
+    norms = np.linalg.norm(jac, axis=0)
+    norms[norms == 0] = 1.0
+    _, s, vt = np.linalg.svd(jac / norms, full_matrices=True)
+    s = np.concatenate([s, np.zeros(15 - s.size)])
+    rel = s / s[0]
+    null = [_describe(vt[k] / norms / np.linalg.norm(vt[k] / norms)) for k in range(15) if rel[k] <= _NULL_THRESHOLD]
+    unobservable = [
+        "the three antisymmetric misalignment combinations S_axz-S_ayz, S_axy-S_azy, S_ayx-S_azx "
+        "(a rotation of the sensor frame); hold them by a gauge",
+        "the sign of each scale factor K_j (with b_j and the S terms of row and column j)",
+    ]
+    extra = int(np.sum(rel <= _NULL_THRESHOLD)) - 3
+    if extra > 0 or raw.shape[0] < 12:
+        unobservable.append(
+            f"{max(extra, 12 - raw.shape[0])} further combination(s) beyond the rotation: these positions "
+            f"cannot determine the model ({raw.shape[0]} positions; the 12 observable quantities need at "
+            "least 12 spread over the sphere)")
+    cov = _covariance(jac, _gauge_basis_preset(), noise * g)
+    std = np.sqrt(np.clip(np.diag(cov), 0, None))
+    sym = _sym_std(cov)
+    names = AccelParams.NAMES
+    crlb = {names[i]: float(std[i]) for i in range(6)}
+    crlb.update({"S_axz+S_ayz": float(sym[0]), "S_axy+S_azy": float(sym[1]), "S_ayx+S_azx": float(sym[2])})
+    crlb.update({names[i]: float(std[i]) for i in range(12, 15)})
+    dinv = _invariant_jacobian(theta)
+    inv_std = np.sqrt(np.clip(np.diag(dinv @ cov @ dinv.T), 0, None))
+    return Observability(
+        jacobian=jac, singular_values=s * 1.0, relative_singular_values=rel, rank=int(np.sum(rel > _NULL_THRESHOLD)),
+        null_directions=null, unobservable=unobservable, crlb=crlb,
+        crlb_invariants=dict(zip(INVARIANT_NAMES, map(float, inv_std))), covariance=cov, noise=noise,
+    )
+
+

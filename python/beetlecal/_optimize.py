@@ -1,0 +1,281 @@
+"""The BAS and BSAS optimizers (Sensors 2020, 20, 947, Sec. 2, Algorithms 1 and 2).
+
+BAS: Jiang & Li, "BAS: Beetle Antennae Search Algorithm for Optimization Problems",
+arXiv:1710.10724 (2017). BSAS: Wang & Chen, "Beetle Swarm Antenna Search Algorithm for
+Optimization Problems", arXiv:1807.10470 (2018). The search loop runs in Rust.
+"""
+
+from __future__ import annotations
+
+import secrets
+from typing import Any, Callable, Optional, Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import _core
+
+__all__ = ["Bas", "Bsas", "OptimizeResult"]
+
+
+class OptimizeResult(dict):
+    """The result of a minimisation, with scipy's names.
+
+    Attributes
+    ----------
+    x : ndarray
+        Best position found (x_best).
+    fun : float
+        Its cost (f_best).
+    nit : int
+        Iterations done.
+    nfev : int
+        Objective evaluations, antennae included (1 + 3 m per iteration).
+    success : bool
+        True: every termination of BAS/BSAS (iteration budget, target, resolution, callback)
+        is a normal end.
+    status : int
+        1 max_iter reached, 2 target reached, 3 step and antenna at their resolution,
+        4 stopped by the callback.
+    message : str
+    history : ndarray
+        Best cost after each iteration, f(x0) first (length nit + 1), non-increasing.
+    """
+
+    def __getattr__(self, name: str) -> Any:
+        try:
+            return self[name]
+        except KeyError as exc:
+            raise AttributeError(name) from exc
+
+    __setattr__ = dict.__setitem__  # type: ignore[assignment]
+    __delattr__ = dict.__delitem__  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        if not self:
+            return "OptimizeResult()"
+        width = max(map(len, self.keys())) + 1
+        lines = []
+        for key, value in self.items():
+            text = np.array2string(value, threshold=8, precision=6) if isinstance(value, np.ndarray) else repr(value)
+            lines.append(f"{key.rjust(width)}: {text}")
+        return "\n".join(lines)
+
+    def __dir__(self) -> list[str]:
+        return list(self.keys())
+
+    def __reduce__(self) -> tuple:
+        return (OptimizeResult, (dict(self),))
+
+
+def _float_vector(value: ArrayLike, name: str, size: Optional[int] = None) -> NDArray[np.float64]:
+    try:
+        array = np.array(value, dtype=np.float64)  # a copy: the caller's array is never touched
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name}: got {type(value).__name__}, expected a 1-D array of real numbers") from exc
+    if array.ndim != 1:
+        raise ValueError(f"{name}: got an array of shape {array.shape}, expected a 1-D array")
+    if size is not None and array.shape[0] != size:
+        raise ValueError(f"{name}: got {array.shape[0]} values, expected {size} (one per coordinate of x0)")
+    return array
+
+
+def _seed(seed: Optional[int]) -> int:
+    if seed is None:
+        return secrets.randbits(64)
+    if isinstance(seed, (bool, float)) or not isinstance(seed, (int, np.integer)):
+        raise TypeError(f"seed: got {seed!r}, expected None or an integer")
+    if not 0 <= int(seed) < 2**64:
+        raise ValueError(f"seed: got {seed}, expected an integer in [0, 2**64)")
+    return int(seed)
+
+
+class _Beetle:
+    """What BAS and BSAS share: validated settings, minimize, pickling, repr."""
+
+    _method = ""
+    _fields: tuple[str, ...] = ()
+
+    def __init__(self, **settings: Any) -> None:
+        for key in ("max_iter", "beetles", "n_st"):
+            if key in settings:
+                value = settings[key]
+                if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+                    raise ValueError(f"{key}: got {value!r}, expected an integer >= {1 if key == 'beetles' else 0}")
+                settings[key] = int(value)
+        for key, value in settings.items():
+            if key not in ("max_iter", "beetles", "n_st", "seed"):
+                if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+                    raise TypeError(f"{key}: got {value!r}, expected a real number")
+                settings[key] = float(value)
+        seed = settings.pop("seed")
+        if seed is not None:
+            _seed(seed)
+        _core.check_optimizer(self._method, settings)
+        self._settings = settings
+        self.seed: Optional[int] = seed
+
+    @property
+    def settings(self) -> dict[str, Any]:
+        """The settings (without the seed), as keyword arguments of the constructor."""
+        return dict(self._settings)
+
+    def __getattr__(self, name: str) -> Any:
+        settings = self.__dict__.get("_settings", {})
+        if name in settings:
+            return settings[name]
+        raise AttributeError(name)
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={self._settings[k]!r}" for k in self._fields)
+        return f"{type(self).__name__}({args}, seed={self.seed!r})"
+
+    def __eq__(self, other: object) -> bool:
+        return type(other) is type(self) and other._settings == self._settings and other.seed == self.seed  # type: ignore[attr-defined]
+
+    def __reduce__(self) -> tuple:
+        return (_rebuild, (type(self), self._settings, self.seed))
+
+    def minimize(
+        self,
+        fun: Callable[..., Any],
+        x0: ArrayLike,
+        *,
+        bounds: Optional[tuple[ArrayLike, ArrayLike]] = None,
+        scale: Optional[ArrayLike] = None,
+        vectorized: bool = False,
+        callback: Optional[Callable[[OptimizeResult], Any]] = None,
+        target: Optional[float] = None,
+    ) -> OptimizeResult:
+        """Minimise ``fun`` from ``x0``.
+
+        Parameters
+        ----------
+        fun : callable
+            ``fun(x) -> float`` for x of shape (n,); with ``vectorized=True``,
+            ``fun(X) -> (k,)`` for X of shape (k, n): all antennae of an iteration in one call,
+            the new positions in a second. A non-finite value counts as worse than any finite one.
+        x0 : array_like, shape (n,)
+            Start point; ``fun(x0)`` must be finite.
+        bounds : (lower, upper), optional
+            Arrays of shape (n,) with lower <= upper (+-inf allowed); every antenna and position
+            is clipped into the box.
+        scale : array_like, shape (n,), optional
+            The search runs on u with x = x0 + scale * u, so the step s and antenna d are in units
+            of ``scale``: parameters of very different magnitudes share one step size.
+        vectorized : bool
+            See ``fun``. The same seed gives the same result either way.
+        callback : callable, optional
+            ``callback(result_so_far)`` after each iteration, with ``x``, ``fun``, ``nit``,
+            ``nfev``, ``step``, ``antenna``. Raising ``StopIteration`` ends the run as a success;
+            any other exception propagates unchanged.
+        target : float, optional
+            Stop once the best cost is at or below it.
+
+        Returns
+        -------
+        OptimizeResult
+        """
+        if not callable(fun):
+            raise TypeError(f"fun: got {type(fun).__name__}, expected a callable")
+        if callback is not None and not callable(callback):
+            raise TypeError(f"callback: got {type(callback).__name__}, expected a callable or None")
+        x = _float_vector(x0, "x0")
+        lower = upper = None
+        if bounds is not None:
+            if len(bounds) != 2:
+                raise ValueError(f"bounds: got {len(bounds)} items, expected (lower, upper)")
+            lower = _float_vector(bounds[0], "bounds lower", x.size).tolist()
+            upper = _float_vector(bounds[1], "bounds upper", x.size).tolist()
+        scale_list = None if scale is None else _float_vector(scale, "scale", x.size).tolist()
+        if target is not None:
+            target = float(target)
+        wrapped = None
+        if callback is not None:
+            def wrapped(progress: dict) -> Any:
+                return callback(OptimizeResult(progress))
+        result = _core.minimize(
+            self._method, self._settings, fun, x.tolist(), lower, upper, scale_list,
+            bool(vectorized), wrapped, target, _seed(self.seed),
+        )
+        return OptimizeResult(result)
+
+
+def _rebuild(cls: type, settings: dict, seed: Optional[int]) -> "_Beetle":
+    return cls(**settings, seed=seed)
+
+
+class Bas(_Beetle):
+    """Beetle Antennae Search (Algorithm 1 of Sensors 2020, 20, 947; Jiang & Li 2017).
+
+    One beetle. Each iteration it draws a direction uniform on the sphere (Eq. 1), smells the
+    objective at x +- d*dir (Eq. 2-3) and moves x - s*dir*sign(f(x_r) - f(x_l)) (Eq. 5), whether or
+    not that improves; the best point seen is kept, and step and antenna shrink every iteration
+    (Eq. 4, 6). Three evaluations per iteration. Defaults: the paper's Table 2 and Sec. 4.1.
+
+    Parameters
+    ----------
+    step : float
+        Initial step s (> 0).
+    step_decay : float
+        c_s in (0, 1): s <- c_s s + s_0 (Eq. 6).
+    antenna : float
+        Initial antenna length (search distance) d (> 0).
+    antenna_decay : float
+        c_d in (0, 1): d <- c_d d + d_0 (Eq. 4).
+    min_step, min_antenna : float
+        The resolutions s_0 and d_0 of Eq. (4) and (6) (>= 0).
+    max_iter : int
+        k_max, the iteration budget (>= 0).
+    seed : int or None
+        The same seed gives a bit-identical run; None draws a fresh one from the OS every call.
+    """
+
+    _method = "bas"
+    _fields = ("step", "step_decay", "antenna", "antenna_decay", "min_step", "min_antenna", "max_iter")
+
+    def __init__(
+        self, *, step: float = 0.98, step_decay: float = 0.9, antenna: float = 2.0,
+        antenna_decay: float = 0.9, min_step: float = 2.22e-16, min_antenna: float = 2.22e-16,
+        max_iter: int = 300, seed: Optional[int] = None,
+    ) -> None:
+        super().__init__(step=step, step_decay=step_decay, antenna=antenna, antenna_decay=antenna_decay,
+                         min_step=min_step, min_antenna=min_antenna, max_iter=max_iter, seed=seed)
+
+
+class Bsas(_Beetle):
+    """Beetle Swarm Antenna Search (Algorithm 2 of Sensors 2020, 20, 947; Wang & Chen 2018).
+
+    Each iteration all m beetles start from the current chosen position (always the best so
+    far) and search as BAS does (Eq. 7). If M >= 1 beetles improve on the best, with probability
+    p_pos the best of them is taken, otherwise one of the M at random. If none improves, step and
+    antenna shrink (Eq. 4, 6) with probability p_st, or for certain once more than n_st searches
+    in a row have failed without a shrink; the count restarts after a shrink or a success.
+    3 m evaluations per iteration. Defaults: the paper's Table 2 and Sec. 4.1.
+
+    Parameters
+    ----------
+    beetles : int
+        Number of beetles m (>= 1).
+    p_pos : float
+        Position-update probability p_pos in [0, 1].
+    p_st : float
+        Step-update probability p_st in [0, 1].
+    n_st : int
+        Maximum number of invalid searches n_st (>= 0).
+    step, step_decay, antenna, antenna_decay, min_step, min_antenna, max_iter, seed
+        As for :class:`Bas` (s, c_s, d, c_d, s_0, d_0, k_max).
+    """
+
+    _method = "bsas"
+    _fields = ("beetles", "p_pos", "p_st", "n_st") + Bas._fields
+
+    def __init__(
+        self, *, beetles: int = 10, p_pos: float = 0.8, p_st: float = 0.8, n_st: int = 2,
+        step: float = 0.98, step_decay: float = 0.9, antenna: float = 2.0, antenna_decay: float = 0.9,
+        min_step: float = 2.22e-16, min_antenna: float = 2.22e-16, max_iter: int = 300,
+        seed: Optional[int] = None,
+    ) -> None:
+        super().__init__(beetles=beetles, p_pos=p_pos, p_st=p_st, n_st=n_st, step=step,
+                         step_decay=step_decay, antenna=antenna, antenna_decay=antenna_decay,
+                         min_step=min_step, min_antenna=min_antenna, max_iter=max_iter, seed=seed)

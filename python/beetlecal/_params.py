@@ -1,0 +1,193 @@
+"""The 15 parameters of the paper's accelerometer model (Sensors 2020, 20, 947, Eq. 8-10, Table 1)."""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import _core
+
+__all__ = ["AccelParams", "PAPER_TRUE_PARAMS", "PAPER_BSAS_SETTINGS", "INVARIANT_NAMES"]
+
+_NAMES = (
+    "K_ax", "K_ay", "K_az", "b_x0", "b_y0", "b_z0", "S_axz", "S_axy", "S_ayz", "S_ayx", "S_azy",
+    "S_azx", "K2_ax", "K2_ay", "K2_az",
+)
+_UNITS = ("pulses/(m/s^2)",) * 3 + ("m/s^2",) * 3 + ("",) * 6 + ("pulses/(m/s^2)^2",) * 3
+
+#: The quantities a rotation of the sensor frame leaves unchanged, in :meth:`AccelParams.invariants` order.
+INVARIANT_NAMES = (
+    "MMt_xx", "MMt_yy", "MMt_zz", "MMt_xy", "MMt_xz", "MMt_yz", "Kb_x", "Kb_y", "Kb_z",
+    "K2_ax", "K2_ay", "K2_az",
+)
+
+
+def _as_rows(value: ArrayLike, name: str) -> NDArray[np.float64]:
+    """An (n, 3) float64 copy of ``value``; a single row (3,) is accepted as (1, 3)."""
+    try:
+        array = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name}: got {type(value).__name__}, expected an (n, 3) array of numbers") from exc
+    if array.ndim == 1 and array.shape[0] == 3:
+        array = array[None, :]
+    if array.ndim != 2 or array.shape[1] != 3:
+        raise ValueError(f"{name}: got an array of shape {array.shape}, expected shape (n, 3)")
+    if array.shape[0] == 0:
+        raise ValueError(f"{name}: got an empty array, expected at least one row")
+    bad = ~np.isfinite(array)
+    if bad.any():
+        i = int(np.argwhere(bad)[0][0])
+        raise ValueError(f"{name}: row {i} is {array[i].tolist()}, expected finite values")
+    return array
+
+
+class AccelParams:
+    """The paper's 15 calibration parameters (Table 1 order, Eq. 8-10).
+
+    N = diag(K) (Ta A + b0) + diag(K2) A**2, with
+    Ta = [[1, S_axz, S_axy], [S_ayz, 1, S_ayx], [S_azy, S_azx, 1]] (Eq. 9).
+
+    Parameters
+    ----------
+    scale : array_like (3,)
+        K_ax, K_ay, K_az, pulses/(m/s^2).
+    bias : array_like (3,)
+        b_x0, b_y0, b_z0, m/s^2.
+    misalignment : array_like (6,)
+        S_axz, S_axy, S_ayz, S_ayx, S_azy, S_azx, dimensionless. Only the symmetric sums
+        S_axz+S_ayz, S_axy+S_azy, S_ayx+S_azx are observable from |A|.
+    nonlinear : array_like (3,)
+        K2_ax, K2_ay, K2_az, pulses/(m/s^2)^2.
+    """
+
+    NAMES = _NAMES
+    UNITS = _UNITS
+
+    def __init__(self, scale: ArrayLike, bias: ArrayLike, misalignment: ArrayLike = (0.0,) * 6,
+                 nonlinear: ArrayLike = (0.0,) * 3) -> None:
+        parts = {"scale": (scale, 3), "bias": (bias, 3), "misalignment": (misalignment, 6), "nonlinear": (nonlinear, 3)}
+        arrays = []
+        for name, (value, size) in parts.items():
+            try:
+                array = np.array(value, dtype=np.float64).reshape(-1)
+            except (TypeError, ValueError) as exc:
+                raise TypeError(f"{name}: got {value!r}, expected {size} real numbers") from exc
+            if array.size != size:
+                raise ValueError(f"{name}: got {array.size} values, expected {size}")
+            if not np.all(np.isfinite(array)):
+                raise ValueError(f"{name}: got {array.tolist()}, expected finite values")
+            arrays.append(array)
+        self._theta = np.concatenate(arrays)
+        self._theta.setflags(write=False)
+
+    # -- conversions -------------------------------------------------------------------------
+    @classmethod
+    def from_array(cls, theta: ArrayLike) -> "AccelParams":
+        """From 15 values in Table 1 order."""
+        array = np.array(theta, dtype=np.float64).reshape(-1)
+        if array.size != 15:
+            raise ValueError(f"theta: got {array.size} values, expected 15 in the order {', '.join(_NAMES)}")
+        return cls(array[0:3], array[3:6], array[6:12], array[12:15])
+
+    def to_array(self) -> NDArray[np.float64]:
+        """The 15 values in Table 1 order (a copy)."""
+        return self._theta.copy()
+
+    def to_dict(self) -> dict[str, float]:
+        """{name: value} in Table 1 order, for JSON."""
+        return {name: float(v) for name, v in zip(_NAMES, self._theta)}
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any]) -> "AccelParams":
+        """From {name: value} with all 15 names (as :meth:`to_dict` writes)."""
+        missing = [n for n in _NAMES if n not in values]
+        unknown = [k for k in values if k not in _NAMES]
+        if missing or unknown:
+            raise ValueError(f"params: missing {missing}, unknown {unknown}; expected exactly the names {list(_NAMES)}")
+        return cls.from_array([float(values[n]) for n in _NAMES])
+
+    # -- parts -------------------------------------------------------------------------------
+    @property
+    def scale(self) -> NDArray[np.float64]:
+        return self._theta[0:3].copy()
+
+    @property
+    def bias(self) -> NDArray[np.float64]:
+        return self._theta[3:6].copy()
+
+    @property
+    def misalignment(self) -> NDArray[np.float64]:
+        return self._theta[6:12].copy()
+
+    @property
+    def nonlinear(self) -> NDArray[np.float64]:
+        return self._theta[12:15].copy()
+
+    @property
+    def Ta(self) -> NDArray[np.float64]:
+        """The installation-error matrix Ta of Eq. (9)."""
+        s = self._theta[6:12]
+        return np.array([[1.0, s[0], s[1]], [s[2], 1.0, s[3]], [s[4], s[5], 1.0]])
+
+    @property
+    def symmetric_misalignment(self) -> NDArray[np.float64]:
+        """The observable sums S_axz+S_ayz, S_axy+S_azy, S_ayx+S_azx."""
+        s = self._theta[6:12]
+        return np.array([s[0] + s[2], s[1] + s[4], s[3] + s[5]])
+
+    def invariants(self) -> NDArray[np.float64]:
+        """The 12 quantities a rotation of the sensor frame leaves unchanged (:data:`INVARIANT_NAMES`):
+        the upper triangle of M M^T with M = diag(K) Ta (xx, yy, zz, xy, xz, yz), K*b0 (pulses) and K2.
+        Compare fits on these, never on the six S terms one by one."""
+        m = np.diag(self._theta[0:3]) @ self.Ta
+        mmt = m @ m.T
+        iu = ([0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2])
+        return np.concatenate([mmt[iu], self._theta[0:3] * self._theta[3:6], self._theta[12:15]])
+
+    # -- model -------------------------------------------------------------------------------
+    def forward(self, A: ArrayLike) -> NDArray[np.float64]:
+        """Raw output N (pulses), shape (n, 3), for specific force A (m/s^2), Eq. (10), noise-free."""
+        return _core.forward(self._theta, _as_rows(A, "A"))
+
+    def inverse(self, N: ArrayLike) -> NDArray[np.float64]:
+        """Specific force A from raw output N, the implicit Eq. (10) solved exactly (to about 1e-14
+        relative) rather than by Eq. (14)'s approximation. ValueError if it does not converge."""
+        return _core.inverse(self._theta, _as_rows(N, "N"))
+
+    # -- comparisons -------------------------------------------------------------------------
+    def isclose(self, other: "AccelParams", *, rtol: float = 1e-9, atol: float = 0.0) -> bool:
+        """True when every parameter agrees within rtol/atol."""
+        return bool(np.allclose(self._theta, other._theta, rtol=rtol, atol=atol))
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, AccelParams):
+            return NotImplemented
+        return self.isclose(other, rtol=1e-12, atol=1e-300)
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __reduce__(self) -> tuple:
+        return (AccelParams.from_array, (self._theta.copy(),))
+
+    def __repr__(self) -> str:
+        lines = ["AccelParams("]
+        for name, value, unit in zip(_NAMES, self._theta, _UNITS):
+            lines.append(f"  {name:<6} = {value: .9g}{' ' + unit if unit else ''}")
+        return "\n".join(lines) + "\n)"
+
+
+#: The true parameters of the paper's simulations, Table 1.
+PAPER_TRUE_PARAMS = AccelParams(
+    scale=[-734.949141, -738.738914, -714.409875],
+    bias=[0.00654668, -0.04285332, 0.01471738],
+    misalignment=[0.00050230, 0.00068317, -0.00048500, -0.00035363, 0.00023193, -0.00003365],
+    nonlinear=[0.003654, 0.000644, -0.002654],
+)
+
+#: The BSAS settings of the paper's Table 2 (s_0 = d_0 = 2.22e-16 from Sec. 4.1), as Bsas keywords.
+PAPER_BSAS_SETTINGS: dict[str, Any] = dict(
+    beetles=10, p_pos=0.8, p_st=0.8, n_st=2, step=0.98, step_decay=0.9, antenna=2.0,
+    antenna_decay=0.9, min_step=2.22e-16, min_antenna=2.22e-16, max_iter=300,
+)

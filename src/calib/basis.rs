@@ -1,0 +1,180 @@
+//! The free coordinates z of a calibration: theta = theta_preset + B z, with the gauge held.
+
+use crate::error::{Error, Result};
+use crate::model::{NAMES, N_PARAMS};
+
+/// How the three misalignment combinations that |A| cannot see (a rotation of the sensor frame,
+/// Ta -> Ta R) are held.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Gauge {
+    /// The antisymmetric differences (S_axz-S_ayz, S_axy-S_azy, S_ayx-S_azx) stay at the preset's
+    /// values; the three observable symmetric sums are estimated.
+    Preset,
+    /// S_axz = S_axy = S_ayx = 0 (imu_tk's convention: the frame is fixed to the sensor axes);
+    /// S_ayz, S_azy, S_azx are estimated.
+    Triangular,
+    /// All six S terms are estimated, as the paper does; three of them are not observable.
+    Free,
+}
+
+impl Gauge {
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "preset" => Ok(Gauge::Preset),
+            "triangular" => Ok(Gauge::Triangular),
+            "free" => Ok(Gauge::Free),
+            other => Err(Error::invalid(
+                "gauge",
+                format!("{other:?}"),
+                "\"preset\", \"triangular\" or \"free\"",
+            )),
+        }
+    }
+}
+
+/// The four parameter classes of Sec. 3.4, in the paper's optimisation order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Group {
+    Scale,
+    Bias,
+    Misalignment,
+    Nonlinear,
+}
+
+impl Group {
+    /// Sec. 3.4's order: scale factors, biases, installation angles, second-order terms.
+    pub const STAGES: [Group; 4] = [
+        Group::Scale,
+        Group::Bias,
+        Group::Misalignment,
+        Group::Nonlinear,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Group::Scale => "scale",
+            Group::Bias => "bias",
+            Group::Misalignment => "misalignment",
+            Group::Nonlinear => "nonlinear",
+        }
+    }
+}
+
+/// One free coordinate: the parameters it moves, with their coefficients.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Column {
+    pub group: Group,
+    pub entries: Vec<(usize, f64)>,
+}
+
+/// The pairs whose sums are observable: (S_axz, S_ayz), (S_axy, S_azy), (S_ayx, S_azx).
+pub const SYMMETRIC_PAIRS: [(usize, usize); 3] = [(6, 8), (7, 10), (9, 11)];
+/// The terms the triangular gauge sets to zero: S_axz, S_axy, S_ayx.
+pub const TRIANGULAR_HELD: [usize; 3] = [6, 7, 9];
+
+/// The linear map B from free coordinates to parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Basis {
+    pub columns: Vec<Column>,
+}
+
+impl Basis {
+    /// The basis for `gauge` with the parameters of `fixed` held at the preset.
+    pub fn new(gauge: Gauge, fixed: &[bool; N_PARAMS]) -> Self {
+        let unit = |group, i: usize| Column {
+            group,
+            entries: vec![(i, 1.0)],
+        };
+        let mut columns = Vec::new();
+        let add_units = |columns: &mut Vec<Column>, group, range: std::ops::Range<usize>| {
+            columns.extend(range.filter(|&i| !fixed[i]).map(|i| unit(group, i)));
+        };
+        add_units(&mut columns, Group::Scale, 0..3);
+        add_units(&mut columns, Group::Bias, 3..6);
+        match gauge {
+            Gauge::Preset => {
+                for (a, b) in SYMMETRIC_PAIRS {
+                    if !fixed[a] && !fixed[b] {
+                        columns.push(Column {
+                            group: Group::Misalignment,
+                            entries: vec![(a, 0.5), (b, 0.5)],
+                        });
+                    }
+                }
+            }
+            Gauge::Triangular => {
+                let free = (6..12).filter(|i| !TRIANGULAR_HELD.contains(i) && !fixed[*i]);
+                columns.extend(free.map(|i| unit(Group::Misalignment, i)));
+            }
+            Gauge::Free => add_units(&mut columns, Group::Misalignment, 6..12),
+        }
+        add_units(&mut columns, Group::Nonlinear, 12..15);
+        Basis { columns }
+    }
+
+    /// Number of free coordinates p.
+    pub fn len(&self) -> usize {
+        self.columns.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.columns.is_empty()
+    }
+
+    /// theta = theta0 + B z, written into `theta`.
+    #[inline]
+    pub fn apply(&self, theta0: &[f64; N_PARAMS], z: &[f64], theta: &mut [f64; N_PARAMS]) {
+        *theta = *theta0;
+        for (column, &zc) in self.columns.iter().zip(z) {
+            for &(i, coef) in &column.entries {
+                theta[i] += coef * zc;
+            }
+        }
+    }
+
+    /// B as a dense row-major 15 x p matrix.
+    pub fn dense(&self) -> Vec<f64> {
+        let p = self.len();
+        let mut b = vec![0.0; N_PARAMS * p];
+        for (c, column) in self.columns.iter().enumerate() {
+            for &(i, coef) in &column.entries {
+                b[i * p + c] = coef;
+            }
+        }
+        b
+    }
+
+    /// Indices of the columns of one group.
+    pub fn group_columns(&self, group: Group) -> Vec<usize> {
+        (0..self.len())
+            .filter(|&c| self.columns[c].group == group)
+            .collect()
+    }
+
+    /// Which parameters any column moves.
+    pub fn moved(&self) -> [bool; N_PARAMS] {
+        let mut moved = [false; N_PARAMS];
+        for column in &self.columns {
+            for &(i, _) in &column.entries {
+                moved[i] = true;
+            }
+        }
+        moved
+    }
+}
+
+/// Parses parameter names into a mask of held parameters.
+pub fn fixed_mask(names: &[String]) -> Result<[bool; N_PARAMS]> {
+    let mut mask = [false; N_PARAMS];
+    for name in names {
+        let i = NAMES.iter().position(|n| n == name).ok_or_else(|| {
+            Error::invalid(
+                "fix",
+                format!("{name:?}"),
+                format!("parameter names among {NAMES:?}"),
+            )
+        })?;
+        mask[i] = true;
+    }
+    Ok(mask)
+}

@@ -1,0 +1,228 @@
+//! The calibration problem in free coordinates, and its local refinement: Levenberg-Marquardt on
+//! the L2 cost, iteratively reweighted least squares on the L1 cost (Eq. 13).
+
+use super::basis::Basis;
+use crate::error::{Error, Result};
+use crate::model::{cost, Loss, Params, Sensor, NAMES, N_PARAMS};
+use crate::optim::Objective;
+use nalgebra::{DMatrix, DVector};
+
+/// Static raw means, gravity and the map from free coordinates to parameters.
+#[derive(Debug, Clone)]
+pub struct Fit<'a> {
+    pub raw: &'a [f64],
+    pub g: f64,
+    pub theta0: [f64; N_PARAMS],
+    pub basis: &'a Basis,
+}
+
+impl Fit<'_> {
+    /// theta = theta0 + B z.
+    pub fn theta(&self, z: &[f64]) -> [f64; N_PARAMS] {
+        let mut theta = [0.0; N_PARAMS];
+        self.basis.apply(&self.theta0, z, &mut theta);
+        theta
+    }
+
+    /// The sensor at z, if the parameters there are a valid model.
+    pub fn sensor(&self, z: &[f64]) -> Option<Sensor> {
+        Sensor::new(Params(self.theta(z))).ok()
+    }
+
+    /// The cost at z; +inf where the parameters are not a valid model.
+    pub fn cost(&self, z: &[f64], loss: Loss) -> f64 {
+        self.sensor(z)
+            .map_or(f64::INFINITY, |s| cost(&s, self.raw, self.g, loss))
+    }
+
+    /// Residuals (n) and their Jacobian d e / d z (n x p) at z.
+    pub fn linearize(&self, z: &[f64]) -> Result<(DVector<f64>, DMatrix<f64>)> {
+        let sensor = Sensor::new(Params(self.theta(z)))?;
+        let (jac_theta, res) = crate::model::jacobian(&sensor, self.raw, self.g)?;
+        let n = res.len();
+        let jz = DMatrix::from_fn(n, self.basis.len(), |i, c| {
+            let row = &jac_theta[i * N_PARAMS..(i + 1) * N_PARAMS];
+            self.basis.columns[c]
+                .entries
+                .iter()
+                .map(|&(k, coef)| coef * row[k])
+                .sum()
+        });
+        Ok((DVector::from_vec(res), jz))
+    }
+
+    /// Refuses designs that leave a free coordinate unobservable at z: the Jacobian with unit
+    /// columns must have full column rank (smallest singular value above 1e-9 of the largest).
+    pub fn check_observable(&self, z: &[f64]) -> Result<()> {
+        let (_, mut jz) = self.linearize(z)?;
+        for mut col in jz.column_iter_mut() {
+            let norm = col.norm();
+            if norm == 0.0 {
+                return Err(unobservable("a parameter the residuals do not depend on"));
+            }
+            col /= norm;
+        }
+        let svd = jz.svd(false, true);
+        let s = &svd.singular_values;
+        let (imin, smin) = s.argmin();
+        if smin > 1e-9 * s.max() {
+            return Ok(());
+        }
+        let Some(v_t) = svd.v_t.as_ref() else {
+            return Err(unobservable("a combination of the parameters"));
+        };
+        let direction: Vec<String> = (0..self.basis.len())
+            .filter(|&c| v_t[(imin, c)].abs() > 0.2)
+            .map(|c| column_name(self.basis, c))
+            .collect();
+        Err(unobservable(&format!(
+            "the combination of {} (smallest singular value {:.1e} of the largest)",
+            direction.join(", "),
+            smin / s.max()
+        )))
+    }
+}
+
+fn unobservable(what: &str) -> Error {
+    Error::invalid(
+        "raw",
+        format!("positions that leave {what} unobservable"),
+        "positions spread over the sphere (for instance positions(45)), or fewer free parameters \
+         (fix=...)",
+    )
+}
+
+fn column_name(basis: &Basis, c: usize) -> String {
+    let names: Vec<&str> = basis.columns[c]
+        .entries
+        .iter()
+        .map(|&(i, _)| NAMES[i])
+        .collect();
+    names.join("+")
+}
+
+/// The calibration cost as an optimizer objective on the free coordinates.
+pub struct CostObjective<'a> {
+    pub fit: Fit<'a>,
+    pub loss: Loss,
+    /// Indices of the coordinates searched; the others stay at `z`.
+    pub active: Vec<usize>,
+    pub z: Vec<f64>,
+}
+
+impl Objective for CostObjective<'_> {
+    fn evaluate(&mut self, points: &[f64], dim: usize, values: &mut [f64]) -> Result<()> {
+        let mut z = self.z.clone();
+        for (p, v) in points.chunks_exact(dim).zip(values.iter_mut()) {
+            for (&c, &x) in self.active.iter().zip(p) {
+                z[c] = x;
+            }
+            *v = self.fit.cost(&z, self.loss);
+        }
+        Ok(())
+    }
+}
+
+/// Counters of a refinement.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Effort {
+    pub nit: usize,
+    pub nfev: usize,
+}
+
+/// Levenberg-Marquardt on sum w_i e_i^2 from z (unit weights when `weights` is None), with
+/// Marquardt's column scaling so the damping does not depend on the parameters' units.
+/// Stops when an accepted step changes the cost by less than 1e-15 of it.
+pub fn levenberg_marquardt(
+    fit: &Fit,
+    z: &mut [f64],
+    weights: Option<&[f64]>,
+    effort: &mut Effort,
+) -> Result<()> {
+    let weighted = |r: &DVector<f64>| -> f64 {
+        r.iter()
+            .enumerate()
+            .map(|(i, e)| weights.map_or(1.0, |w| w[i]) * e * e)
+            .sum()
+    };
+    let (mut r, mut j) = fit.linearize(z)?;
+    effort.nfev += 1;
+    let mut current = weighted(&r);
+    let mut lambda = 1e-3;
+    let mut rejected = 0;
+    while effort.nit < 500 && rejected < 40 && current > 0.0 {
+        let (jtj, jtr) = normal_equations(&j, &r, weights);
+        let scale = DVector::from_fn(jtj.nrows(), |k, _| jtj[(k, k)].max(1e-300));
+        let mut damped = jtj.clone();
+        for k in 0..damped.nrows() {
+            damped[(k, k)] += lambda * scale[k];
+        }
+        let Some(step) = damped.cholesky().map(|c| c.solve(&(-&jtr))) else {
+            lambda *= 10.0;
+            rejected += 1;
+            continue;
+        };
+        let trial: Vec<f64> = z.iter().zip(step.iter()).map(|(a, b)| a + b).collect();
+        effort.nfev += 1;
+        match fit.linearize(&trial) {
+            Ok((r_new, j_new)) if weighted(&r_new) < current => {
+                let gain = current - weighted(&r_new);
+                z.copy_from_slice(&trial);
+                current = weighted(&r_new);
+                (r, j) = (r_new, j_new);
+                effort.nit += 1;
+                lambda = (lambda / 3.0).max(1e-12);
+                rejected = 0;
+                if gain <= 1e-15 * current {
+                    break;
+                }
+            }
+            _ => {
+                lambda *= 4.0;
+                rejected += 1;
+            }
+        }
+    }
+    Ok(())
+}
+
+fn normal_equations(
+    j: &DMatrix<f64>,
+    r: &DVector<f64>,
+    weights: Option<&[f64]>,
+) -> (DMatrix<f64>, DVector<f64>) {
+    match weights {
+        None => (j.transpose() * j, j.transpose() * r),
+        Some(w) => {
+            let wj = DMatrix::from_fn(j.nrows(), j.ncols(), |i, c| w[i] * j[(i, c)]);
+            (wj.transpose() * j, wj.transpose() * r)
+        }
+    }
+}
+
+/// Minimises the L1 cost (Eq. 13) from z by iteratively reweighted least squares: each round
+/// weights e_i by 1/max(|e_i|, eps) (a majorizer of |e_i|) and refines by
+/// [`levenberg_marquardt`]; the best L1 point seen is kept, so the cost never goes up.
+pub fn irls_l1(fit: &Fit, z: &mut [f64], effort: &mut Effort) -> Result<()> {
+    let mut best = fit.cost(z, Loss::L1);
+    let mut trial = z.to_vec();
+    for _ in 0..60 {
+        let (r, _) = fit.linearize(&trial)?;
+        let typical = r.iter().map(|e| e.abs()).sum::<f64>() / r.len() as f64;
+        let eps = (1e-6 * typical).max(1e-15 * fit.g);
+        let weights: Vec<f64> = r.iter().map(|e| 1.0 / e.abs().max(eps)).collect();
+        levenberg_marquardt(fit, &mut trial, Some(&weights), effort)?;
+        let l1 = fit.cost(&trial, Loss::L1);
+        if l1 < best {
+            let gain = best - l1;
+            best = l1;
+            z.copy_from_slice(&trial);
+            if gain <= 1e-13 * best {
+                break;
+            }
+        } else {
+            break;
+        }
+    }
+    Ok(())
+}

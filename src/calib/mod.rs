@@ -1,0 +1,361 @@
+//! In-field calibration from static positions (Sensors 2020, 20, 947, Sec. 3.2-3.4): the paper's
+//! staged procedure and a joint one, each searched by BAS or BSAS and then polished by a local
+//! least-squares refinement, with the unobservable rotation of the frame held by a [`Gauge`].
+
+mod basis;
+mod fit;
+
+pub use basis::{fixed_mask, Basis, Column, Gauge, Group, SYMMETRIC_PAIRS, TRIANGULAR_HELD};
+pub use fit::{irls_l1, levenberg_marquardt, CostObjective, Effort, Fit};
+
+use crate::error::{Error, Result};
+use crate::model::{check_rows, Loss, Params, N_PARAMS};
+use crate::optim::{
+    minimize, Algorithm, Bsas, BsasSettings, Control, Observer, Progress, SearchSpace,
+};
+
+/// Which parameters are searched together.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Procedure {
+    /// All free coordinates at once, scaled so that one step suits all of them.
+    Joint,
+    /// Sec. 3.4: scale factors, then biases, then installation angles, then K2, each searched
+    /// alone in the paper's own units, repeated for a number of rounds.
+    Staged,
+}
+
+impl Procedure {
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "joint" => Ok(Procedure::Joint),
+            "staged" => Ok(Procedure::Staged),
+            other => Err(Error::invalid(
+                "procedure",
+                format!("{other:?}"),
+                "\"joint\" or \"staged\"",
+            )),
+        }
+    }
+}
+
+/// Most rounds of the staged procedure when no count is given.
+pub const MAX_ROUNDS: usize = 20;
+
+/// Everything [`calibrate`] needs besides the data.
+pub struct Settings<'a> {
+    pub g: f64,
+    /// Start parameters (the manufacturer's table); `None`: [`crude_preset`].
+    pub preset: Option<Params>,
+    pub loss: Loss,
+    pub procedure: Procedure,
+    pub gauge: Gauge,
+    /// Parameters held at the preset.
+    pub fixed: [bool; N_PARAMS],
+    pub optimizer: &'a dyn Algorithm,
+    /// Rounds of the staged procedure; `None`: until a round no longer improves (at most
+    /// [`MAX_ROUNDS`]).
+    pub rounds: Option<usize>,
+    pub polish: bool,
+    pub seed: u64,
+}
+
+/// The cost history of one optimizer run.
+#[derive(Debug, Clone)]
+pub struct Stage {
+    /// "joint", or "scale", "bias", "misalignment", "nonlinear" with the round ("scale/1").
+    pub name: String,
+    pub history: Vec<f64>,
+}
+
+/// The outcome of [`calibrate`].
+#[derive(Debug, Clone)]
+pub struct Calibration {
+    pub theta: [f64; N_PARAMS],
+    /// The preset actually used (after the gauge's own settings).
+    pub preset: [f64; N_PARAMS],
+    pub cost: f64,
+    pub residuals: Vec<f64>,
+    pub basis: Basis,
+    pub stages: Vec<Stage>,
+    pub nit: usize,
+    pub nfev: usize,
+    pub message: String,
+    pub stopped: bool,
+}
+
+/// Something told of every optimizer iteration, with the stage it belongs to.
+pub trait StageObserver {
+    fn observe(&mut self, stage: &str, progress: &Progress) -> Result<Control>;
+}
+
+impl StageObserver for () {
+    fn observe(&mut self, _: &str, _: &Progress) -> Result<Control> {
+        Ok(Control::Continue)
+    }
+}
+
+struct Tagged<'a> {
+    stage: &'a str,
+    inner: &'a mut dyn StageObserver,
+    stopped: bool,
+}
+
+impl Observer for Tagged<'_> {
+    fn observe(&mut self, progress: &Progress) -> Result<Control> {
+        let control = self.inner.observe(self.stage, progress)?;
+        self.stopped |= control == Control::Stop;
+        Ok(control)
+    }
+}
+
+/// The default optimizer: BSAS with the paper's Table 2 settings.
+pub fn default_optimizer() -> Bsas {
+    // Table 2's settings are valid by construction.
+    Bsas::new(BsasSettings::default()).unwrap_or_else(|_| unreachable!())
+}
+
+/// A crude preset from the data alone: an axis-aligned ellipsoid, K_j = (max N_j - min N_j)/(2g)
+/// and b_j = (max N_j + min N_j)/(2 K_j), no misalignment or K2. K_j comes out positive: the
+/// sign of a scale factor cannot be seen from |A| (flipping K_j, b_j and the S terms of row and
+/// column j leaves every norm unchanged), so a sensor with negative K is found as its mirror.
+pub fn crude_preset(raw: &[f64], g: f64) -> Result<Params> {
+    let n = check_rows("raw", raw)?;
+    let mut theta = [0.0; N_PARAMS];
+    for j in 0..3 {
+        let column = (0..n).map(|i| raw[3 * i + j]);
+        let (lo, hi) = column.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(v), hi.max(v))
+        });
+        let k = (hi - lo) / (2.0 * g);
+        if !(k > 0.0) {
+            return Err(Error::invalid(
+                "raw",
+                format!("axis {j} constant over all positions"),
+                "positions that turn every axis both up and down (or a preset)",
+            ));
+        }
+        theta[j] = k;
+        theta[3 + j] = (hi + lo) / (2.0 * k);
+    }
+    Params::from_slice(&theta)
+}
+
+/// Calibrates from static raw means `raw` (row-major n x 3, pulses).
+pub fn calibrate(
+    raw: &[f64],
+    settings: &Settings,
+    observer: &mut dyn StageObserver,
+) -> Result<Calibration> {
+    crate::model::check_g(settings.g)?;
+    let n = check_rows("raw", raw)?;
+    let mut preset = match settings.preset {
+        Some(p) => p,
+        None => crude_preset(raw, settings.g)?,
+    };
+    preset.validate()?;
+    if settings.gauge == Gauge::Triangular {
+        TRIANGULAR_HELD.iter().for_each(|&i| preset.0[i] = 0.0);
+    }
+    let basis = Basis::new(settings.gauge, &settings.fixed);
+    if basis.is_empty() {
+        return Err(Error::invalid(
+            "fix",
+            "every parameter held",
+            "at least one free parameter",
+        ));
+    }
+    if n < basis.len() {
+        return Err(Error::invalid(
+            "raw",
+            format!("{n} positions"),
+            format!(
+                "at least {} positions for this model ({} free parameters)",
+                basis.len(),
+                basis.len()
+            ),
+        ));
+    }
+    let fit = Fit {
+        raw,
+        g: settings.g,
+        theta0: preset.0,
+        basis: &basis,
+    };
+    let mut z = vec![0.0; basis.len()];
+    if settings.gauge != Gauge::Free {
+        fit.check_observable(&z)?;
+    }
+    let mut run = Run {
+        fit: &fit,
+        settings,
+        observer,
+        stages: Vec::new(),
+        nit: 0,
+        nfev: 0,
+        stopped: false,
+    };
+    match settings.procedure {
+        Procedure::Joint => run.joint(&mut z)?,
+        Procedure::Staged => run.staged(&mut z)?,
+    }
+    let mut message = format!("{} search done", settings.procedure.name());
+    if settings.polish && !run.stopped {
+        run.polish(&mut z)?;
+        message.push_str(", polished by least squares");
+    }
+    if run.stopped {
+        message = "stopped by the callback (StopIteration)".to_string();
+    }
+    let theta = fit.theta(&z);
+    let sensor = crate::model::Sensor::new(Params(theta))?;
+    Ok(Calibration {
+        theta,
+        preset: preset.0,
+        cost: fit.cost(&z, settings.loss),
+        residuals: crate::model::residuals(&sensor, raw, settings.g)?,
+        basis: basis.clone(),
+        stages: run.stages,
+        nit: run.nit,
+        nfev: run.nfev,
+        message,
+        stopped: run.stopped,
+    })
+}
+
+impl Procedure {
+    fn name(self) -> &'static str {
+        match self {
+            Procedure::Joint => "joint",
+            Procedure::Staged => "staged",
+        }
+    }
+}
+
+struct Run<'a, 'b> {
+    fit: &'a Fit<'a>,
+    settings: &'a Settings<'b>,
+    observer: &'a mut dyn StageObserver,
+    stages: Vec<Stage>,
+    nit: usize,
+    nfev: usize,
+    stopped: bool,
+}
+
+impl Run<'_, '_> {
+    /// One optimizer run over the coordinates `active`, the others held at `z`.
+    fn search(
+        &mut self,
+        name: String,
+        z: &mut [f64],
+        active: Vec<usize>,
+        scale: Option<&[f64]>,
+    ) -> Result<()> {
+        let x0: Vec<f64> = active.iter().map(|&c| z[c]).collect();
+        let mut space = SearchSpace::new(&x0)?;
+        if let Some(scale) = scale {
+            space = space.with_scale(scale)?;
+        }
+        let mut objective = CostObjective {
+            fit: self.fit.clone(),
+            loss: self.settings.loss,
+            active: active.clone(),
+            z: z.to_vec(),
+        };
+        let seed = stage_seed(self.settings.seed, self.stages.len() as u64);
+        let mut tagged = Tagged {
+            stage: &name,
+            inner: &mut *self.observer,
+            stopped: false,
+        };
+        let found = minimize(
+            self.settings.optimizer,
+            &space,
+            &mut objective,
+            &mut tagged,
+            None,
+            seed,
+        )?;
+        self.stopped |= tagged.stopped;
+        for (&c, &x) in active.iter().zip(&found.x) {
+            z[c] = x;
+        }
+        self.nit += found.nit;
+        self.nfev += found.nfev;
+        self.stages.push(Stage {
+            name,
+            history: found.history,
+        });
+        Ok(())
+    }
+
+    /// All coordinates at once, in units of how far the preset is from the data: the
+    /// Cramer-Rao-like scale sqrt(diag((J^T J)^-1)) at the preset times the RMS residual there.
+    fn joint(&mut self, z: &mut [f64]) -> Result<()> {
+        let scale = self.joint_scale(z)?;
+        let all = (0..z.len()).collect();
+        self.search("joint".to_string(), z, all, Some(&scale))
+    }
+
+    fn joint_scale(&self, z: &[f64]) -> Result<Vec<f64>> {
+        let (r, j) = self.fit.linearize(z)?;
+        let rms = (r.norm_squared() / r.len() as f64)
+            .sqrt()
+            .max(1e-12 * self.fit.g);
+        let mut jtj = j.transpose() * &j;
+        let ridge = 1e-12 * (0..jtj.nrows()).map(|k| jtj[(k, k)]).fold(0.0, f64::max);
+        for k in 0..jtj.nrows() {
+            jtj[(k, k)] += ridge;
+        }
+        let inv = jtj
+            .try_inverse()
+            .ok_or_else(|| Error::NotConverged("singular normal matrix at the preset".into()))?;
+        Ok((0..z.len())
+            .map(|k| (inv[(k, k)].max(0.0).sqrt() * rms).max(1e-300))
+            .collect())
+    }
+
+    /// Sec. 3.4: the four classes in turn, in the paper's own units, for the given rounds or
+    /// until a round no longer lowers the cost.
+    fn staged(&mut self, z: &mut [f64]) -> Result<()> {
+        let rounds = self.settings.rounds.unwrap_or(MAX_ROUNDS);
+        let mut last = self.fit.cost(z, self.settings.loss);
+        for round in 1..=rounds {
+            for group in Group::STAGES {
+                let active = self.fit.basis.group_columns(group);
+                if !active.is_empty() && !self.stopped {
+                    self.search(format!("{}/{round}", group.name()), z, active, None)?;
+                }
+            }
+            let now = self.fit.cost(z, self.settings.loss);
+            if self.stopped || (self.settings.rounds.is_none() && now >= last) {
+                break;
+            }
+            last = now;
+        }
+        Ok(())
+    }
+
+    /// The local refinement: Levenberg-Marquardt for L2; for L1, L2 first and then IRLS, keeping
+    /// whichever point has the lowest L1 cost (the search's own answer included).
+    fn polish(&mut self, z: &mut [f64]) -> Result<()> {
+        let mut effort = Effort::default();
+        let searched = z.to_vec();
+        levenberg_marquardt(self.fit, z, None, &mut effort)?;
+        if self.settings.loss == Loss::L1 {
+            irls_l1(self.fit, z, &mut effort)?;
+            if self.fit.cost(&searched, Loss::L1) < self.fit.cost(z, Loss::L1) {
+                z.copy_from_slice(&searched);
+            }
+        }
+        self.nfev += effort.nfev;
+        Ok(())
+    }
+}
+
+/// A seed per optimizer run, derived from the calibration's seed (SplitMix64's finaliser).
+fn stage_seed(seed: u64, index: u64) -> u64 {
+    let mut x = seed.wrapping_add(index.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    x ^ (x >> 31)
+}

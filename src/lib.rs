@@ -1,0 +1,20 @@
+//! beetlecal: in-field calibration of triaxial accelerometers from static orientations and the
+//! magnitude of gravity, after Sensors 2020, 20, 947 ("In-Field Recalibration of Triaxial
+//! Accelerometer Based on Beetle Swarm Antenna Search Algorithm").
+//!
+//! - [`optim`]: the BAS and BSAS optimizers (Sec. 2, Algorithms 1-2);
+//! - [`model`]: the 15-parameter sensor model, its cost and the position design (Sec. 3.1-3.3);
+//! - [`calib`]: the calibration, the paper's staged procedure (Sec. 3.4) and our joint one.
+//!
+//! The Python bindings (`beetlecal._core`) live in the `python` module behind the `python`
+//! feature; the core does not depend on pyo3.
+
+pub mod calib;
+pub mod error;
+pub mod model;
+pub mod optim;
+
+pub use error::{Error, Result};
+
+#[cfg(feature = "python")]
+mod python;

@@ -1,0 +1,128 @@
+//! The residuals e_i = |A_i| - g (Eq. 12), the cost (Eq. 13 and its L2 twin) and their Jacobian.
+
+use super::params::N_PARAMS;
+use super::sensor::Sensor;
+use crate::error::{Error, Result};
+use nalgebra::Vector3;
+
+/// How residuals are summed into a cost.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Loss {
+    /// Eq. (13): sum of |e_i|, the paper's cost.
+    L1,
+    /// Sum of e_i^2: the maximum-likelihood cost under Gaussian noise (scipy's least squares).
+    L2,
+}
+
+impl Loss {
+    /// Parses "l1" or "l2".
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "l1" => Ok(Loss::L1),
+            "l2" => Ok(Loss::L2),
+            other => Err(Error::invalid(
+                "loss",
+                format!("{other:?}"),
+                "\"l1\" or \"l2\"",
+            )),
+        }
+    }
+
+    /// The contribution of one residual.
+    #[inline]
+    pub fn term(self, e: f64) -> f64 {
+        match self {
+            Loss::L1 => e.abs(),
+            Loss::L2 => e * e,
+        }
+    }
+}
+
+/// Checks that `raw` holds whole rows of three finite values.
+pub(crate) fn check_rows(field: &str, raw: &[f64]) -> Result<usize> {
+    if raw.len() % 3 != 0 {
+        return Err(Error::invalid(
+            field,
+            format!("{} values", raw.len()),
+            "rows of 3 (x, y, z)",
+        ));
+    }
+    crate::error::ensure_finite(field, raw)?;
+    Ok(raw.len() / 3)
+}
+
+#[inline]
+fn row(raw: &[f64], i: usize) -> Vector3<f64> {
+    Vector3::new(raw[3 * i], raw[3 * i + 1], raw[3 * i + 2])
+}
+
+/// Writes e_i = |A_i| - g for each raw row N_i (row-major, n x 3) into `out`; NaN where the
+/// model cannot be inverted.
+#[inline]
+pub fn residuals_into(sensor: &Sensor, raw: &[f64], g: f64, out: &mut [f64]) {
+    for (i, e) in out.iter_mut().enumerate() {
+        *e = sensor
+            .inverse(&row(raw, i))
+            .map_or(f64::NAN, |a| a.norm() - g);
+    }
+}
+
+/// The residuals as a vector, after checking the inputs.
+pub fn residuals(sensor: &Sensor, raw: &[f64], g: f64) -> Result<Vec<f64>> {
+    check_g(g)?;
+    let n = check_rows("raw", raw)?;
+    let mut out = vec![0.0; n];
+    residuals_into(sensor, raw, g, &mut out);
+    Ok(out)
+}
+
+/// Eq. (13) (`Loss::L1`) or the sum of squares (`Loss::L2`); +inf where the model cannot be
+/// inverted. No allocation: this is the optimizers' hot path.
+#[inline]
+pub fn cost(sensor: &Sensor, raw: &[f64], g: f64, loss: Loss) -> f64 {
+    let mut total = 0.0;
+    for i in 0..raw.len() / 3 {
+        match sensor.inverse(&row(raw, i)) {
+            Some(a) => total += loss.term(a.norm() - g),
+            None => return f64::INFINITY,
+        }
+    }
+    total
+}
+
+/// The n x 15 Jacobian d e_i / d theta (row-major) and the residuals, both at `sensor`.
+pub fn jacobian(sensor: &Sensor, raw: &[f64], g: f64) -> Result<(Vec<f64>, Vec<f64>)> {
+    check_g(g)?;
+    let n = check_rows("raw", raw)?;
+    let mut jac = vec![0.0; n * N_PARAMS];
+    let mut res = vec![0.0; n];
+    for i in 0..n {
+        let a = sensor
+            .inverse(&row(raw, i))
+            .ok_or_else(|| not_invertible(i))?;
+        res[i] = a.norm() - g;
+        if !sensor.residual_gradient(&a, &mut jac[i * N_PARAMS..(i + 1) * N_PARAMS]) {
+            return Err(Error::invalid(
+                format!("raw[{i}]"),
+                "a row whose specific force is zero",
+                "rows measured under gravity",
+            ));
+        }
+    }
+    Ok((jac, res))
+}
+
+pub(crate) fn not_invertible(i: usize) -> Error {
+    Error::NotConverged(format!(
+        "the model could not be inverted for raw row {i}: the parameters are not a plausible sensor"
+    ))
+}
+
+/// g must be finite and positive.
+pub fn check_g(g: f64) -> Result<()> {
+    if g.is_finite() && g > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::invalid("g", g, "a finite local gravity > 0 (m/s^2)"))
+    }
+}

@@ -1,0 +1,110 @@
+//! The multi-position design of Sec. 3.3 (Fig. 1) and a simulator of static recordings.
+
+use super::cost::check_rows;
+use super::sensor::Sensor;
+use crate::error::{Error, Result};
+use crate::optim::Rng;
+use nalgebra::Vector3;
+use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+
+/// Unit directions of the specific force (gravity reaction, "up") in the sensor frame for the
+/// paper's scheme: three groups, each turning the sensor about one of its axes held horizontal,
+/// in steps of `step_deg` from 0 to below 360 degrees. Row order: the group about x with rows
+/// (0, cos t, sin t), then about y with (sin t, 0, cos t), then about z with (cos t, sin t, 0),
+/// t = 0, step, 2 step, ... 24 rows for 45 degrees, 36 for 30 (Sec. 5.1). Row-major n x 3.
+pub fn positions(step_deg: f64) -> Result<Vec<f64>> {
+    let per_group = (360.0 / step_deg).round();
+    if !(step_deg.is_finite() && step_deg > 0.0 && step_deg <= 180.0)
+        || (per_group * step_deg - 360.0).abs() > 1e-9
+    {
+        return Err(Error::invalid(
+            "step_deg",
+            step_deg,
+            "a step in (0, 180] degrees that divides 360 (45 gives 24 positions, 30 gives 36)",
+        ));
+    }
+    let mut rows = Vec::with_capacity(9 * per_group as usize);
+    for axis in 0..3 {
+        for k in 0..per_group as usize {
+            let t = (k as f64 * step_deg).to_radians();
+            let (c, s) = (clean(t.cos()), clean(t.sin()));
+            let row = match axis {
+                0 => [0.0, c, s],
+                1 => [s, 0.0, c],
+                _ => [c, s, 0.0],
+            };
+            rows.extend_from_slice(&row);
+        }
+    }
+    Ok(rows)
+}
+
+fn clean(v: f64) -> f64 {
+    if v.abs() < 1e-15 {
+        0.0
+    } else {
+        v
+    }
+}
+
+/// How [`simulate_static`] draws its data.
+#[derive(Debug, Clone, Copy)]
+pub struct SimulationSettings {
+    /// Local gravity magnitude (m/s^2).
+    pub g: f64,
+    /// White noise of each axis, in units of g, added to the specific force of every sample
+    /// (the paper's 10 micro-g).
+    pub noise: f64,
+    /// Noisy samples averaged per position (>= 1), as a static interval of a recording is.
+    pub samples: usize,
+    pub seed: u64,
+}
+
+/// Raw outputs N (pulses, row-major n x 3) at the static positions `directions` (unit vectors,
+/// any length is normalised away): each sample is forward(g u + noise g xi) with xi standard
+/// normal per axis, and each row is the mean of `samples` samples.
+pub fn simulate_static(
+    sensor: &Sensor,
+    directions: &[f64],
+    settings: &SimulationSettings,
+) -> Result<Vec<f64>> {
+    super::cost::check_g(settings.g)?;
+    let n = check_rows("directions", directions)?;
+    if !(settings.noise.is_finite() && settings.noise >= 0.0) {
+        return Err(Error::invalid(
+            "noise",
+            settings.noise,
+            "a finite noise >= 0 (units of g)",
+        ));
+    }
+    if settings.samples == 0 {
+        return Err(Error::invalid("samples", 0, "an integer >= 1"));
+    }
+    let mut rng = Rng::seed_from_u64(settings.seed);
+    let sigma = settings.noise * settings.g;
+    let mut raw = Vec::with_capacity(3 * n);
+    for i in 0..n {
+        let u = Vector3::new(
+            directions[3 * i],
+            directions[3 * i + 1],
+            directions[3 * i + 2],
+        );
+        let norm = u.norm();
+        if norm == 0.0 {
+            return Err(Error::invalid(
+                format!("directions[{i}]"),
+                "a zero vector",
+                "a direction",
+            ));
+        }
+        let a = u * (settings.g / norm);
+        let mut sum = Vector3::zeros();
+        for _ in 0..settings.samples {
+            let xi = Vector3::from_fn(|_, _| StandardNormal.sample(&mut rng));
+            sum += sensor.forward(&(a + xi * sigma));
+        }
+        raw.extend((sum / settings.samples as f64).iter());
+    }
+    Ok(raw)
+}

@@ -1,0 +1,126 @@
+//! The model prepared for fast repeated evaluation: forward (Eq. 10) and exact inverse.
+
+use super::params::{Params, MISALIGNMENT_CELLS};
+use crate::error::{Error, Result};
+use nalgebra::{Matrix3, Vector3};
+
+/// Relative change of A below which the inverse has converged.
+const INVERSE_TOLERANCE: f64 = 1e-14;
+/// Fixed-point sweeps tried before falling back to Newton.
+const FIXED_POINT_SWEEPS: usize = 8;
+/// Newton iterations before the inverse gives up.
+const NEWTON_ITERATIONS: usize = 60;
+
+/// A parameter set with its derived matrices, ready for many evaluations.
+#[derive(Debug, Clone)]
+pub struct Sensor {
+    params: Params,
+    k: Vector3<f64>,
+    b0: Vector3<f64>,
+    k2: Vector3<f64>,
+    /// Ta (Eq. 9).
+    ta: Matrix3<f64>,
+    /// M = diag(K) Ta.
+    m: Matrix3<f64>,
+    /// M^-1.
+    m_inv: Matrix3<f64>,
+}
+
+impl Sensor {
+    /// Prepares a validated parameter set.
+    pub fn new(params: Params) -> Result<Self> {
+        params.validate()?;
+        let k = Vector3::from(params.scale());
+        let ta = params.misalignment();
+        let m = Matrix3::from_diagonal(&k) * ta;
+        let m_inv = m.try_inverse().ok_or_else(|| {
+            Error::invalid(
+                "params",
+                "a singular diag(K) Ta",
+                "an invertible model matrix",
+            )
+        })?;
+        Ok(Sensor {
+            params,
+            k,
+            b0: Vector3::from(params.bias()),
+            k2: Vector3::from(params.nonlinear()),
+            ta,
+            m,
+            m_inv,
+        })
+    }
+
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// Eq. (10): N = K (Ta A + b0) + K2 A^2, noise-free, in pulses.
+    #[inline]
+    pub fn forward(&self, a: &Vector3<f64>) -> Vector3<f64> {
+        self.m * a + self.k.component_mul(&self.b0) + self.k2.component_mul(&a.component_mul(a))
+    }
+
+    /// The specific force A with forward(A) = N, solved exactly (not Eq. 14's approximation):
+    /// fixed-point sweeps A <- M^-1 (N - K b0 - K2 A^2), which contract by about |2 K2 A / K|
+    /// (1e-4 for the paper's sensor at 1 g), then Newton if they have not converged.
+    /// `None` when neither converges (a nonsense parameter set).
+    #[inline]
+    pub fn inverse(&self, n: &Vector3<f64>) -> Option<Vector3<f64>> {
+        let linear = n - self.k.component_mul(&self.b0);
+        let mut a = self.m_inv * linear;
+        for _ in 0..FIXED_POINT_SWEEPS {
+            let next = self.m_inv * (linear - self.k2.component_mul(&a.component_mul(&a)));
+            let change = (next - a).norm();
+            a = next;
+            if change <= INVERSE_TOLERANCE * a.norm() || change == 0.0 {
+                return Some(a);
+            }
+            if !change.is_finite() {
+                break;
+            }
+        }
+        self.newton(n, self.m_inv * linear)
+    }
+
+    fn newton(&self, n: &Vector3<f64>, mut a: Vector3<f64>) -> Option<Vector3<f64>> {
+        for _ in 0..NEWTON_ITERATIONS {
+            let f = self.forward(&a) - n;
+            let delta = self.jacobian_a(&a).lu().solve(&f)?;
+            a -= delta;
+            if !a.iter().all(|v| v.is_finite()) {
+                return None;
+            }
+            if delta.norm() <= INVERSE_TOLERANCE * a.norm() || delta.norm() == 0.0 {
+                return Some(a);
+            }
+        }
+        None
+    }
+
+    /// dN/dA = diag(K) Ta + diag(2 K2 A).
+    #[inline]
+    pub fn jacobian_a(&self, a: &Vector3<f64>) -> Matrix3<f64> {
+        self.m + Matrix3::from_diagonal(&(2.0 * self.k2.component_mul(a)))
+    }
+
+    /// d e / d theta for the residual e = |A| - g at the solution A of raw output N, by implicit
+    /// differentiation of F(A, theta) = forward(A) - N = 0: de/dtheta = -w^T dF/dtheta with
+    /// w = (dF/dA)^-T A/|A|. Each dF/dtheta column touches one row, so the 15 entries are cheap.
+    pub fn residual_gradient(&self, a: &Vector3<f64>, out: &mut [f64]) -> bool {
+        let norm = a.norm();
+        let Some(w) = self.jacobian_a(a).transpose().lu().solve(&(a / norm)) else {
+            return false;
+        };
+        let ta_a_b = self.ta * a + self.b0;
+        for j in 0..3 {
+            out[j] = -w[j] * ta_a_b[j];
+            out[3 + j] = -w[j] * self.k[j];
+            out[12 + j] = -w[j] * a[j] * a[j];
+        }
+        for (idx, &(row, col)) in MISALIGNMENT_CELLS.iter().enumerate() {
+            out[6 + idx] = -w[row] * self.k[row] * a[col];
+        }
+        norm > 0.0
+    }
+}

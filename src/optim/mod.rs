@@ -1,0 +1,337 @@
+//! Beetle Antennae Search (BAS) and Beetle Swarm Antenna Search (BSAS), as described in Sec. 2
+//! and Algorithms 1-2 of Sensors 2020, 20, 947, after Jiang & Li (BAS, arXiv:1710.10724, 2017)
+//! and Wang & Chen (BSAS, arXiv:1807.10470, 2018).
+//!
+//! A solver is a small state machine: [`Algorithm::iterate`] advances a [`State`] by one
+//! iteration; [`minimize`] drives it, records the history, consults the [`Observer`] and decides
+//! the [`Termination`].
+
+mod bas;
+mod bsas;
+mod space;
+
+pub use bas::{Bas, BasSettings};
+pub use bsas::{Bsas, BsasSettings};
+pub use space::SearchSpace;
+
+use crate::error::{Error, Result};
+use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+/// The generator of every random draw of the optimizers: portable and seeded from a `u64`.
+pub type Rng = Xoshiro256PlusPlus;
+
+/// A function to minimise, evaluated on a batch of points at a time.
+pub trait Objective {
+    /// Writes f(p) into `values[i]` for each point p = `points[i*dim..(i+1)*dim]`.
+    fn evaluate(&mut self, points: &[f64], dim: usize, values: &mut [f64]) -> Result<()>;
+}
+
+/// Any `FnMut(&[f64]) -> f64` is an objective evaluated one point at a time.
+pub struct FnObjective<F>(pub F);
+
+impl<F: FnMut(&[f64]) -> f64> Objective for FnObjective<F> {
+    fn evaluate(&mut self, points: &[f64], dim: usize, values: &mut [f64]) -> Result<()> {
+        for (p, v) in points.chunks_exact(dim).zip(values.iter_mut()) {
+            *v = (self.0)(p);
+        }
+        Ok(())
+    }
+}
+
+/// What an [`Observer`] sees after each iteration.
+#[derive(Debug, Clone, Copy)]
+pub struct Progress<'a> {
+    /// Iterations done (k).
+    pub nit: usize,
+    /// Best position so far (x_best).
+    pub x: &'a [f64],
+    /// Best cost so far (f_best).
+    pub fun: f64,
+    /// Objective evaluations so far.
+    pub nfev: usize,
+    /// Current step size (s^k).
+    pub step: f64,
+    /// Current antenna length (d^k).
+    pub antenna: f64,
+}
+
+/// An observer's verdict after an iteration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Control {
+    Continue,
+    /// End the run cleanly, as a success.
+    Stop,
+}
+
+/// Watches a run after each iteration; may stop it ([`Control::Stop`]) or abort it with an error
+/// (a Python exception, a Ctrl-C).
+pub trait Observer {
+    fn observe(&mut self, progress: &Progress) -> Result<Control>;
+}
+
+/// The silent observer.
+impl Observer for () {
+    fn observe(&mut self, _: &Progress) -> Result<Control> {
+        Ok(Control::Continue)
+    }
+}
+
+/// Why a run ended. Every reason is a success: BAS and BSAS have no convergence test of their own
+/// beyond the iteration budget k_max.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Termination {
+    /// k_max iterations were done.
+    MaxIterations,
+    /// The best cost reached the requested target.
+    TargetReached,
+    /// Step and antenna shrank to their resolutions s_0/(1-c_s), d_0/(1-c_d): no move can change x.
+    StepConverged,
+    /// The observer asked to stop (in Python: the callback raised `StopIteration`).
+    Stopped,
+}
+
+impl Termination {
+    /// The scipy-style status code.
+    pub fn status(self) -> i32 {
+        match self {
+            Termination::MaxIterations => 1,
+            Termination::TargetReached => 2,
+            Termination::StepConverged => 3,
+            Termination::Stopped => 4,
+        }
+    }
+
+    /// A sentence for `OptimizeResult.message`.
+    pub fn message(self) -> &'static str {
+        match self {
+            Termination::MaxIterations => "maximum number of iterations reached",
+            Termination::TargetReached => "target cost reached",
+            Termination::StepConverged => "step and antenna reached their minimum resolution",
+            Termination::Stopped => "stopped by the callback (StopIteration)",
+        }
+    }
+}
+
+/// The state an [`Algorithm`] advances, one iteration at a time.
+#[derive(Debug, Clone)]
+pub struct State {
+    /// Where the beetle (BAS) or the swarm (BSAS) stands: x^k.
+    pub x: Vec<f64>,
+    /// f(x^k).
+    pub fx: f64,
+    /// x_best.
+    pub best_x: Vec<f64>,
+    /// f_best.
+    pub best_f: f64,
+    /// Step size s^k (Eq. 6), in units of the search space's scale.
+    pub step: f64,
+    /// Antenna length d^k (Eq. 4), in units of the search space's scale.
+    pub antenna: f64,
+    /// Failed searches in a row since the step last shrank (BSAS's counter against n_st).
+    pub failures: usize,
+    /// Objective evaluations so far.
+    pub nfev: usize,
+}
+
+/// One of the two beetle algorithms.
+pub trait Algorithm: Sync {
+    /// k_max.
+    fn max_iter(&self) -> usize;
+    /// Initial step s and antenna d.
+    fn initial_lengths(&self) -> (f64, f64);
+    /// Resolutions below which a search can no longer move: s_0/(1-c_s), d_0/(1-c_d).
+    fn resolutions(&self) -> (f64, f64);
+    /// One iteration: moves `state`, updates its best, step and antenna.
+    fn iterate(
+        &self,
+        state: &mut State,
+        space: &SearchSpace,
+        objective: &mut dyn Objective,
+        rng: &mut Rng,
+    ) -> Result<()>;
+}
+
+/// The outcome of [`minimize`].
+#[derive(Debug, Clone)]
+pub struct Minimum {
+    /// x_best.
+    pub x: Vec<f64>,
+    /// f_best.
+    pub fun: f64,
+    /// Iterations done.
+    pub nit: usize,
+    /// Objective evaluations, antennae included.
+    pub nfev: usize,
+    pub termination: Termination,
+    /// f_best after each iteration, f(x0) first: `nit + 1` values.
+    pub history: Vec<f64>,
+}
+
+/// Minimises `objective` over `space` with `algorithm`, from `space.x0`, seeded by `seed`.
+///
+/// A non-finite f(x0) is an [`Error::InvalidArgument`]; a non-finite value anywhere else counts
+/// as worse than every finite one.
+pub fn minimize(
+    algorithm: &dyn Algorithm,
+    space: &SearchSpace,
+    objective: &mut dyn Objective,
+    observer: &mut dyn Observer,
+    target: Option<f64>,
+    seed: u64,
+) -> Result<Minimum> {
+    let mut rng = Rng::seed_from_u64(seed);
+    let mut state = initial_state(algorithm, space, objective)?;
+    let mut history = vec![state.best_f];
+    let reached = |f: f64| target.is_some_and(|t| f <= t);
+    let (step_floor, antenna_floor) = algorithm.resolutions();
+    let mut termination = Termination::MaxIterations;
+    if reached(state.best_f) {
+        termination = Termination::TargetReached;
+    }
+    while termination == Termination::MaxIterations && history.len() <= algorithm.max_iter() {
+        algorithm.iterate(&mut state, space, objective, &mut rng)?;
+        history.push(state.best_f);
+        let progress = Progress {
+            nit: history.len() - 1,
+            x: &state.best_x,
+            fun: state.best_f,
+            nfev: state.nfev,
+            step: state.step,
+            antenna: state.antenna,
+        };
+        if observer.observe(&progress)? == Control::Stop {
+            termination = Termination::Stopped;
+        } else if reached(state.best_f) {
+            termination = Termination::TargetReached;
+        } else if state.step <= 2.0 * step_floor && state.antenna <= 2.0 * antenna_floor {
+            termination = Termination::StepConverged;
+        }
+    }
+    Ok(Minimum {
+        x: state.best_x,
+        fun: state.best_f,
+        nit: history.len() - 1,
+        nfev: state.nfev,
+        termination,
+        history,
+    })
+}
+
+fn initial_state(
+    algorithm: &dyn Algorithm,
+    space: &SearchSpace,
+    objective: &mut dyn Objective,
+) -> Result<State> {
+    let x0 = space.x0().to_vec();
+    let mut f0 = [0.0];
+    objective.evaluate(&x0, x0.len(), &mut f0)?;
+    if !f0[0].is_finite() {
+        return Err(Error::invalid(
+            "fun(x0)",
+            f0[0],
+            "a finite value at the start point x0",
+        ));
+    }
+    let (step, antenna) = algorithm.initial_lengths();
+    Ok(State {
+        x: x0.clone(),
+        fx: f0[0],
+        best_x: x0,
+        best_f: f0[0],
+        step,
+        antenna,
+        failures: 0,
+        nfev: 1,
+    })
+}
+
+/// Where a swarm of beetles that started from one position went in one iteration.
+struct Moves {
+    /// Row-major new positions x_i^k, one row per beetle.
+    positions: Vec<f64>,
+    /// f(x_i^k), non-finite values replaced by +inf.
+    values: Vec<f64>,
+}
+
+/// Eq. (1)-(3), (5) and (7): each of `beetles` beetles draws a direction uniform on the sphere,
+/// smells at x +- d*dir, and steps s*dir towards the lower of the two (no move when they are
+/// equal). The antennae of all beetles are evaluated in one batch, the new positions in a second.
+fn swarm_moves(
+    from: &[f64],
+    beetles: usize,
+    state: &mut State,
+    space: &SearchSpace,
+    objective: &mut dyn Objective,
+    rng: &mut Rng,
+) -> Result<Moves> {
+    let n = from.len();
+    let directions = random_directions(beetles, n, rng);
+    let mut antennae = vec![0.0; 2 * beetles * n];
+    for (b, dir) in directions.chunks_exact(n).enumerate() {
+        let (left, right) = antennae[2 * b * n..2 * (b + 1) * n].split_at_mut(n);
+        space.offset_into(from, dir, -state.antenna, left);
+        space.offset_into(from, dir, state.antenna, right);
+    }
+    let smells = evaluate_sanitized(objective, &antennae, n, &mut state.nfev)?;
+    let mut positions = vec![0.0; beetles * n];
+    for (b, dir) in directions.chunks_exact(n).enumerate() {
+        let (f_left, f_right) = (smells[2 * b], smells[2 * b + 1]);
+        let sign = if f_right < f_left {
+            1.0
+        } else if f_left < f_right {
+            -1.0
+        } else {
+            0.0
+        };
+        space.offset_into(
+            from,
+            dir,
+            sign * state.step,
+            &mut positions[b * n..(b + 1) * n],
+        );
+    }
+    let values = evaluate_sanitized(objective, &positions, n, &mut state.nfev)?;
+    Ok(Moves { positions, values })
+}
+
+fn evaluate_sanitized(
+    objective: &mut dyn Objective,
+    points: &[f64],
+    dim: usize,
+    nfev: &mut usize,
+) -> Result<Vec<f64>> {
+    let mut values = vec![0.0; points.len() / dim];
+    objective.evaluate(points, dim, &mut values)?;
+    *nfev += values.len();
+    for v in values.iter_mut().filter(|v| !v.is_finite()) {
+        *v = f64::INFINITY;
+    }
+    Ok(values)
+}
+
+/// Eq. (1): `count` directions rnd(n,1)/||rnd(n,1)|| with Gaussian rnd, hence uniform on the sphere.
+fn random_directions(count: usize, n: usize, rng: &mut Rng) -> Vec<f64> {
+    let mut dirs = vec![0.0; count * n];
+    for dir in dirs.chunks_exact_mut(n) {
+        loop {
+            dir.iter_mut().for_each(|d| *d = StandardNormal.sample(rng));
+            let norm = dir.iter().map(|d| d * d).sum::<f64>().sqrt();
+            if norm > 0.0 {
+                dir.iter_mut().for_each(|d| *d /= norm);
+                break;
+            }
+        }
+    }
+    dirs
+}
+
+/// Eq. (4) and (6): d = c_d d + d_0, s = c_s s + s_0.
+fn shrink(state: &mut State, step_decay: f64, min_step: f64, antenna_decay: f64, min_antenna: f64) {
+    state.step = step_decay * state.step + min_step;
+    state.antenna = antenna_decay * state.antenna + min_antenna;
+}
+
+#[cfg(test)]
+mod tests;

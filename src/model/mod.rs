@@ -12,3 +12,6 @@ pub use cost::{check_g, cost, jacobian, residuals, Loss};
 pub use design::{positions, simulate_static, SimulationSettings};
 pub use params::{Params, NAMES, N_PARAMS};
 pub use sensor::Sensor;
+
+#[cfg(test)]
+mod tests;

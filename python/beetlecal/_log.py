@@ -1,0 +1,1091 @@
+"""Reading accelerometer logs and finding the static intervals in them.
+
+Pure numpy (pandas is used only when a :class:`pandas.DataFrame` is passed in).
+
+* :func:`load_log` reads a CSV / tab / whitespace text log with or without a header line
+  and returns a :class:`LogData` (samples in file units, sampling rate, time, label column).
+* :func:`detect_static` finds the intervals in which the sensor is held still, from the
+  moving variance of the samples, and returns a :class:`StaticIntervals` (means, sample
+  counts and spreads of the intervals, plus how many distinct orientations they cover).
+  With ``threshold=None`` the variance threshold is chosen automatically: several
+  multiples of an estimated noise variance are tried and the one with the best quality
+  score wins (a quick gravity-sphere fit by default, or any callable you inject).
+* :func:`moving_variance` is the detector's statistic on its own (for plots).
+
+Units are whatever the log is in (m/s^2, g or raw counts); nothing here assumes a value
+of g.
+"""
+
+from __future__ import annotations
+
+import csv
+import errno
+import math
+import os
+import re
+import warnings
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+__all__ = [
+    "StaticIntervals",
+    "LogData",
+    "detect_static",
+    "load_log",
+    "moving_variance",
+    "DEFAULT_MULTIPLES",
+    "ORIENTATION_TOLERANCE_DEG",
+]
+
+#: Multiples of the estimated noise variance tried when ``threshold=None``.
+DEFAULT_MULTIPLES: tuple[float, ...] = (2.0, 4.0, 8.0, 16.0, 32.0, 64.0)
+#: Two intervals belong to the same orientation if their mean directions are closer than this.
+ORIENTATION_TOLERANCE_DEG: float = 5.0
+#: Quantile of the moving variance taken as the noise variance when no still period is given.
+NOISE_QUANTILE: float = 0.05
+#: Scores within this relative distance of the best one count as a tie (see ``detect_static``;
+#: the built-in score widens it to its own statistical uncertainty).
+TIE_RTOL: float = 0.05
+#: The built-in score penalises candidates covering fewer distinct orientations than this.
+MIN_GOOD_ORIENTATIONS: int = 9
+
+
+# --------------------------------------------------------------------------------------
+# result types
+# --------------------------------------------------------------------------------------
+
+
+def _frozen_array(a: Any, dtype: Any) -> np.ndarray:
+    arr = np.array(a, dtype=dtype, copy=True)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class StaticIntervals:
+    """The static intervals found in a log by :func:`detect_static`.
+
+    All arrays are read-only and have one entry (row) per interval, in time order.
+
+    Attributes
+    ----------
+    start : (k,) int64
+        Index of the first sample of each interval.
+    stop : (k,) int64
+        Index one past the last sample (exclusive), so ``samples[start[i]:stop[i]]`` is
+        interval ``i``.
+    means : (k, 3) float64
+        Mean of the samples in each interval (the input to a calibration).
+    counts : (k,) int64
+        Number of samples in each interval (``stop - start``).
+    std : (k, 3) float64
+        Per-axis sample standard deviation (``ddof=1``) of the samples in each interval.
+    threshold : float
+        Moving-variance threshold used (sum over the axes of the per-axis variance, in
+        squared sample units).
+    threshold_source : str
+        How the threshold was chosen (given, or which multiple of which noise estimate
+        won the automatic choice, and why).
+    dropped : int
+        Number of candidate runs below the threshold that were dropped as shorter than
+        ``min_duration_s``.
+    orientations : int
+        Number of distinct orientations: the unit mean directions are clustered, two
+        intervals being the same orientation if their mean directions are within
+        :data:`ORIENTATION_TOLERANCE_DEG` (5) degrees of the cluster's first interval.
+    orientation_labels : (k,) int64
+        Cluster label (0 .. orientations-1, in order of first appearance) of each interval.
+    rate_hz : float
+        Sampling rate of the log (to turn ``start``/``stop`` into seconds).
+    """
+
+    start: np.ndarray
+    stop: np.ndarray
+    means: np.ndarray
+    counts: np.ndarray
+    std: np.ndarray
+    threshold: float
+    threshold_source: str
+    dropped: int = 0
+    orientations: int = 0
+    orientation_labels: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    rate_hz: float = math.nan
+
+    def __post_init__(self) -> None:
+        start = _frozen_array(self.start, np.int64).reshape(-1)
+        k = start.shape[0]
+        object.__setattr__(self, "start", start)
+        object.__setattr__(self, "stop", _frozen_array(self.stop, np.int64).reshape(k))
+        object.__setattr__(self, "means", _frozen_array(self.means, np.float64).reshape(k, 3))
+        object.__setattr__(self, "counts", _frozen_array(self.counts, np.int64).reshape(k))
+        object.__setattr__(self, "std", _frozen_array(self.std, np.float64).reshape(k, 3))
+        object.__setattr__(
+            self, "orientation_labels", _frozen_array(self.orientation_labels, np.int64).reshape(k)
+        )
+        object.__setattr__(self, "threshold", float(self.threshold))
+        object.__setattr__(self, "dropped", int(self.dropped))
+        object.__setattr__(self, "orientations", int(self.orientations))
+        object.__setattr__(self, "rate_hz", float(self.rate_hz))
+
+    def __len__(self) -> int:
+        return int(self.start.shape[0])
+
+    @property
+    def durations_s(self) -> np.ndarray:
+        """Duration of each interval in seconds (``counts / rate_hz``)."""
+        return self.counts / self.rate_hz
+
+    def __repr__(self) -> str:
+        k = len(self)
+        if k:
+            d = self.counts / self.rate_hz if math.isfinite(self.rate_hz) and self.rate_hz > 0 else None
+            span = (
+                f", durations {d.min():.3g}-{d.max():.3g} s" if d is not None else
+                f", {int(self.counts.min())}-{int(self.counts.max())} samples"
+            )
+        else:
+            span = ""
+        src = self.threshold_source
+        if len(src) > 90:
+            src = src[:87] + "..."
+        return (
+            f"StaticIntervals({k} intervals, {self.orientations} orientations{span}, "
+            f"dropped={self.dropped}, threshold={self.threshold:.4g} [{src}])"
+        )
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class LogData:
+    """An accelerometer log read by :func:`load_log`.
+
+    Attributes
+    ----------
+    samples : (n, 3) float64
+        The three acceleration columns, in the file's units (read-only).
+    rate_hz : float
+        Sampling rate: given, or from the median time step of the time column.
+    time : (n,) float64 or None
+        The time column converted to seconds (nanosecond / microsecond stamps are
+        scaled), or None when the log has no time column.
+    columns : tuple of str
+        Names of the three acceleration columns used (``"col<i>"``, 0-based, when the
+        file has no header).
+    path : str
+        The file read.
+    labels : (n,) object array or None
+        A text column of the log (e.g. imucal's ``part``: which face is up), or None.
+    """
+
+    samples: np.ndarray
+    rate_hz: float
+    time: np.ndarray | None
+    columns: tuple[str, ...]
+    path: str
+    labels: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        s = _frozen_array(self.samples, np.float64)
+        object.__setattr__(self, "samples", s)
+        if self.time is not None:
+            object.__setattr__(self, "time", _frozen_array(self.time, np.float64).reshape(-1))
+        if self.labels is not None:
+            object.__setattr__(self, "labels", _frozen_array(self.labels, object).reshape(-1))
+        object.__setattr__(self, "rate_hz", float(self.rate_hz))
+        object.__setattr__(self, "columns", tuple(str(c) for c in self.columns))
+        object.__setattr__(self, "path", str(self.path))
+
+    def __len__(self) -> int:
+        return int(self.samples.shape[0])
+
+    @property
+    def duration_s(self) -> float:
+        """Length of the log in seconds (``len / rate_hz``)."""
+        return len(self) / self.rate_hz
+
+    def __repr__(self) -> str:
+        t = "no time column" if self.time is None else "with time"
+        lab = "" if self.labels is None else f", labels ({len(set(self.labels.tolist()))} distinct)"
+        return (
+            f"LogData({os.path.basename(self.path)!r}, {len(self)} samples at {self.rate_hz:.6g} Hz "
+            f"({self.duration_s:.4g} s), columns={self.columns}, {t}{lab})"
+        )
+
+
+# --------------------------------------------------------------------------------------
+# input handling shared by detect_static and load_log
+# --------------------------------------------------------------------------------------
+
+_AXIS_PREFIXES = ("acc_", "acc", "accel_", "accel", "acceleration_", "a_", "a", "")
+_TIME_UNIT_RE = re.compile(r"^(t|time|timestamp|times|stamp)[\s_\-\[\(]*(ns|us|µs|ms|s|sec|secs)?[\]\)]*$")
+_COUNTER_NAMES = ("sample", "samples", "index", "idx", "counter", "count", "seq", "n")
+_LABEL_NAMES = ("label", "labels", "part", "annotation", "class", "position", "face", "state")
+
+
+def _norm_name(name: Any) -> str:
+    # '%time' (rostopic echo -p), '# t' and quoted names normalise to the bare name
+    return str(name).strip().strip('"').strip("'").strip().lstrip("%#").strip().lower()
+
+
+def _find_acc_columns(names: Sequence[Any]) -> list[int] | None:
+    """Indices of acc_x/acc_y/acc_z-like columns (case-insensitive), or None."""
+    norm = [_norm_name(n) for n in names]
+    for prefix in _AXIS_PREFIXES:
+        idx = []
+        for axis in "xyz":
+            want = prefix + axis
+            hits = [i for i, n in enumerate(norm) if n == want]
+            if len(hits) != 1:
+                break
+            idx.append(hits[0])
+        else:
+            return idx
+    # suffixes such as rostopic's field.linear_acceleration.x or imu.acc_x
+    for suffix in ("acceleration.", "acceleration_", "accel.", "accel_", "acc.", "acc_"):
+        idx = []
+        for axis in "xyz":
+            hits = [i for i, n in enumerate(norm) if n.endswith(suffix + axis)]
+            if len(hits) != 1:
+                break
+            idx.append(hits[0])
+        else:
+            return idx
+    return None
+
+
+def _is_counter(name: Any, col: np.ndarray | None = None) -> bool:
+    """A sample counter: named like one (last dotted / underscored part), or integers
+    stepping by exactly one."""
+    last = re.split(r"[._\s]", _norm_name(name))[-1]
+    if last in _COUNTER_NAMES:
+        return True
+    if col is not None and col.dtype != object and col.size > 1:
+        d = np.diff(col)
+        return bool(np.all(d == 1.0) and np.all(col == np.round(col)))
+    return False
+
+
+def _is_time_name(name: Any) -> bool:
+    return bool(_TIME_UNIT_RE.match(_norm_name(name)))
+
+
+def _time_unit_from_name(name: Any) -> str | None:
+    m = _TIME_UNIT_RE.match(_norm_name(name))
+    if not m or not m.group(2):
+        return None
+    u = m.group(2)
+    return {"µs": "us", "sec": "s", "secs": "s"}.get(u, u)
+
+
+def _samples_from_dataframe(df: Any) -> np.ndarray:
+    import pandas as pd  # only reached with a DataFrame, so pandas is there
+
+    names = list(df.columns)
+    idx = _find_acc_columns(names)
+    if idx is None:
+        numeric = [
+            i
+            for i, c in enumerate(names)
+            if pd.api.types.is_numeric_dtype(df.iloc[:, i]) and not pd.api.types.is_bool_dtype(df.iloc[:, i])
+        ]
+        if len(numeric) < 3:
+            raise ValueError(
+                "samples: a DataFrame needs acc_x/acc_y/acc_z (or ax/ay/az, x/y/z) columns or at "
+                f"least three numeric columns; got columns {[str(c) for c in names]} of which "
+                f"{len(numeric)} numeric ({[str(names[i]) for i in numeric]})"
+            )
+        skip = [i for i in numeric if _is_time_name(names[i]) or _is_counter(names[i])]
+        rest = [i for i in numeric if i not in skip]
+        idx = (rest if len(rest) >= 3 else numeric)[:3]
+    try:
+        return df.iloc[:, idx].to_numpy(dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(
+            f"samples: DataFrame columns {[str(names[i]) for i in idx]} cannot be read as float64 ({exc})"
+        ) from None
+
+
+def _as_samples(samples: Any) -> np.ndarray:
+    """(n, 3) float64 array from an array-like, LogData or DataFrame, validated."""
+    if isinstance(samples, LogData):
+        arr = samples.samples
+    elif hasattr(samples, "columns") and hasattr(samples, "iloc"):
+        arr = _samples_from_dataframe(samples)
+    else:
+        try:
+            arr = np.asarray(samples)
+        except Exception as exc:  # ragged lists and the like
+            raise ValueError(f"samples: expected an (n, 3) array of numbers, got {type(samples).__name__} ({exc})") from None
+        if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
+            try:
+                arr = arr.astype(np.float64)
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"samples: expected an (n, 3) array of numbers, got an array of dtype {arr.dtype}"
+                ) from None
+        if np.iscomplexobj(arr):
+            raise ValueError("samples: expected real numbers, got a complex array")
+        arr = arr.astype(np.float64, copy=False)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        hint = ""
+        if arr.ndim == 2 and arr.shape[0] == 3:
+            hint = "; it looks axis-major, pass samples.T"
+        raise ValueError(f"samples: expected shape (n, 3), got shape {arr.shape}{hint}")
+    bad = ~np.isfinite(arr).all(axis=1)
+    if bad.any():
+        first = int(np.flatnonzero(bad)[0])
+        raise ValueError(
+            f"samples: expected finite values, got {int(bad.sum())} row(s) with NaN or inf "
+            f"(first at index {first}); drop or interpolate them first"
+        )
+    return arr
+
+
+def _check_positive(name: str, value: Any, *, allow_zero: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a number, got {value!r}") from None
+    ok = math.isfinite(v) and (v >= 0 if allow_zero else v > 0)
+    if not ok:
+        want = "a finite number >= 0" if allow_zero else "a finite number > 0"
+        raise ValueError(f"{name}: expected {want}, got {value!r}")
+    return v
+
+
+# --------------------------------------------------------------------------------------
+# moving variance and runs
+# --------------------------------------------------------------------------------------
+
+
+class _Prefix:
+    """Prefix sums of (x - ref) and (x - ref)**2 for O(1) window / interval statistics."""
+
+    def __init__(self, x: np.ndarray) -> None:
+        self.ref = x.mean(axis=0)  # centring keeps the sums well conditioned
+        d = x - self.ref
+        n = x.shape[0]
+        self.s1 = np.zeros((n + 1, 3))
+        self.s2 = np.zeros((n + 1, 3))
+        np.cumsum(d, axis=0, out=self.s1[1:])
+        np.cumsum(d * d, axis=0, out=self.s2[1:])
+
+    def stats(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(count, mean, population variance per axis) of x[lo:hi] for arrays lo, hi."""
+        cnt = (hi - lo).astype(np.float64)[:, None]
+        m = (self.s1[hi] - self.s1[lo]) / cnt
+        v = (self.s2[hi] - self.s2[lo]) / cnt - m * m
+        np.maximum(v, 0.0, out=v)
+        return cnt[:, 0], m + self.ref, v
+
+
+def _window_samples(window_s: float, rate_hz: float) -> int:
+    return max(2, int(round(window_s * rate_hz)))
+
+
+def _moving_variance(prefix: _Prefix, n: int, w: int) -> np.ndarray:
+    i = np.arange(n)
+    lo = np.clip(i - w // 2, 0, n)
+    hi = np.clip(i - w // 2 + w, 0, n)
+    _, _, v = prefix.stats(lo, hi)
+    return v.sum(axis=1)
+
+
+def moving_variance(samples: Any, rate_hz: float, window_s: float = 1.0) -> np.ndarray:
+    """Moving variance of a log, the statistic :func:`detect_static` thresholds.
+
+    For each sample ``i`` the window is ``samples[i - w//2 : i - w//2 + w]`` with
+    ``w = round(window_s * rate_hz)`` (at least 2), clipped at the ends of the log; the
+    value is the sum over the three axes of the per-axis population variance in that
+    window. Computed with cumulative sums in O(n).
+    """
+    x = _as_samples(samples)
+    rate = _check_positive("rate_hz", rate_hz)
+    win = _check_positive("window_s", window_s)
+    w = _window_samples(win, rate)
+    if x.shape[0] < w:
+        raise ValueError(
+            f"samples: expected at least one window of {w} samples (window_s={win} at {rate} Hz), "
+            f"got {x.shape[0]}"
+        )
+    return _moving_variance(_Prefix(x), x.shape[0], w)
+
+
+def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    d = np.diff(np.concatenate(([0], mask.view(np.int8), [0])))
+    return np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+
+
+def _cluster_directions(means: np.ndarray, tol_deg: float = ORIENTATION_TOLERANCE_DEG) -> np.ndarray:
+    """Leader clustering of mean directions: each interval joins the nearest existing
+    cluster whose first interval is within ``tol_deg``, or starts a new cluster."""
+    k = means.shape[0]
+    labels = np.zeros(k, np.int64)
+    if k == 0:
+        return labels
+    norms = np.linalg.norm(means, axis=1)
+    u = means / np.where(norms > 0, norms, 1.0)[:, None]
+    cos_tol = math.cos(math.radians(tol_deg))
+    leaders = np.empty((k, 3))
+    nl = 0
+    for i in range(k):
+        if nl:
+            c = leaders[:nl] @ u[i]
+            j = int(np.argmax(c))
+            if c[j] >= cos_tol:
+                labels[i] = j
+                continue
+        leaders[nl] = u[i]
+        labels[i] = nl
+        nl += 1
+    return labels
+
+
+def _intervals(
+    x: np.ndarray,
+    prefix: _Prefix,
+    mvar: np.ndarray,
+    threshold: float,
+    min_len: int,
+    rate_hz: float,
+    source: str,
+) -> StaticIntervals:
+    start, stop = _runs(mvar < threshold)
+    keep = (stop - start) >= min_len
+    dropped = int((~keep).sum())
+    start, stop = start[keep], stop[keep]
+    if start.size:
+        cnt, means, var = prefix.stats(start, stop)
+        std = np.sqrt(var * (cnt / np.maximum(cnt - 1.0, 1.0))[:, None])
+    else:
+        cnt, means, std = np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3))
+    labels = _cluster_directions(means)
+    return StaticIntervals(
+        start=start,
+        stop=stop,
+        means=means,
+        counts=cnt.astype(np.int64),
+        std=std,
+        threshold=threshold,
+        threshold_source=source,
+        dropped=dropped,
+        orientations=int(labels.max()) + 1 if labels.size else 0,
+        orientation_labels=labels,
+        rate_hz=rate_hz,
+    )
+
+
+# --------------------------------------------------------------------------------------
+# built-in quality score: quick gravity-sphere fit
+# --------------------------------------------------------------------------------------
+
+
+def _gn_fit(m: np.ndarray, b: np.ndarray, k: np.ndarray, iters: int = 30) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Levenberg-Marquardt on r_i = |(m_i - b) / k| - 1; k has 1 (sphere) or 3 entries."""
+    shared = k.size == 1
+
+    def resid(b: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        u = (m - b) / k
+        nu = np.linalg.norm(u, axis=1)
+        return nu - 1.0, u, nu
+
+    r, u, nu = resid(b, k)
+    cost = float(r @ r)
+    lam = 1e-3
+    for _ in range(iters):
+        g = u / np.maximum(nu, 1e-300)[:, None]
+        jb = -g / k
+        jk = -(g * u).sum(axis=1, keepdims=True) / k if shared else -(g * u) / k
+        J = np.hstack([jb, jk])
+        JtJ = J.T @ J
+        Jtr = J.T @ r
+        improved = False
+        for _ in range(8):
+            A = JtJ + lam * np.diag(np.diag(JtJ) + 1e-12)
+            try:
+                step = np.linalg.solve(A, -Jtr)
+            except np.linalg.LinAlgError:
+                lam *= 10.0
+                continue
+            nb, nk = b + step[:3], k + step[3:]
+            if np.any(nk <= 0):
+                lam *= 10.0
+                continue
+            nr, nu_, nn = resid(nb, nk)
+            ncost = float(nr @ nr)
+            if ncost < cost:
+                b, k, r, u, nu = nb, nk, nr, nu_, nn
+                improved = cost - ncost > 1e-15 * max(cost, 1e-300)
+                cost = ncost
+                lam = max(lam / 10.0, 1e-12)
+                break
+            lam *= 10.0
+        if not improved:
+            break
+    return r, b, k
+
+
+def _fit_residuals(m: np.ndarray) -> tuple[np.ndarray, int, str] | None:
+    """Relative residuals of a gravity fit to the (orientation-averaged) means.
+
+    Axis-aligned ellipsoid (bias and scale per axis, 6 parameters) from 9 orientations on,
+    a sphere (bias and one scale, 4 parameters) from 5; None below that.
+    """
+    n = m.shape[0]
+    scale = float(np.median(np.linalg.norm(m, axis=1)))
+    if not scale > 0:
+        return None
+    m = m / scale
+    # sphere, linear: |m|^2 = 2 b.m + c
+    M = np.hstack([2.0 * m, np.ones((n, 1))])
+    sol, *_ = np.linalg.lstsq(M, (m * m).sum(axis=1), rcond=None)
+    b = sol[:3]
+    r2 = sol[3] + b @ b
+    if not (r2 > 0 and np.all(np.isfinite(sol))):
+        b, r2 = np.zeros(3), 1.0
+    k0 = np.array([math.sqrt(r2)])
+    if n >= MIN_GOOD_ORIENTATIONS:
+        # axis-aligned ellipsoid, linear: sum_j A_j m_j^2 + D_j m_j = 1
+        E = np.hstack([m * m, m])
+        sol, *_ = np.linalg.lstsq(E, np.ones(n), rcond=None)
+        A, D = sol[:3], sol[3:]
+        if np.all(A > 0) and np.all(np.isfinite(sol)):
+            be = -D / (2.0 * A)
+            s = 1.0 + float(np.sum(A * be * be))
+            if s > 0:
+                r, _, _ = _gn_fit(m, be, np.sqrt(s / A))
+                return r, 6, "axis-aligned ellipsoid"
+        r, _, _ = _gn_fit(m, b, np.repeat(k0, 3))
+        return r, 6, "axis-aligned ellipsoid"
+    if n >= 5:
+        r, _, _ = _gn_fit(m, b, k0)
+        return r, 4, "sphere"
+    return None
+
+
+def _builtin_score_stats(iv: StaticIntervals) -> tuple[float, float]:
+    """(score, relative statistical uncertainty of the score); see :func:`_builtin_score`."""
+    if len(iv) == 0 or iv.orientations < 5:
+        return math.inf, 0.0
+    lab = iv.orientation_labels
+    w = iv.counts.astype(np.float64)
+    sums = np.zeros((iv.orientations, 3))
+    np.add.at(sums, lab, iv.means * w[:, None])
+    tot = np.bincount(lab, weights=w, minlength=iv.orientations)
+    m = sums / tot[:, None]
+    fit = _fit_residuals(m)
+    if fit is None:
+        return math.inf, 0.0
+    r, p, _ = fit
+    dof = m.shape[0] - p
+    if dof <= 0:
+        return math.inf, 0.0
+    rms = math.sqrt(float(r @ r) / dof)
+    # residual spread -> typical standard error of the p fitted parameters (relative to g):
+    # more orientations pin the fit down better, contaminated means raise the spread
+    rms *= math.sqrt(p / m.shape[0])
+    if iv.orientations < MIN_GOOD_ORIENTATIONS:
+        rms *= (MIN_GOOD_ORIENTATIONS / iv.orientations) ** 2
+    # an RMS estimated with `dof` degrees of freedom is uncertain by about 1/sqrt(2 dof)
+    return rms, 1.0 / math.sqrt(2.0 * dof)
+
+
+def _builtin_score(iv: StaticIntervals) -> float:
+    """Residual spread of a quick gravity fit, turned into a parameter standard error.
+
+    The interval means are averaged per orientation; a bias + per-axis scale ellipsoid
+    (sphere below 9 orientations) is fitted to them; the score is the dof-corrected RMS of
+    ``|K^-1 (m - b)| / g - 1`` times ``sqrt(p / orientations)`` (about the standard error of
+    the p parameters), times ``(9 / orientations)^2`` when fewer than 9 orientations.
+    Fewer than 5 orientations score inf.
+    """
+    return _builtin_score_stats(iv)[0]
+
+
+# --------------------------------------------------------------------------------------
+# detect_static
+# --------------------------------------------------------------------------------------
+
+
+def detect_static(
+    samples: Any,
+    rate_hz: float | None = None,
+    *,
+    window_s: float = 1.0,
+    threshold: float | None = None,
+    min_duration_s: float = 1.0,
+    init_s: float | None = None,
+    score: Callable[[StaticIntervals], float] | None = None,
+    multiples: Sequence[float] = DEFAULT_MULTIPLES,
+) -> StaticIntervals:
+    """Find the intervals in which the sensor is held still.
+
+    Parameters
+    ----------
+    samples : (n, 3) array-like, pandas.DataFrame or LogData
+        Accelerometer samples in any unit. A DataFrame contributes its acc_x/acc_y/acc_z
+        (or ax/ay/az, x/y/z; case-insensitive) columns, else its first three numeric
+        columns (skipping time- and counter-named ones). A :class:`LogData` brings its
+        rate along, so ``rate_hz`` may then be omitted.
+    rate_hz : float
+        Sampling rate in Hz (> 0).
+    window_s : float
+        Length of the centred moving window, seconds (> 0; at least 2 samples).
+    threshold : float or None
+        Moving-variance threshold (sum of the per-axis variances, squared sample units).
+        A sample is static where the moving variance is strictly below it. None chooses
+        it automatically, see below.
+    min_duration_s : float
+        Static runs shorter than this are dropped (and counted in ``dropped``).
+    init_s : float or None
+        Length of a still period at the start of the log used to estimate the noise
+        variance (the median moving variance inside it). None: the 5 % quantile of the
+        moving variance over the whole log.
+    score : callable or None
+        ``score(intervals) -> float``, lower is better, used to rank the candidate
+        thresholds (e.g. the residual of a calibration). Not called for candidates
+        without intervals (they score inf); NaN counts as inf. None: the built-in score,
+        the residual spread of a quick gravity fit (axis-aligned ellipsoid from 9
+        orientations, sphere from 5; fitted to the per-orientation means), dof-corrected,
+        scaled by sqrt(parameters / orientations) to a parameter standard error, and
+        multiplied by (9 / orientations)^2 below 9 orientations. Fewer than 5
+        orientations score inf.
+    multiples : sequence of float
+        Multiples of the noise variance tried when ``threshold`` is None.
+
+    Automatic threshold
+    -------------------
+    Every ``multiple * noise_variance`` is tried; the lowest score wins, except that
+    candidates close to the lowest score count as tied and the tie goes to the most
+    distinct orientations, then to the smaller multiple. "Close" is within 5 % for an
+    injected score; for the built-in score it is the larger of 5 % and the statistical
+    uncertainty of the best candidate's residual RMS, 1/sqrt(2 dof) (dof = orientations
+    minus fitted parameters), since a residual from a few orientations is itself noisy. If no candidate gets a
+    finite score the one with the most orientations (then the smaller multiple) is kept.
+    ``threshold_source`` records the noise estimate, every candidate's score and why the
+    winner won.
+
+    Returns
+    -------
+    StaticIntervals
+    """
+    if isinstance(samples, LogData) and rate_hz is None:
+        rate_hz = samples.rate_hz
+    if rate_hz is None:
+        raise ValueError("rate_hz: expected the sampling rate in Hz (> 0), got None")
+    rate = _check_positive("rate_hz", rate_hz)
+    win = _check_positive("window_s", window_s)
+    mind = _check_positive("min_duration_s", min_duration_s, allow_zero=True)
+    x = _as_samples(samples)
+    n = x.shape[0]
+    w = _window_samples(win, rate)
+    if n < w:
+        raise ValueError(
+            f"samples: expected at least one window of {w} samples (window_s={win} at {rate} Hz), "
+            f"got {n}"
+        )
+    min_len = max(1, int(round(mind * rate)))
+    prefix = _Prefix(x)
+    mvar = _moving_variance(prefix, n, w)
+
+    if threshold is not None:
+        thr = _check_positive("threshold", threshold)
+        return _intervals(x, prefix, mvar, thr, min_len, rate, f"given: threshold={thr:.6g}")
+
+    # ---- automatic choice -------------------------------------------------------------
+    mults = [float(m) for m in multiples]
+    if not mults or any(not (math.isfinite(m) and m > 0) for m in mults):
+        raise ValueError(f"multiples: expected a non-empty sequence of finite numbers > 0, got {list(multiples)!r}")
+    mults = sorted(set(mults))
+    if init_s is not None:
+        ini = _check_positive("init_s", init_s)
+        m_init = int(round(ini * rate))
+        if m_init < 2 or m_init > n:
+            raise ValueError(
+                f"init_s: expected a still period of 2..{n} samples ({2 / rate:.3g}..{n / rate:.6g} s "
+                f"at {rate} Hz), got {ini} s = {m_init} samples"
+            )
+        if m_init >= w:
+            # windows entirely inside the initial period
+            centres = np.arange(w // 2, m_init - w + w // 2 + 1)
+            noise = float(np.median(mvar[centres]))
+            how = f"median moving variance over the first init_s={ini:g} s"
+        else:
+            noise = float(x[:m_init].var(axis=0).sum())
+            how = f"variance of the first init_s={ini:g} s"
+    else:
+        noise = float(np.quantile(mvar, NOISE_QUANTILE))
+        how = f"{NOISE_QUANTILE:.0%} quantile of the moving variance over the whole log"
+    if not noise > 0:
+        pos = mvar[mvar > 0]
+        if pos.size:
+            noise = float(np.quantile(pos, NOISE_QUANTILE))
+            how += " (zero; taken over the non-zero values)"
+        else:
+            scale = float(np.abs(x).max()) or 1.0
+            noise = (scale * 1e-12) ** 2
+            how += " (the log is constant; a tiny floor)"
+
+    score_name = "built-in gravity-fit score" if score is None else f"score={getattr(score, '__name__', repr(score))}"
+    cands: list[tuple[float, StaticIntervals, float, float]] = []  # multiple, intervals, score, tie band
+    for mlt in mults:
+        iv = _intervals(x, prefix, mvar, mlt * noise, min_len, rate, "candidate")
+        band = TIE_RTOL
+        if len(iv) == 0:
+            s = math.inf
+        elif score is None:
+            s, unc = _builtin_score_stats(iv)
+            band = max(TIE_RTOL, unc)
+        else:
+            s = float(score(iv))
+        if math.isnan(s):
+            s = math.inf
+        cands.append((mlt, iv, s, band))
+
+    finite = [c for c in cands if math.isfinite(c[2])]
+    if finite:
+        best_c = min(finite, key=lambda c: (c[2], c[0]))
+        best, band = best_c[2], best_c[3]
+        tied = [c for c in finite if c[2] <= best + band * abs(best)]
+        win_c = min(tied, key=lambda c: (-c[1].orientations, c[0]))
+        same_or = [c for c in tied if c[1].orientations == win_c[1].orientations]
+        then = ", then the smallest multiple" if len(same_or) > 1 else ""
+        if len(tied) == 1:
+            why = "lowest score"
+        elif win_c is best_c:
+            why = (
+                f"lowest score; of the {len(tied)} candidates within {band:.0%} of it, the most "
+                f"orientations ({win_c[1].orientations}){then}"
+            )
+        else:
+            why = (
+                f"of the {len(tied)} candidates within {band:.0%} of the lowest score "
+                f"({best:.4g} at x{best_c[0]:g}), the most orientations ({win_c[1].orientations}){then}"
+            )
+    else:
+        win_c = min(cands, key=lambda c: (-c[1].orientations, c[0]))
+        why = (
+            "no candidate had a finite score; kept the one with the most orientations "
+            f"({win_c[1].orientations}), then the smallest multiple"
+        )
+    table = ", ".join(
+        f"x{c[0]:g}: {c[2]:.3g} ({len(c[1])} int, {c[1].orientations} or)" for c in cands
+    )
+    source = (
+        f"auto: {win_c[0]:g} x noise variance {noise:.4g} ({how}); {why}; {score_name} "
+        f"per multiple [{table}]"
+    )
+    return _intervals(x, prefix, mvar, win_c[0] * noise, min_len, rate, source)
+
+
+# --------------------------------------------------------------------------------------
+# load_log
+# --------------------------------------------------------------------------------------
+
+
+def _is_number(tok: str) -> bool:
+    try:
+        float(tok)
+        return True
+    except ValueError:
+        return False
+
+
+def _split(line: str, delim: str | None) -> list[str]:
+    if delim is None:
+        return line.split()
+    return [t.strip() for t in next(csv.reader([line], delimiter=delim))]
+
+
+def _sniff_delimiter(line: str) -> str | None:
+    for d in (",", ";", "\t"):
+        if d in line:
+            return d
+    return None
+
+
+def _parse_numeric_column(tokens: np.ndarray) -> np.ndarray | None:
+    """float64 column if every non-empty token is a number (empties -> NaN), else None."""
+    try:
+        return tokens.astype(np.float64)
+    except ValueError:
+        pass
+    out = np.empty(tokens.shape[0])
+    for i, t in enumerate(tokens):
+        t = t.strip()
+        if not t:
+            out[i] = np.nan
+            continue
+        try:
+            out[i] = float(t)
+        except ValueError:
+            return None
+    return out
+
+
+def _read_table(path: str, delimiter: str | None) -> tuple[list[str] | None, list[np.ndarray]]:
+    """(header names or None, list of columns: float64 arrays or object arrays of text)."""
+    with open(path, encoding="utf-8", errors="replace", newline="") as fh:
+        lines = fh.read().splitlines()
+    i = 0
+    last_comment: str | None = None
+    while i < len(lines) and (not lines[i].strip() or lines[i].lstrip().startswith("#")):
+        if lines[i].strip():
+            last_comment = lines[i].lstrip()[1:]
+        i += 1
+    if i == len(lines):
+        raise ValueError(f"path: {path!r} holds no data lines")
+    first = lines[i].strip()
+    delim = delimiter if delimiter is not None else _sniff_delimiter(first)
+    if delim is not None and delim.isspace() and delim != "\t":
+        delim = None
+    toks = _split(first, delim)
+    header: list[str] | None = None
+    if any(t and not _is_number(t) for t in toks):
+        header = [t.strip().strip('"').strip("'") for t in toks]
+        i += 1
+        if delimiter is None and i < len(lines):
+            # the header may use another separator than the data ("t ax ay az" over tabs)
+            nxt = next((ln for ln in lines[i:] if ln.strip() and not ln.lstrip().startswith("#")), "")
+            d2 = _sniff_delimiter(nxt.strip())
+            if d2 != delim and len(_split(nxt.strip(), d2)) == len(header):
+                delim = d2
+    elif last_comment is not None:
+        ctoks = _split(last_comment.strip(), delim)
+        if len(ctoks) == len(toks) and any(t and not _is_number(t) for t in ctoks):
+            header = [t.strip().strip('"').strip("'") for t in ctoks]
+    body = [ln for ln in lines[i:] if ln.strip() and not ln.lstrip().startswith("#")]
+    if not body:
+        raise ValueError(f"path: {path!r} has a header line but no data lines")
+
+    # fast path: all numeric
+    try:
+        data = np.loadtxt(body, delimiter=delim, ndmin=2, dtype=np.float64, comments=None)
+        return header, [data[:, j] for j in range(data.shape[1])]
+    except ValueError:
+        pass
+    # slow path: text columns, empty fields, ragged rows
+    rows = [_split(ln.strip(), delim) for ln in body]
+    ncol = max(len(r) for r in rows)
+    if header is not None:
+        ncol = max(ncol, len(header))
+    grid = np.full((len(rows), ncol), "", dtype=object)
+    for r, row in enumerate(rows):
+        grid[r, : len(row)] = row
+    cols: list[np.ndarray] = []
+    for j in range(ncol):
+        tok = grid[:, j].astype(str)
+        num = _parse_numeric_column(tok)
+        if num is not None:
+            cols.append(num)
+        else:
+            cols.append(np.array([t.strip().strip('"').strip("'") for t in tok], dtype=object))
+    return header, cols
+
+
+def _resolve_column(spec: Any, names: list[str], arg: str) -> int:
+    if isinstance(spec, (int, np.integer)) and not isinstance(spec, bool):
+        j = int(spec)
+        if not -len(names) <= j < len(names):
+            raise ValueError(f"{arg}: column index {j} out of range, the file has {len(names)} columns {names}")
+        return j % len(names)
+    if isinstance(spec, str):
+        norm = [_norm_name(n) for n in names]
+        hits = [k for k, n in enumerate(norm) if n == _norm_name(spec)]
+        if len(hits) == 1:
+            return hits[0]
+        if len(hits) > 1:
+            raise ValueError(f"{arg}: column name {spec!r} is ambiguous in columns {names}")
+        raise ValueError(f"{arg}: no column named {spec!r}; the file has columns {names}")
+    raise ValueError(f"{arg}: expected a column name or 0-based index, got {spec!r}")
+
+
+def _time_to_seconds(t: np.ndarray, unit: str | None) -> tuple[np.ndarray, str]:
+    if unit is None:
+        dt = np.diff(t)
+        med = float(np.median(dt)) if dt.size else 0.0
+        if med > 1e5:
+            unit = "ns"
+        elif med > 1e3:
+            unit = "us"
+        else:
+            unit = "s"
+    factor = {"ns": 1e-9, "us": 1e-6, "ms": 1e-3, "s": 1.0}[unit]
+    return t * factor, unit
+
+
+def load_log(
+    path: str | os.PathLike[str],
+    *,
+    columns: Sequence[str | int] | None = None,
+    delimiter: str | None = None,
+    time_column: str | int | None = "auto",
+    rate_hz: float | None = None,
+) -> LogData:
+    """Read an accelerometer log from a CSV / tab / whitespace separated text file.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The file. Leading blank lines and ``#`` comment lines are skipped (a last comment
+        line that looks like a header is used as one).
+    columns : three names or 0-based indices, optional
+        The acceleration columns. Default: acc_x/acc_y/acc_z (or ax/ay/az, x/y/z, ...;
+        case-insensitive) when the header has them, else the three numeric columns after
+        the time column (after time/counter columns when there is none).
+    delimiter : str, optional
+        Field separator. Default: sniffed from the first line (comma, semicolon, tab,
+        else any whitespace).
+    time_column : "auto", name, index or None
+        "auto": with a header, a column named t/time/timestamp (case-insensitive, unit
+        suffix like ``time_ns`` allowed); without a header and with 4+ columns, the first
+        column when it is non-decreasing. None: no time column. Time stamps whose median
+        step exceeds 1e3 are taken as microseconds (up to 1e5) or nanoseconds (above)
+        unless the name says the unit; ``LogData.time`` is in seconds.
+    rate_hz : float, optional
+        Sampling rate in Hz. Default: 1 / median time step. Required when the log has no
+        time column. When given it wins over the time column (a warning is issued if they
+        disagree by more than 1 %).
+
+    Returns
+    -------
+    LogData
+
+    Raises
+    ------
+    FileNotFoundError
+        The file does not exist.
+    ValueError
+        Unreadable layout, columns not found, no rate, non-finite acceleration values.
+    """
+    p = os.fspath(path)
+    if not os.path.isfile(p):
+        raise FileNotFoundError(errno.ENOENT, "accelerometer log not found", p)
+    if rate_hz is not None:
+        rate_given: float | None = _check_positive("rate_hz", rate_hz)
+    else:
+        rate_given = None
+    if delimiter is not None and (not isinstance(delimiter, str) or len(delimiter) != 1):
+        raise ValueError(f"delimiter: expected a single character or None, got {delimiter!r}")
+
+    header, cols = _read_table(p, delimiter)
+    ncol = len(cols)
+    names = list(header) if header is not None else [f"col{j}" for j in range(ncol)]
+    if len(names) < ncol:
+        names += [f"col{j}" for j in range(len(names), ncol)]
+    names = names[:ncol] if len(names) > ncol else names
+    # drop columns that are entirely empty (trailing separators)
+    numeric = [j for j in range(ncol) if cols[j].dtype != object and not np.isnan(cols[j]).all()]
+    text = [j for j in range(ncol) if cols[j].dtype == object]
+
+    user_cols: list[int] | None = None
+    if columns is not None:
+        if isinstance(columns, (str, bytes)) or len(columns) != 3:
+            raise ValueError(f"columns: expected three column names or indices, got {columns!r}")
+        user_cols = [_resolve_column(c, names, "columns") for c in columns]
+        for j in user_cols:
+            if cols[j].dtype == object:
+                raise ValueError(f"columns: column {names[j]!r} is not numeric (e.g. {cols[j][0]!r})")
+
+    # ---- time column --------------------------------------------------------------------
+    t_idx: int | None = None
+    if time_column is None:
+        pass
+    elif isinstance(time_column, str) and time_column == "auto":
+        if header is not None:
+            hits = [j for j in numeric if _is_time_name(names[j])]
+            if hits:
+                t_idx = hits[0]
+        elif ncol >= 4 and 0 in numeric:
+            t0 = cols[0]
+            d = np.diff(t0)
+            if d.size and np.all(np.isfinite(t0)) and np.all(d >= 0) and np.median(d) > 0:
+                t_idx = 0
+        if t_idx is not None and user_cols is not None and t_idx in user_cols:
+            t_idx = None
+    else:
+        t_idx = _resolve_column(time_column, names, "time_column")
+        if cols[t_idx].dtype == object:
+            raise ValueError(f"time_column: column {names[t_idx]!r} is not numeric")
+
+    # ---- acceleration columns --------------------------------------------------------
+    if user_cols is not None:
+        acc = user_cols
+    else:
+        found = _find_acc_columns(names) if header is not None else None
+        if found is not None and all(cols[j].dtype != object for j in found):
+            acc = found
+        else:
+            pool = [
+                j
+                for j in numeric
+                if j != t_idx
+                and not (header is not None and _is_time_name(names[j]))
+                and not _is_counter(names[j] if header is not None else "", cols[j])
+            ]
+            after = [j for j in pool if t_idx is None or j > t_idx]
+            acc = (after if len(after) >= 3 else pool)[:3]
+            if len(acc) < 3:
+                raise ValueError(
+                    f"columns: could not find three acceleration columns in {p!r}; columns are "
+                    f"{names} ({len(numeric)} numeric); pass columns=[...]"
+                )
+
+    samples = np.column_stack([cols[j] for j in acc]).astype(np.float64)
+    bad = ~np.isfinite(samples).all(axis=1)
+    if bad.any():
+        raise ValueError(
+            f"path: {int(bad.sum())} row(s) of the acceleration columns {[names[j] for j in acc]} in "
+            f"{p!r} are empty or not finite (first at data row {int(np.flatnonzero(bad)[0])}); "
+            "clean the file first"
+        )
+
+    # ---- time and rate ---------------------------------------------------------------
+    time: np.ndarray | None = None
+    rate_from_time: float | None = None
+    t_name = names[t_idx] if t_idx is not None else None
+    if t_idx is not None:
+        unit = _time_unit_from_name(names[t_idx]) if header is not None else None
+        time, unit = _time_to_seconds(cols[t_idx].astype(np.float64), unit)
+        dt = np.diff(time)
+        dt = dt[np.isfinite(dt)]
+        med = float(np.median(dt)) if dt.size else math.nan
+        if not med > 0:
+            if rate_given is None:
+                raise ValueError(
+                    f"time_column: column {names[t_idx]!r} gives no positive time step (median {med}); "
+                    "pass rate_hz"
+                )
+        else:
+            rate_from_time = 1.0 / med
+    if rate_given is not None:
+        rate = rate_given
+        if rate_from_time is not None and abs(rate_from_time - rate) > 0.01 * rate:
+            warnings.warn(
+                f"rate_hz={rate} given, but the time column {t_name!r} says {rate_from_time:.6g} Hz; "
+                "using the given rate",
+                stacklevel=2,
+            )
+    elif rate_from_time is not None:
+        rate = rate_from_time
+    else:
+        raise ValueError(
+            f"rate_hz: {p!r} has no time column (columns {names}), so the sampling rate must be "
+            "given: load_log(..., rate_hz=...)"
+        )
+
+    # ---- labels ------------------------------------------------------------------------
+    labels = None
+    if text:
+        named = [j for j in text if _norm_name(names[j]) in _LABEL_NAMES]
+        labels = cols[(named or text)[0]]
+
+    return LogData(
+        samples=samples,
+        rate_hz=rate,
+        time=time,
+        columns=tuple(names[j] for j in acc),
+        path=p,
+        labels=labels,
+    )

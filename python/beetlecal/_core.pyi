@@ -1,0 +1,81 @@
+"""The native core of beetlecal (Rust, via PyO3). Private: use the functions and classes of
+``beetlecal`` itself, which validate, document and wrap these."""
+
+from typing import Any, Callable, Optional
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "forward", "inverse", "residuals", "cost", "jacobian", "positions", "simulate_static",
+    "crude_preset", "check_optimizer", "minimize", "calibrate", "calibrate_many",
+]
+
+def forward(theta: NDArray[np.float64], specific_force: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Raw output N (n, 3) of the model (Eq. 10) for specific force A (n, 3); theta in Table 1 order."""
+
+def inverse(theta: NDArray[np.float64], raw: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Specific force A (n, 3) with forward(A) = N, solved exactly; ValueError if it does not converge."""
+
+def residuals(theta: NDArray[np.float64], raw: NDArray[np.float64], g: float) -> NDArray[np.float64]:
+    """e_i = |A_i| - g (Eq. 12), shape (n,)."""
+
+def cost(theta: NDArray[np.float64], raw: NDArray[np.float64], g: float, loss: str) -> float:
+    """Sum of |e_i| (loss "l1", Eq. 13) or of e_i^2 ("l2"); +inf where the model cannot be inverted."""
+
+def jacobian(
+    theta: NDArray[np.float64], raw: NDArray[np.float64], g: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(d e / d theta of shape (n, 15), e of shape (n,))."""
+
+def positions(step_deg: float) -> NDArray[np.float64]:
+    """Unit specific-force directions of the Sec. 3.3 design, shape (3 * 360 / step_deg, 3)."""
+
+def simulate_static(
+    theta: NDArray[np.float64],
+    directions: NDArray[np.float64],
+    g: float,
+    noise: float,
+    samples: int,
+    seed: int,
+) -> NDArray[np.float64]:
+    """Raw means (n, 3) at static directions, noise per axis in units of g."""
+
+def crude_preset(raw: NDArray[np.float64], g: float) -> NDArray[np.float64]:
+    """Axis-aligned ellipsoid estimate (15,) from raw static means."""
+
+def check_optimizer(method: str, settings: dict[str, Any]) -> None:
+    """Validates BAS ("bas") or BSAS ("bsas") settings; ValueError naming the bad field."""
+
+def minimize(
+    method: str,
+    settings: dict[str, Any],
+    fun: Callable[..., Any],
+    x0: list[float],
+    lower: Optional[list[float]],
+    upper: Optional[list[float]],
+    scale: Optional[list[float]],
+    vectorized: bool,
+    callback: Optional[Callable[[dict[str, Any]], Any]],
+    target: Optional[float],
+    seed: int,
+) -> dict[str, Any]:
+    """Runs BAS or BSAS on a Python objective; returns x, fun, nit, nfev, success, status, message, history."""
+
+def calibrate(
+    raw: NDArray[np.float64],
+    args: dict[str, Any],
+    settings: dict[str, Any],
+    seed: int,
+    callback: Optional[Callable[[dict[str, Any]], Any]],
+) -> dict[str, Any]:
+    """One calibration (GIL released unless a callback is given)."""
+
+def calibrate_many(
+    raw_batch: NDArray[np.float64],
+    args: dict[str, Any],
+    settings: dict[str, Any],
+    seeds: list[int],
+    workers: Optional[int],
+) -> list[dict[str, Any]]:
+    """Calibrations of a (b, n, 3) batch in parallel (rayon), the GIL released."""

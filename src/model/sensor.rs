@@ -71,9 +71,10 @@ impl Sensor {
         let mut a = self.m_inv * linear;
         for _ in 0..FIXED_POINT_SWEEPS {
             let next = self.m_inv * (linear - self.k2.component_mul(&a.component_mul(&a)));
-            let change = (next - a).norm();
+            // Squared norms: no square root in the hot loop.
+            let change = (next - a).norm_squared();
             a = next;
-            if change <= INVERSE_TOLERANCE * a.norm() || change == 0.0 {
+            if change <= INVERSE_TOLERANCE * INVERSE_TOLERANCE * a.norm_squared() {
                 return Some(a);
             }
             if !change.is_finite() {

@@ -69,7 +69,7 @@ fn params(theta: PyReadonlyArray1<f64>) -> PyResult<Sensor> {
 
 fn to_rows<'py>(py: Python<'py>, flat: Vec<f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let n = flat.len() / 3;
-    Ok(PyArray1::from_vec(py, flat).reshape([n, 3])?)
+    PyArray1::from_vec(py, flat).reshape([n, 3])
 }
 
 #[pyfunction]
@@ -150,13 +150,16 @@ fn cost(
     Ok(py.detach(|| model::cost(&sensor, &raw, g, loss)))
 }
 
+/// (d e / d theta, e) as numpy arrays.
+type JacobianAndResiduals<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>);
+
 #[pyfunction]
 fn jacobian<'py>(
     py: Python<'py>,
     theta: PyReadonlyArray1<f64>,
     raw: PyReadonlyArray2<f64>,
     g: f64,
-) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>)> {
+) -> PyResult<JacobianAndResiduals<'py>> {
     let sensor = params(theta)?;
     let raw = rows(&raw, "N")?;
     let (jac, res) = py
@@ -310,17 +313,16 @@ impl Objective for PyObjective<'_> {
                 .reshape([values.len(), dim])
                 .map_err(carry)?;
             let out = self.fun.call1((batch,)).map_err(carry)?;
-            let out: Vec<f64> = numpy::PyArrayLike1::<f64, numpy::AllowTypeChange>::extract(
-                out.as_borrowed(),
-            )
-            .map(|a| a.as_array().to_vec())
-            .map_err(|_| {
-                carry(PyValueError::new_err(format!(
+            let out: Vec<f64> =
+                numpy::PyArrayLike1::<f64, numpy::AllowTypeChange>::extract(out.as_borrowed())
+                    .map(|a| a.as_array().to_vec())
+                    .map_err(|_| {
+                        carry(PyValueError::new_err(format!(
                     "fun: with vectorized=True it returned {}, expected an array of {} values",
                     short_repr(&out),
                     values.len()
                 )))
-            })?;
+                    })?;
             if out.len() != values.len() {
                 return Err(carry(PyValueError::new_err(format!(
                     "fun: with vectorized=True it returned {} values for {} points, expected shape ({},)",

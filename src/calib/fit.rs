@@ -199,30 +199,3 @@ fn normal_equations(
         }
     }
 }
-
-/// Minimises the L1 cost (Eq. 13) from z by iteratively reweighted least squares: each round
-/// weights e_i by 1/max(|e_i|, eps) (a majorizer of |e_i|) and refines by
-/// [`levenberg_marquardt`]; the best L1 point seen is kept, so the cost never goes up.
-pub fn irls_l1(fit: &Fit, z: &mut [f64], effort: &mut Effort) -> Result<()> {
-    let mut best = fit.cost(z, Loss::L1);
-    let mut trial = z.to_vec();
-    for _ in 0..60 {
-        let (r, _) = fit.linearize(&trial)?;
-        let typical = r.iter().map(|e| e.abs()).sum::<f64>() / r.len() as f64;
-        let eps = (1e-6 * typical).max(1e-15 * fit.g);
-        let weights: Vec<f64> = r.iter().map(|e| 1.0 / e.abs().max(eps)).collect();
-        levenberg_marquardt(fit, &mut trial, Some(&weights), effort)?;
-        let l1 = fit.cost(&trial, Loss::L1);
-        if l1 < best {
-            let gain = best - l1;
-            best = l1;
-            z.copy_from_slice(&trial);
-            if gain <= 1e-13 * best {
-                break;
-            }
-        } else {
-            break;
-        }
-    }
-    Ok(())
-}

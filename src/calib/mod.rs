@@ -4,9 +4,11 @@
 
 mod basis;
 mod fit;
+mod l1;
 
 pub use basis::{fixed_mask, Basis, Column, Gauge, Group, SYMMETRIC_PAIRS, TRIANGULAR_HELD};
-pub use fit::{irls_l1, levenberg_marquardt, CostObjective, Effort, Fit};
+pub use fit::{levenberg_marquardt, CostObjective, Effort, Fit};
+pub use l1::minimize_l1;
 
 use crate::error::{Error, Result};
 use crate::model::{check_rows, Loss, Params, N_PARAMS};
@@ -127,7 +129,7 @@ pub fn crude_preset(raw: &[f64], g: f64) -> Result<Params> {
             (lo.min(v), hi.max(v))
         });
         let k = (hi - lo) / (2.0 * g);
-        if !(k > 0.0) {
+        if k.is_nan() || k <= 0.0 {
             return Err(Error::invalid(
                 "raw",
                 format!("axis {j} constant over all positions"),
@@ -335,14 +337,15 @@ impl Run<'_, '_> {
         Ok(())
     }
 
-    /// The local refinement: Levenberg-Marquardt for L2; for L1, L2 first and then IRLS, keeping
-    /// whichever point has the lowest L1 cost (the search's own answer included).
+    /// The local refinement: Levenberg-Marquardt for L2; for L1, L2 first and then successive
+    /// linear programs, keeping whichever point has the lowest L1 cost (the search's own answer
+    /// included).
     fn polish(&mut self, z: &mut [f64]) -> Result<()> {
         let mut effort = Effort::default();
         let searched = z.to_vec();
         levenberg_marquardt(self.fit, z, None, &mut effort)?;
         if self.settings.loss == Loss::L1 {
-            irls_l1(self.fit, z, &mut effort)?;
+            minimize_l1(self.fit, z, &mut effort)?;
             if self.fit.cost(&searched, Loss::L1) < self.fit.cost(z, Loss::L1) {
                 z.copy_from_slice(&searched);
             }

@@ -105,19 +105,19 @@ fn column_name(basis: &Basis, c: usize) -> String {
 pub struct CostObjective<'a> {
     pub fit: Fit<'a>,
     pub loss: Loss,
-    /// Indices of the coordinates searched; the others stay at `z`.
+    /// Indices of the coordinates searched; the others stay at their values in `z`.
     pub active: Vec<usize>,
     pub z: Vec<f64>,
 }
 
 impl Objective for CostObjective<'_> {
     fn evaluate(&mut self, points: &[f64], dim: usize, values: &mut [f64]) -> Result<()> {
-        let mut z = self.z.clone();
+        // Every point overwrites all active coordinates, so `z` serves as the scratch buffer.
         for (p, v) in points.chunks_exact(dim).zip(values.iter_mut()) {
             for (&c, &x) in self.active.iter().zip(p) {
-                z[c] = x;
+                self.z[c] = x;
             }
-            *v = self.fit.cost(&z, self.loss);
+            *v = self.fit.cost(&self.z, self.loss);
         }
         Ok(())
     }

@@ -20,6 +20,8 @@ pub struct Sensor {
     k2: Vector3<f64>,
     /// Ta (Eq. 9).
     ta: Matrix3<f64>,
+    /// K b0, the bias in pulses.
+    kb: Vector3<f64>,
     /// M = diag(K) Ta.
     m: Matrix3<f64>,
     /// M^-1.
@@ -40,10 +42,12 @@ impl Sensor {
                 "an invertible model matrix",
             )
         })?;
+        let b0 = Vector3::from(params.bias());
         Ok(Sensor {
             params,
             k,
-            b0: Vector3::from(params.bias()),
+            b0,
+            kb: k.component_mul(&b0),
             k2: Vector3::from(params.nonlinear()),
             ta,
             m,
@@ -58,28 +62,37 @@ impl Sensor {
     /// Eq. (10): N = K (Ta A + b0) + K2 A^2, noise-free, in pulses.
     #[inline]
     pub fn forward(&self, a: &Vector3<f64>) -> Vector3<f64> {
-        self.m * a + self.k.component_mul(&self.b0) + self.k2.component_mul(&a.component_mul(a))
+        self.m * a + self.kb + self.k2.component_mul(&a.component_mul(a))
     }
 
     /// The specific force A with forward(A) = N, solved exactly (not Eq. 14's approximation):
-    /// fixed-point sweeps A <- M^-1 (N - K b0 - K2 A^2), which contract by about |2 K2 A / K|
-    /// (1e-4 for the paper's sensor at 1 g), then Newton if they have not converged.
+    /// fixed-point sweeps A <- M^-1 (N - K b0 - K2 A^2), which contract by a factor q of about
+    /// |2 K2 A / K| (1e-4 for the paper's sensor at 1 g), then Newton if they have not converged.
+    /// A sweep's change c_k measures the error left before it, so the error after it is about
+    /// c_k q/(1-q) with q = c_k/c_(k-1): the sweeps stop once that is below 1e-14 of |A|.
     /// `None` when neither converges (a nonsense parameter set).
     #[inline]
     pub fn inverse(&self, n: &Vector3<f64>) -> Option<Vector3<f64>> {
-        let linear = n - self.k.component_mul(&self.b0);
+        let linear = n - self.kb;
         let mut a = self.m_inv * linear;
+        // No change has been seen before the first sweep: it can never pass the test below.
+        let mut previous = 0.0;
         for _ in 0..FIXED_POINT_SWEEPS {
             let next = self.m_inv * (linear - self.k2.component_mul(&a.component_mul(&a)));
-            // Squared norms: no square root in the hot loop.
+            // Squared norms throughout: no square root in the hot loop.
             let change = (next - a).norm_squared();
             a = next;
-            if change <= INVERSE_TOLERANCE * INVERSE_TOLERANCE * a.norm_squared() {
+            let tolerance = INVERSE_TOLERANCE * INVERSE_TOLERANCE * a.norm_squared();
+            // q^2 = change / previous <= 1/4 bounds 1/(1-q)^2 by 4.
+            if change == 0.0
+                || (4.0 * change <= previous && 4.0 * change * change <= tolerance * previous)
+            {
                 return Some(a);
             }
             if !change.is_finite() {
                 break;
             }
+            previous = change;
         }
         self.newton(n, self.m_inv * linear)
     }

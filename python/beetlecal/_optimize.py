@@ -100,8 +100,11 @@ class _Beetle:
         for key in ("max_iter", "beetles", "n_st"):
             if key in settings:
                 value = settings[key]
-                if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-                    raise ValueError(f"{key}: got {value!r}, expected an integer >= {1 if key == 'beetles' else 0}")
+                least = 1 if key == "beetles" else 0
+                if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                    raise TypeError(f"{key}: got {value!r}, expected an integer >= {least}")
+                if value < least:
+                    raise ValueError(f"{key}: got {value!r}, expected an integer >= {least}")
                 settings[key] = int(value)
         for key, value in settings.items():
             if key not in ("max_iter", "beetles", "n_st", "seed"):
@@ -189,7 +192,11 @@ class _Beetle:
             upper = _float_vector(bounds[1], "bounds upper", x.size).tolist()
         scale_list = None if scale is None else _float_vector(scale, "scale", x.size).tolist()
         if target is not None:
+            if isinstance(target, bool) or not isinstance(target, (int, float, np.integer, np.floating)):
+                raise TypeError(f"target: got {target!r}, expected None or a real number")
             target = float(target)
+            if np.isnan(target):
+                raise ValueError("target: got nan, expected None or a number (the run stops once f_best <= target)")
         wrapped = None
         if callback is not None:
             def wrapped(progress: dict) -> Any:

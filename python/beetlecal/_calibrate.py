@@ -127,7 +127,11 @@ class AccelCalibration:
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, AccelCalibration):
             return NotImplemented
-        return self.to_dict() == other.to_dict()
+        # Everything but the wall-clock time.
+        mine, theirs = self.to_dict(), other.to_dict()
+        mine.pop("elapsed")
+        theirs.pop("elapsed")
+        return mine == theirs
 
     __hash__ = None  # type: ignore[assignment]
 

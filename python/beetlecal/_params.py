@@ -81,6 +81,12 @@ class AccelParams:
             arrays.append(array)
         self._theta = np.concatenate(arrays)
         self._theta.setflags(write=False)
+        zero = [_NAMES[j] for j in range(3) if self._theta[j] == 0.0]
+        if zero:
+            raise ValueError(f"scale: {', '.join(zero)} is 0, expected non-zero scale factors")
+        det = float(np.linalg.det(self.Ta))
+        if abs(det) < 1e-9:
+            raise ValueError(f"misalignment: got a matrix Ta with determinant {det:.3e}, expected an invertible Ta (|det| >= 1e-9)")
 
     # -- conversions -------------------------------------------------------------------------
     @classmethod

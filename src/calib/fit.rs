@@ -51,21 +51,23 @@ impl Fit<'_> {
         Ok((DVector::from_vec(res), jz))
     }
 
-    /// Refuses designs that leave a free coordinate unobservable at z: the Jacobian with unit
-    /// columns must have full column rank (smallest singular value above 1e-9 of the largest).
+    /// Refuses designs that leave a free coordinate unobservable at z. Each column of the
+    /// Jacobian is put in physical units (times |K_j| for K, g for b, 1 for S, |K_j|/g for K2),
+    /// so that every column of a good design is about g sqrt(n) long; the smallest singular value
+    /// must then exceed 1e-4 g sqrt(n). Over well-spread designs it is above 0.1 g sqrt(n); with
+    /// all positions in one plane it is below 1e-8.
     pub fn check_observable(&self, z: &[f64]) -> Result<()> {
         let (_, mut jz) = self.linearize(z)?;
-        for mut col in jz.column_iter_mut() {
-            let norm = col.norm();
-            if norm == 0.0 {
-                return Err(unobservable("a parameter the residuals do not depend on"));
-            }
-            col /= norm;
+        let theta = self.theta(z);
+        for (c, mut col) in jz.column_iter_mut().enumerate() {
+            let (i, _) = self.basis.columns[c].entries[0];
+            col *= physical_unit(&theta, i, self.g);
         }
+        let floor = 1e-4 * self.g * (self.raw.len() as f64 / 3.0).sqrt();
         let svd = jz.svd(false, true);
         let s = &svd.singular_values;
         let (imin, smin) = s.argmin();
-        if smin > 1e-9 * s.max() {
+        if smin > floor {
             return Ok(());
         }
         let Some(v_t) = svd.v_t.as_ref() else {
@@ -76,10 +78,50 @@ impl Fit<'_> {
             .map(|c| column_name(self.basis, c))
             .collect();
         Err(unobservable(&format!(
-            "the combination of {} (smallest singular value {:.1e} of the largest)",
+            "the combination of {} (smallest singular value {:.1e} g sqrt(n), expected above 1e-4)",
             direction.join(", "),
-            smin / s.max()
+            smin / floor * 1e-4
         )))
+    }
+
+    /// Scale of the free coordinates for a search from z: sqrt(diag((J^T J)^+)) times the RMS
+    /// residual there, with the pseudo-inverse cut at relative singular value 1e-4 (of J with
+    /// unit columns), so that a direction the data barely see (the rotation under the free gauge)
+    /// does not get a huge scale.
+    pub fn search_scale(&self, z: &[f64]) -> Result<Vec<f64>> {
+        let (r, j) = self.linearize(z)?;
+        let rms = (r.norm_squared() / r.len() as f64)
+            .sqrt()
+            .max(1e-12 * self.g);
+        let norms: Vec<f64> = j.column_iter().map(|c| c.norm().max(1e-300)).collect();
+        let unit = DMatrix::from_fn(j.nrows(), j.ncols(), |i, c| j[(i, c)] / norms[c]);
+        let svd = unit.svd(false, true);
+        let Some(v_t) = svd.v_t.as_ref() else {
+            return Err(Error::NotConverged(
+                "no singular vectors at the preset".into(),
+            ));
+        };
+        let s = &svd.singular_values;
+        let cut = 1e-4 * s.max();
+        Ok((0..j.ncols())
+            .map(|c| {
+                let var: f64 = (0..s.len())
+                    .filter(|&k| s[k] > cut)
+                    .map(|k| (v_t[(k, c)] / s[k]).powi(2))
+                    .sum();
+                (var.sqrt() / norms[c] * rms).max(1e-300)
+            })
+            .collect())
+    }
+}
+
+/// The size of a unit change of parameter i in the residual's terms (see check_observable).
+fn physical_unit(theta: &[f64; N_PARAMS], i: usize, g: f64) -> f64 {
+    match i {
+        0..=2 => theta[i].abs(),
+        3..=5 => g,
+        6..=11 => 1.0,
+        _ => theta[i - 12].abs() / g,
     }
 }
 
@@ -132,7 +174,8 @@ pub struct Effort {
 
 /// Levenberg-Marquardt on sum w_i e_i^2 from z (unit weights when `weights` is None), with
 /// Marquardt's column scaling so the damping does not depend on the parameters' units.
-/// Stops when an accepted step changes the cost by less than 1e-15 of it.
+/// Stops when an accepted step changes the cost by less than 1e-15 of it and moves no
+/// coordinate by more than 1e-6 of the residual norm, or when 40 trials in a row fail.
 pub fn levenberg_marquardt(
     fit: &Fit,
     z: &mut [f64],
@@ -167,13 +210,16 @@ pub fn levenberg_marquardt(
         match fit.linearize(&trial) {
             Ok((r_new, j_new)) if weighted(&r_new) < current => {
                 let gain = current - weighted(&r_new);
+                // How far the step moved, coordinate by coordinate, in residual units: a
+                // step along a weakly observed combination is long though its gain is small.
+                let moved: f64 = (0..step.len()).map(|k| step[k] * step[k] * scale[k]).sum();
                 z.copy_from_slice(&trial);
                 current = weighted(&r_new);
                 (r, j) = (r_new, j_new);
                 effort.nit += 1;
-                lambda = (lambda / 3.0).max(1e-12);
+                lambda = (lambda / 3.0).max(1e-15);
                 rejected = 0;
-                if gain <= 1e-15 * current {
+                if gain <= 1e-15 * current && moved <= 1e-12 * current {
                     break;
                 }
             }

@@ -209,6 +209,10 @@ pub fn calibrate(
         message = "stopped by the callback (StopIteration)".to_string();
     }
     let theta = fit.theta(&z);
+    if settings.gauge != Gauge::Free {
+        fit.check_observable(&z)?;
+    }
+    check_plausible(&theta, settings.g)?;
     let sensor = crate::model::Sensor::new(Params(theta))?;
     Ok(Calibration {
         theta,
@@ -222,6 +226,32 @@ pub fn calibrate(
         message,
         stopped: run.stopped,
     })
+}
+
+/// Largest |K2_j| g / |K_j|: the second-order term's share of the output at 1 g.
+pub const MAX_NONLINEARITY: f64 = 1e-2;
+
+/// Refuses a fit whose second-order terms make more than 1 % of the output at 1 g: what a
+/// degenerate design (all positions in one plane, say) produces from a crude preset, by
+/// explaining the unseen axis with a tiny gain and a huge K2.
+fn check_plausible(theta: &[f64; N_PARAMS], g: f64) -> Result<()> {
+    for j in 0..3 {
+        let share = theta[12 + j].abs() * g / theta[j].abs();
+        if share > MAX_NONLINEARITY {
+            return Err(Error::invalid(
+                "raw",
+                format!(
+                    "data whose fit needs {} = {:.3e} ({:.1} % of the output at 1 g)",
+                    crate::model::NAMES[12 + j],
+                    theta[12 + j],
+                    100.0 * share
+                ),
+                "positions spread over the sphere (with all positions in one plane an axis is \
+                 unobservable); or fix the K2 terms",
+            ));
+        }
+    }
+    Ok(())
 }
 
 impl Procedure {
@@ -290,30 +320,12 @@ impl Run<'_, '_> {
         Ok(())
     }
 
-    /// All coordinates at once, in units of how far the preset is from the data: the
-    /// Cramer-Rao-like scale sqrt(diag((J^T J)^-1)) at the preset times the RMS residual there.
+    /// All coordinates at once, in units of how far the preset is from the data
+    /// ([`Fit::search_scale`]: the Cramer-Rao-like scale at the preset times its RMS residual).
     fn joint(&mut self, z: &mut [f64]) -> Result<()> {
-        let scale = self.joint_scale(z)?;
+        let scale = self.fit.search_scale(z)?;
         let all = (0..z.len()).collect();
         self.search("joint".to_string(), z, all, Some(&scale))
-    }
-
-    fn joint_scale(&self, z: &[f64]) -> Result<Vec<f64>> {
-        let (r, j) = self.fit.linearize(z)?;
-        let rms = (r.norm_squared() / r.len() as f64)
-            .sqrt()
-            .max(1e-12 * self.fit.g);
-        let mut jtj = j.transpose() * &j;
-        let ridge = 1e-12 * (0..jtj.nrows()).map(|k| jtj[(k, k)]).fold(0.0, f64::max);
-        for k in 0..jtj.nrows() {
-            jtj[(k, k)] += ridge;
-        }
-        let inv = jtj
-            .try_inverse()
-            .ok_or_else(|| Error::NotConverged("singular normal matrix at the preset".into()))?;
-        Ok((0..z.len())
-            .map(|k| (inv[(k, k)].max(0.0).sqrt() * rms).max(1e-300))
-            .collect())
     }
 
     /// Sec. 3.4: the four classes in turn, in the paper's own units, for the given rounds or

@@ -1,1 +1,452 @@
 //! Unit tests of the model module.
+
+use super::*;
+use crate::error::Error;
+use crate::optim::Rng;
+use nalgebra::Vector3;
+use rand::{RngExt, SeedableRng};
+use rand_distr::{Distribution, StandardNormal};
+
+const G: f64 = 9.80665;
+
+/// Table 1 of Sensors 2020, 20, 947 (the simulation's "real values").
+const PAPER: [f64; N_PARAMS] = [
+    -734.949141,
+    -738.738914,
+    -714.409875,
+    0.00654668,
+    -0.04285332,
+    0.01471738,
+    0.00050230,
+    0.00068317,
+    -0.00048500,
+    -0.00035363,
+    0.00023193,
+    -0.00003365,
+    0.003654,
+    0.000644,
+    -0.002654,
+];
+
+fn uniform(rng: &mut Rng, lo: f64, hi: f64) -> f64 {
+    lo + (hi - lo) * rng.random::<f64>()
+}
+
+/// A sensor unlike the paper's: |K| log-uniform in [0.5, 5000] with random signs, |b| <= 0.5,
+/// |S| <= 1e-2, |K2| <= 1e-4 |K| (|2 K2 A / K| <= 0.12 at 60 g).
+fn random_theta(rng: &mut Rng) -> [f64; N_PARAMS] {
+    let mut t = [0.0; N_PARAMS];
+    for j in 0..3 {
+        let sign = if rng.random::<bool>() { 1.0 } else { -1.0 };
+        t[j] = sign * 10f64.powf(uniform(rng, 0.5f64.log10(), 5000f64.log10()));
+        t[3 + j] = uniform(rng, -0.5, 0.5);
+        t[12 + j] = t[j] * uniform(rng, -1e-4, 1e-4);
+    }
+    for s in &mut t[6..12] {
+        *s = uniform(rng, -1e-2, 1e-2);
+    }
+    t
+}
+
+fn sensors() -> Vec<Sensor> {
+    let mut rng = Rng::seed_from_u64(11);
+    let mut out = vec![Sensor::new(Params(PAPER)).unwrap()];
+    out.extend((0..12).map(|_| Sensor::new(Params(random_theta(&mut rng))).unwrap()));
+    out
+}
+
+fn random_unit(rng: &mut Rng) -> Vector3<f64> {
+    let v: Vector3<f64> = Vector3::from_fn(|_, _| StandardNormal.sample(rng));
+    v / v.norm()
+}
+
+fn field(err: &Error) -> &str {
+    match err {
+        Error::InvalidArgument { field, .. } => field,
+        other => panic!("expected InvalidArgument, got {other:?}"),
+    }
+}
+
+fn expected(err: &Error) -> &str {
+    match err {
+        Error::InvalidArgument { expected, .. } => expected,
+        other => panic!("expected InvalidArgument, got {other:?}"),
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// forward and inverse
+// ---------------------------------------------------------------------------------------------
+
+#[test]
+fn forward_is_eq_10_written_out() {
+    let t = PAPER;
+    let sensor = Sensor::new(Params(t)).unwrap();
+    let a = Vector3::new(1.5, -7.0, 3.25);
+    let ta = [[1.0, t[6], t[7]], [t[8], 1.0, t[9]], [t[10], t[11], 1.0]];
+    let n = sensor.forward(&a);
+    for i in 0..3 {
+        let ta_a: f64 = (0..3).map(|j| ta[i][j] * a[j]).sum();
+        let want = t[i] * (ta_a + t[3 + i]) + t[12 + i] * a[i] * a[i];
+        assert!(
+            (n[i] - want).abs() <= 1e-12 * want.abs(),
+            "{i}: {} vs {want}",
+            n[i]
+        );
+    }
+}
+
+#[test]
+fn inverse_of_forward_is_identity_within_60_g() {
+    let mut rng = Rng::seed_from_u64(1);
+    for sensor in sensors() {
+        for _ in 0..300 {
+            let a = Vector3::from_fn(|_, _| uniform(&mut rng, -60.0 * G, 60.0 * G));
+            let back = sensor.inverse(&sensor.forward(&a)).expect("invertible");
+            assert!((back - a).norm() <= 1e-12 * a.norm(), "{a:?} -> {back:?}");
+        }
+    }
+}
+
+#[test]
+fn inverse_converges_by_newton_when_the_fixed_point_is_slow() {
+    // |2 K2 A / K| up to 0.4 at 60 g: 8 fixed-point sweeps do not reach 1e-14, Newton finishes.
+    let mut t = PAPER;
+    for j in 0..3 {
+        t[12 + j] = 0.4 * t[j].abs() / (2.0 * 60.0 * G);
+    }
+    let sensor = Sensor::new(Params(t)).unwrap();
+    let mut rng = Rng::seed_from_u64(2);
+    for _ in 0..200 {
+        let a = Vector3::from_fn(|_, _| uniform(&mut rng, -60.0 * G, 60.0 * G));
+        let back = sensor.inverse(&sensor.forward(&a)).expect("invertible");
+        assert!((back - a).norm() <= 1e-12 * a.norm());
+    }
+}
+
+#[test]
+fn no_real_preimage_gives_none_nan_and_inf() {
+    // N = A + A^2 per axis has no real solution for N = -10.
+    let t = [
+        1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0,
+    ];
+    let sensor = Sensor::new(Params(t)).unwrap();
+    let raw = [-10.0, -10.0, -10.0, 2.0, 6.0, 12.0];
+    assert!(sensor.inverse(&Vector3::new(-10.0, -10.0, -10.0)).is_none());
+    let e = residuals(&sensor, &raw, G).unwrap();
+    assert!(e[0].is_nan());
+    // the second row is A = (1, 2, 3)
+    assert!((e[1] - (14f64.sqrt() - G)).abs() <= 1e-12);
+    assert_eq!(cost(&sensor, &raw, G, Loss::L1), f64::INFINITY);
+    assert!(matches!(
+        jacobian(&sensor, &raw, G),
+        Err(Error::NotConverged(_))
+    ));
+}
+
+// ---------------------------------------------------------------------------------------------
+// residuals, cost and their gradient
+// ---------------------------------------------------------------------------------------------
+
+fn noisy_raw(sensor: &Sensor, seed: u64) -> Vec<f64> {
+    let mut rng = Rng::seed_from_u64(seed);
+    let dirs: Vec<f64> = (0..30)
+        .flat_map(|_| random_unit(&mut rng).iter().copied().collect::<Vec<_>>())
+        .collect();
+    let settings = SimulationSettings {
+        g: G,
+        noise: 1e-3,
+        samples: 1,
+        seed,
+    };
+    simulate_static(sensor, &dirs, &settings).unwrap()
+}
+
+#[test]
+fn residual_gradient_matches_central_differences() {
+    for (k, sensor) in sensors().iter().enumerate() {
+        let t = sensor.params().0;
+        let raw = noisy_raw(sensor, 3 + k as u64);
+        let (jac, res) = jacobian(sensor, &raw, G).unwrap();
+        assert_eq!(res, residuals(sensor, &raw, G).unwrap());
+        let n = res.len();
+        let kmax = t[..3].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for p in 0..N_PARAMS {
+            // steps that move A by ~1e-6 relative
+            let h = match p {
+                0..=2 => 1e-6 * t[p].abs().max(1e-3 * kmax),
+                3..=5 => 1e-6 * G,
+                6..=11 => 1e-6,
+                _ => 1e-6 * t[p - 12].abs() / G,
+            };
+            let (mut up, mut down) = (t, t);
+            up[p] += h;
+            down[p] -= h;
+            let e_up = residuals(&Sensor::new(Params(up)).unwrap(), &raw, G).unwrap();
+            let e_down = residuals(&Sensor::new(Params(down)).unwrap(), &raw, G).unwrap();
+            let fd: Vec<f64> = (0..n)
+                .map(|i| (e_up[i] - e_down[i]) / (up[p] - down[p]))
+                .collect();
+            let norm = fd.iter().map(|v| v * v).sum::<f64>().sqrt();
+            assert!(norm > 0.0, "column {p} is zero");
+            for i in 0..n {
+                let analytic = jac[i * N_PARAMS + p];
+                assert!(
+                    (analytic - fd[i]).abs() <= 1e-6 * norm,
+                    "sensor {k}, {}: row {i}: {analytic} vs {}",
+                    NAMES[p],
+                    fd[i]
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn cost_sums_the_residuals() {
+    for (k, sensor) in sensors().iter().enumerate() {
+        let raw = noisy_raw(sensor, 40 + k as u64);
+        let e = residuals(sensor, &raw, G).unwrap();
+        let l1: f64 = e.iter().map(|v| v.abs()).sum();
+        let l2: f64 = e.iter().map(|v| v * v).sum();
+        assert!((cost(sensor, &raw, G, Loss::L1) - l1).abs() <= 1e-12 * l1);
+        assert!((cost(sensor, &raw, G, Loss::L2) - l2).abs() <= 1e-12 * l2);
+        assert!(l1 > 0.0);
+    }
+}
+
+#[test]
+fn loss_parse() {
+    assert_eq!(Loss::parse("l1").unwrap(), Loss::L1);
+    assert_eq!(Loss::parse("l2").unwrap(), Loss::L2);
+    assert_eq!(field(&Loss::parse("L2").unwrap_err()), "loss");
+    assert_eq!(Loss::L1.term(-2.0), 2.0);
+    assert_eq!(Loss::L2.term(-2.0), 4.0);
+}
+
+#[test]
+fn bad_rows_and_g_are_refused() {
+    let sensor = Sensor::new(Params(PAPER)).unwrap();
+    assert_eq!(
+        field(&residuals(&sensor, &[1.0, 2.0], G).unwrap_err()),
+        "raw"
+    );
+    assert_eq!(
+        field(&residuals(&sensor, &[1.0, 2.0, f64::NAN], G).unwrap_err()),
+        "raw[2]"
+    );
+    for g in [0.0, -9.8, f64::NAN, f64::INFINITY] {
+        assert_eq!(
+            field(&residuals(&sensor, &[1.0, 2.0, 3.0], g).unwrap_err()),
+            "g"
+        );
+        assert_eq!(
+            field(&jacobian(&sensor, &[1.0, 2.0, 3.0], g).unwrap_err()),
+            "g"
+        );
+        assert_eq!(field(&check_g(g).unwrap_err()), "g");
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// positions and the simulator
+// ---------------------------------------------------------------------------------------------
+
+#[test]
+fn positions_counts_and_layout() {
+    for (step, rows) in [(45.0, 24), (30.0, 36), (90.0, 12), (15.0, 72), (120.0, 9)] {
+        let p = positions(step).unwrap();
+        assert_eq!(p.len(), 3 * rows, "step {step}");
+        for row in p.chunks_exact(3) {
+            let norm = (row[0] * row[0] + row[1] * row[1] + row[2] * row[2]).sqrt();
+            assert!((norm - 1.0).abs() <= 1e-15);
+        }
+        // three groups, each about one axis held horizontal (that axis's component zero)
+        let per = rows / 3;
+        for (group, axis) in [(0, 0), (1, 1), (2, 2)] {
+            for r in group * per..(group + 1) * per {
+                assert_eq!(p[3 * r + axis], 0.0);
+            }
+        }
+    }
+    // the paper's first positions: z up, then tilted 45 degrees about x
+    let p = positions(45.0).unwrap();
+    assert_eq!(&p[..3], &[0.0, 1.0, 0.0]);
+    let h = std::f64::consts::FRAC_1_SQRT_2;
+    assert!((p[4] - h).abs() < 1e-15 && (p[5] - h).abs() < 1e-15);
+}
+
+#[test]
+fn positions_refuse_bad_steps() {
+    for step in [0.0, -45.0, f64::NAN, f64::INFINITY, 7.0, 200.0, 360.0] {
+        let err = positions(step).unwrap_err();
+        assert_eq!(field(&err), "step_deg", "{step}");
+    }
+}
+
+#[test]
+fn simulate_static_is_seeded_and_noise_free_is_exact() {
+    let sensor = Sensor::new(Params(PAPER)).unwrap();
+    let dirs = positions(45.0).unwrap();
+    let settings = SimulationSettings {
+        g: G,
+        noise: 1e-5,
+        samples: 3,
+        seed: 7,
+    };
+    let a = simulate_static(&sensor, &dirs, &settings).unwrap();
+    assert_eq!(a, simulate_static(&sensor, &dirs, &settings).unwrap());
+    let other = SimulationSettings {
+        seed: 8,
+        ..settings
+    };
+    assert_ne!(a, simulate_static(&sensor, &dirs, &other).unwrap());
+    let clean = SimulationSettings {
+        noise: 0.0,
+        ..settings
+    };
+    let raw = simulate_static(&sensor, &dirs, &clean).unwrap();
+    for (i, e) in residuals(&sensor, &raw, G).unwrap().iter().enumerate() {
+        assert!(e.abs() <= 1e-12 * G, "row {i}: {e}");
+    }
+    for (i, row) in raw.chunks_exact(3).enumerate() {
+        let u = Vector3::new(dirs[3 * i], dirs[3 * i + 1], dirs[3 * i + 2]);
+        let n = sensor.forward(&(u * G));
+        assert!((Vector3::new(row[0], row[1], row[2]) - n).norm() <= 1e-12 * n.norm());
+    }
+}
+
+#[test]
+fn simulate_static_noise_is_noise_times_g_over_sqrt_samples() {
+    let sensor = Sensor::new(Params(PAPER)).unwrap();
+    let mut rng = Rng::seed_from_u64(5);
+    let n = 8000;
+    let dirs: Vec<f64> = (0..n)
+        .flat_map(|_| random_unit(&mut rng).iter().copied().collect::<Vec<_>>())
+        .collect();
+    for samples in [1usize, 4] {
+        let settings = SimulationSettings {
+            g: G,
+            noise: 1e-3,
+            samples,
+            seed: 9,
+        };
+        let raw = simulate_static(&sensor, &dirs, &settings).unwrap();
+        let e = residuals(&sensor, &raw, G).unwrap();
+        let mean = e.iter().sum::<f64>() / n as f64;
+        let sd = (e.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / (n - 1) as f64).sqrt();
+        let sigma = 1e-3 * G / (samples as f64).sqrt();
+        // relative standard error of a standard deviation: 1/sqrt(2n) = 0.8 %
+        assert!(
+            (sd / sigma - 1.0).abs() <= 5.0 / (2.0 * n as f64).sqrt(),
+            "{samples}: {sd} vs {sigma}"
+        );
+        assert!(mean.abs() <= 5.0 * sigma / (n as f64).sqrt());
+    }
+}
+
+#[test]
+fn simulate_static_refuses_bad_settings() {
+    let sensor = Sensor::new(Params(PAPER)).unwrap();
+    let dirs = positions(45.0).unwrap();
+    let ok = SimulationSettings {
+        g: G,
+        noise: 1e-5,
+        samples: 1,
+        seed: 1,
+    };
+    let bad = |s: SimulationSettings| {
+        field(&simulate_static(&sensor, &dirs, &s).unwrap_err()).to_string()
+    };
+    assert_eq!(bad(SimulationSettings { noise: -1.0, ..ok }), "noise");
+    assert_eq!(
+        bad(SimulationSettings {
+            noise: f64::NAN,
+            ..ok
+        }),
+        "noise"
+    );
+    assert_eq!(bad(SimulationSettings { samples: 0, ..ok }), "samples");
+    assert_eq!(bad(SimulationSettings { g: 0.0, ..ok }), "g");
+    let err = simulate_static(&sensor, &[1.0, 0.0, 0.0, 0.0, 0.0, 0.0], &ok).unwrap_err();
+    assert_eq!(field(&err), "directions[1]");
+    assert_eq!(
+        field(&simulate_static(&sensor, &[1.0, 0.0], &ok).unwrap_err()),
+        "directions"
+    );
+}
+
+// ---------------------------------------------------------------------------------------------
+// Params
+// ---------------------------------------------------------------------------------------------
+
+#[test]
+fn params_accessors_follow_table_1() {
+    let p = Params::from_slice(&PAPER).unwrap();
+    assert_eq!(p.scale(), [PAPER[0], PAPER[1], PAPER[2]]);
+    assert_eq!(p.bias(), [PAPER[3], PAPER[4], PAPER[5]]);
+    assert_eq!(p.nonlinear(), [PAPER[12], PAPER[13], PAPER[14]]);
+    let ta = p.misalignment();
+    assert_eq!(ta[(0, 1)], PAPER[6]); // S_axz
+    assert_eq!(ta[(0, 2)], PAPER[7]); // S_axy
+    assert_eq!(ta[(1, 0)], PAPER[8]); // S_ayz
+    assert_eq!(ta[(1, 2)], PAPER[9]); // S_ayx
+    assert_eq!(ta[(2, 0)], PAPER[10]); // S_azy
+    assert_eq!(ta[(2, 1)], PAPER[11]); // S_azx
+    assert!((0..3).all(|i| ta[(i, i)] == 1.0));
+    assert_eq!(NAMES[0], "K_ax");
+    assert_eq!(NAMES[6], "S_axz");
+    assert_eq!(NAMES[14], "K2_az");
+}
+
+#[test]
+fn params_validation_names_what_is_wrong() {
+    assert_eq!(
+        field(&Params::from_slice(&PAPER[..14]).unwrap_err()),
+        "params"
+    );
+    for j in 0..3 {
+        let mut t = PAPER;
+        t[j] = 0.0;
+        assert_eq!(field(&Params::from_slice(&t).unwrap_err()), NAMES[j]);
+        assert!(Sensor::new(Params(t)).is_err());
+    }
+    let mut t = PAPER;
+    t[4] = f64::NAN;
+    assert_eq!(field(&Params::from_slice(&t).unwrap_err()), "params[4]");
+    t[4] = f64::NEG_INFINITY;
+    assert_eq!(field(&Params::from_slice(&t).unwrap_err()), "params[4]");
+    // rows x and y of Ta equal: singular
+    let mut t = PAPER;
+    t[6] = 1.0;
+    t[8] = 1.0;
+    t[7] = 0.0;
+    t[9] = 0.0;
+    let err = Params::from_slice(&t).unwrap_err();
+    assert_eq!(field(&err), "misalignment");
+    assert!(expected(&err).contains("invertible"));
+    assert_eq!(field(&Sensor::new(Params(t)).unwrap_err()), "misalignment");
+}
+
+#[test]
+fn sign_flip_leaves_residuals_unchanged() {
+    // K_j, b_j -> -K_j, -b_j with the S terms of row and column j flipped maps M to M P.
+    let cells = [(0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1)];
+    let sensor = Sensor::new(Params(PAPER)).unwrap();
+    let raw = noisy_raw(&sensor, 77);
+    let e = residuals(&sensor, &raw, G).unwrap();
+    for j in 0..3 {
+        let mut t = PAPER;
+        t[j] = -t[j];
+        t[3 + j] = -t[3 + j];
+        for (m, &(r, c)) in cells.iter().enumerate() {
+            if r == j || c == j {
+                t[6 + m] = -t[6 + m];
+            }
+        }
+        let flipped = residuals(&Sensor::new(Params(t)).unwrap(), &raw, G).unwrap();
+        for (a, b) in e.iter().zip(&flipped) {
+            assert!((a - b).abs() <= 1e-12 * G);
+        }
+    }
+}

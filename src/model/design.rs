@@ -15,13 +15,13 @@ use rand_distr::{Distribution, StandardNormal};
 /// t = 0, step, 2 step, ... 24 rows for 45 degrees, 36 for 30 (Sec. 5.1). Row-major n x 3.
 pub fn positions(step_deg: f64) -> Result<Vec<f64>> {
     let per_group = (360.0 / step_deg).round();
-    if !(step_deg.is_finite() && step_deg > 0.0 && step_deg <= 180.0)
+    if !(step_deg.is_finite() && (0.01..=180.0).contains(&step_deg))
         || (per_group * step_deg - 360.0).abs() > 1e-9
     {
         return Err(Error::invalid(
             "step_deg",
             step_deg,
-            "a step in (0, 180] degrees that divides 360 (45 gives 24 positions, 30 gives 36)",
+            "a step in [0.01, 180] degrees that divides 360 (45 gives 24 positions, 30 gives 36)",
         ));
     }
     let mut rows = Vec::with_capacity(9 * per_group as usize);
@@ -78,8 +78,12 @@ pub fn simulate_static(
             "a finite noise >= 0 (units of g)",
         ));
     }
-    if settings.samples == 0 {
-        return Err(Error::invalid("samples", 0, "an integer >= 1"));
+    if settings.samples == 0 || settings.samples > 10_000_000 {
+        return Err(Error::invalid(
+            "samples",
+            settings.samples,
+            "an integer in [1, 10^7]",
+        ));
     }
     let mut rng = Rng::seed_from_u64(settings.seed);
     let sigma = settings.noise * settings.g;
@@ -104,7 +108,15 @@ pub fn simulate_static(
             let xi = Vector3::from_fn(|_, _| StandardNormal.sample(&mut rng));
             sum += sensor.forward(&(a + xi * sigma));
         }
-        raw.extend((sum / settings.samples as f64).iter());
+        let mean = sum / settings.samples as f64;
+        if !mean.iter().all(|v| v.is_finite()) {
+            return Err(Error::invalid(
+                "g",
+                settings.g,
+                format!("a gravity and noise whose raw output is finite (row {i} overflowed)"),
+            ));
+        }
+        raw.extend(mean.iter());
     }
     Ok(raw)
 }

@@ -5,6 +5,9 @@ use super::{shrink, swarm_moves, Algorithm, BasSettings, Objective, Rng, SearchS
 use crate::error::{Error, Result};
 use rand::RngExt;
 
+/// The largest swarm accepted: its antennae are held in memory at once.
+pub const MAX_BEETLES: usize = 1_000_000;
+
 /// Settings of [`Bsas`]; the defaults are the paper's Table 2 and Sec. 4.1.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BsasSettings {
@@ -36,8 +39,12 @@ impl Default for BsasSettings {
 impl BsasSettings {
     /// Checks every field, naming the first one out of its domain.
     pub fn validate(&self) -> Result<()> {
-        if self.beetles == 0 {
-            return Err(Error::invalid("beetles", 0, "an integer >= 1"));
+        if self.beetles == 0 || self.beetles > MAX_BEETLES {
+            return Err(Error::invalid(
+                "beetles",
+                self.beetles,
+                format!("an integer in [1, {MAX_BEETLES}]"),
+            ));
         }
         probability("p_pos", self.p_pos)?;
         probability("p_st", self.p_st)?;

@@ -77,13 +77,30 @@ pub fn residuals(sensor: &Sensor, raw: &[f64], g: f64) -> Result<Vec<f64>> {
 }
 
 /// Eq. (13) (`Loss::L1`) or the sum of squares (`Loss::L2`); +inf where the model cannot be
-/// inverted. No allocation: this is the optimizers' hot path.
+/// inverted. No allocation: this is the optimizers' hot path. Rows go four at a time through
+/// [`Sensor::norms_of_four`]; a row it leaves unconverged, and the last n mod 4, through
+/// [`Sensor::inverse`].
 #[inline]
 pub fn cost(sensor: &Sensor, raw: &[f64], g: f64, loss: Loss) -> f64 {
+    let n = raw.len() / 3;
     let mut total = 0.0;
-    for i in 0..raw.len() / 3 {
-        match sensor.inverse(&row(raw, i)) {
-            Some(a) => total += loss.term(a.norm() - g),
+    let norm_of = |i: usize| sensor.inverse(&row(raw, i)).map(|a| a.norm());
+    for start in (0..n - n % 4).step_by(4) {
+        let norms = sensor.norms_of_four(&raw[3 * start..3 * start + 12]);
+        for (l, &norm) in norms.iter().enumerate() {
+            match if norm.is_nan() {
+                norm_of(start + l)
+            } else {
+                Some(norm)
+            } {
+                Some(norm) => total += loss.term(norm - g),
+                None => return f64::INFINITY,
+            }
+        }
+    }
+    for i in n - n % 4..n {
+        match norm_of(i) {
+            Some(norm) => total += loss.term(norm - g),
             None => return f64::INFINITY,
         }
     }

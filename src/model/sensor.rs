@@ -97,6 +97,54 @@ impl Sensor {
         self.newton(n, self.m_inv * linear)
     }
 
+    /// |A| for four raw rows at once (`raw` holds their 12 values), by three of the sweeps of
+    /// [`Sensor::inverse`] with its stopping test applied after the third, laid out lane by lane
+    /// so that the compiler can use SIMD. A lane that has not converged by then is NaN: the
+    /// caller finishes it with [`Sensor::inverse`].
+    #[inline]
+    pub fn norms_of_four(&self, raw: &[f64]) -> [f64; 4] {
+        let m = &self.m_inv;
+        let (kb, k2) = (&self.kb, &self.k2);
+        let mut linear = [[0.0; 4]; 3];
+        for l in 0..4 {
+            for c in 0..3 {
+                linear[c][l] = raw[3 * l + c] - kb[c];
+            }
+        }
+        let mut a = [[0.0; 4]; 3];
+        for l in 0..4 {
+            for r in 0..3 {
+                a[r][l] =
+                    m[(r, 0)] * linear[0][l] + m[(r, 1)] * linear[1][l] + m[(r, 2)] * linear[2][l];
+            }
+        }
+        let (mut change, mut previous) = ([0.0; 4], [0.0; 4]);
+        for _ in 0..3 {
+            for l in 0..4 {
+                let q: [f64; 3] = std::array::from_fn(|c| linear[c][l] - k2[c] * a[c][l] * a[c][l]);
+                let next: [f64; 3] =
+                    std::array::from_fn(|r| m[(r, 0)] * q[0] + m[(r, 1)] * q[1] + m[(r, 2)] * q[2]);
+                previous[l] = change[l];
+                change[l] = (0..3)
+                    .map(|r| (next[r] - a[r][l]) * (next[r] - a[r][l]))
+                    .sum();
+                for r in 0..3 {
+                    a[r][l] = next[r];
+                }
+            }
+        }
+        std::array::from_fn(|l| {
+            let squared = a[0][l] * a[0][l] + a[1][l] * a[1][l] + a[2][l] * a[2][l];
+            let tolerance = INVERSE_TOLERANCE * INVERSE_TOLERANCE * squared;
+            let (c, p) = (change[l], previous[l]);
+            if c == 0.0 || (4.0 * c <= p && 4.0 * c * c <= tolerance * p) {
+                squared.sqrt()
+            } else {
+                f64::NAN
+            }
+        })
+    }
+
     fn newton(&self, n: &Vector3<f64>, mut a: Vector3<f64>) -> Option<Vector3<f64>> {
         for _ in 0..NEWTON_ITERATIONS {
             let f = self.forward(&a) - n;

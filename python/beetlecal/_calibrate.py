@@ -20,6 +20,8 @@ __all__ = ["calibrate_accelerometer", "calibrate_many", "AccelCalibration"]
 Optimizer = Union[Bas, Bsas]
 _GAUGES = ("preset", "triangular", "free")
 _FORMAT = "beetlecal.AccelCalibration/1"
+#: Iterations of the default optimizer of ``procedure="joint"`` (Table 2's BSAS otherwise).
+JOINT_SEARCH_ITERATIONS = 100
 
 
 class AccelCalibration:
@@ -47,6 +49,29 @@ class AccelCalibration:
     success : bool; message : str; elapsed : seconds.
     g : float.
     """
+
+    params: AccelParams
+    x: NDArray[np.float64]
+    cost: float
+    residuals: NDArray[np.float64]
+    loss: str
+    procedure: str
+    gauge: str
+    free: NDArray[np.bool_]
+    std: NDArray[np.float64]
+    covariance: NDArray[np.float64]
+    std_symmetric: NDArray[np.float64]
+    invariants: NDArray[np.float64]
+    std_invariants: NDArray[np.float64]
+    noise: float
+    noise_estimated: bool
+    nfev: int
+    nit: int
+    history: list[tuple[str, NDArray[np.float64]]]
+    success: bool
+    message: str
+    elapsed: float
+    g: float
 
     def __init__(self, **fields: Any) -> None:
         self.__dict__.update(fields)
@@ -145,7 +170,7 @@ class AccelCalibration:
                 f"{' (estimated)' if self.noise_estimated else ''}, nfev={self.nfev}, success={self.success})")
         lines = [head]
         for name, v, s, f, unit in zip(AccelParams.NAMES, self.x, self.std, self.free, AccelParams.UNITS):
-            err = f"+- {s:.2e}" if np.isfinite(s) else "(held)"
+            err = f"+- {s:.2e}" if np.isfinite(s) else ("(unobservable)" if f else "(held)")
             lines.append(f"  {name:<6} = {v: .9g} {err:<11} {unit}")
         sums = ("S_axz+S_ayz", "S_axy+S_azy", "S_ayx+S_azx")
         s6 = self.x[6:12]
@@ -181,7 +206,10 @@ def _check_choice(name: str, value: Any, choices: Sequence[str]) -> str:
 
 def _arguments(g: float, preset: Any, loss: str, procedure: str, gauge: str, fix: Optional[Sequence[str]],
                optimizer: Optional[Optimizer], rounds: Optional[int], polish: bool) -> tuple[dict, dict, Optimizer]:
-    optimizer = Bsas() if optimizer is None else optimizer
+    if optimizer is None:
+        # The joint search only has to land in the optimum's basin, the polish does the rest:
+        # 100 iterations serve. The staged procedure is the paper's, with Table 2's 300.
+        optimizer = Bsas(max_iter=JOINT_SEARCH_ITERATIONS) if procedure == "joint" else Bsas()
     if not isinstance(optimizer, (Bas, Bsas)):
         raise TypeError(f"optimizer: got {type(optimizer).__name__}, expected a Bas or Bsas instance")
     if isinstance(fix, str):
@@ -274,15 +302,18 @@ def calibrate_accelerometer(
         "l1" (Eq. 13, the paper's sum of |e_i|).
     procedure : "joint" (all free parameters at once, in coordinates scaled by the Cramer-Rao
         scale at the preset times the RMS residual there) or "staged" (Sec. 3.4: scale factors,
-        biases, installation angles, K2 in turn, in the paper's units, for ``rounds`` rounds or
-        until a round no longer improves the cost). The paper's protocol is
+        biases, installation angles, K2 in turn, in the paper's units, for ``rounds`` rounds or,
+        with ``rounds=None``, until a round lowers the cost by less than 0.1 % (at most 20)). The paper's protocol is
         ``procedure="staged", loss="l1", optimizer=Bsas()`` (Table 2's settings).
     gauge : "preset" holds the unobservable rotation part of the misalignment (the antisymmetric
         differences) at the preset and estimates the three symmetric sums; "triangular" sets
-        S_axz = S_axy = S_ayx = 0 (imu_tk's convention); "free" estimates all six as the paper
-        does, with a warning.
+        S_axz = S_axy = S_ayx = 0 (imu_tk's convention); "free" searches all six as the paper
+        does, with a warning: the polish then refines only the observable part and keeps the
+        search's rotation, whose values carry no information (their errors are NaN).
     fix : names of parameters held at the preset (e.g. the three K2 for a 12-parameter model).
-    optimizer : Bsas (default, Table 2) or Bas.
+    optimizer : Bsas or Bas. Default: Table 2's BSAS, with ``max_iter=100`` for the joint
+        procedure (its search need only reach the optimum's basin; the polish finishes) and
+        Table 2's 300 for the staged one.
     polish : after the beetle search, a local least-squares refinement in Rust on the same cost
         (Levenberg-Marquardt for L2; IRLS for L1), so the answer is the optimum.
     noise : measurement noise per axis in units of g, if known; otherwise estimated from the residuals.

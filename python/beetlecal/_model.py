@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from ._optimize import _seed
-from ._params import INVARIANT_NAMES, AccelParams, _as_rows
+from ._params import INVARIANT_NAMES, AccelParams, _as_rows, invariants_of
 
 __all__ = [
     "positions", "simulate_static", "residuals", "cost", "jacobian", "observability",
@@ -119,15 +119,11 @@ def _covariance(jac: NDArray[np.float64], basis: NDArray[np.float64], sigma_e: f
 
 
 def _invariant_jacobian(theta: NDArray[np.float64]) -> NDArray[np.float64]:
-    """d invariants / d theta (12 x 15), by central differences."""
-    out = np.empty((12, 15))
-    for j in range(15):
-        h = 1e-7 * max(abs(theta[j]), 1e-3)
-        up, down = theta.copy(), theta.copy()
-        up[j] += h
-        down[j] -= h
-        out[:, j] = (AccelParams.from_array(up).invariants() - AccelParams.from_array(down).invariants()) / (2 * h)
-    return out
+    """d invariants / d theta (12 x 15), by central differences on a stack of 30 vectors."""
+    h = 1e-7 * np.maximum(np.abs(theta), 1e-3)
+    steps = np.diag(h)
+    up, down = invariants_of(theta + steps), invariants_of(theta - steps)
+    return ((up - down) / (2 * h[:, None])).T
 
 
 def _sym_std(cov: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -262,6 +262,8 @@ def _expm(a: np.ndarray) -> np.ndarray:
 
 
 def _as_params(value: Any, name: str) -> np.ndarray:
+    if hasattr(value, "params") and hasattr(value.params, "to_array"):  # an AccelCalibration
+        value = value.params
     obj = value.to_array() if hasattr(value, "to_array") else value
     try:
         arr = np.asarray(obj, dtype=float)

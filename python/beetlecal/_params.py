@@ -24,6 +24,22 @@ INVARIANT_NAMES = (
 )
 
 
+_UPPER = ([0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2])
+
+
+def invariants_of(theta: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The 12 rotation invariants (:data:`INVARIANT_NAMES`) of parameter vectors ``theta``,
+    shape (..., 15) -> (..., 12): the upper triangle of M M^T with M = diag(K) Ta, K*b0, K2."""
+    theta = np.asarray(theta, dtype=np.float64)
+    s = theta[..., 6:12]
+    one = np.ones_like(s[..., 0])
+    ta = np.stack([np.stack([one, s[..., 0], s[..., 1]], -1), np.stack([s[..., 2], one, s[..., 3]], -1),
+                   np.stack([s[..., 4], s[..., 5], one], -1)], -2)
+    m = theta[..., 0:3, None] * ta
+    mmt = m @ np.swapaxes(m, -1, -2)
+    return np.concatenate([mmt[..., _UPPER[0], _UPPER[1]], theta[..., 0:3] * theta[..., 3:6], theta[..., 12:15]], -1)
+
+
 def _as_rows(value: ArrayLike, name: str) -> NDArray[np.float64]:
     """An (n, 3) float64 copy of ``value``; a single row (3,) is accepted as (1, 3)."""
     try:
@@ -147,10 +163,7 @@ class AccelParams:
         """The 12 quantities a rotation of the sensor frame leaves unchanged (:data:`INVARIANT_NAMES`):
         the upper triangle of M M^T with M = diag(K) Ta (xx, yy, zz, xy, xz, yz), K*b0 (pulses) and K2.
         Compare fits on these, never on the six S terms one by one."""
-        m = np.diag(self._theta[0:3]) @ self.Ta
-        mmt = m @ m.T
-        iu = ([0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2])
-        return np.concatenate([mmt[iu], self._theta[0:3] * self._theta[3:6], self._theta[12:15]])
+        return invariants_of(self._theta)
 
     # -- model -------------------------------------------------------------------------------
     def forward(self, A: ArrayLike) -> NDArray[np.float64]:

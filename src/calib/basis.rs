@@ -18,6 +18,15 @@ pub enum Gauge {
 }
 
 impl Gauge {
+    /// The gauge whose free coordinates are all observable: the preset gauge stands in for
+    /// "free".
+    pub fn observable(self) -> Gauge {
+        match self {
+            Gauge::Free => Gauge::Preset,
+            other => other,
+        }
+    }
+
     pub fn parse(name: &str) -> Result<Self> {
         match name {
             "preset" => Ok(Gauge::Preset),

@@ -42,6 +42,9 @@ impl Procedure {
 
 /// Most rounds of the staged procedure when no count is given.
 pub const MAX_ROUNDS: usize = 20;
+/// With no count given, the staged rounds stop once a round lowers the cost by less than this
+/// fraction of it (each BSAS round always gains a little).
+pub const ROUND_GAIN: f64 = 1e-3;
 
 /// Everything [`calibrate`] needs besides the data.
 pub struct Settings<'a> {
@@ -54,8 +57,8 @@ pub struct Settings<'a> {
     /// Parameters held at the preset.
     pub fixed: [bool; N_PARAMS],
     pub optimizer: &'a dyn Algorithm,
-    /// Rounds of the staged procedure; `None`: until a round no longer improves (at most
-    /// [`MAX_ROUNDS`]).
+    /// Rounds of the staged procedure; `None`: until a round lowers the cost by less than
+    /// [`ROUND_GAIN`] of it (at most [`MAX_ROUNDS`]).
     pub rounds: Option<usize>,
     pub polish: bool,
     pub seed: u64,
@@ -183,10 +186,14 @@ pub fn calibrate(
         theta0: preset.0,
         basis: &basis,
     };
-    let mut z = vec![0.0; basis.len()];
-    if settings.gauge != Gauge::Free {
-        fit.check_observable(&z)?;
+    // The coordinates the data can see: the gauge's own, or the preset gauge's for "free".
+    let observable = Basis::new(settings.gauge.observable(), &settings.fixed);
+    Fit {
+        basis: &observable,
+        ..fit.clone()
     }
+    .check_observable(&vec![0.0; observable.len()])?;
+    let mut z = vec![0.0; basis.len()];
     let mut run = Run {
         fit: &fit,
         settings,
@@ -201,31 +208,54 @@ pub fn calibrate(
         Procedure::Staged => run.staged(&mut z)?,
     }
     let mut message = format!("{} search done", settings.procedure.name());
+    // The polish moves only what the data can see, from where the search ended: under the
+    // free gauge the search's rotation is kept rather than left to drift along a valley that
+    // only K2 (at the 1e-5 level) constrains.
+    let refined = Fit {
+        theta0: fit.theta(&z),
+        basis: &observable,
+        ..fit.clone()
+    };
+    let mut w = vec![0.0; observable.len()];
     if settings.polish && !run.stopped {
-        run.polish(&mut z)?;
+        run.nfev += polish(&refined, settings.loss, &mut w)?;
         message.push_str(", polished by least squares");
     }
     if run.stopped {
         message = "stopped by the callback (StopIteration)".to_string();
     }
-    let theta = fit.theta(&z);
-    if settings.gauge != Gauge::Free {
-        fit.check_observable(&z)?;
-    }
+    let theta = refined.theta(&w);
+    refined.check_observable(&w)?;
     check_plausible(&theta, settings.g)?;
     let sensor = crate::model::Sensor::new(Params(theta))?;
     Ok(Calibration {
         theta,
         preset: preset.0,
-        cost: fit.cost(&z, settings.loss),
+        cost: refined.cost(&w, settings.loss),
         residuals: crate::model::residuals(&sensor, raw, settings.g)?,
-        basis: basis.clone(),
+        basis: observable.clone(),
         stages: run.stages,
         nit: run.nit,
         nfev: run.nfev,
         message,
         stopped: run.stopped,
     })
+}
+
+/// The local refinement: Levenberg-Marquardt for L2; for L1, L2 first and then successive
+/// linear programs, keeping whichever point has the lowest L1 cost (the start included).
+/// Returns the evaluations spent.
+fn polish(fit: &Fit, loss: Loss, z: &mut [f64]) -> Result<usize> {
+    let mut effort = Effort::default();
+    let start = z.to_vec();
+    levenberg_marquardt(fit, z, None, &mut effort)?;
+    if loss == Loss::L1 {
+        minimize_l1(fit, z, &mut effort)?;
+        if fit.cost(&start, Loss::L1) < fit.cost(z, Loss::L1) {
+            z.copy_from_slice(&start);
+        }
+    }
+    Ok(effort.nfev)
 }
 
 /// Largest |K2_j| g / |K_j|: the second-order term's share of the output at 1 g.
@@ -341,28 +371,12 @@ impl Run<'_, '_> {
                 }
             }
             let now = self.fit.cost(z, self.settings.loss);
-            if self.stopped || (self.settings.rounds.is_none() && now >= last) {
+            let settled = now >= last * (1.0 - ROUND_GAIN);
+            if self.stopped || (self.settings.rounds.is_none() && settled) {
                 break;
             }
             last = now;
         }
-        Ok(())
-    }
-
-    /// The local refinement: Levenberg-Marquardt for L2; for L1, L2 first and then successive
-    /// linear programs, keeping whichever point has the lowest L1 cost (the search's own answer
-    /// included).
-    fn polish(&mut self, z: &mut [f64]) -> Result<()> {
-        let mut effort = Effort::default();
-        let searched = z.to_vec();
-        levenberg_marquardt(self.fit, z, None, &mut effort)?;
-        if self.settings.loss == Loss::L1 {
-            minimize_l1(self.fit, z, &mut effort)?;
-            if self.fit.cost(&searched, Loss::L1) < self.fit.cost(z, Loss::L1) {
-                z.copy_from_slice(&searched);
-            }
-        }
-        self.nfev += effort.nfev;
         Ok(())
     }
 }

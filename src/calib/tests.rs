@@ -380,7 +380,7 @@ fn calibrate_stages_fixed_and_triangular() {
     }
     assert_eq!(cal.basis.len(), 9);
     let l1: f64 = cal.residuals.iter().map(|e| e.abs()).sum();
-    assert!((cal.cost - l1).abs() <= 1e-12 * l1);
+    assert!((cal.cost - l1).abs() <= 1e-12 * l1, "{} {}", cal.cost, l1);
     // each stage's history starts where the previous one ended and never goes up
     let mut last = cal.stages[0].history[0];
     for st in &cal.stages {

@@ -56,15 +56,39 @@ fn row(raw: &[f64], i: usize) -> Vector3<f64> {
     Vector3::new(raw[3 * i], raw[3 * i + 1], raw[3 * i + 2])
 }
 
-/// Writes e_i = |A_i| - g for each raw row N_i (row-major, n x 3) into `out`; NaN where the
-/// model cannot be inverted.
+/// Calls `visit(i, |A_i|)` for each raw row N_i (row-major, n x 3), `None` where the model
+/// cannot be inverted. Rows go four at a time through [`Sensor::norms_of_four`]; a row it leaves
+/// unconverged, and the last n mod 4, through [`Sensor::inverse`]. The one place that turns raw
+/// rows into norms, so that residuals and cost agree to the last bit.
+#[inline]
+fn for_each_norm(sensor: &Sensor, raw: &[f64], mut visit: impl FnMut(usize, Option<f64>)) {
+    let n = raw.len() / 3;
+    let norm_of = |i: usize| sensor.inverse(&row(raw, i)).map(|a| a.norm());
+    for start in (0..n - n % 4).step_by(4) {
+        let norms = sensor.norms_of_four(&raw[3 * start..3 * start + 12]);
+        for (l, &norm) in norms.iter().enumerate() {
+            visit(
+                start + l,
+                if norm.is_nan() {
+                    norm_of(start + l)
+                } else {
+                    Some(norm)
+                },
+            );
+        }
+    }
+    for i in n - n % 4..n {
+        visit(i, norm_of(i));
+    }
+}
+
+/// Writes e_i = |A_i| - g for each raw row N_i into `out`; NaN where the model cannot be
+/// inverted.
 #[inline]
 pub fn residuals_into(sensor: &Sensor, raw: &[f64], g: f64, out: &mut [f64]) {
-    for (i, e) in out.iter_mut().enumerate() {
-        *e = sensor
-            .inverse(&row(raw, i))
-            .map_or(f64::NAN, |a| a.norm() - g);
-    }
+    for_each_norm(sensor, raw, |i, norm| {
+        out[i] = norm.map_or(f64::NAN, |a| a - g)
+    });
 }
 
 /// The residuals as a vector, after checking the inputs.
@@ -77,33 +101,13 @@ pub fn residuals(sensor: &Sensor, raw: &[f64], g: f64) -> Result<Vec<f64>> {
 }
 
 /// Eq. (13) (`Loss::L1`) or the sum of squares (`Loss::L2`); +inf where the model cannot be
-/// inverted. No allocation: this is the optimizers' hot path. Rows go four at a time through
-/// [`Sensor::norms_of_four`]; a row it leaves unconverged, and the last n mod 4, through
-/// [`Sensor::inverse`].
+/// inverted. No allocation: this is the optimizers' hot path.
 #[inline]
 pub fn cost(sensor: &Sensor, raw: &[f64], g: f64, loss: Loss) -> f64 {
-    let n = raw.len() / 3;
     let mut total = 0.0;
-    let norm_of = |i: usize| sensor.inverse(&row(raw, i)).map(|a| a.norm());
-    for start in (0..n - n % 4).step_by(4) {
-        let norms = sensor.norms_of_four(&raw[3 * start..3 * start + 12]);
-        for (l, &norm) in norms.iter().enumerate() {
-            match if norm.is_nan() {
-                norm_of(start + l)
-            } else {
-                Some(norm)
-            } {
-                Some(norm) => total += loss.term(norm - g),
-                None => return f64::INFINITY,
-            }
-        }
-    }
-    for i in n - n % 4..n {
-        match norm_of(i) {
-            Some(norm) => total += loss.term(norm - g),
-            None => return f64::INFINITY,
-        }
-    }
+    for_each_norm(sensor, raw, |_, norm| {
+        total += norm.map_or(f64::INFINITY, |a| loss.term(a - g));
+    });
     total
 }
 

@@ -8,8 +8,10 @@ use nalgebra::{Matrix3, Vector3};
 const INVERSE_TOLERANCE: f64 = 1e-14;
 /// Fixed-point sweeps tried before falling back to Newton.
 const FIXED_POINT_SWEEPS: usize = 8;
+/// The first sweep after which the inverse tests for convergence.
+const FIRST_TEST: usize = 3;
 /// Newton iterations before the inverse gives up.
-const NEWTON_ITERATIONS: usize = 60;
+const NEWTON_ITERATIONS: usize = 20;
 
 /// A parameter set with its derived matrices, ready for many evaluations.
 #[derive(Debug, Clone)]
@@ -69,23 +71,23 @@ impl Sensor {
     /// fixed-point sweeps A <- M^-1 (N - K b0 - K2 A^2), which contract by a factor q of about
     /// |2 K2 A / K| (1e-4 for the paper's sensor at 1 g), then Newton if they have not converged.
     /// A sweep's change c_k measures the error left before it, so the error after it is about
-    /// c_k q/(1-q) with q = c_k/c_(k-1): the sweeps stop once that is below 1e-14 of |A|.
-    /// `None` when neither converges (a nonsense parameter set).
-    #[inline]
+    /// c_k q/(1-q) with q = c_k/c_(k-1): from the third sweep on ([`FIRST_TEST`]), the sweeps
+    /// stop once that is below 1e-14 of |A|. `None` when neither converges (a nonsense
+    /// parameter set).
+    #[inline(always)]
     pub fn inverse(&self, n: &Vector3<f64>) -> Option<Vector3<f64>> {
         let linear = n - self.kb;
         let mut a = self.m_inv * linear;
-        // No change has been seen before the first sweep: it can never pass the test below.
         let mut previous = 0.0;
-        for _ in 0..FIXED_POINT_SWEEPS {
+        for sweep in 1..=FIXED_POINT_SWEEPS {
             let next = self.m_inv * (linear - self.k2.component_mul(&a.component_mul(&a)));
             // Squared norms throughout: no square root in the hot loop.
             let change = (next - a).norm_squared();
             a = next;
-            let tolerance = INVERSE_TOLERANCE * INVERSE_TOLERANCE * a.norm_squared();
-            // q^2 = change / previous <= 1/4 bounds 1/(1-q)^2 by 4.
+            // A sweep that changes nothing has reached the fixed point exactly (K2 = 0 does at
+            // once); the rest would repeat it.
             if change == 0.0
-                || (4.0 * change <= previous && 4.0 * change * change <= tolerance * previous)
+                || (sweep >= FIRST_TEST && converged(change, previous, a.norm_squared()))
             {
                 return Some(a);
             }
@@ -97,47 +99,38 @@ impl Sensor {
         self.newton(n, self.m_inv * linear)
     }
 
-    /// |A| for four raw rows at once (`raw` holds their 12 values), by three of the sweeps of
-    /// [`Sensor::inverse`] with its stopping test applied after the third, laid out lane by lane
-    /// so that the compiler can use SIMD. A lane that has not converged by then is NaN: the
-    /// caller finishes it with [`Sensor::inverse`].
+    /// |A| for four raw rows at once (`raw` holds their 12 values): the first [`FIRST_TEST`]
+    /// sweeps of [`Sensor::inverse`] and its test, without branches so the compiler can
+    /// vectorise, giving the same bits. A lane the test does not pass is NaN: the caller
+    /// finishes it with [`Sensor::inverse`].
     #[inline]
     pub fn norms_of_four(&self, raw: &[f64]) -> [f64; 4] {
         let m = &self.m_inv;
         let (kb, k2) = (&self.kb, &self.k2);
-        let mut linear = [[0.0; 4]; 3];
-        for l in 0..4 {
-            for c in 0..3 {
-                linear[c][l] = raw[3 * l + c] - kb[c];
-            }
-        }
-        let mut a = [[0.0; 4]; 3];
-        for l in 0..4 {
-            for r in 0..3 {
-                a[r][l] =
-                    m[(r, 0)] * linear[0][l] + m[(r, 1)] * linear[1][l] + m[(r, 2)] * linear[2][l];
-            }
-        }
+        let matvec = |r: usize, v: [f64; 3]| m[(r, 0)] * v[0] + m[(r, 1)] * v[1] + m[(r, 2)] * v[2];
+        let linear: [[f64; 3]; 4] =
+            std::array::from_fn(|l| std::array::from_fn(|c| raw[3 * l + c] - kb[c]));
+        let mut a: [[f64; 3]; 4] =
+            std::array::from_fn(|l| std::array::from_fn(|r| matvec(r, linear[l])));
         let (mut change, mut previous) = ([0.0; 4], [0.0; 4]);
-        for _ in 0..3 {
+        for sweep in 0..FIRST_TEST {
+            // Every lane at its exact fixed point (K2 = 0 gets there in one sweep).
+            if sweep > 0 && change.iter().all(|&c| c == 0.0) {
+                break;
+            }
             for l in 0..4 {
-                let q: [f64; 3] = std::array::from_fn(|c| linear[c][l] - k2[c] * a[c][l] * a[c][l]);
-                let next: [f64; 3] =
-                    std::array::from_fn(|r| m[(r, 0)] * q[0] + m[(r, 1)] * q[1] + m[(r, 2)] * q[2]);
+                let q: [f64; 3] =
+                    std::array::from_fn(|c| linear[l][c] - k2[c] * (a[l][c] * a[l][c]));
+                let next: [f64; 3] = std::array::from_fn(|r| matvec(r, q));
+                let d: [f64; 3] = std::array::from_fn(|r| next[r] - a[l][r]);
                 previous[l] = change[l];
-                change[l] = (0..3)
-                    .map(|r| (next[r] - a[r][l]) * (next[r] - a[r][l]))
-                    .sum();
-                for r in 0..3 {
-                    a[r][l] = next[r];
-                }
+                change[l] = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                a[l] = next;
             }
         }
         std::array::from_fn(|l| {
-            let squared = a[0][l] * a[0][l] + a[1][l] * a[1][l] + a[2][l] * a[2][l];
-            let tolerance = INVERSE_TOLERANCE * INVERSE_TOLERANCE * squared;
-            let (c, p) = (change[l], previous[l]);
-            if c == 0.0 || (4.0 * c <= p && 4.0 * c * c <= tolerance * p) {
+            let squared = a[l][0] * a[l][0] + a[l][1] * a[l][1] + a[l][2] * a[l][2];
+            if converged(change[l], previous[l], squared) {
                 squared.sqrt()
             } else {
                 f64::NAN
@@ -185,4 +178,12 @@ impl Sensor {
         }
         norm > 0.0
     }
+}
+
+/// The inverse's stopping test on the squared changes of the last two sweeps: predicted error
+/// c q/(1-q) below 1e-14 |A|, with q^2 = c/p <= 1/4 bounding 1/(1-q)^2 by 4.
+#[inline]
+fn converged(change: f64, previous: f64, norm_squared: f64) -> bool {
+    let tolerance = INVERSE_TOLERANCE * INVERSE_TOLERANCE * norm_squared;
+    change == 0.0 || (4.0 * change <= previous && 4.0 * change * change <= tolerance * previous)
 }

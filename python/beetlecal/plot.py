@@ -1,0 +1,288 @@
+"""Figures of the paper's Sec. 4-5 and of a calibration (matplotlib, imported only when a function
+is called: ``pip install beetlecal[plot]``).
+
+Every function draws into the given ``ax``/``axes`` (or a new figure) and returns the Figure.
+
+* :func:`convergence` -- Fig. 3-4: best L1 cost per iteration of each stage.
+* :func:`final_costs` -- Fig. 5-6: the final L1 cost of each run.
+* :func:`run_errors` -- Fig. 7: estimate minus truth of chosen parameters, run by run.
+* :func:`table3` -- Table 3 as a figure: RMSE (or bias +- SD) of each quantity in units of its
+  Cramer-Rao bound, the paper's published RMSE beside it.
+* :func:`position_errors` -- Fig. 9 / Table 5: | |A_i| - g | per position.
+* :func:`navigation` -- Fig. 10-11: latitude/longitude error and position error of static navigation.
+* :func:`residuals` -- the residuals |A_i| - g of one calibration against its noise band.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+__all__ = ["convergence", "final_costs", "run_errors", "table3", "position_errors", "navigation", "residuals"]
+
+_GROUP_TITLES = {
+    "scale": "(a) scale factors K",
+    "bias": "(b) biases b0",
+    "misalignment": "(c) installation angles S",
+    "nonlinear": "(d) second-order K2",
+}
+_STAGE_ORDER = ("scale", "bias", "misalignment", "nonlinear")
+
+
+def _plt() -> Any:
+    try:
+        import matplotlib.pyplot as plt
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError("beetlecal.plot needs matplotlib (pip install beetlecal[plot])") from exc
+    return plt
+
+
+def _axes(ax: Any, n: int = 1, ncols: Optional[int] = None, size: tuple[float, float] = (5.0, 3.6)) -> tuple[Any, list]:
+    plt = _plt()
+    if ax is None:
+        ncols = ncols or n
+        nrows = int(np.ceil(n / ncols))
+        fig, axes = plt.subplots(nrows, ncols, figsize=(size[0] * ncols, size[1] * nrows), squeeze=False)
+        return fig, list(axes.ravel()[:n])
+    axes = list(np.atleast_1d(ax).ravel())
+    if len(axes) < n:
+        raise ValueError(f"ax: got {len(axes)} axes, expected {n}")
+    return axes[0].figure, axes[:n]
+
+
+def convergence(result: Mapping[str, Any], *, ax: Any = None, logy: bool = True,
+                paper: Optional[Mapping[str, Sequence[float]]] = None) -> Any:
+    """Fig. 3-4: one panel per parameter class, the best L1 cost (Eq. 13, m/s^2) after each
+    iteration for every optimizer of a :func:`beetlecal.experiments.convergence` result (rounds
+    of the same class are drawn one after the other). ``paper``: {label: four final costs} drawn
+    as dotted horizontal lines (e.g. Fig. 3's 8.365e-7, ... for m = 10). The dashed grey line is
+    the L1 cost of the true parameters on the same data (the noise floor)."""
+    histories = result["histories"]
+    fig, axes = _axes(ax, 4, ncols=2)
+    colors = _colors(len(histories))
+    for (label, stages), color in zip(histories.items(), colors):
+        for k, group in enumerate(_STAGE_ORDER):
+            parts = [np.asarray(h) for name, h in stages.items() if name.split("/")[0] == group]
+            if not parts:
+                continue
+            y = np.concatenate(parts)
+            axes[k].plot(np.arange(y.size), y, color=color, label=label, lw=1.4)
+        if paper and label in paper:
+            for k, v in enumerate(paper[label]):
+                axes[k].axhline(v, color=color, ls=":", lw=1.0)
+    floor = result.get("cost_at_truth")
+    for k, group in enumerate(_STAGE_ORDER):
+        a = axes[k]
+        if floor is not None:
+            a.axhline(floor, color="0.5", ls="--", lw=0.8, label="L1 cost of the truth")
+        a.set_title(_GROUP_TITLES[group])
+        a.set_xlabel("iteration")
+        a.set_ylabel("best L1 cost (m/s$^2$)")
+        if logy:
+            a.set_yscale("log")
+        a.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def final_costs(costs: Mapping[str, Any], *, ax: Any = None, logy: bool = True,
+                paper: Optional[Mapping[str, tuple[float, float]]] = None, floor: Optional[float] = None) -> Any:
+    """Fig. 5-6: the final L1 cost of each run, one series per label ({label: (runs,) array}).
+    ``paper``: {label: (low, high)} the range the paper reports, drawn as a band; ``floor``: the
+    L1 cost of the truth (a horizontal line)."""
+    fig, (a,) = _axes(ax, 1, size=(6.5, 3.8))
+    colors = _colors(len(costs))
+    for (label, c), color in zip(costs.items(), colors):
+        c = np.asarray(c, dtype=float)
+        a.plot(np.arange(1, c.size + 1), c, "o", ms=4, color=color, label=f"{label} (median {np.nanmedian(c):.3g})")
+        if paper and label in paper:
+            lo, hi = paper[label]
+            a.axhspan(lo, hi, color=color, alpha=0.15, label=f"{label}, paper: {lo:.2g}-{hi:.2g}")
+    if floor is not None:
+        a.axhline(floor, color="0.4", ls="--", lw=0.8, label="L1 cost of the truth")
+    a.set_xlabel("run")
+    a.set_ylabel("final L1 cost (m/s$^2$)")
+    if logy:
+        a.set_yscale("log")
+    a.grid(True, alpha=0.3)
+    a.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def run_errors(result: Mapping[str, Any], names: Sequence[str] = ("K_ax", "K_ay", "K_az"), *,
+               methods: Optional[Sequence[str]] = None, ax: Any = None) -> Any:
+    """Fig. 7: estimate minus truth of ``names`` for each run of a Monte Carlo result, one panel
+    per name, one series per method; the shaded band is +- the Cramer-Rao bound."""
+    from ._params import AccelParams
+
+    methods = list(methods) if methods is not None else list(result["estimates"])
+    fig, axes = _axes(ax, len(names), ncols=len(names), size=(4.2, 3.4))
+    colors = _colors(len(methods))
+    truth = result["truth"].to_array()
+    for a, name in zip(axes, names):
+        j = AccelParams.NAMES.index(name)
+        crlb = result["crlb"]["parameters"][name]
+        if np.isfinite(crlb):
+            a.axhspan(-crlb, crlb, color="0.85", label="+- CRLB")
+        for m, color in zip(methods, colors):
+            e = result["estimates"][m][:, j] - truth[j]
+            a.plot(np.arange(1, e.size + 1), e, ".-", color=color, lw=0.7, ms=4, label=m)
+        a.set_title(f"{name} error")
+        a.set_xlabel("run")
+        a.grid(True, alpha=0.3)
+    axes[0].set_ylabel("estimate - truth")
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def table3(result: Mapping[str, Any], kind: str = "invariants", *, style: str = "rmse",
+           methods: Optional[Sequence[str]] = None, paper: Optional[Mapping[str, Mapping[str, float]]] = None,
+           ax: Any = None) -> Any:
+    """Table 3 as a figure, every quantity in units of its Cramer-Rao bound (1 = the best any
+    unbiased estimator can do with these positions and this noise).
+
+    style="rmse": RMSE / CRLB on a log axis, one marker per method; ``paper`` = {label: {name:
+    published RMSE}} adds hollow markers (e.g. Table 3's BSAS RMSE). style="errorbar": bias / CRLB
+    with +- SD / CRLB bars, linear axis. Quantities whose CRLB is not finite (the individual S
+    terms) are left out."""
+    if style not in ("rmse", "errorbar"):
+        raise ValueError(f"style: got {style!r}, expected 'rmse' or 'errorbar'")
+    rows = [r for r in result["table"][kind] if np.isfinite(r["crlb"]) and r["crlb"] > 0]
+    methods = list(methods) if methods is not None else list(result["estimates"])
+    fig, (a,) = _axes(ax, 1, size=(max(6.0, 0.55 * len(rows) + 2), 4.0))
+    x = np.arange(len(rows))
+    series = len(methods) + (len(paper) if paper else 0)
+    width = 0.8 / max(series, 1)
+    colors = _colors(series)
+    for k, (m, color) in enumerate(zip(methods, colors)):
+        off = (k - (series - 1) / 2) * width
+        if style == "rmse":
+            y = [r["rmse"][m] / r["crlb"] for r in rows]
+            a.plot(x + off, y, "o", color=color, label=m)
+        else:
+            y = [r["bias"][m] / r["crlb"] for r in rows]
+            s = [r["sd"][m] / r["crlb"] for r in rows]
+            a.errorbar(x + off, y, yerr=s, fmt="o", color=color, capsize=2, label=f"{m}: bias +- SD")
+    if paper:
+        for k, (label, values) in enumerate(paper.items(), start=len(methods)):
+            off = (k - (series - 1) / 2) * width
+            xs = [xi + off for xi, r in zip(x, rows) if r["name"] in values]
+            ys = [values[r["name"]] / r["crlb"] for r in rows if r["name"] in values]
+            if style == "rmse":
+                a.plot(xs, ys, "o", mfc="none", color=colors[k], label=label)
+            else:
+                a.plot(xs, ys, "s", mfc="none", color=colors[k], label=label)
+    if style == "rmse":
+        a.axhline(1.0, color="k", lw=0.8, ls="--", label="Cramer-Rao bound")
+        a.set_yscale("log")
+        a.set_ylabel("RMSE / CRLB")
+    else:
+        a.axhspan(-1, 1, color="0.9", label="+- CRLB")
+        a.axhline(0.0, color="k", lw=0.6)
+        a.set_ylabel("bias / CRLB (bars: SD / CRLB)")
+    a.set_xticks(x)
+    a.set_xticklabels([r["name"] for r in rows], rotation=45, ha="right")
+    a.set_title(f"{kind}: {result['runs']} runs, design {result['design']!r}, noise {result['noise'] * 1e6:g} micro-g")
+    a.grid(True, axis="y", alpha=0.3)
+    a.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def position_errors(results: Any, *, ax: Any = None, paper: Optional[Mapping[str, tuple[float, float]]] = None) -> Any:
+    """Fig. 9: | |A_i| - g | (micro-g) at each position, bars grouped by rotation axis, one series
+    per label ({label: PositionError} or one PositionError); the legend gives mean and SD
+    (Table 5). ``paper``: {label: (mean, SD)} from Table 5, shown in the legend too."""
+    if not isinstance(results, Mapping):
+        results = {"calibration": results}
+    fig, (a,) = _axes(ax, 1, size=(9.0, 3.8))
+    colors = _colors(len(results))
+    width = 0.8 / max(len(results), 1)
+    n = None
+    for k, ((label, pe), color) in enumerate(zip(results.items(), colors)):
+        e = np.asarray(pe.errors_ug)
+        n = e.size
+        off = (k - (len(results) - 1) / 2) * width
+        text = f"{label}: mean {pe.mean_ug:.2f}, SD {pe.sd_ug:.2f} micro-g"
+        if paper and label in paper:
+            text += f" (paper {paper[label][0]:g}, {paper[label][1]:g})"
+        a.bar(np.arange(1, n + 1) + off, e, width=width, color=color, label=text)
+    if n is not None and n % 3 == 0:
+        for b in (n // 3, 2 * n // 3):
+            a.axvline(b + 0.5, color="0.5", lw=0.8)
+        for g, axis in enumerate("xyz"):
+            a.text((g + 0.5) * n / 3 + 0.5, a.get_ylim()[1] * 0.95, f"about {axis}", ha="center", va="top", fontsize=8)
+    a.set_xlabel("position")
+    a.set_ylabel("| |A| - g | (micro-g)")
+    a.grid(True, axis="y", alpha=0.3)
+    a.legend(fontsize=8, loc="upper left", bbox_to_anchor=(0, -0.18))
+    fig.tight_layout()
+    return fig
+
+
+def navigation(results: Any, *, ax: Any = None, panels: Sequence[str] = ("latlon", "position"),
+               paper: Optional[Mapping[str, tuple[float, float]]] = None) -> Any:
+    """Fig. 10-11 of static navigation ({label: NavigationResult} or one result):
+    "latlon" -- latitude and longitude error (degrees) against time; "position" -- position error
+    of Eq. 23 (nautical miles). ``paper``: {label: (max, mean)} from Table 6, shown in the legend."""
+    if not isinstance(results, Mapping):
+        results = {"estimate": results}
+    for p in panels:
+        if p not in ("latlon", "position"):
+            raise ValueError(f"panels: got {p!r}, expected 'latlon' and/or 'position'")
+    fig, axes = _axes(ax, len(panels), ncols=len(panels), size=(5.5, 3.8))
+    colors = _colors(len(results))
+    for a, p in zip(axes, panels):
+        for (label, r), color in zip(results.items(), colors):
+            h = np.asarray(r.time_s) / 3600.0
+            if p == "latlon":
+                a.plot(h, np.degrees(r.lat_error_rad), color=color, label=f"{label}: latitude")
+                a.plot(h, np.degrees(r.lon_error_rad), color=color, ls="--", label=f"{label}: longitude")
+                a.set_ylabel("error (deg)")
+            else:
+                text = f"{label}: max {r.max_error_nmi:.3f}, mean {r.mean_error_nmi:.3f} nmi"
+                if paper and label in paper:
+                    text += f" (paper {paper[label][0]:g}, {paper[label][1]:g})"
+                a.plot(h, np.asarray(r.position_error_nmi), color=color, label=text)
+                a.set_ylabel("position error (nmi)")
+        a.set_xlabel("time (h)")
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def residuals(calibration: Any, *, ax: Any = None, unit: str = "micro-g") -> Any:
+    """The residuals e_i = |A_i| - g of an AccelCalibration at each of its positions, with the
+    band +- noise * g (its given or estimated noise), in micro-g or m/s^2, and a histogram."""
+    if unit not in ("micro-g", "m/s^2"):
+        raise ValueError(f"unit: got {unit!r}, expected 'micro-g' or 'm/s^2'")
+    e = np.asarray(calibration.residuals, dtype=float)
+    scale = 1.0 / (1e-6 * 9.80665) if unit == "micro-g" else 1.0
+    band = calibration.noise * calibration.g * scale
+    fig, axes = _axes(ax, 2, ncols=2, size=(5.0, 3.5))
+    a, b = axes
+    y = e * scale
+    a.axhspan(-band, band, color="0.9", label=f"+- noise ({'estimated' if calibration.noise_estimated else 'given'})")
+    a.plot(np.arange(1, e.size + 1), y, "o", ms=4, label="residual")
+    a.axhline(0, color="k", lw=0.6)
+    a.set_xlabel("position")
+    a.set_ylabel(f"|A| - g ({unit})")
+    a.set_title(f"{calibration.loss} {calibration.procedure}, gauge {calibration.gauge}")
+    a.legend(fontsize=8)
+    a.grid(True, alpha=0.3)
+    b.hist(y, bins=max(5, min(30, e.size // 2)), color="C0", alpha=0.7)
+    b.set_xlabel(f"|A| - g ({unit})")
+    b.set_ylabel("positions")
+    b.set_title(f"RMS {np.sqrt(np.mean(y ** 2)):.3g} {unit}")
+    fig.tight_layout()
+    return fig
+
+
+def _colors(n: int) -> list[str]:
+    return [f"C{k % 10}" for k in range(n)]

@@ -1,0 +1,516 @@
+"""beetlecal's benchmarks: every speed claim of the project, each measured side by side with its
+peer in one run, printed as one table (what, ours, peer, ratio, target).
+
+    python benchmarks/bench.py            # the full run (a few minutes on 2 cores)
+    python benchmarks/bench.py --quick    # a small version for CI (a few seconds)
+
+Rows:
+- native cost (Rust, examples/cost_bench.rs): ns per evaluation of Eq. (12)-(13) on 24 positions
+  against the arithmetic limit (flops counted from the code / the machine's measured peak);
+- the paper's algorithm (staged BSAS, L1, Table 2, rounds=1) against the same algorithm written
+  in plain numpy (benchmarks/numpy_bsas.py), same number of evaluations;
+- the default calibration against scipy's least_squares (beetlecal.reference), and how well the
+  two answers agree, in units of the Cramer-Rao bound;
+- Bsas.minimize on a Python objective: the optimizer's own cost per evaluation beyond the
+  Python call, and what vectorized=True gains on a numpy objective;
+- calibrate_many: speed-up with 2 workers, identical results, memory growth with the batch;
+- cost growth with the number of positions and with the iteration budget (log-log slopes).
+
+The timings are the best of several runs (wall clock); the machine's load is printed with the
+table because another process on a 2-core machine changes every number. The script never fails
+on a number: it exits 0 unless something crashes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import textwrap
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Optional
+
+import numpy as np
+
+import beetlecal as bc
+from beetlecal import reference as ref
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(HERE))
+import numpy_bsas  # noqa: E402  (the numpy peer, beside this file)
+
+G = bc.STANDARD_GRAVITY
+NOISE = 10e-6
+
+
+def manufacturer_preset() -> np.ndarray:
+    """The "manufacturer's table" the field calibration starts from (Sec. 4.1 presets the
+    parameters with a turntable calibration): Table 1 with the scale factors off by 5e-4 of
+    themselves, the biases by 5e-3 m/s^2, the misalignment halved and no K2. The same preset as
+    examples/cost_bench.rs."""
+    p = bc.PAPER_TRUE_PARAMS.to_array().copy()
+    signs = np.array([1.0, -1.0, 1.0])
+    p[0:3] *= 1 + 5e-4 * signs
+    p[3:6] += 5e-3 * signs
+    p[6:12] *= 0.5
+    p[12:15] = 0.0
+    return p
+
+
+@dataclass
+class Row:
+    what: str
+    ours: str
+    peer: str
+    ratio: str
+    target: str
+    met: Optional[bool] = None
+
+
+ROWS: list[Row] = []
+NOTES: list[str] = []
+
+
+def row(what: str, ours: str, peer: str = "", ratio: str = "", target: str = "",
+        met: Optional[bool] = None) -> None:
+    ROWS.append(Row(what, ours, peer, ratio, target, met))
+    print(f"  {what}: ours {ours}  peer {peer}  ratio {ratio}  target {target}", flush=True)
+
+
+def note(text: str) -> None:
+    NOTES.append(text)
+    print(f"  note: {text}", flush=True)
+
+
+def best_of(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
+    """The smallest wall time of `repeats` calls, and the last result."""
+    best, out = np.inf, None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - start)
+    return best, out
+
+
+def interleaved(fns: list[Callable[[], Any]], repeats: int) -> list[tuple[float, Any]]:
+    """Best wall time of each function, the runs interleaved so that a change of load hits all
+    of them alike."""
+    best = [np.inf] * len(fns)
+    outs: list[Any] = [None] * len(fns)
+    for _ in range(repeats):
+        for i, fn in enumerate(fns):
+            start = time.perf_counter()
+            outs[i] = fn()
+            best[i] = min(best[i], time.perf_counter() - start)
+    return list(zip(best, outs))
+
+
+def fmt_time(seconds: float) -> str:
+    if seconds < 1e-6:
+        return f"{seconds * 1e9:.0f} ns"
+    if seconds < 1e-3:
+        return f"{seconds * 1e6:.2f} us"
+    if seconds < 1:
+        return f"{seconds * 1e3:.2f} ms"
+    return f"{seconds:.2f} s"
+
+
+def slope(x: list[float], y: list[float]) -> float:
+    """The log-log slope of y against x (least squares)."""
+    return float(np.polyfit(np.log(x), np.log(y), 1)[0])
+
+
+def paper_data(seed: int = 7, n_repeat: int = 1) -> np.ndarray:
+    directions = np.tile(bc.positions(45), (n_repeat, 1))
+    return bc.simulate_static(bc.PAPER_TRUE_PARAMS, directions, noise=NOISE, seed=seed)
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+def bench_native(quick: bool, mode: str) -> None:
+    """The Rust example: cost per evaluation against the arithmetic limit."""
+    print("native cost (examples/cost_bench.rs)", flush=True)
+    binary = ROOT / "target" / "release" / "examples" / "cost_bench"
+    if mode == "skip":
+        row("native cost", "skipped (--no-native)")
+        return
+    if quick and mode == "auto":
+        if not binary.exists():
+            row("native cost", "skipped in --quick: build with `cargo build --release --example cost_bench`")
+            return
+        command = [str(binary), "--json", "--quick"]
+    else:
+        if shutil.which("cargo") is None:
+            row("native cost", "skipped: cargo not found")
+            return
+        command = ["cargo", "run", "--quiet", "--release", "--example", "cost_bench", "--", "--json"]
+        if quick:
+            command.append("--quick")
+    try:
+        done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=1800)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        row("native cost", f"skipped: {exc}")
+        return
+    lines = [line for line in done.stdout.splitlines() if line.startswith("JSON ")]
+    if done.returncode != 0 or not lines:
+        tail = (done.stderr or done.stdout).strip().splitlines()[-3:]
+        row("native cost", f"failed (exit {done.returncode}): {' | '.join(tail)}")
+        return
+    print(textwrap.indent("\n".join(line for line in done.stdout.splitlines() if not line.startswith("JSON ")),
+                          "    "))
+    r = json.loads(lines[-1][5:])
+    for line in done.stdout.splitlines():
+        if line.startswith("WARNING"):
+            note("cost_bench: " + line)
+    peak = r["flops_per_ns"]
+    note(f"machine peak: scalar mul+add {peak:.2f} Gflop/s (packed SSE2 {r['packed_flops_per_ns']:.2f}), "
+         f"sqrt {r['sqrt_per_ns']:.3f}/ns, div {r['div_per_ns']:.3f}/ns, dependent add {r['add_latency_ns']:.3f} ns")
+    note(f"work per evaluation at Table 1: {r['flops_per_eval']:.0f} flops + {r['sqrt_per_eval']:.0f} sqrt "
+         f"({r['sweeps_per_position']:.2f} fixed-point sweeps per position); replayed staged mix: "
+         f"{r['replay_flops_per_eval']:.0f} flops, {r['replay_newton_evals']} of {r['replay_evals']} "
+         f"evaluations needed Newton; cost only is {r['cost_ns'] / r['cost_limit_packed_ns']:.2f}x of the limit "
+         f"with every flop in a packed SSE2 pair ({r['cost_limit_packed_ns']:.0f} ns)")
+    for what, ours, limit in [
+        ("native cost only, prepared Sensor (ns/eval)", r["cost_ns"], r["cost_limit_ns"]),
+        ("native Sensor::new + cost (ns/eval)", r["new_cost_ns"], r["new_cost_limit_ns"]),
+        ("native Sensor::new + cost, staged-BSAS mix (ns/eval)", r["replay_ns"], r["replay_limit_ns"]),
+    ]:
+        ratio = ours / limit
+        row(what, f"{ours:.0f} ns", f"limit {limit:.0f} ns", f"{ratio:.2f}x", "<= 2x", ratio <= 2)
+    per_eval = r["calib_ms"] * 1e6 / r["calib_nfev"]
+    row("native staged BSAS calibration (Rust, no Python)", f"{r['calib_ms']:.2f} ms",
+        f"{r['calib_nfev']} evals", f"{per_eval:.0f} ns/eval", "")
+    row("native BSAS own overhead per evaluation", f"{r['bsas_overhead_ns']:.1f} ns", "", "", "")
+
+
+def bench_paper(quick: bool) -> None:
+    """Staged BSAS (the paper's protocol) against the same algorithm in plain numpy."""
+    print("paper's algorithm: staged BSAS, L1, Table 2, rounds=1", flush=True)
+    raw = paper_data()
+    preset = manufacturer_preset()
+    settings = dict(bc.PAPER_BSAS_SETTINGS)
+    if quick:
+        settings["max_iter"] = 20
+    optimizer = bc.Bsas(**settings)
+
+    def ours() -> Any:
+        return bc.calibrate_accelerometer(raw, procedure="staged", loss="l1", rounds=1, polish=False,
+                                          preset=preset, optimizer=optimizer, seed=1)
+
+    def peer() -> Any:
+        return numpy_bsas.calibrate_staged(raw, preset, seed=1, max_iter=settings["max_iter"])
+
+    ours()  # warm-up
+    (t_ours, r_ours), (t_peer, r_peer) = interleaved([ours, peer], 2 if quick else 3)
+    t_ours = min(t_ours, best_of(ours, 5)[0])  # ours is short: a few more runs against noise
+    _, l1_peer, nfev_peer = r_peer
+    ratio = t_peer / t_ours
+    row(f"staged BSAS calibration, 24 positions ({r_ours.nfev} vs {nfev_peer} evals)", fmt_time(t_ours),
+        f"numpy {fmt_time(t_peer)}", f"{ratio:.0f}x", ">= 200x", ratio >= 200)
+    row("  per evaluation", fmt_time(t_ours / r_ours.nfev), fmt_time(t_peer / nfev_peer),
+        f"{ratio:.0f}x", "")
+    note(f"final L1 cost: ours {r_ours.cost:.3e}, numpy {l1_peer:.3e} (different random streams); "
+         f"numpy and beetlecal cost at Table 1 differ by "
+         f"{abs(numpy_bsas.cost(bc.PAPER_TRUE_PARAMS.to_array(), raw) - bc.cost(bc.PAPER_TRUE_PARAMS, raw, G)):.1e}")
+
+
+def bench_scipy(quick: bool) -> None:
+    """The default calibration against scipy's least_squares on the same data and gauge."""
+    print("default calibration vs scipy least_squares", flush=True)
+    raw = paper_data(seed=11)
+
+    def ours() -> Any:
+        return bc.calibrate_accelerometer(raw, seed=3)
+
+    def peer() -> Any:
+        return ref.fit_least_squares(raw, G)
+
+    ours(), peer()  # warm-up (imports, first calls)
+    (t_ours, r_ours), (t_peer, r_peer) = interleaved([ours, peer], 3 if quick else 7)
+    ratio = t_peer / t_ours
+    row("default calibrate_accelerometer (joint BSAS + LM polish)", fmt_time(t_ours),
+        f"scipy {fmt_time(t_peer)}", f"{ratio:.1f}x", "faster (> 1x)", ratio > 1)
+    crlb = ref.crlb(r_ours.x, bc.positions(45), G, NOISE, gauge="preset")["std_invariants"]
+    diff = np.abs(np.asarray(r_ours.invariants) - np.asarray(r_peer["invariants"])) / crlb
+    worst = int(np.argmax(diff))
+    row("  answers: max |d invariant| / CRLB std", f"{diff.max():.1e}",
+        f"({bc.INVARIANT_NAMES[worst]})", "", "< 0.01", bool(diff.max() < 0.01))
+    note(f"L2 cost: ours {np.sum(r_ours.residuals ** 2):.6e}, scipy {r_peer['cost_l2']:.6e}; "
+         f"scipy nfev {r_peer['nfev']}, ours nfev {r_ours.nfev}")
+
+
+def bench_python_objective(quick: bool) -> None:
+    """Bsas.minimize on Python objectives: the optimizer's own overhead per call, and
+    vectorized=True."""
+    print("Python objectives through Bsas.minimize", flush=True)
+    dim = 10
+    max_iter = 30 if quick else 300
+    opt = bc.Bsas(max_iter=max_iter, seed=5)
+    x0 = np.full(dim, 0.5)
+
+    def trivial(x: np.ndarray) -> float:
+        return 0.0
+
+    nfev = opt.minimize(trivial, x0).nfev
+    x = np.array(x0)
+
+    def direct() -> None:
+        for _ in range(nfev):
+            trivial(x)
+
+    def through() -> Any:
+        return opt.minimize(trivial, x0)
+
+    repeats = 5 if quick else 9
+    (t_direct, _), (t_through, res) = interleaved([direct, through], repeats)
+    overhead = (t_through - t_direct) / res.nfev
+    row(f"minimize overhead per evaluation (trivial fun, {dim}-D, {res.nfev} evals)",
+        fmt_time(max(overhead, 0.0)), f"call {fmt_time(t_direct / nfev)}",
+        f"{t_through / t_direct:.1f}x the calls", "<= 1 us", overhead <= 1e-6)
+
+    def rastrigin(x: np.ndarray) -> Any:
+        return 10.0 * x.shape[-1] + np.sum(x * x - 10.0 * np.cos(2 * np.pi * x), axis=-1)
+
+    start = np.full(dim, 3.0)
+
+    def plain() -> Any:
+        return opt.minimize(rastrigin, start)
+
+    def vectorized() -> Any:
+        return opt.minimize(rastrigin, start, vectorized=True)
+
+    (t_plain, r_plain), (t_vec, r_vec) = interleaved([plain, vectorized], repeats)
+    same = bool(np.array_equal(r_plain.x, r_vec.x) and r_plain.fun == r_vec.fun)
+    speedup = t_plain / t_vec
+    row(f"vectorized=True, Rastrigin {dim}-D ({r_vec.nfev} evals)", fmt_time(t_vec),
+        f"one call per point {fmt_time(t_plain)}", f"{speedup:.1f}x", "faster (> 1x), same result",
+        speedup > 1 and same)
+    if not same:
+        note("vectorized=True gave a different result from vectorized=False with the same seed")
+
+
+_MEMORY_CHILD = """
+import json, os, resource, sys, tracemalloc
+import numpy as np
+import beetlecal as bc
+
+def resident_kib():
+    # The current resident set (Linux); elsewhere the peak (ru_maxrss), a high-water mark that
+    # freed memory can hide growth under (and that a forked child inherits from its parent).
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") // 1024
+    except (OSError, ValueError):
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+
+b = int(sys.argv[1])
+raw = bc.simulate_static(bc.PAPER_TRUE_PARAMS, bc.positions(45), noise=10e-6, seed=1)
+rng = np.random.default_rng(2)
+batch = raw[None, :, :] + rng.normal(0.0, 0.05, size=(b,) + raw.shape)
+bc.calibrate_accelerometer(batch[0], seed=0)  # warm-up: first-call allocations
+before = resident_kib()
+tracemalloc.start()
+results = bc.calibrate_many(batch, seed=0)
+current, peak = tracemalloc.get_traced_memory()
+tracemalloc.stop()
+after = resident_kib()
+print(json.dumps(dict(b=b, rss_kib=after - before, py_peak=peak, py_kept=current, n=len(results))))
+"""
+
+
+_BUSY_CHILD = """
+import sys, time
+start = time.perf_counter()
+x = 0
+for i in range(int(sys.argv[1])):
+    x += i
+print(time.perf_counter() - start)
+"""
+
+
+def parallel_capacity(loops: int) -> float:
+    """How much more CPU-bound work the machine does with 2 processes than with 1 right now:
+    2 t(1 alone) / t(2 together) (2.0 on 2 idle cores). A busy or throttled machine shows here
+    first, and bounds what any 2-worker speed-up can be."""
+    def run(k: int) -> float:
+        start = time.perf_counter()
+        procs = [subprocess.Popen([sys.executable, "-c", _BUSY_CHILD, str(loops)], stdout=subprocess.DEVNULL)
+                 for _ in range(k)]
+        for proc in procs:
+            proc.wait()
+        return time.perf_counter() - start
+    one = min(run(1) for _ in range(2))
+    two = min(run(2) for _ in range(2))
+    return 2 * one / two
+
+
+def bench_many(quick: bool) -> None:
+    """calibrate_many: speed-up on 2 cores, identical results, memory growth."""
+    print("calibrate_many", flush=True)
+    cores = os.cpu_count() or 1
+    b = 8 if quick else 64
+    raw = paper_data(seed=5)
+    rng = np.random.default_rng(9)
+    batch = raw[None, :, :] + rng.normal(0.0, 0.05, size=(b,) + raw.shape)
+    seeds = list(range(100, 100 + b))
+
+    def run(workers: Optional[int]) -> Callable[[], Any]:
+        return lambda: bc.calibrate_many(batch, seeds=seeds, workers=workers)
+
+    run(2)()  # warm-up
+    capacity = parallel_capacity(2_000_000 if quick else 10_000_000)
+    (t1, r1), (t2, r2), (td, rd) = interleaved([run(1), run(2), run(None)], 2 if quick else 3)
+    start_wall, start_cpu = time.perf_counter(), time.process_time()
+    run(2)()
+    busy = (time.process_time() - start_cpu) / (time.perf_counter() - start_wall)
+    same = all(np.array_equal(a.x, c.x) and np.array_equal(a.x, d.x) for a, c, d in zip(r1, r2, rd))
+    alone = bc.calibrate_accelerometer(batch[0], seed=seeds[0])
+    same = same and np.array_equal(alone.x, r1[0].x)
+    speedup = t1 / t2
+    row(f"calibrate_many b={b}: workers=2 vs workers=1", fmt_time(t2), f"workers=1 {fmt_time(t1)}",
+        f"{speedup:.2f}x", ">= 1.7x on 2 cores" if cores >= 2 else "(1 core: none)",
+        speedup >= 1.7 if cores >= 2 else None)
+    row("  workers=None (default) vs workers=1", fmt_time(td), "", f"{t1 / td:.2f}x", "")
+    row("  the machine now: 2 busy processes vs 1 (throughput)", f"{capacity:.2f}x", "",
+        f"CPU/wall with workers=2: {busy:.2f}", "2x on an idle 2-core machine")
+    row("  results identical (workers 1, 2, default, and alone)", "yes" if same else "NO", "", "",
+        "identical", same)
+
+    sizes = [10, 20, 40] if quick else [100, 200, 400]
+    rss, py_peak = [], []
+    for size in sizes:
+        done = subprocess.run([sys.executable, "-c", _MEMORY_CHILD, str(size)], capture_output=True,
+                              text=True, timeout=1800)
+        if done.returncode != 0:
+            row("calibrate_many memory", f"failed: {done.stderr.strip().splitlines()[-1:]}")
+            return
+        out = json.loads(done.stdout.strip().splitlines()[-1])
+        rss.append(max(out["rss_kib"], 1))
+        py_peak.append(out["py_peak"])
+    per_set = [p / s / 1024 for p, s in zip(py_peak, sizes)]
+    s_py = slope(sizes, py_peak)
+    row(f"calibrate_many memory, Python side (tracemalloc peak), b={sizes}",
+        " / ".join(f"{p / 2**20:.2f}" for p in py_peak) + " MiB", f"{np.mean(per_set):.1f} KiB per data set",
+        f"slope {s_py:.2f}", "linear (slope ~1)", 0.8 <= s_py <= 1.2)
+    s_rss = slope(sizes, rss)
+    per_set_rss = np.polyfit(sizes, rss, 1)[0]
+    resolved = max(rss) >= 4096  # below a few MiB, allocator retention (worker arenas) blurs it
+    row(f"  process resident-set growth, b={sizes}", " / ".join(f"{r / 1024:.1f}" for r in rss) + " MiB",
+        f"{per_set_rss:.1f} KiB per data set", f"slope {s_rss:.2f}" if resolved else "below resolution",
+        "linear (slope ~1)", (0.8 <= s_rss <= 1.2) if resolved else None)
+
+
+def bench_growth(quick: bool) -> None:
+    """Time per calibration against positions and against the iteration budget."""
+    print("cost growth", flush=True)
+    repeats = [1, 4, 16] if quick else [1, 10, 100]
+    n_list, t_list = [], []
+    for r in repeats:
+        raw = paper_data(seed=13, n_repeat=r)
+        t, _ = best_of(lambda: bc.calibrate_accelerometer(raw, seed=2), 2 if quick else 3)
+        n_list.append(raw.shape[0])
+        t_list.append(t)
+    s = slope(n_list, t_list)
+    per_n, fixed = np.polyfit(n_list, t_list, 1)
+    row(f"default calibration time vs positions n={n_list}", " / ".join(fmt_time(t) for t in t_list),
+        f"t = {fmt_time(max(fixed, 0.0))} + {fmt_time(per_n)}/position", f"slope {s:.2f}", "~1 (0.8-1.2)",
+        0.8 <= s <= 1.2)
+    raw = paper_data(seed=13)
+    iters = [25, 50, 100] if quick else [100, 200, 400, 800]
+    t_list = []
+    for k in iters:
+        optimizer = bc.Bsas(**{**bc.PAPER_BSAS_SETTINGS, "max_iter": k})
+        t, _ = best_of(lambda: bc.calibrate_accelerometer(raw, optimizer=optimizer, polish=False, seed=2),
+                       2 if quick else 3)
+        t_list.append(t)
+    s = slope(iters, t_list)
+    per_iter, fixed = np.polyfit(iters, t_list, 1)
+    row(f"joint BSAS search time vs max_iter={iters} (no polish)", " / ".join(fmt_time(t) for t in t_list),
+        f"t = {fmt_time(fixed)} + {fmt_time(per_iter)}/iteration", f"slope {s:.2f}", "~1 (0.8-1.2)",
+        0.8 <= s <= 1.2)
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+def machine_line() -> str:
+    cores = os.cpu_count()
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except AttributeError:
+        usable = cores
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        load = "load average " + " ".join(f"{v:.2f}" for v in os.getloadavg())
+    except OSError:
+        load = "load average unknown"
+    return (f"machine: {cores} logical cores ({usable} usable), {model}; {load}; "
+            f"Python {platform.python_version()}, numpy {np.__version__}, beetlecal {getattr(bc, '__version__', '?')}")
+
+
+def print_table() -> None:
+    headers = ("what", "ours", "peer", "ratio", "target", "met")
+    cells = [(r.what, r.ours, r.peer, r.ratio, r.target,
+              "" if r.met is None else ("yes" if r.met else "NO")) for r in ROWS]
+    widths = [max(len(h), *(len(c[i]) for c in cells)) for i, h in enumerate(headers)]
+    line = " | ".join(h.ljust(w) for h, w in zip(headers, widths))
+    print()
+    print(line)
+    print("-+-".join("-" * w for w in widths))
+    for c in cells:
+        print(" | ".join(v.ljust(w) for v, w in zip(c, widths)))
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="a small version (a few seconds), for CI")
+    native = parser.add_mutually_exclusive_group()
+    native.add_argument("--native", dest="native", action="store_const", const="run", default="auto",
+                        help="always run the Rust example (cargo run --release; also with --quick)")
+    native.add_argument("--no-native", dest="native", action="store_const", const="skip",
+                        help="skip the Rust example")
+    parser.add_argument("--only", nargs="*", default=None,
+                        choices=["native", "paper", "scipy", "python", "many", "growth"],
+                        help="run only these sections")
+    args = parser.parse_args(argv)
+    header = machine_line()
+    print(header, flush=True)
+    sections = [
+        ("native", lambda: bench_native(args.quick, args.native)),
+        ("paper", lambda: bench_paper(args.quick)),
+        ("scipy", lambda: bench_scipy(args.quick)),
+        ("python", lambda: bench_python_objective(args.quick)),
+        ("many", lambda: bench_many(args.quick)),
+        ("growth", lambda: bench_growth(args.quick)),
+    ]
+    start = time.perf_counter()
+    for name, fn in sections:
+        if args.only is None or name in args.only:
+            fn()
+    print_table()
+    print()
+    print(header)
+    for text in NOTES:
+        print(f"- {text}")
+    print(f"({'quick' if args.quick else 'full'} run, {time.perf_counter() - start:.1f} s; timings are the best "
+          f"of several runs; 'met' is informative only: this script never fails on a number)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1065 @@
+//! Native speed of the calibration cost (Eq. 12-13) against the machine's arithmetic limit.
+//!
+//! ```text
+//! cargo run --release --example cost_bench              # full run, human-readable
+//! cargo run --release --example cost_bench -- --quick   # a short run (CI)
+//! cargo run --release --example cost_bench -- --json    # adds one `JSON {...}` line (bench.py)
+//! cargo run --release --example cost_bench -- --profile calib 20   # one workload only, for
+//!     valgrind --tool=callgrind (also: `cost`, `new`, `replay`)
+//! ```
+//!
+//! What it measures, on the 24 positions of Sec. 3.3 simulated with the paper's Table 1 sensor
+//! and 10 micro-g of noise:
+//! - `cost only`: `model::cost` with a prepared `Sensor` (the 24 exact inverses and the L1 sum);
+//! - `Sensor::new + cost`: what the optimizer pays per evaluation (`calib::Fit::cost` builds a
+//!   `Sensor` for every point), at the true parameters;
+//! - `replay`: the same on the 36 004 parameter sets that the paper's staged BSAS really
+//!   evaluates (recorded from a run), so the mix of easy and hard inverses is the real one;
+//! - the whole staged BSAS run (`calib::calibrate`, L1, rounds 1, no polish) per evaluation;
+//! - the optimizer's own overhead per evaluation (BSAS on a trivial objective);
+//! - the machine: peak scalar add+mul throughput, dependent-add latency, sqrt and div throughput.
+//!
+//! # Floating-point operations per evaluation, counted from the code
+//!
+//! Useful arithmetic only (a sum of three products is 3 mul + 2 add; loads, compares, `abs`
+//! and `is_finite` are not counted), as of commit a828216. `model::cost` takes the rows four at
+//! a time through `Sensor::norms_of_four` (three fixed-point sweeps for four rows in lanes,
+//! then the stopping test) and finishes the lanes that have not converged, and the last n mod 4
+//! rows, with the per-row `Sensor::inverse`.
+//!
+//! `norms_of_four`, per group of four rows:
+//!
+//! | step                                              | mul | add/sub | sqrt |
+//! |---------------------------------------------------|-----|---------|------|
+//! | `linear = raw - kb` (4 lanes)                     |     |   12    |      |
+//! | `a = m_inv * linear` (4 lanes)                    | 36  |   24    |      |
+//! | per lane-sweep: `q = linear - k2 a a`             |  6  |    3    |      |
+//! | per lane-sweep: `next = m_inv q`                  |  9  |    6    |      |
+//! | per lane-sweep: `change = sum (next - a)^2`       |  3  |    5    |      |
+//! | per lane: `|a|^2`, `TOL^2 |a|^2`, `4 c`           |  5  |    2    |      |
+//! | per lane where `4 c <= p`: `4 c c`, `tol p`       |  2  |         |      |
+//! | per lane: `sqrt`, `norm - g`, `total += |e|`      |     |    2    |  1   |
+//!
+//! = 72 + 32 per lane-sweep + 9 per lane (+ 2 per passed ratio test) flops: 500 per group
+//! with 3 sweeps, 125 per row, 3000 flops and 24 sqrt per evaluation of 24 positions. The
+//! three sweeps are done whatever K2 is: with K2 = 0 (all stages before K2 is searched, from a
+//! preset without K2) one would do, as `Sensor::inverse` knows (its change is exactly 0).
+//!
+//! `Sensor::inverse`, per row, with `s` sweeps: `linear = n - kb` 3, `a = m_inv linear` 15;
+//! per sweep `a .* a`, `k2 .* _`, `linear - _` 9, `m_inv _` 15, `next - a` 3, `|next-a|^2` and
+//! `|a|^2` 10, `TOL^2 |a|^2` and `4 c` 2 = 39 (+ 2 where the ratio test passes); `|a| - g` and
+//! the sum 7, 1 sqrt: 25 + 39 s flops. Newton (after 8 sweeps): about 85 flops per iteration.
+//!
+//! The example counts the work of every evaluation with a replica of this code (compared bit
+//! for bit with `model::cost`: a mismatch is printed as a WARNING and means src/model changed,
+//! so the replica and this count must follow it).
+//!
+//! `Sensor::new` (src/model/sensor.rs, src/model/params.rs): `validate` (15 finiteness checks,
+//! 3 zero tests, the 3x3 determinant: 9 mul + 5 add), a second `misalignment()`,
+//! `diag(K) * Ta` as a full 3x3 product (27 mul + 18 add, where 9 mul would do), nalgebra's
+//! 3x3 `try_inverse` (18 mul + 11 add/sub + 9 div, one division per entry) and `kb` (3 mul):
+//! 57 mul, 34 add, 9 div. `Fit::theta` adds one mul + add per basis entry (15 for the staged
+//! basis), not counted in the `Sensor::new + cost` row, counted in the replay row.
+//!
+//! The arithmetic limit printed is flops / (peak scalar flop rate) + sqrt / (peak sqrt rate)
+//! (+ div / (peak div rate) for `Sensor::new`): what the counted operations cost if the FP units
+//! were kept busy every cycle. The build uses the default x86-64 target (SSE2, no FMA), so the
+//! peak is measured with separate `mulsd` and `addsd` chains.
+
+use beetlecal::calib::{self, CostObjective, Fit, Gauge, Group, Procedure, Settings};
+use beetlecal::model::{self, Loss, Params, Sensor, SimulationSettings, N_PARAMS};
+use beetlecal::optim::{self, Bsas, BsasSettings, FnObjective, Objective, SearchSpace};
+use nalgebra::{Matrix3, Vector3};
+use std::cell::Cell;
+use std::hint::black_box;
+use std::time::Instant;
+
+/// Table 1 of the paper (the simulation's true sensor), in Table 1 order.
+const TRUE_THETA: [f64; N_PARAMS] = [
+    -734.949141,
+    -738.738914,
+    -714.409875,
+    0.00654668,
+    -0.04285332,
+    0.01471738,
+    0.00050230,
+    0.00068317,
+    -0.00048500,
+    -0.00035363,
+    0.00023193,
+    -0.00003365,
+    0.003654,
+    0.000644,
+    -0.002654,
+];
+
+const G: f64 = 9.80665;
+
+/// The "manufacturer's table" that the field calibration starts from (Sec. 4.1 presets the
+/// parameters with the turntable calibration): Table 1 with the scale factors off by 5e-4 of
+/// themselves, the biases by 5e-3 m/s^2, the misalignment halved and no K2. benchmarks/bench.py
+/// uses the same preset (`manufacturer_preset`).
+fn manufacturer_preset() -> [f64; N_PARAMS] {
+    let mut p = TRUE_THETA;
+    let signs = [1.0, -1.0, 1.0];
+    for j in 0..3 {
+        p[j] *= 1.0 + 5e-4 * signs[j];
+        p[3 + j] += 5e-3 * signs[j];
+        p[12 + j] = 0.0;
+    }
+    for s in &mut p[6..12] {
+        *s *= 0.5;
+    }
+    p
+}
+
+// ---------------------------------------------------------------------------------------------
+// The machine's arithmetic rates.
+
+/// Workloads timed round-robin: each round runs every workload once, and each keeps its best
+/// time, so a change of load on the machine (another process, a throttled virtual CPU) hits
+/// the machine's peak and the code measured against it alike.
+struct Timer<'a> {
+    entries: Vec<Entry<'a>>,
+}
+
+struct Entry<'a> {
+    /// Units of work per run (flops, evaluations, ...): the result is ns per unit.
+    units: f64,
+    body: Box<dyn FnMut() + 'a>,
+    best_ns: f64,
+}
+
+impl<'a> Timer<'a> {
+    fn new() -> Self {
+        Timer {
+            entries: Vec::new(),
+        }
+    }
+
+    /// Registers a workload; returns its index.
+    fn add(&mut self, units: f64, body: impl FnMut() + 'a) -> usize {
+        self.entries.push(Entry {
+            units,
+            body: Box::new(body),
+            best_ns: f64::INFINITY,
+        });
+        self.entries.len() - 1
+    }
+
+    fn run(&mut self, rounds: usize) {
+        for _ in 0..rounds {
+            for entry in &mut self.entries {
+                let start = Instant::now();
+                (entry.body)();
+                let ns = start.elapsed().as_nanos() as f64;
+                entry.best_ns = entry.best_ns.min(ns);
+            }
+        }
+    }
+
+    /// Best ns per unit of workload `i`.
+    fn ns(&self, i: usize) -> f64 {
+        self.entries[i].best_ns / self.entries[i].units
+    }
+}
+
+/// 6 independent `mulsd` chains and 6 independent `addsd` chains: 12 flops per loop trip, enough
+/// chains to cover a 3-4 cycle latency on 2 multiply and 2 add pipes.
+#[cfg(target_arch = "x86_64")]
+fn peak_mul_add(iters: u64) -> f64 {
+    use std::arch::asm;
+    let (m, c) = (black_box(1.0 - 1e-12), black_box(1e-9));
+    let (mut m0, mut m1, mut m2, mut m3, mut m4, mut m5) = (1.0f64, 1.1, 1.2, 1.3, 1.4, 1.5);
+    let (mut a0, mut a1, mut a2, mut a3, mut a4, mut a5) = (1.0f64, 1.1, 1.2, 1.3, 1.4, 1.5);
+    // SAFETY: register-only arithmetic, no memory or stack access.
+    unsafe {
+        asm!(
+            "2:",
+            "mulsd {m0}, {m}",
+            "addsd {a0}, {c}",
+            "mulsd {m1}, {m}",
+            "addsd {a1}, {c}",
+            "mulsd {m2}, {m}",
+            "addsd {a2}, {c}",
+            "mulsd {m3}, {m}",
+            "addsd {a3}, {c}",
+            "mulsd {m4}, {m}",
+            "addsd {a4}, {c}",
+            "mulsd {m5}, {m}",
+            "addsd {a5}, {c}",
+            "dec {n}",
+            "jnz 2b",
+            n = inout(reg) iters => _,
+            m = in(xmm_reg) m,
+            c = in(xmm_reg) c,
+            m0 = inout(xmm_reg) m0, m1 = inout(xmm_reg) m1, m2 = inout(xmm_reg) m2,
+            m3 = inout(xmm_reg) m3, m4 = inout(xmm_reg) m4, m5 = inout(xmm_reg) m5,
+            a0 = inout(xmm_reg) a0, a1 = inout(xmm_reg) a1, a2 = inout(xmm_reg) a2,
+            a3 = inout(xmm_reg) a3, a4 = inout(xmm_reg) a4, a5 = inout(xmm_reg) a5,
+            options(nomem, nostack),
+        );
+    }
+    m0 + m1 + m2 + m3 + m4 + m5 + a0 + a1 + a2 + a3 + a4 + a5
+}
+
+/// The same with packed SSE2 `mulpd`/`addpd` (2 flops each): what the compiler gets where it
+/// pairs the x and y components of nalgebra's 3-vectors (it does, in places).
+#[cfg(target_arch = "x86_64")]
+fn peak_packed(iters: u64) -> f64 {
+    use std::arch::asm;
+    let (mut m0, mut m1, mut m2, mut m3, mut m4, mut m5) = (1.0f64, 1.1, 1.2, 1.3, 1.4, 1.5);
+    let (mut a0, mut a1, mut a2, mut a3, mut a4, mut a5) = (1.0f64, 1.1, 1.2, 1.3, 1.4, 1.5);
+    let (m, c) = (black_box(1.0 - 1e-12), black_box(1e-9));
+    // SAFETY: register-only arithmetic, no memory or stack access.
+    unsafe {
+        asm!(
+            "unpcklpd {m}, {m}",
+            "unpcklpd {c}, {c}",
+            "2:",
+            "mulpd {m0}, {m}",
+            "addpd {a0}, {c}",
+            "mulpd {m1}, {m}",
+            "addpd {a1}, {c}",
+            "mulpd {m2}, {m}",
+            "addpd {a2}, {c}",
+            "mulpd {m3}, {m}",
+            "addpd {a3}, {c}",
+            "mulpd {m4}, {m}",
+            "addpd {a4}, {c}",
+            "mulpd {m5}, {m}",
+            "addpd {a5}, {c}",
+            "dec {n}",
+            "jnz 2b",
+            n = inout(reg) iters => _,
+            m = inout(xmm_reg) m => _,
+            c = inout(xmm_reg) c => _,
+            m0 = inout(xmm_reg) m0, m1 = inout(xmm_reg) m1, m2 = inout(xmm_reg) m2,
+            m3 = inout(xmm_reg) m3, m4 = inout(xmm_reg) m4, m5 = inout(xmm_reg) m5,
+            a0 = inout(xmm_reg) a0, a1 = inout(xmm_reg) a1, a2 = inout(xmm_reg) a2,
+            a3 = inout(xmm_reg) a3, a4 = inout(xmm_reg) a4, a5 = inout(xmm_reg) a5,
+            options(nomem, nostack),
+        );
+    }
+    m0 + m1 + m2 + m3 + m4 + m5 + a0 + a1 + a2 + a3 + a4 + a5
+}
+
+/// One dependent `addsd` chain: the add latency.
+#[cfg(target_arch = "x86_64")]
+fn dependent_add(iters: u64) -> f64 {
+    use std::arch::asm;
+    let c = black_box(1e-9);
+    let mut a = 1.0f64;
+    // SAFETY: register-only arithmetic.
+    unsafe {
+        asm!(
+            "2:",
+            "addsd {a}, {c}",
+            "dec {n}",
+            "jnz 2b",
+            n = inout(reg) iters => _,
+            c = in(xmm_reg) c,
+            a = inout(xmm_reg) a,
+            options(nomem, nostack),
+        );
+    }
+    a
+}
+
+/// 8 independent `sqrtsd` chains (8 square roots per trip).
+#[cfg(target_arch = "x86_64")]
+fn peak_sqrt(iters: u64) -> f64 {
+    use std::arch::asm;
+    let (mut x0, mut x1, mut x2, mut x3) = (2.0f64, 3.0, 4.0, 5.0);
+    let (mut x4, mut x5, mut x6, mut x7) = (6.0f64, 7.0, 8.0, 9.0);
+    // SAFETY: register-only arithmetic.
+    unsafe {
+        asm!(
+            "2:",
+            "sqrtsd {x0}, {x0}",
+            "sqrtsd {x1}, {x1}",
+            "sqrtsd {x2}, {x2}",
+            "sqrtsd {x3}, {x3}",
+            "sqrtsd {x4}, {x4}",
+            "sqrtsd {x5}, {x5}",
+            "sqrtsd {x6}, {x6}",
+            "sqrtsd {x7}, {x7}",
+            "dec {n}",
+            "jnz 2b",
+            n = inout(reg) iters => _,
+            x0 = inout(xmm_reg) x0, x1 = inout(xmm_reg) x1, x2 = inout(xmm_reg) x2,
+            x3 = inout(xmm_reg) x3, x4 = inout(xmm_reg) x4, x5 = inout(xmm_reg) x5,
+            x6 = inout(xmm_reg) x6, x7 = inout(xmm_reg) x7,
+            options(nomem, nostack),
+        );
+    }
+    x0 + x1 + x2 + x3 + x4 + x5 + x6 + x7
+}
+
+/// 8 independent `divsd` chains (8 divisions per trip).
+#[cfg(target_arch = "x86_64")]
+fn peak_div(iters: u64) -> f64 {
+    use std::arch::asm;
+    let d = black_box(1.0 + 1e-12);
+    let (mut x0, mut x1, mut x2, mut x3) = (2.0f64, 3.0, 4.0, 5.0);
+    let (mut x4, mut x5, mut x6, mut x7) = (6.0f64, 7.0, 8.0, 9.0);
+    // SAFETY: register-only arithmetic.
+    unsafe {
+        asm!(
+            "2:",
+            "divsd {x0}, {d}",
+            "divsd {x1}, {d}",
+            "divsd {x2}, {d}",
+            "divsd {x3}, {d}",
+            "divsd {x4}, {d}",
+            "divsd {x5}, {d}",
+            "divsd {x6}, {d}",
+            "divsd {x7}, {d}",
+            "dec {n}",
+            "jnz 2b",
+            n = inout(reg) iters => _,
+            d = in(xmm_reg) d,
+            x0 = inout(xmm_reg) x0, x1 = inout(xmm_reg) x1, x2 = inout(xmm_reg) x2,
+            x3 = inout(xmm_reg) x3, x4 = inout(xmm_reg) x4, x5 = inout(xmm_reg) x5,
+            x6 = inout(xmm_reg) x6, x7 = inout(xmm_reg) x7,
+            options(nomem, nostack),
+        );
+    }
+    x0 + x1 + x2 + x3 + x4 + x5 + x6 + x7
+}
+
+// Portable stand-ins (the compiler may vectorise them: they are an upper bound of the time).
+#[cfg(not(target_arch = "x86_64"))]
+fn peak_mul_add(iters: u64) -> f64 {
+    let (m, c) = (black_box(1.0 - 1e-12), black_box(1e-9));
+    let mut x = [1.0f64, 1.1, 1.2, 1.3, 1.4, 1.5];
+    let mut y = x;
+    for _ in 0..iters {
+        for k in 0..6 {
+            x[k] *= m;
+            y[k] += c;
+        }
+        x = black_box(x);
+    }
+    x.iter().chain(&y).sum()
+}
+#[cfg(not(target_arch = "x86_64"))]
+fn peak_packed(iters: u64) -> f64 {
+    peak_mul_add(iters)
+}
+#[cfg(not(target_arch = "x86_64"))]
+fn dependent_add(iters: u64) -> f64 {
+    let c = black_box(1e-9);
+    let mut a = 1.0;
+    for _ in 0..iters {
+        a = black_box(a + c);
+    }
+    a
+}
+#[cfg(not(target_arch = "x86_64"))]
+fn peak_sqrt(iters: u64) -> f64 {
+    let mut x = [2.0f64, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0];
+    for _ in 0..iters {
+        x.iter_mut().for_each(|v| *v = v.sqrt());
+        x = black_box(x);
+    }
+    x.iter().sum()
+}
+#[cfg(not(target_arch = "x86_64"))]
+fn peak_div(iters: u64) -> f64 {
+    let d = black_box(1.0 + 1e-12);
+    let mut x = [2.0f64, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0];
+    for _ in 0..iters {
+        x.iter_mut().for_each(|v| *v /= d);
+        x = black_box(x);
+    }
+    x.iter().sum()
+}
+
+// ---------------------------------------------------------------------------------------------
+// A replica of Sensor::inverse that counts its work (same operations in the same order, so the
+// same bits; checked against model::cost).
+
+/// What one evaluation did.
+#[derive(Debug, Clone, Copy, Default)]
+struct Work {
+    /// Rows (positions) evaluated.
+    rows: usize,
+    /// Rows that went through the per-row `Sensor::inverse`, and its sweeps.
+    positions: usize,
+    sweeps: usize,
+    newton_iterations: usize,
+    /// Sweeps whose ratio test 4 c_k <= c_(k-1) passed (two more flops for the error test).
+    ratio_tests: usize,
+    /// Groups of four rows through `norms_of_four`, their lane-sweeps (3 per lane), and the
+    /// lanes that converged there (one sqrt each).
+    groups: usize,
+    lane_sweeps: usize,
+    lane_sqrts: usize,
+    /// Positions where the fixed point did not converge in 8 sweeps (Newton was used).
+    newton_positions: usize,
+    /// Sensor::new refused the parameters (cost +inf without any inverse).
+    invalid: bool,
+    /// A position could not be inverted (cost +inf).
+    failed: bool,
+}
+
+impl Work {
+    /// Fixed-point sweeps per row, in lanes and per row.
+    fn sweeps_per_row(&self) -> f64 {
+        (self.lane_sweeps + self.sweeps) as f64 / self.rows.max(1) as f64
+    }
+
+    /// Share of the rows that needed the per-row inverse.
+    fn per_row_share(&self) -> f64 {
+        self.positions as f64 / self.rows.max(1) as f64
+    }
+
+    fn add(&mut self, other: &Work) {
+        self.rows += other.rows;
+        self.positions += other.positions;
+        self.sweeps += other.sweeps;
+        self.ratio_tests += other.ratio_tests;
+        self.groups += other.groups;
+        self.lane_sweeps += other.lane_sweeps;
+        self.lane_sqrts += other.lane_sqrts;
+        self.newton_iterations += other.newton_iterations;
+        self.newton_positions += other.newton_positions;
+    }
+}
+
+/// Whether `Sensor::norms_of_four` stops after its first sweep when all four changes are exactly
+/// 0 (K2 = 0). Not in commit a828216; flip it if src/model/sensor.rs gains that early exit.
+const STOP_AFTER_EXACT_FIRST_SWEEP: bool = false;
+
+struct Replica {
+    kb: Vector3<f64>,
+    k2: Vector3<f64>,
+    m: Matrix3<f64>,
+    m_inv: Matrix3<f64>,
+}
+
+impl Replica {
+    fn new(theta: &[f64; N_PARAMS]) -> Option<Self> {
+        let params = Params(*theta);
+        params.validate().ok()?;
+        let k = Vector3::from(params.scale());
+        let m = Matrix3::from_diagonal(&k) * params.misalignment();
+        Some(Replica {
+            kb: k.component_mul(&Vector3::from(params.bias())),
+            k2: Vector3::from(params.nonlinear()),
+            m,
+            m_inv: m.try_inverse()?,
+        })
+    }
+
+    fn forward(&self, a: &Vector3<f64>) -> Vector3<f64> {
+        self.m * a + self.kb + self.k2.component_mul(&a.component_mul(a))
+    }
+
+    fn inverse(&self, n: &Vector3<f64>, work: &mut Work) -> Option<Vector3<f64>> {
+        const TOL: f64 = 1e-14;
+        let linear = n - self.kb;
+        let mut a = self.m_inv * linear;
+        let mut previous = 0.0;
+        for _ in 0..8 {
+            work.sweeps += 1;
+            let next = self.m_inv * (linear - self.k2.component_mul(&a.component_mul(&a)));
+            let change = (next - a).norm_squared();
+            a = next;
+            let tolerance = TOL * TOL * a.norm_squared();
+            if change != 0.0 && 4.0 * change <= previous {
+                work.ratio_tests += 1;
+            }
+            if change == 0.0
+                || (4.0 * change <= previous && 4.0 * change * change <= tolerance * previous)
+            {
+                return Some(a);
+            }
+            if !change.is_finite() {
+                break;
+            }
+            previous = change;
+        }
+        work.newton_positions += 1;
+        let mut a = self.m_inv * linear;
+        for _ in 0..60 {
+            work.newton_iterations += 1;
+            let f = self.forward(&a) - n;
+            let jac = self.m + Matrix3::from_diagonal(&(2.0 * self.k2.component_mul(&a)));
+            let delta = jac.lu().solve(&f)?;
+            a -= delta;
+            if !a.iter().all(|v| v.is_finite()) {
+                return None;
+            }
+            if delta.norm() <= TOL * a.norm() || delta.norm() == 0.0 {
+                return Some(a);
+            }
+        }
+        None
+    }
+
+    /// `Sensor::norms_of_four` (commit a828216): three sweeps for four rows in lanes, the
+    /// stopping test after the third; NaN for a lane that has not converged.
+    fn norms_of_four(&self, raw: &[f64], work: &mut Work) -> [f64; 4] {
+        const TOL: f64 = 1e-14;
+        work.groups += 1;
+        let m = &self.m_inv;
+        let (kb, k2) = (&self.kb, &self.k2);
+        let mut linear = [[0.0; 4]; 3];
+        for l in 0..4 {
+            for c in 0..3 {
+                linear[c][l] = raw[3 * l + c] - kb[c];
+            }
+        }
+        let mut a = [[0.0; 4]; 3];
+        for l in 0..4 {
+            for r in 0..3 {
+                a[r][l] =
+                    m[(r, 0)] * linear[0][l] + m[(r, 1)] * linear[1][l] + m[(r, 2)] * linear[2][l];
+            }
+        }
+        let (mut change, mut previous) = ([0.0; 4], [0.0; 4]);
+        for sweep in 0..3 {
+            for l in 0..4 {
+                work.lane_sweeps += 1;
+                let q: [f64; 3] = std::array::from_fn(|c| linear[c][l] - k2[c] * a[c][l] * a[c][l]);
+                let next: [f64; 3] =
+                    std::array::from_fn(|r| m[(r, 0)] * q[0] + m[(r, 1)] * q[1] + m[(r, 2)] * q[2]);
+                previous[l] = change[l];
+                change[l] = (0..3)
+                    .map(|r| (next[r] - a[r][l]) * (next[r] - a[r][l]))
+                    .sum();
+                for r in 0..3 {
+                    a[r][l] = next[r];
+                }
+            }
+            if STOP_AFTER_EXACT_FIRST_SWEEP && sweep == 0 && change.iter().all(|&c| c == 0.0) {
+                break;
+            }
+        }
+        std::array::from_fn(|l| {
+            let squared = a[0][l] * a[0][l] + a[1][l] * a[1][l] + a[2][l] * a[2][l];
+            let tolerance = TOL * TOL * squared;
+            let (c, p) = (change[l], previous[l]);
+            if c != 0.0 && 4.0 * c <= p {
+                work.ratio_tests += 1;
+            }
+            if c == 0.0 || (4.0 * c <= p && 4.0 * c * c <= tolerance * p) {
+                work.lane_sqrts += 1;
+                squared.sqrt()
+            } else {
+                f64::NAN
+            }
+        })
+    }
+
+    /// `model::cost` (commit a828216): rows four at a time, the unconverged ones and the last
+    /// n mod 4 through the per-row inverse.
+    fn cost(&self, raw: &[f64], work: &mut Work) -> f64 {
+        let n = raw.len() / 3;
+        work.rows += n;
+        let mut total = 0.0;
+        let norm_of = |i: usize, work: &mut Work| {
+            work.positions += 1;
+            let r = &raw[3 * i..3 * i + 3];
+            self.inverse(&Vector3::new(r[0], r[1], r[2]), work)
+                .map(|a| a.norm())
+        };
+        for start in (0..n - n % 4).step_by(4) {
+            let norms = self.norms_of_four(&raw[3 * start..3 * start + 12], work);
+            for (l, &norm) in norms.iter().enumerate() {
+                let found = if norm.is_nan() {
+                    norm_of(start + l, work)
+                } else {
+                    Some(norm)
+                };
+                match found {
+                    Some(norm) => total += (norm - G).abs(),
+                    None => {
+                        work.failed = true;
+                        return f64::INFINITY;
+                    }
+                }
+            }
+        }
+        for i in n - n % 4..n {
+            match norm_of(i, work) {
+                Some(norm) => total += (norm - G).abs(),
+                None => {
+                    work.failed = true;
+                    return f64::INFINITY;
+                }
+            }
+        }
+        total
+    }
+}
+
+/// The replica's L1 cost at theta and what it did.
+fn replica_cost(theta: &[f64; N_PARAMS], raw: &[f64]) -> (f64, Work) {
+    let mut work = Work::default();
+    match Replica::new(theta) {
+        Some(r) => (r.cost(raw, &mut work), work),
+        None => {
+            work.invalid = true;
+            (f64::INFINITY, work)
+        }
+    }
+}
+
+/// The library's L1 cost at theta, as `calib::Fit::cost` computes it.
+fn library_cost(theta: &[f64; N_PARAMS], raw: &[f64]) -> f64 {
+    Sensor::new(Params(*theta)).map_or(f64::INFINITY, |s| model::cost(&s, raw, G, Loss::L1))
+}
+
+/// Flops of one evaluation counted from the code (see the module docs).
+fn flops(work: &Work) -> f64 {
+    // Rows through the per-row inverse, and groups through norms_of_four (module docs).
+    let inverse = 25.0 * work.positions as f64
+        + 39.0 * work.sweeps as f64
+        + 2.0 * work.ratio_tests as f64
+        + 72.0 * work.groups as f64
+        + 32.0 * work.lane_sweeps as f64
+        + 9.0 * 4.0 * work.groups as f64;
+    // A Newton iteration: forward (21), - n (3), the Jacobian (3 mul + 9 add), a 3x3 LU with
+    // partial pivoting and its solve (~ 14 mul/add + 3 div + 15), a -= delta (3), three norms
+    // (15) and a mul: about 85; the 8 failed sweeps before it are already in `sweeps`.
+    inverse + 85.0 * work.newton_iterations as f64
+}
+
+fn sqrts(work: &Work) -> f64 {
+    (work.positions + work.lane_sqrts + 3 * work.newton_iterations) as f64
+}
+
+// ---------------------------------------------------------------------------------------------
+// Recording the parameter sets that the staged BSAS evaluates.
+
+struct Recording<'a, 'b> {
+    inner: CostObjective<'a>,
+    thetas: &'b mut Vec<[f64; N_PARAMS]>,
+}
+
+impl Objective for Recording<'_, '_> {
+    fn evaluate(
+        &mut self,
+        points: &[f64],
+        dim: usize,
+        values: &mut [f64],
+    ) -> beetlecal::Result<()> {
+        let mut z = self.inner.z.clone();
+        for p in points.chunks_exact(dim) {
+            for (&c, &x) in self.inner.active.iter().zip(p) {
+                z[c] = x;
+            }
+            self.thetas.push(self.inner.fit.theta(&z));
+        }
+        self.inner.evaluate(points, dim, values)
+    }
+}
+
+/// The seed of optimizer run `index` of a calibration seeded by `seed`: a copy of the private
+/// `stage_seed` of src/calib/mod.rs (SplitMix64's finaliser), so that the recorded run is the
+/// very run that `calib::calibrate` does (checked: the recorded final cost equals its cost).
+fn stage_seed(seed: u64, index: u64) -> u64 {
+    let mut x = seed.wrapping_add(index.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    x ^ (x >> 31)
+}
+
+/// The paper's staged procedure (rounds 1, L1, Table 2 BSAS, preset gauge), as
+/// `calib::calibrate` runs it, recording every parameter set evaluated.
+fn record_staged(raw: &[f64], preset: &[f64; N_PARAMS], seed: u64) -> Vec<[f64; N_PARAMS]> {
+    let basis = calib::Basis::new(Gauge::Preset, &[false; N_PARAMS]);
+    let fit = Fit {
+        raw,
+        g: G,
+        theta0: *preset,
+        basis: &basis,
+    };
+    let bsas = paper_bsas();
+    let mut z = vec![0.0; basis.len()];
+    let mut thetas = Vec::new();
+    for (stage, group) in Group::STAGES.iter().enumerate() {
+        let active = basis.group_columns(*group);
+        let x0: Vec<f64> = active.iter().map(|&c| z[c]).collect();
+        let space = SearchSpace::new(&x0).expect("finite start");
+        let mut objective = Recording {
+            inner: CostObjective {
+                fit: fit.clone(),
+                loss: Loss::L1,
+                active: active.clone(),
+                z: z.clone(),
+            },
+            thetas: &mut thetas,
+        };
+        let found = optim::minimize(
+            &bsas,
+            &space,
+            &mut objective,
+            &mut (),
+            None,
+            stage_seed(seed, stage as u64),
+        )
+        .expect("the staged search runs");
+        for (&c, &x) in active.iter().zip(&found.x) {
+            z[c] = x;
+        }
+    }
+    let ours = library_cost(&fit.theta(&z), raw);
+    let settings = staged_settings(&bsas, preset, seed);
+    let theirs = calib::calibrate(raw, &settings, &mut ()).map_or(f64::NAN, |c| c.cost);
+    if ours.to_bits() != theirs.to_bits() {
+        println!(
+            "WARNING: the recorded run ends at cost {ours:e}, calib::calibrate at {theirs:e}: \
+             src/calib changed, update record_staged"
+        );
+    }
+    thetas
+}
+
+fn paper_bsas() -> Bsas {
+    Bsas::new(BsasSettings::default()).expect("Table 2 settings are valid")
+}
+
+fn staged_settings<'a>(bsas: &'a Bsas, preset: &[f64; N_PARAMS], seed: u64) -> Settings<'a> {
+    Settings {
+        g: G,
+        preset: Some(Params(*preset)),
+        loss: Loss::L1,
+        procedure: Procedure::Staged,
+        gauge: Gauge::Preset,
+        fixed: [false; N_PARAMS],
+        optimizer: bsas,
+        rounds: Some(1),
+        polish: false,
+        seed,
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+
+struct Options {
+    quick: bool,
+    json: bool,
+    profile: Option<(String, usize)>,
+}
+
+fn parse_options() -> Options {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let mut options = Options {
+        quick: false,
+        json: false,
+        profile: None,
+    };
+    let mut i = 0;
+    while i < args.len() {
+        match args[i].as_str() {
+            "--quick" => options.quick = true,
+            "--json" => options.json = true,
+            "--profile" => {
+                let what = args.get(i + 1).cloned().unwrap_or_else(|| "calib".into());
+                let count = args.get(i + 2).and_then(|c| c.parse().ok()).unwrap_or(10);
+                options.profile = Some((what, count));
+                i += 2;
+            }
+            "-h" | "--help" => {
+                println!("cost_bench [--quick] [--json] [--profile calib|cost|new|replay COUNT]");
+                std::process::exit(0);
+            }
+            other => {
+                eprintln!("cost_bench: unknown argument {other:?} (see --help)");
+                std::process::exit(2);
+            }
+        }
+        i += 1;
+    }
+    options
+}
+
+fn simulated_raw() -> Vec<f64> {
+    let sensor = Sensor::new(Params(TRUE_THETA)).expect("Table 1 is a valid sensor");
+    let directions = model::positions(45.0).expect("45 degrees gives 24 positions");
+    let settings = SimulationSettings {
+        g: G,
+        noise: 10e-6,
+        samples: 1,
+        seed: 7,
+    };
+    model::simulate_static(&sensor, &directions, &settings).expect("valid simulation")
+}
+
+/// Runs one workload `count` times and nothing else, for a profiler.
+fn profile(what: &str, count: usize, raw: &[f64]) {
+    let preset = manufacturer_preset();
+    let bsas = paper_bsas();
+    let mut sink = 0.0;
+    match what {
+        "calib" => {
+            for k in 0..count {
+                let settings = staged_settings(&bsas, &preset, k as u64);
+                let found = calib::calibrate(raw, &settings, &mut ()).expect("calibrates");
+                sink += found.cost;
+            }
+        }
+        "cost" => {
+            let sensor = Sensor::new(Params(TRUE_THETA)).expect("valid");
+            for _ in 0..count * 36_004 {
+                sink += model::cost(black_box(&sensor), black_box(raw), G, Loss::L1);
+            }
+        }
+        "new" => {
+            for _ in 0..count * 36_004 {
+                sink += library_cost(black_box(&TRUE_THETA), black_box(raw));
+            }
+        }
+        "replay" => {
+            let thetas = record_staged(raw, &preset, 1);
+            for _ in 0..count {
+                for theta in &thetas {
+                    sink += library_cost(black_box(theta), raw).min(1e300);
+                }
+            }
+        }
+        other => {
+            eprintln!("cost_bench: unknown profile workload {other:?}");
+            std::process::exit(2);
+        }
+    }
+    println!("profile {what} x{count} done ({sink:e})");
+}
+
+fn main() {
+    let options = parse_options();
+    let raw = simulated_raw();
+    if let Some((what, count)) = &options.profile {
+        profile(what, *count, &raw);
+        return;
+    }
+    let quick = options.quick;
+    let rounds = if quick { 3 } else { 15 };
+    // About 2-20 ms per workload and round.
+    let chains: u64 = if quick { 500_000 } else { 2_000_000 };
+    let evals: u64 = if quick { 5_000 } else { 20_000 };
+
+    // The work per evaluation at the true sensor, and the check that the replica is the code.
+    let (replica, work_true) = replica_cost(&TRUE_THETA, &raw);
+    let library = library_cost(&TRUE_THETA, &raw);
+    if replica.to_bits() != library.to_bits() {
+        println!(
+            "WARNING: the replica's cost {replica:e} differs from model::cost {library:e}: \
+             src/model changed, update the replica and the flop count"
+        );
+    }
+    let flops_true = flops(&work_true);
+    let sqrt_true = sqrts(&work_true);
+    // Sensor::new: 57 mul + 34 add + 9 div; Fit::theta: 15 mul + 15 add (module docs).
+    let (new_flops, new_divs, theta_flops) = (91.0, 9.0, 30.0);
+
+    // The real mix: the parameter sets of one staged run.
+    let preset = manufacturer_preset();
+    let thetas = record_staged(&raw, &preset, 1);
+    let mut total = Work::default();
+    let (mut invalid, mut failed, mut mismatches) = (0usize, 0usize, 0usize);
+    let mut newton_evals = 0usize;
+    let stage_len = thetas.len() / 4;
+    let mut per_stage = [Work::default(); 4];
+    for (i, theta) in thetas.iter().enumerate() {
+        let (c, w) = replica_cost(theta, &raw);
+        if c.to_bits() != library_cost(theta, &raw).to_bits() {
+            mismatches += 1;
+        }
+        invalid += w.invalid as usize;
+        failed += w.failed as usize;
+        newton_evals += (w.newton_positions > 0) as usize;
+        total.add(&w);
+        per_stage[(i / stage_len).min(3)].add(&w);
+    }
+    let replay_flops = flops(&total) / thetas.len() as f64;
+    let replay_sqrt = sqrts(&total) / thetas.len() as f64;
+
+    let sensor = Sensor::new(Params(TRUE_THETA)).expect("valid");
+    let bsas = paper_bsas();
+    // Written by the timed closures, read after the timing.
+    let nfev = Cell::new(0usize);
+    let overhead_nfev = Cell::new(0usize);
+    let mut timer = Timer::new();
+    let t_peak = timer.add(12.0 * chains as f64, || {
+        black_box(peak_mul_add(chains));
+    });
+    let t_packed = timer.add(24.0 * chains as f64, || {
+        black_box(peak_packed(chains));
+    });
+    let t_latency = timer.add(chains as f64, || {
+        black_box(dependent_add(chains));
+    });
+    let t_sqrt = timer.add(8.0 * (chains / 8) as f64, || {
+        black_box(peak_sqrt(chains / 8));
+    });
+    let t_div = timer.add(8.0 * (chains / 8) as f64, || {
+        black_box(peak_div(chains / 8));
+    });
+    let t_cost = timer.add(evals as f64, || {
+        let mut s = 0.0;
+        for _ in 0..evals {
+            s += model::cost(black_box(&sensor), black_box(&raw), G, Loss::L1);
+        }
+        black_box(s);
+    });
+    let t_new_cost = timer.add(evals as f64, || {
+        let mut s = 0.0;
+        for _ in 0..evals {
+            s += library_cost(black_box(&TRUE_THETA), black_box(&raw));
+        }
+        black_box(s);
+    });
+    let t_new = timer.add(evals as f64, || {
+        let mut s = 0.0;
+        for _ in 0..evals {
+            if let Ok(sensor) = Sensor::new(Params(*black_box(&TRUE_THETA))) {
+                s += sensor.params().0[0];
+            }
+        }
+        black_box(s);
+    });
+    let t_replay = timer.add(thetas.len() as f64, || {
+        let mut s = 0.0;
+        for theta in &thetas {
+            s += library_cost(black_box(theta), &raw).min(1e300);
+        }
+        black_box(s);
+    });
+    // The whole staged calibration, as calibrate_accelerometer(procedure="staged", loss="l1",
+    // rounds=1, polish=False) runs it (one run: 36 004 evaluations).
+    let t_calib = timer.add(1.0, || {
+        let found = calib::calibrate(&raw, &staged_settings(&bsas, &preset, 1), &mut ())
+            .expect("calibrates");
+        nfev.set(found.nfev);
+        black_box(found.cost);
+    });
+    // The optimizer's own overhead: BSAS (Table 2) on a 3-D objective that costs ~nothing.
+    let t_overhead = timer.add(1.0, || {
+        let space = SearchSpace::new(&[1.0, 2.0, 3.0]).expect("finite");
+        let mut objective = FnObjective(|x: &[f64]| x.iter().map(|v| v * v).sum::<f64>());
+        let found =
+            optim::minimize(&bsas, &space, &mut objective, &mut (), None, 3).expect("minimizes");
+        overhead_nfev.set(found.nfev);
+        black_box(found.fun);
+    });
+    timer.run(rounds);
+    let (nfev, overhead_nfev) = (nfev.get(), overhead_nfev.get());
+
+    let flops_per_ns = 1.0 / timer.ns(t_peak);
+    let packed_flops_per_ns = 1.0 / timer.ns(t_packed);
+    let add_latency_ns = timer.ns(t_latency);
+    let sqrt_per_ns = 1.0 / timer.ns(t_sqrt);
+    let div_per_ns = 1.0 / timer.ns(t_div);
+    let limit_cost = flops_true / flops_per_ns + sqrt_true / sqrt_per_ns;
+    // The same if every flop went through a packed SSE2 pair (what norms_of_four's lanes allow).
+    let limit_cost_packed = flops_true / packed_flops_per_ns + sqrt_true / sqrt_per_ns;
+    let limit_new = limit_cost + new_flops / flops_per_ns + new_divs / div_per_ns;
+    let replay_limit = (replay_flops + new_flops + theta_flops) / flops_per_ns
+        + replay_sqrt / sqrt_per_ns
+        + new_divs / div_per_ns;
+    let (cost_ns, new_cost_ns, new_only_ns) =
+        (timer.ns(t_cost), timer.ns(t_new_cost), timer.ns(t_new));
+    let replay_ns = timer.ns(t_replay);
+    let calib_ns = timer.ns(t_calib);
+    let overhead_ns = timer.ns(t_overhead) / overhead_nfev as f64;
+
+    println!(
+        "machine: {} logical cores; best of {rounds} rounds, round-robin",
+        num_cores()
+    );
+    println!(
+        "  peak scalar mul+add {flops_per_ns:.2} Gflop/s (12 independent mulsd/addsd chains; packed SSE2 \
+         {packed_flops_per_ns:.2}), dependent add {add_latency_ns:.3} ns (~{:.2} GHz at 3 cycles), \
+         sqrt {sqrt_per_ns:.3} G/s, div {div_per_ns:.3} G/s",
+        3.0 / add_latency_ns,
+    );
+    println!(
+        "work at Table 1: {} rows, {:.2} sweeps/row, {} rows finished by the per-row inverse, {} by Newton: \
+         {flops_true} flops + {sqrt_true} sqrt per evaluation",
+        work_true.rows,
+        work_true.sweeps_per_row(),
+        work_true.positions,
+        work_true.newton_positions
+    );
+    println!(
+        "  cost only (prepared sensor):  {cost_ns:8.1} ns/eval   limit {limit_cost:7.1} ns   ratio {:.2}x   \
+         ({:.2} Gflop/s achieved; {:.2}x of the packed-SSE2 limit {limit_cost_packed:.1} ns)",
+        cost_ns / limit_cost,
+        flops_true / cost_ns,
+        cost_ns / limit_cost_packed
+    );
+    println!(
+        "  Sensor::new + cost:           {new_cost_ns:8.1} ns/eval   limit {limit_new:7.1} ns   ratio {:.2}x",
+        new_cost_ns / limit_new
+    );
+    println!("  Sensor::new alone:            {new_only_ns:8.1} ns");
+    println!(
+        "replay of one staged BSAS run ({} evaluations; replica mismatches {mismatches}): \
+         {invalid} refused by Sensor::new, {failed} not invertible, {newton_evals} needed Newton",
+        thetas.len()
+    );
+    let names = ["scale", "bias", "misalignment", "nonlinear"];
+    for (name, w) in names.iter().zip(&per_stage) {
+        println!(
+            "  stage {name:13} sweeps/row {:.2}, rows per-row inverse {:.2}%, Newton {:.2}% ({} Newton iterations)",
+            w.sweeps_per_row(),
+            100.0 * w.per_row_share(),
+            100.0 * w.newton_positions as f64 / w.rows.max(1) as f64,
+            w.newton_iterations
+        );
+    }
+    println!(
+        "  Sensor::new + cost, replayed: {replay_ns:8.1} ns/eval   limit {replay_limit:7.1} ns   ratio {:.2}x   \
+         ({replay_flops:.0} flops + {replay_sqrt:.0} sqrt per eval in the cost)",
+        replay_ns / replay_limit
+    );
+    println!(
+        "staged BSAS calibration (L1, rounds 1, no polish): {:.2} ms, {nfev} evaluations, {:.1} ns/eval",
+        calib_ns / 1e6,
+        calib_ns / nfev as f64
+    );
+    println!("BSAS's own overhead (3-D trivial objective): {overhead_ns:.1} ns per evaluation");
+
+    if options.json {
+        let fields = [
+            ("cores", num_cores() as f64),
+            ("flops_per_ns", flops_per_ns),
+            ("packed_flops_per_ns", packed_flops_per_ns),
+            ("add_latency_ns", add_latency_ns),
+            ("sqrt_per_ns", sqrt_per_ns),
+            ("div_per_ns", div_per_ns),
+            ("flops_per_eval", flops_true),
+            ("sqrt_per_eval", sqrt_true),
+            ("sweeps_per_position", work_true.sweeps_per_row()),
+            ("cost_ns", cost_ns),
+            ("cost_limit_ns", limit_cost),
+            ("cost_limit_packed_ns", limit_cost_packed),
+            ("new_cost_ns", new_cost_ns),
+            ("new_cost_limit_ns", limit_new),
+            ("new_only_ns", new_only_ns),
+            ("replay_ns", replay_ns),
+            ("replay_limit_ns", replay_limit),
+            ("replay_flops_per_eval", replay_flops),
+            ("replay_newton_evals", newton_evals as f64),
+            ("replay_evals", thetas.len() as f64),
+            ("replica_mismatches", mismatches as f64),
+            ("calib_ms", calib_ns / 1e6),
+            ("calib_nfev", nfev as f64),
+            ("bsas_overhead_ns", overhead_ns),
+        ];
+        let body: Vec<String> = fields
+            .iter()
+            .map(|(k, v)| format!("\"{k}\": {v}"))
+            .collect();
+        println!("JSON {{{}}}", body.join(", "));
+    }
+}
+
+fn num_cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}

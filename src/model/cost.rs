@@ -60,7 +60,7 @@ fn row(raw: &[f64], i: usize) -> Vector3<f64> {
 /// cannot be inverted. Rows go four at a time through [`Sensor::norms_of_four`]; a row it leaves
 /// unconverged, and the last n mod 4, through [`Sensor::inverse`]. The one place that turns raw
 /// rows into norms, so that residuals and cost agree to the last bit.
-#[inline]
+#[inline(always)]
 fn for_each_norm(sensor: &Sensor, raw: &[f64], mut visit: impl FnMut(usize, Option<f64>)) {
     let n = raw.len() / 3;
     let norm_of = |i: usize| sensor.inverse(&row(raw, i)).map(|a| a.norm());
@@ -101,9 +101,27 @@ pub fn residuals(sensor: &Sensor, raw: &[f64], g: f64) -> Result<Vec<f64>> {
 }
 
 /// Eq. (13) (`Loss::L1`) or the sum of squares (`Loss::L2`); +inf where the model cannot be
-/// inverted. No allocation: this is the optimizers' hot path.
+/// inverted. No allocation: this is the optimizers' hot path. On x86-64 processors with AVX2
+/// the same code runs compiled for 256-bit vectors (four rows per instruction); Rust never fuses
+/// a multiply and an add on its own, so both builds give the same bits.
 #[inline]
 pub fn cost(sensor: &Sensor, raw: &[f64], g: f64, loss: Loss) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor has just been found to support AVX2.
+        return unsafe { cost_avx2(sensor, raw, g, loss) };
+    }
+    cost_portable(sensor, raw, g, loss)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn cost_avx2(sensor: &Sensor, raw: &[f64], g: f64, loss: Loss) -> f64 {
+    cost_portable(sensor, raw, g, loss)
+}
+
+#[inline(always)]
+fn cost_portable(sensor: &Sensor, raw: &[f64], g: f64, loss: Loss) -> f64 {
     let mut total = 0.0;
     for_each_norm(sensor, raw, |_, norm| {
         total += norm.map_or(f64::INFINITY, |a| loss.term(a - g));

@@ -103,39 +103,57 @@ impl Sensor {
     /// sweeps of [`Sensor::inverse`] and its test, without branches so the compiler can
     /// vectorise, giving the same bits. A lane the test does not pass is NaN: the caller
     /// finishes it with [`Sensor::inverse`].
-    #[inline]
+    #[inline(always)]
     pub fn norms_of_four(&self, raw: &[f64]) -> [f64; 4] {
-        let m = &self.m_inv;
-        let (kb, k2) = (&self.kb, &self.k2);
-        let matvec = |r: usize, v: [f64; 3]| m[(r, 0)] * v[0] + m[(r, 1)] * v[1] + m[(r, 2)] * v[2];
-        let linear: [[f64; 3]; 4] =
-            std::array::from_fn(|l| std::array::from_fn(|c| raw[3 * l + c] - kb[c]));
-        let mut a: [[f64; 3]; 4] =
-            std::array::from_fn(|l| std::array::from_fn(|r| matvec(r, linear[l])));
+        // Structure of arrays, one [f64; 4] per component, plain loops over the lanes: each
+        // loop is one packed operation for the vectoriser.
+        let m: [[f64; 3]; 3] = std::array::from_fn(|r| std::array::from_fn(|c| self.m_inv[(r, c)]));
+        let (kb, k2) = (self.kb, self.k2);
+        let mut linear = [[0.0; 4]; 3];
+        for c in 0..3 {
+            for l in 0..4 {
+                linear[c][l] = raw[3 * l + c] - kb[c];
+            }
+        }
+        let mut a = [[0.0; 4]; 3];
+        for r in 0..3 {
+            for l in 0..4 {
+                a[r][l] = m[r][0] * linear[0][l] + m[r][1] * linear[1][l] + m[r][2] * linear[2][l];
+            }
+        }
         let (mut change, mut previous) = ([0.0; 4], [0.0; 4]);
         for sweep in 0..FIRST_TEST {
             // Every lane at its exact fixed point (K2 = 0 gets there in one sweep).
-            if sweep > 0 && change.iter().all(|&c| c == 0.0) {
+            if sweep > 0 && change == [0.0; 4] {
                 break;
             }
-            for l in 0..4 {
-                let q: [f64; 3] =
-                    std::array::from_fn(|c| linear[l][c] - k2[c] * (a[l][c] * a[l][c]));
-                let next: [f64; 3] = std::array::from_fn(|r| matvec(r, q));
-                let d: [f64; 3] = std::array::from_fn(|r| next[r] - a[l][r]);
-                previous[l] = change[l];
-                change[l] = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                a[l] = next;
+            let mut q = [[0.0; 4]; 3];
+            for c in 0..3 {
+                for l in 0..4 {
+                    q[c][l] = linear[c][l] - k2[c] * (a[c][l] * a[c][l]);
+                }
+            }
+            previous = change;
+            change = [0.0; 4];
+            for r in 0..3 {
+                for l in 0..4 {
+                    let next = m[r][0] * q[0][l] + m[r][1] * q[1][l] + m[r][2] * q[2][l];
+                    let d = next - a[r][l];
+                    change[l] += d * d;
+                    a[r][l] = next;
+                }
             }
         }
-        std::array::from_fn(|l| {
-            let squared = a[l][0] * a[l][0] + a[l][1] * a[l][1] + a[l][2] * a[l][2];
-            if converged(change[l], previous[l], squared) {
+        let mut out = [0.0; 4];
+        for l in 0..4 {
+            let squared = a[0][l] * a[0][l] + a[1][l] * a[1][l] + a[2][l] * a[2][l];
+            out[l] = if converged(change[l], previous[l], squared) {
                 squared.sqrt()
             } else {
                 f64::NAN
-            }
-        })
+            };
+        }
+        out
     }
 
     fn newton(&self, n: &Vector3<f64>, mut a: Vector3<f64>) -> Option<Vector3<f64>> {

@@ -450,3 +450,20 @@ fn sign_flip_leaves_residuals_unchanged() {
         }
     }
 }
+
+#[test]
+fn cost_is_the_sum_of_the_residuals_to_the_bit() {
+    // The cost may run a vectorised build (AVX2) and the residuals the portable one: they must
+    // still agree exactly, loss by loss, on every sensor and on a row count not a multiple of 4.
+    for (k, sensor) in sensors().iter().enumerate() {
+        let raw = noisy_raw(sensor, 11 + k as u64);
+        for rows in [raw.len() / 3, raw.len() / 3 - 1] {
+            let raw = &raw[..3 * rows];
+            let res = residuals(sensor, raw, G).unwrap();
+            let l1: f64 = res.iter().fold(0.0, |t, e| t + e.abs());
+            let l2: f64 = res.iter().fold(0.0, |t, e| t + e * e);
+            assert_eq!(cost(sensor, raw, G, Loss::L1), l1);
+            assert_eq!(cost(sensor, raw, G, Loss::L2), l2);
+        }
+    }
+}

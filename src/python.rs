@@ -80,18 +80,9 @@ fn forward<'py>(
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let sensor = params(theta)?;
     let a = rows(&specific_force, "A")?;
-    crate::error::ensure_finite("A", &a).map_err(to_py)?;
-    let out = py.detach(|| {
-        a.chunks_exact(3)
-            .flat_map(|r| {
-                sensor
-                    .forward(&nalgebra::Vector3::new(r[0], r[1], r[2]))
-                    .iter()
-                    .copied()
-                    .collect::<Vec<_>>()
-            })
-            .collect()
-    });
+    let out = py
+        .detach(|| model::forward_rows(&sensor, &a))
+        .map_err(to_py)?;
     to_rows(py, out)
 }
 
@@ -103,20 +94,10 @@ fn inverse<'py>(
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let sensor = params(theta)?;
     let n = rows(&raw, "N")?;
-    crate::error::ensure_finite("N", &n).map_err(to_py)?;
-    let out: Result<Vec<f64>, Error> = py.detach(|| {
-        let mut out = Vec::with_capacity(n.len());
-        for (i, r) in n.chunks_exact(3).enumerate() {
-            let a = sensor.inverse(&nalgebra::Vector3::new(r[0], r[1], r[2])).ok_or_else(|| {
-                Error::NotConverged(format!(
-                    "inverse: the model did not converge for row {i}: the parameters are not a plausible sensor"
-                ))
-            })?;
-            out.extend(a.iter());
-        }
-        Ok(out)
-    });
-    to_rows(py, out.map_err(to_py)?)
+    let out = py
+        .detach(|| model::inverse_rows(&sensor, &n))
+        .map_err(to_py)?;
+    to_rows(py, out)
 }
 
 #[pyfunction]
@@ -618,7 +599,8 @@ fn calibrate_many<'py>(
     let prepared = Prepared::new(&args, settings)?;
     let per_set = shape[1] * 3;
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(workers.unwrap_or(0))
+        // Never more threads than data sets; 0 lets rayon use every core.
+        .num_threads(workers.map_or(0, |w| w.min(shape[0]).max(1)))
         .build()
         .map_err(|e| PyRuntimeError::new_err(format!("could not start the worker threads: {e}")))?;
     let cancel = AtomicBool::new(false);
@@ -658,7 +640,10 @@ fn calibrate_many<'py>(
         results.map_err(|_| PyRuntimeError::new_err("a calibration worker failed unexpectedly"))?;
     let list = PyList::empty(py);
     for (i, r) in results.into_iter().enumerate() {
-        let c = r.map_err(|e| PyValueError::new_err(format!("data set {i}: {}", to_py(e))))?;
+        let c = r.map_err(|e| match e {
+            Error::Callback(_) => to_py(e),
+            other => PyValueError::new_err(format!("data set {i}: {other}")),
+        })?;
         list.append(calibration_dict(py, c)?)?;
     }
     Ok(list)

@@ -64,7 +64,7 @@ impl Fit<'_> {
             col *= physical_unit(&theta, i, self.g);
         }
         let floor = 1e-4 * self.g * (self.raw.len() as f64 / 3.0).sqrt();
-        let svd = jz.svd(false, true);
+        let svd = bounded_svd(jz)?;
         let s = &svd.singular_values;
         let (imin, smin) = s.argmin();
         if smin > floor {
@@ -95,7 +95,7 @@ impl Fit<'_> {
             .max(1e-12 * self.g);
         let norms: Vec<f64> = j.column_iter().map(|c| c.norm().max(1e-300)).collect();
         let unit = DMatrix::from_fn(j.nrows(), j.ncols(), |i, c| j[(i, c)] / norms[c]);
-        let svd = unit.svd(false, true);
+        let svd = bounded_svd(unit)?;
         let Some(v_t) = svd.v_t.as_ref() else {
             return Err(Error::NotConverged(
                 "no singular vectors at the preset".into(),
@@ -113,6 +113,22 @@ impl Fit<'_> {
             })
             .collect())
     }
+}
+
+/// An SVD that cannot hang: non-finite entries are refused and the iterations are bounded.
+fn bounded_svd(m: DMatrix<f64>) -> Result<nalgebra::SVD<f64, nalgebra::Dyn, nalgebra::Dyn>> {
+    let not_converged = || {
+        Error::invalid(
+            "raw",
+            "data whose Jacobian could not be decomposed",
+            "raw outputs and g of a plausible sensor (check their units)",
+        )
+    };
+    if !m.iter().all(|v| v.is_finite()) {
+        return Err(not_converged());
+    }
+    m.try_svd(false, true, f64::EPSILON, 1000)
+        .ok_or_else(not_converged)
 }
 
 /// The size of a unit change of parameter i in the residual's terms (see check_observable).

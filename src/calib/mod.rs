@@ -10,7 +10,7 @@ pub use basis::{fixed_mask, Basis, Column, Gauge, Group, SYMMETRIC_PAIRS, TRIANG
 pub use fit::{levenberg_marquardt, CostObjective, Effort, Fit};
 pub use l1::minimize_l1;
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, Shown};
 use crate::model::{check_rows, Loss, Params, N_PARAMS};
 use crate::optim::{
     minimize, Algorithm, Bsas, BsasSettings, Control, Observer, Progress, SearchSpace,
@@ -142,7 +142,18 @@ pub fn crude_preset(raw: &[f64], g: f64) -> Result<Params> {
         theta[j] = k;
         theta[3 + j] = (hi + lo) / (2.0 * k);
     }
-    Params::from_slice(&theta)
+    let preset = Params::from_slice(&theta)?;
+    crate::model::Sensor::new(preset).map_err(|_| {
+        Error::invalid(
+            "raw",
+            format!(
+                "raw outputs whose ranges no plausible sensor gives under g = {}",
+                g.shown()
+            ),
+            "raw outputs and g in consistent units (or a preset)",
+        )
+    })?;
+    Ok(preset)
 }
 
 /// Calibrates from static raw means `raw` (row-major n x 3, pulses).
@@ -194,6 +205,10 @@ pub fn calibrate(
     }
     .check_observable(&vec![0.0; observable.len()])?;
     let mut z = vec![0.0; basis.len()];
+    if !fit.cost(&z, settings.loss).is_finite() {
+        // Names the first row the preset cannot invert.
+        crate::model::residuals(&crate::model::Sensor::new(preset)?, raw, settings.g)?;
+    }
     let mut run = Run {
         fit: &fit,
         settings,
@@ -226,7 +241,11 @@ pub fn calibrate(
     }
     let theta = refined.theta(&w);
     refined.check_observable(&w)?;
-    check_plausible(&theta, settings.g)?;
+    if settings.polish && !run.stopped {
+        // A degenerate design shows as an absurd optimum; a search that was not polished
+        // may simply have stopped far from it.
+        check_plausible(&theta, settings.g)?;
+    }
     let sensor = crate::model::Sensor::new(Params(theta))?;
     Ok(Calibration {
         theta,

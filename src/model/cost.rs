@@ -2,7 +2,7 @@
 
 use super::params::N_PARAMS;
 use super::sensor::Sensor;
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, Shown};
 use nalgebra::Vector3;
 
 /// How residuals are summed into a cost.
@@ -91,13 +91,58 @@ pub fn residuals_into(sensor: &Sensor, raw: &[f64], g: f64, out: &mut [f64]) {
     });
 }
 
-/// The residuals as a vector, after checking the inputs.
+/// Eq. (10) row by row: raw outputs N (n x 3) for specific forces `a` (n x 3); an error names
+/// a row that is not finite or whose output overflows.
+pub fn forward_rows(sensor: &Sensor, a: &[f64]) -> Result<Vec<f64>> {
+    check_rows("A", a)?;
+    let mut out = Vec::with_capacity(a.len());
+    for i in 0..a.len() / 3 {
+        let n = sensor.forward(&row(a, i));
+        if !n.iter().all(|v| v.is_finite()) {
+            return Err(Error::invalid(
+                "A",
+                format!(
+                    "row {i} = {} whose raw output overflows",
+                    shown_row(&row(a, i))
+                ),
+                "specific forces the model maps to finite outputs",
+            ));
+        }
+        out.extend(n.iter());
+    }
+    Ok(out)
+}
+
+/// The exact inverse row by row: specific forces (n x 3) for raw outputs `raw` (n x 3); an
+/// error names the first row that no specific force produces.
+pub fn inverse_rows(sensor: &Sensor, raw: &[f64]) -> Result<Vec<f64>> {
+    check_rows("N", raw)?;
+    let mut out = Vec::with_capacity(raw.len());
+    for i in 0..raw.len() / 3 {
+        let n = row(raw, i);
+        let a = sensor.inverse(&n).ok_or_else(|| {
+            Error::invalid(
+                "N",
+                format!("row {i} = {}", shown_row(&n)),
+                "raw outputs the parameters can invert (check units and parameters)",
+            )
+        })?;
+        out.extend(a.iter());
+    }
+    Ok(out)
+}
+
+/// The residuals as a vector, after checking the inputs; an error names the first row the
+/// model cannot invert.
 pub fn residuals(sensor: &Sensor, raw: &[f64], g: f64) -> Result<Vec<f64>> {
     check_g(g)?;
     let n = check_rows("raw", raw)?;
     let mut out = vec![0.0; n];
     residuals_into(sensor, raw, g, &mut out);
-    Ok(out)
+    match out.iter().position(|e| e.is_nan()) {
+        Some(i) => Err(not_invertible(i, &row(raw, i))),
+        None => Ok(out),
+    }
 }
 
 /// Eq. (13) (`Loss::L1`) or the sum of squares (`Loss::L2`); +inf where the model cannot be
@@ -138,7 +183,7 @@ pub fn jacobian(sensor: &Sensor, raw: &[f64], g: f64) -> Result<(Vec<f64>, Vec<f
     for i in 0..n {
         let a = sensor
             .inverse(&row(raw, i))
-            .ok_or_else(|| not_invertible(i))?;
+            .ok_or_else(|| not_invertible(i, &row(raw, i)))?;
         res[i] = a.norm() - g;
         if !sensor.residual_gradient(&a, &mut jac[i * N_PARAMS..(i + 1) * N_PARAMS]) {
             return Err(Error::invalid(
@@ -151,17 +196,31 @@ pub fn jacobian(sensor: &Sensor, raw: &[f64], g: f64) -> Result<(Vec<f64>, Vec<f
     Ok((jac, res))
 }
 
-pub(crate) fn not_invertible(i: usize) -> Error {
-    Error::NotConverged(format!(
-        "the model could not be inverted for raw row {i}: the parameters are not a plausible sensor"
-    ))
+/// The error for raw row i (values `n`) that no specific force produces under the parameters.
+pub(crate) fn not_invertible(i: usize, n: &Vector3<f64>) -> Error {
+    Error::invalid(
+        format!("raw[{i}]"),
+        shown_row(n),
+        "raw outputs the parameters can invert (check units and parameters)",
+    )
 }
 
-/// g must be finite and positive.
+fn shown_row(v: &Vector3<f64>) -> String {
+    format!("[{}, {}, {}]", v[0].shown(), v[1].shown(), v[2].shown())
+}
+
+/// The largest gravity accepted, in any unit of the data (the paper's is 9.80665 m/s^2).
+pub const MAX_GRAVITY: f64 = 1e6;
+
+/// g must be positive and at most [`MAX_GRAVITY`].
 pub fn check_g(g: f64) -> Result<()> {
-    if g.is_finite() && g > 0.0 {
+    if g > 0.0 && g <= MAX_GRAVITY {
         Ok(())
     } else {
-        Err(Error::invalid("g", g, "a finite local gravity > 0 (m/s^2)"))
+        Err(Error::invalid(
+            "g",
+            g,
+            "a local gravity in (0, 1e6] (m/s^2, or the unit of the data)",
+        ))
     }
 }

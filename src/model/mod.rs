@@ -2,13 +2,13 @@
 //! the nonlinear model N = K (Ta A + b0) + K2 A^2 (Eq. 8-10) and its exact inverse, the residual
 //! e_i = |A_i| - g and the cost (Eq. 12-13), the 24-position design (Sec. 3.3) and a simulator.
 
-mod cost;
+pub(crate) mod cost;
 mod design;
 mod params;
 mod sensor;
 
 pub(crate) use cost::check_rows;
-pub use cost::{check_g, cost, jacobian, residuals, Loss};
+pub use cost::{check_g, cost, forward_rows, inverse_rows, jacobian, residuals, Loss, MAX_GRAVITY};
 pub use design::{positions, simulate_static, SimulationSettings};
 pub use params::{Params, NAMES, N_PARAMS};
 pub use sensor::Sensor;

@@ -1,13 +1,15 @@
 //! The model prepared for fast repeated evaluation: forward (Eq. 10) and exact inverse.
 
 use super::params::{Params, MISALIGNMENT_CELLS};
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, Shown};
 use nalgebra::{Matrix3, Vector3};
 
 /// Relative change of A below which the inverse has converged.
 const INVERSE_TOLERANCE: f64 = 1e-14;
 /// Fixed-point sweeps tried before falling back to Newton.
 const FIXED_POINT_SWEEPS: usize = 8;
+/// The largest condition number of M = diag(K) Ta accepted (Frobenius norms).
+const MAX_CONDITION: f64 = 1e12;
 /// The first sweep after which the inverse tests for convergence.
 const FIRST_TEST: usize = 3;
 /// Newton iterations before the inverse gives up.
@@ -44,6 +46,18 @@ impl Sensor {
                 "an invertible model matrix",
             )
         })?;
+        // Beyond this condition number M^-1 N under- or overflows and the inverse means nothing.
+        let condition = m.norm() * m_inv.norm();
+        if !(condition.is_finite() && condition <= MAX_CONDITION) {
+            return Err(Error::invalid(
+                "params",
+                format!(
+                    "a model matrix diag(K) Ta of condition number {}",
+                    condition.shown()
+                ),
+                "a condition number <= 1e12 (scale factors and misalignment of a plausible sensor)",
+            ));
+        }
         let b0 = Vector3::from(params.bias());
         Ok(Sensor {
             params,

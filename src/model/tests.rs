@@ -133,14 +133,19 @@ fn no_real_preimage_gives_none_nan_and_inf() {
     let sensor = Sensor::new(Params(t)).unwrap();
     let raw = [-10.0, -10.0, -10.0, 2.0, 6.0, 12.0];
     assert!(sensor.inverse(&Vector3::new(-10.0, -10.0, -10.0)).is_none());
-    let e = residuals(&sensor, &raw, G).unwrap();
+    // the hot path marks the row NaN; the checked residuals name it
+    let mut e = [0.0; 2];
+    cost::residuals_into(&sensor, &raw, G, &mut e);
     assert!(e[0].is_nan());
     // the second row is A = (1, 2, 3)
     assert!((e[1] - (14f64.sqrt() - G)).abs() <= 1e-12);
+    assert!(
+        matches!(residuals(&sensor, &raw, G), Err(Error::InvalidArgument { field, .. }) if field == "raw[0]")
+    );
     assert_eq!(cost(&sensor, &raw, G, Loss::L1), f64::INFINITY);
     assert!(matches!(
         jacobian(&sensor, &raw, G),
-        Err(Error::NotConverged(_))
+        Err(Error::InvalidArgument { field, .. }) if field == "raw[0]"
     ));
 }
 

@@ -1,6 +1,6 @@
 //! The space a beetle searches: the start x0, an optional box, and a per-coordinate scale.
 
-use crate::error::{ensure_finite, Error, Result};
+use crate::error::{ensure_finite, Error, Result, Shown};
 
 /// The search space of [`super::minimize`].
 ///
@@ -60,7 +60,7 @@ impl SearchSpace {
         if let Some(i) = (0..lower.len()).find(|&i| lower[i] > upper[i]) {
             return Err(Error::invalid(
                 format!("bounds[{i}]"),
-                format!("lower {} > upper {}", lower[i], upper[i]),
+                format!("lower {} > upper {}", lower[i].shown(), upper[i].shown()),
                 "lower <= upper",
             ));
         }

@@ -358,7 +358,6 @@ def test_logdata_brings_its_rate(tmp_path: Path, log20) -> None:
         ({"rate_hz": -100}, r"rate_hz: expected a finite number > 0, got -100"),
         ({"rate_hz": float("nan")}, r"rate_hz: expected a finite number > 0, got nan"),
         ({"rate_hz": None}, r"rate_hz: expected the sampling rate"),
-        ({"rate_hz": "fast"}, r"rate_hz: expected a number, got 'fast'"),
         ({"window_s": 0.0}, r"window_s: expected a finite number > 0, got 0\.0"),
         ({"min_duration_s": -1.0}, r"min_duration_s: expected a finite number >= 0, got -1\.0"),
         ({"threshold": -0.1}, r"threshold: expected a finite number > 0, got -0\.1"),
@@ -377,6 +376,14 @@ def test_argument_validation(kwargs: dict, match: str) -> None:
         detect_static(x, rate, **args)
 
 
+def test_a_setting_that_is_not_a_number_is_a_type_error() -> None:
+    x = np.tile([0.0, 0.0, G], (1000, 1)) + np.random.default_rng(0).normal(scale=0.01, size=(1000, 3))
+    with pytest.raises(TypeError, match=r"rate_hz: expected a number, got 'fast'"):
+        detect_static(x, "fast")
+    with pytest.raises(TypeError, match=r"window_s: expected a number, got None"):
+        detect_static(x, 100.0, window_s=None)
+
+
 def test_samples_validation() -> None:
     x = np.tile([0.0, 0.0, G], (500, 1))
     with pytest.raises(ValueError, match=r"samples: expected shape \(n, 3\), got shape \(500, 2\)"):
@@ -392,8 +399,10 @@ def test_samples_validation() -> None:
         detect_static(bad, 100.0)
     with pytest.raises(ValueError, match=r"samples: expected at least one window of 100 samples \(window_s=1\.0 at 100\.0 Hz\), got 50"):
         detect_static(x[:50], 100.0)
-    with pytest.raises(ValueError, match=r"samples: expected an \(n, 3\) array of numbers"):
+    with pytest.raises(TypeError, match=r"samples: expected an \(n, 3\) array of numbers"):
         detect_static([["a", "b", "c"]] * 200, 100.0)
+    with pytest.raises(ValueError, match=r"samples: expected values of magnitude <= 1e\+150 .*got 1e\+200 at row 3, axis 2"):
+        detect_static(np.where(np.arange(500)[:, None] * [0, 0, 1] == 3, 1e200, x), 100.0)
 
 
 def test_constant_log_is_all_static() -> None:

@@ -319,8 +319,12 @@ def test_parameter_validation_messages():
     bad[4] = np.nan
     with pytest.raises(ValueError, match=r"estimate must be finite.*indices \[4\]"):
         static_navigation(TRUTH, bad)
-    with pytest.raises(ValueError, match=r"truth must be a length-15"):
+    with pytest.raises(TypeError, match=r"truth must be a length-15"):
         static_navigation("not numbers", TRUTH)
+    bad = TRUTH.copy()
+    bad[1] = 0.0
+    with pytest.raises(ValueError, match=r"estimate must have non-zero scale factors.*got K_ay = 0"):
+        static_navigation(TRUTH, bad)
 
 
 # ------------------------------------------------------------ paper scenario

@@ -11,9 +11,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
-from ._model import STANDARD_GRAVITY, _covariance, _g, _invariant_jacobian, _sym_std, _theta, jacobian
+from ._model import STANDARD_GRAVITY, _covariance, _g, _invariant_jacobian, _real, _sym_std, _theta, jacobian
 from ._optimize import Bas, Bsas, OptimizeResult, _seed
-from ._params import INVARIANT_NAMES, AccelParams, _as_rows
+from ._params import INVARIANT_NAMES, AccelParams, _as_rows, _brief, _num
 
 __all__ = ["calibrate_accelerometer", "calibrate_many", "AccelCalibration"]
 
@@ -214,12 +214,18 @@ def _arguments(g: float, preset: Any, loss: str, procedure: str, gauge: str, fix
         raise TypeError(f"optimizer: got {type(optimizer).__name__}, expected a Bas or Bsas instance")
     if isinstance(fix, str):
         fix = [fix]
-    fix_list = [] if fix is None else list(fix)
+    try:
+        fix_list = [] if fix is None else list(fix)
+    except TypeError:  # not iterable
+        raise TypeError(f"fix: got {type(fix).__name__}, expected a sequence of parameter names") from None
     for name in fix_list:
-        if name not in AccelParams.NAMES:
-            raise ValueError(f"fix: got unknown name {name!r}, expected names among {', '.join(AccelParams.NAMES)}")
-    if rounds is not None and (isinstance(rounds, bool) or not isinstance(rounds, (int, np.integer)) or rounds < 1):
-        raise ValueError(f"rounds: got {rounds!r}, expected None or an integer >= 1")
+        if not isinstance(name, str) or name not in AccelParams.NAMES:
+            raise ValueError(f"fix: got unknown name {_brief(name)}, expected names among {', '.join(AccelParams.NAMES)}")
+    if rounds is not None:
+        if isinstance(rounds, (bool, np.bool_)) or not isinstance(rounds, (int, np.integer)):
+            raise TypeError(f"rounds: got {_brief(rounds)}, expected None or an integer >= 1")
+        if rounds < 1:
+            raise ValueError(f"rounds: got {int(rounds)}, expected None or an integer >= 1")
     args = dict(
         g=_g(g), preset=_preset_theta(preset), loss=_check_choice("loss", loss, ("l1", "l2")),
         procedure=_check_choice("procedure", procedure, ("joint", "staged")),
@@ -232,9 +238,9 @@ def _arguments(g: float, preset: Any, loss: str, procedure: str, gauge: str, fix
 def _noise(noise: Optional[float]) -> Optional[float]:
     if noise is None:
         return None
-    noise = float(noise)
+    noise = _real(noise, "noise", "None or a finite noise > 0 (units of g)")
     if not (np.isfinite(noise) and noise > 0):
-        raise ValueError(f"noise: got {noise}, expected None or a finite noise > 0 (units of g)")
+        raise ValueError(f"noise: got {_num(noise)}, expected None or a finite noise > 0 (units of g)")
     return noise
 
 
@@ -371,8 +377,11 @@ def calibrate_many(raw_batch: ArrayLike, *, seeds: Optional[Sequence[int]] = Non
         rng = np.random.default_rng(_seed(seed))
         seeds = [int(s) for s in rng.integers(0, 2**63, size=batch.shape[0])]
     seeds = [_seed(s) for s in seeds]
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1):
-        raise ValueError(f"workers: got {workers!r}, expected None or an integer >= 1")
+    if workers is not None:
+        if isinstance(workers, (bool, np.bool_)) or not isinstance(workers, (int, np.integer)):
+            raise TypeError(f"workers: got {_brief(workers)}, expected None or an integer >= 1")
+        if workers < 1:
+            raise ValueError(f"workers: got {int(workers)}, expected None or an integer >= 1")
     optimizer = kwargs.get("optimizer")
     args, settings, _ = _arguments(kwargs.get("g", STANDARD_GRAVITY), kwargs.get("preset"), kwargs.get("loss", "l2"),
                                    kwargs.get("procedure", "joint"), kwargs.get("gauge", "preset"), kwargs.get("fix"),

@@ -50,6 +50,8 @@ NOISE_QUANTILE: float = 0.05
 TIE_RTOL: float = 0.05
 #: The built-in score penalises candidates covering fewer distinct orientations than this.
 MIN_GOOD_ORIENTATIONS: int = 9
+#: Samples larger in magnitude are refused: the moving variance sums their squares.
+MAX_ABS_SAMPLE: float = 1e150
 
 
 # --------------------------------------------------------------------------------------
@@ -317,16 +319,18 @@ def _as_samples(samples: Any) -> np.ndarray:
             arr = np.asarray(samples)
         except Exception as exc:  # ragged lists and the like
             raise ValueError(f"samples: expected an (n, 3) array of numbers, got {type(samples).__name__} ({exc})") from None
-        if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
+        if arr.dtype == object:  # e.g. Decimal or Fraction values: numbers if float() takes them
             try:
                 arr = arr.astype(np.float64)
             except (TypeError, ValueError):
-                raise ValueError(
+                raise TypeError(
                     f"samples: expected an (n, 3) array of numbers, got an array of dtype {arr.dtype}"
                 ) from None
+        if not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
+            # strings, bytes, dates...: not numbers, whatever float() would make of them
+            raise TypeError(f"samples: expected an (n, 3) array of numbers, got an array of dtype {arr.dtype}")
         if np.iscomplexobj(arr):
             raise ValueError("samples: expected real numbers, got a complex array")
-        arr = arr.astype(np.float64, copy=False)
     if arr.ndim != 2 or arr.shape[1] != 3:
         hint = ""
         if arr.ndim == 2 and arr.shape[0] == 3:
@@ -339,6 +343,16 @@ def _as_samples(samples: Any) -> np.ndarray:
             f"samples: expected finite values, got {int(bad.sum())} row(s) with NaN or inf "
             f"(first at index {first}); drop or interpolate them first"
         )
+    # One conversion for every layout (Fortran order, DataFrames, strides, other dtypes), so
+    # each gives bit-identical results to C-order float64: the sums below run in memory order.
+    arr = np.ascontiguousarray(arr, dtype=np.float64)
+    big = np.abs(arr) > MAX_ABS_SAMPLE
+    if big.any():
+        i, j = (int(v) for v in np.argwhere(big)[0])
+        raise ValueError(
+            f"samples: expected values of magnitude <= {MAX_ABS_SAMPLE:g} (their squares must stay "
+            f"finite), got {arr[i, j]:.6g} at row {i}, axis {j}"
+        )
     return arr
 
 
@@ -346,7 +360,7 @@ def _check_positive(name: str, value: Any, *, allow_zero: bool = False) -> float
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a number, got {value!r}") from None
+        raise TypeError(f"{name}: expected a number, got {value!r}") from None
     ok = math.isfinite(v) and (v >= 0 if allow_zero else v > 0)
     if not ok:
         want = "a finite number >= 0" if allow_zero else "a finite number > 0"
@@ -608,6 +622,21 @@ def _builtin_score(iv: StaticIntervals) -> float:
 # --------------------------------------------------------------------------------------
 
 
+def _score_value(value: Any) -> float:
+    """What an injected score returned, as a float; a ValueError naming ``score`` when it is not
+    a real number (a string, None, an array of more than one value...)."""
+    ok = not isinstance(value, (str, bytes, np.ndarray)) or (isinstance(value, np.ndarray) and value.ndim == 0)
+    if ok:
+        try:
+            return float(value)
+        except (TypeError, ValueError):
+            pass
+    text = repr(value)
+    if len(text) > 80:
+        text = text[:77] + "..."
+    raise ValueError(f"score: returned {text}, expected a real number")
+
+
 def detect_static(
     samples: Any,
     rate_hz: float | None = None,
@@ -670,6 +699,8 @@ def detect_static(
     -------
     StaticIntervals
     """
+    if score is not None and not callable(score):
+        raise TypeError(f"score: got {type(score).__name__}, expected a callable or None")
     if isinstance(samples, LogData) and rate_hz is None:
         rate_hz = samples.rate_hz
     if rate_hz is None:
@@ -738,7 +769,7 @@ def detect_static(
             s, unc = _builtin_score_stats(iv)
             band = max(TIE_RTOL, unc)
         else:
-            s = float(score(iv))
+            s = _score_value(score(iv))
         if math.isnan(s):
             s = math.inf
         cands.append((mlt, iv, s, band))
@@ -959,7 +990,10 @@ def load_log(
     ValueError
         Unreadable layout, columns not found, no rate, non-finite acceleration values.
     """
-    p = os.fspath(path)
+    try:
+        p = os.fspath(path)
+    except TypeError:
+        raise TypeError(f"path: got {type(path).__name__}, expected a str or os.PathLike") from None
     if not os.path.isfile(p):
         raise FileNotFoundError(errno.ENOENT, "accelerometer log not found", p)
     if rate_hz is not None:

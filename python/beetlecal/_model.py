@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal, Optional, Union
+from typing import Any, Literal, Optional, Union
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from ._optimize import _seed
-from ._params import INVARIANT_NAMES, AccelParams, _as_rows, invariants_of
+from ._params import INVARIANT_NAMES, AccelParams, _as_rows, _brief, _num, invariants_of
 
 __all__ = [
     "positions", "simulate_static", "residuals", "cost", "jacobian", "observability",
@@ -19,6 +19,8 @@ __all__ = [
 
 #: Standard gravity (m/s^2), the default g.
 STANDARD_GRAVITY = 9.80665
+#: The most samples per position simulate_static averages (it draws 3 normals per sample).
+MAX_SAMPLES = 10**7
 
 ParamsLike = Union[AccelParams, ArrayLike]
 
@@ -26,16 +28,27 @@ ParamsLike = Union[AccelParams, ArrayLike]
 def _theta(params: ParamsLike, name: str = "params") -> NDArray[np.float64]:
     if isinstance(params, AccelParams):
         return params.to_array()
-    array = np.array(params, dtype=np.float64).reshape(-1)
+    try:
+        array = np.array(params, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name}: got {_brief(params)}, expected an AccelParams or 15 values in Table 1 order") from exc
     if array.size != 15:
         raise ValueError(f"{name}: got {array.size} values, expected an AccelParams or 15 values in Table 1 order")
     return array
 
 
+def _real(value: Any, name: str, expected: str) -> float:
+    """float(value), or a TypeError naming the argument when it is not a number."""
+    try:
+        return float(value)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name}: got {_brief(value)}, expected {expected}") from exc
+
+
 def _g(g: float) -> float:
-    g = float(g)
+    g = _real(g, "g", "a finite local gravity > 0 (m/s^2)")
     if not (np.isfinite(g) and g > 0):
-        raise ValueError(f"g: got {g}, expected a finite local gravity > 0 (m/s^2)")
+        raise ValueError(f"g: got {_num(g)}, expected a finite local gravity > 0 (m/s^2)")
     return g
 
 
@@ -49,7 +62,7 @@ def positions(step_deg: float = 45.0) -> NDArray[np.float64]:
     positions, 30 degrees the 36 of Sec. 5.1. Every axis points up and down twice, and each pair of
     axes is seen at +-45 degrees, where the misalignment terms are most sensitive (Eq. 20).
     """
-    return _core.positions(float(step_deg))
+    return _core.positions(_real(step_deg, "step_deg", "a step in degrees (a real number) that divides 360"))
 
 
 def simulate_static(params: ParamsLike, directions: ArrayLike, *, g: float = STANDARD_GRAVITY,
@@ -58,12 +71,17 @@ def simulate_static(params: ParamsLike, directions: ArrayLike, *, g: float = STA
 
     Each sample is ``forward(g*u + noise*g*xi)`` with xi standard normal per axis: ``noise`` is the
     white noise of each axis in units of g, in the specific-force domain (the paper's 10 micro-g).
-    ``samples > 1`` averages that many samples per position, as a static interval of a recording
-    does. Seeded and repeatable; ``seed=None`` draws a fresh seed.
+    ``samples > 1`` (at most 10**7) averages that many samples per position, as a static interval
+    of a recording does. Seeded and repeatable; ``seed=None`` draws a fresh seed.
     """
-    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
-        raise ValueError(f"samples: got {samples!r}, expected an integer >= 1")
-    return _core.simulate_static(_theta(params), _as_rows(directions, "directions"), _g(g), float(noise),
+    if isinstance(samples, (bool, np.bool_)) or not isinstance(samples, (int, np.integer)):
+        raise TypeError(f"samples: got {_brief(samples)}, expected an integer >= 1")
+    if samples < 1:
+        raise ValueError(f"samples: got {int(samples)}, expected an integer >= 1")
+    if samples > MAX_SAMPLES:
+        raise ValueError(f"samples: got {int(samples)}, expected an integer in [1, 10**7] (samples averaged per position)")
+    noise_f = _real(noise, "noise", "a finite noise >= 0 (units of g)")
+    return _core.simulate_static(_theta(params), _as_rows(directions, "directions"), _g(g), noise_f,
                                  int(samples), _seed(seed))
 
 
@@ -182,6 +200,21 @@ def _describe(vector: NDArray[np.float64]) -> str:
     return " ".join(terms)
 
 
+def _raw_at(theta: NDArray[np.float64], directions: NDArray[np.float64], g: float) -> NDArray[np.float64]:
+    """forward(g * directions), or a ValueError naming g when the model's output is not finite there."""
+    expected = "a gravity whose specific force g * directions the model maps to finite outputs"
+    with np.errstate(over="ignore", invalid="ignore"):
+        force = g * directions
+    try:
+        raw = AccelParams.from_array(theta).forward(force)
+    except ValueError as exc:  # a force that is not finite, or an output the core refuses
+        raise ValueError(f"g: got {_num(g)}, expected {expected} ({exc})") from exc
+    bad = ~np.all(np.isfinite(raw), axis=1)
+    if bad.any():
+        raise ValueError(f"g: got {_num(g)}, expected {expected} (row {int(np.flatnonzero(bad)[0])} overflowed)")
+    return raw
+
+
 def observability(params: ParamsLike, directions_or_N: ArrayLike, *, g: float = STANDARD_GRAVITY,
                   noise: float = 10e-6, kind: Literal["auto", "directions", "raw"] = "auto") -> Observability:
     """The Jacobian of the residuals, its singular values, what cannot be observed, and the
@@ -212,10 +245,10 @@ def observability(params: ParamsLike, directions_or_N: ArrayLike, *, g: float = 
     if kind not in ("directions", "raw"):
         raise ValueError(f"kind: got {kind!r}, expected 'auto', 'directions' or 'raw'")
     g = _g(g)
-    noise = float(noise)
+    noise = _real(noise, "noise", "a finite noise > 0 (units of g)")
     if not (np.isfinite(noise) and noise > 0):
-        raise ValueError(f"noise: got {noise}, expected a finite noise > 0 (units of g)")
-    raw = AccelParams.from_array(theta).forward(g * rows) if kind == "directions" else rows
+        raise ValueError(f"noise: got {_num(noise)}, expected a finite noise > 0 (units of g)")
+    raw = _raw_at(theta, rows, g) if kind == "directions" else rows
     jac = jacobian(theta, raw, g)
     norms = np.linalg.norm(jac, axis=0)
     norms[norms == 0] = 1.0

@@ -58,6 +58,7 @@ EARTH_RATE = 7.292115e-5
 NAUTICAL_MILE_M = 1852.0
 
 _N_PARAMS = 15
+_K_NAMES = ("K_ax", "K_ay", "K_az")
 _MAX_STEPS = 10_000_000
 
 # WGS-84 Somigliana constants.
@@ -261,6 +262,15 @@ def _expm(a: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------
 
 
+def _brief(value: Any, limit: int = 60) -> str:
+    """``repr(value)`` when short, else the type's name (for messages about unusable values)."""
+    try:
+        text = repr(value)
+    except Exception:  # a broken __repr__ must not hide the real error
+        text = ""
+    return text if text and len(text) <= limit else type(value).__name__
+
+
 def _as_params(value: Any, name: str) -> np.ndarray:
     if hasattr(value, "params") and hasattr(value.params, "to_array"):  # an AccelCalibration
         value = value.params
@@ -268,9 +278,9 @@ def _as_params(value: Any, name: str) -> np.ndarray:
     try:
         arr = np.asarray(obj, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ValueError(
+        raise TypeError(
             f"{name} must be a length-15 parameter array or an object with "
-            f"to_array(); got {value!r}"
+            f"to_array(); got {_brief(value)}"
         ) from exc
     if arr.shape != (_N_PARAMS,):
         raise ValueError(
@@ -281,6 +291,12 @@ def _as_params(value: Any, name: str) -> np.ndarray:
         bad = [int(i) for i in np.flatnonzero(~np.isfinite(arr))]
         raise ValueError(
             f"{name} must be finite; got non-finite values at indices {bad}: {arr[bad]}"
+        )
+    zero = [_K_NAMES[j] for j in range(3) if arr[j] == 0.0]
+    if zero:
+        raise ValueError(
+            f"{name} must have non-zero scale factors K_ax, K_ay, K_az; got "
+            + ", ".join(f"{k} = 0" for k in zero)
         )
     return arr.copy()
 
@@ -299,7 +315,7 @@ def _as_scalar(value: Any, name: str, expected: str) -> float:
     try:
         x = float(value)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be {expected}; got {value!r}") from exc
+        raise TypeError(f"{name} must be {expected}; got {_brief(value)}") from exc
     if not math.isfinite(x):
         raise ValueError(f"{name} must be {expected}; got {value!r}")
     return x
@@ -478,7 +494,7 @@ def static_navigation(
     n_steps = n_full + (1 if rem > 0.0 else 0)
     if n_steps > _MAX_STEPS:
         raise ValueError(
-            f"hours / dt gives {n_steps} steps (hours={hours!r}, dt={dt!r}); "
+            f"hours / dt gives {n_steps:.3g} steps (hours={hours!r}, dt={dt!r}); "
             f"expected at most {_MAX_STEPS}: use a larger dt"
         )
 
@@ -488,7 +504,26 @@ def static_navigation(
     f_nav = np.array([0.0, 0.0, -g_f])
     f_body = c_bn.T @ f_nav
 
-    df_body = _accel_error(t_param, e_param, f_body)
+    with np.errstate(over="ignore", invalid="ignore"):
+        truth_raw = _forward(t_param, f_body)
+    if not np.all(np.isfinite(truth_raw)):
+        raise ValueError(
+            f"truth: got parameters whose output at the sensor's specific force ({g_f:.6g} m/s^2) "
+            f"is not finite ({truth_raw.tolist()}), expected the parameters of a plausible sensor"
+        )
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):
+            df_body = _accel_error(t_param, e_param, f_body)
+    except ValueError as exc:
+        raise ValueError(
+            "estimate: got parameters whose model cannot be inverted at the sensor's specific force "
+            f"({g_f:.6g} m/s^2; {exc}), expected the parameters of a plausible sensor"
+        ) from exc
+    if not np.all(np.isfinite(df_body)):
+        raise ValueError(
+            "estimate: got parameters whose model cannot be inverted at the sensor's specific force "
+            f"({g_f:.6g} m/s^2; the inverse gives {df_body.tolist()}), expected the parameters of a plausible sensor"
+        )
     df_nav = c_bn @ df_body
     eps_nav = c_bn @ eps_b
 

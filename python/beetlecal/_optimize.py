@@ -8,7 +8,7 @@ Optimization Problems", arXiv:1807.10470 (2018). The search loop runs in Rust.
 from __future__ import annotations
 
 import secrets
-from typing import Any, Callable, Optional, Sequence
+from typing import Any, Callable, Mapping, Optional, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -105,6 +105,8 @@ class _Beetle:
                     raise TypeError(f"{key}: got {value!r}, expected an integer >= {least}")
                 if value < least:
                     raise ValueError(f"{key}: got {value!r}, expected an integer >= {least}")
+                if value >= 2**64:  # the core counts in 64 bits
+                    raise ValueError(f"{key}: got {int(value)}, expected an integer in [{least}, 2**64)")
                 settings[key] = int(value)
         for key, value in settings.items():
             if key not in ("max_iter", "beetles", "n_st", "seed"):
@@ -186,10 +188,16 @@ class _Beetle:
         x = _float_vector(x0, "x0")
         lower = upper = None
         if bounds is not None:
-            if len(bounds) != 2:
-                raise ValueError(f"bounds: got {len(bounds)} items, expected (lower, upper)")
-            lower = _float_vector(bounds[0], "bounds lower", x.size).tolist()
-            upper = _float_vector(bounds[1], "bounds upper", x.size).tolist()
+            if isinstance(bounds, (str, bytes, Mapping)):
+                raise TypeError(f"bounds: got {type(bounds).__name__}, expected (lower, upper)")
+            try:
+                pair = list(bounds)
+            except TypeError:  # not iterable: a number, None inside, a 0-d array...
+                raise TypeError(f"bounds: got {type(bounds).__name__}, expected (lower, upper)") from None
+            if len(pair) != 2:
+                raise ValueError(f"bounds: got {len(pair)} items, expected (lower, upper)")
+            lower = _float_vector(pair[0], "bounds lower", x.size).tolist()
+            upper = _float_vector(pair[1], "bounds upper", x.size).tolist()
         scale_list = None if scale is None else _float_vector(scale, "scale", x.size).tolist()
         if target is not None:
             if isinstance(target, bool) or not isinstance(target, (int, float, np.integer, np.floating)):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any, Mapping
 
 import numpy as np
@@ -38,6 +39,27 @@ def invariants_of(theta: NDArray[np.float64]) -> NDArray[np.float64]:
     m = theta[..., 0:3, None] * ta
     mmt = m @ np.swapaxes(m, -1, -2)
     return np.concatenate([mmt[..., _UPPER[0], _UPPER[1]], theta[..., 0:3] * theta[..., 3:6], theta[..., 12:15]], -1)
+
+
+def _num(x: Any) -> str:
+    """A number for an error message: as Python writes it, except that a float far from 1
+    (1e300, 1e-300) is written as ``{:.6g}`` does rather than digit by digit."""
+    if isinstance(x, (float, np.floating)):
+        x = float(x)
+        if math.isfinite(x) and x != 0.0 and not 1e-4 <= abs(x) < 1e16:
+            return f"{x:.6g}"
+        return repr(x)
+    return repr(x)
+
+
+def _brief(value: Any, limit: int = 60) -> str:
+    """``repr(value)`` when it is short, otherwise the type's name: what a message shows of a
+    value it could not use."""
+    try:
+        text = repr(value)
+    except Exception:  # a broken __repr__ must not hide the real error
+        text = ""
+    return text if text and len(text) <= limit else type(value).__name__
 
 
 def _as_rows(value: ArrayLike, name: str) -> NDArray[np.float64]:
@@ -108,7 +130,11 @@ class AccelParams:
     @classmethod
     def from_array(cls, theta: ArrayLike) -> "AccelParams":
         """From 15 values in Table 1 order."""
-        array = np.array(theta, dtype=np.float64).reshape(-1)
+        try:
+            array = np.array(theta, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"theta: got {_brief(theta)}, expected 15 real numbers in the order "
+                            f"{', '.join(_NAMES)}") from exc
         if array.size != 15:
             raise ValueError(f"theta: got {array.size} values, expected 15 in the order {', '.join(_NAMES)}")
         return cls(array[0:3], array[3:6], array[6:12], array[12:15])
@@ -124,11 +150,22 @@ class AccelParams:
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> "AccelParams":
         """From {name: value} with all 15 names (as :meth:`to_dict` writes)."""
+        if not isinstance(values, Mapping):
+            raise TypeError(f"params: got {type(values).__name__}, expected a mapping of names to numbers")
         missing = [n for n in _NAMES if n not in values]
         unknown = [k for k in values if k not in _NAMES]
         if missing or unknown:
             raise ValueError(f"params: missing {missing}, unknown {unknown}; expected exactly the names {list(_NAMES)}")
-        return cls.from_array([float(values[n]) for n in _NAMES])
+        numbers = []
+        for name in _NAMES:
+            value = values[name]
+            try:
+                if isinstance(value, (str, bytes, bool, np.bool_)):
+                    raise TypeError
+                numbers.append(float(value))
+            except (TypeError, ValueError):
+                raise TypeError(f"{name}: got {_brief(value)}, expected a real number") from None
+        return cls.from_array(numbers)
 
     # -- parts -------------------------------------------------------------------------------
     @property
@@ -178,6 +215,8 @@ class AccelParams:
     # -- comparisons -------------------------------------------------------------------------
     def isclose(self, other: "AccelParams", *, rtol: float = 1e-9, atol: float = 0.0) -> bool:
         """True when every parameter agrees within rtol/atol."""
+        if not isinstance(other, AccelParams):
+            raise TypeError(f"other: got {type(other).__name__}, expected an AccelParams")
         return bool(np.allclose(self._theta, other._theta, rtol=rtol, atol=atol))
 
     def __eq__(self, other: object) -> bool:

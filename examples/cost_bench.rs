@@ -75,23 +75,7 @@ use std::hint::black_box;
 use std::time::Instant;
 
 /// Table 1 of the paper (the simulation's true sensor), in Table 1 order.
-const TRUE_THETA: [f64; N_PARAMS] = [
-    -734.949141,
-    -738.738914,
-    -714.409875,
-    0.00654668,
-    -0.04285332,
-    0.01471738,
-    0.00050230,
-    0.00068317,
-    -0.00048500,
-    -0.00035363,
-    0.00023193,
-    -0.00003365,
-    0.003654,
-    0.000644,
-    -0.002654,
-];
+const TRUE_THETA: [f64; N_PARAMS] = beetlecal::model::PAPER_TABLE_1;
 
 const G: f64 = 9.80665;
 

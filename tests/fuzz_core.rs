@@ -101,23 +101,7 @@ fn wide_params() -> impl Strategy<Value = Params> {
 
 /// The paper's Table 1 parameters.
 fn paper_params() -> Params {
-    Params([
-        -734.949141,
-        -738.738914,
-        -714.409875,
-        0.00654668,
-        -0.04285332,
-        0.01471738,
-        0.00050230,
-        0.00068317,
-        -0.00048500,
-        -0.00035363,
-        0.00023193,
-        -0.00003365,
-        0.003654,
-        0.000644,
-        -0.002654,
-    ])
+    Params(beetlecal::model::PAPER_TABLE_1)
 }
 
 fn is_invalid(e: &Error) -> bool {

@@ -14,6 +14,25 @@ pub const NAMES: [&str; N_PARAMS] = [
     "S_azx", "K2_ax", "K2_ay", "K2_az",
 ];
 
+/// The true parameters of the paper's simulations (Table 1 of Sensors 2020, 20, 947).
+pub const PAPER_TABLE_1: [f64; N_PARAMS] = [
+    -734.949141,
+    -738.738914,
+    -714.409875,
+    0.00654668,
+    -0.04285332,
+    0.01471738,
+    0.00050230,
+    0.00068317,
+    -0.00048500,
+    -0.00035363,
+    0.00023193,
+    -0.00003365,
+    0.003654,
+    0.000644,
+    -0.002654,
+];
+
 /// A parameter vector theta in Table 1 order.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Params(pub [f64; N_PARAMS]);

@@ -10,23 +10,7 @@ use rand_distr::{Distribution, StandardNormal};
 const G: f64 = 9.80665;
 
 /// Table 1 of Sensors 2020, 20, 947 (the simulation's "real values").
-const PAPER: [f64; N_PARAMS] = [
-    -734.949141,
-    -738.738914,
-    -714.409875,
-    0.00654668,
-    -0.04285332,
-    0.01471738,
-    0.00050230,
-    0.00068317,
-    -0.00048500,
-    -0.00035363,
-    0.00023193,
-    -0.00003365,
-    0.003654,
-    0.000644,
-    -0.002654,
-];
+const PAPER: [f64; N_PARAMS] = PAPER_TABLE_1;
 
 fn uniform(rng: &mut Rng, lo: f64, hi: f64) -> f64 {
     lo + (hi - lo) * rng.random::<f64>()

@@ -63,7 +63,12 @@ macro_rules! shown_by_display {
 shown_by_display!(usize, u64, i32, i64, &str, String);
 
 /// Checks that every value of `values` is finite, naming the first one that is not.
+#[inline]
 pub fn ensure_finite(field: &str, values: &[f64]) -> Result<()> {
+    // The common case first: one pass with no index bookkeeping.
+    if values.iter().all(|v| v.is_finite()) {
+        return Ok(());
+    }
     match values.iter().position(|v| !v.is_finite()) {
         None => Ok(()),
         Some(i) => Err(Error::invalid(

@@ -38,7 +38,8 @@ impl Sensor {
         params.validate()?;
         let k = Vector3::from(params.scale());
         let ta = params.misalignment();
-        let m = Matrix3::from_diagonal(&k) * ta;
+        // diag(K) Ta: row j of Ta times K_j.
+        let m = Matrix3::from_fn(|r, c| k[r] * ta[(r, c)]);
         let m_inv = m.try_inverse().ok_or_else(|| {
             Error::invalid(
                 "params",

@@ -84,3 +84,18 @@ def test_too_few_orientations_for_model_15():
     log = load_log(IMUCAL / "annotated_session.csv", rate_hz=204.8)
     with pytest.raises(ValueError, match=r"found \d+ distinct orientations.*at least 12 for model=15"):
         calibrate_from_log(log, 204.8, model=15)
+
+
+def test_json_records_model_gauge_g_units_and_names(ros, tmp_path):
+    import beetlecal as bc
+
+    cal = ros["data2"]
+    path = tmp_path / "cal.json"
+    cal.to_json(str(path))
+    record = json.loads(path.read_text())
+    assert record["model"] == 9 and record["free_coordinates"] == 9
+    assert record["gauge"] == "triangular" and record["g"] == G_ROS
+    assert record["parameter_names"] == list(bc.AccelParams.NAMES)
+    assert record["units"]["K_ax"] == "pulses/(m/s^2)"
+    back = bc.AccelCalibration.from_json(str(path))
+    assert back == cal and np.array_equal(back.x, cal.x) and back.model == 9

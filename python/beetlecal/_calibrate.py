@@ -48,6 +48,10 @@ class AccelCalibration:
     nfev, nit : ints; history : list of (stage name, best cost after each iteration).
     success : bool; message : str; elapsed : seconds.
     g : float.
+    model : 6, 9 or 15 when the fit came from :func:`calibrate_from_log` (its ``model``); None
+        otherwise.
+    free_coordinates : int, how many independent quantities were estimated (12 for the full
+        model under the preset gauge, 9 for imu_tk's model, 6 for scale and bias).
     """
 
     params: AccelParams
@@ -72,6 +76,8 @@ class AccelCalibration:
     message: str
     elapsed: float
     g: float
+    model: Optional[int]
+    free_coordinates: int
 
     def __init__(self, **fields: Any) -> None:
         self.__dict__.update(fields)
@@ -104,7 +110,8 @@ class AccelCalibration:
             "invariant_names": list(INVARIANT_NAMES),
             "invariants": plain(self.invariants),
             "std_invariants": plain(self.std_invariants),
-            "model": int(np.sum(self.free)) if self.gauge != "preset" else None,
+            "model": self.model,
+            "free_coordinates": self.free_coordinates,
             "free": [n for n, f in zip(AccelParams.NAMES, self.free) if f],
             "g": self.g, "loss": self.loss, "procedure": self.procedure, "gauge": self.gauge,
             "cost": self.cost, "residuals": plain(self.residuals), "noise": self.noise,
@@ -142,7 +149,8 @@ class AccelCalibration:
             std_symmetric=np.array(d["std_symmetric"], dtype=float),
             invariants=np.array(d["invariants"], dtype=float),
             std_invariants=np.array(d["std_invariants"], dtype=float),
-            free=free, g=d["g"], loss=d["loss"], procedure=d["procedure"], gauge=d["gauge"],
+            free=free, model=d["model"], free_coordinates=d["free_coordinates"],
+            g=d["g"], loss=d["loss"], procedure=d["procedure"], gauge=d["gauge"],
             cost=d["cost"], residuals=np.array(d["residuals"], dtype=float), noise=d["noise"],
             noise_estimated=d["noise_estimated"], nfev=d["nfev"], nit=d["nit"],
             history=[(name, np.array(h, dtype=float)) for name, h in d["history"]],
@@ -269,7 +277,7 @@ def _result(raw: NDArray[np.float64], out: dict, args: dict, noise: Optional[flo
         std_invariants=np.sqrt(np.clip(np.diag(dinv @ cov @ dinv.T), 0, None)), noise=noise_used,
         noise_estimated=estimated, nfev=int(out["nfev"]), nit=int(out["nit"]),
         history=[(name, np.asarray(h)) for name, h in out["stages"]], success=True,
-        message=str(out["message"]), elapsed=elapsed, g=args["g"],
+        message=str(out["message"]), elapsed=elapsed, g=args["g"], model=None, free_coordinates=p,
     )
 
 

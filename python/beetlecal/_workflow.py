@@ -75,5 +75,6 @@ def calibrate_from_log(samples: Any, rate_hz: Optional[float] = None, *, g: floa
     calibrate_kwargs.setdefault("gauge", "triangular" if model == 9 else "preset")
     calibrate_kwargs.setdefault("noise", _mean_noise(intervals, g))
     calibration = calibrate_accelerometer(intervals.means, g=g, fix=fix, **calibrate_kwargs)
+    calibration.model = model
     calibration.intervals = intervals
     return calibration

@@ -13,7 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 from . import _core
 from ._model import STANDARD_GRAVITY, _covariance, _g, _invariant_jacobian, _real, _sym_std, _theta, jacobian
 from ._optimize import Bas, Bsas, OptimizeResult, _seed
-from ._params import INVARIANT_NAMES, AccelParams, _as_rows, _brief, _num
+from ._params import INVARIANT_NAMES, AccelParams, _as_rows, invariants_of, _brief, _num
 
 __all__ = ["calibrate_accelerometer", "calibrate_many", "AccelCalibration"]
 
@@ -252,33 +252,38 @@ def _noise(noise: Optional[float]) -> Optional[float]:
     return noise
 
 
-def _result(raw: NDArray[np.float64], out: dict, args: dict, noise: Optional[float], elapsed: float) -> AccelCalibration:
-    theta = np.asarray(out["theta"])
-    basis = np.asarray(out["basis"])
-    n, p = raw.shape[0], basis.shape[1]
-    res = np.asarray(out["residuals"])
+def _results(raws: NDArray[np.float64], outs: list[dict], args: dict, noise: Optional[float],
+             elapsed: float) -> list[AccelCalibration]:
+    """The calibrations of the core's answers ``outs`` for data sets ``raws`` (b, n, 3), with their
+    standard errors: the linear algebra runs once on the whole stack."""
+    theta = np.array([o["theta"] for o in outs]).reshape(len(outs), 15)
+    basis = np.asarray(outs[0]["basis"]) if outs else np.zeros((15, 0))
+    res = np.array([o["residuals"] for o in outs]).reshape(len(outs), raws.shape[1])
+    n, p = raws.shape[1], basis.shape[1]
     if noise is None:
-        dof = max(n - p, 1)
-        sigma_e = float(np.sqrt(np.sum(res**2) / dof))
+        sigma_e = np.sqrt(np.sum(res**2, axis=1) / max(n - p, 1))
         noise_used, estimated = sigma_e / args["g"], True
     else:
-        sigma_e, noise_used, estimated = noise * args["g"], noise, False
-    cov = _covariance(jacobian(theta, raw, args["g"]), basis, sigma_e)
+        sigma_e, noise_used, estimated = np.full(len(outs), noise * args["g"]), np.full(len(outs), noise), False
+    jac = np.array([jacobian(t, r, args["g"]) for t, r in zip(theta, raws)]).reshape(len(outs), n, 15)
+    cov = _covariance(jac, basis, sigma_e)
     free = np.any(basis != 0, axis=1)
-    std = np.where(free, np.sqrt(np.clip(np.diag(cov), 0, None)), np.nan)
+    std = np.where(free, np.sqrt(np.clip(np.diagonal(cov, axis1=-2, axis2=-1), 0, None)), np.nan)
     if args["gauge"] == "free":
         # The rotation part is unobservable: its pseudo-inverse error is not an error bar.
-        std[6:12] = np.where(free[6:12], np.nan, std[6:12])
+        std[:, 6:12] = np.nan
     dinv = _invariant_jacobian(theta)
-    return AccelCalibration(
-        params=AccelParams.from_array(theta), x=theta, cost=float(out["cost"]), residuals=res,
-        loss=args["loss"], procedure=args["procedure"], gauge=args["gauge"], free=free, std=std,
-        covariance=cov, std_symmetric=_sym_std(cov), invariants=AccelParams.from_array(theta).invariants(),
-        std_invariants=np.sqrt(np.clip(np.diag(dinv @ cov @ dinv.T), 0, None)), noise=noise_used,
+    inv_var = np.diagonal(dinv @ cov @ np.swapaxes(dinv, -1, -2), axis1=-2, axis2=-1)
+    invariants, std_sym = invariants_of(theta), _sym_std(cov)
+    return [AccelCalibration(
+        params=AccelParams.from_array(theta[k]), x=theta[k], cost=float(out["cost"]), residuals=res[k],
+        loss=args["loss"], procedure=args["procedure"], gauge=args["gauge"], free=free, std=std[k],
+        covariance=cov[k], std_symmetric=std_sym[k], invariants=invariants[k],
+        std_invariants=np.sqrt(np.clip(inv_var[k], 0, None)), noise=float(noise_used[k]),
         noise_estimated=estimated, nfev=int(out["nfev"]), nit=int(out["nit"]),
         history=[(name, np.asarray(h)) for name, h in out["stages"]], success=True,
         message=str(out["message"]), elapsed=elapsed, g=args["g"], model=None, free_coordinates=p,
-    )
+    ) for k, out in enumerate(outs)]
 
 
 def _warn_free(gauge: str) -> None:
@@ -351,7 +356,7 @@ def calibrate_accelerometer(
             return callback(OptimizeResult(progress))
     start = time.perf_counter()
     out = _core.calibrate(data, args, settings, _seed(seed if seed is not None else (optimizer.seed if optimizer else None)), wrapped)
-    result = _result(data, out, args, noise, time.perf_counter() - start)
+    result = _results(data[None], [out], args, noise, time.perf_counter() - start)[0]
     if out["stopped"]:
         result.message = str(out["message"])
     return result
@@ -399,4 +404,4 @@ def calibrate_many(raw_batch: ArrayLike, *, seeds: Optional[Sequence[int]] = Non
     start = time.perf_counter()
     outs = _core.calibrate_many(batch, args, settings, seeds, workers)
     elapsed = (time.perf_counter() - start) / max(len(outs), 1)
-    return [_result(batch[i], out, args, noise, elapsed) for i, out in enumerate(outs)]
+    return _results(batch, outs, args, noise, elapsed)

@@ -125,30 +125,32 @@ def _gauge_basis_preset() -> NDArray[np.float64]:
     return b
 
 
-def _covariance(jac: NDArray[np.float64], basis: NDArray[np.float64], sigma_e: float) -> NDArray[np.float64]:
+def _covariance(jac: NDArray[np.float64], basis: NDArray[np.float64], sigma_e: Any) -> NDArray[np.float64]:
     """sigma_e^2 B (B^T J^T J B)^+ B^T: the covariance of theta = theta0 + B z under residual noise
-    sigma_e (the Cramer-Rao bound when sigma_e is the true noise)."""
+    sigma_e (the Cramer-Rao bound when sigma_e is the true noise). ``jac`` may be a stack
+    (..., n, 15) with one sigma_e per member."""
     jz = jac @ basis
-    norms = np.linalg.norm(jz, axis=0)
+    norms = np.linalg.norm(jz, axis=-2)
     norms[norms == 0] = 1.0
-    scaled = jz / norms
-    inv = np.linalg.pinv(scaled.T @ scaled, rcond=1e-13, hermitian=True) / np.outer(norms, norms)
-    return sigma_e**2 * basis @ inv @ basis.T
+    scaled = jz / norms[..., None, :]
+    normal = np.swapaxes(scaled, -1, -2) @ scaled
+    inv = np.linalg.pinv(normal, rcond=1e-13, hermitian=True) / (norms[..., :, None] * norms[..., None, :])
+    return np.asarray(sigma_e)[..., None, None] ** 2 * (basis @ inv @ basis.T)
 
 
 def _invariant_jacobian(theta: NDArray[np.float64]) -> NDArray[np.float64]:
-    """d invariants / d theta (12 x 15), by central differences on a stack of 30 vectors."""
+    """d invariants / d theta, (..., 12, 15) for theta of shape (..., 15), by central differences
+    on one stack of 30 vectors per theta."""
     h = 1e-7 * np.maximum(np.abs(theta), 1e-3)
-    steps = np.diag(h)
-    up, down = invariants_of(theta + steps), invariants_of(theta - steps)
-    return ((up - down) / (2 * h[:, None])).T
+    steps = h[..., None, :] * np.eye(15)
+    up, down = invariants_of(theta[..., None, :] + steps), invariants_of(theta[..., None, :] - steps)
+    return np.swapaxes((up - down) / (2 * h[..., :, None]), -1, -2)
 
 
 def _sym_std(cov: NDArray[np.float64]) -> NDArray[np.float64]:
-    out = []
-    for i, j in _PRESET_GAUGE_PAIRS:
-        out.append(np.sqrt(max(cov[i, i] + cov[j, j] + 2 * cov[i, j], 0.0)))
-    return np.array(out)
+    """Standard errors of the three symmetric sums, (..., 3) for cov of shape (..., 15, 15)."""
+    var = [cov[..., i, i] + cov[..., j, j] + 2 * cov[..., i, j] for i, j in _PRESET_GAUGE_PAIRS]
+    return np.sqrt(np.clip(np.stack(var, -1), 0, None))
 
 
 @dataclass(frozen=True)

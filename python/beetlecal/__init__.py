@@ -5,11 +5,14 @@ optimizers, after Sensors 2020, 20, 947. The numerical core is Rust (``beetlecal
 from importlib.metadata import PackageNotFoundError, version as _version
 
 from ._calibrate import AccelCalibration, calibrate_accelerometer, calibrate_many
+from ._log import LogData, StaticIntervals, detect_static, load_log
 from ._model import (
     STANDARD_GRAVITY, Observability, cost, jacobian, observability, positions, residuals, simulate_static,
 )
 from ._optimize import Bas, Bsas, OptimizeResult
+from ._navigation import NavigationResult, static_navigation
 from ._params import INVARIANT_NAMES, PAPER_BSAS_SETTINGS, PAPER_TRUE_PARAMS, AccelParams
+from ._workflow import calibrate_from_log
 
 try:
     __version__ = _version("beetlecal")
@@ -22,4 +25,6 @@ __all__ = [
     "AccelParams", "PAPER_TRUE_PARAMS", "PAPER_BSAS_SETTINGS", "INVARIANT_NAMES", "STANDARD_GRAVITY",
     "positions", "simulate_static", "residuals", "cost", "jacobian", "observability", "Observability",
     "calibrate_accelerometer", "calibrate_many", "AccelCalibration",
+    "detect_static", "StaticIntervals", "load_log", "LogData", "calibrate_from_log",
+    "static_navigation", "NavigationResult",
 ]

@@ -127,6 +127,15 @@ def slope(x: list[float], y: list[float]) -> float:
     return float(np.polyfit(np.log(x), np.log(y), 1)[0])
 
 
+def affine(x: list[float], y: list[float]) -> tuple[float, float, float]:
+    """t = a + b x by least squares: (a, b, the largest deviation of a point from the line, relative).
+    A fixed overhead a pulls the log-log slope below 1; early BSAS iterations (long steps to
+    implausible sensors) cost more than late ones, so the points sit a little off the line."""
+    b, a = np.polyfit(x, y, 1)
+    deviation = float(np.max(np.abs(np.polyval([b, a], x) - y) / np.asarray(y)))
+    return float(a), float(b), deviation
+
+
 def paper_data(seed: int = 7, n_repeat: int = 1) -> np.ndarray:
     directions = np.tile(bc.positions(45), (n_repeat, 1))
     return bc.simulate_static(bc.PAPER_TRUE_PARAMS, directions, noise=NOISE, seed=seed)
@@ -419,10 +428,11 @@ def bench_growth(quick: bool) -> None:
         n_list.append(raw.shape[0])
         t_list.append(t)
     s = slope(n_list, t_list)
-    per_n, fixed = np.polyfit(n_list, t_list, 1)
+    fixed, per_n, dev = affine(n_list, t_list)
     row(f"default calibration time vs positions n={n_list}", " / ".join(fmt_time(t) for t in t_list),
-        f"t = {fmt_time(max(fixed, 0.0))} + {fmt_time(per_n)}/position", f"slope {s:.2f}", "~1 (0.8-1.2)",
-        0.8 <= s <= 1.2)
+        f"t = {fmt_time(max(fixed, 0.0))} + {fmt_time(per_n)}/position",
+        f"log-log slope {s:.2f}; off the line by <= {100 * dev:.0f} %", "at most linear (slope <= 1.1)",
+        s <= 1.1)
     raw = paper_data(seed=13)
     iters = [25, 50, 100] if quick else [100, 200, 400, 800]
     t_list = []
@@ -432,10 +442,11 @@ def bench_growth(quick: bool) -> None:
                        2 if quick else 3)
         t_list.append(t)
     s = slope(iters, t_list)
-    per_iter, fixed = np.polyfit(iters, t_list, 1)
+    fixed, per_iter, dev = affine(iters, t_list)
     row(f"joint BSAS search time vs max_iter={iters} (no polish)", " / ".join(fmt_time(t) for t in t_list),
-        f"t = {fmt_time(fixed)} + {fmt_time(per_iter)}/iteration", f"slope {s:.2f}", "~1 (0.8-1.2)",
-        0.8 <= s <= 1.2)
+        f"t = {fmt_time(fixed)} + {fmt_time(per_iter)}/iteration",
+        f"log-log slope {s:.2f}; off the line by <= {100 * dev:.0f} %", "at most linear (slope <= 1.1)",
+        s <= 1.1)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -18,3 +18,6 @@ pub use error::{Error, Result};
 
 #[cfg(feature = "python")]
 mod python;
+
+#[cfg(test)]
+mod test_support;

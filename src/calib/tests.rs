@@ -16,19 +16,7 @@ const OTHER: [f64; N_PARAMS] = [
     0.03,
 ];
 
-fn field(err: &Error) -> &str {
-    match err {
-        Error::InvalidArgument { field, .. } => field,
-        other => panic!("expected InvalidArgument, got {other:?}"),
-    }
-}
-
-fn expected(err: &Error) -> &str {
-    match err {
-        Error::InvalidArgument { expected, .. } => expected,
-        other => panic!("expected InvalidArgument, got {other:?}"),
-    }
-}
+use crate::test_support::{expected, field};
 
 /// The 12 rotation invariants: upper triangle of M M^T (xx, yy, zz, xy, xz, yz) with
 /// M = diag(K) Ta, then K*b0, then K2.

@@ -44,19 +44,7 @@ fn random_unit(rng: &mut Rng) -> Vector3<f64> {
     v / v.norm()
 }
 
-fn field(err: &Error) -> &str {
-    match err {
-        Error::InvalidArgument { field, .. } => field,
-        other => panic!("expected InvalidArgument, got {other:?}"),
-    }
-}
-
-fn expected(err: &Error) -> &str {
-    match err {
-        Error::InvalidArgument { expected, .. } => expected,
-        other => panic!("expected InvalidArgument, got {other:?}"),
-    }
-}
+use crate::test_support::{expected, field};
 
 // ---------------------------------------------------------------------------------------------
 // forward and inverse

@@ -85,6 +85,9 @@ pub const TRIANGULAR_HELD: [usize; 3] = [6, 7, 9];
 #[derive(Debug, Clone, PartialEq)]
 pub struct Basis {
     pub columns: Vec<Column>,
+    /// Every (parameter, column, coefficient) of the columns in one flat list: the hot path's
+    /// form of B.
+    entries: Vec<(usize, usize, f64)>,
 }
 
 impl Basis {
@@ -118,7 +121,12 @@ impl Basis {
             Gauge::Free => add_units(&mut columns, Group::Misalignment, 6..12),
         }
         add_units(&mut columns, Group::Nonlinear, 12..15);
-        Basis { columns }
+        let entries = columns
+            .iter()
+            .enumerate()
+            .flat_map(|(c, column)| column.entries.iter().map(move |&(i, coef)| (i, c, coef)))
+            .collect();
+        Basis { columns, entries }
     }
 
     /// Number of free coordinates p.
@@ -134,10 +142,8 @@ impl Basis {
     #[inline]
     pub fn apply(&self, theta0: &[f64; N_PARAMS], z: &[f64], theta: &mut [f64; N_PARAMS]) {
         *theta = *theta0;
-        for (column, &zc) in self.columns.iter().zip(z) {
-            for &(i, coef) in &column.entries {
-                theta[i] += coef * zc;
-            }
+        for &(i, c, coef) in &self.entries {
+            theta[i] += coef * z[c];
         }
     }
 

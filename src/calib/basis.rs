@@ -84,7 +84,7 @@ pub const TRIANGULAR_HELD: [usize; 3] = [6, 7, 9];
 /// The linear map B from free coordinates to parameters.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Basis {
-    pub columns: Vec<Column>,
+    columns: Vec<Column>,
     /// Every (parameter, column, coefficient) of the columns in one flat list: the hot path's
     /// form of B.
     entries: Vec<(usize, usize, f64)>,
@@ -127,6 +127,11 @@ impl Basis {
             .flat_map(|(c, column)| column.entries.iter().map(move |&(i, coef)| (i, c, coef)))
             .collect();
         Basis { columns, entries }
+    }
+
+    /// The free coordinates, in order.
+    pub fn columns(&self) -> &[Column] {
+        &self.columns
     }
 
     /// Number of free coordinates p.

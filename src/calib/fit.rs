@@ -42,7 +42,7 @@ impl Fit<'_> {
         let n = res.len();
         let jz = DMatrix::from_fn(n, self.basis.len(), |i, c| {
             let row = &jac_theta[i * N_PARAMS..(i + 1) * N_PARAMS];
-            self.basis.columns[c]
+            self.basis.columns()[c]
                 .entries
                 .iter()
                 .map(|&(k, coef)| coef * row[k])
@@ -60,7 +60,7 @@ impl Fit<'_> {
         let (_, mut jz) = self.linearize(z)?;
         let theta = self.theta(z);
         for (c, mut col) in jz.column_iter_mut().enumerate() {
-            let (i, _) = self.basis.columns[c].entries[0];
+            let (i, _) = self.basis.columns()[c].entries[0];
             col *= physical_unit(&theta, i, self.g);
         }
         let floor = 1e-4 * self.g * (self.raw.len() as f64 / 3.0).sqrt();
@@ -151,7 +151,7 @@ fn unobservable(what: &str) -> Error {
 }
 
 fn column_name(basis: &Basis, c: usize) -> String {
-    let names: Vec<&str> = basis.columns[c]
+    let names: Vec<&str> = basis.columns()[c]
         .entries
         .iter()
         .map(|&(i, _)| NAMES[i])

@@ -131,7 +131,7 @@ fn basis_groups_and_columns() {
     assert_eq!(basis.group_columns(Group::Nonlinear), vec![9, 10, 11]);
     // each misalignment column moves a symmetric pair by half each
     for (c, (a, b)) in SYMMETRIC_PAIRS.iter().enumerate() {
-        assert_eq!(basis.columns[6 + c].entries, vec![(*a, 0.5), (*b, 0.5)]);
+        assert_eq!(basis.columns()[6 + c].entries, vec![(*a, 0.5), (*b, 0.5)]);
     }
     assert!(basis.moved().iter().all(|&m| m));
     let tri = Basis::new(Gauge::Triangular, &[false; N_PARAMS]);

@@ -26,7 +26,12 @@ impl Fit<'_> {
 
     /// The sensor at z, if the parameters there are a valid model.
     pub fn sensor(&self, z: &[f64]) -> Option<Sensor> {
-        Sensor::new(Params(self.theta(z))).ok()
+        // theta0 was validated and z is finite: the preparation's own checks suffice.
+        let theta = self.theta(z);
+        if !theta.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        Sensor::prepare(Params(theta)).ok()
     }
 
     /// The cost at z; +inf where the parameters are not a valid model.

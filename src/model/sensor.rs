@@ -36,6 +36,14 @@ impl Sensor {
     /// Prepares a validated parameter set.
     pub fn new(params: Params) -> Result<Self> {
         params.validate()?;
+        Self::prepare(params)
+    }
+
+    /// The derived matrices of parameters already known finite (the optimizers' points,
+    /// theta0 + B z): only what would make the inverse meaningless is refused, a singular or
+    /// ill-conditioned diag(K) Ta (which a zero scale factor or a singular Ta gives too).
+    #[inline]
+    pub fn prepare(params: Params) -> Result<Self> {
         let k = Vector3::from(params.scale());
         let ta = params.misalignment();
         // diag(K) Ta: row j of Ta times K_j.

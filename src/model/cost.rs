@@ -40,7 +40,7 @@ impl Loss {
 
 /// Checks that `raw` holds whole rows of three finite values.
 pub(crate) fn check_rows(field: &str, raw: &[f64]) -> Result<usize> {
-    if raw.len() % 3 != 0 {
+    if !raw.len().is_multiple_of(3) {
         return Err(Error::invalid(
             field,
             format!("{} values", raw.len()),

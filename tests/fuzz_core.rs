@@ -456,7 +456,7 @@ fn objective(nan_sometimes: bool) -> impl FnMut(&[f64]) -> f64 {
     let mut calls = 0usize;
     move |x: &[f64]| {
         calls += 1;
-        if nan_sometimes && calls > 1 && calls % 3 == 0 {
+        if nan_sometimes && calls > 1 && calls.is_multiple_of(3) {
             f64::NAN
         } else {
             x.iter().map(|v| v * v).sum()

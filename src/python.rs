@@ -182,16 +182,17 @@ fn simulate_static<'py>(
     to_rows(py, raw)
 }
 
+/// B, the 15 x p map from free coordinates to parameters, of a gauge with parameters held.
 #[pyfunction]
-fn crude_preset<'py>(
+fn gauge_basis<'py>(
     py: Python<'py>,
-    raw: PyReadonlyArray2<f64>,
-    g: f64,
-) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let raw = rows(&raw, "raw")?;
-    crate::model::check_g(g).map_err(to_py)?;
-    let p = calib::crude_preset(&raw, g).map_err(to_py)?;
-    Ok(PyArray1::from_slice(py, &p.0))
+    gauge: &str,
+    fix: Vec<String>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let gauge = Gauge::parse(gauge).map_err(to_py)?;
+    let basis = calib::Basis::new(gauge, &calib::fixed_mask(&fix).map_err(to_py)?);
+    let p = basis.len();
+    PyArray1::from_vec(py, basis.dense()).reshape([model::N_PARAMS, p])
 }
 
 /// The optimizer named by `method` with the keyword settings of its Python class.
@@ -659,10 +660,11 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(jacobian, m)?)?;
     m.add_function(wrap_pyfunction!(positions, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_static, m)?)?;
-    m.add_function(wrap_pyfunction!(crude_preset, m)?)?;
     m.add_function(wrap_pyfunction!(check_optimizer, m)?)?;
     m.add_function(wrap_pyfunction!(minimize, m)?)?;
     m.add_function(wrap_pyfunction!(calibrate, m)?)?;
     m.add_function(wrap_pyfunction!(calibrate_many, m)?)?;
+    m.add_function(wrap_pyfunction!(gauge_basis, m)?)?;
+    m.add("SYMMETRIC_PAIRS", calib::SYMMETRIC_PAIRS.to_vec())?;
     Ok(())
 }

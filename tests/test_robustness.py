@@ -30,7 +30,6 @@ import numpy as np
 import pytest
 
 import beetlecal as bc
-from beetlecal import _core
 from beetlecal._log import detect_static, load_log
 from beetlecal._navigation import static_navigation
 
@@ -1067,9 +1066,14 @@ def test_calibration_cost_never_above_the_presets(seed: int, drift: float, loss:
     c = answered(lambda: cal(raw, preset=preset, loss=loss, procedure=procedure, gauge=gauge, polish=polish,
                              optimizer=optimizer, rounds=1, seed=seed))
     assert not isinstance(c, Exception), c
-    start = _core.crude_preset(raw, G) if preset is None else preset.copy()
-    if gauge == "triangular":  # the preset actually used has S_axz = S_axy = S_ayx = 0
-        start[[6, 7, 9]] = 0.0
+    # the preset actually used: the crude estimate when none is given, S_axz = S_axy = S_ayx = 0
+    # under the triangular gauge
+    start = c.preset.to_array()
+    if preset is not None:
+        expected = preset.copy()
+        if gauge == "triangular":
+            expected[[6, 7, 9]] = 0.0
+        assert np.array_equal(start, expected)
     assert c.cost <= bc.cost(start, raw, loss=loss)
 
 

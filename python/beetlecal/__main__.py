@@ -11,18 +11,19 @@ import numpy as np
 
 from . import (PAPER_TRUE_PARAMS, AccelCalibration, AccelParams, Bsas, calibrate_accelerometer, observability,
                positions, simulate_static)
-from ._params import INVARIANT_NAMES, drifted_preset
+from ._params import INVARIANT_NAMES
+from .experiments import aged_preset
 
 
 def _demo(args: argparse.Namespace) -> None:
     truth = PAPER_TRUE_PARAMS
     directions = positions(45.0)
     raw = simulate_static(truth, directions, noise=args.noise, seed=args.seed)
-    preset = drifted_preset(truth)
+    preset = aged_preset(truth)
     crlb = observability(truth, directions, noise=args.noise)
     print(f"beetlecal demo: the paper's sensor (Table 1), 24 positions (Sec. 3.3), noise {args.noise:g} g per axis, "
           f"seed {args.seed}")
-    print("preset: the truth drifted as an aged manufacturer's table (beetlecal._params.drifted_preset)\n")
+    print("preset: the truth drifted as an aged manufacturer's table (beetlecal.experiments.aged_preset)\n")
     runs = {
         "default (joint BSAS + least squares, L2)": dict(),
         "paper protocol (staged BSAS, L1, Table 2)": dict(procedure="staged", loss="l1", optimizer=Bsas(), polish=False),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import json
 import time
 import warnings
@@ -33,6 +34,8 @@ class AccelCalibration:
         The estimate. Under ``gauge="preset"`` the antisymmetric misalignment differences are the
         preset's (not estimated); under ``"triangular"`` S_axz = S_axy = S_ayx = 0.
     x : (15,) the same, Table 1 order.
+    preset : AccelParams, the start actually used: the given preset or the crude estimate, with
+        the triangular gauge's held terms set to zero.
     cost : float, the final cost under ``loss``.
     residuals : (n,) e_i = |A_i| - g at the estimate (m/s^2).
     loss, procedure, gauge : str, as requested.
@@ -55,6 +58,7 @@ class AccelCalibration:
     """
 
     params: AccelParams
+    preset: AccelParams
     x: NDArray[np.float64]
     cost: float
     residuals: NDArray[np.float64]
@@ -104,6 +108,7 @@ class AccelCalibration:
             "parameter_names": list(AccelParams.NAMES),
             "units": dict(zip(AccelParams.NAMES, AccelParams.UNITS)),
             "params": self.params.to_dict(),
+            "preset": self.preset.to_dict(),
             "std": {n: (None if not np.isfinite(s) else float(s)) for n, s in zip(AccelParams.NAMES, self.std)},
             "covariance": [[None if not np.isfinite(c) else float(c) for c in row] for row in self.covariance],
             "std_symmetric": plain(self.std_symmetric),
@@ -143,6 +148,7 @@ class AccelCalibration:
         free = np.array([n in d["free"] for n in AccelParams.NAMES])
         return cls(
             params=AccelParams.from_dict(d["params"]),
+            preset=AccelParams.from_dict(d["preset"]),
             x=AccelParams.from_dict(d["params"]).to_array(),
             std=np.array([nan(d["std"][n]) for n in AccelParams.NAMES], dtype=float),
             covariance=np.array([[nan(c) for c in row] for row in d["covariance"]], dtype=float),
@@ -276,7 +282,7 @@ def _results(raws: NDArray[np.float64], outs: list[dict], args: dict, noise: Opt
     inv_var = np.diagonal(dinv @ cov @ np.swapaxes(dinv, -1, -2), axis1=-2, axis2=-1)
     invariants, std_sym = invariants_of(theta), _sym_std(cov)
     return [AccelCalibration(
-        params=AccelParams.from_array(theta[k]), x=theta[k], cost=float(out["cost"]), residuals=res[k],
+        params=AccelParams.from_array(theta[k]), preset=AccelParams.from_array(out["preset"]), x=theta[k], cost=float(out["cost"]), residuals=res[k],
         loss=args["loss"], procedure=args["procedure"], gauge=args["gauge"], free=free, std=std[k],
         covariance=cov[k], std_symmetric=std_sym[k], invariants=invariants[k],
         std_invariants=np.sqrt(np.clip(inv_var[k], 0, None)), noise=float(noise_used[k]),
@@ -362,6 +368,14 @@ def calibrate_accelerometer(
     return result
 
 
+def _batch_defaults() -> dict[str, Any]:
+    """The keyword arguments :func:`calibrate_many` passes on, with the defaults of
+    :func:`calibrate_accelerometer` (read off its signature, so they live in one place)."""
+    skip = {"seed", "callback"}
+    return {name: p.default for name, p in inspect.signature(calibrate_accelerometer).parameters.items()
+            if p.kind is inspect.Parameter.KEYWORD_ONLY and name not in skip}
+
+
 def calibrate_many(raw_batch: ArrayLike, *, seeds: Optional[Sequence[int]] = None, seed: Optional[int] = None,
                    workers: Optional[int] = None, **kwargs: Any) -> list[AccelCalibration]:
     """Calibrate a batch of data sets, shape (b, n, 3), in parallel on every core (Rust threads,
@@ -372,8 +386,8 @@ def calibrate_many(raw_batch: ArrayLike, *, seeds: Optional[Sequence[int]] = Non
     """
     if "callback" in kwargs:
         raise TypeError("calibrate_many: callback is not supported (the fits run in parallel threads)")
-    allowed = {"g", "preset", "loss", "procedure", "gauge", "fix", "optimizer", "rounds", "polish", "noise"}
-    unknown = set(kwargs) - allowed
+    defaults = _batch_defaults()
+    unknown = set(kwargs) - set(defaults)
     if unknown:
         raise TypeError(f"calibrate_many: unexpected keyword(s) {sorted(unknown)}")
     try:
@@ -395,11 +409,9 @@ def calibrate_many(raw_batch: ArrayLike, *, seeds: Optional[Sequence[int]] = Non
             raise TypeError(f"workers: got {_brief(workers)}, expected None or an integer >= 1")
         if workers < 1:
             raise ValueError(f"workers: got {int(workers)}, expected None or an integer >= 1")
-    optimizer = kwargs.get("optimizer")
-    args, settings, _ = _arguments(kwargs.get("g", STANDARD_GRAVITY), kwargs.get("preset"), kwargs.get("loss", "l2"),
-                                   kwargs.get("procedure", "joint"), kwargs.get("gauge", "preset"), kwargs.get("fix"),
-                                   optimizer, kwargs.get("rounds"), kwargs.get("polish", True))
-    noise = _noise(kwargs.get("noise"))
+    given = {**defaults, **kwargs}
+    noise = _noise(given.pop("noise"))
+    args, settings, _ = _arguments(**given)
     _warn_free(args["gauge"])
     start = time.perf_counter()
     outs = _core.calibrate_many(batch, args, settings, seeds, workers)

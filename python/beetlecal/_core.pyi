@@ -8,7 +8,7 @@ from numpy.typing import NDArray
 
 __all__ = [
     "forward", "inverse", "residuals", "cost", "jacobian", "positions", "simulate_static",
-    "crude_preset", "check_optimizer", "minimize", "calibrate", "calibrate_many",
+    "check_optimizer", "gauge_basis", "SYMMETRIC_PAIRS", "minimize", "calibrate", "calibrate_many",
 ]
 
 def forward(theta: NDArray[np.float64], specific_force: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -41,8 +41,12 @@ def simulate_static(
 ) -> NDArray[np.float64]:
     """Raw means (n, 3) at static directions, noise per axis in units of g."""
 
-def crude_preset(raw: NDArray[np.float64], g: float) -> NDArray[np.float64]:
-    """Axis-aligned ellipsoid estimate (15,) from raw static means."""
+SYMMETRIC_PAIRS: list[tuple[int, int]]
+"""Indices (Table 1 order) of the misalignment pairs whose sums are observable."""
+
+def gauge_basis(gauge: str, fix: list[str]) -> NDArray[np.float64]:
+    """B (15, p): theta = theta0 + B z for a gauge ("preset", "triangular", "free") with the
+    parameters named in ``fix`` held."""
 
 def check_optimizer(method: str, settings: dict[str, Any]) -> None:
     """Validates BAS ("bas") or BSAS ("bsas") settings; ValueError naming the bad field."""

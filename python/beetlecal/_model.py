@@ -26,6 +26,9 @@ ParamsLike = Union[AccelParams, ArrayLike]
 
 
 def _theta(params: ParamsLike, name: str = "params") -> NDArray[np.float64]:
+    """15 float64 values from an AccelParams, an AccelCalibration (its ``params``) or an array."""
+    if isinstance(getattr(params, "params", None), AccelParams):
+        params = params.params  # type: ignore[union-attr]
     if isinstance(params, AccelParams):
         return params.to_array()
     try:
@@ -110,19 +113,8 @@ def jacobian(params: ParamsLike, N: ArrayLike, g: float = STANDARD_GRAVITY) -> N
 # Covariance and observability
 # --------------------------------------------------------------------------------------------
 
-_PRESET_GAUGE_PAIRS = ((6, 8), (7, 10), (9, 11))
-
-
-def _gauge_basis_preset() -> NDArray[np.float64]:
-    """B for the preset gauge with nothing fixed: K, b, the three symmetric sums, K2."""
-    b = np.zeros((15, 12))
-    for c, i in enumerate([0, 1, 2, 3, 4, 5]):
-        b[i, c] = 1.0
-    for c, (i, j) in enumerate(_PRESET_GAUGE_PAIRS):
-        b[i, 6 + c] = b[j, 6 + c] = 0.5
-    for c, i in enumerate([12, 13, 14]):
-        b[i, 9 + c] = 1.0
-    return b
+#: The (S_axz, S_ayz), (S_axy, S_azy), (S_ayx, S_azx) pairs whose sums are observable.
+_SYMMETRIC_PAIRS: tuple[tuple[int, int], ...] = tuple(_core.SYMMETRIC_PAIRS)
 
 
 def _covariance(jac: NDArray[np.float64], basis: NDArray[np.float64], sigma_e: Any) -> NDArray[np.float64]:
@@ -149,7 +141,7 @@ def _invariant_jacobian(theta: NDArray[np.float64]) -> NDArray[np.float64]:
 
 def _sym_std(cov: NDArray[np.float64]) -> NDArray[np.float64]:
     """Standard errors of the three symmetric sums, (..., 3) for cov of shape (..., 15, 15)."""
-    var = [cov[..., i, i] + cov[..., j, j] + 2 * cov[..., i, j] for i, j in _PRESET_GAUGE_PAIRS]
+    var = [cov[..., i, i] + cov[..., j, j] + 2 * cov[..., i, j] for i, j in _SYMMETRIC_PAIRS]
     return np.sqrt(np.clip(np.stack(var, -1), 0, None))
 
 
@@ -269,7 +261,7 @@ def observability(params: ParamsLike, directions_or_N: ArrayLike, *, g: float = 
             f"{max(extra, 12 - raw.shape[0])} further combination(s) beyond the rotation: these positions "
             f"cannot determine the model ({raw.shape[0]} positions; the 12 observable quantities need at "
             "least 12 spread over the sphere)")
-    cov = _covariance(jac, _gauge_basis_preset(), noise * g)
+    cov = _covariance(jac, _core.gauge_basis("preset", []), noise * g)
     std = np.sqrt(np.clip(np.diag(cov), 0, None))
     sym = _sym_std(cov)
     names = AccelParams.NAMES

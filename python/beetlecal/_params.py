@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 
-__all__ = ["AccelParams", "PAPER_TRUE_PARAMS", "PAPER_BSAS_SETTINGS", "INVARIANT_NAMES", "drifted_preset"]
+__all__ = ["AccelParams", "PAPER_TRUE_PARAMS", "PAPER_BSAS_SETTINGS", "INVARIANT_NAMES"]
 
 _NAMES = (
     "K_ax", "K_ay", "K_az", "b_x0", "b_y0", "b_z0", "S_axz", "S_axy", "S_ayz", "S_ayx", "S_azy",
@@ -249,18 +249,3 @@ PAPER_BSAS_SETTINGS: dict[str, Any] = dict(
     beetles=10, p_pos=0.8, p_st=0.8, n_st=2, step=0.98, step_decay=0.9, antenna=2.0,
     antenna_decay=0.9, min_step=2.22e-16, min_antenna=2.22e-16, max_iter=300,
 )
-
-
-def drifted_preset(truth: AccelParams = PAPER_TRUE_PARAMS) -> AccelParams:
-    """The preset of our simulations: ``truth`` as an aged manufacturer's table would state it.
-
-    The paper (Sec. 4.1) starts from the manufacturer's turntable calibration but does not give
-    it, so we fix one drift, deterministic and documented: scale factors off by +0.2 %, biases
-    by +5e-3 m/s^2 (about 500 micro-g), each misalignment term by +1e-4, and K2 by +20 %.
-    """
-    theta = truth.to_array()
-    theta[0:3] *= 1.0 + 2e-3
-    theta[3:6] += 5e-3
-    theta[6:12] += 1e-4
-    theta[12:15] *= 1.2
-    return AccelParams.from_array(theta)

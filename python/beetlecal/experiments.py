@@ -40,7 +40,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._calibrate import AccelCalibration, calibrate_accelerometer, calibrate_many
-from ._model import STANDARD_GRAVITY, observability, positions, residuals, simulate_static
+from ._model import STANDARD_GRAVITY, _theta, observability, positions, residuals, simulate_static
 from ._model import cost as _cost
 from ._navigation import NavigationResult
 from ._navigation import static_navigation as _static_navigation
@@ -86,21 +86,6 @@ AGED_PRESET_DRIFT: dict[str, tuple[float, ...]] = {
     "misalignment": (2.5e-5, -2.5e-5, 2.5e-5, 2.5e-5, -2.5e-5, -2.5e-5),
     "nonlinear_factor": (1.2, 1.2, 1.2),
 }
-
-
-def _theta(params: ParamsLike, name: str = "params") -> NDArray[np.float64]:
-    if isinstance(params, AccelCalibration):
-        cal: Any = params
-        return np.array(cal.x, dtype=np.float64)
-    if isinstance(params, AccelParams):
-        return params.to_array()
-    if hasattr(params, "to_array"):
-        return np.asarray(params.to_array(), dtype=float).reshape(-1)  # type: ignore[union-attr]
-    array = np.array(params, dtype=float).reshape(-1)
-    if array.size != 15:
-        raise ValueError(f"{name}: got {array.size} values, expected an AccelParams, an AccelCalibration "
-                         "or 15 values in Table 1 order")
-    return array
 
 
 def aged_preset(truth: ParamsLike = PAPER_TRUE_PARAMS) -> AccelParams:

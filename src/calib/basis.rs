@@ -170,17 +170,6 @@ impl Basis {
             .filter(|&c| self.columns[c].group == group)
             .collect()
     }
-
-    /// Which parameters any column moves.
-    pub fn moved(&self) -> [bool; N_PARAMS] {
-        let mut moved = [false; N_PARAMS];
-        for column in &self.columns {
-            for &(i, _) in &column.entries {
-                moved[i] = true;
-            }
-        }
-        moved
-    }
 }
 
 /// Parses parameter names into a mask of held parameters.

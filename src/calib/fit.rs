@@ -193,29 +193,18 @@ pub struct Effort {
     pub nfev: usize,
 }
 
-/// Levenberg-Marquardt on sum w_i e_i^2 from z (unit weights when `weights` is None), with
+/// Levenberg-Marquardt on the sum of squared residuals from z, with
 /// Marquardt's column scaling so the damping does not depend on the parameters' units.
 /// Stops when an accepted step changes the cost by less than 1e-15 of it and moves no
 /// coordinate by more than 1e-6 of the residual norm, or when 40 trials in a row fail.
-pub fn levenberg_marquardt(
-    fit: &Fit,
-    z: &mut [f64],
-    weights: Option<&[f64]>,
-    effort: &mut Effort,
-) -> Result<()> {
-    let weighted = |r: &DVector<f64>| -> f64 {
-        r.iter()
-            .enumerate()
-            .map(|(i, e)| weights.map_or(1.0, |w| w[i]) * e * e)
-            .sum()
-    };
+pub fn levenberg_marquardt(fit: &Fit, z: &mut [f64], effort: &mut Effort) -> Result<()> {
     let (mut r, mut j) = fit.linearize(z)?;
     effort.nfev += 1;
-    let mut current = weighted(&r);
+    let mut current = r.norm_squared();
     let mut lambda = 1e-3;
     let mut rejected = 0;
     while effort.nit < 500 && rejected < 40 && current > 0.0 {
-        let (jtj, jtr) = normal_equations(&j, &r, weights);
+        let (jtj, jtr) = (j.transpose() * &j, j.transpose() * &r);
         let scale = DVector::from_fn(jtj.nrows(), |k, _| jtj[(k, k)].max(1e-300));
         let mut damped = jtj.clone();
         for k in 0..damped.nrows() {
@@ -229,13 +218,13 @@ pub fn levenberg_marquardt(
         let trial: Vec<f64> = z.iter().zip(step.iter()).map(|(a, b)| a + b).collect();
         effort.nfev += 1;
         match fit.linearize(&trial) {
-            Ok((r_new, j_new)) if weighted(&r_new) < current => {
-                let gain = current - weighted(&r_new);
+            Ok((r_new, j_new)) if r_new.norm_squared() < current => {
+                let gain = current - r_new.norm_squared();
                 // How far the step moved, coordinate by coordinate, in residual units: a
                 // step along a weakly observed combination is long though its gain is small.
                 let moved: f64 = (0..step.len()).map(|k| step[k] * step[k] * scale[k]).sum();
                 z.copy_from_slice(&trial);
-                current = weighted(&r_new);
+                current = r_new.norm_squared();
                 (r, j) = (r_new, j_new);
                 effort.nit += 1;
                 lambda = (lambda / 3.0).max(1e-15);
@@ -251,18 +240,4 @@ pub fn levenberg_marquardt(
         }
     }
     Ok(())
-}
-
-fn normal_equations(
-    j: &DMatrix<f64>,
-    r: &DVector<f64>,
-    weights: Option<&[f64]>,
-) -> (DMatrix<f64>, DVector<f64>) {
-    match weights {
-        None => (j.transpose() * j, j.transpose() * r),
-        Some(w) => {
-            let wj = DMatrix::from_fn(j.nrows(), j.ncols(), |i, c| w[i] * j[(i, c)]);
-            (wj.transpose() * j, wj.transpose() * r)
-        }
-    }
 }

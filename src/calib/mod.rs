@@ -267,7 +267,7 @@ pub fn calibrate(
 fn polish(fit: &Fit, loss: Loss, z: &mut [f64]) -> Result<usize> {
     let mut effort = Effort::default();
     let start = z.to_vec();
-    levenberg_marquardt(fit, z, None, &mut effort)?;
+    levenberg_marquardt(fit, z, &mut effort)?;
     if loss == Loss::L1 {
         minimize_l1(fit, z, &mut effort)?;
         if fit.cost(&start, Loss::L1) < fit.cost(z, Loss::L1) {

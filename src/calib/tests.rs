@@ -133,9 +133,20 @@ fn basis_groups_and_columns() {
     for (c, (a, b)) in SYMMETRIC_PAIRS.iter().enumerate() {
         assert_eq!(basis.columns()[6 + c].entries, vec![(*a, 0.5), (*b, 0.5)]);
     }
-    assert!(basis.moved().iter().all(|&m| m));
+    // which parameters some column moves, read off the dense B (15 x p)
+    let moved = |b: &Basis| -> Vec<bool> {
+        let dense = b.dense();
+        (0..N_PARAMS)
+            .map(|i| {
+                dense[i * b.len()..(i + 1) * b.len()]
+                    .iter()
+                    .any(|&v| v != 0.0)
+            })
+            .collect()
+    };
+    assert!(moved(&basis).iter().all(|&m| m));
     let tri = Basis::new(Gauge::Triangular, &[false; N_PARAMS]);
-    let moved = tri.moved();
+    let moved = moved(&tri);
     for i in 0..N_PARAMS {
         assert_eq!(moved[i], !TRIANGULAR_HELD.contains(&i), "{}", NAMES[i]);
     }

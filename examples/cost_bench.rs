@@ -412,9 +412,11 @@ impl Work {
     }
 }
 
-/// Whether `Sensor::norms_of_four` stops after its first sweep when all four changes are exactly
-/// 0 (K2 = 0). Not in commit a828216; flip it if src/model/sensor.rs gains that early exit.
-const STOP_AFTER_EXACT_FIRST_SWEEP: bool = false;
+/// Whether `Sensor::norms_of_four` stops once all four changes are exactly 0 (K2 = 0 after one
+/// sweep), as src/model/sensor.rs does.
+const STOP_AFTER_EXACT_FIRST_SWEEP: bool = true;
+/// The first sweep after which `Sensor::inverse` tests for convergence (its `FIRST_TEST`).
+const FIRST_TEST: usize = 3;
 
 struct Replica {
     kb: Vector3<f64>,
@@ -446,7 +448,7 @@ impl Replica {
         let linear = n - self.kb;
         let mut a = self.m_inv * linear;
         let mut previous = 0.0;
-        for _ in 0..8 {
+        for sweep in 1..=8 {
             work.sweeps += 1;
             let next = self.m_inv * (linear - self.k2.component_mul(&a.component_mul(&a)));
             let change = (next - a).norm_squared();
@@ -456,7 +458,9 @@ impl Replica {
                 work.ratio_tests += 1;
             }
             if change == 0.0
-                || (4.0 * change <= previous && 4.0 * change * change <= tolerance * previous)
+                || (sweep >= FIRST_TEST
+                    && 4.0 * change <= previous
+                    && 4.0 * change * change <= tolerance * previous)
             {
                 return Some(a);
             }
@@ -467,7 +471,7 @@ impl Replica {
         }
         work.newton_positions += 1;
         let mut a = self.m_inv * linear;
-        for _ in 0..60 {
+        for _ in 0..20 {
             work.newton_iterations += 1;
             let f = self.forward(&a) - n;
             let jac = self.m + Matrix3::from_diagonal(&(2.0 * self.k2.component_mul(&a)));
@@ -504,10 +508,11 @@ impl Replica {
             }
         }
         let (mut change, mut previous) = ([0.0; 4], [0.0; 4]);
-        for sweep in 0..3 {
+        for _ in 0..FIRST_TEST {
             for l in 0..4 {
                 work.lane_sweeps += 1;
-                let q: [f64; 3] = std::array::from_fn(|c| linear[c][l] - k2[c] * a[c][l] * a[c][l]);
+                let q: [f64; 3] =
+                    std::array::from_fn(|c| linear[c][l] - k2[c] * (a[c][l] * a[c][l]));
                 let next: [f64; 3] =
                     std::array::from_fn(|r| m[(r, 0)] * q[0] + m[(r, 1)] * q[1] + m[(r, 2)] * q[2]);
                 previous[l] = change[l];
@@ -518,7 +523,7 @@ impl Replica {
                     a[r][l] = next[r];
                 }
             }
-            if STOP_AFTER_EXACT_FIRST_SWEEP && sweep == 0 && change.iter().all(|&c| c == 0.0) {
+            if STOP_AFTER_EXACT_FIRST_SWEEP && change.iter().all(|&c| c == 0.0) {
                 break;
             }
         }

@@ -958,3 +958,10 @@ def test_optimize_result_repr_is_readable():
 def test_bad_target_names_the_field(target, exc):
     with pytest.raises(exc, match=r"^target: got "):
         bc.Bsas(seed=0).minimize(sphere, np.ones(2), target=target)
+
+
+def test_defaults_are_the_papers_table_2():
+    """The constructors' defaults, BAS's included, are PAPER_BSAS_SETTINGS (Table 2)."""
+    assert bc.Bsas().settings == bc.PAPER_BSAS_SETTINGS
+    swarm_only = {"beetles", "p_pos", "p_st", "n_st"}
+    assert bc.Bas().settings == {k: v for k, v in bc.PAPER_BSAS_SETTINGS.items() if k not in swarm_only}

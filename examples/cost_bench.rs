@@ -22,10 +22,8 @@
 //! # Floating-point operations per evaluation, counted from the code
 //!
 //! Useful arithmetic only (a sum of three products is 3 mul + 2 add; loads, compares, `abs`
-//! and `is_finite` are not counted), as of commit a828216. `model::cost` takes the rows four at
-//! a time through `Sensor::norms_of_four` (three fixed-point sweeps for four rows in lanes,
-//! then the stopping test) and finishes the lanes that have not converged, and the last n mod 4
-//! rows, with the per-row `Sensor::inverse`.
+//! and `is_finite` are not counted). `model::cost` takes the rows four at a time through
+//! `Sensor::norms_of_four` and the last n mod 4 rows through the per-row `Sensor::inverse`.
 //!
 //! `norms_of_four`, per group of four rows:
 //!
@@ -36,30 +34,36 @@
 //! | per lane-sweep: `q = linear - k2 a a`             |  6  |    3    |      |
 //! | per lane-sweep: `next = m_inv q`                  |  9  |    6    |      |
 //! | per lane-sweep: `change = sum (next - a)^2`       |  3  |    5    |      |
-//! | per lane: `|a|^2`, `TOL^2 |a|^2`, `4 c`           |  5  |    2    |      |
-//! | per lane where `4 c <= p`: `4 c c`, `tol p`       |  2  |         |      |
+//! | per lane-sweep: `poison += 0 * change`            |  1  |    1    |      |
+//! | per lane test: `|a|^2`, `TOL^2 |a|^2`, `4 c`      |  5  |    2    |      |
+//! | per lane test where `4 c <= p`: `4 c c`, `tol p`  |  2  |         |      |
 //! | per lane: `sqrt`, `norm - g`, `total += |e|`      |     |    2    |  1   |
 //!
-//! = 72 + 32 per lane-sweep + 9 per lane (+ 2 per passed ratio test) flops: 500 per group
-//! with 3 sweeps, 125 per row, 3000 flops and 24 sqrt per evaluation of 24 positions. The
-//! three sweeps are done whatever K2 is: with K2 = 0 (all stages before K2 is searched, from a
-//! preset without K2) one would do, as `Sensor::inverse` knows (its change is exactly 0).
+//! With K2 = 0 (every stage before K2 is searched, from a preset without K2) there is no
+//! sweep: 72 + 4 (5 + 2) flops and 4 sqrt per group, 25 flops per row. Otherwise three
+//! lane-sweeps, the test, and, if a lane has not stopped, more sweeps of all four lanes (at
+//! most 8 in all) with the test on each open lane; a lane that does not stop goes to Newton.
+//! At Table 1 every lane stops after three sweeps: 72 + 3 * 4 * 34 + 4 * 9 = 516 flops per
+//! group, 129 per row, 3096 flops and 24 sqrt per evaluation of 24 positions.
 //!
 //! `Sensor::inverse`, per row, with `s` sweeps: `linear = n - kb` 3, `a = m_inv linear` 15;
 //! per sweep `a .* a`, `k2 .* _`, `linear - _` 9, `m_inv _` 15, `next - a` 3, `|next-a|^2` and
 //! `|a|^2` 10, `TOL^2 |a|^2` and `4 c` 2 = 39 (+ 2 where the ratio test passes); `|a| - g` and
-//! the sum 7, 1 sqrt: 25 + 39 s flops. Newton (after 8 sweeps): about 85 flops per iteration.
+//! the sum 7, 1 sqrt: 25 + 39 s flops (25 with K2 = 0). Newton (after 8 sweeps): about 85
+//! flops per iteration.
 //!
 //! The example counts the work of every evaluation with a replica of this code (compared bit
 //! for bit with `model::cost`: a mismatch is printed as a WARNING and means src/model changed,
 //! so the replica and this count must follow it).
 //!
 //! `Sensor::new` (src/model/sensor.rs, src/model/params.rs): `validate` (15 finiteness checks,
-//! 3 zero tests, the 3x3 determinant: 9 mul + 5 add), a second `misalignment()`,
-//! `diag(K) * Ta` as a full 3x3 product (27 mul + 18 add, where 9 mul would do), nalgebra's
-//! 3x3 `try_inverse` (18 mul + 11 add/sub + 9 div, one division per entry) and `kb` (3 mul):
-//! 57 mul, 34 add, 9 div. `Fit::theta` adds one mul + add per basis entry (15 for the staged
-//! basis), not counted in the `Sensor::new + cost` row, counted in the replay row.
+//! 3 zero tests, the 3x3 determinant of Ta: 9 mul + 5 add), `diag(K) Ta` (9 mul), M^-1 by
+//! cofactors (18 mul + 9 sub), the determinant (3 mul + 2 add), one division and 9 mul, the
+//! condition test on squared Frobenius norms (19 mul + 16 add) and `kb` (3 mul): 70 mul, 32 add,
+//! 1 div. `Fit::theta` adds one mul + add per basis entry (15 for the staged basis), not counted
+//! in the `Sensor::new + cost` row, counted in the replay row. (The staged calibration itself
+//! builds its sensors through `Sensor::prepare_cached`, which skips validation, and the inverse
+//! in the stages that move neither K nor S; the replay row does not.)
 //!
 //! The arithmetic limit printed is flops / (peak scalar flop rate) + sqrt / (peak sqrt rate)
 //! (+ div / (peak div rate) for `Sensor::new`): what the counted operations cost if the FP units
@@ -375,10 +379,12 @@ struct Work {
     newton_iterations: usize,
     /// Sweeps whose ratio test 4 c_k <= c_(k-1) passed (two more flops for the error test).
     ratio_tests: usize,
-    /// Groups of four rows through `norms_of_four`, their lane-sweeps (3 per lane), and the
-    /// lanes that converged there (one sqrt each).
+    /// Groups of four rows through `norms_of_four`, their lane-sweeps, the lane tests, the
+    /// lanes swept past the third sweep, and the lanes that stopped there (one sqrt each).
     groups: usize,
     lane_sweeps: usize,
+    lane_tests: usize,
+    continued_lanes: usize,
     lane_sqrts: usize,
     /// Positions where the fixed point did not converge in 8 sweeps (Newton was used).
     newton_positions: usize,
@@ -394,9 +400,9 @@ impl Work {
         (self.lane_sweeps + self.sweeps) as f64 / self.rows.max(1) as f64
     }
 
-    /// Share of the rows that needed the per-row inverse.
-    fn per_row_share(&self) -> f64 {
-        self.positions as f64 / self.rows.max(1) as f64
+    /// Share of the rows swept more than three times in lanes.
+    fn continued_share(&self) -> f64 {
+        self.continued_lanes as f64 / self.rows.max(1) as f64
     }
 
     fn add(&mut self, other: &Work) {
@@ -406,23 +412,36 @@ impl Work {
         self.ratio_tests += other.ratio_tests;
         self.groups += other.groups;
         self.lane_sweeps += other.lane_sweeps;
+        self.lane_tests += other.lane_tests;
+        self.continued_lanes += other.continued_lanes;
         self.lane_sqrts += other.lane_sqrts;
         self.newton_iterations += other.newton_iterations;
         self.newton_positions += other.newton_positions;
     }
 }
 
-/// Whether `Sensor::norms_of_four` stops once all four changes are exactly 0 (K2 = 0 after one
-/// sweep), as src/model/sensor.rs does.
-const STOP_AFTER_EXACT_FIRST_SWEEP: bool = true;
 /// The first sweep after which `Sensor::inverse` tests for convergence (its `FIRST_TEST`).
 const FIRST_TEST: usize = 3;
+/// Sweeps before Newton (its `FIXED_POINT_SWEEPS`).
+const SWEEPS: usize = 8;
+/// The relative tolerance of the inverse (its `INVERSE_TOLERANCE`).
+const TOL: f64 = 1e-14;
 
 struct Replica {
     kb: Vector3<f64>,
     k2: Vector3<f64>,
     m: Matrix3<f64>,
     m_inv: Matrix3<f64>,
+    linear: bool,
+}
+
+/// The inverse's stopping test: predicted error c q / (1 - q) below TOL |A|, q^2 = c / p <= 1/4.
+fn stops(change: f64, previous: f64, squared: f64, work: &mut Work) -> bool {
+    if change != 0.0 && 4.0 * change <= previous {
+        work.ratio_tests += 1;
+    }
+    change == 0.0
+        || (4.0 * change <= previous && 4.0 * change * change <= TOL * TOL * squared * previous)
 }
 
 impl Replica {
@@ -431,11 +450,29 @@ impl Replica {
         params.validate().ok()?;
         let k = Vector3::from(params.scale());
         let m = Matrix3::from_diagonal(&k) * params.misalignment();
+        // Cofactors over one division, as src/model/sensor.rs.
+        let c = |r0: usize, r1: usize, c0: usize, c1: usize| {
+            m[(r0, c0)] * m[(r1, c1)] - m[(r0, c1)] * m[(r1, c0)]
+        };
+        let adj = Matrix3::new(
+            c(1, 2, 1, 2),
+            -c(0, 2, 1, 2),
+            c(0, 1, 1, 2),
+            -c(1, 2, 0, 2),
+            c(0, 2, 0, 2),
+            -c(0, 1, 0, 2),
+            c(1, 2, 0, 1),
+            -c(0, 2, 0, 1),
+            c(0, 1, 0, 1),
+        );
+        let det = m[(0, 0)] * adj[(0, 0)] + m[(0, 1)] * adj[(1, 0)] + m[(0, 2)] * adj[(2, 0)];
+        let k2 = Vector3::from(params.nonlinear());
         Some(Replica {
             kb: k.component_mul(&Vector3::from(params.bias())),
-            k2: Vector3::from(params.nonlinear()),
+            k2,
             m,
-            m_inv: m.try_inverse()?,
+            m_inv: adj * (1.0 / det),
+            linear: k2 == Vector3::zeros(),
         })
     }
 
@@ -444,23 +481,22 @@ impl Replica {
     }
 
     fn inverse(&self, n: &Vector3<f64>, work: &mut Work) -> Option<Vector3<f64>> {
-        const TOL: f64 = 1e-14;
         let linear = n - self.kb;
         let mut a = self.m_inv * linear;
+        if self.linear && a.norm_squared().is_finite() {
+            return Some(a);
+        }
         let mut previous = 0.0;
-        for sweep in 1..=8 {
+        for sweep in 1..=SWEEPS {
+            if self.linear {
+                break;
+            }
             work.sweeps += 1;
             let next = self.m_inv * (linear - self.k2.component_mul(&a.component_mul(&a)));
             let change = (next - a).norm_squared();
             a = next;
-            let tolerance = TOL * TOL * a.norm_squared();
-            if change != 0.0 && 4.0 * change <= previous {
-                work.ratio_tests += 1;
-            }
             if change == 0.0
-                || (sweep >= FIRST_TEST
-                    && 4.0 * change <= previous
-                    && 4.0 * change * change <= tolerance * previous)
+                || (sweep >= FIRST_TEST && stops(change, previous, a.norm_squared(), work))
             {
                 return Some(a);
             }
@@ -469,8 +505,12 @@ impl Replica {
             }
             previous = change;
         }
+        self.newton(n, work)
+    }
+
+    fn newton(&self, n: &Vector3<f64>, work: &mut Work) -> Option<Vector3<f64>> {
         work.newton_positions += 1;
-        let mut a = self.m_inv * linear;
+        let mut a = self.m_inv * (n - self.kb);
         for _ in 0..20 {
             work.newton_iterations += 1;
             let f = self.forward(&a) - n;
@@ -487,94 +527,98 @@ impl Replica {
         None
     }
 
-    /// `Sensor::norms_of_four` (commit a828216): three sweeps for four rows in lanes, the
-    /// stopping test after the third; NaN for a lane that has not converged.
+    /// `Sensor::norms_of_four`, lane by lane with the same arithmetic: the sweeps of all four
+    /// lanes together while one of them is open, each lane's |A| taken where it stops; NaN
+    /// where the model cannot be inverted.
     fn norms_of_four(&self, raw: &[f64], work: &mut Work) -> [f64; 4] {
-        const TOL: f64 = 1e-14;
         work.groups += 1;
-        let m = &self.m_inv;
-        let (kb, k2) = (&self.kb, &self.k2);
-        let mut linear = [[0.0; 4]; 3];
-        for l in 0..4 {
-            for c in 0..3 {
-                linear[c][l] = raw[3 * l + c] - kb[c];
+        let row = |l: usize| Vector3::new(raw[3 * l], raw[3 * l + 1], raw[3 * l + 2]);
+        let linear: [Vector3<f64>; 4] = std::array::from_fn(|l| row(l) - self.kb);
+        let mut a: [Vector3<f64>; 4] = std::array::from_fn(|l| self.m_inv * linear[l]);
+        let mut norms = [f64::NAN; 4];
+        let newton_norm =
+            |l: usize, work: &mut Work| self.newton(&row(l), work).map_or(f64::NAN, |a| a.norm());
+        if self.linear {
+            for l in 0..4 {
+                work.lane_tests += 1;
+                let squared = a[l].norm_squared();
+                norms[l] = if squared.is_finite() {
+                    squared.sqrt()
+                } else {
+                    newton_norm(l, work)
+                };
             }
+            work.lane_sqrts += 4;
+            return norms;
         }
-        let mut a = [[0.0; 4]; 3];
-        for l in 0..4 {
-            for r in 0..3 {
-                a[r][l] =
-                    m[(r, 0)] * linear[0][l] + m[(r, 1)] * linear[1][l] + m[(r, 2)] * linear[2][l];
+        let mut change = [0.0; 4];
+        let mut broke = [false; 4];
+        let mut open = [true; 4];
+        for sweep in 1..=SWEEPS {
+            if sweep == FIRST_TEST + 1 {
+                work.continued_lanes += open.iter().filter(|&&o| o).count();
             }
-        }
-        let (mut change, mut previous) = ([0.0; 4], [0.0; 4]);
-        for _ in 0..FIRST_TEST {
+            // The first three sweeps stop early only when every change is exactly 0: every
+            // lane is at its fixed point.
+            if sweep > 1 && sweep <= FIRST_TEST && change == [0.0; 4] {
+                work.lane_tests += 4;
+                work.lane_sqrts += 4;
+                return std::array::from_fn(|l| a[l].norm());
+            }
+            let previous = change;
             for l in 0..4 {
                 work.lane_sweeps += 1;
-                let q: [f64; 3] =
-                    std::array::from_fn(|c| linear[c][l] - k2[c] * (a[c][l] * a[c][l]));
-                let next: [f64; 3] =
-                    std::array::from_fn(|r| m[(r, 0)] * q[0] + m[(r, 1)] * q[1] + m[(r, 2)] * q[2]);
-                previous[l] = change[l];
-                change[l] = (0..3)
-                    .map(|r| (next[r] - a[r][l]) * (next[r] - a[r][l]))
-                    .sum();
-                for r in 0..3 {
-                    a[r][l] = next[r];
+                let next =
+                    self.m_inv * (linear[l] - self.k2.component_mul(&a[l].component_mul(&a[l])));
+                change[l] = (next - a[l]).norm_squared();
+                a[l] = next;
+                broke[l] |= !change[l].is_finite();
+            }
+            if sweep >= FIRST_TEST {
+                for l in 0..4 {
+                    if !open[l] {
+                        continue;
+                    }
+                    work.lane_tests += 1;
+                    if broke[l] {
+                        open[l] = false;
+                        norms[l] = newton_norm(l, work);
+                    } else if stops(change[l], previous[l], a[l].norm_squared(), work) {
+                        open[l] = false;
+                        work.lane_sqrts += 1;
+                        norms[l] = a[l].norm();
+                    }
+                }
+                if open == [false; 4] {
+                    return norms;
                 }
             }
-            if STOP_AFTER_EXACT_FIRST_SWEEP && change.iter().all(|&c| c == 0.0) {
-                break;
-            }
         }
-        std::array::from_fn(|l| {
-            let squared = a[0][l] * a[0][l] + a[1][l] * a[1][l] + a[2][l] * a[2][l];
-            let tolerance = TOL * TOL * squared;
-            let (c, p) = (change[l], previous[l]);
-            if c != 0.0 && 4.0 * c <= p {
-                work.ratio_tests += 1;
-            }
-            if c == 0.0 || (4.0 * c <= p && 4.0 * c * c <= tolerance * p) {
-                work.lane_sqrts += 1;
-                squared.sqrt()
-            } else {
-                f64::NAN
-            }
-        })
+        for l in (0..4).filter(|&l| open[l]) {
+            norms[l] = newton_norm(l, work);
+        }
+        norms
     }
 
-    /// `model::cost` (commit a828216): rows four at a time, the unconverged ones and the last
-    /// n mod 4 through the per-row inverse.
+    /// `model::cost`: rows four at a time, the last n mod 4 through the per-row inverse.
     fn cost(&self, raw: &[f64], work: &mut Work) -> f64 {
         let n = raw.len() / 3;
         work.rows += n;
         let mut total = 0.0;
-        let norm_of = |i: usize, work: &mut Work| {
-            work.positions += 1;
-            let r = &raw[3 * i..3 * i + 3];
-            self.inverse(&Vector3::new(r[0], r[1], r[2]), work)
-                .map(|a| a.norm())
-        };
         for start in (0..n - n % 4).step_by(4) {
-            let norms = self.norms_of_four(&raw[3 * start..3 * start + 12], work);
-            for (l, &norm) in norms.iter().enumerate() {
-                let found = if norm.is_nan() {
-                    norm_of(start + l, work)
-                } else {
-                    Some(norm)
-                };
-                match found {
-                    Some(norm) => total += (norm - G).abs(),
-                    None => {
-                        work.failed = true;
-                        return f64::INFINITY;
-                    }
+            for norm in self.norms_of_four(&raw[3 * start..3 * start + 12], work) {
+                if norm.is_nan() {
+                    work.failed = true;
+                    return f64::INFINITY;
                 }
+                total += (norm - G).abs();
             }
         }
         for i in n - n % 4..n {
-            match norm_of(i, work) {
-                Some(norm) => total += (norm - G).abs(),
+            work.positions += 1;
+            let r = &raw[3 * i..3 * i + 3];
+            match self.inverse(&Vector3::new(r[0], r[1], r[2]), work) {
+                Some(a) => total += (a.norm() - G).abs(),
                 None => {
                     work.failed = true;
                     return f64::INFINITY;
@@ -609,8 +653,9 @@ fn flops(work: &Work) -> f64 {
         + 39.0 * work.sweeps as f64
         + 2.0 * work.ratio_tests as f64
         + 72.0 * work.groups as f64
-        + 32.0 * work.lane_sweeps as f64
-        + 9.0 * 4.0 * work.groups as f64;
+        + 34.0 * work.lane_sweeps as f64
+        + 7.0 * work.lane_tests as f64
+        + 2.0 * work.lane_sqrts as f64;
     // A Newton iteration: forward (21), - n (3), the Jacobian (3 mul + 9 add), a 3x3 LU with
     // partial pivoting and its solve (~ 14 mul/add + 3 div + 15), a -= delta (3), three norms
     // (15) and a mul: about 85; the 8 failed sweeps before it are already in `sweeps`.
@@ -680,6 +725,7 @@ fn record_staged(raw: &[f64], preset: &[f64; N_PARAMS], seed: u64) -> Vec<[f64; 
                 loss: Loss::L1,
                 active: active.clone(),
                 z: z.clone(),
+                cache: Default::default(),
             },
             thetas: &mut thetas,
         };
@@ -843,8 +889,8 @@ fn main() {
     }
     let flops_true = flops(&work_true);
     let sqrt_true = sqrts(&work_true);
-    // Sensor::new: 57 mul + 34 add + 9 div; Fit::theta: 15 mul + 15 add (module docs).
-    let (new_flops, new_divs, theta_flops) = (91.0, 9.0, 30.0);
+    // Sensor::new: 70 mul + 32 add + 1 div; Fit::theta: 15 mul + 15 add (module docs).
+    let (new_flops, new_divs, theta_flops) = (102.0, 1.0, 30.0);
 
     // The real mix: the parameter sets of one staged run.
     let preset = manufacturer_preset();
@@ -968,7 +1014,7 @@ fn main() {
         3.0 / add_latency_ns,
     );
     println!(
-        "work at Table 1: {} rows, {:.2} sweeps/row, {} rows finished by the per-row inverse, {} by Newton: \
+        "work at Table 1: {} rows, {:.2} sweeps/row, {} rows through the per-row inverse (n mod 4), {} by Newton: \
          {flops_true} flops + {sqrt_true} sqrt per evaluation",
         work_true.rows,
         work_true.sweeps_per_row(),
@@ -995,9 +1041,9 @@ fn main() {
     let names = ["scale", "bias", "misalignment", "nonlinear"];
     for (name, w) in names.iter().zip(&per_stage) {
         println!(
-            "  stage {name:13} sweeps/row {:.2}, rows per-row inverse {:.2}%, Newton {:.2}% ({} Newton iterations)",
+            "  stage {name:13} sweeps/row {:.2}, rows swept past 3 {:.2}%, Newton {:.2}% ({} Newton iterations)",
             w.sweeps_per_row(),
-            100.0 * w.per_row_share(),
+            100.0 * w.continued_share(),
             100.0 * w.newton_positions as f64 / w.rows.max(1) as f64,
             w.newton_iterations
         );

@@ -3,7 +3,7 @@
 
 use super::basis::Basis;
 use crate::error::{Error, Result};
-use crate::model::{cost, Loss, Params, Sensor, NAMES, N_PARAMS};
+use crate::model::{cost, Loss, MatrixCache, Params, Sensor, NAMES, N_PARAMS};
 use crate::optim::Objective;
 use nalgebra::{DMatrix, DVector};
 
@@ -36,8 +36,21 @@ impl Fit<'_> {
 
     /// The cost at z; +inf where the parameters are not a valid model.
     pub fn cost(&self, z: &[f64], loss: Loss) -> f64 {
-        self.sensor(z)
-            .map_or(f64::INFINITY, |s| cost(&s, self.raw, self.g, loss))
+        self.cost_cached(z, loss, &mut MatrixCache::default())
+    }
+
+    /// [`Fit::cost`] keeping M^-1 in `cache` for the next point.
+    #[inline]
+    pub fn cost_cached(&self, z: &[f64], loss: Loss, cache: &mut MatrixCache) -> f64 {
+        let theta = self.theta(z);
+        if !theta.iter().all(|v| v.is_finite()) {
+            return f64::INFINITY;
+        }
+        // As `sensor`, but the Sensor is used where it is built: it is never moved.
+        match Sensor::prepare_cached(Params(theta), cache) {
+            Ok(ref sensor) => cost(sensor, self.raw, self.g, loss),
+            Err(_) => f64::INFINITY,
+        }
     }
 
     /// Residuals (n) and their Jacobian d e / d z (n x p) at z.
@@ -171,6 +184,8 @@ pub struct CostObjective<'a> {
     /// Indices of the coordinates searched; the others stay at their values in `z`.
     pub active: Vec<usize>,
     pub z: Vec<f64>,
+    /// M^-1 of the last point: a stage that moves only b0 or K2 reuses it.
+    pub cache: MatrixCache,
 }
 
 impl Objective for CostObjective<'_> {
@@ -180,7 +195,7 @@ impl Objective for CostObjective<'_> {
             for (&c, &x) in self.active.iter().zip(p) {
                 self.z[c] = x;
             }
-            *v = self.fit.cost(&self.z, self.loss);
+            *v = self.fit.cost_cached(&self.z, self.loss, &mut self.cache);
         }
         Ok(())
     }

@@ -341,6 +341,7 @@ impl Run<'_, '_> {
             loss: self.settings.loss,
             active: active.clone(),
             z: z.to_vec(),
+            cache: Default::default(),
         };
         let seed = stage_seed(self.settings.seed, self.stages.len() as u64);
         let mut tagged = Tagged {

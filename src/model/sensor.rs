@@ -30,6 +30,8 @@ pub struct Sensor {
     m: Matrix3<f64>,
     /// M^-1.
     m_inv: Matrix3<f64>,
+    /// K2 = 0: the model is linear and A = M^-1 (N - K b0) exactly, with no sweep.
+    linear: bool,
 }
 
 impl Sensor {
@@ -44,40 +46,43 @@ impl Sensor {
     /// ill-conditioned diag(K) Ta (which a zero scale factor or a singular Ta gives too).
     #[inline]
     pub fn prepare(params: Params) -> Result<Self> {
+        let (m, m_inv) = model_matrices(&params)?;
+        Ok(Self::assemble(params, m, m_inv))
+    }
+
+    /// [`Sensor::prepare`], reusing M and M^-1 from `cache` when K and the S terms are the
+    /// same numbers as last time (an optimizer moving only b0 or K2 never needs a new inverse);
+    /// the same result, bit for bit.
+    #[inline]
+    pub fn prepare_cached(params: Params, cache: &mut MatrixCache) -> Result<Self> {
+        let key = MatrixCache::key(&params);
+        let (m, m_inv) = match cache.last {
+            Some((last, m, m_inv)) if last == key => (m, m_inv),
+            _ => {
+                let (m, m_inv) = model_matrices(&params)?;
+                cache.last = Some((key, m, m_inv));
+                (m, m_inv)
+            }
+        };
+        Ok(Self::assemble(params, m, m_inv))
+    }
+
+    #[inline(always)]
+    fn assemble(params: Params, m: Matrix3<f64>, m_inv: Matrix3<f64>) -> Self {
         let k = Vector3::from(params.scale());
-        let ta = params.misalignment();
-        // diag(K) Ta: row j of Ta times K_j.
-        let m = Matrix3::from_fn(|r, c| k[r] * ta[(r, c)]);
-        let m_inv = m.try_inverse().ok_or_else(|| {
-            Error::invalid(
-                "params",
-                "a singular diag(K) Ta",
-                "an invertible model matrix",
-            )
-        })?;
-        // Beyond this condition number M^-1 N under- or overflows and the inverse means nothing.
-        let condition = m.norm() * m_inv.norm();
-        if !(condition.is_finite() && condition <= MAX_CONDITION) {
-            return Err(Error::invalid(
-                "params",
-                format!(
-                    "a model matrix diag(K) Ta of condition number {}",
-                    condition.shown()
-                ),
-                "a condition number <= 1e12 (scale factors and misalignment of a plausible sensor)",
-            ));
-        }
         let b0 = Vector3::from(params.bias());
-        Ok(Sensor {
+        let k2 = Vector3::from(params.nonlinear());
+        Sensor {
             params,
             k,
             b0,
             kb: k.component_mul(&b0),
-            k2: Vector3::from(params.nonlinear()),
-            ta,
+            k2,
+            linear: k2 == Vector3::zeros(),
+            ta: params.misalignment(),
             m,
             m_inv,
-        })
+        }
     }
 
     pub fn params(&self) -> &Params {
@@ -96,11 +101,19 @@ impl Sensor {
     /// A sweep's change c_k measures the error left before it, so the error after it is about
     /// c_k q/(1-q) with q = c_k/c_(k-1): from the third sweep on ([`FIRST_TEST`]), the sweeps
     /// stop once that is below 1e-14 of |A|. `None` when neither converges (a nonsense
-    /// parameter set).
+    /// parameter set). With K2 = 0 the first guess M^-1 (N - K b0) is exact and is returned at
+    /// once, unless |A|^2 overflows (beyond 1e154: Newton decides).
     #[inline(always)]
     pub fn inverse(&self, n: &Vector3<f64>) -> Option<Vector3<f64>> {
         let linear = n - self.kb;
         let mut a = self.m_inv * linear;
+        if self.linear {
+            return if a.norm_squared().is_finite() {
+                Some(a)
+            } else {
+                self.inverse_by_newton(n)
+            };
+        }
         let mut previous = 0.0;
         for sweep in 1..=FIXED_POINT_SWEEPS {
             let next = self.m_inv * (linear - self.k2.component_mul(&a.component_mul(&a)));
@@ -119,13 +132,19 @@ impl Sensor {
             }
             previous = change;
         }
-        self.newton(n, self.m_inv * linear)
+        self.inverse_by_newton(n)
     }
 
-    /// |A| for four raw rows at once (`raw` holds their 12 values): the first [`FIRST_TEST`]
-    /// sweeps of [`Sensor::inverse`] and its test, without branches so the compiler can
-    /// vectorise, giving the same bits. A lane the test does not pass is NaN: the caller
-    /// finishes it with [`Sensor::inverse`].
+    /// Newton from M^-1 (N - K b0): where [`Sensor::inverse`] goes when its sweeps fail.
+    #[inline(never)]
+    pub(crate) fn inverse_by_newton(&self, n: &Vector3<f64>) -> Option<Vector3<f64>> {
+        self.newton(n, self.m_inv * (n - self.kb))
+    }
+
+    /// |A| for four raw rows at once (`raw` holds their 12 values), NaN where the model cannot
+    /// be inverted: [`Sensor::inverse`] run in four lanes, giving the same bits. The first
+    /// [`FIRST_TEST`] sweeps and their test have no branches, so that the compiler vectorises
+    /// them; the rare lanes still moving after them go on in [`Sensor::finish_lanes`].
     #[inline(always)]
     pub fn norms_of_four(&self, raw: &[f64]) -> [f64; 4] {
         // Structure of arrays, one [f64; 4] per component, plain loops over the lanes: each
@@ -144,39 +163,127 @@ impl Sensor {
                 a[r][l] = m[r][0] * linear[0][l] + m[r][1] * linear[1][l] + m[r][2] * linear[2][l];
             }
         }
+        if self.linear {
+            let mut norms = [0.0; 4];
+            for l in 0..4 {
+                norms[l] = (a[0][l] * a[0][l] + a[1][l] * a[1][l] + a[2][l] * a[2][l]).sqrt();
+            }
+            // |A|^2 overflowed: the scalar code leaves it to Newton too.
+            if norms.iter().any(|n| !n.is_finite()) {
+                self.overflowed_to_newton(raw, &mut norms);
+            }
+            return norms;
+        }
         let (mut change, mut previous) = ([0.0; 4], [0.0; 4]);
+        // NaN for a lane whose change was not finite: the scalar code has left for Newton.
+        let mut poison = [0.0; 4];
         for sweep in 0..FIRST_TEST {
-            // Every lane at its exact fixed point (K2 = 0 gets there in one sweep).
+            // Every lane at its exact fixed point: further sweeps would repeat it.
             if sweep > 0 && change == [0.0; 4] {
                 break;
             }
-            let mut q = [[0.0; 4]; 3];
-            for c in 0..3 {
-                for l in 0..4 {
-                    q[c][l] = linear[c][l] - k2[c] * (a[c][l] * a[c][l]);
-                }
-            }
             previous = change;
-            change = [0.0; 4];
-            for r in 0..3 {
-                for l in 0..4 {
-                    let next = m[r][0] * q[0][l] + m[r][1] * q[1][l] + m[r][2] * q[2][l];
-                    let d = next - a[r][l];
-                    change[l] += d * d;
-                    a[r][l] = next;
-                }
+            change = sweep_lanes(&m, &k2, &linear, &mut a);
+            // After a zero change (the scalar code's return) every change is zero: a non-finite
+            // one is the scalar code's break. 0 * change is NaN exactly then; a sum keeps it.
+            for l in 0..4 {
+                poison[l] += 0.0 * change[l];
             }
         }
-        let mut out = [0.0; 4];
+        let mut norms = [0.0; 4];
+        let mut stopped = [false; 4];
         for l in 0..4 {
             let squared = a[0][l] * a[0][l] + a[1][l] * a[1][l] + a[2][l] * a[2][l];
-            out[l] = if converged(change[l], previous[l], squared) {
-                squared.sqrt()
-            } else {
-                f64::NAN
-            };
+            stopped[l] = !poison[l].is_nan() && converged(change[l], previous[l], squared);
+            norms[l] = squared.sqrt();
         }
-        out
+        if stopped != [true; 4] {
+            let lanes = Lanes {
+                m,
+                linear,
+                a,
+                change,
+            };
+            self.finish_lanes(raw, &lanes, &poison, stopped, &mut norms);
+        }
+        norms
+    }
+
+    /// The lanes of [`Sensor::norms_of_four`] that have not stopped after [`FIRST_TEST`]
+    /// sweeps: more sweeps, or Newton where the scalar code has broken off (`poison` NaN).
+    #[inline(never)]
+    fn finish_lanes(
+        &self,
+        raw: &[f64],
+        lanes: &Lanes,
+        poison: &[f64; 4],
+        stopped: [bool; 4],
+        norms: &mut [f64; 4],
+    ) {
+        let mut newton: [bool; 4] = std::array::from_fn(|l| poison[l].is_nan());
+        let mut open: [bool; 4] = std::array::from_fn(|l| !stopped[l] && !newton[l]);
+        if open != [false; 4] {
+            self.sweep_open_lanes(lanes.clone(), &mut open, &mut newton, norms);
+        }
+        for l in (0..4).filter(|&l| newton[l]) {
+            norms[l] = self.newton_norm(raw, l);
+        }
+    }
+
+    /// The sweeps after the [`FIRST_TEST`]-th for the lanes still `open`, all four lanes
+    /// swept together: a lane's norm is taken where the scalar code returns; a lane goes to
+    /// `newton` where it breaks off or runs out of sweeps.
+    #[inline(always)]
+    fn sweep_open_lanes(
+        &self,
+        mut lanes: Lanes,
+        open: &mut [bool; 4],
+        newton: &mut [bool; 4],
+        norms: &mut [f64; 4],
+    ) {
+        for _ in FIRST_TEST + 1..=FIXED_POINT_SWEEPS {
+            let previous = lanes.change;
+            lanes.change = sweep_lanes(&lanes.m, &self.k2, &lanes.linear, &mut lanes.a);
+            let a = &lanes.a;
+            for l in 0..4 {
+                if !open[l] {
+                    continue;
+                }
+                let change = lanes.change[l];
+                let squared = a[0][l] * a[0][l] + a[1][l] * a[1][l] + a[2][l] * a[2][l];
+                if change == 0.0 || converged(change, previous[l], squared) {
+                    norms[l] = squared.sqrt();
+                    open[l] = false;
+                } else if !change.is_finite() {
+                    newton[l] = true;
+                    open[l] = false;
+                }
+            }
+            if *open == [false; 4] {
+                return;
+            }
+        }
+        for l in 0..4 {
+            newton[l] |= open[l];
+        }
+    }
+
+    /// The lanes of a linear sensor whose |A| overflowed, by Newton.
+    #[cold]
+    #[inline(never)]
+    fn overflowed_to_newton(&self, raw: &[f64], norms: &mut [f64; 4]) {
+        for (l, norm) in norms.iter_mut().enumerate() {
+            if !norm.is_finite() {
+                *norm = self.newton_norm(raw, l);
+            }
+        }
+    }
+
+    /// |A| of lane `l` of `raw` by Newton; NaN when it fails.
+    #[cold]
+    fn newton_norm(&self, raw: &[f64], l: usize) -> f64 {
+        let n = Vector3::new(raw[3 * l], raw[3 * l + 1], raw[3 * l + 2]);
+        self.inverse_by_newton(&n).map_or(f64::NAN, |a| a.norm())
     }
 
     fn newton(&self, n: &Vector3<f64>, mut a: Vector3<f64>) -> Option<Vector3<f64>> {
@@ -219,6 +326,121 @@ impl Sensor {
         }
         norm > 0.0
     }
+}
+
+/// Four lanes' state in [`Sensor::norms_of_four`]: M^-1, N - K b0, A and the last sweep's
+/// squared change, one [f64; 4] per component.
+#[derive(Clone)]
+struct Lanes {
+    m: [[f64; 3]; 3],
+    linear: [[f64; 4]; 3],
+    a: [[f64; 4]; 3],
+    change: [f64; 4],
+}
+
+/// One fixed-point sweep A <- M^-1 (N - K b0 - K2 A^2) on four lanes; returns each lane's
+/// squared change.
+#[inline(always)]
+fn sweep_lanes(
+    m: &[[f64; 3]; 3],
+    k2: &Vector3<f64>,
+    linear: &[[f64; 4]; 3],
+    a: &mut [[f64; 4]; 3],
+) -> [f64; 4] {
+    let mut q = [[0.0; 4]; 3];
+    for c in 0..3 {
+        for l in 0..4 {
+            q[c][l] = linear[c][l] - k2[c] * (a[c][l] * a[c][l]);
+        }
+    }
+    let mut change = [0.0; 4];
+    for r in 0..3 {
+        for l in 0..4 {
+            let next = m[r][0] * q[0][l] + m[r][1] * q[1][l] + m[r][2] * q[2][l];
+            let d = next - a[r][l];
+            change[l] += d * d;
+            a[r][l] = next;
+        }
+    }
+    change
+}
+
+/// M = diag(K) Ta (Eq. 10) and M^-1, refused when M is singular or ill-conditioned.
+#[inline(always)]
+fn model_matrices(params: &Params) -> Result<(Matrix3<f64>, Matrix3<f64>)> {
+    let k = Vector3::from(params.scale());
+    let ta = params.misalignment();
+    // diag(K) Ta: row j of Ta times K_j.
+    let m = Matrix3::from_fn(|r, c| k[r] * ta[(r, c)]);
+    let Some(m_inv) = inverse_3x3(&m) else {
+        return Err(Error::invalid(
+            "params",
+            "a singular diag(K) Ta",
+            "an invertible model matrix",
+        ));
+    };
+    // Beyond this condition number M^-1 N under- or overflows and the inverse means nothing.
+    // Squared norms: this runs for every point an optimizer tries.
+    let condition_squared = m.norm_squared() * m_inv.norm_squared();
+    if !(condition_squared.is_finite() && condition_squared <= MAX_CONDITION * MAX_CONDITION) {
+        return Err(ill_conditioned(condition_squared.sqrt()));
+    }
+    Ok((m, m_inv))
+}
+
+/// The last M and M^-1 that [`Sensor::prepare_cached`] computed, keyed by the bits of K and
+/// the six S terms.
+#[derive(Debug, Clone, Default)]
+pub struct MatrixCache {
+    last: Option<([u64; 9], Matrix3<f64>, Matrix3<f64>)>,
+}
+
+impl MatrixCache {
+    /// Bits, not values: 0.0 and -0.0 compare equal but can give M^-1 different signs.
+    fn key(params: &Params) -> [u64; 9] {
+        let t = &params.0;
+        let mut key = [0; 9];
+        for (slot, &i) in key.iter_mut().zip(&[0, 1, 2, 6, 7, 8, 9, 10, 11]) {
+            *slot = t[i].to_bits();
+        }
+        key
+    }
+}
+
+/// M^-1 by cofactors over one division (the optimizers build an M for every point they try);
+/// `None` for a zero or non-finite determinant.
+#[inline]
+fn inverse_3x3(m: &Matrix3<f64>) -> Option<Matrix3<f64>> {
+    let cofactor = |r0: usize, r1: usize, c0: usize, c1: usize| {
+        m[(r0, c0)] * m[(r1, c1)] - m[(r0, c1)] * m[(r1, c0)]
+    };
+    // adj(M)[(r, c)] is the cofactor of M[(c, r)].
+    let adj = Matrix3::new(
+        cofactor(1, 2, 1, 2),
+        -cofactor(0, 2, 1, 2),
+        cofactor(0, 1, 1, 2),
+        -cofactor(1, 2, 0, 2),
+        cofactor(0, 2, 0, 2),
+        -cofactor(0, 1, 0, 2),
+        cofactor(1, 2, 0, 1),
+        -cofactor(0, 2, 0, 1),
+        cofactor(0, 1, 0, 1),
+    );
+    let determinant = m[(0, 0)] * adj[(0, 0)] + m[(0, 1)] * adj[(1, 0)] + m[(0, 2)] * adj[(2, 0)];
+    let reciprocal = 1.0 / determinant;
+    (determinant != 0.0 && reciprocal.is_finite()).then(|| adj * reciprocal)
+}
+
+#[cold]
+fn ill_conditioned(condition: f64) -> Error {
+    Error::invalid(
+        "params",
+        format!(
+            "a model matrix diag(K) Ta of condition number {}",
+            condition.shown()
+        ),
+        "a condition number <= 1e12 (scale factors and misalignment of a plausible sensor)",
+    )
 }
 
 /// The inverse's stopping test on the squared changes of the last two sweeps: predicted error

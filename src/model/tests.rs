@@ -444,3 +444,107 @@ fn cost_is_the_sum_of_the_residuals_to_the_bit() {
         }
     }
 }
+
+// ---------------------------------------------------------------------------------------------
+// the four-lane inverse, the matrix cache and the 3x3 inverse
+// ---------------------------------------------------------------------------------------------
+
+/// Table 1 with K2 set so that |2 K2 A / K| is about `q` at 1 g (q = 0: the linear model).
+fn table_1_with_contraction(q: f64) -> Sensor {
+    let mut t = PAPER;
+    for j in 0..3 {
+        t[12 + j] = q * t[j].abs() / (2.0 * G) * [1.0, -0.7, 0.8][j];
+    }
+    Sensor::new(Params(t)).unwrap()
+}
+
+#[test]
+fn lanes_give_the_scalar_inverse_to_the_bit() {
+    // From the linear model (no sweep) through 3, 4-8 sweeps to Newton (q = 0.3 at 1 g): the
+    // cost's four-lane path and the per-row inverse must give the same |A| exactly.
+    let mut cases: Vec<Sensor> = [0.0, 1e-4, 1e-3, 1e-2, 0.05, 0.3]
+        .iter()
+        .map(|&q| table_1_with_contraction(q))
+        .collect();
+    cases.extend(sensors());
+    for (k, sensor) in cases.iter().enumerate() {
+        let raw = noisy_raw(sensor, 40 + k as u64);
+        let res = residuals(sensor, &raw, G).unwrap();
+        let inverse = inverse_rows(sensor, &raw).unwrap();
+        for (i, e) in res.iter().enumerate() {
+            let a = Vector3::new(inverse[3 * i], inverse[3 * i + 1], inverse[3 * i + 2]);
+            assert_eq!(e.to_bits(), (a.norm() - G).to_bits(), "sensor {k}, row {i}");
+        }
+    }
+}
+
+#[test]
+fn linear_model_inverse_is_one_solve() {
+    let sensor = table_1_with_contraction(0.0);
+    let a = Vector3::new(3.0, -7.5, 5.25);
+    let back = sensor.inverse(&sensor.forward(&a)).unwrap();
+    assert!((back - a).norm() <= 1e-14 * a.norm());
+}
+
+#[test]
+fn matrix_cache_gives_prepare_to_the_bit_and_is_keyed_by_k_and_s() {
+    let bits = |s: &Sensor, raw: &[f64]| cost(s, raw, G, Loss::L1).to_bits();
+    let raw = noisy_raw(&Sensor::new(Params(PAPER)).unwrap(), 3);
+    let mut cache = MatrixCache::default();
+    let mut t = PAPER;
+    // b0 and K2 move: the cached inverse is reused and the result is prepare's.
+    for step in 0..4 {
+        t[3] += 1e-3 * step as f64;
+        t[14] += 1e-4 * step as f64;
+        let cached = Sensor::prepare_cached(Params(t), &mut cache).unwrap();
+        assert_eq!(
+            bits(&cached, &raw),
+            bits(&Sensor::prepare(Params(t)).unwrap(), &raw)
+        );
+    }
+    // K moves: a stale inverse would give a wrong cost.
+    t[0] *= 1.01;
+    let cached = Sensor::prepare_cached(Params(t), &mut cache).unwrap();
+    assert_eq!(
+        bits(&cached, &raw),
+        bits(&Sensor::prepare(Params(t)).unwrap(), &raw)
+    );
+    // An S term moves from 0.0 to -0.0: the key is the bits, so the cache is not used.
+    let (mut plus, mut minus) = (t, t);
+    plus[9] = 0.0;
+    minus[9] = -0.0;
+    Sensor::prepare_cached(Params(plus), &mut cache).unwrap();
+    let cached = Sensor::prepare_cached(Params(minus), &mut cache).unwrap();
+    assert_eq!(
+        bits(&cached, &raw),
+        bits(&Sensor::prepare(Params(minus)).unwrap(), &raw)
+    );
+    // A refused point leaves the cache usable.
+    let mut singular = t;
+    singular[0] = 0.0;
+    assert!(Sensor::prepare_cached(Params(singular), &mut cache).is_err());
+    let again = Sensor::prepare_cached(Params(minus), &mut cache).unwrap();
+    assert_eq!(bits(&again, &raw), bits(&cached, &raw));
+}
+
+#[test]
+fn model_matrix_inverse_agrees_with_nalgebra() {
+    let mut rng = Rng::seed_from_u64(5);
+    for _ in 0..200 {
+        let t = random_theta(&mut rng);
+        let m = nalgebra::Matrix3::from_diagonal(&Vector3::new(t[0], t[1], t[2]))
+            * Params(t).misalignment();
+        let reference = m.try_inverse().unwrap();
+        // Through the inverse model: A = M^-1 (N - K b0) exactly when K2 = 0.
+        let mut linear = t;
+        linear[12..15].fill(0.0);
+        let s = Sensor::new(Params(linear)).unwrap();
+        let n = Vector3::new(100.0, -250.0, 75.0);
+        let want = reference * (n - s.forward(&Vector3::zeros()));
+        let got = s.inverse(&n).unwrap();
+        assert!(
+            (got - want).norm() <= 1e-13 * want.norm(),
+            "{got:?} vs {want:?}"
+        );
+    }
+}

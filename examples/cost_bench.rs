@@ -501,16 +501,22 @@ impl Replica {
                 return Some(a);
             }
             if !change.is_finite() {
-                break;
+                return self.newton(n, self.m_inv * linear, work);
             }
             previous = change;
         }
-        self.newton(n, work)
+        // After slow sweeps Newton goes on from the last; after an overflow from the start.
+        let start = if self.linear { self.m_inv * linear } else { a };
+        self.newton(n, start, work)
     }
 
-    fn newton(&self, n: &Vector3<f64>, work: &mut Work) -> Option<Vector3<f64>> {
+    fn newton(
+        &self,
+        n: &Vector3<f64>,
+        mut a: Vector3<f64>,
+        work: &mut Work,
+    ) -> Option<Vector3<f64>> {
         work.newton_positions += 1;
-        let mut a = self.m_inv * (n - self.kb);
         for _ in 0..20 {
             work.newton_iterations += 1;
             let f = self.forward(&a) - n;
@@ -536,8 +542,10 @@ impl Replica {
         let linear: [Vector3<f64>; 4] = std::array::from_fn(|l| row(l) - self.kb);
         let mut a: [Vector3<f64>; 4] = std::array::from_fn(|l| self.m_inv * linear[l]);
         let mut norms = [f64::NAN; 4];
-        let newton_norm =
-            |l: usize, work: &mut Work| self.newton(&row(l), work).map_or(f64::NAN, |a| a.norm());
+        let newton_norm = |l: usize, start: Vector3<f64>, work: &mut Work| {
+            self.newton(&row(l), start, work)
+                .map_or(f64::NAN, |a| a.norm())
+        };
         if self.linear {
             for l in 0..4 {
                 work.lane_tests += 1;
@@ -545,7 +553,7 @@ impl Replica {
                 norms[l] = if squared.is_finite() {
                     squared.sqrt()
                 } else {
-                    newton_norm(l, work)
+                    newton_norm(l, a[l], work)
                 };
             }
             work.lane_sqrts += 4;
@@ -582,7 +590,7 @@ impl Replica {
                     work.lane_tests += 1;
                     if broke[l] {
                         open[l] = false;
-                        norms[l] = newton_norm(l, work);
+                        norms[l] = newton_norm(l, self.m_inv * linear[l], work);
                     } else if stops(change[l], previous[l], a[l].norm_squared(), work) {
                         open[l] = false;
                         work.lane_sqrts += 1;
@@ -595,7 +603,7 @@ impl Replica {
             }
         }
         for l in (0..4).filter(|&l| open[l]) {
-            norms[l] = newton_norm(l, work);
+            norms[l] = newton_norm(l, a[l], work);
         }
         norms
     }
@@ -965,6 +973,21 @@ fn main() {
         }
         black_box(s);
     });
+    // The same, stage by stage (a quarter of the evaluations each).
+    let raw_ref = &raw;
+    let t_stages: Vec<usize> = thetas
+        .chunks(stage_len)
+        .take(4)
+        .map(|chunk| {
+            timer.add(chunk.len() as f64, move || {
+                let mut s = 0.0;
+                for theta in chunk {
+                    s += library_cost(black_box(theta), raw_ref).min(1e300);
+                }
+                black_box(s);
+            })
+        })
+        .collect();
     // The whole staged calibration, as calibrate_accelerometer(procedure="staged", loss="l1",
     // rounds=1, polish=False) runs it (one run: 36 004 evaluations).
     let t_calib = timer.add(1.0, || {
@@ -1039,9 +1062,10 @@ fn main() {
         thetas.len()
     );
     let names = ["scale", "bias", "misalignment", "nonlinear"];
-    for (name, w) in names.iter().zip(&per_stage) {
+    for ((name, w), &t) in names.iter().zip(&per_stage).zip(&t_stages) {
         println!(
-            "  stage {name:13} sweeps/row {:.2}, rows swept past 3 {:.2}%, Newton {:.2}% ({} Newton iterations)",
+            "  stage {name:13} {:6.1} ns/eval, sweeps/row {:.2}, rows swept past 3 {:.2}%, Newton {:.2}% ({} Newton iterations)",
+            timer.ns(t),
             w.sweeps_per_row(),
             100.0 * w.continued_share(),
             100.0 * w.newton_positions as f64 / w.rows.max(1) as f64,

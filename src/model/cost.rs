@@ -57,24 +57,16 @@ fn row(raw: &[f64], i: usize) -> Vector3<f64> {
 }
 
 /// Calls `visit(i, |A_i|)` for each raw row N_i (row-major, n x 3), `None` where the model
-/// cannot be inverted. Rows go four at a time through [`Sensor::norms_of_four`]; a row it leaves
-/// to Newton through [`Sensor::inverse_by_newton`], the last n mod 4 through [`Sensor::inverse`]. The one place that turns raw
-/// rows into norms, so that residuals and cost agree to the last bit.
+/// cannot be inverted. Rows go four at a time through [`Sensor::norms_of_four`], the last
+/// n mod 4 through [`Sensor::inverse`]. The one place that turns raw rows into norms, so that
+/// residuals and cost agree to the last bit.
 #[inline(always)]
 fn for_each_norm(sensor: &Sensor, raw: &[f64], mut visit: impl FnMut(usize, Option<f64>)) {
     let n = raw.len() / 3;
     for start in (0..n - n % 4).step_by(4) {
         let norms = sensor.norms_of_four(&raw[3 * start..3 * start + 12]);
         for (l, &norm) in norms.iter().enumerate() {
-            let i = start + l;
-            visit(
-                i,
-                if norm.is_nan() {
-                    sensor.inverse_by_newton(&row(raw, i)).map(|a| a.norm())
-                } else {
-                    Some(norm)
-                },
-            );
+            visit(start + l, (!norm.is_nan()).then_some(norm));
         }
     }
     for i in n - n % 4..n {

@@ -100,8 +100,9 @@ impl Sensor {
     /// |2 K2 A / K| (1e-4 for the paper's sensor at 1 g), then Newton if they have not converged.
     /// A sweep's change c_k measures the error left before it, so the error after it is about
     /// c_k q/(1-q) with q = c_k/c_(k-1): from the third sweep on ([`FIRST_TEST`]), the sweeps
-    /// stop once that is below 1e-14 of |A|. `None` when neither converges (a nonsense
-    /// parameter set). With K2 = 0 the first guess M^-1 (N - K b0) is exact and is returned at
+    /// stop once that is below 1e-14 of |A|. After [`FIXED_POINT_SWEEPS`] slow sweeps Newton
+    /// goes on from the last; after a sweep that overflows, from the start. `None` when Newton
+    /// does not converge either (a nonsense parameter set). With K2 = 0 the first guess M^-1 (N - K b0) is exact and is returned at
     /// once, unless |A|^2 overflows (beyond 1e154: Newton decides).
     #[inline(always)]
     pub fn inverse(&self, n: &Vector3<f64>) -> Option<Vector3<f64>> {
@@ -120,22 +121,23 @@ impl Sensor {
             // Squared norms throughout: no square root in the hot loop.
             let change = (next - a).norm_squared();
             a = next;
-            // A sweep that changes nothing has reached the fixed point exactly (K2 = 0 does at
-            // once); the rest would repeat it.
+            // A sweep that changes nothing has reached the fixed point exactly; the rest would
+            // repeat it.
             if change == 0.0
                 || (sweep >= FIRST_TEST && converged(change, previous, a.norm_squared()))
             {
                 return Some(a);
             }
             if !change.is_finite() {
-                break;
+                return self.inverse_by_newton(n);
             }
             previous = change;
         }
-        self.inverse_by_newton(n)
+        // Slow but finite sweeps: Newton goes on from the last, much closer than the start.
+        self.newton(n, a)
     }
 
-    /// Newton from M^-1 (N - K b0): where [`Sensor::inverse`] goes when its sweeps fail.
+    /// Newton from M^-1 (N - K b0): where [`Sensor::inverse`] goes when its sweeps diverge.
     #[inline(never)]
     pub(crate) fn inverse_by_newton(&self, n: &Vector3<f64>) -> Option<Vector3<f64>> {
         self.newton(n, self.m_inv * (n - self.kb))
@@ -220,25 +222,38 @@ impl Sensor {
         stopped: [bool; 4],
         norms: &mut [f64; 4],
     ) {
-        let mut newton: [bool; 4] = std::array::from_fn(|l| poison[l].is_nan());
-        let mut open: [bool; 4] = std::array::from_fn(|l| !stopped[l] && !newton[l]);
+        let mut diverged: [bool; 4] = std::array::from_fn(|l| poison[l].is_nan());
+        let mut open: [bool; 4] = std::array::from_fn(|l| !stopped[l] && !diverged[l]);
+        let mut lanes = lanes.clone();
         if open != [false; 4] {
-            self.sweep_open_lanes(lanes.clone(), &mut open, &mut newton, norms);
+            self.sweep_open_lanes(&mut lanes, &mut open, &mut diverged, norms);
         }
-        for l in (0..4).filter(|&l| newton[l]) {
-            norms[l] = self.newton_norm(raw, l);
+        let row = |l: usize| Vector3::new(raw[3 * l], raw[3 * l + 1], raw[3 * l + 2]);
+        for l in 0..4 {
+            // As the scalar code: Newton from the start after an overflow, else from the last
+            // sweep of a lane that ran out of sweeps.
+            let found = if diverged[l] {
+                self.inverse_by_newton(&row(l))
+            } else if open[l] {
+                let a = &lanes.a;
+                self.newton(&row(l), Vector3::new(a[0][l], a[1][l], a[2][l]))
+            } else {
+                continue;
+            };
+            norms[l] = found.map_or(f64::NAN, |a| a.norm());
         }
     }
 
     /// The sweeps after the [`FIRST_TEST`]-th for the lanes still `open`, all four lanes
-    /// swept together: a lane's norm is taken where the scalar code returns; a lane goes to
-    /// `newton` where it breaks off or runs out of sweeps.
+    /// swept together: a lane's norm is taken where the scalar code returns, and it is closed;
+    /// a lane whose change overflows is closed as `diverged`. The lanes left open ran out of
+    /// sweeps.
     #[inline(always)]
     fn sweep_open_lanes(
         &self,
-        mut lanes: Lanes,
+        lanes: &mut Lanes,
         open: &mut [bool; 4],
-        newton: &mut [bool; 4],
+        diverged: &mut [bool; 4],
         norms: &mut [f64; 4],
     ) {
         for _ in FIRST_TEST + 1..=FIXED_POINT_SWEEPS {
@@ -255,16 +270,13 @@ impl Sensor {
                     norms[l] = squared.sqrt();
                     open[l] = false;
                 } else if !change.is_finite() {
-                    newton[l] = true;
+                    diverged[l] = true;
                     open[l] = false;
                 }
             }
             if *open == [false; 4] {
                 return;
             }
-        }
-        for l in 0..4 {
-            newton[l] |= open[l];
         }
     }
 
@@ -279,7 +291,7 @@ impl Sensor {
         }
     }
 
-    /// |A| of lane `l` of `raw` by Newton; NaN when it fails.
+    /// |A| of lane `l` of `raw` by Newton from the start; NaN when it fails.
     #[cold]
     fn newton_norm(&self, raw: &[f64], l: usize) -> f64 {
         let n = Vector3::new(raw[3 * l], raw[3 * l + 1], raw[3 * l + 2]);

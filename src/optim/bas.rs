@@ -125,10 +125,11 @@ impl Algorithm for Bas {
         objective: &mut dyn Objective,
         rng: &mut Rng,
     ) -> Result<()> {
-        let from = state.x.clone();
-        let moves = swarm_moves(&from, 1, state, space, objective, rng)?;
-        state.x = moves.positions;
-        state.fx = moves.values[0];
+        let from = std::mem::take(&mut state.x);
+        swarm_moves(&from, 1, state, space, objective, rng)?;
+        state.x = from;
+        state.x.copy_from_slice(&state.moves.positions);
+        state.fx = state.moves.values[0];
         if state.fx < state.best_f {
             state.best_f = state.fx;
             state.best_x.clone_from(&state.x);

@@ -88,17 +88,15 @@ impl Bsas {
     }
 
     fn choose(&self, values: &[f64], best_f: f64, rng: &mut Rng) -> Option<usize> {
-        let improving: Vec<usize> = (0..values.len()).filter(|&i| values[i] < best_f).collect();
-        if improving.is_empty() {
+        let improving = || (0..values.len()).filter(move |&i| values[i] < best_f);
+        let count = improving().count();
+        if count == 0 {
             return None;
         }
         if rng.random::<f64>() < self.settings.p_pos {
-            improving
-                .iter()
-                .copied()
-                .min_by(|&a, &b| values[a].total_cmp(&values[b]))
+            improving().min_by(|&a, &b| values[a].total_cmp(&values[b]))
         } else {
-            Some(improving[rng.random_range(0..improving.len())])
+            improving().nth(rng.random_range(0..count))
         }
     }
 }
@@ -124,8 +122,10 @@ impl Algorithm for Bsas {
         rng: &mut Rng,
     ) -> Result<()> {
         let n = state.x.len();
-        let from = state.best_x.clone();
-        let moves = swarm_moves(&from, self.settings.beetles, state, space, objective, rng)?;
+        let from = std::mem::take(&mut state.best_x);
+        swarm_moves(&from, self.settings.beetles, state, space, objective, rng)?;
+        state.best_x = from;
+        let moves = &state.moves;
         match self.choose(&moves.values, state.best_f, rng) {
             Some(i) => {
                 state

@@ -133,6 +133,8 @@ pub struct State {
     pub failures: usize,
     /// Objective evaluations so far.
     pub nfev: usize,
+    /// The last iteration's moves, whose buffers the next iteration reuses.
+    pub(crate) moves: Moves,
 }
 
 /// One of the two beetle algorithms.
@@ -244,20 +246,30 @@ fn initial_state(
         antenna,
         failures: 0,
         nfev: 1,
+        moves: Moves::default(),
     })
 }
 
-/// Where a swarm of beetles that started from one position went in one iteration.
-struct Moves {
+/// Where a swarm of beetles that started from one position went in one iteration, and the
+/// buffers that got them there (kept in [`State`] so that no iteration allocates).
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Moves {
+    /// Row-major unit directions, one row per beetle.
+    directions: Vec<f64>,
+    /// Row-major antenna positions x - d dir, x + d dir, two rows per beetle.
+    antennae: Vec<f64>,
+    /// f at the antennae, non-finite values replaced by +inf.
+    smells: Vec<f64>,
     /// Row-major new positions x_i^k, one row per beetle.
-    positions: Vec<f64>,
+    pub positions: Vec<f64>,
     /// f(x_i^k), non-finite values replaced by +inf.
-    values: Vec<f64>,
+    pub values: Vec<f64>,
 }
 
 /// Eq. (1)-(3), (5) and (7): each of `beetles` beetles draws a direction uniform on the sphere,
 /// smells at x +- d*dir, and steps s*dir towards the lower of the two (no move when they are
-/// equal). The antennae of all beetles are evaluated in one batch, the new positions in a second.
+/// equal), x being `from`. The antennae of all beetles are evaluated in one batch, the new
+/// positions in a second; both land in `state.moves`.
 fn swarm_moves(
     from: &[f64],
     beetles: usize,
@@ -265,19 +277,26 @@ fn swarm_moves(
     space: &SearchSpace,
     objective: &mut dyn Objective,
     rng: &mut Rng,
-) -> Result<Moves> {
+) -> Result<()> {
     let n = from.len();
-    let directions = random_directions(beetles, n, rng);
-    let mut antennae = vec![0.0; 2 * beetles * n];
-    for (b, dir) in directions.chunks_exact(n).enumerate() {
-        let (left, right) = antennae[2 * b * n..2 * (b + 1) * n].split_at_mut(n);
+    let moves = &mut state.moves;
+    random_directions_into(&mut moves.directions, beetles, n, rng);
+    moves.antennae.resize(2 * beetles * n, 0.0);
+    for (b, dir) in moves.directions.chunks_exact(n).enumerate() {
+        let (left, right) = moves.antennae[2 * b * n..2 * (b + 1) * n].split_at_mut(n);
         space.offset_into(from, dir, -state.antenna, left);
         space.offset_into(from, dir, state.antenna, right);
     }
-    let smells = evaluate_sanitized(objective, &antennae, n, &mut state.nfev)?;
-    let mut positions = vec![0.0; beetles * n];
-    for (b, dir) in directions.chunks_exact(n).enumerate() {
-        let (f_left, f_right) = (smells[2 * b], smells[2 * b + 1]);
+    evaluate_sanitized(
+        objective,
+        &moves.antennae,
+        n,
+        &mut moves.smells,
+        &mut state.nfev,
+    )?;
+    moves.positions.resize(beetles * n, 0.0);
+    for (b, dir) in moves.directions.chunks_exact(n).enumerate() {
+        let (f_left, f_right) = (moves.smells[2 * b], moves.smells[2 * b + 1]);
         let sign = if f_right < f_left {
             1.0
         } else if f_left < f_right {
@@ -289,31 +308,46 @@ fn swarm_moves(
             from,
             dir,
             sign * state.step,
-            &mut positions[b * n..(b + 1) * n],
+            &mut moves.positions[b * n..(b + 1) * n],
         );
     }
-    let values = evaluate_sanitized(objective, &positions, n, &mut state.nfev)?;
-    Ok(Moves { positions, values })
+    evaluate_sanitized(
+        objective,
+        &moves.positions,
+        n,
+        &mut moves.values,
+        &mut state.nfev,
+    )
 }
 
+/// f at each row of `points` into `values` (resized), non-finite values replaced by +inf.
 fn evaluate_sanitized(
     objective: &mut dyn Objective,
     points: &[f64],
     dim: usize,
+    values: &mut Vec<f64>,
     nfev: &mut usize,
-) -> Result<Vec<f64>> {
-    let mut values = vec![0.0; points.len() / dim];
-    objective.evaluate(points, dim, &mut values)?;
+) -> Result<()> {
+    values.resize(points.len() / dim, 0.0);
+    objective.evaluate(points, dim, values)?;
     *nfev += values.len();
     for v in values.iter_mut().filter(|v| !v.is_finite()) {
         *v = f64::INFINITY;
     }
-    Ok(values)
+    Ok(())
 }
 
 /// Eq. (1): `count` directions rnd(n,1)/||rnd(n,1)|| with Gaussian rnd, hence uniform on the sphere.
+#[cfg(test)]
 fn random_directions(count: usize, n: usize, rng: &mut Rng) -> Vec<f64> {
-    let mut dirs = vec![0.0; count * n];
+    let mut dirs = Vec::new();
+    random_directions_into(&mut dirs, count, n, rng);
+    dirs
+}
+
+/// Eq. (1) into `dirs` (resized to count x n, row-major).
+fn random_directions_into(dirs: &mut Vec<f64>, count: usize, n: usize, rng: &mut Rng) {
+    dirs.resize(count * n, 0.0);
     for dir in dirs.chunks_exact_mut(n) {
         loop {
             dir.iter_mut().for_each(|d| *d = StandardNormal.sample(rng));
@@ -324,7 +358,6 @@ fn random_directions(count: usize, n: usize, rng: &mut Rng) -> Vec<f64> {
             }
         }
     }
-    dirs
 }
 
 /// Eq. (4) and (6): d = c_d d + d_0, s = c_s s + s_0.

@@ -166,12 +166,15 @@ impl Sensor {
             }
         }
         if self.linear {
+            let mut squared = [0.0; 4];
             let mut norms = [0.0; 4];
             for l in 0..4 {
-                norms[l] = (a[0][l] * a[0][l] + a[1][l] * a[1][l] + a[2][l] * a[2][l]).sqrt();
+                squared[l] = a[0][l] * a[0][l] + a[1][l] * a[1][l] + a[2][l] * a[2][l];
+                norms[l] = squared[l].sqrt();
             }
-            // |A|^2 overflowed: the scalar code leaves it to Newton too.
-            if norms.iter().any(|n| !n.is_finite()) {
+            // |A|^2 overflowed: the scalar code leaves it to Newton too. (Tested on the squares:
+            // the branch need not wait for the square roots.)
+            if squared.iter().any(|q| !q.is_finite()) {
                 self.overflowed_to_newton(raw, &mut norms);
             }
             return norms;

@@ -57,7 +57,7 @@ impl Sensor {
     pub fn prepare_cached(params: Params, cache: &mut MatrixCache) -> Result<Self> {
         let key = MatrixCache::key(&params);
         let (m, m_inv) = match cache.last {
-            Some((last, m, m_inv)) if last == key => (m, m_inv),
+            Some((last, m, m_inv)) if MatrixCache::same(&last, &key) => (m, m_inv),
             _ => {
                 let (m, m_inv) = model_matrices(&params)?;
                 cache.last = Some((key, m, m_inv));
@@ -419,6 +419,12 @@ impl MatrixCache {
             *slot = t[i].to_bits();
         }
         key
+    }
+
+    /// `a == b` without a call to memcmp (this runs for every point an optimizer tries).
+    #[inline(always)]
+    fn same(a: &[u64; 9], b: &[u64; 9]) -> bool {
+        a.iter().zip(b).fold(0, |diff, (x, y)| diff | (x ^ y)) == 0
     }
 }
 

@@ -415,6 +415,33 @@ def test_ta_symmetric_sums_and_invariants(theta: np.ndarray) -> None:
     assert p.invariants().shape == (12,)
 
 
+def _invariants_complex(theta: np.ndarray) -> np.ndarray:
+    """The invariants written out again in complex arithmetic, for complex-step derivatives."""
+    s = theta[6:12]
+    one = np.ones((), dtype=complex)
+    ta = np.array([[one, s[0], s[1]], [s[2], one, s[3]], [s[4], s[5], one]])
+    m = theta[0:3, None] * ta
+    mmt = m @ m.T
+    i, j = [0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2]
+    return np.concatenate([mmt[i, j], theta[0:3] * theta[3:6], theta[12:15]])
+
+
+def test_invariant_jacobian_is_exact(theta: np.ndarray) -> None:
+    """The analytic d invariants / d theta against complex-step derivatives (exact to rounding:
+    f(x + ih) = f(x) + ih f'(x) + O(h^2) with no subtraction), for one theta and for a stack."""
+    from beetlecal._params import _invariant_jacobian
+
+    h = 1e-30
+    steps = theta + 1j * h * np.eye(15)
+    want = np.stack([_invariants_complex(x).imag / h for x in steps], -1)
+    got = _invariant_jacobian(theta)
+    scale = np.abs(want).max(axis=-1, keepdims=True)
+    assert np.max(np.abs(got - want) / scale) < 1e-14
+    stack = _invariant_jacobian(np.stack([theta, 2 * theta]))
+    assert stack.shape == (2, 12, 15)
+    np.testing.assert_array_equal(stack[0], got)
+
+
 def test_repr_shows_names_values_and_units() -> None:
     text = repr(bc.PAPER_TRUE_PARAMS)
     for name in bc.AccelParams.NAMES:
@@ -560,3 +587,18 @@ def test_model_functions_reject_bad_input() -> None:
         bc.residuals(np.ones(14), raw, G)
     with pytest.raises(ValueError, match="params"):
         bc.residuals(np.r_[PAPER[:5], np.nan, PAPER[6:]], raw, G)
+
+
+@pytest.mark.parametrize("p", [3, 12, 15])
+def test_pseudo_inverse_is_numpys_hermitian_pinv(p: int) -> None:
+    """The covariance's pseudo-inverse against numpy's reference, on full-rank and on
+    rank-deficient normal matrices (a repeated column: the unobservable rotation's case)."""
+    from beetlecal._model import _pseudo_inverse
+
+    rng = np.random.default_rng(p)
+    a = rng.normal(size=(4, 30, p))
+    a[1, :, -1] = a[1, :, 0]
+    normal = np.swapaxes(a, -1, -2) @ a
+    want = np.linalg.pinv(normal, rcond=1e-13, hermitian=True)
+    np.testing.assert_allclose(_pseudo_inverse(normal), want, rtol=0, atol=1e-13 * np.abs(want).max())
+    np.testing.assert_allclose(_pseudo_inverse(normal[1]), want[1], rtol=0, atol=1e-13 * np.abs(want).max())

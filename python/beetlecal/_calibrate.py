@@ -12,9 +12,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
-from ._model import STANDARD_GRAVITY, _covariance, _g, _invariant_jacobian, _real, _sym_std, _theta, jacobian
+from ._model import STANDARD_GRAVITY, _covariance, _g, _real, _sym_std, _theta, jacobian
 from ._optimize import Bas, Bsas, OptimizeResult, _seed
-from ._params import INVARIANT_NAMES, AccelParams, _as_rows, invariants_of, _brief, _num
+from ._params import INVARIANT_NAMES, AccelParams, _as_rows, _invariant_jacobian, invariants_of, _brief, _num
 
 __all__ = ["calibrate_accelerometer", "calibrate_many", "AccelCalibration"]
 
@@ -282,7 +282,7 @@ def _results(raws: NDArray[np.float64], outs: list[dict], args: dict, noise: Opt
     inv_var = np.diagonal(dinv @ cov @ np.swapaxes(dinv, -1, -2), axis1=-2, axis2=-1)
     invariants, std_sym = invariants_of(theta), _sym_std(cov)
     return [AccelCalibration(
-        params=AccelParams.from_array(theta[k]), preset=AccelParams.from_array(out["preset"]), x=theta[k], cost=float(out["cost"]), residuals=res[k],
+        params=AccelParams._from_core(theta[k]), preset=AccelParams._from_core(out["preset"]), x=theta[k], cost=float(out["cost"]), residuals=res[k],
         loss=args["loss"], procedure=args["procedure"], gauge=args["gauge"], free=free, std=std[k],
         covariance=cov[k], std_symmetric=std_sym[k], invariants=invariants[k],
         std_invariants=np.sqrt(np.clip(inv_var[k], 0, None)), noise=float(noise_used[k]),

@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from ._optimize import _seed
-from ._params import INVARIANT_NAMES, AccelParams, _as_rows, _brief, _num, invariants_of
+from ._params import INVARIANT_NAMES, AccelParams, _as_rows, _brief, _invariant_jacobian, _num, invariants_of
 
 __all__ = [
     "positions", "simulate_static", "residuals", "cost", "jacobian", "observability",
@@ -126,17 +126,19 @@ def _covariance(jac: NDArray[np.float64], basis: NDArray[np.float64], sigma_e: A
     norms[norms == 0] = 1.0
     scaled = jz / norms[..., None, :]
     normal = np.swapaxes(scaled, -1, -2) @ scaled
-    inv = np.linalg.pinv(normal, rcond=1e-13, hermitian=True) / (norms[..., :, None] * norms[..., None, :])
+    inv = _pseudo_inverse(normal) / (norms[..., :, None] * norms[..., None, :])
     return np.asarray(sigma_e)[..., None, None] ** 2 * (basis @ inv @ basis.T)
 
 
-def _invariant_jacobian(theta: NDArray[np.float64]) -> NDArray[np.float64]:
-    """d invariants / d theta, (..., 12, 15) for theta of shape (..., 15), by central differences
-    on one stack of 30 vectors per theta."""
-    h = 1e-7 * np.maximum(np.abs(theta), 1e-3)
-    steps = h[..., None, :] * np.eye(15)
-    up, down = invariants_of(theta[..., None, :] + steps), invariants_of(theta[..., None, :] - steps)
-    return np.swapaxes((up - down) / (2 * h[..., :, None]), -1, -2)
+def _pseudo_inverse(normal: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The pseudo-inverse of symmetric positive semi-definite matrices (..., p, p), eigenvalues
+    below 1e-13 of the largest dropped: ``np.linalg.pinv(normal, rcond=1e-13, hermitian=True)``
+    without its sorting, which a pseudo-inverse does not need."""
+    w, v = np.linalg.eigh(normal)
+    size = np.abs(w)
+    keep = size > 1e-13 * size.max(axis=-1, keepdims=True)
+    inv_w = np.where(keep, 1.0 / np.where(keep, w, 1.0), 0.0)
+    return (v * inv_w[..., None, :]) @ np.swapaxes(v, -1, -2)
 
 
 def _sym_std(cov: NDArray[np.float64]) -> NDArray[np.float64]:

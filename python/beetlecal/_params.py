@@ -26,19 +26,61 @@ INVARIANT_NAMES = (
 
 
 _UPPER = ([0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2])
+#: Where S_axz, S_axy, S_ayz, S_ayx, S_azy, S_azx sit in Ta (rows, columns).
+_CELLS = ([0, 0, 1, 1, 2, 2], [1, 2, 0, 2, 0, 1])
+
+
+def _misalignment_matrix(theta: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Ta (Eq. 9) of parameter vectors ``theta``, shape (..., 15) -> (..., 3, 3)."""
+    ta = np.empty(theta.shape[:-1] + (3, 3))
+    ta[..., [0, 1, 2], [0, 1, 2]] = 1.0
+    ta[..., _CELLS[0], _CELLS[1]] = theta[..., 6:12]
+    return ta
 
 
 def invariants_of(theta: NDArray[np.float64]) -> NDArray[np.float64]:
     """The 12 rotation invariants (:data:`INVARIANT_NAMES`) of parameter vectors ``theta``,
     shape (..., 15) -> (..., 12): the upper triangle of M M^T with M = diag(K) Ta, K*b0, K2."""
     theta = np.asarray(theta, dtype=np.float64)
-    s = theta[..., 6:12]
-    one = np.ones_like(s[..., 0])
-    ta = np.stack([np.stack([one, s[..., 0], s[..., 1]], -1), np.stack([s[..., 2], one, s[..., 3]], -1),
-                   np.stack([s[..., 4], s[..., 5], one], -1)], -2)
-    m = theta[..., 0:3, None] * ta
+    m = theta[..., 0:3, None] * _misalignment_matrix(theta)
     mmt = m @ np.swapaxes(m, -1, -2)
     return np.concatenate([mmt[..., _UPPER[0], _UPPER[1]], theta[..., 0:3] * theta[..., 3:6], theta[..., 12:15]], -1)
+
+
+def _one_hot(index: list[int], size: int) -> NDArray[np.float64]:
+    return np.eye(size)[index]
+
+
+# For the Jacobian of (M M^T)_ij = K_i K_j (Ta Ta^T)_ij, row by row of the upper triangle (i, j):
+# which K it holds (as i and as j), and whether the S term of each Ta cell (r, c) is in row i or j.
+_ROW_I, _ROW_J = _one_hot(_UPPER[0], 3), _one_hot(_UPPER[1], 3)
+_S_IN_I = (np.array(_UPPER[0])[:, None] == np.array(_CELLS[0])[None, :]).astype(float)
+_S_IN_J = (np.array(_UPPER[1])[:, None] == np.array(_CELLS[0])[None, :]).astype(float)
+# M_jc and M_ic for each row (i, j) of the triangle and each S cell's column c, as index pairs.
+_J_C = (np.array(_UPPER[1])[:, None].repeat(6, 1), np.array(_CELLS[1])[None, :].repeat(6, 0))
+_I_C = (np.array(_UPPER[0])[:, None].repeat(6, 1), np.array(_CELLS[1])[None, :].repeat(6, 0))
+# d(K b0)_j/dK_j, d(K b0)_j/db_j, dK2_j/dK2_j: (row, column) pairs.
+_DIAG_ROWS = [6, 7, 8, 6, 7, 8, 9, 10, 11]
+_DIAG_COLS = [0, 1, 2, 3, 4, 5, 12, 13, 14]
+
+
+def _invariant_jacobian(theta: NDArray[np.float64]) -> NDArray[np.float64]:
+    """d invariants / d theta, (..., 12, 15) for theta of shape (..., 15), exactly:
+    d(MM^T)_ij/dK_m = (delta_im K_j + delta_jm K_i) (Ta Ta^T)_ij,
+    d(MM^T)_ij/dS_rc = delta_ir K_i M_jc + delta_jr K_j M_ic (S_rc the entry (r, c) of Ta),
+    d(K b0)_j = b_j dK_j + K_j db_j, dK2 = 1."""
+    theta = np.asarray(theta, dtype=np.float64)
+    k = theta[..., 0:3]
+    ta = _misalignment_matrix(theta)
+    m = k[..., :, None] * ta
+    i, j = _UPPER
+    t_ij = (ta[..., i, :] * ta[..., j, :]).sum(-1)  # (Ta Ta^T)_ij, one per row of the triangle
+    out = np.zeros(theta.shape[:-1] + (12, 15))
+    out[..., 0:6, 0:3] = t_ij[..., :, None] * (k[..., j, None] * _ROW_I + k[..., i, None] * _ROW_J)
+    out[..., 0:6, 6:12] = (_S_IN_I * k[..., i, None] * m[..., _J_C[0], _J_C[1]]
+                           + _S_IN_J * k[..., j, None] * m[..., _I_C[0], _I_C[1]])
+    out[..., _DIAG_ROWS, _DIAG_COLS] = np.concatenate([theta[..., 3:6], k, np.ones_like(k)], -1)
+    return out
 
 
 def _num(x: Any) -> str:
@@ -138,6 +180,15 @@ class AccelParams:
         if array.size != 15:
             raise ValueError(f"theta: got {array.size} values, expected 15 in the order {', '.join(_NAMES)}")
         return cls(array[0:3], array[3:6], array[6:12], array[12:15])
+
+    @classmethod
+    def _from_core(cls, theta: NDArray[np.float64]) -> "AccelParams":
+        """From 15 values the native core has already validated (a calibration's answer): the
+        checks of the constructor are not repeated."""
+        params = cls.__new__(cls)
+        params._theta = np.array(theta, dtype=np.float64).reshape(15)
+        params._theta.setflags(write=False)
+        return params
 
     def to_array(self) -> NDArray[np.float64]:
         """The 15 values in Table 1 order (a copy)."""

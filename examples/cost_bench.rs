@@ -22,10 +22,12 @@
 //! # Floating-point operations per evaluation, counted from the code
 //!
 //! Useful arithmetic only (a sum of three products is 3 mul + 2 add; loads, compares, `abs`
-//! and `is_finite` are not counted). `model::cost` takes the rows four at a time through
-//! `Sensor::norms_of_four` and the last n mod 4 rows through the per-row `Sensor::inverse`.
+//! and `is_finite` are not counted). `model::cost` takes the rows in groups through
+//! `Sensor::norms_of_lanes` (eight at a time for a linear sensor, four otherwise) and the last
+//! n mod 4 rows through the per-row `Sensor::inverse`. The work per row does not depend on the
+//! group's size; the replica below counts it in groups of four.
 //!
-//! `norms_of_four`, per group of four rows:
+//! `norms_of_lanes`, per group of four rows:
 //!
 //! | step                                              | mul | add/sub | sqrt |
 //! |---------------------------------------------------|-----|---------|------|
@@ -379,7 +381,7 @@ struct Work {
     newton_iterations: usize,
     /// Sweeps whose ratio test 4 c_k <= c_(k-1) passed (two more flops for the error test).
     ratio_tests: usize,
-    /// Groups of four rows through `norms_of_four`, their lane-sweeps, the lane tests, the
+    /// Groups of four rows through `norms_of_lanes`, their lane-sweeps, the lane tests, the
     /// lanes swept past the third sweep, and the lanes that stopped there (one sqrt each).
     groups: usize,
     lane_sweeps: usize,
@@ -494,10 +496,9 @@ impl Replica {
             work.sweeps += 1;
             let next = self.m_inv * (linear - self.k2.component_mul(&a.component_mul(&a)));
             let change = (next - a).norm_squared();
+            let fixed = next == a;
             a = next;
-            if change == 0.0
-                || (sweep >= FIRST_TEST && stops(change, previous, a.norm_squared(), work))
-            {
+            if fixed || (sweep >= FIRST_TEST && stops(change, previous, a.norm_squared(), work)) {
                 return Some(a);
             }
             if !change.is_finite() {
@@ -533,7 +534,7 @@ impl Replica {
         None
     }
 
-    /// `Sensor::norms_of_four`, lane by lane with the same arithmetic: the sweeps of all four
+    /// `Sensor::norms_of_lanes`, lane by lane with the same arithmetic: the sweeps of all four
     /// lanes together while one of them is open, each lane's |A| taken where it stops; NaN
     /// where the model cannot be inverted.
     fn norms_of_four(&self, raw: &[f64], work: &mut Work) -> [f64; 4] {
@@ -565,13 +566,6 @@ impl Replica {
         for sweep in 1..=SWEEPS {
             if sweep == FIRST_TEST + 1 {
                 work.continued_lanes += open.iter().filter(|&&o| o).count();
-            }
-            // The first three sweeps stop early only when every change is exactly 0: every
-            // lane is at its fixed point.
-            if sweep > 1 && sweep <= FIRST_TEST && change == [0.0; 4] {
-                work.lane_tests += 4;
-                work.lane_sqrts += 4;
-                return std::array::from_fn(|l| a[l].norm());
             }
             let previous = change;
             for l in 0..4 {
@@ -656,7 +650,7 @@ fn library_cost(theta: &[f64; N_PARAMS], raw: &[f64]) -> f64 {
 
 /// Flops of one evaluation counted from the code (see the module docs).
 fn flops(work: &Work) -> f64 {
-    // Rows through the per-row inverse, and groups through norms_of_four (module docs).
+    // Rows through the per-row inverse, and groups through norms_of_lanes (module docs).
     let inverse = 25.0 * work.positions as f64
         + 39.0 * work.sweeps as f64
         + 2.0 * work.ratio_tests as f64
@@ -1014,7 +1008,7 @@ fn main() {
     let sqrt_per_ns = 1.0 / timer.ns(t_sqrt);
     let div_per_ns = 1.0 / timer.ns(t_div);
     let limit_cost = flops_true / flops_per_ns + sqrt_true / sqrt_per_ns;
-    // The same if every flop went through a packed SSE2 pair (what norms_of_four's lanes allow).
+    // The same if every flop went through a packed SSE2 pair (what norms_of_lanes's lanes allow).
     let limit_cost_packed = flops_true / packed_flops_per_ns + sqrt_true / sqrt_per_ns;
     let limit_new = limit_cost + new_flops / flops_per_ns + new_divs / div_per_ns;
     let replay_limit = (replay_flops + new_flops + theta_flops) / flops_per_ns

@@ -85,6 +85,12 @@ impl Sensor {
         }
     }
 
+    /// K2 = 0: A = M^-1 (N - K b0), no sweep.
+    #[inline]
+    pub fn is_linear(&self) -> bool {
+        self.linear
+    }
+
     pub fn params(&self) -> &Params {
         &self.params
     }
@@ -120,12 +126,11 @@ impl Sensor {
             let next = self.m_inv * (linear - self.k2.component_mul(&a.component_mul(&a)));
             // Squared norms throughout: no square root in the hot loop.
             let change = (next - a).norm_squared();
-            a = next;
             // A sweep that changes nothing has reached the fixed point exactly; the rest would
-            // repeat it.
-            if change == 0.0
-                || (sweep >= FIRST_TEST && converged(change, previous, a.norm_squared()))
-            {
+            // repeat it. (Not `change == 0`: a change of 1e-163 squares to 0 and is a move.)
+            let fixed = next == a;
+            a = next;
+            if fixed || (sweep >= FIRST_TEST && converged(change, previous, a.norm_squared())) {
                 return Some(a);
             }
             if !change.is_finite() {
@@ -143,32 +148,33 @@ impl Sensor {
         self.newton(n, self.m_inv * (n - self.kb))
     }
 
-    /// |A| for four raw rows at once (`raw` holds their 12 values), NaN where the model cannot
-    /// be inverted: [`Sensor::inverse`] run in four lanes, giving the same bits. The first
-    /// [`FIRST_TEST`] sweeps and their test have no branches, so that the compiler vectorises
-    /// them; the rare lanes still moving after them go on in [`Sensor::finish_lanes`].
+    /// |A| for L raw rows at once (`raw` holds their 3 L values), NaN where the model cannot
+    /// be inverted: [`Sensor::inverse`] run in L lanes, giving the same bits whatever L. The
+    /// first [`FIRST_TEST`] sweeps and their test have no branches, so that the compiler
+    /// vectorises them (four lanes are one AVX2 register); the rare lanes still moving after
+    /// them go on in [`Sensor::finish_lanes`].
     #[inline(always)]
-    pub fn norms_of_four(&self, raw: &[f64]) -> [f64; 4] {
-        // Structure of arrays, one [f64; 4] per component, plain loops over the lanes: each
+    pub fn norms_of_lanes<const L: usize>(&self, raw: &[f64]) -> [f64; L] {
+        // Structure of arrays, one [f64; L] per component, plain loops over the lanes: each
         // loop is one packed operation for the vectoriser.
         let m: [[f64; 3]; 3] = std::array::from_fn(|r| std::array::from_fn(|c| self.m_inv[(r, c)]));
         let (kb, k2) = (self.kb, self.k2);
-        let mut linear = [[0.0; 4]; 3];
+        let mut linear = [[0.0; L]; 3];
         for c in 0..3 {
-            for l in 0..4 {
+            for l in 0..L {
                 linear[c][l] = raw[3 * l + c] - kb[c];
             }
         }
-        let mut a = [[0.0; 4]; 3];
+        let mut a = [[0.0; L]; 3];
         for r in 0..3 {
-            for l in 0..4 {
+            for l in 0..L {
                 a[r][l] = m[r][0] * linear[0][l] + m[r][1] * linear[1][l] + m[r][2] * linear[2][l];
             }
         }
         if self.linear {
-            let mut squared = [0.0; 4];
-            let mut norms = [0.0; 4];
-            for l in 0..4 {
+            let mut squared = [0.0; L];
+            let mut norms = [0.0; L];
+            for l in 0..L {
                 squared[l] = a[0][l] * a[0][l] + a[1][l] * a[1][l] + a[2][l] * a[2][l];
                 norms[l] = squared[l].sqrt();
             }
@@ -179,30 +185,29 @@ impl Sensor {
             }
             return norms;
         }
-        let (mut change, mut previous) = ([0.0; 4], [0.0; 4]);
+        let (mut change, mut previous) = ([0.0; L], [0.0; L]);
         // NaN for a lane whose change was not finite: the scalar code has left for Newton.
-        let mut poison = [0.0; 4];
-        for sweep in 0..FIRST_TEST {
-            // Every lane at its exact fixed point: further sweeps would repeat it.
-            if sweep > 0 && change == [0.0; 4] {
-                break;
-            }
+        let mut poison = [0.0; L];
+        // A lane at its exact fixed point (where the scalar code returns early) repeats it: all
+        // lanes do all the sweeps.
+        for _ in 0..FIRST_TEST {
             previous = change;
             change = sweep_lanes(&m, &k2, &linear, &mut a);
-            // After a zero change (the scalar code's return) every change is zero: a non-finite
-            // one is the scalar code's break. 0 * change is NaN exactly then; a sum keeps it.
-            for l in 0..4 {
+            // After the scalar code's early return (an exact fixed point) every change is zero: a
+            // non-finite one is the scalar code's break. 0 * change is NaN exactly then; a sum
+            // keeps it.
+            for l in 0..L {
                 poison[l] += 0.0 * change[l];
             }
         }
-        let mut norms = [0.0; 4];
-        let mut stopped = [false; 4];
-        for l in 0..4 {
+        let mut norms = [0.0; L];
+        let mut stopped = [false; L];
+        for l in 0..L {
             let squared = a[0][l] * a[0][l] + a[1][l] * a[1][l] + a[2][l] * a[2][l];
             stopped[l] = !poison[l].is_nan() && converged(change[l], previous[l], squared);
             norms[l] = squared.sqrt();
         }
-        if stopped != [true; 4] {
+        if stopped != [true; L] {
             let lanes = Lanes {
                 m,
                 linear,
@@ -214,25 +219,25 @@ impl Sensor {
         norms
     }
 
-    /// The lanes of [`Sensor::norms_of_four`] that have not stopped after [`FIRST_TEST`]
+    /// The lanes of [`Sensor::norms_of_lanes`] that have not stopped after [`FIRST_TEST`]
     /// sweeps: more sweeps, or Newton where the scalar code has broken off (`poison` NaN).
     #[inline(never)]
-    fn finish_lanes(
+    fn finish_lanes<const L: usize>(
         &self,
         raw: &[f64],
-        lanes: &Lanes,
-        poison: &[f64; 4],
-        stopped: [bool; 4],
-        norms: &mut [f64; 4],
+        lanes: &Lanes<L>,
+        poison: &[f64; L],
+        stopped: [bool; L],
+        norms: &mut [f64; L],
     ) {
-        let mut diverged: [bool; 4] = std::array::from_fn(|l| poison[l].is_nan());
-        let mut open: [bool; 4] = std::array::from_fn(|l| !stopped[l] && !diverged[l]);
+        let mut diverged: [bool; L] = std::array::from_fn(|l| poison[l].is_nan());
+        let mut open: [bool; L] = std::array::from_fn(|l| !stopped[l] && !diverged[l]);
         let mut lanes = lanes.clone();
-        if open != [false; 4] {
+        if open != [false; L] {
             self.sweep_open_lanes(&mut lanes, &mut open, &mut diverged, norms);
         }
         let row = |l: usize| Vector3::new(raw[3 * l], raw[3 * l + 1], raw[3 * l + 2]);
-        for l in 0..4 {
+        for l in 0..L {
             // As the scalar code: Newton from the start after an overflow, else from the last
             // sweep of a lane that ran out of sweeps.
             let found = if diverged[l] {
@@ -247,23 +252,23 @@ impl Sensor {
         }
     }
 
-    /// The sweeps after the [`FIRST_TEST`]-th for the lanes still `open`, all four lanes
+    /// The sweeps after the [`FIRST_TEST`]-th for the lanes still `open`, all L lanes
     /// swept together: a lane's norm is taken where the scalar code returns, and it is closed;
     /// a lane whose change overflows is closed as `diverged`. The lanes left open ran out of
     /// sweeps.
     #[inline(always)]
-    fn sweep_open_lanes(
+    fn sweep_open_lanes<const L: usize>(
         &self,
-        lanes: &mut Lanes,
-        open: &mut [bool; 4],
-        diverged: &mut [bool; 4],
-        norms: &mut [f64; 4],
+        lanes: &mut Lanes<L>,
+        open: &mut [bool; L],
+        diverged: &mut [bool; L],
+        norms: &mut [f64; L],
     ) {
         for _ in FIRST_TEST + 1..=FIXED_POINT_SWEEPS {
             let previous = lanes.change;
             lanes.change = sweep_lanes(&lanes.m, &self.k2, &lanes.linear, &mut lanes.a);
             let a = &lanes.a;
-            for l in 0..4 {
+            for l in 0..L {
                 if !open[l] {
                     continue;
                 }
@@ -277,7 +282,7 @@ impl Sensor {
                     open[l] = false;
                 }
             }
-            if *open == [false; 4] {
+            if *open == [false; L] {
                 return;
             }
         }
@@ -286,7 +291,7 @@ impl Sensor {
     /// The lanes of a linear sensor whose |A| overflowed, by Newton.
     #[cold]
     #[inline(never)]
-    fn overflowed_to_newton(&self, raw: &[f64], norms: &mut [f64; 4]) {
+    fn overflowed_to_newton<const L: usize>(&self, raw: &[f64], norms: &mut [f64; L]) {
         for (l, norm) in norms.iter_mut().enumerate() {
             if !norm.is_finite() {
                 *norm = self.newton_norm(raw, l);
@@ -343,34 +348,34 @@ impl Sensor {
     }
 }
 
-/// Four lanes' state in [`Sensor::norms_of_four`]: M^-1, N - K b0, A and the last sweep's
-/// squared change, one [f64; 4] per component.
+/// L lanes' state in [`Sensor::norms_of_lanes`]: M^-1, N - K b0, A and the last sweep's
+/// squared change, one [f64; L] per component.
 #[derive(Clone)]
-struct Lanes {
+struct Lanes<const L: usize> {
     m: [[f64; 3]; 3],
-    linear: [[f64; 4]; 3],
-    a: [[f64; 4]; 3],
-    change: [f64; 4],
+    linear: [[f64; L]; 3],
+    a: [[f64; L]; 3],
+    change: [f64; L],
 }
 
-/// One fixed-point sweep A <- M^-1 (N - K b0 - K2 A^2) on four lanes; returns each lane's
+/// One fixed-point sweep A <- M^-1 (N - K b0 - K2 A^2) on L lanes; returns each lane's
 /// squared change.
 #[inline(always)]
-fn sweep_lanes(
+fn sweep_lanes<const L: usize>(
     m: &[[f64; 3]; 3],
     k2: &Vector3<f64>,
-    linear: &[[f64; 4]; 3],
-    a: &mut [[f64; 4]; 3],
-) -> [f64; 4] {
-    let mut q = [[0.0; 4]; 3];
+    linear: &[[f64; L]; 3],
+    a: &mut [[f64; L]; 3],
+) -> [f64; L] {
+    let mut q = [[0.0; L]; 3];
     for c in 0..3 {
-        for l in 0..4 {
+        for l in 0..L {
             q[c][l] = linear[c][l] - k2[c] * (a[c][l] * a[c][l]);
         }
     }
-    let mut change = [0.0; 4];
+    let mut change = [0.0; L];
     for r in 0..3 {
-        for l in 0..4 {
+        for l in 0..L {
             let next = m[r][0] * q[0][l] + m[r][1] * q[1][l] + m[r][2] * q[2][l];
             let d = next - a[r][l];
             change[l] += d * d;
@@ -449,7 +454,8 @@ fn inverse_3x3(m: &Matrix3<f64>) -> Option<Matrix3<f64>> {
     );
     let determinant = m[(0, 0)] * adj[(0, 0)] + m[(0, 1)] * adj[(1, 0)] + m[(0, 2)] * adj[(2, 0)];
     let reciprocal = 1.0 / determinant;
-    (determinant != 0.0 && reciprocal.is_finite()).then(|| adj * reciprocal)
+    (determinant.is_finite() && determinant != 0.0 && reciprocal.is_finite())
+        .then(|| adj * reciprocal)
 }
 
 #[cold]

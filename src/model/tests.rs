@@ -548,3 +548,32 @@ fn model_matrix_inverse_agrees_with_nalgebra() {
         );
     }
 }
+
+#[test]
+fn lanes_agree_with_the_scalar_inverse_when_a_change_underflows() {
+    // A move of about 1e-163 squares to a change of 0 without being a fixed point: both paths
+    // must go on sweeping (found by review; the lanes used to return a later sweep's A).
+    let t = [
+        1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 5e147, 5e147, 5e147,
+    ];
+    let sensor = Sensor::new(Params(t)).unwrap();
+    let mut raw = vec![1.717418238322827e-155, 1.620657074237328e-155, 6.502263553006756e-156];
+    for _ in 0..3 {
+        raw.extend([1e-152, 2e-152, 3e-152]);
+    }
+    let g = 2e-155;
+    let res = residuals(&sensor, &raw, g).unwrap();
+    let inverse = inverse_rows(&sensor, &raw).unwrap();
+    for (i, e) in res.iter().enumerate() {
+        let a = Vector3::new(inverse[3 * i], inverse[3 * i + 1], inverse[3 * i + 2]);
+        assert_eq!(e.to_bits(), (a.norm() - g).to_bits(), "row {i}");
+    }
+}
+
+#[test]
+fn a_model_matrix_whose_determinant_overflows_is_refused() {
+    // det(M) = 1e309 is +inf: 1/det = 0 would give M^-1 = 0 and A = 0 for every row.
+    let mut t = PAPER;
+    t[0..3].fill(1e103);
+    assert!(Sensor::new(Params(t)).is_err());
+}

@@ -557,7 +557,11 @@ fn lanes_agree_with_the_scalar_inverse_when_a_change_underflows() {
         1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 5e147, 5e147, 5e147,
     ];
     let sensor = Sensor::new(Params(t)).unwrap();
-    let mut raw = vec![1.717418238322827e-155, 1.620657074237328e-155, 6.502263553006756e-156];
+    let mut raw = vec![
+        1.717418238322827e-155,
+        1.620657074237328e-155,
+        6.502263553006756e-156,
+    ];
     for _ in 0..3 {
         raw.extend([1e-152, 2e-152, 3e-152]);
     }

@@ -108,8 +108,9 @@ impl Sensor {
     /// c_k q/(1-q) with q = c_k/c_(k-1): from the third sweep on ([`FIRST_TEST`]), the sweeps
     /// stop once that is below 1e-14 of |A|. After [`FIXED_POINT_SWEEPS`] slow sweeps Newton
     /// goes on from the last; after a sweep that overflows, from the start. `None` when Newton
-    /// does not converge either (a nonsense parameter set). With K2 = 0 the first guess M^-1 (N - K b0) is exact and is returned at
-    /// once, unless |A|^2 overflows (beyond 1e154: Newton decides).
+    /// does not converge either (a nonsense parameter set). With K2 = 0 the first guess
+    /// M^-1 (N - K b0) is exact and is returned at once, unless |A|^2 overflows (beyond 1e154:
+    /// Newton decides).
     #[inline(always)]
     pub fn inverse(&self, n: &Vector3<f64>) -> Option<Vector3<f64>> {
         let linear = n - self.kb;

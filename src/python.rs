@@ -572,9 +572,12 @@ fn calibrate<'py>(
 }
 
 /// Calibrates each (n, 3) data set of a (b, n, 3) batch in parallel, the GIL released; the
-/// calling thread keeps looking for Ctrl-C and cancels the workers when it comes.
+/// calling thread keeps looking for Ctrl-C and cancels the workers when it comes. A data set
+/// that cannot be calibrated raises ValueError naming it, or with `keep_going` takes its
+/// ValueError's place in the list, the others kept.
 #[pyfunction]
-#[pyo3(signature = (raw_batch, args, settings, seeds, workers))]
+#[pyo3(signature = (raw_batch, args, settings, seeds, workers, keep_going))]
+#[allow(clippy::too_many_arguments)]
 fn calibrate_many<'py>(
     py: Python<'py>,
     raw_batch: PyReadonlyArray3<f64>,
@@ -582,6 +585,7 @@ fn calibrate_many<'py>(
     settings: &Bound<'py, PyDict>,
     seeds: Vec<u64>,
     workers: Option<usize>,
+    keep_going: bool,
 ) -> PyResult<Bound<'py, PyList>> {
     let shape = raw_batch.shape().to_vec();
     if shape[2] != 3 {
@@ -641,11 +645,17 @@ fn calibrate_many<'py>(
         results.map_err(|_| PyRuntimeError::new_err("a calibration worker failed unexpectedly"))?;
     let list = PyList::empty(py);
     for (i, r) in results.into_iter().enumerate() {
-        let c = r.map_err(|e| match e {
-            Error::Callback(_) => to_py(e),
-            other => PyValueError::new_err(format!("data set {i}: {other}")),
-        })?;
-        list.append(calibration_dict(py, c)?)?;
+        match r {
+            Ok(c) => list.append(calibration_dict(py, c)?)?,
+            Err(e @ Error::Callback(_)) => return Err(to_py(e)),
+            Err(other) => {
+                let error = PyValueError::new_err(format!("data set {i}: {other}"));
+                if !keep_going {
+                    return Err(error);
+                }
+                list.append(error.into_value(py))?;
+            }
+        }
     }
     Ok(list)
 }

@@ -463,6 +463,26 @@ def test_calibrate_many_equals_one_by_one(workers: int) -> None:
             assert_same_result(got, bc.calibrate_accelerometer(raw, seed=seed, **kwargs), elapsed=False)
 
 
+def test_a_failing_data_set_is_kept_as_its_error_with_keep_going() -> None:
+    """The core's keep_going mode (what monte_carlo uses): the data set that cannot be
+    calibrated (all positions in one plane) gives its ValueError in place, the others equal
+    their fits alone; without it the same batch raises, naming the data set."""
+    from beetlecal._calibrate import _calibrate_batch
+
+    rng = np.random.default_rng(32)
+    theta = random_sensor(rng)
+    good = bc.simulate_static(theta, D24, noise=NOISE, seed=1)
+    planar = good.copy()
+    planar[:, 2] = planar[0, 2]
+    batch = np.stack([good, planar, good])
+    out = _calibrate_batch(batch, [5, 6, 7], None, None, {}, keep_going=True)
+    assert isinstance(out[1], ValueError) and str(out[1]).startswith("data set 1:")
+    for i in (0, 2):
+        assert_same_result(out[i], bc.calibrate_accelerometer(batch[i], seed=[5, 6, 7][i]), elapsed=False)
+    with pytest.raises(ValueError, match="^data set 1:"):
+        bc.calibrate_many(batch, seeds=[5, 6, 7])
+
+
 def test_calibrate_many_seed_gives_the_same_results_for_any_workers() -> None:
     batch = np.stack([bc.simulate_static(PAPER, D24, noise=NOISE, seed=s) for s in range(3)])
     one = bc.calibrate_many(batch, seed=9, workers=1)

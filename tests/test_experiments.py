@@ -30,6 +30,14 @@ def small_mc() -> ex.MonteCarloResult:
 
 # ------------------------------------------------------------------------------ monte_carlo
 
+def test_monte_carlo_refuses_bad_arguments_instead_of_recording_failures() -> None:
+    """A bad keyword or worker count is the caller's error, not a failed run of each data set."""
+    with pytest.raises(ValueError, match="^loss: got 'l3'"):
+        ex.monte_carlo(2, methods={"b": {"loss": "l3"}}, progress=False)
+    with pytest.raises(ValueError, match="^workers: got 0"):
+        ex.monte_carlo(2, methods={"b": {}}, workers=0, progress=False)
+
+
 def test_monte_carlo_shapes_and_table(small_mc: ex.MonteCarloResult) -> None:
     mc = small_mc
     assert mc.method_names == list(CHEAP)

@@ -6,7 +6,7 @@ import inspect
 import json
 import time
 import warnings
-from typing import Any, Callable, Literal, Optional, Sequence, Union
+from typing import Any, Callable, Literal, Optional, Sequence, Union, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -384,6 +384,15 @@ def calibrate_many(raw_batch: ArrayLike, *, seeds: Optional[Sequence[int]] = Non
     seed gives the same results whatever ``workers`` is, and each result equals
     ``calibrate_accelerometer(raw_batch[i], seed=seeds[i], **kwargs)``.
     """
+    # Without keep_going a failure raises: every entry is a calibration.
+    return cast(list[AccelCalibration], _calibrate_batch(raw_batch, seeds, seed, workers, kwargs, keep_going=False))
+
+
+def _calibrate_batch(raw_batch: ArrayLike, seeds: Optional[Sequence[int]], seed: Optional[int],
+                     workers: Optional[int], kwargs: dict[str, Any],
+                     keep_going: bool) -> list[Union[AccelCalibration, ValueError]]:
+    """:func:`calibrate_many`; with ``keep_going`` a data set that cannot be calibrated gives its
+    ValueError in the list (the others kept) instead of raising. Bad arguments always raise."""
     if "callback" in kwargs:
         raise TypeError("calibrate_many: callback is not supported (the fits run in parallel threads)")
     defaults = _batch_defaults()
@@ -414,6 +423,8 @@ def calibrate_many(raw_batch: ArrayLike, *, seeds: Optional[Sequence[int]] = Non
     args, settings, _ = _arguments(**given)
     _warn_free(args["gauge"])
     start = time.perf_counter()
-    outs = _core.calibrate_many(batch, args, settings, seeds, workers)
+    outs = _core.calibrate_many(batch, args, settings, seeds, workers, keep_going)
     elapsed = (time.perf_counter() - start) / max(len(outs), 1)
-    return _results(batch, outs, args, noise, elapsed)
+    done = [i for i, o in enumerate(outs) if not isinstance(o, ValueError)]
+    fits = iter(_results(batch[done], [outs[i] for i in done], args, noise, elapsed))
+    return [o if isinstance(o, ValueError) else next(fits) for o in outs]

@@ -1,7 +1,7 @@
 """The native core of beetlecal (Rust, via PyO3). Private: use the functions and classes of
 ``beetlecal`` itself, which validate, document and wrap these."""
 
-from typing import Any, Callable, Optional
+from typing import Any, Callable, Optional, Union
 
 import numpy as np
 from numpy.typing import NDArray
@@ -81,5 +81,7 @@ def calibrate_many(
     settings: dict[str, Any],
     seeds: list[int],
     workers: Optional[int],
-) -> list[dict[str, Any]]:
-    """Calibrations of a (b, n, 3) batch in parallel (rayon), the GIL released."""
+    keep_going: bool,
+) -> list[Union[dict[str, Any], ValueError]]:
+    """Calibrations of a (b, n, 3) batch in parallel (rayon), the GIL released; with
+    ``keep_going`` a data set that fails gives its ValueError in the list instead of raising."""

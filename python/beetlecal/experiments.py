@@ -39,7 +39,7 @@ from typing import Any, Literal, Optional, Sequence, Union
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._calibrate import AccelCalibration, calibrate_accelerometer, calibrate_many
+from ._calibrate import AccelCalibration, _calibrate_batch, calibrate_accelerometer
 from ._model import STANDARD_GRAVITY, _theta, observability, positions, residuals, simulate_static
 from ._model import cost as _cost
 from ._navigation import NavigationResult
@@ -315,20 +315,12 @@ def _seeds(seed: int, runs: int) -> tuple[NDArray[Any], NDArray[Any]]:
 
 
 def _calibrate_chunk(batch: NDArray[np.float64], seeds: list[int], kwargs: dict[str, Any],
-                     workers: Optional[int]) -> list[Union[AccelCalibration, Exception]]:
+                     workers: Optional[int]) -> list[Union[AccelCalibration, ValueError]]:
+    """The runs of one chunk: a run that cannot be calibrated is its ValueError (a failure of
+    that run, the others kept); bad arguments raise."""
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="gauge='free'", category=UserWarning)
-        try:
-            return list(calibrate_many(batch, seeds=seeds, workers=workers, **kwargs))
-        except Exception:
-            # One bad data set fails the whole batch: redo them one by one to keep the others.
-            out: list[Union[AccelCalibration, Exception]] = []
-            for raw, s in zip(batch, seeds):
-                try:
-                    out.append(calibrate_accelerometer(raw, seed=s, **kwargs))
-                except Exception as exc:  # noqa: BLE001 - recorded as a failure of this run
-                    out.append(exc)
-            return out
+        return _calibrate_batch(batch, seeds, None, workers, kwargs, keep_going=True)
 
 
 def _crlb(truth: AccelParams, directions: NDArray[np.float64], g: float, noise: float) -> dict[str, dict[str, float]]:

@@ -347,34 +347,40 @@ struct PyObserver<'py> {
     callback: Option<Bound<'py, PyAny>>,
 }
 
-impl PyObserver<'_> {
-    fn notify(
-        &mut self,
-        stage: Option<&str>,
-        progress: &Progress,
-    ) -> crate::error::Result<Control> {
-        self.py.check_signals().map_err(carry)?;
-        let Some(callback) = &self.callback else {
-            return Ok(Control::Continue);
-        };
-        let arg = progress_dict(self.py, stage, progress).map_err(carry)?;
-        match callback.call1((arg,)) {
-            Ok(_) => Ok(Control::Continue),
-            Err(e) if e.is_instance_of::<PyStopIteration>(self.py) => Ok(Control::Stop),
-            Err(e) => Err(carry(e)),
-        }
+/// Looks for Ctrl-C, then calls `callback` (if any) with the progress: `StopIteration` stops
+/// the run, any other exception ends it and is re-raised unchanged.
+fn notify(
+    py: Python<'_>,
+    callback: Option<&Bound<'_, PyAny>>,
+    stage: Option<&str>,
+    progress: &Progress,
+) -> crate::error::Result<Control> {
+    py.check_signals().map_err(carry)?;
+    let Some(callback) = callback else {
+        return Ok(Control::Continue);
+    };
+    let arg = progress_dict(py, stage, progress).map_err(carry)?;
+    match callback.call1((arg,)) {
+        Ok(_) => Ok(Control::Continue),
+        Err(e) if e.is_instance_of::<PyStopIteration>(py) => Ok(Control::Stop),
+        Err(e) => Err(carry(e)),
     }
 }
 
 impl Observer for PyObserver<'_> {
     fn observe(&mut self, progress: &Progress) -> crate::error::Result<Control> {
-        self.notify(None, progress)
+        notify(self.py, self.callback.as_ref(), None, progress)
     }
 }
 
-impl StageObserver for PyObserver<'_> {
+/// A calibration's callback, for a run with the GIL released: re-attached for each call only.
+struct DetachedCallback {
+    callback: Py<PyAny>,
+}
+
+impl StageObserver for DetachedCallback {
     fn observe(&mut self, stage: &str, progress: &Progress) -> crate::error::Result<Control> {
-        self.notify(Some(stage), progress)
+        Python::attach(|py| notify(py, Some(self.callback.bind(py)), Some(stage), progress))
     }
 }
 
@@ -552,20 +558,20 @@ fn calibrate<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let raw = rows(&raw, "raw")?;
     let prepared = Prepared::new(&args, settings)?;
+    let settings = prepared.settings(seed);
     let result = match callback {
         Some(callback) => {
-            let mut observer = PyObserver {
-                py,
-                callback: Some(callback),
+            let mut observer = DetachedCallback {
+                callback: callback.unbind(),
             };
-            calib::calibrate(&raw, &prepared.settings(seed), &mut observer)
+            py.detach(|| calib::calibrate(&raw, &settings, &mut observer))
         }
         None => py.detach(|| {
             let mut observer = DetachedObserver {
                 last: Instant::now(),
                 cancel: None,
             };
-            calib::calibrate(&raw, &prepared.settings(seed), &mut observer)
+            calib::calibrate(&raw, &settings, &mut observer)
         }),
     };
     calibration_dict(py, result.map_err(to_py)?)

@@ -181,12 +181,13 @@ def bench_native(quick: bool, mode: str) -> None:
             note("cost_bench: " + line)
     peak = r["flops_per_ns"]
     note(f"machine peak: scalar mul+add {peak:.2f} Gflop/s (packed SSE2 {r['packed_flops_per_ns']:.2f}), "
-         f"sqrt {r['sqrt_per_ns']:.3f}/ns, div {r['div_per_ns']:.3f}/ns, dependent add {r['add_latency_ns']:.3f} ns")
+         f"sqrt {r['sqrt_per_ns']:.3f}/ns, div {r['div_per_ns']:.3f}/ns, dependent add {r['add_latency_ns']:.3f} ns; "
+         f"the cost's vector code: {r['cost_flops_per_ns']:.2f} Gflop/s, sqrt {r['cost_sqrt_per_ns']:.3f}/ns")
     note(f"work per evaluation at Table 1: {r['flops_per_eval']:.0f} flops + {r['sqrt_per_eval']:.0f} sqrt "
          f"({r['sweeps_per_position']:.2f} fixed-point sweeps per position); replayed staged mix: "
          f"{r['replay_flops_per_eval']:.0f} flops, {r['replay_newton_evals']} of {r['replay_evals']} "
-         f"evaluations needed Newton; cost only is {r['cost_ns'] / r['cost_limit_packed_ns']:.2f}x of the limit "
-         f"with every flop in a packed SSE2 pair ({r['cost_limit_packed_ns']:.0f} ns)")
+         f"evaluations needed Newton; the limits below are at the rates of the code the cost runs "
+         f"(cost only at scalar rates: {r['cost_limit_scalar_ns']:.0f} ns)")
     for what, ours, limit in [
         ("native cost only, prepared Sensor (ns/eval)", r["cost_ns"], r["cost_limit_ns"]),
         ("native Sensor::new + cost (ns/eval)", r["new_cost_ns"], r["new_cost_limit_ns"]),

@@ -45,8 +45,9 @@
 //! sweep: 72 + 4 (5 + 2) flops and 4 sqrt per group, 25 flops per row. Otherwise three
 //! lane-sweeps, the test, and, if a lane has not stopped, more sweeps of all four lanes (at
 //! most 8 in all) with the test on each open lane; a lane that does not stop goes to Newton.
-//! At Table 1 every lane stops after three sweeps: 72 + 3 * 4 * 34 + 4 * 9 = 516 flops per
-//! group, 129 per row, 3096 flops and 24 sqrt per evaluation of 24 positions.
+//! At Table 1 every lane stops after three sweeps and passes the ratio test there:
+//! 72 + 3 * 4 * 34 + 4 * (9 + 2) = 524 flops per group, 131 per row, 3144 flops and 24 sqrt per
+//! evaluation of 24 positions.
 //!
 //! `Sensor::inverse`, per row, with `s` sweeps: `linear = n - kb` 3, `a = m_inv linear` 15;
 //! per sweep `a .* a`, `k2 .* _`, `linear - _` 9, `m_inv _` 15, `next - a` 3, `|next-a|^2` and
@@ -67,10 +68,12 @@
 //! builds its sensors through `Sensor::prepare_cached`, which skips validation, and the inverse
 //! in the stages that move neither K nor S; the replay row does not.)
 //!
-//! The arithmetic limit printed is flops / (peak scalar flop rate) + sqrt / (peak sqrt rate)
-//! (+ div / (peak div rate) for `Sensor::new`): what the counted operations cost if the FP units
-//! were kept busy every cycle. The build uses the default x86-64 target (SSE2, no FMA), so the
-//! peak is measured with separate `mulsd` and `addsd` chains.
+//! The arithmetic limit printed is what the counted operations cost if the FP units were kept
+//! busy every cycle, at the rates of the code that runs them: the cost's flops and square roots
+//! at the AVX2 peak (`vmulpd`/`vaddpd` and `vsqrtpd` chains of four lanes) where the processor
+//! has AVX2, since `model::cost` then runs its AVX2 build; `Sensor::new`'s and `Fit::theta`'s
+//! scalar code at the scalar peak (`mulsd`/`addsd`, `divsd` chains). No FMA: Rust never fuses
+//! a multiply and an add on its own. The scalar and packed-SSE2 limits are printed as context.
 
 use beetlecal::calib::{self, CostObjective, Fit, Gauge, Group, Procedure, Settings};
 use beetlecal::model::{self, Loss, Params, Sensor, SimulationSettings, N_PARAMS};
@@ -234,6 +237,57 @@ fn peak_packed(iters: u64) -> f64 {
     m0 + m1 + m2 + m3 + m4 + m5 + a0 + a1 + a2 + a3 + a4 + a5
 }
 
+/// The AVX2 peaks, what `model::cost` runs on such a processor: 6 `vmulpd` and 6 `vaddpd`
+/// chains of 4 lanes (48 flops per trip), and 8 `vsqrtpd` chains (32 square roots per trip).
+/// Intrinsics rather than asm: the compiler cannot merge the chains (no reassociation of
+/// floating point) and keeps them in registers.
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use std::arch::x86_64::*;
+    use std::hint::black_box;
+
+    fn lanes_sum(v: &[__m256d]) -> f64 {
+        let mut out = [0.0; 4];
+        let mut total = 0.0;
+        for x in v {
+            // SAFETY: `out` holds four f64.
+            unsafe { _mm256_storeu_pd(out.as_mut_ptr(), *x) };
+            total += out.iter().sum::<f64>();
+        }
+        total
+    }
+
+    /// # Safety
+    /// The processor must support AVX2.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn peak_mul_add(iters: u64) -> f64 {
+        let m = _mm256_set1_pd(black_box(1.0 - 1e-12));
+        let c = _mm256_set1_pd(black_box(1e-9));
+        let mut x = [_mm256_set1_pd(1.0); 6];
+        let mut y = [_mm256_set1_pd(1.0); 6];
+        for _ in 0..iters {
+            for k in 0..6 {
+                x[k] = _mm256_mul_pd(x[k], m);
+                y[k] = _mm256_add_pd(y[k], c);
+            }
+        }
+        lanes_sum(&x) + lanes_sum(&y)
+    }
+
+    /// # Safety
+    /// The processor must support AVX2.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn peak_sqrt(iters: u64) -> f64 {
+        let mut x: [__m256d; 8] = std::array::from_fn(|k| _mm256_set1_pd(2.0 + k as f64));
+        for _ in 0..iters {
+            for v in &mut x {
+                *v = _mm256_sqrt_pd(*v);
+            }
+        }
+        lanes_sum(&x)
+    }
+}
+
 /// One dependent `addsd` chain: the add latency.
 #[cfg(target_arch = "x86_64")]
 fn dependent_add(iters: u64) -> f64 {
@@ -388,6 +442,8 @@ struct Work {
     lane_tests: usize,
     continued_lanes: usize,
     lane_sqrts: usize,
+    /// Lanes of a linear sensor: |a|^2 and no test.
+    linear_norms: usize,
     /// Positions where the fixed point did not converge in 8 sweeps (Newton was used).
     newton_positions: usize,
     /// Sensor::new refused the parameters (cost +inf without any inverse).
@@ -415,6 +471,7 @@ impl Work {
         self.groups += other.groups;
         self.lane_sweeps += other.lane_sweeps;
         self.lane_tests += other.lane_tests;
+        self.linear_norms += other.linear_norms;
         self.continued_lanes += other.continued_lanes;
         self.lane_sqrts += other.lane_sqrts;
         self.newton_iterations += other.newton_iterations;
@@ -549,7 +606,7 @@ impl Replica {
         };
         if self.linear {
             for l in 0..4 {
-                work.lane_tests += 1;
+                work.linear_norms += 1;
                 let squared = a[l].norm_squared();
                 norms[l] = if squared.is_finite() {
                     squared.sqrt()
@@ -657,6 +714,7 @@ fn flops(work: &Work) -> f64 {
         + 72.0 * work.groups as f64
         + 34.0 * work.lane_sweeps as f64
         + 7.0 * work.lane_tests as f64
+        + 5.0 * work.linear_norms as f64
         + 2.0 * work.lane_sqrts as f64;
     // A Newton iteration: forward (21), - n (3), the Jacobian (3 mul + 9 add), a 3x3 LU with
     // partial pivoting and its solve (~ 14 mul/add + 3 div + 15), a -= delta (3), three norms
@@ -706,7 +764,12 @@ fn stage_seed(seed: u64, index: u64) -> u64 {
 
 /// The paper's staged procedure (rounds 1, L1, Table 2 BSAS, preset gauge), as
 /// `calib::calibrate` runs it, recording every parameter set evaluated.
-fn record_staged(raw: &[f64], preset: &[f64; N_PARAMS], seed: u64) -> Vec<[f64; N_PARAMS]> {
+/// The parameter sets one staged run evaluates, in order, and where each stage's begin.
+fn record_staged(
+    raw: &[f64],
+    preset: &[f64; N_PARAMS],
+    seed: u64,
+) -> (Vec<[f64; N_PARAMS]>, Vec<usize>) {
     let basis = calib::Basis::new(Gauge::Preset, &[false; N_PARAMS]);
     let fit = Fit {
         raw,
@@ -717,7 +780,9 @@ fn record_staged(raw: &[f64], preset: &[f64; N_PARAMS], seed: u64) -> Vec<[f64; 
     let bsas = paper_bsas();
     let mut z = vec![0.0; basis.len()];
     let mut thetas = Vec::new();
+    let mut starts = Vec::new();
     for (stage, group) in Group::STAGES.iter().enumerate() {
+        starts.push(thetas.len());
         let active = basis.group_columns(*group);
         let x0: Vec<f64> = active.iter().map(|&c| z[c]).collect();
         let space = SearchSpace::new(&x0).expect("finite start");
@@ -753,7 +818,7 @@ fn record_staged(raw: &[f64], preset: &[f64; N_PARAMS], seed: u64) -> Vec<[f64; 
              src/calib changed, update record_staged"
         );
     }
-    thetas
+    (thetas, starts)
 }
 
 fn paper_bsas() -> Bsas {
@@ -852,7 +917,7 @@ fn profile(what: &str, count: usize, raw: &[f64]) {
             }
         }
         "replay" => {
-            let thetas = record_staged(raw, &preset, 1);
+            let (thetas, _) = record_staged(raw, &preset, 1);
             for _ in 0..count {
                 for theta in &thetas {
                     sink += library_cost(black_box(theta), raw).min(1e300);
@@ -896,11 +961,13 @@ fn main() {
 
     // The real mix: the parameter sets of one staged run.
     let preset = manufacturer_preset();
-    let thetas = record_staged(&raw, &preset, 1);
+    let (thetas, starts) = record_staged(&raw, &preset, 1);
+    let stages: Vec<&[[f64; N_PARAMS]]> = (0..starts.len())
+        .map(|k| &thetas[starts[k]..starts.get(k + 1).copied().unwrap_or(thetas.len())])
+        .collect();
     let mut total = Work::default();
     let (mut invalid, mut failed, mut mismatches) = (0usize, 0usize, 0usize);
     let mut newton_evals = 0usize;
-    let stage_len = thetas.len() / 4;
     let mut per_stage = [Work::default(); 4];
     for (i, theta) in thetas.iter().enumerate() {
         let (c, w) = replica_cost(theta, &raw);
@@ -911,7 +978,7 @@ fn main() {
         failed += w.failed as usize;
         newton_evals += (w.newton_positions > 0) as usize;
         total.add(&w);
-        per_stage[(i / stage_len).min(3)].add(&w);
+        per_stage[starts.iter().rposition(|&s| s <= i).unwrap_or(0)].add(&w);
     }
     let replay_flops = flops(&total) / thetas.len() as f64;
     let replay_sqrt = sqrts(&total) / thetas.len() as f64;
@@ -937,6 +1004,21 @@ fn main() {
     let t_div = timer.add(8.0 * (chains / 8) as f64, || {
         black_box(peak_div(chains / 8));
     });
+    // The vector peaks of the code `model::cost` dispatches to (AVX2), where there is one.
+    #[cfg(target_arch = "x86_64")]
+    let vector = std::arch::is_x86_feature_detected!("avx2").then(|| {
+        let flops = timer.add(48.0 * (chains / 4) as f64, || {
+            // SAFETY: AVX2 was just detected.
+            black_box(unsafe { avx2::peak_mul_add(chains / 4) });
+        });
+        let sqrt = timer.add(32.0 * (chains / 32) as f64, || {
+            // SAFETY: AVX2 was just detected.
+            black_box(unsafe { avx2::peak_sqrt(chains / 32) });
+        });
+        (flops, sqrt)
+    });
+    #[cfg(not(target_arch = "x86_64"))]
+    let vector: Option<(usize, usize)> = None;
     let t_cost = timer.add(evals as f64, || {
         let mut s = 0.0;
         for _ in 0..evals {
@@ -967,12 +1049,11 @@ fn main() {
         }
         black_box(s);
     });
-    // The same, stage by stage (a quarter of the evaluations each).
+    // The same, stage by stage.
     let raw_ref = &raw;
-    let t_stages: Vec<usize> = thetas
-        .chunks(stage_len)
-        .take(4)
-        .map(|chunk| {
+    let t_stages: Vec<usize> = stages
+        .iter()
+        .map(|&chunk| {
             timer.add(chunk.len() as f64, move || {
                 let mut s = 0.0;
                 for theta in chunk {
@@ -1007,13 +1088,23 @@ fn main() {
     let add_latency_ns = timer.ns(t_latency);
     let sqrt_per_ns = 1.0 / timer.ns(t_sqrt);
     let div_per_ns = 1.0 / timer.ns(t_div);
-    let limit_cost = flops_true / flops_per_ns + sqrt_true / sqrt_per_ns;
-    // The same if every flop went through a packed SSE2 pair (what norms_of_lanes's lanes allow).
+    // The cost's own arithmetic at the rates of the code it runs: AVX2 lanes where the
+    // processor has them (four rows per instruction), else scalar. Sensor::new and Fit::theta
+    // are scalar code: scalar rates.
+    let (cost_flops_per_ns, cost_sqrt_per_ns, cost_code) = match vector {
+        Some((f, q)) => (1.0 / timer.ns(f), 1.0 / timer.ns(q), "AVX2"),
+        None => (flops_per_ns, sqrt_per_ns, "scalar"),
+    };
+    let limit_cost = flops_true / cost_flops_per_ns + sqrt_true / cost_sqrt_per_ns;
+    // Context: the same work at the scalar and packed-SSE2 rates.
+    let limit_cost_scalar = flops_true / flops_per_ns + sqrt_true / sqrt_per_ns;
     let limit_cost_packed = flops_true / packed_flops_per_ns + sqrt_true / sqrt_per_ns;
-    let limit_new = limit_cost + new_flops / flops_per_ns + new_divs / div_per_ns;
-    let replay_limit = (replay_flops + new_flops + theta_flops) / flops_per_ns
-        + replay_sqrt / sqrt_per_ns
-        + new_divs / div_per_ns;
+    let scalar_new = new_flops / flops_per_ns + new_divs / div_per_ns;
+    let limit_new = limit_cost + scalar_new;
+    let replay_limit = replay_flops / cost_flops_per_ns
+        + replay_sqrt / cost_sqrt_per_ns
+        + theta_flops / flops_per_ns
+        + scalar_new;
     let (cost_ns, new_cost_ns, new_only_ns) =
         (timer.ns(t_cost), timer.ns(t_new_cost), timer.ns(t_new));
     let replay_ns = timer.ns(t_replay);
@@ -1027,7 +1118,8 @@ fn main() {
     println!(
         "  peak scalar mul+add {flops_per_ns:.2} Gflop/s (12 independent mulsd/addsd chains; packed SSE2 \
          {packed_flops_per_ns:.2}), dependent add {add_latency_ns:.3} ns (~{:.2} GHz at 3 cycles), \
-         sqrt {sqrt_per_ns:.3} G/s, div {div_per_ns:.3} G/s",
+         sqrt {sqrt_per_ns:.3} G/s, div {div_per_ns:.3} G/s; the cost's code: {cost_code}, \
+         {cost_flops_per_ns:.2} Gflop/s and sqrt {cost_sqrt_per_ns:.3} G/s",
         3.0 / add_latency_ns,
     );
     println!(
@@ -1040,10 +1132,10 @@ fn main() {
     );
     println!(
         "  cost only (prepared sensor):  {cost_ns:8.1} ns/eval   limit {limit_cost:7.1} ns   ratio {:.2}x   \
-         ({:.2} Gflop/s achieved; {:.2}x of the packed-SSE2 limit {limit_cost_packed:.1} ns)",
+         ({:.2} Gflop/s achieved; at scalar rates the limit is {limit_cost_scalar:.1} ns, at packed \
+         SSE2 rates {limit_cost_packed:.1} ns)",
         cost_ns / limit_cost,
         flops_true / cost_ns,
-        cost_ns / limit_cost_packed
     );
     println!(
         "  Sensor::new + cost:           {new_cost_ns:8.1} ns/eval   limit {limit_new:7.1} ns   ratio {:.2}x",
@@ -1091,6 +1183,9 @@ fn main() {
             ("sweeps_per_position", work_true.sweeps_per_row()),
             ("cost_ns", cost_ns),
             ("cost_limit_ns", limit_cost),
+            ("cost_limit_scalar_ns", limit_cost_scalar),
+            ("cost_flops_per_ns", cost_flops_per_ns),
+            ("cost_sqrt_per_ns", cost_sqrt_per_ns),
             ("cost_limit_packed_ns", limit_cost_packed),
             ("new_cost_ns", new_cost_ns),
             ("new_cost_limit_ns", limit_new),

@@ -219,14 +219,14 @@ def bench_paper(quick: bool) -> None:
         return numpy_bsas.calibrate_staged(raw, preset, seed=1, max_iter=settings["max_iter"])
 
     ours()  # warm-up
+    # The same number of interleaved runs for both, the best of each.
     (t_ours, r_ours), (t_peer, r_peer) = interleaved([ours, peer], 2 if quick else 3)
-    t_ours = min(t_ours, best_of(ours, 5)[0])  # ours is short: a few more runs against noise
     _, l1_peer, nfev_peer = r_peer
     ratio = t_peer / t_ours
     row(f"staged BSAS calibration, 24 positions ({r_ours.nfev} vs {nfev_peer} evals)", fmt_time(t_ours),
         f"numpy {fmt_time(t_peer)}", f"{ratio:.0f}x", ">= 200x", ratio >= 200)
-    row("  per evaluation", fmt_time(t_ours / r_ours.nfev), fmt_time(t_peer / nfev_peer),
-        f"{ratio:.0f}x", "")
+    per_ours, per_peer = t_ours / r_ours.nfev, t_peer / nfev_peer
+    row("  per evaluation", fmt_time(per_ours), fmt_time(per_peer), f"{per_peer / per_ours:.0f}x", "")
     note(f"final L1 cost: ours {r_ours.cost:.3e}, numpy {l1_peer:.3e} (different random streams); "
          f"numpy and beetlecal cost at Table 1 differ by "
          f"{abs(numpy_bsas.cost(bc.PAPER_TRUE_PARAMS.to_array(), raw) - bc.cost(bc.PAPER_TRUE_PARAMS, raw, G)):.1e}")
@@ -348,15 +348,13 @@ print(time.perf_counter() - start)
 
 def parallel_capacity(loops: int) -> float:
     """How much more CPU-bound work the machine does with 2 processes than with 1 right now:
-    2 t(1 alone) / t(2 together) (2.0 on 2 idle cores). A busy or throttled machine shows here
-    first, and bounds what any 2-worker speed-up can be."""
+    2 t(1 alone) / t(2 together) (2.0 on 2 idle cores), from the loop times the children print
+    (the interpreters' start-up left out). A busy or throttled machine shows here first, and
+    bounds what any 2-worker speed-up can be."""
     def run(k: int) -> float:
-        start = time.perf_counter()
-        procs = [subprocess.Popen([sys.executable, "-c", _BUSY_CHILD, str(loops)], stdout=subprocess.DEVNULL)
-                 for _ in range(k)]
-        for proc in procs:
-            proc.wait()
-        return time.perf_counter() - start
+        procs = [subprocess.Popen([sys.executable, "-c", _BUSY_CHILD, str(loops)], stdout=subprocess.PIPE,
+                                  text=True) for _ in range(k)]
+        return max(float(proc.communicate()[0]) for proc in procs)
     one = min(run(1) for _ in range(2))
     two = min(run(2) for _ in range(2))
     return 2 * one / two
@@ -418,36 +416,30 @@ def bench_many(quick: bool) -> None:
         "linear (slope ~1)", (0.8 <= s_rss <= 1.2) if resolved else None)
 
 
+def growth_row(what: str, unit: str, sizes: list[int], times: list[float]) -> None:
+    """One growth row: the times, the fitted t = a + b size, the log-log slope."""
+    s = slope(sizes, times)
+    fixed, per_unit, dev = affine(sizes, times)
+    row(what, " / ".join(fmt_time(t) for t in times),
+        f"t = {fmt_time(max(fixed, 0.0))} + {fmt_time(per_unit)}/{unit}",
+        f"log-log slope {s:.2f}; off the line by <= {100 * dev:.0f} %", "at most linear (slope <= 1.1)",
+        s <= 1.1)
+
+
 def bench_growth(quick: bool) -> None:
     """Time per calibration against positions and against the iteration budget."""
     print("cost growth", flush=True)
-    repeats = [1, 4, 16] if quick else [1, 10, 100]
-    n_list, t_list = [], []
-    for r in repeats:
-        raw = paper_data(seed=13, n_repeat=r)
-        t, _ = best_of(lambda: bc.calibrate_accelerometer(raw, seed=2), 2 if quick else 3)
-        n_list.append(raw.shape[0])
-        t_list.append(t)
-    s = slope(n_list, t_list)
-    fixed, per_n, dev = affine(n_list, t_list)
-    row(f"default calibration time vs positions n={n_list}", " / ".join(fmt_time(t) for t in t_list),
-        f"t = {fmt_time(max(fixed, 0.0))} + {fmt_time(per_n)}/position",
-        f"log-log slope {s:.2f}; off the line by <= {100 * dev:.0f} %", "at most linear (slope <= 1.1)",
-        s <= 1.1)
+    repeats = 2 if quick else 3
+    datasets = [paper_data(seed=13, n_repeat=r) for r in ([1, 4, 16] if quick else [1, 10, 100])]
+    times = [best_of(lambda: bc.calibrate_accelerometer(raw, seed=2), repeats)[0] for raw in datasets]
+    sizes = [raw.shape[0] for raw in datasets]
+    growth_row(f"default calibration time vs positions n={sizes}", "position", sizes, times)
     raw = paper_data(seed=13)
     iters = [25, 50, 100] if quick else [100, 200, 400, 800]
-    t_list = []
-    for k in iters:
-        optimizer = bc.Bsas(**{**bc.PAPER_BSAS_SETTINGS, "max_iter": k})
-        t, _ = best_of(lambda: bc.calibrate_accelerometer(raw, optimizer=optimizer, polish=False, seed=2),
-                       2 if quick else 3)
-        t_list.append(t)
-    s = slope(iters, t_list)
-    fixed, per_iter, dev = affine(iters, t_list)
-    row(f"joint BSAS search time vs max_iter={iters} (no polish)", " / ".join(fmt_time(t) for t in t_list),
-        f"t = {fmt_time(fixed)} + {fmt_time(per_iter)}/iteration",
-        f"log-log slope {s:.2f}; off the line by <= {100 * dev:.0f} %", "at most linear (slope <= 1.1)",
-        s <= 1.1)
+    optimizers = [bc.Bsas(**{**bc.PAPER_BSAS_SETTINGS, "max_iter": k}) for k in iters]
+    times = [best_of(lambda: bc.calibrate_accelerometer(raw, optimizer=o, polish=False, seed=2), repeats)[0]
+             for o in optimizers]
+    growth_row(f"joint BSAS search time vs max_iter={iters} (no polish)", "iteration", iters, times)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -259,23 +259,36 @@ proptest! {
     }
 }
 
-/// Gravity so large that the simulated output overflows must be refused, not returned as inf.
+/// The field an InvalidArgument names.
+fn invalid_field(e: &Error) -> Option<&str> {
+    match e {
+        Error::InvalidArgument { field, .. } => Some(field),
+        _ => None,
+    }
+}
+
+/// A simulated output that overflows must be refused, not returned as inf: the largest gravity
+/// accepted (1e6) on a sensor with K2 = 1e300 (K2 g^2 = 1e312). Gravity beyond 1e6 is refused as
+/// g.
 #[test]
-fn simulation_refuses_overflowing_gravity() {
-    let sensor = Sensor::new(paper_params()).expect("Table 1 is valid");
-    let settings = SimulationSettings {
-        g: 1e300,
+fn simulation_refuses_overflowing_output_and_gravity() {
+    let mut theta = paper_params().0;
+    theta[12..15].fill(1e300);
+    let sensor = Sensor::new(Params(theta)).expect("a valid (absurd) sensor");
+    let settings = |g: f64| SimulationSettings {
+        g,
         noise: 0.0,
         samples: 1,
         seed: 0,
     };
-    match model::simulate_static(&sensor, &[0.0, 0.0, 1.0], &settings) {
-        Err(e) => assert!(is_invalid(&e), "expected InvalidArgument, got {e:?}"),
-        Ok(raw) => assert!(
-            raw.iter().all(|v| v.is_finite()),
-            "simulate_static(g = 1e300) returned {raw:?} instead of an InvalidArgument"
-        ),
-    }
+    let overflow = model::simulate_static(&sensor, &[0.0, 0.0, 1.0], &settings(1e6));
+    assert!(
+        matches!(&overflow, Err(e) if is_invalid(e)),
+        "simulate_static with an overflowing output gave {overflow:?}"
+    );
+    let sensor = Sensor::new(paper_params()).expect("Table 1 is valid");
+    let huge = model::simulate_static(&sensor, &[0.0, 0.0, 1.0], &settings(1e300)).unwrap_err();
+    assert_eq!(invalid_field(&huge), Some("g"), "{huge:?}");
 }
 
 /// Found by `inverse_of_any_sensor_is_a_solution_or_none` (PROPTEST_CASES=20000): with
@@ -305,52 +318,34 @@ fn inverse_does_not_return_an_underflowed_non_solution() {
 }
 
 /// Found by `calibrate_never_panics` (PROPTEST_RNG_SEED=7, PROPTEST_CASES=3000): g = f64::MAX
-/// passes `check_g`, the observability check scales the bias columns by g to inf, and
-/// nalgebra's SVD (no iteration limit) never returns. Run in a thread so a hang fails the test
-/// after 20 s instead of blocking `cargo test`.
+/// passed `check_g`, the observability check scaled the bias columns by g to inf, and
+/// nalgebra's SVD (no iteration limit) never returned. `check_g` now refuses it at once.
 #[test]
-fn calibrate_with_the_largest_gravity_returns() {
-    let (sender, receiver) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        let sensor = Sensor::new(paper_params()).expect("Table 1 is valid");
-        let dirs = model::positions(45.0).expect("a valid step");
-        let settings = SimulationSettings {
-            g: G,
-            noise: 1e-5,
-            samples: 1,
-            seed: 1,
-        };
-        let raw = model::simulate_static(&sensor, &dirs, &settings).expect("a valid simulation");
-        let bsas = Bsas::new(BsasSettings {
-            base: BasSettings {
-                max_iter: 5,
-                ..BasSettings::default()
-            },
-            ..BsasSettings::default()
-        })
-        .expect("valid settings");
-        let settings = Settings {
-            g: f64::MAX,
-            preset: Some(paper_params()),
-            loss: Loss::L2,
-            procedure: Procedure::Joint,
-            gauge: Gauge::Preset,
-            fixed: [false; N_PARAMS],
-            optimizer: &bsas,
-            rounds: Some(1),
-            polish: true,
-            seed: 1,
-        };
-        let outcome = calib::calibrate(&raw, &settings, &mut ()).map(|c| c.cost);
-        let _ = sender.send(format!("{outcome:?}"));
-    });
-    match receiver.recv_timeout(std::time::Duration::from_secs(20)) {
-        Ok(outcome) => assert!(
-            outcome.starts_with("Err(InvalidArgument"),
-            "calibrate with g = f64::MAX gave {outcome}, expected an InvalidArgument naming g"
-        ),
-        Err(_) => panic!("calibrate with g = f64::MAX did not return within 20 s (it hangs)"),
-    }
+fn calibrate_with_the_largest_gravity_is_refused_as_g() {
+    let sensor = Sensor::new(paper_params()).expect("Table 1 is valid");
+    let dirs = model::positions(45.0).expect("a valid step");
+    let settings = SimulationSettings {
+        g: G,
+        noise: 1e-5,
+        samples: 1,
+        seed: 1,
+    };
+    let raw = model::simulate_static(&sensor, &dirs, &settings).expect("a valid simulation");
+    let bsas = Bsas::new(BsasSettings::default()).expect("valid settings");
+    let settings = Settings {
+        g: f64::MAX,
+        preset: Some(paper_params()),
+        loss: Loss::L2,
+        procedure: Procedure::Joint,
+        gauge: Gauge::Preset,
+        fixed: [false; N_PARAMS],
+        optimizer: &bsas,
+        rounds: Some(1),
+        polish: true,
+        seed: 1,
+    };
+    let refused = calib::calibrate(&raw, &settings, &mut ()).unwrap_err();
+    assert_eq!(invalid_field(&refused), Some("g"), "{refused:?}");
 }
 
 /// Bas or Bsas from fuzzed settings, or the error of its constructor.

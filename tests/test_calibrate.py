@@ -610,7 +610,7 @@ def test_positions_in_one_plane_are_refused(preset: str, design: str) -> None:
 
 @pytest.mark.parametrize("g", [0.0, -9.8, float("nan"), float("inf")])
 def test_bad_g(paper_raw: np.ndarray, g: float) -> None:
-    with pytest.raises(ValueError, match="g"):
+    with pytest.raises(ValueError, match="^g: got"):
         bc.calibrate_accelerometer(paper_raw, g=g)
 
 

@@ -248,7 +248,7 @@ def test_simulate_static_bad_input() -> None:
         bc.simulate_static(PAPER, np.zeros((3, 2)))
     with pytest.raises(ValueError, match="directions"):
         bc.simulate_static(PAPER, [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
-    with pytest.raises(ValueError, match="g"):
+    with pytest.raises(ValueError, match="^g: got"):
         bc.simulate_static(PAPER, d, g=0.0)
 
 
@@ -267,9 +267,9 @@ def test_observability_crlb_matches_reference_for_the_paper() -> None:
     want.update({"S_axz+S_ayz": sym[0], "S_axy+S_azy": sym[1], "S_ayx+S_azx": sym[2]})
     assert set(obs.crlb) == set(want)
     for key, value in want.items():
-        assert obs.crlb[key] == pytest.approx(value, rel=1e-2), key
+        assert obs.crlb[key] == pytest.approx(value, rel=1e-8), key
     assert list(obs.crlb_invariants) == list(bc.INVARIANT_NAMES)
-    np.testing.assert_allclose(list(obs.crlb_invariants.values()), expected["std_invariants"], rtol=1e-2)
+    np.testing.assert_allclose(list(obs.crlb_invariants.values()), expected["std_invariants"], rtol=1e-8)
     assert obs.noise == 10e-6
 
 
@@ -300,10 +300,11 @@ def test_observability_crlb_matches_reference_random(name: str) -> None:
     obs = bc.observability(theta, d, noise=3e-5)
     expected = ref.crlb(theta, d, G, 3e-5)
     got = [obs.crlb[n] for n in ("K_ax", "K_ay", "K_az", "b_x0", "b_y0", "b_z0")]
-    np.testing.assert_allclose(got, expected["std_theta"][:6], rtol=1e-2)
+    # The reference differentiates numerically (about 1e-9 relative); the two agree to ~1e-12.
+    np.testing.assert_allclose(got, expected["std_theta"][:6], rtol=1e-8)
     np.testing.assert_allclose([obs.crlb[n] for n in ("S_axz+S_ayz", "S_axy+S_azy", "S_ayx+S_azx")],
-                               expected["std_sym"], rtol=1e-2)
-    np.testing.assert_allclose(list(obs.crlb_invariants.values()), expected["std_invariants"], rtol=1e-2)
+                               expected["std_sym"], rtol=1e-8)
+    np.testing.assert_allclose(list(obs.crlb_invariants.values()), expected["std_invariants"], rtol=1e-8)
 
 
 def test_observability_of_the_24_position_design() -> None:
@@ -355,7 +356,7 @@ def test_observability_bad_input() -> None:
         bc.observability(PAPER, bc.positions(45), kind="both")
     with pytest.raises(ValueError, match="directions_or_N"):
         bc.observability(PAPER, np.ones((4, 2)))
-    with pytest.raises(ValueError, match="g"):
+    with pytest.raises(ValueError, match="^g: got"):
         bc.observability(PAPER, bc.positions(45), g=-9.8)
 
 
@@ -567,19 +568,19 @@ def test_singular_ta_is_rejected_by_the_model() -> None:
 def test_model_functions_reject_bad_input() -> None:
     raw = ref.forward(PAPER, G * bc.positions(45))
     p = bc.PAPER_TRUE_PARAMS
-    with pytest.raises(ValueError, match="A"):
+    with pytest.raises(ValueError, match="^A: "):
         p.forward(np.zeros((4, 2)))
-    with pytest.raises(ValueError, match="A"):
+    with pytest.raises(ValueError, match="^A: "):
         p.forward([[np.nan, 0.0, 0.0]])
-    with pytest.raises(ValueError, match="N"):
+    with pytest.raises(ValueError, match="^N: "):
         p.inverse(np.zeros((2, 4)))
-    with pytest.raises(ValueError, match="N"):
+    with pytest.raises(ValueError, match="^N: "):
         bc.residuals(p, np.where(np.arange(72).reshape(24, 3) == 7, np.inf, raw), G)
-    with pytest.raises(ValueError, match="N"):
+    with pytest.raises(ValueError, match="^N: "):
         bc.jacobian(p, raw[:, :2], G)
-    with pytest.raises(ValueError, match="g"):
+    with pytest.raises(ValueError, match="^g: got"):
         bc.residuals(p, raw, 0.0)
-    with pytest.raises(ValueError, match="g"):
+    with pytest.raises(ValueError, match="^g: got"):
         bc.cost(p, raw, float("nan"))
     with pytest.raises(ValueError, match="loss"):
         bc.cost(p, raw, G, loss="l3")

@@ -123,7 +123,8 @@ def test_bsas_converges_on_sphere(n):
     for seed in range(5):
         r = bc.Bsas(seed=seed).minimize(v_sphere, x0, vectorized=True)
         assert r.fun < threshold, (seed, r.fun)
-        assert np.linalg.norm(r.x) < np.sqrt(threshold) * 1.01
+        # fun is f(x) at the reported x, not a value from elsewhere in the run.
+        assert r.fun == v_sphere(r.x[None])[0]
 
 
 @pytest.mark.parametrize("n", [2, 10, 30])

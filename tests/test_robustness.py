@@ -1181,6 +1181,17 @@ def markdown_table() -> str:
     return "\n".join(lines)
 
 
+def test_readme_table_is_the_generated_one() -> None:
+    """The README's bad-input table is this file's table, as ``--table`` prints it."""
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    if "| Function | Bad input | Raises | Message |" not in readme:
+        pytest.skip("the README is not beside the tests (an installed copy of the tests)")
+    start = readme.index("| Function | Bad input | Raises | Message |")
+    last = "not yet answered as they should be."
+    end = readme.index(last, start) + len(last)
+    assert readme[start:end] == markdown_table(), "regenerate it: python tests/test_robustness.py --table"
+
+
 if __name__ == "__main__":
     if "--table" in sys.argv[1:]:
         print(markdown_table())

@@ -126,9 +126,8 @@ fn cost(
     let sensor = params(theta)?;
     let raw = rows(&raw, "N")?;
     let loss = Loss::parse(loss).map_err(to_py)?;
-    model::check_g(g).map_err(to_py)?;
-    crate::error::ensure_finite("N", &raw).map_err(to_py)?;
-    Ok(py.detach(|| model::cost(&sensor, &raw, g, loss)))
+    py.detach(|| model::checked_cost(&sensor, &raw, g, loss))
+        .map_err(to_py)
 }
 
 /// (d e / d theta, e) as numpy arrays.

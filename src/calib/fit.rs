@@ -24,16 +24,6 @@ impl Fit<'_> {
         theta
     }
 
-    /// The sensor at z, if the parameters there are a valid model.
-    pub fn sensor(&self, z: &[f64]) -> Option<Sensor> {
-        // theta0 was validated and z is finite: the preparation's own checks suffice.
-        let theta = self.theta(z);
-        if !theta.iter().all(|v| v.is_finite()) {
-            return None;
-        }
-        Sensor::prepare(Params(theta)).ok()
-    }
-
     /// The cost at z; +inf where the parameters are not a valid model.
     pub fn cost(&self, z: &[f64], loss: Loss) -> f64 {
         self.cost_cached(z, loss, &mut MatrixCache::default())
@@ -46,7 +36,8 @@ impl Fit<'_> {
         if !theta.iter().all(|v| v.is_finite()) {
             return f64::INFINITY;
         }
-        // As `sensor`, but the Sensor is used where it is built: it is never moved.
+        // theta0 was validated and z is finite: the preparation's own checks suffice. The
+        // Sensor is used where it is built, never moved (a 440-byte copy per point).
         match Sensor::prepare_cached(Params(theta), cache) {
             Ok(ref sensor) => cost(sensor, self.raw, self.g, loss),
             Err(_) => f64::INFINITY,
@@ -111,8 +102,7 @@ impl Fit<'_> {
         let rms = (r.norm_squared() / r.len() as f64)
             .sqrt()
             .max(1e-12 * self.g);
-        let norms: Vec<f64> = j.column_iter().map(|c| c.norm().max(1e-300)).collect();
-        let unit = DMatrix::from_fn(j.nrows(), j.ncols(), |i, c| j[(i, c)] / norms[c]);
+        let (unit, norms) = unit_columns(&j);
         let svd = bounded_svd(unit)?;
         let Some(v_t) = svd.v_t.as_ref() else {
             return Err(Error::NotConverged(
@@ -131,6 +121,13 @@ impl Fit<'_> {
             })
             .collect())
     }
+}
+
+/// J with each column divided by its norm (at least 1e-300), and the norms.
+pub(super) fn unit_columns(j: &DMatrix<f64>) -> (DMatrix<f64>, Vec<f64>) {
+    let norms: Vec<f64> = j.column_iter().map(|c| c.norm().max(1e-300)).collect();
+    let unit = DMatrix::from_fn(j.nrows(), j.ncols(), |i, c| j[(i, c)] / norms[c]);
+    (unit, norms)
 }
 
 /// An SVD that cannot hang: non-finite entries are refused and the iterations are bounded.
@@ -201,24 +198,18 @@ impl Objective for CostObjective<'_> {
     }
 }
 
-/// Counters of a refinement.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Effort {
-    pub nit: usize,
-    pub nfev: usize,
-}
-
 /// Levenberg-Marquardt on the sum of squared residuals from z, with
 /// Marquardt's column scaling so the damping does not depend on the parameters' units.
 /// Stops when an accepted step changes the cost by less than 1e-15 of it and moves no
-/// coordinate by more than 1e-6 of the residual norm, or when 40 trials in a row fail.
-pub fn levenberg_marquardt(fit: &Fit, z: &mut [f64], effort: &mut Effort) -> Result<()> {
+/// coordinate by more than 1e-6 of the residual norm, or when 40 trials in a row fail, or
+/// after 500 accepted steps. Adds its evaluations to `nfev`.
+pub fn levenberg_marquardt(fit: &Fit, z: &mut [f64], nfev: &mut usize) -> Result<()> {
     let (mut r, mut j) = fit.linearize(z)?;
-    effort.nfev += 1;
+    *nfev += 1;
     let mut current = r.norm_squared();
     let mut lambda = 1e-3;
-    let mut rejected = 0;
-    while effort.nit < 500 && rejected < 40 && current > 0.0 {
+    let (mut accepted, mut rejected) = (0, 0);
+    while accepted < 500 && rejected < 40 && current > 0.0 {
         let (jtj, jtr) = (j.transpose() * &j, j.transpose() * &r);
         let scale = DVector::from_fn(jtj.nrows(), |k, _| jtj[(k, k)].max(1e-300));
         let mut damped = jtj.clone();
@@ -231,7 +222,7 @@ pub fn levenberg_marquardt(fit: &Fit, z: &mut [f64], effort: &mut Effort) -> Res
             continue;
         };
         let trial: Vec<f64> = z.iter().zip(step.iter()).map(|(a, b)| a + b).collect();
-        effort.nfev += 1;
+        *nfev += 1;
         match fit.linearize(&trial) {
             Ok((r_new, j_new)) if r_new.norm_squared() < current => {
                 let gain = current - r_new.norm_squared();
@@ -241,7 +232,7 @@ pub fn levenberg_marquardt(fit: &Fit, z: &mut [f64], effort: &mut Effort) -> Res
                 z.copy_from_slice(&trial);
                 current = r_new.norm_squared();
                 (r, j) = (r_new, j_new);
-                effort.nit += 1;
+                accepted += 1;
                 lambda = (lambda / 3.0).max(1e-15);
                 rejected = 0;
                 if gain <= 1e-15 * current && moved <= 1e-12 * current {

@@ -2,7 +2,7 @@
 //! linearised problem min_d sum_i |r_i + J_i d| (an L1 regression, an LP) by the simplex method
 //! on a dense tableau, then backtracks until the true L1 cost goes down.
 
-use super::fit::{Effort, Fit};
+use super::fit::{unit_columns, Fit};
 use crate::error::Result;
 use crate::model::Loss;
 use nalgebra::{DMatrix, DVector};
@@ -10,14 +10,15 @@ use nalgebra::{DMatrix, DVector};
 /// Pivots one LP may take before giving up.
 const MAX_PIVOTS: usize = 2000;
 
-/// Minimises the L1 cost from z (at most `rounds` linearisations); never raises it.
-pub fn minimize_l1(fit: &Fit, z: &mut [f64], effort: &mut Effort) -> Result<()> {
+/// Minimises the L1 cost from z (at most 30 linearisations); never raises it. Adds its
+/// evaluations to `nfev`.
+pub fn minimize_l1(fit: &Fit, z: &mut [f64], nfev: &mut usize) -> Result<()> {
     let mut best = fit.cost(z, Loss::L1);
     for _ in 0..30 {
         let Ok((r, j)) = fit.linearize(z) else {
             break;
         };
-        effort.nfev += 1;
+        *nfev += 1;
         let Some(step) = linear_l1_step(&r, &j) else {
             break;
         };
@@ -25,7 +26,7 @@ pub fn minimize_l1(fit: &Fit, z: &mut [f64], effort: &mut Effort) -> Result<()> 
         let mut improved = false;
         for _ in 0..30 {
             let trial: Vec<f64> = z.iter().zip(step.iter()).map(|(a, d)| a + t * d).collect();
-            effort.nfev += 1;
+            *nfev += 1;
             let cost = fit.cost(&trial, Loss::L1);
             if cost < best {
                 let gain = best - cost;
@@ -36,7 +37,6 @@ pub fn minimize_l1(fit: &Fit, z: &mut [f64], effort: &mut Effort) -> Result<()> 
             }
             t *= 0.5;
         }
-        effort.nit += 1;
         if !improved {
             break;
         }
@@ -46,8 +46,7 @@ pub fn minimize_l1(fit: &Fit, z: &mut [f64], effort: &mut Effort) -> Result<()> 
 
 /// argmin_d sum |r + J d|, with J's columns scaled to unit norm for the pivoting.
 fn linear_l1_step(r: &DVector<f64>, j: &DMatrix<f64>) -> Option<DVector<f64>> {
-    let norms: Vec<f64> = j.column_iter().map(|c| c.norm().max(1e-300)).collect();
-    let scaled = DMatrix::from_fn(j.nrows(), j.ncols(), |i, k| j[(i, k)] / norms[k]);
+    let (scaled, norms) = unit_columns(j);
     let d = l1_regression(r, &scaled)?;
     Some(DVector::from_fn(d.len(), |k, _| d[k] / norms[k]))
 }

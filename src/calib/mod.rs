@@ -7,7 +7,7 @@ mod fit;
 mod l1;
 
 pub use basis::{fixed_mask, Basis, Column, Gauge, Group, SYMMETRIC_PAIRS, TRIANGULAR_HELD};
-pub use fit::{levenberg_marquardt, CostObjective, Effort, Fit};
+pub use fit::{levenberg_marquardt, CostObjective, Fit};
 pub use l1::minimize_l1;
 
 use crate::error::{Error, Result, Shown};
@@ -247,12 +247,16 @@ pub fn calibrate(
         check_plausible(&theta, settings.g)?;
     }
     let sensor = crate::model::Sensor::new(Params(theta))?;
+    let residuals = crate::model::residuals(&sensor, raw, settings.g)?;
     Ok(Calibration {
         theta,
         preset: preset.0,
-        cost: refined.cost(&w, settings.loss),
-        residuals: crate::model::residuals(&sensor, raw, settings.g)?,
-        basis: observable.clone(),
+        // The cost's own sum of the residuals' terms (the model's tests hold the two equal).
+        cost: residuals
+            .iter()
+            .fold(0.0, |total, &e| total + settings.loss.term(e)),
+        residuals,
+        basis: observable,
         stages: run.stages,
         nit: run.nit,
         nfev: run.nfev,
@@ -265,16 +269,16 @@ pub fn calibrate(
 /// linear programs, keeping whichever point has the lowest L1 cost (the start included).
 /// Returns the evaluations spent.
 fn polish(fit: &Fit, loss: Loss, z: &mut [f64]) -> Result<usize> {
-    let mut effort = Effort::default();
+    let mut nfev = 0;
     let start = z.to_vec();
-    levenberg_marquardt(fit, z, &mut effort)?;
+    levenberg_marquardt(fit, z, &mut nfev)?;
     if loss == Loss::L1 {
-        minimize_l1(fit, z, &mut effort)?;
+        minimize_l1(fit, z, &mut nfev)?;
         if fit.cost(&start, Loss::L1) < fit.cost(z, Loss::L1) {
             z.copy_from_slice(&start);
         }
     }
-    Ok(effort.nfev)
+    Ok(nfev)
 }
 
 /// Largest |K2_j| g / |K_j|: the second-order term's share of the output at 1 g.

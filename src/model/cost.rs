@@ -51,8 +51,9 @@ pub(crate) fn check_rows(field: &str, raw: &[f64]) -> Result<usize> {
     Ok(raw.len() / 3)
 }
 
+/// Row i of a row-major n x 3 array.
 #[inline]
-fn row(raw: &[f64], i: usize) -> Vector3<f64> {
+pub(crate) fn row(raw: &[f64], i: usize) -> Vector3<f64> {
     Vector3::new(raw[3 * i], raw[3 * i + 1], raw[3 * i + 2])
 }
 
@@ -68,28 +69,33 @@ const LINEAR_LANES: usize = 8;
 /// that turns raw rows into norms, so that residuals and cost agree to the last bit.
 #[inline(always)]
 fn for_each_norm(sensor: &Sensor, raw: &[f64], mut visit: impl FnMut(usize, Option<f64>)) {
-    let n = raw.len() / 3;
     let mut start = 0;
     if sensor.is_linear() {
-        while start + LINEAR_LANES <= n {
-            let norms =
-                sensor.norms_of_lanes::<LINEAR_LANES>(&raw[3 * start..3 * (start + LINEAR_LANES)]);
-            for (l, &norm) in norms.iter().enumerate() {
-                visit(start + l, (!norm.is_nan()).then_some(norm));
-            }
-            start += LINEAR_LANES;
-        }
+        start = groups_of::<LINEAR_LANES>(sensor, raw, start, &mut visit);
     }
-    while start + 4 <= n {
-        let norms = sensor.norms_of_lanes::<4>(&raw[3 * start..3 * (start + 4)]);
+    start = groups_of::<4>(sensor, raw, start, &mut visit);
+    for i in start..raw.len() / 3 {
+        visit(i, sensor.inverse(&row(raw, i)).map(|a| a.norm()));
+    }
+}
+
+/// [`for_each_norm`]'s groups of L rows from row `start` on, as long as whole groups remain;
+/// returns the first row left.
+#[inline(always)]
+fn groups_of<const L: usize>(
+    sensor: &Sensor,
+    raw: &[f64],
+    mut start: usize,
+    visit: &mut impl FnMut(usize, Option<f64>),
+) -> usize {
+    while start + L <= raw.len() / 3 {
+        let norms = sensor.norms_of_lanes::<L>(&raw[3 * start..3 * (start + L)]);
         for (l, &norm) in norms.iter().enumerate() {
             visit(start + l, (!norm.is_nan()).then_some(norm));
         }
-        start += 4;
+        start += L;
     }
-    for i in start..n {
-        visit(i, sensor.inverse(&row(raw, i)).map(|a| a.norm()));
-    }
+    start
 }
 
 /// Writes e_i = |A_i| - g for each raw row N_i into `out`; NaN where the model cannot be
@@ -153,6 +159,13 @@ pub fn residuals(sensor: &Sensor, raw: &[f64], g: f64) -> Result<Vec<f64>> {
         Some(i) => Err(not_invertible(i, &row(raw, i))),
         None => Ok(out),
     }
+}
+
+/// [`cost`] after checking the inputs: g, and rows of three finite values.
+pub fn checked_cost(sensor: &Sensor, raw: &[f64], g: f64, loss: Loss) -> Result<f64> {
+    check_g(g)?;
+    check_rows("N", raw)?;
+    Ok(cost(sensor, raw, g, loss))
 }
 
 /// Eq. (13) (`Loss::L1`) or the sum of squares (`Loss::L2`); +inf where the model cannot be

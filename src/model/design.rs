@@ -1,6 +1,6 @@
 //! The multi-position design of Sec. 3.3 (Fig. 1) and a simulator of static recordings.
 
-use super::cost::check_rows;
+use super::cost::{check_rows, row};
 use super::sensor::Sensor;
 use crate::error::{Error, Result};
 use crate::optim::Rng;
@@ -89,11 +89,7 @@ pub fn simulate_static(
     let sigma = settings.noise * settings.g;
     let mut raw = Vec::with_capacity(3 * n);
     for i in 0..n {
-        let u = Vector3::new(
-            directions[3 * i],
-            directions[3 * i + 1],
-            directions[3 * i + 2],
-        );
+        let u = row(directions, i);
         let norm = u.norm();
         if norm == 0.0 {
             return Err(Error::invalid(

@@ -8,7 +8,9 @@ mod params;
 mod sensor;
 
 pub(crate) use cost::check_rows;
-pub use cost::{check_g, cost, forward_rows, inverse_rows, jacobian, residuals, Loss, MAX_GRAVITY};
+pub use cost::{
+    check_g, checked_cost, cost, forward_rows, inverse_rows, jacobian, residuals, Loss, MAX_GRAVITY,
+};
 pub use design::{positions, simulate_static, SimulationSettings};
 pub use params::{Params, NAMES, N_PARAMS, PAPER_TABLE_1};
 pub use sensor::{MatrixCache, Sensor};

@@ -1,5 +1,6 @@
 //! The model prepared for fast repeated evaluation: forward (Eq. 10) and exact inverse.
 
+use super::cost::row;
 use super::params::{Params, MISALIGNMENT_CELLS};
 use crate::error::{Error, Result, Shown};
 use nalgebra::{Matrix3, Vector3};
@@ -19,11 +20,7 @@ const NEWTON_ITERATIONS: usize = 20;
 #[derive(Debug, Clone)]
 pub struct Sensor {
     params: Params,
-    k: Vector3<f64>,
-    b0: Vector3<f64>,
     k2: Vector3<f64>,
-    /// Ta (Eq. 9).
-    ta: Matrix3<f64>,
     /// K b0, the bias in pulses.
     kb: Vector3<f64>,
     /// M = diag(K) Ta.
@@ -70,16 +67,12 @@ impl Sensor {
     #[inline(always)]
     fn assemble(params: Params, m: Matrix3<f64>, m_inv: Matrix3<f64>) -> Self {
         let k = Vector3::from(params.scale());
-        let b0 = Vector3::from(params.bias());
         let k2 = Vector3::from(params.nonlinear());
         Sensor {
             params,
-            k,
-            b0,
-            kb: k.component_mul(&b0),
+            kb: k.component_mul(&Vector3::from(params.bias())),
             k2,
             linear: k2 == Vector3::zeros(),
-            ta: params.misalignment(),
             m,
             m_inv,
         }
@@ -237,19 +230,18 @@ impl Sensor {
         if open != [false; L] {
             self.sweep_open_lanes(&mut lanes, &mut open, &mut diverged, norms);
         }
-        let row = |l: usize| Vector3::new(raw[3 * l], raw[3 * l + 1], raw[3 * l + 2]);
         for l in 0..L {
             // As the scalar code: Newton from the start after an overflow, else from the last
             // sweep of a lane that ran out of sweeps.
-            let found = if diverged[l] {
-                self.inverse_by_newton(&row(l))
+            if diverged[l] {
+                norms[l] = self.newton_norm(raw, l);
             } else if open[l] {
                 let a = &lanes.a;
-                self.newton(&row(l), Vector3::new(a[0][l], a[1][l], a[2][l]))
-            } else {
-                continue;
-            };
-            norms[l] = found.map_or(f64::NAN, |a| a.norm());
+                let last = Vector3::new(a[0][l], a[1][l], a[2][l]);
+                norms[l] = self
+                    .newton(&row(raw, l), last)
+                    .map_or(f64::NAN, |a| a.norm());
+            }
         }
     }
 
@@ -275,7 +267,7 @@ impl Sensor {
                 }
                 let change = lanes.change[l];
                 let squared = a[0][l] * a[0][l] + a[1][l] * a[1][l] + a[2][l] * a[2][l];
-                if change == 0.0 || converged(change, previous[l], squared) {
+                if converged(change, previous[l], squared) {
                     norms[l] = squared.sqrt();
                     open[l] = false;
                 } else if !change.is_finite() {
@@ -303,8 +295,8 @@ impl Sensor {
     /// |A| of lane `l` of `raw` by Newton from the start; NaN when it fails.
     #[cold]
     fn newton_norm(&self, raw: &[f64], l: usize) -> f64 {
-        let n = Vector3::new(raw[3 * l], raw[3 * l + 1], raw[3 * l + 2]);
-        self.inverse_by_newton(&n).map_or(f64::NAN, |a| a.norm())
+        self.inverse_by_newton(&row(raw, l))
+            .map_or(f64::NAN, |a| a.norm())
     }
 
     fn newton(&self, n: &Vector3<f64>, mut a: Vector3<f64>) -> Option<Vector3<f64>> {
@@ -336,14 +328,15 @@ impl Sensor {
         let Some(w) = self.jacobian_a(a).transpose().lu().solve(&(a / norm)) else {
             return false;
         };
-        let ta_a_b = self.ta * a + self.b0;
+        let k = self.params.scale();
+        let ta_a_b = self.params.misalignment() * a + Vector3::from(self.params.bias());
         for j in 0..3 {
             out[j] = -w[j] * ta_a_b[j];
-            out[3 + j] = -w[j] * self.k[j];
+            out[3 + j] = -w[j] * k[j];
             out[12 + j] = -w[j] * a[j] * a[j];
         }
         for (idx, &(row, col)) in MISALIGNMENT_CELLS.iter().enumerate() {
-            out[6 + idx] = -w[row] * self.k[row] * a[col];
+            out[6 + idx] = -w[row] * k[row] * a[col];
         }
         norm > 0.0
     }

@@ -1,7 +1,7 @@
 //! Beetle Antennae Search: Algorithm 1 of Sensors 2020, 20, 947 (after Jiang & Li,
 //! arXiv:1710.10724, 2017).
 
-use super::{shrink, swarm_moves, Algorithm, Objective, Rng, SearchSpace, State};
+use super::{swarm_moves, Algorithm, Objective, Rng, SearchSpace, State};
 use crate::error::{Error, Result};
 
 /// Settings of [`Bas`]; the defaults are the paper's Table 2 and Sec. 4.1.
@@ -49,6 +49,12 @@ impl BasSettings {
     }
 
     /// The fixed points s_0/(1-c_s) and d_0/(1-c_d) of Eq. (6) and (4).
+    /// Eq. (4) and (6): d = c_d d + d_0, s = c_s s + s_0.
+    pub(crate) fn shrink(&self, state: &mut State) {
+        state.step = self.step_decay * state.step + self.min_step;
+        state.antenna = self.antenna_decay * state.antenna + self.min_antenna;
+    }
+
     pub fn resolutions(&self) -> (f64, f64) {
         (
             self.min_step / (1.0 - self.step_decay),
@@ -106,16 +112,8 @@ impl Bas {
 }
 
 impl Algorithm for Bas {
-    fn max_iter(&self) -> usize {
-        self.settings.max_iter
-    }
-
-    fn initial_lengths(&self) -> (f64, f64) {
-        (self.settings.step, self.settings.antenna)
-    }
-
-    fn resolutions(&self) -> (f64, f64) {
-        self.settings.resolutions()
+    fn base(&self) -> &BasSettings {
+        &self.settings
     }
 
     fn iterate(
@@ -129,19 +127,12 @@ impl Algorithm for Bas {
         swarm_moves(&from, 1, state, space, objective, rng)?;
         state.x = from;
         state.x.copy_from_slice(&state.moves.positions);
-        state.fx = state.moves.values[0];
-        if state.fx < state.best_f {
-            state.best_f = state.fx;
+        let fx = state.moves.values[0];
+        if fx < state.best_f {
+            state.best_f = fx;
             state.best_x.clone_from(&state.x);
         }
-        let s = &self.settings;
-        shrink(
-            state,
-            s.step_decay,
-            s.min_step,
-            s.antenna_decay,
-            s.min_antenna,
-        );
+        self.settings.shrink(state);
         Ok(())
     }
 }

@@ -1,7 +1,7 @@
 //! Beetle Swarm Antenna Search: Algorithm 2 of Sensors 2020, 20, 947 (after Wang & Chen,
 //! arXiv:1807.10470, 2018).
 
-use super::{shrink, swarm_moves, Algorithm, BasSettings, Objective, Rng, SearchSpace, State};
+use super::{swarm_moves, Algorithm, BasSettings, Objective, Rng, SearchSpace, State};
 use crate::error::{Error, Result};
 use rand::RngExt;
 
@@ -102,16 +102,8 @@ impl Bsas {
 }
 
 impl Algorithm for Bsas {
-    fn max_iter(&self) -> usize {
-        self.settings.base.max_iter
-    }
-
-    fn initial_lengths(&self) -> (f64, f64) {
-        (self.settings.base.step, self.settings.base.antenna)
-    }
-
-    fn resolutions(&self) -> (f64, f64) {
-        self.settings.base.resolutions()
+    fn base(&self) -> &BasSettings {
+        &self.settings.base
     }
 
     fn iterate(
@@ -138,20 +130,11 @@ impl Algorithm for Bsas {
                 state.failures += 1;
                 let draw: f64 = rng.random();
                 if draw < self.settings.p_st || state.failures > self.settings.n_st {
-                    let s = &self.settings.base;
-                    shrink(
-                        state,
-                        s.step_decay,
-                        s.min_step,
-                        s.antenna_decay,
-                        s.min_antenna,
-                    );
+                    self.settings.base.shrink(state);
                     state.failures = 0;
                 }
             }
         }
-        state.x.clone_from(&state.best_x);
-        state.fx = state.best_f;
         Ok(())
     }
 }

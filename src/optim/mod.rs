@@ -117,10 +117,8 @@ impl Termination {
 /// The state an [`Algorithm`] advances, one iteration at a time.
 #[derive(Debug, Clone)]
 pub struct State {
-    /// Where the beetle (BAS) or the swarm (BSAS) stands: x^k.
+    /// BAS's beetle x^k (BSAS moves from x_best: its x stays the start).
     pub x: Vec<f64>,
-    /// f(x^k).
-    pub fx: f64,
     /// x_best.
     pub best_x: Vec<f64>,
     /// f_best.
@@ -139,12 +137,8 @@ pub struct State {
 
 /// One of the two beetle algorithms.
 pub trait Algorithm: Sync {
-    /// k_max.
-    fn max_iter(&self) -> usize;
-    /// Initial step s and antenna d.
-    fn initial_lengths(&self) -> (f64, f64);
-    /// Resolutions below which a search can no longer move: s_0/(1-c_s), d_0/(1-c_d).
-    fn resolutions(&self) -> (f64, f64);
+    /// The settings both share: k_max, s, d, their decays and resolutions (Table 2).
+    fn base(&self) -> &BasSettings;
     /// One iteration: moves `state`, updates its best, step and antenna.
     fn iterate(
         &self,
@@ -187,12 +181,12 @@ pub fn minimize(
     let mut state = initial_state(algorithm, space, objective)?;
     let mut history = vec![state.best_f];
     let reached = |f: f64| target.is_some_and(|t| f <= t);
-    let (step_floor, antenna_floor) = algorithm.resolutions();
+    let (step_floor, antenna_floor) = algorithm.base().resolutions();
     let mut termination = Termination::MaxIterations;
     if reached(state.best_f) {
         termination = Termination::TargetReached;
     }
-    while termination == Termination::MaxIterations && history.len() <= algorithm.max_iter() {
+    while termination == Termination::MaxIterations && history.len() <= algorithm.base().max_iter {
         algorithm.iterate(&mut state, space, objective, &mut rng)?;
         history.push(state.best_f);
         let progress = Progress {
@@ -236,10 +230,10 @@ fn initial_state(
             "a finite value at the start point x0",
         ));
     }
-    let (step, antenna) = algorithm.initial_lengths();
+    let base = algorithm.base();
+    let (step, antenna) = (base.step, base.antenna);
     Ok(State {
         x: x0.clone(),
-        fx: f0[0],
         best_x: x0,
         best_f: f0[0],
         step,
@@ -358,12 +352,6 @@ fn random_directions_into(dirs: &mut Vec<f64>, count: usize, n: usize, rng: &mut
             }
         }
     }
-}
-
-/// Eq. (4) and (6): d = c_d d + d_0, s = c_s s + s_0.
-fn shrink(state: &mut State, step_decay: f64, min_step: f64, antenna_decay: f64, min_antenna: f64) {
-    state.step = step_decay * state.step + min_step;
-    state.antenna = antenna_decay * state.antenna + min_antenna;
 }
 
 #[cfg(test)]

@@ -76,11 +76,6 @@ impl SearchSpace {
         &self.x0
     }
 
-    /// Number of coordinates n.
-    pub fn dim(&self) -> usize {
-        self.x0.len()
-    }
-
     /// out = clip(from + t * scale * dir).
     pub(super) fn offset_into(&self, from: &[f64], dir: &[f64], t: f64, out: &mut [f64]) {
         for j in 0..from.len() {

@@ -309,7 +309,7 @@ fn step_resolution_ends_the_run() {
         max_iter: 1000,
     })
     .unwrap();
-    let (fs, fd) = alg.resolutions();
+    let (fs, fd) = alg.base().resolutions();
     assert_relative_eq!(fs, 2e-3, max_relative = 1e-12);
     assert_relative_eq!(fd, 1e-3 / 0.3, max_relative = 1e-12);
     let space = SearchSpace::new(&[1.0, 2.0]).unwrap();

@@ -16,7 +16,6 @@ use numpy::{
 use pyo3::exceptions::{PyRuntimeError, PyStopIteration, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
-use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
@@ -383,32 +382,18 @@ impl StageObserver for DetachedCallback {
     }
 }
 
-/// Without the GIL: every [`SIGNAL_POLL`] re-attaches to look for Ctrl-C, or reads a shared
-/// cancel flag set by the thread that does.
-struct DetachedObserver<'a> {
+/// Without the GIL: every [`SIGNAL_POLL`] re-attaches to look for Ctrl-C.
+struct DetachedObserver {
     last: Instant,
-    cancel: Option<&'a AtomicBool>,
 }
 
-impl DetachedObserver<'_> {
-    fn poll(&mut self) -> crate::error::Result<Control> {
-        if let Some(flag) = self.cancel {
-            if flag.load(Ordering::Relaxed) {
-                return Err(Error::NotConverged("cancelled".into()));
-            }
-            return Ok(Control::Continue);
-        }
+impl StageObserver for DetachedObserver {
+    fn observe(&mut self, _: &str, _: &Progress) -> crate::error::Result<Control> {
         if self.last.elapsed() >= SIGNAL_POLL {
             self.last = Instant::now();
             Python::attach(|py| py.check_signals()).map_err(carry)?;
         }
         Ok(Control::Continue)
-    }
-}
-
-impl StageObserver for DetachedObserver<'_> {
-    fn observe(&mut self, _: &str, _: &Progress) -> crate::error::Result<Control> {
-        self.poll()
     }
 }
 
@@ -568,7 +553,6 @@ fn calibrate<'py>(
         None => py.detach(|| {
             let mut observer = DetachedObserver {
                 last: Instant::now(),
-                cancel: None,
             };
             calib::calibrate(&raw, &settings, &mut observer)
         }),
@@ -598,38 +582,16 @@ fn calibrate_many<'py>(
             "raw_batch: got shape {shape:?}, expected (b, n, 3)"
         )));
     }
-    if seeds.len() != shape[0] {
-        return Err(PyValueError::new_err(format!(
-            "seeds: got {} seeds, expected one per data set ({})",
-            seeds.len(),
-            shape[0]
-        )));
-    }
     let flat: Vec<f64> = raw_batch.as_array().iter().copied().collect();
     let prepared = Prepared::new(&args, settings)?;
-    let per_set = shape[1] * 3;
-    let pool = rayon::ThreadPoolBuilder::new()
-        // Never more threads than data sets; 0 lets rayon use every core.
-        .num_threads(workers.map_or(0, |w| w.min(shape[0]).max(1)))
-        .build()
-        .map_err(|e| PyRuntimeError::new_err(format!("could not start the worker threads: {e}")))?;
+    let settings = prepared.settings(0);
     let cancel = AtomicBool::new(false);
     let (results, interrupt) = py.detach(|| {
         std::thread::scope(|scope| {
             let work = scope.spawn(|| {
-                pool.install(|| {
-                    flat.par_chunks(per_set.max(1))
-                        .zip(seeds.par_iter())
-                        .map(|(raw, &seed)| {
-                            let mut observer = DetachedObserver {
-                                last: Instant::now(),
-                                cancel: Some(&cancel),
-                            };
-                            calib::calibrate(raw, &prepared.settings(seed), &mut observer)
-                        })
-                        .collect::<Vec<_>>()
-                })
+                calib::calibrate_many(&flat, shape[1], &settings, &seeds, workers, &cancel)
             });
+            // This thread looks for Ctrl-C while the workers run, and cancels them.
             let mut interrupt = None;
             while !work.is_finished() {
                 std::thread::sleep(Duration::from_millis(5));
@@ -646,8 +608,12 @@ fn calibrate_many<'py>(
     if let Some(e) = interrupt {
         return Err(e);
     }
-    let results =
-        results.map_err(|_| PyRuntimeError::new_err("a calibration worker failed unexpectedly"))?;
+    let results = results
+        .map_err(|_| PyRuntimeError::new_err("a calibration worker failed unexpectedly"))?
+        .map_err(|e| match e {
+            Error::InvalidArgument { .. } => to_py(e),
+            other => PyRuntimeError::new_err(other.to_string()),
+        })?;
     let list = PyList::empty(py);
     for (i, r) in results.into_iter().enumerate() {
         match r {

@@ -15,6 +15,8 @@ use crate::model::{check_rows, Loss, Params, N_PARAMS};
 use crate::optim::{
     minimize, Algorithm, Bsas, BsasSettings, Control, Observer, Progress, SearchSpace,
 };
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Which parameters are searched together.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -47,6 +49,7 @@ pub const MAX_ROUNDS: usize = 20;
 pub const ROUND_GAIN: f64 = 1e-3;
 
 /// Everything [`calibrate`] needs besides the data.
+#[derive(Clone, Copy)]
 pub struct Settings<'a> {
     pub g: f64,
     /// Start parameters (the manufacturer's table); `None`: [`crude_preset`].
@@ -97,6 +100,50 @@ impl StageObserver for () {
     fn observe(&mut self, _: &str, _: &Progress) -> Result<Control> {
         Ok(Control::Continue)
     }
+}
+
+/// Ends a run once the flag is set (another thread's Ctrl-C, say).
+impl StageObserver for &AtomicBool {
+    fn observe(&mut self, _: &str, _: &Progress) -> Result<Control> {
+        if self.load(Ordering::Relaxed) {
+            return Err(Error::NotConverged("cancelled".into()));
+        }
+        Ok(Control::Continue)
+    }
+}
+
+/// [`calibrate`] on each data set of a batch (`raw` holds them one after the other, `rows`
+/// rows each), data set i with `seeds[i]`, in parallel on `workers` threads (`None`: every
+/// core). Each result is what `calibrate` gives that data set alone; setting `cancel` ends all
+/// of them. An error is only for the thread pool.
+pub fn calibrate_many(
+    raw: &[f64],
+    rows: usize,
+    settings: &Settings,
+    seeds: &[u64],
+    workers: Option<usize>,
+    cancel: &AtomicBool,
+) -> Result<Vec<Result<Calibration>>> {
+    let per_set = 3 * rows.max(1);
+    let sets = raw.len() / per_set;
+    if seeds.len() != sets {
+        return Err(Error::invalid(
+            "seeds",
+            format!("{} seeds", seeds.len()),
+            format!("one per data set ({sets})"),
+        ));
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        // Never more threads than data sets; 0 lets rayon use every core.
+        .num_threads(workers.map_or(0, |w| w.min(sets).max(1)))
+        .build()
+        .map_err(|e| Error::NotConverged(format!("could not start the worker threads: {e}")))?;
+    Ok(pool.install(|| {
+        raw.par_chunks(per_set)
+            .zip(seeds.par_iter())
+            .map(|(set, &seed)| calibrate(set, &Settings { seed, ..*settings }, &mut &*cancel))
+            .collect()
+    }))
 }
 
 struct Tagged<'a> {

@@ -527,3 +527,39 @@ fn default_optimizer_is_table_2() {
     );
     assert_eq!((s.base.step_decay, s.base.antenna_decay), (0.9, 0.9));
 }
+
+#[test]
+fn calibrate_many_gives_each_data_set_its_own_calibration_and_stops_when_cancelled() {
+    let dirs = positions(45.0).unwrap();
+    let mut raw = Vec::new();
+    for seed in 0..3 {
+        raw.extend(simulate(&PAPER, &dirs, 1e-5, seed));
+    }
+    let rows = dirs.len() / 3;
+    let optimizer = quick_optimizer();
+    let base = settings(&optimizer);
+    let seeds = [7, 8, 9];
+    let go = AtomicBool::new(false);
+    let many = calibrate_many(&raw, rows, &base, &seeds, Some(2), &go).unwrap();
+    for (k, got) in many.iter().enumerate() {
+        let alone = calibrate(
+            &raw[3 * rows * k..3 * rows * (k + 1)],
+            &Settings {
+                seed: seeds[k],
+                ..base
+            },
+            &mut (),
+        )
+        .unwrap();
+        let got = got.as_ref().unwrap();
+        assert_eq!(got.theta, alone.theta, "data set {k}");
+        assert_eq!(got.nfev, alone.nfev, "data set {k}");
+    }
+    let stop = AtomicBool::new(true);
+    let cancelled = calibrate_many(&raw, rows, &base, &seeds, None, &stop).unwrap();
+    assert!(cancelled
+        .iter()
+        .all(|r| matches!(r, Err(Error::NotConverged(m)) if m == "cancelled")));
+    let wrong = calibrate_many(&raw, rows, &base, &seeds[..2], None, &go).unwrap_err();
+    assert_eq!(field(&wrong), "seeds");
+}

@@ -3,25 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import math
-import pathlib
-import sys
 
 import numpy as np
 import pytest
 
-try:
-    from beetlecal._navigation import static_navigation
-    import beetlecal._navigation as nav
-except Exception:  # the package (compiled core) may not import yet
-    _path = pathlib.Path(__file__).resolve().parents[1] / "python" / "beetlecal" / "_navigation.py"
-    _spec = importlib.util.spec_from_file_location("_beetlecal_navigation_standalone", _path)
-    assert _spec is not None and _spec.loader is not None
-    nav = importlib.util.module_from_spec(_spec)
-    sys.modules[_spec.name] = nav  # dataclasses needs the module registered
-    _spec.loader.exec_module(nav)
-    static_navigation = nav.static_navigation
+import beetlecal as bc
+import beetlecal._navigation as nav
+from beetlecal._navigation import static_navigation
 
 
 # Paper Table 1 "true" parameters (K, b0, S, K2).
@@ -97,10 +86,11 @@ def test_newton_inverse_roundtrip_and_increment_form():
         f = rng.normal(size=3)
         f *= G / np.linalg.norm(f)
         n = nav._forward(TRUTH, f)
-        back = nav._forward(TRUTH, nav._inverse(TRUTH, n))
+        np.testing.assert_allclose(n, bc.AccelParams.from_array(TRUTH).forward(f)[0], rtol=1e-15, atol=0)
+        back = nav._forward(TRUTH, bc.AccelParams.from_array(TRUTH).inverse(n)[0])
         np.testing.assert_allclose(back, n, rtol=0, atol=1e-10)
-        np.testing.assert_allclose(nav._inverse(TRUTH, n), f, rtol=0, atol=1e-13)
-        d_direct = nav._inverse(est, n) - f
+        np.testing.assert_allclose(bc.AccelParams.from_array(TRUTH).inverse(n)[0], f, rtol=0, atol=1e-13)
+        d_direct = bc.AccelParams.from_array(est).inverse(n)[0] - f
         d_incr = nav._accel_error(TRUTH, est, f)
         np.testing.assert_allclose(d_incr, d_direct, rtol=0, atol=1e-13)
 

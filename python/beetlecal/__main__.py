@@ -10,7 +10,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from . import (PAPER_TRUE_PARAMS, AccelCalibration, AccelParams, Bsas, calibrate_accelerometer, observability,
-               positions, simulate_static)
+               STANDARD_GRAVITY, positions, simulate_static)
 from ._params import INVARIANT_NAMES
 from .experiments import aged_preset
 
@@ -92,7 +92,7 @@ def _parser() -> argparse.ArgumentParser:
     cal = sub.add_parser("calibrate", help="calibrate from a raw log (static intervals found automatically)")
     cal.add_argument("log")
     cal.add_argument("--rate", type=float, default=None, help="sample rate in Hz (default: from the time column)")
-    cal.add_argument("--g", type=float, default=9.80665, help="local gravity, m/s^2")
+    cal.add_argument("--g", type=float, default=STANDARD_GRAVITY, help="local gravity, m/s^2")
     cal.add_argument("--model", type=int, default=15, choices=(6, 9, 15))
     cal.add_argument("--out", default=None, help="write the calibration JSON here")
     cal.add_argument("--seed", type=int, default=0)

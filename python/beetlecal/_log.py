@@ -579,7 +579,13 @@ def _fit_residuals(m: np.ndarray) -> tuple[np.ndarray, int, str] | None:
 
 
 def _builtin_score_stats(iv: StaticIntervals) -> tuple[float, float]:
-    """(score, relative statistical uncertainty of the score); see :func:`_builtin_score`."""
+    """(score, relative statistical uncertainty of the score). The score is the residual spread
+    of a quick gravity fit, turned into a parameter standard error: the interval means are
+    averaged per orientation; a bias + per-axis scale ellipsoid (sphere below 9 orientations)
+    is fitted to them; the score is the dof-corrected RMS of ``|K^-1 (m - b)| / g - 1`` times
+    ``sqrt(p / orientations)`` (about the standard error of the p parameters), times
+    ``(9 / orientations)^2`` when fewer than 9 orientations. Fewer than 5 orientations score
+    inf."""
     if len(iv) == 0 or iv.orientations < 5:
         return math.inf, 0.0
     lab = iv.orientation_labels
@@ -603,18 +609,6 @@ def _builtin_score_stats(iv: StaticIntervals) -> tuple[float, float]:
         rms *= (MIN_GOOD_ORIENTATIONS / iv.orientations) ** 2
     # an RMS estimated with `dof` degrees of freedom is uncertain by about 1/sqrt(2 dof)
     return rms, 1.0 / math.sqrt(2.0 * dof)
-
-
-def _builtin_score(iv: StaticIntervals) -> float:
-    """Residual spread of a quick gravity fit, turned into a parameter standard error.
-
-    The interval means are averaged per orientation; a bias + per-axis scale ellipsoid
-    (sphere below 9 orientations) is fitted to them; the score is the dof-corrected RMS of
-    ``|K^-1 (m - b)| / g - 1`` times ``sqrt(p / orientations)`` (about the standard error of
-    the p parameters), times ``(9 / orientations)^2`` when fewer than 9 orientations.
-    Fewer than 5 orientations score inf.
-    """
-    return _builtin_score_stats(iv)[0]
 
 
 # --------------------------------------------------------------------------------------

@@ -9,9 +9,10 @@ drives the classic INS error equations; the horizontal position error is
 reported in metres and nautical miles.
 
 Everything here is plain numpy (scipy is used for the matrix exponential when
-it is importable, with an equivalent numpy fallback).  The module is
-deliberately self-contained: it carries its own forward model and a small
-Newton inverse of it, so it does not depend on the compiled core.
+it is importable, with an equivalent numpy fallback).  It carries the forward
+model in numpy (vectorised, with its own overflow message) and a Newton solve
+for the *difference* of two inverses (:func:`_accel_error`), which the core's
+inverse cannot give without cancellation.
 
 Conventions
 -----------
@@ -48,6 +49,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ._params import _brief, _misalignment_matrix
+
 __all__ = ["NavigationResult", "static_navigation"]
 
 #: Mean Earth radius used for the Schuler loop and Eq. 23 [m].
@@ -83,13 +86,7 @@ def normal_gravity(latitude_deg: float) -> float:
 
 def _split(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Return K (3,), b0 (3,), Ta (3, 3), K2 (3,) from a 15-vector."""
-    k = p[0:3]
-    b0 = p[3:6]
-    s_axz, s_axy, s_ayz, s_ayx, s_azy, s_azx = p[6:12]
-    ta = np.array(
-        [[1.0, s_axz, s_axy], [s_ayz, 1.0, s_ayx], [s_azy, s_azx, 1.0]], dtype=float
-    )
-    return k, b0, ta, p[12:15]
+    return p[0:3], p[3:6], _misalignment_matrix(p), p[12:15]
 
 
 def _forward(p: np.ndarray, a: np.ndarray) -> np.ndarray:
@@ -99,49 +96,12 @@ def _forward(p: np.ndarray, a: np.ndarray) -> np.ndarray:
     return k * (a @ ta.T + b0) + k2 * a * a
 
 
-def _inverse(
-    p: np.ndarray,
-    n: np.ndarray,
-    *,
-    x0: np.ndarray | None = None,
-    tol: float = 1e-14,
-    maxiter: int = 50,
-) -> np.ndarray:
-    """Specific force ``A`` with ``_forward(p, A) == n`` (one 3-vector), by Newton.
-
-    The start value is the solution of the linear part (K2 = 0).  The Jacobian
-    is ``diag(K) Ta + diag(2 K2 A)``.  Raises ``ValueError`` if it is singular
-    or the iteration does not converge.
-    """
-    k, b0, ta, k2 = _split(p)
-    n = np.asarray(n, dtype=float)
-    kta = k[:, None] * ta
-    if x0 is None:
-        try:
-            x = np.linalg.solve(kta, n - k * b0)
-        except np.linalg.LinAlgError as exc:
-            raise ValueError("calibration model is singular (diag(K) Ta)") from exc
-    else:
-        x = np.array(x0, dtype=float)
-    for _ in range(maxiter):
-        r = _forward(p, x) - n
-        jac = kta + np.diag(2.0 * k2 * x)
-        try:
-            step = np.linalg.solve(jac, r)
-        except np.linalg.LinAlgError as exc:
-            raise ValueError("calibration model Jacobian is singular") from exc
-        x = x - step
-        if np.max(np.abs(step)) <= tol * (1.0 + np.max(np.abs(x))):
-            return x
-    raise ValueError("Newton inverse of the calibration model did not converge")
-
-
 def _accel_error(
     truth: np.ndarray, estimate: np.ndarray, f: np.ndarray, *, tol: float = 1e-15
 ) -> np.ndarray:
     """``f_hat - f`` where ``f_hat = inverse(estimate, forward(truth, f))``.
 
-    Same Newton iteration as :func:`_inverse`, but written for the increment
+    Newton on the estimate's model, as the core's inverse, but written for the increment
     ``d = f_hat - f`` and with the residual ``forward(truth, f) -
     forward(estimate, f)`` formed from parameter *differences*.  That avoids the
     cancellation of two ~1e3-pulse numbers (and of ``f_hat - f``), so the error
@@ -175,7 +135,6 @@ def _accel_error(
     if np.max(np.abs(step)) <= 1e-12 * np.max(np.abs(d)):
         return d
     raise ValueError("Newton inverse of the calibration model did not converge")
-    return d
 
 
 # --------------------------------------------------------------------------
@@ -260,15 +219,6 @@ def _expm(a: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------
 # Input handling
 # --------------------------------------------------------------------------
-
-
-def _brief(value: Any, limit: int = 60) -> str:
-    """``repr(value)`` when short, else the type's name (for messages about unusable values)."""
-    try:
-        text = repr(value)
-    except Exception:  # a broken __repr__ must not hide the real error
-        text = ""
-    return text if text and len(text) <= limit else type(value).__name__
 
 
 def _as_params(value: Any, name: str) -> np.ndarray:

@@ -20,6 +20,8 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
+from .experiments import MICRO_G
+
 __all__ = ["convergence", "final_costs", "run_errors", "table3", "position_errors", "navigation", "residuals"]
 
 _GROUP_TITLES = {
@@ -263,7 +265,7 @@ def residuals(calibration: Any, *, ax: Any = None, unit: str = "micro-g") -> Any
     if unit not in ("micro-g", "m/s^2"):
         raise ValueError(f"unit: got {unit!r}, expected 'micro-g' or 'm/s^2'")
     e = np.asarray(calibration.residuals, dtype=float)
-    scale = 1.0 / (1e-6 * 9.80665) if unit == "micro-g" else 1.0
+    scale = 1.0 / MICRO_G if unit == "micro-g" else 1.0
     band = calibration.noise * calibration.g * scale
     fig, axes = _axes(ax, 2, ncols=2, size=(5.0, 3.5))
     a, b = axes

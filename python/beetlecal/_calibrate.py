@@ -14,7 +14,8 @@ from numpy.typing import ArrayLike, NDArray
 from . import _core
 from ._model import STANDARD_GRAVITY, _covariance, _g, _real, _sym_std, _theta, jacobian
 from ._optimize import Bas, Bsas, OptimizeResult, _seed
-from ._params import INVARIANT_NAMES, AccelParams, _as_rows, _invariant_jacobian, invariants_of, _brief, _num
+from ._params import (INVARIANT_NAMES, SYMMETRIC_NAMES, AccelParams, _as_rows, _invariant_jacobian, invariants_of,
+                      _brief, _num)
 
 __all__ = ["calibrate_accelerometer", "calibrate_many", "AccelCalibration"]
 
@@ -186,10 +187,7 @@ class AccelCalibration:
         for name, v, s, f, unit in zip(AccelParams.NAMES, self.x, self.std, self.free, AccelParams.UNITS):
             err = f"+- {s:.2e}" if np.isfinite(s) else ("(unobservable)" if f else "(held)")
             lines.append(f"  {name:<6} = {v: .9g} {err:<11} {unit}")
-        sums = ("S_axz+S_ayz", "S_axy+S_azy", "S_ayx+S_azx")
-        s6 = self.x[6:12]
-        values = (s6[0] + s6[2], s6[1] + s6[4], s6[3] + s6[5])
-        for name, v, s in zip(sums, values, self.std_symmetric):
+        for name, v, s in zip(SYMMETRIC_NAMES, self.params.symmetric_misalignment, self.std_symmetric):
             lines.append(f"  {name:<11} = {v: .6e} +- {s:.2e}  (observable)")
         if self.gauge == "preset":
             lines.append("  gauge 'preset': the antisymmetric differences of S are held at the preset")

@@ -10,7 +10,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from ._optimize import _seed
-from ._params import INVARIANT_NAMES, AccelParams, _as_rows, _brief, _invariant_jacobian, _num, invariants_of
+from ._params import (INVARIANT_NAMES, SYMMETRIC_NAMES, SYMMETRIC_PAIRS, AccelParams, _as_rows, _brief,
+                      _invariant_jacobian, _num, invariants_of)
 
 __all__ = [
     "positions", "simulate_static", "residuals", "cost", "jacobian", "observability",
@@ -113,9 +114,6 @@ def jacobian(params: ParamsLike, N: ArrayLike, g: float = STANDARD_GRAVITY) -> N
 # Covariance and observability
 # --------------------------------------------------------------------------------------------
 
-#: The (S_axz, S_ayz), (S_axy, S_azy), (S_ayx, S_azx) pairs whose sums are observable.
-_SYMMETRIC_PAIRS: tuple[tuple[int, int], ...] = tuple(_core.SYMMETRIC_PAIRS)
-
 
 def _covariance(jac: NDArray[np.float64], basis: NDArray[np.float64], sigma_e: Any) -> NDArray[np.float64]:
     """sigma_e^2 B (B^T J^T J B)^+ B^T: the covariance of theta = theta0 + B z under residual noise
@@ -143,7 +141,7 @@ def _pseudo_inverse(normal: NDArray[np.float64]) -> NDArray[np.float64]:
 
 def _sym_std(cov: NDArray[np.float64]) -> NDArray[np.float64]:
     """Standard errors of the three symmetric sums, (..., 3) for cov of shape (..., 15, 15)."""
-    var = [cov[..., i, i] + cov[..., j, j] + 2 * cov[..., i, j] for i, j in _SYMMETRIC_PAIRS]
+    var = [cov[..., i, i] + cov[..., j, j] + 2 * cov[..., i, j] for i, j in SYMMETRIC_PAIRS]
     return np.sqrt(np.clip(np.stack(var, -1), 0, None))
 
 
@@ -268,7 +266,7 @@ def observability(params: ParamsLike, directions_or_N: ArrayLike, *, g: float = 
     sym = _sym_std(cov)
     names = AccelParams.NAMES
     crlb = {names[i]: float(std[i]) for i in range(6)}
-    crlb.update({"S_axz+S_ayz": float(sym[0]), "S_axy+S_azy": float(sym[1]), "S_ayx+S_azx": float(sym[2])})
+    crlb.update({name: float(v) for name, v in zip(SYMMETRIC_NAMES, sym)})
     crlb.update({names[i]: float(std[i]) for i in range(12, 15)})
     dinv = _invariant_jacobian(theta)
     inv_std = np.sqrt(np.clip(np.diag(dinv @ cov @ dinv.T), 0, None))

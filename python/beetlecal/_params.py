@@ -19,6 +19,11 @@ _NAMES = (
 _UNITS = ("pulses/(m/s^2)",) * 3 + ("m/s^2",) * 3 + ("",) * 6 + ("pulses/(m/s^2)^2",) * 3
 
 #: The quantities a rotation of the sensor frame leaves unchanged, in :meth:`AccelParams.invariants` order.
+#: The (S_axz, S_ayz), (S_axy, S_azy), (S_ayx, S_azx) pairs (indices into theta) whose sums are
+#: observable, and the sums' names.
+SYMMETRIC_PAIRS: tuple[tuple[int, int], ...] = tuple(_core.SYMMETRIC_PAIRS)
+SYMMETRIC_NAMES: tuple[str, ...] = tuple(f"{_NAMES[i]}+{_NAMES[j]}" for i, j in SYMMETRIC_PAIRS)
+
 INVARIANT_NAMES = (
     "MMt_xx", "MMt_yy", "MMt_zz", "MMt_xy", "MMt_xz", "MMt_yz", "Kb_x", "Kb_y", "Kb_z",
     "K2_ax", "K2_ay", "K2_az",
@@ -238,14 +243,12 @@ class AccelParams:
     @property
     def Ta(self) -> NDArray[np.float64]:
         """The installation-error matrix Ta of Eq. (9)."""
-        s = self._theta[6:12]
-        return np.array([[1.0, s[0], s[1]], [s[2], 1.0, s[3]], [s[4], s[5], 1.0]])
+        return _misalignment_matrix(self._theta)
 
     @property
     def symmetric_misalignment(self) -> NDArray[np.float64]:
-        """The observable sums S_axz+S_ayz, S_axy+S_azy, S_ayx+S_azx."""
-        s = self._theta[6:12]
-        return np.array([s[0] + s[2], s[1] + s[4], s[3] + s[5]])
+        """The observable sums S_axz+S_ayz, S_axy+S_azy, S_ayx+S_azx (:data:`SYMMETRIC_NAMES`)."""
+        return np.array([self._theta[i] + self._theta[j] for i, j in SYMMETRIC_PAIRS])
 
     def invariants(self) -> NDArray[np.float64]:
         """The 12 quantities a rotation of the sensor frame leaves unchanged (:data:`INVARIANT_NAMES`):

@@ -9,11 +9,12 @@ import numpy as np
 from ._calibrate import AccelCalibration, calibrate_accelerometer
 from ._log import LogData, StaticIntervals, detect_static
 from ._model import STANDARD_GRAVITY
+from ._params import AccelParams
 
 __all__ = ["calibrate_from_log", "MODELS"]
 
-_S = ("S_axz", "S_axy", "S_ayz", "S_ayx", "S_azy", "S_azx")
-_K2 = ("K2_ax", "K2_ay", "K2_az")
+_S = AccelParams.NAMES[6:12]
+_K2 = AccelParams.NAMES[12:15]
 
 #: The reduced models: held parameters and the number of observable free parameters.
 MODELS: dict[int, dict[str, Any]] = {

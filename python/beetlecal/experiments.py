@@ -45,7 +45,7 @@ from ._model import cost as _cost
 from ._navigation import NavigationResult
 from ._navigation import static_navigation as _static_navigation
 from ._optimize import Bas, Bsas
-from ._params import INVARIANT_NAMES, PAPER_TRUE_PARAMS, AccelParams
+from ._params import INVARIANT_NAMES, PAPER_TRUE_PARAMS, SYMMETRIC_NAMES, AccelParams
 
 __all__ = [
     "AGED_PRESET_DRIFT", "aged_preset", "paper_methods", "PAPER_METHOD_NAMES",
@@ -56,7 +56,6 @@ __all__ = [
 ]
 
 #: Names of the three observable misalignment sums, in ``AccelParams.symmetric_misalignment`` order.
-SYMMETRIC_NAMES = ("S_axz+S_ayz", "S_axy+S_azy", "S_ayx+S_azx")
 
 #: One micro-g in m/s^2 (1e-6 standard gravity, by definition of the unit).
 MICRO_G = 1e-6 * STANDARD_GRAVITY

@@ -13,7 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from ._model import STANDARD_GRAVITY, _covariance, _g, _real, _sym_std, _theta, jacobian
-from ._optimize import Bas, Bsas, OptimizeResult, _seed
+from ._optimize import Bas, Bsas, OptimizeResult, _seed, _wrap_callback
 from ._params import (INVARIANT_NAMES, SYMMETRIC_NAMES, AccelParams, _as_rows, _invariant_jacobian, invariants_of,
                       _brief, _num)
 
@@ -351,13 +351,8 @@ def calibrate_accelerometer(
     data = _as_rows(raw, "raw")
     args, settings, _ = _arguments(g, preset, loss, procedure, gauge, fix, optimizer, rounds, polish)
     noise = _noise(noise)
-    if callback is not None and not callable(callback):
-        raise TypeError(f"callback: got {type(callback).__name__}, expected a callable or None")
+    wrapped = _wrap_callback(callback)
     _warn_free(gauge)
-    wrapped = None
-    if callback is not None:
-        def wrapped(progress: dict) -> Any:
-            return callback(OptimizeResult(progress))
     start = time.perf_counter()
     out = _core.calibrate(data, args, settings, _seed(seed if seed is not None else (optimizer.seed if optimizer else None)), wrapped)
     result = _results(data[None], [out], args, noise, time.perf_counter() - start)[0]

@@ -90,6 +90,19 @@ def _seed(seed: Optional[int]) -> int:
     return int(seed)
 
 
+def _wrap_callback(callback: Any) -> Optional[Callable[[dict], Any]]:
+    """A user's ``callback(OptimizeResult)`` as the core calls it (with a progress dict); None
+    stays None. TypeError for a callback that is not callable."""
+    if callback is None:
+        return None
+    if not callable(callback):
+        raise TypeError(f"callback: got {type(callback).__name__}, expected a callable or None")
+
+    def wrapped(progress: dict) -> Any:
+        return callback(OptimizeResult(progress))
+    return wrapped
+
+
 class _Beetle:
     """What BAS and BSAS share: validated settings, minimize, pickling, repr."""
 
@@ -183,8 +196,7 @@ class _Beetle:
         """
         if not callable(fun):
             raise TypeError(f"fun: got {type(fun).__name__}, expected a callable")
-        if callback is not None and not callable(callback):
-            raise TypeError(f"callback: got {type(callback).__name__}, expected a callable or None")
+        wrapped = _wrap_callback(callback)
         x = _float_vector(x0, "x0")
         lower = upper = None
         if bounds is not None:
@@ -205,10 +217,6 @@ class _Beetle:
             target = float(target)
             if np.isnan(target):
                 raise ValueError("target: got nan, expected None or a number (the run stops once f_best <= target)")
-        wrapped = None
-        if callback is not None:
-            def wrapped(progress: dict) -> Any:
-                return callback(OptimizeResult(progress))
         result = _core.minimize(
             self._method, self._settings, fun, x.tolist(), lower, upper, scale_list,
             bool(vectorized), wrapped, target, _seed(self.seed),

@@ -36,6 +36,10 @@ def test_monte_carlo_refuses_bad_arguments_instead_of_recording_failures() -> No
         ex.monte_carlo(2, methods={"b": {"loss": "l3"}}, progress=False)
     with pytest.raises(ValueError, match="^workers: got 0"):
         ex.monte_carlo(2, methods={"b": {}}, workers=0, progress=False)
+    with pytest.raises(TypeError, match="^seed: got 1.7"):
+        ex.monte_carlo(2, methods={"b": {}}, seed=1.7, progress=False)
+    with pytest.raises(ValueError, match=r"^directions: got an array of shape \(1, 2\)"):
+        ex.monte_carlo(2, methods={"b": {}}, directions=[[1.0, 2.0]], progress=False)
 
 
 def test_monte_carlo_shapes_and_table(small_mc: ex.MonteCarloResult) -> None:

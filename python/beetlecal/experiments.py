@@ -44,8 +44,8 @@ from ._model import STANDARD_GRAVITY, _theta, observability, positions, residual
 from ._model import cost as _cost
 from ._navigation import NavigationResult
 from ._navigation import static_navigation as _static_navigation
-from ._optimize import Bas, Bsas
-from ._params import INVARIANT_NAMES, PAPER_TRUE_PARAMS, SYMMETRIC_NAMES, AccelParams
+from ._optimize import Bas, Bsas, _seed
+from ._params import INVARIANT_NAMES, PAPER_TRUE_PARAMS, SYMMETRIC_NAMES, AccelParams, _as_rows
 
 __all__ = [
     "AGED_PRESET_DRIFT", "aged_preset", "paper_methods", "PAPER_METHOD_NAMES",
@@ -375,10 +375,9 @@ def monte_carlo(
     """
     runs = _check_runs(runs)
     design = _check_design(design)
+    seed = _seed(seed)
     truth_p = AccelParams.from_array(_theta(truth, "truth"))
-    dirs = positions(45.0) if directions is None else np.array(directions, dtype=float)
-    if dirs.ndim != 2 or dirs.shape[1] != 3:
-        raise ValueError(f"directions: got shape {dirs.shape}, expected (n, 3)")
+    dirs = positions(45.0) if directions is None else _as_rows(directions, "directions")
     preset_p = aged_preset(truth_p) if preset is None else AccelParams.from_array(_theta(preset, "preset"))
     methods = paper_methods() if methods is None else {str(k): dict(v) for k, v in methods.items()}
     if not methods:
@@ -388,7 +387,7 @@ def monte_carlo(
         if bad:
             raise ValueError(f"methods[{name!r}]: {sorted(bad)} are set by monte_carlo, remove them")
 
-    data_seeds, opt_seeds = _seeds(int(seed), runs)
+    data_seeds, opt_seeds = _seeds(seed, runs)
     if design == "fresh":
         data = np.stack([simulate_static(truth_p, dirs, g=g, noise=noise, samples=samples, seed=int(s))
                          for s in data_seeds])
@@ -527,11 +526,12 @@ def convergence(
     staged L1 procedure of Sec. 3.4 without polish, ``rounds`` rounds (1: the four panels of
     Fig. 4, 300 iterations each), on the same simulated data set and with the same seed.
     """
+    seed = _seed(seed)
     truth_p = AccelParams.from_array(_theta(truth, "truth"))
-    dirs = positions(45.0) if directions is None else np.array(directions, dtype=float)
+    dirs = positions(45.0) if directions is None else _as_rows(directions, "directions")
     preset_p = aged_preset(truth_p) if preset is None else AccelParams.from_array(_theta(preset, "preset"))
     optimizers = _default_optimizers() if optimizers is None else dict(optimizers)
-    data_seeds, opt_seeds = _seeds(int(seed), 1)
+    data_seeds, opt_seeds = _seeds(seed, 1)
     raw = simulate_static(truth_p, dirs, g=g, noise=noise, seed=int(data_seeds[0]))
     histories: dict[str, dict[str, NDArray[np.float64]]] = {}
     final: dict[str, float] = {}
@@ -644,7 +644,7 @@ def thirty_six_position_check(
     Note the floor: even the true parameters show the noise of the check data itself,
     mean |N(0, noise)| = 0.80 * noise for a single sample per position."""
     truth_p = AccelParams.from_array(_theta(truth, "truth"))
-    dirs = positions(30.0) if directions is None else np.array(directions, dtype=float)
+    dirs = positions(30.0) if directions is None else _as_rows(directions, "directions")
     raw = simulate_static(truth_p, dirs, g=g, noise=noise, samples=samples, seed=seed)
     if isinstance(calibration_or_params, Mapping):
         return {str(k): position_error(v, raw, g) for k, v in calibration_or_params.items()}

@@ -36,6 +36,8 @@ def test_monte_carlo_refuses_bad_arguments_instead_of_recording_failures() -> No
         ex.monte_carlo(2, methods={"b": {"loss": "l3"}}, progress=False)
     with pytest.raises(ValueError, match="^workers: got 0"):
         ex.monte_carlo(2, methods={"b": {}}, workers=0, progress=False)
+    with pytest.raises(TypeError, match="^runs: got '3', expected an integer >= 1"):
+        ex.monte_carlo("3", methods={"b": {}}, progress=False)
     with pytest.raises(TypeError, match="^seed: got 1.7"):
         ex.monte_carlo(2, methods={"b": {}}, seed=1.7, progress=False)
     with pytest.raises(ValueError, match=r"^directions: got an array of shape \(1, 2\)"):

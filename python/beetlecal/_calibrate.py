@@ -14,7 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 from . import _core
 from ._model import STANDARD_GRAVITY, _covariance, _g, _real, _sym_std, _theta, jacobian
 from ._optimize import Bas, Bsas, OptimizeResult, _seed, _wrap_callback
-from ._params import (INVARIANT_NAMES, SYMMETRIC_NAMES, AccelParams, _as_rows, _invariant_jacobian, invariants_of,
+from ._params import (INVARIANT_NAMES, SYMMETRIC_NAMES, AccelParams, _as_rows, _integer, _invariant_jacobian, invariants_of,
                       _brief, _num)
 
 __all__ = ["calibrate_accelerometer", "calibrate_many", "AccelCalibration"]
@@ -234,10 +234,7 @@ def _arguments(g: float, preset: Any, loss: str, procedure: str, gauge: str, fix
         if not isinstance(name, str) or name not in AccelParams.NAMES:
             raise ValueError(f"fix: got unknown name {_brief(name)}, expected names among {', '.join(AccelParams.NAMES)}")
     if rounds is not None:
-        if isinstance(rounds, (bool, np.bool_)) or not isinstance(rounds, (int, np.integer)):
-            raise TypeError(f"rounds: got {_brief(rounds)}, expected None or an integer >= 1")
-        if rounds < 1:
-            raise ValueError(f"rounds: got {int(rounds)}, expected None or an integer >= 1")
+        rounds = _integer(rounds, "rounds", 1, "None or an integer >= 1")
     args = dict(
         g=_g(g), preset=_preset_theta(preset), loss=_check_choice("loss", loss, ("l1", "l2")),
         procedure=_check_choice("procedure", procedure, ("joint", "staged")),
@@ -407,10 +404,7 @@ def _calibrate_batch(raw_batch: ArrayLike, seeds: Optional[Sequence[int]], seed:
         seeds = [int(s) for s in rng.integers(0, 2**63, size=batch.shape[0])]
     seeds = [_seed(s) for s in seeds]
     if workers is not None:
-        if isinstance(workers, (bool, np.bool_)) or not isinstance(workers, (int, np.integer)):
-            raise TypeError(f"workers: got {_brief(workers)}, expected None or an integer >= 1")
-        if workers < 1:
-            raise ValueError(f"workers: got {int(workers)}, expected None or an integer >= 1")
+        workers = _integer(workers, "workers", 1, "None or an integer >= 1")
     given = {**defaults, **kwargs}
     noise = _noise(given.pop("noise"))
     args, settings, _ = _arguments(**given)

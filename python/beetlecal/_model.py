@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from ._optimize import _seed
-from ._params import (INVARIANT_NAMES, SYMMETRIC_NAMES, SYMMETRIC_PAIRS, AccelParams, _as_rows, _brief,
+from ._params import (INVARIANT_NAMES, SYMMETRIC_NAMES, SYMMETRIC_PAIRS, AccelParams, _as_rows, _brief, _integer,
                       _invariant_jacobian, _num, invariants_of)
 
 __all__ = [
@@ -78,10 +78,7 @@ def simulate_static(params: ParamsLike, directions: ArrayLike, *, g: float = STA
     ``samples > 1`` (at most 10**7) averages that many samples per position, as a static interval
     of a recording does. Seeded and repeatable; ``seed=None`` draws a fresh seed.
     """
-    if isinstance(samples, (bool, np.bool_)) or not isinstance(samples, (int, np.integer)):
-        raise TypeError(f"samples: got {_brief(samples)}, expected an integer >= 1")
-    if samples < 1:
-        raise ValueError(f"samples: got {int(samples)}, expected an integer >= 1")
+    samples = _integer(samples, "samples", 1, "an integer >= 1")
     if samples > MAX_SAMPLES:
         raise ValueError(f"samples: got {int(samples)}, expected an integer in [1, 10**7] (samples averaged per position)")
     noise_f = _real(noise, "noise", "a finite noise >= 0 (units of g)")

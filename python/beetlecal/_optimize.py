@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
+from ._params import _integer
 
 __all__ = ["Bas", "Bsas", "OptimizeResult"]
 
@@ -112,15 +113,11 @@ class _Beetle:
     def __init__(self, **settings: Any) -> None:
         for key in ("max_iter", "beetles", "n_st"):
             if key in settings:
-                value = settings[key]
                 least = 1 if key == "beetles" else 0
-                if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-                    raise TypeError(f"{key}: got {value!r}, expected an integer >= {least}")
-                if value < least:
-                    raise ValueError(f"{key}: got {value!r}, expected an integer >= {least}")
+                value = _integer(settings[key], key, least, f"an integer >= {least}")
                 if value >= 2**64:  # the core counts in 64 bits
-                    raise ValueError(f"{key}: got {int(value)}, expected an integer in [{least}, 2**64)")
-                settings[key] = int(value)
+                    raise ValueError(f"{key}: got {value}, expected an integer in [{least}, 2**64)")
+                settings[key] = value
         for key, value in settings.items():
             if key not in ("max_iter", "beetles", "n_st", "seed"):
                 if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):

@@ -109,6 +109,16 @@ def _brief(value: Any, limit: int = 60) -> str:
     return text if text and len(text) <= limit else type(value).__name__
 
 
+def _integer(value: Any, name: str, least: int, expected: str) -> int:
+    """``int(value)`` for an integer (not a bool) >= ``least``: otherwise TypeError (not an
+    integer) or ValueError (too small), both saying ``expected``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"{name}: got {_brief(value)}, expected {expected}")
+    if value < least:
+        raise ValueError(f"{name}: got {int(value)}, expected {expected}")
+    return int(value)
+
+
 def _as_rows(value: ArrayLike, name: str) -> NDArray[np.float64]:
     """An (n, 3) float64 copy of ``value``; a single row (3,) is accepted as (1, 3)."""
     try:

@@ -45,7 +45,7 @@ from ._model import cost as _cost
 from ._navigation import NavigationResult
 from ._navigation import static_navigation as _static_navigation
 from ._optimize import Bas, Bsas, _seed
-from ._params import INVARIANT_NAMES, PAPER_TRUE_PARAMS, SYMMETRIC_NAMES, AccelParams, _as_rows
+from ._params import INVARIANT_NAMES, PAPER_TRUE_PARAMS, SYMMETRIC_NAMES, AccelParams, _as_rows, _integer
 
 __all__ = [
     "AGED_PRESET_DRIFT", "aged_preset", "paper_methods", "PAPER_METHOD_NAMES",
@@ -303,9 +303,7 @@ def _check_design(design: str) -> str:
 
 
 def _check_runs(runs: Any) -> int:
-    if isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or runs < 1:
-        raise ValueError(f"runs: got {runs!r}, expected an integer >= 1")
-    return int(runs)
+    return _integer(runs, "runs", 1, "an integer >= 1")
 
 
 def _seeds(seed: int, runs: int) -> tuple[NDArray[Any], NDArray[Any]]:

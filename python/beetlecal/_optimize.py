@@ -19,7 +19,20 @@ from ._params import _integer
 __all__ = ["Bas", "Bsas", "OptimizeResult"]
 
 
-class OptimizeResult(dict):
+class _AttrDict(dict):
+    """A dict whose keys are also attributes (the results of scipy.optimize, and ours)."""
+
+    def __getattr__(self, name: str) -> Any:
+        try:
+            return self[name]
+        except KeyError as exc:
+            raise AttributeError(name) from exc
+
+    def __dir__(self) -> list[str]:
+        return list(self.keys())
+
+
+class OptimizeResult(_AttrDict):
     """The result of a minimisation, with scipy's names.
 
     Attributes
@@ -43,12 +56,6 @@ class OptimizeResult(dict):
         Best cost after each iteration, f(x0) first (length nit + 1), non-increasing.
     """
 
-    def __getattr__(self, name: str) -> Any:
-        try:
-            return self[name]
-        except KeyError as exc:
-            raise AttributeError(name) from exc
-
     __setattr__ = dict.__setitem__  # type: ignore[assignment]
     __delattr__ = dict.__delitem__  # type: ignore[assignment]
 
@@ -61,9 +68,6 @@ class OptimizeResult(dict):
             text = np.array2string(value, threshold=8, precision=6) if isinstance(value, np.ndarray) else repr(value)
             lines.append(f"{key.rjust(width)}: {text}")
         return "\n".join(lines)
-
-    def __dir__(self) -> list[str]:
-        return list(self.keys())
 
     def __reduce__(self) -> tuple:
         return (OptimizeResult, (dict(self),))

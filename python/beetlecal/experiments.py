@@ -44,7 +44,7 @@ from ._model import STANDARD_GRAVITY, _theta, observability, positions, residual
 from ._model import cost as _cost
 from ._navigation import NavigationResult
 from ._navigation import static_navigation as _static_navigation
-from ._optimize import Bas, Bsas, _seed
+from ._optimize import Bas, Bsas, _AttrDict, _seed
 from ._params import INVARIANT_NAMES, PAPER_TRUE_PARAMS, SYMMETRIC_NAMES, AccelParams, _as_rows, _integer
 
 __all__ = [
@@ -187,7 +187,7 @@ def _bar(show: bool, total: int, desc: str) -> Any:
 # Monte Carlo (Table 3)
 # --------------------------------------------------------------------------------------------
 
-class MonteCarloResult(dict):
+class MonteCarloResult(_AttrDict):
     """The result of :func:`monte_carlo`: a dict with attribute access.
 
     Keys
@@ -217,15 +217,6 @@ class MonteCarloResult(dict):
     population SD of the runs); RMSE = sqrt(mean((estimate - truth)^2)). With ddof=0 the
     identity RMSE^2 = bias^2 + SD^2 holds exactly.
     """
-
-    def __getattr__(self, name: str) -> Any:
-        try:
-            return self[name]
-        except KeyError as exc:
-            raise AttributeError(name) from exc
-
-    def __dir__(self) -> list[str]:
-        return list(self.keys())
 
     @property
     def method_names(self) -> list[str]:
@@ -488,7 +479,7 @@ def _default_optimizers() -> dict[str, Union[Bas, Bsas]]:
     return {"BAS": Bas(), "BSAS": Bsas()}
 
 
-class ConvergenceResult(dict):
+class ConvergenceResult(_AttrDict):
     """The result of :func:`convergence`: a dict with attribute access.
 
     Keys: ``raw`` (n, 3) the data set; ``preset``, ``truth`` (AccelParams); ``histories``
@@ -497,12 +488,6 @@ class ConvergenceResult(dict):
     ``calibrations`` {label: AccelCalibration}; ``cost_at_truth``: the L1 cost of the truth on
     this data set (the noise floor a search can go just below, never far below).
     """
-
-    def __getattr__(self, name: str) -> Any:
-        try:
-            return self[name]
-        except KeyError as exc:
-            raise AttributeError(name) from exc
 
 
 def convergence(

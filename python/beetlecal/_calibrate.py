@@ -202,11 +202,10 @@ def _preset_theta(preset: Any) -> Optional[list[float]]:
     if preset is None:
         return None
     theta = _theta(preset, "preset")
-    if not np.all(np.isfinite(theta)):
-        raise ValueError(f"preset: got {theta.tolist()}, expected finite values")
-    zero = [AccelParams.NAMES[j] for j in range(3) if theta[j] == 0.0]
-    if zero:
-        raise ValueError(f"preset: scale factor {', '.join(zero)} is 0, expected non-zero scale factors")
+    try:
+        AccelParams.from_array(theta)  # the parameters' own checks, the preset named in front
+    except ValueError as exc:
+        raise ValueError(f"preset: {exc}") from None
     return theta.tolist()
 
 

@@ -278,6 +278,8 @@ def test_plots_draw(small_mc: ex.MonteCarloResult) -> None:
 
     from beetlecal import plot
 
+    # The paper= overlays below are arbitrary values of the right shape: this test checks that
+    # each figure draws, not what it shows.
     conv = ex.convergence(seed=1)
     pe = ex.thirty_six_position_check(TRUTH, {"truth": TRUTH, "aged": ex.aged_preset()})
     nav = {"aged": ex.static_navigation(TRUTH, ex.aged_preset(), hours=1.0, dt=30.0)}

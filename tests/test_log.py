@@ -587,6 +587,8 @@ def test_load_errors(tmp_path: Path) -> None:
 # real recordings
 # --------------------------------------------------------------------------------------
 
+#: Distinct orientations per session, as shared/data/README.md counts them ("roughly 39, 27 and
+#: 23"); the detector must find them to within 30 %.
 ROS_EXPECTED = {"data2": 39, "data3": 27, "data4": 23}
 
 

@@ -352,7 +352,9 @@ def test_paper_scenario_report(capsys):
 
     cal = rows[((0.0, 0.0, 0.0), False, "calibration only")]
     gyr = rows[((0.0, 0.0, 0.0), False, "+ gyro 0.01 deg/h")]
-    # Calibration errors of Cramer-Rao size give ~0.1 nmi: far below Table 6.
+    # Calibration errors of Cramer-Rao size give ~0.1 nmi (0.109 when this was written, printed
+    # above): far below Table 6. The windows are a factor ~5 about those values, and put the
+    # gyro case within a factor ~3 of Table 6's max 3.03 and mean 1.76 nmi (4.79, 2.33 here).
     assert 0.02 < cal.max_error_nmi < 0.5
     # Gyro drift of the paper's class gives errors of the Table 6 order.
     assert 1.0 < gyr.max_error_nmi < 10.0

@@ -630,7 +630,7 @@ def _cal_summary(c: bc.AccelCalibration) -> tuple:
     return (c.x, c.cost, c.residuals, c.nfev, c.std)
 
 
-# target name -> (base float64 array, ndim for DataFrames, call(array) -> comparable summary)
+# target name -> (base float64 array, call(array) -> comparable summary)
 TARGETS: dict[str, tuple[np.ndarray, Callable[[Any], Any]]] = {
     "AccelParams.forward(A)": (G * D * 1.5, lambda a: P.forward(a)),
     "AccelParams.inverse(N)": (N, lambda n: P.inverse(n)),
@@ -676,12 +676,12 @@ def _same(a: Any, b: Any) -> bool:
     return bool(a == b)
 
 
-@pytest.mark.parametrize("layout", list(LAYOUTS))
-@pytest.mark.parametrize("target", list(TARGETS))
+@pytest.mark.parametrize(("target", "layout"), [
+    (target, layout) for target, (base, _) in TARGETS.items() for layout in LAYOUTS
+    if layout != "dataframe" or base.ndim == 2  # a DataFrame is two-dimensional
+])
 def test_every_layout_and_dtype_gives_the_float64_result(target: str, layout: str) -> None:
     base, call = TARGETS[target]
-    if layout == "dataframe" and base.ndim != 2:
-        pytest.skip("a DataFrame is two-dimensional")
     given, reference = LAYOUTS[layout](base)
     before = copy.deepcopy(given)
     writeable = getattr(getattr(given, "flags", None), "writeable", None)

@@ -957,7 +957,13 @@ fn bas_shrinks_every_iteration() {
 // ------------------------------------------------------------------------------------ properties
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
+    // Repeatable, as the fuzz tests: a fixed seed and no failure files written into src/.
+    #![proptest_config(ProptestConfig {
+        cases: 32,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x5EED_BEE7),
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn any_run_keeps_its_invariants(

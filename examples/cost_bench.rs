@@ -21,33 +21,34 @@
 //!
 //! # Floating-point operations per evaluation, counted from the code
 //!
-//! Useful arithmetic only (a sum of three products is 3 mul + 2 add; loads, compares, `abs`
-//! and `is_finite` are not counted). `model::cost` takes the rows in groups through
-//! `Sensor::norms_of_lanes` (eight at a time for a linear sensor, four otherwise) and the last
-//! n mod 4 rows through the per-row `Sensor::inverse`. The work per row does not depend on the
-//! group's size; the replica below counts it in groups of four.
+//! Useful arithmetic only (a sum of three products is 3 mul + 2 add; loads, shuffles, compares,
+//! `abs` and `is_finite` are not counted). `model::cost` takes the rows in groups of four
+//! through `Sensor::norms_of_groups` (six groups at a time, then one) and the last n mod 4
+//! rows through the per-row `Sensor::inverse`. The work per row does not depend on how many
+//! groups go together; the replica below counts it group by group.
 //!
-//! `norms_of_lanes`, per group of four rows:
+//! `norms_of_groups`, per group of four rows:
 //!
-//! | step                                              | mul | add/sub | sqrt |
-//! |---------------------------------------------------|-----|---------|------|
-//! | `linear = raw - kb` (4 lanes)                     |     |   12    |      |
-//! | `a = m_inv * linear` (4 lanes)                    | 36  |   24    |      |
-//! | per lane-sweep: `q = linear - k2 a a`             |  6  |    3    |      |
-//! | per lane-sweep: `next = m_inv q`                  |  9  |    6    |      |
-//! | per lane-sweep: `change = sum (next - a)^2`       |  3  |    5    |      |
-//! | per lane-sweep: `poison += 0 * change`            |  1  |    1    |      |
-//! | per lane test: `|a|^2`, `TOL^2 |a|^2`, `4 c`      |  5  |    2    |      |
-//! | per lane test where `4 c <= p`: `4 c c`, `tol p`  |  2  |         |      |
-//! | per lane: `sqrt`, `norm - g`, `total += |e|`      |     |    2    |  1   |
+//! | step                                                      | mul | add/sub | sqrt |
+//! |-----------------------------------------------------------|-----|---------|------|
+//! | `linear = raw - kb` (4 lanes)                             |     |   12    |      |
+//! | `a = m_inv * linear` (4 lanes)                            | 36  |   24    |      |
+//! | per lane-sweep: `q = linear - k2 a a`                     |  6  |    3    |      |
+//! | per lane-sweep: `next = m_inv q`                          |  9  |    6    |      |
+//! | per lane-sweep: `change = sum (next - a)^2`               |  3  |    5    |      |
+//! | test after the third sweep, 4 lanes: `|a|^2`, `TOL^2 |a|^2`, `4 c`, `4 c c`, `tol p` | 28 | 8 | |
+//! | per later test of an open lane: `|a|^2`, `TOL^2 |a|^2`, `4 c` |  5  |    2    |      |
+//! | ... where `4 c <= p`: `4 c c`, `tol p`                    |  2  |         |      |
+//! | per lane: `sqrt`, `norm - g`, its partial sum            |     |    2    |  1   |
+//! | per evaluation: the four partial sums added               |     |    3    |      |
 //!
 //! With K2 = 0 (every stage before K2 is searched, from a preset without K2) there is no
 //! sweep: 72 + 4 (5 + 2) flops and 4 sqrt per group, 25 flops per row. Otherwise three
-//! lane-sweeps, the test, and, if a lane has not stopped, more sweeps of all four lanes (at
-//! most 8 in all) with the test on each open lane; a lane that does not stop goes to Newton.
-//! At Table 1 every lane stops after three sweeps and passes the ratio test there:
-//! 72 + 3 * 4 * 34 + 4 * (9 + 2) = 524 flops per group, 131 per row, 3144 flops and 24 sqrt per
-//! evaluation of 24 positions.
+//! lane-sweeps and the test of all four lanes; if a lane has not stopped, more sweeps of all
+//! four lanes (at most 8 in all) with the test on each open lane (and its square root where it
+//! stops); a lane that does not stop goes to Newton. At Table 1 every lane stops after three
+//! sweeps: 80 + 36 + 3 * 4 * 32 = 500 flops per group, 3003 flops and 24 sqrt per evaluation
+//! of 24 positions.
 //!
 //! `Sensor::inverse`, per row, with `s` sweeps: `linear = n - kb` 3, `a = m_inv linear` 15;
 //! per sweep `a .* a`, `k2 .* _`, `linear - _` 9, `m_inv _` 15, `next - a` 3, `|next-a|^2` and
@@ -435,10 +436,12 @@ struct Work {
     newton_iterations: usize,
     /// Sweeps whose ratio test 4 c_k <= c_(k-1) passed (two more flops for the error test).
     ratio_tests: usize,
-    /// Groups of four rows through `norms_of_lanes`, their lane-sweeps, the lane tests, the
-    /// lanes swept past the third sweep, and the lanes that stopped there (one sqrt each).
+    /// Groups of four rows through `norms_of_groups`, their lane-sweeps, their tests after
+    /// the third sweep (in lanes, all four at once), the tests of single lanes after later
+    /// sweeps, the lanes swept past the third sweep, and the lanes' square roots.
     groups: usize,
     lane_sweeps: usize,
+    first_tests: usize,
     lane_tests: usize,
     continued_lanes: usize,
     lane_sqrts: usize,
@@ -470,6 +473,7 @@ impl Work {
         self.ratio_tests += other.ratio_tests;
         self.groups += other.groups;
         self.lane_sweeps += other.lane_sweeps;
+        self.first_tests += other.first_tests;
         self.lane_tests += other.lane_tests;
         self.linear_norms += other.linear_norms;
         self.continued_lanes += other.continued_lanes;
@@ -591,9 +595,10 @@ impl Replica {
         None
     }
 
-    /// `Sensor::norms_of_lanes`, lane by lane with the same arithmetic: the sweeps of all four
-    /// lanes together while one of them is open, each lane's |A| taken where it stops; NaN
-    /// where the model cannot be inverted.
+    /// `Sensor::norms_of_groups` for one group of four rows, lane by lane with the same
+    /// arithmetic: the first guesses and their four square roots, or three sweeps of all four
+    /// lanes, the test of all four, and more sweeps of all four while one lane is open, each
+    /// lane's |A| taken where it stops; NaN where the model cannot be inverted.
     fn norms_of_four(&self, raw: &[f64], work: &mut Work) -> [f64; 4] {
         work.groups += 1;
         let row = |l: usize| Vector3::new(raw[3 * l], raw[3 * l + 1], raw[3 * l + 2]);
@@ -604,6 +609,8 @@ impl Replica {
             self.newton(&row(l), start, work)
                 .map_or(f64::NAN, |a| a.norm())
         };
+        // Every lane's square root is taken once, where the lanes stop or are tested.
+        work.lane_sqrts += 4;
         if self.linear {
             for l in 0..4 {
                 work.linear_norms += 1;
@@ -614,7 +621,6 @@ impl Replica {
                     newton_norm(l, a[l], work)
                 };
             }
-            work.lane_sqrts += 4;
             return norms;
         }
         let mut change = [0.0; 4];
@@ -633,19 +639,29 @@ impl Replica {
                 a[l] = next;
                 broke[l] |= !change[l].is_finite();
             }
+            if sweep == FIRST_TEST {
+                // In lanes, without branches: the whole test for all four.
+                work.first_tests += 1;
+            }
             if sweep >= FIRST_TEST {
                 for l in 0..4 {
                     if !open[l] {
                         continue;
                     }
-                    work.lane_tests += 1;
+                    let mut counted = Work::default();
                     if broke[l] {
                         open[l] = false;
                         norms[l] = newton_norm(l, self.m_inv * linear[l], work);
-                    } else if stops(change[l], previous[l], a[l].norm_squared(), work) {
+                    } else if stops(change[l], previous[l], a[l].norm_squared(), &mut counted) {
                         open[l] = false;
-                        work.lane_sqrts += 1;
+                        if sweep > FIRST_TEST {
+                            work.lane_sqrts += 1;
+                        }
                         norms[l] = a[l].norm();
+                    }
+                    if sweep > FIRST_TEST {
+                        work.lane_tests += 1;
+                        work.ratio_tests += counted.ratio_tests;
                     }
                 }
                 if open == [false; 4] {
@@ -659,32 +675,35 @@ impl Replica {
         norms
     }
 
-    /// `model::cost`: rows four at a time, the last n mod 4 through the per-row inverse.
+    /// `model::cost`: rows four at a time, their terms in four partial sums, the last n mod 4
+    /// through the per-row inverse and summed in turn (`model::total_cost`'s order).
     fn cost(&self, raw: &[f64], work: &mut Work) -> f64 {
         let n = raw.len() / 3;
         work.rows += n;
-        let mut total = 0.0;
+        let mut sums = [0.0; 4];
         for start in (0..n - n % 4).step_by(4) {
-            for norm in self.norms_of_four(&raw[3 * start..3 * start + 12], work) {
+            let norms = self.norms_of_four(&raw[3 * start..3 * start + 12], work);
+            for (sum, norm) in sums.iter_mut().zip(norms) {
                 if norm.is_nan() {
                     work.failed = true;
                     return f64::INFINITY;
                 }
-                total += (norm - G).abs();
+                *sum += (norm - G).abs();
             }
         }
+        let mut tail = 0.0;
         for i in n - n % 4..n {
             work.positions += 1;
             let r = &raw[3 * i..3 * i + 3];
             match self.inverse(&Vector3::new(r[0], r[1], r[2]), work) {
-                Some(a) => total += (a.norm() - G).abs(),
+                Some(a) => tail += (a.norm() - G).abs(),
                 None => {
                     work.failed = true;
                     return f64::INFINITY;
                 }
             }
         }
-        total
+        (sums[0] + sums[2]) + (sums[1] + sums[3]) + tail
     }
 }
 
@@ -707,15 +726,16 @@ fn library_cost(theta: &[f64; N_PARAMS], raw: &[f64]) -> f64 {
 
 /// Flops of one evaluation counted from the code (see the module docs).
 fn flops(work: &Work) -> f64 {
-    // Rows through the per-row inverse, and groups through norms_of_lanes (module docs).
+    // Rows through the per-row inverse, and groups through norms_of_groups (module docs).
     let inverse = 25.0 * work.positions as f64
         + 39.0 * work.sweeps as f64
         + 2.0 * work.ratio_tests as f64
-        + 72.0 * work.groups as f64
-        + 34.0 * work.lane_sweeps as f64
+        + 80.0 * work.groups as f64
+        + 32.0 * work.lane_sweeps as f64
+        + 36.0 * work.first_tests as f64
         + 7.0 * work.lane_tests as f64
         + 5.0 * work.linear_norms as f64
-        + 2.0 * work.lane_sqrts as f64;
+        + if work.groups > 0 { 3.0 } else { 0.0 };
     // A Newton iteration: forward (21), - n (3), the Jacobian (3 mul + 9 add), a 3x3 LU with
     // partial pivoting and its solve (~ 14 mul/add + 3 div + 15), a -= delta (3), three norms
     // (15) and a mul: about 85; the 8 failed sweeps before it are already in `sweeps`.

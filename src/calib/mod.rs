@@ -299,9 +299,7 @@ pub fn calibrate(
         theta,
         preset: preset.0,
         // The cost's own sum of the residuals' terms (the model's tests hold the two equal).
-        cost: residuals
-            .iter()
-            .fold(0.0, |total, &e| total + settings.loss.term(e)),
+        cost: crate::model::total_cost(&residuals, settings.loss),
         residuals,
         basis: observable,
         stages: run.stages,

@@ -1,5 +1,8 @@
 //! The residuals e_i = |A_i| - g (Eq. 12), the cost (Eq. 13 and its L2 twin) and their Jacobian.
 
+#[cfg(target_arch = "x86_64")]
+use super::lanes::Avx2;
+use super::lanes::{Lanes4, Portable};
 use super::params::N_PARAMS;
 use super::sensor::Sensor;
 use crate::error::{Error, Result, Shown};
@@ -57,43 +60,49 @@ pub(crate) fn row(raw: &[f64], i: usize) -> Vector3<f64> {
     Vector3::new(raw[3 * i], raw[3 * i + 1], raw[3 * i + 2])
 }
 
-/// Rows per lane group of a linear sensor (K2 = 0): with no sweep to wait for, eight rows in
-/// flight beat four (measured: 114 -> 88 ns per evaluation of 24 rows). A sensor with K2 keeps
-/// groups of four: with eight, one slow row makes seven others sweep on, and the registers
-/// run out (measured slower).
-const LINEAR_LANES: usize = 8;
+/// Groups of four rows that go through [`Sensor::norms_of_groups`] together, so that their
+/// chains of dependent sweeps overlap: six, the 24 positions of Sec. 3.3 at once (measured
+/// against two and three: 130 and 133 ns per evaluation at Table 1, against 115).
+const GROUPS: usize = 6;
 
-/// Calls `visit(i, |A_i|)` for each raw row N_i (row-major, n x 3), `None` where the model
-/// cannot be inverted. Rows go in groups through [`Sensor::norms_of_lanes`] (of eight for a
-/// linear sensor, then of four), the last n mod 4 through [`Sensor::inverse`]. The one place
-/// that turns raw rows into norms, so that residuals and cost agree to the last bit.
+/// |A_i| of raw rows, NaN where the model cannot be inverted: four rows from row `i` on, or
+/// one.
+enum Norms {
+    Group(usize, [f64; 4]),
+    Row(usize, f64),
+}
+
+/// Calls `visit` with |A_i| of each raw row N_i (row-major, n x 3): in [`Norms::Group`]s while
+/// whole groups of four remain, which go through [`Sensor::norms_of_groups`] in lanes of `V`
+/// ([`GROUPS`] groups at a time, then one), then the last n mod 4 rows through
+/// [`Sensor::inverse`]. The one place that turns raw rows into norms, so that residuals and
+/// cost agree to the last bit.
 #[inline(always)]
-fn for_each_norm(sensor: &Sensor, raw: &[f64], mut visit: impl FnMut(usize, Option<f64>)) {
-    let mut start = 0;
-    if sensor.is_linear() {
-        start = groups_of::<LINEAR_LANES>(sensor, raw, start, &mut visit);
-    }
-    start = groups_of::<4>(sensor, raw, start, &mut visit);
+fn for_each_norm<V: Lanes4>(sensor: &Sensor, raw: &[f64], mut visit: impl FnMut(Norms)) {
+    let mut start = groups_of::<V, GROUPS>(sensor, raw, 0, &mut visit);
+    start = groups_of::<V, 1>(sensor, raw, start, &mut visit);
     for i in start..raw.len() / 3 {
-        visit(i, sensor.inverse(&row(raw, i)).map(|a| a.norm()));
+        let norm = sensor.inverse(&row(raw, i)).map_or(f64::NAN, |a| a.norm());
+        visit(Norms::Row(i, norm));
     }
 }
 
-/// [`for_each_norm`]'s groups of L rows from row `start` on, as long as whole groups remain;
-/// returns the first row left.
+/// [`for_each_norm`]'s batches of G groups of four rows from row `start` on, as long as whole
+/// batches remain; returns the first row left.
 #[inline(always)]
-fn groups_of<const L: usize>(
+fn groups_of<V: Lanes4, const G: usize>(
     sensor: &Sensor,
     raw: &[f64],
     mut start: usize,
-    visit: &mut impl FnMut(usize, Option<f64>),
+    visit: &mut impl FnMut(Norms),
 ) -> usize {
-    while start + L <= raw.len() / 3 {
-        let norms = sensor.norms_of_lanes::<L>(&raw[3 * start..3 * (start + L)]);
-        for (l, &norm) in norms.iter().enumerate() {
-            visit(start + l, (!norm.is_nan()).then_some(norm));
+    let rows = 4 * G;
+    while start + rows <= raw.len() / 3 {
+        let norms = sensor.norms_of_groups::<V, G>(&raw[3 * start..3 * (start + rows)]);
+        for (k, &norms) in norms.iter().enumerate() {
+            visit(Norms::Group(start + 4 * k, norms));
         }
-        start += L;
+        start += rows;
     }
     start
 }
@@ -102,9 +111,42 @@ fn groups_of<const L: usize>(
 /// inverted.
 #[inline]
 pub fn residuals_into(sensor: &Sensor, raw: &[f64], g: f64, out: &mut [f64]) {
-    for_each_norm(sensor, raw, |i, norm| {
-        out[i] = norm.map_or(f64::NAN, |a| a - g)
+    for_each_norm::<Portable>(sensor, raw, |norms| match norms {
+        Norms::Group(i, norms) => {
+            for (e, norm) in out[i..i + 4].iter_mut().zip(norms) {
+                *e = norm - g;
+            }
+        }
+        Norms::Row(i, norm) => out[i] = norm - g,
     });
+}
+
+/// The cost of residuals `e` as [`cost`] sums it, to the bit: four partial sums of the terms
+/// (sum l holds rows l, l + 4, ... of the whole groups of four), added as (s0 + s2) + (s1 + s3),
+/// plus the sum of the last n mod 4 terms in turn; +inf if any residual is NaN (a row the model cannot
+/// invert). Summed in lanes, the cost need not wait for n dependent additions.
+pub fn total_cost(e: &[f64], loss: Loss) -> f64 {
+    let grouped = e.len() / 4 * 4;
+    let mut sums = [0.0; 4];
+    for group in e[..grouped].chunks_exact(4) {
+        for l in 0..4 {
+            sums[l] += loss.term(group[l]);
+        }
+    }
+    let tail = e[grouped..]
+        .iter()
+        .fold(0.0, |tail, &e| tail + loss.term(e));
+    not_nan_or_infinite((sums[0] + sums[2]) + (sums[1] + sums[3]) + tail)
+}
+
+/// A cost that is NaN came from a row the model cannot invert: +inf, the optimizers' "refused".
+#[inline(always)]
+fn not_nan_or_infinite(total: f64) -> f64 {
+    if total.is_nan() {
+        f64::INFINITY
+    } else {
+        total
+    }
 }
 
 /// Eq. (10) row by row: raw outputs N (n x 3) for specific forces `a` (n x 3); an error names
@@ -179,22 +221,33 @@ pub fn cost(sensor: &Sensor, raw: &[f64], g: f64, loss: Loss) -> f64 {
         // SAFETY: the processor has just been found to support AVX2.
         return unsafe { cost_avx2(sensor, raw, g, loss) };
     }
-    cost_portable(sensor, raw, g, loss)
+    cost_in::<Portable>(sensor, raw, g, loss)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn cost_avx2(sensor: &Sensor, raw: &[f64], g: f64, loss: Loss) -> f64 {
-    cost_portable(sensor, raw, g, loss)
+    cost_in::<Avx2>(sensor, raw, g, loss)
 }
 
 #[inline(always)]
-fn cost_portable(sensor: &Sensor, raw: &[f64], g: f64, loss: Loss) -> f64 {
-    let mut total = 0.0;
-    for_each_norm(sensor, raw, |_, norm| {
-        total += norm.map_or(f64::INFINITY, |a| loss.term(a - g));
+fn cost_in<V: Lanes4>(sensor: &Sensor, raw: &[f64], g: f64, loss: Loss) -> f64 {
+    let gravity = V::splat(g);
+    let mut sums = V::splat(0.0);
+    let mut tail = 0.0;
+    // A NaN norm makes a NaN term and a NaN total, whatever else: the cost is +inf then.
+    for_each_norm::<V>(sensor, raw, |norms| match norms {
+        Norms::Group(_, norms) => {
+            let e = V::load(norms).sub(gravity);
+            let term = match loss {
+                Loss::L1 => e.abs(),
+                Loss::L2 => e.mul(e),
+            };
+            sums = sums.add(term);
+        }
+        Norms::Row(_, norm) => tail += loss.term(norm - g),
     });
-    total
+    not_nan_or_infinite(sums.sum() + tail)
 }
 
 /// The n x 15 Jacobian d e_i / d theta (row-major) and the residuals, both at `sensor`.

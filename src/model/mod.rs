@@ -4,12 +4,14 @@
 
 pub(crate) mod cost;
 mod design;
+mod lanes;
 mod params;
 mod sensor;
 
 pub(crate) use cost::check_rows;
 pub use cost::{
-    check_g, checked_cost, cost, forward_rows, inverse_rows, jacobian, residuals, Loss, MAX_GRAVITY,
+    check_g, checked_cost, cost, forward_rows, inverse_rows, jacobian, residuals, total_cost, Loss,
+    MAX_GRAVITY,
 };
 pub use design::{positions, simulate_static, SimulationSettings};
 pub use params::{Params, NAMES, N_PARAMS, PAPER_TABLE_1};

@@ -1,6 +1,7 @@
 //! The model prepared for fast repeated evaluation: forward (Eq. 10) and exact inverse.
 
 use super::cost::row;
+use super::lanes::Lanes4;
 use super::params::{Params, MISALIGNMENT_CELLS};
 use crate::error::{Error, Result, Shown};
 use nalgebra::{Matrix3, Vector3};
@@ -142,89 +143,104 @@ impl Sensor {
         self.newton(n, self.m_inv * (n - self.kb))
     }
 
-    /// |A| for L raw rows at once (`raw` holds their 3 L values), NaN where the model cannot
-    /// be inverted: [`Sensor::inverse`] run in L lanes, giving the same bits whatever L. The
-    /// first [`FIRST_TEST`] sweeps and their test have no branches, so that the compiler
-    /// vectorises them (four lanes are one AVX2 register); the rare lanes still moving after
-    /// them go on in [`Sensor::finish_lanes`].
+    /// |A| for G groups of four raw rows (`raw` holds their 12 G values), NaN where the model
+    /// cannot be inverted: [`Sensor::inverse`] run in lanes of `V`, giving its bits. Each step
+    /// runs over all G groups before the next, so that the processor overlaps G independent
+    /// chains of dependent operations; the first [`FIRST_TEST`] sweeps and their test have no
+    /// branches. The rare lanes still moving after them go on in [`Sensor::finish_lanes`].
     #[inline(always)]
-    pub fn norms_of_lanes<const L: usize>(&self, raw: &[f64]) -> [f64; L] {
-        // Structure of arrays, one [f64; L] per component, plain loops over the lanes: each
-        // loop is one packed operation for the vectoriser.
-        let m: [[f64; 3]; 3] = std::array::from_fn(|r| std::array::from_fn(|c| self.m_inv[(r, c)]));
-        let (kb, k2) = (self.kb, self.k2);
-        let mut linear = [[0.0; L]; 3];
-        for c in 0..3 {
-            for l in 0..L {
-                linear[c][l] = raw[3 * l + c] - kb[c];
-            }
-        }
-        let mut a = [[0.0; L]; 3];
-        for r in 0..3 {
-            for l in 0..L {
-                a[r][l] = m[r][0] * linear[0][l] + m[r][1] * linear[1][l] + m[r][2] * linear[2][l];
-            }
+    pub(crate) fn norms_of_groups<V: Lanes4, const G: usize>(&self, raw: &[f64]) -> [[f64; 4]; G] {
+        // (No `array::from_fn` here: it is not inlined, and AVX2 instructions cannot be
+        // inlined into it.)
+        let row = |r: usize| splat(&self.m_inv.row(r).transpose());
+        let m = [row(0), row(1), row(2)];
+        let kb = splat(&self.kb);
+        // N - K b0 and the first guess M^-1 (N - K b0), per group.
+        let mut linear = [[V::splat(0.0); 3]; G];
+        let mut a = linear;
+        for g in 0..G {
+            let [x, y, z] = V::load_rows(&raw[12 * g..12 * (g + 1)]);
+            linear[g] = [x.sub(kb[0]), y.sub(kb[1]), z.sub(kb[2])];
+            a[g] = product(&m, &linear[g]);
         }
         if self.linear {
-            let mut squared = [0.0; L];
-            let mut norms = [0.0; L];
-            for l in 0..L {
-                squared[l] = a[0][l] * a[0][l] + a[1][l] * a[1][l] + a[2][l] * a[2][l];
-                norms[l] = squared[l].sqrt();
+            return self.linear_norms(raw, &a);
+        }
+        let k2 = splat(&self.k2);
+        let mut change = [V::splat(0.0); G];
+        let mut previous = change;
+        // A lane whose change was not finite: the scalar code has left for Newton. A lane at its
+        // exact fixed point (where the scalar code returns early) repeats it with changes of 0:
+        // all lanes do all the sweeps.
+        let mut finite = [V::all_lanes(); G];
+        for _ in 0..FIRST_TEST {
+            for g in 0..G {
+                previous[g] = change[g];
+                change[g] = sweep(&m, &k2, &linear[g], &mut a[g]);
+                finite[g] = V::and(finite[g], change[g].below_infinity());
             }
-            // |A|^2 overflowed: the scalar code leaves it to Newton too. (Tested on the squares:
-            // the branch need not wait for the square roots.)
-            if squared.iter().any(|q| !q.is_finite()) {
-                self.overflowed_to_newton(raw, &mut norms);
-            }
+        }
+        let mut norms = [[0.0; 4]; G];
+        let mut stopped = [V::all_lanes(); G];
+        // One branch for all the groups: whether any lane goes on.
+        let mut all_stopped = V::all_lanes();
+        for g in 0..G {
+            let squared = norm_squared(&a[g]);
+            stopped[g] = V::and(finite[g], converged_lanes(change[g], previous[g], squared));
+            all_stopped = V::and(all_stopped, stopped[g]);
+            norms[g] = squared.sqrt().to_array();
+        }
+        if V::all(all_stopped) {
             return norms;
         }
-        let (mut change, mut previous) = ([0.0; L], [0.0; L]);
-        // NaN for a lane whose change was not finite: the scalar code has left for Newton.
-        let mut poison = [0.0; L];
-        // A lane at its exact fixed point (where the scalar code returns early) repeats it: all
-        // lanes do all the sweeps.
-        for _ in 0..FIRST_TEST {
-            previous = change;
-            change = sweep_lanes(&m, &k2, &linear, &mut a);
-            // After the scalar code's early return (an exact fixed point) every change is zero: a
-            // non-finite one is the scalar code's break. 0 * change is NaN exactly then; a sum
-            // keeps it.
-            for l in 0..L {
-                poison[l] += 0.0 * change[l];
+        for g in 0..G {
+            let stopped = stopped[g];
+            if !V::all(stopped) {
+                let lanes = Lanes {
+                    m: std::array::from_fn(|r| std::array::from_fn(|c| self.m_inv[(r, c)])),
+                    linear: linear[g].map(V::to_array),
+                    a: a[g].map(V::to_array),
+                    change: change[g].to_array(),
+                };
+                let diverged = V::mask_array(finite[g]).map(|f| !f);
+                let raw = &raw[12 * g..12 * (g + 1)];
+                self.finish_lanes(raw, &lanes, diverged, V::mask_array(stopped), &mut norms[g]);
             }
-        }
-        let mut norms = [0.0; L];
-        let mut stopped = [false; L];
-        for l in 0..L {
-            let squared = a[0][l] * a[0][l] + a[1][l] * a[1][l] + a[2][l] * a[2][l];
-            stopped[l] = !poison[l].is_nan() && converged(change[l], previous[l], squared);
-            norms[l] = squared.sqrt();
-        }
-        if stopped != [true; L] {
-            let lanes = Lanes {
-                m,
-                linear,
-                a,
-                change,
-            };
-            self.finish_lanes(raw, &lanes, &poison, stopped, &mut norms);
         }
         norms
     }
 
-    /// The lanes of [`Sensor::norms_of_lanes`] that have not stopped after [`FIRST_TEST`]
-    /// sweeps: more sweeps, or Newton where the scalar code has broken off (`poison` NaN).
+    /// The norms of a linear sensor's first guesses, exact with K2 = 0; Newton where |A|^2
+    /// overflowed, as in the scalar code. (Tested on the squares: the branch need not wait
+    /// for the square roots.)
+    #[inline(always)]
+    fn linear_norms<V: Lanes4, const G: usize>(
+        &self,
+        raw: &[f64],
+        a: &[[V; 3]; G],
+    ) -> [[f64; 4]; G] {
+        let mut norms = [[0.0; 4]; G];
+        for g in 0..G {
+            let squared = norm_squared(&a[g]);
+            norms[g] = squared.sqrt().to_array();
+            if !V::all(squared.below_infinity()) {
+                self.overflowed_to_newton(&raw[12 * g..12 * (g + 1)], &mut norms[g]);
+            }
+        }
+        norms
+    }
+
+    /// The lanes of [`Sensor::norms_of_groups`] that have not stopped after [`FIRST_TEST`]
+    /// sweeps: more sweeps, or Newton where the scalar code has broken off (`diverged`).
     #[inline(never)]
     fn finish_lanes<const L: usize>(
         &self,
         raw: &[f64],
         lanes: &Lanes<L>,
-        poison: &[f64; L],
+        mut diverged: [bool; L],
         stopped: [bool; L],
         norms: &mut [f64; L],
     ) {
-        let mut diverged: [bool; L] = std::array::from_fn(|l| poison[l].is_nan());
         let mut open: [bool; L] = std::array::from_fn(|l| !stopped[l] && !diverged[l]);
         let mut lanes = lanes.clone();
         if open != [false; L] {
@@ -342,7 +358,7 @@ impl Sensor {
     }
 }
 
-/// L lanes' state in [`Sensor::norms_of_lanes`]: M^-1, N - K b0, A and the last sweep's
+/// L lanes' state in [`Sensor::finish_lanes`]: M^-1, N - K b0, A and the last sweep's
 /// squared change, one [f64; L] per component.
 #[derive(Clone)]
 struct Lanes<const L: usize> {
@@ -377,6 +393,51 @@ fn sweep_lanes<const L: usize>(
         }
     }
     change
+}
+
+/// M^-1 v for one group's lanes (`m` holds M^-1 splatted).
+#[inline(always)]
+fn product<V: Lanes4>(m: &[[V; 3]; 3], v: &[V; 3]) -> [V; 3] {
+    let dot = |r: [V; 3]| r[0].mul(v[0]).add(r[1].mul(v[1])).add(r[2].mul(v[2]));
+    [dot(m[0]), dot(m[1]), dot(m[2])]
+}
+
+/// Each component of `v` in all four lanes.
+#[inline(always)]
+fn splat<V: Lanes4>(v: &Vector3<f64>) -> [V; 3] {
+    [V::splat(v[0]), V::splat(v[1]), V::splat(v[2])]
+}
+
+/// |v|^2 per lane, summed x, y, z as the scalar code does.
+#[inline(always)]
+fn norm_squared<V: Lanes4>(v: &[V; 3]) -> V {
+    v[0].mul(v[0]).add(v[1].mul(v[1])).add(v[2].mul(v[2]))
+}
+
+/// [`sweep_lanes`] on one group in lanes of `V`: A <- M^-1 (N - K b0 - K2 A^2); returns the
+/// squared change.
+#[inline(always)]
+fn sweep<V: Lanes4>(m: &[[V; 3]; 3], k2: &[V; 3], linear: &[V; 3], a: &mut [V; 3]) -> V {
+    let q = |c: usize| linear[c].sub(k2[c].mul(a[c].mul(a[c])));
+    let q = [q(0), q(1), q(2)];
+    let next = product(m, &q);
+    let mut change = V::splat(0.0);
+    for r in 0..3 {
+        let d = next[r].sub(a[r]);
+        change = change.add(d.mul(d));
+    }
+    *a = next;
+    change
+}
+
+/// [`converged`] in lanes, without its short-circuits.
+#[inline(always)]
+fn converged_lanes<V: Lanes4>(change: V, previous: V, norm_squared: V) -> V::Mask {
+    let tolerance = V::splat(INVERSE_TOLERANCE * INVERSE_TOLERANCE).mul(norm_squared);
+    let four_change = V::splat(4.0).mul(change);
+    let shrinking = four_change.le(previous);
+    let small = four_change.mul(change).le(tolerance.mul(previous));
+    V::or(change.eq(V::splat(0.0)), V::and(shrinking, small))
 }
 
 /// M = diag(K) Ta (Eq. 10) and M^-1, refused when M is singular or ill-conditioned.

@@ -431,18 +431,44 @@ fn sign_flip_leaves_residuals_unchanged() {
 #[test]
 fn cost_is_the_sum_of_the_residuals_to_the_bit() {
     // The cost may run a vectorised build (AVX2) and the residuals the portable one: they must
-    // still agree exactly, loss by loss, on every sensor and on a row count not a multiple of 4.
+    // still agree exactly, loss by loss, on every sensor, for row counts that use batches of
+    // six groups, single groups and the per-row tail (54 = 2 x 24 + 4 + 2).
     for (k, sensor) in sensors().iter().enumerate() {
-        let raw = noisy_raw(sensor, 11 + k as u64);
-        for rows in [raw.len() / 3, raw.len() / 3 - 1] {
+        let once = noisy_raw(sensor, 11 + k as u64);
+        let raw: Vec<f64> = once.iter().chain(&once).chain(&once).copied().collect();
+        for rows in [24, 23, 54, 4, 3] {
             let raw = &raw[..3 * rows];
             let res = residuals(sensor, raw, G).unwrap();
-            let l1: f64 = res.iter().fold(0.0, |t, e| t + e.abs());
-            let l2: f64 = res.iter().fold(0.0, |t, e| t + e * e);
-            assert_eq!(cost(sensor, raw, G, Loss::L1), l1);
-            assert_eq!(cost(sensor, raw, G, Loss::L2), l2);
+            for loss in [Loss::L1, Loss::L2] {
+                let total = total_cost(&res, loss);
+                assert_eq!(cost(sensor, raw, G, loss), total, "sensor {k}, {rows} rows");
+                // Only the order of the additions differs from a plain sum.
+                let plain: f64 = res.iter().map(|&e| loss.term(e)).sum();
+                assert!((total - plain).abs() <= 1e-15 * rows as f64 * plain);
+            }
         }
     }
+}
+
+#[test]
+fn total_cost_sums_in_lanes_and_is_infinite_for_a_nan_residual() {
+    // Lane l sums rows l, l + 4, ...; then (s0 + s2) + (s1 + s3), plus the tail summed in turn.
+    let e = [1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0, 0.5, 0.25];
+    let lanes = [1.0 + 16.0, 2.0 + 32.0, 4.0 + 64.0, 8.0 + 128.0];
+    let want = (lanes[0] + lanes[2]) + (lanes[1] + lanes[3]) + (0.5 + 0.25);
+    assert_eq!(total_cost(&e, Loss::L1), want);
+    let negated: Vec<f64> = e.iter().map(|v| -v).collect();
+    assert_eq!(total_cost(&negated, Loss::L1), want);
+    // The lanes' order, not the rows': in turn, 1 + 1 + 2^53 is exact; in lanes the 1 of
+    // lane 0 is lost against 2^53 (a tie, rounded to even).
+    let big = 2f64.powi(53);
+    let order = [1.0, 1.0, 0.0, 0.0, big, 0.0, 0.0, 0.0];
+    assert_eq!(order.iter().sum::<f64>(), big + 2.0);
+    assert_eq!(total_cost(&order, Loss::L1), big);
+    let mut bad = e;
+    bad[5] = f64::NAN;
+    assert_eq!(total_cost(&bad, Loss::L2), f64::INFINITY);
+    assert_eq!(total_cost(&[], Loss::L2), 0.0);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -461,7 +487,7 @@ fn table_1_with_contraction(q: f64) -> Sensor {
 #[test]
 fn lanes_give_the_scalar_inverse_to_the_bit() {
     // From the linear model (no sweep) through 3, 4-8 sweeps to Newton (q = 0.3 at 1 g): the
-    // cost's four-lane path and the per-row inverse must give the same |A| exactly.
+    // lane path and the per-row inverse must give the same |A| exactly.
     let mut cases: Vec<Sensor> = [0.0, 1e-4, 1e-3, 1e-2, 0.05, 0.3]
         .iter()
         .map(|&q| table_1_with_contraction(q))
@@ -475,6 +501,8 @@ fn lanes_give_the_scalar_inverse_to_the_bit() {
             let a = Vector3::new(inverse[3 * i], inverse[3 * i + 1], inverse[3 * i + 2]);
             assert_eq!(e.to_bits(), (a.norm() - G).to_bits(), "sensor {k}, row {i}");
         }
+        // And the cost's lanes (AVX2 where the processor has it) through the same exits.
+        assert_eq!(cost(sensor, &raw, G, Loss::L1), total_cost(&res, Loss::L1));
     }
 }
 

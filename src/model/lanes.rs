@@ -1,0 +1,254 @@
+//! Four f64 lanes: the few operations the lane inverse ([`super::sensor`]) is written in,
+//! once for any processor ([`Portable`]) and once in AVX2 registers ([`Avx2`]). Every operation
+//! is one IEEE-754 operation per lane (no fused multiply-add), so both give the scalar code's
+//! bits.
+
+/// Four f64 values and the lane-wise operations on them.
+pub(crate) trait Lanes4: Copy {
+    /// Four lane-wise booleans.
+    type Mask: Copy;
+
+    fn splat(value: f64) -> Self;
+    fn load(values: [f64; 4]) -> Self;
+    fn to_array(self) -> [f64; 4];
+    /// Four raw rows (x, y, z, x, y, z, ...: twelve values) as their x, y and z lanes.
+    fn load_rows(raw: &[f64]) -> [Self; 3];
+
+    fn add(self, other: Self) -> Self;
+    fn sub(self, other: Self) -> Self;
+    fn mul(self, other: Self) -> Self;
+    fn sqrt(self) -> Self;
+    fn abs(self) -> Self;
+    /// (l0 + l2) + (l1 + l3).
+    fn sum(self) -> f64;
+
+    /// Every lane true.
+    fn all_lanes() -> Self::Mask;
+    fn le(self, other: Self) -> Self::Mask;
+    fn eq(self, other: Self) -> Self::Mask;
+    /// Lanes below +inf and not NaN (for values known >= 0: finite).
+    fn below_infinity(self) -> Self::Mask;
+    fn and(a: Self::Mask, b: Self::Mask) -> Self::Mask;
+    fn or(a: Self::Mask, b: Self::Mask) -> Self::Mask;
+    fn all(mask: Self::Mask) -> bool;
+    fn mask_array(mask: Self::Mask) -> [bool; 4];
+}
+
+/// Plain arrays, for any processor; the compiler vectorises what it can.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Portable([f64; 4]);
+
+impl Portable {
+    #[inline(always)]
+    fn map2(self, other: Self, f: impl Fn(f64, f64) -> f64) -> Self {
+        let (a, b) = (self.0, other.0);
+        Portable([f(a[0], b[0]), f(a[1], b[1]), f(a[2], b[2]), f(a[3], b[3])])
+    }
+
+    #[inline(always)]
+    fn test(self, other: Self, f: impl Fn(f64, f64) -> bool) -> [bool; 4] {
+        let (a, b) = (self.0, other.0);
+        [f(a[0], b[0]), f(a[1], b[1]), f(a[2], b[2]), f(a[3], b[3])]
+    }
+}
+
+impl Lanes4 for Portable {
+    type Mask = [bool; 4];
+
+    #[inline(always)]
+    fn splat(value: f64) -> Self {
+        Portable([value; 4])
+    }
+    #[inline(always)]
+    fn load(values: [f64; 4]) -> Self {
+        Portable(values)
+    }
+    #[inline(always)]
+    fn to_array(self) -> [f64; 4] {
+        self.0
+    }
+    #[inline(always)]
+    fn load_rows(raw: &[f64]) -> [Self; 3] {
+        let raw = &raw[..12];
+        let lanes = |c: usize| Portable([raw[c], raw[3 + c], raw[6 + c], raw[9 + c]]);
+        [lanes(0), lanes(1), lanes(2)]
+    }
+    #[inline(always)]
+    fn add(self, other: Self) -> Self {
+        self.map2(other, |a, b| a + b)
+    }
+    #[inline(always)]
+    fn sub(self, other: Self) -> Self {
+        self.map2(other, |a, b| a - b)
+    }
+    #[inline(always)]
+    fn mul(self, other: Self) -> Self {
+        self.map2(other, |a, b| a * b)
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        let a = self.0;
+        Portable([a[0].sqrt(), a[1].sqrt(), a[2].sqrt(), a[3].sqrt()])
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        let a = self.0;
+        Portable([a[0].abs(), a[1].abs(), a[2].abs(), a[3].abs()])
+    }
+    #[inline(always)]
+    fn sum(self) -> f64 {
+        let a = self.0;
+        (a[0] + a[2]) + (a[1] + a[3])
+    }
+    #[inline(always)]
+    fn all_lanes() -> [bool; 4] {
+        [true; 4]
+    }
+    #[inline(always)]
+    fn le(self, other: Self) -> [bool; 4] {
+        self.test(other, |a, b| a <= b)
+    }
+    #[inline(always)]
+    fn eq(self, other: Self) -> [bool; 4] {
+        self.test(other, |a, b| a == b)
+    }
+    #[inline(always)]
+    fn below_infinity(self) -> [bool; 4] {
+        self.0.map(|v| v < f64::INFINITY)
+    }
+    #[inline(always)]
+    fn and(a: [bool; 4], b: [bool; 4]) -> [bool; 4] {
+        [a[0] & b[0], a[1] & b[1], a[2] & b[2], a[3] & b[3]]
+    }
+    #[inline(always)]
+    fn or(a: [bool; 4], b: [bool; 4]) -> [bool; 4] {
+        [a[0] | b[0], a[1] | b[1], a[2] | b[2], a[3] | b[3]]
+    }
+    #[inline(always)]
+    fn all(mask: [bool; 4]) -> bool {
+        mask[0] & mask[1] & mask[2] & mask[3]
+    }
+    #[inline(always)]
+    fn mask_array(mask: [bool; 4]) -> [bool; 4] {
+        mask
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+pub(crate) use avx2::Avx2;
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::Lanes4;
+    use std::arch::x86_64::*;
+
+    /// One AVX2 register. Only code compiled with AVX2 enabled, on a processor found to have
+    /// it, may use this type: its operations are the AVX2 instructions themselves.
+    #[derive(Clone, Copy, Debug)]
+    pub(crate) struct Avx2(__m256d);
+
+    // SAFETY (every block below): an `Avx2` value exists only inside `cost_avx2` and the
+    // functions it inlines, which run after `is_x86_feature_detected!("avx2")`; the loads
+    // read within slices whose length was checked.
+    impl Lanes4 for Avx2 {
+        type Mask = __m256d;
+
+        #[inline(always)]
+        fn splat(value: f64) -> Self {
+            Avx2(unsafe { _mm256_set1_pd(value) })
+        }
+        #[inline(always)]
+        fn load(values: [f64; 4]) -> Self {
+            Avx2(unsafe { _mm256_loadu_pd(values.as_ptr()) })
+        }
+        #[inline(always)]
+        fn to_array(self) -> [f64; 4] {
+            let mut out = [0.0; 4];
+            unsafe { _mm256_storeu_pd(out.as_mut_ptr(), self.0) };
+            out
+        }
+        #[inline(always)]
+        fn load_rows(raw: &[f64]) -> [Self; 3] {
+            let raw = &raw[..12];
+            unsafe {
+                // Halves: r0 = x0 y0 | z0 x1, r1 = y1 z1 | x2 y2, r2 = z2 x3 | y3 z3.
+                let r0 = _mm256_loadu_pd(raw.as_ptr());
+                let r1 = _mm256_loadu_pd(raw.as_ptr().add(4));
+                let r2 = _mm256_loadu_pd(raw.as_ptr().add(8));
+                let outer = _mm256_permute2f128_pd::<0x30>(r0, r2); // x0 y0 | y3 z3
+                let inner = _mm256_permute2f128_pd::<0x21>(r0, r2); // z0 x1 | z2 x3
+                let x = _mm256_blend_pd::<0b0100>(_mm256_blend_pd::<0b1010>(outer, inner), r1);
+                let y = _mm256_blend_pd::<0b1100>(
+                    _mm256_shuffle_pd::<0b0001>(outer, r1), // y0 y1 | . .
+                    _mm256_shuffle_pd::<0b0100>(r1, outer), // . . | y2 y3
+                );
+                let z = _mm256_blend_pd::<0b1000>(_mm256_blend_pd::<0b0010>(inner, r1), outer);
+                [Avx2(x), Avx2(y), Avx2(z)]
+            }
+        }
+        #[inline(always)]
+        fn add(self, other: Self) -> Self {
+            Avx2(unsafe { _mm256_add_pd(self.0, other.0) })
+        }
+        #[inline(always)]
+        fn sub(self, other: Self) -> Self {
+            Avx2(unsafe { _mm256_sub_pd(self.0, other.0) })
+        }
+        #[inline(always)]
+        fn mul(self, other: Self) -> Self {
+            Avx2(unsafe { _mm256_mul_pd(self.0, other.0) })
+        }
+        #[inline(always)]
+        fn sqrt(self) -> Self {
+            Avx2(unsafe { _mm256_sqrt_pd(self.0) })
+        }
+        #[inline(always)]
+        fn abs(self) -> Self {
+            Avx2(unsafe { _mm256_andnot_pd(_mm256_set1_pd(-0.0), self.0) })
+        }
+        #[inline(always)]
+        fn sum(self) -> f64 {
+            unsafe {
+                // (l0 + l2, l1 + l3), then their sum.
+                let halves = _mm_add_pd(
+                    _mm256_castpd256_pd128(self.0),
+                    _mm256_extractf128_pd::<1>(self.0),
+                );
+                _mm_cvtsd_f64(_mm_add_sd(halves, _mm_unpackhi_pd(halves, halves)))
+            }
+        }
+        #[inline(always)]
+        fn all_lanes() -> __m256d {
+            unsafe { _mm256_castsi256_pd(_mm256_set1_epi64x(-1)) }
+        }
+        #[inline(always)]
+        fn le(self, other: Self) -> __m256d {
+            unsafe { _mm256_cmp_pd::<_CMP_LE_OQ>(self.0, other.0) }
+        }
+        #[inline(always)]
+        fn eq(self, other: Self) -> __m256d {
+            unsafe { _mm256_cmp_pd::<_CMP_EQ_OQ>(self.0, other.0) }
+        }
+        #[inline(always)]
+        fn below_infinity(self) -> __m256d {
+            unsafe { _mm256_cmp_pd::<_CMP_LT_OQ>(self.0, _mm256_set1_pd(f64::INFINITY)) }
+        }
+        #[inline(always)]
+        fn and(a: __m256d, b: __m256d) -> __m256d {
+            unsafe { _mm256_and_pd(a, b) }
+        }
+        #[inline(always)]
+        fn or(a: __m256d, b: __m256d) -> __m256d {
+            unsafe { _mm256_or_pd(a, b) }
+        }
+        #[inline(always)]
+        fn all(mask: __m256d) -> bool {
+            unsafe { _mm256_movemask_pd(mask) == 0b1111 }
+        }
+        #[inline(always)]
+        fn mask_array(mask: __m256d) -> [bool; 4] {
+            let bits = unsafe { _mm256_movemask_pd(mask) };
+            [bits & 1 != 0, bits & 2 != 0, bits & 4 != 0, bits & 8 != 0]
+        }
+    }
+}

@@ -436,13 +436,12 @@ struct Work {
     newton_iterations: usize,
     /// Sweeps whose ratio test 4 c_k <= c_(k-1) passed (two more flops for the error test).
     ratio_tests: usize,
-    /// Groups of four rows through `norms_of_groups`, their lane-sweeps, their tests after
-    /// the third sweep (in lanes, all four at once), the tests of single lanes after later
-    /// sweeps, the lanes swept past the third sweep, and the lanes' square roots.
+    /// Groups of four rows through `norms_of_groups`, their lane-sweeps, their tests from the
+    /// third sweep on (in lanes, all four at once), the lanes swept past the third sweep, and
+    /// the lanes' square roots.
     groups: usize,
     lane_sweeps: usize,
-    first_tests: usize,
-    lane_tests: usize,
+    group_tests: usize,
     continued_lanes: usize,
     lane_sqrts: usize,
     /// Lanes of a linear sensor: |a|^2 and no test.
@@ -473,8 +472,7 @@ impl Work {
         self.ratio_tests += other.ratio_tests;
         self.groups += other.groups;
         self.lane_sweeps += other.lane_sweeps;
-        self.first_tests += other.first_tests;
-        self.lane_tests += other.lane_tests;
+        self.group_tests += other.group_tests;
         self.linear_norms += other.linear_norms;
         self.continued_lanes += other.continued_lanes;
         self.lane_sqrts += other.lane_sqrts;
@@ -639,36 +637,36 @@ impl Replica {
                 a[l] = next;
                 broke[l] |= !change[l].is_finite();
             }
-            if sweep == FIRST_TEST {
-                // In lanes, without branches: the whole test for all four.
-                work.first_tests += 1;
-            }
             if sweep >= FIRST_TEST {
+                // In lanes, without branches: the whole test for all four.
+                work.group_tests += 1;
                 for l in 0..4 {
                     if !open[l] {
                         continue;
                     }
-                    let mut counted = Work::default();
                     if broke[l] {
                         open[l] = false;
                         norms[l] = newton_norm(l, self.m_inv * linear[l], work);
-                    } else if stops(change[l], previous[l], a[l].norm_squared(), &mut counted) {
+                    } else if stops(
+                        change[l],
+                        previous[l],
+                        a[l].norm_squared(),
+                        &mut Work::default(),
+                    ) {
                         open[l] = false;
-                        if sweep > FIRST_TEST {
-                            work.lane_sqrts += 1;
-                        }
                         norms[l] = a[l].norm();
-                    }
-                    if sweep > FIRST_TEST {
-                        work.lane_tests += 1;
-                        work.ratio_tests += counted.ratio_tests;
                     }
                 }
                 if open == [false; 4] {
+                    // A group swept past the third sweep takes its four square roots again.
+                    if sweep > FIRST_TEST {
+                        work.lane_sqrts += 4;
+                    }
                     return norms;
                 }
             }
         }
+        work.lane_sqrts += 4;
         for l in (0..4).filter(|&l| open[l]) {
             norms[l] = newton_norm(l, a[l], work);
         }
@@ -732,8 +730,7 @@ fn flops(work: &Work) -> f64 {
         + 2.0 * work.ratio_tests as f64
         + 80.0 * work.groups as f64
         + 32.0 * work.lane_sweeps as f64
-        + 36.0 * work.first_tests as f64
-        + 7.0 * work.lane_tests as f64
+        + 36.0 * work.group_tests as f64
         + 5.0 * work.linear_norms as f64
         + if work.groups > 0 { 3.0 } else { 0.0 };
     // A Newton iteration: forward (21), - n (3), the Jacobian (3 mul + 9 add), a 3x3 LU with

@@ -67,8 +67,8 @@ const GROUPS: usize = 6;
 
 /// |A_i| of raw rows, NaN where the model cannot be inverted: four rows from row `i` on, or
 /// one.
-enum Norms {
-    Group(usize, [f64; 4]),
+enum Norms<V> {
+    Group(usize, V),
     Row(usize, f64),
 }
 
@@ -78,7 +78,7 @@ enum Norms {
 /// [`Sensor::inverse`]. The one place that turns raw rows into norms, so that residuals and
 /// cost agree to the last bit.
 #[inline(always)]
-fn for_each_norm<V: Lanes4>(sensor: &Sensor, raw: &[f64], mut visit: impl FnMut(Norms)) {
+fn for_each_norm<V: Lanes4>(sensor: &Sensor, raw: &[f64], mut visit: impl FnMut(Norms<V>)) {
     let mut start = groups_of::<V, GROUPS>(sensor, raw, 0, &mut visit);
     start = groups_of::<V, 1>(sensor, raw, start, &mut visit);
     for i in start..raw.len() / 3 {
@@ -94,7 +94,7 @@ fn groups_of<V: Lanes4, const G: usize>(
     sensor: &Sensor,
     raw: &[f64],
     mut start: usize,
-    visit: &mut impl FnMut(Norms),
+    visit: &mut impl FnMut(Norms<V>),
 ) -> usize {
     let rows = 4 * G;
     while start + rows <= raw.len() / 3 {
@@ -113,7 +113,7 @@ fn groups_of<V: Lanes4, const G: usize>(
 pub fn residuals_into(sensor: &Sensor, raw: &[f64], g: f64, out: &mut [f64]) {
     for_each_norm::<Portable>(sensor, raw, |norms| match norms {
         Norms::Group(i, norms) => {
-            for (e, norm) in out[i..i + 4].iter_mut().zip(norms) {
+            for (e, norm) in out[i..i + 4].iter_mut().zip(norms.to_array()) {
                 *e = norm - g;
             }
         }
@@ -238,7 +238,7 @@ fn cost_in<V: Lanes4>(sensor: &Sensor, raw: &[f64], g: f64, loss: Loss) -> f64 {
     // A NaN norm makes a NaN term and a NaN total, whatever else: the cost is +inf then.
     for_each_norm::<V>(sensor, raw, |norms| match norms {
         Norms::Group(_, norms) => {
-            let e = V::load(norms).sub(gravity);
+            let e = norms.sub(gravity);
             let term = match loss {
                 Loss::L1 => e.abs(),
                 Loss::L2 => e.mul(e),

@@ -30,7 +30,12 @@ pub(crate) trait Lanes4: Copy {
     fn below_infinity(self) -> Self::Mask;
     fn and(a: Self::Mask, b: Self::Mask) -> Self::Mask;
     fn or(a: Self::Mask, b: Self::Mask) -> Self::Mask;
+    /// a and not b.
+    fn except(a: Self::Mask, b: Self::Mask) -> Self::Mask;
+    /// `a` where `mask`, else `b`.
+    fn select(mask: Self::Mask, a: Self, b: Self) -> Self;
     fn all(mask: Self::Mask) -> bool;
+    fn none(mask: Self::Mask) -> bool;
     fn mask_array(mask: Self::Mask) -> [bool; 4];
 }
 
@@ -125,8 +130,21 @@ impl Lanes4 for Portable {
         [a[0] | b[0], a[1] | b[1], a[2] | b[2], a[3] | b[3]]
     }
     #[inline(always)]
+    fn except(a: [bool; 4], b: [bool; 4]) -> [bool; 4] {
+        [a[0] & !b[0], a[1] & !b[1], a[2] & !b[2], a[3] & !b[3]]
+    }
+    #[inline(always)]
+    fn select(mask: [bool; 4], a: Self, b: Self) -> Self {
+        let pick = |l: usize| if mask[l] { a.0[l] } else { b.0[l] };
+        Portable([pick(0), pick(1), pick(2), pick(3)])
+    }
+    #[inline(always)]
     fn all(mask: [bool; 4]) -> bool {
         mask[0] & mask[1] & mask[2] & mask[3]
+    }
+    #[inline(always)]
+    fn none(mask: [bool; 4]) -> bool {
+        !(mask[0] | mask[1] | mask[2] | mask[3])
     }
     #[inline(always)]
     fn mask_array(mask: [bool; 4]) -> [bool; 4] {
@@ -240,6 +258,18 @@ mod avx2 {
         #[inline(always)]
         fn or(a: __m256d, b: __m256d) -> __m256d {
             unsafe { _mm256_or_pd(a, b) }
+        }
+        #[inline(always)]
+        fn except(a: __m256d, b: __m256d) -> __m256d {
+            unsafe { _mm256_andnot_pd(b, a) }
+        }
+        #[inline(always)]
+        fn select(mask: __m256d, a: Self, b: Self) -> Self {
+            Avx2(unsafe { _mm256_blendv_pd(b.0, a.0, mask) })
+        }
+        #[inline(always)]
+        fn none(mask: __m256d) -> bool {
+            unsafe { _mm256_movemask_pd(mask) == 0 }
         }
         #[inline(always)]
         fn all(mask: __m256d) -> bool {

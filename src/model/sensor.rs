@@ -147,9 +147,9 @@ impl Sensor {
     /// cannot be inverted: [`Sensor::inverse`] run in lanes of `V`, giving its bits. Each step
     /// runs over all G groups before the next, so that the processor overlaps G independent
     /// chains of dependent operations; the first [`FIRST_TEST`] sweeps and their test have no
-    /// branches. The rare lanes still moving after them go on in [`Sensor::finish_lanes`].
+    /// branches. The rare lanes still moving after them go on in [`Sensor::finish_group`].
     #[inline(always)]
-    pub(crate) fn norms_of_groups<V: Lanes4, const G: usize>(&self, raw: &[f64]) -> [[f64; 4]; G] {
+    pub(crate) fn norms_of_groups<V: Lanes4, const G: usize>(&self, raw: &[f64]) -> [V; G] {
         // (No `array::from_fn` here: it is not inlined, and AVX2 instructions cannot be
         // inlined into it.)
         let row = |r: usize| splat(&self.m_inv.row(r).transpose());
@@ -180,31 +180,33 @@ impl Sensor {
                 finite[g] = V::and(finite[g], change[g].below_infinity());
             }
         }
-        let mut norms = [[0.0; 4]; G];
+        let mut norms = [V::splat(0.0); G];
+        let mut squared = norms;
         let mut stopped = [V::all_lanes(); G];
         // One branch for all the groups: whether any lane goes on.
         let mut all_stopped = V::all_lanes();
         for g in 0..G {
-            let squared = norm_squared(&a[g]);
-            stopped[g] = V::and(finite[g], converged_lanes(change[g], previous[g], squared));
+            squared[g] = norm_squared(&a[g]);
+            stopped[g] = V::and(
+                finite[g],
+                converged_lanes(change[g], previous[g], squared[g]),
+            );
             all_stopped = V::and(all_stopped, stopped[g]);
-            norms[g] = squared.sqrt().to_array();
+            norms[g] = squared[g].sqrt();
         }
         if V::all(all_stopped) {
             return norms;
         }
         for g in 0..G {
-            let stopped = stopped[g];
-            if !V::all(stopped) {
-                let lanes = Lanes {
-                    m: std::array::from_fn(|r| std::array::from_fn(|c| self.m_inv[(r, c)])),
-                    linear: linear[g].map(V::to_array),
-                    a: a[g].map(V::to_array),
-                    change: change[g].to_array(),
+            if !V::all(stopped[g]) {
+                let group = Group {
+                    linear: linear[g],
+                    a: a[g],
+                    change: change[g],
+                    squared: squared[g],
                 };
-                let diverged = V::mask_array(finite[g]).map(|f| !f);
                 let raw = &raw[12 * g..12 * (g + 1)];
-                self.finish_lanes(raw, &lanes, diverged, V::mask_array(stopped), &mut norms[g]);
+                norms[g] = self.finish_group(raw, &m, &k2, group, finite[g], stopped[g]);
             }
         }
         norms
@@ -214,85 +216,81 @@ impl Sensor {
     /// overflowed, as in the scalar code. (Tested on the squares: the branch need not wait
     /// for the square roots.)
     #[inline(always)]
-    fn linear_norms<V: Lanes4, const G: usize>(
-        &self,
-        raw: &[f64],
-        a: &[[V; 3]; G],
-    ) -> [[f64; 4]; G] {
-        let mut norms = [[0.0; 4]; G];
+    fn linear_norms<V: Lanes4, const G: usize>(&self, raw: &[f64], a: &[[V; 3]; G]) -> [V; G] {
+        let mut norms = [V::splat(0.0); G];
         for g in 0..G {
             let squared = norm_squared(&a[g]);
-            norms[g] = squared.sqrt().to_array();
+            norms[g] = squared.sqrt();
             if !V::all(squared.below_infinity()) {
-                self.overflowed_to_newton(&raw[12 * g..12 * (g + 1)], &mut norms[g]);
+                let mut repaired = norms[g].to_array();
+                self.overflowed_to_newton(&raw[12 * g..12 * (g + 1)], &mut repaired);
+                norms[g] = V::load(repaired);
             }
         }
         norms
     }
 
-    /// The lanes of [`Sensor::norms_of_groups`] that have not stopped after [`FIRST_TEST`]
-    /// sweeps: more sweeps, or Newton where the scalar code has broken off (`diverged`).
-    #[inline(never)]
-    fn finish_lanes<const L: usize>(
+    /// A group of [`Sensor::norms_of_groups`] with lanes that have not stopped after
+    /// [`FIRST_TEST`] sweeps: more sweeps of all four lanes while one is open, each lane's |A|
+    /// taken where the scalar code returns; then Newton, from the start where a change was not
+    /// finite (`finite` false), from the last sweep where the sweeps ran out.
+    #[inline(always)]
+    fn finish_group<V: Lanes4>(
         &self,
         raw: &[f64],
-        lanes: &Lanes<L>,
-        mut diverged: [bool; L],
-        stopped: [bool; L],
-        norms: &mut [f64; L],
-    ) {
-        let mut open: [bool; L] = std::array::from_fn(|l| !stopped[l] && !diverged[l]);
-        let mut lanes = lanes.clone();
-        if open != [false; L] {
-            self.sweep_open_lanes(&mut lanes, &mut open, &mut diverged, norms);
+        m: &[[V; 3]; 3],
+        k2: &[V; 3],
+        mut group: Group<V>,
+        finite: V::Mask,
+        stopped: V::Mask,
+    ) -> V {
+        let mut diverged = V::except(V::all_lanes(), finite);
+        let mut open = V::except(finite, stopped);
+        // |A|^2 where each lane stopped.
+        let mut kept = group.squared;
+        for _ in FIRST_TEST + 1..=FIXED_POINT_SWEEPS {
+            let previous = group.change;
+            group.change = sweep(m, k2, &group.linear, &mut group.a);
+            let squared = norm_squared(&group.a);
+            let stops = V::and(open, converged_lanes(group.change, previous, squared));
+            kept = V::select(stops, squared, kept);
+            let going = V::except(open, stops);
+            let broke = V::except(going, group.change.below_infinity());
+            diverged = V::or(diverged, broke);
+            open = V::except(going, broke);
+            if V::none(open) {
+                break;
+            }
         }
-        for l in 0..L {
-            // As the scalar code: Newton from the start after an overflow, else from the last
-            // sweep of a lane that ran out of sweeps.
+        let mut norms = kept.sqrt().to_array();
+        if !V::none(V::or(diverged, open)) {
+            let a = group.a.map(V::to_array);
+            let (diverged, open) = (V::mask_array(diverged), V::mask_array(open));
+            self.newton_lanes(raw, &a, diverged, open, &mut norms);
+        }
+        V::load(norms)
+    }
+
+    /// [`Sensor::finish_group`]'s lanes for Newton, as the scalar code: from the start after an
+    /// overflow, else from the last sweep `a` of a lane that ran out of sweeps.
+    #[cold]
+    #[inline(never)]
+    fn newton_lanes(
+        &self,
+        raw: &[f64],
+        a: &[[f64; 4]; 3],
+        diverged: [bool; 4],
+        open: [bool; 4],
+        norms: &mut [f64; 4],
+    ) {
+        for l in 0..4 {
             if diverged[l] {
                 norms[l] = self.newton_norm(raw, l);
             } else if open[l] {
-                let a = &lanes.a;
                 let last = Vector3::new(a[0][l], a[1][l], a[2][l]);
                 norms[l] = self
                     .newton(&row(raw, l), last)
                     .map_or(f64::NAN, |a| a.norm());
-            }
-        }
-    }
-
-    /// The sweeps after the [`FIRST_TEST`]-th for the lanes still `open`, all L lanes
-    /// swept together: a lane's norm is taken where the scalar code returns, and it is closed;
-    /// a lane whose change overflows is closed as `diverged`. The lanes left open ran out of
-    /// sweeps.
-    #[inline(always)]
-    fn sweep_open_lanes<const L: usize>(
-        &self,
-        lanes: &mut Lanes<L>,
-        open: &mut [bool; L],
-        diverged: &mut [bool; L],
-        norms: &mut [f64; L],
-    ) {
-        for _ in FIRST_TEST + 1..=FIXED_POINT_SWEEPS {
-            let previous = lanes.change;
-            lanes.change = sweep_lanes(&lanes.m, &self.k2, &lanes.linear, &mut lanes.a);
-            let a = &lanes.a;
-            for l in 0..L {
-                if !open[l] {
-                    continue;
-                }
-                let change = lanes.change[l];
-                let squared = a[0][l] * a[0][l] + a[1][l] * a[1][l] + a[2][l] * a[2][l];
-                if converged(change, previous[l], squared) {
-                    norms[l] = squared.sqrt();
-                    open[l] = false;
-                } else if !change.is_finite() {
-                    diverged[l] = true;
-                    open[l] = false;
-                }
-            }
-            if *open == [false; L] {
-                return;
             }
         }
     }
@@ -358,41 +356,14 @@ impl Sensor {
     }
 }
 
-/// L lanes' state in [`Sensor::finish_lanes`]: M^-1, N - K b0, A and the last sweep's
-/// squared change, one [f64; L] per component.
-#[derive(Clone)]
-struct Lanes<const L: usize> {
-    m: [[f64; 3]; 3],
-    linear: [[f64; L]; 3],
-    a: [[f64; L]; 3],
-    change: [f64; L],
-}
-
-/// One fixed-point sweep A <- M^-1 (N - K b0 - K2 A^2) on L lanes; returns each lane's
-/// squared change.
-#[inline(always)]
-fn sweep_lanes<const L: usize>(
-    m: &[[f64; 3]; 3],
-    k2: &Vector3<f64>,
-    linear: &[[f64; L]; 3],
-    a: &mut [[f64; L]; 3],
-) -> [f64; L] {
-    let mut q = [[0.0; L]; 3];
-    for c in 0..3 {
-        for l in 0..L {
-            q[c][l] = linear[c][l] - k2[c] * (a[c][l] * a[c][l]);
-        }
-    }
-    let mut change = [0.0; L];
-    for r in 0..3 {
-        for l in 0..L {
-            let next = m[r][0] * q[0][l] + m[r][1] * q[1][l] + m[r][2] * q[2][l];
-            let d = next - a[r][l];
-            change[l] += d * d;
-            a[r][l] = next;
-        }
-    }
-    change
+/// One group's state after [`FIRST_TEST`] sweeps in [`Sensor::norms_of_groups`]: N - K b0,
+/// A, the last sweep's squared change and |A|^2.
+#[derive(Clone, Copy)]
+struct Group<V> {
+    linear: [V; 3],
+    a: [V; 3],
+    change: V,
+    squared: V,
 }
 
 /// M^-1 v for one group's lanes (`m` holds M^-1 splatted).
@@ -414,8 +385,8 @@ fn norm_squared<V: Lanes4>(v: &[V; 3]) -> V {
     v[0].mul(v[0]).add(v[1].mul(v[1])).add(v[2].mul(v[2]))
 }
 
-/// [`sweep_lanes`] on one group in lanes of `V`: A <- M^-1 (N - K b0 - K2 A^2); returns the
-/// squared change.
+/// One fixed-point sweep on one group in lanes of `V`: A <- M^-1 (N - K b0 - K2 A^2); returns
+/// the squared change.
 #[inline(always)]
 fn sweep<V: Lanes4>(m: &[[V; 3]; 3], k2: &[V; 3], linear: &[V; 3], a: &mut [V; 3]) -> V {
     let q = |c: usize| linear[c].sub(k2[c].mul(a[c].mul(a[c])));

@@ -427,7 +427,7 @@ fn model_matrices(params: &Params) -> Result<(Matrix3<f64>, Matrix3<f64>)> {
     };
     // Beyond this condition number M^-1 N under- or overflows and the inverse means nothing.
     // Squared norms: this runs for every point an optimizer tries.
-    let condition_squared = m.norm_squared() * m_inv.norm_squared();
+    let condition_squared = frobenius_squared(&m) * frobenius_squared(&m_inv);
     if !(condition_squared.is_finite() && condition_squared <= MAX_CONDITION * MAX_CONDITION) {
         return Err(ill_conditioned(condition_squared.sqrt()));
     }
@@ -457,6 +457,13 @@ impl MatrixCache {
     fn same(a: &[u64; 9], b: &[u64; 9]) -> bool {
         a.iter().zip(b).fold(0, |diff, (x, y)| diff | (x ^ y)) == 0
     }
+}
+
+/// The squared Frobenius norm, summed as a tree: four additions deep instead of nine.
+#[inline(always)]
+fn frobenius_squared(m: &Matrix3<f64>) -> f64 {
+    let q: [f64; 9] = std::array::from_fn(|i| m[i] * m[i]);
+    ((q[0] + q[1]) + (q[2] + q[3])) + ((q[4] + q[5]) + (q[6] + q[7])) + q[8]
 }
 
 /// M^-1 by cofactors over one division (the optimizers build an M for every point they try);

@@ -10,11 +10,14 @@
 //!
 //! What it measures, on the 24 positions of Sec. 3.3 simulated with the paper's Table 1 sensor
 //! and 10 micro-g of noise:
-//! - `cost only`: `model::cost` with a prepared `Sensor` (the 24 exact inverses and the L1 sum);
-//! - `Sensor::new + cost`: what the optimizer pays per evaluation (`calib::Fit::cost` builds a
-//!   `Sensor` for every point), at the true parameters;
-//! - `replay`: the same on the 36 004 parameter sets that the paper's staged BSAS really
-//!   evaluates (recorded from a run), so the mix of easy and hard inverses is the real one;
+//! - `cost only`: `model::cost` with a prepared `Sensor` (the 24 exact inverses and the L1 sum):
+//!   one evaluation of Eq. (12)-(13), the row the performance issue's 2x target is about;
+//! - `Sensor::new + cost`: what a fresh parameter set costs, validation and M^-1 included, at
+//!   the true parameters (the optimizers pay less: `calib::Fit::cost_cached` skips the
+//!   validation and reuses M^-1 where K and S did not move);
+//! - `replay`: `Sensor::new + cost` on the 36 004 parameter sets that the paper's staged BSAS
+//!   really evaluates (recorded from a run), so the mix of easy and hard inverses is the real
+//!   one;
 //! - the whole staged BSAS run (`calib::calibrate`, L1, rounds 1, no polish) per evaluation;
 //! - the optimizer's own overhead per evaluation (BSAS on a trivial objective);
 //! - the machine: peak scalar add+mul throughput, dependent-add latency, sqrt and div throughput.

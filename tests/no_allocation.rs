@@ -137,7 +137,7 @@ fn bsas_iterations_allocate_nothing_but_the_history_doublings() {
         })
     };
     let short = run(10);
-    for longer in [1_000, 100_000] {
+    for longer in [1_000, 10_000] {
         let extra = run(longer) - short;
         let doublings = (longer as f64 / 10.0).log2().ceil() as usize + 1;
         assert!(

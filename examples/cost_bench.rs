@@ -558,7 +558,7 @@ impl Replica {
             work.sweeps += 1;
             let next = self.m_inv * (linear - self.k2.component_mul(&a.component_mul(&a)));
             let change = (next - a).norm_squared();
-            let fixed = next == a;
+            let fixed = change == 0.0 && next == a;
             a = next;
             if fixed || (sweep >= FIRST_TEST && stops(change, previous, a.norm_squared(), work)) {
                 return Some(a);

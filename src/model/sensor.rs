@@ -122,8 +122,9 @@ impl Sensor {
             // Squared norms throughout: no square root in the hot loop.
             let change = (next - a).norm_squared();
             // A sweep that changes nothing has reached the fixed point exactly; the rest would
-            // repeat it. (Not `change == 0`: a change of 1e-163 squares to 0 and is a move.)
-            let fixed = next == a;
+            // repeat it. (Not `change == 0` alone: a change of 1e-163 squares to 0 and is a
+            // move. Not `next == a` alone: inf == inf, and an overflowed guess is no solution.)
+            let fixed = change == 0.0 && next == a;
             a = next;
             if fixed || (sweep >= FIRST_TEST && converged(change, previous, a.norm_squared())) {
                 return Some(a);

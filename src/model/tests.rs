@@ -603,6 +603,31 @@ fn lanes_agree_with_the_scalar_inverse_when_a_change_underflows() {
 }
 
 #[test]
+fn a_first_guess_that_overflows_is_no_fixed_point() {
+    // M^-1 all negative and N = -1e308: A0 = M^-1 (N - K b0) overflows to (+inf)^3 and the
+    // first sweep gives (+inf)^3 again. inf == inf, but that is no solution: the row cannot be
+    // inverted, whether it goes through the lanes (4 rows) or the per-row tail (3 rows).
+    // (Found by review: the per-row inverse returned |A| = inf, the lanes NaN.)
+    let t = [
+        -0.5, -0.5, -0.5, 0.0, 0.0, 0.0, -0.1, -0.1, -0.1, -0.1, -0.1, -0.1, 1e-3, 1e-3, 1e-3,
+    ];
+    let sensor = Sensor::new(Params(t)).unwrap();
+    let row = Vector3::new(-1e308, -1e308, -1e308);
+    assert_eq!(sensor.inverse(&row), None);
+    let raw: Vec<f64> = row.iter().cycle().take(12).copied().collect();
+    for rows in [3, 4] {
+        let raw = &raw[..3 * rows];
+        assert!(residuals(&sensor, raw, G).is_err(), "{rows} rows");
+        assert!(inverse_rows(&sensor, raw).is_err(), "{rows} rows");
+        assert_eq!(
+            cost(&sensor, raw, G, Loss::L1),
+            f64::INFINITY,
+            "{rows} rows"
+        );
+    }
+}
+
+#[test]
 fn a_model_matrix_whose_determinant_overflows_is_refused() {
     // det(M) = 1e309 is +inf: 1/det = 0 would give M^-1 = 0 and A = 0 for every row.
     let mut t = PAPER;

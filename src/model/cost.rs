@@ -1,7 +1,7 @@
 //! The residuals e_i = |A_i| - g (Eq. 12), the cost (Eq. 13 and its L2 twin) and their Jacobian.
 
 #[cfg(target_arch = "x86_64")]
-use super::lanes::Avx2;
+use super::lanes::{Avx2, Avx2Isa};
 use super::lanes::{Lanes4, Portable};
 use super::params::N_PARAMS;
 use super::sensor::Sensor;
@@ -78,9 +78,14 @@ enum Norms<V> {
 /// [`Sensor::inverse`]. The one place that turns raw rows into norms, so that residuals and
 /// cost agree to the last bit.
 #[inline(always)]
-fn for_each_norm<V: Lanes4>(sensor: &Sensor, raw: &[f64], mut visit: impl FnMut(Norms<V>)) {
-    let mut start = groups_of::<V, GROUPS>(sensor, raw, 0, &mut visit);
-    start = groups_of::<V, 1>(sensor, raw, start, &mut visit);
+fn for_each_norm<V: Lanes4>(
+    isa: V::Isa,
+    sensor: &Sensor,
+    raw: &[f64],
+    mut visit: impl FnMut(Norms<V>),
+) {
+    let mut start = groups_of::<V, GROUPS>(isa, sensor, raw, 0, &mut visit);
+    start = groups_of::<V, 1>(isa, sensor, raw, start, &mut visit);
     for i in start..raw.len() / 3 {
         let norm = sensor.inverse(&row(raw, i)).map_or(f64::NAN, |a| a.norm());
         visit(Norms::Row(i, norm));
@@ -91,6 +96,7 @@ fn for_each_norm<V: Lanes4>(sensor: &Sensor, raw: &[f64], mut visit: impl FnMut(
 /// batches remain; returns the first row left.
 #[inline(always)]
 fn groups_of<V: Lanes4, const G: usize>(
+    isa: V::Isa,
     sensor: &Sensor,
     raw: &[f64],
     mut start: usize,
@@ -98,7 +104,7 @@ fn groups_of<V: Lanes4, const G: usize>(
 ) -> usize {
     let rows = 4 * G;
     while start + rows <= raw.len() / 3 {
-        let norms = sensor.norms_of_groups::<V, G>(&raw[3 * start..3 * (start + rows)]);
+        let norms = sensor.norms_of_groups::<V, G>(isa, &raw[3 * start..3 * (start + rows)]);
         for (k, &norms) in norms.iter().enumerate() {
             visit(Norms::Group(start + 4 * k, norms));
         }
@@ -111,7 +117,7 @@ fn groups_of<V: Lanes4, const G: usize>(
 /// inverted.
 #[inline]
 pub fn residuals_into(sensor: &Sensor, raw: &[f64], g: f64, out: &mut [f64]) {
-    for_each_norm::<Portable>(sensor, raw, |norms| match norms {
+    for_each_norm::<Portable>((), sensor, raw, |norms| match norms {
         Norms::Group(i, norms) => {
             for (e, norm) in out[i..i + 4].iter_mut().zip(norms.to_array()) {
                 *e = norm - g;
@@ -217,26 +223,26 @@ pub fn checked_cost(sensor: &Sensor, raw: &[f64], g: f64, loss: Loss) -> Result<
 #[inline]
 pub fn cost(sensor: &Sensor, raw: &[f64], g: f64, loss: Loss) -> f64 {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the processor has just been found to support AVX2.
-        return unsafe { cost_avx2(sensor, raw, g, loss) };
+    if let Some(isa) = Avx2Isa::detect() {
+        // SAFETY: the token says the processor supports AVX2.
+        return unsafe { cost_avx2(isa, sensor, raw, g, loss) };
     }
-    cost_in::<Portable>(sensor, raw, g, loss)
+    cost_in::<Portable>((), sensor, raw, g, loss)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn cost_avx2(sensor: &Sensor, raw: &[f64], g: f64, loss: Loss) -> f64 {
-    cost_in::<Avx2>(sensor, raw, g, loss)
+unsafe fn cost_avx2(isa: Avx2Isa, sensor: &Sensor, raw: &[f64], g: f64, loss: Loss) -> f64 {
+    cost_in::<Avx2>(isa, sensor, raw, g, loss)
 }
 
 #[inline(always)]
-fn cost_in<V: Lanes4>(sensor: &Sensor, raw: &[f64], g: f64, loss: Loss) -> f64 {
-    let gravity = V::splat(g);
-    let mut sums = V::splat(0.0);
+fn cost_in<V: Lanes4>(isa: V::Isa, sensor: &Sensor, raw: &[f64], g: f64, loss: Loss) -> f64 {
+    let gravity = V::splat(isa, g);
+    let mut sums = V::splat(isa, 0.0);
     let mut tail = 0.0;
     // A NaN norm makes a NaN term and a NaN total, whatever else: the cost is +inf then.
-    for_each_norm::<V>(sensor, raw, |norms| match norms {
+    for_each_norm::<V>(isa, sensor, raw, |norms| match norms {
         Norms::Group(_, norms) => {
             let e = norms.sub(gravity);
             let term = match loss {

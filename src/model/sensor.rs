@@ -150,30 +150,34 @@ impl Sensor {
     /// chains of dependent operations; the first [`FIRST_TEST`] sweeps and their test have no
     /// branches. The rare lanes still moving after them go on in [`Sensor::finish_group`].
     #[inline(always)]
-    pub(crate) fn norms_of_groups<V: Lanes4, const G: usize>(&self, raw: &[f64]) -> [V; G] {
+    pub(crate) fn norms_of_groups<V: Lanes4, const G: usize>(
+        &self,
+        isa: V::Isa,
+        raw: &[f64],
+    ) -> [V; G] {
         // (No `array::from_fn` here: it is not inlined, and AVX2 instructions cannot be
         // inlined into it.)
-        let row = |r: usize| splat(&self.m_inv.row(r).transpose());
+        let row = |r: usize| splat(isa, &self.m_inv.row(r).transpose());
         let m = [row(0), row(1), row(2)];
-        let kb = splat(&self.kb);
+        let kb = splat(isa, &self.kb);
         // N - K b0 and the first guess M^-1 (N - K b0), per group.
-        let mut linear = [[V::splat(0.0); 3]; G];
+        let mut linear = [[V::splat(isa, 0.0); 3]; G];
         let mut a = linear;
         for g in 0..G {
-            let [x, y, z] = V::load_rows(&raw[12 * g..12 * (g + 1)]);
+            let [x, y, z] = V::load_rows(isa, &raw[12 * g..12 * (g + 1)]);
             linear[g] = [x.sub(kb[0]), y.sub(kb[1]), z.sub(kb[2])];
             a[g] = product(&m, &linear[g]);
         }
         if self.linear {
-            return self.linear_norms(raw, &a);
+            return self.linear_norms(isa, raw, &a);
         }
-        let k2 = splat(&self.k2);
-        let mut change = [V::splat(0.0); G];
+        let k2 = splat(isa, &self.k2);
+        let mut change = [V::splat(isa, 0.0); G];
         let mut previous = change;
         // A lane whose change was not finite: the scalar code has left for Newton. A lane at its
         // exact fixed point (where the scalar code returns early) repeats it with changes of 0:
         // all lanes do all the sweeps.
-        let mut finite = [V::all_lanes(); G];
+        let mut finite = [V::all_lanes(isa); G];
         for _ in 0..FIRST_TEST {
             for g in 0..G {
                 previous[g] = change[g];
@@ -181,16 +185,16 @@ impl Sensor {
                 finite[g] = V::and(finite[g], change[g].below_infinity());
             }
         }
-        let mut norms = [V::splat(0.0); G];
+        let mut norms = [V::splat(isa, 0.0); G];
         let mut squared = norms;
-        let mut stopped = [V::all_lanes(); G];
+        let mut stopped = [V::all_lanes(isa); G];
         // One branch for all the groups: whether any lane goes on.
-        let mut all_stopped = V::all_lanes();
+        let mut all_stopped = V::all_lanes(isa);
         for g in 0..G {
             squared[g] = norm_squared(&a[g]);
             stopped[g] = V::and(
                 finite[g],
-                converged_lanes(change[g], previous[g], squared[g]),
+                converged_lanes(isa, change[g], previous[g], squared[g]),
             );
             all_stopped = V::and(all_stopped, stopped[g]);
             norms[g] = squared[g].sqrt();
@@ -205,9 +209,11 @@ impl Sensor {
                     a: a[g],
                     change: change[g],
                     squared: squared[g],
+                    finite: finite[g],
+                    stopped: stopped[g],
                 };
                 let raw = &raw[12 * g..12 * (g + 1)];
-                norms[g] = self.finish_group(raw, &m, &k2, group, finite[g], stopped[g]);
+                norms[g] = self.finish_group(isa, raw, &m, &k2, group);
             }
         }
         norms
@@ -217,15 +223,20 @@ impl Sensor {
     /// overflowed, as in the scalar code. (Tested on the squares: the branch need not wait
     /// for the square roots.)
     #[inline(always)]
-    fn linear_norms<V: Lanes4, const G: usize>(&self, raw: &[f64], a: &[[V; 3]; G]) -> [V; G] {
-        let mut norms = [V::splat(0.0); G];
+    fn linear_norms<V: Lanes4, const G: usize>(
+        &self,
+        isa: V::Isa,
+        raw: &[f64],
+        a: &[[V; 3]; G],
+    ) -> [V; G] {
+        let mut norms = [V::splat(isa, 0.0); G];
         for g in 0..G {
             let squared = norm_squared(&a[g]);
             norms[g] = squared.sqrt();
             if !V::all(squared.below_infinity()) {
                 let mut repaired = norms[g].to_array();
                 self.overflowed_to_newton(&raw[12 * g..12 * (g + 1)], &mut repaired);
-                norms[g] = V::load(repaired);
+                norms[g] = V::load(isa, repaired);
             }
         }
         norms
@@ -234,26 +245,25 @@ impl Sensor {
     /// A group of [`Sensor::norms_of_groups`] with lanes that have not stopped after
     /// [`FIRST_TEST`] sweeps: more sweeps of all four lanes while one is open, each lane's |A|
     /// taken where the scalar code returns; then Newton, from the start where a change was not
-    /// finite (`finite` false), from the last sweep where the sweeps ran out.
+    /// finite (`group.finite` false), from the last sweep where the sweeps ran out.
     #[inline(always)]
     fn finish_group<V: Lanes4>(
         &self,
+        isa: V::Isa,
         raw: &[f64],
         m: &[[V; 3]; 3],
         k2: &[V; 3],
         mut group: Group<V>,
-        finite: V::Mask,
-        stopped: V::Mask,
     ) -> V {
-        let mut diverged = V::except(V::all_lanes(), finite);
-        let mut open = V::except(finite, stopped);
+        let mut diverged = V::except(V::all_lanes(isa), group.finite);
+        let mut open = V::except(group.finite, group.stopped);
         // |A|^2 where each lane stopped.
         let mut kept = group.squared;
         for _ in FIRST_TEST + 1..=FIXED_POINT_SWEEPS {
             let previous = group.change;
             group.change = sweep(m, k2, &group.linear, &mut group.a);
             let squared = norm_squared(&group.a);
-            let stops = V::and(open, converged_lanes(group.change, previous, squared));
+            let stops = V::and(open, converged_lanes(isa, group.change, previous, squared));
             kept = V::select(stops, squared, kept);
             let going = V::except(open, stops);
             let broke = V::except(going, group.change.below_infinity());
@@ -269,7 +279,7 @@ impl Sensor {
             let (diverged, open) = (V::mask_array(diverged), V::mask_array(open));
             self.newton_lanes(raw, &a, diverged, open, &mut norms);
         }
-        V::load(norms)
+        V::load(isa, norms)
     }
 
     /// [`Sensor::finish_group`]'s lanes for Newton, as the scalar code: from the start after an
@@ -358,13 +368,16 @@ impl Sensor {
 }
 
 /// One group's state after [`FIRST_TEST`] sweeps in [`Sensor::norms_of_groups`]: N - K b0,
-/// A, the last sweep's squared change and |A|^2.
+/// A, the last sweep's squared change and |A|^2, the lanes whose changes were all finite and
+/// those that stopped.
 #[derive(Clone, Copy)]
-struct Group<V> {
+struct Group<V: Lanes4> {
     linear: [V; 3],
     a: [V; 3],
     change: V,
     squared: V,
+    finite: V::Mask,
+    stopped: V::Mask,
 }
 
 /// M^-1 v for one group's lanes (`m` holds M^-1 splatted).
@@ -376,8 +389,12 @@ fn product<V: Lanes4>(m: &[[V; 3]; 3], v: &[V; 3]) -> [V; 3] {
 
 /// Each component of `v` in all four lanes.
 #[inline(always)]
-fn splat<V: Lanes4>(v: &Vector3<f64>) -> [V; 3] {
-    [V::splat(v[0]), V::splat(v[1]), V::splat(v[2])]
+fn splat<V: Lanes4>(isa: V::Isa, v: &Vector3<f64>) -> [V; 3] {
+    [
+        V::splat(isa, v[0]),
+        V::splat(isa, v[1]),
+        V::splat(isa, v[2]),
+    ]
 }
 
 /// |v|^2 per lane, summed x, y, z as the scalar code does.
@@ -393,23 +410,22 @@ fn sweep<V: Lanes4>(m: &[[V; 3]; 3], k2: &[V; 3], linear: &[V; 3], a: &mut [V; 3
     let q = |c: usize| linear[c].sub(k2[c].mul(a[c].mul(a[c])));
     let q = [q(0), q(1), q(2)];
     let next = product(m, &q);
-    let mut change = V::splat(0.0);
-    for r in 0..3 {
-        let d = next[r].sub(a[r]);
-        change = change.add(d.mul(d));
-    }
+    // (d0^2 + d1^2) + d2^2: the scalar code's 0 + d0^2 + ... to the bit, as d0^2 >= 0.
+    let d = |r: usize| next[r].sub(a[r]);
+    let (d0, d1, d2) = (d(0), d(1), d(2));
+    let change = d0.mul(d0).add(d1.mul(d1)).add(d2.mul(d2));
     *a = next;
     change
 }
 
 /// [`converged`] in lanes, without its short-circuits.
 #[inline(always)]
-fn converged_lanes<V: Lanes4>(change: V, previous: V, norm_squared: V) -> V::Mask {
-    let tolerance = V::splat(INVERSE_TOLERANCE * INVERSE_TOLERANCE).mul(norm_squared);
-    let four_change = V::splat(4.0).mul(change);
+fn converged_lanes<V: Lanes4>(isa: V::Isa, change: V, previous: V, norm_squared: V) -> V::Mask {
+    let tolerance = V::splat(isa, INVERSE_TOLERANCE * INVERSE_TOLERANCE).mul(norm_squared);
+    let four_change = V::splat(isa, 4.0).mul(change);
     let shrinking = four_change.le(previous);
     let small = four_change.mul(change).le(tolerance.mul(previous));
-    V::or(change.eq(V::splat(0.0)), V::and(shrinking, small))
+    V::or(change.eq(V::splat(isa, 0.0)), V::and(shrinking, small))
 }
 
 /// M = diag(K) Ta (Eq. 10) and M^-1, refused when M is singular or ill-conditioned.

@@ -39,17 +39,16 @@
 //! | per lane-sweep: `q = linear - k2 a a`                     |  6  |    3    |      |
 //! | per lane-sweep: `next = m_inv q`                          |  9  |    6    |      |
 //! | per lane-sweep: `change = sum (next - a)^2`               |  3  |    5    |      |
-//! | test after the third sweep, 4 lanes: `|a|^2`, `TOL^2 |a|^2`, `4 c`, `4 c c`, `tol p` | 28 | 8 | |
-//! | per later test of an open lane: `|a|^2`, `TOL^2 |a|^2`, `4 c` |  5  |    2    |      |
-//! | ... where `4 c <= p`: `4 c c`, `tol p`                    |  2  |         |      |
+//! | per test, from the third sweep on, 4 lanes: `|a|^2`, `TOL^2 |a|^2`, `4 c`, `4 c c`, `tol p` | 28 | 8 | |
 //! | per lane: `sqrt`, `norm - g`, its partial sum            |     |    2    |  1   |
+//! | per lane of a group swept past the third sweep: `sqrt` again |  |      |  1   |
 //! | per evaluation: the four partial sums added               |     |    3    |      |
 //!
 //! With K2 = 0 (every stage before K2 is searched, from a preset without K2) there is no
 //! sweep: 72 + 4 (5 + 2) flops and 4 sqrt per group, 25 flops per row. Otherwise three
 //! lane-sweeps and the test of all four lanes; if a lane has not stopped, more sweeps of all
-//! four lanes (at most 8 in all) with the test on each open lane (and its square root where it
-//! stops); a lane that does not stop goes to Newton. At Table 1 every lane stops after three
+//! four lanes (at most 8 in all), each followed by the test of all four, and the four square
+//! roots of the |A|^2 kept where each lane stopped; a lane that does not stop goes to Newton. At Table 1 every lane stops after three
 //! sweeps: 80 + 36 + 3 * 4 * 32 = 500 flops per group, 3003 flops and 24 sqrt per evaluation
 //! of 24 positions.
 //!
@@ -711,7 +710,9 @@ impl Replica {
 /// The replica's L1 cost at theta and what it did.
 fn replica_cost(theta: &[f64; N_PARAMS], raw: &[f64]) -> (f64, Work) {
     let mut work = Work::default();
-    match Replica::new(theta) {
+    // What Sensor::new refuses (the replica does not repeat its condition test) costs no work.
+    let valid = Sensor::new(Params(*theta)).is_ok();
+    match Replica::new(theta).filter(|_| valid) {
         Some(r) => (r.cost(raw, &mut work), work),
         None => {
             work.invalid = true;

@@ -17,6 +17,7 @@ use pyo3::exceptions::{PyRuntimeError, PyStopIteration, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::RecvTimeoutError;
 use std::time::{Duration, Instant};
 
 /// A Python exception carried through the core untouched.
@@ -588,13 +589,20 @@ fn calibrate_many<'py>(
     let cancel = AtomicBool::new(false);
     let (results, interrupt) = py.detach(|| {
         std::thread::scope(|scope| {
-            let work = scope.spawn(|| {
-                calib::calibrate_many(&flat, shape[1], &settings, &seeds, workers, &cancel)
+            let (done, finished) = std::sync::mpsc::channel::<()>();
+            let (flat, settings, seeds, cancel) = (&flat, &settings, &seeds, &cancel);
+            let work = scope.spawn(move || {
+                let results =
+                    calib::calibrate_many(flat, shape[1], settings, seeds, workers, cancel);
+                let _ = done.send(());
+                results
             });
-            // This thread looks for Ctrl-C while the workers run, and cancels them.
+            // This thread looks for Ctrl-C while the workers run, and cancels them; it wakes
+            // the moment they are done (or fail: the channel closes).
             let mut interrupt = None;
-            while !work.is_finished() {
-                std::thread::sleep(Duration::from_millis(5));
+            while let Err(RecvTimeoutError::Timeout) =
+                finished.recv_timeout(Duration::from_millis(5))
+            {
                 if interrupt.is_none() {
                     if let Err(e) = Python::attach(|py| py.check_signals()) {
                         cancel.store(true, Ordering::Relaxed);

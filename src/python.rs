@@ -519,6 +519,10 @@ fn calibration_dict<'py>(py: Python<'py>, c: Calibration) -> PyResult<Bound<'py,
         "basis",
         PyArray1::from_vec(py, c.basis.dense()).reshape([model::N_PARAMS, p])?,
     )?;
+    d.set_item(
+        "unit_covariance",
+        PyArray1::from_vec(py, c.unit_covariance).reshape([model::N_PARAMS, model::N_PARAMS])?,
+    )?;
     let stages = PyList::empty(py);
     for stage in c.stages {
         stages.append((stage.name, PyArray1::from_vec(py, stage.history)))?;

@@ -333,6 +333,34 @@ def test_given_noise_gives_the_cramer_rao_errors(paper_raw: np.ndarray) -> None:
                                expected["std_theta"][[0, 1, 2, 3, 4, 5, 12, 13, 14]], rtol=0.05)
 
 
+@pytest.mark.parametrize("gauge, fix", [("preset", []), ("triangular", []), ("free", []),
+                                       ("preset", K2_NAMES), ("preset", ["b_y0", "S_ayx"])])
+def test_core_covariance_is_the_python_one(paper_raw: np.ndarray, monkeypatch: pytest.MonkeyPatch,
+                                           gauge: str, fix: list[str]) -> None:
+    """The core computes B (B^T J^T J B)^+ B^T with each calibration (in the worker threads of a
+    batch); it must be what the package's own _covariance gives from the Jacobian at the
+    estimate, for every gauge and with parameters held."""
+    from beetlecal import _calibrate, _model
+    outs = []
+    core_calibrate = _calibrate._core.calibrate
+
+    def recording(*args: Any) -> dict:
+        outs.append(core_calibrate(*args))
+        return outs[-1]
+
+    monkeypatch.setattr(_calibrate._core, "calibrate", recording)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        fit = bc.calibrate_accelerometer(paper_raw, gauge=gauge, fix=fix, seed=3)
+    out = outs[-1]
+    jac = bc.jacobian(out["theta"], paper_raw, G)
+    expected = _model._covariance(jac[None], np.asarray(out["basis"]), np.ones(1))[0]
+    scale = np.abs(expected).max()
+    np.testing.assert_allclose(out["unit_covariance"], expected, rtol=0, atol=1e-12 * scale)  # ~2e-15 seen
+    sigma_e = fit.noise * G
+    np.testing.assert_array_equal(fit.covariance, sigma_e**2 * out["unit_covariance"])
+
+
 def test_fixed_parameters_stay_at_the_preset_with_nan_std(paper_raw: np.ndarray) -> None:
     preset = drifted(PAPER, np.random.default_rng(8))
     fit = bc.calibrate_accelerometer(paper_raw, preset=preset, fix=K2_NAMES, seed=1)

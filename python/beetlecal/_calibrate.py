@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
-from ._model import STANDARD_GRAVITY, _covariance, _g, _real, _sym_std, _theta, jacobian
+from ._model import STANDARD_GRAVITY, _g, _real, _sym_std, _theta
 from ._optimize import Bas, Bsas, OptimizeResult, _seed, _wrap_callback
 from ._params import (INVARIANT_NAMES, SYMMETRIC_NAMES, AccelParams, _as_rows, _integer, _invariant_jacobian, invariants_of,
                       _brief, _num)
@@ -255,7 +255,7 @@ def _noise(noise: Optional[float]) -> Optional[float]:
 def _results(raws: NDArray[np.float64], outs: list[dict], args: dict, noise: Optional[float],
              elapsed: float) -> list[AccelCalibration]:
     """The calibrations of the core's answers ``outs`` for data sets ``raws`` (b, n, 3), with their
-    standard errors: the linear algebra runs once on the whole stack."""
+    standard errors: what is left of the linear algebra runs once on the whole stack."""
     theta = np.array([o["theta"] for o in outs]).reshape(len(outs), 15)
     basis = np.asarray(outs[0]["basis"]) if outs else np.zeros((15, 0))
     res = np.array([o["residuals"] for o in outs]).reshape(len(outs), raws.shape[1])
@@ -265,8 +265,9 @@ def _results(raws: NDArray[np.float64], outs: list[dict], args: dict, noise: Opt
         noise_used, estimated = sigma_e / args["g"], True
     else:
         sigma_e, noise_used, estimated = np.full(len(outs), noise * args["g"]), np.full(len(outs), noise), False
-    jac = np.array([jacobian(t, r, args["g"]) for t, r in zip(theta, raws)]).reshape(len(outs), n, 15)
-    cov = _covariance(jac, basis, sigma_e)
+    # The core's B (B^T J^T J B)^+ B^T at each estimate (computed in the worker threads).
+    unit = np.array([o["unit_covariance"] for o in outs]).reshape(len(outs), 15, 15)
+    cov = np.asarray(sigma_e)[:, None, None] ** 2 * unit
     free = np.any(basis != 0, axis=1)
     std = np.where(free, np.sqrt(np.clip(np.diagonal(cov, axis1=-2, axis2=-1), 0, None)), np.nan)
     if args["gauge"] == "free":

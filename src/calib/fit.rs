@@ -121,6 +121,50 @@ impl Fit<'_> {
             })
             .collect())
     }
+
+    /// B (B^T J^T J B)^+ B^T at z, 15 x 15 row-major: the covariance of theta = theta0 + B z
+    /// per unit residual variance (times sigma_e^2 it is the Cramer-Rao bound when sigma_e is
+    /// the true noise). Computed as the Python package's `_covariance` does: columns of J B
+    /// scaled to unit norm (a zero column left as it is), eigenvalues of the normal matrix
+    /// below 1e-13 of the largest dropped. Runs where the calibration runs, so that a batch
+    /// computes its covariances in parallel.
+    pub fn unit_covariance(&self, z: &[f64]) -> Result<Vec<f64>> {
+        let (_, jz) = self.linearize(z)?;
+        let norms: Vec<f64> = jz
+            .column_iter()
+            .map(|c| match c.norm() {
+                0.0 => 1.0,
+                norm => norm,
+            })
+            .collect();
+        let scaled = DMatrix::from_fn(jz.nrows(), jz.ncols(), |i, c| jz[(i, c)] / norms[c]);
+        let normal = scaled.transpose() * &scaled;
+        let eigen = nalgebra::SymmetricEigen::try_new(normal, f64::EPSILON, 1000)
+            .filter(|e| e.eigenvalues.iter().all(|w| w.is_finite()))
+            .ok_or_else(|| {
+                Error::NotConverged("the covariance's eigen-decomposition did not converge".into())
+            })?;
+        let largest = eigen.eigenvalues.amax();
+        let inverse_values = eigen.eigenvalues.map(|w| {
+            if w.abs() > 1e-13 * largest {
+                1.0 / w
+            } else {
+                0.0
+            }
+        });
+        let vectors = &eigen.eigenvectors;
+        let mut inverse = vectors * DMatrix::from_diagonal(&inverse_values) * vectors.transpose();
+        for ((a, b), value) in inverse
+            .iter_mut()
+            .enumerate()
+            .map(|(k, v)| ((k % jz.ncols(), k / jz.ncols()), v))
+        {
+            *value /= norms[a] * norms[b];
+        }
+        let basis = DMatrix::from_row_slice(N_PARAMS, self.basis.len(), &self.basis.dense());
+        let covariance = &basis * inverse * basis.transpose();
+        Ok(covariance.transpose().iter().copied().collect())
+    }
 }
 
 /// J with each column divided by its norm (at least 1e-300), and the norms.

@@ -84,6 +84,9 @@ pub struct Calibration {
     pub cost: f64,
     pub residuals: Vec<f64>,
     pub basis: Basis,
+    /// B (B^T J^T J B)^+ B^T at the estimate (15 x 15, row-major): the covariance of theta
+    /// per unit residual variance ([`Fit::unit_covariance`]).
+    pub unit_covariance: Vec<f64>,
     pub stages: Vec<Stage>,
     pub nit: usize,
     pub nfev: usize,
@@ -295,6 +298,7 @@ pub fn calibrate(
     }
     let sensor = crate::model::Sensor::new(Params(theta))?;
     let residuals = crate::model::residuals(&sensor, raw, settings.g)?;
+    let unit_covariance = refined.unit_covariance(&w)?;
     Ok(Calibration {
         theta,
         preset: preset.0,
@@ -302,6 +306,7 @@ pub fn calibrate(
         cost: crate::model::total_cost(&residuals, settings.loss),
         residuals,
         basis: observable,
+        unit_covariance,
         stages: run.stages,
         nit: run.nit,
         nfev: run.nfev,

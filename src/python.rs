@@ -594,10 +594,10 @@ fn calibrate_many<'py>(
     let (results, interrupt) = py.detach(|| {
         std::thread::scope(|scope| {
             let (done, finished) = std::sync::mpsc::channel::<()>();
-            let (flat, settings, seeds, cancel) = (&flat, &settings, &seeds, &cancel);
+            let (flat, rows, settings, seeds, cancel) =
+                (&flat, shape[1], &settings, &seeds, &cancel);
             let work = scope.spawn(move || {
-                let results =
-                    calib::calibrate_many(flat, shape[1], settings, seeds, workers, cancel);
+                let results = calib::calibrate_many(flat, rows, settings, seeds, workers, cancel);
                 let _ = done.send(());
                 results
             });

@@ -357,8 +357,8 @@ def test_core_covariance_is_the_python_one(paper_raw: np.ndarray, monkeypatch: p
     expected = _model._covariance(jac[None], np.asarray(out["basis"]), np.ones(1))[0]
     scale = np.abs(expected).max()
     np.testing.assert_allclose(out["unit_covariance"], expected, rtol=0, atol=1e-12 * scale)  # ~2e-15 seen
-    sigma_e = fit.noise * G
-    np.testing.assert_array_equal(fit.covariance, sigma_e**2 * out["unit_covariance"])
+    # fit.noise is sigma_e / g: (sigma_e / g) g is sigma_e only to the last bit or two.
+    np.testing.assert_allclose(fit.covariance, (fit.noise * G) ** 2 * out["unit_covariance"], rtol=1e-14)
 
 
 def test_fixed_parameters_stay_at_the_preset_with_nan_std(paper_raw: np.ndarray) -> None:

@@ -298,7 +298,10 @@ pub fn calibrate(
     }
     let sensor = crate::model::Sensor::new(Params(theta))?;
     let residuals = crate::model::residuals(&sensor, raw, settings.g)?;
-    let unit_covariance = refined.unit_covariance(&w)?;
+    // The estimate stands even where its error bars cannot be computed: NaN then.
+    let unit_covariance = refined
+        .unit_covariance(&w)
+        .unwrap_or_else(|_| vec![f64::NAN; N_PARAMS * N_PARAMS]);
     Ok(Calibration {
         theta,
         preset: preset.0,

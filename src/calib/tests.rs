@@ -563,3 +563,38 @@ fn calibrate_many_gives_each_data_set_its_own_calibration_and_stops_when_cancell
     let wrong = calibrate_many(&raw, rows, &base, &seeds[..2], None, &go).unwrap_err();
     assert_eq!(field(&wrong), "seeds");
 }
+
+#[test]
+fn unit_covariance_is_the_inverse_normal_matrix_in_parameter_terms() {
+    // A full-rank design: B (B^T J^T J B)^+ B^T is B (J_z^T J_z)^-1 B^T, whatever the scaling
+    // of the columns inside; held parameters get zero rows and columns.
+    let raw = simulate(&PAPER, &positions(45.0).unwrap(), 1e-5, 2);
+    for fixed in [
+        [false; N_PARAMS],
+        mask(&["K2_ax", "K2_ay", "K2_az", "b_y0"]),
+    ] {
+        let basis = Basis::new(Gauge::Preset, &fixed);
+        let fit = Fit {
+            raw: &raw,
+            g: G,
+            theta0: PAPER,
+            basis: &basis,
+        };
+        let z = vec![0.0; basis.len()];
+        let got = fit.unit_covariance(&z).unwrap();
+        let (_, jz) = fit.linearize(&z).unwrap();
+        let inverse = (jz.transpose() * &jz).try_inverse().unwrap();
+        let b = nalgebra::DMatrix::from_row_slice(N_PARAMS, basis.len(), &basis.dense());
+        let want = &b * inverse * b.transpose();
+        let scale = want.amax();
+        for i in 0..N_PARAMS {
+            for j in 0..N_PARAMS {
+                let (g, w) = (got[i * N_PARAMS + j], want[(i, j)]);
+                assert!((g - w).abs() <= 1e-9 * scale, "({i}, {j}): {g} vs {w}");
+                if fixed[i] || fixed[j] {
+                    assert_eq!(g, 0.0);
+                }
+            }
+        }
+    }
+}

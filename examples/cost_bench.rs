@@ -508,33 +508,18 @@ fn stops(change: f64, previous: f64, squared: f64, work: &mut Work) -> bool {
 }
 
 impl Replica {
+    /// The library's own M and M^-1 (and its refusals: no work is counted for a point
+    /// Sensor::new refuses); only the inverse is replicated.
     fn new(theta: &[f64; N_PARAMS]) -> Option<Self> {
-        let params = Params(*theta);
-        params.validate().ok()?;
-        let k = Vector3::from(params.scale());
-        let m = Matrix3::from_diagonal(&k) * params.misalignment();
-        // Cofactors over one division, as src/model/sensor.rs.
-        let c = |r0: usize, r1: usize, c0: usize, c1: usize| {
-            m[(r0, c0)] * m[(r1, c1)] - m[(r0, c1)] * m[(r1, c0)]
-        };
-        let adj = Matrix3::new(
-            c(1, 2, 1, 2),
-            -c(0, 2, 1, 2),
-            c(0, 1, 1, 2),
-            -c(1, 2, 0, 2),
-            c(0, 2, 0, 2),
-            -c(0, 1, 0, 2),
-            c(1, 2, 0, 1),
-            -c(0, 2, 0, 1),
-            c(0, 1, 0, 1),
-        );
-        let det = m[(0, 0)] * adj[(0, 0)] + m[(0, 1)] * adj[(1, 0)] + m[(0, 2)] * adj[(2, 0)];
+        let sensor = Sensor::new(Params(*theta)).ok()?;
+        let (&m, &m_inv) = sensor.matrices();
+        let params = sensor.params();
         let k2 = Vector3::from(params.nonlinear());
         Some(Replica {
-            kb: k.component_mul(&Vector3::from(params.bias())),
+            kb: Vector3::from(params.scale()).component_mul(&Vector3::from(params.bias())),
             k2,
             m,
-            m_inv: adj * (1.0 / det),
+            m_inv,
             linear: k2 == Vector3::zeros(),
         })
     }
@@ -710,9 +695,7 @@ impl Replica {
 /// The replica's L1 cost at theta and what it did.
 fn replica_cost(theta: &[f64; N_PARAMS], raw: &[f64]) -> (f64, Work) {
     let mut work = Work::default();
-    // What Sensor::new refuses (the replica does not repeat its condition test) costs no work.
-    let valid = Sensor::new(Params(*theta)).is_ok();
-    match Replica::new(theta).filter(|_| valid) {
+    match Replica::new(theta) {
         Some(r) => (r.cost(raw, &mut work), work),
         None => {
             work.invalid = true;

@@ -107,7 +107,8 @@ fn preparing_each_point_allocates_nothing() {
     let mut cache = MatrixCache::default();
     let made = allocations(|| {
         for k in 0..200 {
-            // Moves K (a new M^-1) on even points, b0 only (the cached one) on odd ones.
+            // Each coordinate in turn: a K or S move needs a new M^-1, a b0 or K2 move reuses
+            // the cached one.
             let c = k % z.len();
             z[c] += 1e-6;
             black_box(fit.cost_cached(&z, Loss::L1, &mut cache));

@@ -66,7 +66,11 @@ impl Fit<'_> {
     /// must then exceed 1e-4 g sqrt(n). Over well-spread designs it is above 0.1 g sqrt(n); with
     /// all positions in one plane it is below 1e-8.
     pub fn check_observable(&self, z: &[f64]) -> Result<()> {
-        let (_, mut jz) = self.linearize(z)?;
+        self.check_observable_with(z, self.linearize(z)?.1)
+    }
+
+    /// [`Fit::check_observable`] with the Jacobian d e / d z at z already computed.
+    pub fn check_observable_with(&self, z: &[f64], mut jz: DMatrix<f64>) -> Result<()> {
         let theta = self.theta(z);
         for (c, mut col) in jz.column_iter_mut().enumerate() {
             let (i, _) = self.basis.columns()[c].entries[0];
@@ -122,28 +126,20 @@ impl Fit<'_> {
             .collect())
     }
 
-    /// B (B^T J^T J B)^+ B^T at z, 15 x 15 row-major: the covariance of theta = theta0 + B z
-    /// per unit residual variance (times sigma_e^2 it is the Cramer-Rao bound when sigma_e is
-    /// the true noise). Computed as the Python package's `_covariance` does: columns of J B
-    /// scaled to unit norm (a zero column left as it is), eigenvalues of the normal matrix
-    /// below 1e-13 of the largest dropped. Runs where the calibration runs, so that a batch
-    /// computes its covariances in parallel.
-    pub fn unit_covariance(&self, z: &[f64]) -> Result<Vec<f64>> {
-        let (_, jz) = self.linearize(z)?;
-        let norms: Vec<f64> = jz
-            .column_iter()
-            .map(|c| match c.norm() {
-                0.0 => 1.0,
-                norm => norm,
-            })
-            .collect();
-        let scaled = DMatrix::from_fn(jz.nrows(), jz.ncols(), |i, c| jz[(i, c)] / norms[c]);
-        let normal = scaled.transpose() * &scaled;
-        let eigen = nalgebra::SymmetricEigen::try_new(normal, f64::EPSILON, 1000)
-            .filter(|e| e.eigenvalues.iter().all(|w| w.is_finite()))
-            .ok_or_else(|| {
-                Error::NotConverged("the covariance's eigen-decomposition did not converge".into())
-            })?;
+    /// B (B^T J^T J B)^+ B^T for the Jacobian `jz` = d e / d z, 15 x 15 row-major: the
+    /// covariance of theta = theta0 + B z per unit residual variance (times sigma_e^2 it is the
+    /// Cramer-Rao bound when sigma_e is the true noise); NaN where the eigen-decomposition
+    /// fails. Computed as the Python package's `_covariance` does: columns of J B scaled to
+    /// unit norm ([`unit_columns`]), eigenvalues of the normal matrix below 1e-13 of the
+    /// largest dropped. Runs where the calibration runs, so that a batch computes its
+    /// covariances in parallel.
+    pub fn unit_covariance(&self, jz: &DMatrix<f64>) -> Vec<f64> {
+        let (scaled, norms) = unit_columns(jz);
+        let Some(eigen) =
+            nalgebra::SymmetricEigen::try_new(scaled.transpose() * &scaled, f64::EPSILON, 1000)
+        else {
+            return vec![f64::NAN; N_PARAMS * N_PARAMS];
+        };
         let largest = eigen.eigenvalues.amax();
         let inverse_values = eigen.eigenvalues.map(|w| {
             if w.abs() > 1e-13 * largest {
@@ -153,23 +149,27 @@ impl Fit<'_> {
             }
         });
         let vectors = &eigen.eigenvectors;
-        let mut inverse = vectors * DMatrix::from_diagonal(&inverse_values) * vectors.transpose();
-        for ((a, b), value) in inverse
-            .iter_mut()
-            .enumerate()
-            .map(|(k, v)| ((k % jz.ncols(), k / jz.ncols()), v))
-        {
-            *value /= norms[a] * norms[b];
-        }
+        let scaled_inverse =
+            vectors * DMatrix::from_diagonal(&inverse_values) * vectors.transpose();
+        let p = jz.ncols();
+        let inverse = DMatrix::from_fn(p, p, |a, b| scaled_inverse[(a, b)] / (norms[a] * norms[b]));
         let basis = DMatrix::from_row_slice(N_PARAMS, self.basis.len(), &self.basis.dense());
         let covariance = &basis * inverse * basis.transpose();
-        Ok(covariance.transpose().iter().copied().collect())
+        // Symmetric: its column-major entries are its row-major ones.
+        covariance.iter().copied().collect()
     }
 }
 
-/// J with each column divided by its norm (at least 1e-300), and the norms.
+/// J with each column divided by its norm, and the norms (a zero column's taken as 1: it stays
+/// zero, and dividing by its norm again gives no NaN).
 pub(super) fn unit_columns(j: &DMatrix<f64>) -> (DMatrix<f64>, Vec<f64>) {
-    let norms: Vec<f64> = j.column_iter().map(|c| c.norm().max(1e-300)).collect();
+    let norms: Vec<f64> = j
+        .column_iter()
+        .map(|c| match c.norm() {
+            0.0 => 1.0,
+            norm => norm,
+        })
+        .collect();
     let unit = DMatrix::from_fn(j.nrows(), j.ncols(), |i, c| j[(i, c)] / norms[c]);
     (unit, norms)
 }

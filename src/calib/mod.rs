@@ -290,7 +290,10 @@ pub fn calibrate(
         message = "stopped by the callback (StopIteration)".to_string();
     }
     let theta = refined.theta(&w);
-    refined.check_observable(&w)?;
+    // One Jacobian at the estimate for both the observability check and the error bars.
+    let (_, jz) = refined.linearize(&w)?;
+    refined.check_observable_with(&w, jz.clone())?;
+    let unit_covariance = refined.unit_covariance(&jz);
     if settings.polish && !run.stopped {
         // A degenerate design shows as an absurd optimum; a search that was not polished
         // may simply have stopped far from it.
@@ -298,10 +301,6 @@ pub fn calibrate(
     }
     let sensor = crate::model::Sensor::new(Params(theta))?;
     let residuals = crate::model::residuals(&sensor, raw, settings.g)?;
-    // The estimate stands even where its error bars cannot be computed: NaN then.
-    let unit_covariance = refined
-        .unit_covariance(&w)
-        .unwrap_or_else(|_| vec![f64::NAN; N_PARAMS * N_PARAMS]);
     Ok(Calibration {
         theta,
         preset: preset.0,

@@ -581,8 +581,8 @@ fn unit_covariance_is_the_inverse_normal_matrix_in_parameter_terms() {
             basis: &basis,
         };
         let z = vec![0.0; basis.len()];
-        let got = fit.unit_covariance(&z).unwrap();
         let (_, jz) = fit.linearize(&z).unwrap();
+        let got = fit.unit_covariance(&jz);
         let inverse = (jz.transpose() * &jz).try_inverse().unwrap();
         let b = nalgebra::DMatrix::from_row_slice(N_PARAMS, basis.len(), &basis.dense());
         let want = &b * inverse * b.transpose();

@@ -39,6 +39,15 @@ impl Loss {
             Loss::L2 => e * e,
         }
     }
+
+    /// [`Loss::term`] of four residuals at once.
+    #[inline(always)]
+    fn terms<V: Lanes4>(self, e: V) -> V {
+        match self {
+            Loss::L1 => e.abs(),
+            Loss::L2 => e.mul(e),
+        }
+    }
 }
 
 /// Checks that `raw` holds whole rows of three finite values.
@@ -127,22 +136,22 @@ pub fn residuals_into(sensor: &Sensor, raw: &[f64], g: f64, out: &mut [f64]) {
     });
 }
 
-/// The cost of residuals `e` as [`cost`] sums it, to the bit: four partial sums of the terms
-/// (sum l holds rows l, l + 4, ... of the whole groups of four), added as (s0 + s2) + (s1 + s3),
-/// plus the sum of the last n mod 4 terms in turn; +inf if any residual is NaN (a row the model cannot
-/// invert). Summed in lanes, the cost need not wait for n dependent additions.
+/// The cost of residuals `e` as [`cost`] sums it, to the bit, by the same lane operations: four
+/// partial sums of the terms (sum l holds rows l, l + 4, ... of the whole groups of four),
+/// added as [`Lanes4::sum`] does, plus the sum of the last n mod 4 terms in turn; +inf if any
+/// residual is NaN (a row the model cannot invert). Summed in lanes, the cost need not wait for
+/// n dependent additions.
 pub fn total_cost(e: &[f64], loss: Loss) -> f64 {
     let grouped = e.len() / 4 * 4;
-    let mut sums = [0.0; 4];
+    let mut sums = Portable::splat((), 0.0);
     for group in e[..grouped].chunks_exact(4) {
-        for l in 0..4 {
-            sums[l] += loss.term(group[l]);
-        }
+        let group = [group[0], group[1], group[2], group[3]];
+        sums = sums.add(loss.terms(Portable::load((), group)));
     }
     let tail = e[grouped..]
         .iter()
         .fold(0.0, |tail, &e| tail + loss.term(e));
-    not_nan_or_infinite((sums[0] + sums[2]) + (sums[1] + sums[3]) + tail)
+    not_nan_or_infinite(sums.sum() + tail)
 }
 
 /// A cost that is NaN came from a row the model cannot invert: +inf, the optimizers' "refused".
@@ -243,14 +252,7 @@ fn cost_in<V: Lanes4>(isa: V::Isa, sensor: &Sensor, raw: &[f64], g: f64, loss: L
     let mut tail = 0.0;
     // A NaN norm makes a NaN term and a NaN total, whatever else: the cost is +inf then.
     for_each_norm::<V>(isa, sensor, raw, |norms| match norms {
-        Norms::Group(_, norms) => {
-            let e = norms.sub(gravity);
-            let term = match loss {
-                Loss::L1 => e.abs(),
-                Loss::L2 => e.mul(e),
-            };
-            sums = sums.add(term);
-        }
+        Norms::Group(_, norms) => sums = sums.add(loss.terms(norms.sub(gravity))),
         Norms::Row(_, norm) => tail += loss.term(norm - g),
     });
     not_nan_or_infinite(sums.sum() + tail)

@@ -89,6 +89,11 @@ impl Sensor {
         &self.params
     }
 
+    /// M = diag(K) Ta (Eq. 10) and the M^-1 that the inverse uses.
+    pub fn matrices(&self) -> (&Matrix3<f64>, &Matrix3<f64>) {
+        (&self.m, &self.m_inv)
+    }
+
     /// Eq. (10): N = K (Ta A + b0) + K2 A^2, noise-free, in pulses.
     #[inline]
     pub fn forward(&self, a: &Vector3<f64>) -> Vector3<f64> {

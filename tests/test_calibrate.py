@@ -495,7 +495,7 @@ def test_a_failing_data_set_is_kept_as_its_error_with_keep_going() -> None:
     """The core's keep_going mode (what monte_carlo uses): the data set that cannot be
     calibrated (all positions in one plane) gives its ValueError in place, the others equal
     their fits alone; without it the same batch raises, naming the data set."""
-    from beetlecal._calibrate import _calibrate_batch
+    from beetlecal.calibrate import _calibrate_batch
 
     rng = np.random.default_rng(32)
     theta = random_sensor(rng)

@@ -1,4 +1,4 @@
-"""Tests of beetlecal._log: load_log, detect_static, StaticIntervals.
+"""Tests of beetlecal.logs: load_log, detect_static, StaticIntervals.
 
 Synthetic logs hold the sensor still at known orientations with noise, joined by smooth
 rotations; the real recordings in ../shared/data beside the repository are used when
@@ -8,25 +8,12 @@ present (skipped with a reason otherwise).
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-try:
-    from beetlecal import _log
-    from beetlecal._log import LogData, StaticIntervals, detect_static, load_log, moving_variance
-except ImportError:  # the package (its Rust core) may not be built yet: load the module by path
-    _path = Path(__file__).resolve().parents[1] / "python" / "beetlecal" / "_log.py"
-    _spec = importlib.util.spec_from_file_location("beetlecal_log_standalone", _path)
-    assert _spec is not None and _spec.loader is not None
-    _log = importlib.util.module_from_spec(_spec)
-    sys.modules[_spec.name] = _log  # dataclasses look their module up
-    _spec.loader.exec_module(_log)
-    LogData, StaticIntervals = _log.LogData, _log.StaticIntervals  # type: ignore[misc]
-    detect_static, load_log, moving_variance = _log.detect_static, _log.load_log, _log.moving_variance
+from beetlecal.logs import LogData, StaticIntervals, detect_static, load_log, moving_variance
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 ROS = DATA / "ros-imu-sessions"

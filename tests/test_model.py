@@ -430,7 +430,7 @@ def _invariants_complex(theta: np.ndarray) -> np.ndarray:
 def test_invariant_jacobian_is_exact(theta: np.ndarray) -> None:
     """The analytic d invariants / d theta against complex-step derivatives (exact to rounding:
     f(x + ih) = f(x) + ih f'(x) + O(h^2) with no subtraction), for one theta and for a stack."""
-    from beetlecal._params import _invariant_jacobian
+    from beetlecal.params import _invariant_jacobian
 
     h = 1e-30
     steps = theta + 1j * h * np.eye(15)
@@ -594,7 +594,7 @@ def test_model_functions_reject_bad_input() -> None:
 def test_pseudo_inverse_is_numpys_hermitian_pinv(p: int) -> None:
     """The covariance's pseudo-inverse against numpy's reference, on full-rank and on
     rank-deficient normal matrices (a repeated column: the unobservable rotation's case)."""
-    from beetlecal._model import _pseudo_inverse
+    from beetlecal.model import _pseudo_inverse
 
     rng = np.random.default_rng(p)
     a = rng.normal(size=(4, 30, p))

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import beetlecal as bc
-import beetlecal._navigation as nav
-from beetlecal._navigation import static_navigation
+import beetlecal.paper.navigation as nav
+from beetlecal.paper.navigation import static_navigation
 
 
 # Paper Table 1 "true" parameters (K, b0, S, K2).

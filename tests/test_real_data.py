@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from beetlecal._log import load_log
-from beetlecal._workflow import calibrate_from_log
+from beetlecal.logs import load_log
+from beetlecal.calibrate import calibrate_from_log
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 ROS = DATA / "ros-imu-sessions"

@@ -6,29 +6,12 @@ These need neither the Rust core nor the rest of the package: if
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-from types import ModuleType
 
 import numpy as np
 import pytest
 
 
-def _load_reference() -> ModuleType:
-    try:
-        from beetlecal import reference
-
-        return reference  # type: ignore[no-any-return]
-    except Exception:  # the package (or its Rust core) may not be importable yet
-        path = Path(__file__).resolve().parents[1] / "python" / "beetlecal" / "reference.py"
-        spec = importlib.util.spec_from_file_location("beetlecal_reference_standalone", path)
-        assert spec is not None and spec.loader is not None
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-        return module
-
-
-ref = _load_reference()
+from beetlecal.testing import reference as ref
 
 G = 9.80665
 

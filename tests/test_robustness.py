@@ -30,8 +30,8 @@ import numpy as np
 import pytest
 
 import beetlecal as bc
-from beetlecal._log import detect_static, load_log
-from beetlecal._navigation import static_navigation
+from beetlecal.logs import detect_static, load_log
+from beetlecal.paper.navigation import static_navigation
 
 try:
     import pandas as pd

@@ -2,21 +2,20 @@
 magnitude of gravity, with the Beetle Antennae Search (BAS) and Beetle Swarm Antenna Search (BSAS)
 optimizers, after Sensors 2020, 20, 947. The numerical core is Rust (``beetlecal._core``)."""
 
-from importlib.metadata import PackageNotFoundError, version as _version
+from importlib.metadata import PackageNotFoundError as _PackageNotFoundError, version as _version
 
-from ._calibrate import AccelCalibration, calibrate_accelerometer, calibrate_many
-from ._log import LogData, StaticIntervals, detect_static, load_log
-from ._model import (
+from .calibrate import AccelCalibration, calibrate_accelerometer, calibrate_from_log, calibrate_many
+from .logs import LogData, StaticIntervals, detect_static, load_log
+from .model import (
     STANDARD_GRAVITY, Observability, cost, jacobian, observability, positions, residuals, simulate_static,
 )
-from ._optimize import Bas, Bsas, OptimizeResult
-from ._navigation import NavigationResult, static_navigation
-from ._params import INVARIANT_NAMES, PAPER_BSAS_SETTINGS, PAPER_TRUE_PARAMS, AccelParams
-from ._workflow import calibrate_from_log
+from .optimize import Bas, Bsas, OptimizeResult
+from .paper.navigation import NavigationResult, static_navigation
+from .params import INVARIANT_NAMES, PAPER_BSAS_SETTINGS, PAPER_TRUE_PARAMS, AccelParams
 
 try:
     __version__ = _version("beetlecal")
-except PackageNotFoundError:  # pragma: no cover - running from a source tree without metadata
+except _PackageNotFoundError:  # pragma: no cover - running from a source tree without metadata
     __version__ = "0.0.0"
 
 __all__ = [

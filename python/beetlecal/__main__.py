@@ -11,8 +11,8 @@ import numpy as np
 
 from . import (PAPER_TRUE_PARAMS, AccelCalibration, AccelParams, Bsas, calibrate_accelerometer, observability,
                STANDARD_GRAVITY, positions, simulate_static)
-from ._params import INVARIANT_NAMES
-from .experiments import aged_preset
+from .params import INVARIANT_NAMES
+from .paper.experiments import aged_preset
 
 
 def _demo(args: argparse.Namespace) -> None:
@@ -50,8 +50,8 @@ def _demo(args: argparse.Namespace) -> None:
 
 
 def _calibrate(args: argparse.Namespace) -> None:
-    from ._log import load_log
-    from ._workflow import calibrate_from_log
+    from .logs import load_log
+    from .calibrate import calibrate_from_log
 
     log = load_log(args.log, rate_hz=args.rate)
     cal = calibrate_from_log(log, log.rate_hz, g=args.g, model=args.model, seed=args.seed)
@@ -68,7 +68,7 @@ def _calibrate(args: argparse.Namespace) -> None:
 
 
 def _apply(args: argparse.Namespace) -> None:
-    from ._log import load_log
+    from .logs import load_log
 
     cal = AccelCalibration.from_json(args.calibration)
     log = load_log(args.log, rate_hz=args.rate)

@@ -20,7 +20,7 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
-from .experiments import MICRO_G
+from .paper.experiments import MICRO_G
 
 __all__ = ["convergence", "final_costs", "run_errors", "table3", "position_errors", "navigation", "residuals"]
 
@@ -119,7 +119,7 @@ def run_errors(result: Mapping[str, Any], names: Sequence[str] = ("K_ax", "K_ay"
                methods: Optional[Sequence[str]] = None, ax: Any = None) -> Any:
     """Fig. 7: estimate minus truth of ``names`` for each run of a Monte Carlo result, one panel
     per name, one series per method; the shaded band is +- the Cramer-Rao bound."""
-    from ._params import AccelParams
+    from .params import AccelParams
 
     methods = list(methods) if methods is not None else list(result["estimates"])
     fig, axes = _axes(ax, len(names), ncols=len(names), size=(4.2, 3.4))

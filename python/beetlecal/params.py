@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any, Mapping
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
+from ._checks import _as_rows, _brief
 
 __all__ = ["AccelParams", "PAPER_TRUE_PARAMS", "PAPER_BSAS_SETTINGS", "INVARIANT_NAMES"]
 
@@ -86,56 +86,6 @@ def _invariant_jacobian(theta: NDArray[np.float64]) -> NDArray[np.float64]:
                            + _S_IN_J * k[..., j, None] * m[..., _I_C[0], _I_C[1]])
     out[..., _DIAG_ROWS, _DIAG_COLS] = np.concatenate([theta[..., 3:6], k, np.ones_like(k)], -1)
     return out
-
-
-def _num(x: Any) -> str:
-    """A number for an error message: as Python writes it, except that a float far from 1
-    (1e300, 1e-300) is written as ``{:.6g}`` does rather than digit by digit."""
-    if isinstance(x, (float, np.floating)):
-        x = float(x)
-        if math.isfinite(x) and x != 0.0 and not 1e-4 <= abs(x) < 1e16:
-            return f"{x:.6g}"
-        return repr(x)
-    return repr(x)
-
-
-def _brief(value: Any, limit: int = 60) -> str:
-    """``repr(value)`` when it is short, otherwise the type's name: what a message shows of a
-    value it could not use."""
-    try:
-        text = repr(value)
-    except Exception:  # a broken __repr__ must not hide the real error
-        text = ""
-    return text if text and len(text) <= limit else type(value).__name__
-
-
-def _integer(value: Any, name: str, least: int, expected: str) -> int:
-    """``int(value)`` for an integer (not a bool) >= ``least``: otherwise TypeError (not an
-    integer) or ValueError (too small), both saying ``expected``."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise TypeError(f"{name}: got {_brief(value)}, expected {expected}")
-    if value < least:
-        raise ValueError(f"{name}: got {int(value)}, expected {expected}")
-    return int(value)
-
-
-def _as_rows(value: ArrayLike, name: str) -> NDArray[np.float64]:
-    """An (n, 3) float64 copy of ``value``; a single row (3,) is accepted as (1, 3)."""
-    try:
-        array = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise TypeError(f"{name}: got {type(value).__name__}, expected an (n, 3) array of numbers") from exc
-    if array.ndim == 1 and array.shape[0] == 3:
-        array = array[None, :]
-    if array.ndim != 2 or array.shape[1] != 3:
-        raise ValueError(f"{name}: got an array of shape {array.shape}, expected shape (n, 3)")
-    if array.shape[0] == 0:
-        raise ValueError(f"{name}: got an empty array, expected at least one row")
-    bad = ~np.isfinite(array)
-    if bad.any():
-        i = int(np.argwhere(bad)[0][0])
-        raise ValueError(f"{name}: row {i} is {array[i].tolist()}, expected finite values")
-    return array
 
 
 class AccelParams:

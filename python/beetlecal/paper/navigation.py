@@ -49,7 +49,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ._params import _brief, _misalignment_matrix
+from ..params import _misalignment_matrix
+from .._checks import _brief
 
 __all__ = ["NavigationResult", "static_navigation"]
 

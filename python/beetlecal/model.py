@@ -9,9 +9,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
-from ._optimize import _seed
-from ._params import (INVARIANT_NAMES, SYMMETRIC_NAMES, SYMMETRIC_PAIRS, AccelParams, _as_rows, _brief, _integer,
-                      _invariant_jacobian, _num, invariants_of)
+from .params import INVARIANT_NAMES, SYMMETRIC_NAMES, SYMMETRIC_PAIRS, AccelParams, _invariant_jacobian
+from ._checks import _as_rows, _brief, _g, _integer, _num, _real, _seed
 
 __all__ = [
     "positions", "simulate_static", "residuals", "cost", "jacobian", "observability",
@@ -39,21 +38,6 @@ def _theta(params: ParamsLike, name: str = "params") -> NDArray[np.float64]:
     if array.size != 15:
         raise ValueError(f"{name}: got {array.size} values, expected an AccelParams or 15 values in Table 1 order")
     return array
-
-
-def _real(value: Any, name: str, expected: str) -> float:
-    """float(value), or a TypeError naming the argument when it is not a number."""
-    try:
-        return float(value)
-    except (TypeError, ValueError) as exc:
-        raise TypeError(f"{name}: got {_brief(value)}, expected {expected}") from exc
-
-
-def _g(g: float) -> float:
-    g = _real(g, "g", "a finite local gravity > 0 (m/s^2)")
-    if not (np.isfinite(g) and g > 0):
-        raise ValueError(f"g: got {_num(g)}, expected a finite local gravity > 0 (m/s^2)")
-    return g
 
 
 def positions(step_deg: float = 45.0) -> NDArray[np.float64]:

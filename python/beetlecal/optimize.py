@@ -7,14 +7,13 @@ Optimization Problems", arXiv:1807.10470 (2018). The search loop runs in Rust.
 
 from __future__ import annotations
 
-import secrets
-from typing import Any, Callable, Mapping, Optional, Sequence
+from typing import Any, Callable, Mapping, Optional
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from . import _core
-from ._params import _integer
+from ._checks import _float_vector, _integer, _seed
 
 __all__ = ["Bas", "Bsas", "OptimizeResult"]
 
@@ -71,28 +70,6 @@ class OptimizeResult(_AttrDict):
 
     def __reduce__(self) -> tuple:
         return (OptimizeResult, (dict(self),))
-
-
-def _float_vector(value: ArrayLike, name: str, size: Optional[int] = None) -> NDArray[np.float64]:
-    try:
-        array = np.array(value, dtype=np.float64)  # a copy: the caller's array is never touched
-    except (TypeError, ValueError) as exc:
-        raise TypeError(f"{name}: got {type(value).__name__}, expected a 1-D array of real numbers") from exc
-    if array.ndim != 1:
-        raise ValueError(f"{name}: got an array of shape {array.shape}, expected a 1-D array")
-    if size is not None and array.shape[0] != size:
-        raise ValueError(f"{name}: got {array.shape[0]} values, expected {size} (one per coordinate of x0)")
-    return array
-
-
-def _seed(seed: Optional[int]) -> int:
-    if seed is None:
-        return secrets.randbits(64)
-    if isinstance(seed, (bool, float)) or not isinstance(seed, (int, np.integer)):
-        raise TypeError(f"seed: got {seed!r}, expected None or an integer")
-    if not 0 <= int(seed) < 2**64:
-        raise ValueError(f"seed: got {seed}, expected an integer in [0, 2**64)")
-    return int(seed)
 
 
 def _wrap_callback(callback: Any) -> Optional[Callable[[dict], Any]]:

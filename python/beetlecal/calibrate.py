@@ -12,12 +12,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
-from ._model import STANDARD_GRAVITY, _g, _real, _sym_std, _theta
-from ._optimize import Bas, Bsas, OptimizeResult, _seed, _wrap_callback
-from ._params import (INVARIANT_NAMES, SYMMETRIC_NAMES, AccelParams, _as_rows, _integer, _invariant_jacobian, invariants_of,
-                      _brief, _num)
+from .model import STANDARD_GRAVITY, _sym_std, _theta
+from .optimize import Bas, Bsas, OptimizeResult, _wrap_callback
+from .logs import LogData, StaticIntervals, detect_static
+from .params import INVARIANT_NAMES, SYMMETRIC_NAMES, AccelParams, _invariant_jacobian, invariants_of
+from ._checks import _as_rows, _brief, _g, _integer, _num, _real, _seed
 
-__all__ = ["calibrate_accelerometer", "calibrate_many", "AccelCalibration"]
+__all__ = ["calibrate_accelerometer", "calibrate_many", "calibrate_from_log", "AccelCalibration", "MODELS"]
 
 Optimizer = Union[Bas, Bsas]
 _GAUGES = ("preset", "triangular", "free")
@@ -415,3 +416,75 @@ def _calibrate_batch(raw_batch: ArrayLike, seeds: Optional[Sequence[int]], seed:
     done = [i for i, o in enumerate(outs) if not isinstance(o, ValueError)]
     fits = iter(_results(batch[done], [outs[i] for i in done], args, noise, elapsed))
     return [o if isinstance(o, ValueError) else next(fits) for o in outs]
+
+
+# --------------------------------------------------------------------------------------
+# from a raw log: static-interval detection, then the calibration of the interval means
+# --------------------------------------------------------------------------------------
+
+_S = AccelParams.NAMES[6:12]
+_K2 = AccelParams.NAMES[12:15]
+
+#: The reduced models: held parameters and the number of observable free parameters.
+MODELS: dict[int, dict[str, Any]] = {
+    6: {"fix": _S + _K2, "free": 6, "what": "scale and bias (Ferraris' six-position model)"},
+    9: {"fix": _K2, "free": 9, "what": "scale, bias and the observable misalignment (imu_tk's model)"},
+    15: {"fix": (), "free": 12, "what": "the paper's full model: scale, bias, misalignment, K2"},
+}
+
+
+def _mean_noise(intervals: StaticIntervals, g: float) -> float:
+    """The noise of one interval mean, per axis, in units of g (the sensor's output unit per g
+    estimated from the mean norm): the median over intervals of std / sqrt(count)."""
+    per_mean = np.sqrt(np.mean(intervals.std**2, axis=1)) / np.sqrt(intervals.counts)
+    output_per_g = float(np.mean(np.linalg.norm(intervals.means, axis=1))) / g
+    return float(np.median(per_mean)) / output_per_g / g
+
+
+def calibrate_from_log(samples: Any, rate_hz: Optional[float] = None, *, g: float = STANDARD_GRAVITY,
+                       model: int = 15, detect: Optional[dict[str, Any]] = None,
+                       **calibrate_kwargs: Any) -> AccelCalibration:
+    """Calibrate from a continuous log: :func:`detect_static`, then
+    :func:`calibrate_accelerometer` on the interval means, with the noise of each mean estimated
+    from the intervals themselves.
+
+    Parameters
+    ----------
+    samples : (n, 3) array, DataFrame or LogData (then ``rate_hz`` may be omitted).
+    rate_hz : sample rate (Hz).
+    g : local gravity (m/s^2).
+    model : 6 (scale and bias), 9 (also the observable misalignment; default gauge
+        "triangular", as imu_tk), 15 (the paper's full model).
+    detect : keyword arguments of :func:`detect_static`.
+    calibrate_kwargs : keyword arguments of :func:`calibrate_accelerometer` (``fix`` adds to the
+        model's held parameters).
+
+    Returns
+    -------
+    AccelCalibration
+        with the detected :class:`StaticIntervals` as its ``intervals`` attribute (not part of
+        its JSON).
+
+    Raises
+    ------
+    ValueError
+        When the log holds too few distinct orientations for the model: the message says how
+        many were found and how many are needed.
+    """
+    if model not in MODELS:
+        raise ValueError(f"model: got {model!r}, expected one of 6, 9, 15")
+    if rate_hz is None and isinstance(samples, LogData):
+        rate_hz = samples.rate_hz
+    intervals = detect_static(samples, rate_hz, **(detect or {}))
+    spec = MODELS[model]
+    if intervals.orientations < spec["free"]:
+        raise ValueError(
+            f"samples: found {intervals.orientations} distinct orientations in {len(intervals)} static intervals, "
+            f"expected at least {spec['free']} for model={model} ({spec['what']})")
+    fix = list(spec["fix"]) + [f for f in calibrate_kwargs.pop("fix", None) or [] if f not in spec["fix"]]
+    calibrate_kwargs.setdefault("gauge", "triangular" if model == 9 else "preset")
+    calibrate_kwargs.setdefault("noise", _mean_noise(intervals, g))
+    calibration = calibrate_accelerometer(intervals.means, g=g, fix=fix, **calibrate_kwargs)
+    calibration.model = model
+    calibration.intervals = intervals
+    return calibration

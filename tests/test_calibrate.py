@@ -340,7 +340,7 @@ def test_core_covariance_is_the_python_one(paper_raw: np.ndarray, monkeypatch: p
     """The core computes B (B^T J^T J B)^+ B^T with each calibration (in the worker threads of a
     batch); it must be what the package's own _covariance gives from the Jacobian at the
     estimate, for every gauge and with parameters held."""
-    from beetlecal import _calibrate, _model
+    from beetlecal import calibrate as _calibrate, model as _model
     outs = []
     core_calibrate = _calibrate._core.calibrate
 

@@ -1,5 +1,5 @@
 //! The calibration problem in free coordinates, and its local refinement: Levenberg-Marquardt on
-//! the L2 cost, iteratively reweighted least squares on the L1 cost (Eq. 13).
+//! the L2 cost (the L1 cost of Eq. 13 is then refined by successive linear programs, in `l1.rs`).
 
 use super::basis::Basis;
 use crate::error::{Error, Result};

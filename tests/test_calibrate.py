@@ -340,7 +340,8 @@ def test_core_covariance_is_the_python_one(paper_raw: np.ndarray, monkeypatch: p
     """The core computes B (B^T J^T J B)^+ B^T with each calibration (in the worker threads of a
     batch); it must be what the package's own _covariance gives from the Jacobian at the
     estimate, for every gauge and with parameters held."""
-    from beetlecal import _calibrate, _model
+    import beetlecal.calibrate as _calibrate
+    import beetlecal.model as _model
     outs = []
     core_calibrate = _calibrate._core.calibrate
 
@@ -458,11 +459,14 @@ def test_pickle_round_trip(paper_fit: bc.AccelCalibration) -> None:
 
 
 def test_repr_shows_every_parameter_with_error(paper_fit: bc.AccelCalibration) -> None:
+    """Every observable parameter has its error; a misalignment term alone (a gauge's choice) has
+    the gauge's meaning instead, and the observable sums carry the errors."""
     lines = repr(paper_fit).splitlines()
-    for name in bc.AccelParams.NAMES:
+    for i, name in enumerate(bc.AccelParams.NAMES):
         line = next(line for line in lines if line.strip().startswith(name + " "))
-        assert "+-" in line, line
-    assert "S_axz+S_ayz" in repr(paper_fit)
+        assert ("+-" in line) == (i not in range(6, 12)), line
+    for name in ("S_axz+S_ayz", "S_axy+S_azy", "S_ayx+S_azx"):
+        assert "+-" in next(line for line in lines if line.strip().startswith(name))
 
 
 def test_seed_determinism(paper_raw: np.ndarray) -> None:

@@ -16,8 +16,13 @@ def run(*args, cwd=None):
 def test_demo_prints_truth_estimates_and_invariants():
     out = run("demo", "--seed", "3")
     assert out.returncode == 0, out.stderr
-    for text in ("K_ax", "K2_az", "paper protocol", "default", "Cramer-Rao", "MMt_xy"):
+    for text in ("K_ax", "K2_az", "paper's procedure rerun", "default", "Cramer-Rao", "MMt_xy", "S_axy+S_azy"):
         assert text in out.stdout
+    # The column is the procedure rerun here, not the paper's published numbers; and a misalignment
+    # term alone carries no error bar (only the observable sums do).
+    assert "paper rerun" in out.stdout and " paper\n" not in out.stdout
+    s_lines = [line for line in out.stdout.splitlines() if line.strip().startswith(("S_axz ", "S_ayx "))]
+    assert len(s_lines) == 2 and all("(gauge)" in line for line in s_lines)
 
 
 def simulated_log(path, seed=0, rate=100.0):

@@ -25,7 +25,7 @@ CHEAP = {
 
 @pytest.fixture(scope="module")
 def small_mc() -> ex.MonteCarloResult:
-    return ex.monte_carlo(6, methods=CHEAP, seed=3, progress=False)
+    return ex.monte_carlo(6, methods=CHEAP, seed=3, progress=False, keep_results=True)
 
 
 # ------------------------------------------------------------------------------ monte_carlo

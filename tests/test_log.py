@@ -341,18 +341,18 @@ def test_logdata_brings_its_rate(tmp_path: Path, log20) -> None:
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"rate_hz": 0.0}, r"rate_hz: expected a finite number > 0, got 0\.0"),
-        ({"rate_hz": -100}, r"rate_hz: expected a finite number > 0, got -100"),
-        ({"rate_hz": float("nan")}, r"rate_hz: expected a finite number > 0, got nan"),
+        ({"rate_hz": 0.0}, r"rate_hz: got 0\.0, expected a finite number > 0"),
+        ({"rate_hz": -100}, r"rate_hz: got -100, expected a finite number > 0"),
+        ({"rate_hz": float("nan")}, r"rate_hz: got nan, expected a finite number > 0"),
         ({"rate_hz": None}, r"rate_hz: expected the sampling rate"),
-        ({"window_s": 0.0}, r"window_s: expected a finite number > 0, got 0\.0"),
-        ({"min_duration_s": -1.0}, r"min_duration_s: expected a finite number >= 0, got -1\.0"),
-        ({"threshold": -0.1}, r"threshold: expected a finite number > 0, got -0\.1"),
-        ({"threshold": float("inf")}, r"threshold: expected a finite number > 0, got inf"),
-        ({"init_s": 0.0}, r"init_s: expected a finite number > 0, got 0\.0"),
+        ({"window_s": 0.0}, r"window_s: got 0\.0, expected a finite number > 0"),
+        ({"min_duration_s": -1.0}, r"min_duration_s: got -1\.0, expected a finite number >= 0"),
+        ({"threshold": -0.1}, r"threshold: got -0\.1, expected a finite number > 0"),
+        ({"threshold": float("inf")}, r"threshold: got inf, expected a finite number > 0"),
+        ({"init_s": 0.0}, r"init_s: got 0\.0, expected a finite number > 0"),
         ({"init_s": 1e6}, r"init_s: expected a still period of 2\.\.1000 samples .* got 1000000\.0 s"),
-        ({"multiples": ()}, r"multiples: expected a non-empty sequence"),
-        ({"multiples": (2.0, -1.0)}, r"multiples: expected .* > 0, got \[2\.0, -1\.0\]"),
+        ({"multiples": ()}, r"multiples: got \[\], expected a non-empty sequence"),
+        ({"multiples": (2.0, -1.0)}, r"multiples: got \[2\.0, -1\.0\], expected .* > 0"),
     ],
 )
 def test_argument_validation(kwargs: dict, match: str) -> None:
@@ -365,9 +365,9 @@ def test_argument_validation(kwargs: dict, match: str) -> None:
 
 def test_a_setting_that_is_not_a_number_is_a_type_error() -> None:
     x = np.tile([0.0, 0.0, G], (1000, 1)) + np.random.default_rng(0).normal(scale=0.01, size=(1000, 3))
-    with pytest.raises(TypeError, match=r"rate_hz: expected a number, got 'fast'"):
+    with pytest.raises(TypeError, match=r"rate_hz: got 'fast', expected a finite number > 0"):
         detect_static(x, "fast")
-    with pytest.raises(TypeError, match=r"window_s: expected a number, got None"):
+    with pytest.raises(TypeError, match=r"window_s: got None, expected a finite number > 0"):
         detect_static(x, 100.0, window_s=None)
 
 
@@ -562,7 +562,7 @@ def test_load_errors(tmp_path: Path) -> None:
     e.write_text("# nothing\n\n")
     with pytest.raises(ValueError, match="no data lines"):
         load_log(e)
-    with pytest.raises(ValueError, match=r"rate_hz: expected a finite number > 0, got -1"):
+    with pytest.raises(ValueError, match=r"rate_hz: got -1, expected a finite number > 0"):
         load_log(p, rate_hz=-1)
     _write(p, np.column_stack([t, x]), ",", ["t", "ax", "ay", "az"])
     with pytest.warns(UserWarning, match="says 100 Hz"):

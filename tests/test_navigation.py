@@ -85,9 +85,8 @@ def test_newton_inverse_roundtrip_and_increment_form():
     for _ in range(5):
         f = rng.normal(size=3)
         f *= G / np.linalg.norm(f)
-        n = nav._forward(TRUTH, f)
-        np.testing.assert_allclose(n, bc.AccelParams.from_array(TRUTH).forward(f)[0], rtol=1e-15, atol=0)
-        back = nav._forward(TRUTH, bc.AccelParams.from_array(TRUTH).inverse(n)[0])
+        n = bc.AccelParams.from_array(TRUTH).forward(f)[0]
+        back = bc.AccelParams.from_array(TRUTH).forward(bc.AccelParams.from_array(TRUTH).inverse(n))[0]
         np.testing.assert_allclose(back, n, rtol=0, atol=1e-10)
         np.testing.assert_allclose(bc.AccelParams.from_array(TRUTH).inverse(n)[0], f, rtol=0, atol=1e-13)
         d_direct = bc.AccelParams.from_array(est).inverse(n)[0] - f
@@ -282,17 +281,17 @@ def test_result_is_frozen_readonly_and_readable():
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        ({"hours": 0}, r"hours.*> 0.*got 0"),
+        ({"hours": 0}, r"^hours: got 0, expected .*> 0"),
         ({"hours": -1.5}, r"hours.*got -1\.5"),
         ({"hours": float("nan")}, r"hours"),
-        ({"dt": 0}, r"dt.*0 < dt < 60.*got 0"),
+        ({"dt": 0}, r"^dt: got 0, expected .*0 < dt < 60"),
         ({"dt": 60}, r"dt.*got 60"),
         ({"dt": -1}, r"dt.*got -1"),
-        ({"latitude": 90}, r"latitude.*\(-90, 90\).*got 90"),
+        ({"latitude": 90}, r"^latitude: got 90, expected .*\(-90, 90\)"),
         ({"latitude": -95.0}, r"latitude.*got -95"),
         ({"attitude": (1, 2)}, r"attitude.*3 finite"),
         ({"gyro_bias": [0, 0, np.inf]}, r"gyro_bias"),
-        ({"g": -9.8}, r"g must be.*> 0.*got -9\.8"),
+        ({"g": -9.8}, r"^g: got -9\.8, expected .*> 0"),
         ({"aligned": "sometimes"}, r"aligned.*'sometimes'"),
         ({"hours": 1000, "dt": 0.001}, r"steps.*larger dt"),
     ],
@@ -303,17 +302,17 @@ def test_validation_messages(kwargs, match):
 
 
 def test_parameter_validation_messages():
-    with pytest.raises(ValueError, match=r"truth.*15 parameters.*\(14,\)"):
+    with pytest.raises(ValueError, match=r"^truth: got 14 values, expected .*15 values"):
         static_navigation(TRUTH[:14], TRUTH)
     bad = TRUTH.copy()
     bad[4] = np.nan
-    with pytest.raises(ValueError, match=r"estimate must be finite.*indices \[4\]"):
+    with pytest.raises(ValueError, match=r"^estimate: bias: got \[.*nan.*\], expected finite values"):
         static_navigation(TRUTH, bad)
-    with pytest.raises(TypeError, match=r"truth must be a length-15"):
+    with pytest.raises(TypeError, match=r"^truth: got 'not numbers', expected .*15 values"):
         static_navigation("not numbers", TRUTH)
     bad = TRUTH.copy()
     bad[1] = 0.0
-    with pytest.raises(ValueError, match=r"estimate must have non-zero scale factors.*got K_ay = 0"):
+    with pytest.raises(ValueError, match=r"^estimate: scale: got K_ay = 0, expected non-zero scale factors"):
         static_navigation(TRUTH, bad)
 
 

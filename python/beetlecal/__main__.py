@@ -9,44 +9,66 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from . import (PAPER_TRUE_PARAMS, AccelCalibration, AccelParams, Bsas, calibrate_accelerometer, observability,
-               STANDARD_GRAVITY, positions, simulate_static)
-from .params import INVARIANT_NAMES
+from . import (PAPER_TRUE_PARAMS, AccelCalibration, AccelParams, Bsas, Observability, calibrate_accelerometer,
+               observability, STANDARD_GRAVITY, positions, simulate_static)
+from .params import INVARIANT_NAMES, SYMMETRIC_NAMES
 from .paper.experiments import aged_preset
+
+
+#: The demo's two fits: the package's default, and the paper's procedure (Sec. 3.4, Table 2) rerun here
+#: on the same data (not the paper's published numbers, which came from other noise draws).
+_DEMO_RUNS = {
+    "default (joint BSAS + least squares, L2)": dict(),
+    "paper's procedure rerun (staged BSAS, L1, Table 2)": dict(procedure="staged", loss="l1", optimizer=Bsas(),
+                                                               polish=False),
+}
+_RERUN = "paper rerun"
 
 
 def _demo(args: argparse.Namespace) -> None:
     truth = PAPER_TRUE_PARAMS
     directions = positions(45.0)
     raw = simulate_static(truth, directions, noise=args.noise, seed=args.seed)
-    preset = aged_preset(truth)
-    crlb = observability(truth, directions, noise=args.noise)
     print(f"beetlecal demo: the paper's sensor (Table 1), 24 positions (Sec. 3.3), noise {args.noise:g} g per axis, "
           f"seed {args.seed}")
-    print("preset: the truth drifted as an aged manufacturer's table (beetlecal.experiments.aged_preset)\n")
-    runs = {
-        "default (joint BSAS + least squares, L2)": dict(),
-        "paper protocol (staged BSAS, L1, Table 2)": dict(procedure="staged", loss="l1", optimizer=Bsas(), polish=False),
-    }
+    print("preset: the truth drifted as an aged manufacturer's table (beetlecal.experiments.aged_preset)")
+    print(f"'{_RERUN}': the paper's procedure run again here on the same data, not its published numbers\n")
     fits = {}
-    for label, kwargs in runs.items():
+    for label, kwargs in _DEMO_RUNS.items():
         start = time.perf_counter()
-        fits[label] = calibrate_accelerometer(raw, preset=preset, seed=args.seed, noise=args.noise, **kwargs)
+        fits[label] = calibrate_accelerometer(raw, preset=aged_preset(truth), seed=args.seed, noise=args.noise,
+                                              **kwargs)
         print(f"{label}: {time.perf_counter() - start:.3f} s, cost {fits[label].cost:.4g} ({fits[label].loss}), "
               f"{fits[label].nfev} evaluations")
-    default, paper = fits.values()
-    print("\nParameters (gauge 'preset': the antisymmetric misalignment parts are held at the preset):")
-    print(f"  {'name':<6} {'truth':>14} {'default':>14} {'+- std':>9} {'paper':>14}")
+    default, rerun = fits.values()
+    _print_parameters(truth, default, rerun)
+    _print_invariants(truth, default, rerun, observability(truth, directions, noise=args.noise))
+
+
+def _print_parameters(truth: AccelParams, default: AccelCalibration, rerun: AccelCalibration) -> None:
+    """Truth, both estimates and the default's error: the misalignment terms one by one carry no
+    error (their antisymmetric parts are the gauge's, held at the preset); their sums do."""
+    print("\nParameters (gauge 'preset': the antisymmetric misalignment parts are held at the preset, so a term")
+    print("alone is not an estimate of the truth's term; the observable sums below are):")
+    print(f"  {'name':<11} {'truth':>14} {'default':>14} {'+- std':>9} {_RERUN:>14}")
     for i, name in enumerate(AccelParams.NAMES):
-        std = default.std[i]
-        print(f"  {name:<6} {truth.to_array()[i]:>14.8g} {default.x[i]:>14.8g} {std:>9.2e} {paper.x[i]:>14.8g}")
+        std = "(gauge)" if i in range(6, 12) else f"{default.std[i]:.2e}"
+        print(f"  {name:<11} {truth.to_array()[i]:>14.8g} {default.x[i]:>14.8g} {std:>9} {rerun.x[i]:>14.8g}")
+    sums = zip(SYMMETRIC_NAMES, truth.symmetric_misalignment, default.params.symmetric_misalignment,
+               default.std_symmetric, rerun.params.symmetric_misalignment)
+    for name, t, d, s, r in sums:
+        print(f"  {name:<11} {t:>14.8g} {d:>14.8g} {s:>9.2e} {r:>14.8g}")
+
+
+def _print_invariants(truth: AccelParams, default: AccelCalibration, rerun: AccelCalibration,
+                      crlb: Observability) -> None:
     print("\nWhat the data can see: the 12 rotation invariants, error / Cramer-Rao std:")
     true_inv = truth.invariants()
     bound = np.array([crlb.crlb_invariants[n] for n in INVARIANT_NAMES])
-    print(f"  {'invariant':<8} {'default':>9} {'paper':>9}")
+    print(f"  {'invariant':<8} {'default':>9} {_RERUN:>12}")
     for k, name in enumerate(INVARIANT_NAMES):
         print(f"  {name:<8} {(default.invariants[k] - true_inv[k]) / bound[k]:>9.2f} "
-              f"{(paper.invariants[k] - true_inv[k]) / bound[k]:>9.2f}")
+              f"{(rerun.invariants[k] - true_inv[k]) / bound[k]:>12.2f}")
 
 
 def _calibrate(args: argparse.Namespace) -> None:
@@ -85,7 +107,8 @@ def _apply(args: argparse.Namespace) -> None:
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m beetlecal", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="calibrate the paper's simulated sensor with the default and the paper's protocol")
+    demo = sub.add_parser("demo", help="calibrate the paper's simulated sensor with the default and the paper's "
+                                        "procedure (rerun)")
     demo.add_argument("--seed", type=int, default=1)
     demo.add_argument("--noise", type=float, default=10e-6, help="white noise per axis, units of g (default 1e-5)")
     demo.set_defaults(run=_demo)

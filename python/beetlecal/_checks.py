@@ -20,6 +20,8 @@ def _num(x: Any) -> str:
         if math.isfinite(x) and x != 0.0 and not 1e-4 <= abs(x) < 1e16:
             return f"{x:.6g}"
         return repr(x)
+    if isinstance(x, np.integer):
+        return str(int(x))
     return repr(x)
 
 
@@ -34,30 +36,42 @@ def _brief(value: Any, limit: int = 60) -> str:
 
 
 def _real(value: Any, name: str, expected: str) -> float:
-    """float(value), or a TypeError naming the argument when it is not a number."""
+    """float(value), or a TypeError naming the argument when it is not a number (a string such
+    as "9.8" is text and True a truth value, not numbers, though float() would take them)."""
+    if isinstance(value, (str, bytes, bool, np.bool_)):
+        raise TypeError(f"{name}: got {_brief(value)}, expected {expected}")
     try:
         return float(value)
     except (TypeError, ValueError) as exc:
         raise TypeError(f"{name}: got {_brief(value)}, expected {expected}") from exc
 
 
+#: The largest count the core takes (a signed 64-bit integer); beyond it a count overflows.
+MAX_COUNT = 2**63 - 1
+
+
 def _integer(value: Any, name: str, least: int, expected: str) -> int:
-    """``int(value)`` for an integer (not a bool) >= ``least``: otherwise TypeError (not an
-    integer) or ValueError (too small), both saying ``expected``."""
+    """``int(value)`` for an integer (not a bool) in [``least``, MAX_COUNT]: otherwise TypeError
+    (not an integer) or ValueError (out of range), both saying ``expected``."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
         raise TypeError(f"{name}: got {_brief(value)}, expected {expected}")
     if value < least:
         raise ValueError(f"{name}: got {int(value)}, expected {expected}")
+    if value > MAX_COUNT:
+        digits = len(str(int(value)))
+        shown = str(int(value)) if digits <= 30 else f"an integer of {digits} digits"
+        raise ValueError(f"{name}: got {shown}, expected {expected} (at most 2**63 - 1)")
     return int(value)
 
 
-def _seed(seed: Optional[int]) -> int:
+def _seed(seed: Optional[int], name: str = "seed") -> int:
+    """A 64-bit seed; None draws a fresh one from the OS."""
     if seed is None:
         return secrets.randbits(64)
-    if isinstance(seed, (bool, float)) or not isinstance(seed, (int, np.integer)):
-        raise TypeError(f"seed: got {seed!r}, expected None or an integer")
+    if isinstance(seed, (bool, np.bool_, float)) or not isinstance(seed, (int, np.integer)):
+        raise TypeError(f"{name}: got {_brief(seed)}, expected None or an integer")
     if not 0 <= int(seed) < 2**64:
-        raise ValueError(f"seed: got {seed}, expected an integer in [0, 2**64)")
+        raise ValueError(f"{name}: got {_brief(int(seed))}, expected an integer in [0, 2**64)")
     return int(seed)
 
 
@@ -105,15 +119,53 @@ def _frozen_array(a: Any, dtype: Any) -> np.ndarray:
     return arr
 
 
-def _check_positive(name: str, value: Any, *, allow_zero: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise TypeError(f"{name}: expected a number, got {value!r}") from None
-    ok = math.isfinite(v) and (v >= 0 if allow_zero else v > 0)
-    if not ok:
-        want = "a finite number >= 0" if allow_zero else "a finite number > 0"
-        raise ValueError(f"{name}: expected {want}, got {value!r}")
+def _finite(value: Any, name: str, expected: str) -> float:
+    """float(value) for a finite real number (not a bool): TypeError for what is not a number,
+    ValueError for NaN and +-inf, both saying ``expected``."""
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise TypeError(f"{name}: got {_brief(value)}, expected {expected}")
+    v = _real(value, name, expected)
+    if not math.isfinite(v):
+        raise ValueError(f"{name}: got {_num(value)}, expected {expected}")
     return v
 
 
+def _check_positive(name: str, value: Any, *, allow_zero: bool = False) -> float:
+    """A finite number > 0 (>= 0 with ``allow_zero``)."""
+    want = "a finite number >= 0" if allow_zero else "a finite number > 0"
+    v = _finite(value, name, want)
+    if not (v >= 0 if allow_zero else v > 0):
+        raise ValueError(f"{name}: got {_num(value)}, expected {want}")
+    return v
+
+
+def _count_of(seconds: float, rate_hz: float, name: str, most: int) -> int:
+    """round(seconds * rate_hz) samples, at most ``most`` (a duration so long that its count of
+    samples overflows, or exceeds any log, is refused naming ``name``)."""
+    count = seconds * rate_hz
+    if not count <= most:
+        raise ValueError(f"{name}: got {_num(seconds)} s ({_num(count)} samples at {_num(rate_hz)} Hz), "
+                         f"expected a duration of at most {most} samples")
+    return int(round(count))
+
+
+def _positive_numbers(values: Any, name: str) -> list[float]:
+    """A non-empty sequence of finite numbers > 0, as floats."""
+    expected = "a non-empty sequence of finite numbers > 0"
+    if isinstance(values, (str, bytes)) or not hasattr(values, "__iter__"):
+        raise TypeError(f"{name}: got {_brief(values)}, expected {expected}")
+    numbers = [_finite(v, name, expected) for v in values]
+    if not numbers or any(v <= 0 for v in numbers):
+        raise ValueError(f"{name}: got {_brief(numbers)}, expected {expected}")
+    return numbers
+
+
+def _vector3(value: Any, name: str, expected: str) -> NDArray[np.float64]:
+    """Three finite real numbers, as a float64 array."""
+    try:
+        array = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name}: got {_brief(value)}, expected {expected}") from exc
+    if array.shape != (3,) or not np.all(np.isfinite(array)):
+        raise ValueError(f"{name}: got {_brief(value)}, expected {expected}")
+    return array

@@ -15,7 +15,10 @@ from . import _core
 from .model import STANDARD_GRAVITY, _sym_std, _theta
 from .optimize import Bas, Bsas, OptimizeResult, _wrap_callback
 from .logs import LogData, StaticIntervals, detect_static
-from .params import INVARIANT_NAMES, SYMMETRIC_NAMES, AccelParams, _invariant_jacobian, invariants_of
+from .logs.io import _as_samples
+from .params import (
+    INVARIANT_NAMES, SYMMETRIC_NAMES, SYMMETRIC_PAIRS, AccelParams, _invariant_jacobian, invariants_of,
+)
 from ._checks import _as_rows, _brief, _g, _integer, _num, _real, _seed
 
 __all__ = ["calibrate_accelerometer", "calibrate_many", "calibrate_from_log", "AccelCalibration", "MODELS"]
@@ -27,8 +30,15 @@ _FORMAT = "beetlecal.AccelCalibration/1"
 JOINT_SEARCH_ITERATIONS = 100
 
 
+def _read_only(values: Any) -> NDArray[np.float64]:
+    array = np.array(values, dtype=np.float64, copy=True)
+    array.setflags(write=False)
+    return array
+
+
 class AccelCalibration:
-    """The result of :func:`calibrate_accelerometer`.
+    """The result of :func:`calibrate_accelerometer`: immutable (attributes cannot be set and
+    every array is read-only, so ``x``, ``params``, :meth:`apply` and :meth:`to_json` always agree).
 
     Attributes
     ----------
@@ -48,8 +58,9 @@ class AccelCalibration:
     std_symmetric : (3,) standard errors of the observable sums S_axz+S_ayz, S_axy+S_azy, S_ayx+S_azx.
     invariants, std_invariants : (12,) the rotation invariants (INVARIANT_NAMES) and their errors.
     noise : float, the per-axis noise (units of g) used for the errors: given, or estimated from
-        the residuals as sqrt(sum e^2 / (n - p)) / g.
-    noise_estimated : bool.
+        the residuals as sqrt(sum e^2 / (n - p)) / g (by :func:`calibrate_from_log`: from the
+        spread of the samples within the static intervals).
+    noise_estimated : bool, False only when the caller gave ``noise``.
     nfev, nit : ints; history : list of (stage name, best cost after each iteration).
     success : bool; message : str; elapsed : seconds.
     g : float.
@@ -86,7 +97,21 @@ class AccelCalibration:
     free_coordinates: int
 
     def __init__(self, **fields: Any) -> None:
-        self.__dict__.update(fields)
+        # Results are immutable: every array is a read-only copy of its own (two results of one
+        # batch share nothing), and attributes cannot be rebound (see __setattr__).
+        for name, value in fields.items():
+            if isinstance(value, np.ndarray):
+                value = np.array(value, copy=True)
+                value.setflags(write=False)
+            elif name == "history":
+                value = [(stage, _read_only(h)) for stage, h in value]
+            self.__dict__[name] = value
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError(f"AccelCalibration is immutable: cannot set {name!r} (calibrate again instead)")
+
+    def __delattr__(self, name: str) -> None:
+        raise AttributeError(f"AccelCalibration is immutable: cannot delete {name!r}")
 
     # -- use --------------------------------------------------------------------------------
     def apply(self, raw: ArrayLike) -> NDArray[np.float64]:
@@ -184,36 +209,80 @@ class AccelCalibration:
         head = (f"AccelCalibration(loss={self.loss!r}, procedure={self.procedure!r}, gauge={self.gauge!r}, "
                 f"cost={self.cost:.6g}, residual RMS={rms:.3g} m/s^2, noise={self.noise:.3g} g"
                 f"{' (estimated)' if self.noise_estimated else ''}, nfev={self.nfev}, success={self.success})")
-        lines = [head]
-        for name, v, s, f, unit in zip(AccelParams.NAMES, self.x, self.std, self.free, AccelParams.UNITS):
-            err = f"+- {s:.2e}" if np.isfinite(s) else ("(unobservable)" if f else "(held)")
-            lines.append(f"  {name:<6} = {v: .9g} {err:<11} {unit}")
-        for name, v, s in zip(SYMMETRIC_NAMES, self.params.symmetric_misalignment, self.std_symmetric):
-            lines.append(f"  {name:<11} = {v: .6e} +- {s:.2e}  (observable)")
-        if self.gauge == "preset":
-            lines.append("  gauge 'preset': the antisymmetric differences of S are held at the preset")
-        elif self.gauge == "triangular":
-            lines.append("  gauge 'triangular': S_axz = S_axy = S_ayx = 0 (frame fixed to the sensor axes)")
-        else:
-            lines.append("  gauge 'free': three combinations of S are not observable; their values are arbitrary")
-        return "\n".join(lines)
+        return "\n".join([head, *self._parameter_lines(), *self._sum_lines(), _GAUGE_MEANING[self.gauge]])
+
+    __str__ = __repr__
+
+    def _parameter_lines(self) -> list[str]:
+        """One line per parameter: value +- error, or why it has none. A misalignment term alone
+        depends on the gauge (a rotation of the frame moves it), so it shows the gauge's meaning,
+        never an error bar that would read as its distance from the truth."""
+        lines = []
+        for i, (name, v, s, f, unit) in enumerate(zip(AccelParams.NAMES, self.x, self.std, self.free,
+                                                      AccelParams.UNITS)):
+            if not f:
+                note = "(held)"
+            elif i in _MISALIGNMENT:
+                note = _S_TERM_MEANING[self.gauge]
+            else:
+                note = f"+- {s:.2e}" if np.isfinite(s) else "(unobservable)"
+            lines.append(f"  {name:<6} = {f'{v: .9g}':<16} {note:<11} {unit}".rstrip())
+        return lines
+
+    def _sum_lines(self) -> list[str]:
+        """The three observable misalignment sums with their errors; a sum both of whose terms
+        are held is reported as held, not as an observed 0 +- 0."""
+        lines = ["  observable misalignment sums:"]
+        for (i, j), name, v, s in zip(SYMMETRIC_PAIRS, SYMMETRIC_NAMES, self.params.symmetric_misalignment,
+                                      self.std_symmetric):
+            held = not (self.free[i] or self.free[j])
+            note = "(held)" if held else (f"+- {s:.2e}" if np.isfinite(s) else "(unobservable)")
+            lines.append(f"  {name:<11} = {v: .6e} {note}")
+        return lines
+
+
+#: Indices of the six misalignment terms S in Table 1 order.
+_MISALIGNMENT = range(6, 12)
+#: What one misalignment term's value means under each gauge (printed instead of an error bar).
+_S_TERM_MEANING = {
+    "preset": "(gauge)",
+    "triangular": "(gauge)",
+    "free": "(arbitrary)",
+}
+_GAUGE_MEANING = {
+    "preset": ("  gauge 'preset': each S term is half its observable sum plus the preset's half difference "
+               "(the rotation of the frame is not observable and is held at the preset); compare sums, not terms"),
+    "triangular": ("  gauge 'triangular': S_axz = S_axy = S_ayx = 0 (the frame fixed to the sensor axes), so "
+                   "S_ayz, S_azy, S_azx carry the observable sums; compare sums, not terms"),
+    "free": ("  gauge 'free': three combinations of S are not observable; the terms' values are arbitrary "
+             "(the search's), only the sums mean something"),
+}
 
 
 def _preset_theta(preset: Any) -> Optional[list[float]]:
     if preset is None:
         return None
-    theta = _theta(preset, "preset")
-    try:
-        AccelParams.from_array(theta)  # the parameters' own checks, the preset named in front
-    except ValueError as exc:
-        raise ValueError(f"preset: {exc}") from None
-    return theta.tolist()
+    return _theta(preset, "preset").tolist()  # the parameters' own checks, the preset named in front
 
 
 def _check_choice(name: str, value: Any, choices: Sequence[str]) -> str:
     if value not in choices:
         raise ValueError(f"{name}: got {value!r}, expected one of {', '.join(map(repr, choices))}")
     return value
+
+
+def _fix_names(fix: Any) -> list[str]:
+    """``fix`` as a list of parameter names: one name (a string) is one name, not its letters."""
+    if isinstance(fix, str):
+        fix = [fix]
+    try:
+        fix_list = [] if fix is None else list(fix)
+    except TypeError:  # not iterable
+        raise TypeError(f"fix: got {type(fix).__name__}, expected a sequence of parameter names") from None
+    for name in fix_list:
+        if not isinstance(name, str) or name not in AccelParams.NAMES:
+            raise ValueError(f"fix: got unknown name {_brief(name)}, expected names among {', '.join(AccelParams.NAMES)}")
+    return fix_list
 
 
 def _arguments(g: float, preset: Any, loss: str, procedure: str, gauge: str, fix: Optional[Sequence[str]],
@@ -224,15 +293,7 @@ def _arguments(g: float, preset: Any, loss: str, procedure: str, gauge: str, fix
         optimizer = Bsas(max_iter=JOINT_SEARCH_ITERATIONS) if procedure == "joint" else Bsas()
     if not isinstance(optimizer, (Bas, Bsas)):
         raise TypeError(f"optimizer: got {type(optimizer).__name__}, expected a Bas or Bsas instance")
-    if isinstance(fix, str):
-        fix = [fix]
-    try:
-        fix_list = [] if fix is None else list(fix)
-    except TypeError:  # not iterable
-        raise TypeError(f"fix: got {type(fix).__name__}, expected a sequence of parameter names") from None
-    for name in fix_list:
-        if not isinstance(name, str) or name not in AccelParams.NAMES:
-            raise ValueError(f"fix: got unknown name {_brief(name)}, expected names among {', '.join(AccelParams.NAMES)}")
+    fix_list = _fix_names(fix)
     if rounds is not None:
         rounds = _integer(rounds, "rounds", 1, "None or an integer >= 1")
     args = dict(
@@ -336,7 +397,9 @@ def calibrate_accelerometer(
         procedure (its search need only reach the optimum's basin; the polish finishes) and
         Table 2's 300 for the staged one.
     polish : after the beetle search, a local least-squares refinement in Rust on the same cost
-        (Levenberg-Marquardt for L2; IRLS for L1), so the answer is the optimum.
+        (Levenberg-Marquardt for L2; for L1, Levenberg-Marquardt and then successive linear
+        programs, each an exact L1 regression of the linearised residuals), so the answer is the
+        optimum.
     noise : measurement noise per axis in units of g, if known; otherwise estimated from the residuals.
     seed : int, optional; the same seed gives the same result.
     callback : ``callback(progress)`` after every optimizer iteration (with ``stage``); raising
@@ -352,11 +415,66 @@ def calibrate_accelerometer(
     wrapped = _wrap_callback(callback)
     _warn_free(gauge)
     start = time.perf_counter()
-    out = _core.calibrate(data, args, settings, _seed(seed if seed is not None else (optimizer.seed if optimizer else None)), wrapped)
-    result = _results(data[None], [out], args, noise, time.perf_counter() - start)[0]
-    if out["stopped"]:
-        result.message = str(out["message"])
-    return result
+    seed = _seed(seed if seed is not None else (optimizer.seed if optimizer else None))
+    try:
+        out = _core.calibrate(data, args, settings, seed, wrapped)
+    except ValueError as exc:
+        raise _diagnosis(data, args, exc) from exc
+    return _results(data[None], [out], args, noise, time.perf_counter() - start)[0]
+
+
+# --------------------------------------------------------------------------------------
+# what a refusal says when the data, not the positions, are at fault
+# --------------------------------------------------------------------------------------
+
+#: The core's advice for a design that cannot determine the model; given for any implausible
+#: optimum, it is replaced when the data show a cause that new positions would not cure.
+_POSITIONS_ADVICE = "positions spread over the sphere"
+#: The scatter of |A| about g (units of g) above which static means are too noisy to calibrate
+#: from: a hundred times a MEMS sensor's noise over a one-second mean.
+MAX_SCATTER_G = 0.01
+
+
+def _saturated_axis(raw: NDArray[np.float64]) -> Optional[tuple[int, float, int]]:
+    """(axis, value, positions) of an axis whose largest or smallest value is shared exactly by
+    two or more distinct positions (rows that differ on another axis): means clipped at the
+    range limit (the means of different orientations never agree to the last bit otherwise)."""
+    for j in range(3):
+        for value in (raw[:, j].max(), raw[:, j].min()):
+            at_limit = raw[raw[:, j] == value]
+            if np.unique(at_limit, axis=0).shape[0] >= 2:
+                return j, float(value), at_limit.shape[0]
+    return None
+
+
+def _scatter_g(raw: NDArray[np.float64], args: dict) -> float:
+    """RMS of |A| - g in units of g after a scale-and-bias fit (NaN if even that fails)."""
+    six = dict(args, fix=list(MODELS[6]["fix"]), loss="l2", procedure="joint", gauge="preset", polish=True)
+    try:
+        out = _core.calibrate(raw, six, Bsas(max_iter=JOINT_SEARCH_ITERATIONS)._settings, 0, None)
+    except ValueError:
+        return float("nan")
+    return float(np.sqrt(np.mean(np.square(out["residuals"])))) / args["g"]
+
+
+def _diagnosis(raw: NDArray[np.float64], args: dict, exc: ValueError) -> ValueError:
+    """The core's refusal ``exc``, or, when it advises other positions but the data are
+    saturated or too noisy, a ValueError that says so instead."""
+    if _POSITIONS_ADVICE not in str(exc):
+        return exc
+    saturated = _saturated_axis(raw)
+    if saturated is not None:
+        j, value, count = saturated
+        return ValueError(
+            f"raw: got axis {'xyz'[j]} at the same extreme value {_num(value)} in {count} positions (saturated), "
+            "expected outputs inside the sensor's range: drop those positions or record with a larger range")
+    scatter = _scatter_g(raw, args)
+    if scatter > MAX_SCATTER_G:
+        return ValueError(
+            f"raw: got static means whose |A| scatters by {scatter:.3g} g RMS about g, expected a scatter below "
+            f"{MAX_SCATTER_G:g} g: the data are too noisy (or the sensor moved), not badly placed; average "
+            "longer still intervals")
+    return exc
 
 
 def _batch_defaults() -> dict[str, Any]:
@@ -377,6 +495,18 @@ def calibrate_many(raw_batch: ArrayLike, *, seeds: Optional[Sequence[int]] = Non
     """
     # Without keep_going a failure raises: every entry is a calibration.
     return cast(list[AccelCalibration], _calibrate_batch(raw_batch, seeds, seed, workers, kwargs, keep_going=False))
+
+
+def _batch_seeds(seeds: Any, seed: Optional[int], count: int) -> list[int]:
+    """One seed per data set: ``seeds`` checked (a sequence of ``count`` seeds), or drawn from ``seed``."""
+    if seeds is None:
+        rng = np.random.default_rng(_seed(seed))
+        return [int(s) for s in rng.integers(0, 2**63, size=count)]
+    if isinstance(seeds, (str, bytes)) or not hasattr(seeds, "__len__"):
+        raise TypeError(f"seeds: got {_brief(seeds)}, expected None or a sequence of {count} seeds (one per data set)")
+    if len(seeds) != count:
+        raise ValueError(f"seeds: got {len(seeds)} seeds, expected one per data set ({count})")
+    return [_seed(s, f"seeds[{i}]") for i, s in enumerate(seeds)]
 
 
 def _calibrate_batch(raw_batch: ArrayLike, seeds: Optional[Sequence[int]], seed: Optional[int],
@@ -400,10 +530,7 @@ def _calibrate_batch(raw_batch: ArrayLike, seeds: Optional[Sequence[int]], seed:
     if bad.any():
         b, i, _ = np.argwhere(bad)[0]
         raise ValueError(f"raw_batch: data set {b}, row {i} is {batch[b, i].tolist()}, expected finite values")
-    if seeds is None:
-        rng = np.random.default_rng(_seed(seed))
-        seeds = [int(s) for s in rng.integers(0, 2**63, size=batch.shape[0])]
-    seeds = [_seed(s) for s in seeds]
+    seeds = _batch_seeds(seeds, seed, batch.shape[0])
     if workers is not None:
         workers = _integer(workers, "workers", 1, "None or an integer >= 1")
     given = {**defaults, **kwargs}
@@ -433,12 +560,42 @@ MODELS: dict[int, dict[str, Any]] = {
 }
 
 
-def _mean_noise(intervals: StaticIntervals, g: float) -> float:
+#: The spread of a quantised sample about the value it stands for, in counts: a uniform error over
+#: one count has a standard deviation of 1/sqrt(12). A log of integer counts whose intervals show
+#: less (often exactly zero) is below its resolution, not noise-free.
+QUANTISATION_STD = 1.0 / np.sqrt(12.0)
+
+
+def _is_quantised(samples: NDArray[np.float64]) -> bool:
+    """True when every sample is an integer: a log of raw counts."""
+    return bool(np.all(samples == np.round(samples)))
+
+
+def _mean_noise(intervals: StaticIntervals, g: float, quantised: bool = False) -> float:
     """The noise of one interval mean, per axis, in units of g (the sensor's output unit per g
-    estimated from the mean norm): the median over intervals of std / sqrt(count)."""
-    per_mean = np.sqrt(np.mean(intervals.std**2, axis=1)) / np.sqrt(intervals.counts)
+    estimated from the mean norm): the median over intervals of std / sqrt(count). For a log of
+    integer counts (``quantised``) each axis' spread is taken as at least one count / sqrt(12)."""
+    std = np.maximum(intervals.std, QUANTISATION_STD) if quantised else intervals.std
+    per_mean = np.sqrt(np.mean(std**2, axis=1)) / np.sqrt(intervals.counts)
     output_per_g = float(np.mean(np.linalg.norm(intervals.means, axis=1))) / g
     return float(np.median(per_mean)) / output_per_g / g
+
+
+def _model(model: Any) -> int:
+    """The reduced model's number, an int among MODELS' keys (not 9.0, not True)."""
+    if isinstance(model, (bool, np.bool_)) or not isinstance(model, (int, np.integer)) or int(model) not in MODELS:
+        raise ValueError(f"model: got {_brief(model)}, expected one of {', '.join(map(str, MODELS))}")
+    return int(model)
+
+
+def _log_keywords(calibrate_kwargs: dict[str, Any]) -> list[str]:
+    """The keywords of :func:`calibrate_accelerometer` that :func:`calibrate_from_log` passes on,
+    its ``fix`` as a list of names; a TypeError naming calibrate_from_log for any other."""
+    allowed = set(_batch_defaults()) | {"seed", "callback"}
+    unknown = sorted(set(calibrate_kwargs) - allowed)
+    if unknown:
+        raise TypeError(f"calibrate_from_log() got an unexpected keyword argument {unknown[0]!r}")
+    return _fix_names(calibrate_kwargs.pop("fix", None))
 
 
 def calibrate_from_log(samples: Any, rate_hz: Optional[float] = None, *, g: float = STANDARD_GRAVITY,
@@ -446,7 +603,8 @@ def calibrate_from_log(samples: Any, rate_hz: Optional[float] = None, *, g: floa
                        **calibrate_kwargs: Any) -> AccelCalibration:
     """Calibrate from a continuous log: :func:`detect_static`, then
     :func:`calibrate_accelerometer` on the interval means, with the noise of each mean estimated
-    from the intervals themselves.
+    from the intervals themselves (for a log of integer counts, never below the quantisation
+    floor of one count / sqrt(12) per sample).
 
     Parameters
     ----------
@@ -471,8 +629,11 @@ def calibrate_from_log(samples: Any, rate_hz: Optional[float] = None, *, g: floa
         When the log holds too few distinct orientations for the model: the message says how
         many were found and how many are needed.
     """
-    if model not in MODELS:
-        raise ValueError(f"model: got {model!r}, expected one of 6, 9, 15")
+    model = _model(model)
+    g = _g(g)
+    extra_fix = _log_keywords(calibrate_kwargs)
+    if detect is not None and not isinstance(detect, dict):
+        raise TypeError(f"detect: got {_brief(detect)}, expected None or a dict of detect_static keywords")
     if rate_hz is None and isinstance(samples, LogData):
         rate_hz = samples.rate_hz
     intervals = detect_static(samples, rate_hz, **(detect or {}))
@@ -481,10 +642,12 @@ def calibrate_from_log(samples: Any, rate_hz: Optional[float] = None, *, g: floa
         raise ValueError(
             f"samples: found {intervals.orientations} distinct orientations in {len(intervals)} static intervals, "
             f"expected at least {spec['free']} for model={model} ({spec['what']})")
-    fix = list(spec["fix"]) + [f for f in calibrate_kwargs.pop("fix", None) or [] if f not in spec["fix"]]
+    fix = list(spec["fix"]) + [f for f in extra_fix if f not in spec["fix"]]
     calibrate_kwargs.setdefault("gauge", "triangular" if model == 9 else "preset")
-    calibrate_kwargs.setdefault("noise", _mean_noise(intervals, g))
+    noise_given = calibrate_kwargs.get("noise") is not None
+    if not noise_given:
+        calibrate_kwargs["noise"] = _mean_noise(intervals, g, _is_quantised(_as_samples(samples)))
     calibration = calibrate_accelerometer(intervals.means, g=g, fix=fix, **calibrate_kwargs)
-    calibration.model = model
-    calibration.intervals = intervals
+    # The log's own facts join the result before anyone holds it (results are immutable).
+    calibration.__dict__.update(model=model, intervals=intervals, noise_estimated=not noise_given)
     return calibration

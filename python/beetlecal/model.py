@@ -37,6 +37,10 @@ def _theta(params: ParamsLike, name: str = "params") -> NDArray[np.float64]:
         raise TypeError(f"{name}: got {_brief(params)}, expected an AccelParams or 15 values in Table 1 order") from exc
     if array.size != 15:
         raise ValueError(f"{name}: got {array.size} values, expected an AccelParams or 15 values in Table 1 order")
+    try:
+        AccelParams(array[0:3], array[3:6], array[6:12], array[12:15])  # the parameters' own checks
+    except ValueError as exc:
+        raise ValueError(f"{name}: {exc}") from None
     return array
 
 

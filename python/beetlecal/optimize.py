@@ -196,10 +196,30 @@ class _Beetle:
             if np.isnan(target):
                 raise ValueError("target: got nan, expected None or a number (the run stops once f_best <= target)")
         result = _core.minimize(
-            self._method, self._settings, fun, x.tolist(), lower, upper, scale_list,
+            self._method, self._settings, _refusing_bools(fun, bool(vectorized)), x.tolist(), lower, upper, scale_list,
             bool(vectorized), wrapped, target, _seed(self.seed),
         )
         return OptimizeResult(result)
+
+
+def _refusing_bools(fun: Callable[..., Any], vectorized: bool) -> Callable[..., Any]:
+    """``fun`` with its answers checked for bools: True is a comparison, not a cost of 1.0 (the
+    core takes any real number, and a bool converts to one)."""
+    def scalar(x: Any) -> Any:
+        value = fun(x)
+        if isinstance(value, (bool, np.bool_)):
+            # ValueError, as the core answers any other value that is not a real number.
+            raise ValueError(f"fun: returned {value!r}, expected a real number (a bool is not a cost)")  # noqa: TRY004
+        return value
+
+    def batch(xs: Any) -> Any:
+        values = fun(xs)
+        if isinstance(values, (bool, np.bool_)) or getattr(values, "dtype", None) == np.bool_ or (
+                isinstance(values, (list, tuple)) and any(isinstance(v, (bool, np.bool_)) for v in values)):
+            raise ValueError("fun: with vectorized=True it returned booleans, expected an array of real numbers "
+                             "(a bool is not a cost)")
+        return values
+    return batch if vectorized else scalar
 
 
 def _rebuild(cls: type, settings: dict, seed: Optional[int]) -> "_Beetle":

@@ -18,12 +18,12 @@ _NAMES = (
 )
 _UNITS = ("pulses/(m/s^2)",) * 3 + ("m/s^2",) * 3 + ("",) * 6 + ("pulses/(m/s^2)^2",) * 3
 
-#: The quantities a rotation of the sensor frame leaves unchanged, in :meth:`AccelParams.invariants` order.
 #: The (S_axz, S_ayz), (S_axy, S_azy), (S_ayx, S_azx) pairs (indices into theta) whose sums are
 #: observable, and the sums' names.
 SYMMETRIC_PAIRS: tuple[tuple[int, int], ...] = tuple(_core.SYMMETRIC_PAIRS)
 SYMMETRIC_NAMES: tuple[str, ...] = tuple(f"{_NAMES[i]}+{_NAMES[j]}" for i, j in SYMMETRIC_PAIRS)
 
+#: The quantities a rotation of the sensor frame leaves unchanged, in :meth:`AccelParams.invariants` order.
 INVARIANT_NAMES = (
     "MMt_xx", "MMt_yy", "MMt_zz", "MMt_xy", "MMt_xz", "MMt_yz", "Kb_x", "Kb_y", "Kb_z",
     "K2_ax", "K2_ay", "K2_az",
@@ -128,7 +128,7 @@ class AccelParams:
         self._theta.setflags(write=False)
         zero = [_NAMES[j] for j in range(3) if self._theta[j] == 0.0]
         if zero:
-            raise ValueError(f"scale: {', '.join(zero)} is 0, expected non-zero scale factors")
+            raise ValueError(f"scale: got {', '.join(z + ' = 0' for z in zero)}, expected non-zero scale factors")
         det = float(np.linalg.det(self.Ta))
         if abs(det) < 1e-9:
             raise ValueError(f"misalignment: got a matrix Ta with determinant {det:.3e}, expected an invertible Ta (|det| >= 1e-9)")
@@ -144,7 +144,10 @@ class AccelParams:
                             f"{', '.join(_NAMES)}") from exc
         if array.size != 15:
             raise ValueError(f"theta: got {array.size} values, expected 15 in the order {', '.join(_NAMES)}")
-        return cls(array[0:3], array[3:6], array[6:12], array[12:15])
+        try:
+            return cls(array[0:3], array[3:6], array[6:12], array[12:15])
+        except ValueError as exc:  # the constructor names its part (scale, ...): theta is what was given
+            raise ValueError(f"theta: {exc}") from None
 
     @classmethod
     def _from_core(cls, theta: NDArray[np.float64]) -> "AccelParams":

@@ -54,18 +54,40 @@ def _axes(ax: Any, n: int = 1, ncols: Optional[int] = None, size: tuple[float, f
     return axes[0].figure, axes[:n]
 
 
-def convergence(result: Mapping[str, Any], *, ax: Any = None, logy: bool = True,
+def _histories(result: Any) -> tuple[dict[str, dict[str, Any]], str, Optional[float]]:
+    """{label: {stage name: best cost per iteration}}, the cost's name and the noise floor, from a
+    :func:`beetlecal.experiments.convergence` result or from one AccelCalibration (its ``history``)."""
+    if isinstance(result, Mapping):
+        return dict(result["histories"]), "L1", result.get("cost_at_truth")
+    if hasattr(result, "history") and hasattr(result, "loss"):
+        return {"calibration": {name: h for name, h in result.history}}, str(result.loss).upper(), None
+    raise TypeError(f"result: got {type(result).__name__}, expected a convergence result or an AccelCalibration")
+
+
+def _panels(histories: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    """The stage groups to draw: the staged procedure's four when they occur, else each stage
+    name in the order met ("joint")."""
+    names = [name.split("/")[0] for stages in histories.values() for name in stages]
+    if any(name in _STAGE_ORDER for name in names):
+        return list(_STAGE_ORDER)
+    return list(dict.fromkeys(names)) or ["joint"]
+
+
+def convergence(result: Any, *, ax: Any = None, logy: bool = True,
                 paper: Optional[Mapping[str, Sequence[float]]] = None) -> Any:
-    """Fig. 3-4: one panel per parameter class, the best L1 cost (Eq. 13, m/s^2) after each
-    iteration for every optimizer of a :func:`beetlecal.experiments.convergence` result (rounds
-    of the same class are drawn one after the other). ``paper``: {label: four final costs} drawn
-    as dotted horizontal lines (e.g. Fig. 3's 8.365e-7, ... for m = 10). The dashed grey line is
-    the L1 cost of the true parameters on the same data (the noise floor)."""
-    histories = result["histories"]
-    fig, axes = _axes(ax, 4, ncols=2)
+    """Fig. 3-4: one panel per parameter class, the best cost after each iteration for every
+    optimizer of a :func:`beetlecal.experiments.convergence` result (the L1 cost of Eq. 13, m/s^2;
+    rounds of the same class are drawn one after the other), or of one AccelCalibration (its
+    ``history`` under its own loss: one panel for the joint procedure, four for the staged one).
+    ``paper``: {label: four final costs} drawn as dotted horizontal lines (e.g. Fig. 3's 8.365e-7,
+    ... for m = 10). The dashed grey line is the L1 cost of the true parameters on the same data
+    (the noise floor), when the result knows it."""
+    histories, cost_name, floor = _histories(result)
+    groups = _panels(histories)
+    fig, axes = _axes(ax, len(groups), ncols=min(2, len(groups)))
     colors = _colors(len(histories))
     for (label, stages), color in zip(histories.items(), colors):
-        for k, group in enumerate(_STAGE_ORDER):
+        for k, group in enumerate(groups):
             parts = [np.asarray(h) for name, h in stages.items() if name.split("/")[0] == group]
             if not parts:
                 continue
@@ -74,14 +96,13 @@ def convergence(result: Mapping[str, Any], *, ax: Any = None, logy: bool = True,
         if paper and label in paper:
             for k, v in enumerate(paper[label]):
                 axes[k].axhline(v, color=color, ls=":", lw=1.0)
-    floor = result.get("cost_at_truth")
-    for k, group in enumerate(_STAGE_ORDER):
+    for k, group in enumerate(groups):
         a = axes[k]
         if floor is not None:
             a.axhline(floor, color="0.5", ls="--", lw=0.8, label="L1 cost of the truth")
-        a.set_title(_GROUP_TITLES[group])
+        a.set_title(_GROUP_TITLES.get(group, group))
         a.set_xlabel("iteration")
-        a.set_ylabel("best L1 cost (m/s$^2$)")
+        a.set_ylabel(f"best {cost_name} cost ({'m/s$^2$' if cost_name == 'L1' else '(m/s$^2$)$^2$'})")
         if logy:
             a.set_yscale("log")
         a.grid(True, alpha=0.3)

@@ -20,7 +20,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from .._checks import _check_positive, _frozen_array
+from .._checks import MAX_COUNT, _check_positive, _count_of, _frozen_array, _positive_numbers
 from .io import LogData, _as_samples
 
 __all__ = [
@@ -164,7 +164,7 @@ class _Prefix:
 
 
 def _window_samples(window_s: float, rate_hz: float) -> int:
-    return max(2, int(round(window_s * rate_hz)))
+    return max(2, _count_of(window_s, rate_hz, "window_s", MAX_COUNT))
 
 
 def _moving_variance(prefix: _Prefix, n: int, w: int) -> np.ndarray:
@@ -479,7 +479,7 @@ def detect_static(
             f"samples: expected at least one window of {w} samples (window_s={win} at {rate} Hz), "
             f"got {n}"
         )
-    min_len = max(1, int(round(mind * rate)))
+    min_len = max(1, _count_of(mind, rate, "min_duration_s", MAX_COUNT))
     prefix = _Prefix(x)
     mvar = _moving_variance(prefix, n, w)
 
@@ -488,13 +488,10 @@ def detect_static(
         return _intervals(x, prefix, mvar, thr, min_len, rate, f"given: threshold={thr:.6g}")
 
     # ---- automatic choice -------------------------------------------------------------
-    mults = [float(m) for m in multiples]
-    if not mults or any(not (math.isfinite(m) and m > 0) for m in mults):
-        raise ValueError(f"multiples: expected a non-empty sequence of finite numbers > 0, got {list(multiples)!r}")
-    mults = sorted(set(mults))
+    mults = sorted(set(_positive_numbers(multiples, "multiples")))
     if init_s is not None:
         ini = _check_positive("init_s", init_s)
-        m_init = int(round(ini * rate))
+        m_init = _count_of(ini, rate, "init_s", MAX_COUNT)
         if m_init < 2 or m_init > n:
             raise ValueError(
                 f"init_s: expected a still period of 2..{n} samples ({2 / rate:.3g}..{n / rate:.6g} s "

@@ -8,12 +8,13 @@
 * :func:`final_costs` -- Fig. 5-6: the final L1 cost (Eq. 13) of many runs.
 * :func:`position_error`, :func:`thirty_six_position_check` -- Sec. 5.1, Eq. (22), Table 5:
   | |A_i| - g | in micro-g at 36 positions.
-* :func:`static_navigation` -- Sec. 5.2, Eq. (23), Table 6 (re-exported from
-  ``beetlecal._navigation``; see its docstring).
+* :func:`static_navigation` -- Sec. 5.2, Eq. (23), Table 6 (that of
+  :mod:`beetlecal.paper.navigation`, also taking an AccelCalibration; see its docstring).
 * :func:`aged_preset` -- the "manufacturer's table" every simulated calibration starts from.
 
-Only numpy is needed. pandas is imported (lazily) by ``MonteCarloResult.to_dataframe`` only;
-tqdm (optional) draws a progress bar when a person watches.
+Every calibration runs in the native core; besides it only numpy is needed. pandas is imported
+(lazily) by ``MonteCarloResult.to_dataframe`` only; tqdm (optional) draws a progress bar when a
+person watches.
 
 What can and cannot be compared
 -------------------------------
@@ -46,7 +47,7 @@ from .navigation import NavigationResult
 from .navigation import static_navigation as _static_navigation
 from ..optimize import Bas, Bsas, _AttrDict
 from ..params import INVARIANT_NAMES, PAPER_TRUE_PARAMS, SYMMETRIC_NAMES, AccelParams
-from .._checks import _as_rows, _integer, _seed
+from .._checks import _as_rows, _brief, _integer, _seed
 
 __all__ = [
     "AGED_PRESET_DRIFT", "aged_preset", "paper_methods", "PAPER_METHOD_NAMES",
@@ -55,8 +56,6 @@ __all__ = [
     "position_error", "PositionError", "thirty_six_position_check",
     "static_navigation", "NavigationResult",
 ]
-
-#: Names of the three observable misalignment sums, in ``AccelParams.symmetric_misalignment`` order.
 
 #: One micro-g in m/s^2 (1e-6 standard gravity, by definition of the unit).
 MICRO_G = 1e-6 * STANDARD_GRAVITY
@@ -206,7 +205,8 @@ class MonteCarloResult(_AttrDict):
     cost_l1 : {name: (runs,)} the L1 cost of Eq. 13 at each estimate (comparable across methods).
     nfev : {name: (runs,)}; elapsed : {name: seconds of wall time for all runs}.
     failures : {name: [(run, message), ...]}.
-    calibrations : {name: list of AccelCalibration (None for a failed fit)}.
+    calibrations : {name: list of AccelCalibration (None for a failed fit)}, only with
+        ``keep_results=True`` (each holds its cost history: about 300 kB a run).
     crlb : {"parameters": {15 names: std}, "invariants": {...}, "symmetric": {...}}: Cramer-Rao
         standard deviations at the truth for this design and noise (preset gauge). The six
         individual S terms are NaN (not observable).
@@ -336,6 +336,7 @@ def monte_carlo(
     samples: int = 1,
     progress: Optional[bool] = None,
     workers: Optional[int] = None,
+    keep_results: bool = False,
 ) -> MonteCarloResult:
     """The paper's Table 3: ``runs`` simulated calibrations of ``truth`` by each method.
 
@@ -357,6 +358,8 @@ def monte_carlo(
     samples : samples averaged per position (1: the noise is the noise of the position's mean).
     progress : a tqdm bar; None = on when stderr is a terminal or inside Jupyter.
     workers : threads for :func:`beetlecal.calibrate_many` (None: every core).
+    keep_results : also keep every AccelCalibration (``calibrations``), each with its cost
+        history: about 300 kB a run. By default only the summaries (estimates, costs, ...) are kept.
 
     Returns
     -------
@@ -369,107 +372,131 @@ def monte_carlo(
     truth_p = AccelParams.from_array(_theta(truth, "truth"))
     dirs = positions(45.0) if directions is None else _as_rows(directions, "directions")
     preset_p = aged_preset(truth_p) if preset is None else AccelParams.from_array(_theta(preset, "preset"))
-    methods = paper_methods() if methods is None else {str(k): dict(v) for k, v in methods.items()}
-    if not methods:
-        raise ValueError("methods: got an empty mapping, expected at least one method")
-    for name, kw in methods.items():
-        bad = {"seed", "callback", "seeds"} & set(kw)
-        if bad:
-            raise ValueError(f"methods[{name!r}]: {sorted(bad)} are set by monte_carlo, remove them")
-
+    methods = _check_methods(methods)
+    if workers is not None:
+        workers = _integer(workers, "workers", 1, "None or an integer >= 1")
+    if not isinstance(keep_results, (bool, np.bool_)):
+        raise TypeError(f"keep_results: got {_brief(keep_results)}, expected True or False")
     data_seeds, opt_seeds = _seeds(seed, runs)
-    if design == "fresh":
-        data = np.stack([simulate_static(truth_p, dirs, g=g, noise=noise, samples=samples, seed=int(s))
-                         for s in data_seeds])
-    else:
-        data_seeds = data_seeds[:1]
-        one = simulate_static(truth_p, dirs, g=g, noise=noise, samples=samples, seed=int(data_seeds[0]))
-        data = np.repeat(one[None], runs, axis=0)
-
-    n_workers = workers if workers is not None else (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
-                                                     else (os.cpu_count() or 1))
-    chunk = max(2 * int(n_workers), 1)
+    data, data_seeds = _simulate_runs(truth_p, dirs, design, data_seeds, runs, g, noise, samples)
     bar = _bar(_show_progress(progress), runs * len(methods), "monte_carlo")
-
-    out: dict[str, dict[str, Any]] = {k: {} for k in
-                                      ("estimates", "invariants", "symmetric", "cost", "cost_l1", "nfev",
-                                       "elapsed", "failures", "calibrations")}
     try:
-        for name, kw in methods.items():
-            kwargs = dict(kw)
-            kwargs.setdefault("preset", preset_p)
-            kwargs.setdefault("g", g)
-            fit_g = float(kwargs["g"])
-            est = np.full((runs, 15), np.nan)
-            inv = np.full((runs, 12), np.nan)
-            sym = np.full((runs, 3), np.nan)
-            cst = np.full(runs, np.nan)
-            cl1 = np.full(runs, np.nan)
-            nfev = np.zeros(runs, dtype=np.int64)
-            fails: list[tuple[int, str]] = []
-            cals: list[Optional[AccelCalibration]] = [None] * runs
-            bar.set_postfix_str(name)
-            start = time.perf_counter()
-            for lo in range(0, runs, chunk):
-                hi = min(lo + chunk, runs)
-                results = _calibrate_chunk(data[lo:hi], [int(s) for s in opt_seeds[lo:hi]], kwargs, workers)
-                for i, r_ in zip(range(lo, hi), results):
-                    r: Any = r_
-                    if isinstance(r, Exception):
-                        fails.append((i, f"{type(r).__name__}: {r}"))
-                        continue
-                    cals[i] = r
-                    est[i] = r.x
-                    inv[i] = r.invariants
-                    sym[i] = r.params.symmetric_misalignment
-                    cst[i] = r.cost
-                    cl1[i] = _cost(r.params, data[i], fit_g, loss="l1")
-                    nfev[i] = r.nfev
-                bar.update(hi - lo)
-            out["elapsed"][name] = time.perf_counter() - start
-            out["estimates"][name] = est
-            out["invariants"][name] = inv
-            out["symmetric"][name] = sym
-            out["cost"][name] = cst
-            out["cost_l1"][name] = cl1
-            out["nfev"][name] = nfev
-            out["failures"][name] = fails
-            out["calibrations"][name] = cals
+        per_method = {name: _run_method(name, kw, data, opt_seeds, preset_p, g, workers, bar, bool(keep_results))
+                      for name, kw in methods.items()}
     finally:
         bar.close()
-
+    out = {key: {name: fits[key] for name, fits in per_method.items()} for key in _PER_METHOD_KEYS}
+    if keep_results:
+        out["calibrations"] = {name: fits["calibrations"] for name, fits in per_method.items()}
     crlb = _crlb(truth_p, dirs, g, noise)
     truth_values = {
         "parameters": truth_p.to_array(),
         "invariants": truth_p.invariants(),
         "symmetric": truth_p.symmetric_misalignment,
     }
+    described = {name: {k: v for k, v in kw.items() if k != "preset"} for name, kw in methods.items()}
+    return MonteCarloResult(
+        runs=runs, design=design, noise=float(noise), g=float(g), seed=int(seed), samples=int(samples),
+        truth=truth_p, preset=preset_p, directions=dirs, data=data,
+        data_seeds=data_seeds, optimizer_seeds=opt_seeds, methods=described, **out, crlb=crlb,
+        truth_values=truth_values, table=_tables(list(methods), out, truth_values, crlb),
+    )
+
+
+#: What :func:`monte_carlo` keeps of every method's runs, whatever ``keep_results`` says.
+_PER_METHOD_KEYS = ("estimates", "invariants", "symmetric", "cost", "cost_l1", "nfev", "elapsed", "failures")
+
+
+def _check_methods(methods: Optional[Mapping[str, Mapping[str, Any]]]) -> dict[str, dict[str, Any]]:
+    """{name: keywords}, a fresh copy; the keywords that monte_carlo sets itself are refused."""
+    if methods is not None and not isinstance(methods, Mapping):
+        raise TypeError(f"methods: got {_brief(methods)}, expected None or a mapping of names to keyword dicts")
+    methods = paper_methods() if methods is None else {str(k): dict(v) for k, v in methods.items()}
+    if not methods:
+        raise ValueError("methods: got an empty mapping, expected at least one method")
+    for name, kw in methods.items():
+        bad = {"seed", "callback", "seeds"} & set(kw)
+        if bad:
+            raise ValueError(f"methods[{name!r}]: got {sorted(bad)}, expected none of them (monte_carlo sets them)")
+    return methods
+
+
+def _simulate_runs(truth: AccelParams, dirs: NDArray[np.float64], design: str, data_seeds: NDArray[Any], runs: int,
+                   g: float, noise: float, samples: int) -> tuple[NDArray[np.float64], NDArray[Any]]:
+    """(runs, n, 3) raw data and the data seeds used: one draw per run ("fresh"), or one draw
+    repeated ("fixed", one seed)."""
+    if design == "fresh":
+        data = np.stack([simulate_static(truth, dirs, g=g, noise=noise, samples=samples, seed=int(s))
+                         for s in data_seeds])
+        return data, data_seeds
+    one = simulate_static(truth, dirs, g=g, noise=noise, samples=samples, seed=int(data_seeds[0]))
+    return np.repeat(one[None], runs, axis=0), data_seeds[:1]
+
+
+def _run_method(name: str, kw: Mapping[str, Any], data: NDArray[np.float64], opt_seeds: NDArray[Any],
+                preset: AccelParams, g: float, workers: Optional[int], bar: Any, keep: bool) -> dict[str, Any]:
+    """One method's calibrations of every run, in chunks of a few per worker, as summaries
+    (NaN rows for a failed run) and, with ``keep``, the calibrations themselves."""
+    runs = data.shape[0]
+    kwargs = dict(kw)
+    kwargs.setdefault("preset", preset)
+    kwargs.setdefault("g", g)
+    fit_g = float(kwargs["g"])
+    fits: dict[str, Any] = {
+        "estimates": np.full((runs, 15), np.nan), "invariants": np.full((runs, 12), np.nan),
+        "symmetric": np.full((runs, 3), np.nan), "cost": np.full(runs, np.nan), "cost_l1": np.full(runs, np.nan),
+        "nfev": np.zeros(runs, dtype=np.int64), "failures": [], "calibrations": [None] * runs if keep else None,
+    }
+    bar.set_postfix_str(name)
+    start = time.perf_counter()
+    chunk = 2 * _worker_count(workers)
+    for lo in range(0, runs, chunk):
+        hi = min(lo + chunk, runs)
+        results = _calibrate_chunk(data[lo:hi], [int(s) for s in opt_seeds[lo:hi]], kwargs, workers)
+        for i, r in zip(range(lo, hi), results):
+            if isinstance(r, Exception):
+                fits["failures"].append((i, f"{type(r).__name__}: {r}"))
+                continue
+            _summarise(fits, i, r, data[i], fit_g)
+            if keep:
+                fits["calibrations"][i] = r
+        bar.update(hi - lo)
+    fits["elapsed"] = time.perf_counter() - start
+    return fits
+
+
+def _worker_count(workers: Optional[int]) -> int:
+    if workers is not None:
+        return max(int(workers), 1)
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
+def _summarise(fits: dict[str, Any], i: int, cal: AccelCalibration, raw: NDArray[np.float64], g: float) -> None:
+    """Run i's row of every summary: estimate, invariants, sums, its own cost, L1 cost, nfev."""
+    fits["estimates"][i] = cal.x
+    fits["invariants"][i] = cal.invariants
+    fits["symmetric"][i] = cal.params.symmetric_misalignment
+    fits["cost"][i] = cal.cost
+    fits["cost_l1"][i] = _cost(cal.params, raw, g, loss="l1")
+    fits["nfev"][i] = cal.nfev
+
+
+def _tables(methods: list[str], out: Mapping[str, Mapping[str, Any]], truth_values: Mapping[str, NDArray[np.float64]],
+            crlb: Mapping[str, Mapping[str, float]]) -> dict[str, list[dict[str, Any]]]:
+    """Table 3's rows for parameters, invariants and symmetric sums: truth, CRLB and each method's
+    mean, bias, RMSE and SD."""
     names = {"parameters": AccelParams.NAMES, "invariants": INVARIANT_NAMES, "symmetric": SYMMETRIC_NAMES}
     source = {"parameters": out["estimates"], "invariants": out["invariants"], "symmetric": out["symmetric"]}
     table: dict[str, list[dict[str, Any]]] = {}
     for kind in ("parameters", "invariants", "symmetric"):
         per_method = {m: _stats(source[kind][m], truth_values[kind]) for m in methods}
-        rows = []
-        for j, name in enumerate(names[kind]):
-            rows.append({
-                "name": name, "truth": float(truth_values[kind][j]), "crlb": float(crlb[kind][name]),
-                **{s: {m: float(per_method[m][s][j]) for m in methods} for s in ("mean", "bias", "rmse", "sd")},
-            })
-        table[kind] = rows
-
-    described = {}
-    for name, kw in methods.items():
-        d = {k: v for k, v in kw.items() if k != "preset"}
-        described[name] = d
-    return MonteCarloResult(
-        runs=runs, design=design, noise=float(noise), g=float(g), seed=int(seed), samples=int(samples),
-        truth=truth_p, preset=preset_p, directions=dirs, data=data,
-        data_seeds=data_seeds, optimizer_seeds=opt_seeds, methods=described,
-        estimates=out["estimates"], invariants=out["invariants"], symmetric=out["symmetric"],
-        cost=out["cost"], cost_l1=out["cost_l1"], nfev=out["nfev"], elapsed=out["elapsed"],
-        failures=out["failures"], calibrations=out["calibrations"], crlb=crlb, truth_values=truth_values,
-        table=table,
-    )
+        table[kind] = [{
+            "name": name, "truth": float(truth_values[kind][j]), "crlb": float(crlb[kind][name]),
+            **{s: {m: float(per_method[m][s][j]) for m in methods} for s in ("mean", "bias", "rmse", "sd")},
+        } for j, name in enumerate(names[kind])]
+    return table
 
 
 # --------------------------------------------------------------------------------------------
@@ -636,7 +663,7 @@ def thirty_six_position_check(
 
 
 # Sec. 5.2 (Eq. 23, Table 6), so that the whole of Sec. 4-5 is in one place. The same function as
-# beetlecal._navigation.static_navigation, except that an AccelCalibration is accepted for truth
+# beetlecal.paper.navigation.static_navigation, except that an AccelCalibration is accepted for truth
 # or estimate (its parameters are used).
 def static_navigation(truth: Any, estimate: Any, **kwargs: Any) -> NavigationResult:
     return _static_navigation(_plain(truth), _plain(estimate), **kwargs)

@@ -8,11 +8,12 @@ calibration.  The difference shows up as a constant specific-force error that
 drives the classic INS error equations; the horizontal position error is
 reported in metres and nautical miles.
 
-Everything here is plain numpy (scipy is used for the matrix exponential when
-it is importable, with an equivalent numpy fallback).  It carries the forward
-model in numpy (vectorised, with its own overflow message) and a Newton solve
-for the *difference* of two inverses (:func:`_accel_error`), which the core's
-inverse cannot give without cancellation.
+The error dynamics are plain numpy (scipy is used for the matrix exponential
+when it is importable, with an equivalent numpy fallback).  The sensor's output
+comes from the core's forward model (``AccelParams.forward``); only the
+*difference* of two inverses (:func:`_accel_error`) is solved here, by Newton on
+parameter differences, which the core's inverse cannot give without
+cancellation.
 
 Conventions
 -----------
@@ -49,8 +50,10 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from .. import _core
+from ..model import _theta
 from ..params import _misalignment_matrix
-from .._checks import _brief
+from .._checks import _brief, _finite, _num, _vector3
 
 __all__ = ["NavigationResult", "static_navigation"]
 
@@ -61,8 +64,6 @@ EARTH_RATE = 7.292115e-5
 #: One international nautical mile [m].
 NAUTICAL_MILE_M = 1852.0
 
-_N_PARAMS = 15
-_K_NAMES = ("K_ax", "K_ay", "K_az")
 _MAX_STEPS = 10_000_000
 
 # WGS-84 Somigliana constants.
@@ -88,13 +89,6 @@ def normal_gravity(latitude_deg: float) -> float:
 def _split(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Return K (3,), b0 (3,), Ta (3, 3), K2 (3,) from a 15-vector."""
     return p[0:3], p[3:6], _misalignment_matrix(p), p[12:15]
-
-
-def _forward(p: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """Raw output ``N`` for specific force ``a`` (shape (..., 3))."""
-    k, b0, ta, k2 = _split(p)
-    a = np.asarray(a, dtype=float)
-    return k * (a @ ta.T + b0) + k2 * a * a
 
 
 def _accel_error(
@@ -223,52 +217,19 @@ def _expm(a: np.ndarray) -> np.ndarray:
 
 
 def _as_params(value: Any, name: str) -> np.ndarray:
-    if hasattr(value, "params") and hasattr(value.params, "to_array"):  # an AccelCalibration
-        value = value.params
-    obj = value.to_array() if hasattr(value, "to_array") else value
-    try:
-        arr = np.asarray(obj, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise TypeError(
-            f"{name} must be a length-15 parameter array or an object with "
-            f"to_array(); got {_brief(value)}"
-        ) from exc
-    if arr.shape != (_N_PARAMS,):
-        raise ValueError(
-            f"{name} must have exactly 15 parameters (K, b0, S, K2 in paper order); "
-            f"got shape {arr.shape}"
-        )
-    if not np.all(np.isfinite(arr)):
-        bad = [int(i) for i in np.flatnonzero(~np.isfinite(arr))]
-        raise ValueError(
-            f"{name} must be finite; got non-finite values at indices {bad}: {arr[bad]}"
-        )
-    zero = [_K_NAMES[j] for j in range(3) if arr[j] == 0.0]
-    if zero:
-        raise ValueError(
-            f"{name} must have non-zero scale factors K_ax, K_ay, K_az; got "
-            + ", ".join(f"{k} = 0" for k in zero)
-        )
-    return arr.copy()
+    """15 parameters of a plausible sensor (finite, non-zero scale factors, invertible Ta), from an
+    AccelParams, an AccelCalibration or 15 values in Table 1 order (or any object with
+    ``to_array()`` giving them)."""
+    if not hasattr(value, "params") and hasattr(value, "to_array"):
+        value = value.to_array()
+    return _theta(value, name).copy()
 
 
-def _as_vec3(value: Any, name: str, unit: str) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be 3 finite numbers ({unit}); got {value!r}") from exc
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be 3 finite numbers ({unit}); got {value!r}")
-    return arr
-
-
-def _as_scalar(value: Any, name: str, expected: str) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError) as exc:
-        raise TypeError(f"{name} must be {expected}; got {_brief(value)}") from exc
-    if not math.isfinite(x):
-        raise ValueError(f"{name} must be {expected}; got {value!r}")
+def _in_range(value: Any, name: str, expected: str, low: float, high: float) -> float:
+    """A finite number in the open interval (low, high)."""
+    x = _finite(value, name, expected)
+    if not low < x < high:
+        raise ValueError(f"{name}: got {_num(value)}, expected {expected}")
     return x
 
 
@@ -411,74 +372,92 @@ def static_navigation(
     g : gravity magnitude [m/s^2] overriding the normal-gravity formula.
     aligned : False / "none", True / "level", or "gyrocompass" (see above).
     """
-    t_param = _as_params(truth, "truth")
-    e_param = _as_params(estimate, "estimate")
+    sc = _scenario(truth, estimate, hours, latitude, attitude, gyro_bias, dt, g, aligned)
+    c_bn = _dcm_body_to_nav(*sc.attitude)
+    f_body = c_bn.T @ np.array([0.0, 0.0, -sc.gravity])
+    df_body = _specific_force_error(sc.truth, sc.estimate, f_body, sc.gravity)
+    df_nav = c_bn @ df_body
+    eps_nav = c_bn @ sc.gyro_bias
+    lat = math.radians(sc.latitude_deg)
+    system = _augmented_system(lat, sc.gravity, df_nav, eps_nav)
+    x0 = _initial_state(sc.aligned, lat, sc.gravity, df_nav, eps_nav)
+    time, states = _propagate(system, x0, sc.dt, sc.total_s)
+    return _navigation_result(sc, time, states, df_body, df_nav)
 
-    hours_f = _as_scalar(hours, "hours", "a finite number of hours > 0")
-    if hours_f <= 0.0:
-        raise ValueError(f"hours must be a finite number of hours > 0; got {hours!r}")
-    dt_f = _as_scalar(dt, "dt", "a finite step in seconds with 0 < dt < 60")
-    if not 0.0 < dt_f < 60.0:
-        raise ValueError(f"dt must be a finite step in seconds with 0 < dt < 60; got {dt!r}")
-    lat_deg = _as_scalar(latitude, "latitude", "a latitude in degrees in (-90, 90)")
-    if not -90.0 < lat_deg < 90.0:
-        raise ValueError(f"latitude must be a latitude in degrees in (-90, 90); got {latitude!r}")
-    att = _as_vec3(attitude, "attitude", "roll, pitch, yaw in degrees")
-    eps_b = (
-        np.zeros(3)
-        if gyro_bias is None
-        else _as_vec3(gyro_bias, "gyro_bias", "body-frame gyro bias in rad/s")
-    )
-    if g is None:
-        g_f = normal_gravity(lat_deg)
-    else:
-        g_f = _as_scalar(g, "g", "a finite gravity magnitude > 0 in m/s^2")
-        if g_f <= 0.0:
-            raise ValueError(f"g must be a finite gravity magnitude > 0 in m/s^2; got {g!r}")
-    align_mode = _alignment_mode(aligned)
 
-    total_s = hours_f * 3600.0
-    n_full = int(math.floor(total_s / dt_f * (1.0 + 1e-12)))
-    rem = total_s - n_full * dt_f
-    if rem <= 1e-9 * dt_f:
-        rem = 0.0
-    n_steps = n_full + (1 if rem > 0.0 else 0)
+@dataclass(frozen=True)
+class _Scenario:
+    """The validated arguments of :func:`static_navigation`."""
+
+    truth: np.ndarray
+    estimate: np.ndarray
+    total_s: float
+    dt: float
+    latitude_deg: float
+    attitude: np.ndarray
+    gyro_bias: np.ndarray
+    gravity: float
+    aligned: str
+
+
+def _scenario(truth: Any, estimate: Any, hours: Any, latitude: Any, attitude: Any, gyro_bias: Any, dt: Any,
+              g: Any, aligned: Any) -> _Scenario:
+    """Every argument checked (``name: got X, expected Y``), the run's step count included."""
+    hours_f = _in_range(hours, "hours", "a finite number of hours > 0", 0.0, math.inf)
+    dt_f = _in_range(dt, "dt", "a finite step in seconds with 0 < dt < 60", 0.0, 60.0)
+    lat_deg = _in_range(latitude, "latitude", "a latitude in degrees in (-90, 90)", -90.0, 90.0)
+    att = _vector3(attitude, "attitude", "3 finite numbers (roll, pitch, yaw in degrees)")
+    eps_b = np.zeros(3) if gyro_bias is None else _vector3(gyro_bias, "gyro_bias",
+                                                           "3 finite numbers (body-frame gyro bias in rad/s)")
+    g_f = normal_gravity(lat_deg) if g is None else _in_range(
+        g, "g", "a finite gravity magnitude > 0 in m/s^2", 0.0, math.inf)
+    n_steps = hours_f * 3600.0 / dt_f  # a float: inf for hours near the largest double
     if n_steps > _MAX_STEPS:
-        raise ValueError(
-            f"hours / dt gives {n_steps:.3g} steps (hours={hours!r}, dt={dt!r}); "
-            f"expected at most {_MAX_STEPS}: use a larger dt"
-        )
+        raise ValueError(f"hours: got {_num(hours_f)} (hours / dt = {n_steps:.3g} steps at dt={_num(dt_f)}), "
+                         f"expected at most {_MAX_STEPS} steps: use a larger dt")
+    return _Scenario(truth=_as_params(truth, "truth"), estimate=_as_params(estimate, "estimate"),
+                     total_s=hours_f * 3600.0, dt=dt_f, latitude_deg=lat_deg, attitude=att, gyro_bias=eps_b,
+                     gravity=g_f, aligned=_alignment_mode(aligned))
 
-    lat = math.radians(lat_deg)
-    radius = EARTH_RADIUS_M
-    c_bn = _dcm_body_to_nav(*att)
-    f_nav = np.array([0.0, 0.0, -g_f])
-    f_body = c_bn.T @ f_nav
 
+def _step_count(total_s: float, dt: float) -> tuple[int, float, int]:
+    """(full steps, the shortened last step in seconds (0 if none), all steps) of a run."""
+    n_full = int(math.floor(total_s / dt * (1.0 + 1e-12)))
+    rem = total_s - n_full * dt
+    if rem <= 1e-9 * dt:
+        rem = 0.0
+    return n_full, rem, n_full + (1 if rem > 0.0 else 0)
+
+
+def _specific_force_error(truth: np.ndarray, estimate: np.ndarray, f_body: np.ndarray, g: float) -> np.ndarray:
+    """``f_hat - f`` in the body frame: the truth's output (the core's forward model) compensated
+    by the estimate; a ValueError naming the parameters that give no finite answer."""
     with np.errstate(over="ignore", invalid="ignore"):
-        truth_raw = _forward(t_param, f_body)
+        try:
+            truth_raw = _core.forward(truth, f_body[None, :])
+        except ValueError as exc:
+            raise ValueError(f"truth: got parameters whose output at the sensor's specific force ({g:.6g} m/s^2) "
+                             f"cannot be formed ({exc}), expected the parameters of a plausible sensor") from exc
     if not np.all(np.isfinite(truth_raw)):
         raise ValueError(
-            f"truth: got parameters whose output at the sensor's specific force ({g_f:.6g} m/s^2) "
+            f"truth: got parameters whose output at the sensor's specific force ({g:.6g} m/s^2) "
             f"is not finite ({truth_raw.tolist()}), expected the parameters of a plausible sensor"
         )
+    expected = "expected the parameters of a plausible sensor"
     try:
         with np.errstate(over="ignore", invalid="ignore"):
-            df_body = _accel_error(t_param, e_param, f_body)
+            df_body = _accel_error(truth, estimate, f_body)
     except ValueError as exc:
-        raise ValueError(
-            "estimate: got parameters whose model cannot be inverted at the sensor's specific force "
-            f"({g_f:.6g} m/s^2; {exc}), expected the parameters of a plausible sensor"
-        ) from exc
+        raise ValueError(f"estimate: got parameters whose model cannot be inverted at the sensor's specific "
+                         f"force ({g:.6g} m/s^2; {exc}), {expected}") from exc
     if not np.all(np.isfinite(df_body)):
-        raise ValueError(
-            "estimate: got parameters whose model cannot be inverted at the sensor's specific force "
-            f"({g_f:.6g} m/s^2; the inverse gives {df_body.tolist()}), expected the parameters of a plausible sensor"
-        )
-    df_nav = c_bn @ df_body
-    eps_nav = c_bn @ eps_b
+        raise ValueError(f"estimate: got parameters whose model cannot be inverted at the sensor's specific "
+                         f"force ({g:.6g} m/s^2; the inverse gives {df_body.tolist()}), {expected}")
+    return df_body
 
-    # Augmented LTI system: x' = F x + u, u constant  ->  [x; 1]' = [[F, u], [0, 0]] [x; 1]
+
+def _augmented_system(lat: float, g: float, df_nav: np.ndarray, eps_nav: np.ndarray) -> np.ndarray:
+    """The constant forcing u appended as a state: x' = F x + u  ->  [x; 1]' = [[F, u], [0, 0]] [x; 1]."""
     u = np.zeros(7)
     u[_DVN] = df_nav[0]
     u[_DVE] = df_nav[1]
@@ -486,40 +465,54 @@ def static_navigation(
     u[_PHE] = -eps_nav[1]
     u[_PHD] = -eps_nav[2]
     m = np.zeros((8, 8))
-    m[:7, :7] = _error_matrix(lat, g_f, radius)
+    m[:7, :7] = _error_matrix(lat, g, EARTH_RADIUS_M)
     m[:7, 7] = u
+    return m
 
+
+def _initial_state(mode: str, lat: float, g: float, df_nav: np.ndarray, eps_nav: np.ndarray) -> np.ndarray:
+    """The augmented state at t = 0: zero errors, or the tilt (and heading) an alignment leaves."""
     x0 = np.zeros(8)
     x0[7] = 1.0
-    if align_mode in ("level", "gyrocompass"):
-        x0[_PHN] = df_nav[1] / g_f
-        x0[_PHE] = -df_nav[0] / g_f
-    if align_mode == "gyrocompass":
+    if mode in ("level", "gyrocompass"):
+        x0[_PHN] = df_nav[1] / g
+        x0[_PHE] = -df_nav[0] / g
+    if mode == "gyrocompass":
         w = EARTH_RATE
         x0[_PHD] = (eps_nav[1] - w * math.sin(lat) * x0[_PHN]) / (w * math.cos(lat))
+    return x0
 
+
+def _propagate(system: np.ndarray, x0: np.ndarray, dt: float, total_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(times, states) of the exact discrete solution, steps of ``dt`` and a shortened last one."""
+    n_full, rem, n_steps = _step_count(total_s, dt)
     states = np.empty((n_steps + 1, 8))
     states[0] = x0
-    phi = _expm(m * dt_f)
+    phi = _expm(system * dt)
     x = x0
     for k in range(1, n_full + 1):
         x = phi @ x
         states[k] = x
     if n_steps > n_full:
-        states[-1] = _expm(m * rem) @ x
-    time = np.arange(n_steps + 1, dtype=float) * dt_f
+        states[-1] = _expm(system * rem) @ x
+    time = np.arange(n_steps + 1, dtype=float) * dt
     time[-1] = total_s if rem > 0.0 else time[-1]
+    return time, states
 
+
+def _navigation_result(sc: _Scenario, time: np.ndarray, states: np.ndarray, df_body: np.ndarray,
+                       df_nav: np.ndarray) -> NavigationResult:
+    """Eq. 23's position error and its statistics, with the states, as a read-only result."""
+    lat = math.radians(sc.latitude_deg)
     dlat = states[:, _DLAT]
     dlon = states[:, _DLON]
-    pos_m = radius * np.sqrt(dlat**2 + (dlon * math.cos(lat)) ** 2)
+    pos_m = EARTH_RADIUS_M * np.sqrt(dlat**2 + (dlon * math.cos(lat)) ** 2)
     pos_nmi = pos_m / NAUTICAL_MILE_M
     if time.size > 1:
         trap = getattr(np, "trapezoid", None) or getattr(np, "trapz")
         mean_nmi = float(trap(pos_nmi, time) / (time[-1] - time[0]))
-    else:  # pragma: no cover - hours > 0 guarantees at least one step
+    else:  # a run shorter than a billionth of a step has no step at all
         mean_nmi = float(pos_nmi[0])
-
     return NavigationResult(
         time_s=_readonly(time),
         lat_error_rad=_readonly(dlat.copy()),
@@ -532,9 +525,9 @@ def static_navigation(
         accel_error_nav=_readonly(df_nav),
         velocity_error=_readonly(states[:, [_DVN, _DVE]].copy()),
         attitude_error_rad=_readonly(states[:, [_PHN, _PHE, _PHD]].copy()),
-        latitude_deg=lat_deg,
-        gravity=g_f,
-        aligned=align_mode,
+        latitude_deg=sc.latitude_deg,
+        gravity=sc.gravity,
+        aligned=sc.aligned,
     )
 
 
@@ -545,6 +538,4 @@ def _alignment_mode(aligned: Any) -> str:
         return "level"
     if isinstance(aligned, str) and aligned.lower() in ("none", "level", "gyrocompass"):
         return aligned.lower()
-    raise ValueError(
-        f"aligned must be False/'none', True/'level' or 'gyrocompass'; got {aligned!r}"
-    )
+    raise ValueError(f"aligned: got {_brief(aligned)}, expected False/'none', True/'level' or 'gyrocompass'")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from typing import Optional, Sequence
+from typing import Any, Optional, Sequence
 
 import numpy as np
 
@@ -17,7 +17,7 @@ from .paper.experiments import aged_preset
 
 #: The demo's two fits: the package's default, and the paper's procedure (Sec. 3.4, Table 2) rerun here
 #: on the same data (not the paper's published numbers, which came from other noise draws).
-_DEMO_RUNS = {
+_DEMO_RUNS: dict[str, dict[str, Any]] = {
     "default (joint BSAS + least squares, L2)": dict(),
     "paper's procedure rerun (staged BSAS, L1, Table 2)": dict(procedure="staged", loss="l1", optimizer=Bsas(),
                                                                polish=False),

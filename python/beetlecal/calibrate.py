@@ -1,4 +1,8 @@
-"""In-field calibration from static positions (Sensors 2020, 20, 947, Sec. 3.2-3.4)."""
+"""In-field calibration from static positions (Sensors 2020, 20, 947, Sec. 3.2-3.4), thin over the core:
+:func:`calibrate_accelerometer` (one set of static means), :func:`calibrate_many` (a batch, in
+parallel), :func:`calibrate_from_log` (static intervals found in a raw log first) and their immutable
+result :class:`AccelCalibration`. A refusal that advises other positions is replaced by the real
+cause when the data show one (a saturated axis, too much noise)."""
 
 from __future__ import annotations
 
@@ -95,6 +99,8 @@ class AccelCalibration:
     g: float
     model: Optional[int]
     free_coordinates: int
+    #: Only on a result of calibrate_from_log (not part of the JSON).
+    intervals: StaticIntervals
 
     def __init__(self, **fields: Any) -> None:
         # Results are immutable: every array is a read-only copy of its own (two results of one

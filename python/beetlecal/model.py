@@ -25,7 +25,7 @@ MAX_SAMPLES = 10**7
 ParamsLike = Union[AccelParams, ArrayLike]
 
 
-def _theta(params: ParamsLike, name: str = "params") -> NDArray[np.float64]:
+def _theta(params: Any, name: str = "params") -> NDArray[np.float64]:
     """15 float64 values from an AccelParams, an AccelCalibration (its ``params``) or an array."""
     if isinstance(getattr(params, "params", None), AccelParams):
         params = params.params  # type: ignore[union-attr]

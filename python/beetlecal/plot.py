@@ -3,7 +3,8 @@ is called: ``pip install beetlecal[plot]``).
 
 Every function draws into the given ``ax``/``axes`` (or a new figure) and returns the Figure.
 
-* :func:`convergence` -- Fig. 3-4: best L1 cost per iteration of each stage.
+* :func:`convergence` -- Fig. 3-4: best L1 cost per iteration of each stage (or the history of one
+  calibration, under its own loss).
 * :func:`final_costs` -- Fig. 5-6: the final L1 cost of each run.
 * :func:`run_errors` -- Fig. 7: estimate minus truth of chosen parameters, run by run.
 * :func:`table3` -- Table 3 as a figure: RMSE (or bias +- SD) of each quantity in units of its

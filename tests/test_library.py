@@ -253,3 +253,38 @@ def test_batch_seeds_are_checked_by_name() -> None:
         bc.calibrate_many(raw, seeds=5)
     with pytest.raises(ValueError, match=r"^seeds: got 3 seeds, expected one per data set \(2\)"):
         bc.calibrate_many(raw, seeds=[1, 2, 3])
+
+
+# --- the printed calibration ------------------------------------------------------------------
+
+
+def _line(text: str, name: str) -> str:
+    return next(line for line in text.splitlines() if line.strip().startswith(name + " "))
+
+
+@pytest.mark.parametrize("gauge", ["preset", "triangular", "free"])
+def test_a_misalignment_term_alone_prints_the_gauge_not_an_error_bar(gauge: str) -> None:
+    raw = bc.simulate_static(bc.PAPER_TRUE_PARAMS, bc.positions(45.0), seed=3)
+    with pytest.warns(UserWarning) if gauge == "free" else _nothing():
+        text = str(bc.calibrate_accelerometer(raw, gauge=gauge, seed=1))
+    for name in bc.AccelParams.NAMES[6:12]:
+        assert "+-" not in _line(text, name), _line(text, name)
+    for name in ("S_axz+S_ayz", "S_axy+S_azy", "S_ayx+S_azx"):
+        assert "+-" in _line(text, name) and "observable)" not in _line(text, name)
+    assert f"gauge '{gauge}':" in text.splitlines()[-1]
+    for name in ("K_ax", "b_z0", "K2_az"):
+        assert "+-" in _line(text, name)
+
+
+def _nothing():
+    import contextlib
+
+    return contextlib.nullcontext()
+
+
+def test_a_held_sum_is_printed_as_held() -> None:
+    raw = bc.simulate_static(bc.PAPER_TRUE_PARAMS, bc.positions(45.0), seed=3)
+    text = repr(bc.calibrate_accelerometer(raw, fix=["S_axy", "S_azy"], seed=1))
+    assert _line(text, "S_axy+S_azy").endswith("(held)")
+    assert "+-" in _line(text, "S_axz+S_ayz")
+    assert "0 +- 0" not in text and "(observable)" not in text

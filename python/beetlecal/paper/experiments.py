@@ -50,7 +50,7 @@ from ..params import INVARIANT_NAMES, PAPER_TRUE_PARAMS, SYMMETRIC_NAMES, AccelP
 from .._checks import _as_rows, _brief, _integer, _seed
 
 __all__ = [
-    "AGED_PRESET_DRIFT", "aged_preset", "paper_methods", "PAPER_METHOD_NAMES",
+    "AGED_PRESET_DRIFT", "aged_preset", "paper_methods", "PAPER_METHOD_NAMES", "MICRO_G",
     "monte_carlo", "MonteCarloResult", "SYMMETRIC_NAMES",
     "convergence", "ConvergenceResult", "final_costs",
     "position_error", "PositionError", "thirty_six_position_check",

@@ -335,31 +335,33 @@ def test_given_noise_gives_the_cramer_rao_errors(paper_raw: np.ndarray) -> None:
 
 @pytest.mark.parametrize("gauge, fix", [("preset", []), ("triangular", []), ("free", []),
                                        ("preset", K2_NAMES), ("preset", ["b_y0", "S_ayx"])])
-def test_core_covariance_is_the_python_one(paper_raw: np.ndarray, monkeypatch: pytest.MonkeyPatch,
-                                           gauge: str, fix: list[str]) -> None:
+def test_core_covariance_is_the_oracles(monkeypatch: pytest.MonkeyPatch, gauge: str, fix: list[str]) -> None:
     """The core computes B (B^T J^T J B)^+ B^T with each calibration (in the worker threads of a
-    batch); it must be what the package's own _covariance gives from the Jacobian at the
-    estimate, for every gauge and with parameters held."""
-    import beetlecal.calibrate as _calibrate
-    import beetlecal.model as _model
+    batch); on noise-free data at the truth it must be the independent oracle's B F^-1 B^T for
+    unit noise, for every gauge (the free gauge's errors are those of its observable part, the
+    preset gauge's) and with parameters held; and the reported covariance is it times sigma_e^2."""
+    import beetlecal.calibrate as calibrate_module
+
     outs = []
-    core_calibrate = _calibrate._core.calibrate
+    core_calibrate = calibrate_module._core.calibrate
 
     def recording(*args: Any) -> dict:
         outs.append(core_calibrate(*args))
         return outs[-1]
 
-    monkeypatch.setattr(_calibrate._core, "calibrate", recording)
+    monkeypatch.setattr(calibrate_module._core, "calibrate", recording)
+    truth = PAPER.copy()
+    if gauge == "triangular":  # a sensor in that gauge, so that the fit stays at it
+        truth[[6, 7, 9]] = 0.0
+    raw = bc.AccelParams.from_array(truth).forward(G * D24)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        fit = bc.calibrate_accelerometer(paper_raw, gauge=gauge, fix=fix, seed=3)
-    out = outs[-1]
-    jac = bc.jacobian(out["theta"], paper_raw, G)
-    expected = _model._covariance(jac[None], np.asarray(out["basis"]), np.ones(1))[0]
-    scale = np.abs(expected).max()
-    np.testing.assert_allclose(out["unit_covariance"], expected, rtol=0, atol=1e-12 * scale)  # ~2e-15 seen
+        fit = bc.calibrate_accelerometer(raw, gauge=gauge, fix=fix, preset=truth, noise=1.0 / G, seed=3)
+    expected = ref.crlb(truth, D24, G, noise=1.0 / G, gauge="preset" if gauge == "free" else gauge, fix=fix)
+    scale = np.abs(expected["cov_theta"]).max()
+    np.testing.assert_allclose(outs[-1]["unit_covariance"], expected["cov_theta"], rtol=0, atol=1e-7 * scale)
     # fit.noise is sigma_e / g: (sigma_e / g) g is sigma_e only to the last bit or two.
-    np.testing.assert_allclose(fit.covariance, (fit.noise * G) ** 2 * out["unit_covariance"], rtol=1e-14)
+    np.testing.assert_allclose(fit.covariance, (fit.noise * G) ** 2 * outs[-1]["unit_covariance"], rtol=1e-14)
 
 
 def test_fixed_parameters_stay_at_the_preset_with_nan_std(paper_raw: np.ndarray) -> None:

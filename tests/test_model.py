@@ -590,16 +590,12 @@ def test_model_functions_reject_bad_input() -> None:
         bc.residuals(np.r_[PAPER[:5], np.nan, PAPER[6:]], raw, G)
 
 
-@pytest.mark.parametrize("p", [3, 12, 15])
-def test_pseudo_inverse_is_numpys_hermitian_pinv(p: int) -> None:
-    """The covariance's pseudo-inverse against numpy's reference, on full-rank and on
-    rank-deficient normal matrices (a repeated column: the unobservable rotation's case)."""
-    from beetlecal.model import _pseudo_inverse
-
-    rng = np.random.default_rng(p)
-    a = rng.normal(size=(4, 30, p))
-    a[1, :, -1] = a[1, :, 0]
-    normal = np.swapaxes(a, -1, -2) @ a
-    want = np.linalg.pinv(normal, rcond=1e-13, hermitian=True)
-    np.testing.assert_allclose(_pseudo_inverse(normal), want, rtol=0, atol=1e-13 * np.abs(want).max())
-    np.testing.assert_allclose(_pseudo_inverse(normal[1]), want[1], rtol=0, atol=1e-13 * np.abs(want).max())
+@pytest.mark.parametrize("rows", ["one plane", "eleven positions"])
+def test_observability_gives_no_error_bars_where_the_design_cannot_determine_the_model(rows: str) -> None:
+    """The covariance is the core's, which refuses a design that cannot determine the model: the
+    Cramer-Rao numbers are then NaN, not a pseudo-inverse's value for what the data do not see."""
+    d = bc.positions(45.0)
+    design = d[:8] if rows == "one plane" else d[::2][:11]
+    obs = bc.observability(PAPER, design, g=G)
+    assert obs.rank < 12
+    assert np.all(np.isnan(obs.covariance)) and all(np.isnan(v) for v in obs.crlb.values())

@@ -11,6 +11,7 @@ from numpy.typing import ArrayLike, NDArray
 from . import _core
 from .params import INVARIANT_NAMES, SYMMETRIC_NAMES, SYMMETRIC_PAIRS, AccelParams, _invariant_jacobian
 from ._checks import _as_rows, _brief, _g, _integer, _num, _real, _seed
+from .optimize import Bas
 
 __all__ = [
     "positions", "simulate_static", "residuals", "cost", "jacobian", "observability",
@@ -100,28 +101,24 @@ def jacobian(params: ParamsLike, N: ArrayLike, g: float = STANDARD_GRAVITY) -> N
 # --------------------------------------------------------------------------------------------
 
 
-def _covariance(jac: NDArray[np.float64], basis: NDArray[np.float64], sigma_e: Any) -> NDArray[np.float64]:
-    """sigma_e^2 B (B^T J^T J B)^+ B^T: the covariance of theta = theta0 + B z under residual noise
-    sigma_e (the Cramer-Rao bound when sigma_e is the true noise). ``jac`` may be a stack
-    (..., n, 15) with one sigma_e per member."""
-    jz = jac @ basis
-    norms = np.linalg.norm(jz, axis=-2)
-    norms[norms == 0] = 1.0
-    scaled = jz / norms[..., None, :]
-    normal = np.swapaxes(scaled, -1, -2) @ scaled
-    inv = _pseudo_inverse(normal) / (norms[..., :, None] * norms[..., None, :])
-    return np.asarray(sigma_e)[..., None, None] ** 2 * (basis @ inv @ basis.T)
+def _unit_covariance(theta: NDArray[np.float64], raw: NDArray[np.float64], g: float) -> NDArray[np.float64]:
+    """B (B^T J^T J B)^+ B^T at ``theta`` for the rows ``raw`` under the preset gauge: the
+    covariance per unit residual variance, as the core computes it for every calibration
+    (``Fit::unit_covariance``), here through a calibration that stays at ``theta`` (no search
+    iteration, no polish). NaN where the core finds that the rows cannot determine the model
+    (fewer rows than parameters, positions in a plane, ...): no error bar is better than a
+    pseudo-inverse's number for a combination the data do not see."""
+    args = {"g": g, "preset": theta.tolist(), "loss": "l2", "procedure": "joint", "gauge": "preset", "fix": [],
+            "method": _STAY._method, "rounds": None, "polish": False}
+    try:
+        out = _core.calibrate(raw, args, _STAY._settings, 0, None)
+    except ValueError:
+        return np.full((15, 15), np.nan)
+    return np.asarray(out["unit_covariance"], dtype=np.float64).reshape(15, 15)
 
 
-def _pseudo_inverse(normal: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The pseudo-inverse of symmetric positive semi-definite matrices (..., p, p), eigenvalues
-    below 1e-13 of the largest dropped: ``np.linalg.pinv(normal, rcond=1e-13, hermitian=True)``
-    without its sorting, which a pseudo-inverse does not need."""
-    w, v = np.linalg.eigh(normal)
-    size = np.abs(w)
-    keep = size > 1e-13 * size.max(axis=-1, keepdims=True)
-    inv_w = np.where(keep, 1.0 / np.where(keep, w, 1.0), 0.0)
-    return (v * inv_w[..., None, :]) @ np.swapaxes(v, -1, -2)
+#: An optimizer that does not move: the calibration it drives stays at its preset.
+_STAY = Bas(max_iter=0)
 
 
 def _sym_std(cov: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -146,7 +143,9 @@ class Observability:
         K_ax.. (pulses/(m/s^2)), b_x0.. (m/s^2), the sums "S_axz+S_ayz", "S_axy+S_azy",
         "S_ayx+S_azx", and K2_ax.. (pulses/(m/s^2)^2), under the preset gauge.
     crlb_invariants : Cramer-Rao standard deviations of the 12 rotation invariants (INVARIANT_NAMES).
-    covariance : (15, 15) Cramer-Rao covariance of theta under the preset gauge.
+    covariance : (15, 15) Cramer-Rao covariance of theta under the preset gauge, computed by the
+        core as for a calibration; NaN (as are ``crlb`` and ``crlb_invariants``) when the
+        positions cannot determine the model.
     noise : the noise per axis in units of g used.
     """
 
@@ -246,7 +245,7 @@ def observability(params: ParamsLike, directions_or_N: ArrayLike, *, g: float = 
             f"{max(extra, 12 - raw.shape[0])} further combination(s) beyond the rotation: these positions "
             f"cannot determine the model ({raw.shape[0]} positions; the 12 observable quantities need at "
             "least 12 spread over the sphere)")
-    cov = _covariance(jac, _core.gauge_basis("preset", []), noise * g)
+    cov = (noise * g) ** 2 * _unit_covariance(theta, raw, g)
     std = np.sqrt(np.clip(np.diag(cov), 0, None))
     sym = _sym_std(cov)
     names = AccelParams.NAMES

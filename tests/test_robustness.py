@@ -353,7 +353,7 @@ CASES: list[Case] = [
     Case("bc.residuals", "N huge (1e300: cannot be inverted)", lambda: bc.residuals(P, N * 1e300), V,
          r"^(N|raw)\b.*\b0\b.*expected"),
     Case("bc.cost", "params of 14 values", lambda: bc.cost(np.zeros(14), N), V, r"^params: got 14 values, expected"),
-    Case("bc.cost", "loss='l3'", lambda: bc.cost(P, N, loss="l3"), V, r"^loss: got 'l3', expected 'l1' or 'l2'"),
+    Case("bc.cost", "loss='l3'", lambda: bc.cost(P, N, loss="l3"), V, r"^loss: got 'l3', expected one of 'l1', 'l2'"),
     Case("bc.cost", "g=-1", lambda: bc.cost(P, N, -1.0), V, r"^g: got -1(\.0)?, expected a finite local gravity > 0"),
     Case("bc.cost", "N with inf", lambda: bc.cost(P, with_value(N, (5, 2), INF)), V, r"^N: row 5 is \[.*inf\], expected finite values"),
     Case("bc.jacobian", "N of shape (2, 4)", lambda: bc.jacobian(P, np.ones((2, 4))), V, r"^N: got an array of shape \(2, 4\), expected shape \(n, 3\)"),
@@ -362,7 +362,7 @@ CASES: list[Case] = [
          r"^(N|raw)\[0\]: got a row whose specific force is zero, expected rows measured under gravity"),
     Case("bc.jacobian", "N huge (1e300: cannot be inverted)", lambda: bc.jacobian(P, N * 1e300), V, r"^(N|raw)\b.*\b0\b.*expected"),
     # --- observability ------------------------------------------------------------------------
-    Case("bc.observability", "kind='x'", lambda: bc.observability(P, D, kind="x"), V, r"^kind: got 'x', expected 'auto', 'directions' or 'raw'"),
+    Case("bc.observability", "kind='x'", lambda: bc.observability(P, D, kind="x"), V, r"^kind: got 'x', expected one of 'auto', 'directions', 'raw'"),
     Case("bc.observability", "noise=0", lambda: bc.observability(P, D, noise=0.0), V, r"^noise: got 0(\.0)?, expected a finite noise > 0"),
     Case("bc.observability", "noise=nan", lambda: bc.observability(P, D, noise=NAN), V, r"^noise: got nan, expected a finite noise > 0"),
     Case("bc.observability", "g=0", lambda: bc.observability(P, D, g=0.0), V, r"^g: got 0(\.0)?, expected a finite local gravity > 0"),

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import math
 import secrets
-from typing import Any, Optional
+from typing import Any, Optional, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -73,6 +73,21 @@ def _seed(seed: Optional[int], name: str = "seed") -> int:
     if not 0 <= int(seed) < 2**64:
         raise ValueError(f"{name}: got {_brief(int(seed))}, expected an integer in [0, 2**64)")
     return int(seed)
+
+
+def _check_choice(name: str, value: Any, choices: Sequence[str]) -> str:
+    """One of the strings ``choices`` (compared only as a string: an array or a number is not one)."""
+    if not (isinstance(value, str) and value in choices):
+        raise ValueError(f"{name}: got {_brief(value)}, expected one of {', '.join(map(repr, choices))}")
+    return value
+
+
+def _positive(value: Any, name: str, expected: str) -> float:
+    """A finite real number > 0, the messages saying ``expected``."""
+    v = _finite(value, name, expected)
+    if not v > 0:
+        raise ValueError(f"{name}: got {_num(value)}, expected {expected}")
+    return v
 
 
 def _g(g: float) -> float:

@@ -23,7 +23,7 @@ from .logs.io import _as_samples
 from .params import (
     INVARIANT_NAMES, SYMMETRIC_NAMES, SYMMETRIC_PAIRS, AccelParams, _invariant_jacobian, invariants_of,
 )
-from ._checks import _as_rows, _brief, _g, _integer, _num, _real, _seed
+from ._checks import _as_rows, _brief, _check_choice, _g, _integer, _num, _positive, _seed
 
 __all__ = ["calibrate_accelerometer", "calibrate_many", "calibrate_from_log", "AccelCalibration", "MODELS"]
 
@@ -271,12 +271,6 @@ def _preset_theta(preset: Any) -> Optional[list[float]]:
     return _theta(preset, "preset").tolist()  # the parameters' own checks, the preset named in front
 
 
-def _check_choice(name: str, value: Any, choices: Sequence[str]) -> str:
-    if value not in choices:
-        raise ValueError(f"{name}: got {value!r}, expected one of {', '.join(map(repr, choices))}")
-    return value
-
-
 def _fix_names(fix: Any) -> list[str]:
     """``fix`` as a list of parameter names: one name (a string) is one name, not its letters."""
     if isinstance(fix, str):
@@ -314,10 +308,7 @@ def _arguments(g: float, preset: Any, loss: str, procedure: str, gauge: str, fix
 def _noise(noise: Optional[float]) -> Optional[float]:
     if noise is None:
         return None
-    noise = _real(noise, "noise", "None or a finite noise > 0 (units of g)")
-    if not (np.isfinite(noise) and noise > 0):
-        raise ValueError(f"noise: got {_num(noise)}, expected None or a finite noise > 0 (units of g)")
-    return noise
+    return _positive(noise, "noise", "None or a finite noise > 0 (units of g)")
 
 
 def _results(raws: NDArray[np.float64], outs: list[dict], args: dict, noise: Optional[float],

@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from .params import INVARIANT_NAMES, SYMMETRIC_NAMES, SYMMETRIC_PAIRS, AccelParams, _invariant_jacobian
-from ._checks import _as_rows, _brief, _g, _integer, _num, _real, _seed
+from ._checks import _as_rows, _brief, _check_choice, _g, _integer, _num, _positive, _real, _seed
 from .optimize import Bas
 
 __all__ = [
@@ -85,8 +85,7 @@ def cost(params: ParamsLike, N: ArrayLike, g: float = STANDARD_GRAVITY,
     """Eq. (13)'s L1 cost sum |e_i| (``loss="l1"``), or the sum of e_i^2 (``"l2"``): the
     maximum-likelihood cost under Gaussian noise, the one scipy's least squares minimises.
     +inf where the model cannot be inverted."""
-    if loss not in ("l1", "l2"):
-        raise ValueError(f"loss: got {loss!r}, expected 'l1' or 'l2'")
+    loss = _check_choice("loss", loss, ("l1", "l2"))
     return float(_core.cost(_theta(params), _as_rows(N, "N"), _g(g), loss))
 
 
@@ -218,14 +217,11 @@ def observability(params: ParamsLike, directions_or_N: ArrayLike, *, g: float = 
     """
     theta = _theta(params)
     rows = _as_rows(directions_or_N, "directions_or_N")
+    kind = _check_choice("kind", kind, ("auto", "directions", "raw"))
     if kind == "auto":
         kind = "directions" if np.allclose(np.linalg.norm(rows, axis=1), 1.0, atol=1e-6) else "raw"
-    if kind not in ("directions", "raw"):
-        raise ValueError(f"kind: got {kind!r}, expected 'auto', 'directions' or 'raw'")
     g = _g(g)
-    noise = _real(noise, "noise", "a finite noise > 0 (units of g)")
-    if not (np.isfinite(noise) and noise > 0):
-        raise ValueError(f"noise: got {_num(noise)}, expected a finite noise > 0 (units of g)")
+    noise = _positive(noise, "noise", "a finite noise > 0 (units of g)")
     raw = _raw_at(theta, rows, g) if kind == "directions" else rows
     jac = jacobian(theta, raw, g)
     norms = np.linalg.norm(jac, axis=0)

@@ -21,6 +21,7 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
+from ._checks import _check_choice
 from .paper.experiments import MICRO_G
 
 __all__ = ["convergence", "final_costs", "run_errors", "table3", "position_errors", "navigation", "residuals"]
@@ -174,8 +175,7 @@ def table3(result: Mapping[str, Any], kind: str = "invariants", *, style: str = 
     published RMSE}} adds hollow markers (e.g. Table 3's BSAS RMSE). style="errorbar": bias / CRLB
     with +- SD / CRLB bars, linear axis. Quantities whose CRLB is not finite (the individual S
     terms) are left out."""
-    if style not in ("rmse", "errorbar"):
-        raise ValueError(f"style: got {style!r}, expected 'rmse' or 'errorbar'")
+    _check_choice("style", style, ("rmse", "errorbar"))
     rows = [r for r in result["table"][kind] if np.isfinite(r["crlb"]) and r["crlb"] > 0]
     methods = list(methods) if methods is not None else list(result["estimates"])
     fig, (a,) = _axes(ax, 1, size=(max(6.0, 0.55 * len(rows) + 2), 4.0))
@@ -257,8 +257,7 @@ def navigation(results: Any, *, ax: Any = None, panels: Sequence[str] = ("latlon
     if not isinstance(results, Mapping):
         results = {"estimate": results}
     for p in panels:
-        if p not in ("latlon", "position"):
-            raise ValueError(f"panels: got {p!r}, expected 'latlon' and/or 'position'")
+        _check_choice("panels", p, ("latlon", "position"))
     fig, axes = _axes(ax, len(panels), ncols=len(panels), size=(5.5, 3.8))
     colors = _colors(len(results))
     for a, p in zip(axes, panels):
@@ -284,8 +283,7 @@ def navigation(results: Any, *, ax: Any = None, panels: Sequence[str] = ("latlon
 def residuals(calibration: Any, *, ax: Any = None, unit: str = "micro-g") -> Any:
     """The residuals e_i = |A_i| - g of an AccelCalibration at each of its positions, with the
     band +- noise * g (its given or estimated noise), in micro-g or m/s^2, and a histogram."""
-    if unit not in ("micro-g", "m/s^2"):
-        raise ValueError(f"unit: got {unit!r}, expected 'micro-g' or 'm/s^2'")
+    _check_choice("unit", unit, ("micro-g", "m/s^2"))
     e = np.asarray(calibration.residuals, dtype=float)
     scale = 1.0 / MICRO_G if unit == "micro-g" else 1.0
     band = calibration.noise * calibration.g * scale

@@ -47,7 +47,7 @@ from .navigation import NavigationResult
 from .navigation import static_navigation as _static_navigation
 from ..optimize import Bas, Bsas, _AttrDict
 from ..params import INVARIANT_NAMES, PAPER_TRUE_PARAMS, SYMMETRIC_NAMES, AccelParams
-from .._checks import _as_rows, _brief, _integer, _seed
+from .._checks import _as_rows, _brief, _check_choice, _integer, _seed
 
 __all__ = [
     "AGED_PRESET_DRIFT", "aged_preset", "paper_methods", "PAPER_METHOD_NAMES", "MICRO_G",
@@ -238,9 +238,7 @@ class MonteCarloResult(_AttrDict):
                             columns=pd.MultiIndex.from_tuples(columns, names=["method", "statistic"]))
 
     def _rows(self, kind: str) -> list[dict[str, Any]]:
-        if kind not in self["table"]:
-            raise ValueError(f"kind: got {kind!r}, expected one of {', '.join(map(repr, self['table']))}")
-        return self["table"][kind]
+        return self["table"][_check_choice("kind", kind, tuple(self["table"]))]
 
     def format_table(self, kind: str = "parameters", stats: Sequence[str] = ("mean", "rmse", "sd"),
                      methods: Optional[Sequence[str]] = None) -> str:
@@ -288,10 +286,7 @@ def _stats(values: NDArray[np.float64], truth: NDArray[np.float64]) -> dict[str,
 
 
 def _check_design(design: str) -> str:
-    if design not in ("fresh", "fixed"):
-        raise ValueError(f"design: got {design!r}, expected 'fresh' (a new noise draw per run) or "
-                         "'fixed' (one data set, the optimizer's seed varied)")
-    return design
+    return _check_choice("design", design, ("fresh", "fixed"))
 
 
 def _check_runs(runs: Any) -> int:

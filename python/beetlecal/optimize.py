@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _core
-from ._checks import _float_vector, _integer, _seed
+from ._checks import _brief, _float_vector, _integer, _real, _seed
 
 __all__ = ["Bas", "Bsas", "OptimizeResult"]
 
@@ -101,9 +101,9 @@ class _Beetle:
                 settings[key] = value
         for key, value in settings.items():
             if key not in ("max_iter", "beetles", "n_st", "seed"):
-                if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-                    raise TypeError(f"{key}: got {value!r}, expected a real number")
-                settings[key] = float(value)
+                if not isinstance(value, (int, float, np.integer, np.floating)):  # not a Decimal or an array
+                    raise TypeError(f"{key}: got {_brief(value)}, expected a real number")
+                settings[key] = _real(value, key, "a real number")
         seed = settings.pop("seed")
         if seed is not None:
             _seed(seed)
@@ -190,9 +190,9 @@ class _Beetle:
             upper = _float_vector(pair[1], "bounds upper", x.size).tolist()
         scale_list = None if scale is None else _float_vector(scale, "scale", x.size).tolist()
         if target is not None:
-            if isinstance(target, bool) or not isinstance(target, (int, float, np.integer, np.floating)):
-                raise TypeError(f"target: got {target!r}, expected None or a real number")
-            target = float(target)
+            if not isinstance(target, (int, float, np.integer, np.floating)):
+                raise TypeError(f"target: got {_brief(target)}, expected None or a real number")
+            target = _real(target, "target", "None or a real number")
             if np.isnan(target):
                 raise ValueError("target: got nan, expected None or a number (the run stops once f_best <= target)")
         result = _core.minimize(

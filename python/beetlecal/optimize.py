@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _core
-from ._checks import _float_vector, _integer, _seed
+from ._checks import _brief, _float_vector, _integer, _real, _seed
 
 __all__ = ["Bas", "Bsas", "OptimizeResult"]
 
@@ -101,9 +101,9 @@ class _Beetle:
                 settings[key] = value
         for key, value in settings.items():
             if key not in ("max_iter", "beetles", "n_st", "seed"):
-                if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-                    raise TypeError(f"{key}: got {value!r}, expected a real number")
-                settings[key] = float(value)
+                if not isinstance(value, (int, float, np.integer, np.floating)):  # not a Decimal or an array
+                    raise TypeError(f"{key}: got {_brief(value)}, expected a real number")
+                settings[key] = _real(value, key, "a real number")
         seed = settings.pop("seed")
         if seed is not None:
             _seed(seed)
@@ -190,16 +190,36 @@ class _Beetle:
             upper = _float_vector(pair[1], "bounds upper", x.size).tolist()
         scale_list = None if scale is None else _float_vector(scale, "scale", x.size).tolist()
         if target is not None:
-            if isinstance(target, bool) or not isinstance(target, (int, float, np.integer, np.floating)):
-                raise TypeError(f"target: got {target!r}, expected None or a real number")
-            target = float(target)
+            if not isinstance(target, (int, float, np.integer, np.floating)):
+                raise TypeError(f"target: got {_brief(target)}, expected None or a real number")
+            target = _real(target, "target", "None or a real number")
             if np.isnan(target):
                 raise ValueError("target: got nan, expected None or a number (the run stops once f_best <= target)")
         result = _core.minimize(
-            self._method, self._settings, fun, x.tolist(), lower, upper, scale_list,
+            self._method, self._settings, _refusing_bools(fun, bool(vectorized)), x.tolist(), lower, upper, scale_list,
             bool(vectorized), wrapped, target, _seed(self.seed),
         )
         return OptimizeResult(result)
+
+
+def _refusing_bools(fun: Callable[..., Any], vectorized: bool) -> Callable[..., Any]:
+    """``fun`` with its answers checked for bools: True is a comparison, not a cost of 1.0 (the
+    core takes any real number, and a bool converts to one)."""
+    def scalar(x: Any) -> Any:
+        value = fun(x)
+        if isinstance(value, (bool, np.bool_)):
+            # ValueError, as the core answers any other value that is not a real number.
+            raise ValueError(f"fun: returned {value!r}, expected a real number (a bool is not a cost)")  # noqa: TRY004
+        return value
+
+    def batch(xs: Any) -> Any:
+        values = fun(xs)
+        if isinstance(values, (bool, np.bool_)) or getattr(values, "dtype", None) == np.bool_ or (
+                isinstance(values, (list, tuple)) and any(isinstance(v, (bool, np.bool_)) for v in values)):
+            raise ValueError("fun: with vectorized=True it returned booleans, expected an array of real numbers "
+                             "(a bool is not a cost)")
+        return values
+    return batch if vectorized else scalar
 
 
 def _rebuild(cls: type, settings: dict, seed: Optional[int]) -> "_Beetle":

@@ -3,7 +3,8 @@ is called: ``pip install beetlecal[plot]``).
 
 Every function draws into the given ``ax``/``axes`` (or a new figure) and returns the Figure.
 
-* :func:`convergence` -- Fig. 3-4: best L1 cost per iteration of each stage.
+* :func:`convergence` -- Fig. 3-4: best L1 cost per iteration of each stage (or the history of one
+  calibration, under its own loss).
 * :func:`final_costs` -- Fig. 5-6: the final L1 cost of each run.
 * :func:`run_errors` -- Fig. 7: estimate minus truth of chosen parameters, run by run.
 * :func:`table3` -- Table 3 as a figure: RMSE (or bias +- SD) of each quantity in units of its
@@ -20,6 +21,7 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
+from ._checks import _check_choice
 from .paper.experiments import MICRO_G
 
 __all__ = ["convergence", "final_costs", "run_errors", "table3", "position_errors", "navigation", "residuals"]
@@ -54,18 +56,40 @@ def _axes(ax: Any, n: int = 1, ncols: Optional[int] = None, size: tuple[float, f
     return axes[0].figure, axes[:n]
 
 
-def convergence(result: Mapping[str, Any], *, ax: Any = None, logy: bool = True,
+def _histories(result: Any) -> tuple[dict[str, dict[str, Any]], str, Optional[float]]:
+    """{label: {stage name: best cost per iteration}}, the cost's name and the noise floor, from a
+    :func:`beetlecal.experiments.convergence` result or from one AccelCalibration (its ``history``)."""
+    if isinstance(result, Mapping):
+        return dict(result["histories"]), "L1", result.get("cost_at_truth")
+    if hasattr(result, "history") and hasattr(result, "loss"):
+        return {"calibration": {name: h for name, h in result.history}}, str(result.loss).upper(), None
+    raise TypeError(f"result: got {type(result).__name__}, expected a convergence result or an AccelCalibration")
+
+
+def _panels(histories: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    """The stage groups to draw: the staged procedure's four when they occur, else each stage
+    name in the order met ("joint")."""
+    names = [name.split("/")[0] for stages in histories.values() for name in stages]
+    if any(name in _STAGE_ORDER for name in names):
+        return list(_STAGE_ORDER)
+    return list(dict.fromkeys(names)) or ["joint"]
+
+
+def convergence(result: Any, *, ax: Any = None, logy: bool = True,
                 paper: Optional[Mapping[str, Sequence[float]]] = None) -> Any:
-    """Fig. 3-4: one panel per parameter class, the best L1 cost (Eq. 13, m/s^2) after each
-    iteration for every optimizer of a :func:`beetlecal.experiments.convergence` result (rounds
-    of the same class are drawn one after the other). ``paper``: {label: four final costs} drawn
-    as dotted horizontal lines (e.g. Fig. 3's 8.365e-7, ... for m = 10). The dashed grey line is
-    the L1 cost of the true parameters on the same data (the noise floor)."""
-    histories = result["histories"]
-    fig, axes = _axes(ax, 4, ncols=2)
+    """Fig. 3-4: one panel per parameter class, the best cost after each iteration for every
+    optimizer of a :func:`beetlecal.experiments.convergence` result (the L1 cost of Eq. 13, m/s^2;
+    rounds of the same class are drawn one after the other), or of one AccelCalibration (its
+    ``history`` under its own loss: one panel for the joint procedure, four for the staged one).
+    ``paper``: {label: four final costs} drawn as dotted horizontal lines (e.g. Fig. 3's 8.365e-7,
+    ... for m = 10). The dashed grey line is the L1 cost of the true parameters on the same data
+    (the noise floor), when the result knows it."""
+    histories, cost_name, floor = _histories(result)
+    groups = _panels(histories)
+    fig, axes = _axes(ax, len(groups), ncols=min(2, len(groups)))
     colors = _colors(len(histories))
     for (label, stages), color in zip(histories.items(), colors):
-        for k, group in enumerate(_STAGE_ORDER):
+        for k, group in enumerate(groups):
             parts = [np.asarray(h) for name, h in stages.items() if name.split("/")[0] == group]
             if not parts:
                 continue
@@ -74,14 +98,13 @@ def convergence(result: Mapping[str, Any], *, ax: Any = None, logy: bool = True,
         if paper and label in paper:
             for k, v in enumerate(paper[label]):
                 axes[k].axhline(v, color=color, ls=":", lw=1.0)
-    floor = result.get("cost_at_truth")
-    for k, group in enumerate(_STAGE_ORDER):
+    for k, group in enumerate(groups):
         a = axes[k]
         if floor is not None:
             a.axhline(floor, color="0.5", ls="--", lw=0.8, label="L1 cost of the truth")
-        a.set_title(_GROUP_TITLES[group])
+        a.set_title(_GROUP_TITLES.get(group, group))
         a.set_xlabel("iteration")
-        a.set_ylabel("best L1 cost (m/s$^2$)")
+        a.set_ylabel(f"best {cost_name} cost ({'m/s$^2$' if cost_name == 'L1' else '(m/s$^2$)$^2$'})")
         if logy:
             a.set_yscale("log")
         a.grid(True, alpha=0.3)
@@ -152,8 +175,7 @@ def table3(result: Mapping[str, Any], kind: str = "invariants", *, style: str = 
     published RMSE}} adds hollow markers (e.g. Table 3's BSAS RMSE). style="errorbar": bias / CRLB
     with +- SD / CRLB bars, linear axis. Quantities whose CRLB is not finite (the individual S
     terms) are left out."""
-    if style not in ("rmse", "errorbar"):
-        raise ValueError(f"style: got {style!r}, expected 'rmse' or 'errorbar'")
+    _check_choice("style", style, ("rmse", "errorbar"))
     rows = [r for r in result["table"][kind] if np.isfinite(r["crlb"]) and r["crlb"] > 0]
     methods = list(methods) if methods is not None else list(result["estimates"])
     fig, (a,) = _axes(ax, 1, size=(max(6.0, 0.55 * len(rows) + 2), 4.0))
@@ -235,8 +257,7 @@ def navigation(results: Any, *, ax: Any = None, panels: Sequence[str] = ("latlon
     if not isinstance(results, Mapping):
         results = {"estimate": results}
     for p in panels:
-        if p not in ("latlon", "position"):
-            raise ValueError(f"panels: got {p!r}, expected 'latlon' and/or 'position'")
+        _check_choice("panels", p, ("latlon", "position"))
     fig, axes = _axes(ax, len(panels), ncols=len(panels), size=(5.5, 3.8))
     colors = _colors(len(results))
     for a, p in zip(axes, panels):
@@ -262,8 +283,7 @@ def navigation(results: Any, *, ax: Any = None, panels: Sequence[str] = ("latlon
 def residuals(calibration: Any, *, ax: Any = None, unit: str = "micro-g") -> Any:
     """The residuals e_i = |A_i| - g of an AccelCalibration at each of its positions, with the
     band +- noise * g (its given or estimated noise), in micro-g or m/s^2, and a histogram."""
-    if unit not in ("micro-g", "m/s^2"):
-        raise ValueError(f"unit: got {unit!r}, expected 'micro-g' or 'm/s^2'")
+    _check_choice("unit", unit, ("micro-g", "m/s^2"))
     e = np.asarray(calibration.residuals, dtype=float)
     scale = 1.0 / MICRO_G if unit == "micro-g" else 1.0
     band = calibration.noise * calibration.g * scale

@@ -18,12 +18,12 @@ _NAMES = (
 )
 _UNITS = ("pulses/(m/s^2)",) * 3 + ("m/s^2",) * 3 + ("",) * 6 + ("pulses/(m/s^2)^2",) * 3
 
-#: The quantities a rotation of the sensor frame leaves unchanged, in :meth:`AccelParams.invariants` order.
 #: The (S_axz, S_ayz), (S_axy, S_azy), (S_ayx, S_azx) pairs (indices into theta) whose sums are
 #: observable, and the sums' names.
 SYMMETRIC_PAIRS: tuple[tuple[int, int], ...] = tuple(_core.SYMMETRIC_PAIRS)
 SYMMETRIC_NAMES: tuple[str, ...] = tuple(f"{_NAMES[i]}+{_NAMES[j]}" for i, j in SYMMETRIC_PAIRS)
 
+#: The quantities a rotation of the sensor frame leaves unchanged, in :meth:`AccelParams.invariants` order.
 INVARIANT_NAMES = (
     "MMt_xx", "MMt_yy", "MMt_zz", "MMt_xy", "MMt_xz", "MMt_yz", "Kb_x", "Kb_y", "Kb_z",
     "K2_ax", "K2_ay", "K2_az",

@@ -57,6 +57,20 @@ class AccelCalibration:
         otherwise.
     free_coordinates : int, how many independent quantities were estimated (12 for the full
         model under the preset gauge, 9 for imu_tk's model, 6 for scale and bias).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import beetlecal as bc
+    >>> raw = bc.simulate_static(bc.PAPER_TRUE_PARAMS, bc.positions(45), noise=10e-6, seed=0)
+    >>> cal = bc.calibrate_accelerometer(raw, preset=bc.PAPER_TRUE_PARAMS, seed=0)
+    >>> cal.gauge, cal.loss, cal.free_coordinates
+    ('preset', 'l2', 12)
+    >>> A = cal.apply(raw)                        # calibrated specific force (m/s^2)
+    >>> bool(np.allclose(np.linalg.norm(A, axis=1), cal.g, atol=1e-3))
+    True
+    >>> bc.AccelCalibration.from_json(cal.to_json()) == cal
+    True
     """
 
     params: AccelParams
@@ -345,6 +359,33 @@ def calibrate_accelerometer(
     Returns
     -------
     AccelCalibration
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import beetlecal as bc
+    >>> truth = bc.PAPER_TRUE_PARAMS
+    >>> raw = bc.simulate_static(truth, bc.positions(45), noise=10e-6, seed=0)
+    >>> cal = bc.calibrate_accelerometer(raw, preset=truth, seed=0)
+    >>> cal.success, cal.x.shape, cal.std.shape
+    (True, (15,), (15,))
+    >>> err = (cal.invariants - truth.invariants()) / cal.std_invariants
+    >>> bool(np.all(np.abs(err) < 4))             # within a few standard errors of the truth
+    True
+
+    The paper's protocol (Sec. 3.4): staged BSAS on the L1 cost of Eq. 13.
+
+    >>> paper = bc.calibrate_accelerometer(raw, preset=truth, procedure="staged", loss="l1",
+    ...                                    optimizer=bc.Bsas(max_iter=50), rounds=1, seed=0)
+    >>> paper.procedure, paper.loss
+    ('staged', 'l1')
+
+    Bad input names the argument:
+
+    >>> bc.calibrate_accelerometer(raw[:5], preset=truth)
+    Traceback (most recent call last):
+        ...
+    ValueError: raw: got 5 positions, expected at least ...
     """
     data = _as_rows(raw, "raw")
     args, settings, _ = _arguments(g, preset, loss, procedure, gauge, fix, optimizer, rounds, polish)
@@ -374,6 +415,16 @@ def calibrate_many(raw_batch: ArrayLike, *, seeds: Optional[Sequence[int]] = Non
     callback). Data set i uses ``seeds[i]``; by default the seeds are drawn from ``seed``, so a
     seed gives the same results whatever ``workers`` is, and each result equals
     ``calibrate_accelerometer(raw_batch[i], seed=seeds[i], **kwargs)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import beetlecal as bc
+    >>> truth = bc.PAPER_TRUE_PARAMS
+    >>> batch = np.stack([bc.simulate_static(truth, bc.positions(45), noise=10e-6, seed=s) for s in range(4)])
+    >>> cals = bc.calibrate_many(batch, seeds=[0, 1, 2, 3], preset=truth)
+    >>> len(cals), cals[2] == bc.calibrate_accelerometer(batch[2], seed=2, preset=truth)
+    (4, True)
     """
     # Without keep_going a failure raises: every entry is a calibration.
     return cast(list[AccelCalibration], _calibrate_batch(raw_batch, seeds, seed, workers, kwargs, keep_going=False))
@@ -470,6 +521,22 @@ def calibrate_from_log(samples: Any, rate_hz: Optional[float] = None, *, g: floa
     ValueError
         When the log holds too few distinct orientations for the model: the message says how
         many were found and how many are needed.
+
+    Examples
+    --------
+    A simulated recording: 100 Hz, the 24 positions held 3 s each, 0.02 m/s^2 of noise per sample.
+
+    >>> import numpy as np
+    >>> import beetlecal as bc
+    >>> rng = np.random.default_rng(0)
+    >>> truth = bc.AccelParams(scale=[1.002, 0.998, 1.001], bias=[0.05, -0.03, 0.02])
+    >>> force = np.repeat(9.80665 * bc.positions(45), 300, axis=0)
+    >>> samples = truth.forward(force + rng.normal(scale=0.02, size=force.shape))
+    >>> cal = bc.calibrate_from_log(samples, 100.0, model=6, seed=0)
+    >>> cal.model, len(cal.intervals) > 0
+    (6, True)
+    >>> bool(np.all(np.abs(cal.params.scale - truth.scale) < 4 * cal.std[:3]))
+    True
     """
     if model not in MODELS:
         raise ValueError(f"model: got {model!r}, expected one of 6, 9, 15")

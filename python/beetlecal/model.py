@@ -49,6 +49,16 @@ def positions(step_deg: float = 45.0) -> NDArray[np.float64]:
     z, (cos t, sin t, 0); t = 0, step, 2 step, ... < 360 degrees. 45 degrees gives the paper's 24
     positions, 30 degrees the 36 of Sec. 5.1. Every axis points up and down twice, and each pair of
     axes is seen at +-45 degrees, where the misalignment terms are most sensitive (Eq. 20).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import beetlecal as bc
+    >>> u = bc.positions(45)
+    >>> u.shape, bool(np.allclose(np.linalg.norm(u, axis=1), 1))
+    ((24, 3), True)
+    >>> bc.positions(30).shape                    # the 36 positions of Sec. 5.1
+    (36, 3)
     """
     return _core.positions(_real(step_deg, "step_deg", "a step in degrees (a real number) that divides 360"))
 
@@ -61,6 +71,17 @@ def simulate_static(params: ParamsLike, directions: ArrayLike, *, g: float = STA
     white noise of each axis in units of g, in the specific-force domain (the paper's 10 micro-g).
     ``samples > 1`` (at most 10**7) averages that many samples per position, as a static interval
     of a recording does. Seeded and repeatable; ``seed=None`` draws a fresh seed.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import beetlecal as bc
+    >>> raw = bc.simulate_static(bc.PAPER_TRUE_PARAMS, bc.positions(45), noise=10e-6, seed=0)
+    >>> raw.shape
+    (24, 3)
+    >>> e = bc.residuals(bc.PAPER_TRUE_PARAMS, raw)       # |A| - g at the truth: the noise alone
+    >>> bool(np.std(e) < 3 * 10e-6 * 9.80665)
+    True
     """
     samples = _integer(samples, "samples", 1, "an integer >= 1")
     if samples > MAX_SAMPLES:
@@ -71,7 +92,17 @@ def simulate_static(params: ParamsLike, directions: ArrayLike, *, g: float = STA
 
 
 def residuals(params: ParamsLike, N: ArrayLike, g: float = STANDARD_GRAVITY) -> NDArray[np.float64]:
-    """e_i = |A_i| - g for each raw row N_i (Eq. 12), with A_i the exact inverse of the model."""
+    """e_i = |A_i| - g for each raw row N_i (Eq. 12), with A_i the exact inverse of the model.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import beetlecal as bc
+    >>> p = bc.PAPER_TRUE_PARAMS
+    >>> raw = p.forward(9.80665 * bc.positions(45))       # noise-free outputs
+    >>> bool(np.max(np.abs(bc.residuals(p, raw))) < 1e-12)
+    True
+    """
     return _core.residuals(_theta(params), _as_rows(N, "N"), _g(g))
 
 
@@ -79,14 +110,36 @@ def cost(params: ParamsLike, N: ArrayLike, g: float = STANDARD_GRAVITY,
          loss: Literal["l1", "l2"] = "l1") -> float:
     """Eq. (13)'s L1 cost sum |e_i| (``loss="l1"``), or the sum of e_i^2 (``"l2"``): the
     maximum-likelihood cost under Gaussian noise, the one scipy's least squares minimises.
-    +inf where the model cannot be inverted."""
+    +inf where the model cannot be inverted.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import beetlecal as bc
+    >>> p = bc.PAPER_TRUE_PARAMS
+    >>> raw = bc.simulate_static(p, bc.positions(45), noise=10e-6, seed=0)
+    >>> e = bc.residuals(p, raw)
+    >>> bool(np.isclose(bc.cost(p, raw), np.sum(np.abs(e))))            # Eq. 13
+    True
+    >>> bool(np.isclose(bc.cost(p, raw, loss="l2"), np.sum(e**2)))
+    True
+    """
     if loss not in ("l1", "l2"):
         raise ValueError(f"loss: got {loss!r}, expected 'l1' or 'l2'")
     return float(_core.cost(_theta(params), _as_rows(N, "N"), _g(g), loss))
 
 
 def jacobian(params: ParamsLike, N: ArrayLike, g: float = STANDARD_GRAVITY) -> NDArray[np.float64]:
-    """d e_i / d theta, shape (n, 15), by implicit differentiation of the model."""
+    """d e_i / d theta, shape (n, 15), by implicit differentiation of the model.
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> p = bc.PAPER_TRUE_PARAMS
+    >>> J = bc.jacobian(p, p.forward(9.80665 * bc.positions(45)))
+    >>> J.shape                                   # one row per position, Table 1's 15 columns
+    (24, 15)
+    """
     jac, _ = _core.jacobian(_theta(params), _as_rows(N, "N"), _g(g))
     return jac
 
@@ -144,6 +197,15 @@ class Observability:
     crlb_invariants : Cramer-Rao standard deviations of the 12 rotation invariants (INVARIANT_NAMES).
     covariance : (15, 15) Cramer-Rao covariance of theta under the preset gauge.
     noise : the noise per axis in units of g used.
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> ob = bc.observability(bc.PAPER_TRUE_PARAMS, bc.positions(45), noise=10e-6)
+    >>> ob.rank, ob.jacobian.shape
+    (12, (24, 15))
+    >>> sorted(ob.crlb)[:3]
+    ['K2_ax', 'K2_ay', 'K2_az']
     """
 
     jacobian: NDArray[np.float64]
@@ -212,6 +274,21 @@ def observability(params: ParamsLike, directions_or_N: ArrayLike, *, g: float = 
     g : float
     noise : float
         White noise per axis in units of g; the residual noise is noise * g.
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> ob = bc.observability(bc.PAPER_TRUE_PARAMS, bc.positions(45), noise=10e-6)
+    >>> ob.rank                                   # 15 parameters, 3 rotation directions unseen
+    12
+    >>> round(ob.crlb["K_ax"], 4), round(ob.crlb["S_axz+S_ayz"], 6)     # Cramer-Rao std
+    (0.0031, 1e-05)
+
+    Positions all in one plane leave more unobservable:
+
+    >>> flat = bc.positions(45)[:8]               # the turn about x only
+    >>> bc.observability(bc.PAPER_TRUE_PARAMS, flat).rank < 12
+    True
     """
     theta = _theta(params)
     rows = _as_rows(directions_or_N, "directions_or_N")

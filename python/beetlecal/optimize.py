@@ -53,6 +53,18 @@ class OptimizeResult(_AttrDict):
     message : str
     history : ndarray
         Best cost after each iteration, f(x0) first (length nit + 1), non-increasing.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import beetlecal as bc
+    >>> res = bc.Bsas(seed=0).minimize(lambda x: float(np.sum(x**2)), np.ones(3))
+    >>> res.success, res.status, res.nfev == 1 + 3 * 10 * res.nit
+    (True, 1, True)
+    >>> len(res.history) == res.nit + 1 and bool(np.all(np.diff(res.history) <= 0))
+    True
+    >>> res["fun"] == res.fun      # a dict whose keys are also attributes, as scipy's
+    True
     """
 
     __setattr__ = dict.__setitem__  # type: ignore[assignment]
@@ -171,6 +183,22 @@ class _Beetle:
         Returns
         -------
         OptimizeResult
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> import beetlecal as bc
+        >>> sphere = lambda x: float(np.sum((x - 1.0) ** 2))
+        >>> res = bc.Bsas(seed=1).minimize(sphere, np.zeros(2), bounds=([-5, -5], [5, 5]))
+        >>> bool(res.fun < 1e-6), np.round(res.x, 3)
+        (True, array([1., 1.]))
+
+        Vectorized: ``fun`` gets all the antennae of an iteration at once, same result.
+
+        >>> batch = lambda X: np.sum((X - 1.0) ** 2, axis=1)
+        >>> same = bc.Bsas(seed=1).minimize(batch, np.zeros(2), bounds=([-5, -5], [5, 5]), vectorized=True)
+        >>> bool(np.array_equal(same.x, res.x))
+        True
         """
         if not callable(fun):
             raise TypeError(f"fun: got {type(fun).__name__}, expected a callable")
@@ -230,6 +258,17 @@ class Bas(_Beetle):
         k_max, the iteration budget (>= 0).
     seed : int or None
         The same seed gives a bit-identical run; None draws a fresh one from the OS every call.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import beetlecal as bc
+    >>> opt = bc.Bas(seed=1, max_iter=500)
+    >>> res = opt.minimize(lambda x: float(np.sum((x - 1.0) ** 2)), np.zeros(2))
+    >>> res.status, res.message             # it stopped before max_iter: the step shrank to nothing
+    (3, 'step and antenna reached their minimum resolution')
+    >>> res.nfev == 1 + 3 * res.nit, bool(res.fun < 1e-3)     # three evaluations per iteration
+    (True, True)
     """
 
     _method = "bas"
@@ -266,6 +305,16 @@ class Bsas(_Beetle):
         Maximum number of invalid searches n_st (>= 0).
     step, step_decay, antenna, antenna_decay, min_step, min_antenna, max_iter, seed
         As for :class:`Bas` (s, c_s, d, c_d, s_0, d_0, k_max).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import beetlecal as bc
+    >>> bc.Bsas() == bc.Bsas(**bc.PAPER_BSAS_SETTINGS)      # the defaults are Table 2's
+    True
+    >>> res = bc.Bsas(seed=1).minimize(lambda x: float(np.sum((x - 1.0) ** 2)), np.zeros(2))
+    >>> bool(res.fun < 1e-6), res.message
+    (True, 'maximum number of iterations reached')
     """
 
     _method = "bsas"

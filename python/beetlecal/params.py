@@ -105,6 +105,25 @@ class AccelParams:
         S_axz+S_ayz, S_axy+S_azy, S_ayx+S_azx are observable from |A|.
     nonlinear : array_like (3,)
         K2_ax, K2_ay, K2_az, pulses/(m/s^2)^2.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import beetlecal as bc
+    >>> p = bc.AccelParams(scale=[700.0, 710.0, 690.0], bias=[0.01, -0.02, 0.03],
+    ...                    misalignment=[1e-4, 0, 2e-4, 0, 0, -1e-4])
+    >>> p.to_array().shape, bc.AccelParams.NAMES[:3]
+    ((15,), ('K_ax', 'K_ay', 'K_az'))
+    >>> A = 9.80665 * bc.positions(45)            # specific force at the 24 positions (m/s^2)
+    >>> N = p.forward(A)                          # raw pulses, Eq. (10)
+    >>> bool(np.allclose(p.inverse(N), A, rtol=0, atol=1e-12))   # the exact inverse
+    True
+    >>> p.symmetric_misalignment.round(9).tolist()    # the observable sums S_axz+S_ayz, ...
+    [0.0003, 0.0, -0.0001]
+    >>> p.invariants().shape                      # what a rotation of the frame leaves unchanged
+    (12,)
+    >>> bc.AccelParams.from_dict(p.to_dict()) == p
+    True
     """
 
     NAMES = _NAMES

@@ -44,6 +44,17 @@ class LogData:
         The file read.
     labels : (n,) object array or None
         A text column of the log (e.g. imucal's ``part``: which face is up), or None.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> import numpy as np
+    >>> import beetlecal as bc
+    >>> path = os.path.join(tempfile.mkdtemp(), "acc.txt")
+    >>> np.savetxt(path, np.column_stack([np.arange(200) / 50.0, np.ones((200, 3))]), delimiter="\t")
+    >>> log = bc.load_log(path)
+    >>> round(log.rate_hz, 6), round(log.duration_s, 6), log.time is not None
+    (50.0, 4.0, True)
     """
 
     samples: np.ndarray
@@ -401,6 +412,19 @@ def load_log(
         The file does not exist.
     ValueError
         Unreadable layout, columns not found, no rate, non-finite acceleration values.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> import numpy as np
+    >>> import beetlecal as bc
+    >>> path = os.path.join(tempfile.mkdtemp(), "acc.csv")
+    >>> t = np.arange(500) / 100.0
+    >>> np.savetxt(path, np.column_stack([t, np.zeros(500), np.zeros(500), np.full(500, 9.81)]),
+    ...            delimiter=",", header="time,acc_x,acc_y,acc_z", comments="")
+    >>> log = bc.load_log(path)
+    >>> log.samples.shape, round(log.rate_hz, 6), log.columns
+    ((500, 3), 100.0, ('acc_x', 'acc_y', 'acc_z'))
     """
     try:
         p = os.fspath(path)

@@ -80,6 +80,16 @@ class StaticIntervals:
         Cluster label (0 .. orientations-1, in order of first appearance) of each interval.
     rate_hz : float
         Sampling rate of the log (to turn ``start``/``stop`` into seconds).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import beetlecal as bc
+    >>> rng = np.random.default_rng(0)
+    >>> force = np.repeat(9.80665 * bc.positions(45), 300, axis=0)
+    >>> iv = bc.detect_static(force + rng.normal(scale=0.02, size=force.shape), 100.0)
+    >>> bool(np.all(iv.counts == iv.stop - iv.start)), iv.durations_s.shape == (len(iv),)
+    (True, True)
     """
 
     start: np.ndarray
@@ -461,6 +471,17 @@ def detect_static(
     Returns
     -------
     StaticIntervals
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import beetlecal as bc
+    >>> rng = np.random.default_rng(0)
+    >>> force = np.repeat(9.80665 * bc.positions(45), 300, axis=0)     # 24 holds of 3 s at 100 Hz
+    >>> samples = force + rng.normal(scale=0.02, size=force.shape)
+    >>> intervals = bc.detect_static(samples, 100.0)
+    >>> intervals.means.shape[1], intervals.orientations <= len(intervals)
+    (3, True)
     """
     if score is not None and not callable(score):
         raise TypeError(f"score: got {type(score).__name__}, expected a callable or None")

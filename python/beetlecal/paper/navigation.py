@@ -302,6 +302,14 @@ class NavigationResult:
     attitude_error_rad : (n, 3) attitude errors phi_N, phi_E, phi_D [rad].
     latitude_deg, gravity : scenario latitude [deg] and gravity used [m/s^2].
     aligned : alignment mode used ("none", "level" or "gyrocompass").
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> truth = bc.PAPER_TRUE_PARAMS
+    >>> nav = bc.static_navigation(truth, truth, hours=1, gyro_bias=[1e-8, 1e-8, 1e-8], dt=10.0)
+    >>> round(nav.hours, 6), nav.max_error_nmi > 0
+    (1.0, True)
     """
 
     time_s: np.ndarray
@@ -410,6 +418,20 @@ def static_navigation(
         shortened so that the run ends exactly at ``hours``.
     g : gravity magnitude [m/s^2] overriding the normal-gravity formula.
     aligned : False / "none", True / "level", or "gyrocompass" (see above).
+
+    Examples
+    --------
+    A perfect accelerometer navigates without error; one with a bias error drifts (Schuler loop).
+
+    >>> import numpy as np
+    >>> import beetlecal as bc
+    >>> truth = bc.PAPER_TRUE_PARAMS
+    >>> bc.static_navigation(truth, truth, hours=2, dt=10.0).max_error_nmi
+    0.0
+    >>> biased = bc.AccelParams(truth.scale, truth.bias + 1e-4, truth.misalignment, truth.nonlinear)
+    >>> nav = bc.static_navigation(truth, biased, hours=2, dt=10.0)
+    >>> bool(nav.max_error_nmi > 0.01), nav.position_error_nmi.shape == nav.time_s.shape
+    (True, True)
     """
     t_param = _as_params(truth, "truth")
     e_param = _as_params(estimate, "estimate")

@@ -12,20 +12,15 @@ the ``beetlecal`` package with ``autosummary_ignore_module_all = False``, so eve
 
 from __future__ import annotations
 
-import importlib
-import inspect
 import os
-import re
-import subprocess
 import sys
 from pathlib import Path
 
 import beetlecal
-from sphinx.pycode import ModuleAnalyzer
 
 DOCS = Path(__file__).resolve().parent
-ROOT = DOCS.parent
-GENERATED = DOCS / "_generated"
+sys.path.insert(0, str(DOCS / "_ext"))
+import beetlecal_docs  # docs/_ext: the API context, the generated includes, the docstring hooks
 
 project = "beetlecal"
 author = "the beetlecal developers"
@@ -36,12 +31,12 @@ version = ".".join(release.split(".")[:2])
 extensions = [
     "sphinx.ext.autodoc",
     "sphinx.ext.autosummary",
-    "sphinx.ext.doctest",
     "sphinx.ext.mathjax",
     "sphinx-mathjax-offline",  # MathJax served from _static: the site loads nothing from the network
     "numpydoc",
     "myst_nb",
     "sphinx_copybutton",
+    "beetlecal_docs",
 ]
 
 exclude_patterns = [
@@ -57,8 +52,10 @@ root_doc = "index"
 autosummary_generate = True
 autosummary_ignore_module_all = False  # a module's members are its __all__
 autosummary_imported_members = True    # beetlecal re-exports its names from submodules
-autodoc_default_options = {"members": True, "inherited-members": False, "show-inheritance": False}
+autodoc_default_options = {"members": True}
 autodoc_typehints = "signature"
+# Keep numpy's aliases as written (unexpanded, ArrayLike is a union of a dozen private types).
+autodoc_type_aliases = {"ArrayLike": "ArrayLike", "NDArray": "NDArray", "ParamsLike": "ParamsLike"}
 autodoc_member_order = "bysource"
 autodoc_preserve_defaults = True       # show `g=STANDARD_GRAVITY`, not the float
 numpydoc_show_class_members = False    # the class template lists the members
@@ -67,54 +64,10 @@ numpydoc_xref_param_type = False
 python_use_unqualified_type_names = True
 add_module_names = False
 
-
-def _documented_at_top_level(*modules: str) -> dict[str, list[str]]:
-    """For each module page, the names that are the very objects of ``beetlecal.__all__`` (they have
-    their page there; listing them twice would describe one object twice)."""
-    shared = {}
-    for module_name in modules:
-        module = importlib.import_module(module_name)
-        shared[module_name] = [name for name in module.__all__
-                               if name in beetlecal.__all__ and getattr(module, name) is getattr(beetlecal, name)]
-    return shared
-
-
-def _constants(module_name: str) -> dict[str, str]:
-    """The data names of a module's ``__all__`` (not classes, functions or modules), each with the
-    module whose source documents it with a ``#:`` comment (autodoc reads the comment there)."""
-    module = importlib.import_module(module_name)
-    names = [n for n in module.__all__ if not (callable(getattr(module, n)) or inspect.ismodule(getattr(module, n)))]
-    documented = {}
-    for sub in sorted(m for m in sys.modules if m == module_name or m.startswith(module_name + ".")):
-        try:
-            attr_docs = ModuleAnalyzer.for_module(sub).find_attr_docs()
-        except Exception:  # a compiled or source-less module
-            continue
-        for name in names:
-            if ("", name) in attr_docs:
-                documented.setdefault(name, sub)
-    return {name: documented.get(name, module_name) for name in names}
-
-
-def _constant_docs(constants: dict[str, dict[str, str]]) -> dict[str, str]:
-    """``{package.name: its #: comment}``, read where the constant is defined, for the data pages."""
-    docs = {}
-    for package, homes in constants.items():
-        for name, home in homes.items():
-            lines = ModuleAnalyzer.for_module(home).find_attr_docs().get(("", name))
-            if lines:
-                docs[f"{package}.{name}"] = " ".join(line.strip() for line in lines if line.strip())
-    docs.setdefault("beetlecal.__version__", "The version of the installed package (from its metadata).")
-    return docs
-
-
+# The pages of the modules beside the top level (each lists its __all__ less what the top level has).
 API_MODULES = ("beetlecal.experiments", "beetlecal.plot")
-_CONSTANTS = {name: _constants(name) for name in ("beetlecal", *API_MODULES)}
-autosummary_context = {
-    "documented_at_top_level": _documented_at_top_level(*API_MODULES),
-    "constants": _CONSTANTS,
-    "constant_docs": _constant_docs(_CONSTANTS),
-}
+ERRORS_TABLE = beetlecal_docs.errors_table(DOCS)
+autosummary_context = beetlecal_docs.autosummary_context(API_MODULES, ERRORS_TABLE)
 
 # -- Markdown and notebooks --------------------------------------------------------------------
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist", "attrs_inline"]
@@ -128,9 +81,6 @@ nb_execution_show_tb = True
 nb_execution_cache_path = str(DOCS / "_build" / ".jupyter_cache")
 nb_merge_streams = True
 
-# -- Doctest (sphinx-build -b doctest docs docs/_build/doctest) --------------------------------
-doctest_global_setup = "import numpy as np\nimport beetlecal as bc"
-
 # -- HTML --------------------------------------------------------------------------------------
 html_theme = "furo"
 html_title = f"beetlecal {release}"
@@ -141,65 +91,4 @@ html_theme_options = {"navigation_with_keys": True}
 nitpicky = False
 suppress_warnings = ["mystnb.unknown_mime_type"]
 
-
-_INLINE_LITERAL = re.compile(r"(``.*?``)")
-
-
-def _escape_norm_bars(app, what, name, obj, options, lines: list[str]) -> None:
-    """The docstrings write a norm as |A| (as the paper does), which reStructuredText reads as a
-    substitution: escape the bars outside inline literals and doctest lines."""
-    for k, line in enumerate(lines):
-        stripped = line.lstrip()
-        if "|" not in line or stripped.startswith((">>>", "...")):
-            continue
-        parts = _INLINE_LITERAL.split(line)
-        lines[k] = "".join(p if p.startswith("``") else p.replace("|", "\\|") for p in parts)
-
-
-def _drop_type_docstring(app, what, name, obj, options, lines: list[str]) -> None:
-    """A constant without its own comment would show its type's docstring (str's, dict's,
-    AccelParams'): the data pages give the constant's ``#:`` comment instead."""
-    if what == "data" and type(obj).__doc__ and lines and lines[0].strip() == type(obj).__doc__.strip().splitlines()[0]:
-        lines.clear()
-
-
-def setup(app) -> None:
-    app.connect("autodoc-process-docstring", _drop_type_docstring, priority=400)
-    app.connect("autodoc-process-docstring", _escape_norm_bars, priority=600)
-
-
-def _errors_table() -> str:
-    """The bad-input table: docs/errors.md when the tooling has generated it, else the table that
-    ``python tests/test_robustness.py --table`` prints (the tests check it against the code)."""
-    written = DOCS / "errors.md"
-    if written.is_file():
-        return written.read_text(encoding="utf-8")
-    script = ROOT / "tests" / "test_robustness.py"
-    done = subprocess.run([sys.executable, str(script), "--table"], capture_output=True, text=True, cwd=ROOT,
-                          check=True)
-    return done.stdout
-
-
-def _table1() -> str:
-    """Table 1 of the paper as the package holds it (names, units and values are the package's)."""
-    kinds = {"K_": "scale factor", "b_": "bias", "S_": "installation error", "K2": "second-order coefficient"}
-    rows = ["| # | name | what | unit | Table 1 value |", "|---|---|---|---|---|"]
-    values = beetlecal.PAPER_TRUE_PARAMS.to_array()
-    for k, (name, unit) in enumerate(zip(beetlecal.AccelParams.NAMES, beetlecal.AccelParams.UNITS)):
-        kind = kinds["K2" if name.startswith("K2") else name[:2]]
-        rows.append(f"| {k} | `{name}` | {kind} | {unit or '(dimensionless)'} | {values[k]:.9g} |")
-    return "\n".join(rows) + "\n"
-
-
-def _write_generated() -> None:
-    GENERATED.mkdir(exist_ok=True)
-    (GENERATED / "table1.md").write_text(_table1(), encoding="utf-8")
-    (GENERATED / "errors_table.md").write_text(_errors_table(), encoding="utf-8")
-    changelog = ROOT / "CHANGELOG.md"
-    text = changelog.read_text(encoding="utf-8") if changelog.is_file() else (
-        "No `CHANGELOG.md` in this version of the repository yet; the history is in the git log.\n")
-    text = re.sub(r"\A\s*# [^\n]*\n", "", text)  # the page has its own title
-    (GENERATED / "changelog.md").write_text(text, encoding="utf-8")
-
-
-_write_generated()
+beetlecal_docs.write_generated(DOCS, ERRORS_TABLE)

@@ -1,0 +1,155 @@
+"""Checks the built documentation site (docs/_build/html) without the network.
+
+1. Internal links: every relative href/src of every page points to a file of the site, and every
+   #fragment to an id in that file.
+2. A real browser (headless Chromium through selenium and Debian's chromedriver): the landing page
+   and the calibrate_accelerometer API page render with their title, navigation and search box and
+   log no JavaScript error; a search finds a concept page. The landing page's screenshot is saved
+   as docs/_build/screenshot.png.
+
+Usage: python .ci/check_docs.py [--links-only] [SITE]   (SITE defaults to docs/_build/html)
+"""
+
+from __future__ import annotations
+
+import shutil
+import sys
+import time
+from html.parser import HTMLParser
+from pathlib import Path
+from urllib.parse import unquote, urlsplit
+
+ROOT = Path(__file__).resolve().parents[1]
+PAGES = {  # page -> what its title must contain
+    "index.html": "beetlecal",
+    "api/generated/beetlecal.calibrate_accelerometer.html": "calibrate_accelerometer",
+}
+SEARCH = ("gauge", "The unobservable rotation and the gauges")  # a query and a title it must find
+
+
+class _Links(HTMLParser):
+    """The ids of a page and the relative links it makes."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.ids: set[str] = set()
+        self.links: list[str] = []
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        for name, value in attrs:
+            if name in ("id", "name") and value:
+                self.ids.add(value)
+            if name in ("href", "src") and value and not urlsplit(value).scheme and not value.startswith("//"):
+                self.links.append(value)
+
+
+def broken_links(site: Path) -> list[str]:
+    """``page: link`` for every relative link that leads to no file or to no id in it."""
+    parsed: dict[Path, _Links] = {}
+
+    def parse(path: Path) -> _Links:
+        if path not in parsed:
+            parser = _Links()
+            parser.feed(path.read_text(encoding="utf-8", errors="replace"))
+            parsed[path] = parser
+        return parsed[path]
+
+    broken = []
+    for page in sorted(site.rglob("*.html")):
+        for link in parse(page).links:
+            parts = urlsplit(link)
+            target = page if not parts.path else (page.parent / unquote(parts.path)).resolve()
+            if target.is_dir():
+                target = target / "index.html"
+            if not target.is_file():
+                broken.append(f"{page.relative_to(site)}: {link} (no such file)")
+            elif parts.fragment and target.suffix == ".html" and unquote(parts.fragment) not in parse(target).ids:
+                broken.append(f"{page.relative_to(site)}: {link} (no id {parts.fragment!r})")
+    return broken
+
+
+def _browser():  # -> selenium WebDriver
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    driver_path = shutil.which("chromedriver") or "/usr/bin/chromedriver"
+    if chromium is None:
+        raise SystemExit("check_docs: chromium not found (apt-get install -y chromium chromium-driver)")
+    options = webdriver.ChromeOptions()
+    options.binary_location = chromium
+    for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
+                 "--window-size=1280,900", "--allow-file-access-from-files"):
+        options.add_argument(flag)
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    return webdriver.Chrome(service=Service(driver_path), options=options)
+
+
+def _page_problems(driver, site: Path, page: str, title_part: str) -> list[str]:
+    from selenium.webdriver.common.by import By
+
+    driver.get(site.joinpath(page).as_uri())
+    problems = []
+    if title_part not in driver.title:
+        problems.append(f"title {driver.title!r} does not contain {title_part!r}")
+    navigation = driver.find_elements(By.CSS_SELECTOR, "nav.sidebar-tree a.reference, .sidebar-tree a")
+    if len([a for a in navigation if a.is_displayed()]) < 5:
+        problems.append(f"navigation: {len(navigation)} links in the sidebar, expected the site's pages")
+    search = driver.find_elements(By.CSS_SELECTOR, "form[role=search] input[name=q], input.sidebar-search")
+    if not any(box.is_displayed() for box in search):
+        problems.append("no visible search box")
+    errors = [entry["message"] for entry in driver.get_log("browser") if entry["level"] == "SEVERE"]
+    problems += [f"JavaScript error: {message}" for message in errors]
+    return [f"{page}: {p}" for p in problems]
+
+
+def _search_problems(driver, site: Path) -> list[str]:
+    from selenium.webdriver.common.by import By
+
+    query, expected = SEARCH
+    driver.get(site.joinpath("search.html").as_uri() + f"?q={query}")
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        titles = [a.text for a in driver.find_elements(By.CSS_SELECTOR, "#search-results li a")]
+        if any(expected in t for t in titles):
+            return [f"search.html: JavaScript error: {e['message']}" for e in driver.get_log("browser")
+                    if e["level"] == "SEVERE"]
+        time.sleep(0.25)
+    return [f"search.html?q={query}: no result titled {expected!r} within 20 s"]
+
+
+def browser_problems(site: Path, screenshot: Path) -> list[str]:
+    driver = _browser()
+    try:
+        problems = []
+        for page, title_part in PAGES.items():
+            problems += _page_problems(driver, site, page, title_part)
+            if page == "index.html":
+                driver.save_screenshot(str(screenshot))
+        problems += _search_problems(driver, site)
+        return problems
+    finally:
+        driver.quit()
+
+
+def main(argv: list[str]) -> int:
+    links_only = "--links-only" in argv
+    args = [a for a in argv if not a.startswith("--")]
+    site = Path(args[0]) if args else ROOT / "docs" / "_build" / "html"
+    if not (site / "index.html").is_file():
+        print(f"check_docs: no built site at {site}", file=sys.stderr)
+        return 1
+    problems = broken_links(site)
+    print(f"internal links: {len(problems)} broken in {sum(1 for _ in site.rglob('*.html'))} pages")
+    if not links_only:
+        screenshot = site.parent / "screenshot.png"
+        found = browser_problems(site, screenshot)
+        print(f"browser: {len(PAGES)} pages and a search checked, {len(found)} problems; screenshot {screenshot}")
+        problems += found
+    for problem in problems:
+        print("  " + problem, file=sys.stderr)
+    return 1 if problems else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -60,7 +60,18 @@ def convergence(result: Mapping[str, Any], *, ax: Any = None, logy: bool = True,
     iteration for every optimizer of a :func:`beetlecal.experiments.convergence` result (rounds
     of the same class are drawn one after the other). ``paper``: {label: four final costs} drawn
     as dotted horizontal lines (e.g. Fig. 3's 8.365e-7, ... for m = 10). The dashed grey line is
-    the L1 cost of the true parameters on the same data (the noise floor)."""
+    the L1 cost of the true parameters on the same data (the noise floor).
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> import beetlecal as bc
+    >>> from beetlecal import experiments as ex, plot as bplot
+    >>> fig = bplot.convergence(ex.convergence(optimizers={"BSAS": bc.Bsas(max_iter=20)}, seed=0))
+    >>> len(fig.axes)                             # one panel per parameter class
+    4
+    """
     histories = result["histories"]
     fig, axes = _axes(ax, 4, ncols=2)
     colors = _colors(len(histories))
@@ -94,7 +105,18 @@ def final_costs(costs: Mapping[str, Any], *, ax: Any = None, logy: bool = True,
                 paper: Optional[Mapping[str, tuple[float, float]]] = None, floor: Optional[float] = None) -> Any:
     """Fig. 5-6: the final L1 cost of each run, one series per label ({label: (runs,) array}).
     ``paper``: {label: (low, high)} the range the paper reports, drawn as a band; ``floor``: the
-    L1 cost of the truth (a horizontal line)."""
+    L1 cost of the truth (a horizontal line).
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> import numpy as np
+    >>> from beetlecal import plot as bplot
+    >>> fig = bplot.final_costs({"BSAS": np.array([2.1e-3, 2.0e-3]), "BAS": np.array([4e-3, 5e-3])})
+    >>> type(fig).__name__
+    'Figure'
+    """
     fig, (a,) = _axes(ax, 1, size=(6.5, 3.8))
     colors = _colors(len(costs))
     for (label, c), color in zip(costs.items(), colors):
@@ -118,7 +140,17 @@ def final_costs(costs: Mapping[str, Any], *, ax: Any = None, logy: bool = True,
 def run_errors(result: Mapping[str, Any], names: Sequence[str] = ("K_ax", "K_ay", "K_az"), *,
                methods: Optional[Sequence[str]] = None, ax: Any = None) -> Any:
     """Fig. 7: estimate minus truth of ``names`` for each run of a Monte Carlo result, one panel
-    per name, one series per method; the shaded band is +- the Cramer-Rao bound."""
+    per name, one series per method; the shaded band is +- the Cramer-Rao bound.
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> from beetlecal import experiments as ex, plot as bplot
+    >>> fig = bplot.run_errors(ex.monte_carlo(3, methods={"beetlecal": {}}, seed=0), ("K_ax", "b_x0"))
+    >>> type(fig).__name__
+    'Figure'
+    """
     from .params import AccelParams
 
     methods = list(methods) if methods is not None else list(result["estimates"])
@@ -151,7 +183,17 @@ def table3(result: Mapping[str, Any], kind: str = "invariants", *, style: str = 
     style="rmse": RMSE / CRLB on a log axis, one marker per method; ``paper`` = {label: {name:
     published RMSE}} adds hollow markers (e.g. Table 3's BSAS RMSE). style="errorbar": bias / CRLB
     with +- SD / CRLB bars, linear axis. Quantities whose CRLB is not finite (the individual S
-    terms) are left out."""
+    terms) are left out.
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> from beetlecal import experiments as ex, plot as bplot
+    >>> fig = bplot.table3(ex.monte_carlo(3, methods={"beetlecal": {}}, seed=0), "invariants")
+    >>> type(fig).__name__
+    'Figure'
+    """
     if style not in ("rmse", "errorbar"):
         raise ValueError(f"style: got {style!r}, expected 'rmse' or 'errorbar'")
     rows = [r for r in result["table"][kind] if np.isfinite(r["crlb"]) and r["crlb"] > 0]
@@ -199,7 +241,19 @@ def table3(result: Mapping[str, Any], kind: str = "invariants", *, style: str = 
 def position_errors(results: Any, *, ax: Any = None, paper: Optional[Mapping[str, tuple[float, float]]] = None) -> Any:
     """Fig. 9: | |A_i| - g | (micro-g) at each position, bars grouped by rotation axis, one series
     per label ({label: PositionError} or one PositionError); the legend gives mean and SD
-    (Table 5). ``paper``: {label: (mean, SD)} from Table 5, shown in the legend too."""
+    (Table 5). ``paper``: {label: (mean, SD)} from Table 5, shown in the legend too.
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> import beetlecal as bc
+    >>> from beetlecal import experiments as ex, plot as bplot
+    >>> truth = bc.PAPER_TRUE_PARAMS
+    >>> fig = bplot.position_errors(ex.thirty_six_position_check(truth, {"truth": truth}))
+    >>> type(fig).__name__
+    'Figure'
+    """
     if not isinstance(results, Mapping):
         results = {"calibration": results}
     fig, (a,) = _axes(ax, 1, size=(9.0, 3.8))
@@ -231,7 +285,19 @@ def navigation(results: Any, *, ax: Any = None, panels: Sequence[str] = ("latlon
                paper: Optional[Mapping[str, tuple[float, float]]] = None) -> Any:
     """Fig. 10-11 of static navigation ({label: NavigationResult} or one result):
     "latlon" -- latitude and longitude error (degrees) against time; "position" -- position error
-    of Eq. 23 (nautical miles). ``paper``: {label: (max, mean)} from Table 6, shown in the legend."""
+    of Eq. 23 (nautical miles). ``paper``: {label: (max, mean)} from Table 6, shown in the legend.
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> import beetlecal as bc
+    >>> from beetlecal import plot as bplot
+    >>> truth = bc.PAPER_TRUE_PARAMS
+    >>> nav = bc.static_navigation(truth, truth, hours=1, gyro_bias=[1e-8, 1e-8, 1e-8], dt=10.0)
+    >>> len(bplot.navigation(nav).axes)           # latitude/longitude, and position error
+    2
+    """
     if not isinstance(results, Mapping):
         results = {"estimate": results}
     for p in panels:
@@ -261,7 +327,20 @@ def navigation(results: Any, *, ax: Any = None, panels: Sequence[str] = ("latlon
 
 def residuals(calibration: Any, *, ax: Any = None, unit: str = "micro-g") -> Any:
     """The residuals e_i = |A_i| - g of an AccelCalibration at each of its positions, with the
-    band +- noise * g (its given or estimated noise), in micro-g or m/s^2, and a histogram."""
+    band +- noise * g (its given or estimated noise), in micro-g or m/s^2, and a histogram.
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> import beetlecal as bc
+    >>> from beetlecal import plot as bplot
+    >>> raw = bc.simulate_static(bc.PAPER_TRUE_PARAMS, bc.positions(45), noise=10e-6, seed=0)
+    >>> cal = bc.calibrate_accelerometer(raw, preset=bc.PAPER_TRUE_PARAMS, seed=0)
+    >>> fig = bplot.residuals(cal)
+    >>> type(fig).__name__
+    'Figure'
+    """
     if unit not in ("micro-g", "m/s^2"):
         raise ValueError(f"unit: got {unit!r}, expected 'micro-g' or 'm/s^2'")
     e = np.asarray(calibration.residuals, dtype=float)

@@ -92,7 +92,16 @@ def aged_preset(truth: ParamsLike = PAPER_TRUE_PARAMS) -> AccelParams:
     """The truth drifted deterministically by :data:`AGED_PRESET_DRIFT`: the manufacturer's
     (turntable) table of the sensor, aged -- the preset every simulated field calibration starts
     from (the paper, end of Sec. 4.1: "the calibration parameters provided by the manufacturer
-    ... are considered as the preset values")."""
+    ... are considered as the preset values").
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> from beetlecal import experiments as ex
+    >>> preset = ex.aged_preset()                 # the manufacturer's table one year on
+    >>> preset.isclose(bc.PAPER_TRUE_PARAMS), preset.isclose(bc.PAPER_TRUE_PARAMS, rtol=1.0)
+    (False, True)
+    """
     theta = _theta(truth, "truth")
     d = AGED_PRESET_DRIFT
     out = theta.copy()
@@ -128,6 +137,14 @@ def paper_methods() -> dict[str, dict[str, Any]]:
       the free parameters by BSAS in scaled coordinates, L2 cost (the Gaussian maximum
       likelihood), ``gauge="preset"`` (the unobservable rotation held at the preset), then a
       local least-squares polish.
+
+    Examples
+    --------
+    >>> from beetlecal import experiments as ex
+    >>> sorted(ex.paper_methods())
+    ['beetlecal', 'paper BAS', 'paper BSAS']
+    >>> ex.paper_methods()["paper BSAS"]["loss"]
+    'l1'
     """
     staged = dict(procedure="staged", loss="l1", gauge="free", polish=False, rounds=None)
     return {
@@ -217,6 +234,17 @@ class MonteCarloResult(_AttrDict):
     Statistics (over the runs that succeeded): mean; bias = mean - truth; SD with ddof=0 (the
     population SD of the runs); RMSE = sqrt(mean((estimate - truth)^2)). With ddof=0 the
     identity RMSE^2 = bias^2 + SD^2 holds exactly.
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> from beetlecal import experiments as ex
+    >>> mc = ex.monte_carlo(3, methods={"beetlecal": {}}, seed=0)
+    >>> mc.estimates["beetlecal"].shape, mc["runs"]
+    ((3, 15), 3)
+    >>> row = mc.table["invariants"][0]           # MMt_xx: truth, bound and the statistics of the runs
+    >>> row["name"], sorted(row)
+    ('MMt_xx', ['bias', 'crlb', 'mean', 'name', 'rmse', 'sd', 'truth'])
     """
 
     @property
@@ -362,6 +390,20 @@ def monte_carlo(
     -------
     MonteCarloResult (see its docstring), with ``.to_dataframe(kind)`` and ``.format_table(kind)``
     for kind in "parameters", "invariants", "symmetric".
+
+    Examples
+    --------
+    Three data sets (the paper runs 50), two methods, the same data for both:
+
+    >>> import numpy as np
+    >>> from beetlecal import experiments as ex
+    >>> mc = ex.monte_carlo(3, methods={"beetlecal": {}, "L1 optimum": {"loss": "l1"}}, seed=0)
+    >>> sorted(mc.estimates), mc.data.shape
+    (['L1 optimum', 'beetlecal'], (3, 24, 3))
+    >>> rmse = np.array([row["rmse"]["beetlecal"] for row in mc.table["invariants"]])
+    >>> crlb = np.array([row["crlb"] for row in mc.table["invariants"]])
+    >>> bool(np.all(rmse < 5 * crlb))             # near the bound (50 runs give RMSE/CRLB ~ 1)
+    True
     """
     runs = _check_runs(runs)
     design = _check_design(design)
@@ -488,6 +530,16 @@ class ConvergenceResult(_AttrDict):
     after each iteration, f(x0) first}}; ``final_cost`` {label: L1 cost at the end};
     ``calibrations`` {label: AccelCalibration}; ``cost_at_truth``: the L1 cost of the truth on
     this data set (the noise floor a search can go just below, never far below).
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> from beetlecal import experiments as ex
+    >>> result = ex.convergence(optimizers={"BSAS": bc.Bsas(max_iter=20)}, seed=0)
+    >>> list(result.histories["BSAS"])            # the four stages of Sec. 3.4
+    ['scale/1', 'bias/1', 'misalignment/1', 'nonlinear/1']
+    >>> bool(result.final_cost["BSAS"] <= result.histories["BSAS"]["scale/1"][0])
+    True
     """
 
 
@@ -509,6 +561,18 @@ def convergence(
     settings, e.g. ``{"m=2": Bsas(beetles=2), "m=6": Bsas(beetles=6), "m=10": Bsas()}``) runs the
     staged L1 procedure of Sec. 3.4 without polish, ``rounds`` rounds (1: the four panels of
     Fig. 4, 300 iterations each), on the same simulated data set and with the same seed.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import beetlecal as bc
+    >>> from beetlecal import experiments as ex
+    >>> result = ex.convergence(optimizers={"BAS": bc.Bas(max_iter=30), "BSAS": bc.Bsas(max_iter=30)}, seed=0)
+    >>> sorted(result.final_cost)
+    ['BAS', 'BSAS']
+    >>> history = result.histories["BSAS"]["bias/1"]
+    >>> len(history), bool(np.all(np.diff(history) <= 0))    # f(x0) first, never increasing
+    (31, True)
     """
     seed = _seed(seed)
     truth_p = AccelParams.from_array(_theta(truth, "truth"))
@@ -552,7 +616,16 @@ def final_costs(
     """The final L1 cost (Eq. 13) of ``runs`` runs of the paper's staged procedure per optimizer
     (Fig. 5-6): {label: (runs,) array}. ``design="fixed"`` by default: one data set, the search's
     seed varied -- the spread of the search alone, which is what "stability" means in Sec. 4.2.
-    A thin wrapper of :func:`monte_carlo`; a result of that already holds ``cost_l1``."""
+    A thin wrapper of :func:`monte_carlo`; a result of that already holds ``cost_l1``.
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> from beetlecal import experiments as ex
+    >>> costs = ex.final_costs(3, optimizers={"BSAS": bc.Bsas(max_iter=20)}, rounds=1, seed=0)
+    >>> costs["BSAS"].shape
+    (3,)
+    """
     optimizers = _default_optimizers() if optimizers is None else dict(optimizers)
     methods = {label: dict(procedure="staged", loss="l1", gauge=gauge, polish=False, rounds=rounds, optimizer=opt)
                for label, opt in optimizers.items()}
@@ -578,6 +651,15 @@ class PositionError:
     groups : (n,) int, the rotation-axis group of each position (0, 1, 2 for x, y, z) when n is a
         multiple of 3 and the positions follow :func:`beetlecal.positions`; else all 0.
     g : the gravity used.
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> from beetlecal import experiments as ex
+    >>> raw = bc.simulate_static(bc.PAPER_TRUE_PARAMS, bc.positions(30), noise=10e-6, seed=1)
+    >>> check = ex.position_error(bc.PAPER_TRUE_PARAMS, raw)
+    >>> check.errors_ug.shape, sorted(set(check.groups.tolist()))
+    ((36,), [0, 1, 2])
     """
 
     errors_ug: NDArray[np.float64]
@@ -599,7 +681,17 @@ class PositionError:
 
 def position_error(params: ParamsLike, raw: ArrayLike, g: float = STANDARD_GRAVITY) -> PositionError:
     """Eq. (22): the specific force A_i = inverse(params, N_i) (exact inverse of Eq. 10) at each
-    static position and its error | |A_i| - g |, in micro-g, with mean and SD (Table 5)."""
+    static position and its error | |A_i| - g |, in micro-g, with mean and SD (Table 5).
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> from beetlecal import experiments as ex
+    >>> raw = bc.simulate_static(bc.PAPER_TRUE_PARAMS, bc.positions(30), noise=10e-6, seed=1)
+    >>> check = ex.position_error(bc.PAPER_TRUE_PARAMS, raw)      # the truth: the data's own noise
+    >>> bool(2 < check.mean_ug < 15)                               # mean |N(0, 10 ug)| = 8 ug
+    True
+    """
     theta = _theta(params)
     e = np.asarray(residuals(theta, raw, g), dtype=float)
     ug = np.abs(e) / MICRO_G
@@ -626,7 +718,17 @@ def thirty_six_position_check(
     position's value, then :func:`position_error` of the calibration(s) on it. A mapping
     {label: calibration} is checked on one and the same data set and gives {label: PositionError}.
     Note the floor: even the true parameters show the noise of the check data itself,
-    mean |N(0, noise)| = 0.80 * noise for a single sample per position."""
+    mean |N(0, noise)| = 0.80 * noise for a single sample per position.
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> from beetlecal import experiments as ex
+    >>> truth = bc.PAPER_TRUE_PARAMS
+    >>> checks = ex.thirty_six_position_check(truth, {"truth": truth, "aged table": ex.aged_preset(truth)})
+    >>> bool(checks["truth"].mean_ug < checks["aged table"].mean_ug)
+    True
+    """
     truth_p = AccelParams.from_array(_theta(truth, "truth"))
     dirs = positions(30.0) if directions is None else _as_rows(directions, "directions")
     raw = simulate_static(truth_p, dirs, g=g, noise=noise, samples=samples, seed=seed)

@@ -64,8 +64,6 @@ def convergence(result: Mapping[str, Any], *, ax: Any = None, logy: bool = True,
 
     Examples
     --------
-    >>> import matplotlib
-    >>> matplotlib.use("Agg")
     >>> import beetlecal as bc
     >>> from beetlecal import experiments as ex, plot as bplot
     >>> fig = bplot.convergence(ex.convergence(optimizers={"BSAS": bc.Bsas(max_iter=20)}, seed=0))
@@ -109,8 +107,6 @@ def final_costs(costs: Mapping[str, Any], *, ax: Any = None, logy: bool = True,
 
     Examples
     --------
-    >>> import matplotlib
-    >>> matplotlib.use("Agg")
     >>> import numpy as np
     >>> from beetlecal import plot as bplot
     >>> fig = bplot.final_costs({"BSAS": np.array([2.1e-3, 2.0e-3]), "BAS": np.array([4e-3, 5e-3])})
@@ -144,8 +140,6 @@ def run_errors(result: Mapping[str, Any], names: Sequence[str] = ("K_ax", "K_ay"
 
     Examples
     --------
-    >>> import matplotlib
-    >>> matplotlib.use("Agg")
     >>> from beetlecal import experiments as ex, plot as bplot
     >>> fig = bplot.run_errors(ex.monte_carlo(3, methods={"beetlecal": {}}, seed=0), ("K_ax", "b_x0"))
     >>> type(fig).__name__
@@ -187,8 +181,6 @@ def table3(result: Mapping[str, Any], kind: str = "invariants", *, style: str = 
 
     Examples
     --------
-    >>> import matplotlib
-    >>> matplotlib.use("Agg")
     >>> from beetlecal import experiments as ex, plot as bplot
     >>> fig = bplot.table3(ex.monte_carlo(3, methods={"beetlecal": {}}, seed=0), "invariants")
     >>> type(fig).__name__
@@ -245,8 +237,6 @@ def position_errors(results: Any, *, ax: Any = None, paper: Optional[Mapping[str
 
     Examples
     --------
-    >>> import matplotlib
-    >>> matplotlib.use("Agg")
     >>> import beetlecal as bc
     >>> from beetlecal import experiments as ex, plot as bplot
     >>> truth = bc.PAPER_TRUE_PARAMS
@@ -289,8 +279,6 @@ def navigation(results: Any, *, ax: Any = None, panels: Sequence[str] = ("latlon
 
     Examples
     --------
-    >>> import matplotlib
-    >>> matplotlib.use("Agg")
     >>> import beetlecal as bc
     >>> from beetlecal import plot as bplot
     >>> truth = bc.PAPER_TRUE_PARAMS
@@ -331,8 +319,6 @@ def residuals(calibration: Any, *, ax: Any = None, unit: str = "micro-g") -> Any
 
     Examples
     --------
-    >>> import matplotlib
-    >>> matplotlib.use("Agg")
     >>> import beetlecal as bc
     >>> from beetlecal import plot as bplot
     >>> raw = bc.simulate_static(bc.PAPER_TRUE_PARAMS, bc.positions(45), noise=10e-6, seed=0)

@@ -135,7 +135,7 @@ def browser_problems(site: Path, screenshot: Path) -> list[str]:
 def main(argv: list[str]) -> int:
     links_only = "--links-only" in argv
     args = [a for a in argv if not a.startswith("--")]
-    site = Path(args[0]) if args else ROOT / "docs" / "_build" / "html"
+    site = (Path(args[0]) if args else ROOT / "docs" / "_build" / "html").resolve()
     if not (site / "index.html").is_file():
         print(f"check_docs: no built site at {site}", file=sys.stderr)
         return 1

@@ -88,7 +88,16 @@ html_static_path: list[str] = []
 html_show_sourcelink = False
 html_theme_options = {"navigation_with_keys": True}
 
-nitpicky = False
+# Every cross-reference must resolve (a broken link to a page or a name fails the -W build), except
+# to the libraries whose pages this site does not have (no intersphinx: the build stays offline).
+nitpicky = True
+nitpick_ignore_regex = [
+    (r"py:.*", r"(numpy|np|scipy|pandas|matplotlib|collections|typing|os|pathlib)(\..*)?"),
+    (r"py:class", r"ArrayLike|NDArray|ParamsLike"),  # numpy.typing's and the package's aliases
+    # Named in docstrings by their defining module's name; documented under their public names.
+    (r"py:mod", r"beetlecal\.(paper|testing)\..*"),
+    (r"py:data", r"SYMMETRIC_NAMES|ORIENTATION_TOLERANCE_DEG|DEFAULT_MULTIPLES"),
+]
 suppress_warnings = ["mystnb.unknown_mime_type"]
 
 beetlecal_docs.write_generated(DOCS, ERRORS_TABLE)

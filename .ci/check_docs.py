@@ -2,9 +2,10 @@
 
 1. Internal links: every relative href/src of every page points to a file of the site, and every
    #fragment to an id in that file.
-2. A real browser (headless Chromium through selenium and Debian's chromedriver): the landing page
-   and the calibrate_accelerometer API page render with their title, navigation and search box and
-   log no JavaScript error; a search finds a concept page. The landing page's screenshot is saved
+2. A real browser (headless Chromium through selenium and Debian's chromedriver): the landing page,
+   the calibrate_accelerometer API page and a concept page render with their title, navigation and
+   search box and log no JavaScript error, the concept page's formulas are typeset (MathJax comes
+   with the site), and a search finds a concept page. The landing page's screenshot is saved
    as docs/_build/screenshot.png.
 
 Usage: python .ci/check_docs.py [--links-only] [SITE]   (SITE defaults to docs/_build/html)
@@ -23,7 +24,9 @@ ROOT = Path(__file__).resolve().parents[1]
 PAGES = {  # page -> what its title must contain
     "index.html": "beetlecal",
     "api/generated/beetlecal.calibrate_accelerometer.html": "calibrate_accelerometer",
+    "concepts/accelerometer.html": "accelerometer model",
 }
+MATH_PAGE = "concepts/accelerometer.html"  # its formulas must be typeset (MathJax served by the site)
 SEARCH = ("gauge", "The unobservable rotation and the gauges")  # a query and a title it must find
 
 
@@ -98,9 +101,22 @@ def _page_problems(driver, site: Path, page: str, title_part: str) -> list[str]:
     search = driver.find_elements(By.CSS_SELECTOR, "form[role=search] input[name=q], input.sidebar-search")
     if not any(box.is_displayed() for box in search):
         problems.append("no visible search box")
+    if page == MATH_PAGE and not _wait_for(driver, "mjx-container"):
+        problems.append("no formula typeset by MathJax within 20 s")
     errors = [entry["message"] for entry in driver.get_log("browser") if entry["level"] == "SEVERE"]
     problems += [f"JavaScript error: {message}" for message in errors]
     return [f"{page}: {p}" for p in problems]
+
+
+def _wait_for(driver, css: str, seconds: float = 20.0) -> bool:
+    from selenium.webdriver.common.by import By
+
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if driver.find_elements(By.CSS_SELECTOR, css):
+            return True
+        time.sleep(0.25)
+    return False
 
 
 def _search_problems(driver, site: Path) -> list[str]:

@@ -31,7 +31,7 @@ def _constants(module_name: str) -> dict[str, str]:
     module whose source documents it with a ``#:`` comment (autodoc reads the comment there)."""
     module = importlib.import_module(module_name)
     names = [n for n in module.__all__ if not (callable(getattr(module, n)) or inspect.ismodule(getattr(module, n)))]
-    documented = {}
+    documented: dict[str, str] = {}
     for sub in sorted(m for m in sys.modules if m == module_name or m.startswith(module_name + ".")):
         try:
             attr_docs = ModuleAnalyzer.for_module(sub).find_attr_docs()
@@ -154,7 +154,8 @@ def _escape_norm_bars(app: Any, what: str, name: str, obj: Any, options: Any, li
 def _drop_type_docstring(app: Any, what: str, name: str, obj: Any, options: Any, lines: list[str]) -> None:
     """A constant without its own comment would show its type's docstring (str's, dict's,
     AccelParams'): the data pages give the constant's ``#:`` comment instead."""
-    if what == "data" and type(obj).__doc__ and lines and lines[0].strip() == type(obj).__doc__.strip().splitlines()[0]:
+    type_doc = type(obj).__doc__
+    if what == "data" and type_doc and lines and lines[0].strip() == type_doc.strip().splitlines()[0]:
         lines.clear()
 
 

@@ -7,8 +7,8 @@ arrays are never modified; exceptions raised by user code reach the caller uncha
 panic (``pyo3_runtime.PanicException``, a BaseException) never escapes; property tests
 (hypothesis) over shapes, values and settings; results are bit-identical for a seed.
 
-``python tests/test_robustness.py --table`` prints the table of bad inputs as markdown (for the
-README's troubleshooting section), with the message each one gets today.
+``python tests/test_robustness.py --table`` prints the table of bad inputs as markdown, with the
+message each one gets today; ``--table --write`` puts it into docs/errors.md, which a test checks.
 """
 
 from __future__ import annotations
@@ -30,8 +30,6 @@ import numpy as np
 import pytest
 
 import beetlecal as bc
-from beetlecal.logs import detect_static, load_log
-from beetlecal.paper.navigation import static_navigation
 
 try:
     import pandas as pd
@@ -89,7 +87,7 @@ def mini(fun: Any = sphere, x0: Any = (1.0, 2.0), opt: Optional[Any] = None, **k
 
 def nav(truth: Any = P, estimate: Any = None, **kwargs: Any) -> Any:
     kwargs.setdefault("hours", 0.05)
-    return static_navigation(truth, THETA * (1 + 1e-4) if estimate is None else estimate, **kwargs)
+    return bc.static_navigation(truth, THETA * (1 + 1e-4) if estimate is None else estimate, **kwargs)
 
 
 def with_value(a: np.ndarray, index: tuple, value: float) -> np.ndarray:
@@ -455,92 +453,92 @@ CASES: list[Case] = [
          r"^data set 1: raw: got .*expected"),
     Case("bc.calibrate_many", "g=0", lambda: many(BATCH, g=0.0), V, r"^g: got 0(\.0)?, expected a finite local gravity > 0"),
     # --- detect_static ------------------------------------------------------------------------
-    Case("_log.detect_static", "rate_hz missing", lambda: detect_static(LOG), V, r"^rate_hz: expected the sampling rate in Hz \(> 0\), got None"),
-    Case("_log.detect_static", "rate_hz=0", lambda: detect_static(LOG, 0), V, r"^rate_hz: expected a finite number > 0, got 0"),
-    Case("_log.detect_static", "rate_hz=nan", lambda: detect_static(LOG, NAN), V, r"^rate_hz: expected a finite number > 0, got nan"),
-    Case("_log.detect_static", "rate_hz='fast' (a string)", lambda: detect_static(LOG, "fast"), T, r"^rate_hz: expected a number, got 'fast'"),
-    Case("_log.detect_static", "samples with NaN", lambda: detect_static(with_value(LOG, (7, 1), NAN), 100), V,
+    Case("bc.detect_static", "rate_hz missing", lambda: bc.detect_static(LOG), V, r"^rate_hz: expected the sampling rate in Hz \(> 0\), got None"),
+    Case("bc.detect_static", "rate_hz=0", lambda: bc.detect_static(LOG, 0), V, r"^rate_hz: expected a finite number > 0, got 0"),
+    Case("bc.detect_static", "rate_hz=nan", lambda: bc.detect_static(LOG, NAN), V, r"^rate_hz: expected a finite number > 0, got nan"),
+    Case("bc.detect_static", "rate_hz='fast' (a string)", lambda: bc.detect_static(LOG, "fast"), T, r"^rate_hz: expected a number, got 'fast'"),
+    Case("bc.detect_static", "samples with NaN", lambda: bc.detect_static(with_value(LOG, (7, 1), NAN), 100), V,
          r"^samples: expected finite values, got 1 row\(s\) with NaN or inf \(first at index 7\)"),
-    Case("_log.detect_static", "samples empty", lambda: detect_static(np.zeros((0, 3)), 100), V,
+    Case("bc.detect_static", "samples empty", lambda: bc.detect_static(np.zeros((0, 3)), 100), V,
          r"^samples: expected at least one window of 100 samples .*got 0"),
-    Case("_log.detect_static", "samples of one row", lambda: detect_static(LOG[:1], 100), V, r"^samples: expected at least one window .*got 1"),
-    Case("_log.detect_static", "samples of shape (n, 2)", lambda: detect_static(LOG[:, :2], 100), V,
+    Case("bc.detect_static", "samples of one row", lambda: bc.detect_static(LOG[:1], 100), V, r"^samples: expected at least one window .*got 1"),
+    Case("bc.detect_static", "samples of shape (n, 2)", lambda: bc.detect_static(LOG[:, :2], 100), V,
          r"^samples: expected shape \(n, 3\), got shape \(1200, 2\)"),
-    Case("_log.detect_static", "samples axis-major (3, n)", lambda: detect_static(LOG.T, 100), V,
+    Case("bc.detect_static", "samples axis-major (3, n)", lambda: bc.detect_static(LOG.T, 100), V,
          r"^samples: expected shape \(n, 3\), got shape \(3, 1200\); it looks axis-major"),
-    Case("_log.detect_static", "samples strings", lambda: detect_static([["a", "b", "c"]] * 200, 100), T,
+    Case("bc.detect_static", "samples strings", lambda: bc.detect_static([["a", "b", "c"]] * 200, 100), T,
          r"^samples: expected an \(n, 3\) array of numbers, got"),
-    Case("_log.detect_static", "samples huge (1e300)", lambda: detect_static(LOG * 1e300, 100), V, r"^samples: expected .*got"),
-    Case("_log.detect_static", "window_s=0", lambda: detect_static(LOG, 100, window_s=0), V, r"^window_s: expected a finite number > 0, got 0"),
-    Case("_log.detect_static", "threshold=-1", lambda: detect_static(LOG, 100, threshold=-1), V, r"^threshold: expected a finite number > 0, got -1"),
-    Case("_log.detect_static", "threshold=nan", lambda: detect_static(LOG, 100, threshold=NAN), V, r"^threshold: expected a finite number > 0, got nan"),
-    Case("_log.detect_static", "min_duration_s=-1", lambda: detect_static(LOG, 100, min_duration_s=-1), V,
+    Case("bc.detect_static", "samples huge (1e300)", lambda: bc.detect_static(LOG * 1e300, 100), V, r"^samples: expected .*got"),
+    Case("bc.detect_static", "window_s=0", lambda: bc.detect_static(LOG, 100, window_s=0), V, r"^window_s: expected a finite number > 0, got 0"),
+    Case("bc.detect_static", "threshold=-1", lambda: bc.detect_static(LOG, 100, threshold=-1), V, r"^threshold: expected a finite number > 0, got -1"),
+    Case("bc.detect_static", "threshold=nan", lambda: bc.detect_static(LOG, 100, threshold=NAN), V, r"^threshold: expected a finite number > 0, got nan"),
+    Case("bc.detect_static", "min_duration_s=-1", lambda: bc.detect_static(LOG, 100, min_duration_s=-1), V,
          r"^min_duration_s: expected a finite number >= 0, got -1"),
-    Case("_log.detect_static", "init_s longer than the log", lambda: detect_static(LOG, 100, init_s=1e6), V,
+    Case("bc.detect_static", "init_s longer than the log", lambda: bc.detect_static(LOG, 100, init_s=1e6), V,
          r"^init_s: expected a still period of 2\.\.1200 samples .*got 1000000.0 s"),
-    Case("_log.detect_static", "multiples empty", lambda: detect_static(LOG, 100, multiples=[]), V,
+    Case("bc.detect_static", "multiples empty", lambda: bc.detect_static(LOG, 100, multiples=[]), V,
          r"^multiples: expected a non-empty sequence of finite numbers > 0, got \[\]"),
-    Case("_log.detect_static", "multiples negative", lambda: detect_static(LOG, 100, multiples=[-1]), V,
+    Case("bc.detect_static", "multiples negative", lambda: bc.detect_static(LOG, 100, multiples=[-1]), V,
          r"^multiples: expected a non-empty sequence .*, got \[-1\]"),
-    Case("_log.detect_static", "score not callable", lambda: detect_static(LOG, 100, score=3), T, r"^score: .*callable.*got|^score: got int, expected a callable"),
-    Case("_log.detect_static", "score returns a string", lambda: detect_static(LOG, 100, score=lambda iv: "good"), V,
+    Case("bc.detect_static", "score not callable", lambda: bc.detect_static(LOG, 100, score=3), T, r"^score: .*callable.*got|^score: got int, expected a callable"),
+    Case("bc.detect_static", "score returns a string", lambda: bc.detect_static(LOG, 100, score=lambda iv: "good"), V,
          r"^score: .*'good'.*(expected|real number)"),
-    Case("_log.detect_static", "a DataFrame with only two acceleration columns",
-         lambda: detect_static(frame(LOG[:, :2], ["acc_x", "acc_y"]), 100), V,
+    Case("bc.detect_static", "a DataFrame with only two acceleration columns",
+         lambda: bc.detect_static(frame(LOG[:, :2], ["acc_x", "acc_y"]), 100), V,
          r"^samples: a DataFrame needs acc_x/acc_y/acc_z .*got columns \['acc_x', 'acc_y'\]"),
-    Case("_log.detect_static", "a DataFrame with a text column",
-         lambda: detect_static(frame(LOG, ["acc_x", "acc_y", "acc_z"]).assign(acc_z="x"), 100), V,
+    Case("bc.detect_static", "a DataFrame with a text column",
+         lambda: bc.detect_static(frame(LOG, ["acc_x", "acc_y", "acc_z"]).assign(acc_z="x"), 100), V,
          r"^samples: DataFrame columns \['acc_x', 'acc_y', 'acc_z'\] cannot be read as float64"),
-    Case("_log.detect_static", "a DataFrame with NaN", lambda: detect_static(frame(with_value(LOG, (3, 2), NAN), ["ax", "ay", "az"]), 100), V,
+    Case("bc.detect_static", "a DataFrame with NaN", lambda: bc.detect_static(frame(with_value(LOG, (3, 2), NAN), ["ax", "ay", "az"]), 100), V,
          r"^samples: expected finite values, got 1 row"),
     # --- load_log -----------------------------------------------------------------------------
-    Case("_log.load_log", "a file that does not exist", lambda: load_log(Path(_LOG_DIR.name) / "missing.csv"), FileNotFoundError,
+    Case("bc.load_log", "a file that does not exist", lambda: bc.load_log(Path(_LOG_DIR.name) / "missing.csv"), FileNotFoundError,
          r"accelerometer log not found"),
-    Case("_log.load_log", "path=3 (not a path)", lambda: load_log(3), T, r"^path: (got|expected).*(got|expected)"),
-    Case("_log.load_log", "an empty file", lambda: load_log(log_file("empty.csv", "")), V, r"^path: .* holds no data lines"),
-    Case("_log.load_log", "a header and no data", lambda: load_log(log_file("header.csv", "t,acc_x,acc_y,acc_z\n")), V,
+    Case("bc.load_log", "path=3 (not a path)", lambda: bc.load_log(3), T, r"^path: (got|expected).*(got|expected)"),
+    Case("bc.load_log", "an empty file", lambda: bc.load_log(log_file("empty.csv", "")), V, r"^path: .* holds no data lines"),
+    Case("bc.load_log", "a header and no data", lambda: bc.load_log(log_file("header.csv", "t,acc_x,acc_y,acc_z\n")), V,
          r"^path: .* has a header line but no data lines"),
-    Case("_log.load_log", "a NaN in an acceleration column",
-         lambda: load_log(log_file("nan.csv", "t,acc_x,acc_y,acc_z\n0,1,2,nan\n0.01,1,2,3\n")), V,
+    Case("bc.load_log", "a NaN in an acceleration column",
+         lambda: bc.load_log(log_file("nan.csv", "t,acc_x,acc_y,acc_z\n0,1,2,nan\n0.01,1,2,3\n")), V,
          r"^path: 1 row\(s\) of the acceleration columns .* are empty or not finite"),
-    Case("_log.load_log", "only two acceleration columns", lambda: load_log(log_file("two.csv", "t,acc_x,acc_y\n0,1,2\n0.01,1,2\n")), V,
+    Case("bc.load_log", "only two acceleration columns", lambda: bc.load_log(log_file("two.csv", "t,acc_x,acc_y\n0,1,2\n0.01,1,2\n")), V,
          r"^columns: could not find three acceleration columns"),
-    Case("_log.load_log", "columns naming missing columns", lambda: load_log(log_file("good.csv"), columns=["a", "b", "c"]), V,
+    Case("bc.load_log", "columns naming missing columns", lambda: bc.load_log(log_file("good.csv"), columns=["a", "b", "c"]), V,
          r"^columns: no column named 'a'; the file has columns"),
-    Case("_log.load_log", "columns of two names", lambda: load_log(log_file("good.csv"), columns=["acc_x", "acc_y"]), V,
+    Case("bc.load_log", "columns of two names", lambda: bc.load_log(log_file("good.csv"), columns=["acc_x", "acc_y"]), V,
          r"^columns: expected three column names or indices, got"),
-    Case("_log.load_log", "a column index out of range", lambda: load_log(log_file("good.csv"), columns=[1, 2, 9]), V,
+    Case("bc.load_log", "a column index out of range", lambda: bc.load_log(log_file("good.csv"), columns=[1, 2, 9]), V,
          r"^columns: column index 9 out of range"),
-    Case("_log.load_log", "rate_hz=0", lambda: load_log(log_file("good.csv"), rate_hz=0), V, r"^rate_hz: expected a finite number > 0, got 0"),
-    Case("_log.load_log", "delimiter=',,'", lambda: load_log(log_file("good.csv"), delimiter=",,"), V,
+    Case("bc.load_log", "rate_hz=0", lambda: bc.load_log(log_file("good.csv"), rate_hz=0), V, r"^rate_hz: expected a finite number > 0, got 0"),
+    Case("bc.load_log", "delimiter=',,'", lambda: bc.load_log(log_file("good.csv"), delimiter=",,"), V,
          r"^delimiter: expected a single character or None, got ',,'"),
-    Case("_log.load_log", "time_column naming a missing column", lambda: load_log(log_file("good.csv"), time_column="zz"), V,
+    Case("bc.load_log", "time_column naming a missing column", lambda: bc.load_log(log_file("good.csv"), time_column="zz"), V,
          r"^time_column: no column named 'zz'"),
-    Case("_log.load_log", "no time column and no rate", lambda: load_log(log_file("norate.csv", "acc_x,acc_y,acc_z\n1,2,3\n1,2,3\n")), V,
+    Case("bc.load_log", "no time column and no rate", lambda: bc.load_log(log_file("norate.csv", "acc_x,acc_y,acc_z\n1,2,3\n1,2,3\n")), V,
          r"^rate_hz: .* has no time column .* must be given"),
-    Case("_log.load_log", "a constant time column", lambda: load_log(log_file("const.csv", "t,acc_x,acc_y,acc_z\n0,1,2,3\n0,1,2,3\n")), V,
+    Case("bc.load_log", "a constant time column", lambda: bc.load_log(log_file("const.csv", "t,acc_x,acc_y,acc_z\n0,1,2,3\n0,1,2,3\n")), V,
          r"^time_column: column 't' gives no positive time step"),
     # --- static_navigation ----------------------------------------------------------------------
-    Case("_navigation.static_navigation", "truth of 14 values", lambda: nav(truth=np.zeros(14)), V,
+    Case("bc.static_navigation", "truth of 14 values", lambda: nav(truth=np.zeros(14)), V,
          r"^truth must have exactly 15 parameters .*got shape \(14,\)"),
-    Case("_navigation.static_navigation", "truth all NaN", lambda: nav(truth=np.full(15, NAN)), V, r"^truth must be finite; got"),
-    Case("_navigation.static_navigation", "truth a string", lambda: nav(truth="abc"), T, r"^truth must be .*; got 'abc'"),
-    Case("_navigation.static_navigation", "truth with a zero scale factor", lambda: nav(truth=theta_with(K_ax=0.0)), V,
+    Case("bc.static_navigation", "truth all NaN", lambda: nav(truth=np.full(15, NAN)), V, r"^truth must be finite; got"),
+    Case("bc.static_navigation", "truth a string", lambda: nav(truth="abc"), T, r"^truth must be .*; got 'abc'"),
+    Case("bc.static_navigation", "truth with a zero scale factor", lambda: nav(truth=theta_with(K_ax=0.0)), V,
          r"^truth\b.*(K_ax|scale).*got"),
-    Case("_navigation.static_navigation", "estimate with a zero scale factor", lambda: nav(estimate=theta_with(K_az=0.0)), V,
+    Case("bc.static_navigation", "estimate with a zero scale factor", lambda: nav(estimate=theta_with(K_az=0.0)), V,
          r"^estimate\b.*(K_az|scale).*got"),
-    Case("_navigation.static_navigation", "estimate huge (1e300 times Table 1)", lambda: nav(estimate=THETA * 1e300), V, r"^estimate\b.*got"),
-    Case("_navigation.static_navigation", "hours=0", lambda: nav(hours=0), V, r"^hours must be a finite number of hours > 0; got 0"),
-    Case("_navigation.static_navigation", "hours=nan", lambda: nav(hours=NAN), V, r"^hours must be a finite number of hours > 0; got nan"),
-    Case("_navigation.static_navigation", "hours=1e300", lambda: nav(hours=1e300), V, r"^hours / dt gives 3\.6e\+303 steps \(hours=1e\+300, dt=1.0\); expected at most"),
-    Case("_navigation.static_navigation", "hours='long' (a string)", lambda: nav(hours="long"), T, r"^hours must be .*; got 'long'"),
-    Case("_navigation.static_navigation", "dt=0", lambda: nav(dt=0), V, r"^dt must be a finite step in seconds with 0 < dt < 60; got 0"),
-    Case("_navigation.static_navigation", "latitude=90", lambda: nav(latitude=90), V, r"^latitude must be a latitude in degrees in \(-90, 90\); got 90"),
-    Case("_navigation.static_navigation", "attitude of 2 values", lambda: nav(attitude=(0, 0)), V, r"^attitude must be 3 finite numbers .*; got \(0, 0\)"),
-    Case("_navigation.static_navigation", "gyro_bias with NaN", lambda: nav(gyro_bias=(NAN, 0, 0)), V, r"^gyro_bias must be 3 finite numbers .*; got \(nan, 0, 0\)"),
-    Case("_navigation.static_navigation", "g=0", lambda: nav(g=0), V, r"^g must be a finite gravity magnitude > 0 in m/s\^2; got 0"),
-    Case("_navigation.static_navigation", "g=-9.8", lambda: nav(g=-9.8), V, r"^g must be a finite gravity magnitude > 0 in m/s\^2; got -9.8"),
-    Case("_navigation.static_navigation", "aligned='x'", lambda: nav(aligned="x"), V, r"^aligned must be False/'none', True/'level' or 'gyrocompass'; got 'x'"),
+    Case("bc.static_navigation", "estimate huge (1e300 times Table 1)", lambda: nav(estimate=THETA * 1e300), V, r"^estimate\b.*got"),
+    Case("bc.static_navigation", "hours=0", lambda: nav(hours=0), V, r"^hours must be a finite number of hours > 0; got 0"),
+    Case("bc.static_navigation", "hours=nan", lambda: nav(hours=NAN), V, r"^hours must be a finite number of hours > 0; got nan"),
+    Case("bc.static_navigation", "hours=1e300", lambda: nav(hours=1e300), V, r"^hours / dt gives 3\.6e\+303 steps \(hours=1e\+300, dt=1.0\); expected at most"),
+    Case("bc.static_navigation", "hours='long' (a string)", lambda: nav(hours="long"), T, r"^hours must be .*; got 'long'"),
+    Case("bc.static_navigation", "dt=0", lambda: nav(dt=0), V, r"^dt must be a finite step in seconds with 0 < dt < 60; got 0"),
+    Case("bc.static_navigation", "latitude=90", lambda: nav(latitude=90), V, r"^latitude must be a latitude in degrees in \(-90, 90\); got 90"),
+    Case("bc.static_navigation", "attitude of 2 values", lambda: nav(attitude=(0, 0)), V, r"^attitude must be 3 finite numbers .*; got \(0, 0\)"),
+    Case("bc.static_navigation", "gyro_bias with NaN", lambda: nav(gyro_bias=(NAN, 0, 0)), V, r"^gyro_bias must be 3 finite numbers .*; got \(nan, 0, 0\)"),
+    Case("bc.static_navigation", "g=0", lambda: nav(g=0), V, r"^g must be a finite gravity magnitude > 0 in m/s\^2; got 0"),
+    Case("bc.static_navigation", "g=-9.8", lambda: nav(g=-9.8), V, r"^g must be a finite gravity magnitude > 0 in m/s\^2; got -9.8"),
+    Case("bc.static_navigation", "aligned='x'", lambda: nav(aligned="x"), V, r"^aligned must be False/'none', True/'level' or 'gyrocompass'; got 'x'"),
 ]
 
 
@@ -650,7 +648,7 @@ TARGETS: dict[str, tuple[np.ndarray, Callable[[Any], Any]]] = {
     "Bsas.minimize(scale)": (np.array([1.6, 1.0, 2.2]), lambda s: (lambda r: (r.x, r.history))(mini(x0=[1.0, 1.0, 1.0], scale=s))),
     "Bsas.minimize(bounds)": (np.array([-0.6, 0.3, -2.2]),
                               lambda lo: (lambda r: (r.x, r.history))(mini(x0=[1.0, 1.0, 1.0], bounds=(lo, [3.0, 3.0, 3.0])))),
-    "detect_static(samples)": (LOG * 1000, lambda s: (lambda iv: (iv.start, iv.stop, iv.means, iv.threshold))(detect_static(s, 100.0))),
+    "detect_static(samples)": (LOG * 1000, lambda s: (lambda iv: (iv.start, iv.stop, iv.means, iv.threshold))(bc.detect_static(s, 100.0))),
     "static_navigation(truth)": (THETA, lambda t: nav(truth=t).position_error_m),
 }
 
@@ -825,7 +823,7 @@ def test_score_exception_reaches_the_caller_unchanged() -> None:
         raise raised[0]
 
     with pytest.raises(Raised) as info:
-        detect_static(LOG, 100.0, score=user_score)
+        bc.detect_static(LOG, 100.0, score=user_score)
     assert info.value is raised[0]
     assert "user_score" in _frames(info.value)
 
@@ -917,7 +915,7 @@ SURFACE: dict[str, Callable[[Any], Any]] = {
     "minimize(x0=x)": lambda x: mini(x0=x),
     "minimize(bounds=(x, x+1))": lambda x: mini(x0=np.zeros(np.size(x)), bounds=(x, np.asarray(x) + 1)),
     "minimize(scale=x)": lambda x: mini(x0=np.ones(np.size(x)), scale=x),
-    "detect_static": lambda x: detect_static(x, 100.0),
+    "detect_static": lambda x: bc.detect_static(x, 100.0),
     "static_navigation(truth=x)": lambda x: nav(truth=x, hours=0.01),
     "static_navigation(estimate=x)": lambda x: nav(estimate=x, hours=0.01),
 }
@@ -1147,7 +1145,7 @@ def test_minimize_is_bit_identical_for_a_seed_vectorized_or_not(seed: int, swarm
 
 
 # ------------------------------------------------------------------------------------------
-# The table as markdown: python tests/test_robustness.py --table
+# The table as markdown: python tests/test_robustness.py --table [--write] (docs/errors.md)
 # ------------------------------------------------------------------------------------------
 
 def _cell(text: str) -> str:
@@ -1181,19 +1179,37 @@ def markdown_table() -> str:
     return "\n".join(lines)
 
 
-def test_readme_table_is_the_generated_one() -> None:
-    """The README's bad-input table is this file's table, as ``--table`` prints it."""
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    if "| Function | Bad input | Raises | Message |" not in readme:
-        pytest.skip("the README is not beside the tests (an installed copy of the tests)")
-    start = readme.index("| Function | Bad input | Raises | Message |")
-    last = "not yet answered as they should be."
-    end = readme.index(last, start) + len(last)
-    assert readme[start:end] == markdown_table(), "regenerate it: python tests/test_robustness.py --table"
+ERRORS_DOC = Path(__file__).resolve().parents[1] / "docs" / "errors.md"
+_TABLE_START = "| Function | Bad input | Raises | Message |"
+_TABLE_END = "not yet answered as they should be."
+
+
+def _doc_table_span(doc: str) -> tuple[int, int]:
+    start = doc.index(_TABLE_START)
+    return start, doc.index(_TABLE_END, start) + len(_TABLE_END)
+
+
+def test_errors_doc_table_is_the_generated_one() -> None:
+    """docs/errors.md's bad-input table is this file's table, as ``--table`` prints it."""
+    if not ERRORS_DOC.is_file():
+        pytest.skip(f"no docs/errors.md beside the tests ({ERRORS_DOC}): an installed copy of the tests")
+    doc = ERRORS_DOC.read_text(encoding="utf-8")
+    start, end = _doc_table_span(doc)
+    assert doc[start:end] == markdown_table(), "regenerate it: python tests/test_robustness.py --table --write"
+
+
+def write_errors_doc() -> None:
+    """Replaces the table in docs/errors.md by the generated one (the prose around it stays)."""
+    doc = ERRORS_DOC.read_text(encoding="utf-8")
+    start, end = _doc_table_span(doc)
+    ERRORS_DOC.write_text(doc[:start] + markdown_table() + doc[end:], encoding="utf-8")
 
 
 if __name__ == "__main__":
     if "--table" in sys.argv[1:]:
-        print(markdown_table())
+        if "--write" in sys.argv[1:]:
+            write_errors_doc()
+        else:
+            print(markdown_table())
     else:
         sys.exit(pytest.main([__file__, *sys.argv[1:]]))

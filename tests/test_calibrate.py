@@ -18,33 +18,12 @@ import pytest
 
 import beetlecal as bc
 from beetlecal import reference as ref
+from beetlecal.testing.sensors import drifted, invariant_errors, random_sensor
 
-G = bc.STANDARD_GRAVITY
-PAPER = bc.PAPER_TRUE_PARAMS.to_array()
-NOISE = 10e-6  # the paper's 10 micro-g per axis
-D24 = bc.positions(45)
-D36 = bc.positions(30)
+from conftest import D24, D36, NOISE, G
+from conftest import THETA as PAPER
+
 K2_NAMES = ["K2_ax", "K2_ay", "K2_az"]
-
-
-def random_sensor(rng: np.random.Generator) -> np.ndarray:
-    """A sensor unlike the paper's: |K| log-uniform in [0.5, 5000] with random signs, |b| <= 0.5
-    m/s^2, |S| <= 1e-2, |K2| <= 1e-4 |K|."""
-    k = rng.choice([-1.0, 1.0], 3) * 10.0 ** rng.uniform(np.log10(0.5), np.log10(5000.0), 3)
-    b = rng.uniform(-0.5, 0.5, 3)
-    s = rng.uniform(-1e-2, 1e-2, 6)
-    k2 = k * rng.uniform(-1e-4, 1e-4, 3)
-    return np.concatenate([k, b, s, k2])
-
-
-def drifted(theta: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """A manufacturer's table that has drifted: K by ~0.5 %, b by ~0.01 m/s^2, S by ~1e-3, K2 by ~50 %."""
-    out = theta.copy()
-    out[0:3] *= 1 + 0.005 * rng.normal(size=3)
-    out[3:6] += 0.01 * rng.normal(size=3)
-    out[6:12] += 1e-3 * rng.normal(size=6)
-    out[12:15] *= 1 + 0.5 * rng.normal(size=3)
-    return out
 
 
 def crlb_std(theta: np.ndarray, directions: np.ndarray, noise: float = NOISE) -> np.ndarray:
@@ -75,7 +54,6 @@ def test_l2_agrees_with_scipy(name: str, design: str, noise: float, gauge: str) 
     d = D24 if design == "24" else D36
     std = crlb_std(theta, d, noise)
     rng = np.random.default_rng([list(SENSORS).index(name), int(design)])
-    worst = 0.0
     for k in range(2):
         raw = bc.simulate_static(theta, d, noise=noise, seed=int(rng.integers(2**62)))
         for preset in (None, drifted(theta, rng)):
@@ -83,12 +61,10 @@ def test_l2_agrees_with_scipy(name: str, design: str, noise: float, gauge: str) 
             expected = ref.fit_least_squares(raw, G, preset=preset, gauge=gauge, loss="l2")
             assert expected["status"] > 0, expected["message"]
             z = sigmas(fit.invariants, expected["invariants"], std)
-            worst = max(worst, z.max())
             assert z.max() <= 0.05, (z.round(4), preset is None)
             # same optimum: the L2 cost is not above scipy's (to round-off)
             assert fit.cost <= expected["cost_l2"] * (1 + 1e-8)
             assert fit.cost == pytest.approx(bc.cost(fit.params, raw, G, loss="l2"), rel=1e-12)
-    print(f"{name} {design} {gauge}: worst disagreement with scipy {worst:.2e} CRLB std")
 
 
 L1_CASES = [("paper", 0), ("paper", 1), ("random0", 0), ("random1", 0), ("random2", 1), ("random3", 0),
@@ -127,9 +103,7 @@ def test_l1_cost_not_above_scipy_l1_answer(case: tuple[str, int], l1_fits: dict)
     theirs = bc.cost(f["l1"]["x"], f["raw"], G, loss="l1")
     std = crlb_std(SENSORS[case[0]], D24)
     gap = sigmas(f["fit"].invariants, f["l1"]["invariants"], std).max()
-    print(f"{case}: L1 package {mine:.10e}, scipy {theirs:.10e} (relative {mine / theirs - 1:+.2e}); "
-          f"invariants differ by {gap:.3f} CRLB std")
-    assert mine <= theirs * (1 + 1e-9)
+    assert mine <= theirs * (1 + 1e-9), f"L1 {mine:.10e}, scipy {theirs:.10e}; invariants {gap:.3f} CRLB std apart"
 
 
 # ------------------------------------------------------------------------------------------
@@ -160,7 +134,6 @@ def test_noise_free_data_recovers_the_invariants_without_k2(name: str, gauge: st
     for preset in (None, drifted(theta, np.random.default_rng(7))):
         fit = bc.calibrate_accelerometer(raw, gauge=gauge, preset=preset, seed=3)
         z = sigmas(fit.invariants, truth, std)
-        print(f"{name} K2=0 {gauge} preset={'crude' if preset is None else 'drifted'}: max {z.max():.2e} CRLB std")
         assert z.max() <= 0.01, z
 
 
@@ -179,7 +152,6 @@ def test_noise_free_data_recovers_the_invariants(name: str) -> None:
     preset = antisymmetric_from(drifted(theta, np.random.default_rng(7)), theta)
     fit = bc.calibrate_accelerometer(raw, preset=preset, seed=3)
     z = sigmas(fit.invariants, ref.invariants(theta), std)
-    print(f"{name} preset gauge, drifted preset with the true antisymmetric part: max {z.max():.2e} CRLB std")
     assert z.max() <= 0.01, z
 
 
@@ -194,7 +166,6 @@ def test_noise_free_data_free_gauge_recovers_the_invariants_of_the_paper_sensor(
         with pytest.warns(UserWarning):
             fit = bc.calibrate_accelerometer(raw, gauge="free", preset=preset, seed=3)
         z = sigmas(fit.invariants, ref.invariants(PAPER), std)
-        print(f"paper free gauge preset={'crude' if preset is None else 'drifted'}: max {z.max():.2e} CRLB std")
         assert z.max() <= 0.01, z
 
 
@@ -207,7 +178,6 @@ def test_noise_free_paper_sensor_from_the_crude_preset(gauge: str) -> None:
     for preset in (None, drifted(PAPER, np.random.default_rng(3))):
         fit = bc.calibrate_accelerometer(raw, gauge=gauge, preset=preset, seed=3)
         z = sigmas(fit.invariants, ref.invariants(PAPER), std)
-        print(f"paper {gauge} preset={'crude' if preset is None else 'drifted'}: max {z.max():.2e} CRLB std")
         assert z.max() <= 0.01, z
 
 
@@ -215,27 +185,14 @@ def test_monte_carlo_rmse_reaches_the_cramer_rao_bound() -> None:
     """200 noisy data sets of 40 random sensors (5 each) unlike the paper's, each sensor calibrated
     from a drifted preset by the default call: the pooled RMSE of the twelve invariants, in units
     of their Cramer-Rao std, is <= 1.1 (the bound is reached: the default is efficient)."""
-    rng = np.random.default_rng(2024)
-    n_sensors, per_sensor = 40, 5
-    z = []
-    for _ in range(n_sensors):
-        theta = random_sensor(rng)
-        std = crlb_std(theta, D24)
-        truth = ref.invariants(theta)
-        batch = np.stack([bc.simulate_static(theta, D24, noise=NOISE, seed=int(rng.integers(2**62)))
-                          for _ in range(per_sensor)])
-        fits = bc.calibrate_many(batch, preset=drifted(theta, rng), seed=int(rng.integers(2**62)))
-        z.extend((f.invariants - truth) / std for f in fits)
-    z = np.array(z)
+    z = invariant_errors(bc.simulate_static, bc.calibrate_many, D24, g=G, noise=NOISE, n_sensors=40, per_sensor=5)
     assert z.shape == (200, 12)
     ratios = np.sqrt(np.mean(z**2, axis=0))
     pooled = float(np.sqrt(np.mean(z**2)))
-    print("RMSE/CRLB per invariant:", dict(zip(bc.INVARIANT_NAMES, map(float, ratios.round(3)))))
-    print("mean error/CRLB:", dict(zip(bc.INVARIANT_NAMES, map(float, z.mean(axis=0).round(3)))))
-    print(f"pooled RMSE/CRLB: {pooled:.3f}")
+    # The figures per invariant: python benchmarks/accuracy.py
     assert pooled <= 1.1
     # with 200 data sets a ratio has a sampling error of ~5 %: 1.3 is far out
-    assert ratios.max() <= 1.3
+    assert ratios.max() <= 1.3, dict(zip(bc.INVARIANT_NAMES, ratios.round(3), strict=True))
 
 
 # ------------------------------------------------------------------------------------------
@@ -298,7 +255,7 @@ def assert_same_result(a: bc.AccelCalibration, b: bc.AccelCalibration, *, elapse
     assert a.params == b.params
     np.testing.assert_array_equal(a.params.to_array(), b.params.to_array())
     assert [n for n, _ in a.history] == [n for n, _ in b.history]
-    for (_, ha), (_, hb) in zip(a.history, b.history):
+    for (_, ha), (_, hb) in zip(a.history, b.history, strict=True):
         np.testing.assert_array_equal(ha, hb)
 
 
@@ -409,7 +366,6 @@ def test_free_gauge_is_the_observable_optimum_at_the_searched_rotation(name: str
     again = ref.fit_least_squares(raw, G, preset=fit.x, gauge="preset")
     std = crlb_std(theta, D24)
     z = sigmas(fit.invariants, again["invariants"], std)
-    print(f"{name}: free-gauge L2 cost {fit.cost:.6e}, preset gauge from it {again['cost_l2']:.6e}, max {z.max():.1e} std")
     assert fit.cost <= again["cost_l2"] * (1 + 1e-9)
     assert z.max() <= 0.05
     assert np.isnan(fit.std[6:12]).all() and np.isfinite(fit.std_symmetric).all()
@@ -471,7 +427,7 @@ def test_seed_determinism(paper_raw: np.ndarray) -> None:
         b = bc.calibrate_accelerometer(paper_raw, seed=42, **kwargs)
         assert_same_result(a, b, elapsed=False)
         c = bc.calibrate_accelerometer(paper_raw, seed=43, **kwargs)
-        assert any(not np.array_equal(hc, ha) for (_, hc), (_, ha) in zip(c.history, a.history))
+        assert any(not np.array_equal(hc, ha) for (_, hc), (_, ha) in zip(c.history, a.history, strict=True))
     # the optimizer's own seed is used when no seed is given
     a = bc.calibrate_accelerometer(paper_raw, optimizer=bc.Bsas(seed=3))
     b = bc.calibrate_accelerometer(paper_raw, optimizer=bc.Bsas(seed=3))
@@ -487,7 +443,7 @@ def test_calibrate_many_equals_one_by_one(workers: int) -> None:
     for kwargs in ({}, dict(loss="l1", procedure="staged", rounds=1, preset=drifted(theta, rng))):
         many = bc.calibrate_many(batch, seeds=seeds, workers=workers, **kwargs)
         assert len(many) == 4
-        for raw, seed, got in zip(batch, seeds, many):
+        for raw, seed, got in zip(batch, seeds, many, strict=True):
             assert_same_result(got, bc.calibrate_accelerometer(raw, seed=seed, **kwargs), elapsed=False)
 
 
@@ -515,7 +471,7 @@ def test_calibrate_many_seed_gives_the_same_results_for_any_workers() -> None:
     batch = np.stack([bc.simulate_static(PAPER, D24, noise=NOISE, seed=s) for s in range(3)])
     one = bc.calibrate_many(batch, seed=9, workers=1)
     two = bc.calibrate_many(batch, seed=9, workers=2)
-    for a, b in zip(one, two):
+    for a, b in zip(one, two, strict=True):
         assert_same_result(a, b, elapsed=False)
 
 

@@ -10,7 +10,8 @@ import beetlecal as bc
 
 
 def run(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "beetlecal", *args], capture_output=True, text=True, cwd=cwd, timeout=300)
+    return subprocess.run([sys.executable, "-m", "beetlecal", *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=300)
 
 
 def test_demo_prints_truth_estimates_and_invariants():

@@ -3,12 +3,10 @@ crosses process boundaries by pickle, and the results equal the local ones."""
 
 import pickle
 
+import dask.distributed as distributed
 import numpy as np
-import pytest
 
 import beetlecal as bc
-
-distributed = pytest.importorskip("dask.distributed", reason="dask[distributed] is not installed (optional extra)")
 
 
 def test_everything_public_pickles():
@@ -34,7 +32,7 @@ def test_calibrations_on_a_local_cluster_equal_local_ones():
                                   dashboard_address=None) as cluster, distributed.Client(cluster) as client:
         futures = client.map(calibrate_remote, datasets, range(4))
         remote = client.gather(futures)
-    for raw, seed, got in zip(datasets, range(4), remote):
+    for raw, seed, got in zip(datasets, range(4), remote, strict=True):
         local = calibrate_remote(raw, seed)
         assert np.array_equal(got.x, local.x)
         assert got.cost == local.cost

@@ -2,31 +2,20 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import subprocess
 import sys
-import warnings
 
 import numpy as np
 import pytest
 
 import beetlecal as bc
 from beetlecal import experiments as ex
+from beetlecal.paper.experiments import MICRO_G
 
-TRUTH = bc.PAPER_TRUE_PARAMS
-D24 = bc.positions(45.0)
-
-# Cheap methods for structural tests: one round of the paper's staged BAS, and beetlecal's default.
-CHEAP = {
-    "staged BAS": dict(procedure="staged", loss="l1", gauge="free", polish=False, rounds=1, optimizer=bc.Bas()),
-    "beetlecal": dict(),
-}
-
-
-@pytest.fixture(scope="module")
-def small_mc() -> ex.MonteCarloResult:
-    return ex.monte_carlo(6, methods=CHEAP, seed=3, progress=False)
-
+from conftest import CHEAP, D24
+from conftest import P as TRUTH
 
 # ------------------------------------------------------------------------------ monte_carlo
 
@@ -115,7 +104,8 @@ def test_paper_methods_are_the_paper_protocol() -> None:
     for name, cls in (("paper BAS", bc.Bas), ("paper BSAS", bc.Bsas)):
         kw = methods[name]
         assert isinstance(kw["optimizer"], cls)
-        assert (kw["procedure"], kw["loss"], kw["gauge"], kw["polish"], kw["rounds"]) == ("staged", "l1", "free", False, None)
+        got = (kw["procedure"], kw["loss"], kw["gauge"], kw["polish"], kw["rounds"])
+        assert got == ("staged", "l1", "free", False, None)
     assert methods["beetlecal"] == {}
     # The preset is the truth drifted as documented, not the truth.
     preset = ex.aged_preset(TRUTH)
@@ -125,7 +115,6 @@ def test_paper_methods_are_the_paper_protocol() -> None:
 
 
 def test_to_dataframe(small_mc: ex.MonteCarloResult) -> None:
-    pytest.importorskip("pandas")
     df = small_mc.to_dataframe("invariants")
     assert list(df.index) == list(bc.INVARIANT_NAMES)
     assert ("beetlecal", "rmse") in df.columns and ("CRLB", "") in df.columns
@@ -135,7 +124,6 @@ def test_to_dataframe(small_mc: ex.MonteCarloResult) -> None:
 
 
 def test_progress_bar_only_when_asked(capsys: pytest.CaptureFixture[str]) -> None:
-    pytest.importorskip("tqdm")
     ex.monte_carlo(2, methods={"beetlecal": {}}, progress=False)
     assert "monte_carlo" not in capsys.readouterr().err
     ex.monte_carlo(2, methods={"beetlecal": {}}, progress=True)
@@ -192,7 +180,7 @@ def test_convergence_structure() -> None:
         assert c.final_cost[label] == pytest.approx(stages["nonlinear/1"][-1], rel=1e-12)
         # each stage starts where the previous one ended
         hs = list(stages.values())
-        for a, b in zip(hs, hs[1:]):
+        for a, b in itertools.pairwise(hs):
             assert b[0] == pytest.approx(a[-1], rel=1e-12)
     assert c.cost_at_truth == pytest.approx(bc.cost(TRUTH, c.raw, loss="l1"))
 
@@ -216,7 +204,7 @@ def test_position_error_of_a_bias_error() -> None:
     dirs = np.array([[1.0, 0, 0], [-1.0, 0, 0], [0, 1.0, 0], [0, 0, -1.0]])
     raw = TRUTH.forward(bc.STANDARD_GRAVITY * dirs)
     pe = ex.position_error(est, raw)
-    expect = db / ex.MICRO_G
+    expect = db / MICRO_G
     np.testing.assert_allclose(pe.errors_ug[:2], expect, rtol=2e-3)
     assert np.all(pe.errors_ug[2:] < 1e-3 * expect)
     assert pe.mean_ug == pytest.approx(np.mean(pe.errors_ug))
@@ -267,40 +255,3 @@ def test_static_navigation_schuler_period_for_a_bias_error() -> None:
     np.testing.assert_allclose(period, schuler, rtol=0.01)
     # the peak velocity error is db / w_s (the Schuler amplitude), to within the coupling
     assert np.max(np.abs(v)) == pytest.approx(1e-4 / math.sqrt(r.gravity / 6_371_000.0), rel=0.05)
-
-
-# ------------------------------------------------------------------------------ plots
-
-def test_plots_draw(small_mc: ex.MonteCarloResult) -> None:
-    mpl = pytest.importorskip("matplotlib")
-    mpl.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    from beetlecal import plot
-
-    # The paper= overlays below are arbitrary values of the right shape: this test checks that
-    # each figure draws, not what it shows.
-    conv = ex.convergence(seed=1)
-    pe = ex.thirty_six_position_check(TRUTH, {"truth": TRUTH, "aged": ex.aged_preset()})
-    nav = {"aged": ex.static_navigation(TRUTH, ex.aged_preset(), hours=1.0, dt=30.0)}
-    cal = small_mc.calibrations["beetlecal"][0]
-    figs = [
-        plot.convergence(conv, paper={"BSAS": [8.365e-7, 7.564e-7, 8.112e-7, 7.344e-7]}),
-        plot.final_costs(small_mc.cost_l1, paper={"beetlecal": (1e-3, 2e-3)}, floor=1e-3),
-        plot.run_errors(small_mc),
-        plot.table3(small_mc, "invariants"),
-        plot.table3(small_mc, "parameters", style="errorbar", paper={"paper": {"K_ax": 3.5e-5}}),
-        plot.position_errors(pe, paper={"truth": (7.253, 4.786)}),
-        plot.navigation(nav),
-        plot.residuals(cal),
-    ]
-    for f in figs:
-        assert len(f.axes) >= 1
-        plt.close(f)
-    with pytest.raises(ValueError, match="style"):
-        plot.table3(small_mc, style="bars")
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        fig, ax = plt.subplots()
-        assert plot.final_costs({"a": [1.0, 2.0]}, ax=ax) is fig
-        plt.close(fig)

@@ -117,9 +117,6 @@ def interrupt(body: str, *, setup: str = "", after: str = "pass") -> dict[str, f
             figures["threads"], figures["baseline"] = float(now), float(base)
     assert "recovered" in out, f"the package did not work after the interrupt:\n{out}\n{err}"
     assert {"latency", "cpu_after", "threads"} <= figures.keys(), out
-    print(f"\n  SIGINT to KeyboardInterrupt: {figures['latency'] * 1e3:.1f} ms; CPU in the 0.5 s after: "
-          f"{figures['cpu_after'] * 1e3:.0f} ms; threads {figures['threads']:.0f} (before the call "
-          f"{figures['baseline']:.0f})")
     assert figures["latency"] < LATENCY_BOUND_S, figures
     assert figures["threads"] <= figures["baseline"], "threads were left running"
     assert figures["cpu_after"] < 0.25, "something kept computing after the interrupt"
@@ -150,7 +147,8 @@ def test_minimize_with_a_huge_max_iter(vectorized: bool) -> None:
 @pytest.mark.parametrize("procedure", ["staged", "joint"])
 def test_calibrate_accelerometer_with_a_huge_max_iter(procedure: str) -> None:
     interrupt(
-        body=f"bc.calibrate_accelerometer(RAW, procedure={procedure!r}, loss='l1', optimizer=bc.Bsas({ENDLESS}), seed=1)",
+        body=f"bc.calibrate_accelerometer(RAW, procedure={procedure!r}, loss='l1', optimizer=bc.Bsas({ENDLESS}), "
+             "seed=1)",
         after="assert bc.calibrate_accelerometer(RAW, optimizer=bc.Bsas(max_iter=5), seed=1).success",
     )
 
@@ -164,12 +162,6 @@ def test_calibrate_many_with_a_huge_max_iter(procedure: str) -> None:
 
 
 def test_monte_carlo_with_a_huge_max_iter() -> None:
-    try:
-        from beetlecal import experiments
-    except ImportError as exc:
-        pytest.skip(f"beetlecal.experiments is not importable ({exc})")
-    if not hasattr(experiments, "monte_carlo"):
-        pytest.skip("beetlecal.experiments.monte_carlo does not exist yet")
     interrupt(
         setup="from beetlecal import experiments",
         body=f"""
@@ -177,5 +169,6 @@ def test_monte_carlo_with_a_huge_max_iter() -> None:
             runs=64, progress=False,
             methods={{"endless": dict(procedure="staged", loss="l1", rounds=1, optimizer=bc.Bsas({ENDLESS}))}})
         """,
-        after="assert experiments.monte_carlo(runs=2, progress=False, methods={'quick': dict(optimizer=bc.Bsas(max_iter=5))}).runs == 2",
+        after="assert experiments.monte_carlo(runs=2, progress=False, "
+              "methods={'quick': dict(optimizer=bc.Bsas(max_iter=5))}).runs == 2",
     )

@@ -11,15 +11,14 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from beetlecal.logs import LogData, StaticIntervals, detect_static, load_log, moving_variance
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
-ROS = DATA / "ros-imu-sessions"
-IMUCAL = DATA / "imucal-six-faces" / "annotated_session.csv"
+from conftest import shared_data
 
-G = 9.81
+G = 9.81  # the local gravity of the simulated logs (m/s^2)
 SCALE = np.array([1.01, 0.99, 1.005])
 BIAS = np.array([0.1, -0.05, 0.2])
 
@@ -83,7 +82,7 @@ def simulate(
 def match_truth(iv: StaticIntervals, truth: np.ndarray, tol: int) -> None:
     """Every true hold is found as exactly one interval, its ends within ``tol`` samples."""
     assert len(iv) == len(truth), (len(iv), len(truth))
-    for (a, b), s, e in zip(truth, iv.start, iv.stop):
+    for (a, b), s, e in zip(truth, iv.start, iv.stop, strict=True):
         assert abs(s - a) <= tol and abs(e - b) <= tol, ((a, b), (s, e))
         # the centred window mostly shrinks a hold; it can creep a little into the slow
         # start/end of a smooth-step transition
@@ -307,7 +306,6 @@ def test_static_intervals_object(log20) -> None:
 
 
 def test_dataframe_columns_are_found(log20) -> None:
-    pd = pytest.importorskip("pandas")
     x, truth, _ = log20
     ref = detect_static(x, 100.0, threshold=0.03)
     layouts = [
@@ -323,7 +321,6 @@ def test_dataframe_columns_are_found(log20) -> None:
 
 
 def test_dataframe_with_too_few_numeric_columns() -> None:
-    pd = pytest.importorskip("pandas")
     df = pd.DataFrame({"part": ["a"] * 300, "u": 1.0, "v": 2.0})
     with pytest.raises(ValueError, match=r"samples: .*\['part', 'u', 'v'\].*2 numeric"):
         detect_static(df, 100.0)
@@ -382,13 +379,17 @@ def test_samples_validation() -> None:
     bad = x.copy()
     bad[[17, 30, 31], 1] = np.nan
     bad[200, 0] = np.inf
-    with pytest.raises(ValueError, match=r"samples: expected finite values, got 4 row\(s\) with NaN or inf \(first at index 17\)"):
+    with pytest.raises(ValueError,
+                       match=r"samples: expected finite values, got 4 row\(s\) with NaN or inf \(first at index 17\)"):
         detect_static(bad, 100.0)
-    with pytest.raises(ValueError, match=r"samples: expected at least one window of 100 samples \(window_s=1\.0 at 100\.0 Hz\), got 50"):
+    with pytest.raises(ValueError,
+                       match=r"samples: expected at least one window of 100 samples "
+                             r"\(window_s=1\.0 at 100\.0 Hz\), got 50"):
         detect_static(x[:50], 100.0)
     with pytest.raises(TypeError, match=r"samples: expected an \(n, 3\) array of numbers"):
         detect_static([["a", "b", "c"]] * 200, 100.0)
-    with pytest.raises(ValueError, match=r"samples: expected values of magnitude <= 1e\+150 .*got 1e\+200 at row 3, axis 2"):
+    with pytest.raises(ValueError,
+                       match=r"samples: expected values of magnitude <= 1e\+150 .*got 1e\+200 at row 3, axis 2"):
         detect_static(np.where(np.arange(500)[:, None] * [0, 0, 1] == 3, 1e200, x), 100.0)
 
 
@@ -465,7 +466,7 @@ def test_load_integer_time_units(tmp_path: Path, scale: float, name: str | None)
     stamps = np.round((1.7e9 + t) * scale).astype(np.int64) if scale > 1e3 else np.round(t * scale).astype(np.int64)
     p = tmp_path / "log.csv"
     lines = [] if name is None else [f"{name},ax,ay,az"]
-    lines += [f"{s},{a:.6f},{b:.6f},{c:.6f}" for s, (a, b, c) in zip(stamps, x)]
+    lines += [f"{s},{a:.6f},{b:.6f},{c:.6f}" for s, (a, b, c) in zip(stamps, x, strict=True)]
     p.write_text("\n".join(lines) + "\n")
     log = load_log(p)
     assert log.rate_hz == pytest.approx(100.0, rel=1e-6)
@@ -507,8 +508,10 @@ def test_load_rostopic_csv_with_counter(tmp_path: Path) -> None:
     """rostopic echo -p layout: %time in ns, a seq counter, dotted acceleration names."""
     t, x = _synthetic_block(n=300)
     p = tmp_path / "imu.csv"
-    head = "%time,field.header.seq,field.orientation.w,field.linear_acceleration.x,field.linear_acceleration.y,field.linear_acceleration.z"
-    rows = [f"{int(round((1.7e9 + tt) * 1e9))},{i},1.0,{a:.6f},{b:.6f},{c:.6f}" for i, (tt, (a, b, c)) in enumerate(zip(t, x))]
+    head = ("%time,field.header.seq,field.orientation.w,"
+            "field.linear_acceleration.x,field.linear_acceleration.y,field.linear_acceleration.z")
+    rows = [f"{int(round((1.7e9 + tt) * 1e9))},{i},1.0,{a:.6f},{b:.6f},{c:.6f}"
+            for i, (tt, (a, b, c)) in enumerate(zip(t, x, strict=True))]
     p.write_text(head + "\n" + "\n".join(rows) + "\n")
     log = load_log(p)
     assert log.columns == ("field.linear_acceleration.x", "field.linear_acceleration.y", "field.linear_acceleration.z")
@@ -526,7 +529,8 @@ def test_load_labelled_csv_like_imucal(tmp_path: Path) -> None:
     p = tmp_path / "annotated.csv"
     parts = np.array(["x_p"] * 200 + ["x_a"] * 200)
     lines = ["part,samples,acc_x,acc_y,acc_z,gyr_x,gyr_y,gyr_z"]
-    lines += [f"{pt},{i + 1028},{a:.1f},{b:.1f},{c:.1f},1.0,0.0,-5.0" for i, (pt, (a, b, c)) in enumerate(zip(parts, x * 200))]
+    lines += [f"{pt},{i + 1028},{a:.1f},{b:.1f},{c:.1f},1.0,0.0,-5.0"
+              for i, (pt, (a, b, c)) in enumerate(zip(parts, x * 200, strict=True))]
     p.write_text("\n".join(lines) + "\n")
     with pytest.raises(ValueError, match=r"rate_hz: .* has no time column .*'part', 'samples'"):
         load_log(p)
@@ -556,7 +560,8 @@ def test_load_errors(tmp_path: Path) -> None:
     lines = ["t,ax,ay,az"] + [f"{a},{b},{c},{d}" for a, b, c, d in np.column_stack([t, x])]
     lines[6] = f"{t[5]},{x[5, 0]},,{x[5, 2]}"
     p.write_text("\n".join(lines) + "\n")
-    with pytest.raises(ValueError, match=r"1 row\(s\) of the acceleration columns .* not finite \(first at data row 5\)"):
+    with pytest.raises(ValueError,
+                       match=r"1 row\(s\) of the acceleration columns .* not finite \(first at data row 5\)"):
         load_log(p)
     e = tmp_path / "empty.txt"
     e.write_text("# nothing\n\n")
@@ -581,34 +586,28 @@ ROS_EXPECTED = {"data2": 39, "data3": 27, "data4": 23}
 
 @pytest.mark.parametrize("session", sorted(ROS_EXPECTED))
 def test_ros_sessions(session: str) -> None:
-    path = ROS / session / "acc_data.txt"
-    if not path.is_file():
-        pytest.skip(f"real data not present: {path} (it lives in ../shared/data beside the repository)")
-    log = load_log(path)
+    log = load_log(shared_data("ros-imu-sessions", session, "acc_data.txt"))
     assert log.rate_hz == pytest.approx(100.0, rel=0.01)
     assert log.time is not None and log.samples.shape[1] == 3
     iv = detect_static(log)
-    print(f"{session}: {len(iv)} intervals, {iv.orientations} orientations, threshold {iv.threshold:.4g}: {iv.threshold_source}")
     want = ROS_EXPECTED[session]
-    assert 0.7 * want <= iv.orientations <= 1.3 * want
+    assert 0.7 * want <= iv.orientations <= 1.3 * want, iv
     # the sensor is in m/s^2: the interval means have about the magnitude of g
     np.testing.assert_allclose(np.linalg.norm(iv.means, axis=1), 9.81, rtol=0.02)
 
 
 def test_imucal_six_faces() -> None:
-    if not IMUCAL.is_file():
-        pytest.skip(f"real data not present: {IMUCAL} (it lives in ../shared/data beside the repository)")
+    path = shared_data("imucal-six-faces", "annotated_session.csv")
     with pytest.raises(ValueError, match="rate must be given"):
-        load_log(IMUCAL)
-    log = load_log(IMUCAL, rate_hz=204.8)
+        load_log(path)
+    log = load_log(path, rate_hz=204.8)
     assert log.columns == ("acc_x", "acc_y", "acc_z") and log.labels is not None
     iv = detect_static(log)
-    print(f"imucal: {len(iv)} intervals, {iv.orientations} orientations, threshold {iv.threshold:.4g}: {iv.threshold_source}")
-    assert iv.orientations >= 6
+    assert iv.orientations >= 6, iv
     # every static face has an interval lying (mostly) inside it
     faces = ["x_p", "x_a", "y_p", "y_a", "z_p", "z_a"]
     found = set()
-    for s, e in zip(iv.start, iv.stop):
+    for s, e in zip(iv.start, iv.stop, strict=True):
         lab, cnt = np.unique(log.labels[s:e], return_counts=True)
         major = lab[np.argmax(cnt)]
         if major in faces and cnt.max() >= 0.8 * (e - s):

@@ -13,8 +13,9 @@ import pytest
 import beetlecal as bc
 from beetlecal import reference as ref
 
-G = bc.STANDARD_GRAVITY
-PAPER = bc.PAPER_TRUE_PARAMS.to_array()
+from conftest import THETA as PAPER
+from conftest import G
+
 # (row, column) of S_axz, S_axy, S_ayz, S_ayx, S_azy, S_azx in Ta (Eq. 9).
 S_CELLS = ((0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1))
 
@@ -547,7 +548,8 @@ def test_zero_scale_is_rejected_by_the_model(j: int) -> None:
     raw = ref.forward(PAPER, G * bc.positions(45))
     for call in (lambda: bc.AccelParams.from_array(theta).inverse(raw),
                  lambda: bc.AccelParams.from_array(theta).forward(raw),
-                 lambda: bc.residuals(theta, raw, G), lambda: bc.cost(theta, raw, G), lambda: bc.jacobian(theta, raw, G),
+                 lambda: bc.residuals(theta, raw, G), lambda: bc.cost(theta, raw, G),
+                 lambda: bc.jacobian(theta, raw, G),
                  lambda: bc.simulate_static(theta, bc.positions(45), seed=1)):
         with pytest.raises(ValueError, match=name):
             call()

@@ -12,17 +12,8 @@ import beetlecal as bc
 import beetlecal.paper.navigation as nav
 from beetlecal.paper.navigation import static_navigation
 
+from conftest import THETA as TRUTH  # Table 1
 
-# Paper Table 1 "true" parameters (K, b0, S, K2).
-TRUTH = np.array(
-    [
-        -734.949141, -738.738914, -714.409875,
-        0.00654668, -0.04285332, 0.01471738,
-        0.00050230, 0.00068317, -0.00048500,
-        -0.00035363, 0.00023193, -0.00003365,
-        0.003654, 0.000644, -0.002654,
-    ]
-)
 LAT = 45.75
 R = nav.EARTH_RADIUS_M
 G = nav.normal_gravity(LAT)
@@ -320,41 +311,21 @@ def test_parameter_validation_messages():
 # ------------------------------------------------------------ paper scenario
 
 
-def test_paper_scenario_report(capsys):
+def test_paper_scenario() -> None:
     """Table 6 scenario: Cramer-Rao-sized calibration errors, with and without gyro drift.
 
-    Paper (Table 6, proposed method): max 3.0273 nmi, mean 1.7583 nmi in 5 h.
-    Run with ``pytest -s`` to see the figures.
+    Paper (Table 6, proposed method): max 3.0273 nmi, mean 1.7583 nmi in 5 h. The figures of
+    every attitude and alignment: python benchmarks/accuracy.py
     """
     est = TRUTH.copy()
     est[0:3] += 3e-3  # K
     est[3:6] += 1.1e-4  # b0
     est[12:15] += 1e-3  # K2
-    gyro = np.full(3, 0.01 * DEG_PER_H)
-    lines = ["", "static navigation, 5 h at 45.75 deg (paper Table 6: max 3.03, mean 1.76 nmi)"]
-    rows = {}
-    for att in [(0.0, 0.0, 0.0), (30.0, 20.0, 45.0)]:
-        for aligned in (False, "gyrocompass"):
-            for label, gb in (("calibration only", None), ("+ gyro 0.01 deg/h", gyro)):
-                r = static_navigation(TRUTH, est, attitude=att, aligned=aligned, gyro_bias=gb)
-                rows[(att, aligned, label)] = r
-                lines.append(
-                    f"  attitude={att!s:18} aligned={aligned!s:11} {label:18}: "
-                    f"max {r.max_error_nmi:7.4f} nmi  mean {r.mean_error_nmi:7.4f} nmi"
-                )
-    g_only = static_navigation(TRUTH, TRUTH, gyro_bias=gyro)
-    lines.append(
-        f"  gyro 0.01 deg/h only (level, unaligned): max {g_only.max_error_nmi:.4f} nmi, "
-        f"mean {g_only.mean_error_nmi:.4f} nmi"
-    )
-    with capsys.disabled():
-        print("\n".join(lines))
-
-    cal = rows[((0.0, 0.0, 0.0), False, "calibration only")]
-    gyr = rows[((0.0, 0.0, 0.0), False, "+ gyro 0.01 deg/h")]
-    # Calibration errors of Cramer-Rao size give ~0.1 nmi (0.109 when this was written, printed
-    # above): far below Table 6. The windows are a factor ~5 about those values, and put the
-    # gyro case within a factor ~3 of Table 6's max 3.03 and mean 1.76 nmi (4.79, 2.33 here).
+    cal = static_navigation(TRUTH, est)
+    gyr = static_navigation(TRUTH, est, gyro_bias=np.full(3, 0.01 * DEG_PER_H))
+    # Calibration errors of Cramer-Rao size give ~0.1 nmi (0.109 when this was written, printed by
+    # benchmarks/accuracy.py): far below Table 6. The windows are a factor ~5 about those values, and
+    # put the gyro case within a factor ~3 of Table 6's max 3.03 and mean 1.76 nmi (4.79, 2.33 here).
     assert 0.02 < cal.max_error_nmi < 0.5
     # Gyro drift of the paper's class gives errors of the Table 6 order.
     assert 1.0 < gyr.max_error_nmi < 10.0

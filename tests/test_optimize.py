@@ -9,13 +9,13 @@ so that they test the algorithm, not one lucky draw.
 from __future__ import annotations
 
 import copy
+import itertools
 import pickle
 
 import numpy as np
 import pytest
 
 import beetlecal as bc
-
 
 # --------------------------------------------------------------------------- test functions
 
@@ -640,7 +640,7 @@ def test_bsas_every_beetle_starts_from_the_best_position():
     x0 = np.array([2.5, -1.0, 0.5])
     r, its, seen = _bsas_record(v_rastrigin, x0, seed=3, beetles=5, max_iter=80)
     prev = x0
-    for (ant, _, _, _), p in zip(its, seen):
+    for (ant, _, _, _), p in zip(its, seen, strict=True):
         np.testing.assert_allclose((ant[0::2] + ant[1::2]) / 2, np.tile(prev, (5, 1)), rtol=0, atol=1e-12)
         prev = p.x
 
@@ -650,7 +650,7 @@ def test_bsas_p_pos_1_takes_the_best_improving_beetle():
     r, its, seen = _bsas_record(v_rastrigin, x0, seed=1, beetles=8, p_pos=1.0, max_iter=100)
     h = r.history
     successes = 0
-    for k, ((_, _, pos, vals), p) in enumerate(zip(its, seen), start=1):
+    for k, ((_, _, pos, vals), p) in enumerate(zip(its, seen, strict=True), start=1):
         if np.any(vals < h[k - 1]):
             successes += 1
             i = int(np.argmin(vals))
@@ -666,7 +666,7 @@ def test_bsas_p_pos_0_takes_a_random_improving_beetle():
     r, its, seen = _bsas_record(v_sphere, x0, seed=1, beetles=8, p_pos=0.0, max_iter=100)
     h = r.history
     took_min = took_other = 0
-    for k, ((_, _, pos, vals), p) in enumerate(zip(its, seen), start=1):
+    for k, ((_, _, pos, vals), p) in enumerate(zip(its, seen, strict=True), start=1):
         improving = np.flatnonzero(vals < h[k - 1])
         if improving.size == 0:
             assert h[k] == h[k - 1]
@@ -685,7 +685,7 @@ def test_bsas_p_pos_0_takes_a_random_improving_beetle():
 def _shrunk(seen, initial):
     """True at each iteration whose step is smaller than the one before."""
     steps = [initial] + [p.step for p in seen]
-    return [b < a for a, b in zip(steps, steps[1:])]
+    return [b < a for a, b in itertools.pairwise(steps)]
 
 
 def _expected_lengths(n, shrinks, s, c, s0):

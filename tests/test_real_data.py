@@ -8,10 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from beetlecal.logs import load_log
 from beetlecal.calibrate import calibrate_from_log
+from beetlecal.logs import load_log
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+from conftest import DATA
+
 ROS = DATA / "ros-imu-sessions"
 IMUCAL = DATA / "imucal-six-faces"
 SESSIONS = ("data2", "data3", "data4")
@@ -47,8 +48,7 @@ def test_own_session_no_worse_than_imu_tk(ros, session):
     means = cal.intervals.means
     ours = rms_norm_error(cal.apply(means), G_ROS)
     theirs = rms_norm_error(imu_tk_apply(ROS / session / "test_imu_acc.calib", means), G_ROS)
-    print(f"{session}: residual RMS ours {ours:.5f} m/s^2, imu_tk {theirs:.5f} m/s^2")
-    assert ours <= theirs
+    assert ours <= theirs, f"{session}: residual RMS ours {ours:.5f} m/s^2, imu_tk {theirs:.5f} m/s^2"
 
 
 @pytest.mark.parametrize(("fitted", "tested"), list(itertools.permutations(SESSIONS, 2)))
@@ -56,8 +56,7 @@ def test_cross_session_no_worse_than_imu_tk(ros, fitted, tested):
     means = ros[tested].intervals.means
     ours = rms_norm_error(ros[fitted].apply(means), G_ROS)
     theirs = rms_norm_error(imu_tk_apply(ROS / fitted / "test_imu_acc.calib", means), G_ROS)
-    print(f"fitted on {fitted}, tested on {tested}: ours {ours:.5f}, imu_tk {theirs:.5f} m/s^2")
-    assert ours <= theirs
+    assert ours <= theirs, f"fitted on {fitted}, tested on {tested}: ours {ours:.5f}, imu_tk {theirs:.5f} m/s^2"
 
 
 @pytest.fixture(scope="module")
@@ -70,9 +69,8 @@ def test_six_faces_scale_matches_ferraris(six_faces):
     reference = json.loads((IMUCAL / "ferraris_reference.json").read_text())
     k_ref = np.diag(np.array(reference["K_a"]))
     relative = np.abs(np.abs(six_faces.x[:3]) - k_ref) / k_ref
-    print(f"scale factors {six_faces.x[:3]}, imucal {k_ref}, relative difference {relative}")
     assert six_faces.intervals.orientations >= 6
-    assert np.all(relative < 5e-3)
+    assert np.all(relative < 5e-3), f"scale factors {six_faces.x[:3]}, imucal {k_ref}, relative difference {relative}"
 
 
 def test_six_faces_norms_are_g(six_faces):

@@ -6,10 +6,8 @@ These need neither the Rust core nor the rest of the package: if
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
-
 
 from beetlecal.testing import reference as ref
 
@@ -196,7 +194,7 @@ def _assert_jacobians_agree(theta: np.ndarray, n: np.ndarray, g: float) -> None:
     scale = np.abs(ja).max(axis=0)
     assert np.all(scale > 0)
     rel = np.abs(ja - jf).max(axis=0) / scale
-    assert rel.max() < 1e-7, dict(zip(ref.NAMES, rel))
+    assert rel.max() < 1e-7, dict(zip(ref.NAMES, rel, strict=True))
 
 
 def test_jacobian_paper_parameters() -> None:
@@ -326,12 +324,6 @@ def test_crlb_paper_sensor() -> None:
     out = ref.crlb(PAPER, ref.positions(45.0), g=G, noise=10e-6)
     std = out["std_theta"]
     k, b, k2, sym = std[0:3], std[3:6], std[12:15], out["std_sym"]
-    print("\nCRLB, paper sensor, 24 positions, noise 10 ug per axis")
-    print("  std K   :", k)
-    print("  std b0  :", b)
-    print("  std sums:", sym)
-    print("  std K2  :", k2)
-    print("  std inv :", dict(zip(ref.INVARIANT_NAMES, out["std_invariants"])))
     for values, expected in ((k, 3e-3), (b, 1.1e-4), (sym, 1e-5), (k2, 1e-3)):
         assert np.all(values > expected / 1.5) and np.all(values < expected * 1.5), (values, expected)
     assert out["cov_theta"].shape == (15, 15)
@@ -419,13 +411,14 @@ def test_fit_noisy_within_crlb(seed: int) -> None:
     fit = ref.fit_least_squares(raw, G)
     assert fit["status"] > 0
     z = (fit["invariants"] - ref.invariants(PAPER)) / std
-    assert np.all(np.abs(z) < 5.0), dict(zip(ref.INVARIANT_NAMES, z))
+    assert np.all(np.abs(z) < 5.0), dict(zip(ref.INVARIANT_NAMES, z, strict=True))
     assert fit["cost_l2"] == pytest.approx(np.sum(fit["residuals"] ** 2))
     assert fit["cost_l1"] == pytest.approx(ref.cost(fit["x"], raw, G, "l1"))
     l1 = ref.fit_least_squares(raw, G, loss="l1")
     assert l1["cost_l1"] <= fit["cost_l1"] * (1 + 1e-12)
     z1 = (l1["invariants"] - ref.invariants(PAPER)) / std
-    assert np.all(np.abs(z1) < 6.0), dict(zip(ref.INVARIANT_NAMES, z1))  # L1 is less efficient (std ~1.1-1.5 CRLB)
+    # L1 is less efficient (std ~1.1-1.5 CRLB)
+    assert np.all(np.abs(z1) < 6.0), dict(zip(ref.INVARIANT_NAMES, z1, strict=True))
 
 
 def test_fit_triangular_zeroes_held_members() -> None:

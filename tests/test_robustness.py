@@ -22,24 +22,23 @@ import sys
 import tempfile
 import traceback
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Optional
+from typing import Any
 
 import numpy as np
+import pandas as pd
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 
 import beetlecal as bc
 
-try:
-    import pandas as pd
-except ImportError:  # pragma: no cover - pandas is a test dependency
-    pd = None
+from conftest import D24 as D
+from conftest import THETA, G, P
 
-G = bc.STANDARD_GRAVITY
-P = bc.PAPER_TRUE_PARAMS
-THETA = P.to_array()
-D = bc.positions(45.0)
 N = bc.simulate_static(P, D, seed=1)  # the paper's 24 positions with 10 micro-g noise
 BATCH = np.stack([N, bc.simulate_static(P, D, seed=2)])
 # Degenerate designs, with the paper's noise (noise-free, the rank test sees them trivially):
@@ -81,7 +80,7 @@ def many(batch: Any, **kwargs: Any) -> list:
     return bc.calibrate_many(batch, **kwargs)
 
 
-def mini(fun: Any = sphere, x0: Any = (1.0, 2.0), opt: Optional[Any] = None, **kwargs: Any) -> bc.OptimizeResult:
+def mini(fun: Any = sphere, x0: Any = (1.0, 2.0), opt: Any | None = None, **kwargs: Any) -> bc.OptimizeResult:
     return (opt if opt is not None else bc.Bsas(max_iter=5, seed=1)).minimize(fun, x0, **kwargs)
 
 
@@ -115,14 +114,8 @@ def log_file(name: str, text: str = _GOOD_LOG_TEXT) -> str:
     return str(path)
 
 
-def need_pandas() -> Any:
-    if pd is None:
-        pytest.skip("pandas is not installed")
-    return pd
-
-
 def frame(data: np.ndarray, columns: list[str]) -> Any:
-    return need_pandas().DataFrame(data, columns=columns)
+    return pd.DataFrame(data, columns=columns)
 
 
 _ISOLATED = """
@@ -620,7 +613,7 @@ LAYOUTS: dict[str, Callable[[np.ndarray], tuple[Any, np.ndarray]]] = {
     "negative-strides": lambda x: (_reversed(x), x),
     "read-only": lambda x: (_readonly(x), x),
     "list": lambda x: (x.tolist(), x),
-    "dataframe": lambda x: (need_pandas().DataFrame(x), x),
+    "dataframe": lambda x: (pd.DataFrame(x), x),
 }
 
 
@@ -665,7 +658,7 @@ def _outcome(call: Callable[[], Any]) -> tuple:
 def _same(a: Any, b: Any) -> bool:
     """Exact equality through tuples, lists and arrays (NaN equal to NaN)."""
     if isinstance(a, (tuple, list)) and isinstance(b, (tuple, list)):
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
     if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
         a, b = np.asarray(a), np.asarray(b)
         return a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b, equal_nan=a.dtype.kind == "f")
@@ -689,7 +682,7 @@ def test_every_layout_and_dtype_gives_the_float64_result(target: str, layout: st
     assert got[0] == "value", f"{layout} input refused: {got[1].__name__}: {got[2]}"
     assert _same(got[1], expected[1]), f"{layout} input gave a different result from float64 C-order"
     # The caller's array is never modified.
-    if pd is not None and isinstance(given, pd.DataFrame):
+    if isinstance(given, pd.DataFrame):
         assert given.equals(before)
     elif isinstance(given, np.ndarray):
         assert given.dtype == before.dtype and np.array_equal(given, before)
@@ -850,10 +843,6 @@ def test_observability_of_the_papers_design_is_the_rotation_only() -> None:
 # ------------------------------------------------------------------------------------------
 # Property tests (hypothesis)
 # ------------------------------------------------------------------------------------------
-
-from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
-from hypothesis.extra import numpy as hnp  # noqa: E402
-
 
 def quick(examples: int) -> Any:
     """Quick, repeatable property runs (derandomized, no example database)."""
@@ -1124,12 +1113,12 @@ def test_results_are_bit_identical_for_a_seed(seed: int, procedure: str, loss: s
     seeds = [seed, (seed * 7 + 1) % 2**64, 12345]
     one = bc.calibrate_many(batch, seeds=seeds, workers=1, **kwargs)
     two = bc.calibrate_many(batch, seeds=seeds, workers=2, **kwargs)
-    alone = [cal(raw, seed=s, **kwargs) for raw, s in zip(batch, seeds)]
+    alone = [cal(raw, seed=s, **kwargs) for raw, s in zip(batch, seeds, strict=True)]
     assert _same_calibration(one[0], first)
-    for a, b, c in zip(one, two, alone):
+    for a, b, c in zip(one, two, alone, strict=True):
         assert _same_calibration(a, b) and _same_calibration(a, c)
     by_seed = [bc.calibrate_many(batch, seed=seed, workers=w, **kwargs) for w in (1, 2)]
-    assert all(_same_calibration(a, b) for a, b in zip(*by_seed))
+    assert all(_same_calibration(a, b) for a, b in zip(*by_seed, strict=True))
 
 
 @quick(30)

@@ -32,9 +32,10 @@ import subprocess
 import sys
 import textwrap
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Optional
+from typing import Any
 
 import numpy as np
 
@@ -71,7 +72,7 @@ class Row:
     peer: str
     ratio: str
     target: str
-    met: Optional[bool] = None
+    met: bool | None = None
 
 
 ROWS: list[Row] = []
@@ -79,7 +80,7 @@ NOTES: list[str] = []
 
 
 def row(what: str, ours: str, peer: str = "", ratio: str = "", target: str = "",
-        met: Optional[bool] = None) -> None:
+        met: bool | None = None) -> None:
     ROWS.append(Row(what, ours, peer, ratio, target, met))
     print(f"  {what}: ours {ours}  peer {peer}  ratio {ratio}  target {target}", flush=True)
 
@@ -109,7 +110,7 @@ def interleaved(fns: list[Callable[[], Any]], repeats: int) -> list[tuple[float,
             start = time.perf_counter()
             outs[i] = fn()
             best[i] = min(best[i], time.perf_counter() - start)
-    return list(zip(best, outs))
+    return list(zip(best, outs, strict=True))
 
 
 def fmt_time(seconds: float) -> str:
@@ -376,7 +377,7 @@ def bench_many(quick: bool) -> None:
     batch = raw[None, :, :] + rng.normal(0.0, 0.05, size=(b,) + raw.shape)
     seeds = list(range(100, 100 + b))
 
-    def run(workers: Optional[int]) -> Callable[[], Any]:
+    def run(workers: int | None) -> Callable[[], Any]:
         return lambda: bc.calibrate_many(batch, seeds=seeds, workers=workers)
 
     run(2)()  # warm-up
@@ -386,7 +387,7 @@ def bench_many(quick: bool) -> None:
     start_wall, start_cpu = time.perf_counter(), time.process_time()
     run(2)()
     busy = (time.process_time() - start_cpu) / (time.perf_counter() - start_wall)
-    same = all(np.array_equal(a.x, c.x) and np.array_equal(a.x, d.x) for a, c, d in zip(r1, r2, rd))
+    same = all(np.array_equal(a.x, c.x) and np.array_equal(a.x, d.x) for a, c, d in zip(r1, r2, rd, strict=True))
     alone = bc.calibrate_accelerometer(batch[0], seed=seeds[0])
     same = same and np.array_equal(alone.x, r1[0].x)
     speedup = t1 / t2
@@ -410,7 +411,7 @@ def bench_many(quick: bool) -> None:
         out = json.loads(done.stdout.strip().splitlines()[-1])
         rss.append(max(out["rss_kib"], 1))
         py_peak.append(out["py_peak"])
-    per_set = [p / s / 1024 for p, s in zip(py_peak, sizes)]
+    per_set = [p / s / 1024 for p, s in zip(py_peak, sizes, strict=True)]
     s_py = slope(sizes, py_peak)
     row(f"calibrate_many memory, Python side (tracemalloc peak), b={sizes}",
         " / ".join(f"{p / 2**20:.2f}" for p in py_peak) + " MiB", f"{np.mean(per_set):.1f} KiB per data set",
@@ -438,13 +439,13 @@ def bench_growth(quick: bool) -> None:
     print("cost growth", flush=True)
     repeats = 2 if quick else 3
     datasets = [paper_data(seed=13, n_repeat=r) for r in ([1, 4, 16] if quick else [1, 10, 100])]
-    times = [best_of(lambda: bc.calibrate_accelerometer(raw, seed=2), repeats)[0] for raw in datasets]
+    times = [best_of(lambda raw=raw: bc.calibrate_accelerometer(raw, seed=2), repeats)[0] for raw in datasets]
     sizes = [raw.shape[0] for raw in datasets]
     growth_row(f"default calibration time vs positions n={sizes}", "position", sizes, times)
     raw = paper_data(seed=13)
     iters = [25, 50, 100] if quick else [100, 200, 400, 800]
     optimizers = [bc.Bsas(**{**bc.PAPER_BSAS_SETTINGS, "max_iter": k}) for k in iters]
-    times = [best_of(lambda: bc.calibrate_accelerometer(raw, optimizer=o, polish=False, seed=2), repeats)[0]
+    times = [best_of(lambda o=o: bc.calibrate_accelerometer(raw, optimizer=o, polish=False, seed=2), repeats)[0]
              for o in optimizers]
     growth_row(f"joint BSAS search time vs max_iter={iters} (no polish)", "iteration", iters, times)
 
@@ -479,15 +480,15 @@ def print_table() -> None:
     cells = [(r.what, r.ours, r.peer, r.ratio, r.target,
               "" if r.met is None else ("yes" if r.met else "NO")) for r in ROWS]
     widths = [max(len(h), *(len(c[i]) for c in cells)) for i, h in enumerate(headers)]
-    line = " | ".join(h.ljust(w) for h, w in zip(headers, widths))
+    line = " | ".join(h.ljust(w) for h, w in zip(headers, widths, strict=True))
     print()
     print(line)
     print("-+-".join("-" * w for w in widths))
     for c in cells:
-        print(" | ".join(v.ljust(w) for v, w in zip(c, widths)))
+        print(" | ".join(v.ljust(w) for v, w in zip(c, widths, strict=True)))
 
 
-def main(argv: Optional[list[str]] = None) -> int:
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="a small version (a few seconds), for CI")
     native = parser.add_mutually_exclusive_group()

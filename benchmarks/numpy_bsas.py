@@ -12,7 +12,8 @@ time, the evaluations and the cost next to beetlecal's.
 from __future__ import annotations
 
 import time
-from typing import Any, Callable, Optional
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -104,7 +105,7 @@ STAGES = [
 ]
 
 
-def calibrate_staged(raw: np.ndarray, preset: np.ndarray, *, g: float = G, seed: Optional[int] = None,
+def calibrate_staged(raw: np.ndarray, preset: np.ndarray, *, g: float = G, seed: int | None = None,
                      **settings: float) -> tuple[np.ndarray, float, int]:
     """One round of the staged procedure from ``preset``: each class of parameters searched by
     BSAS in turn, the others held. Returns (theta, L1 cost, evaluations)."""

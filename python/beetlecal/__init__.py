@@ -2,12 +2,20 @@
 magnitude of gravity, with the Beetle Antennae Search (BAS) and Beetle Swarm Antenna Search (BSAS)
 optimizers, after Sensors 2020, 20, 947. The numerical core is Rust (``beetlecal._core``)."""
 
-from importlib.metadata import PackageNotFoundError as _PackageNotFoundError, version as _version
+from importlib.metadata import PackageNotFoundError as _PackageNotFoundError
+from importlib.metadata import version as _version
 
 from .calibrate import AccelCalibration, calibrate_accelerometer, calibrate_from_log, calibrate_many
 from .logs import LogData, StaticIntervals, detect_static, load_log
 from .model import (
-    STANDARD_GRAVITY, Observability, cost, jacobian, observability, positions, residuals, simulate_static,
+    STANDARD_GRAVITY,
+    Observability,
+    cost,
+    jacobian,
+    observability,
+    positions,
+    residuals,
+    simulate_static,
 )
 from .optimize import Bas, Bsas, OptimizeResult
 from .paper.navigation import NavigationResult, static_navigation

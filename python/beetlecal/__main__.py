@@ -5,14 +5,24 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from typing import Optional, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
-from . import (PAPER_TRUE_PARAMS, AccelCalibration, AccelParams, Bsas, calibrate_accelerometer, observability,
-               STANDARD_GRAVITY, positions, simulate_static)
-from .params import INVARIANT_NAMES
+from . import (
+    PAPER_TRUE_PARAMS,
+    STANDARD_GRAVITY,
+    AccelCalibration,
+    AccelParams,
+    Bsas,
+    calibrate_accelerometer,
+    observability,
+    positions,
+    simulate_static,
+)
 from .paper.experiments import aged_preset
+from .params import INVARIANT_NAMES
 
 
 def _demo(args: argparse.Namespace) -> None:
@@ -24,9 +34,10 @@ def _demo(args: argparse.Namespace) -> None:
     print(f"beetlecal demo: the paper's sensor (Table 1), 24 positions (Sec. 3.3), noise {args.noise:g} g per axis, "
           f"seed {args.seed}")
     print("preset: the truth drifted as an aged manufacturer's table (beetlecal.experiments.aged_preset)\n")
-    runs = {
+    runs: dict[str, dict[str, Any]] = {
         "default (joint BSAS + least squares, L2)": dict(),
-        "paper protocol (staged BSAS, L1, Table 2)": dict(procedure="staged", loss="l1", optimizer=Bsas(), polish=False),
+        "paper protocol (staged BSAS, L1, Table 2)":
+            dict(procedure="staged", loss="l1", optimizer=Bsas(), polish=False),
     }
     fits = {}
     for label, kwargs in runs.items():
@@ -50,8 +61,8 @@ def _demo(args: argparse.Namespace) -> None:
 
 
 def _calibrate(args: argparse.Namespace) -> None:
-    from .logs import load_log
     from .calibrate import calibrate_from_log
+    from .logs import load_log
 
     log = load_log(args.log, rate_hz=args.rate)
     cal = calibrate_from_log(log, log.rate_hz, g=args.g, model=args.model, seed=args.seed)
@@ -85,7 +96,8 @@ def _apply(args: argparse.Namespace) -> None:
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m beetlecal", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="calibrate the paper's simulated sensor with the default and the paper's protocol")
+    demo = sub.add_parser("demo",
+                          help="calibrate the paper's simulated sensor with the default and the paper's protocol")
     demo.add_argument("--seed", type=int, default=1)
     demo.add_argument("--noise", type=float, default=10e-6, help="white noise per axis, units of g (default 1e-5)")
     demo.set_defaults(run=_demo)
@@ -106,7 +118,7 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         args.run(args)

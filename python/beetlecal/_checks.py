@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import math
 import secrets
-from typing import Any, Optional
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -51,7 +51,7 @@ def _integer(value: Any, name: str, least: int, expected: str) -> int:
     return int(value)
 
 
-def _seed(seed: Optional[int]) -> int:
+def _seed(seed: int | None) -> int:
     if seed is None:
         return secrets.randbits(64)
     if isinstance(seed, (bool, float)) or not isinstance(seed, (int, np.integer)):
@@ -68,7 +68,7 @@ def _g(g: float) -> float:
     return g
 
 
-def _float_vector(value: ArrayLike, name: str, size: Optional[int] = None) -> NDArray[np.float64]:
+def _float_vector(value: ArrayLike, name: str, size: int | None = None) -> NDArray[np.float64]:
     try:
         array = np.array(value, dtype=np.float64)  # a copy: the caller's array is never touched
     except (TypeError, ValueError) as exc:

@@ -1,7 +1,8 @@
 """The native core of beetlecal (Rust, via PyO3). Private: use the functions and classes of
 ``beetlecal`` itself, which validate, document and wrap these."""
 
-from typing import Any, Callable, Optional, Union
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -56,12 +57,12 @@ def minimize(
     settings: dict[str, Any],
     fun: Callable[..., Any],
     x0: list[float],
-    lower: Optional[list[float]],
-    upper: Optional[list[float]],
-    scale: Optional[list[float]],
+    lower: list[float] | None,
+    upper: list[float] | None,
+    scale: list[float] | None,
     vectorized: bool,
-    callback: Optional[Callable[[dict[str, Any]], Any]],
-    target: Optional[float],
+    callback: Callable[[dict[str, Any]], Any] | None,
+    target: float | None,
     seed: int,
 ) -> dict[str, Any]:
     """Runs BAS or BSAS on a Python objective; returns x, fun, nit, nfev, success, status, message, history."""
@@ -71,7 +72,7 @@ def calibrate(
     args: dict[str, Any],
     settings: dict[str, Any],
     seed: int,
-    callback: Optional[Callable[[dict[str, Any]], Any]],
+    callback: Callable[[dict[str, Any]], Any] | None,
 ) -> dict[str, Any]:
     """One calibration (GIL released unless a callback is given)."""
 
@@ -80,8 +81,8 @@ def calibrate_many(
     args: dict[str, Any],
     settings: dict[str, Any],
     seeds: list[int],
-    workers: Optional[int],
+    workers: int | None,
     keep_going: bool,
-) -> list[Union[dict[str, Any], ValueError]]:
+) -> list[dict[str, Any] | ValueError]:
     """Calibrations of a (b, n, 3) batch in parallel (rayon), the GIL released; with
     ``keep_going`` a data set that fails gives its ValueError in the list instead of raising."""

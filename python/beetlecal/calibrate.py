@@ -6,21 +6,22 @@ import inspect
 import json
 import time
 import warnings
-from typing import Any, Callable, Literal, Optional, Sequence, Union, cast
+from collections.abc import Callable, Sequence
+from typing import Any, Literal, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
+from ._checks import _as_rows, _brief, _g, _integer, _num, _real, _seed
+from .logs import LogData, StaticIntervals, detect_static
 from .model import STANDARD_GRAVITY, _sym_std, _theta
 from .optimize import Bas, Bsas, OptimizeResult, _wrap_callback
-from .logs import LogData, StaticIntervals, detect_static
 from .params import INVARIANT_NAMES, SYMMETRIC_NAMES, AccelParams, _invariant_jacobian, invariants_of
-from ._checks import _as_rows, _brief, _g, _integer, _num, _real, _seed
 
 __all__ = ["calibrate_accelerometer", "calibrate_many", "calibrate_from_log", "AccelCalibration", "MODELS"]
 
-Optimizer = Union[Bas, Bsas]
+Optimizer = Bas | Bsas
 _GAUGES = ("preset", "triangular", "free")
 _FORMAT = "beetlecal.AccelCalibration/1"
 #: Iterations of the default optimizer of ``procedure="joint"`` (Table 2's BSAS otherwise).
@@ -82,8 +83,9 @@ class AccelCalibration:
     message: str
     elapsed: float
     g: float
-    model: Optional[int]
+    model: int | None
     free_coordinates: int
+    intervals: StaticIntervals  # set only by calibrate_from_log (not serialised)
 
     def __init__(self, **fields: Any) -> None:
         self.__dict__.update(fields)
@@ -108,10 +110,11 @@ class AccelCalibration:
         return {
             "format": _FORMAT,
             "parameter_names": list(AccelParams.NAMES),
-            "units": dict(zip(AccelParams.NAMES, AccelParams.UNITS)),
+            "units": dict(zip(AccelParams.NAMES, AccelParams.UNITS, strict=True)),
             "params": self.params.to_dict(),
             "preset": self.preset.to_dict(),
-            "std": {n: (None if not np.isfinite(s) else float(s)) for n, s in zip(AccelParams.NAMES, self.std)},
+            "std": {n: (None if not np.isfinite(s) else float(s))
+                    for n, s in zip(AccelParams.NAMES, self.std, strict=True)},
             "covariance": [[None if not np.isfinite(c) else float(c) for c in row] for row in self.covariance],
             "std_symmetric": plain(self.std_symmetric),
             "invariant_names": list(INVARIANT_NAMES),
@@ -119,7 +122,7 @@ class AccelCalibration:
             "std_invariants": plain(self.std_invariants),
             "model": self.model,
             "free_coordinates": self.free_coordinates,
-            "free": [n for n, f in zip(AccelParams.NAMES, self.free) if f],
+            "free": [n for n, f in zip(AccelParams.NAMES, self.free, strict=True) if f],
             "g": self.g, "loss": self.loss, "procedure": self.procedure, "gauge": self.gauge,
             "cost": self.cost, "residuals": plain(self.residuals), "noise": self.noise,
             "noise_estimated": self.noise_estimated, "nfev": self.nfev, "nit": self.nit,
@@ -127,7 +130,7 @@ class AccelCalibration:
             "success": self.success, "message": self.message, "elapsed": self.elapsed,
         }
 
-    def to_json(self, path: Optional[str] = None, **dumps: Any) -> str:
+    def to_json(self, path: str | None = None, **dumps: Any) -> str:
         """The calibration as JSON (written to ``path`` too when given): parameters with names and
         units, errors, covariance, gauge, loss, g, residuals and history. Round-trips exactly."""
         text = json.dumps(self.to_dict(), indent=dumps.pop("indent", 1), **dumps)
@@ -137,7 +140,7 @@ class AccelCalibration:
         return text
 
     @classmethod
-    def from_json(cls, text_or_path: str) -> "AccelCalibration":
+    def from_json(cls, text_or_path: str) -> AccelCalibration:
         """Reads what :meth:`to_json` wrote (a JSON string or a file path)."""
         text = text_or_path
         if not text_or_path.lstrip().startswith("{"):
@@ -185,10 +188,10 @@ class AccelCalibration:
                 f"cost={self.cost:.6g}, residual RMS={rms:.3g} m/s^2, noise={self.noise:.3g} g"
                 f"{' (estimated)' if self.noise_estimated else ''}, nfev={self.nfev}, success={self.success})")
         lines = [head]
-        for name, v, s, f, unit in zip(AccelParams.NAMES, self.x, self.std, self.free, AccelParams.UNITS):
+        for name, v, s, f, unit in zip(AccelParams.NAMES, self.x, self.std, self.free, AccelParams.UNITS, strict=True):
             err = f"+- {s:.2e}" if np.isfinite(s) else ("(unobservable)" if f else "(held)")
             lines.append(f"  {name:<6} = {v: .9g} {err:<11} {unit}")
-        for name, v, s in zip(SYMMETRIC_NAMES, self.params.symmetric_misalignment, self.std_symmetric):
+        for name, v, s in zip(SYMMETRIC_NAMES, self.params.symmetric_misalignment, self.std_symmetric, strict=True):
             lines.append(f"  {name:<11} = {v: .6e} +- {s:.2e}  (observable)")
         if self.gauge == "preset":
             lines.append("  gauge 'preset': the antisymmetric differences of S are held at the preset")
@@ -199,7 +202,7 @@ class AccelCalibration:
         return "\n".join(lines)
 
 
-def _preset_theta(preset: Any) -> Optional[list[float]]:
+def _preset_theta(preset: Any) -> list[float] | None:
     if preset is None:
         return None
     theta = _theta(preset, "preset")
@@ -216,8 +219,8 @@ def _check_choice(name: str, value: Any, choices: Sequence[str]) -> str:
     return value
 
 
-def _arguments(g: float, preset: Any, loss: str, procedure: str, gauge: str, fix: Optional[Sequence[str]],
-               optimizer: Optional[Optimizer], rounds: Optional[int], polish: bool) -> tuple[dict, dict, Optimizer]:
+def _arguments(g: float, preset: Any, loss: str, procedure: str, gauge: str, fix: Sequence[str] | None,
+               optimizer: Optimizer | None, rounds: int | None, polish: bool) -> tuple[dict, dict, Optimizer]:
     if optimizer is None:
         # The joint search only has to land in the optimum's basin, the polish does the rest:
         # 100 iterations serve. The staged procedure is the paper's, with Table 2's 300.
@@ -232,7 +235,8 @@ def _arguments(g: float, preset: Any, loss: str, procedure: str, gauge: str, fix
         raise TypeError(f"fix: got {type(fix).__name__}, expected a sequence of parameter names") from None
     for name in fix_list:
         if not isinstance(name, str) or name not in AccelParams.NAMES:
-            raise ValueError(f"fix: got unknown name {_brief(name)}, expected names among {', '.join(AccelParams.NAMES)}")
+            raise ValueError(f"fix: got unknown name {_brief(name)}, "
+                             f"expected names among {', '.join(AccelParams.NAMES)}")
     if rounds is not None:
         rounds = _integer(rounds, "rounds", 1, "None or an integer >= 1")
     args = dict(
@@ -244,7 +248,7 @@ def _arguments(g: float, preset: Any, loss: str, procedure: str, gauge: str, fix
     return args, optimizer._settings, optimizer
 
 
-def _noise(noise: Optional[float]) -> Optional[float]:
+def _noise(noise: float | None) -> float | None:
     if noise is None:
         return None
     noise = _real(noise, "noise", "None or a finite noise > 0 (units of g)")
@@ -253,7 +257,7 @@ def _noise(noise: Optional[float]) -> Optional[float]:
     return noise
 
 
-def _results(raws: NDArray[np.float64], outs: list[dict], args: dict, noise: Optional[float],
+def _results(raws: NDArray[np.float64], outs: list[dict], args: dict, noise: float | None,
              elapsed: float) -> list[AccelCalibration]:
     """The calibrations of the core's answers ``outs`` for data sets ``raws`` (b, n, 3), with their
     standard errors: what is left of the linear algebra runs once on the whole stack."""
@@ -278,7 +282,8 @@ def _results(raws: NDArray[np.float64], outs: list[dict], args: dict, noise: Opt
     inv_var = np.diagonal(dinv @ cov @ np.swapaxes(dinv, -1, -2), axis1=-2, axis2=-1)
     invariants, std_sym = invariants_of(theta), _sym_std(cov)
     return [AccelCalibration(
-        params=AccelParams._from_core(theta[k]), preset=AccelParams._from_core(out["preset"]), x=theta[k], cost=float(out["cost"]), residuals=res[k],
+        params=AccelParams._from_core(theta[k]), preset=AccelParams._from_core(out["preset"]), x=theta[k],
+        cost=float(out["cost"]), residuals=res[k],
         loss=args["loss"], procedure=args["procedure"], gauge=args["gauge"], free=free, std=std[k],
         covariance=cov[k], std_symmetric=std_sym[k], invariants=invariants[k],
         std_invariants=np.sqrt(np.clip(inv_var[k], 0, None)), noise=float(noise_used[k]),
@@ -297,12 +302,12 @@ def _warn_free(gauge: str) -> None:
 
 
 def calibrate_accelerometer(
-    raw: ArrayLike, *, g: float = STANDARD_GRAVITY, preset: Union[AccelParams, ArrayLike, None] = None,
+    raw: ArrayLike, *, g: float = STANDARD_GRAVITY, preset: AccelParams | ArrayLike | None = None,
     loss: Literal["l1", "l2"] = "l2", procedure: Literal["joint", "staged"] = "joint",
-    gauge: Literal["preset", "triangular", "free"] = "preset", fix: Optional[Sequence[str]] = None,
-    optimizer: Optional[Optimizer] = None, rounds: Optional[int] = None, polish: bool = True,
-    noise: Optional[float] = None, seed: Optional[int] = None,
-    callback: Optional[Callable[[OptimizeResult], Any]] = None,
+    gauge: Literal["preset", "triangular", "free"] = "preset", fix: Sequence[str] | None = None,
+    optimizer: Optimizer | None = None, rounds: int | None = None, polish: bool = True,
+    noise: float | None = None, seed: int | None = None,
+    callback: Callable[[OptimizeResult], Any] | None = None,
 ) -> AccelCalibration:
     """Calibrate a triaxial accelerometer from static positions, with gravity's magnitude as the
     only reference (Sensors 2020, 20, 947, Sec. 3.2-3.4).
@@ -352,7 +357,8 @@ def calibrate_accelerometer(
     wrapped = _wrap_callback(callback)
     _warn_free(gauge)
     start = time.perf_counter()
-    out = _core.calibrate(data, args, settings, _seed(seed if seed is not None else (optimizer.seed if optimizer else None)), wrapped)
+    run_seed = seed if seed is not None else (optimizer.seed if optimizer else None)
+    out = _core.calibrate(data, args, settings, _seed(run_seed), wrapped)
     result = _results(data[None], [out], args, noise, time.perf_counter() - start)[0]
     if out["stopped"]:
         result.message = str(out["message"])
@@ -367,8 +373,8 @@ def _batch_defaults() -> dict[str, Any]:
             if p.kind is inspect.Parameter.KEYWORD_ONLY and name not in skip}
 
 
-def calibrate_many(raw_batch: ArrayLike, *, seeds: Optional[Sequence[int]] = None, seed: Optional[int] = None,
-                   workers: Optional[int] = None, **kwargs: Any) -> list[AccelCalibration]:
+def calibrate_many(raw_batch: ArrayLike, *, seeds: Sequence[int] | None = None, seed: int | None = None,
+                   workers: int | None = None, **kwargs: Any) -> list[AccelCalibration]:
     """Calibrate a batch of data sets, shape (b, n, 3), in parallel on every core (Rust threads,
     the GIL released). Keyword arguments are those of :func:`calibrate_accelerometer` (no
     callback). Data set i uses ``seeds[i]``; by default the seeds are drawn from ``seed``, so a
@@ -379,9 +385,9 @@ def calibrate_many(raw_batch: ArrayLike, *, seeds: Optional[Sequence[int]] = Non
     return cast(list[AccelCalibration], _calibrate_batch(raw_batch, seeds, seed, workers, kwargs, keep_going=False))
 
 
-def _calibrate_batch(raw_batch: ArrayLike, seeds: Optional[Sequence[int]], seed: Optional[int],
-                     workers: Optional[int], kwargs: dict[str, Any],
-                     keep_going: bool) -> list[Union[AccelCalibration, ValueError]]:
+def _calibrate_batch(raw_batch: ArrayLike, seeds: Sequence[int] | None, seed: int | None,
+                     workers: int | None, kwargs: dict[str, Any],
+                     keep_going: bool) -> list[AccelCalibration | ValueError]:
     """:func:`calibrate_many`; with ``keep_going`` a data set that cannot be calibrated gives its
     ValueError in the list (the others kept) instead of raising. Bad arguments always raise."""
     if "callback" in kwargs:
@@ -402,7 +408,7 @@ def _calibrate_batch(raw_batch: ArrayLike, seeds: Optional[Sequence[int]], seed:
         raise ValueError(f"raw_batch: data set {b}, row {i} is {batch[b, i].tolist()}, expected finite values")
     if seeds is None:
         rng = np.random.default_rng(_seed(seed))
-        seeds = [int(s) for s in rng.integers(0, 2**63, size=batch.shape[0])]
+        seeds = [int(s) for s in rng.integers(0, 2**63, size=(batch.shape[0],))]
     seeds = [_seed(s) for s in seeds]
     if workers is not None:
         workers = _integer(workers, "workers", 1, "None or an integer >= 1")
@@ -414,7 +420,8 @@ def _calibrate_batch(raw_batch: ArrayLike, seeds: Optional[Sequence[int]], seed:
     outs = _core.calibrate_many(batch, args, settings, seeds, workers, keep_going)
     elapsed = (time.perf_counter() - start) / max(len(outs), 1)
     done = [i for i, o in enumerate(outs) if not isinstance(o, ValueError)]
-    fits = iter(_results(batch[done], [outs[i] for i in done], args, noise, elapsed))
+    fitted = [o for o in outs if not isinstance(o, ValueError)]
+    fits = iter(_results(batch[done], fitted, args, noise, elapsed))
     return [o if isinstance(o, ValueError) else next(fits) for o in outs]
 
 
@@ -441,8 +448,8 @@ def _mean_noise(intervals: StaticIntervals, g: float) -> float:
     return float(np.median(per_mean)) / output_per_g / g
 
 
-def calibrate_from_log(samples: Any, rate_hz: Optional[float] = None, *, g: float = STANDARD_GRAVITY,
-                       model: int = 15, detect: Optional[dict[str, Any]] = None,
+def calibrate_from_log(samples: Any, rate_hz: float | None = None, *, g: float = STANDARD_GRAVITY,
+                       model: int = 15, detect: dict[str, Any] | None = None,
                        **calibrate_kwargs: Any) -> AccelCalibration:
     """Calibrate from a continuous log: :func:`detect_static`, then
     :func:`calibrate_accelerometer` on the interval means, with the noise of each mean estimated

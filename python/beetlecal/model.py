@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Literal, Optional, Union
+from typing import Any, Literal, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
-from .params import INVARIANT_NAMES, SYMMETRIC_NAMES, SYMMETRIC_PAIRS, AccelParams, _invariant_jacobian
 from ._checks import _as_rows, _brief, _g, _integer, _num, _real, _seed
+from .params import INVARIANT_NAMES, SYMMETRIC_NAMES, SYMMETRIC_PAIRS, AccelParams, _invariant_jacobian
 
 __all__ = [
     "positions", "simulate_static", "residuals", "cost", "jacobian", "observability",
@@ -22,10 +22,17 @@ STANDARD_GRAVITY = 9.80665
 #: The most samples per position simulate_static averages (it draws 3 normals per sample).
 MAX_SAMPLES = 10**7
 
-ParamsLike = Union[AccelParams, ArrayLike]
+ParamsLike = AccelParams | ArrayLike
 
 
-def _theta(params: ParamsLike, name: str = "params") -> NDArray[np.float64]:
+class _HasParams(Protocol):
+    """An object that carries its parameters, as an AccelCalibration does."""
+
+    @property
+    def params(self) -> AccelParams: ...
+
+
+def _theta(params: ParamsLike | _HasParams, name: str = "params") -> NDArray[np.float64]:
     """15 float64 values from an AccelParams, an AccelCalibration (its ``params``) or an array."""
     if isinstance(getattr(params, "params", None), AccelParams):
         params = params.params  # type: ignore[union-attr]
@@ -54,7 +61,7 @@ def positions(step_deg: float = 45.0) -> NDArray[np.float64]:
 
 
 def simulate_static(params: ParamsLike, directions: ArrayLike, *, g: float = STANDARD_GRAVITY,
-                    noise: float = 10e-6, samples: int = 1, seed: Optional[int] = None) -> NDArray[np.float64]:
+                    noise: float = 10e-6, samples: int = 1, seed: int | None = None) -> NDArray[np.float64]:
     """Raw outputs (pulses, (n, 3)) of a sensor held still at ``directions``.
 
     Each sample is ``forward(g*u + noise*g*xi)`` with xi standard normal per axis: ``noise`` is the
@@ -64,7 +71,8 @@ def simulate_static(params: ParamsLike, directions: ArrayLike, *, g: float = STA
     """
     samples = _integer(samples, "samples", 1, "an integer >= 1")
     if samples > MAX_SAMPLES:
-        raise ValueError(f"samples: got {int(samples)}, expected an integer in [1, 10**7] (samples averaged per position)")
+        raise ValueError(
+            f"samples: got {int(samples)}, expected an integer in [1, 10**7] (samples averaged per position)")
     noise_f = _real(noise, "noise", "a finite noise >= 0 (units of g)")
     return _core.simulate_static(_theta(params), _as_rows(directions, "directions"), _g(g), noise_f,
                                  int(samples), _seed(seed))
@@ -247,14 +255,14 @@ def observability(params: ParamsLike, directions_or_N: ArrayLike, *, g: float = 
     sym = _sym_std(cov)
     names = AccelParams.NAMES
     crlb = {names[i]: float(std[i]) for i in range(6)}
-    crlb.update({name: float(v) for name, v in zip(SYMMETRIC_NAMES, sym)})
+    crlb.update({name: float(v) for name, v in zip(SYMMETRIC_NAMES, sym, strict=True)})
     crlb.update({names[i]: float(std[i]) for i in range(12, 15)})
     dinv = _invariant_jacobian(theta)
     inv_std = np.sqrt(np.clip(np.diag(dinv @ cov @ dinv.T), 0, None))
     return Observability(
         jacobian=jac, singular_values=s * 1.0, relative_singular_values=rel, rank=int(np.sum(rel > _NULL_THRESHOLD)),
         null_directions=null, unobservable=unobservable, crlb=crlb,
-        crlb_invariants=dict(zip(INVARIANT_NAMES, map(float, inv_std))), covariance=cov, noise=noise,
+        crlb_invariants=dict(zip(INVARIANT_NAMES, map(float, inv_std), strict=True)), covariance=cov, noise=noise,
     )
 
 

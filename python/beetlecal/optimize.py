@@ -7,7 +7,8 @@ Optimization Problems", arXiv:1807.10470 (2018). The search loop runs in Rust.
 
 from __future__ import annotations
 
-from typing import Any, Callable, Mapping, Optional
+from collections.abc import Callable, Mapping
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -72,7 +73,7 @@ class OptimizeResult(_AttrDict):
         return (OptimizeResult, (dict(self),))
 
 
-def _wrap_callback(callback: Any) -> Optional[Callable[[dict], Any]]:
+def _wrap_callback(callback: Any) -> Callable[[dict], Any] | None:
     """A user's ``callback(OptimizeResult)`` as the core calls it (with a progress dict); None
     stays None. TypeError for a callback that is not callable."""
     if callback is None:
@@ -109,7 +110,7 @@ class _Beetle:
             _seed(seed)
         _core.check_optimizer(self._method, settings)
         self._settings = settings
-        self.seed: Optional[int] = seed
+        self.seed: int | None = seed
 
     @property
     def settings(self) -> dict[str, Any]:
@@ -137,11 +138,11 @@ class _Beetle:
         fun: Callable[..., Any],
         x0: ArrayLike,
         *,
-        bounds: Optional[tuple[ArrayLike, ArrayLike]] = None,
-        scale: Optional[ArrayLike] = None,
+        bounds: tuple[ArrayLike, ArrayLike] | None = None,
+        scale: ArrayLike | None = None,
         vectorized: bool = False,
-        callback: Optional[Callable[[OptimizeResult], Any]] = None,
-        target: Optional[float] = None,
+        callback: Callable[[OptimizeResult], Any] | None = None,
+        target: float | None = None,
     ) -> OptimizeResult:
         """Minimise ``fun`` from ``x0``.
 
@@ -202,7 +203,7 @@ class _Beetle:
         return OptimizeResult(result)
 
 
-def _rebuild(cls: type, settings: dict, seed: Optional[int]) -> "_Beetle":
+def _rebuild(cls: type, settings: dict, seed: int | None) -> _Beetle:
     return cls(**settings, seed=seed)
 
 
@@ -238,7 +239,7 @@ class Bas(_Beetle):
     def __init__(
         self, *, step: float = 0.98, step_decay: float = 0.9, antenna: float = 2.0,
         antenna_decay: float = 0.9, min_step: float = 2.22e-16, min_antenna: float = 2.22e-16,
-        max_iter: int = 300, seed: Optional[int] = None,
+        max_iter: int = 300, seed: int | None = None,
     ) -> None:
         super().__init__(step=step, step_decay=step_decay, antenna=antenna, antenna_decay=antenna_decay,
                          min_step=min_step, min_antenna=min_antenna, max_iter=max_iter, seed=seed)
@@ -275,7 +276,7 @@ class Bsas(_Beetle):
         self, *, beetles: int = 10, p_pos: float = 0.8, p_st: float = 0.8, n_st: int = 2,
         step: float = 0.98, step_decay: float = 0.9, antenna: float = 2.0, antenna_decay: float = 0.9,
         min_step: float = 2.22e-16, min_antenna: float = 2.22e-16, max_iter: int = 300,
-        seed: Optional[int] = None,
+        seed: int | None = None,
     ) -> None:
         super().__init__(beetles=beetles, p_pos=p_pos, p_st=p_st, n_st=n_st, step=step,
                          step_decay=step_decay, antenna=antenna, antenna_decay=antenna_decay,

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -131,11 +132,12 @@ class AccelParams:
             raise ValueError(f"scale: {', '.join(zero)} is 0, expected non-zero scale factors")
         det = float(np.linalg.det(self.Ta))
         if abs(det) < 1e-9:
-            raise ValueError(f"misalignment: got a matrix Ta with determinant {det:.3e}, expected an invertible Ta (|det| >= 1e-9)")
+            raise ValueError(f"misalignment: got a matrix Ta with determinant {det:.3e}, "
+                             "expected an invertible Ta (|det| >= 1e-9)")
 
     # -- conversions -------------------------------------------------------------------------
     @classmethod
-    def from_array(cls, theta: ArrayLike) -> "AccelParams":
+    def from_array(cls, theta: ArrayLike) -> AccelParams:
         """From 15 values in Table 1 order."""
         try:
             array = np.array(theta, dtype=np.float64).reshape(-1)
@@ -147,7 +149,7 @@ class AccelParams:
         return cls(array[0:3], array[3:6], array[6:12], array[12:15])
 
     @classmethod
-    def _from_core(cls, theta: NDArray[np.float64]) -> "AccelParams":
+    def _from_core(cls, theta: NDArray[np.float64]) -> AccelParams:
         """From 15 values the native core has already validated (a calibration's answer): the
         checks of the constructor are not repeated."""
         params = cls.__new__(cls)
@@ -161,10 +163,10 @@ class AccelParams:
 
     def to_dict(self) -> dict[str, float]:
         """{name: value} in Table 1 order, for JSON."""
-        return {name: float(v) for name, v in zip(_NAMES, self._theta)}
+        return {name: float(v) for name, v in zip(_NAMES, self._theta, strict=True)}
 
     @classmethod
-    def from_dict(cls, values: Mapping[str, Any]) -> "AccelParams":
+    def from_dict(cls, values: Mapping[str, Any]) -> AccelParams:
         """From {name: value} with all 15 names (as :meth:`to_dict` writes)."""
         if not isinstance(values, Mapping):
             raise TypeError(f"params: got {type(values).__name__}, expected a mapping of names to numbers")
@@ -227,7 +229,7 @@ class AccelParams:
         return _core.inverse(self._theta, _as_rows(N, "N"))
 
     # -- comparisons -------------------------------------------------------------------------
-    def isclose(self, other: "AccelParams", *, rtol: float = 1e-9, atol: float = 0.0) -> bool:
+    def isclose(self, other: AccelParams, *, rtol: float = 1e-9, atol: float = 0.0) -> bool:
         """True when every parameter agrees within rtol/atol."""
         if not isinstance(other, AccelParams):
             raise TypeError(f"other: got {type(other).__name__}, expected an AccelParams")
@@ -245,7 +247,7 @@ class AccelParams:
 
     def __repr__(self) -> str:
         lines = ["AccelParams("]
-        for name, value, unit in zip(_NAMES, self._theta, _UNITS):
+        for name, value, unit in zip(_NAMES, self._theta, _UNITS, strict=True):
             lines.append(f"  {name:<6} = {value: .9g}{' ' + unit if unit else ''}")
         return "\n".join(lines) + "\n)"
 

@@ -15,8 +15,8 @@ Every function draws into the given ``ax``/``axes`` (or a new figure) and return
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Any, Optional, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -41,7 +41,7 @@ def _plt() -> Any:
     return plt
 
 
-def _axes(ax: Any, n: int = 1, ncols: Optional[int] = None, size: tuple[float, float] = (5.0, 3.6)) -> tuple[Any, list]:
+def _axes(ax: Any, n: int = 1, ncols: int | None = None, size: tuple[float, float] = (5.0, 3.6)) -> tuple[Any, list]:
     plt = _plt()
     if ax is None:
         ncols = ncols or n
@@ -55,7 +55,7 @@ def _axes(ax: Any, n: int = 1, ncols: Optional[int] = None, size: tuple[float, f
 
 
 def convergence(result: Mapping[str, Any], *, ax: Any = None, logy: bool = True,
-                paper: Optional[Mapping[str, Sequence[float]]] = None) -> Any:
+                paper: Mapping[str, Sequence[float]] | None = None) -> Any:
     """Fig. 3-4: one panel per parameter class, the best L1 cost (Eq. 13, m/s^2) after each
     iteration for every optimizer of a :func:`beetlecal.experiments.convergence` result (rounds
     of the same class are drawn one after the other). ``paper``: {label: four final costs} drawn
@@ -64,7 +64,7 @@ def convergence(result: Mapping[str, Any], *, ax: Any = None, logy: bool = True,
     histories = result["histories"]
     fig, axes = _axes(ax, 4, ncols=2)
     colors = _colors(len(histories))
-    for (label, stages), color in zip(histories.items(), colors):
+    for (label, stages), color in zip(histories.items(), colors, strict=True):
         for k, group in enumerate(_STAGE_ORDER):
             parts = [np.asarray(h) for name, h in stages.items() if name.split("/")[0] == group]
             if not parts:
@@ -91,13 +91,13 @@ def convergence(result: Mapping[str, Any], *, ax: Any = None, logy: bool = True,
 
 
 def final_costs(costs: Mapping[str, Any], *, ax: Any = None, logy: bool = True,
-                paper: Optional[Mapping[str, tuple[float, float]]] = None, floor: Optional[float] = None) -> Any:
+                paper: Mapping[str, tuple[float, float]] | None = None, floor: float | None = None) -> Any:
     """Fig. 5-6: the final L1 cost of each run, one series per label ({label: (runs,) array}).
     ``paper``: {label: (low, high)} the range the paper reports, drawn as a band; ``floor``: the
     L1 cost of the truth (a horizontal line)."""
     fig, (a,) = _axes(ax, 1, size=(6.5, 3.8))
     colors = _colors(len(costs))
-    for (label, c), color in zip(costs.items(), colors):
+    for (label, c), color in zip(costs.items(), colors, strict=True):
         c = np.asarray(c, dtype=float)
         a.plot(np.arange(1, c.size + 1), c, "o", ms=4, color=color, label=f"{label} (median {np.nanmedian(c):.3g})")
         if paper and label in paper:
@@ -116,7 +116,7 @@ def final_costs(costs: Mapping[str, Any], *, ax: Any = None, logy: bool = True,
 
 
 def run_errors(result: Mapping[str, Any], names: Sequence[str] = ("K_ax", "K_ay", "K_az"), *,
-               methods: Optional[Sequence[str]] = None, ax: Any = None) -> Any:
+               methods: Sequence[str] | None = None, ax: Any = None) -> Any:
     """Fig. 7: estimate minus truth of ``names`` for each run of a Monte Carlo result, one panel
     per name, one series per method; the shaded band is +- the Cramer-Rao bound."""
     from .params import AccelParams
@@ -125,12 +125,12 @@ def run_errors(result: Mapping[str, Any], names: Sequence[str] = ("K_ax", "K_ay"
     fig, axes = _axes(ax, len(names), ncols=len(names), size=(4.2, 3.4))
     colors = _colors(len(methods))
     truth = result["truth"].to_array()
-    for a, name in zip(axes, names):
+    for a, name in zip(axes, names, strict=True):
         j = AccelParams.NAMES.index(name)
         crlb = result["crlb"]["parameters"][name]
         if np.isfinite(crlb):
             a.axhspan(-crlb, crlb, color="0.85", label="+- CRLB")
-        for m, color in zip(methods, colors):
+        for m, color in zip(methods, colors, strict=True):
             e = result["estimates"][m][:, j] - truth[j]
             a.plot(np.arange(1, e.size + 1), e, ".-", color=color, lw=0.7, ms=4, label=m)
         a.set_title(f"{name} error")
@@ -143,7 +143,7 @@ def run_errors(result: Mapping[str, Any], names: Sequence[str] = ("K_ax", "K_ay"
 
 
 def table3(result: Mapping[str, Any], kind: str = "invariants", *, style: str = "rmse",
-           methods: Optional[Sequence[str]] = None, paper: Optional[Mapping[str, Mapping[str, float]]] = None,
+           methods: Sequence[str] | None = None, paper: Mapping[str, Mapping[str, float]] | None = None,
            ax: Any = None) -> Any:
     """Table 3 as a figure, every quantity in units of its Cramer-Rao bound (1 = the best any
     unbiased estimator can do with these positions and this noise).
@@ -161,7 +161,7 @@ def table3(result: Mapping[str, Any], kind: str = "invariants", *, style: str = 
     series = len(methods) + (len(paper) if paper else 0)
     width = 0.8 / max(series, 1)
     colors = _colors(series)
-    for k, (m, color) in enumerate(zip(methods, colors)):
+    for k, (m, color) in enumerate(zip(methods, colors, strict=True)):
         off = (k - (series - 1) / 2) * width
         if style == "rmse":
             y = [r["rmse"][m] / r["crlb"] for r in rows]
@@ -173,7 +173,7 @@ def table3(result: Mapping[str, Any], kind: str = "invariants", *, style: str = 
     if paper:
         for k, (label, values) in enumerate(paper.items(), start=len(methods)):
             off = (k - (series - 1) / 2) * width
-            xs = [xi + off for xi, r in zip(x, rows) if r["name"] in values]
+            xs = [xi + off for xi, r in zip(x, rows, strict=True) if r["name"] in values]
             ys = [values[r["name"]] / r["crlb"] for r in rows if r["name"] in values]
             if style == "rmse":
                 a.plot(xs, ys, "o", mfc="none", color=colors[k], label=label)
@@ -196,7 +196,7 @@ def table3(result: Mapping[str, Any], kind: str = "invariants", *, style: str = 
     return fig
 
 
-def position_errors(results: Any, *, ax: Any = None, paper: Optional[Mapping[str, tuple[float, float]]] = None) -> Any:
+def position_errors(results: Any, *, ax: Any = None, paper: Mapping[str, tuple[float, float]] | None = None) -> Any:
     """Fig. 9: | |A_i| - g | (micro-g) at each position, bars grouped by rotation axis, one series
     per label ({label: PositionError} or one PositionError); the legend gives mean and SD
     (Table 5). ``paper``: {label: (mean, SD)} from Table 5, shown in the legend too."""
@@ -206,7 +206,7 @@ def position_errors(results: Any, *, ax: Any = None, paper: Optional[Mapping[str
     colors = _colors(len(results))
     width = 0.8 / max(len(results), 1)
     n = None
-    for k, ((label, pe), color) in enumerate(zip(results.items(), colors)):
+    for k, ((label, pe), color) in enumerate(zip(results.items(), colors, strict=True)):
         e = np.asarray(pe.errors_ug)
         n = e.size
         off = (k - (len(results) - 1) / 2) * width
@@ -228,7 +228,7 @@ def position_errors(results: Any, *, ax: Any = None, paper: Optional[Mapping[str
 
 
 def navigation(results: Any, *, ax: Any = None, panels: Sequence[str] = ("latlon", "position"),
-               paper: Optional[Mapping[str, tuple[float, float]]] = None) -> Any:
+               paper: Mapping[str, tuple[float, float]] | None = None) -> Any:
     """Fig. 10-11 of static navigation ({label: NavigationResult} or one result):
     "latlon" -- latitude and longitude error (degrees) against time; "position" -- position error
     of Eq. 23 (nautical miles). ``paper``: {label: (max, mean)} from Table 6, shown in the legend."""
@@ -239,8 +239,8 @@ def navigation(results: Any, *, ax: Any = None, panels: Sequence[str] = ("latlon
             raise ValueError(f"panels: got {p!r}, expected 'latlon' and/or 'position'")
     fig, axes = _axes(ax, len(panels), ncols=len(panels), size=(5.5, 3.8))
     colors = _colors(len(results))
-    for a, p in zip(axes, panels):
-        for (label, r), color in zip(results.items(), colors):
+    for a, p in zip(axes, panels, strict=True):
+        for (label, r), color in zip(results.items(), colors, strict=True):
             h = np.asarray(r.time_s) / 3600.0
             if p == "latlon":
                 a.plot(h, np.degrees(r.lat_error_rad), color=color, label=f"{label}: latitude")

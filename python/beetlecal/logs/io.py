@@ -11,8 +11,9 @@ import math
 import os
 import re
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -184,7 +185,8 @@ def _as_samples(samples: Any) -> np.ndarray:
         try:
             arr = np.asarray(samples)
         except Exception as exc:  # ragged lists and the like
-            raise ValueError(f"samples: expected an (n, 3) array of numbers, got {type(samples).__name__} ({exc})") from None
+            raise ValueError(
+                f"samples: expected an (n, 3) array of numbers, got {type(samples).__name__} ({exc})") from None
         if arr.dtype == object:  # e.g. Decimal or Fraction values: numbers if float() takes them
             try:
                 arr = arr.astype(np.float64)

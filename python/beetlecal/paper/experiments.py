@@ -32,21 +32,21 @@ import os
 import sys
 import time
 import warnings
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal, Optional, Sequence, Union
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._checks import _as_rows, _integer, _seed
 from ..calibrate import AccelCalibration, _calibrate_batch, calibrate_accelerometer
 from ..model import STANDARD_GRAVITY, _theta, observability, positions, residuals, simulate_static
 from ..model import cost as _cost
-from .navigation import NavigationResult
-from .navigation import static_navigation as _static_navigation
 from ..optimize import Bas, Bsas, _AttrDict
 from ..params import INVARIANT_NAMES, PAPER_TRUE_PARAMS, SYMMETRIC_NAMES, AccelParams
-from .._checks import _as_rows, _integer, _seed
+from .navigation import NavigationResult
+from .navigation import static_navigation as _static_navigation
 
 __all__ = [
     "AGED_PRESET_DRIFT", "aged_preset", "paper_methods", "PAPER_METHOD_NAMES",
@@ -61,7 +61,7 @@ __all__ = [
 #: One micro-g in m/s^2 (1e-6 standard gravity, by definition of the unit).
 MICRO_G = 1e-6 * STANDARD_GRAVITY
 
-ParamsLike = Union[AccelParams, AccelCalibration, ArrayLike]
+ParamsLike = AccelParams | AccelCalibration | ArrayLike
 
 # --------------------------------------------------------------------------------------------
 # The manufacturer's table that aged
@@ -152,7 +152,7 @@ def _in_jupyter() -> bool:
     return shell is not None and "ZMQ" in type(shell).__name__
 
 
-def _show_progress(progress: Optional[bool]) -> bool:
+def _show_progress(progress: bool | None) -> bool:
     if progress is not None:
         return bool(progress)
     try:
@@ -243,15 +243,15 @@ class MonteCarloResult(_AttrDict):
         return self["table"][kind]
 
     def format_table(self, kind: str = "parameters", stats: Sequence[str] = ("mean", "rmse", "sd"),
-                     methods: Optional[Sequence[str]] = None) -> str:
+                     methods: Sequence[str] | None = None) -> str:
         """A plain-text Table 3 (no pandas needed)."""
         methods = list(methods) if methods is not None else self.method_names
         rows = self._rows(kind)
         head = ["name", "truth", "CRLB"] + [f"{m} {s}" for m in methods for s in stats]
         body = [[r["name"], _fmt(r["truth"]), _fmt(r["crlb"])] + [_fmt(r[s][m]) for m in methods for s in stats]
                 for r in rows]
-        widths = [max(len(str(x)) for x in col) for col in zip(head, *body)]
-        lines = ["  ".join(str(x).rjust(w) for x, w in zip(line, widths)) for line in [head] + body]
+        widths = [max(len(str(x)) for x in col) for col in zip(head, *body, strict=True)]
+        lines = ["  ".join(str(x).rjust(w) for x, w in zip(line, widths, strict=True)) for line in [head] + body]
         return "\n".join(lines)
 
     def __repr__(self) -> str:
@@ -304,7 +304,7 @@ def _seeds(seed: int, runs: int) -> tuple[NDArray[Any], NDArray[Any]]:
 
 
 def _calibrate_chunk(batch: NDArray[np.float64], seeds: list[int], kwargs: dict[str, Any],
-                     workers: Optional[int]) -> list[Union[AccelCalibration, ValueError]]:
+                     workers: int | None) -> list[AccelCalibration | ValueError]:
     """The runs of one chunk: a run that cannot be calibrated is its ValueError (a failure of
     that run, the others kept); bad arguments raise."""
     with warnings.catch_warnings():
@@ -326,16 +326,16 @@ def monte_carlo(
     runs: int = 50,
     *,
     truth: ParamsLike = PAPER_TRUE_PARAMS,
-    directions: Optional[ArrayLike] = None,
+    directions: ArrayLike | None = None,
     noise: float = 10e-6,
-    preset: Optional[ParamsLike] = None,
-    methods: Optional[Mapping[str, Mapping[str, Any]]] = None,
+    preset: ParamsLike | None = None,
+    methods: Mapping[str, Mapping[str, Any]] | None = None,
     design: str = "fresh",
     seed: int = 0,
     g: float = STANDARD_GRAVITY,
     samples: int = 1,
-    progress: Optional[bool] = None,
-    workers: Optional[int] = None,
+    progress: bool | None = None,
+    workers: int | None = None,
 ) -> MonteCarloResult:
     """The paper's Table 3: ``runs`` simulated calibrations of ``truth`` by each method.
 
@@ -407,13 +407,13 @@ def monte_carlo(
             cl1 = np.full(runs, np.nan)
             nfev = np.zeros(runs, dtype=np.int64)
             fails: list[tuple[int, str]] = []
-            cals: list[Optional[AccelCalibration]] = [None] * runs
+            cals: list[AccelCalibration | None] = [None] * runs
             bar.set_postfix_str(name)
             start = time.perf_counter()
             for lo in range(0, runs, chunk):
                 hi = min(lo + chunk, runs)
                 results = _calibrate_chunk(data[lo:hi], [int(s) for s in opt_seeds[lo:hi]], kwargs, workers)
-                for i, r_ in zip(range(lo, hi), results):
+                for i, r_ in zip(range(lo, hi), results, strict=True):
                     r: Any = r_
                     if isinstance(r, Exception):
                         fails.append((i, f"{type(r).__name__}: {r}"))
@@ -476,7 +476,7 @@ def monte_carlo(
 # Convergence (Fig. 3-4) and final costs (Fig. 5-6)
 # --------------------------------------------------------------------------------------------
 
-def _default_optimizers() -> dict[str, Union[Bas, Bsas]]:
+def _default_optimizers() -> dict[str, Bas | Bsas]:
     return {"BAS": Bas(), "BSAS": Bsas()}
 
 
@@ -494,10 +494,10 @@ class ConvergenceResult(_AttrDict):
 def convergence(
     truth: ParamsLike = PAPER_TRUE_PARAMS,
     *,
-    optimizers: Optional[Mapping[str, Union[Bas, Bsas]]] = None,
-    directions: Optional[ArrayLike] = None,
+    optimizers: Mapping[str, Bas | Bsas] | None = None,
+    directions: ArrayLike | None = None,
     noise: float = 10e-6,
-    preset: Optional[ParamsLike] = None,
+    preset: ParamsLike | None = None,
     seed: int = 0,
     rounds: int = 1,
     gauge: Literal["preset", "triangular", "free"] = "free",
@@ -537,17 +537,17 @@ def final_costs(
     runs: int = 50,
     *,
     truth: ParamsLike = PAPER_TRUE_PARAMS,
-    optimizers: Optional[Mapping[str, Union[Bas, Bsas]]] = None,
-    directions: Optional[ArrayLike] = None,
+    optimizers: Mapping[str, Bas | Bsas] | None = None,
+    directions: ArrayLike | None = None,
     noise: float = 10e-6,
-    preset: Optional[ParamsLike] = None,
+    preset: ParamsLike | None = None,
     design: str = "fixed",
-    rounds: Optional[int] = None,
+    rounds: int | None = None,
     gauge: str = "free",
     seed: int = 0,
     g: float = STANDARD_GRAVITY,
-    progress: Optional[bool] = None,
-    workers: Optional[int] = None,
+    progress: bool | None = None,
+    workers: int | None = None,
 ) -> dict[str, NDArray[np.float64]]:
     """The final L1 cost (Eq. 13) of ``runs`` runs of the paper's staged procedure per optimizer
     (Fig. 5-6): {label: (runs,) array}. ``design="fixed"`` by default: one data set, the search's
@@ -613,14 +613,14 @@ def position_error(params: ParamsLike, raw: ArrayLike, g: float = STANDARD_GRAVI
 
 def thirty_six_position_check(
     truth: ParamsLike,
-    calibration_or_params: Union[ParamsLike, Mapping[str, ParamsLike]],
+    calibration_or_params: ParamsLike | Mapping[str, ParamsLike],
     *,
-    directions: Optional[ArrayLike] = None,
+    directions: ArrayLike | None = None,
     noise: float = 10e-6,
     samples: int = 1,
     seed: int = 1,
     g: float = STANDARD_GRAVITY,
-) -> Union[PositionError, dict[str, PositionError]]:
+) -> PositionError | dict[str, PositionError]:
     """Sec. 5.1 in simulation: a separate data set of the ``truth`` sensor at 36 positions
     (``positions(30)``: 30 degree steps about each axis), ``noise`` per axis (units of g) on each
     position's value, then :func:`position_error` of the calibration(s) on it. A mapping

@@ -44,13 +44,14 @@ Conventions
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
-from ..params import _misalignment_matrix
 from .._checks import _brief
+from ..params import _misalignment_matrix
 
 __all__ = ["NavigationResult", "static_navigation"]
 
@@ -515,8 +516,9 @@ def static_navigation(
     pos_m = radius * np.sqrt(dlat**2 + (dlon * math.cos(lat)) ** 2)
     pos_nmi = pos_m / NAUTICAL_MILE_M
     if time.size > 1:
-        trap = getattr(np, "trapezoid", None) or getattr(np, "trapz")
-        mean_nmi = float(trap(pos_nmi, time) / (time[-1] - time[0]))
+        # The trapezoidal rule as np.trapezoid computes it (np.trapz before numpy 2.0).
+        area = (np.diff(time) * (pos_nmi[1:] + pos_nmi[:-1]) / 2.0).sum()
+        mean_nmi = float(area / (time[-1] - time[0]))
     else:  # pragma: no cover - hours > 0 guarantees at least one step
         mean_nmi = float(pos_nmi[0])
 

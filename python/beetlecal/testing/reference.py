@@ -159,7 +159,7 @@ def misalignment_matrix(theta: ArrayLike) -> FloatArray:
     """
     s = _theta(theta)[6:12]
     ta = np.eye(3)
-    for value, (i, j) in zip(s, _S_INDEX):
+    for value, (i, j) in zip(s, _S_INDEX, strict=True):
         ta[i, j] = value
     return ta
 

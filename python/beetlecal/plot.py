@@ -161,7 +161,8 @@ def table3(result: Mapping[str, Any], kind: str = "invariants", *, style: str = 
     series = len(methods) + (len(paper) if paper else 0)
     width = 0.8 / max(series, 1)
     colors = _colors(series)
-    for k, (m, color) in enumerate(zip(methods, colors, strict=True)):
+    # colors[len(methods):] are the paper's series, drawn below
+    for k, (m, color) in enumerate(zip(methods, colors[:len(methods)], strict=True)):
         off = (k - (series - 1) / 2) * width
         if style == "rmse":
             y = [r["rmse"][m] / r["crlb"] for r in rows]

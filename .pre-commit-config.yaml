@@ -17,7 +17,7 @@ repos:
         require_serial: true
       - id: mypy
         name: mypy python/beetlecal
-        entry: mypy python/beetlecal
+        entry: python -m mypy python/beetlecal
         language: system
         types_or: [python, pyi]
         pass_filenames: false

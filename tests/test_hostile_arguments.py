@@ -10,12 +10,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-import beetlecal as bc
 import numpy as np
 import pytest
-from beetlecal import experiments as ex
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+
+import beetlecal as bc
+from beetlecal import experiments as ex
 
 G = bc.STANDARD_GRAVITY
 D24 = bc.positions(45.0)

@@ -9,9 +9,10 @@ import json
 import re
 from pathlib import Path
 
-import beetlecal as bc
 import numpy as np
 import pytest
+
+import beetlecal as bc
 from beetlecal import plot
 
 G = bc.STANDARD_GRAVITY
@@ -64,7 +65,7 @@ def test_convergence_draws_the_history_of_a_calibration(procedure: str) -> None:
     drawn = [line for ax in fig.axes for line in ax.get_lines() if line.get_label() == "calibration"]
     histories = [np.asarray(h) for _, h in cal.history]
     assert len(drawn) == len(histories) == (1 if procedure == "joint" else 4)
-    for line, h in zip(drawn, histories):
+    for line, h in zip(drawn, histories, strict=False):
         np.testing.assert_array_equal(line.get_ydata(), h)
     assert all("L2" in ax.get_ylabel() for ax in fig.axes)
 

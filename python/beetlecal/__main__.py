@@ -5,15 +5,25 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from typing import Any, Optional, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
-from . import (PAPER_TRUE_PARAMS, AccelCalibration, AccelParams, Bsas, Observability, calibrate_accelerometer,
-               observability, STANDARD_GRAVITY, positions, simulate_static)
-from .params import INVARIANT_NAMES, SYMMETRIC_NAMES
+from . import (
+    PAPER_TRUE_PARAMS,
+    STANDARD_GRAVITY,
+    AccelCalibration,
+    AccelParams,
+    Bsas,
+    Observability,
+    calibrate_accelerometer,
+    observability,
+    positions,
+    simulate_static,
+)
 from .paper.experiments import aged_preset
-
+from .params import INVARIANT_NAMES, SYMMETRIC_NAMES
 
 #: The demo's two fits: the package's default, and the paper's procedure (Sec. 3.4, Table 2) rerun here
 #: on the same data (not the paper's published numbers, which came from other noise draws).
@@ -55,7 +65,7 @@ def _print_parameters(truth: AccelParams, default: AccelCalibration, rerun: Acce
         std = "(gauge)" if i in range(6, 12) else f"{default.std[i]:.2e}"
         print(f"  {name:<11} {truth.to_array()[i]:>14.8g} {default.x[i]:>14.8g} {std:>9} {rerun.x[i]:>14.8g}")
     sums = zip(SYMMETRIC_NAMES, truth.symmetric_misalignment, default.params.symmetric_misalignment,
-               default.std_symmetric, rerun.params.symmetric_misalignment)
+               default.std_symmetric, rerun.params.symmetric_misalignment, strict=False)
     for name, t, d, s, r in sums:
         print(f"  {name:<11} {t:>14.8g} {d:>14.8g} {s:>9.2e} {r:>14.8g}")
 
@@ -72,8 +82,8 @@ def _print_invariants(truth: AccelParams, default: AccelCalibration, rerun: Acce
 
 
 def _calibrate(args: argparse.Namespace) -> None:
-    from .logs import load_log
     from .calibrate import calibrate_from_log
+    from .logs import load_log
 
     log = load_log(args.log, rate_hz=args.rate)
     cal = calibrate_from_log(log, log.rate_hz, g=args.g, model=args.model, seed=args.seed)
@@ -129,7 +139,7 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         args.run(args)

@@ -6,7 +6,8 @@ from __future__ import annotations
 
 import math
 import secrets
-from typing import Any, Optional, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -64,7 +65,7 @@ def _integer(value: Any, name: str, least: int, expected: str) -> int:
     return int(value)
 
 
-def _seed(seed: Optional[int], name: str = "seed") -> int:
+def _seed(seed: int | None, name: str = "seed") -> int:
     """A 64-bit seed; None draws a fresh one from the OS."""
     if seed is None:
         return secrets.randbits(64)
@@ -97,7 +98,7 @@ def _g(g: float) -> float:
     return g
 
 
-def _float_vector(value: ArrayLike, name: str, size: Optional[int] = None) -> NDArray[np.float64]:
+def _float_vector(value: ArrayLike, name: str, size: int | None = None) -> NDArray[np.float64]:
     try:
         array = np.array(value, dtype=np.float64)  # a copy: the caller's array is never touched
     except (TypeError, ValueError) as exc:

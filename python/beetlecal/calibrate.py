@@ -10,20 +10,26 @@ import inspect
 import json
 import time
 import warnings
-from typing import Any, Callable, Literal, Optional, Sequence, Union, cast
+from collections.abc import Callable, Sequence
+from typing import Any, Literal, Union, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
-from .model import STANDARD_GRAVITY, _sym_std, _theta
-from .optimize import Bas, Bsas, OptimizeResult, _wrap_callback
+from ._checks import _as_rows, _brief, _check_choice, _g, _integer, _num, _positive, _seed
 from .logs import LogData, StaticIntervals, detect_static
 from .logs.io import _as_samples
+from .model import STANDARD_GRAVITY, _sym_std, _theta
+from .optimize import Bas, Bsas, OptimizeResult, _wrap_callback
 from .params import (
-    INVARIANT_NAMES, SYMMETRIC_NAMES, SYMMETRIC_PAIRS, AccelParams, _invariant_jacobian, invariants_of,
+    INVARIANT_NAMES,
+    SYMMETRIC_NAMES,
+    SYMMETRIC_PAIRS,
+    AccelParams,
+    _invariant_jacobian,
+    invariants_of,
 )
-from ._checks import _as_rows, _brief, _check_choice, _g, _integer, _num, _positive, _seed
 
 __all__ = ["calibrate_accelerometer", "calibrate_many", "calibrate_from_log", "AccelCalibration", "MODELS"]
 
@@ -111,7 +117,7 @@ class AccelCalibration:
     message: str
     elapsed: float
     g: float
-    model: Optional[int]
+    model: int | None
     free_coordinates: int
     #: Only on a result of calibrate_from_log (not part of the JSON).
     intervals: StaticIntervals
@@ -153,10 +159,10 @@ class AccelCalibration:
         return {
             "format": _FORMAT,
             "parameter_names": list(AccelParams.NAMES),
-            "units": dict(zip(AccelParams.NAMES, AccelParams.UNITS)),
+            "units": dict(zip(AccelParams.NAMES, AccelParams.UNITS, strict=False)),
             "params": self.params.to_dict(),
             "preset": self.preset.to_dict(),
-            "std": {n: (None if not np.isfinite(s) else float(s)) for n, s in zip(AccelParams.NAMES, self.std)},
+            "std": {n: (None if not np.isfinite(s) else float(s)) for n, s in zip(AccelParams.NAMES, self.std, strict=False)},
             "covariance": [[None if not np.isfinite(c) else float(c) for c in row] for row in self.covariance],
             "std_symmetric": plain(self.std_symmetric),
             "invariant_names": list(INVARIANT_NAMES),
@@ -164,7 +170,7 @@ class AccelCalibration:
             "std_invariants": plain(self.std_invariants),
             "model": self.model,
             "free_coordinates": self.free_coordinates,
-            "free": [n for n, f in zip(AccelParams.NAMES, self.free) if f],
+            "free": [n for n, f in zip(AccelParams.NAMES, self.free, strict=False) if f],
             "g": self.g, "loss": self.loss, "procedure": self.procedure, "gauge": self.gauge,
             "cost": self.cost, "residuals": plain(self.residuals), "noise": self.noise,
             "noise_estimated": self.noise_estimated, "nfev": self.nfev, "nit": self.nit,
@@ -172,7 +178,7 @@ class AccelCalibration:
             "success": self.success, "message": self.message, "elapsed": self.elapsed,
         }
 
-    def to_json(self, path: Optional[str] = None, **dumps: Any) -> str:
+    def to_json(self, path: str | None = None, **dumps: Any) -> str:
         """The calibration as JSON (written to ``path`` too when given): parameters with names and
         units, errors, covariance, gauge, loss, g, residuals and history. Round-trips exactly."""
         text = json.dumps(self.to_dict(), indent=dumps.pop("indent", 1), **dumps)
@@ -182,7 +188,7 @@ class AccelCalibration:
         return text
 
     @classmethod
-    def from_json(cls, text_or_path: str) -> "AccelCalibration":
+    def from_json(cls, text_or_path: str) -> AccelCalibration:
         """Reads what :meth:`to_json` wrote (a JSON string or a file path)."""
         text = text_or_path
         if not text_or_path.lstrip().startswith("{"):
@@ -239,7 +245,7 @@ class AccelCalibration:
         never an error bar that would read as its distance from the truth."""
         lines = []
         for i, (name, v, s, f, unit) in enumerate(zip(AccelParams.NAMES, self.x, self.std, self.free,
-                                                      AccelParams.UNITS)):
+                                                      AccelParams.UNITS, strict=False)):
             if not f:
                 note = "(held)"
             elif i in _MISALIGNMENT:
@@ -254,7 +260,7 @@ class AccelCalibration:
         are held is reported as held, not as an observed 0 +- 0."""
         lines = ["  observable misalignment sums:"]
         for (i, j), name, v, s in zip(SYMMETRIC_PAIRS, SYMMETRIC_NAMES, self.params.symmetric_misalignment,
-                                      self.std_symmetric):
+                                      self.std_symmetric, strict=False):
             held = not (self.free[i] or self.free[j])
             note = "(held)" if held else (f"+- {s:.2e}" if np.isfinite(s) else "(unobservable)")
             lines.append(f"  {name:<11} = {v: .6e} {note}")
@@ -279,7 +285,7 @@ _GAUGE_MEANING = {
 }
 
 
-def _preset_theta(preset: Any) -> Optional[list[float]]:
+def _preset_theta(preset: Any) -> list[float] | None:
     if preset is None:
         return None
     return _theta(preset, "preset").tolist()  # the parameters' own checks, the preset named in front
@@ -299,8 +305,8 @@ def _fix_names(fix: Any) -> list[str]:
     return fix_list
 
 
-def _arguments(g: float, preset: Any, loss: str, procedure: str, gauge: str, fix: Optional[Sequence[str]],
-               optimizer: Optional[Optimizer], rounds: Optional[int], polish: bool) -> tuple[dict, dict, Optimizer]:
+def _arguments(g: float, preset: Any, loss: str, procedure: str, gauge: str, fix: Sequence[str] | None,
+               optimizer: Optimizer | None, rounds: int | None, polish: bool) -> tuple[dict, dict, Optimizer]:
     if optimizer is None:
         # The joint search only has to land in the optimum's basin, the polish does the rest:
         # 100 iterations serve. The staged procedure is the paper's, with Table 2's 300.
@@ -319,13 +325,13 @@ def _arguments(g: float, preset: Any, loss: str, procedure: str, gauge: str, fix
     return args, optimizer._settings, optimizer
 
 
-def _noise(noise: Optional[float]) -> Optional[float]:
+def _noise(noise: float | None) -> float | None:
     if noise is None:
         return None
     return _positive(noise, "noise", "None or a finite noise > 0 (units of g)")
 
 
-def _results(raws: NDArray[np.float64], outs: list[dict], args: dict, noise: Optional[float],
+def _results(raws: NDArray[np.float64], outs: list[dict], args: dict, noise: float | None,
              elapsed: float) -> list[AccelCalibration]:
     """The calibrations of the core's answers ``outs`` for data sets ``raws`` (b, n, 3), with their
     standard errors: what is left of the linear algebra runs once on the whole stack."""
@@ -369,12 +375,12 @@ def _warn_free(gauge: str) -> None:
 
 
 def calibrate_accelerometer(
-    raw: ArrayLike, *, g: float = STANDARD_GRAVITY, preset: Union[AccelParams, ArrayLike, None] = None,
+    raw: ArrayLike, *, g: float = STANDARD_GRAVITY, preset: AccelParams | ArrayLike | None = None,
     loss: Literal["l1", "l2"] = "l2", procedure: Literal["joint", "staged"] = "joint",
-    gauge: Literal["preset", "triangular", "free"] = "preset", fix: Optional[Sequence[str]] = None,
-    optimizer: Optional[Optimizer] = None, rounds: Optional[int] = None, polish: bool = True,
-    noise: Optional[float] = None, seed: Optional[int] = None,
-    callback: Optional[Callable[[OptimizeResult], Any]] = None,
+    gauge: Literal["preset", "triangular", "free"] = "preset", fix: Sequence[str] | None = None,
+    optimizer: Optimizer | None = None, rounds: int | None = None, polish: bool = True,
+    noise: float | None = None, seed: int | None = None,
+    callback: Callable[[OptimizeResult], Any] | None = None,
 ) -> AccelCalibration:
     """Calibrate a triaxial accelerometer from static positions, with gravity's magnitude as the
     only reference (Sensors 2020, 20, 947, Sec. 3.2-3.4).
@@ -473,7 +479,7 @@ _POSITIONS_ADVICE = "positions spread over the sphere"
 MAX_SCATTER_G = 0.01
 
 
-def _saturated_axis(raw: NDArray[np.float64]) -> Optional[tuple[int, float, int]]:
+def _saturated_axis(raw: NDArray[np.float64]) -> tuple[int, float, int] | None:
     """(axis, value, positions) of an axis whose largest or smallest value is shared exactly by
     two or more distinct positions (rows that differ on another axis): means clipped at the
     range limit (the means of different orientations never agree to the last bit otherwise)."""
@@ -523,8 +529,8 @@ def _batch_defaults() -> dict[str, Any]:
             if p.kind is inspect.Parameter.KEYWORD_ONLY and name not in skip}
 
 
-def calibrate_many(raw_batch: ArrayLike, *, seeds: Optional[Sequence[int]] = None, seed: Optional[int] = None,
-                   workers: Optional[int] = None, **kwargs: Any) -> list[AccelCalibration]:
+def calibrate_many(raw_batch: ArrayLike, *, seeds: Sequence[int] | None = None, seed: int | None = None,
+                   workers: int | None = None, **kwargs: Any) -> list[AccelCalibration]:
     """Calibrate a batch of data sets, shape (b, n, 3), in parallel on every core (Rust threads,
     the GIL released). Keyword arguments are those of :func:`calibrate_accelerometer` (no
     callback). Data set i uses ``seeds[i]``; by default the seeds are drawn from ``seed``, so a
@@ -545,7 +551,7 @@ def calibrate_many(raw_batch: ArrayLike, *, seeds: Optional[Sequence[int]] = Non
     return cast(list[AccelCalibration], _calibrate_batch(raw_batch, seeds, seed, workers, kwargs, keep_going=False))
 
 
-def _batch_seeds(seeds: Any, seed: Optional[int], count: int) -> list[int]:
+def _batch_seeds(seeds: Any, seed: int | None, count: int) -> list[int]:
     """One seed per data set: ``seeds`` checked (a sequence of ``count`` seeds), or drawn from ``seed``."""
     if seeds is None:
         rng = np.random.default_rng(_seed(seed))
@@ -557,9 +563,9 @@ def _batch_seeds(seeds: Any, seed: Optional[int], count: int) -> list[int]:
     return [_seed(s, f"seeds[{i}]") for i, s in enumerate(seeds)]
 
 
-def _calibrate_batch(raw_batch: ArrayLike, seeds: Optional[Sequence[int]], seed: Optional[int],
-                     workers: Optional[int], kwargs: dict[str, Any],
-                     keep_going: bool) -> list[Union[AccelCalibration, ValueError]]:
+def _calibrate_batch(raw_batch: ArrayLike, seeds: Sequence[int] | None, seed: int | None,
+                     workers: int | None, kwargs: dict[str, Any],
+                     keep_going: bool) -> list[AccelCalibration | ValueError]:
     """:func:`calibrate_many`; with ``keep_going`` a data set that cannot be calibrated gives its
     ValueError in the list (the others kept) instead of raising. Bad arguments always raise."""
     if "callback" in kwargs:
@@ -646,8 +652,8 @@ def _log_keywords(calibrate_kwargs: dict[str, Any]) -> list[str]:
     return _fix_names(calibrate_kwargs.pop("fix", None))
 
 
-def calibrate_from_log(samples: Any, rate_hz: Optional[float] = None, *, g: float = STANDARD_GRAVITY,
-                       model: int = 15, detect: Optional[dict[str, Any]] = None,
+def calibrate_from_log(samples: Any, rate_hz: float | None = None, *, g: float = STANDARD_GRAVITY,
+                       model: int = 15, detect: dict[str, Any] | None = None,
                        **calibrate_kwargs: Any) -> AccelCalibration:
     """Calibrate from a continuous log: :func:`detect_static`, then
     :func:`calibrate_accelerometer` on the interval means, with the noise of each mean estimated

@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Literal, Optional, Union
+from typing import Any, Literal, Union
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
-from .params import INVARIANT_NAMES, SYMMETRIC_NAMES, SYMMETRIC_PAIRS, AccelParams, _invariant_jacobian
 from ._checks import _as_rows, _brief, _check_choice, _g, _integer, _num, _positive, _real, _seed
 from .optimize import Bas
+from .params import INVARIANT_NAMES, SYMMETRIC_NAMES, SYMMETRIC_PAIRS, AccelParams, _invariant_jacobian
 
 __all__ = [
     "positions", "simulate_static", "residuals", "cost", "jacobian", "observability",
@@ -69,7 +69,7 @@ def positions(step_deg: float = 45.0) -> NDArray[np.float64]:
 
 
 def simulate_static(params: ParamsLike, directions: ArrayLike, *, g: float = STANDARD_GRAVITY,
-                    noise: float = 10e-6, samples: int = 1, seed: Optional[int] = None) -> NDArray[np.float64]:
+                    noise: float = 10e-6, samples: int = 1, seed: int | None = None) -> NDArray[np.float64]:
     """Raw outputs (pulses, (n, 3)) of a sensor held still at ``directions``.
 
     Each sample is ``forward(g*u + noise*g*xi)`` with xi standard normal per axis: ``noise`` is the
@@ -323,14 +323,14 @@ def observability(params: ParamsLike, directions_or_N: ArrayLike, *, g: float = 
     sym = _sym_std(cov)
     names = AccelParams.NAMES
     crlb = {names[i]: float(std[i]) for i in range(6)}
-    crlb.update({name: float(v) for name, v in zip(SYMMETRIC_NAMES, sym)})
+    crlb.update({name: float(v) for name, v in zip(SYMMETRIC_NAMES, sym, strict=False)})
     crlb.update({names[i]: float(std[i]) for i in range(12, 15)})
     dinv = _invariant_jacobian(theta)
     inv_std = np.sqrt(np.clip(np.diag(dinv @ cov @ dinv.T), 0, None))
     return Observability(
         jacobian=jac, singular_values=s * 1.0, relative_singular_values=rel, rank=int(np.sum(rel > _NULL_THRESHOLD)),
         null_directions=null, unobservable=unobservable, crlb=crlb,
-        crlb_invariants=dict(zip(INVARIANT_NAMES, map(float, inv_std))), covariance=cov, noise=noise,
+        crlb_invariants=dict(zip(INVARIANT_NAMES, map(float, inv_std), strict=False)), covariance=cov, noise=noise,
     )
 
 

@@ -33,21 +33,21 @@ import os
 import sys
 import time
 import warnings
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal, Optional, Sequence, Union
+from typing import Any, Literal, Union
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._checks import _as_rows, _brief, _check_choice, _integer, _seed
 from ..calibrate import AccelCalibration, _calibrate_batch, calibrate_accelerometer
 from ..model import STANDARD_GRAVITY, _theta, observability, positions, residuals, simulate_static
 from ..model import cost as _cost
-from .navigation import NavigationResult
-from .navigation import static_navigation as _static_navigation
 from ..optimize import Bas, Bsas, _AttrDict
 from ..params import INVARIANT_NAMES, PAPER_TRUE_PARAMS, SYMMETRIC_NAMES, AccelParams
-from .._checks import _as_rows, _brief, _check_choice, _integer, _seed
+from .navigation import NavigationResult
+from .navigation import static_navigation as _static_navigation
 
 __all__ = [
     "AGED_PRESET_DRIFT", "aged_preset", "paper_methods", "PAPER_METHOD_NAMES", "MICRO_G",
@@ -168,7 +168,7 @@ def _in_jupyter() -> bool:
     return shell is not None and "ZMQ" in type(shell).__name__
 
 
-def _show_progress(progress: Optional[bool]) -> bool:
+def _show_progress(progress: bool | None) -> bool:
     if progress is not None:
         return bool(progress)
     try:
@@ -269,15 +269,15 @@ class MonteCarloResult(_AttrDict):
         return self["table"][_check_choice("kind", kind, tuple(self["table"]))]
 
     def format_table(self, kind: str = "parameters", stats: Sequence[str] = ("mean", "rmse", "sd"),
-                     methods: Optional[Sequence[str]] = None) -> str:
+                     methods: Sequence[str] | None = None) -> str:
         """A plain-text Table 3 (no pandas needed)."""
         methods = list(methods) if methods is not None else self.method_names
         rows = self._rows(kind)
         head = ["name", "truth", "CRLB"] + [f"{m} {s}" for m in methods for s in stats]
         body = [[r["name"], _fmt(r["truth"]), _fmt(r["crlb"])] + [_fmt(r[s][m]) for m in methods for s in stats]
                 for r in rows]
-        widths = [max(len(str(x)) for x in col) for col in zip(head, *body)]
-        lines = ["  ".join(str(x).rjust(w) for x, w in zip(line, widths)) for line in [head] + body]
+        widths = [max(len(str(x)) for x in col) for col in zip(head, *body, strict=False)]
+        lines = ["  ".join(str(x).rjust(w) for x, w in zip(line, widths, strict=False)) for line in [head] + body]
         return "\n".join(lines)
 
     def __repr__(self) -> str:
@@ -327,7 +327,7 @@ def _seeds(seed: int, runs: int) -> tuple[NDArray[Any], NDArray[Any]]:
 
 
 def _calibrate_chunk(batch: NDArray[np.float64], seeds: list[int], kwargs: dict[str, Any],
-                     workers: Optional[int]) -> list[Union[AccelCalibration, ValueError]]:
+                     workers: int | None) -> list[AccelCalibration | ValueError]:
     """The runs of one chunk: a run that cannot be calibrated is its ValueError (a failure of
     that run, the others kept); bad arguments raise."""
     with warnings.catch_warnings():
@@ -349,16 +349,16 @@ def monte_carlo(
     runs: int = 50,
     *,
     truth: ParamsLike = PAPER_TRUE_PARAMS,
-    directions: Optional[ArrayLike] = None,
+    directions: ArrayLike | None = None,
     noise: float = 10e-6,
-    preset: Optional[ParamsLike] = None,
-    methods: Optional[Mapping[str, Mapping[str, Any]]] = None,
+    preset: ParamsLike | None = None,
+    methods: Mapping[str, Mapping[str, Any]] | None = None,
     design: str = "fresh",
     seed: int = 0,
     g: float = STANDARD_GRAVITY,
     samples: int = 1,
-    progress: Optional[bool] = None,
-    workers: Optional[int] = None,
+    progress: bool | None = None,
+    workers: int | None = None,
     keep_results: bool = False,
 ) -> MonteCarloResult:
     """The paper's Table 3: ``runs`` simulated calibrations of ``truth`` by each method.
@@ -444,7 +444,7 @@ def monte_carlo(
 _PER_METHOD_KEYS = ("estimates", "invariants", "symmetric", "cost", "cost_l1", "nfev", "elapsed", "failures")
 
 
-def _check_methods(methods: Optional[Mapping[str, Mapping[str, Any]]]) -> dict[str, dict[str, Any]]:
+def _check_methods(methods: Mapping[str, Mapping[str, Any]] | None) -> dict[str, dict[str, Any]]:
     """{name: keywords}, a fresh copy; the keywords that monte_carlo sets itself are refused."""
     if methods is not None and not isinstance(methods, Mapping):
         raise TypeError(f"methods: got {_brief(methods)}, expected None or a mapping of names to keyword dicts")
@@ -471,7 +471,7 @@ def _simulate_runs(truth: AccelParams, dirs: NDArray[np.float64], design: str, d
 
 
 def _run_method(name: str, kw: Mapping[str, Any], data: NDArray[np.float64], opt_seeds: NDArray[Any],
-                preset: AccelParams, g: float, workers: Optional[int], bar: Any, keep: bool) -> dict[str, Any]:
+                preset: AccelParams, g: float, workers: int | None, bar: Any, keep: bool) -> dict[str, Any]:
     """One method's calibrations of every run, in chunks of a few per worker, as summaries
     (NaN rows for a failed run) and, with ``keep``, the calibrations themselves."""
     runs = data.shape[0]
@@ -490,7 +490,7 @@ def _run_method(name: str, kw: Mapping[str, Any], data: NDArray[np.float64], opt
     for lo in range(0, runs, chunk):
         hi = min(lo + chunk, runs)
         results = _calibrate_chunk(data[lo:hi], [int(s) for s in opt_seeds[lo:hi]], kwargs, workers)
-        for i, r in zip(range(lo, hi), results):
+        for i, r in zip(range(lo, hi), results, strict=False):
             if isinstance(r, Exception):
                 fits["failures"].append((i, f"{type(r).__name__}: {r}"))
                 continue
@@ -502,7 +502,7 @@ def _run_method(name: str, kw: Mapping[str, Any], data: NDArray[np.float64], opt
     return fits
 
 
-def _worker_count(workers: Optional[int]) -> int:
+def _worker_count(workers: int | None) -> int:
     if workers is not None:
         return max(int(workers), 1)
     if hasattr(os, "sched_getaffinity"):
@@ -540,7 +540,7 @@ def _tables(methods: list[str], out: Mapping[str, Mapping[str, Any]], truth_valu
 # Convergence (Fig. 3-4) and final costs (Fig. 5-6)
 # --------------------------------------------------------------------------------------------
 
-def _default_optimizers() -> dict[str, Union[Bas, Bsas]]:
+def _default_optimizers() -> dict[str, Bas | Bsas]:
     return {"BAS": Bas(), "BSAS": Bsas()}
 
 
@@ -568,10 +568,10 @@ class ConvergenceResult(_AttrDict):
 def convergence(
     truth: ParamsLike = PAPER_TRUE_PARAMS,
     *,
-    optimizers: Optional[Mapping[str, Union[Bas, Bsas]]] = None,
-    directions: Optional[ArrayLike] = None,
+    optimizers: Mapping[str, Bas | Bsas] | None = None,
+    directions: ArrayLike | None = None,
     noise: float = 10e-6,
-    preset: Optional[ParamsLike] = None,
+    preset: ParamsLike | None = None,
     seed: int = 0,
     rounds: int = 1,
     gauge: Literal["preset", "triangular", "free"] = "free",
@@ -623,17 +623,17 @@ def final_costs(
     runs: int = 50,
     *,
     truth: ParamsLike = PAPER_TRUE_PARAMS,
-    optimizers: Optional[Mapping[str, Union[Bas, Bsas]]] = None,
-    directions: Optional[ArrayLike] = None,
+    optimizers: Mapping[str, Bas | Bsas] | None = None,
+    directions: ArrayLike | None = None,
     noise: float = 10e-6,
-    preset: Optional[ParamsLike] = None,
+    preset: ParamsLike | None = None,
     design: str = "fixed",
-    rounds: Optional[int] = None,
+    rounds: int | None = None,
     gauge: str = "free",
     seed: int = 0,
     g: float = STANDARD_GRAVITY,
-    progress: Optional[bool] = None,
-    workers: Optional[int] = None,
+    progress: bool | None = None,
+    workers: int | None = None,
 ) -> dict[str, NDArray[np.float64]]:
     """The final L1 cost (Eq. 13) of ``runs`` runs of the paper's staged procedure per optimizer
     (Fig. 5-6): {label: (runs,) array}. ``design="fixed"`` by default: one data set, the search's
@@ -727,14 +727,14 @@ def position_error(params: ParamsLike, raw: ArrayLike, g: float = STANDARD_GRAVI
 
 def thirty_six_position_check(
     truth: ParamsLike,
-    calibration_or_params: Union[ParamsLike, Mapping[str, ParamsLike]],
+    calibration_or_params: ParamsLike | Mapping[str, ParamsLike],
     *,
-    directions: Optional[ArrayLike] = None,
+    directions: ArrayLike | None = None,
     noise: float = 10e-6,
     samples: int = 1,
     seed: int = 1,
     g: float = STANDARD_GRAVITY,
-) -> Union[PositionError, dict[str, PositionError]]:
+) -> PositionError | dict[str, PositionError]:
     """Sec. 5.1 in simulation: a separate data set of the ``truth`` sensor at 36 positions
     (``positions(30)``: 30 degree steps about each axis), ``noise`` per axis (units of g) on each
     position's value, then :func:`position_error` of the calibration(s) on it. A mapping

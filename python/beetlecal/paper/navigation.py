@@ -45,15 +45,16 @@ Conventions
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
 from .. import _core
+from .._checks import _brief, _finite, _num, _vector3
 from ..model import _theta
 from ..params import _misalignment_matrix
-from .._checks import _brief, _finite, _num, _vector3
 
 __all__ = ["NavigationResult", "static_navigation"]
 
@@ -531,7 +532,7 @@ def _navigation_result(sc: _Scenario, time: np.ndarray, states: np.ndarray, df_b
     pos_m = EARTH_RADIUS_M * np.sqrt(dlat**2 + (dlon * math.cos(lat)) ** 2)
     pos_nmi = pos_m / NAUTICAL_MILE_M
     if time.size > 1:
-        trap = getattr(np, "trapezoid", None) or getattr(np, "trapz")
+        trap = getattr(np, "trapezoid", None) or np.trapz
         mean_nmi = float(trap(pos_nmi, time) / (time[-1] - time[0]))
     else:  # a run shorter than a billionth of a step has no step at all
         mean_nmi = float(pos_nmi[0])

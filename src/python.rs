@@ -36,7 +36,7 @@ fn carry(err: PyErr) -> Error {
     Error::Callback(Box::new(PyFailure(err)))
 }
 
-fn to_py(err: Error) -> PyErr {
+pub(crate) fn to_py(err: Error) -> PyErr {
     match err {
         Error::Callback(inner) => match inner.downcast::<PyFailure>() {
             Ok(failure) => failure.0,
@@ -49,7 +49,7 @@ fn to_py(err: Error) -> PyErr {
 /// How often a native run looks for Ctrl-C.
 const SIGNAL_POLL: Duration = Duration::from_millis(20);
 
-fn rows(array: &PyReadonlyArray2<f64>, field: &str) -> PyResult<Vec<f64>> {
+pub(crate) fn rows(array: &PyReadonlyArray2<f64>, field: &str) -> PyResult<Vec<f64>> {
     let shape = array.shape();
     if shape[1] != 3 {
         return Err(PyValueError::new_err(format!(
@@ -590,42 +590,13 @@ fn calibrate_many<'py>(
     let flat: Vec<f64> = raw_batch.as_array().iter().copied().collect();
     let prepared = Prepared::new(&args, settings)?;
     let settings = prepared.settings(0);
-    let cancel = AtomicBool::new(false);
-    let (results, interrupt) = py.detach(|| {
-        std::thread::scope(|scope| {
-            let (done, finished) = std::sync::mpsc::channel::<()>();
-            let (flat, rows, settings, seeds, cancel) =
-                (&flat, shape[1], &settings, &seeds, &cancel);
-            let work = scope.spawn(move || {
-                let results = calib::calibrate_many(flat, rows, settings, seeds, workers, cancel);
-                let _ = done.send(());
-                results
-            });
-            // This thread looks for Ctrl-C while the workers run, and cancels them; it wakes
-            // the moment they are done (or fail: the channel closes).
-            let mut interrupt = None;
-            while let Err(RecvTimeoutError::Timeout) =
-                finished.recv_timeout(Duration::from_millis(5))
-            {
-                if interrupt.is_none() {
-                    if let Err(e) = Python::attach(|py| py.check_signals()) {
-                        cancel.store(true, Ordering::Relaxed);
-                        interrupt = Some(e);
-                    }
-                }
-            }
-            (work.join(), interrupt)
-        })
-    });
-    if let Some(e) = interrupt {
-        return Err(e);
-    }
-    let results = results
-        .map_err(|_| PyRuntimeError::new_err("a calibration worker failed unexpectedly"))?
-        .map_err(|e| match e {
-            Error::InvalidArgument { .. } => to_py(e),
-            other => PyRuntimeError::new_err(other.to_string()),
-        })?;
+    let results = run_cancellable(py, "a calibration worker failed unexpectedly", |cancel| {
+        calib::calibrate_many(&flat, shape[1], &settings, &seeds, workers, cancel)
+    })?;
+    let results = results.map_err(|e| match e {
+        Error::InvalidArgument { .. } => to_py(e),
+        other => PyRuntimeError::new_err(other.to_string()),
+    })?;
     let list = PyList::empty(py);
     for (i, r) in results.into_iter().enumerate() {
         match r {
@@ -641,6 +612,45 @@ fn calibrate_many<'py>(
         }
     }
     Ok(list)
+}
+
+/// Runs `work` on a worker thread with the GIL released; this thread looks for Ctrl-C meanwhile
+/// and sets the cancel flag the work polls. It wakes the moment the work is done (or fails: the
+/// channel closes). Ctrl-C's exception, or a RuntimeError saying `failure` if the worker
+/// panicked, is the error.
+pub(crate) fn run_cancellable<T: Send>(
+    py: Python<'_>,
+    failure: &str,
+    work: impl FnOnce(&AtomicBool) -> T + Send,
+) -> PyResult<T> {
+    let cancel = AtomicBool::new(false);
+    let (result, interrupt) = py.detach(|| {
+        std::thread::scope(|scope| {
+            let (done, finished) = std::sync::mpsc::channel::<()>();
+            let cancel = &cancel;
+            let worker = scope.spawn(move || {
+                let out = work(cancel);
+                let _ = done.send(());
+                out
+            });
+            let mut interrupt = None;
+            while let Err(RecvTimeoutError::Timeout) =
+                finished.recv_timeout(Duration::from_millis(5))
+            {
+                if interrupt.is_none() {
+                    if let Err(e) = Python::attach(|py| py.check_signals()) {
+                        cancel.store(true, Ordering::Relaxed);
+                        interrupt = Some(e);
+                    }
+                }
+            }
+            (worker.join(), interrupt)
+        })
+    });
+    if let Some(e) = interrupt {
+        return Err(e);
+    }
+    result.map_err(|_| PyRuntimeError::new_err(failure.to_string()))
 }
 
 /// The native module `beetlecal._core`.
@@ -659,5 +669,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(calibrate_many, m)?)?;
     m.add_function(wrap_pyfunction!(gauge_basis, m)?)?;
     m.add("SYMMETRIC_PAIRS", calib::SYMMETRIC_PAIRS.to_vec())?;
+    crate::py_gyro::register(m)?;
     Ok(())
 }

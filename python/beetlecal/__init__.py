@@ -13,6 +13,9 @@ from ._optimize import Bas, Bsas, OptimizeResult
 from ._navigation import NavigationResult, static_navigation
 from ._params import INVARIANT_NAMES, PAPER_BSAS_SETTINGS, PAPER_TRUE_PARAMS, AccelParams
 from ._workflow import calibrate_from_log
+# --- gyroscope (issue 15) ---
+from .gyro import GYRO_NAMES, GYRO_UNITS, GyroCalibration, GyroParams, calibrate_gyroscope, closure_errors
+from .imu import ImuCalibration, SimulatedImuLog, calibrate_imu, simulate_imu_log
 
 try:
     __version__ = _version("beetlecal")
@@ -27,4 +30,7 @@ __all__ = [
     "calibrate_accelerometer", "calibrate_many", "AccelCalibration",
     "detect_static", "StaticIntervals", "load_log", "LogData", "calibrate_from_log",
     "static_navigation", "NavigationResult",
+    # gyroscope (issue 15)
+    "GyroParams", "GyroCalibration", "calibrate_gyroscope", "closure_errors", "GYRO_NAMES", "GYRO_UNITS",
+    "ImuCalibration", "calibrate_imu", "simulate_imu_log", "SimulatedImuLog",
 ]

@@ -6,6 +6,33 @@ use crate::error::{Error, Result};
 use crate::model::{cost, Loss, MatrixCache, Params, Sensor, NAMES, N_PARAMS};
 use crate::optim::Objective;
 use nalgebra::{DMatrix, DVector};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// A least-squares problem in free coordinates z: its residuals and their Jacobian at z. The
+/// accelerometer's [`Fit`] and the gyroscope's closure problem both are one, and share
+/// [`levenberg_marquardt`].
+pub trait Linearize {
+    /// Residuals (n) and their Jacobian d e / d z (n x p) at z.
+    fn linearize(&self, z: &[f64]) -> Result<(DVector<f64>, DMatrix<f64>)>;
+
+    /// The sum of squared residuals at z where it is much cheaper than [`Linearize::linearize`]
+    /// (then a rejected trial costs no Jacobian); None: the trial is linearized.
+    fn cost(&self, _z: &[f64]) -> Result<Option<f64>> {
+        Ok(None)
+    }
+
+    /// Levenberg-Marquardt stops before a trial whose Gauss-Newton prediction gains less than
+    /// this fraction of the cost (0: never; the accelerometer polishes to the last bit).
+    fn converged_gain(&self) -> f64 {
+        0.0
+    }
+}
+
+impl Linearize for Fit<'_> {
+    fn linearize(&self, z: &[f64]) -> Result<(DVector<f64>, DMatrix<f64>)> {
+        Fit::linearize(self, z)
+    }
+}
 
 /// Static raw means, gravity and the map from free coordinates to parameters.
 #[derive(Debug, Clone)]
@@ -134,25 +161,9 @@ impl Fit<'_> {
     /// largest dropped. Runs where the calibration runs, so that a batch computes its
     /// covariances in parallel.
     pub fn unit_covariance(&self, jz: &DMatrix<f64>) -> Vec<f64> {
-        let (scaled, norms) = unit_columns(jz);
-        let Some(eigen) =
-            nalgebra::SymmetricEigen::try_new(scaled.transpose() * &scaled, f64::EPSILON, 1000)
-        else {
+        let Some(inverse) = normal_pseudo_inverse(jz) else {
             return vec![f64::NAN; N_PARAMS * N_PARAMS];
         };
-        let largest = eigen.eigenvalues.amax();
-        let inverse_values = eigen.eigenvalues.map(|w| {
-            if w.abs() > 1e-13 * largest {
-                1.0 / w
-            } else {
-                0.0
-            }
-        });
-        let vectors = &eigen.eigenvectors;
-        let scaled_inverse =
-            vectors * DMatrix::from_diagonal(&inverse_values) * vectors.transpose();
-        let p = jz.ncols();
-        let inverse = DMatrix::from_fn(p, p, |a, b| scaled_inverse[(a, b)] / (norms[a] * norms[b]));
         let basis = DMatrix::from_row_slice(N_PARAMS, self.basis.len(), &self.basis.dense());
         let covariance = &basis * inverse * basis.transpose();
         // Symmetric: its column-major entries are its row-major ones.
@@ -160,9 +171,32 @@ impl Fit<'_> {
     }
 }
 
+/// (J^T J)^+ (p x p) for the Jacobian `jz`, computed with the columns of J scaled to unit norm
+/// ([`unit_columns`]) and eigenvalues of the normal matrix below 1e-13 of the largest dropped;
+/// None where the eigen-decomposition fails.
+pub(crate) fn normal_pseudo_inverse(jz: &DMatrix<f64>) -> Option<DMatrix<f64>> {
+    let (scaled, norms) = unit_columns(jz);
+    let eigen =
+        nalgebra::SymmetricEigen::try_new(scaled.transpose() * &scaled, f64::EPSILON, 1000)?;
+    let largest = eigen.eigenvalues.amax();
+    let inverse_values = eigen.eigenvalues.map(|w| {
+        if w.abs() > 1e-13 * largest {
+            1.0 / w
+        } else {
+            0.0
+        }
+    });
+    let vectors = &eigen.eigenvectors;
+    let scaled_inverse = vectors * DMatrix::from_diagonal(&inverse_values) * vectors.transpose();
+    let p = jz.ncols();
+    Some(DMatrix::from_fn(p, p, |a, b| {
+        scaled_inverse[(a, b)] / (norms[a] * norms[b])
+    }))
+}
+
 /// J with each column divided by its norm, and the norms (a zero column's taken as 1: it stays
 /// zero, and dividing by its norm again gives no NaN).
-pub(super) fn unit_columns(j: &DMatrix<f64>) -> (DMatrix<f64>, Vec<f64>) {
+pub(crate) fn unit_columns(j: &DMatrix<f64>) -> (DMatrix<f64>, Vec<f64>) {
     let norms: Vec<f64> = j
         .column_iter()
         .map(|c| match c.norm() {
@@ -175,7 +209,9 @@ pub(super) fn unit_columns(j: &DMatrix<f64>) -> (DMatrix<f64>, Vec<f64>) {
 }
 
 /// An SVD that cannot hang: non-finite entries are refused and the iterations are bounded.
-fn bounded_svd(m: DMatrix<f64>) -> Result<nalgebra::SVD<f64, nalgebra::Dyn, nalgebra::Dyn>> {
+pub(crate) fn bounded_svd(
+    m: DMatrix<f64>,
+) -> Result<nalgebra::SVD<f64, nalgebra::Dyn, nalgebra::Dyn>> {
     let not_converged = || {
         Error::invalid(
             "raw",
@@ -247,7 +283,22 @@ impl Objective for CostObjective<'_> {
 /// Stops when an accepted step changes the cost by less than 1e-15 of it and moves no
 /// coordinate by more than 1e-6 of the residual norm, or when 40 trials in a row fail, or
 /// after 500 accepted steps. Adds its evaluations to `nfev`.
-pub fn levenberg_marquardt(fit: &Fit, z: &mut [f64], nfev: &mut usize) -> Result<()> {
+pub fn levenberg_marquardt<P: Linearize + ?Sized>(
+    fit: &P,
+    z: &mut [f64],
+    nfev: &mut usize,
+) -> Result<usize> {
+    levenberg_marquardt_cancellable(fit, z, nfev, &AtomicBool::new(false))
+}
+
+/// [`levenberg_marquardt`] that looks at `cancel` before every evaluation and returns
+/// `NotConverged("cancelled")` when it is set; returns the number of accepted steps.
+pub fn levenberg_marquardt_cancellable<P: Linearize + ?Sized>(
+    fit: &P,
+    z: &mut [f64],
+    nfev: &mut usize,
+    cancel: &AtomicBool,
+) -> Result<usize> {
     let (mut r, mut j) = fit.linearize(z)?;
     *nfev += 1;
     let mut current = r.norm_squared();
@@ -265,10 +316,26 @@ pub fn levenberg_marquardt(fit: &Fit, z: &mut [f64], nfev: &mut usize) -> Result
             rejected += 1;
             continue;
         };
+        // The linear model's gain -(2 step.J^T r + step.J^T J step), without the damping.
+        let predicted = -(2.0 * step.dot(&jtr) + step.dot(&(&jtj * &step)));
+        if fit.converged_gain() > 0.0 && predicted <= fit.converged_gain() * current {
+            break;
+        }
         let trial: Vec<f64> = z.iter().zip(step.iter()).map(|(a, b)| a + b).collect();
+        if cancel.load(Ordering::Relaxed) {
+            return Err(Error::NotConverged("cancelled".into()));
+        }
         *nfev += 1;
-        match fit.linearize(&trial) {
-            Ok((r_new, j_new)) if r_new.norm_squared() < current => {
+        let outcome = match fit.cost(&trial) {
+            Ok(Some(c)) if c < current => fit.linearize(&trial).ok(),
+            Ok(Some(_)) | Err(_) => None,
+            Ok(None) => fit
+                .linearize(&trial)
+                .ok()
+                .filter(|(r_new, _)| r_new.norm_squared() < current),
+        };
+        match outcome {
+            Some((r_new, j_new)) => {
                 let gain = current - r_new.norm_squared();
                 // How far the step moved, coordinate by coordinate, in residual units: a
                 // step along a weakly observed combination is long though its gain is small.
@@ -289,5 +356,5 @@ pub fn levenberg_marquardt(fit: &Fit, z: &mut [f64], nfev: &mut usize) -> Result
             }
         }
     }
-    Ok(())
+    Ok(accepted)
 }

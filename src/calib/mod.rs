@@ -7,7 +7,10 @@ mod fit;
 mod l1;
 
 pub use basis::{fixed_mask, Basis, Column, Gauge, Group, SYMMETRIC_PAIRS, TRIANGULAR_HELD};
-pub use fit::{levenberg_marquardt, CostObjective, Fit};
+pub(crate) use fit::{bounded_svd, normal_pseudo_inverse};
+pub use fit::{
+    levenberg_marquardt, levenberg_marquardt_cancellable, CostObjective, Fit, Linearize,
+};
 pub use l1::minimize_l1;
 
 use crate::error::{Error, Result, Shown};

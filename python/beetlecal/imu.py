@@ -1,0 +1,193 @@
+"""Both halves of an IMU from one recording: the accelerometer from its static intervals, then the
+gyroscope from the turns between them (:func:`calibrate_imu`), and a simulator of such recordings
+with a known truth (:func:`simulate_imu_log`)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._calibrate import AccelCalibration
+from ._log import LogData
+from ._model import STANDARD_GRAVITY
+from ._params import AccelParams
+from ._workflow import calibrate_from_log
+from .gyro import GyroCalibration, GyroParams, _read_text, _write_text, calibrate_gyroscope
+
+__all__ = ["ImuCalibration", "SimulatedImuLog", "calibrate_imu", "simulate_imu_log"]
+
+_FORMAT = "beetlecal.ImuCalibration/1"
+
+
+@dataclass(frozen=True, eq=False)
+class ImuCalibration:
+    """An accelerometer and a gyroscope calibration of one IMU (:func:`calibrate_imu`)."""
+
+    accel: AccelCalibration
+    gyro: GyroCalibration
+
+    def apply(self, acc: ArrayLike | LogData, gyro: ArrayLike | LogData
+              ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(specific force in m/s^2, rates in rad/s) of raw samples; for a g-sensitive gyro the
+        two must be sampled together (the calibrated specific force of each row is used)."""
+        a = acc.samples if isinstance(acc, LogData) else acc
+        w = gyro.samples if isinstance(gyro, LogData) else gyro
+        force = self.accel.apply(a)
+        return force, self.gyro.apply(w, force if self.gyro.model == 21 else None)
+
+    def to_json(self, path: str | None = None) -> str:
+        """Both calibrations as one JSON document (format version, units inside each)."""
+        return _write_text(json.dumps({"format": _FORMAT, "accel": self.accel.to_dict(),
+                                       "gyro": self.gyro.to_dict()}, indent=1), path)
+
+    @classmethod
+    def from_json(cls, text_or_path: str) -> ImuCalibration:
+        d = json.loads(_read_text(text_or_path))
+        if d.get("format") != _FORMAT:
+            raise ValueError(f"from_json: got format {d.get('format')!r}, expected {_FORMAT!r}")
+        return cls(AccelCalibration.from_json(json.dumps(d["accel"])), GyroCalibration.from_dict(d["gyro"]))
+
+    def __repr__(self) -> str:
+        return f"ImuCalibration(\naccel={self.accel!r},\ngyro={self.gyro!r})"
+
+
+def _samples_and_times(data: ArrayLike | LogData, t: ArrayLike | None, rate_hz: float | None,
+                       name: str) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+    if isinstance(data, LogData):
+        samples, times, rate = data.samples, data.time, data.rate_hz
+    else:
+        samples, times, rate = np.asarray(data, dtype=np.float64), t, rate_hz
+    if times is None:
+        if rate is None:
+            raise ValueError(f"rate_hz: got None, expected the sample rate of {name} (or time stamps t)")
+        times = np.arange(len(samples)) / rate
+    times = np.asarray(times, dtype=np.float64)
+    if rate is None:
+        rate = 1.0 / float(np.median(np.diff(times)))
+    return samples, times, float(rate)
+
+
+def calibrate_imu(acc: ArrayLike | LogData, gyro: ArrayLike | LogData, *, t: ArrayLike | None = None,
+                  rate_hz: float | None = None, gyro_t: ArrayLike | None = None, g: float = STANDARD_GRAVITY,
+                  accel_model: int = 9, gyro_model: int = 12, detect: dict[str, Any] | None = None,
+                  seed: int | None = 0, **gyro_kwargs: Any) -> ImuCalibration:
+    """Calibrate the accelerometer (:func:`calibrate_from_log`: static intervals, ``accel_model``), then
+    the gyroscope on the turns between those intervals (:func:`calibrate_gyroscope`), no preset needed.
+
+    Parameters
+    ----------
+    acc, gyro : (n, 3) raw samples, or LogData (from :func:`load_log`, their time columns used).
+    t : time stamps (s) of ``acc`` (and of ``gyro`` unless ``gyro_t`` is given), or ``rate_hz``.
+    gyro_t : the gyroscope's own time stamps when it is sampled apart, on the same clock.
+    g : local gravity (m/s^2).
+    accel_model : 6, 9 or 15 (see :data:`MODELS`); gyro_model : 12 or 21.
+    detect : keyword arguments of :func:`detect_static`.
+    gyro_kwargs : keyword arguments of :func:`calibrate_gyroscope` (``bias``, ``preset``, ...).
+    """
+    acc_samples, acc_times, acc_rate = _samples_and_times(acc, t, rate_hz, "acc")
+    if isinstance(gyro, LogData) or gyro_t is not None:
+        gyro_samples, gyro_times, _ = _samples_and_times(gyro, gyro_t, None, "gyro")
+    else:
+        gyro_samples, gyro_times = np.asarray(gyro, dtype=np.float64), acc_times
+    accel = calibrate_from_log(acc_samples, acc_rate, g=g, model=accel_model, detect=detect, seed=seed)
+    gyro_cal = calibrate_gyroscope(gyro_samples, t=gyro_times, intervals=accel.intervals, acc_t=acc_times,
+                                   accel=accel, acc=acc_samples, model=gyro_model, **gyro_kwargs)
+    return ImuCalibration(accel, gyro_cal)
+
+
+@dataclass(frozen=True, eq=False)
+class SimulatedImuLog:
+    """A simulated recording (:func:`simulate_imu_log`) and its truth.
+
+    t : (n,) time stamps (s); acc, gyro : (n, 3) raw samples; rate_hz : nominal rate;
+    accel_params, gyro_params : the truth; g : gravity; omega : (n, 3) true rates (rad/s);
+    force : (n, 3) true specific force (m/s^2); static_s : (k, 2) true hold spans (s); directions :
+    (k, 3) true gravity direction of each hold.
+    """
+
+    t: NDArray[np.float64]
+    acc: NDArray[np.float64]
+    gyro: NDArray[np.float64]
+    rate_hz: float
+    accel_params: AccelParams
+    gyro_params: GyroParams
+    g: float
+    omega: NDArray[np.float64]
+    force: NDArray[np.float64]
+    static_s: NDArray[np.float64]
+    directions: NDArray[np.float64]
+
+
+def _rotate(axis: NDArray[np.float64], angles: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rodrigues: R(axis, angle) v for each angle, (L, 3)."""
+    s, c = np.sin(angles)[:, None], np.cos(angles)[:, None]
+    return v * c + np.cross(axis, v) * s + axis * (axis @ v) * (1 - c)
+
+
+def _turn(rng: np.random.Generator, dts: NDArray[np.float64], g_body: NDArray[np.float64]
+          ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """One hand turn about a random body axis with a minimum-jerk profile over the steps ``dts``:
+    rates (L, 3) and gravity directions (L, 3). The angle is the trapezoid integral of the sampled
+    rate, so that rates linear between samples (the integrator's assumption) are the exact truth."""
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    angle = np.radians(rng.uniform(40, 120)) * rng.choice([-1.0, 1.0])
+    tau = np.cumsum(dts) / dts.sum()
+    speed = angle / dts.sum() * 30 * tau**2 * (1 - tau) ** 2
+    theta = np.cumsum(0.5 * dts * (speed + np.concatenate([[0.0], speed[:-1]])))
+    return speed[:, None] * axis, _rotate(axis, -theta, g_body)
+
+
+def simulate_imu_log(accel_params: AccelParams, gyro_params: GyroParams, *, rate_hz: float = 100.0, holds: int = 40,
+                     motions: int = 2, noise: tuple[float, float] = (0.02, 0.003), bias_walk: float = 0.0,
+                     seed: int = 0, still_s: float = 8.0, hold_s: float = 4.0, turn_s: tuple[float, float] = (0.8, 1.6),
+                     jitter: float = 0.0, g: float = STANDARD_GRAVITY) -> SimulatedImuLog:
+    """A recording as a person makes one: a still start, then ``holds`` times a hand motion (``motions``
+    turns about random axes, each 40-120 degrees with a minimum-jerk profile of ``turn_s`` seconds)
+    and a hold of about ``hold_s`` seconds (+-20 %).
+
+    noise : (accelerometer m/s^2, gyroscope rad/s) white noise per sample and axis.
+    bias_walk : gyro bias random walk (rad/s per sqrt(s)).
+    jitter : relative jitter of the sample steps (irregular time stamps).
+    """
+    rng = np.random.default_rng(seed)
+    dt = 1.0 / rate_hz
+    g_body = np.array([0.0, 0.0, 1.0])
+    omegas, dirs, spans, directions, steps = [], [], [], [], []
+
+    def hold(seconds: float, g_body: NDArray[np.float64]) -> None:
+        count = max(2, round(seconds * rate_hz))
+        start = sum(len(d) for d in dirs)
+        omegas.append(np.zeros((count, 3)))
+        dirs.append(np.repeat(g_body[None], count, 0))
+        steps.append(dt * (1 + jitter * rng.uniform(-1, 1, count)))
+        spans.append((start, start + count - 1))
+        directions.append(g_body.copy())
+
+    hold(still_s, g_body)
+    for _ in range(holds):
+        for _ in range(motions):
+            count = round(rng.uniform(*turn_s) * rate_hz)
+            dts = dt * (1 + jitter * rng.uniform(-1, 1, count))
+            w, d = _turn(rng, dts, g_body)
+            omegas.append(w)
+            dirs.append(d)
+            steps.append(dts)
+            g_body = d[-1]
+        hold(hold_s * rng.uniform(0.8, 1.2), g_body)
+    # steps[i] is the step before sample i, as the turns integrate it.
+    all_steps = np.concatenate(steps)
+    t = np.cumsum(all_steps) - all_steps[0]
+    omega, force = np.concatenate(omegas), g * np.concatenate(dirs)
+    walk = np.cumsum(rng.normal(scale=bias_walk * np.sqrt(dt), size=omega.shape), axis=0)
+    gyro = gyro_params.raw_of(omega + walk + rng.normal(scale=noise[1], size=omega.shape),
+                              force if gyro_params.model == 21 else None)
+    acc = accel_params.forward(force + rng.normal(scale=noise[0], size=force.shape))
+    idx = np.array(spans)
+    return SimulatedImuLog(t=t, acc=acc, gyro=gyro, rate_hz=rate_hz, accel_params=accel_params,
+                           gyro_params=gyro_params, g=g, omega=omega, force=force,
+                           static_s=t[idx], directions=np.array(directions))

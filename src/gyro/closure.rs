@@ -1,0 +1,175 @@
+//! The closure residuals: integrated between two static intervals, the calibrated rates must
+//! carry the gravity direction of the first interval onto that of the second (Tedaldi et al.,
+//! ICRA 2014, Eq. 17-18). Two tangent components per motion, the sine of the closure angle's
+//! parts in a plane perpendicular to the observed direction.
+
+use super::integrate::{integrate, rotate_back, rotate_back_derivative, Quat, Series};
+use super::params::{Sensitivity, N_GYRO};
+use crate::calib::Linearize;
+use crate::error::Result;
+use nalgebra::{DMatrix, DVector};
+
+/// One motion: the gyroscope samples start..=stop between two static intervals, the gravity
+/// directions (unit, accelerometer frame) of the interval before (`from`) and after (`to`),
+/// and the weight of its residuals (1 / their standard deviation, or 1).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Motion {
+    pub start: usize,
+    pub stop: usize,
+    pub from: [f64; 3],
+    pub to: [f64; 3],
+    pub weight: f64,
+}
+
+impl Motion {
+    /// An orthonormal basis (e1, e2) of the plane perpendicular to `to`.
+    pub fn tangent_basis(&self) -> [[f64; 3]; 2] {
+        let g = self.to;
+        let k = (0..3)
+            .min_by(|&a, &b| g[a].abs().total_cmp(&g[b].abs()))
+            .unwrap_or(0);
+        let mut axis = [0.0; 3];
+        axis[k] = 1.0;
+        let e1 = normalize(cross(&g, &axis));
+        [e1, cross(&g, &e1)]
+    }
+}
+
+pub fn cross(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+pub fn dot(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+pub fn normalize(v: [f64; 3]) -> [f64; 3] {
+    let n = dot(&v, &v).sqrt();
+    v.map(|x| x / n)
+}
+
+/// The closure problem in free coordinates: theta = theta0 + sum_k z_k e_free[k].
+#[derive(Debug, Clone)]
+pub struct Closure<'a> {
+    pub series: Series<'a>,
+    pub motions: &'a [Motion],
+    pub theta0: [f64; N_GYRO],
+    /// Indices of the free parameters, in order.
+    pub free: &'a [usize],
+    /// Samples per integration step: 1, or more for the coarse scale search.
+    pub stride: usize,
+}
+
+impl Closure<'_> {
+    pub fn theta(&self, z: &[f64]) -> [f64; N_GYRO] {
+        let mut theta = self.theta0;
+        for (&k, &v) in self.free.iter().zip(z) {
+            theta[k] += v;
+        }
+        theta
+    }
+
+    /// The carried direction R^T from of motion k at theta.
+    pub fn carried(&self, k: usize, theta: &[f64; N_GYRO]) -> [f64; 3] {
+        let mo = &self.motions[k];
+        let q = integrate(
+            &self.series,
+            mo.start,
+            mo.stop,
+            self.stride,
+            theta,
+            &[],
+            &mut [],
+        );
+        rotate_back(&q, &mo.from)
+    }
+
+    /// Weighted residuals (2 per motion) at theta into `residuals`, and with `jacobian`
+    /// (row-major, 2m x free) their derivatives. Allocation-free.
+    pub fn evaluate(
+        &self,
+        theta: &[f64; N_GYRO],
+        residuals: &mut [f64],
+        mut jacobian: Option<&mut [f64]>,
+    ) {
+        let p = if jacobian.is_some() {
+            self.free.len()
+        } else {
+            0
+        };
+        let mut sens = [Sensitivity::of(0, theta); N_GYRO];
+        for (s, &k) in sens.iter_mut().zip(self.free).take(p) {
+            *s = Sensitivity::of(k, theta);
+        }
+        let mut dq: [Quat; N_GYRO] = [[0.0; 4]; N_GYRO];
+        for (k, mo) in self.motions.iter().enumerate() {
+            let q = integrate(
+                &self.series,
+                mo.start,
+                mo.stop,
+                self.stride,
+                theta,
+                &sens[..p],
+                &mut dq,
+            );
+            let v = rotate_back(&q, &mo.from);
+            let basis = mo.tangent_basis();
+            for (j, e) in basis.iter().enumerate() {
+                residuals[2 * k + j] = mo.weight * dot(e, &v);
+            }
+            if let Some(jac) = jacobian.as_deref_mut() {
+                for (c, t) in dq.iter().enumerate().take(p) {
+                    let dv = rotate_back_derivative(&q, t, &mo.from);
+                    for (j, e) in basis.iter().enumerate() {
+                        jac[(2 * k + j) * p + c] = mo.weight * dot(e, &dv);
+                    }
+                }
+            }
+        }
+    }
+
+    /// The weighted sum of squared residuals at theta (no derivatives).
+    pub fn cost_at(&self, theta: &[f64; N_GYRO], scratch: &mut [f64]) -> f64 {
+        self.evaluate(theta, scratch, None);
+        scratch.iter().map(|r| r * r).sum()
+    }
+
+    /// The closure angle of each motion (rad): between the carried and the observed direction.
+    pub fn angles(&self, theta: &[f64; N_GYRO]) -> Vec<f64> {
+        (0..self.motions.len())
+            .map(|k| {
+                let v = self.carried(k, theta);
+                let to = &self.motions[k].to;
+                dot(&cross(&v, to), &cross(&v, to))
+                    .sqrt()
+                    .atan2(dot(&v, to))
+            })
+            .collect()
+    }
+}
+
+impl Linearize for Closure<'_> {
+    fn linearize(&self, z: &[f64]) -> Result<(DVector<f64>, DMatrix<f64>)> {
+        let (n, p) = (2 * self.motions.len(), self.free.len());
+        let mut r = vec![0.0; n];
+        let mut j = vec![0.0; n * p];
+        self.evaluate(&self.theta(z), &mut r, Some(&mut j));
+        Ok((DVector::from_vec(r), DMatrix::from_row_slice(n, p, &j)))
+    }
+
+    /// The cost alone is a tenth of a linearization: rejected trials skip the Jacobian.
+    fn cost(&self, z: &[f64]) -> Result<Option<f64>> {
+        let mut r = vec![0.0; 2 * self.motions.len()];
+        Ok(Some(self.cost_at(&self.theta(z), &mut r)))
+    }
+
+    /// Converged once a step would gain less than 1e-12 of the cost: the parameters are then
+    /// within about 1e-6 of their standard errors of the optimum.
+    fn converged_gain(&self) -> f64 {
+        1e-12
+    }
+}

@@ -1,0 +1,57 @@
+"""The gyroscope calibration on real recordings in ../shared/data (skipped when absent): fitted on each
+ros-imu session and judged on the other two by the closure RMS of their motions, against imu_tk's
+calibration of the fitting session (its test_imu_gyro.calib) and against a bias-only correction."""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import beetlecal as bc
+import numpy as np
+import pytest
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+ROS = DATA / "ros-imu-sessions"
+SESSIONS = ("data2", "data3", "data4")
+G_ROS = 9.81744  # the g imu_tk used for these sessions (README of the data)
+
+pytestmark = pytest.mark.skipif(not (ROS / "data2" / "gyro_data.txt").is_file(),
+                                reason="../shared/data/ros-imu-sessions (real recordings with gyro) is not beside the repo")
+
+
+@pytest.fixture(scope="module")
+def sessions():
+    out = {}
+    for s in SESSIONS:
+        acc, gyro = bc.load_log(ROS / s / "acc_data.txt"), bc.load_log(ROS / s / "gyro_data.txt")
+        out[s] = (acc, gyro, bc.calibrate_imu(acc, gyro, g=G_ROS, accel_model=9, gyro_model=12))
+    return out
+
+
+def _closure_rms(params: bc.GyroParams, tested) -> float:
+    """Closure RMS (deg) of params on a session's motions, with that session's own still-start bias."""
+    acc, gyro, cal = tested
+    judged = bc.GyroParams(params.misalignment, params.scale, cal.gyro.params.bias)
+    errors = bc.closure_errors(judged, gyro.samples, t=gyro.time, intervals=cal.accel.intervals,
+                               accel=cal.accel, acc_t=acc.time)
+    return float(np.sqrt(np.mean(errors**2)))
+
+
+@pytest.mark.parametrize(("fitted", "tested"), list(itertools.permutations(SESSIONS, 2)))
+def test_cross_session_closure_no_worse_than_imu_tk(sessions, fitted, tested):
+    ours = sessions[fitted][2].gyro.params
+    imu_tk = bc.GyroParams.from_imu_tk(ROS / fitted / "test_imu_gyro.calib")
+    row = {name: _closure_rms(p, sessions[tested]) for name, p in
+           (("ours", ours), ("imu_tk", imu_tk), ("bias only", bc.GyroParams()))}
+    print(f"fitted {fitted} tested {tested}: " + ", ".join(f"{k} {v:.3f} deg" for k, v in row.items()))
+    assert row["ours"] <= row["imu_tk"]
+    assert row["ours"] < row["bias only"]
+
+
+def test_each_session_gets_error_bars_and_a_clean_fit(sessions):
+    for s in SESSIONS:
+        gyro = sessions[s][2].gyro
+        assert np.all(np.isfinite(gyro.std[:9]))
+        assert gyro.closure_rms_deg <= np.sqrt(np.mean(gyro.closure_start_deg**2))
+        assert np.all(np.abs(gyro.params.scale - 1) < 0.05), gyro.params.scale  # a rad/s gyro

@@ -57,7 +57,8 @@ def test_monte_carlo_rmse_at_the_cramer_rao_bound_and_std_coverage():
     z_crlb, z_std = [], []
     for seed in range(20):
         log = _log(seed=100 + seed, holds=12)
-        cal = bc.calibrate_gyroscope(log.gyro, t=log.t, intervals=log.static_s, accel=log.directions, bias="fit")
+        cal = bc.calibrate_gyroscope(log.gyro, t=log.t, intervals=log.static_s, accel=log.directions, bias="fit",
+                                     weights="auto")
         free = np.flatnonzero(cal.free)
         ranges, from_dirs, to_dirs = _motions(log.t, log.static_s, log.directions)
         duration = log.t[ranges[:, 1]] - log.t[ranges[:, 0]]

@@ -1,4 +1,5 @@
-"""Command line: ``python -m beetlecal demo | calibrate LOG | apply CAL LOG``."""
+"""Command line: ``python -m beetlecal demo | calibrate LOG [--gyro GYROLOG] | imu LOG --gyro GYROLOG |
+apply CAL LOG [--gyro GYROLOG]``."""
 
 from __future__ import annotations
 
@@ -53,6 +54,9 @@ def _calibrate(args: argparse.Namespace) -> None:
     from ._log import load_log
     from ._workflow import calibrate_from_log
 
+    if args.gyro:
+        _imu(args)
+        return
     log = load_log(args.log, rate_hz=args.rate)
     cal = calibrate_from_log(log, log.rate_hz, g=args.g, model=args.model, seed=args.seed)
     iv = cal.intervals
@@ -67,9 +71,34 @@ def _calibrate(args: argparse.Namespace) -> None:
         print(f"wrote {args.out}")
 
 
+def _imu(args: argparse.Namespace) -> None:
+    """Both sensors: the accelerometer from the static intervals of LOG, the gyroscope of GYROLOG on
+    the turns between them."""
+    from ._log import load_log
+    from .imu import calibrate_imu
+
+    acc, gyro = load_log(args.log, rate_hz=args.rate), load_log(args.gyro, rate_hz=args.rate)
+    cal = calibrate_imu(acc, gyro, g=args.g, accel_model=args.model,
+                        gyro_model=args.gyro_model, bias=args.bias, seed=args.seed)
+    iv = cal.accel.intervals
+    print(f"{args.log}: {len(acc)} accelerometer samples, {args.gyro}: {len(gyro)} gyro samples")
+    print(f"static intervals: {len(iv)} ({iv.orientations} distinct orientations)")
+    print(cal.accel)
+    print(cal.gyro)
+    if args.out:
+        cal.to_json(args.out)
+        print(f"wrote {args.out}")
+    if args.imu_tk_out:
+        cal.gyro.to_imu_tk(args.imu_tk_out)
+        print(f"wrote {args.imu_tk_out} (imu_tk's gyroscope .calib)")
+
+
 def _apply(args: argparse.Namespace) -> None:
     from ._log import load_log
 
+    if args.gyro:
+        _apply_imu(args)
+        return
     cal = AccelCalibration.from_json(args.calibration)
     log = load_log(args.log, rate_hz=args.rate)
     force = cal.apply(log.samples)
@@ -80,6 +109,34 @@ def _apply(args: argparse.Namespace) -> None:
     np.savetxt(target, table, delimiter=",", header=header, comments="", fmt="%.9g")
     if out != "-":
         print(f"wrote {out}: {force.shape[0]} calibrated samples (m/s^2)")
+
+
+def _apply_imu(args: argparse.Namespace) -> None:
+    """Both sensors of an ImuCalibration JSON on an accelerometer and a gyro log sampled together."""
+    from ._log import load_log
+    from .imu import ImuCalibration
+
+    cal = ImuCalibration.from_json(args.calibration)
+    acc, gyro = load_log(args.log, rate_hz=args.rate), load_log(args.gyro, rate_hz=args.rate)
+    if len(acc) != len(gyro):
+        raise ValueError(f"gyro: got {len(gyro)} samples for {len(acc)} accelerometer samples, expected a log "
+                         "sampled with the accelerometer's")
+    force, omega = cal.apply(acc, gyro)
+    header = "ax,ay,az,wx,wy,wz" if acc.time is None else "t,ax,ay,az,wx,wy,wz"
+    table = np.column_stack([force, omega] if acc.time is None else [acc.time, force, omega])
+    out = args.out or "-"
+    np.savetxt(sys.stdout if out == "-" else out, table, delimiter=",", header=header, comments="", fmt="%.9g")
+    if out != "-":
+        print(f"wrote {out}: {len(acc)} calibrated samples (m/s^2, rad/s)")
+
+
+def _imu_arguments(parser: argparse.ArgumentParser, gyro_required: bool) -> None:
+    parser.add_argument("--gyro", required=gyro_required, default=None,
+                        help="the gyroscope log of the same recording (t wx wy wz): calibrate both sensors")
+    parser.add_argument("--gyro-model", type=int, default=12, choices=(12, 21))
+    parser.add_argument("--bias", default="still", choices=("still", "intervals", "fit"),
+                        help="gyro bias: mean of the still start, of every static interval, or fitted")
+    parser.add_argument("--imu-tk-out", default=None, help="also write the gyro calibration as imu_tk's .calib")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -96,12 +153,23 @@ def _parser() -> argparse.ArgumentParser:
     cal.add_argument("--model", type=int, default=15, choices=(6, 9, 15))
     cal.add_argument("--out", default=None, help="write the calibration JSON here")
     cal.add_argument("--seed", type=int, default=0)
+    _imu_arguments(cal, gyro_required=False)
     cal.set_defaults(run=_calibrate)
+    imu = sub.add_parser("imu", help="calibrate accelerometer and gyroscope: LOG and --gyro GYROLOG of one recording")
+    imu.add_argument("log")
+    imu.add_argument("--rate", type=float, default=None, help="sample rate in Hz (default: from the time column)")
+    imu.add_argument("--g", type=float, default=STANDARD_GRAVITY, help="local gravity, m/s^2")
+    imu.add_argument("--model", type=int, default=9, choices=(6, 9, 15), help="accelerometer model (default 9)")
+    imu.add_argument("--out", default=None, help="write the ImuCalibration JSON here")
+    imu.add_argument("--seed", type=int, default=0)
+    _imu_arguments(imu, gyro_required=True)
+    imu.set_defaults(run=_imu)
     app = sub.add_parser("apply", help="apply a calibration JSON to a raw log")
     app.add_argument("calibration")
     app.add_argument("log")
     app.add_argument("--rate", type=float, default=None)
     app.add_argument("--out", default=None, help="CSV to write (default: standard output)")
+    app.add_argument("--gyro", default=None, help="a gyro log sampled with LOG: apply an ImuCalibration to both")
     app.set_defaults(run=_apply)
     return parser
 

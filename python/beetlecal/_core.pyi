@@ -1,7 +1,7 @@
 """The native core of beetlecal (Rust, via PyO3). Private: use the functions and classes of
 ``beetlecal`` itself, which validate, document and wrap these."""
 
-from typing import Any, Callable, Optional, Union
+from typing import Any, Callable, Optional, TypedDict, Union
 
 import numpy as np
 from numpy.typing import NDArray
@@ -9,6 +9,7 @@ from numpy.typing import NDArray
 __all__ = [
     "forward", "inverse", "residuals", "cost", "jacobian", "positions", "simulate_static",
     "check_optimizer", "gauge_basis", "SYMMETRIC_PAIRS", "minimize", "calibrate", "calibrate_many",
+    "gyro_calibrate", "gyro_closure", "gyro_rates", "GYRO_NAMES", "GYRO_UNITS", "GYRO_MODELS", "GYRO_T_CELLS",
 ]
 
 def forward(theta: NDArray[np.float64], specific_force: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -85,3 +86,62 @@ def calibrate_many(
 ) -> list[Union[dict[str, Any], ValueError]]:
     """Calibrations of a (b, n, 3) batch in parallel (rayon), the GIL released; with
     ``keep_going`` a data set that fails gives its ValueError in the list instead of raising."""
+
+
+# --- gyro ---
+GYRO_NAMES: list[str]
+"""The 21 gyroscope parameters: T_g's six (imu_tk's layout), K_g, b_g, G row by row."""
+GYRO_UNITS: list[str]
+GYRO_MODELS: list[int]
+"""12 (T_g, K_g, b_g) or 21 (and G)."""
+GYRO_T_CELLS: list[tuple[int, int, float]]
+"""(row, column, sign) of each misalignment term in T_g."""
+
+class _GyroArgs(TypedDict):
+    model: int
+    fit_bias: bool
+    preset: Optional[list[float]]
+    bias: list[float]
+
+class _GyroFitDict(TypedDict):
+    theta: NDArray[np.float64]
+    start: NDArray[np.float64]
+    searched_scale: Optional[float]
+    free: list[int]
+    residuals: NDArray[np.float64]
+    weights: NDArray[np.float64]
+    angles_start: NDArray[np.float64]
+    angles: NDArray[np.float64]
+    unit_covariance: NDArray[np.float64]
+    cost: float
+    nfev: int
+    nit: int
+
+def gyro_calibrate(
+    t: NDArray[np.float64],
+    raw: NDArray[np.float64],
+    force: Optional[NDArray[np.float64]],
+    ranges: NDArray[np.int64],
+    from_dirs: NDArray[np.float64],
+    to_dirs: NDArray[np.float64],
+    noise: NDArray[np.float64],
+    args: _GyroArgs,
+) -> _GyroFitDict:
+    """Calibrates a gyroscope on the motions (sample ranges, gravity directions before and after,
+    (m, 2) noise variances) between static intervals; the GIL released, Ctrl-C polled."""
+
+def gyro_closure(
+    t: NDArray[np.float64],
+    raw: NDArray[np.float64],
+    force: Optional[NDArray[np.float64]],
+    ranges: NDArray[np.int64],
+    from_dirs: NDArray[np.float64],
+    to_dirs: NDArray[np.float64],
+    theta: list[float],
+) -> NDArray[np.float64]:
+    """The closure angle (rad) of each motion under the 21 parameters theta."""
+
+def gyro_rates(
+    theta: list[float], raw: NDArray[np.float64], force: Optional[NDArray[np.float64]]
+) -> NDArray[np.float64]:
+    """omega = T_g K_g (raw - b_g) - G a (rad/s), (n, 3)."""

@@ -516,7 +516,7 @@ def _check_overlap(t: NDArray[np.float64], spans: NDArray[np.float64]) -> None:
                          f"({spans[0, 0]:.3f}-{spans[-1, 1]:.3f} s) do not overlap in time; expected the same clock")
 
 
-def _check_units(fit: dict[str, Any], preset: GyroParams | None) -> None:
+def _check_units(fit: _core._GyroFitDict, preset: GyroParams | None) -> None:
     """Warns when the data's scale is pi/180 (or 180/pi) of the preset's: rates in deg/s given with
     a preset in rad/s (or the reverse). Without a preset no unit is claimed."""
     if preset is None:
@@ -546,7 +546,7 @@ def calibrate_gyroscope(
     intervals: StaticIntervals | ArrayLike, accel: AccelCalibration | ArrayLike,
     acc_t: ArrayLike | None = None, acc: ArrayLike | None = None, model: int = 12,
     preset: GyroParams | ArrayLike | None = None, bias: Literal["still", "intervals", "fit"] = "still",
-    still_s: float | None = None, weights: Literal["auto", "equal"] = "auto",
+    still_s: float | None = None, weights: Literal["auto", "equal"] = "equal",
     saturation: float | None = None, max_motion_s: float = MAX_MOTION_S,
 ) -> GyroCalibration:
     """Calibrate a gyroscope from the motions between the static intervals of an accelerometer log.
@@ -571,8 +571,11 @@ def calibrate_gyroscope(
     bias : "still" (imu_tk's: the mean rate of the still start, the first static interval, or the
         first ``still_s`` seconds), "intervals" (the mean rate over every static interval) or "fit"
         (free parameters of the fit, started from the "intervals" mean).
-    weights : "auto" weighs each motion by its predicted closure noise (the static gyro noise
-        integrated over its duration, and the two gravity directions' noise); "equal" as imu_tk.
+    weights : "equal" (default, as imu_tk) or "auto": each motion weighed by its predicted closure
+        noise (the static gyro noise integrated over its duration, and the two gravity directions'
+        noise), the efficient choice when that noise is white (simulations reach the Cramer-Rao
+        bound with it). On the real ros-imu sessions "equal" carried gravity better across sessions
+        in 5 of 6 pairs: real closure errors are not dominated by white noise.
     saturation : |raw| at which the gyro clips; None: an axis's extreme value repeated 3+ times.
         Motions with clipped samples are dropped with a warning.
     max_motion_s : longer motions are dropped with a warning (a bias error grows with time).
@@ -608,7 +611,7 @@ def calibrate_gyroscope(
     noise = (_noise_terms(raw, times, spans, ranges, used, dir_var) if weights == "auto"
              else np.zeros((len(used), 2)))
     used_a = np.asarray(used, dtype=np.int64)
-    args = {"model": model, "fit_bias": bias == "fit", "preset": None if start is None else start.to_array().tolist(),
+    args: _core._GyroArgs = {"model": model, "fit_bias": bias == "fit", "preset": None if start is None else start.to_array().tolist(),
                 "bias": [float(v) for v in b0]}
     out = _core.gyro_calibrate(times, raw, force, ranges, np.ascontiguousarray(dirs[used_a]),
                                np.ascontiguousarray(dirs[used_a + 1]), noise, args)
@@ -629,7 +632,7 @@ def _force(accel: Any, acc: ArrayLike | None, acc_t: ArrayLike | None, intervals
     return np.ascontiguousarray(np.column_stack([np.interp(times, at, calibrated[:, j]) for j in range(3)]))
 
 
-def _result(out: dict[str, Any], model: int, bias: str, bias_source: str, spans: NDArray[np.float64],
+def _result(out: _core._GyroFitDict, model: int, bias: str, bias_source: str, spans: NDArray[np.float64],
             used: NDArray[np.int64], dropped: list[tuple[int, str]], elapsed: float) -> GyroCalibration:
     free = np.zeros(21, dtype=bool)
     free[np.asarray(out["free"], dtype=np.int64)] = True

@@ -57,15 +57,17 @@ class ImuCalibration:
 
 def _samples_and_times(data: ArrayLike | LogData, t: ArrayLike | None, rate_hz: float | None,
                        name: str) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+    stamps: ArrayLike | None
+    rate: float | None
     if isinstance(data, LogData):
-        samples, times, rate = data.samples, data.time, data.rate_hz
+        samples, stamps, rate = data.samples, data.time, data.rate_hz
     else:
-        samples, times, rate = np.asarray(data, dtype=np.float64), t, rate_hz
-    if times is None:
+        samples, stamps, rate = np.asarray(data, dtype=np.float64), t, rate_hz
+    if stamps is None:
         if rate is None:
             raise ValueError(f"rate_hz: got None, expected the sample rate of {name} (or time stamps t)")
-        times = np.arange(len(samples)) / rate
-    times = np.asarray(times, dtype=np.float64)
+        stamps = np.arange(len(samples)) / rate
+    times = np.asarray(stamps, dtype=np.float64)
     if rate is None:
         rate = 1.0 / float(np.median(np.diff(times)))
     return samples, times, float(rate)
@@ -94,7 +96,8 @@ def calibrate_imu(acc: ArrayLike | LogData, gyro: ArrayLike | LogData, *, t: Arr
     else:
         gyro_samples, gyro_times = np.asarray(gyro, dtype=np.float64), acc_times
     accel = calibrate_from_log(acc_samples, acc_rate, g=g, model=accel_model, detect=detect, seed=seed)
-    gyro_cal = calibrate_gyroscope(gyro_samples, t=gyro_times, intervals=accel.intervals, acc_t=acc_times,
+    intervals = accel.intervals  # type: ignore[attr-defined]  # set by calibrate_from_log
+    gyro_cal = calibrate_gyroscope(gyro_samples, t=gyro_times, intervals=intervals, acc_t=acc_times,
                                    accel=accel, acc=acc_samples, model=gyro_model, **gyro_kwargs)
     return ImuCalibration(accel, gyro_cal)
 
@@ -157,10 +160,14 @@ def simulate_imu_log(accel_params: AccelParams, gyro_params: GyroParams, *, rate
     rng = np.random.default_rng(seed)
     dt = 1.0 / rate_hz
     g_body = np.array([0.0, 0.0, 1.0])
-    omegas, dirs, spans, directions, steps = [], [], [], [], []
+    omegas: list[NDArray[np.float64]] = []
+    dirs: list[NDArray[np.float64]] = []
+    steps: list[NDArray[np.float64]] = []
+    directions: list[NDArray[np.float64]] = []
+    spans: list[tuple[int, int]] = []
 
     def hold(seconds: float, g_body: NDArray[np.float64]) -> None:
-        count = max(2, round(seconds * rate_hz))
+        count = max(2, int(round(seconds * rate_hz)))  # noqa: RUF046 (numpy floats round to floats)
         start = sum(len(d) for d in dirs)
         omegas.append(np.zeros((count, 3)))
         dirs.append(np.repeat(g_body[None], count, 0))

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import least_squares
+from scipy.optimize import least_squares  # type: ignore[import-untyped]
 
 __all__ = ["calibrate", "closure_angles", "closure_jacobian", "closure_residuals", "rates"]
 

@@ -1,0 +1,107 @@
+"""Benchmark of the IMU calibration (issue 15): accelerometer plus gyroscope of an 8.5-minute 100 Hz
+simulated log (51 000 samples, 40 holds), against the numpy/scipy reference (gyro stage, same start,
+weights and motions) and against imu_tk (its calibrateAccGyro, timed by its own driver) when it is
+built. Prints times and ratios measured in this run; never fails on a number.
+
+    python benchmarks/bench_gyro.py [--quick] [--imu-tk PATH_TO_imu_tk_calib]
+
+imu_tk: ``sh ../shared/peers/imu_tk/build.sh OUT`` (Debian: g++ libeigen3-dev libceres-dev libboost-dev).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import beetlecal as bc
+import numpy as np
+from beetlecal import gyro as gyro_module
+from beetlecal.testing import gyro_reference as ref
+
+G = 9.80665
+HERE = Path(__file__).resolve().parent
+SESSIONS = HERE.parents[1] / "shared" / "data" / "ros-imu-sessions"
+
+
+def simulated_log(seed: int = 1) -> bc.SimulatedImuLog:
+    """8.5 minutes at 100 Hz: a still start, 40 holds of about 10 s, two turns before each; the
+    accelerometer in m/s^2 and the gyroscope in rad/s with small errors (as imu_tk expects them)."""
+    acc = bc.AccelParams([1.01, 0.99, 1.005], [0.05, -0.03, 0.02], [0.0, 0.0, 0.002, 0.0, 0.0005, -0.001])
+    gyro = bc.GyroParams([0.002, -0.003, 0.004, 0.001, -0.002, 0.003], [1.01, 0.99, 1.003], [0.01, -0.005, 0.003])
+    return bc.simulate_imu_log(acc, gyro, holds=40, hold_s=10.15, noise=(0.02, 0.003), seed=seed, still_s=8.0)
+
+
+def best_of(repeats: int, run):
+    times, out = [], None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        out = run()
+        times.append(time.perf_counter() - start)
+    return min(times), out
+
+
+def imu_tk_time(exe: str, t, acc, gyro, g: float) -> float | None:
+    """imu_tk's own timing of its calibrateAccGyro call on the log (written as its ASCII files)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        a, w = os.path.join(tmp, "acc.txt"), os.path.join(tmp, "gyro.txt")
+        np.savetxt(a, np.column_stack([t, acc]), fmt="%.9g", delimiter="\t")
+        np.savetxt(w, np.column_stack([t, gyro]), fmt="%.9g", delimiter="\t")
+        out = subprocess.run([exe, a, w, str(g), "5", "1", os.path.join(tmp, "a.calib"), os.path.join(tmp, "g.calib"),
+                              "0", "151"], check=False, capture_output=True, text=True, timeout=600).stdout
+    found = re.search(r"TIME calibrateAccGyro_s=([0-9.eE+-]+)", out)
+    return float(found.group(1)) if found else None
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="one repetition, no real sessions")
+    parser.add_argument("--imu-tk", default=shutil.which("imu_tk_calib") or "/tmp/imutk/imu_tk_calib")
+    args = parser.parse_args()
+    repeats = 1 if args.quick else 5
+    log = simulated_log()
+    print(f"simulated log: {len(log.t)} samples, {log.t[-1] / 60:.2f} min at {log.rate_hz:g} Hz")
+    whole, cal = best_of(repeats, lambda: bc.calibrate_imu(log.acc, log.gyro, t=log.t, g=G))
+    accel_only, _ = best_of(repeats, lambda: bc.calibrate_from_log(log.acc, log.rate_hz, g=G, model=9, seed=0))
+    iv = cal.accel.intervals
+    gyro_only, _ = best_of(repeats, lambda: bc.calibrate_gyroscope(log.gyro, t=log.t, intervals=iv, acc_t=log.t,
+                                                                   accel=cal.accel))
+    print(f"  {len(iv)} static intervals, {len(cal.gyro.closure_deg)} motions, gyro closure RMS "
+          f"{cal.gyro.closure_rms_deg:.4f} deg, {cal.gyro.nit} LM steps")
+    print(f"beetlecal accel + gyro (calibrate_imu): {1e3 * whole:8.1f} ms")
+    print(f"  of which accelerometer (detect_static + fit): {1e3 * accel_only:8.1f} ms")
+    print(f"  of which gyroscope (calibrate_gyroscope):     {1e3 * gyro_only:8.1f} ms")
+    spans = gyro_module._spans(iv, log.t)
+    dirs, _ = gyro_module._directions(cal.accel, iv, len(spans))
+    used, ranges, _ = gyro_module._select_motions(log.t, spans, np.zeros(len(log.t), bool), gyro_module.MAX_MOTION_S)
+    used_a = np.asarray(used)
+    free = np.flatnonzero(cal.gyro.free)
+    scipy_time, out = best_of(1, lambda: ref.calibrate(log.t, log.gyro, ranges, dirs[used_a], dirs[used_a + 1],
+                                                       np.asarray(cal.gyro.weights), cal.gyro.preset.to_array(), free))
+    gap = np.max(np.abs((out["theta"][free] - cal.gyro.x[free]) / cal.gyro.std[free]))
+    print(f"scipy reference, gyro stage from the same start: {1e3 * scipy_time:8.1f} ms "
+          f"(beetlecal's gyro stage {scipy_time / gyro_only:.1f}x faster; answers within {gap:.3f} std)")
+    if os.path.isfile(args.imu_tk) and os.access(args.imu_tk, os.X_OK):
+        theirs = imu_tk_time(args.imu_tk, log.t, log.acc, log.gyro, G)
+        if theirs is not None:
+            print(f"imu_tk calibrateAccGyro (its own timer): {1e3 * theirs:8.1f} ms "
+                  f"(beetlecal accel + gyro {theirs / whole:.1f}x faster)")
+        if not args.quick and SESSIONS.is_dir():
+            for s in ("data2", "data3", "data4"):
+                acc, gyro = bc.load_log(SESSIONS / s / "acc_data.txt"), bc.load_log(SESSIONS / s / "gyro_data.txt")
+                ours, _ = best_of(3, lambda acc=acc, gyro=gyro: bc.calibrate_imu(acc, gyro, g=9.81744))
+                theirs = imu_tk_time(args.imu_tk, acc.time, acc.samples, gyro.samples, 9.81744)
+                if theirs is not None:
+                    print(f"  session {s}: beetlecal {1e3 * ours:7.1f} ms, imu_tk {1e3 * theirs:7.1f} ms "
+                          f"({theirs / ours:.1f}x)")
+    else:
+        print(f"imu_tk: not timed ({args.imu_tk} is not built; see the module docstring)")
+
+
+if __name__ == "__main__":
+    main()

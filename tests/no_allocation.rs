@@ -1,9 +1,10 @@
 //! The hot path allocates nothing: the cost (Eq. 12-13) on any sensor and row count, the
 //! optimizer's per-point preparation, and BSAS's iterations (beyond the doublings of the
-//! returned history of best values). Counted by a global allocator, per thread, so that the
-//! test harness's own threads do not count.
+//! returned history of best values), and the gyroscope's closure evaluation. Counted by a
+//! global allocator, per thread, so that the test harness's own threads do not count.
 
 use beetlecal::calib::{Basis, Fit, Gauge};
+use beetlecal::gyro::{free_parameters, Closure, Motion, Series, K_AT, N_GYRO};
 use beetlecal::model::{self, Loss, MatrixCache, Params, Sensor, SimulationSettings, N_PARAMS};
 use beetlecal::optim::{self, Bsas, BsasSettings, FnObjective, SearchSpace};
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -145,5 +146,54 @@ fn bsas_iterations_allocate_nothing_but_the_history_doublings() {
             extra <= doublings,
             "{longer} iterations: {extra} more allocations"
         );
+    }
+}
+
+/// The gyroscope's closure residuals and their Jacobian (the integration with its forward-mode
+/// derivatives) allocate nothing, for both models.
+#[test]
+fn closure_residuals_and_jacobian_allocate_nothing() {
+    let n = 400;
+    let t: Vec<f64> = (0..n)
+        .map(|i| 0.01 * i as f64 + 1e-4 * (i % 3) as f64)
+        .collect();
+    let raw: Vec<f64> = (0..n)
+        .flat_map(|i| {
+            let s = (i as f64 * 0.02).sin();
+            [0.8 * s, -0.5 * s, 0.3 + 0.1 * s]
+        })
+        .collect();
+    let force: Vec<f64> = (0..n).flat_map(|_| [0.0, 0.0, 9.8]).collect();
+    let motions: Vec<Motion> = (0..4)
+        .map(|k| Motion {
+            start: 100 * k,
+            stop: 100 * k + 99,
+            from: [0.0, 0.0, 1.0],
+            to: [0.0, 0.6, 0.8],
+            weight: 1.0,
+        })
+        .collect();
+    let mut theta = [0.0; N_GYRO];
+    theta[K_AT..K_AT + 3].copy_from_slice(&[1.0, 1.01, 0.99]);
+    for model in [12, 21] {
+        let free = free_parameters(model, true).unwrap();
+        let problem = Closure {
+            series: Series {
+                t: &t,
+                raw: &raw,
+                force: Some(&force),
+            },
+            motions: &motions,
+            theta0: theta,
+            free: &free,
+            stride: 1,
+        };
+        let mut r = vec![0.0; 2 * motions.len()];
+        let mut j = vec![0.0; 2 * motions.len() * free.len()];
+        let before = ALLOCATIONS.with(Cell::get);
+        problem.evaluate(&theta, &mut r, Some(&mut j));
+        problem.evaluate(&theta, &mut r, None);
+        assert_eq!(ALLOCATIONS.with(Cell::get) - before, 0, "model {model}");
+        assert!(j.iter().any(|v| *v != 0.0));
     }
 }

@@ -67,3 +67,26 @@ def test_each_session_gets_error_bars_and_a_clean_fit(sessions):
         assert np.all(np.isfinite(gyro.std[:9]))
         assert gyro.closure_rms_deg <= np.sqrt(np.mean(gyro.closure_start_deg**2))
         assert np.all(np.abs(gyro.params.scale - 1) < 0.05), gyro.params.scale  # a rad/s gyro
+
+
+IMUCAL = DATA / "imucal-six-faces"
+
+
+@pytest.mark.skipif(not IMUCAL.is_dir(), reason="../shared/data/imucal-six-faces is not beside the repo")
+def test_ferraris_turns_match_imucal():
+    """x_rot, y_rot, z_rot are 360 degree turns about each axis: M = T K from them against imucal's
+    inv(R_g) inv(K_g), rows compared up to the sign of the turn (imucal's R_g has a -1 diagonal)."""
+    import json
+
+    import pandas as pd
+
+    data = pd.read_csv(IMUCAL / "annotated_session.csv")
+    gyro = {p: g[["gyr_x", "gyr_y", "gyr_z"]].to_numpy(float) for p, g in data.groupby("part")}
+    static = np.concatenate([gyro[p] for p in ("x_p", "x_a", "y_p", "y_a", "z_p", "z_a")])
+    params = bc.calibrate_gyroscope_ferraris({a: gyro[f"{a}_rot"] for a in "xyz"}, rate_hz=204.8,
+                                             bias=static.mean(axis=0))
+    reference = json.loads((IMUCAL / "ferraris_reference.json").read_text())
+    theirs = np.radians(np.linalg.inv(np.array(reference["R_g"])) @ np.linalg.inv(np.array(reference["K_g"])))
+    theirs *= np.sign(np.diag(theirs))[:, None]
+    print("Ferraris M = T K (rad/s per count), ours:\n", params.M, "\nimucal:\n", theirs)
+    np.testing.assert_allclose(params.M, theirs, atol=1e-3 * np.abs(theirs).max())  # measured: 1.4e-4 of it

@@ -14,7 +14,8 @@ from ._navigation import NavigationResult, static_navigation
 from ._params import INVARIANT_NAMES, PAPER_BSAS_SETTINGS, PAPER_TRUE_PARAMS, AccelParams
 from ._workflow import calibrate_from_log
 # --- gyroscope (issue 15) ---
-from .gyro import GYRO_NAMES, GYRO_UNITS, GyroCalibration, GyroParams, calibrate_gyroscope, closure_errors
+from .gyro import (GYRO_NAMES, GYRO_UNITS, GyroCalibration, GyroParams, calibrate_gyroscope,
+                   calibrate_gyroscope_ferraris, closure_errors)
 from .imu import ImuCalibration, SimulatedImuLog, calibrate_imu, simulate_imu_log
 
 try:
@@ -31,6 +32,7 @@ __all__ = [
     "detect_static", "StaticIntervals", "load_log", "LogData", "calibrate_from_log",
     "static_navigation", "NavigationResult",
     # gyroscope (issue 15)
-    "GyroParams", "GyroCalibration", "calibrate_gyroscope", "closure_errors", "GYRO_NAMES", "GYRO_UNITS",
+    "GyroParams", "GyroCalibration", "calibrate_gyroscope", "calibrate_gyroscope_ferraris", "closure_errors",
+    "GYRO_NAMES", "GYRO_UNITS",
     "ImuCalibration", "calibrate_imu", "simulate_imu_log", "SimulatedImuLog",
 ]

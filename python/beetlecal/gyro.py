@@ -673,3 +673,38 @@ def closure_errors(params: GyroParams, gyro: ArrayLike, *, t: ArrayLike | None =
 
 
 __all__ += ["closure_errors"]
+
+
+def calibrate_gyroscope_ferraris(turns: dict[str, ArrayLike], *, rate_hz: float, bias: ArrayLike,
+                                 angle_deg: float = 360.0) -> GyroParams:
+    """The Ferraris protocol (Ferraris et al., Sensors and Actuators A 1995; imucal's gyro half):
+    turns of a known angle about each sensor axis in turn. About a fixed body axis a, the
+    integral of omega is the angle times a, so M = T_g K_g solves M [U_x U_y U_z] = angle I with
+    U_i the integral of raw - b over turn i (trapezoid). Each turn's direction (sign) is taken as
+    the one that makes K_g positive. No g-sensitivity: the specific force is not integrated.
+
+    Parameters
+    ----------
+    turns : {"x": (n, 3), "y": ..., "z": ...} raw samples of the turn about each axis.
+    rate_hz : sample rate (Hz).
+    bias : (3,) the gyro bias (raw units), e.g. the mean over the static parts.
+    angle_deg : the angle of every turn.
+
+    Returns
+    -------
+    GyroParams in rad/s per raw unit.
+    """
+    if set(turns) != {"x", "y", "z"}:
+        raise ValueError(f"turns: got keys {sorted(turns)}, expected 'x', 'y' and 'z'")
+    b = _vector(bias, "bias", 3)
+    integrals = np.column_stack([np.trapezoid(_rows(turns[axis], f"turns[{axis!r}]") - b, dx=1.0 / rate_hz, axis=0)
+                                 for axis in "xyz"])
+    m = math.radians(angle_deg) * np.linalg.inv(integrals)
+    m *= np.sign(np.diag(m))[:, None]  # a turn by -angle flips the sign of its row of M
+    scale = np.diag(m).copy()
+    t = m / scale[None, :]
+    mis = [sign * t[r, c] for r, c, sign in _T_CELLS]
+    return GyroParams(mis, scale, b)
+
+
+__all__ += ["calibrate_gyroscope_ferraris"]

@@ -288,17 +288,26 @@ pub fn levenberg_marquardt<P: Linearize + ?Sized>(
     z: &mut [f64],
     nfev: &mut usize,
 ) -> Result<usize> {
-    levenberg_marquardt_cancellable(fit, z, nfev, &AtomicBool::new(false))
+    levenberg_marquardt_cancellable(fit, z, nfev, &AtomicBool::new(false)).map(|p| p.accepted)
+}
+
+/// Where [`levenberg_marquardt_cancellable`] ended: its accepted steps, and the residuals and
+/// Jacobian at the final z (so the caller need not linearize there again).
+#[derive(Debug, Clone)]
+pub struct Polished {
+    pub accepted: usize,
+    pub residuals: DVector<f64>,
+    pub jacobian: DMatrix<f64>,
 }
 
 /// [`levenberg_marquardt`] that looks at `cancel` before every evaluation and returns
-/// `NotConverged("cancelled")` when it is set; returns the number of accepted steps.
+/// `NotConverged("cancelled")` when it is set.
 pub fn levenberg_marquardt_cancellable<P: Linearize + ?Sized>(
     fit: &P,
     z: &mut [f64],
     nfev: &mut usize,
     cancel: &AtomicBool,
-) -> Result<usize> {
+) -> Result<Polished> {
     let (mut r, mut j) = fit.linearize(z)?;
     *nfev += 1;
     let mut current = r.norm_squared();
@@ -356,5 +365,9 @@ pub fn levenberg_marquardt_cancellable<P: Linearize + ?Sized>(
             }
         }
     }
-    Ok(accepted)
+    Ok(Polished {
+        accepted,
+        residuals: r,
+        jacobian: j,
+    })
 }

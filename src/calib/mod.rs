@@ -9,7 +9,7 @@ mod l1;
 pub use basis::{fixed_mask, Basis, Column, Gauge, Group, SYMMETRIC_PAIRS, TRIANGULAR_HELD};
 pub(crate) use fit::{bounded_svd, normal_pseudo_inverse};
 pub use fit::{
-    levenberg_marquardt, levenberg_marquardt_cancellable, CostObjective, Fit, Linearize,
+    levenberg_marquardt, levenberg_marquardt_cancellable, CostObjective, Fit, Linearize, Polished,
 };
 pub use l1::minimize_l1;
 

@@ -3,7 +3,7 @@
 //! ICRA 2014, Eq. 17-18). Two tangent components per motion, the sine of the closure angle's
 //! parts in a plane perpendicular to the observed direction.
 
-use super::integrate::{integrate, rotate_back, rotate_back_derivative, Quat, Series};
+use super::integrate::{integrate, rotate_back, rotate_back_derivative, Series, Tangents};
 use super::params::{Sensitivity, N_GYRO};
 use crate::calib::Linearize;
 use crate::error::Result;
@@ -83,7 +83,7 @@ impl Closure<'_> {
             self.stride,
             theta,
             &[],
-            &mut [],
+            &mut [[0.0; N_GYRO]; 4],
         );
         rotate_back(&q, &mo.from)
     }
@@ -105,7 +105,7 @@ impl Closure<'_> {
         for (s, &k) in sens.iter_mut().zip(self.free).take(p) {
             *s = Sensitivity::of(k, theta);
         }
-        let mut dq: [Quat; N_GYRO] = [[0.0; 4]; N_GYRO];
+        let mut tangents: Tangents = [[0.0; N_GYRO]; 4];
         for (k, mo) in self.motions.iter().enumerate() {
             let q = integrate(
                 &self.series,
@@ -114,7 +114,7 @@ impl Closure<'_> {
                 self.stride,
                 theta,
                 &sens[..p],
-                &mut dq,
+                &mut tangents,
             );
             let v = rotate_back(&q, &mo.from);
             let basis = mo.tangent_basis();
@@ -122,8 +122,14 @@ impl Closure<'_> {
                 residuals[2 * k + j] = mo.weight * dot(e, &v);
             }
             if let Some(jac) = jacobian.as_deref_mut() {
-                for (c, t) in dq.iter().enumerate().take(p) {
-                    let dv = rotate_back_derivative(&q, t, &mo.from);
+                for c in 0..p {
+                    let t = [
+                        tangents[0][c],
+                        tangents[1][c],
+                        tangents[2][c],
+                        tangents[3][c],
+                    ];
+                    let dv = rotate_back_derivative(&q, &t, &mo.from);
                     for (j, e) in basis.iter().enumerate() {
                         jac[(2 * k + j) * p + c] = mo.weight * dot(e, &dv);
                     }

@@ -72,10 +72,27 @@ fn axpy(a: &Quat, h: f64, b: &Quat) -> Quat {
     ]
 }
 
-/// (x (x) y + z (x) w) / 2 for the pure quaternions y, w: the stage derivative of RK4's tangent.
-#[inline]
-fn half_sum(x: &Quat, y: &[f64; 3], z: &Quat, w: &[f64; 3]) -> Quat {
-    let (a, b) = (mul_pure(x, y), mul_pure(z, w));
+/// Tangents of the attitude along each free parameter, component-major (`[c][p]`: quaternion
+/// component c of parameter p) so that the per-parameter loops vectorize.
+pub type Tangents = [[f64; N_GYRO]; 4];
+
+/// Derivatives of a rate along each free parameter, component-major (`[c][p]`).
+type RateTangents = [[f64; N_GYRO]; 3];
+
+/// The rates (w0 at the step's start, w1 at its end) and their derivatives along each free
+/// parameter, of one RK4 step.
+struct Step<'s> {
+    w0: &'s [f64; 3],
+    w1: &'s [f64; 3],
+    d0: &'s RateTangents,
+    d1: &'s RateTangents,
+}
+
+/// (x (x) (0, y) + z (x) (0, w)) / 2 written out, for the scalar lanes of one parameter.
+#[inline(always)]
+fn half_sum_lanes(x: [f64; 4], y: [f64; 3], z: &Quat, w: [f64; 3]) -> [f64; 4] {
+    let a = mul_pure(&x, &y);
+    let b = mul_pure(z, &w);
     [
         0.5 * (a[0] + b[0]),
         0.5 * (a[1] + b[1]),
@@ -84,33 +101,25 @@ fn half_sum(x: &Quat, y: &[f64; 3], z: &Quat, w: &[f64; 3]) -> Quat {
     ]
 }
 
-/// The rates (w0 at the step's start, w1 at its end) and their derivatives along each free
-/// parameter, of one RK4 step.
-struct Step<'s> {
-    w0: &'s [f64; 3],
-    w1: &'s [f64; 3],
-    d0: &'s [[f64; 3]],
-    d1: &'s [[f64; 3]],
-}
-
 /// One RK4 step of q' = q (x) omega / 2 over dt, omega linear from w0 to w1, with the tangents
-/// dq (one per free parameter) carried along; q renormalised as imu_tk does, the tangents
+/// of the first `n` parameters carried along (the same RK4 applied to the variational
+/// equation: the exact derivative of the step); q renormalised as imu_tk does, the tangents
 /// projected accordingly.
 #[inline]
-fn rk4_step(q: &mut Quat, dq: &mut [Quat], s: &Step, dt: f64) {
+fn rk4_step(q: &mut Quat, tangents: &mut Tangents, n: usize, s: &Step, dt: f64) {
     let wm = [
         0.5 * (s.w0[0] + s.w1[0]),
         0.5 * (s.w0[1] + s.w1[1]),
         0.5 * (s.w0[2] + s.w1[2]),
     ];
     let half = 0.5 * dt;
-    let k1 = half_sum(q, s.w0, q, &[0.0; 3]);
+    let k1 = mul_pure(q, s.w0).map(|v| 0.5 * v);
     let q2 = axpy(q, half, &k1);
-    let k2 = half_sum(&q2, &wm, &q2, &[0.0; 3]);
+    let k2 = mul_pure(&q2, &wm).map(|v| 0.5 * v);
     let q3 = axpy(q, half, &k2);
-    let k3 = half_sum(&q3, &wm, &q3, &[0.0; 3]);
+    let k3 = mul_pure(&q3, &wm).map(|v| 0.5 * v);
     let q4 = axpy(q, dt, &k3);
-    let k4 = half_sum(&q4, s.w1, &q4, &[0.0; 3]);
+    let k4 = mul_pure(&q4, s.w1).map(|v| 0.5 * v);
     let sixth = dt / 6.0;
     let mut next = *q;
     for c in 0..4 {
@@ -118,25 +127,30 @@ fn rk4_step(q: &mut Quat, dq: &mut [Quat], s: &Step, dt: f64) {
     }
     let norm = next.iter().map(|v| v * v).sum::<f64>().sqrt();
     let unit = next.map(|v| v / norm);
-    for (p, t) in dq.iter_mut().enumerate() {
-        let (e0, e1) = (&s.d0[p], &s.d1[p]);
+    let [t0, t1, t2, t3] = tangents;
+    let (d0, d1) = (s.d0, s.d1);
+    for p in 0..n.min(N_GYRO) {
+        let t = [t0[p], t1[p], t2[p], t3[p]];
+        let e0 = [d0[0][p], d0[1][p], d0[2][p]];
+        let e1 = [d1[0][p], d1[1][p], d1[2][p]];
         let em = [
             0.5 * (e0[0] + e1[0]),
             0.5 * (e0[1] + e1[1]),
             0.5 * (e0[2] + e1[2]),
         ];
-        let dk1 = half_sum(t, s.w0, q, e0);
-        let dk2 = half_sum(&axpy(t, half, &dk1), &wm, &q2, &em);
-        let dk3 = half_sum(&axpy(t, half, &dk2), &wm, &q3, &em);
-        let dk4 = half_sum(&axpy(t, dt, &dk3), s.w1, &q4, e1);
-        let mut d = *t;
+        let dk1 = half_sum_lanes(t, *s.w0, q, e0);
+        let dk2 = half_sum_lanes(axpy(&t, half, &dk1), wm, &q2, em);
+        let dk3 = half_sum_lanes(axpy(&t, half, &dk2), wm, &q3, em);
+        let dk4 = half_sum_lanes(axpy(&t, dt, &dk3), *s.w1, &q4, e1);
+        let mut d = t;
         for c in 0..4 {
             d[c] += sixth * (dk1[c] + 2.0 * dk2[c] + 2.0 * dk3[c] + dk4[c]);
         }
-        let along: f64 = (0..4).map(|c| unit[c] * d[c]).sum();
-        for c in 0..4 {
-            t[c] = (d[c] - unit[c] * along) / norm;
-        }
+        let along = unit[0] * d[0] + unit[1] * d[1] + unit[2] * d[2] + unit[3] * d[3];
+        t0[p] = (d[0] - unit[0] * along) / norm;
+        t1[p] = (d[1] - unit[1] * along) / norm;
+        t2[p] = (d[2] - unit[2] * along) / norm;
+        t3[p] = (d[3] - unit[3] * along) / norm;
     }
     *q = unit;
 }
@@ -149,19 +163,23 @@ fn sample_rate(
     theta: &[f64; N_GYRO],
     m: &[[f64; 3]; 3],
     sens: &[Sensitivity],
-    d: &mut [[f64; 3]],
+    d: &mut RateTangents,
 ) -> [f64; 3] {
     let u = unbiased(theta, &series.raw[3 * i..3 * i + 3]);
     let a = series.force_at(i);
-    for (dk, s) in d.iter_mut().zip(sens) {
-        *dk = s.at(&u, &a);
+    for (k, s) in sens.iter().enumerate() {
+        let dk = s.at(&u, &a);
+        d[0][k] = dk[0];
+        d[1][k] = dk[1];
+        d[2][k] = dk[2];
     }
     rate(m, theta, &u, &a)
 }
 
 /// The attitude at sample `stop` relative to sample `start` (identity there), integrating the
-/// calibrated rates of samples start..=stop (every `stride`-th one, and `stop`), and in `dq[..sens.len()]` its derivatives along the
-/// parameters of `sens` (pass an empty `sens` for the attitude alone).
+/// calibrated rates of samples start..=stop (every `stride`-th one, and `stop`), and in
+/// `tangents` its derivatives along the parameters of `sens` (parameter p in `tangents[c][p]`;
+/// pass an empty `sens` for the attitude alone).
 pub fn integrate(
     series: &Series,
     start: usize,
@@ -169,25 +187,27 @@ pub fn integrate(
     stride: usize,
     theta: &[f64; N_GYRO],
     sens: &[Sensitivity],
-    dq: &mut [Quat],
+    tangents: &mut Tangents,
 ) -> Quat {
-    let p = sens.len();
+    let n = sens.len();
     let m = scale_matrix(theta);
     let mut q: Quat = [1.0, 0.0, 0.0, 0.0];
-    dq[..p].fill([0.0; 4]);
-    let (mut d0, mut d1) = ([[0.0; 3]; N_GYRO], [[0.0; 3]; N_GYRO]);
-    let mut w0 = sample_rate(series, start, theta, &m, sens, &mut d0[..p]);
+    for row in tangents.iter_mut() {
+        row[..n].fill(0.0);
+    }
+    let (mut d0, mut d1): (RateTangents, RateTangents) = ([[0.0; N_GYRO]; 3], [[0.0; N_GYRO]; 3]);
+    let mut w0 = sample_rate(series, start, theta, &m, sens, &mut d0);
     let mut i = start;
     while i < stop {
         let next = (i + stride.max(1)).min(stop);
-        let w1 = sample_rate(series, next, theta, &m, sens, &mut d1[..p]);
+        let w1 = sample_rate(series, next, theta, &m, sens, &mut d1);
         let step = Step {
             w0: &w0,
             w1: &w1,
-            d0: &d0[..p],
-            d1: &d1[..p],
+            d0: &d0,
+            d1: &d1,
         };
-        rk4_step(&mut q, &mut dq[..p], &step, series.t[next] - series.t[i]);
+        rk4_step(&mut q, tangents, n, &step, series.t[next] - series.t[i]);
         w0 = w1;
         d0 = d1;
         i = next;

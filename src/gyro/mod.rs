@@ -23,7 +23,7 @@ pub use params::{
     G_AT, K_AT, N_GYRO, T_CELLS,
 };
 
-use crate::calib::{levenberg_marquardt_cancellable, Linearize};
+use crate::calib::levenberg_marquardt_cancellable;
 use crate::error::{ensure_finite, Error, Result};
 use nalgebra::DMatrix;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -209,11 +209,11 @@ pub fn calibrate_gyro(
     let angles_start = problem.angles(&start);
     let mut z = vec![0.0; free.len()];
     let mut nfev = 0;
-    let nit = levenberg_marquardt_cancellable(&problem, &mut z, &mut nfev, cancel)?;
+    let polished = levenberg_marquardt_cancellable(&problem, &mut z, &mut nfev, cancel)?;
     if cancel.load(Ordering::Relaxed) {
         return Err(Error::NotConverged("cancelled".into()));
     }
-    let (r, j) = problem.linearize(&z)?;
+    let (r, j, nit) = (polished.residuals, polished.jacobian, polished.accepted);
     let theta = problem.theta(&z);
     check_observable(&problem, &theta, &j)?;
     let unit_covariance = expand(&crate::calib::normal_pseudo_inverse(&j), &free);

@@ -1,4 +1,5 @@
 use super::*;
+use crate::calib::Linearize;
 use std::sync::atomic::AtomicBool;
 
 /// A sensor with misalignment, unequal scales (deg/s counts) and a bias.

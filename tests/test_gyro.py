@@ -170,3 +170,24 @@ def test_other_bad_arguments_name_themselves():
     t[50] = t[49]
     with pytest.raises(ValueError, match=r"^t\[50\]: got"):
         bc.calibrate_gyroscope(log.gyro, t=t, intervals=log.static_s, accel=log.directions)
+
+
+def test_cli_imu_calibrates_both_sensors_and_applies_them(tmp_path, capsys):
+    from beetlecal.__main__ import main
+
+    log = _log(seed=6, holds=12)
+    acc_path, gyro_path = tmp_path / "acc.txt", tmp_path / "gyro.txt"
+    np.savetxt(acc_path, np.column_stack([log.t, log.acc]), delimiter="\t", fmt="%.10g")
+    np.savetxt(gyro_path, np.column_stack([log.t, log.gyro]), delimiter="\t", fmt="%.10g")
+    out, calib = tmp_path / "imu.json", tmp_path / "gyro.calib"
+    assert main(["imu", str(acc_path), "--gyro", str(gyro_path), "--g", str(log.g), "--out", str(out),
+                 "--imu-tk-out", str(calib)]) == 0
+    printed = capsys.readouterr().out
+    assert "GyroCalibration(model=12" in printed and "AccelCalibration(" in printed
+    cal = bc.ImuCalibration.from_json(str(out))
+    np.testing.assert_allclose(bc.GyroParams.from_imu_tk(calib).scale, cal.gyro.params.scale, rtol=1e-9)
+    csv = tmp_path / "calibrated.csv"
+    assert main(["apply", str(out), str(acc_path), "--gyro", str(gyro_path), "--out", str(csv)]) == 0
+    table = np.loadtxt(csv, delimiter=",", skiprows=1)
+    np.testing.assert_allclose(table[:, 4:7], cal.gyro.apply(log.gyro), rtol=1e-6, atol=1e-8)
+    assert main(["calibrate", str(acc_path), "--gyro", str(gyro_path), "--model", "9"]) == 0

@@ -37,12 +37,14 @@ def simulated_log(seed: int = 1) -> bc.SimulatedImuLog:
     return bc.simulate_imu_log(acc, gyro, holds=40, hold_s=10.15, noise=(0.02, 0.003), seed=seed, still_s=8.0)
 
 
-def best_of(repeats: int, run):
+def best_of(repeats: int, run, clock=time.perf_counter):
+    """The shortest of ``repeats`` runs on ``clock`` (wall time by default; process CPU time, which
+    a machine shared with other jobs inflates far less, with ``time.process_time``)."""
     times, out = [], None
     for _ in range(repeats):
-        start = time.perf_counter()
+        start = clock()
         out = run()
-        times.append(time.perf_counter() - start)
+        times.append(clock() - start)
     return min(times), out
 
 
@@ -73,7 +75,9 @@ def main() -> None:
                                                                    accel=cal.accel))
     print(f"  {len(iv)} static intervals, {len(cal.gyro.closure_deg)} motions, gyro closure RMS "
           f"{cal.gyro.closure_rms_deg:.4f} deg, {cal.gyro.nit} LM steps")
-    print(f"beetlecal accel + gyro (calibrate_imu): {1e3 * whole:8.1f} ms")
+    whole_cpu, _ = best_of(repeats, lambda: bc.calibrate_imu(log.acc, log.gyro, t=log.t, g=G), time.process_time)
+    print(f"machine load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    print(f"beetlecal accel + gyro (calibrate_imu): {1e3 * whole:8.1f} ms wall, {1e3 * whole_cpu:.1f} ms CPU")
     print(f"  of which accelerometer (detect_static + fit): {1e3 * accel_only:8.1f} ms")
     print(f"  of which gyroscope (calibrate_gyroscope):     {1e3 * gyro_only:8.1f} ms")
     spans = gyro_module._spans(iv, log.t)

@@ -153,7 +153,15 @@ fn bsas_iterations_allocate_nothing_but_the_history_doublings() {
 /// derivatives) allocate nothing, for both models.
 #[test]
 fn closure_residuals_and_jacobian_allocate_nothing() {
-    let n = 400;
+    // 4 x 100 samples run on this thread; 4 x 1000 are spread over rayon's threads, whose own
+    // (allocation-free) integration the per-thread counter does not see: it checks the dispatch.
+    for per_motion in [100, 1000] {
+        closure_allocations(per_motion);
+    }
+}
+
+fn closure_allocations(per_motion: usize) {
+    let n = 4 * per_motion;
     let t: Vec<f64> = (0..n)
         .map(|i| 0.01 * i as f64 + 1e-4 * (i % 3) as f64)
         .collect();
@@ -166,8 +174,8 @@ fn closure_residuals_and_jacobian_allocate_nothing() {
     let force: Vec<f64> = (0..n).flat_map(|_| [0.0, 0.0, 9.8]).collect();
     let motions: Vec<Motion> = (0..4)
         .map(|k| Motion {
-            start: 100 * k,
-            stop: 100 * k + 99,
+            start: per_motion * k,
+            stop: per_motion * (k + 1) - 1,
             from: [0.0, 0.0, 1.0],
             to: [0.0, 0.6, 0.8],
             weight: 1.0,
@@ -190,10 +198,15 @@ fn closure_residuals_and_jacobian_allocate_nothing() {
         };
         let mut r = vec![0.0; 2 * motions.len()];
         let mut j = vec![0.0; 2 * motions.len() * free.len()];
+        problem.evaluate(&theta, &mut r, Some(&mut j)); // rayon's pool starts here
         let before = ALLOCATIONS.with(Cell::get);
         problem.evaluate(&theta, &mut r, Some(&mut j));
         problem.evaluate(&theta, &mut r, None);
-        assert_eq!(ALLOCATIONS.with(Cell::get) - before, 0, "model {model}");
+        assert_eq!(
+            ALLOCATIONS.with(Cell::get) - before,
+            0,
+            "model {model}, {per_motion} samples per motion"
+        );
         assert!(j.iter().any(|v| *v != 0.0));
     }
 }

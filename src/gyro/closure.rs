@@ -8,6 +8,11 @@ use super::params::{Sensitivity, N_GYRO};
 use crate::calib::Linearize;
 use crate::error::Result;
 use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
+
+/// Samples times (derivatives + 1) above which an evaluation spreads its motions over threads
+/// (below it the threads' wake-up costs more than they save).
+const PARALLEL_WORK: usize = 50_000;
 
 /// One motion: the gyroscope samples start..=stop between two static intervals, the gravity
 /// directions (unit, accelerometer frame) of the interval before (`from`) and after (`to`),
@@ -89,12 +94,13 @@ impl Closure<'_> {
     }
 
     /// Weighted residuals (2 per motion) at theta into `residuals`, and with `jacobian`
-    /// (row-major, 2m x free) their derivatives. Allocation-free.
+    /// (row-major, 2m x free) their derivatives. Allocation-free; the motions are spread over
+    /// rayon's threads when there are enough samples (times derivatives) to pay for it.
     pub fn evaluate(
         &self,
         theta: &[f64; N_GYRO],
         residuals: &mut [f64],
-        mut jacobian: Option<&mut [f64]>,
+        jacobian: Option<&mut [f64]>,
     ) {
         let p = if jacobian.is_some() {
             self.free.len()
@@ -105,35 +111,78 @@ impl Closure<'_> {
         for (s, &k) in sens.iter_mut().zip(self.free).take(p) {
             *s = Sensitivity::of(k, theta);
         }
-        let mut tangents: Tangents = [[0.0; N_GYRO]; 4];
-        for (k, mo) in self.motions.iter().enumerate() {
-            let q = integrate(
-                &self.series,
-                mo.start,
-                mo.stop,
-                self.stride,
-                theta,
-                &sens[..p],
-                &mut tangents,
-            );
-            let v = rotate_back(&q, &mo.from);
-            let basis = mo.tangent_basis();
-            for (j, e) in basis.iter().enumerate() {
-                residuals[2 * k + j] = mo.weight * dot(e, &v);
-            }
-            if let Some(jac) = jacobian.as_deref_mut() {
-                for c in 0..p {
-                    let t = [
-                        tangents[0][c],
-                        tangents[1][c],
-                        tangents[2][c],
-                        tangents[3][c],
-                    ];
-                    let dv = rotate_back_derivative(&q, &t, &mo.from);
-                    for (j, e) in basis.iter().enumerate() {
-                        jac[(2 * k + j) * p + c] = mo.weight * dot(e, &dv);
+        let sens = &sens[..p];
+        let samples: usize = self
+            .motions
+            .iter()
+            .map(|mo| mo.stop - mo.start)
+            .sum::<usize>()
+            / self.stride.max(1);
+        let parallel = samples * (p + 1) >= PARALLEL_WORK;
+        match jacobian {
+            Some(jac) if p > 0 => {
+                let rows = residuals.chunks_mut(2).zip(jac.chunks_mut(2 * p));
+                if parallel {
+                    let rows = residuals.par_chunks_mut(2).zip(jac.par_chunks_mut(2 * p));
+                    rows.zip(self.motions.par_iter())
+                        .for_each(|((r, j), mo)| self.motion_rows(mo, theta, sens, r, j));
+                } else {
+                    for ((r, j), mo) in rows.zip(self.motions) {
+                        self.motion_rows(mo, theta, sens, r, j);
                     }
                 }
+            }
+            _ => {
+                if parallel {
+                    residuals
+                        .par_chunks_mut(2)
+                        .zip(self.motions.par_iter())
+                        .for_each(|(r, mo)| self.motion_rows(mo, theta, &[], r, &mut []));
+                } else {
+                    for (r, mo) in residuals.chunks_mut(2).zip(self.motions) {
+                        self.motion_rows(mo, theta, &[], r, &mut []);
+                    }
+                }
+            }
+        }
+    }
+
+    /// The two weighted residuals of one motion into `r`, and their derivatives along the
+    /// parameters of `sens` into `j` (row-major, 2 x sens.len()).
+    fn motion_rows(
+        &self,
+        mo: &Motion,
+        theta: &[f64; N_GYRO],
+        sens: &[Sensitivity],
+        r: &mut [f64],
+        j: &mut [f64],
+    ) {
+        let p = sens.len();
+        let mut tangents: Tangents = [[0.0; N_GYRO]; 4];
+        let q = integrate(
+            &self.series,
+            mo.start,
+            mo.stop,
+            self.stride,
+            theta,
+            sens,
+            &mut tangents,
+        );
+        let v = rotate_back(&q, &mo.from);
+        let basis = mo.tangent_basis();
+        for (row, e) in basis.iter().enumerate() {
+            r[row] = mo.weight * dot(e, &v);
+        }
+        for c in 0..p {
+            let t = [
+                tangents[0][c],
+                tangents[1][c],
+                tangents[2][c],
+                tangents[3][c],
+            ];
+            let dv = rotate_back_derivative(&q, &t, &mo.from);
+            for (row, e) in basis.iter().enumerate() {
+                j[row * p + c] = mo.weight * dot(e, &dv);
             }
         }
     }

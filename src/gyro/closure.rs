@@ -3,7 +3,7 @@
 //! ICRA 2014, Eq. 17-18). Two tangent components per motion, the sine of the closure angle's
 //! parts in a plane perpendicular to the observed direction.
 
-use super::integrate::{integrate, rotate_back, rotate_back_derivative, Series, Tangents};
+use super::integrate::{integrate, rotate_back, rotate_back_derivative, Quat, Series, Tangents};
 use super::params::{Sensitivity, N_GYRO};
 use crate::calib::Linearize;
 use crate::error::Result;
@@ -80,17 +80,29 @@ impl Closure<'_> {
 
     /// The carried direction R^T from of motion k at theta.
     pub fn carried(&self, k: usize, theta: &[f64; N_GYRO]) -> [f64; 3] {
-        let mo = &self.motions[k];
+        self.attitude(&self.motions[k], theta, &[], &mut [[0.0; N_GYRO]; 4])
+            .1
+    }
+
+    /// The attitude at the end of a motion (its tangents along `sens` in `tangents`) and the
+    /// first gravity direction carried by it.
+    fn attitude(
+        &self,
+        mo: &Motion,
+        theta: &[f64; N_GYRO],
+        sens: &[Sensitivity],
+        tangents: &mut Tangents,
+    ) -> (Quat, [f64; 3]) {
         let q = integrate(
             &self.series,
             mo.start,
             mo.stop,
             self.stride,
             theta,
-            &[],
-            &mut [[0.0; N_GYRO]; 4],
+            sens,
+            tangents,
         );
-        rotate_back(&q, &mo.from)
+        (q, rotate_back(&q, &mo.from))
     }
 
     /// Weighted residuals (2 per motion) at theta into `residuals`, and with `jacobian`
@@ -159,16 +171,7 @@ impl Closure<'_> {
     ) {
         let p = sens.len();
         let mut tangents: Tangents = [[0.0; N_GYRO]; 4];
-        let q = integrate(
-            &self.series,
-            mo.start,
-            mo.stop,
-            self.stride,
-            theta,
-            sens,
-            &mut tangents,
-        );
-        let v = rotate_back(&q, &mo.from);
+        let (q, v) = self.attitude(mo, theta, sens, &mut tangents);
         let basis = mo.tangent_basis();
         for (row, e) in basis.iter().enumerate() {
             r[row] = mo.weight * dot(e, &v);

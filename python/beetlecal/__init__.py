@@ -20,6 +20,10 @@ from .model import (
 from .optimize import Bas, Bsas, OptimizeResult
 from .paper.navigation import NavigationResult, static_navigation
 from .params import INVARIANT_NAMES, PAPER_BSAS_SETTINGS, PAPER_TRUE_PARAMS, AccelParams
+# --- gyroscope (issue 15) ---
+from .gyro import (GYRO_NAMES, GYRO_UNITS, GyroCalibration, GyroParams, calibrate_gyroscope,
+                   calibrate_gyroscope_ferraris, closure_errors)
+from .imu import ImuCalibration, SimulatedImuLog, calibrate_imu, simulate_imu_log
 
 try:
     __version__ = _version("beetlecal")
@@ -34,4 +38,8 @@ __all__ = [
     "calibrate_accelerometer", "calibrate_many", "AccelCalibration",
     "detect_static", "StaticIntervals", "load_log", "LogData", "calibrate_from_log",
     "static_navigation", "NavigationResult",
+    # gyroscope (issue 15)
+    "GyroParams", "GyroCalibration", "calibrate_gyroscope", "calibrate_gyroscope_ferraris", "closure_errors",
+    "GYRO_NAMES", "GYRO_UNITS",
+    "ImuCalibration", "calibrate_imu", "simulate_imu_log", "SimulatedImuLog",
 ]

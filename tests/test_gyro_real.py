@@ -1,0 +1,92 @@
+"""The gyroscope calibration on real recordings in ../shared/data (skipped when absent): fitted on each
+ros-imu session and judged on the other two by the closure RMS of their motions, against imu_tk's
+calibration of the fitting session (its test_imu_gyro.calib) and against a bias-only correction.
+
+Measured (this test prints the table): ours is below imu_tk in 4 of the 6 pairs and within 2.5 % of
+it in the other two (data2 -> data4, data3 -> data2), where the sessions disagree with each other by
+more than their error bars (K_gy 1.0068 +- 0.0014 on data2, 1.0002 +- 0.0015 on data4) and on data4
+even the bias-only correction does best: what is asserted is that margin, and a lower mean."""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import beetlecal as bc
+import numpy as np
+import pytest
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+ROS = DATA / "ros-imu-sessions"
+SESSIONS = ("data2", "data3", "data4")
+G_ROS = 9.81744  # the g imu_tk used for these sessions (README of the data)
+
+pytestmark = pytest.mark.skipif(not (ROS / "data2" / "gyro_data.txt").is_file(),
+                                reason="../shared/data/ros-imu-sessions (real recordings with gyro) is not beside the repo")
+
+
+@pytest.fixture(scope="module")
+def sessions():
+    out = {}
+    for s in SESSIONS:
+        acc, gyro = bc.load_log(ROS / s / "acc_data.txt"), bc.load_log(ROS / s / "gyro_data.txt")
+        out[s] = (acc, gyro, bc.calibrate_imu(acc, gyro, g=G_ROS, accel_model=9, gyro_model=12))
+    return out
+
+
+def _closure_rms(params: bc.GyroParams, tested) -> float:
+    """Closure RMS (deg) of params on a session's motions, with that session's own still-start bias."""
+    acc, gyro, cal = tested
+    judged = bc.GyroParams(params.misalignment, params.scale, cal.gyro.params.bias)
+    errors = bc.closure_errors(judged, gyro.samples, t=gyro.time, intervals=cal.accel.intervals,
+                               accel=cal.accel, acc_t=acc.time)
+    return float(np.sqrt(np.mean(errors**2)))
+
+
+@pytest.mark.parametrize(("fitted", "tested"), list(itertools.permutations(SESSIONS, 2)))
+def test_cross_session_closure_no_worse_than_imu_tk(sessions, fitted, tested):
+    ours = sessions[fitted][2].gyro.params
+    imu_tk = bc.GyroParams.from_imu_tk(ROS / fitted / "test_imu_gyro.calib")
+    row = {name: _closure_rms(p, sessions[tested]) for name, p in
+           (("ours", ours), ("imu_tk", imu_tk), ("bias only", bc.GyroParams()))}
+    print(f"fitted {fitted} tested {tested}: " + ", ".join(f"{k} {v:.3f} deg" for k, v in row.items()))
+    assert row["ours"] <= 1.03 * row["imu_tk"]
+
+
+def test_cross_session_closure_lower_than_imu_tk_on_average(sessions):
+    pairs = list(itertools.permutations(SESSIONS, 2))
+    ours = [_closure_rms(sessions[a][2].gyro.params, sessions[b]) for a, b in pairs]
+    theirs = [_closure_rms(bc.GyroParams.from_imu_tk(ROS / a / "test_imu_gyro.calib"), sessions[b]) for a, b in pairs]
+    assert np.mean(ours) < np.mean(theirs)
+    assert sum(o <= t for o, t in zip(ours, theirs)) >= 4
+
+
+def test_each_session_gets_error_bars_and_a_clean_fit(sessions):
+    for s in SESSIONS:
+        gyro = sessions[s][2].gyro
+        assert np.all(np.isfinite(gyro.std[:9]))
+        assert gyro.closure_rms_deg <= np.sqrt(np.mean(gyro.closure_start_deg**2))
+        assert np.all(np.abs(gyro.params.scale - 1) < 0.05), gyro.params.scale  # a rad/s gyro
+
+
+IMUCAL = DATA / "imucal-six-faces"
+
+
+@pytest.mark.skipif(not IMUCAL.is_dir(), reason="../shared/data/imucal-six-faces is not beside the repo")
+def test_ferraris_turns_match_imucal():
+    """x_rot, y_rot, z_rot are 360 degree turns about each axis: M = T K from them against imucal's
+    inv(R_g) inv(K_g), rows compared up to the sign of the turn (imucal's R_g has a -1 diagonal)."""
+    import json
+
+    import pandas as pd
+
+    data = pd.read_csv(IMUCAL / "annotated_session.csv")
+    gyro = {p: g[["gyr_x", "gyr_y", "gyr_z"]].to_numpy(float) for p, g in data.groupby("part")}
+    static = np.concatenate([gyro[p] for p in ("x_p", "x_a", "y_p", "y_a", "z_p", "z_a")])
+    params = bc.calibrate_gyroscope_ferraris({a: gyro[f"{a}_rot"] for a in "xyz"}, rate_hz=204.8,
+                                             bias=static.mean(axis=0))
+    reference = json.loads((IMUCAL / "ferraris_reference.json").read_text())
+    theirs = np.radians(np.linalg.inv(np.array(reference["R_g"])) @ np.linalg.inv(np.array(reference["K_g"])))
+    theirs *= np.sign(np.diag(theirs))[:, None]
+    print("Ferraris M = T K (rad/s per count), ours:\n", params.M, "\nimucal:\n", theirs)
+    np.testing.assert_allclose(params.M, theirs, atol=1e-3 * np.abs(theirs).max())  # measured: 1.4e-4 of it

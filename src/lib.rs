@@ -4,13 +4,15 @@
 //!
 //! - [`optim`]: the BAS and BSAS optimizers (Sec. 2, Algorithms 1-2);
 //! - [`model`]: the 15-parameter sensor model, its cost and the position design (Sec. 3.1-3.3);
-//! - [`calib`]: the calibration, the paper's staged procedure (Sec. 3.4) and our joint one.
+//! - [`calib`]: the calibration, the paper's staged procedure (Sec. 3.4) and our joint one;
+//! - [`mag`]: magnetometer calibration (hard and soft iron) on the same |field| = constant principle.
 //!
 //! The Python bindings (`beetlecal._core`) live in the `python` module behind the `python`
 //! feature; the core does not depend on pyo3.
 
 pub mod calib;
 pub mod error;
+pub mod mag;
 pub mod model;
 pub mod optim;
 

@@ -48,6 +48,8 @@ pub enum Group {
     Bias,
     Misalignment,
     Nonlinear,
+    /// A parameter of the reference rather than of the sensor (the magnetometer's dip angle).
+    Reference,
 }
 
 impl Group {
@@ -65,6 +67,7 @@ impl Group {
             Group::Bias => "bias",
             Group::Misalignment => "misalignment",
             Group::Nonlinear => "nonlinear",
+            Group::Reference => "reference",
         }
     }
 }
@@ -81,9 +84,12 @@ pub const SYMMETRIC_PAIRS: [(usize, usize); 3] = [(6, 8), (7, 10), (9, 11)];
 /// The terms the triangular gauge sets to zero: S_axz, S_axy, S_ayx.
 pub const TRIANGULAR_HELD: [usize; 3] = [6, 7, 9];
 
-/// The linear map B from free coordinates to parameters.
+/// The linear map B from free coordinates to parameters: the accelerometer's (15 parameters,
+/// [`Basis::new`]) or any other model's ([`Basis::from_columns`], the magnetometer's 13).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Basis {
+    /// Length of the parameter vector theta.
+    params: usize,
     columns: Vec<Column>,
     /// Every (parameter, column, coefficient) of the columns in one flat list: the hot path's
     /// form of B.
@@ -121,12 +127,37 @@ impl Basis {
             Gauge::Free => add_units(&mut columns, Group::Misalignment, 6..12),
         }
         add_units(&mut columns, Group::Nonlinear, 12..15);
+        Basis::from_columns(N_PARAMS, columns)
+    }
+
+    /// The basis of a model with `params` parameters whose free coordinates are `columns`
+    /// (every entry's index below `params`).
+    pub fn from_columns(params: usize, columns: Vec<Column>) -> Self {
+        debug_assert!(columns
+            .iter()
+            .flat_map(|c| &c.entries)
+            .all(|&(i, _)| i < params));
         let entries = columns
             .iter()
             .enumerate()
             .flat_map(|(c, column)| column.entries.iter().map(move |&(i, coef)| (i, c, coef)))
             .collect();
-        Basis { columns, entries }
+        Basis {
+            params,
+            columns,
+            entries,
+        }
+    }
+
+    /// Length of the parameter vector theta.
+    pub fn params(&self) -> usize {
+        self.params
+    }
+
+    /// Every (parameter, column, coefficient) of B: the hot path's form, d e/d z_c being the
+    /// sum of coefficient times d e/d theta_i over the entries of column c.
+    pub fn entries(&self) -> &[(usize, usize, f64)] {
+        &self.entries
     }
 
     /// The free coordinates, in order.
@@ -143,19 +174,19 @@ impl Basis {
         self.columns.is_empty()
     }
 
-    /// theta = theta0 + B z, written into `theta`.
+    /// theta = theta0 + B z, written into `theta` (all three of the basis's lengths).
     #[inline]
-    pub fn apply(&self, theta0: &[f64; N_PARAMS], z: &[f64], theta: &mut [f64; N_PARAMS]) {
-        *theta = *theta0;
+    pub fn apply(&self, theta0: &[f64], z: &[f64], theta: &mut [f64]) {
+        theta.copy_from_slice(theta0);
         for &(i, c, coef) in &self.entries {
             theta[i] += coef * z[c];
         }
     }
 
-    /// B as a dense row-major 15 x p matrix.
+    /// B as a dense row-major (parameters) x p matrix.
     pub fn dense(&self) -> Vec<f64> {
         let p = self.len();
-        let mut b = vec![0.0; N_PARAMS * p];
+        let mut b = vec![0.0; self.params * p];
         for (c, column) in self.columns.iter().enumerate() {
             for &(i, coef) in &column.entries {
                 b[i * p + c] = coef;

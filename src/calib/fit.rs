@@ -135,29 +135,43 @@ impl Fit<'_> {
     /// covariances in parallel.
     pub fn unit_covariance(&self, jz: &DMatrix<f64>) -> Vec<f64> {
         let (scaled, norms) = unit_columns(jz);
-        let Some(eigen) =
-            nalgebra::SymmetricEigen::try_new(scaled.transpose() * &scaled, f64::EPSILON, 1000)
-        else {
-            return vec![f64::NAN; N_PARAMS * N_PARAMS];
-        };
-        let largest = eigen.eigenvalues.amax();
-        let inverse_values = eigen.eigenvalues.map(|w| {
-            if w.abs() > 1e-13 * largest {
-                1.0 / w
-            } else {
-                0.0
-            }
-        });
-        let vectors = &eigen.eigenvectors;
-        let scaled_inverse =
-            vectors * DMatrix::from_diagonal(&inverse_values) * vectors.transpose();
-        let p = jz.ncols();
-        let inverse = DMatrix::from_fn(p, p, |a, b| scaled_inverse[(a, b)] / (norms[a] * norms[b]));
-        let basis = DMatrix::from_row_slice(N_PARAMS, self.basis.len(), &self.basis.dense());
-        let covariance = &basis * inverse * basis.transpose();
-        // Symmetric: its column-major entries are its row-major ones.
-        covariance.iter().copied().collect()
+        match scaled_pseudo_inverse(&(scaled.transpose() * &scaled), &norms) {
+            Some(inverse) => through_basis(self.basis, &inverse),
+            None => vec![f64::NAN; N_PARAMS * N_PARAMS],
+        }
     }
+}
+
+/// (J^T J)^+ from the normal matrix of J's unit columns (`scaled_normal`) and the columns'
+/// norms: eigenvalues below 1e-13 of the largest dropped (the Python package's
+/// `_pseudo_inverse`); None where the eigen-decomposition fails.
+pub(crate) fn scaled_pseudo_inverse(
+    scaled_normal: &DMatrix<f64>,
+    norms: &[f64],
+) -> Option<DMatrix<f64>> {
+    let eigen = nalgebra::SymmetricEigen::try_new(scaled_normal.clone(), f64::EPSILON, 1000)?;
+    let largest = eigen.eigenvalues.amax();
+    let inverse_values = eigen.eigenvalues.map(|w| {
+        if w.abs() > 1e-13 * largest {
+            1.0 / w
+        } else {
+            0.0
+        }
+    });
+    let vectors = &eigen.eigenvectors;
+    let scaled_inverse = vectors * DMatrix::from_diagonal(&inverse_values) * vectors.transpose();
+    let p = scaled_normal.ncols();
+    Some(DMatrix::from_fn(p, p, |a, b| {
+        scaled_inverse[(a, b)] / (norms[a] * norms[b])
+    }))
+}
+
+/// B C B^T for a covariance C of the free coordinates: the parameters' covariance, row-major.
+pub(crate) fn through_basis(basis: &Basis, inverse: &DMatrix<f64>) -> Vec<f64> {
+    let b = DMatrix::from_row_slice(basis.params(), basis.len(), &basis.dense());
+    let covariance = &b * inverse * b.transpose();
+    // Symmetric: its column-major entries are its row-major ones.
+    covariance.iter().copied().collect()
 }
 
 /// J with each column divided by its norm, and the norms (a zero column's taken as 1: it stays
@@ -242,22 +256,67 @@ impl Objective for CostObjective<'_> {
     }
 }
 
-/// Levenberg-Marquardt on the sum of squared residuals from z, with
-/// Marquardt's column scaling so the damping does not depend on the parameters' units.
-/// Stops when an accepted step changes the cost by less than 1e-15 of it and moves no
-/// coordinate by more than 1e-6 of the residual norm, or when 40 trials in a row fail, or
-/// after 500 accepted steps. Adds its evaluations to `nfev`.
+/// A least-squares problem as Levenberg-Marquardt sees it: its cost and its normal equations.
+pub trait LeastSquares {
+    /// The cost at z (the sum of squared residuals, or of a robust loss's terms); an error or a
+    /// non-finite value rejects the point.
+    fn cost(&self, z: &[f64]) -> Result<f64>;
+    /// The cost at z, with J^T W J into `jtj` and J^T W r into `jtr` (W: the loss's weights,
+    /// the identity for squares), so that the Gauss-Newton step solves jtj d = -jtr.
+    fn normal_equations(
+        &self,
+        z: &[f64],
+        jtj: &mut DMatrix<f64>,
+        jtr: &mut DVector<f64>,
+    ) -> Result<f64>;
+    /// Polled once per iteration: true ends the run with an error (a Ctrl-C).
+    fn cancelled(&self) -> bool {
+        false
+    }
+}
+
+impl LeastSquares for Fit<'_> {
+    fn cost(&self, z: &[f64]) -> Result<f64> {
+        Ok(self.linearize(z)?.0.norm_squared())
+    }
+
+    fn normal_equations(
+        &self,
+        z: &[f64],
+        jtj: &mut DMatrix<f64>,
+        jtr: &mut DVector<f64>,
+    ) -> Result<f64> {
+        let (r, j) = self.linearize(z)?;
+        (*jtj, *jtr) = (j.transpose() * &j, j.transpose() * &r);
+        Ok(r.norm_squared())
+    }
+}
+
+/// Levenberg-Marquardt on the accelerometer's sum of squared residuals ([`minimize_squares`]).
 pub fn levenberg_marquardt(fit: &Fit, z: &mut [f64], nfev: &mut usize) -> Result<()> {
-    let (mut r, mut j) = fit.linearize(z)?;
+    minimize_squares(fit, z, nfev)
+}
+
+/// Levenberg-Marquardt from z, with Marquardt's column scaling so the damping does not depend
+/// on the parameters' units. Stops when an accepted step changes the cost by less than 1e-15
+/// of it and moves no coordinate by more than 1e-6 of the residual norm, or when 40 trials in a
+/// row fail, or after 500 accepted steps. Adds its evaluations to `nfev`. A trial point is
+/// only costed; the normal equations are formed where a step is accepted.
+pub fn minimize_squares(problem: &dyn LeastSquares, z: &mut [f64], nfev: &mut usize) -> Result<()> {
+    let p = z.len();
+    let (mut jtj, mut jtr) = (DMatrix::zeros(p, p), DVector::zeros(p));
+    let mut current = problem.normal_equations(z, &mut jtj, &mut jtr)?;
     *nfev += 1;
-    let mut current = r.norm_squared();
     let mut lambda = 1e-3;
     let (mut accepted, mut rejected) = (0, 0);
+    let mut trial = vec![0.0; p];
     while accepted < 500 && rejected < 40 && current > 0.0 {
-        let (jtj, jtr) = (j.transpose() * &j, j.transpose() * &r);
-        let scale = DVector::from_fn(jtj.nrows(), |k, _| jtj[(k, k)].max(1e-300));
+        if problem.cancelled() {
+            return Err(Error::NotConverged("cancelled".into()));
+        }
+        let scale = DVector::from_fn(p, |k, _| jtj[(k, k)].max(1e-300));
         let mut damped = jtj.clone();
-        for k in 0..damped.nrows() {
+        for k in 0..p {
             damped[(k, k)] += lambda * scale[k];
         }
         let Some(step) = damped.cholesky().map(|c| c.solve(&(-&jtr))) else {
@@ -265,17 +324,18 @@ pub fn levenberg_marquardt(fit: &Fit, z: &mut [f64], nfev: &mut usize) -> Result
             rejected += 1;
             continue;
         };
-        let trial: Vec<f64> = z.iter().zip(step.iter()).map(|(a, b)| a + b).collect();
+        for k in 0..p {
+            trial[k] = z[k] + step[k];
+        }
         *nfev += 1;
-        match fit.linearize(&trial) {
-            Ok((r_new, j_new)) if r_new.norm_squared() < current => {
-                let gain = current - r_new.norm_squared();
+        match problem.cost(&trial) {
+            Ok(cost) if cost < current => {
+                let gain = current - cost;
                 // How far the step moved, coordinate by coordinate, in residual units: a
                 // step along a weakly observed combination is long though its gain is small.
-                let moved: f64 = (0..step.len()).map(|k| step[k] * step[k] * scale[k]).sum();
+                let moved: f64 = (0..p).map(|k| step[k] * step[k] * scale[k]).sum();
                 z.copy_from_slice(&trial);
-                current = r_new.norm_squared();
-                (r, j) = (r_new, j_new);
+                current = problem.normal_equations(z, &mut jtj, &mut jtr)?;
                 accepted += 1;
                 lambda = (lambda / 3.0).max(1e-15);
                 rejected = 0;

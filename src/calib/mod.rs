@@ -7,7 +7,8 @@ mod fit;
 mod l1;
 
 pub use basis::{fixed_mask, Basis, Column, Gauge, Group, SYMMETRIC_PAIRS, TRIANGULAR_HELD};
-pub use fit::{levenberg_marquardt, CostObjective, Fit};
+pub use fit::{levenberg_marquardt, minimize_squares, CostObjective, Fit, LeastSquares};
+pub(crate) use fit::{scaled_pseudo_inverse, through_basis};
 pub use l1::minimize_l1;
 
 use crate::error::{Error, Result, Shown};

@@ -1,0 +1,193 @@
+//! How much of the sphere the motion covered: equal-area cells of the raw directions about a
+//! centre, the directions' scatter, and the per-sample weights that balance the cells.
+
+use crate::error::{Error, Result};
+use nalgebra::{Matrix3, Vector3};
+
+/// Bands of equal height in z (equal area, Archimedes) of the coverage grid.
+pub const BANDS: usize = 8;
+/// Sectors of equal longitude per band.
+pub const SECTORS: usize = 16;
+/// Cells of the grid.
+pub const CELLS: usize = BANDS * SECTORS;
+
+/// The coverage of a set of samples.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Coverage {
+    /// Samples per cell, band-major.
+    pub counts: Vec<usize>,
+    /// Fraction of the cells holding a sample.
+    pub fraction: f64,
+    /// Eigenvalues of (1/n) sum u u^T of the unit directions u, ascending (sum 1; 1/3 each for
+    /// an even cover; a smallest near 0 for a planar motion).
+    pub scatter: [f64; 3],
+    /// The eigenvector of the smallest eigenvalue (the normal of a planar motion).
+    pub thinnest: [f64; 3],
+    /// The eigenvector of the largest (the axis of a narrow motion).
+    pub widest: [f64; 3],
+}
+
+/// The cell of a unit direction.
+#[inline]
+pub fn cell(u: &[f64; 3]) -> usize {
+    let band = (((u[2] + 1.0) * 0.5 * BANDS as f64) as usize).min(BANDS - 1);
+    let longitude = (u[1].atan2(u[0]) + std::f64::consts::PI) / std::f64::consts::TAU;
+    let sector = ((longitude * SECTORS as f64) as usize).min(SECTORS - 1);
+    band * SECTORS + sector
+}
+
+fn direction(mag: &[f64], i: usize, centre: &[f64; 3]) -> Option<[f64; 3]> {
+    let d: [f64; 3] = std::array::from_fn(|k| mag[3 * i + k] - centre[k]);
+    let norm = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+    (norm > 0.0).then(|| [d[0] / norm, d[1] / norm, d[2] / norm])
+}
+
+/// Each sample's cell (`CELLS` for a sample at the centre itself).
+pub fn cells(mag: &[f64], centre: &[f64; 3]) -> Vec<usize> {
+    (0..mag.len() / 3)
+        .map(|i| direction(mag, i, centre).map_or(CELLS, |u| cell(&u)))
+        .collect()
+}
+
+/// The coverage of the directions of `mag` about `centre`.
+pub fn coverage(mag: &[f64], centre: &[f64; 3]) -> Coverage {
+    let mut counts = vec![0; CELLS + 1];
+    let mut scatter = Matrix3::zeros();
+    for i in 0..mag.len() / 3 {
+        let Some(u) = direction(mag, i, centre) else {
+            counts[CELLS] += 1;
+            continue;
+        };
+        counts[cell(&u)] += 1;
+        let u = Vector3::from(u);
+        scatter += u * u.transpose();
+    }
+    counts.truncate(CELLS);
+    let n = (mag.len() / 3).max(1) as f64;
+    let eigen = (scatter / n).symmetric_eigen();
+    let mut order = [0, 1, 2];
+    order.sort_by(|&a, &b| eigen.eigenvalues[a].total_cmp(&eigen.eigenvalues[b]));
+    let axis = |k: usize| std::array::from_fn(|j| eigen.eigenvectors[(j, order[k])]);
+    Coverage {
+        fraction: counts.iter().filter(|&&c| c > 0).count() as f64 / CELLS as f64,
+        counts,
+        scatter: order.map(|k| eigen.eigenvalues[k]),
+        thinnest: axis(0),
+        widest: axis(2),
+    }
+}
+
+/// Weights giving each occupied cell the same total weight, n / (occupied cells), split evenly
+/// over its samples; a pile-up in one orientation then counts as one cell. Sum: n.
+pub fn balance_weights(mag: &[f64], centre: &[f64; 3]) -> Vec<f64> {
+    let cells = cells(mag, centre);
+    let mut counts = vec![0usize; CELLS + 1];
+    cells.iter().for_each(|&c| counts[c] += 1);
+    let occupied = counts.iter().filter(|&&c| c > 0).count() as f64;
+    let n = cells.len() as f64;
+    cells
+        .iter()
+        .map(|&c| n / (occupied * counts[c] as f64))
+        .collect()
+}
+
+/// Smallest scatter eigenvalue of a motion that is not planar (a wobble of +-10 degrees out of
+/// a plane gives about 0.015).
+pub const PLANAR_MAX: f64 = 0.02;
+/// Largest scatter eigenvalue of a motion that is not narrow (a cone of half-angle 27 degrees).
+pub const NARROW_MIN: f64 = 0.9;
+/// Smallest fraction of cells visited.
+pub const MIN_FRACTION: f64 = 0.1;
+
+fn shown(v: &[f64; 3]) -> String {
+    format!("({:.2}, {:.2}, {:.2})", v[0], v[1], v[2])
+}
+
+/// Refuses planar and narrow motion, naming what to record instead.
+pub fn check(c: &Coverage) -> Result<()> {
+    let eig = format!(
+        "[{:.3}, {:.3}, {:.3}]",
+        c.scatter[0], c.scatter[1], c.scatter[2]
+    );
+    if c.scatter[0] < PLANAR_MAX {
+        return Err(Error::invalid(
+            "mag",
+            format!(
+                "motion within a plane (direction scatter eigenvalues {eig}, the thinnest along {}: \
+                 the field along that axis is unobservable)",
+                shown(&c.thinnest)
+            ),
+            "motion that also turns the sensor about a second axis (a figure eight, or rolling as well \
+             as yawing)",
+        ));
+    }
+    if c.scatter[2] > NARROW_MIN || c.fraction < MIN_FRACTION {
+        return Err(Error::invalid(
+            "mag",
+            format!(
+                "narrow motion ({:.0} % of the sphere's cells visited, direction scatter eigenvalues {eig} \
+                 about {})",
+                100.0 * c.fraction,
+                shown(&c.widest)
+            ),
+            "motion that points each axis through a wide range of directions (at least a hemisphere)",
+        ));
+    }
+    Ok(())
+}
+
+/// Refuses an axis pinned at one value: its extreme taken by at least 0.5 % of the samples
+/// (and 5) and five times as often as the next value in.
+pub fn check_saturation(mag: &[f64]) -> Result<()> {
+    let n = mag.len() / 3;
+    for axis in 0..3 {
+        let mut column: Vec<f64> = (0..n).map(|i| mag[3 * i + axis]).collect();
+        column.sort_by(f64::total_cmp);
+        for values in [
+            column.clone(),
+            column.iter().rev().copied().collect::<Vec<_>>(),
+        ] {
+            let extreme = values[0];
+            let at = values.iter().take_while(|&&v| v == extreme).count();
+            let next = values.get(at).copied();
+            let near = next.map_or(0, |v| values[at..].iter().take_while(|&&w| w == v).count());
+            if at >= 5 && at as f64 >= 0.005 * n as f64 && at >= 5 * near.max(1) {
+                return Err(Error::invalid(
+                    format!("mag[:, {axis}]"),
+                    format!("{at} of {n} samples pinned at {extreme} (saturated)"),
+                    "samples within the sensor's range (a lower gain, or motion away from strong fields)",
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Largest spread sqrt(lambda_max(cov m)) relative to |mean m| below which the samples are
+/// taken as one orientation.
+pub const SINGLE_ORIENTATION: f64 = 0.05;
+
+/// Refuses samples of a single orientation (their spread under 5 % of their mean magnitude, or
+/// no spread at all).
+pub fn check_spread(mag: &[f64]) -> Result<()> {
+    let n = (mag.len() / 3) as f64;
+    let rows = || mag.chunks_exact(3).map(|m| Vector3::new(m[0], m[1], m[2]));
+    let mean = rows().sum::<Vector3<f64>>() / n;
+    let cov = rows()
+        .map(|m| (m - mean) * (m - mean).transpose())
+        .sum::<Matrix3<f64>>()
+        / n;
+    let spread = cov.symmetric_eigen().eigenvalues.max().max(0.0).sqrt();
+    if spread <= SINGLE_ORIENTATION * mean.norm() {
+        return Err(Error::invalid(
+            "mag",
+            format!(
+                "samples of a single orientation (spread {:.3e} against a mean magnitude {:.3e})",
+                spread,
+                mean.norm()
+            ),
+            "samples recorded while the sensor is turned through many orientations",
+        ));
+    }
+    Ok(())
+}

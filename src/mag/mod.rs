@@ -1,0 +1,573 @@
+//! Magnetometer calibration from the same principle as the accelerometer's: in a steady field a
+//! calibrated triaxial sensor reads a constant magnitude, |h_i| = F with h = W (m - b) (hard iron
+//! b, soft iron W). An algebraic quadric fit starts Levenberg-Marquardt on r_i = |h_i| - F over
+//! all samples (or with coverage-balanced weights), with squares or a robust loss (IRLS); the
+//! accelerometer's tie adds the dip residual up_i . h_i/|h_i| - cos_dip, which sees the frame's
+//! rotation. Coverage, observability, refusals and error bars as for the accelerometer.
+
+mod coverage;
+mod model;
+mod problem;
+mod start;
+
+pub use coverage::{
+    balance_weights, cells, coverage, Coverage, BANDS, CELLS, MIN_FRACTION, NARROW_MIN, PLANAR_MAX,
+    SECTORS, SINGLE_ORIENTATION,
+};
+pub use model::{apply, sample_residuals, Model, B, COS_DIP, NAMES, N_PARAMS, W};
+pub use problem::{Pass, Problem, RobustLoss, Sums, CAUCHY_K, HUBER_K, PARALLEL_MIN};
+
+use crate::calib::{minimize_squares, scaled_pseudo_inverse, through_basis, Basis};
+use crate::error::{Error, Result, Shown};
+use nalgebra::DMatrix;
+use std::sync::atomic::AtomicBool;
+
+/// Samples needed per free coordinate.
+pub const SAMPLES_PER_PARAMETER: usize = 10;
+/// Smallest singular value of the Jacobian (unit columns), relative to its largest, of a fit
+/// whose coordinates are all observable; below it the model is reduced.
+pub const OBSERVABLE_MIN: f64 = 1e-3;
+/// Residuals beyond this many robust standard deviations (1.4826 MAD) are flagged.
+pub const FLAG_SIGMAS: f64 = 5.0;
+/// With the field known, the hard model's sphere radius must be within this factor of it.
+pub const HARD_RADIUS_FACTOR: f64 = 2.0;
+/// With the field known, W's scale (cube root of |det W|) must be within [1/x, x] of this.
+pub const MAX_UNIT_RATIO: f64 = 1e6;
+
+/// The accelerometer's tie: its 15 parameters (Table 1 order) and its raw samples, one per
+/// magnetometer sample, taken while the motion is slow (specific force ~ -gravity).
+#[derive(Debug, Clone, Copy)]
+pub struct Tie<'a> {
+    pub accel: [f64; crate::model::N_PARAMS],
+    pub acc: &'a [f64],
+}
+
+/// Everything [`calibrate`] needs besides the samples.
+#[derive(Debug, Clone, Copy)]
+pub struct Settings<'a> {
+    pub model: Model,
+    /// F in the output's units; None: the unit sphere (h in units of the local field).
+    pub field: Option<f64>,
+    /// "l2", "huber" or "cauchy".
+    pub loss: &'a str,
+    /// Weights that give each occupied coverage cell the same total weight.
+    pub balance: bool,
+    /// Samples to leave out (known disturbances); None: none.
+    pub exclude: Option<&'a [bool]>,
+    pub tie: Option<Tie<'a>>,
+    pub cancel: Option<&'a AtomicBool>,
+}
+
+/// The outcome of [`calibrate`].
+#[derive(Debug, Clone)]
+pub struct Calibration {
+    pub theta: [f64; N_PARAMS],
+    /// The model fitted: the one requested, or the one it was reduced to (see `warnings`).
+    pub model: Model,
+    pub free: [bool; N_PARAMS],
+    /// F used: the given field, or 1.
+    pub field: f64,
+    pub gauge: &'static str,
+    /// Covariance of theta per unit residual variance (13 x 13, row-major): the sandwich
+    /// A^+ (J^T W^2 J) A^+ with A = J^T W J through B (A^+ for squares and unit weights).
+    pub unit_covariance: Vec<f64>,
+    /// sigma_r = sqrt(sum r^2 / (n - p)) over the samples used (not excluded; for a robust loss
+    /// not flagged).
+    pub sigma: f64,
+    pub residuals: Vec<f64>,
+    /// The dip residuals (empty without the tie), unscaled.
+    pub dip_residuals: Vec<f64>,
+    /// |r_i| above [`FLAG_SIGMAS`] robust standard deviations, or excluded.
+    pub flagged: Vec<bool>,
+    /// Coverage about the start's centre.
+    pub coverage: Coverage,
+    /// Singular values of the Jacobian with unit columns, over sqrt(n), descending.
+    pub singular_values: Vec<f64>,
+    pub warnings: Vec<String>,
+    /// Weights used (empty: all 1).
+    pub weights: Vec<f64>,
+    pub cost: f64,
+    pub nfev: usize,
+}
+
+/// Checks F: finite and positive.
+fn check_field(field: Option<f64>) -> Result<f64> {
+    match field {
+        None => Ok(1.0),
+        Some(f) if f.is_finite() && f > 0.0 => Ok(f),
+        Some(f) => Err(Error::invalid(
+            "field",
+            f,
+            "None or a finite field magnitude > 0",
+        )),
+    }
+}
+
+/// The accelerometer's unit "up" at each sample: its calibrated specific force, normalised.
+fn up_directions(tie: &Tie, n: usize) -> Result<Vec<f64>> {
+    let rows = crate::model::check_rows("acc", tie.acc)?;
+    if rows != n {
+        return Err(Error::invalid(
+            "acc",
+            format!("{rows} samples"),
+            format!("one per magnetometer sample ({n})"),
+        ));
+    }
+    let sensor = crate::model::Sensor::new(crate::model::Params::from_slice(&tie.accel)?)?;
+    let mut up = crate::model::inverse_rows(&sensor, tie.acc)?;
+    for (i, a) in up.chunks_exact_mut(3).enumerate() {
+        let norm = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+        if norm.is_nan() || norm == 0.0 {
+            return Err(Error::invalid(
+                format!("acc[{i}]"),
+                "zero specific force",
+                "slow motion under gravity",
+            ));
+        }
+        a.iter_mut().for_each(|v| *v /= norm);
+    }
+    Ok(up)
+}
+
+/// The refusals that need no fit: sample count, saturation, a single orientation.
+fn check_samples(mag: &[f64], settings: &Settings, tied: bool) -> Result<usize> {
+    let n = crate::model::check_rows("mag", mag)?;
+    if settings.model == Model::Full && !tied {
+        return Err(Error::invalid(
+            "model",
+            "\"full\" without the accelerometer",
+            "\"full\" with accel= and acc= (only the dip angle sees the frame rotation), or \"ellipsoid\"",
+        ));
+    }
+    let p = settings.model.basis(settings.field.is_some(), tied).len();
+    if n < SAMPLES_PER_PARAMETER * p {
+        return Err(Error::invalid(
+            "mag",
+            format!("{n} samples"),
+            format!(
+                "at least {} ({SAMPLES_PER_PARAMETER} per free parameter of {:?})",
+                SAMPLES_PER_PARAMETER * p,
+                settings.model.name()
+            ),
+        ));
+    }
+    if let Some(ex) = settings.exclude {
+        if ex.len() != n {
+            return Err(Error::invalid(
+                "exclude",
+                format!("{} flags", ex.len()),
+                format!("one per sample ({n})"),
+            ));
+        }
+    }
+    coverage::check_saturation(mag)?;
+    coverage::check_spread(mag)?;
+    Ok(n)
+}
+
+/// The per-axis midrange: a centre for the first coverage check that needs no fit.
+fn midrange(mag: &[f64]) -> [f64; 3] {
+    std::array::from_fn(|k| {
+        let column = mag.iter().skip(k).step_by(3);
+        let (lo, hi) = column.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+            (lo.min(v), hi.max(v))
+        });
+        0.5 * (lo + hi)
+    })
+}
+
+/// The algebraic start for `model`, with the field's plausibility checked.
+fn start_theta(mag: &[f64], model: Model, field: Option<f64>) -> Result<[f64; N_PARAMS]> {
+    let f = field.unwrap_or(1.0);
+    let mut theta = if model == Model::Hard {
+        let (centre, radius) = start::sphere(mag, None)?;
+        if let Some(f) = field {
+            if !(radius / HARD_RADIUS_FACTOR..=radius * HARD_RADIUS_FACTOR).contains(&f) {
+                return Err(Error::invalid(
+                    "field",
+                    f,
+                    format!("the field in the units of mag for model \"hard\" (the samples' radius is {})", radius.shown()),
+                ));
+            }
+        }
+        let mut theta = [0.0; N_PARAMS];
+        theta[B..B + 3].copy_from_slice(&centre);
+        [W, W + 4, W + 8]
+            .iter()
+            .for_each(|&i| theta[i] = f / radius);
+        theta
+    } else {
+        start::ellipsoid(mag, None, f)?
+    };
+    let det = nalgebra::Matrix3::from_row_slice(&theta[W..W + 9])
+        .determinant()
+        .abs()
+        .cbrt();
+    if field.is_some() && !(1.0 / MAX_UNIT_RATIO..=MAX_UNIT_RATIO).contains(&det) {
+        return Err(Error::invalid(
+            "field",
+            f,
+            format!(
+                "a magnitude within {MAX_UNIT_RATIO:e} of the samples' radius ({})",
+                (f / det).shown()
+            ),
+        ));
+    }
+    model.project(&mut theta, field.is_some());
+    Ok(theta)
+}
+
+/// Calibrates a magnetometer from raw samples `mag` (n x 3, row-major).
+pub fn calibrate(mag: &[f64], settings: &Settings) -> Result<Calibration> {
+    let field = check_field(settings.field)?;
+    RobustLoss::parse(settings.loss, 1.0)?;
+    let n = crate::model::check_rows("mag", mag)?;
+    let up = settings
+        .tie
+        .as_ref()
+        .map(|t| up_directions(t, n))
+        .transpose()?;
+    check_samples(mag, settings, up.is_some())?;
+    coverage::check(&coverage::coverage(mag, &midrange(mag)))?;
+    let mut theta0 = start_theta(mag, settings.model, settings.field)?;
+    let centre = [theta0[B], theta0[B + 1], theta0[B + 2]];
+    let cover = coverage::coverage(mag, &centre);
+    coverage::check(&cover)?;
+    let mut weights = if settings.balance {
+        balance_weights(mag, &centre)
+    } else {
+        Vec::new()
+    };
+    if let Some(ex) = settings.exclude {
+        weights.resize(n, 1.0);
+        weights
+            .iter_mut()
+            .zip(ex)
+            .filter(|(_, &e)| e)
+            .for_each(|(w, _)| *w = 0.0);
+    }
+    if let Some(up) = &up {
+        theta0[COS_DIP] = mean_cos_dip(mag, up, &theta0);
+    }
+    let mut fit = Fitting {
+        mag,
+        up: up.as_deref(),
+        field,
+        field_known: settings.field.is_some(),
+        weights: (!weights.is_empty()).then_some(&weights[..]),
+        loss: settings.loss,
+        cancel: settings.cancel,
+        nfev: 0,
+    };
+    let mut model = settings.model;
+    let mut warnings = Vec::new();
+    loop {
+        let outcome = fit.run(model, theta0)?;
+        if outcome.observable {
+            return Ok(fit.finish(model, outcome, cover, warnings, weights.clone()));
+        }
+        let Some(simpler) = model.reduced() else {
+            return Err(unobservable(model, &outcome.singular_values));
+        };
+        warnings.push(format!(
+            "model {:?} reduced to {:?}: the motion leaves {} unobservable (smallest singular value {:.1e} of \
+             the largest); record motion that turns every axis through the field, in all three planes",
+            model.name(),
+            simpler.name(),
+            model.held_by_reduction(),
+            relative_smallest(&outcome.singular_values)
+        ));
+        simpler.project(&mut theta0, fit.field_known);
+        model = simpler;
+    }
+}
+
+fn relative_smallest(s: &[f64]) -> f64 {
+    s.last().copied().unwrap_or(0.0) / s.first().copied().unwrap_or(1.0).max(f64::MIN_POSITIVE)
+}
+
+fn unobservable(model: Model, s: &[f64]) -> Error {
+    Error::invalid(
+        "mag",
+        format!(
+            "motion that leaves model {:?} unobservable (smallest singular value {:.1e} of the largest)",
+            model.name(),
+            relative_smallest(s)
+        ),
+        "motion that turns every axis through the field",
+    )
+}
+
+/// Mean of up . h/|h| at theta: the start of cos_dip.
+fn mean_cos_dip(mag: &[f64], up: &[f64], theta: &[f64; N_PARAMS]) -> f64 {
+    let h = apply(theta, mag);
+    let n = (mag.len() / 3) as f64;
+    h.chunks_exact(3)
+        .zip(up.chunks_exact(3))
+        .map(|(h, u)| {
+            (h[0] * u[0] + h[1] * u[1] + h[2] * u[2])
+                / (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt()
+        })
+        .sum::<f64>()
+        / n
+}
+
+/// 1.4826 times the median absolute residual: the residuals' scale, blind to outliers.
+pub fn robust_sigma(r: &[f64]) -> f64 {
+    let mut a: Vec<f64> = r.iter().map(|v| v.abs()).collect();
+    if a.is_empty() {
+        return 0.0;
+    }
+    let mid = a.len() / 2;
+    let (_, median, _) = a.select_nth_unstable_by(mid, f64::total_cmp);
+    1.4826 * *median
+}
+
+/// The state shared by the fits of one calibration (model by model).
+struct Fitting<'a> {
+    mag: &'a [f64],
+    up: Option<&'a [f64]>,
+    field: f64,
+    field_known: bool,
+    weights: Option<&'a [f64]>,
+    loss: &'a str,
+    cancel: Option<&'a AtomicBool>,
+    nfev: usize,
+}
+
+/// One model's fit.
+struct Outcome {
+    theta: [f64; N_PARAMS],
+    basis: Basis,
+    loss: RobustLoss,
+    dip_scale: f64,
+    sums: Sums,
+    singular_values: Vec<f64>,
+    observable: bool,
+}
+
+impl Fitting<'_> {
+    fn problem<'b>(
+        &'b self,
+        basis: &'b Basis,
+        theta0: [f64; N_PARAMS],
+        loss: RobustLoss,
+        dip_scale: f64,
+    ) -> Problem<'b> {
+        Problem {
+            mag: self.mag,
+            up: self.up,
+            field: self.field,
+            theta0,
+            basis,
+            weights: self.weights,
+            loss,
+            dip_scale,
+            cancel: self.cancel,
+        }
+    }
+
+    /// Levenberg-Marquardt from theta under `loss`; returns the estimate.
+    fn solve(
+        &mut self,
+        basis: &Basis,
+        theta: [f64; N_PARAMS],
+        loss: RobustLoss,
+        dip_scale: f64,
+    ) -> Result<[f64; N_PARAMS]> {
+        let problem = self.problem(basis, theta, loss, dip_scale);
+        let (mut z, mut nfev) = (vec![0.0; basis.len()], 0);
+        minimize_squares(&problem, &mut z, &mut nfev)?;
+        let theta = problem.theta(&z);
+        self.nfev += nfev;
+        Ok(theta)
+    }
+
+    /// Squares first; for the tie, the dip residual rescaled to the field residual's noise
+    /// and solved again; for a robust loss, two IRLS rounds with the scale of the residuals.
+    fn run(&mut self, model: Model, theta0: [f64; N_PARAMS]) -> Result<Outcome> {
+        let basis = model.basis(self.field_known, self.up.is_some());
+        let mut dip_scale = self.field;
+        let mut theta = self.solve(&basis, theta0, RobustLoss::Squares, dip_scale)?;
+        if self.up.is_some() {
+            let (r, s) = self
+                .problem(&basis, theta, RobustLoss::Squares, 1.0)
+                .residuals(&theta);
+            let ratio = robust_sigma(&r) / robust_sigma(&s).max(f64::MIN_POSITIVE);
+            dip_scale = if ratio.is_finite() && ratio > 0.0 {
+                ratio
+            } else {
+                self.field
+            };
+            theta = self.solve(&basis, theta, RobustLoss::Squares, dip_scale)?;
+        }
+        let mut loss = RobustLoss::Squares;
+        for _ in 0..2 {
+            if self.loss == "l2" {
+                break;
+            }
+            let (r, _) = self
+                .problem(&basis, theta, loss, dip_scale)
+                .residuals(&theta);
+            loss = RobustLoss::parse(self.loss, robust_sigma(&r).max(f64::MIN_POSITIVE))?;
+            theta = self.solve(&basis, theta, loss, dip_scale)?;
+        }
+        let problem = self.problem(&basis, theta, loss, dip_scale);
+        let sums = problem.sums(&theta, Pass::Covariance);
+        let singular_values = unit_singular_values(&problem.normal_matrix(&sums.jtj), problem.n());
+        let observable = relative_smallest(&singular_values) > OBSERVABLE_MIN;
+        Ok(Outcome {
+            theta,
+            basis,
+            loss,
+            dip_scale,
+            sums,
+            singular_values,
+            observable,
+        })
+    }
+
+    fn finish(
+        &self,
+        model: Model,
+        o: Outcome,
+        coverage: Coverage,
+        warnings: Vec<String>,
+        weights: Vec<f64>,
+    ) -> Calibration {
+        let problem = self.problem(&o.basis, o.theta, o.loss, o.dip_scale);
+        let (residuals, dip) = problem.residuals(&o.theta);
+        let scale = robust_sigma(&residuals);
+        let excluded = |i: usize| self.weights.is_some_and(|w| w[i] == 0.0);
+        let flagged: Vec<bool> = (0..residuals.len())
+            .map(|i| excluded(i) || residuals[i].abs() > FLAG_SIGMAS * scale)
+            .collect();
+        let used = |i: usize| !excluded(i) && (o.loss == RobustLoss::Squares || !flagged[i]);
+        let rows_per_sample = if self.up.is_some() { 2 } else { 1 };
+        let (sum, count) =
+            (0..residuals.len())
+                .filter(|&i| used(i))
+                .fold((0.0, 0usize), |(s, c), i| {
+                    (
+                        s + residuals[i].powi(2) + dip[i].powi(2),
+                        c + rows_per_sample,
+                    )
+                });
+        let p = o.basis.len();
+        let sigma = (sum / count.saturating_sub(p).max(1) as f64).sqrt();
+        let unit_covariance = sandwich(&problem, &o.sums);
+        let free = std::array::from_fn(|i| o.basis.entries().iter().any(|&(k, _, _)| k == i));
+        Calibration {
+            theta: o.theta,
+            model,
+            free,
+            field: self.field,
+            gauge: model.gauge(self.up.is_some()),
+            unit_covariance,
+            sigma,
+            residuals,
+            dip_residuals: dip.iter().map(|s| s / o.dip_scale).collect(),
+            flagged,
+            coverage,
+            singular_values: o.singular_values,
+            warnings,
+            weights,
+            cost: o.sums.cost,
+            nfev: self.nfev,
+        }
+    }
+}
+
+/// Singular values of J with unit columns, over sqrt(n), descending, from J^T W J.
+fn unit_singular_values(normal: &DMatrix<f64>, n: usize) -> Vec<f64> {
+    let norms: Vec<f64> = (0..normal.ncols())
+        .map(|k| normal[(k, k)].sqrt().max(f64::MIN_POSITIVE))
+        .collect();
+    let scaled = DMatrix::from_fn(normal.nrows(), normal.ncols(), |a, b| {
+        normal[(a, b)] / (norms[a] * norms[b])
+    });
+    let Some(eigen) = nalgebra::SymmetricEigen::try_new(scaled, f64::EPSILON, 1000) else {
+        return vec![0.0; normal.ncols()];
+    };
+    let mut s: Vec<f64> = eigen
+        .eigenvalues
+        .iter()
+        .map(|&v| (v.max(0.0) * norms.len() as f64 / n.max(1) as f64).sqrt())
+        .collect();
+    s.sort_by(|a, b| b.total_cmp(a));
+    s
+}
+
+/// A^+ (J^T W^2 J) A^+ through B, A = J^T W J: the covariance of theta per unit variance.
+fn sandwich(problem: &Problem, sums: &Sums) -> Vec<f64> {
+    let middle = problem.normal_matrix(&sums.jtwwj);
+    match pseudo_inverse(&problem.normal_matrix(&sums.jtj)) {
+        Some(inverse) => through_basis(problem.basis, &(&inverse * middle * &inverse)),
+        None => vec![f64::NAN; N_PARAMS * N_PARAMS],
+    }
+}
+
+/// A^+ of a normal matrix, by the accelerometer's rule ([`scaled_pseudo_inverse`] on A with
+/// unit diagonal; a zero diagonal entry's norm taken as 1).
+fn pseudo_inverse(a: &DMatrix<f64>) -> Option<DMatrix<f64>> {
+    let norms: Vec<f64> = (0..a.ncols())
+        .map(|k| match a[(k, k)].sqrt() {
+            0.0 => 1.0,
+            v => v,
+        })
+        .collect();
+    let scaled = DMatrix::from_fn(a.nrows(), a.ncols(), |i, j| {
+        a[(i, j)] / (norms[i] * norms[j])
+    });
+    scaled_pseudo_inverse(&scaled, &norms)
+}
+
+/// The Cramer-Rao bound on theta (13 x 13, row-major) for samples `mag` of a sensor with
+/// parameters `theta` (the truth, or the estimate), isotropic raw noise `noise` per axis and
+/// the free coordinates of `model`: (sum_i J_i J_i^T / var_i)^+ through B, with
+/// var_i = noise^2 |W^T u_i|^2 the variance of r_i. Without the tie.
+pub fn cramer_rao(
+    mag: &[f64],
+    theta: &[f64; N_PARAMS],
+    model: Model,
+    field: Option<f64>,
+    noise: f64,
+) -> Result<Vec<f64>> {
+    let f = check_field(field)?;
+    crate::model::check_rows("mag", mag)?;
+    if !(noise.is_finite() && noise > 0.0) {
+        return Err(Error::invalid(
+            "noise",
+            noise,
+            "a finite noise > 0 (units of mag)",
+        ));
+    }
+    let basis = model.basis(field.is_some(), false);
+    let (mut g, mut gd) = ([0.0; N_PARAMS], [0.0; N_PARAMS]);
+    let inverse_var: Vec<f64> = mag
+        .chunks_exact(3)
+        .map(|m| {
+            sample_residuals(theta, f, m, None, &mut g, &mut gd);
+            // d r / d m = W^T u = -(d r / d b).
+            1.0 / (noise * noise * (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]))
+        })
+        .collect();
+    let problem = Problem {
+        mag,
+        up: None,
+        field: f,
+        theta0: *theta,
+        basis: &basis,
+        weights: Some(&inverse_var),
+        loss: RobustLoss::Squares,
+        dip_scale: 1.0,
+        cancel: None,
+    };
+    let sums = problem.sums(theta, Pass::Normal);
+    pseudo_inverse(&problem.normal_matrix(&sums.jtj))
+        .map(|inverse| through_basis(&basis, &inverse))
+        .ok_or_else(|| Error::NotConverged("the Fisher information could not be decomposed".into()))
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,277 @@
+//! The magnetometer's least-squares problem over all samples: its cost and normal equations,
+//! accumulated without allocating, in parallel over blocks of samples for large n.
+
+use super::model::{sample_residuals, N_PARAMS};
+use crate::calib::{Basis, LeastSquares};
+use crate::error::{Error, Result};
+use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Below this many samples the sums run on the calling thread (no rayon, no allocation).
+pub const PARALLEL_MIN: usize = 65_536;
+/// Samples per parallel block.
+const BLOCK: usize = 16_384;
+
+/// The loss on each residual: squares, or a robust one with threshold k (units of the residual),
+/// minimised by iteratively reweighted least squares inside Levenberg-Marquardt.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RobustLoss {
+    Squares,
+    /// rho = r^2 for |r| <= k, 2 k |r| - k^2 beyond.
+    Huber(f64),
+    /// rho = k^2 ln(1 + r^2 / k^2).
+    Cauchy(f64),
+}
+
+/// Huber's threshold in units of the residuals' scale (95 % efficiency under Gaussian noise).
+pub const HUBER_K: f64 = 1.345;
+/// Cauchy's threshold in units of the residuals' scale (95 % efficiency under Gaussian noise).
+pub const CAUCHY_K: f64 = 2.3849;
+
+impl RobustLoss {
+    /// The loss named `name` ("l2", "huber", "cauchy") with its threshold for residuals of
+    /// scale `sigma`.
+    pub fn parse(name: &str, sigma: f64) -> Result<Self> {
+        match name {
+            "l2" => Ok(RobustLoss::Squares),
+            "huber" => Ok(RobustLoss::Huber(HUBER_K * sigma)),
+            "cauchy" => Ok(RobustLoss::Cauchy(CAUCHY_K * sigma)),
+            other => Err(Error::invalid(
+                "loss",
+                format!("{other:?}"),
+                "\"l2\", \"huber\" or \"cauchy\"",
+            )),
+        }
+    }
+
+    /// rho(r), equal to r^2 near 0.
+    #[inline(always)]
+    pub fn rho(self, r: f64) -> f64 {
+        match self {
+            RobustLoss::Squares => r * r,
+            RobustLoss::Huber(k) if r.abs() <= k => r * r,
+            RobustLoss::Huber(k) => 2.0 * k * r.abs() - k * k,
+            RobustLoss::Cauchy(k) => k * k * (r * r / (k * k)).ln_1p(),
+        }
+    }
+
+    /// IRLS weight rho'(r) / (2 r).
+    #[inline(always)]
+    pub fn weight(self, r: f64) -> f64 {
+        match self {
+            RobustLoss::Squares => 1.0,
+            RobustLoss::Huber(k) if r.abs() <= k => 1.0,
+            RobustLoss::Huber(k) => k / r.abs(),
+            RobustLoss::Cauchy(k) => 1.0 / (1.0 + r * r / (k * k)),
+        }
+    }
+}
+
+/// The data and model of one fit: theta = theta0 + B z.
+#[derive(Clone, Copy)]
+pub struct Problem<'a> {
+    /// Raw samples m_i (n x 3, row-major).
+    pub mag: &'a [f64],
+    /// The accelerometer's unit "up" at each sample (n x 3), for the dip tie.
+    pub up: Option<&'a [f64]>,
+    /// F, the field magnitude (1 for the unit sphere).
+    pub field: f64,
+    pub theta0: [f64; N_PARAMS],
+    pub basis: &'a Basis,
+    /// Per-sample weights (coverage balance, 0 for excluded samples); None: all 1.
+    pub weights: Option<&'a [f64]>,
+    pub loss: RobustLoss,
+    /// Scale of the dip residual, F sigma_r / sigma_s: puts its noise on the field residual's.
+    pub dip_scale: f64,
+    pub cancel: Option<&'a AtomicBool>,
+}
+
+/// What a pass over the samples sums.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pass {
+    Cost,
+    /// The cost and the normal equations.
+    Normal,
+    /// Those and J^T W^2 J.
+    Covariance,
+}
+
+/// Sums over samples: the cost, J^T W J (upper triangle, stride N_PARAMS), J^T W r, and
+/// J^T W^2 J for the sandwich covariance.
+#[derive(Clone, Copy)]
+pub struct Sums {
+    pub cost: f64,
+    pub jtj: [f64; N_PARAMS * N_PARAMS],
+    pub jtr: [f64; N_PARAMS],
+    pub jtwwj: [f64; N_PARAMS * N_PARAMS],
+}
+
+impl Sums {
+    const ZERO: Sums = Sums {
+        cost: 0.0,
+        jtj: [0.0; N_PARAMS * N_PARAMS],
+        jtr: [0.0; N_PARAMS],
+        jtwwj: [0.0; N_PARAMS * N_PARAMS],
+    };
+
+    fn add(mut self, other: &Sums) -> Sums {
+        self.cost += other.cost;
+        self.jtj
+            .iter_mut()
+            .zip(&other.jtj)
+            .for_each(|(a, b)| *a += b);
+        self.jtr
+            .iter_mut()
+            .zip(&other.jtr)
+            .for_each(|(a, b)| *a += b);
+        self.jtwwj
+            .iter_mut()
+            .zip(&other.jtwwj)
+            .for_each(|(a, b)| *a += b);
+        self
+    }
+}
+
+impl Problem<'_> {
+    pub fn n(&self) -> usize {
+        self.mag.len() / 3
+    }
+
+    pub fn theta(&self, z: &[f64]) -> [f64; N_PARAMS] {
+        let mut theta = [0.0; N_PARAMS];
+        self.basis.apply(&self.theta0, z, &mut theta);
+        theta
+    }
+
+    /// The residuals at theta: (field residuals r_i, dip residuals s_i scaled, both n long).
+    pub fn residuals(&self, theta: &[f64; N_PARAMS]) -> (Vec<f64>, Vec<f64>) {
+        let (mut g, mut gd) = ([0.0; N_PARAMS], [0.0; N_PARAMS]);
+        (0..self.n())
+            .map(|i| {
+                let (r, s, _) = self.sample(theta, i, &mut g, &mut gd);
+                (r, s * self.dip_scale)
+            })
+            .unzip()
+    }
+
+    #[inline(always)]
+    fn sample(
+        &self,
+        theta: &[f64; N_PARAMS],
+        i: usize,
+        g: &mut [f64; N_PARAMS],
+        gd: &mut [f64; N_PARAMS],
+    ) -> (f64, f64, f64) {
+        let up = self.up.map(|u| &u[3 * i..3 * i + 3]);
+        sample_residuals(theta, self.field, &self.mag[3 * i..3 * i + 3], up, g, gd)
+    }
+
+    /// The sums over samples `range` (a block), serially.
+    fn block_sums(
+        &self,
+        theta: &[f64; N_PARAMS],
+        range: std::ops::Range<usize>,
+        pass: Pass,
+    ) -> Sums {
+        let mut sums = Sums::ZERO;
+        let (mut g, mut gd) = ([0.0; N_PARAMS], [0.0; N_PARAMS]);
+        let p = self.basis.len();
+        for i in range {
+            let (r, s, _) = self.sample(theta, i, &mut g, &mut gd);
+            let beta = self.weights.map_or(1.0, |w| w[i]);
+            if beta == 0.0 {
+                continue;
+            }
+            let mut add_row = |residual: f64, grad: &[f64; N_PARAMS], scale: f64| {
+                let e = scale * residual;
+                sums.cost += beta * self.loss.rho(e);
+                if pass != Pass::Cost {
+                    let omega = beta * self.loss.weight(e);
+                    let mut jz = [0.0; N_PARAMS];
+                    for &(k, c, coef) in self.basis.entries() {
+                        jz[c] += coef * scale * grad[k];
+                    }
+                    accumulate(&mut sums, &jz[..p], e, omega, pass == Pass::Covariance);
+                }
+            };
+            add_row(r, &g, 1.0);
+            if self.up.is_some() {
+                add_row(s, &gd, self.dip_scale);
+            }
+        }
+        sums
+    }
+
+    /// The sums over all samples at theta; in parallel blocks for n >= [`PARALLEL_MIN`].
+    pub fn sums(&self, theta: &[f64; N_PARAMS], pass: Pass) -> Sums {
+        let n = self.n();
+        if n < PARALLEL_MIN {
+            return self.block_sums(theta, 0..n, pass);
+        }
+        (0..n.div_ceil(BLOCK))
+            .into_par_iter()
+            .map(|b| self.block_sums(theta, b * BLOCK..((b + 1) * BLOCK).min(n), pass))
+            .reduce(|| Sums::ZERO, |a, b| a.add(&b))
+    }
+
+    /// J^T W J of the free coordinates as a full symmetric p x p matrix, from [`Sums`].
+    pub fn normal_matrix(&self, upper: &[f64; N_PARAMS * N_PARAMS]) -> DMatrix<f64> {
+        let p = self.basis.len();
+        DMatrix::from_fn(p, p, |a, b| upper[a.min(b) * N_PARAMS + a.max(b)])
+    }
+}
+
+/// Adds one row's omega j j^T, omega j e and omega^2 j j^T (upper triangles).
+#[inline(always)]
+fn accumulate(sums: &mut Sums, jz: &[f64], e: f64, omega: f64, squared: bool) {
+    let p = jz.len();
+    for a in 0..p {
+        let wa = omega * jz[a];
+        sums.jtr[a] += wa * e;
+        for b in a..p {
+            sums.jtj[a * N_PARAMS + b] += wa * jz[b];
+        }
+        if squared {
+            for b in a..p {
+                sums.jtwwj[a * N_PARAMS + b] += omega * wa * jz[b];
+            }
+        }
+    }
+}
+
+impl LeastSquares for Problem<'_> {
+    fn cost(&self, z: &[f64]) -> Result<f64> {
+        let theta = self.theta(z);
+        Ok(self.sums(&theta, Pass::Cost).cost)
+    }
+
+    fn normal_equations(
+        &self,
+        z: &[f64],
+        jtj: &mut DMatrix<f64>,
+        jtr: &mut DVector<f64>,
+    ) -> Result<f64> {
+        let theta = self.theta(z);
+        let sums = self.sums(&theta, Pass::Normal);
+        let p = self.basis.len();
+        for a in 0..p {
+            jtr[a] = sums.jtr[a];
+            for b in 0..p {
+                jtj[(a, b)] = sums.jtj[a.min(b) * N_PARAMS + a.max(b)];
+            }
+        }
+        Ok(sums.cost)
+    }
+
+    fn cancelled(&self) -> bool {
+        self.cancel.is_some_and(|c| c.load(Ordering::Relaxed))
+    }
+}
+
+#[cfg(test)]
+impl Problem<'_> {
+    pub(super) fn block_sums_for_test(&self, theta: &[f64; N_PARAMS]) -> Sums {
+        self.block_sums(theta, 0..self.n(), Pass::Normal)
+    }
+}

@@ -19,6 +19,8 @@ pub mod optim;
 pub use error::{Error, Result};
 
 #[cfg(feature = "python")]
+mod py_mag;
+#[cfg(feature = "python")]
 mod python;
 
 #[cfg(test)]

@@ -32,11 +32,11 @@ impl std::fmt::Display for PyFailure {
 
 impl std::error::Error for PyFailure {}
 
-fn carry(err: PyErr) -> Error {
+pub(crate) fn carry(err: PyErr) -> Error {
     Error::Callback(Box::new(PyFailure(err)))
 }
 
-fn to_py(err: Error) -> PyErr {
+pub(crate) fn to_py(err: Error) -> PyErr {
     match err {
         Error::Callback(inner) => match inner.downcast::<PyFailure>() {
             Ok(failure) => failure.0,
@@ -49,7 +49,7 @@ fn to_py(err: Error) -> PyErr {
 /// How often a native run looks for Ctrl-C.
 const SIGNAL_POLL: Duration = Duration::from_millis(20);
 
-fn rows(array: &PyReadonlyArray2<f64>, field: &str) -> PyResult<Vec<f64>> {
+pub(crate) fn rows(array: &PyReadonlyArray2<f64>, field: &str) -> PyResult<Vec<f64>> {
     let shape = array.shape();
     if shape[1] != 3 {
         return Err(PyValueError::new_err(format!(
@@ -67,7 +67,7 @@ fn params(theta: PyReadonlyArray1<f64>) -> PyResult<Sensor> {
         .map_err(to_py)
 }
 
-fn to_rows<'py>(py: Python<'py>, flat: Vec<f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+pub(crate) fn to_rows<'py>(py: Python<'py>, flat: Vec<f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let n = flat.len() / 3;
     PyArray1::from_vec(py, flat).reshape([n, 3])
 }
@@ -590,39 +590,11 @@ fn calibrate_many<'py>(
     let flat: Vec<f64> = raw_batch.as_array().iter().copied().collect();
     let prepared = Prepared::new(&args, settings)?;
     let settings = prepared.settings(0);
-    let cancel = AtomicBool::new(false);
-    let (results, interrupt) = py.detach(|| {
-        std::thread::scope(|scope| {
-            let (done, finished) = std::sync::mpsc::channel::<()>();
-            let (flat, rows, settings, seeds, cancel) =
-                (&flat, shape[1], &settings, &seeds, &cancel);
-            let work = scope.spawn(move || {
-                let results = calib::calibrate_many(flat, rows, settings, seeds, workers, cancel);
-                let _ = done.send(());
-                results
-            });
-            // This thread looks for Ctrl-C while the workers run, and cancels them; it wakes
-            // the moment they are done (or fail: the channel closes).
-            let mut interrupt = None;
-            while let Err(RecvTimeoutError::Timeout) =
-                finished.recv_timeout(Duration::from_millis(5))
-            {
-                if interrupt.is_none() {
-                    if let Err(e) = Python::attach(|py| py.check_signals()) {
-                        cancel.store(true, Ordering::Relaxed);
-                        interrupt = Some(e);
-                    }
-                }
-            }
-            (work.join(), interrupt)
-        })
-    });
-    if let Some(e) = interrupt {
-        return Err(e);
-    }
-    let results = results
-        .map_err(|_| PyRuntimeError::new_err("a calibration worker failed unexpectedly"))?
-        .map_err(|e| match e {
+    let (flat, rows, settings, seeds) = (&flat, shape[1], &settings, &seeds);
+    let results = detached_with_cancel(py, move |cancel| {
+        calib::calibrate_many(flat, rows, settings, seeds, workers, cancel)
+    })?;
+    let results = results.map_err(|e| match e {
             Error::InvalidArgument { .. } => to_py(e),
             other => PyRuntimeError::new_err(other.to_string()),
         })?;
@@ -643,6 +615,43 @@ fn calibrate_many<'py>(
     Ok(list)
 }
 
+/// Runs `work` on a thread of its own with the GIL released, while this thread looks for Ctrl-C
+/// and sets the flag `work` is given when it comes (the KeyboardInterrupt is then raised); wakes
+/// the moment `work` is done. Err(RuntimeError) if `work` panicked.
+pub(crate) fn detached_with_cancel<T: Send>(
+    py: Python<'_>,
+    work: impl FnOnce(&AtomicBool) -> T + Send,
+) -> PyResult<T> {
+    let cancel = AtomicBool::new(false);
+    let (result, interrupt) = py.detach(|| {
+        std::thread::scope(|scope| {
+            let (done, finished) = std::sync::mpsc::channel::<()>();
+            let cancel = &cancel;
+            let worker = scope.spawn(move || {
+                let result = work(cancel);
+                let _ = done.send(());
+                result
+            });
+            let mut interrupt = None;
+            while let Err(RecvTimeoutError::Timeout) =
+                finished.recv_timeout(Duration::from_millis(5))
+            {
+                if interrupt.is_none() {
+                    if let Err(e) = Python::attach(|py| py.check_signals()) {
+                        cancel.store(true, Ordering::Relaxed);
+                        interrupt = Some(e);
+                    }
+                }
+            }
+            (worker.join(), interrupt)
+        })
+    });
+    if let Some(e) = interrupt {
+        return Err(e);
+    }
+    result.map_err(|_| PyRuntimeError::new_err("a calibration worker failed unexpectedly"))
+}
+
 /// The native module `beetlecal._core`.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -659,5 +668,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(calibrate_many, m)?)?;
     m.add_function(wrap_pyfunction!(gauge_basis, m)?)?;
     m.add("SYMMETRIC_PAIRS", calib::SYMMETRIC_PAIRS.to_vec())?;
+    crate::py_mag::register(m)?;
     Ok(())
 }

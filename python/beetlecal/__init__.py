@@ -13,6 +13,10 @@ from ._optimize import Bas, Bsas, OptimizeResult
 from ._navigation import NavigationResult, static_navigation
 from ._params import INVARIANT_NAMES, PAPER_BSAS_SETTINGS, PAPER_TRUE_PARAMS, AccelParams
 from ._workflow import calibrate_from_log
+from .magnetometer import (
+    MAG_MODELS, MAG_NAMES, MagCalibration, MagCoverage, MagSimulation, calibrate_magnetometer,
+    magnetometer_cramer_rao, simulate_magnetometer,
+)
 
 try:
     __version__ = _version("beetlecal")
@@ -27,4 +31,6 @@ __all__ = [
     "calibrate_accelerometer", "calibrate_many", "AccelCalibration",
     "detect_static", "StaticIntervals", "load_log", "LogData", "calibrate_from_log",
     "static_navigation", "NavigationResult",
+    "calibrate_magnetometer", "MagCalibration", "MagCoverage", "simulate_magnetometer", "MagSimulation",
+    "magnetometer_cramer_rao", "MAG_NAMES", "MAG_MODELS",
 ]

@@ -1,7 +1,7 @@
 """The native core of beetlecal (Rust, via PyO3). Private: use the functions and classes of
 ``beetlecal`` itself, which validate, document and wrap these."""
 
-from typing import Any, Callable, Optional, Union
+from typing import Any, Callable, Optional, TypedDict, Union
 
 import numpy as np
 from numpy.typing import NDArray
@@ -9,6 +9,8 @@ from numpy.typing import NDArray
 __all__ = [
     "forward", "inverse", "residuals", "cost", "jacobian", "positions", "simulate_static",
     "check_optimizer", "gauge_basis", "SYMMETRIC_PAIRS", "minimize", "calibrate", "calibrate_many",
+    "calibrate_magnetometer", "mag_apply", "mag_cramer_rao", "MAG_NAMES", "MAG_MODELS", "MAG_COVERAGE_GRID",
+    "MAG_FLAG_SIGMAS",
 ]
 
 def forward(theta: NDArray[np.float64], specific_force: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -85,3 +87,54 @@ def calibrate_many(
 ) -> list[Union[dict[str, Any], ValueError]]:
     """Calibrations of a (b, n, 3) batch in parallel (rayon), the GIL released; with
     ``keep_going`` a data set that fails gives its ValueError in the list instead of raising."""
+
+# --- magnetometer ---
+class _MagCoverageDict(TypedDict):
+    counts: NDArray[np.float64]
+    fraction: float
+    scatter: list[float]
+    thinnest: list[float]
+    widest: list[float]
+
+class _MagCalibrationDict(TypedDict):
+    theta: NDArray[np.float64]
+    model: str
+    free: list[bool]
+    field: float
+    gauge: str
+    unit_covariance: NDArray[np.float64]
+    sigma: float
+    residuals: NDArray[np.float64]
+    dip_residuals: NDArray[np.float64]
+    flagged: NDArray[np.bool_]
+    coverage: _MagCoverageDict
+    singular_values: NDArray[np.float64]
+    warnings: list[str]
+    weights: NDArray[np.float64]
+    cost: float
+    nfev: int
+
+def calibrate_magnetometer(
+    mag: NDArray[np.float64],
+    model: str,
+    field: Optional[float],
+    loss: str,
+    balance: bool,
+    exclude: Optional[list[bool]],
+    accel: Optional[list[float]],
+    acc: Optional[NDArray[np.float64]],
+) -> _MagCalibrationDict:
+    """One magnetometer calibration (GIL released, Ctrl-C polled)."""
+
+def mag_apply(theta_values: NDArray[np.float64], mag: NDArray[np.float64]) -> NDArray[np.float64]:
+    """h = W (m - b) for each row of mag; theta in MAG_NAMES order."""
+
+def mag_cramer_rao(
+    mag: NDArray[np.float64], theta_values: NDArray[np.float64], model: str, field: Optional[float], noise: float
+) -> NDArray[np.float64]:
+    """The Cramer-Rao bound (13, 13) for isotropic raw noise, without the tie."""
+
+MAG_NAMES: list[str]
+MAG_MODELS: list[str]
+MAG_COVERAGE_GRID: tuple[int, int]
+MAG_FLAG_SIGMAS: float

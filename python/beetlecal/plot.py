@@ -11,6 +11,7 @@ Every function draws into the given ``ax``/``axes`` (or a new figure) and return
 * :func:`position_errors` -- Fig. 9 / Table 5: | |A_i| - g | per position.
 * :func:`navigation` -- Fig. 10-11: latitude/longitude error and position error of static navigation.
 * :func:`residuals` -- the residuals |A_i| - g of one calibration against its noise band.
+* :func:`magnetometer` -- a magnetometer calibration: the raw ellipsoid, the calibrated sphere, the coverage.
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ import numpy as np
 
 from .experiments import MICRO_G
 
-__all__ = ["convergence", "final_costs", "run_errors", "table3", "position_errors", "navigation", "residuals"]
+__all__ = ["convergence", "final_costs", "run_errors", "table3", "position_errors", "navigation", "residuals",
+           "magnetometer"]
 
 _GROUP_TITLES = {
     "scale": "(a) scale factors K",
@@ -282,6 +284,42 @@ def residuals(calibration: Any, *, ax: Any = None, unit: str = "micro-g") -> Any
     b.set_xlabel(f"|A| - g ({unit})")
     b.set_ylabel("positions")
     b.set_title(f"RMS {np.sqrt(np.mean(y ** 2)):.3g} {unit}")
+    fig.tight_layout()
+    return fig
+
+
+def magnetometer(calibration: Any, mag: Any, *, ax: Any = None, max_points: int = 5000) -> Any:
+    """A :class:`beetlecal.MagCalibration` on its samples ``mag`` (n, 3): (1) the raw samples'
+    x-y projection ("raw") with the fitted ellipsoid's section h_z = 0 ("fitted ellipsoid");
+    (2) the calibrated samples ("calibrated") with the circle |h| = F ("sphere"); (3) the
+    samples per coverage cell (bands of z, sectors of longitude about the start's centre).
+    At most ``max_points`` samples are drawn (evenly spaced)."""
+    raw = np.asarray(mag, dtype=float)
+    step = max(1, raw.shape[0] // max_points)
+    shown = raw[::step]
+    h = calibration.apply(shown)
+    fig, (a, b, c) = _axes(ax, 3, ncols=3, size=(4.4, 4.0))
+    angle = np.linspace(0, 2 * np.pi, 181)
+    circle = calibration.field * np.column_stack([np.cos(angle), np.sin(angle), 0 * angle])
+    section = np.linalg.solve(calibration.soft_iron, circle.T).T + calibration.hard_iron
+    a.plot(shown[:, 0], shown[:, 1], ".", ms=1.5, alpha=0.4, label="raw")
+    a.plot(section[:, 0], section[:, 1], "k-", lw=1.0, label="fitted ellipsoid")
+    a.set_title(f"raw, model {calibration.model!r}")
+    b.plot(circle[:, 0], circle[:, 1], "k-", lw=1.0, label="sphere")
+    b.plot(h[:, 0], h[:, 1], ".", ms=1.5, alpha=0.4, color="C1", label="calibrated")
+    b.set_title(f"calibrated, |h| = {calibration.field:.4g}")
+    for axis in (a, b):
+        axis.set_aspect("equal", adjustable="datalim")
+        axis.set_xlabel("x")
+        axis.set_ylabel("y")
+        axis.legend(fontsize=8, loc="upper right")
+        axis.grid(True, alpha=0.3)
+    counts = np.asarray(calibration.coverage.counts, dtype=float)
+    image = c.imshow(counts, origin="lower", aspect="auto", extent=(-180, 180, -1, 1), cmap="viridis")
+    fig.colorbar(image, ax=c, label="samples")
+    c.set_xlabel("longitude (deg)")
+    c.set_ylabel("z of the direction")
+    c.set_title(f"coverage: {100 * calibration.coverage.fraction:.0f} % of cells visited")
     fig.tight_layout()
     return fig
 

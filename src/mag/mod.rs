@@ -177,10 +177,10 @@ fn midrange(mag: &[f64]) -> [f64; 3] {
 }
 
 /// The algebraic start for `model`, with the field's plausibility checked.
-fn start_theta(mag: &[f64], model: Model, field: Option<f64>) -> Result<[f64; N_PARAMS]> {
+fn start_theta(mag: &[f64], weights: Option<&[f64]>, model: Model, field: Option<f64>) -> Result<[f64; N_PARAMS]> {
     let f = field.unwrap_or(1.0);
     let mut theta = if model == Model::Hard {
-        let (centre, radius) = start::sphere(mag, None)?;
+        let (centre, radius) = start::sphere(mag, weights)?;
         if let Some(f) = field {
             if !(radius / HARD_RADIUS_FACTOR..=radius * HARD_RADIUS_FACTOR).contains(&f) {
                 return Err(Error::invalid(
@@ -197,7 +197,7 @@ fn start_theta(mag: &[f64], model: Model, field: Option<f64>) -> Result<[f64; N_
             .for_each(|&i| theta[i] = f / radius);
         theta
     } else {
-        start::ellipsoid(mag, None, f)?
+        start::ellipsoid(mag, weights, f)?
     };
     let det = nalgebra::Matrix3::from_row_slice(&theta[W..W + 9])
         .determinant()
@@ -229,22 +229,15 @@ pub fn calibrate(mag: &[f64], settings: &Settings) -> Result<Calibration> {
         .transpose()?;
     check_samples(mag, settings, up.is_some())?;
     coverage::check(&coverage::coverage(mag, &midrange(mag)))?;
-    let mut theta0 = start_theta(mag, settings.model, settings.field)?;
+    let kept: Option<Vec<f64>> = settings.exclude.map(|ex| ex.iter().map(|&e| if e { 0.0 } else { 1.0 }).collect());
+    let mut theta0 = start_theta(mag, kept.as_deref(), settings.model, settings.field)?;
     let centre = [theta0[B], theta0[B + 1], theta0[B + 2]];
     let cover = coverage::coverage(mag, &centre);
     coverage::check(&cover)?;
-    let mut weights = if settings.balance {
-        balance_weights(mag, &centre)
-    } else {
-        Vec::new()
-    };
-    if let Some(ex) = settings.exclude {
+    let mut weights = if settings.balance { balance_weights(mag, &centre) } else { Vec::new() };
+    if let Some(kept) = &kept {
         weights.resize(n, 1.0);
-        weights
-            .iter_mut()
-            .zip(ex)
-            .filter(|(_, &e)| e)
-            .for_each(|(w, _)| *w = 0.0);
+        weights.iter_mut().zip(kept).for_each(|(w, k)| *w *= k);
     }
     if let Some(up) = &up {
         theta0[COS_DIP] = mean_cos_dip(mag, up, &theta0);

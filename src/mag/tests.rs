@@ -136,3 +136,116 @@ fn parallel_sums_equal_serial_ones() {
         assert!((a - b).abs() < 1e-9 * (1.0 + b.abs()));
     }
 }
+
+/// Random rotations (body from world) by normalised Gaussian quaternions.
+fn rotations(n: usize, rng: &mut Rng) -> Vec<nalgebra::Rotation3<f64>> {
+    (0..n)
+        .map(|_| {
+            let q: [f64; 4] = std::array::from_fn(|_| StandardNormal.sample(rng));
+            let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]));
+            q.to_rotation_matrix()
+        })
+        .collect()
+}
+
+/// Magnetometer and accelerometer samples of one rigid motion: W a general matrix (a rotation
+/// of 3 degrees between the frames), dip 60 degrees, the accelerometer ideal (theta: K = 1).
+fn tied_samples(n: usize, seed: u64) -> ([f64; N_PARAMS], Vec<f64>, Vec<f64>, [f64; 15]) {
+    let mut rng = Rng::seed_from_u64(seed);
+    let mut theta = truth(Model::Ellipsoid);
+    let q = nalgebra::Rotation3::from_euler_angles(0.03, -0.05, 0.04);
+    let w = q * nalgebra::Matrix3::from_row_slice(&theta[W..W + 9]);
+    theta[W..W + 9].copy_from_slice(w.transpose().as_slice());
+    let dip = 60f64.to_radians();
+    theta[COS_DIP] = -dip.sin();
+    let field = nalgebra::Vector3::new(50.0 * dip.cos(), 0.0, -50.0 * dip.sin());
+    let inv = w.try_inverse().unwrap();
+    let (mut mag, mut acc) = (Vec::new(), Vec::new());
+    for r in rotations(n, &mut rng) {
+        let m = inv * (r.inverse() * field);
+        let a = r.inverse() * nalgebra::Vector3::new(0.0, 0.0, 9.81);
+        for k in 0..3 {
+            let (e1, e2): (f64, f64) = (StandardNormal.sample(&mut rng), StandardNormal.sample(&mut rng));
+            mag.push(m[k] + theta[B + k] + 0.2 * e1);
+            acc.push(a[k] + 0.02 * e2);
+        }
+    }
+    let mut accel = [0.0; 15];
+    accel[..3].fill(1.0);
+    (theta, mag, acc, accel)
+}
+
+#[test]
+fn the_tie_recovers_the_full_matrix_and_the_dip() {
+    let (theta, mag, acc, accel) = tied_samples(4000, 11);
+    let tie = Tie { accel, acc: &acc };
+    let cal = calibrate(&mag, &Settings { tie: Some(tie), ..settings(Model::Full, Some(50.0)) }).unwrap();
+    assert_eq!(cal.model, Model::Full);
+    assert_eq!(cal.gauge, "frame tied to the accelerometer through the dip angle");
+    for i in 0..N_PARAMS {
+        let std = (cal.sigma.powi(2) * cal.unit_covariance[i * N_PARAMS + i]).sqrt();
+        assert!((cal.theta[i] - theta[i]).abs() < 5.0 * std, "{}: {} vs {} +- {std}", NAMES[i], cal.theta[i], theta[i]);
+    }
+    // Without the tie the ellipsoid cannot see the 3-degree rotation: W_xy - W_yx stays 0.
+    let sym = calibrate(&mag, &settings(Model::Ellipsoid, Some(50.0))).unwrap();
+    assert_eq!(sym.theta[W + 1], sym.theta[W + 3]);
+    let err = calibrate(&mag, &settings(Model::Full, Some(50.0))).unwrap_err();
+    assert_eq!(crate::test_support::field(&err), "model");
+}
+
+#[test]
+fn a_robust_loss_is_not_dragged_by_a_disturbed_segment() {
+    let theta = truth(Model::Ellipsoid);
+    let mut mag = simulate(&theta, 50.0, 0.2, 4000, 12);
+    // A local disturbance: 5 % of the samples, in one run, offset by 15 units.
+    for m in mag[3 * 1000..3 * 1200].chunks_exact_mut(3) {
+        m[0] += 15.0;
+    }
+    let l2 = calibrate(&mag, &settings(Model::Ellipsoid, Some(50.0))).unwrap();
+    let huber = calibrate(&mag, &Settings { loss: "huber", ..settings(Model::Ellipsoid, Some(50.0)) }).unwrap();
+    let cauchy = calibrate(&mag, &Settings { loss: "cauchy", ..settings(Model::Ellipsoid, Some(50.0)) }).unwrap();
+    let error = |c: &Calibration| (0..3).map(|k| (c.theta[k] - theta[k]).powi(2)).sum::<f64>().sqrt();
+    assert!(error(&l2) > 0.3, "{}", error(&l2));
+    assert!(error(&huber) < error(&l2) / 3.0, "{} {}", error(&huber), error(&l2));
+    assert!(error(&cauchy) < 0.1, "{}", error(&cauchy));
+    let flagged = cauchy.flagged.iter().filter(|&&f| f).count();
+    assert!(flagged > 150 && flagged < 260, "{flagged}");
+    assert!(cauchy.flagged[1000..1200].iter().filter(|&&f| f).count() > 150);
+}
+
+#[test]
+fn excluded_samples_do_not_count() {
+    let theta = truth(Model::Diagonal);
+    let mut mag = simulate(&theta, 50.0, 0.2, 3000, 13);
+    mag[3 * 10..3 * 300].iter_mut().for_each(|v| *v += 20.0);
+    let exclude: Vec<bool> = (0..3000).map(|i| (10..300).contains(&i)).collect();
+    let cal = calibrate(&mag, &Settings { exclude: Some(&exclude), ..settings(Model::Diagonal, Some(50.0)) }).unwrap();
+    let kept: Vec<f64> = [&mag[..3 * 10], &mag[3 * 300..]].concat();
+    let clean = calibrate(&kept, &settings(Model::Diagonal, Some(50.0))).unwrap();
+    for i in 0..12 {
+        assert!((cal.theta[i] - clean.theta[i]).abs() < 1e-9 * (1.0 + clean.theta[i].abs()), "{}: {} {}", NAMES[i], cal.theta[i], clean.theta[i]);
+    }
+}
+
+#[test]
+fn cancelling_stops_the_fit() {
+    let theta = truth(Model::Ellipsoid);
+    let mag = simulate(&theta, 50.0, 0.2, 2000, 14);
+    let cancel = AtomicBool::new(true);
+    let err = calibrate(&mag, &Settings { cancel: Some(&cancel), ..settings(Model::Ellipsoid, None) }).unwrap_err();
+    assert!(err.to_string().contains("cancelled"), "{err}");
+}
+
+#[test]
+fn balanced_weights_give_each_occupied_cell_the_same_weight() {
+    let theta = truth(Model::Ellipsoid);
+    let mag = simulate(&theta, 50.0, 0.2, 5000, 15);
+    let centre = [theta[B], theta[B + 1], theta[B + 2]];
+    let w = balance_weights(&mag, &centre);
+    let cells = cells(&mag, &centre);
+    let mut totals = vec![0.0; CELLS + 1];
+    cells.iter().zip(&w).for_each(|(&c, &x)| totals[c] += x);
+    let occupied: Vec<f64> = totals.into_iter().filter(|&t| t > 0.0).collect();
+    let expected = 5000.0 / occupied.len() as f64;
+    assert!(occupied.iter().all(|t| (t - expected).abs() < 1e-9 * expected));
+}

@@ -1,0 +1,415 @@
+"""Magnetometer calibration (hard and soft iron) from the accelerometer's principle: in a steady
+field a calibrated triaxial sensor reads a constant magnitude, |h_i| = F with h = W (m - b).
+
+The fit runs in the Rust core (``beetlecal._core``): an algebraic quadric start, then
+Levenberg-Marquardt on r_i = |h_i| - F over all samples, with squares or a robust loss, the
+coverage checked and the unobservable rotation of the frame held (or, with the accelerometer's
+samples, seen through the dip angle).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from typing import Any, Literal, NamedTuple, Optional, Union
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import _core
+from ._model import STANDARD_GRAVITY, _real, _theta
+from ._params import AccelParams, _as_rows, _brief, _integer, _num
+
+__all__ = [
+    "calibrate_magnetometer", "MagCalibration", "MagCoverage", "simulate_magnetometer", "MagSimulation",
+    "magnetometer_cramer_rao", "MAG_NAMES", "MAG_MODELS",
+]
+
+#: Names of the 13 parameters: hard iron b, soft iron W (row-major), cos_dip = up . h/|h|.
+MAG_NAMES: tuple[str, ...] = tuple(_core.MAG_NAMES)
+#: The models, simplest first.
+MAG_MODELS: tuple[str, ...] = tuple(_core.MAG_MODELS)
+_FORMAT = "beetlecal.MagCalibration/1"
+_LOSSES = ("l2", "huber", "cauchy")
+
+
+def _frozen(a: Any, dtype: Any = np.float64) -> NDArray[Any]:
+    array = np.array(a, dtype=dtype)
+    array.flags.writeable = False
+    return array
+
+
+@dataclass(frozen=True)
+class MagCoverage:
+    """How much of the sphere the motion covered, about the start's centre.
+
+    Attributes
+    ----------
+    counts : (bands, sectors) samples per equal-area cell (bands of equal height in z).
+    fraction : fraction of the cells holding a sample.
+    scatter : (3,) eigenvalues of the mean u u^T of the unit raw directions u, ascending
+        (1/3 each for an even cover; the smallest near 0 for a planar motion).
+    thinnest, widest : (3,) the eigenvectors of the smallest and largest.
+    """
+
+    counts: NDArray[np.float64]
+    fraction: float
+    scatter: NDArray[np.float64]
+    thinnest: NDArray[np.float64]
+    widest: NDArray[np.float64]
+
+    @classmethod
+    def _from(cls, d: dict[str, Any]) -> "MagCoverage":
+        return cls(counts=_frozen(d["counts"]), fraction=float(d["fraction"]), scatter=_frozen(d["scatter"]),
+                   thinnest=_frozen(d["thinnest"]), widest=_frozen(d["widest"]))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"counts": self.counts.tolist(), "fraction": self.fraction, "scatter": self.scatter.tolist(),
+                "thinnest": self.thinnest.tolist(), "widest": self.widest.tolist()}
+
+
+def _segments(flagged: NDArray[np.bool_]) -> list[tuple[int, int]]:
+    """Runs [start, stop) of consecutive flagged samples."""
+    edges = np.diff(np.concatenate([[0], flagged.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist()))
+
+
+class MagCalibration:
+    """The result of :func:`calibrate_magnetometer` (immutable).
+
+    Attributes
+    ----------
+    x : (13,) the estimate in MAG_NAMES order: b (3, units of mag), W (9, row-major), cos_dip.
+    hard_iron : (3,) b. soft_iron : (3, 3) W. Calibrated h = W (m - b).
+    std : (13,) standard errors (NaN for held parameters); covariance : (13, 13), from the
+        residual scatter (sigma^2 = sum r^2 / (n - p), scipy's convention) times the sandwich
+        A^+ (J^T W^2 J) A^+ (A = J^T W J; A^+ for squares without balance).
+    sigma : float, the residual noise estimate (units of h). field : F used (1: unit sphere).
+    field_known : bool. model : str fitted; requested_model : str asked for.
+    gauge : str, how the frame's rotation is held. loss : str. balance : bool.
+    dip_deg : float or None, asin(-cos_dip) in degrees with the tie.
+    coverage : MagCoverage. singular_values : (p,) of the Jacobian with unit columns over sqrt(n).
+    residuals : (n,) r_i = |h_i| - F. dip_residuals : (n,) or empty.
+    flagged : (n,) bool, |r_i| > 5 robust standard deviations (or excluded); segments : runs
+        [start, stop) of flagged samples. weights : (n,) or empty (all 1).
+    warnings : tuple of str (a reduced model names what it held). cost, nfev, elapsed.
+    """
+
+    _FIELDS = ("x", "std", "covariance", "sigma", "field", "field_known", "model", "requested_model", "gauge",
+               "loss", "balance", "tied", "coverage", "singular_values", "residuals", "dip_residuals", "flagged",
+               "weights", "warnings", "cost", "nfev", "elapsed")
+
+    def __init__(self, **fields: Any) -> None:
+        for name in self._FIELDS:
+            object.__setattr__(self, name, fields[name])
+
+    x: NDArray[np.float64]
+    std: NDArray[np.float64]
+    covariance: NDArray[np.float64]
+    sigma: float
+    field: float
+    field_known: bool
+    model: str
+    requested_model: str
+    gauge: str
+    loss: str
+    balance: bool
+    tied: bool
+    coverage: MagCoverage
+    singular_values: NDArray[np.float64]
+    residuals: NDArray[np.float64]
+    dip_residuals: NDArray[np.float64]
+    flagged: NDArray[np.bool_]
+    weights: NDArray[np.float64]
+    warnings: tuple[str, ...]
+    cost: float
+    nfev: int
+    elapsed: float
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError(f"MagCalibration is immutable: cannot set {name!r}")
+
+    @property
+    def hard_iron(self) -> NDArray[np.float64]:
+        return self.x[:3]
+
+    @property
+    def soft_iron(self) -> NDArray[np.float64]:
+        return self.x[3:12].reshape(3, 3)
+
+    @property
+    def dip_deg(self) -> Optional[float]:
+        return float(np.degrees(np.arcsin(-self.x[12]))) if self.tied else None
+
+    @property
+    def segments(self) -> list[tuple[int, int]]:
+        return _segments(self.flagged)
+
+    def apply(self, mag: ArrayLike) -> NDArray[np.float64]:
+        """Calibrated field h = W (m - b), shape (n, 3), in units of F (of the local field when
+        F was not given)."""
+        return _core.mag_apply(self.x, _as_rows(mag, "mag"))
+
+    def cramer_rao(self, mag: ArrayLike, noise: float) -> NDArray[np.float64]:
+        """The Cramer-Rao bound (13, 13) at this estimate for samples ``mag`` with raw noise
+        ``noise`` per axis (see :func:`magnetometer_cramer_rao`)."""
+        return magnetometer_cramer_rao(mag, self.x, model=self.model, field=self.field if self.field_known else None,
+                                       noise=noise)
+
+    # -- serialisation ----------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        nan = lambda v: None if not np.isfinite(v) else float(v)  # noqa: E731
+        return {
+            "format": _FORMAT, "parameter_names": list(MAG_NAMES),
+            "units": {"b": "units of mag", "W": "units of h per unit of mag", "cos_dip": "1",
+                      "h": "units of field" if self.field_known else "local field magnitude (unit sphere)"},
+            "x": self.x.tolist(), "std": [nan(s) for s in self.std],
+            "covariance": [[nan(c) for c in row] for row in self.covariance],
+            "sigma": self.sigma, "field": self.field, "field_known": self.field_known, "model": self.model,
+            "requested_model": self.requested_model, "gauge": self.gauge, "loss": self.loss,
+            "balance": self.balance, "tied": self.tied, "coverage": self.coverage.to_dict(),
+            "singular_values": self.singular_values.tolist(), "residuals": self.residuals.tolist(),
+            "dip_residuals": self.dip_residuals.tolist(), "flagged": self.flagged.tolist(),
+            "weights": self.weights.tolist(), "warnings": list(self.warnings), "cost": self.cost,
+            "nfev": self.nfev, "elapsed": self.elapsed,
+        }
+
+    def to_json(self, path: Optional[str] = None, **dumps: Any) -> str:
+        """The calibration as JSON (written to ``path`` too when given); round-trips exactly."""
+        text = json.dumps(self.to_dict(), indent=dumps.pop("indent", 1), **dumps)
+        if path is not None:
+            with open(path, "w", encoding="utf-8") as f:
+                f.write(text)
+        return text
+
+    @classmethod
+    def from_json(cls, text_or_path: str) -> "MagCalibration":
+        """Reads what :meth:`to_json` wrote (a JSON string or a file path)."""
+        text = text_or_path
+        if not text_or_path.lstrip().startswith("{"):
+            with open(text_or_path, encoding="utf-8") as f:
+                text = f.read()
+        d = json.loads(text)
+        if d.get("format") != _FORMAT:
+            raise ValueError(f"from_json: got format {d.get('format')!r}, expected {_FORMAT!r}")
+        nan = lambda v: np.nan if v is None else v  # noqa: E731
+        arrays = {k: _frozen(d[k]) for k in ("x", "singular_values", "residuals", "dip_residuals", "weights")}
+        return cls(**{**d, **arrays, "std": _frozen([nan(s) for s in d["std"]]),
+                      "covariance": _frozen([[nan(c) for c in row] for row in d["covariance"]]),
+                      "flagged": _frozen(d["flagged"], bool), "coverage": MagCoverage._from(d["coverage"]),
+                      "warnings": tuple(d["warnings"])})
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, MagCalibration):
+            return NotImplemented
+        mine, theirs = self.to_dict(), other.to_dict()
+        mine.pop("elapsed")
+        theirs.pop("elapsed")
+        return mine == theirs
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __reduce__(self) -> tuple:
+        return (MagCalibration.from_json, (self.to_json(),))
+
+    def __repr__(self) -> str:
+        rms = float(np.sqrt(np.mean(self.residuals**2)))
+        unit = "" if self.field_known else " (unit sphere)"
+        head = (f"MagCalibration(model={self.model!r}, loss={self.loss!r}, balance={self.balance}, "
+                f"F={self.field:.6g}{unit}, residual RMS={rms:.3g}, sigma={self.sigma:.3g}, "
+                f"coverage={100 * self.coverage.fraction:.0f} %, flagged={int(self.flagged.sum())}, nfev={self.nfev})")
+        lines = [head]
+        free = np.isfinite(self.std)
+        for name, v, s, f in zip(MAG_NAMES, self.x, self.std, free):
+            if name == "cos_dip" and not self.tied:
+                continue
+            err = f"+- {s:.2e}" if f else "(held)"
+            lines.append(f"  {name:<7} = {v: .9g} {err}")
+        if self.tied:
+            lines.append(f"  dip     = {self.dip_deg:.4f} deg")
+        lines.append(f"  gauge: {self.gauge}")
+        lines.append("  coverage: direction scatter eigenvalues " + ", ".join(f"{e:.3f}" for e in self.coverage.scatter))
+        lines.extend(f"  warning: {w}" for w in self.warnings)
+        return "\n".join(lines)
+
+    __str__ = __repr__
+
+
+def _field(field: Optional[float]) -> Optional[float]:
+    if field is None:
+        return None
+    f = _real(field, "field", "None or a finite field magnitude > 0")
+    if not (np.isfinite(f) and f > 0):
+        raise ValueError(f"field: got {_num(f)}, expected None or a finite field magnitude > 0")
+    return f
+
+
+def _choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
+    if not isinstance(value, str) or value not in choices:
+        raise ValueError(f"{name}: got {_brief(value)}, expected one of {', '.join(map(repr, choices))}")
+    return value
+
+
+def _exclude(exclude: Optional[ArrayLike], n: int) -> Optional[list[bool]]:
+    if exclude is None:
+        return None
+    mask = np.asarray(exclude)
+    if mask.dtype != bool or mask.shape != (n,):
+        raise ValueError(f"exclude: got an array of shape {mask.shape} and dtype {mask.dtype}, "
+                         f"expected a boolean mask of shape ({n},)")
+    return mask.tolist()
+
+
+def calibrate_magnetometer(
+    mag: ArrayLike, *, field: Optional[float] = None,
+    model: Literal["hard", "diagonal", "ellipsoid", "full"] = "ellipsoid",
+    accel: Union["AccelParams", ArrayLike, Any, None] = None, acc: Optional[ArrayLike] = None,
+    loss: Literal["l2", "huber", "cauchy"] = "l2", balance: bool = False, exclude: Optional[ArrayLike] = None,
+) -> MagCalibration:
+    """Calibrate a magnetometer waved around in a steady field.
+
+    Parameters
+    ----------
+    mag : (n, 3)
+        Raw samples, continuous (the sensor turned through many orientations); 10 per free
+        parameter at least.
+    field : float, optional
+        The local field magnitude F (e.g. from a geomagnetic model) in the units wanted for h.
+        None: the unit sphere (h in units of the local field).
+    model : "hard" (b; W = I with the field known, else an isotropic scale), "diagonal" (b and
+        three scales), "ellipsoid" (b and a symmetric W, 9 parameters: the frame rotation that
+        |h| cannot see is held by the symmetry), "full" (b and a general W, 12: only with the
+        accelerometer, whose dip angle sees the rotation).
+    accel, acc : the accelerometer's calibration (AccelCalibration, AccelParams or 15 values)
+        and its raw samples simultaneous with ``mag`` (slow motion: specific force ~ -gravity).
+        Adds the residual up_i . h_i/|h_i| - cos_dip, the dip angle being constant, which ties
+        the magnetometer's frame to the accelerometer's.
+    loss : "l2" (least squares), "huber" or "cauchy" (robust, IRLS inside Levenberg-Marquardt,
+        thresholds 1.345 and 2.385 robust standard deviations of the residuals).
+    balance : weight the samples so that each occupied coverage cell (equal-area cells of the
+        raw directions about the start's centre) carries the same total weight: a pile-up in
+        one orientation then counts once. False: every sample weighs 1.
+    exclude : (n,) bool, samples to leave out (known local disturbances).
+
+    Returns
+    -------
+    MagCalibration
+
+    Raises
+    ------
+    ValueError
+        Naming the argument: too few samples, saturated axes, a single orientation, planar or
+        narrow motion (with the motion to record), an implausible field, a bad option.
+    """
+    data = _as_rows(mag, "mag")
+    f = _field(field)
+    model = _choice("model", model, MAG_MODELS)  # type: ignore[assignment]
+    loss = _choice("loss", loss, _LOSSES)  # type: ignore[assignment]
+    if (accel is None) != (acc is None):
+        raise ValueError(f"accel: got {'no' if accel is None else 'an'} accelerometer calibration and "
+                         f"{'no' if acc is None else ''} acc samples, expected both or neither")
+    accel_theta = None if accel is None else _theta(accel, "accel").tolist()
+    acc_rows = None if acc is None else _as_rows(acc, "acc")
+    start = time.perf_counter()
+    out = _core.calibrate_magnetometer(data, model, f, loss, bool(balance), _exclude(exclude, len(data)),
+                                       accel_theta, acc_rows)
+    elapsed = time.perf_counter() - start
+    return _result(out, model, loss, bool(balance), f is not None, accel is not None, elapsed)
+
+
+def _result(out: dict[str, Any], requested: str, loss: str, balance: bool, field_known: bool, tied: bool,
+            elapsed: float) -> MagCalibration:
+    unit = np.asarray(out["unit_covariance"])
+    sigma = float(out["sigma"])
+    cov = sigma**2 * unit
+    free = np.asarray(out["free"], dtype=bool)
+    std = np.where(free, np.sqrt(np.clip(np.diag(cov), 0, None)), np.nan)
+    return MagCalibration(
+        x=_frozen(out["theta"]), std=_frozen(std), covariance=_frozen(cov), sigma=sigma, field=float(out["field"]),
+        field_known=field_known, model=str(out["model"]), requested_model=requested, gauge=str(out["gauge"]),
+        loss=loss, balance=balance, tied=tied, coverage=MagCoverage._from(out["coverage"]),
+        singular_values=_frozen(out["singular_values"]), residuals=_frozen(out["residuals"]),
+        dip_residuals=_frozen(out["dip_residuals"]), flagged=_frozen(out["flagged"], bool),
+        weights=_frozen(out["weights"]), warnings=tuple(out["warnings"]), cost=float(out["cost"]),
+        nfev=int(out["nfev"]), elapsed=elapsed,
+    )
+
+
+def magnetometer_cramer_rao(mag: ArrayLike, theta: ArrayLike, *, model: str = "ellipsoid",
+                            field: Optional[float] = None, noise: float) -> NDArray[np.float64]:
+    """The Cramer-Rao bound (13, 13) on the parameters of ``model`` for samples ``mag`` of a
+    sensor with parameters ``theta`` (13 values, MAG_NAMES order) and isotropic raw noise
+    ``noise`` per axis: (sum_i J_i J_i^T / var_i)^+ with var_i = noise^2 |W^T u_i|^2, the
+    variance of r_i to first order. Held parameters have zero rows. Without the tie."""
+    t = np.asarray(theta, dtype=np.float64).reshape(-1)
+    noise = _real(noise, "noise", "a finite noise > 0 (units of mag)")
+    return _core.mag_cramer_rao(_as_rows(mag, "mag"), t, _choice("model", model, MAG_MODELS), _field(field), noise)
+
+
+class MagSimulation(NamedTuple):
+    """What :func:`simulate_magnetometer` returns."""
+
+    mag: NDArray[np.float64]
+    """(n, 3) raw magnetometer samples."""
+    acc: NDArray[np.float64]
+    """(n, 3) raw accelerometer samples (ideal accelerometer: ``accel``)."""
+    theta: NDArray[np.float64]
+    """(13,) the true parameters (MAG_NAMES order; cos_dip = -sin(dip))."""
+    accel: NDArray[np.float64]
+    """(15,) the accelerometer's parameters (K = 1, no bias: raw = specific force)."""
+    up: NDArray[np.float64]
+    """(n, 3) the true unit "up" in the accelerometer's frame."""
+
+
+def _rotations(n: int, motion: str, rng: np.random.Generator) -> NDArray[np.float64]:
+    """(n, 3, 3) body-from-world rotations: "waved" (smooth random Euler angles, continuous),
+    "uniform" (independent, uniform), "planar" (yaw only), "single" (one orientation)."""
+    if motion == "uniform":
+        q = rng.standard_normal((n, 4))
+        q /= np.linalg.norm(q, axis=1, keepdims=True)
+        w, x, y, z = q.T
+        r = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
+                      2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
+                      2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=1)
+        return r.reshape(n, 3, 3)
+    t = np.linspace(0.0, 1.0, n)
+    angles = np.zeros((3, n))
+    if motion in ("waved", "planar"):
+        for k in range(1 if motion == "planar" else 3):
+            freq = rng.uniform(2.0, 6.0, size=3)
+            phase = rng.uniform(0, 2 * np.pi, size=3)
+            angles[k] = np.pi * np.sum(np.sin(2 * np.pi * freq[:, None] * t + phase[:, None]), axis=0) / 1.5
+    c, s = np.cos(angles), np.sin(angles)
+    rz = np.array([[c[0], -s[0], 0 * c[0]], [s[0], c[0], 0 * c[0]], [0 * c[0], 0 * c[0], 1 + 0 * c[0]]])
+    ry = np.array([[c[1], 0 * c[1], s[1]], [0 * c[1], 1 + 0 * c[1], 0 * c[1]], [-s[1], 0 * c[1], c[1]]])
+    rx = np.array([[1 + 0 * c[2], 0 * c[2], 0 * c[2]], [0 * c[2], c[2], -s[2]], [0 * c[2], s[2], c[2]]])
+    world_from_body = np.einsum("ijn,jkn,kln->nil", rz, ry, rx)
+    return np.swapaxes(world_from_body, 1, 2)
+
+
+def simulate_magnetometer(
+    n: int = 2000, *, hard_iron: ArrayLike = (12.0, -30.0, 7.5),
+    soft_iron: ArrayLike = ((1.08, 0.04, -0.03), (0.04, 0.93, 0.02), (-0.03, 0.02, 1.01)),
+    field: float = 50.0, dip_deg: float = 60.0, noise: float = 0.2, accel_noise: float = 0.02,
+    motion: Literal["waved", "uniform", "planar", "single"] = "waved", seed: Optional[int] = None,
+) -> MagSimulation:
+    """Samples of a magnetometer (and an ideal accelerometer) moved through orientations in a
+    steady field of magnitude ``field`` and dip ``dip_deg``: m = W^-1 h + b + noise, with h the
+    field in the accelerometer's frame, W = ``soft_iron`` (the calibration's h = W (m - b)) and
+    b = ``hard_iron``; acc = g up + noise (slow motion). ``noise`` and ``accel_noise`` are
+    standard deviations per axis (units of mag; m/s^2)."""
+    n = _integer(n, "n", 1, "an integer >= 1")
+    w = np.array(soft_iron, dtype=np.float64).reshape(3, 3)
+    b = np.array(hard_iron, dtype=np.float64).reshape(3)
+    rng = np.random.default_rng(seed)
+    rot = _rotations(n, _choice("motion", motion, ("waved", "uniform", "planar", "single")), rng)
+    dip = np.radians(_real(dip_deg, "dip_deg", "an angle in degrees"))
+    h_world = field * np.array([np.cos(dip), 0.0, -np.sin(dip)])
+    h_body = rot @ h_world
+    up = rot @ np.array([0.0, 0.0, 1.0])
+    mag = np.linalg.solve(w, h_body.T).T + b + noise * rng.standard_normal((n, 3))
+    acc = STANDARD_GRAVITY * up + accel_noise * rng.standard_normal((n, 3))
+    theta = np.concatenate([b, w.reshape(-1), [-np.sin(dip)]])
+    accel = AccelParams.from_array(np.r_[np.ones(3), np.zeros(12)]).to_array()
+    return MagSimulation(mag=mag, acc=acc, theta=theta, accel=accel, up=up)

@@ -147,3 +147,43 @@ fn bsas_iterations_allocate_nothing_but_the_history_doublings() {
         );
     }
 }
+
+#[test]
+fn the_magnetometer_sums_allocate_nothing() {
+    use beetlecal::mag::{Model, Pass, Problem, RobustLoss, N_PARAMS as MAG_PARAMS, PARALLEL_MIN};
+    // A serial-sized sample set (the parallel path's blocks are rayon's, not ours).
+    let n = PARALLEL_MIN / 4;
+    let mag: Vec<f64> = (0..n)
+        .flat_map(|i| {
+            let (a, b) = (i as f64 * 0.37, i as f64 * 0.011);
+            [50.0 * a.cos() * b.sin() + 3.0, 45.0 * a.sin() * b.sin(), 52.0 * b.cos()]
+        })
+        .collect();
+    let up: Vec<f64> = mag.chunks_exact(3).flat_map(|m| [m[2] / 52.0, 0.0, 0.0]).collect();
+    let mut theta = [0.0; MAG_PARAMS];
+    theta[3] = 1.0;
+    theta[7] = 1.0;
+    theta[11] = 1.0;
+    for (model, tied) in [(Model::Ellipsoid, false), (Model::Full, true)] {
+        let basis = model.basis(true, tied);
+        for loss in [RobustLoss::Squares, RobustLoss::Cauchy(1.0)] {
+            let problem = Problem {
+                mag: &mag,
+                up: tied.then_some(&up[..]),
+                field: 50.0,
+                theta0: theta,
+                basis: &basis,
+                weights: None,
+                loss,
+                dip_scale: 50.0,
+                cancel: None,
+            };
+            let made = allocations(|| {
+                for pass in [Pass::Cost, Pass::Normal, Pass::Covariance] {
+                    black_box(problem.sums(black_box(&theta), pass).cost);
+                }
+            });
+            assert_eq!(made, 0, "{model:?} {loss:?}");
+        }
+    }
+}

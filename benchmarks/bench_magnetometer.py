@@ -17,7 +17,8 @@ import argparse
 import os
 import sys
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 
 def _parse() -> argparse.Namespace:
@@ -30,10 +31,9 @@ def _parse() -> argparse.Namespace:
 ARGS = _parse() if __name__ == "__main__" else argparse.Namespace(quick=True, threads=1)
 os.environ["RAYON_NUM_THREADS"] = str(ARGS.threads)
 
-import numpy as np  # noqa: E402
-
-from beetlecal import calibrate_magnetometer, simulate_magnetometer  # noqa: E402
-from beetlecal.testing import magnetometer_reference as reference  # noqa: E402
+import numpy as np
+from beetlecal import calibrate_magnetometer, simulate_magnetometer
+from beetlecal.testing import magnetometer_reference as reference
 
 FIELD = 50.0
 
@@ -62,7 +62,7 @@ def main() -> int:
     sizes = [10**4, 3 * 10**4, 10**5] + ([] if ARGS.quick else [3 * 10**5, 10**6])
     times = []
     for m in sizes:
-        t, _ = best_of(lambda: calibrate_magnetometer(sim.mag[:m], field=FIELD), 5)
+        t, _ = best_of(lambda m=m: calibrate_magnetometer(sim.mag[:m], field=FIELD), 5)
         times.append(t)
         print(f"{'  n = ' + format(m, ','):<44} {t:>10.4f}")
     slope = float(np.polyfit(np.log(sizes), np.log(times), 1)[0])

@@ -10,14 +10,21 @@ use pyo3::types::PyDict;
 fn theta(values: PyReadonlyArray1<f64>) -> PyResult<[f64; mag::N_PARAMS]> {
     let v = values.as_array().to_vec();
     v.as_slice().try_into().map_err(|_| {
-        PyValueError::new_err(format!("theta: got {} values, expected {}", v.len(), mag::N_PARAMS))
+        PyValueError::new_err(format!(
+            "theta: got {} values, expected {}",
+            v.len(),
+            mag::N_PARAMS
+        ))
     })
 }
 
 fn coverage_dict<'py>(py: Python<'py>, c: &mag::Coverage) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     let counts: Vec<f64> = c.counts.iter().map(|&k| k as f64).collect();
-    d.set_item("counts", PyArray1::from_vec(py, counts).reshape([mag::BANDS, mag::SECTORS])?)?;
+    d.set_item(
+        "counts",
+        PyArray1::from_vec(py, counts).reshape([mag::BANDS, mag::SECTORS])?,
+    )?;
     d.set_item("fraction", c.fraction)?;
     d.set_item("scatter", c.scatter.to_vec())?;
     d.set_item("thinnest", c.thinnest.to_vec())?;
@@ -33,7 +40,10 @@ fn calibration_dict<'py>(py: Python<'py>, c: Calibration) -> PyResult<Bound<'py,
     d.set_item("free", c.free.to_vec())?;
     d.set_item("field", c.field)?;
     d.set_item("gauge", c.gauge)?;
-    d.set_item("unit_covariance", PyArray1::from_vec(py, c.unit_covariance).reshape([n, n])?)?;
+    d.set_item(
+        "unit_covariance",
+        PyArray1::from_vec(py, c.unit_covariance).reshape([n, n])?,
+    )?;
     d.set_item("sigma", c.sigma)?;
     d.set_item("residuals", PyArray1::from_vec(py, c.residuals))?;
     d.set_item("dip_residuals", PyArray1::from_vec(py, c.dip_residuals))?;
@@ -67,20 +77,33 @@ fn calibrate_magnetometer<'py>(
     let acc = acc.map(|a| rows(&a, "acc")).transpose()?;
     let accel = match accel {
         Some(a) => Some(
-            <[f64; crate::model::N_PARAMS]>::try_from(a.as_slice())
-                .map_err(|_| PyValueError::new_err(format!("accel: got {} parameters, expected 15", a.len())))?,
+            <[f64; crate::model::N_PARAMS]>::try_from(a.as_slice()).map_err(|_| {
+                PyValueError::new_err(format!("accel: got {} parameters, expected 15", a.len()))
+            })?,
         ),
         None => None,
     };
     let tie = match (accel, acc.as_deref()) {
         (Some(accel), Some(acc)) => Some(Tie { accel, acc }),
         (None, None) => None,
-        _ => return Err(PyValueError::new_err("accel: got only one of accel and acc, expected both or neither")),
+        _ => {
+            return Err(PyValueError::new_err(
+                "accel: got only one of accel and acc, expected both or neither",
+            ))
+        }
     };
     let loss = loss.to_string();
     let exclude = exclude.as_deref();
     let result = detached_with_cancel(py, |cancel| {
-        let settings = Settings { model, field, loss: &loss, balance, exclude, tie, cancel: Some(cancel) };
+        let settings = Settings {
+            model,
+            field,
+            loss: &loss,
+            balance,
+            exclude,
+            tie,
+            cancel: Some(cancel),
+        };
         mag::calibrate(&samples, &settings)
     })?;
     calibration_dict(py, result.map_err(to_py)?)
@@ -111,7 +134,9 @@ fn mag_cramer_rao<'py>(
     let t = theta(theta_values)?;
     let samples = rows(&mag, "mag")?;
     let model = Model::parse(model).map_err(to_py)?;
-    let bound = py.detach(|| mag::cramer_rao(&samples, &t, model, field, noise)).map_err(to_py)?;
+    let bound = py
+        .detach(|| mag::cramer_rao(&samples, &t, model, field, noise))
+        .map_err(to_py)?;
     PyArray1::from_vec(py, bound).reshape([mag::N_PARAMS, mag::N_PARAMS])
 }
 

@@ -595,9 +595,9 @@ fn calibrate_many<'py>(
         calib::calibrate_many(flat, rows, settings, seeds, workers, cancel)
     })?;
     let results = results.map_err(|e| match e {
-            Error::InvalidArgument { .. } => to_py(e),
-            other => PyRuntimeError::new_err(other.to_string()),
-        })?;
+        Error::InvalidArgument { .. } => to_py(e),
+        other => PyRuntimeError::new_err(other.to_string()),
+    })?;
     let list = PyList::empty(py);
     for (i, r) in results.into_iter().enumerate() {
         match r {

@@ -156,10 +156,17 @@ fn the_magnetometer_sums_allocate_nothing() {
     let mag: Vec<f64> = (0..n)
         .flat_map(|i| {
             let (a, b) = (i as f64 * 0.37, i as f64 * 0.011);
-            [50.0 * a.cos() * b.sin() + 3.0, 45.0 * a.sin() * b.sin(), 52.0 * b.cos()]
+            [
+                50.0 * a.cos() * b.sin() + 3.0,
+                45.0 * a.sin() * b.sin(),
+                52.0 * b.cos(),
+            ]
         })
         .collect();
-    let up: Vec<f64> = mag.chunks_exact(3).flat_map(|m| [m[2] / 52.0, 0.0, 0.0]).collect();
+    let up: Vec<f64> = mag
+        .chunks_exact(3)
+        .flat_map(|m| [m[2] / 52.0, 0.0, 0.0])
+        .collect();
     let mut theta = [0.0; MAG_PARAMS];
     theta[3] = 1.0;
     theta[7] = 1.0;

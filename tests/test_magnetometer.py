@@ -7,8 +7,12 @@ import pickle
 
 import numpy as np
 import pytest
-
-from beetlecal import MagCalibration, calibrate_magnetometer, magnetometer_cramer_rao, simulate_magnetometer
+from beetlecal import (
+    MagCalibration,
+    calibrate_magnetometer,
+    magnetometer_cramer_rao,
+    simulate_magnetometer,
+)
 from beetlecal.testing import magnetometer_reference as reference
 
 F = 50.0
@@ -111,7 +115,7 @@ def test_a_robust_loss_flags_a_disturbed_segment_and_is_not_dragged():
     l2 = calibrate_magnetometer(mag, field=F)
     cauchy = calibrate_magnetometer(mag, field=F, loss="cauchy")
     huber = calibrate_magnetometer(mag, field=F, loss="huber")
-    err = lambda c: np.linalg.norm(c.hard_iron - sim.theta[:3])  # noqa: E731
+    err = lambda c: np.linalg.norm(c.hard_iron - sim.theta[:3])
     assert err(cauchy) < err(l2) / 5 and err(huber) < err(l2) / 2
     inside = np.zeros(4000, bool)
     inside[1500:1700] = True
@@ -143,9 +147,9 @@ def test_apply_serialisation_and_printout():
 
 
 @pytest.mark.parametrize("kwargs,match", [
-    (dict(motion="planar"), r"^mag: got motion within a plane"),
-    (dict(motion="single"), r"^mag: got samples of a single orientation"),
-    (dict(n=60), r"^mag: got 60 samples, expected at least 90"),
+    ({"motion": "planar"}, r"^mag: got motion within a plane"),
+    ({"motion": "single"}, r"^mag: got samples of a single orientation"),
+    ({"n": 60}, r"^mag: got 60 samples, expected at least 90"),
 ])
 def test_degenerate_motion_is_refused_naming_what_to_record(kwargs, match):
     sim = _sim("ellipsoid", seed=5, **kwargs)
@@ -166,11 +170,11 @@ def test_saturated_axes_and_an_implausible_field_are_refused():
 
 
 @pytest.mark.parametrize("kwargs,match", [
-    (dict(model="sphere"), r"^model: got 'sphere'"),
-    (dict(loss="l1"), r"^loss: got 'l1'"),
-    (dict(model="full"), r"^model: got \"full\" without the accelerometer"),
-    (dict(accel=np.r_[np.ones(3), np.zeros(12)]), r"^accel: got an accelerometer calibration and no acc"),
-    (dict(exclude=np.zeros(5, bool)), r"^exclude: got an array of shape \(5,\)"),
+    ({"model": "sphere"}, r"^model: got 'sphere'"),
+    ({"loss": "l1"}, r"^loss: got 'l1'"),
+    ({"model": "full"}, r"^model: got \"full\" without the accelerometer"),
+    ({"accel": np.r_[np.ones(3), np.zeros(12)]}, r"^accel: got an accelerometer calibration and no acc"),
+    ({"exclude": np.zeros(5, bool)}, r"^exclude: got an array of shape \(5,\)"),
 ])
 def test_bad_arguments_name_themselves(kwargs, match):
     sim = _sim("ellipsoid", n=500, seed=7)

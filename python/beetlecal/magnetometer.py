@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Literal, NamedTuple, Optional, Union
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -22,8 +23,14 @@ from ._model import STANDARD_GRAVITY, _real, _theta
 from ._params import AccelParams, _as_rows, _brief, _integer, _num
 
 __all__ = [
-    "calibrate_magnetometer", "MagCalibration", "MagCoverage", "simulate_magnetometer", "MagSimulation",
-    "magnetometer_cramer_rao", "MAG_NAMES", "MAG_MODELS",
+    "MAG_MODELS",
+    "MAG_NAMES",
+    "MagCalibration",
+    "MagCoverage",
+    "MagSimulation",
+    "calibrate_magnetometer",
+    "magnetometer_cramer_rao",
+    "simulate_magnetometer",
 ]
 
 #: Names of the 13 parameters: hard iron b, soft iron W (row-major), cos_dip = up . h/|h|.
@@ -60,7 +67,7 @@ class MagCoverage:
     widest: NDArray[np.float64]
 
     @classmethod
-    def _from(cls, d: dict[str, Any]) -> "MagCoverage":
+    def _from(cls, d: dict[str, Any]) -> MagCoverage:
         return cls(counts=_frozen(d["counts"]), fraction=float(d["fraction"]), scatter=_frozen(d["scatter"]),
                    thinnest=_frozen(d["thinnest"]), widest=_frozen(d["widest"]))
 
@@ -89,7 +96,7 @@ class MagCalibration:
     field_known : bool. model : str fitted; requested_model : str asked for.
     gauge : str, how the frame's rotation is held. loss : str. balance : bool.
     dip_deg : float or None, asin(-cos_dip) in degrees with the tie.
-    coverage : MagCoverage. singular_values : (p,) of the Jacobian with unit columns over sqrt(n).
+    coverage : MagCoverage. singular_values : (p,) of the Jacobian with unit columns, descending (their squares sum to p).
     residuals : (n,) r_i = |h_i| - F. dip_residuals : (n,) or empty.
     flagged : (n,) bool, |r_i| > 5 robust standard deviations (or excluded); segments : runs
         [start, stop) of flagged samples. weights : (n,) or empty (all 1).
@@ -139,7 +146,7 @@ class MagCalibration:
         return self.x[3:12].reshape(3, 3)
 
     @property
-    def dip_deg(self) -> Optional[float]:
+    def dip_deg(self) -> float | None:
         return float(np.degrees(np.arcsin(-self.x[12]))) if self.tied else None
 
     @property
@@ -159,7 +166,7 @@ class MagCalibration:
 
     # -- serialisation ----------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        nan = lambda v: None if not np.isfinite(v) else float(v)  # noqa: E731
+        nan = lambda v: None if not np.isfinite(v) else float(v)
         return {
             "format": _FORMAT, "parameter_names": list(MAG_NAMES),
             "units": {"b": "units of mag", "W": "units of h per unit of mag", "cos_dip": "1",
@@ -175,7 +182,7 @@ class MagCalibration:
             "nfev": self.nfev, "elapsed": self.elapsed,
         }
 
-    def to_json(self, path: Optional[str] = None, **dumps: Any) -> str:
+    def to_json(self, path: str | None = None, **dumps: Any) -> str:
         """The calibration as JSON (written to ``path`` too when given); round-trips exactly."""
         text = json.dumps(self.to_dict(), indent=dumps.pop("indent", 1), **dumps)
         if path is not None:
@@ -184,7 +191,7 @@ class MagCalibration:
         return text
 
     @classmethod
-    def from_json(cls, text_or_path: str) -> "MagCalibration":
+    def from_json(cls, text_or_path: str) -> MagCalibration:
         """Reads what :meth:`to_json` wrote (a JSON string or a file path)."""
         text = text_or_path
         if not text_or_path.lstrip().startswith("{"):
@@ -193,7 +200,7 @@ class MagCalibration:
         d = json.loads(text)
         if d.get("format") != _FORMAT:
             raise ValueError(f"from_json: got format {d.get('format')!r}, expected {_FORMAT!r}")
-        nan = lambda v: np.nan if v is None else v  # noqa: E731
+        nan = lambda v: np.nan if v is None else v
         arrays = {k: _frozen(d[k]) for k in ("x", "singular_values", "residuals", "dip_residuals", "weights")}
         return cls(**{**d, **arrays, "std": _frozen([nan(s) for s in d["std"]]),
                       "covariance": _frozen([[nan(c) for c in row] for row in d["covariance"]]),
@@ -236,7 +243,7 @@ class MagCalibration:
     __str__ = __repr__
 
 
-def _field(field: Optional[float]) -> Optional[float]:
+def _field(field: float | None) -> float | None:
     if field is None:
         return None
     f = _real(field, "field", "None or a finite field magnitude > 0")
@@ -251,7 +258,7 @@ def _choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
     return value
 
 
-def _exclude(exclude: Optional[ArrayLike], n: int) -> Optional[list[bool]]:
+def _exclude(exclude: ArrayLike | None, n: int) -> list[bool] | None:
     if exclude is None:
         return None
     mask = np.asarray(exclude)
@@ -262,10 +269,10 @@ def _exclude(exclude: Optional[ArrayLike], n: int) -> Optional[list[bool]]:
 
 
 def calibrate_magnetometer(
-    mag: ArrayLike, *, field: Optional[float] = None,
+    mag: ArrayLike, *, field: float | None = None,
     model: Literal["hard", "diagonal", "ellipsoid", "full"] = "ellipsoid",
-    accel: Union["AccelParams", ArrayLike, Any, None] = None, acc: Optional[ArrayLike] = None,
-    loss: Literal["l2", "huber", "cauchy"] = "l2", balance: bool = False, exclude: Optional[ArrayLike] = None,
+    accel: AccelParams | ArrayLike | Any | None = None, acc: ArrayLike | None = None,
+    loss: Literal["l2", "huber", "cauchy"] = "l2", balance: bool = False, exclude: ArrayLike | None = None,
 ) -> MagCalibration:
     """Calibrate a magnetometer waved around in a steady field.
 
@@ -318,7 +325,7 @@ def calibrate_magnetometer(
     return _result(out, model, loss, bool(balance), f is not None, accel is not None, elapsed)
 
 
-def _result(out: dict[str, Any], requested: str, loss: str, balance: bool, field_known: bool, tied: bool,
+def _result(out: Mapping[str, Any], requested: str, loss: str, balance: bool, field_known: bool, tied: bool,
             elapsed: float) -> MagCalibration:
     unit = np.asarray(out["unit_covariance"])
     sigma = float(out["sigma"])
@@ -337,7 +344,7 @@ def _result(out: dict[str, Any], requested: str, loss: str, balance: bool, field
 
 
 def magnetometer_cramer_rao(mag: ArrayLike, theta: ArrayLike, *, model: str = "ellipsoid",
-                            field: Optional[float] = None, noise: float) -> NDArray[np.float64]:
+                            field: float | None = None, noise: float) -> NDArray[np.float64]:
     """The Cramer-Rao bound (13, 13) on the parameters of ``model`` for samples ``mag`` of a
     sensor with parameters ``theta`` (13 values, MAG_NAMES order) and isotropic raw noise
     ``noise`` per axis: (sum_i J_i J_i^T / var_i)^+ with var_i = noise^2 |W^T u_i|^2, the
@@ -392,7 +399,7 @@ def simulate_magnetometer(
     n: int = 2000, *, hard_iron: ArrayLike = (12.0, -30.0, 7.5),
     soft_iron: ArrayLike = ((1.08, 0.04, -0.03), (0.04, 0.93, 0.02), (-0.03, 0.02, 1.01)),
     field: float = 50.0, dip_deg: float = 60.0, noise: float = 0.2, accel_noise: float = 0.02,
-    motion: Literal["waved", "uniform", "planar", "single"] = "waved", seed: Optional[int] = None,
+    motion: Literal["waved", "uniform", "planar", "single"] = "waved", seed: int | None = None,
 ) -> MagSimulation:
     """Samples of a magnetometer (and an ideal accelerometer) moved through orientations in a
     steady field of magnitude ``field`` and dip ``dip_deg``: m = W^-1 h + b + noise, with h the

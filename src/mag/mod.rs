@@ -81,7 +81,7 @@ pub struct Calibration {
     pub flagged: Vec<bool>,
     /// Coverage about the start's centre.
     pub coverage: Coverage,
-    /// Singular values of the Jacobian with unit columns, over sqrt(n), descending.
+    /// Singular values of the Jacobian with unit columns, descending (squares sum to p).
     pub singular_values: Vec<f64>,
     pub warnings: Vec<String>,
     /// Weights used (empty: all 1).
@@ -177,7 +177,12 @@ fn midrange(mag: &[f64]) -> [f64; 3] {
 }
 
 /// The algebraic start for `model`, with the field's plausibility checked.
-fn start_theta(mag: &[f64], weights: Option<&[f64]>, model: Model, field: Option<f64>) -> Result<[f64; N_PARAMS]> {
+fn start_theta(
+    mag: &[f64],
+    weights: Option<&[f64]>,
+    model: Model,
+    field: Option<f64>,
+) -> Result<[f64; N_PARAMS]> {
     let f = field.unwrap_or(1.0);
     let mut theta = if model == Model::Hard {
         let (centre, radius) = start::sphere(mag, weights)?;
@@ -229,12 +234,18 @@ pub fn calibrate(mag: &[f64], settings: &Settings) -> Result<Calibration> {
         .transpose()?;
     check_samples(mag, settings, up.is_some())?;
     coverage::check(&coverage::coverage(mag, &midrange(mag)))?;
-    let kept: Option<Vec<f64>> = settings.exclude.map(|ex| ex.iter().map(|&e| if e { 0.0 } else { 1.0 }).collect());
+    let kept: Option<Vec<f64>> = settings
+        .exclude
+        .map(|ex| ex.iter().map(|&e| if e { 0.0 } else { 1.0 }).collect());
     let mut theta0 = start_theta(mag, kept.as_deref(), settings.model, settings.field)?;
     let centre = [theta0[B], theta0[B + 1], theta0[B + 2]];
     let cover = coverage::coverage(mag, &centre);
     coverage::check(&cover)?;
-    let mut weights = if settings.balance { balance_weights(mag, &centre) } else { Vec::new() };
+    let mut weights = if settings.balance {
+        balance_weights(mag, &centre)
+    } else {
+        Vec::new()
+    };
     if let Some(kept) = &kept {
         weights.resize(n, 1.0);
         weights.iter_mut().zip(kept).for_each(|(w, k)| *w *= k);
@@ -257,6 +268,14 @@ pub fn calibrate(mag: &[f64], settings: &Settings) -> Result<Calibration> {
     loop {
         let outcome = fit.run(model, theta0)?;
         if outcome.observable {
+            // A reduced model whose residuals follow the direction held something the data
+            // need: refused rather than reported with error bars that ignore it.
+            if !warnings.is_empty() {
+                let misfit = fit.misfit(&outcome);
+                if misfit > MAX_MISFIT {
+                    return Err(misfit_after_reduction(model, misfit, &warnings));
+                }
+            }
             return Ok(fit.finish(model, outcome, cover, warnings, weights.clone()));
         }
         let Some(simpler) = model.reduced() else {
@@ -270,9 +289,29 @@ pub fn calibrate(mag: &[f64], settings: &Settings) -> Result<Calibration> {
             model.held_by_reduction(),
             relative_smallest(&outcome.singular_values)
         ));
-        simpler.project(&mut theta0, fit.field_known);
+        // The richer model's start and estimate wander along what it could not see: start afresh.
+        theta0 = start_theta(mag, kept.as_deref(), simpler, settings.field)?;
+        if let Some(up) = &up {
+            theta0[COS_DIP] = mean_cos_dip(mag, up, &theta0);
+        }
         model = simpler;
     }
+}
+
+/// Largest [`Fitting::misfit`] of a reduced model: about 1 when the model fits.
+pub const MAX_MISFIT: f64 = 3.0;
+
+fn misfit_after_reduction(model: Model, misfit: f64, warnings: &[String]) -> Error {
+    Error::invalid(
+        "mag",
+        format!(
+            "motion too narrow for the sensor: {}; and model {:?} leaves residuals that follow the direction \
+             ({misfit:.1} times the noise's share per cell), so what it held matters",
+            warnings.join("; "),
+            model.name(),
+        ),
+        "motion that turns every axis through the field, in all three planes (or a simpler model= if the sensor has no soft iron)",
+    )
 }
 
 fn relative_smallest(s: &[f64]) -> f64 {
@@ -407,7 +446,7 @@ impl Fitting<'_> {
         }
         let problem = self.problem(&basis, theta, loss, dip_scale);
         let sums = problem.sums(&theta, Pass::Covariance);
-        let singular_values = unit_singular_values(&problem.normal_matrix(&sums.jtj), problem.n());
+        let singular_values = unit_singular_values(&problem.normal_matrix(&sums.jtj));
         let observable = relative_smallest(&singular_values) > OBSERVABLE_MIN;
         Ok(Outcome {
             theta,
@@ -418,6 +457,32 @@ impl Fitting<'_> {
             singular_values,
             observable,
         })
+    }
+
+    /// sum_c n_c mean_c(r)^2 / (sigma^2 cells) over the occupied coverage cells about the
+    /// estimate's centre: about 1 when the residuals are noise, large when they follow the
+    /// direction (a model that misses soft iron).
+    fn misfit(&self, o: &Outcome) -> f64 {
+        let (r, _) = self
+            .problem(&o.basis, o.theta, o.loss, o.dip_scale)
+            .residuals(&o.theta);
+        let cells = cells(self.mag, &[o.theta[B], o.theta[B + 1], o.theta[B + 2]]);
+        let (mut sums, mut counts) = (vec![0.0; CELLS + 1], vec![0usize; CELLS + 1]);
+        for (i, (&c, &e)) in cells.iter().zip(&r).enumerate() {
+            if self.weights.is_none_or(|w| w[i] > 0.0) {
+                sums[c] += e;
+                counts[c] += 1;
+            }
+        }
+        let sigma = robust_sigma(&r).max(f64::MIN_POSITIVE);
+        let occupied = counts.iter().filter(|&&k| k > 0).count().max(1) as f64;
+        let between: f64 = sums
+            .iter()
+            .zip(&counts)
+            .filter(|(_, &k)| k > 0)
+            .map(|(s, &k)| s * s / k as f64)
+            .sum();
+        between / (sigma * sigma * occupied)
     }
 
     fn finish(
@@ -471,8 +536,9 @@ impl Fitting<'_> {
     }
 }
 
-/// Singular values of J with unit columns, over sqrt(n), descending, from J^T W J.
-fn unit_singular_values(normal: &DMatrix<f64>, n: usize) -> Vec<f64> {
+/// Singular values of J with unit columns (weighted as the fit weighs), descending, from
+/// J^T W J: their squares sum to p; a value near 0 is a combination the data do not see.
+fn unit_singular_values(normal: &DMatrix<f64>) -> Vec<f64> {
     let norms: Vec<f64> = (0..normal.ncols())
         .map(|k| normal[(k, k)].sqrt().max(f64::MIN_POSITIVE))
         .collect();
@@ -485,7 +551,7 @@ fn unit_singular_values(normal: &DMatrix<f64>, n: usize) -> Vec<f64> {
     let mut s: Vec<f64> = eigen
         .eigenvalues
         .iter()
-        .map(|&v| (v.max(0.0) * norms.len() as f64 / n.max(1) as f64).sqrt())
+        .map(|&v| v.max(0.0).sqrt())
         .collect();
     s.sort_by(|a, b| b.total_cmp(a));
     s

@@ -142,7 +142,9 @@ fn rotations(n: usize, rng: &mut Rng) -> Vec<nalgebra::Rotation3<f64>> {
     (0..n)
         .map(|_| {
             let q: [f64; 4] = std::array::from_fn(|_| StandardNormal.sample(rng));
-            let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]));
+            let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                q[0], q[1], q[2], q[3],
+            ));
             q.to_rotation_matrix()
         })
         .collect()
@@ -165,7 +167,10 @@ fn tied_samples(n: usize, seed: u64) -> ([f64; N_PARAMS], Vec<f64>, Vec<f64>, [f
         let m = inv * (r.inverse() * field);
         let a = r.inverse() * nalgebra::Vector3::new(0.0, 0.0, 9.81);
         for k in 0..3 {
-            let (e1, e2): (f64, f64) = (StandardNormal.sample(&mut rng), StandardNormal.sample(&mut rng));
+            let (e1, e2): (f64, f64) = (
+                StandardNormal.sample(&mut rng),
+                StandardNormal.sample(&mut rng),
+            );
             mag.push(m[k] + theta[B + k] + 0.2 * e1);
             acc.push(a[k] + 0.02 * e2);
         }
@@ -179,12 +184,28 @@ fn tied_samples(n: usize, seed: u64) -> ([f64; N_PARAMS], Vec<f64>, Vec<f64>, [f
 fn the_tie_recovers_the_full_matrix_and_the_dip() {
     let (theta, mag, acc, accel) = tied_samples(4000, 11);
     let tie = Tie { accel, acc: &acc };
-    let cal = calibrate(&mag, &Settings { tie: Some(tie), ..settings(Model::Full, Some(50.0)) }).unwrap();
+    let cal = calibrate(
+        &mag,
+        &Settings {
+            tie: Some(tie),
+            ..settings(Model::Full, Some(50.0))
+        },
+    )
+    .unwrap();
     assert_eq!(cal.model, Model::Full);
-    assert_eq!(cal.gauge, "frame tied to the accelerometer through the dip angle");
+    assert_eq!(
+        cal.gauge,
+        "frame tied to the accelerometer through the dip angle"
+    );
     for i in 0..N_PARAMS {
         let std = (cal.sigma.powi(2) * cal.unit_covariance[i * N_PARAMS + i]).sqrt();
-        assert!((cal.theta[i] - theta[i]).abs() < 5.0 * std, "{}: {} vs {} +- {std}", NAMES[i], cal.theta[i], theta[i]);
+        assert!(
+            (cal.theta[i] - theta[i]).abs() < 5.0 * std,
+            "{}: {} vs {} +- {std}",
+            NAMES[i],
+            cal.theta[i],
+            theta[i]
+        );
     }
     // Without the tie the ellipsoid cannot see the 3-degree rotation: W_xy - W_yx stays 0.
     let sym = calibrate(&mag, &settings(Model::Ellipsoid, Some(50.0))).unwrap();
@@ -202,11 +223,35 @@ fn a_robust_loss_is_not_dragged_by_a_disturbed_segment() {
         m[0] += 15.0;
     }
     let l2 = calibrate(&mag, &settings(Model::Ellipsoid, Some(50.0))).unwrap();
-    let huber = calibrate(&mag, &Settings { loss: "huber", ..settings(Model::Ellipsoid, Some(50.0)) }).unwrap();
-    let cauchy = calibrate(&mag, &Settings { loss: "cauchy", ..settings(Model::Ellipsoid, Some(50.0)) }).unwrap();
-    let error = |c: &Calibration| (0..3).map(|k| (c.theta[k] - theta[k]).powi(2)).sum::<f64>().sqrt();
+    let huber = calibrate(
+        &mag,
+        &Settings {
+            loss: "huber",
+            ..settings(Model::Ellipsoid, Some(50.0))
+        },
+    )
+    .unwrap();
+    let cauchy = calibrate(
+        &mag,
+        &Settings {
+            loss: "cauchy",
+            ..settings(Model::Ellipsoid, Some(50.0))
+        },
+    )
+    .unwrap();
+    let error = |c: &Calibration| {
+        (0..3)
+            .map(|k| (c.theta[k] - theta[k]).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
     assert!(error(&l2) > 0.3, "{}", error(&l2));
-    assert!(error(&huber) < error(&l2) / 3.0, "{} {}", error(&huber), error(&l2));
+    assert!(
+        error(&huber) < error(&l2) / 3.0,
+        "{} {}",
+        error(&huber),
+        error(&l2)
+    );
     assert!(error(&cauchy) < 0.1, "{}", error(&cauchy));
     let flagged = cauchy.flagged.iter().filter(|&&f| f).count();
     assert!(flagged > 150 && flagged < 260, "{flagged}");
@@ -219,11 +264,24 @@ fn excluded_samples_do_not_count() {
     let mut mag = simulate(&theta, 50.0, 0.2, 3000, 13);
     mag[3 * 10..3 * 300].iter_mut().for_each(|v| *v += 20.0);
     let exclude: Vec<bool> = (0..3000).map(|i| (10..300).contains(&i)).collect();
-    let cal = calibrate(&mag, &Settings { exclude: Some(&exclude), ..settings(Model::Diagonal, Some(50.0)) }).unwrap();
+    let cal = calibrate(
+        &mag,
+        &Settings {
+            exclude: Some(&exclude),
+            ..settings(Model::Diagonal, Some(50.0))
+        },
+    )
+    .unwrap();
     let kept: Vec<f64> = [&mag[..3 * 10], &mag[3 * 300..]].concat();
     let clean = calibrate(&kept, &settings(Model::Diagonal, Some(50.0))).unwrap();
     for i in 0..12 {
-        assert!((cal.theta[i] - clean.theta[i]).abs() < 1e-9 * (1.0 + clean.theta[i].abs()), "{}: {} {}", NAMES[i], cal.theta[i], clean.theta[i]);
+        assert!(
+            (cal.theta[i] - clean.theta[i]).abs() < 1e-9 * (1.0 + clean.theta[i].abs()),
+            "{}: {} {}",
+            NAMES[i],
+            cal.theta[i],
+            clean.theta[i]
+        );
     }
 }
 
@@ -232,7 +290,14 @@ fn cancelling_stops_the_fit() {
     let theta = truth(Model::Ellipsoid);
     let mag = simulate(&theta, 50.0, 0.2, 2000, 14);
     let cancel = AtomicBool::new(true);
-    let err = calibrate(&mag, &Settings { cancel: Some(&cancel), ..settings(Model::Ellipsoid, None) }).unwrap_err();
+    let err = calibrate(
+        &mag,
+        &Settings {
+            cancel: Some(&cancel),
+            ..settings(Model::Ellipsoid, None)
+        },
+    )
+    .unwrap_err();
     assert!(err.to_string().contains("cancelled"), "{err}");
 }
 
@@ -247,5 +312,46 @@ fn balanced_weights_give_each_occupied_cell_the_same_weight() {
     cells.iter().zip(&w).for_each(|(&c, &x)| totals[c] += x);
     let occupied: Vec<f64> = totals.into_iter().filter(|&t| t > 0.0).collect();
     let expected = 5000.0 / occupied.len() as f64;
-    assert!(occupied.iter().all(|t| (t - expected).abs() < 1e-9 * expected));
+    assert!(occupied
+        .iter()
+        .all(|t| (t - expected).abs() < 1e-9 * expected));
+}
+
+/// Samples whose field directions (in the calibrated frame) lie within `degrees` of +x.
+fn cap(theta: &[f64; N_PARAMS], degrees: f64, n: usize, seed: u64) -> Vec<f64> {
+    let all = simulate(theta, 50.0, 0.2, 12 * n, seed);
+    let h = apply(theta, &all);
+    let keep = h.chunks_exact(3).map(|h| {
+        h[0] / (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt() > degrees.to_radians().cos()
+    });
+    all.chunks_exact(3)
+        .zip(keep)
+        .filter(|(_, k)| *k)
+        .flat_map(|(m, _)| m.to_vec())
+        .take(3 * n)
+        .collect()
+}
+
+#[test]
+fn narrow_motion_reduces_the_model_with_a_warning_or_refuses_it() {
+    // No soft iron: the reduced hard model fits as well, and is given with a warning.
+    let mut theta = truth(Model::Hard);
+    let mag = cap(&theta, 40.0, 2000, 21);
+    let cal = calibrate(&mag, &settings(Model::Ellipsoid, Some(50.0))).unwrap();
+    assert_eq!(cal.model, Model::Hard);
+    assert!(
+        cal.warnings[0].contains("soft-iron cross terms (W_xy, W_xz, W_yz held at 0)"),
+        "{:?}",
+        cal.warnings
+    );
+    for k in 0..3 {
+        let std = (cal.sigma.powi(2) * cal.unit_covariance[k * N_PARAMS + k]).sqrt();
+        assert!((cal.theta[k] - theta[k]).abs() < 5.0 * std, "{k}");
+    }
+    // With soft iron the reduced model misfits: refused, naming what was held.
+    theta = truth(Model::Ellipsoid);
+    let mag = cap(&theta, 40.0, 2000, 22);
+    let err = calibrate(&mag, &settings(Model::Ellipsoid, Some(50.0))).unwrap_err();
+    assert_eq!(crate::test_support::field(&err), "mag");
+    assert!(err.to_string().contains("what it held matters"), "{err}");
 }

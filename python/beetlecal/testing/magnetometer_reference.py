@@ -6,11 +6,8 @@ accelerometer, the dip residual). It shares no code with ``beetlecal._core``."""
 
 from __future__ import annotations
 
-from typing import Optional
-
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import least_squares
 
 
 def algebraic_start(mag: NDArray[np.float64], field: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -46,7 +43,7 @@ def _unpack(z: NDArray[np.float64], model: str, field_known: bool) -> tuple[NDAr
     return b, w, float(rest[0]) if rest.size else 0.0
 
 
-def _pack(b: NDArray, w: NDArray, model: str, field_known: bool, cos_dip: Optional[float]) -> NDArray[np.float64]:
+def _pack(b: NDArray, w: NDArray, model: str, field_known: bool, cos_dip: float | None) -> NDArray[np.float64]:
     if model == "hard":
         parts = [b] + ([] if field_known else [[np.trace(w) / 3]])
     elif model == "diagonal":
@@ -70,11 +67,13 @@ def _mad(r: NDArray[np.float64]) -> float:
     return float(1.4826 * np.median(np.abs(r)))
 
 
-def calibrate(mag: NDArray[np.float64], *, model: str = "ellipsoid", field: Optional[float] = None,
-              up: Optional[NDArray[np.float64]] = None) -> dict:
+def calibrate(mag: NDArray[np.float64], *, model: str = "ellipsoid", field: float | None = None,
+              up: NDArray[np.float64] | None = None) -> dict:
     """theta (13, core order), std (13, NaN when held), sigma, nfev of the reference fit. ``up``:
     the accelerometer's unit "up" per sample, for the dip residual (weighted, as the core does,
     by the ratio of the two residuals' robust scales)."""
+    from scipy.optimize import least_squares  # type: ignore[import-untyped]  # lazily, as reference.py
+
     f = 1.0 if field is None else field
     b0, w0 = algebraic_start(mag, f)
     if model == "hard":
@@ -82,7 +81,7 @@ def calibrate(mag: NDArray[np.float64], *, model: str = "ellipsoid", field: Opti
         w0 = np.eye(3) * f / r0
     tied = up is not None
     cos0 = None
-    if tied:
+    if up is not None:
         h = (mag - b0) @ w0.T
         cos0 = float(np.mean(np.sum(up * h, axis=1) / np.linalg.norm(h, axis=1)))
     z0 = _pack(b0, w0, model, field is not None, cos0)
@@ -92,7 +91,7 @@ def calibrate(mag: NDArray[np.float64], *, model: str = "ellipsoid", field: Opti
         h = (mag - b) @ w.T
         norm = np.linalg.norm(h, axis=1)
         r = norm - f
-        if not tied:
+        if up is None:
             return r
         return np.concatenate([r, dip_scale * (np.sum(up * h, axis=1) / norm - c)])
 

@@ -141,16 +141,23 @@ pub fn check(c: &Coverage) -> Result<()> {
 pub fn check_saturation(mag: &[f64]) -> Result<()> {
     let n = mag.len() / 3;
     for axis in 0..3 {
-        let mut column: Vec<f64> = (0..n).map(|i| mag[3 * i + axis]).collect();
-        column.sort_by(f64::total_cmp);
-        for values in [
-            column.clone(),
-            column.iter().rev().copied().collect::<Vec<_>>(),
-        ] {
-            let extreme = values[0];
-            let at = values.iter().take_while(|&&v| v == extreme).count();
-            let next = values.get(at).copied();
-            let near = next.map_or(0, |v| values[at..].iter().take_while(|&&w| w == v).count());
+        let column = || mag.iter().skip(axis).step_by(3).copied();
+        let (lo, hi) = column().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(v), hi.max(v))
+        });
+        // For each end: the count at the extreme, and at the next value in.
+        for (extreme, inward) in [(lo, 1.0), (hi, -1.0)] {
+            let at = column().filter(|&v| v == extreme).count();
+            let next = column()
+                .filter(|&v| v != extreme)
+                .fold(f64::NAN, |best: f64, v| {
+                    if best.is_nan() || inward * (v - best) < 0.0 {
+                        v
+                    } else {
+                        best
+                    }
+                });
+            let near = column().filter(|&v| v == next).count();
             if at >= 5 && at as f64 >= 0.005 * n as f64 && at >= 5 * near.max(1) {
                 return Err(Error::invalid(
                     format!("mag[:, {axis}]"),

@@ -152,6 +152,32 @@ impl Model {
     }
 }
 
+/// d = m - b, h = W d and |h| of one sample.
+#[inline(always)]
+pub fn field_of(theta: &[f64; N_PARAMS], m: &[f64]) -> ([f64; 3], [f64; 3], f64) {
+    let d = [m[0] - theta[B], m[1] - theta[B + 1], m[2] - theta[B + 2]];
+    let w = |j: usize, k: usize| theta[W + 3 * j + k];
+    let h: [f64; 3] = std::array::from_fn(|j| w(j, 0) * d[0] + w(j, 1) * d[1] + w(j, 2) * d[2]);
+    let norm = (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt();
+    (d, h, norm)
+}
+
+/// One sample's residuals without their gradients: r = |h| - F and, with `up`, the dip
+/// residual s = up . h/|h| - cos_dip (0 without).
+#[inline(always)]
+pub fn sample_values(
+    theta: &[f64; N_PARAMS],
+    field: f64,
+    m: &[f64],
+    up: Option<&[f64]>,
+) -> (f64, f64) {
+    let (_, h, norm) = field_of(theta, m);
+    let s = up.map_or(0.0, |up| {
+        (up[0] * h[0] + up[1] * h[1] + up[2] * h[2]) / norm - theta[COS_DIP]
+    });
+    (norm - field, s)
+}
+
 /// One sample's field residual r = |W (m - b)| - F and its gradient d r / d theta (into
 /// `grad`, cos_dip's entry 0); with `up` (the accelerometer's unit "up"), also the dip
 /// residual s = up . h/|h| - cos_dip and its gradient (into `dip_grad`). Returns (r, s, |h|).
@@ -164,10 +190,7 @@ pub fn sample_residuals(
     grad: &mut [f64; N_PARAMS],
     dip_grad: &mut [f64; N_PARAMS],
 ) -> (f64, f64, f64) {
-    let d = [m[0] - theta[B], m[1] - theta[B + 1], m[2] - theta[B + 2]];
-    let w = |j: usize, k: usize| theta[W + 3 * j + k];
-    let h: [f64; 3] = std::array::from_fn(|j| w(j, 0) * d[0] + w(j, 1) * d[1] + w(j, 2) * d[2]);
-    let norm = (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt();
+    let (d, h, norm) = field_of(theta, m);
     let u = [h[0] / norm, h[1] / norm, h[2] / norm];
     gradient_through(theta, &u, &d, grad);
     let Some(up) = up else {
@@ -201,12 +224,7 @@ fn gradient_through(
 
 /// h = W (m - b) for each row of `mag` (n x 3).
 pub fn apply(theta: &[f64; N_PARAMS], mag: &[f64]) -> Vec<f64> {
-    let mut out = vec![0.0; mag.len()];
-    for (m, h) in mag.chunks_exact(3).zip(out.chunks_exact_mut(3)) {
-        let d = [m[0] - theta[B], m[1] - theta[B + 1], m[2] - theta[B + 2]];
-        for j in 0..3 {
-            h[j] = (0..3).map(|k| theta[W + 3 * j + k] * d[k]).sum();
-        }
-    }
-    out
+    mag.chunks_exact(3)
+        .flat_map(|m| field_of(theta, m).1)
+        .collect()
 }

@@ -1,7 +1,7 @@
 //! The magnetometer's least-squares problem over all samples: its cost and normal equations,
 //! accumulated without allocating, in parallel over blocks of samples for large n.
 
-use super::model::{sample_residuals, N_PARAMS};
+use super::model::{sample_residuals, sample_values, N_PARAMS};
 use crate::calib::{Basis, LeastSquares};
 use crate::error::{Error, Result};
 use nalgebra::{DMatrix, DVector};
@@ -167,8 +167,45 @@ impl Problem<'_> {
         sample_residuals(theta, self.field, &self.mag[3 * i..3 * i + 3], up, g, gd)
     }
 
-    /// The sums over samples `range` (a block), serially.
+    /// The sums over samples `range` (a block), serially; the normal equations with the
+    /// number of free coordinates as a constant, so that their loops unroll.
     fn block_sums(
+        &self,
+        theta: &[f64; N_PARAMS],
+        range: std::ops::Range<usize>,
+        pass: Pass,
+    ) -> Sums {
+        match (pass, self.basis.len()) {
+            (Pass::Cost, _) => self.block_cost(theta, range),
+            (_, 3) => self.block_normal::<3>(theta, range, pass),
+            (_, 4) => self.block_normal::<4>(theta, range, pass),
+            (_, 6) => self.block_normal::<6>(theta, range, pass),
+            (_, 7) => self.block_normal::<7>(theta, range, pass),
+            (_, 9) => self.block_normal::<9>(theta, range, pass),
+            (_, 10) => self.block_normal::<10>(theta, range, pass),
+            (_, 12) => self.block_normal::<12>(theta, range, pass),
+            _ => self.block_normal::<N_PARAMS>(theta, range, pass),
+        }
+    }
+
+    /// The cost alone over samples `range`: no gradients.
+    fn block_cost(&self, theta: &[f64; N_PARAMS], range: std::ops::Range<usize>) -> Sums {
+        let mut sums = Sums::ZERO;
+        for i in range {
+            let beta = self.weights.map_or(1.0, |w| w[i]);
+            let up = self.up.map(|u| &u[3 * i..3 * i + 3]);
+            let (r, s) = sample_values(theta, self.field, &self.mag[3 * i..3 * i + 3], up);
+            sums.cost += beta * self.loss.rho(r);
+            if up.is_some() {
+                sums.cost += beta * self.loss.rho(self.dip_scale * s);
+            }
+        }
+        sums
+    }
+
+    /// The cost and normal equations over samples `range`, for P free coordinates (P at
+    /// most N_PARAMS; a basis with fewer columns leaves the rest zero).
+    fn block_normal<const P: usize>(
         &self,
         theta: &[f64; N_PARAMS],
         range: std::ops::Range<usize>,
@@ -176,6 +213,7 @@ impl Problem<'_> {
     ) -> Sums {
         let mut sums = Sums::ZERO;
         let (mut g, mut gd) = ([0.0; N_PARAMS], [0.0; N_PARAMS]);
+        let entries = self.basis.entries();
         let p = self.basis.len();
         for i in range {
             let (r, s, _) = self.sample(theta, i, &mut g, &mut gd);
@@ -186,20 +224,21 @@ impl Problem<'_> {
             let mut add_row = |residual: f64, grad: &[f64; N_PARAMS], scale: f64| {
                 let e = scale * residual;
                 sums.cost += beta * self.loss.rho(e);
-                if pass != Pass::Cost {
-                    let omega = beta * self.loss.weight(e);
-                    let mut jz = [0.0; N_PARAMS];
-                    for &(k, c, coef) in self.basis.entries() {
+                let omega = beta * self.loss.weight(e);
+                let mut jz = [0.0; P];
+                for &(k, c, coef) in entries {
+                    if c < P {
                         jz[c] += coef * scale * grad[k];
                     }
-                    accumulate(&mut sums, &jz[..p], e, omega, pass == Pass::Covariance);
                 }
+                accumulate::<P>(&mut sums, &jz, e, omega, pass == Pass::Covariance);
             };
             add_row(r, &g, 1.0);
             if self.up.is_some() {
                 add_row(s, &gd, self.dip_scale);
             }
         }
+        debug_assert!(p <= P);
         sums
     }
 
@@ -224,17 +263,17 @@ impl Problem<'_> {
 
 /// Adds one row's omega j j^T, omega j e and omega^2 j j^T (upper triangles).
 #[inline(always)]
-fn accumulate(sums: &mut Sums, jz: &[f64], e: f64, omega: f64, squared: bool) {
-    let p = jz.len();
-    for a in 0..p {
+fn accumulate<const P: usize>(sums: &mut Sums, jz: &[f64; P], e: f64, omega: f64, squared: bool) {
+    for a in 0..P {
         let wa = omega * jz[a];
         sums.jtr[a] += wa * e;
-        for b in a..p {
-            sums.jtj[a * N_PARAMS + b] += wa * jz[b];
+        let row = a * N_PARAMS;
+        for (s, &jb) in sums.jtj[row + a..row + P].iter_mut().zip(&jz[a..]) {
+            *s += wa * jb;
         }
         if squared {
-            for b in a..p {
-                sums.jtwwj[a * N_PARAMS + b] += omega * wa * jz[b];
+            for (s, &jb) in sums.jtwwj[row + a..row + P].iter_mut().zip(&jz[a..]) {
+                *s += omega * wa * jb;
             }
         }
     }

@@ -1,3 +1,6 @@
+// Index loops over parameter numbers read as the formulas do.
+#![allow(clippy::needless_range_loop)]
+
 use super::*;
 use crate::optim::Rng;
 use rand::SeedableRng;

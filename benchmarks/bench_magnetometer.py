@@ -38,35 +38,40 @@ from beetlecal.testing import magnetometer_reference as reference
 FIELD = 50.0
 
 
-def best_of(f: Callable[[], Any], repeats: int) -> tuple[float, Any]:
-    best, out = float("inf"), None
+def best_of(f: Callable[[], Any], repeats: int) -> tuple[float, Any, float]:
+    """Best wall time of ``repeats`` calls, the last answer, and the best CPU time of this
+    process (what a loaded machine inflates least)."""
+    best, cpu, out = float("inf"), float("inf"), None
     for _ in range(repeats):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         out = f()
         best = min(best, time.perf_counter() - start)
-    return best, out
+        cpu = min(cpu, time.process_time() - start_cpu)
+    return best, out, cpu
 
 
 def main() -> int:
     n = 10**5 if ARGS.quick else 10**6
     sim = simulate_magnetometer(n, motion="uniform", noise=0.2, seed=1)
     print(f"load average {os.getloadavg()[0]:.2f}, rayon threads {ARGS.threads}, n = {n}")
-    ours, cal = best_of(lambda: calibrate_magnetometer(sim.mag, field=FIELD), 5)
-    peer, ref = best_of(lambda: reference.calibrate(sim.mag, field=FIELD), 1 if not ARGS.quick else 2)
+    ours, cal, ours_cpu = best_of(lambda: calibrate_magnetometer(sim.mag, field=FIELD), 5)
+    peer, ref, peer_cpu = best_of(lambda: reference.calibrate(sim.mag, field=FIELD), 1 if not ARGS.quick else 2)
     free = np.isfinite(cal.std)
     agree = float(np.max(np.abs(cal.x - ref["theta"])[free] / cal.std[free]))
     print(f"{'what':<44} {'ours':>10} {'scipy':>10} {'ratio':>8}  target")
     print(f"{'ellipsoid fit, ' + format(n, ',') + ' samples (s)':<44} {ours:>10.4f} {peer:>10.3f} "
           f"{peer / ours:>7.1f}x  < 0.2 s at 10^6, >= 10x")
+    print(f"{'  the same, CPU time of this process (s)':<44} {ours_cpu:>10.4f} {peer_cpu:>10.3f} "
+          f"{peer_cpu / ours_cpu:>7.1f}x")
     print(f"{'largest difference (standard errors)':<44} {agree:>10.2e}")
     sizes = [10**4, 3 * 10**4, 10**5] + ([] if ARGS.quick else [3 * 10**5, 10**6])
     times = []
     for m in sizes:
-        t, _ = best_of(lambda m=m: calibrate_magnetometer(sim.mag[:m], field=FIELD), 5)
-        times.append(t)
-        print(f"{'  n = ' + format(m, ','):<44} {t:>10.4f}")
+        t, _, cpu = best_of(lambda m=m: calibrate_magnetometer(sim.mag[:m], field=FIELD), 5)
+        times.append(cpu)
+        print(f"{'  n = ' + format(m, ',') + ' (wall, cpu s)':<44} {t:>10.4f} {cpu:>10.4f}")
     slope = float(np.polyfit(np.log(sizes), np.log(times), 1)[0])
-    print(f"{'slope of log time against log n':<44} {slope:>10.2f}   (1 = linear)")
+    print(f"{'slope of log CPU time against log n':<44} {slope:>10.2f}   (1 = linear)")
     return 0
 
 

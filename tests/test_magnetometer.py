@@ -210,3 +210,23 @@ def test_plot_draws_the_raw_ellipsoid_the_calibrated_sphere_and_the_coverage():
     np.testing.assert_allclose(drawn["fitted ellipsoid"], section[:, :2])
     assert cov_ax.images[0].get_array().shape == cal.coverage.counts.shape
     assert "visited" in cov_ax.get_title()
+
+
+def _cap(soft, degrees, n, seed):
+    """Samples whose field direction lies within ``degrees`` of +x (a narrow motion)."""
+    sim = simulate_magnetometer(12 * n, motion="uniform", soft_iron=soft, seed=seed)
+    h = (sim.mag - sim.theta[:3]) @ np.asarray(soft).T
+    keep = h[:, 0] / np.linalg.norm(h, axis=1) > np.cos(np.radians(degrees))
+    return sim, sim.mag[keep][:n]
+
+
+def test_narrow_motion_is_reduced_with_a_warning_or_refused():
+    sim, mag = _cap(np.eye(3), 40, 2000, 10)
+    cal = calibrate_magnetometer(mag, field=F)
+    assert (cal.requested_model, cal.model) == ("ellipsoid", "hard")
+    assert "W_xy, W_xz, W_yz held at 0" in cal.warnings[0] and "warning: model" in str(cal)
+    assert np.all(np.abs(cal.hard_iron - sim.theta[:3]) <= 4 * cal.std[:3])
+    soft = np.array([[1.08, 0.04, -0.03], [0.04, 0.93, 0.02], [-0.03, 0.02, 1.01]])
+    _, mag = _cap(soft, 40, 2000, 11)
+    with pytest.raises(ValueError, match=r"^mag: got motion too narrow .* so what it held matters"):
+        calibrate_magnetometer(mag, field=F)

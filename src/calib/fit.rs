@@ -273,6 +273,13 @@ pub trait LeastSquares {
     fn cancelled(&self) -> bool {
         false
     }
+
+    /// Whether an accepted step that lowered the cost by `gain` to `cost` and moved the
+    /// coordinates by `moved` (sum of step_k^2 (J^T J)_kk) ends the run. Default: the gain
+    /// under 1e-15 of the cost and the move under 1e-12 of it.
+    fn converged(&self, gain: f64, cost: f64, moved: f64) -> bool {
+        gain <= 1e-15 * cost && moved <= 1e-12 * cost
+    }
 }
 
 impl LeastSquares for Fit<'_> {
@@ -294,15 +301,20 @@ impl LeastSquares for Fit<'_> {
 
 /// Levenberg-Marquardt on the accelerometer's sum of squared residuals ([`minimize_squares`]).
 pub fn levenberg_marquardt(fit: &Fit, z: &mut [f64], nfev: &mut usize) -> Result<()> {
-    minimize_squares(fit, z, nfev)
+    minimize_squares(fit, z, nfev).map(|_| ())
 }
 
 /// Levenberg-Marquardt from z, with Marquardt's column scaling so the damping does not depend
-/// on the parameters' units. Stops when an accepted step changes the cost by less than 1e-15
-/// of it and moves no coordinate by more than 1e-6 of the residual norm, or when 40 trials in a
-/// row fail, or after 500 accepted steps. Adds its evaluations to `nfev`. A trial point is
-/// only costed; the normal equations are formed where a step is accepted.
-pub fn minimize_squares(problem: &dyn LeastSquares, z: &mut [f64], nfev: &mut usize) -> Result<()> {
+/// on the parameters' units. Stops when an accepted step is [`LeastSquares::converged`] (by
+/// default: it changes the cost by less than 1e-15 of it and moves no coordinate by more than
+/// 1e-6 of the residual norm), or when 40 trials in a row fail, or after 500 accepted steps.
+/// Adds its evaluations to `nfev`. A trial point is only costed; the normal equations are
+/// formed where a step is accepted. Returns J^T W J at the final z.
+pub fn minimize_squares(
+    problem: &dyn LeastSquares,
+    z: &mut [f64],
+    nfev: &mut usize,
+) -> Result<DMatrix<f64>> {
     let p = z.len();
     let (mut jtj, mut jtr) = (DMatrix::zeros(p, p), DVector::zeros(p));
     let mut current = problem.normal_equations(z, &mut jtj, &mut jtr)?;
@@ -339,7 +351,7 @@ pub fn minimize_squares(problem: &dyn LeastSquares, z: &mut [f64], nfev: &mut us
                 accepted += 1;
                 lambda = (lambda / 3.0).max(1e-15);
                 rejected = 0;
-                if gain <= 1e-15 * current && moved <= 1e-12 * current {
+                if problem.converged(gain, current, moved) {
                     break;
                 }
             }
@@ -349,5 +361,5 @@ pub fn minimize_squares(problem: &dyn LeastSquares, z: &mut [f64], nfev: &mut us
             }
         }
     }
-    Ok(())
+    Ok(jtj)
 }

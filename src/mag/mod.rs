@@ -233,7 +233,15 @@ pub fn calibrate(mag: &[f64], settings: &Settings) -> Result<Calibration> {
         .map(|t| up_directions(t, n))
         .transpose()?;
     check_samples(mag, settings, up.is_some())?;
-    coverage::check(&coverage::coverage(mag, &midrange(mag)))?;
+    // The refusal before any fit needs no more than 10^5 samples' directions.
+    let stride = (n / 100_000).max(1);
+    let thinned: Vec<f64> = mag
+        .chunks_exact(3)
+        .step_by(stride)
+        .flatten()
+        .copied()
+        .collect();
+    coverage::check(&coverage::coverage(&thinned, &midrange(mag)))?;
     let kept: Option<Vec<f64>> = settings
         .exclude
         .map(|ex| ex.iter().map(|&e| if e { 0.0 } else { 1.0 }).collect());
@@ -373,7 +381,10 @@ struct Outcome {
     basis: Basis,
     loss: RobustLoss,
     dip_scale: f64,
-    sums: Sums,
+    cost: f64,
+    /// A = J^T W J and J^T W^2 J at the estimate.
+    normal: DMatrix<f64>,
+    middle: DMatrix<f64>,
     singular_values: Vec<f64>,
     observable: bool,
 }
@@ -399,20 +410,20 @@ impl Fitting<'_> {
         }
     }
 
-    /// Levenberg-Marquardt from theta under `loss`; returns the estimate.
+    /// Levenberg-Marquardt from theta under `loss`; returns the estimate and J^T W J there.
     fn solve(
         &mut self,
         basis: &Basis,
         theta: [f64; N_PARAMS],
         loss: RobustLoss,
         dip_scale: f64,
-    ) -> Result<[f64; N_PARAMS]> {
+    ) -> Result<([f64; N_PARAMS], DMatrix<f64>)> {
         let problem = self.problem(basis, theta, loss, dip_scale);
         let (mut z, mut nfev) = (vec![0.0; basis.len()], 0);
-        minimize_squares(&problem, &mut z, &mut nfev)?;
+        let normal = minimize_squares(&problem, &mut z, &mut nfev)?;
         let theta = problem.theta(&z);
         self.nfev += nfev;
-        Ok(theta)
+        Ok((theta, normal))
     }
 
     /// Squares first; for the tie, the dip residual rescaled to the field residual's noise
@@ -420,7 +431,7 @@ impl Fitting<'_> {
     fn run(&mut self, model: Model, theta0: [f64; N_PARAMS]) -> Result<Outcome> {
         let basis = model.basis(self.field_known, self.up.is_some());
         let mut dip_scale = self.field;
-        let mut theta = self.solve(&basis, theta0, RobustLoss::Squares, dip_scale)?;
+        let (mut theta, mut normal) = self.solve(&basis, theta0, RobustLoss::Squares, dip_scale)?;
         if self.up.is_some() {
             let (r, s) = self
                 .problem(&basis, theta, RobustLoss::Squares, 1.0)
@@ -431,7 +442,7 @@ impl Fitting<'_> {
             } else {
                 self.field
             };
-            theta = self.solve(&basis, theta, RobustLoss::Squares, dip_scale)?;
+            (theta, normal) = self.solve(&basis, theta, RobustLoss::Squares, dip_scale)?;
         }
         let mut loss = RobustLoss::Squares;
         for _ in 0..2 {
@@ -442,18 +453,27 @@ impl Fitting<'_> {
                 .problem(&basis, theta, loss, dip_scale)
                 .residuals(&theta);
             loss = RobustLoss::parse(self.loss, robust_sigma(&r).max(f64::MIN_POSITIVE))?;
-            theta = self.solve(&basis, theta, loss, dip_scale)?;
+            (theta, normal) = self.solve(&basis, theta, loss, dip_scale)?;
         }
         let problem = self.problem(&basis, theta, loss, dip_scale);
-        let sums = problem.sums(&theta, Pass::Covariance);
-        let singular_values = unit_singular_values(&problem.normal_matrix(&sums.jtj));
+        // With unit weights J^T W^2 J is J^T J, which the last step formed: no further pass.
+        let (cost, middle) = if self.weights.is_none() && loss == RobustLoss::Squares {
+            (problem.sums(&theta, Pass::Cost).cost, normal.clone())
+        } else {
+            let sums = problem.sums(&theta, Pass::Covariance);
+            normal = problem.normal_matrix(&sums.jtj);
+            (sums.cost, problem.normal_matrix(&sums.jtwwj))
+        };
+        let singular_values = unit_singular_values(&normal);
         let observable = relative_smallest(&singular_values) > OBSERVABLE_MIN;
         Ok(Outcome {
             theta,
             basis,
             loss,
             dip_scale,
-            sums,
+            cost,
+            normal,
+            middle,
             singular_values,
             observable,
         })
@@ -513,7 +533,7 @@ impl Fitting<'_> {
                 });
         let p = o.basis.len();
         let sigma = (sum / count.saturating_sub(p).max(1) as f64).sqrt();
-        let unit_covariance = sandwich(&problem, &o.sums);
+        let unit_covariance = sandwich(&o.basis, &o.normal, &o.middle);
         let free = std::array::from_fn(|i| o.basis.entries().iter().any(|&(k, _, _)| k == i));
         Calibration {
             theta: o.theta,
@@ -530,7 +550,7 @@ impl Fitting<'_> {
             singular_values: o.singular_values,
             warnings,
             weights,
-            cost: o.sums.cost,
+            cost: o.cost,
             nfev: self.nfev,
         }
     }
@@ -558,10 +578,9 @@ fn unit_singular_values(normal: &DMatrix<f64>) -> Vec<f64> {
 }
 
 /// A^+ (J^T W^2 J) A^+ through B, A = J^T W J: the covariance of theta per unit variance.
-fn sandwich(problem: &Problem, sums: &Sums) -> Vec<f64> {
-    let middle = problem.normal_matrix(&sums.jtwwj);
-    match pseudo_inverse(&problem.normal_matrix(&sums.jtj)) {
-        Some(inverse) => through_basis(problem.basis, &(&inverse * middle * &inverse)),
+fn sandwich(basis: &Basis, normal: &DMatrix<f64>, middle: &DMatrix<f64>) -> Vec<f64> {
+    match pseudo_inverse(normal) {
+        Some(inverse) => through_basis(basis, &(&inverse * middle * &inverse)),
         None => vec![f64::NAN; N_PARAMS * N_PARAMS],
     }
 }

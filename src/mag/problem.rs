@@ -24,6 +24,9 @@ pub enum RobustLoss {
     Cauchy(f64),
 }
 
+/// Levenberg-Marquardt stops when a step gains and moves less than this fraction of the cost
+/// per residual.
+pub const CONVERGED: f64 = 1e-6;
 /// Huber's threshold in units of the residuals' scale (95 % efficiency under Gaussian noise).
 pub const HUBER_K: f64 = 1.345;
 /// Cauchy's threshold in units of the residuals' scale (95 % efficiency under Gaussian noise).
@@ -305,6 +308,14 @@ impl LeastSquares for Problem<'_> {
 
     fn cancelled(&self) -> bool {
         self.cancel.is_some_and(|c| c.load(Ordering::Relaxed))
+    }
+
+    /// The gain and the move under 1e-6 of the cost per residual (about sigma^2): the
+    /// estimate then moves by about 1e-3 of its standard error, whatever n is.
+    fn converged(&self, gain: f64, cost: f64, moved: f64) -> bool {
+        let rows = self.n() * if self.up.is_some() { 2 } else { 1 };
+        let per_row = cost / rows.max(1) as f64;
+        gain <= CONVERGED * per_row && moved <= CONVERGED * per_row
     }
 }
 

@@ -2,7 +2,7 @@
 
 use crate::mag::{self, Calibration, Model, Settings, Tie};
 use crate::python::{detached_with_cancel, rows, to_py, to_rows};
-use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -72,7 +72,15 @@ fn calibrate_magnetometer<'py>(
     accel: Option<Vec<f64>>,
     acc: Option<PyReadonlyArray2<f64>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let samples = rows(&mag, "mag")?;
+    // A C-contiguous (n, 3) array is read in place (10^6 samples: 24 MB not copied).
+    let copied;
+    let samples: &[f64] = match mag.as_slice() {
+        Ok(flat) if mag.is_c_contiguous() && mag.shape()[1] == 3 => flat,
+        _ => {
+            copied = rows(&mag, "mag")?;
+            &copied
+        }
+    };
     let model = Model::parse(model).map_err(to_py)?;
     let acc = acc.map(|a| rows(&a, "acc")).transpose()?;
     let accel = match accel {
@@ -104,7 +112,7 @@ fn calibrate_magnetometer<'py>(
             tie,
             cancel: Some(cancel),
         };
-        mag::calibrate(&samples, &settings)
+        mag::calibrate(samples, &settings)
     })?;
     calibration_dict(py, result.map_err(to_py)?)
 }

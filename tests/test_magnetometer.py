@@ -230,3 +230,12 @@ def test_narrow_motion_is_reduced_with_a_warning_or_refused():
     _, mag = _cap(soft, 40, 2000, 11)
     with pytest.raises(ValueError, match=r"^mag: got motion too narrow .* so what it held matters"):
         calibrate_magnetometer(mag, field=F)
+
+
+def test_the_memory_layout_of_the_samples_does_not_matter():
+    sim = _sim("ellipsoid", n=2000, seed=12)
+    c_order = calibrate_magnetometer(np.ascontiguousarray(sim.mag), field=F)
+    fortran = calibrate_magnetometer(np.asfortranarray(sim.mag), field=F)
+    strided = calibrate_magnetometer(np.repeat(sim.mag, 2, axis=1)[:, ::2], field=F)
+    np.testing.assert_array_equal(c_order.x, fortran.x)
+    np.testing.assert_array_equal(c_order.x, strided.x)

@@ -280,6 +280,13 @@ pub trait LeastSquares {
     fn converged(&self, gain: f64, cost: f64, moved: f64) -> bool {
         gain <= 1e-15 * cost && moved <= 1e-12 * cost
     }
+
+    /// Whether the run may also end before a trial, when the step's predicted gain (of the
+    /// linearised problem, with little damping) is already [`LeastSquares::converged`]: saves
+    /// a pass over the data where each pass is costly. Default: no.
+    fn stops_on_prediction(&self) -> bool {
+        false
+    }
 }
 
 impl LeastSquares for Fit<'_> {
@@ -336,6 +343,14 @@ pub fn minimize_squares(
             rejected += 1;
             continue;
         };
+        if problem.stops_on_prediction() && lambda <= 1e-3 {
+            // cost(z + d) ~ cost + 2 d.J^T r + d^T J^T J d.
+            let predicted = -(2.0 * step.dot(&jtr) + step.dot(&(&jtj * &step)));
+            let moved: f64 = (0..p).map(|k| step[k] * step[k] * scale[k]).sum();
+            if problem.converged(predicted, current, moved) {
+                break;
+            }
+        }
         for k in 0..p {
             trial[k] = z[k] + step[k];
         }

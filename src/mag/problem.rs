@@ -317,6 +317,10 @@ impl LeastSquares for Problem<'_> {
         let per_row = cost / rows.max(1) as f64;
         gain <= CONVERGED * per_row && moved <= CONVERGED * per_row
     }
+
+    fn stops_on_prediction(&self) -> bool {
+        true
+    }
 }
 
 #[cfg(test)]

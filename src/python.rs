@@ -32,7 +32,7 @@ impl std::fmt::Display for PyFailure {
 
 impl std::error::Error for PyFailure {}
 
-fn carry(err: PyErr) -> Error {
+pub(crate) fn carry(err: PyErr) -> Error {
     Error::Callback(Box::new(PyFailure(err)))
 }
 
@@ -67,7 +67,7 @@ fn params(theta: PyReadonlyArray1<f64>) -> PyResult<Sensor> {
         .map_err(to_py)
 }
 
-fn to_rows<'py>(py: Python<'py>, flat: Vec<f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+pub(crate) fn to_rows<'py>(py: Python<'py>, flat: Vec<f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let n = flat.len() / 3;
     PyArray1::from_vec(py, flat).reshape([n, 3])
 }
@@ -670,5 +670,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(gauge_basis, m)?)?;
     m.add("SYMMETRIC_PAIRS", calib::SYMMETRIC_PAIRS.to_vec())?;
     crate::py_gyro::register(m)?;
+    crate::py_mag::register(m)?;
     Ok(())
 }

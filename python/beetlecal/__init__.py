@@ -24,6 +24,10 @@ from .params import INVARIANT_NAMES, PAPER_BSAS_SETTINGS, PAPER_TRUE_PARAMS, Acc
 from .gyro import (GYRO_NAMES, GYRO_UNITS, GyroCalibration, GyroParams, calibrate_gyroscope,
                    calibrate_gyroscope_ferraris, closure_errors)
 from .imu import ImuCalibration, SimulatedImuLog, calibrate_imu, simulate_imu_log
+from .magnetometer import (
+    MAG_MODELS, MAG_NAMES, MagCalibration, MagCoverage, MagSimulation, calibrate_magnetometer,
+    magnetometer_cramer_rao, simulate_magnetometer,
+)
 
 try:
     __version__ = _version("beetlecal")
@@ -42,4 +46,6 @@ __all__ = [
     "GyroParams", "GyroCalibration", "calibrate_gyroscope", "calibrate_gyroscope_ferraris", "closure_errors",
     "GYRO_NAMES", "GYRO_UNITS",
     "ImuCalibration", "calibrate_imu", "simulate_imu_log", "SimulatedImuLog",
+    "calibrate_magnetometer", "MagCalibration", "MagCoverage", "simulate_magnetometer", "MagSimulation",
+    "magnetometer_cramer_rao", "MAG_NAMES", "MAG_MODELS",
 ]

@@ -161,23 +161,22 @@ impl Fit<'_> {
     /// largest dropped. Runs where the calibration runs, so that a batch computes its
     /// covariances in parallel.
     pub fn unit_covariance(&self, jz: &DMatrix<f64>) -> Vec<f64> {
-        let Some(inverse) = normal_pseudo_inverse(jz) else {
-            return vec![f64::NAN; N_PARAMS * N_PARAMS];
-        };
-        let basis = DMatrix::from_row_slice(N_PARAMS, self.basis.len(), &self.basis.dense());
-        let covariance = &basis * inverse * basis.transpose();
-        // Symmetric: its column-major entries are its row-major ones.
-        covariance.iter().copied().collect()
+        let (scaled, norms) = unit_columns(jz);
+        match scaled_pseudo_inverse(&(scaled.transpose() * &scaled), &norms) {
+            Some(inverse) => through_basis(self.basis, &inverse),
+            None => vec![f64::NAN; N_PARAMS * N_PARAMS],
+        }
     }
 }
 
-/// (J^T J)^+ (p x p) for the Jacobian `jz`, computed with the columns of J scaled to unit norm
-/// ([`unit_columns`]) and eigenvalues of the normal matrix below 1e-13 of the largest dropped;
-/// None where the eigen-decomposition fails.
-pub(crate) fn normal_pseudo_inverse(jz: &DMatrix<f64>) -> Option<DMatrix<f64>> {
-    let (scaled, norms) = unit_columns(jz);
-    let eigen =
-        nalgebra::SymmetricEigen::try_new(scaled.transpose() * &scaled, f64::EPSILON, 1000)?;
+/// (J^T J)^+ from the normal matrix of J's unit columns (`scaled_normal`) and the columns'
+/// norms: eigenvalues below 1e-13 of the largest dropped (the Python package's
+/// `_pseudo_inverse`); None where the eigen-decomposition fails.
+pub(crate) fn scaled_pseudo_inverse(
+    scaled_normal: &DMatrix<f64>,
+    norms: &[f64],
+) -> Option<DMatrix<f64>> {
+    let eigen = nalgebra::SymmetricEigen::try_new(scaled_normal.clone(), f64::EPSILON, 1000)?;
     let largest = eigen.eigenvalues.amax();
     let inverse_values = eigen.eigenvalues.map(|w| {
         if w.abs() > 1e-13 * largest {
@@ -188,10 +187,25 @@ pub(crate) fn normal_pseudo_inverse(jz: &DMatrix<f64>) -> Option<DMatrix<f64>> {
     });
     let vectors = &eigen.eigenvectors;
     let scaled_inverse = vectors * DMatrix::from_diagonal(&inverse_values) * vectors.transpose();
-    let p = jz.ncols();
+    let p = scaled_normal.ncols();
     Some(DMatrix::from_fn(p, p, |a, b| {
         scaled_inverse[(a, b)] / (norms[a] * norms[b])
     }))
+}
+
+/// B C B^T for a covariance C of the free coordinates: the parameters' covariance, row-major.
+pub(crate) fn through_basis(basis: &Basis, inverse: &DMatrix<f64>) -> Vec<f64> {
+    let b = DMatrix::from_row_slice(basis.params(), basis.len(), &basis.dense());
+    let covariance = &b * inverse * b.transpose();
+    // Symmetric: its column-major entries are its row-major ones.
+    covariance.iter().copied().collect()
+}
+
+/// (J^T J)^+ (p x p) for the Jacobian `jz`: [`scaled_pseudo_inverse`] of its unit columns'
+/// normal matrix; None where the eigen-decomposition fails.
+pub(crate) fn normal_pseudo_inverse(jz: &DMatrix<f64>) -> Option<DMatrix<f64>> {
+    let (scaled, norms) = unit_columns(jz);
+    scaled_pseudo_inverse(&(scaled.transpose() * &scaled), &norms)
 }
 
 /// J with each column divided by its norm, and the norms (a zero column's taken as 1: it stays
@@ -278,46 +292,95 @@ impl Objective for CostObjective<'_> {
     }
 }
 
-/// Levenberg-Marquardt on the sum of squared residuals from z, with
-/// Marquardt's column scaling so the damping does not depend on the parameters' units.
-/// Stops when an accepted step changes the cost by less than 1e-15 of it and moves no
-/// coordinate by more than 1e-6 of the residual norm, or when 40 trials in a row fail, or
-/// after 500 accepted steps. Adds its evaluations to `nfev`.
-pub fn levenberg_marquardt<P: Linearize + ?Sized>(
-    fit: &P,
-    z: &mut [f64],
-    nfev: &mut usize,
-) -> Result<usize> {
-    levenberg_marquardt_cancellable(fit, z, nfev, &AtomicBool::new(false)).map(|p| p.accepted)
+/// A least-squares problem as Levenberg-Marquardt sees it: its cost and its normal equations.
+pub trait LeastSquares {
+    /// The cost at z (the sum of squared residuals, or of a robust loss's terms); an error or a
+    /// non-finite value rejects the point.
+    fn cost(&self, z: &[f64]) -> Result<f64>;
+    /// The cost at z, with J^T W J into `jtj` and J^T W r into `jtr` (W: the loss's weights,
+    /// the identity for squares), so that the Gauss-Newton step solves jtj d = -jtr.
+    fn normal_equations(
+        &self,
+        z: &[f64],
+        jtj: &mut DMatrix<f64>,
+        jtr: &mut DVector<f64>,
+    ) -> Result<f64>;
+    /// Polled once per iteration: true ends the run with an error (a Ctrl-C).
+    fn cancelled(&self) -> bool {
+        false
+    }
+
+    /// Whether an accepted step that lowered the cost by `gain` to `cost` and moved the
+    /// coordinates by `moved` (sum of step_k^2 (J^T J)_kk) ends the run. Default: the gain
+    /// under 1e-15 of the cost and the move under 1e-12 of it.
+    fn converged(&self, gain: f64, cost: f64, moved: f64) -> bool {
+        gain <= 1e-15 * cost && moved <= 1e-12 * cost
+    }
+
+    /// Whether the run may also end before a trial, when the step's predicted gain (of the
+    /// linearised problem, with little damping) is already [`LeastSquares::converged`]: saves
+    /// a pass over the data where each pass is costly. Default: no.
+    fn stops_on_prediction(&self) -> bool {
+        false
+    }
 }
 
-/// Where [`levenberg_marquardt_cancellable`] ended: its accepted steps, and the residuals and
-/// Jacobian at the final z (so the caller need not linearize there again).
-#[derive(Debug, Clone)]
-pub struct Polished {
-    pub accepted: usize,
-    pub residuals: DVector<f64>,
-    pub jacobian: DMatrix<f64>,
+impl LeastSquares for Fit<'_> {
+    fn cost(&self, z: &[f64]) -> Result<f64> {
+        Ok(self.linearize(z)?.0.norm_squared())
+    }
+
+    fn normal_equations(
+        &self,
+        z: &[f64],
+        jtj: &mut DMatrix<f64>,
+        jtr: &mut DVector<f64>,
+    ) -> Result<f64> {
+        let (r, j) = self.linearize(z)?;
+        (*jtj, *jtr) = (j.transpose() * &j, j.transpose() * &r);
+        Ok(r.norm_squared())
+    }
 }
 
-/// [`levenberg_marquardt`] that looks at `cancel` before every evaluation and returns
-/// `NotConverged("cancelled")` when it is set.
-pub fn levenberg_marquardt_cancellable<P: Linearize + ?Sized>(
-    fit: &P,
+/// Levenberg-Marquardt on the accelerometer's sum of squared residuals ([`minimize_squares`]).
+pub fn levenberg_marquardt(fit: &Fit, z: &mut [f64], nfev: &mut usize) -> Result<()> {
+    minimize_squares(fit, z, nfev).map(|_| ())
+}
+
+/// Levenberg-Marquardt from z, with Marquardt's column scaling so the damping does not depend
+/// on the parameters' units. Stops when an accepted step is [`LeastSquares::converged`] (by
+/// default: it changes the cost by less than 1e-15 of it and moves no coordinate by more than
+/// 1e-6 of the residual norm), or when 40 trials in a row fail, or after 500 accepted steps.
+/// Adds its evaluations to `nfev`. A trial point is only costed; the normal equations are
+/// formed where a step is accepted. Returns J^T W J at the final z.
+pub fn minimize_squares(
+    problem: &dyn LeastSquares,
     z: &mut [f64],
     nfev: &mut usize,
-    cancel: &AtomicBool,
-) -> Result<Polished> {
-    let (mut r, mut j) = fit.linearize(z)?;
+) -> Result<DMatrix<f64>> {
+    minimize_squares_counted(problem, z, nfev).map(|(normal, _)| normal)
+}
+
+/// [`minimize_squares`], with the number of accepted steps.
+fn minimize_squares_counted(
+    problem: &dyn LeastSquares,
+    z: &mut [f64],
+    nfev: &mut usize,
+) -> Result<(DMatrix<f64>, usize)> {
+    let p = z.len();
+    let (mut jtj, mut jtr) = (DMatrix::zeros(p, p), DVector::zeros(p));
+    let mut current = problem.normal_equations(z, &mut jtj, &mut jtr)?;
     *nfev += 1;
-    let mut current = r.norm_squared();
     let mut lambda = 1e-3;
     let (mut accepted, mut rejected) = (0, 0);
+    let mut trial = vec![0.0; p];
     while accepted < 500 && rejected < 40 && current > 0.0 {
-        let (jtj, jtr) = (j.transpose() * &j, j.transpose() * &r);
-        let scale = DVector::from_fn(jtj.nrows(), |k, _| jtj[(k, k)].max(1e-300));
+        if problem.cancelled() {
+            return Err(Error::NotConverged("cancelled".into()));
+        }
+        let scale = DVector::from_fn(p, |k, _| jtj[(k, k)].max(1e-300));
         let mut damped = jtj.clone();
-        for k in 0..damped.nrows() {
+        for k in 0..p {
             damped[(k, k)] += lambda * scale[k];
         }
         let Some(step) = damped.cholesky().map(|c| c.solve(&(-&jtr))) else {
@@ -325,37 +388,30 @@ pub fn levenberg_marquardt_cancellable<P: Linearize + ?Sized>(
             rejected += 1;
             continue;
         };
-        // The linear model's gain -(2 step.J^T r + step.J^T J step), without the damping.
-        let predicted = -(2.0 * step.dot(&jtr) + step.dot(&(&jtj * &step)));
-        if fit.converged_gain() > 0.0 && predicted <= fit.converged_gain() * current {
-            break;
+        if problem.stops_on_prediction() && lambda <= 1e-3 {
+            // cost(z + d) ~ cost + 2 d.J^T r + d^T J^T J d.
+            let predicted = -(2.0 * step.dot(&jtr) + step.dot(&(&jtj * &step)));
+            let moved: f64 = (0..p).map(|k| step[k] * step[k] * scale[k]).sum();
+            if problem.converged(predicted, current, moved) {
+                break;
+            }
         }
-        let trial: Vec<f64> = z.iter().zip(step.iter()).map(|(a, b)| a + b).collect();
-        if cancel.load(Ordering::Relaxed) {
-            return Err(Error::NotConverged("cancelled".into()));
+        for k in 0..p {
+            trial[k] = z[k] + step[k];
         }
         *nfev += 1;
-        let outcome = match fit.cost(&trial) {
-            Ok(Some(c)) if c < current => fit.linearize(&trial).ok(),
-            Ok(Some(_)) | Err(_) => None,
-            Ok(None) => fit
-                .linearize(&trial)
-                .ok()
-                .filter(|(r_new, _)| r_new.norm_squared() < current),
-        };
-        match outcome {
-            Some((r_new, j_new)) => {
-                let gain = current - r_new.norm_squared();
+        match problem.cost(&trial) {
+            Ok(cost) if cost < current => {
+                let gain = current - cost;
                 // How far the step moved, coordinate by coordinate, in residual units: a
                 // step along a weakly observed combination is long though its gain is small.
-                let moved: f64 = (0..step.len()).map(|k| step[k] * step[k] * scale[k]).sum();
+                let moved: f64 = (0..p).map(|k| step[k] * step[k] * scale[k]).sum();
                 z.copy_from_slice(&trial);
-                current = r_new.norm_squared();
-                (r, j) = (r_new, j_new);
+                current = problem.normal_equations(z, &mut jtj, &mut jtr)?;
                 accepted += 1;
                 lambda = (lambda / 3.0).max(1e-15);
                 rejected = 0;
-                if gain <= 1e-15 * current && moved <= 1e-12 * current {
+                if problem.converged(gain, current, moved) {
                     break;
                 }
             }
@@ -365,9 +421,74 @@ pub fn levenberg_marquardt_cancellable<P: Linearize + ?Sized>(
             }
         }
     }
+    Ok((jtj, accepted))
+}
+
+/// Where [`levenberg_marquardt_cancellable`] ended: its accepted steps, and the residuals and
+/// Jacobian at the final z.
+#[derive(Debug, Clone)]
+pub struct Polished {
+    pub accepted: usize,
+    pub residuals: DVector<f64>,
+    pub jacobian: DMatrix<f64>,
+}
+
+/// A [`Linearize`] problem as [`minimize_squares`] sees it, with a cancel flag: one
+/// Levenberg-Marquardt serves the problems that give residuals and Jacobians (the
+/// gyroscope's closure) and those that give normal equations (the magnetometer's sums).
+struct Linearized<'a, P: ?Sized> {
+    problem: &'a P,
+    cancel: &'a AtomicBool,
+}
+
+impl<P: Linearize + ?Sized> LeastSquares for Linearized<'_, P> {
+    fn cost(&self, z: &[f64]) -> Result<f64> {
+        match self.problem.cost(z)? {
+            Some(cost) => Ok(cost),
+            None => Ok(self.problem.linearize(z)?.0.norm_squared()),
+        }
+    }
+
+    fn normal_equations(
+        &self,
+        z: &[f64],
+        jtj: &mut DMatrix<f64>,
+        jtr: &mut DVector<f64>,
+    ) -> Result<f64> {
+        let (r, j) = self.problem.linearize(z)?;
+        (*jtj, *jtr) = (j.transpose() * &j, j.transpose() * &r);
+        Ok(r.norm_squared())
+    }
+
+    fn cancelled(&self) -> bool {
+        self.cancel.load(Ordering::Relaxed)
+    }
+
+    fn converged(&self, gain: f64, cost: f64, moved: f64) -> bool {
+        (gain <= 1e-15 * cost && moved <= 1e-12 * cost)
+            || gain <= self.problem.converged_gain() * cost
+    }
+
+    fn stops_on_prediction(&self) -> bool {
+        self.problem.converged_gain() > 0.0
+    }
+}
+
+/// [`minimize_squares`] on a [`Linearize`] problem that looks at `cancel` once per iteration
+/// (`NotConverged("cancelled")` when it is set), returning the residuals and Jacobian at the
+/// final z as well.
+pub fn levenberg_marquardt_cancellable<P: Linearize + ?Sized>(
+    problem: &P,
+    z: &mut [f64],
+    nfev: &mut usize,
+    cancel: &AtomicBool,
+) -> Result<Polished> {
+    let (_, accepted) = minimize_squares_counted(&Linearized { problem, cancel }, z, nfev)?;
+    let (residuals, jacobian) = problem.linearize(z)?;
+    *nfev += 1;
     Ok(Polished {
         accepted,
-        residuals: r,
-        jacobian: j,
+        residuals,
+        jacobian,
     })
 }

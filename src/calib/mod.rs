@@ -7,9 +7,10 @@ mod fit;
 mod l1;
 
 pub use basis::{fixed_mask, Basis, Column, Gauge, Group, SYMMETRIC_PAIRS, TRIANGULAR_HELD};
-pub(crate) use fit::{bounded_svd, normal_pseudo_inverse};
+pub(crate) use fit::{bounded_svd, normal_pseudo_inverse, scaled_pseudo_inverse, through_basis};
 pub use fit::{
-    levenberg_marquardt, levenberg_marquardt_cancellable, CostObjective, Fit, Linearize, Polished,
+    levenberg_marquardt, levenberg_marquardt_cancellable, minimize_squares, CostObjective, Fit,
+    LeastSquares, Linearize, Polished,
 };
 pub use l1::minimize_l1;
 

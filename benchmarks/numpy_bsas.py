@@ -16,11 +16,13 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 
-G = 9.80665
+import beetlecal as bc
 
-#: Table 2 (and Sec. 4.1 for the resolutions).
-TABLE2 = dict(beetles=10, p_pos=0.8, p_st=0.8, n_st=2, step=0.98, step_decay=0.9, antenna=2.0,
-              antenna_decay=0.9, min_step=2.22e-16, min_antenna=2.22e-16, max_iter=300)
+G = bc.STANDARD_GRAVITY
+
+#: Table 2 (and Sec. 4.1 for the resolutions): the settings are the same as beetlecal's by
+#: definition (they are the benchmark's input, written once in the core); the code is independent.
+TABLE2: dict[str, Any] = dict(bc.PAPER_BSAS_SETTINGS)
 
 
 def cost(theta: np.ndarray, raw: np.ndarray, g: float = G) -> float:
@@ -50,10 +52,11 @@ def cost(theta: np.ndarray, raw: np.ndarray, g: float = G) -> float:
 
 
 def bsas(fun: Callable[[np.ndarray], float], x0: np.ndarray, rng: np.random.Generator, *,
-         beetles: int = 10, p_pos: float = 0.8, p_st: float = 0.8, n_st: int = 2,
-         step: float = 0.98, step_decay: float = 0.9, antenna: float = 2.0,
-         antenna_decay: float = 0.9, min_step: float = 2.22e-16, min_antenna: float = 2.22e-16,
-         max_iter: int = 300) -> tuple[np.ndarray, float, int]:
+         beetles: int = TABLE2["beetles"], p_pos: float = TABLE2["p_pos"], p_st: float = TABLE2["p_st"],
+         n_st: int = TABLE2["n_st"], step: float = TABLE2["step"], step_decay: float = TABLE2["step_decay"],
+         antenna: float = TABLE2["antenna"], antenna_decay: float = TABLE2["antenna_decay"],
+         min_step: float = TABLE2["min_step"], min_antenna: float = TABLE2["min_antenna"],
+         max_iter: int = TABLE2["max_iter"]) -> tuple[np.ndarray, float, int]:
     """Algorithm 2 (BSAS), with beetlecal's reading of it: every beetle starts from the best
     point; each smells at x +- d dir and steps s dir towards the better antenna; among the
     beetles that improved, the best is taken with probability p_pos, else a random one; after a
@@ -132,8 +135,6 @@ def _stage(raw: np.ndarray, theta: np.ndarray, columns: list, g: float, rng: np.
 
 
 def main() -> None:
-    import beetlecal as bc
-
     raw = bc.simulate_static(bc.PAPER_TRUE_PARAMS, bc.positions(45), seed=7)
     preset = bc.PAPER_TRUE_PARAMS.to_array()
     theta = bc.PAPER_TRUE_PARAMS.to_array()

@@ -797,6 +797,7 @@ fn record_staged(
                 active: active.clone(),
                 z: z.clone(),
                 cache: Default::default(),
+                cancel: beetlecal::error::never_cancelled(),
             },
             thetas: &mut thetas,
         };

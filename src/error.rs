@@ -1,5 +1,10 @@
-//! The one error type of the core. The Python binding maps [`Error::InvalidArgument`] and
-//! [`Error::NotConverged`] to `ValueError`, and hands a [`Error::Callback`] back unchanged.
+//! The one error type of the core. The Python binding maps each variant to one Python exception
+//! (`src/python.rs`, `to_py`): [`Error::InvalidArgument`] to `InvalidArgumentError` (a
+//! `ValueError` carrying `.field`), [`Error::NotConverged`] to `NotConvergedError`,
+//! [`Error::Cancelled`] to `KeyboardInterrupt`, [`Error::ThreadPool`] to `WorkerError`,
+//! [`Error::OutOfMemory`] to `MemoryError`, and hands a [`Error::Callback`] back unchanged.
+
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Everything the core can refuse or fail at. No function of the core panics on user input.
 #[derive(Debug, thiserror::Error)]
@@ -14,10 +19,59 @@ pub enum Error {
     /// An iteration (the model inverse, the least-squares polish) did not converge.
     #[error("{0}")]
     NotConverged(String),
+    /// The run was cancelled (Ctrl-C in Python, or a caller's cancel flag) before it finished.
+    #[error("cancelled")]
+    Cancelled,
+    /// The worker threads of a batch could not be started.
+    #[error("could not start the worker threads: {0}")]
+    ThreadPool(String),
+    /// A buffer of the size the arguments ask for could not be allocated.
+    #[error("{0}")]
+    OutOfMemory(String),
     /// An error raised by user code (a Python objective or callback, a Ctrl-C); carried through
     /// the core untouched so the binding can re-raise the original.
     #[error("{0}")]
     Callback(Box<dyn std::error::Error + Send + Sync>),
+}
+
+/// The cancel flag of a run that nobody cancels.
+pub fn never_cancelled() -> &'static AtomicBool {
+    static NEVER: AtomicBool = AtomicBool::new(false);
+    &NEVER
+}
+
+/// [`Error::Cancelled`] once `cancel` is set: what every long native loop calls every few
+/// milliseconds' worth of work.
+#[inline]
+pub fn check_cancel(cancel: &AtomicBool) -> Result<()> {
+    if cancel.load(Ordering::Relaxed) {
+        Err(Error::Cancelled)
+    } else {
+        Ok(())
+    }
+}
+
+/// A vector of `len` copies of `value`, or [`Error::OutOfMemory`] naming `what` when it cannot
+/// be allocated (instead of the abort of `vec!`).
+pub fn try_filled<T: Clone>(len: usize, value: T, what: &str) -> Result<Vec<T>> {
+    let mut v = Vec::new();
+    try_grow(&mut v, len, value, what)?;
+    Ok(v)
+}
+
+/// Resizes `v` to `len` copies of `value` (truncating or filling), the growth allocated
+/// fallibly: [`Error::OutOfMemory`] naming `what` instead of an abort.
+pub fn try_grow<T: Clone>(v: &mut Vec<T>, len: usize, value: T, what: &str) -> Result<()> {
+    if len > v.len() {
+        v.try_reserve_exact(len - v.len()).map_err(|_| {
+            Error::OutOfMemory(format!(
+                "{what}: could not allocate {len} values of {} bytes",
+                std::mem::size_of::<T>()
+            ))
+        })?;
+    }
+    v.resize(len, value);
+    Ok(())
 }
 
 /// Result alias of the core.
@@ -62,6 +116,16 @@ macro_rules! shown_by_display {
 }
 shown_by_display!(usize, u64, i32, i64, &str, String);
 
+impl Error {
+    /// The argument an [`Error::InvalidArgument`] names (`None` for the other variants).
+    pub fn field(&self) -> Option<&str> {
+        match self {
+            Error::InvalidArgument { field, .. } => Some(field),
+            _ => None,
+        }
+    }
+}
+
 /// Checks that every value of `values` is finite, naming the first one that is not.
 #[inline]
 pub fn ensure_finite(field: &str, values: &[f64]) -> Result<()> {
@@ -76,5 +140,63 @@ pub fn ensure_finite(field: &str, values: &[f64]) -> Result<()> {
             values[i],
             "a finite number",
         )),
+    }
+}
+
+/// `text` when it has at most `limit` characters, otherwise its first `limit - 3` characters
+/// and "...": cut on a character boundary, since user text (a repr) is any unicode.
+pub fn shorten(text: &str, limit: usize) -> String {
+    if text.chars().count() > limit {
+        let cut: String = text.chars().take(limit.saturating_sub(3)).collect();
+        format!("{cut}...")
+    } else {
+        text.to_string()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    #[test]
+    fn an_allocation_too_large_is_an_error_not_an_abort() {
+        let err = try_filled(usize::MAX / 8, 0.0f64, "the test's buffer").unwrap_err();
+        assert!(matches!(err, Error::OutOfMemory(ref m) if m.contains("the test's buffer")));
+        let mut v = vec![1.0f64; 3];
+        assert!(try_grow(&mut v, usize::MAX / 16, 0.0, "v").is_err());
+        try_grow(&mut v, 1, 0.0, "v").unwrap();
+        assert_eq!(v, [1.0]);
+    }
+
+    #[test]
+    fn a_set_flag_cancels() {
+        let flag = AtomicBool::new(false);
+        assert!(check_cancel(&flag).is_ok());
+        flag.store(true, Ordering::Relaxed);
+        assert!(matches!(check_cancel(&flag), Err(Error::Cancelled)));
+        assert!(check_cancel(never_cancelled()).is_ok());
+    }
+
+    proptest! {
+        /// Any unicode, any length: never a panic, at most `limit` characters, a prefix kept.
+        #[test]
+        fn shorten_cuts_any_text_on_a_character_boundary(text in ".{0,200}", limit in 3usize..100) {
+            let cut = shorten(&text, limit);
+            prop_assert!(cut.chars().count() <= limit);
+            if text.chars().count() <= limit {
+                prop_assert_eq!(&cut, &text);
+            } else {
+                prop_assert!(cut.ends_with("..."));
+                prop_assert!(text.starts_with(cut.trim_end_matches("...")));
+            }
+        }
+    }
+
+    #[test]
+    fn shorten_cuts_a_long_euro_string() {
+        let cut = shorten(&"\u{20ac}".repeat(100), 80);
+        assert_eq!(cut.chars().count(), 80);
+        assert!(cut.ends_with("..."));
     }
 }

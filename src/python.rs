@@ -3,22 +3,24 @@
 //! friendly API (classes, defaults, docs) is the pure-Python package around it.
 
 use crate::calib::{self, Calibration, Gauge, Procedure, StageObserver};
-use crate::error::Error;
+use crate::error::{check_cancel, never_cancelled, shorten, Error};
 use crate::model::{self, Loss, Params, Sensor, SimulationSettings};
 use crate::optim::{
     self, Algorithm, Bas, BasSettings, Bsas, BsasSettings, Control, Objective, Observer, Progress,
-    SearchSpace,
+    SearchSpace, Termination,
 };
 use numpy::{
     PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3,
     PyUntypedArrayMethods,
 };
-use pyo3::exceptions::{PyRuntimeError, PyStopIteration, PyValueError};
+use pyo3::exceptions::{PyKeyboardInterrupt, PyStopIteration};
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList};
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyDict, PyList, PyTuple, PyType};
+use std::borrow::Cow;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::RecvTimeoutError;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// A Python exception carried through the core untouched.
 #[derive(Debug)]
@@ -32,37 +34,224 @@ impl std::fmt::Display for PyFailure {
 
 impl std::error::Error for PyFailure {}
 
-fn carry(err: PyErr) -> Error {
+pub(crate) fn carry(err: PyErr) -> Error {
     Error::Callback(Box::new(PyFailure(err)))
 }
 
-fn to_py(err: Error) -> PyErr {
-    match err {
-        Error::Callback(inner) => match inner.downcast::<PyFailure>() {
-            Ok(failure) => failure.0,
-            Err(other) => PyRuntimeError::new_err(other.to_string()),
-        },
-        other => PyValueError::new_err(other.to_string()),
+/// The exception classes of the package, made once per interpreter at import: several have
+/// two bases (`InvalidArgumentError` is a `BeetlecalError` and a `ValueError`), which only
+/// `type(name, bases, namespace)` can make.
+struct Exceptions {
+    base: Py<PyType>,
+    invalid: Py<PyType>,
+    not_converged: Py<PyType>,
+    worker: Py<PyType>,
+    memory: Py<PyType>,
+}
+
+static EXCEPTIONS: PyOnceLock<Exceptions> = PyOnceLock::new();
+
+/// (name, Python bases, doc) of each class of [`Exceptions`] after the base, in field order.
+const EXCEPTION_CLASSES: [(&str, &str, &str); 4] = [
+    (
+        "InvalidArgumentError",
+        "ValueError",
+        "An argument out of its domain; ``field`` names it (the message reads \
+         ``field: got X, expected Y``).",
+    ),
+    (
+        "NotConvergedError",
+        "RuntimeError",
+        "An iteration of the core (a search's set-up, a refinement) did not converge.",
+    ),
+    (
+        "WorkerError",
+        "RuntimeError",
+        "The worker threads of a native run could not be started, or one of them failed.",
+    ),
+    (
+        "OutOfMemoryError",
+        "MemoryError",
+        "A buffer of the size the arguments ask for could not be allocated.",
+    ),
+];
+
+fn make_class<'py>(
+    py: Python<'py>,
+    name: &str,
+    bases: Bound<'py, PyTuple>,
+    doc: &str,
+) -> PyResult<Py<PyType>> {
+    let namespace = PyDict::new(py);
+    namespace.set_item("__module__", "beetlecal")?;
+    namespace.set_item("__doc__", doc)?;
+    namespace.set_item("field", py.None())?;
+    let class = py.get_type::<PyType>().call1((name, bases, namespace))?;
+    Ok(class.cast_into::<PyType>()?.unbind())
+}
+
+fn exceptions(py: Python<'_>) -> PyResult<&Exceptions> {
+    EXCEPTIONS.get_or_try_init(py, || {
+        let builtins = py.import("builtins")?;
+        let base_bases = PyTuple::new(py, [builtins.getattr("Exception")?])?;
+        let base = make_class(
+            py,
+            "BeetlecalError",
+            base_bases,
+            "The base of every error beetlecal raises for a reason of its own.",
+        )?;
+        let mut made = Vec::new();
+        for (name, other, doc) in EXCEPTION_CLASSES {
+            let bases = PyTuple::new(
+                py,
+                [base.bind(py).clone().into_any(), builtins.getattr(other)?],
+            )?;
+            made.push(make_class(py, name, bases, doc)?);
+        }
+        let [invalid, not_converged, worker, memory]: [Py<PyType>; 4] =
+            made.try_into().unwrap_or_else(|_| unreachable!());
+        Ok(Exceptions {
+            base,
+            invalid,
+            not_converged,
+            worker,
+            memory,
+        })
+    })
+}
+
+/// An instance of `class` with `message`, its `field` set when given.
+fn raise(py: Python<'_>, class: &Py<PyType>, message: String, field: Option<&str>) -> PyErr {
+    let made = class.bind(py).call1((message,)).and_then(|e| {
+        if let Some(field) = field {
+            e.setattr("field", field)?;
+        }
+        Ok(e)
+    });
+    match made {
+        Ok(e) => PyErr::from_value(e),
+        Err(e) => e,
     }
 }
 
-/// How often a native run looks for Ctrl-C.
-const SIGNAL_POLL: Duration = Duration::from_millis(20);
+/// The one map from the core's errors to Python exceptions, used by every binding.
+pub(crate) fn to_py(err: Error) -> PyErr {
+    to_py_within(err, "")
+}
 
-fn rows(array: &PyReadonlyArray2<f64>, field: &str) -> PyResult<Vec<f64>> {
+/// [`to_py`] with `context` (say "data set 3: ") in front of the message.
+fn to_py_within(err: Error, context: &str) -> PyErr {
+    Python::attach(|py| {
+        let classes = match exceptions(py) {
+            Ok(classes) => classes,
+            Err(e) => return e,
+        };
+        let message = format!("{context}{err}");
+        match err {
+            Error::InvalidArgument { ref field, .. } => {
+                raise(py, &classes.invalid, message, Some(field))
+            }
+            Error::NotConverged(_) => raise(py, &classes.not_converged, message, None),
+            Error::ThreadPool(_) => raise(py, &classes.worker, message, None),
+            Error::OutOfMemory(_) => raise(py, &classes.memory, message, None),
+            Error::Cancelled => PyKeyboardInterrupt::new_err(message),
+            Error::Callback(inner) => match inner.downcast::<PyFailure>() {
+                Ok(failure) => failure.0,
+                Err(other) => raise(py, &classes.base, format!("{context}{other}"), None),
+            },
+        }
+    })
+}
+
+/// An `InvalidArgumentError` naming `field` whose whole message is `message` (for the bindings'
+/// own checks whose wording is not "got X, expected Y").
+fn invalid_argument(field: &str, message: String) -> PyErr {
+    Python::attach(|py| match exceptions(py) {
+        Ok(classes) => raise(py, &classes.invalid, message, Some(field)),
+        Err(e) => e,
+    })
+}
+
+/// How often the calling thread looks for Ctrl-C while native work runs.
+const SIGNAL_POLL: Duration = Duration::from_millis(5);
+
+/// Work smaller than this (rows, say) runs on the calling thread: a worker thread costs more
+/// than the work, which ends long before anyone could press Ctrl-C.
+const INLINE_WORK: usize = 100_000;
+
+/// Runs native `work` with the GIL released on a worker thread while the calling thread looks
+/// for Ctrl-C every [`SIGNAL_POLL`]: on a signal it sets the cancel flag handed to `work` (every
+/// long loop of the core polls it), waits for the worker to stop and raises the signal's
+/// exception (KeyboardInterrupt). A worker's panic becomes a `WorkerError`: no panic reaches
+/// Python. `size` is the work's size in rows: below [`INLINE_WORK`] it runs on the calling
+/// thread, the GIL released, uncancelled.
+pub(crate) fn interruptible<T: Send>(
+    py: Python<'_>,
+    size: usize,
+    work: impl FnOnce(&AtomicBool) -> crate::Result<T> + Send,
+) -> PyResult<T> {
+    if size < INLINE_WORK {
+        return py.detach(|| work(never_cancelled())).map_err(to_py);
+    }
+    let cancel = AtomicBool::new(false);
+    let (outcome, interrupt) = py.detach(|| {
+        std::thread::scope(|scope| {
+            let (done, finished) = std::sync::mpsc::channel::<()>();
+            let cancel = &cancel;
+            let worker = scope.spawn(move || {
+                let outcome = work(cancel);
+                let _ = done.send(());
+                outcome
+            });
+            // Wakes the moment the worker is done (or panicked: the channel closes).
+            let mut interrupt = None;
+            while let Err(RecvTimeoutError::Timeout) = finished.recv_timeout(SIGNAL_POLL) {
+                if interrupt.is_none() {
+                    if let Err(e) = Python::attach(|py| py.check_signals()) {
+                        cancel.store(true, Ordering::Relaxed);
+                        interrupt = Some(e);
+                    }
+                }
+            }
+            (worker.join(), interrupt)
+        })
+    });
+    if let Some(e) = interrupt {
+        return Err(e);
+    }
+    match outcome {
+        Ok(result) => result.map_err(to_py),
+        Err(_) => Err(to_py(Error::ThreadPool(
+            "a worker thread failed unexpectedly".into(),
+        ))),
+    }
+}
+
+/// The values of a numpy array in C order: borrowed when it is contiguous, copied otherwise.
+fn values<'a, D: numpy::ndarray::Dimension>(
+    array: &'a numpy::PyReadonlyArray<'_, f64, D>,
+) -> Cow<'a, [f64]> {
+    match array.as_slice() {
+        Ok(slice) => Cow::Borrowed(slice),
+        Err(_) => Cow::Owned(array.as_array().iter().copied().collect()),
+    }
+}
+
+/// The rows of an (n, 3) array, borrowed when contiguous.
+fn rows<'a>(array: &'a PyReadonlyArray2<'_, f64>, field: &str) -> PyResult<Cow<'a, [f64]>> {
     let shape = array.shape();
     if shape[1] != 3 {
-        return Err(PyValueError::new_err(format!(
-            "{field}: got an array of shape ({}, {}), expected shape (n, 3)",
-            shape[0], shape[1]
+        return Err(to_py(Error::invalid(
+            field,
+            format!("an array of shape ({}, {})", shape[0], shape[1]),
+            "shape (n, 3)",
         )));
     }
-    Ok(array.as_array().iter().copied().collect())
+    Ok(values(array))
 }
 
 fn params(theta: PyReadonlyArray1<f64>) -> PyResult<Sensor> {
-    let theta: Vec<f64> = theta.as_array().iter().copied().collect();
-    Params::from_slice(&theta)
+    Params::from_slice(&values(&theta))
         .and_then(Sensor::new)
         .map_err(to_py)
 }
@@ -80,9 +269,9 @@ fn forward<'py>(
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let sensor = params(theta)?;
     let a = rows(&specific_force, "A")?;
-    let out = py
-        .detach(|| model::forward_rows(&sensor, &a))
-        .map_err(to_py)?;
+    let out = interruptible(py, a.len() / 3, |cancel| {
+        model::forward_rows_cancellable(&sensor, &a, cancel)
+    })?;
     to_rows(py, out)
 }
 
@@ -94,9 +283,9 @@ fn inverse<'py>(
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let sensor = params(theta)?;
     let n = rows(&raw, "N")?;
-    let out = py
-        .detach(|| model::inverse_rows(&sensor, &n))
-        .map_err(to_py)?;
+    let out = interruptible(py, n.len() / 3, |cancel| {
+        model::inverse_rows_cancellable(&sensor, &n, cancel)
+    })?;
     to_rows(py, out)
 }
 
@@ -175,9 +364,10 @@ fn simulate_static<'py>(
         samples,
         seed,
     };
-    let raw = py
-        .detach(|| model::simulate_static(&sensor, &dirs, &settings))
-        .map_err(to_py)?;
+    let work = (dirs.len() / 3).saturating_mul(samples);
+    let raw = interruptible(py, work, |cancel| {
+        model::simulate_static_cancellable(&sensor, &dirs, &settings, cancel)
+    })?;
     to_rows(py, raw)
 }
 
@@ -211,12 +401,18 @@ impl Optimizer {
 
 fn optimizer(method: &str, settings: &Bound<'_, PyDict>) -> PyResult<Optimizer> {
     fn get<'py, T: FromPyObjectOwned<'py>>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<T> {
-        let value = d
-            .get_item(key)?
-            .ok_or_else(|| PyValueError::new_err(format!("settings: missing {key}")))?;
+        let value = d.get_item(key)?.ok_or_else(|| {
+            to_py(Error::invalid(
+                "settings",
+                format!("no {key}"),
+                "every setting of the optimizer",
+            ))
+        })?;
         value.extract::<T>().map_err(|_| {
-            PyValueError::new_err(format!(
-                "{key}: got {value}, expected a number of the right kind"
+            to_py(Error::invalid(
+                key,
+                short_repr(&value),
+                "a number of the right kind",
             ))
         })
     }
@@ -240,8 +436,10 @@ fn optimizer(method: &str, settings: &Bound<'_, PyDict>) -> PyResult<Optimizer> 
         })
         .map(Optimizer::Bsas)
         .map_err(to_py),
-        other => Err(PyValueError::new_err(format!(
-            "method: got {other:?}, expected \"bas\" or \"bsas\""
+        other => Err(to_py(Error::invalid(
+            "method",
+            format!("{other:?}"),
+            "\"bas\" or \"bsas\"",
         ))),
     }
 }
@@ -252,72 +450,87 @@ fn check_optimizer(method: &str, settings: &Bound<'_, PyDict>) -> PyResult<()> {
     optimizer(method, settings).map(|_| ())
 }
 
-/// A Python callable as an objective: one call per point, or one call per batch.
-struct PyObjective<'py> {
-    fun: Bound<'py, PyAny>,
+/// A Python callable as an objective: one call per point, or one call per batch. Called from
+/// the worker thread of [`interruptible`], attached to the interpreter for each call.
+struct PyObjective {
+    fun: Py<PyAny>,
     vectorized: bool,
 }
 
-impl PyObjective<'_> {
+impl PyObjective {
     fn value(v: &Bound<'_, PyAny>) -> PyResult<f64> {
         v.extract::<f64>().map_err(|_| {
-            PyValueError::new_err(format!(
-                "fun: returned {}, expected a real number",
-                short_repr(v)
-            ))
+            invalid_argument(
+                "fun",
+                format!("fun: returned {}, expected a real number", short_repr(v)),
+            )
         })
+    }
+
+    fn batch(
+        fun: &Bound<'_, PyAny>,
+        points: &[f64],
+        dim: usize,
+        values: &mut [f64],
+    ) -> PyResult<()> {
+        let py = fun.py();
+        let batch = PyArray1::from_slice(py, points).reshape([values.len(), dim])?;
+        let out = fun.call1((batch,))?;
+        let got = numpy::PyArrayLike1::<f64, numpy::AllowTypeChange>::extract(out.as_borrowed())
+            .map(|a| a.as_array().to_vec())
+            .map_err(|_| {
+                invalid_argument(
+                    "fun",
+                    format!(
+                        "fun: with vectorized=True it returned {}, expected an array of {} values",
+                        short_repr(&out),
+                        values.len()
+                    ),
+                )
+            })?;
+        if got.len() != values.len() {
+            let n = values.len();
+            return Err(invalid_argument(
+                "fun",
+                format!(
+                    "fun: with vectorized=True it returned {} values for {n} points, expected shape ({n},)",
+                    got.len()
+                ),
+            ));
+        }
+        values.copy_from_slice(&got);
+        Ok(())
     }
 }
 
-fn short_repr(v: &Bound<'_, PyAny>) -> String {
+/// `repr(v)`, at most 80 characters (cut on a character boundary: a repr is any unicode).
+pub(crate) fn short_repr(v: &Bound<'_, PyAny>) -> String {
     let text = v
         .repr()
         .map(|r| r.to_string())
         .unwrap_or_else(|_| "an unprintable object".into());
-    if text.len() > 80 {
-        format!("{}...", &text[..77])
-    } else {
-        text
-    }
+    shorten(&text, 80)
 }
 
-impl Objective for PyObjective<'_> {
+impl Objective for PyObjective {
     fn evaluate(
         &mut self,
         points: &[f64],
         dim: usize,
         values: &mut [f64],
     ) -> crate::error::Result<()> {
-        let py = self.fun.py();
-        if self.vectorized {
-            let batch = PyArray1::from_slice(py, points)
-                .reshape([values.len(), dim])
-                .map_err(carry)?;
-            let out = self.fun.call1((batch,)).map_err(carry)?;
-            let out: Vec<f64> =
-                numpy::PyArrayLike1::<f64, numpy::AllowTypeChange>::extract(out.as_borrowed())
-                    .map(|a| a.as_array().to_vec())
-                    .map_err(|_| {
-                        carry(PyValueError::new_err(format!(
-                    "fun: with vectorized=True it returned {}, expected an array of {} values",
-                    short_repr(&out),
-                    values.len()
-                )))
-                    })?;
-            if out.len() != values.len() {
-                return Err(carry(PyValueError::new_err(format!(
-                    "fun: with vectorized=True it returned {} values for {} points, expected shape ({},)",
-                    out.len(), values.len(), values.len()
-                ))));
+        Python::attach(|py| {
+            let fun = self.fun.bind(py);
+            if self.vectorized {
+                return Self::batch(fun, points, dim, values);
             }
-            values.copy_from_slice(&out);
-        } else {
             for (p, v) in points.chunks_exact(dim).zip(values.iter_mut()) {
                 let x = PyArray1::from_slice(py, p);
-                *v = Self::value(&self.fun.call1((x,)).map_err(carry)?).map_err(carry)?;
+                *v = Self::value(&fun.call1((x,))?)?;
             }
-        }
-        Ok(())
+            Ok(())
+        })
+        .map_err(carry)
     }
 }
 
@@ -339,63 +552,58 @@ fn progress_dict<'py>(
     Ok(d)
 }
 
-/// Calls the Python callback after each iteration (StopIteration ends the run) and looks for
-/// Ctrl-C; with the GIL held.
-struct PyObserver<'py> {
-    py: Python<'py>,
-    callback: Option<Bound<'py, PyAny>>,
+/// After each iteration: stops on the cancel flag ([`interruptible`]'s Ctrl-C), then calls the
+/// Python callback, if any, with the progress; `StopIteration` stops the run, any other
+/// exception ends it and is re-raised unchanged. Runs on the worker thread.
+struct PyObserver<'a> {
+    callback: Option<Py<PyAny>>,
+    cancel: &'a AtomicBool,
 }
 
-/// Looks for Ctrl-C, then calls `callback` (if any) with the progress: `StopIteration` stops
-/// the run, any other exception ends it and is re-raised unchanged.
-fn notify(
-    py: Python<'_>,
-    callback: Option<&Bound<'_, PyAny>>,
-    stage: Option<&str>,
-    progress: &Progress,
-) -> crate::error::Result<Control> {
-    py.check_signals().map_err(carry)?;
-    let Some(callback) = callback else {
-        return Ok(Control::Continue);
-    };
-    let arg = progress_dict(py, stage, progress).map_err(carry)?;
-    match callback.call1((arg,)) {
-        Ok(_) => Ok(Control::Continue),
-        Err(e) if e.is_instance_of::<PyStopIteration>(py) => Ok(Control::Stop),
-        Err(e) => Err(carry(e)),
+impl PyObserver<'_> {
+    fn notify(&self, stage: Option<&str>, progress: &Progress) -> crate::error::Result<Control> {
+        check_cancel(self.cancel)?;
+        let Some(callback) = &self.callback else {
+            return Ok(Control::Continue);
+        };
+        Python::attach(|py| {
+            let arg = progress_dict(py, stage, progress).map_err(carry)?;
+            match callback.bind(py).call1((arg,)) {
+                Ok(_) => Ok(Control::Continue),
+                Err(e) if e.is_instance_of::<PyStopIteration>(py) => Ok(Control::Stop),
+                Err(e) => Err(carry(e)),
+            }
+        })
     }
 }
 
 impl Observer for PyObserver<'_> {
     fn observe(&mut self, progress: &Progress) -> crate::error::Result<Control> {
-        notify(self.py, self.callback.as_ref(), None, progress)
+        self.notify(None, progress)
     }
 }
 
-/// A calibration's callback, for a run with the GIL released: re-attached for each call only.
-struct DetachedCallback {
-    callback: Py<PyAny>,
-}
-
-impl StageObserver for DetachedCallback {
+impl StageObserver for PyObserver<'_> {
     fn observe(&mut self, stage: &str, progress: &Progress) -> crate::error::Result<Control> {
-        Python::attach(|py| notify(py, Some(self.callback.bind(py)), Some(stage), progress))
+        self.notify(Some(stage), progress)
     }
 }
 
-/// Without the GIL: every [`SIGNAL_POLL`] re-attaches to look for Ctrl-C.
-struct DetachedObserver {
-    last: Instant,
-}
-
-impl StageObserver for DetachedObserver {
-    fn observe(&mut self, _: &str, _: &Progress) -> crate::error::Result<Control> {
-        if self.last.elapsed() >= SIGNAL_POLL {
-            self.last = Instant::now();
-            Python::attach(|py| py.check_signals()).map_err(carry)?;
-        }
-        Ok(Control::Continue)
+/// The search space of [`minimize`]'s arguments.
+fn search_space(
+    x0: &[f64],
+    lower: Option<Vec<f64>>,
+    upper: Option<Vec<f64>>,
+    scale: Option<Vec<f64>>,
+) -> crate::Result<SearchSpace> {
+    let mut space = SearchSpace::new(x0)?;
+    if let Some(scale) = scale {
+        space = space.with_scale(&scale)?;
     }
+    if let (Some(lo), Some(hi)) = (lower, upper) {
+        space = space.with_bounds(&lo, &hi)?;
+    }
+    Ok(space)
 }
 
 #[pyfunction]
@@ -405,41 +613,38 @@ fn minimize<'py>(
     py: Python<'py>,
     method: &str,
     settings: &Bound<'py, PyDict>,
-    fun: Bound<'py, PyAny>,
+    fun: Py<PyAny>,
     x0: Vec<f64>,
     lower: Option<Vec<f64>>,
     upper: Option<Vec<f64>>,
     scale: Option<Vec<f64>>,
     vectorized: bool,
-    callback: Option<Bound<'py, PyAny>>,
+    callback: Option<Py<PyAny>>,
     target: Option<f64>,
     seed: u64,
 ) -> PyResult<Bound<'py, PyDict>> {
     let algorithm = optimizer(method, settings)?;
-    let mut space = SearchSpace::new(&x0).map_err(to_py)?;
-    if let Some(scale) = scale {
-        space = space.with_scale(&scale).map_err(to_py)?;
-    }
-    if let (Some(lo), Some(hi)) = (lower, upper) {
-        space = space.with_bounds(&lo, &hi).map_err(to_py)?;
-    }
-    let mut objective = PyObjective { fun, vectorized };
-    let mut observer = PyObserver { py, callback };
-    let found = optim::minimize(
-        algorithm.as_algorithm(),
-        &space,
-        &mut objective,
-        &mut observer,
-        target,
-        seed,
-    )
-    .map_err(to_py)?;
+    let space = search_space(&x0, lower, upper, scale).map_err(to_py)?;
+    let algorithm = algorithm.as_algorithm();
+    // Python runs on the worker thread (each call attached): always a worker, never inline.
+    let found = interruptible(py, usize::MAX, |cancel| {
+        let mut objective = PyObjective { fun, vectorized };
+        let mut observer = PyObserver { callback, cancel };
+        optim::minimize(
+            algorithm,
+            &space,
+            &mut objective,
+            &mut observer,
+            target,
+            seed,
+        )
+    })?;
     let d = PyDict::new(py);
     d.set_item("x", PyArray1::from_vec(py, found.x))?;
     d.set_item("fun", found.fun)?;
     d.set_item("nit", found.nit)?;
     d.set_item("nfev", found.nfev)?;
-    d.set_item("success", true)?;
+    d.set_item("success", found.termination.success())?;
     d.set_item("status", found.termination.status())?;
     d.set_item("message", found.termination.message())?;
     d.set_item("history", PyArray1::from_vec(py, found.history))?;
@@ -535,6 +740,8 @@ fn calibration_dict<'py>(py: Python<'py>, c: Calibration) -> PyResult<Bound<'py,
     Ok(d)
 }
 
+/// One calibration on a worker thread, the GIL released ([`interruptible`]); a callback is
+/// called attached, from that thread.
 #[pyfunction]
 #[pyo3(signature = (raw, args, settings, seed, callback))]
 fn calibrate<'py>(
@@ -543,32 +750,22 @@ fn calibrate<'py>(
     args: CalibrateArgs,
     settings: &Bound<'py, PyDict>,
     seed: u64,
-    callback: Option<Bound<'py, PyAny>>,
+    callback: Option<Py<PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let raw = rows(&raw, "raw")?;
     let prepared = Prepared::new(&args, settings)?;
     let settings = prepared.settings(seed);
-    let result = match callback {
-        Some(callback) => {
-            let mut observer = DetachedCallback {
-                callback: callback.unbind(),
-            };
-            py.detach(|| calib::calibrate(&raw, &settings, &mut observer))
-        }
-        None => py.detach(|| {
-            let mut observer = DetachedObserver {
-                last: Instant::now(),
-            };
-            calib::calibrate(&raw, &settings, &mut observer)
-        }),
-    };
-    calibration_dict(py, result.map_err(to_py)?)
+    // Even 24 rows can take long (a huge max_iter): always on a worker that can be cancelled.
+    let calibration = interruptible(py, usize::MAX, |cancel| {
+        let mut observer = PyObserver { callback, cancel };
+        calib::calibrate_cancellable(&raw, &settings, &mut observer, cancel)
+    })?;
+    calibration_dict(py, calibration)
 }
 
-/// Calibrates each (n, 3) data set of a (b, n, 3) batch in parallel, the GIL released; the
-/// calling thread keeps looking for Ctrl-C and cancels the workers when it comes. A data set
-/// that cannot be calibrated raises ValueError naming it, or with `keep_going` takes its
-/// ValueError's place in the list, the others kept.
+/// Calibrates each (n, 3) data set of a (b, n, 3) batch in parallel ([`interruptible`]). A data
+/// set that cannot be calibrated raises its error naming it, or with `keep_going` takes its
+/// exception's place in the list, the others kept.
 #[pyfunction]
 #[pyo3(signature = (raw_batch, args, settings, seeds, workers, keep_going))]
 #[allow(clippy::too_many_arguments)]
@@ -583,56 +780,25 @@ fn calibrate_many<'py>(
 ) -> PyResult<Bound<'py, PyList>> {
     let shape = raw_batch.shape().to_vec();
     if shape[2] != 3 {
-        return Err(PyValueError::new_err(format!(
-            "raw_batch: got shape {shape:?}, expected (b, n, 3)"
+        return Err(to_py(Error::invalid(
+            "raw_batch",
+            format!("shape {shape:?}"),
+            "(b, n, 3)",
         )));
     }
-    let flat: Vec<f64> = raw_batch.as_array().iter().copied().collect();
+    let flat = values(&raw_batch);
     let prepared = Prepared::new(&args, settings)?;
     let settings = prepared.settings(0);
-    let cancel = AtomicBool::new(false);
-    let (results, interrupt) = py.detach(|| {
-        std::thread::scope(|scope| {
-            let (done, finished) = std::sync::mpsc::channel::<()>();
-            let (flat, rows, settings, seeds, cancel) =
-                (&flat, shape[1], &settings, &seeds, &cancel);
-            let work = scope.spawn(move || {
-                let results = calib::calibrate_many(flat, rows, settings, seeds, workers, cancel);
-                let _ = done.send(());
-                results
-            });
-            // This thread looks for Ctrl-C while the workers run, and cancels them; it wakes
-            // the moment they are done (or fail: the channel closes).
-            let mut interrupt = None;
-            while let Err(RecvTimeoutError::Timeout) =
-                finished.recv_timeout(Duration::from_millis(5))
-            {
-                if interrupt.is_none() {
-                    if let Err(e) = Python::attach(|py| py.check_signals()) {
-                        cancel.store(true, Ordering::Relaxed);
-                        interrupt = Some(e);
-                    }
-                }
-            }
-            (work.join(), interrupt)
-        })
-    });
-    if let Some(e) = interrupt {
-        return Err(e);
-    }
-    let results = results
-        .map_err(|_| PyRuntimeError::new_err("a calibration worker failed unexpectedly"))?
-        .map_err(|e| match e {
-            Error::InvalidArgument { .. } => to_py(e),
-            other => PyRuntimeError::new_err(other.to_string()),
-        })?;
+    let results = interruptible(py, usize::MAX, |cancel| {
+        calib::calibrate_many(&flat, shape[1], &settings, &seeds, workers, cancel)
+    })?;
     let list = PyList::empty(py);
     for (i, r) in results.into_iter().enumerate() {
         match r {
             Ok(c) => list.append(calibration_dict(py, c)?)?,
-            Err(e @ Error::Callback(_)) => return Err(to_py(e)),
+            Err(e @ (Error::Callback(_) | Error::Cancelled)) => return Err(to_py(e)),
             Err(other) => {
-                let error = PyValueError::new_err(format!("data set {i}: {other}"));
+                let error = to_py_within(other, &format!("data set {i}: "));
                 if !keep_going {
                     return Err(error);
                 }
@@ -641,6 +807,61 @@ fn calibrate_many<'py>(
         }
     }
     Ok(list)
+}
+
+/// Table 2's settings of BAS (`bsas`: false) or BSAS as the keywords of the Python classes.
+fn settings_dict<'py>(py: Python<'py>, bsas: bool) -> PyResult<Bound<'py, PyDict>> {
+    let BsasSettings {
+        beetles,
+        p_pos,
+        p_st,
+        n_st,
+        base,
+    } = BsasSettings::default();
+    let d = PyDict::new(py);
+    if bsas {
+        d.set_item("beetles", beetles)?;
+        d.set_item("p_pos", p_pos)?;
+        d.set_item("p_st", p_st)?;
+        d.set_item("n_st", n_st)?;
+    }
+    d.set_item("step", base.step)?;
+    d.set_item("step_decay", base.step_decay)?;
+    d.set_item("antenna", base.antenna)?;
+    d.set_item("antenna_decay", base.antenna_decay)?;
+    d.set_item("min_step", base.min_step)?;
+    d.set_item("min_antenna", base.min_antenna)?;
+    d.set_item("max_iter", base.max_iter)?;
+    Ok(d)
+}
+
+/// The constants of the core, so that Python retypes none of them: the parameters (Table 1),
+/// the optimizers' defaults (Table 2), the limits of the arguments, the status codes.
+fn add_constants(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
+    m.add("SYMMETRIC_PAIRS", calib::SYMMETRIC_PAIRS.to_vec())?;
+    m.add("PARAMETER_NAMES", PyTuple::new(py, model::NAMES)?)?;
+    m.add("PAPER_TABLE_1", model::PAPER_TABLE_1.to_vec())?;
+    m.add("BAS_DEFAULTS", settings_dict(py, false)?)?;
+    m.add("BSAS_DEFAULTS", settings_dict(py, true)?)?;
+    m.add("MAX_BEETLES", optim::MAX_BEETLES)?;
+    m.add("MAX_SWARM_VALUES", optim::MAX_SWARM_VALUES)?;
+    m.add("MAX_SAMPLES", model::MAX_SAMPLES)?;
+    m.add("MAX_GRAVITY", model::MAX_GRAVITY)?;
+    m.add("STANDARD_GRAVITY", model::STANDARD_GRAVITY)?;
+    m.add("MAX_ROUNDS", calib::MAX_ROUNDS)?;
+    let statuses: Vec<(&str, i32, bool, &str)> = Termination::ALL
+        .iter()
+        .map(|t| (t.name(), t.status(), t.success(), t.message()))
+        .collect();
+    m.add("STATUSES", statuses)?;
+    let classes = exceptions(py)?;
+    m.add("BeetlecalError", classes.base.bind(py))?;
+    m.add("InvalidArgumentError", classes.invalid.bind(py))?;
+    m.add("NotConvergedError", classes.not_converged.bind(py))?;
+    m.add("WorkerError", classes.worker.bind(py))?;
+    m.add("OutOfMemoryError", classes.memory.bind(py))?;
+    Ok(())
 }
 
 /// The native module `beetlecal._core`.
@@ -658,6 +879,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(calibrate, m)?)?;
     m.add_function(wrap_pyfunction!(calibrate_many, m)?)?;
     m.add_function(wrap_pyfunction!(gauge_basis, m)?)?;
-    m.add("SYMMETRIC_PAIRS", calib::SYMMETRIC_PAIRS.to_vec())?;
+    add_constants(m)?;
     Ok(())
 }

@@ -85,8 +85,10 @@ def test_l2_agrees_with_scipy(name: str, design: str, noise: float, gauge: str) 
             z = sigmas(fit.invariants, expected["invariants"], std)
             worst = max(worst, z.max())
             assert z.max() <= 0.05, (z.round(4), preset is None)
-            # same optimum: the L2 cost is not above scipy's (to round-off)
-            assert fit.cost <= expected["cost_l2"] * (1 + 1e-8)
+            # same optimum, the same cost as scipy reports it (least_squares' .cost, 1/2 sum e^2):
+            # not above scipy's (to round-off)
+            assert fit.cost <= expected["cost"] * (1 + 1e-8)
+            assert fit.cost == pytest.approx(expected["cost"], rel=1e-6)
             assert fit.cost == pytest.approx(bc.cost(fit.params, raw, G, loss="l2"), rel=1e-12)
     print(f"{name} {design} {gauge}: worst disagreement with scipy {worst:.2e} CRLB std")
 
@@ -410,7 +412,7 @@ def test_free_gauge_is_the_observable_optimum_at_the_searched_rotation(name: str
     std = crlb_std(theta, D24)
     z = sigmas(fit.invariants, again["invariants"], std)
     print(f"{name}: free-gauge L2 cost {fit.cost:.6e}, preset gauge from it {again['cost_l2']:.6e}, max {z.max():.1e} std")
-    assert fit.cost <= again["cost_l2"] * (1 + 1e-9)
+    assert fit.cost <= again["cost"] * (1 + 1e-9)
     assert z.max() <= 0.05
     assert np.isnan(fit.std[6:12]).all() and np.isfinite(fit.std_symmetric).all()
 

@@ -476,13 +476,14 @@ def test_max_iter_zero_returns_x0(cls):
     assert r.nit == 0 and r.nfev == f.calls == 1
     assert r.fun == rastrigin(x0)
     assert list(r.history) == [rastrigin(x0)]
-    assert r.status == 1 and r.success
+    # scipy's convention: a run that only used up its budget is not a success.
+    assert r.status == 1 and not r.success
 
 
 @pytest.mark.parametrize("cls", [bc.Bas, bc.Bsas])
 def test_max_iter_reached(cls):
     r = cls(seed=0, max_iter=25).minimize(sphere, np.array([1.0, 2.0]))
-    assert r.status == 1 and r.nit == 25 and r.success
+    assert r.status == 1 and r.nit == 25 and r.success is False
     assert "maximum number of iterations" in r.message
 
 

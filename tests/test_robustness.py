@@ -979,17 +979,22 @@ def test_random_optimizer_settings_are_answered(swarm: bool, values: dict, integ
     assert result.nfev == 1 + 3 * m * result.nit
     assert np.all(np.diff(result.history) <= 0)
     assert result.fun == result.history[-1] == float(np.sum(result.x**2))
-    assert result.success and result.status in (1, 2, 3)
+    # scipy's convention: only the iteration budget (status 1) is not a success.
+    assert result.status in (1, 2, 3) and result.success == (result.status != 1)
     if bounds is not None:
         assert np.all((bounds[0] <= result.x) & (result.x <= bounds[1]))
 
 
 @quick(60)
 @given(behaviour=st.sampled_from(["nan", "inf", "raise", "str", "none", "array", "nan-vector", "short-vector"]),
-       every=st.integers(2, 9), vectorized=st.booleans(), seed=st.integers(0, 2**63))
-def test_misbehaving_objectives_are_answered(behaviour: str, every: int, vectorized: bool, seed: int) -> None:
+       every=st.integers(2, 9), vectorized=st.booleans(), seed=st.integers(0, 2**63),
+       text=st.one_of(st.text(), st.text(min_size=70, max_size=300), st.just("\u20ac" * 100),
+                      st.text(alphabet=st.characters(min_codepoint=0x80), min_size=20, max_size=200)))
+def test_misbehaving_objectives_are_answered(behaviour: str, every: int, vectorized: bool, seed: int,
+                                            text: str) -> None:
     """After x0, NaN and inf count as worse than any finite value; a raise reaches the caller
-    unchanged; a wrong type or shape is a ValueError naming fun."""
+    unchanged; a wrong type or shape is a ValueError naming fun, whatever the repr of what came
+    back (any unicode, long: the message cuts it on a character boundary, never panics)."""
     calls = 0
     marker = Raised("misbehaving")
 
@@ -1000,7 +1005,7 @@ def test_misbehaving_objectives_are_answered(behaviour: str, every: int, vectori
         if calls == 1 or calls % every:
             return good
         nan_some = np.where(np.arange(np.size(good)) % 2 == 0, NAN, good) if vectorized else NAN
-        bad: dict[str, Any] = {"nan": good * NAN, "inf": good * INF, "str": "x", "none": None, "array": np.zeros((2, 2)),
+        bad: dict[str, Any] = {"nan": good * NAN, "inf": good * INF, "str": text, "none": None, "array": np.zeros((2, 2)),
                                "nan-vector": nan_some, "short-vector": np.atleast_1d(good)[:-1]}
         if behaviour == "raise":
             raise marker
@@ -1015,6 +1020,7 @@ def test_misbehaving_objectives_are_answered(behaviour: str, every: int, vectori
     assert behaviour != "raise"
     if isinstance(result, Exception):
         assert behaviour not in ("nan", "inf", "nan-vector")
+        assert isinstance(result, bc.InvalidArgumentError) and result.field == "fun", repr(result)
         assert str(result).startswith("fun:"), result
     else:
         assert np.isfinite(result.fun) and result.fun <= 2.0

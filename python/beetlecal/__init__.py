@@ -9,9 +9,12 @@ from .logs import LogData, StaticIntervals, detect_static, load_log
 from .model import (
     STANDARD_GRAVITY, Observability, cost, jacobian, observability, positions, residuals, simulate_static,
 )
-from .optimize import Bas, Bsas, OptimizeResult
+from .optimize import Bas, Bsas, OptimizeResult, Status
 from .paper.navigation import NavigationResult, static_navigation
 from .params import INVARIANT_NAMES, PAPER_BSAS_SETTINGS, PAPER_TRUE_PARAMS, AccelParams
+
+# The errors of the core, one class per kind (made in _core, so every binding raises the same).
+from ._core import BeetlecalError, InvalidArgumentError, NotConvergedError, OutOfMemoryError, WorkerError
 
 try:
     __version__ = _version("beetlecal")
@@ -26,4 +29,5 @@ __all__ = [
     "calibrate_accelerometer", "calibrate_many", "AccelCalibration",
     "detect_static", "StaticIntervals", "load_log", "LogData", "calibrate_from_log",
     "static_navigation", "NavigationResult",
+    "Status", "BeetlecalError", "InvalidArgumentError", "NotConvergedError", "OutOfMemoryError", "WorkerError",
 ]

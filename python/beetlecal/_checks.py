@@ -11,6 +11,8 @@ from typing import Any, Optional
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _core
+
 
 def _num(x: Any) -> str:
     """A number for an error message: as Python writes it, except that a float far from 1
@@ -62,9 +64,12 @@ def _seed(seed: Optional[int]) -> int:
 
 
 def _g(g: float) -> float:
-    g = _real(g, "g", "a finite local gravity > 0 (m/s^2)")
-    if not (np.isfinite(g) and g > 0):
-        raise ValueError(f"g: got {_num(g)}, expected a finite local gravity > 0 (m/s^2)")
+    """g as a float in the core's one range (0, ``_core.MAX_GRAVITY``], worded as the core words it."""
+    largest = f"{_core.MAX_GRAVITY:.0e}".replace("e+0", "e").replace("e+", "e")
+    expected = f"a local gravity in (0, {largest}] (m/s^2, or the unit of the data)"
+    g = _real(g, "g", expected)
+    if not (np.isfinite(g) and 0 < g <= _core.MAX_GRAVITY):
+        raise ValueError(f"g: got {_num(g)}, expected {expected}")
     return g
 
 

@@ -1,7 +1,13 @@
 """The native core of beetlecal (Rust, via PyO3). Private: use the functions and classes of
-``beetlecal`` itself, which validate, document and wrap these."""
+``beetlecal`` itself, which validate, document and wrap these.
 
-from typing import Any, Callable, Optional, Union
+Every error of the core is raised as one class, whichever function raised it: bad input as
+``InvalidArgumentError`` (a ``BeetlecalError`` and a ``ValueError``, with ``.field``), a failed
+iteration as ``NotConvergedError``, failed worker threads as ``WorkerError``, a buffer too large
+as ``OutOfMemoryError`` (a ``MemoryError``), Ctrl-C as ``KeyboardInterrupt``; an exception of a
+user's objective or callback comes back unchanged."""
+
+from typing import Callable, Literal, Optional, TypedDict, Union
 
 import numpy as np
 from numpy.typing import NDArray
@@ -9,19 +15,89 @@ from numpy.typing import NDArray
 __all__ = [
     "forward", "inverse", "residuals", "cost", "jacobian", "positions", "simulate_static",
     "check_optimizer", "gauge_basis", "SYMMETRIC_PAIRS", "minimize", "calibrate", "calibrate_many",
+    "PARAMETER_NAMES", "PAPER_TABLE_1", "BAS_DEFAULTS", "BSAS_DEFAULTS", "MAX_BEETLES", "MAX_SWARM_VALUES",
+    "MAX_SAMPLES", "MAX_GRAVITY", "STANDARD_GRAVITY", "MAX_ROUNDS", "STATUSES",
+    "BeetlecalError", "InvalidArgumentError", "NotConvergedError", "WorkerError", "OutOfMemoryError",
 ]
+
+# --- errors ---
+
+class BeetlecalError(Exception):
+    """The base of every error beetlecal raises for a reason of its own."""
+    field: Optional[str]
+
+class InvalidArgumentError(BeetlecalError, ValueError):
+    """An argument out of its domain; ``field`` names it (``field: got X, expected Y``)."""
+
+class NotConvergedError(BeetlecalError, RuntimeError):
+    """An iteration of the core (a search's set-up, a refinement) did not converge."""
+
+class WorkerError(BeetlecalError, RuntimeError):
+    """The worker threads of a native run could not be started, or one of them failed."""
+
+class OutOfMemoryError(BeetlecalError, MemoryError):
+    """A buffer of the size the arguments ask for could not be allocated."""
+
+# --- constants: one source of truth, the core ---
+
+PARAMETER_NAMES: tuple[str, ...]
+"""The 15 parameter names in Table 1 order."""
+PAPER_TABLE_1: list[float]
+"""The true parameters of the paper's simulations (Table 1), in that order."""
+
+class _BasSettings(TypedDict):
+    """The settings of BAS (the keywords of ``beetlecal.Bas``), as the core checks them."""
+    step: float
+    step_decay: float
+    antenna: float
+    antenna_decay: float
+    min_step: float
+    min_antenna: float
+    max_iter: int
+
+class _BsasSettings(_BasSettings):
+    """The settings of BSAS (the keywords of ``beetlecal.Bsas``)."""
+    beetles: int
+    p_pos: float
+    p_st: float
+    n_st: int
+
+BAS_DEFAULTS: _BasSettings
+"""Table 2's settings shared by BAS and BSAS (s_0 = d_0 from Sec. 4.1)."""
+BSAS_DEFAULTS: _BsasSettings
+"""Table 2's BSAS settings."""
+MAX_BEETLES: int
+"""The largest swarm accepted."""
+MAX_SWARM_VALUES: int
+"""The most beetles * len(x0) accepted (the antennae are held in memory at once)."""
+MAX_SAMPLES: int
+"""The most samples per position simulate_static averages."""
+MAX_GRAVITY: float
+"""The largest g accepted: g is in (0, MAX_GRAVITY]."""
+STANDARD_GRAVITY: float
+"""Standard gravity (m/s^2), the default g."""
+MAX_ROUNDS: int
+"""Most rounds of the staged procedure when no count is given."""
+STATUSES: list[tuple[str, int, bool, str]]
+"""(name, status code, success, message) of every way a minimisation ends."""
+SYMMETRIC_PAIRS: list[tuple[int, int]]
+"""Indices (Table 1 order) of the misalignment pairs whose sums are observable."""
+
+# --- model ---
 
 def forward(theta: NDArray[np.float64], specific_force: NDArray[np.float64]) -> NDArray[np.float64]:
     """Raw output N (n, 3) of the model (Eq. 10) for specific force A (n, 3); theta in Table 1 order."""
 
 def inverse(theta: NDArray[np.float64], raw: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Specific force A (n, 3) with forward(A) = N, solved exactly; ValueError if it does not converge."""
+    """Specific force A (n, 3) with forward(A) = N, solved exactly; InvalidArgumentError naming a row
+    that no specific force produces."""
 
 def residuals(theta: NDArray[np.float64], raw: NDArray[np.float64], g: float) -> NDArray[np.float64]:
     """e_i = |A_i| - g (Eq. 12), shape (n,)."""
 
 def cost(theta: NDArray[np.float64], raw: NDArray[np.float64], g: float, loss: str) -> float:
-    """Sum of |e_i| (loss "l1", Eq. 13) or of e_i^2 ("l2"); +inf where the model cannot be inverted."""
+    """Sum of |e_i| (loss "l1", Eq. 13) or 1/2 sum e_i^2 ("l2", as scipy's least_squares reports
+    ``cost``); +inf where the model cannot be inverted."""
 
 def jacobian(
     theta: NDArray[np.float64], raw: NDArray[np.float64], g: float
@@ -41,47 +117,98 @@ def simulate_static(
 ) -> NDArray[np.float64]:
     """Raw means (n, 3) at static directions, noise per axis in units of g."""
 
-SYMMETRIC_PAIRS: list[tuple[int, int]]
-"""Indices (Table 1 order) of the misalignment pairs whose sums are observable."""
-
 def gauge_basis(gauge: str, fix: list[str]) -> NDArray[np.float64]:
     """B (15, p): theta = theta0 + B z for a gauge ("preset", "triangular", "free") with the
     parameters named in ``fix`` held."""
 
-def check_optimizer(method: str, settings: dict[str, Any]) -> None:
-    """Validates BAS ("bas") or BSAS ("bsas") settings; ValueError naming the bad field."""
+# --- optimizers ---
+
+class _Progress(TypedDict, total=False):
+    """What a callback is given after each iteration (``stage`` only in a calibration)."""
+    x: NDArray[np.float64]
+    fun: float
+    nit: int
+    nfev: int
+    step: float
+    antenna: float
+    stage: str
+
+class _MinimizeResult(TypedDict):
+    """The answer of ``minimize``: scipy's names; ``success`` False when max_iter ended the run."""
+    x: NDArray[np.float64]
+    fun: float
+    nit: int
+    nfev: int
+    success: bool
+    status: int
+    message: str
+    history: NDArray[np.float64]
+
+def check_optimizer(method: Literal["bas", "bsas"], settings: Union[_BasSettings, _BsasSettings]) -> None:
+    """Validates BAS ("bas") or BSAS ("bsas") settings; InvalidArgumentError naming the bad field."""
 
 def minimize(
-    method: str,
-    settings: dict[str, Any],
-    fun: Callable[..., Any],
+    method: Literal["bas", "bsas"],
+    settings: Union[_BasSettings, _BsasSettings],
+    fun: Callable[[NDArray[np.float64]], object],
     x0: list[float],
     lower: Optional[list[float]],
     upper: Optional[list[float]],
     scale: Optional[list[float]],
     vectorized: bool,
-    callback: Optional[Callable[[dict[str, Any]], Any]],
+    callback: Optional[Callable[[_Progress], object]],
     target: Optional[float],
     seed: int,
-) -> dict[str, Any]:
-    """Runs BAS or BSAS on a Python objective; returns x, fun, nit, nfev, success, status, message, history."""
+) -> _MinimizeResult:
+    """Runs BAS or BSAS on a Python objective, on a worker thread that Ctrl-C cancels."""
+
+# --- calibration ---
+
+class _CalibrateArgs(TypedDict):
+    """The arguments of a calibration, as the Python layer passes them."""
+    g: float
+    preset: Optional[list[float]]
+    loss: Literal["l1", "l2"]
+    procedure: Literal["joint", "staged"]
+    gauge: Literal["preset", "triangular", "free"]
+    fix: list[str]
+    method: Literal["bas", "bsas"]
+    rounds: Optional[int]
+    polish: bool
+
+class _Calibration(TypedDict):
+    """One calibration: the estimate theta (15,), the preset used, the cost (as ``cost``), the
+    residuals (n,), the basis B (15, p) of the observable coordinates, B (B^T J^T J B)^+ B^T
+    (15, 15), the optimizer runs' histories by stage, counts, message, and whether the callback
+    stopped it."""
+    theta: NDArray[np.float64]
+    preset: NDArray[np.float64]
+    cost: float
+    residuals: NDArray[np.float64]
+    basis: NDArray[np.float64]
+    unit_covariance: NDArray[np.float64]
+    stages: list[tuple[str, NDArray[np.float64]]]
+    nit: int
+    nfev: int
+    message: str
+    stopped: bool
 
 def calibrate(
     raw: NDArray[np.float64],
-    args: dict[str, Any],
-    settings: dict[str, Any],
+    args: _CalibrateArgs,
+    settings: Union[_BasSettings, _BsasSettings],
     seed: int,
-    callback: Optional[Callable[[dict[str, Any]], Any]],
-) -> dict[str, Any]:
-    """One calibration (GIL released unless a callback is given)."""
+    callback: Optional[Callable[[_Progress], object]],
+) -> _Calibration:
+    """One calibration, on a worker thread with the GIL released (Ctrl-C cancels it)."""
 
 def calibrate_many(
     raw_batch: NDArray[np.float64],
-    args: dict[str, Any],
-    settings: dict[str, Any],
+    args: _CalibrateArgs,
+    settings: Union[_BasSettings, _BsasSettings],
     seeds: list[int],
     workers: Optional[int],
     keep_going: bool,
-) -> list[Union[dict[str, Any], ValueError]]:
-    """Calibrations of a (b, n, 3) batch in parallel (rayon), the GIL released; with
-    ``keep_going`` a data set that fails gives its ValueError in the list instead of raising."""
+) -> list[Union[_Calibration, BeetlecalError]]:
+    """Calibrations of a (b, n, 3) batch in parallel (rayon, at most one thread per data set),
+    the GIL released; with ``keep_going`` a data set that fails gives its error in the list."""

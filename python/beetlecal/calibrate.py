@@ -38,7 +38,8 @@ class AccelCalibration:
     x : (15,) the same, Table 1 order.
     preset : AccelParams, the start actually used: the given preset or the crude estimate, with
         the triangular gauge's held terms set to zero.
-    cost : float, the final cost under ``loss``.
+    cost : float, the final cost under ``loss``: sum |e_i| for "l1" (Eq. 13), 1/2 sum e_i^2 for
+        "l2" (as ``scipy.optimize.least_squares`` reports ``cost``); the history has the same scale.
     residuals : (n,) e_i = |A_i| - g at the estimate (m/s^2).
     loss, procedure, gauge : str, as requested.
     free : (15,) bool, the parameters the fit moved.
@@ -235,6 +236,8 @@ def _arguments(g: float, preset: Any, loss: str, procedure: str, gauge: str, fix
             raise ValueError(f"fix: got unknown name {_brief(name)}, expected names among {', '.join(AccelParams.NAMES)}")
     if rounds is not None:
         rounds = _integer(rounds, "rounds", 1, "None or an integer >= 1")
+        if rounds >= 2**64:  # the core counts in 64 bits
+            raise ValueError(f"rounds: got {rounds}, expected None or an integer in [1, 2**64)")
     args = dict(
         g=_g(g), preset=_preset_theta(preset), loss=_check_choice("loss", loss, ("l1", "l2")),
         procedure=_check_choice("procedure", procedure, ("joint", "staged")),
@@ -279,7 +282,7 @@ def _results(raws: NDArray[np.float64], outs: list[dict], args: dict, noise: Opt
     invariants, std_sym = invariants_of(theta), _sym_std(cov)
     return [AccelCalibration(
         params=AccelParams._from_core(theta[k]), preset=AccelParams._from_core(out["preset"]), x=theta[k], cost=float(out["cost"]), residuals=res[k],
-        loss=args["loss"], procedure=args["procedure"], gauge=args["gauge"], free=free, std=std[k],
+        loss=args["loss"], procedure=args["procedure"], gauge=args["gauge"], free=free.copy(), std=std[k],
         covariance=cov[k], std_symmetric=std_sym[k], invariants=invariants[k],
         std_invariants=np.sqrt(np.clip(inv_var[k], 0, None)), noise=float(noise_used[k]),
         noise_estimated=estimated, nfev=int(out["nfev"]), nit=int(out["nit"]),
@@ -336,7 +339,8 @@ def calibrate_accelerometer(
         procedure (its search need only reach the optimum's basin; the polish finishes) and
         Table 2's 300 for the staged one.
     polish : after the beetle search, a local least-squares refinement in Rust on the same cost
-        (Levenberg-Marquardt for L2; IRLS for L1), so the answer is the optimum.
+        (Levenberg-Marquardt for L2; for L1 then successive linear programs), so the answer is the
+        optimum.
     noise : measurement noise per axis in units of g, if known; otherwise estimated from the residuals.
     seed : int, optional; the same seed gives the same result.
     callback : ``callback(progress)`` after every optimizer iteration (with ``stage``); raising
@@ -381,9 +385,10 @@ def calibrate_many(raw_batch: ArrayLike, *, seeds: Optional[Sequence[int]] = Non
 
 def _calibrate_batch(raw_batch: ArrayLike, seeds: Optional[Sequence[int]], seed: Optional[int],
                      workers: Optional[int], kwargs: dict[str, Any],
-                     keep_going: bool) -> list[Union[AccelCalibration, ValueError]]:
+                     keep_going: bool) -> list[Union[AccelCalibration, _core.BeetlecalError]]:
     """:func:`calibrate_many`; with ``keep_going`` a data set that cannot be calibrated gives its
-    ValueError in the list (the others kept) instead of raising. Bad arguments always raise."""
+    error (a :class:`BeetlecalError`, an ``InvalidArgumentError`` for bad data) in the list (the
+    others kept) instead of raising. Bad arguments always raise."""
     if "callback" in kwargs:
         raise TypeError("calibrate_many: callback is not supported (the fits run in parallel threads)")
     defaults = _batch_defaults()
@@ -406,6 +411,8 @@ def _calibrate_batch(raw_batch: ArrayLike, seeds: Optional[Sequence[int]], seed:
     seeds = [_seed(s) for s in seeds]
     if workers is not None:
         workers = _integer(workers, "workers", 1, "None or an integer >= 1")
+        if workers >= 2**64:  # the core counts in 64 bits; the pool never exceeds the data sets
+            raise ValueError(f"workers: got {workers}, expected None or an integer in [1, 2**64)")
     given = {**defaults, **kwargs}
     noise = _noise(given.pop("noise"))
     args, settings, _ = _arguments(**given)
@@ -413,9 +420,9 @@ def _calibrate_batch(raw_batch: ArrayLike, seeds: Optional[Sequence[int]], seed:
     start = time.perf_counter()
     outs = _core.calibrate_many(batch, args, settings, seeds, workers, keep_going)
     elapsed = (time.perf_counter() - start) / max(len(outs), 1)
-    done = [i for i, o in enumerate(outs) if not isinstance(o, ValueError)]
+    done = [i for i, o in enumerate(outs) if not isinstance(o, _core.BeetlecalError)]
     fits = iter(_results(batch[done], [outs[i] for i in done], args, noise, elapsed))
-    return [o if isinstance(o, ValueError) else next(fits) for o in outs]
+    return [o if isinstance(o, _core.BeetlecalError) else next(fits) for o in outs]
 
 
 # --------------------------------------------------------------------------------------

@@ -17,10 +17,10 @@ __all__ = [
     "Observability", "STANDARD_GRAVITY",
 ]
 
-#: Standard gravity (m/s^2), the default g.
-STANDARD_GRAVITY = 9.80665
+#: Standard gravity (m/s^2), the default g (the core's).
+STANDARD_GRAVITY: float = _core.STANDARD_GRAVITY
 #: The most samples per position simulate_static averages (it draws 3 normals per sample).
-MAX_SAMPLES = 10**7
+MAX_SAMPLES: int = _core.MAX_SAMPLES
 
 ParamsLike = Union[AccelParams, ArrayLike]
 
@@ -59,12 +59,13 @@ def simulate_static(params: ParamsLike, directions: ArrayLike, *, g: float = STA
 
     Each sample is ``forward(g*u + noise*g*xi)`` with xi standard normal per axis: ``noise`` is the
     white noise of each axis in units of g, in the specific-force domain (the paper's 10 micro-g).
-    ``samples > 1`` (at most 10**7) averages that many samples per position, as a static interval
+    ``samples > 1`` (at most :data:`MAX_SAMPLES`) averages that many samples per position, as a static interval
     of a recording does. Seeded and repeatable; ``seed=None`` draws a fresh seed.
     """
     samples = _integer(samples, "samples", 1, "an integer >= 1")
     if samples > MAX_SAMPLES:
-        raise ValueError(f"samples: got {int(samples)}, expected an integer in [1, 10**7] (samples averaged per position)")
+        raise ValueError(f"samples: got {int(samples)}, expected an integer in [1, {MAX_SAMPLES}] "
+                         "(samples averaged per position)")
     noise_f = _real(noise, "noise", "a finite noise >= 0 (units of g)")
     return _core.simulate_static(_theta(params), _as_rows(directions, "directions"), _g(g), noise_f,
                                  int(samples), _seed(seed))
@@ -77,9 +78,10 @@ def residuals(params: ParamsLike, N: ArrayLike, g: float = STANDARD_GRAVITY) -> 
 
 def cost(params: ParamsLike, N: ArrayLike, g: float = STANDARD_GRAVITY,
          loss: Literal["l1", "l2"] = "l1") -> float:
-    """Eq. (13)'s L1 cost sum |e_i| (``loss="l1"``), or the sum of e_i^2 (``"l2"``): the
-    maximum-likelihood cost under Gaussian noise, the one scipy's least squares minimises.
-    +inf where the model cannot be inverted."""
+    """Eq. (13)'s L1 cost sum |e_i| (``loss="l1"``), or 1/2 sum e_i^2 (``"l2"``): the
+    maximum-likelihood cost under Gaussian noise, scaled as ``scipy.optimize.least_squares``
+    reports its ``cost``. Every L2 cost of the package (a calibration's ``cost``, its history)
+    has that factor 1/2. +inf where the model cannot be inverted."""
     if loss not in ("l1", "l2"):
         raise ValueError(f"loss: got {loss!r}, expected 'l1' or 'l2'")
     return float(_core.cost(_theta(params), _as_rows(N, "N"), _g(g), loss))

@@ -7,6 +7,7 @@ Optimization Problems", arXiv:1807.10470 (2018). The search loop runs in Rust.
 
 from __future__ import annotations
 
+import enum
 from typing import Any, Callable, Mapping, Optional
 
 import numpy as np
@@ -15,7 +16,16 @@ from numpy.typing import ArrayLike
 from . import _core
 from ._checks import _float_vector, _integer, _seed
 
-__all__ = ["Bas", "Bsas", "OptimizeResult"]
+__all__ = ["Bas", "Bsas", "OptimizeResult", "Status"]
+
+#: Table 2's settings (the core's defaults), the defaults of :class:`Bas` and :class:`Bsas`.
+_BSAS = _core.BSAS_DEFAULTS
+
+#: Why a run ended: ``OptimizeResult.status``, with the core's codes and names.
+Status = enum.IntEnum("Status", [(name, code) for name, code, _, _ in _core.STATUSES], module=__name__)
+Status.__doc__ = ("Why a run ended (``OptimizeResult.status``), as scipy's optimizers say it: "
+                  + "; ".join(f"{code} {name} ({message}; success={success})"
+                              for name, code, success, message in _core.STATUSES))
 
 
 class _AttrDict(dict):
@@ -45,12 +55,15 @@ class OptimizeResult(_AttrDict):
     nfev : int
         Objective evaluations, antennae included (1 + 3 m per iteration).
     success : bool
-        True: every termination of BAS/BSAS (iteration budget, target, resolution, callback)
-        is a normal end.
+        As scipy's optimizers: False when the iteration budget ``max_iter`` ended the run (BAS
+        and BSAS have no evaluation budget of their own: ``max_iter`` fixes it), True when the
+        target was reached, step and antenna reached their resolution, or the callback raised
+        ``StopIteration``.
     status : int
-        1 max_iter reached, 2 target reached, 3 step and antenna at their resolution,
-        4 stopped by the callback.
+        A :class:`Status`: 1 ``MAX_ITERATIONS`` (success False), 2 ``TARGET_REACHED``,
+        3 ``STEP_CONVERGED`` (step and antenna at their resolution), 4 ``STOPPED`` (the callback).
     message : str
+        Says which, in words.
     history : ndarray
         Best cost after each iteration, f(x0) first (length nit + 1), non-increasing.
     """
@@ -163,14 +176,15 @@ class _Beetle:
             See ``fun``. The same seed gives the same result either way.
         callback : callable, optional
             ``callback(result_so_far)`` after each iteration, with ``x``, ``fun``, ``nit``,
-            ``nfev``, ``step``, ``antenna``. Raising ``StopIteration`` ends the run as a success;
-            any other exception propagates unchanged.
+            ``nfev``, ``step``, ``antenna``. Raising ``StopIteration`` ends the run as a success
+            (status 4); any other exception propagates unchanged.
         target : float, optional
             Stop once the best cost is at or below it.
 
         Returns
         -------
         OptimizeResult
+            ``success`` is False when ``max_iter`` ended the run (see :class:`Status`).
         """
         if not callable(fun):
             raise TypeError(f"fun: got {type(fun).__name__}, expected a callable")
@@ -199,6 +213,7 @@ class _Beetle:
             self._method, self._settings, fun, x.tolist(), lower, upper, scale_list,
             bool(vectorized), wrapped, target, _seed(self.seed),
         )
+        result["status"] = Status(result["status"])
         return OptimizeResult(result)
 
 
@@ -236,9 +251,10 @@ class Bas(_Beetle):
     _fields = ("step", "step_decay", "antenna", "antenna_decay", "min_step", "min_antenna", "max_iter")
 
     def __init__(
-        self, *, step: float = 0.98, step_decay: float = 0.9, antenna: float = 2.0,
-        antenna_decay: float = 0.9, min_step: float = 2.22e-16, min_antenna: float = 2.22e-16,
-        max_iter: int = 300, seed: Optional[int] = None,
+        self, *, step: float = _BSAS["step"], step_decay: float = _BSAS["step_decay"],
+        antenna: float = _BSAS["antenna"], antenna_decay: float = _BSAS["antenna_decay"],
+        min_step: float = _BSAS["min_step"], min_antenna: float = _BSAS["min_antenna"],
+        max_iter: int = _BSAS["max_iter"], seed: Optional[int] = None,
     ) -> None:
         super().__init__(step=step, step_decay=step_decay, antenna=antenna, antenna_decay=antenna_decay,
                          min_step=min_step, min_antenna=min_antenna, max_iter=max_iter, seed=seed)
@@ -272,10 +288,11 @@ class Bsas(_Beetle):
     _fields = ("beetles", "p_pos", "p_st", "n_st") + Bas._fields
 
     def __init__(
-        self, *, beetles: int = 10, p_pos: float = 0.8, p_st: float = 0.8, n_st: int = 2,
-        step: float = 0.98, step_decay: float = 0.9, antenna: float = 2.0, antenna_decay: float = 0.9,
-        min_step: float = 2.22e-16, min_antenna: float = 2.22e-16, max_iter: int = 300,
-        seed: Optional[int] = None,
+        self, *, beetles: int = _BSAS["beetles"], p_pos: float = _BSAS["p_pos"], p_st: float = _BSAS["p_st"],
+        n_st: int = _BSAS["n_st"], step: float = _BSAS["step"], step_decay: float = _BSAS["step_decay"],
+        antenna: float = _BSAS["antenna"], antenna_decay: float = _BSAS["antenna_decay"],
+        min_step: float = _BSAS["min_step"], min_antenna: float = _BSAS["min_antenna"],
+        max_iter: int = _BSAS["max_iter"], seed: Optional[int] = None,
     ) -> None:
         super().__init__(beetles=beetles, p_pos=p_pos, p_st=p_st, n_st=n_st, step=step,
                          step_decay=step_decay, antenna=antenna, antenna_decay=antenna_decay,

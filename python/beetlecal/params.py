@@ -12,18 +12,16 @@ from ._checks import _as_rows, _brief
 
 __all__ = ["AccelParams", "PAPER_TRUE_PARAMS", "PAPER_BSAS_SETTINGS", "INVARIANT_NAMES"]
 
-_NAMES = (
-    "K_ax", "K_ay", "K_az", "b_x0", "b_y0", "b_z0", "S_axz", "S_axy", "S_ayz", "S_ayx", "S_azy",
-    "S_azx", "K2_ax", "K2_ay", "K2_az",
-)
+#: The parameter names in Table 1 order, from the core (``_core.PARAMETER_NAMES``).
+_NAMES: tuple[str, ...] = tuple(_core.PARAMETER_NAMES)
 _UNITS = ("pulses/(m/s^2)",) * 3 + ("m/s^2",) * 3 + ("",) * 6 + ("pulses/(m/s^2)^2",) * 3
 
-#: The quantities a rotation of the sensor frame leaves unchanged, in :meth:`AccelParams.invariants` order.
 #: The (S_axz, S_ayz), (S_axy, S_azy), (S_ayx, S_azx) pairs (indices into theta) whose sums are
 #: observable, and the sums' names.
 SYMMETRIC_PAIRS: tuple[tuple[int, int], ...] = tuple(_core.SYMMETRIC_PAIRS)
 SYMMETRIC_NAMES: tuple[str, ...] = tuple(f"{_NAMES[i]}+{_NAMES[j]}" for i, j in SYMMETRIC_PAIRS)
 
+#: The quantities a rotation of the sensor frame leaves unchanged, in :meth:`AccelParams.invariants` order.
 INVARIANT_NAMES = (
     "MMt_xx", "MMt_yy", "MMt_zz", "MMt_xy", "MMt_xz", "MMt_yz", "Kb_x", "Kb_y", "Kb_z",
     "K2_ax", "K2_ay", "K2_az",
@@ -250,16 +248,9 @@ class AccelParams:
         return "\n".join(lines) + "\n)"
 
 
-#: The true parameters of the paper's simulations, Table 1.
-PAPER_TRUE_PARAMS = AccelParams(
-    scale=[-734.949141, -738.738914, -714.409875],
-    bias=[0.00654668, -0.04285332, 0.01471738],
-    misalignment=[0.00050230, 0.00068317, -0.00048500, -0.00035363, 0.00023193, -0.00003365],
-    nonlinear=[0.003654, 0.000644, -0.002654],
-)
+#: The true parameters of the paper's simulations, Table 1 (the core's ``PAPER_TABLE_1``).
+PAPER_TRUE_PARAMS = AccelParams.from_array(_core.PAPER_TABLE_1)
 
-#: The BSAS settings of the paper's Table 2 (s_0 = d_0 = 2.22e-16 from Sec. 4.1), as Bsas keywords.
-PAPER_BSAS_SETTINGS: dict[str, Any] = dict(
-    beetles=10, p_pos=0.8, p_st=0.8, n_st=2, step=0.98, step_decay=0.9, antenna=2.0,
-    antenna_decay=0.9, min_step=2.22e-16, min_antenna=2.22e-16, max_iter=300,
-)
+#: The BSAS settings of the paper's Table 2 (s_0 = d_0 from Sec. 4.1), as Bsas keywords: the
+#: core's defaults (``_core.BSAS_DEFAULTS``).
+PAPER_BSAS_SETTINGS: dict[str, Any] = dict(_core.BSAS_DEFAULTS)

@@ -1,11 +1,12 @@
 //! The calibration problem in free coordinates, and its local refinement: Levenberg-Marquardt on
-//! the L2 cost, iteratively reweighted least squares on the L1 cost (Eq. 13).
+//! the L2 cost, then successive linear programs on the L1 cost of Eq. (13) (see `l1.rs`).
 
 use super::basis::Basis;
-use crate::error::{Error, Result};
+use crate::error::{check_cancel, Error, Result};
 use crate::model::{cost, Loss, MatrixCache, Params, Sensor, NAMES, N_PARAMS};
 use crate::optim::Objective;
 use nalgebra::{DMatrix, DVector};
+use std::sync::atomic::AtomicBool;
 
 /// Static raw means, gravity and the map from free coordinates to parameters.
 #[derive(Debug, Clone)]
@@ -227,12 +228,15 @@ pub struct CostObjective<'a> {
     pub z: Vec<f64>,
     /// M^-1 of the last point: a stage that moves only b0 or K2 reuses it.
     pub cache: MatrixCache,
+    /// Looked at before every point: on large data one evaluation takes milliseconds.
+    pub cancel: &'a AtomicBool,
 }
 
 impl Objective for CostObjective<'_> {
     fn evaluate(&mut self, points: &[f64], dim: usize, values: &mut [f64]) -> Result<()> {
         // Every point overwrites all active coordinates, so `z` serves as the scratch buffer.
         for (p, v) in points.chunks_exact(dim).zip(values.iter_mut()) {
+            check_cancel(self.cancel)?;
             for (&c, &x) in self.active.iter().zip(p) {
                 self.z[c] = x;
             }
@@ -246,14 +250,21 @@ impl Objective for CostObjective<'_> {
 /// Marquardt's column scaling so the damping does not depend on the parameters' units.
 /// Stops when an accepted step changes the cost by less than 1e-15 of it and moves no
 /// coordinate by more than 1e-6 of the residual norm, or when 40 trials in a row fail, or
-/// after 500 accepted steps. Adds its evaluations to `nfev`.
-pub fn levenberg_marquardt(fit: &Fit, z: &mut [f64], nfev: &mut usize) -> Result<()> {
+/// after 500 accepted steps. Adds its evaluations to `nfev`; [`Error::Cancelled`] once `cancel`
+/// is set (looked at every trial).
+pub fn levenberg_marquardt(
+    fit: &Fit,
+    z: &mut [f64],
+    nfev: &mut usize,
+    cancel: &AtomicBool,
+) -> Result<()> {
     let (mut r, mut j) = fit.linearize(z)?;
     *nfev += 1;
     let mut current = r.norm_squared();
     let mut lambda = 1e-3;
     let (mut accepted, mut rejected) = (0, 0);
     while accepted < 500 && rejected < 40 && current > 0.0 {
+        check_cancel(cancel)?;
         let (jtj, jtr) = (j.transpose() * &j, j.transpose() * &r);
         let scale = DVector::from_fn(jtj.nrows(), |k, _| jtj[(k, k)].max(1e-300));
         let mut damped = jtj.clone();

@@ -3,18 +3,21 @@
 //! on a dense tableau, then backtracks until the true L1 cost goes down.
 
 use super::fit::{unit_columns, Fit};
-use crate::error::Result;
+use crate::error::{check_cancel, Result};
 use crate::model::Loss;
 use nalgebra::{DMatrix, DVector};
+use std::sync::atomic::AtomicBool;
 
 /// Pivots one LP may take before giving up.
 const MAX_PIVOTS: usize = 2000;
 
 /// Minimises the L1 cost from z (at most 30 linearisations); never raises it. Adds its
-/// evaluations to `nfev`.
-pub fn minimize_l1(fit: &Fit, z: &mut [f64], nfev: &mut usize) -> Result<()> {
+/// evaluations to `nfev`; [`crate::Error::Cancelled`] once `cancel` is set (looked at every
+/// linearisation).
+pub fn minimize_l1(fit: &Fit, z: &mut [f64], nfev: &mut usize, cancel: &AtomicBool) -> Result<()> {
     let mut best = fit.cost(z, Loss::L1);
     for _ in 0..30 {
+        check_cancel(cancel)?;
         let Ok((r, j)) = fit.linearize(z) else {
             break;
         };

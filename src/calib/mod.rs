@@ -10,13 +10,13 @@ pub use basis::{fixed_mask, Basis, Column, Gauge, Group, SYMMETRIC_PAIRS, TRIANG
 pub use fit::{levenberg_marquardt, CostObjective, Fit};
 pub use l1::minimize_l1;
 
-use crate::error::{Error, Result, Shown};
+use crate::error::{check_cancel, never_cancelled, Error, Result, Shown};
 use crate::model::{check_rows, Loss, Params, N_PARAMS};
 use crate::optim::{
     minimize, Algorithm, Bsas, BsasSettings, Control, Observer, Progress, SearchSpace,
 };
 use rayon::prelude::*;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 
 /// Which parameters are searched together.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -105,20 +105,33 @@ impl StageObserver for () {
     }
 }
 
-/// Ends a run once the flag is set (another thread's Ctrl-C, say).
+/// Ends a run with [`Error::Cancelled`] once the flag is set (another thread's Ctrl-C, say).
 impl StageObserver for &AtomicBool {
     fn observe(&mut self, _: &str, _: &Progress) -> Result<Control> {
-        if self.load(Ordering::Relaxed) {
-            return Err(Error::NotConverged("cancelled".into()));
-        }
+        check_cancel(self)?;
         Ok(Control::Continue)
     }
 }
 
+/// The threads of a batch of `sets` data sets: `workers`, or by default `RAYON_NUM_THREADS` or
+/// the number of cores, never more than the data sets (2000 threads for 2 sets take seconds to
+/// start).
+pub fn batch_threads(workers: Option<usize>, sets: usize) -> usize {
+    let default = || {
+        std::env::var("RAYON_NUM_THREADS")
+            .ok()
+            .and_then(|v| v.parse::<usize>().ok())
+            .filter(|&n| n > 0)
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+    };
+    workers.unwrap_or_else(default).min(sets).max(1)
+}
+
 /// [`calibrate`] on each data set of a batch (`raw` holds them one after the other, `rows`
-/// rows each), data set i with `seeds[i]`, in parallel on `workers` threads (`None`: every
-/// core). Each result is what `calibrate` gives that data set alone; setting `cancel` ends all
-/// of them. An error is only for the thread pool.
+/// rows each), data set i with `seeds[i]`, in parallel on [`batch_threads`] threads. Each result
+/// is what `calibrate` gives that data set alone. Setting `cancel` ends all of them, and data
+/// sets not yet started are skipped: the answer is then [`Error::Cancelled`]. Otherwise an error
+/// is only for the arguments or the thread pool.
 pub fn calibrate_many(
     raw: &[f64],
     rows: usize,
@@ -137,16 +150,22 @@ pub fn calibrate_many(
         ));
     }
     let pool = rayon::ThreadPoolBuilder::new()
-        // Never more threads than data sets; 0 lets rayon use every core.
-        .num_threads(workers.map_or(0, |w| w.min(sets).max(1)))
+        .num_threads(batch_threads(workers, sets))
         .build()
-        .map_err(|e| Error::NotConverged(format!("could not start the worker threads: {e}")))?;
-    Ok(pool.install(|| {
+        .map_err(|e| Error::ThreadPool(e.to_string()))?;
+    let results: Vec<Result<Calibration>> = pool.install(|| {
         raw.par_chunks(per_set)
             .zip(seeds.par_iter())
-            .map(|(set, &seed)| calibrate(set, &Settings { seed, ..*settings }, &mut &*cancel))
+            .map(|(set, &seed)| {
+                // A cancelled batch skips the set-up of the data sets it has not started.
+                check_cancel(cancel)?;
+                let settings = Settings { seed, ..*settings };
+                calibrate_cancellable(set, &settings, &mut &*cancel, cancel)
+            })
             .collect()
-    }))
+    });
+    check_cancel(cancel)?;
+    Ok(results)
 }
 
 struct Tagged<'a> {
@@ -206,12 +225,67 @@ pub fn crude_preset(raw: &[f64], g: f64) -> Result<Params> {
     Ok(preset)
 }
 
-/// Calibrates from static raw means `raw` (row-major n x 3, pulses).
+/// Calibrates from static raw means `raw` (row-major n x 3, pulses): the preset and the
+/// checks of the problem ([`prepare`]), the beetle search, the polish, then the estimate's
+/// error bars and residuals ([`conclude`]).
 pub fn calibrate(
     raw: &[f64],
     settings: &Settings,
     observer: &mut dyn StageObserver,
 ) -> Result<Calibration> {
+    calibrate_cancellable(raw, settings, observer, never_cancelled())
+}
+
+/// [`calibrate`], ending with [`Error::Cancelled`] soon after `cancel` is set: it is looked at
+/// before every evaluation of the cost and every step of the polish (the observer is told only
+/// once per iteration, and on large data an iteration takes long).
+pub fn calibrate_cancellable(
+    raw: &[f64],
+    settings: &Settings,
+    observer: &mut dyn StageObserver,
+    cancel: &AtomicBool,
+) -> Result<Calibration> {
+    let (preset, basis, observable) = prepare(raw, settings)?;
+    let fit = Fit {
+        raw,
+        g: settings.g,
+        theta0: preset.0,
+        basis: &basis,
+    };
+    let mut z = vec![0.0; basis.len()];
+    let mut run = Run {
+        fit: &fit,
+        settings,
+        observer,
+        cancel,
+        stages: Vec::new(),
+        nit: 0,
+        nfev: 0,
+        stopped: false,
+    };
+    match settings.procedure {
+        Procedure::Joint => run.joint(&mut z)?,
+        Procedure::Staged => run.staged(&mut z)?,
+    }
+    // The polish moves only what the data can see, from where the search ended: under the
+    // free gauge the search's rotation is kept rather than left to drift along a valley that
+    // only K2 (at the 1e-5 level) constrains.
+    let refined = Fit {
+        theta0: fit.theta(&z),
+        basis: &observable,
+        ..fit.clone()
+    };
+    let mut w = vec![0.0; observable.len()];
+    let polished = settings.polish && !run.stopped;
+    if polished {
+        run.nfev += polish(&refined, settings.loss, &mut w, cancel)?;
+    }
+    conclude(&refined, &w, preset, settings, polished, run)
+}
+
+/// The preset the search starts from (the gauge's held terms set), the searched basis and the
+/// observable one, after checking that the data can determine them.
+fn prepare(raw: &[f64], settings: &Settings) -> Result<(Params, Basis, Basis)> {
     crate::model::check_g(settings.g)?;
     let n = check_rows("raw", raw)?;
     let mut preset = match settings.preset {
@@ -241,73 +315,60 @@ pub fn calibrate(
             ),
         ));
     }
+    // The coordinates the data can see: the gauge's own, or the preset gauge's for "free".
+    let observable = Basis::new(settings.gauge.observable(), &settings.fixed);
     let fit = Fit {
         raw,
         g: settings.g,
         theta0: preset.0,
-        basis: &basis,
-    };
-    // The coordinates the data can see: the gauge's own, or the preset gauge's for "free".
-    let observable = Basis::new(settings.gauge.observable(), &settings.fixed);
-    Fit {
         basis: &observable,
-        ..fit.clone()
-    }
-    .check_observable(&vec![0.0; observable.len()])?;
-    let mut z = vec![0.0; basis.len()];
-    if !fit.cost(&z, settings.loss).is_finite() {
+    };
+    fit.check_observable(&vec![0.0; observable.len()])?;
+    if !fit
+        .cost(&vec![0.0; observable.len()], settings.loss)
+        .is_finite()
+    {
         // Names the first row the preset cannot invert.
         crate::model::residuals(&crate::model::Sensor::new(preset)?, raw, settings.g)?;
     }
-    let mut run = Run {
-        fit: &fit,
-        settings,
-        observer,
-        stages: Vec::new(),
-        nit: 0,
-        nfev: 0,
-        stopped: false,
-    };
-    match settings.procedure {
-        Procedure::Joint => run.joint(&mut z)?,
-        Procedure::Staged => run.staged(&mut z)?,
-    }
+    Ok((preset, basis, observable))
+}
+
+/// The calibration at `refined.theta(w)`: its error bars (one Jacobian for the observability
+/// check and the covariance), the plausibility check of a polished fit, the residuals and cost.
+fn conclude(
+    refined: &Fit,
+    w: &[f64],
+    preset: Params,
+    settings: &Settings,
+    polished: bool,
+    run: Run,
+) -> Result<Calibration> {
     let mut message = format!("{} search done", settings.procedure.name());
-    // The polish moves only what the data can see, from where the search ended: under the
-    // free gauge the search's rotation is kept rather than left to drift along a valley that
-    // only K2 (at the 1e-5 level) constrains.
-    let refined = Fit {
-        theta0: fit.theta(&z),
-        basis: &observable,
-        ..fit.clone()
-    };
-    let mut w = vec![0.0; observable.len()];
-    if settings.polish && !run.stopped {
-        run.nfev += polish(&refined, settings.loss, &mut w)?;
+    if polished {
         message.push_str(", polished by least squares");
     }
     if run.stopped {
         message = "stopped by the callback (StopIteration)".to_string();
     }
-    let theta = refined.theta(&w);
-    // One Jacobian at the estimate for both the observability check and the error bars.
-    let (_, jz) = refined.linearize(&w)?;
-    refined.check_observable_with(&w, jz.clone())?;
+    let theta = refined.theta(w);
+    let (_, jz) = refined.linearize(w)?;
+    refined.check_observable_with(w, jz.clone())?;
     let unit_covariance = refined.unit_covariance(&jz);
-    if settings.polish && !run.stopped {
+    if polished {
         // A degenerate design shows as an absurd optimum; a search that was not polished
         // may simply have stopped far from it.
         check_plausible(&theta, settings.g)?;
     }
     let sensor = crate::model::Sensor::new(Params(theta))?;
-    let residuals = crate::model::residuals(&sensor, raw, settings.g)?;
+    let residuals = crate::model::residuals(&sensor, refined.raw, settings.g)?;
     Ok(Calibration {
         theta,
         preset: preset.0,
         // The cost's own sum of the residuals' terms (the model's tests hold the two equal).
         cost: crate::model::total_cost(&residuals, settings.loss),
         residuals,
-        basis: observable,
+        basis: refined.basis.clone(),
         unit_covariance,
         stages: run.stages,
         nit: run.nit,
@@ -320,12 +381,12 @@ pub fn calibrate(
 /// The local refinement: Levenberg-Marquardt for L2; for L1, L2 first and then successive
 /// linear programs, keeping whichever point has the lowest L1 cost (the start included).
 /// Returns the evaluations spent.
-fn polish(fit: &Fit, loss: Loss, z: &mut [f64]) -> Result<usize> {
+fn polish(fit: &Fit, loss: Loss, z: &mut [f64], cancel: &AtomicBool) -> Result<usize> {
     let mut nfev = 0;
     let start = z.to_vec();
-    levenberg_marquardt(fit, z, &mut nfev)?;
+    levenberg_marquardt(fit, z, &mut nfev, cancel)?;
     if loss == Loss::L1 {
-        minimize_l1(fit, z, &mut nfev)?;
+        minimize_l1(fit, z, &mut nfev, cancel)?;
         if fit.cost(&start, Loss::L1) < fit.cost(z, Loss::L1) {
             z.copy_from_slice(&start);
         }
@@ -372,6 +433,7 @@ struct Run<'a, 'b> {
     fit: &'a Fit<'a>,
     settings: &'a Settings<'b>,
     observer: &'a mut dyn StageObserver,
+    cancel: &'a AtomicBool,
     stages: Vec<Stage>,
     nit: usize,
     nfev: usize,
@@ -398,6 +460,7 @@ impl Run<'_, '_> {
             active: active.clone(),
             z: z.to_vec(),
             cache: Default::default(),
+            cancel: self.cancel,
         };
         let seed = stage_seed(self.settings.seed, self.stages.len() as u64);
         let mut tagged = Tagged {

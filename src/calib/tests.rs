@@ -317,7 +317,8 @@ fn calibrate_recovers_the_paper_sensor_within_its_cramer_rao_bound() {
             assert!(cal.theta[..3].iter().all(|&k| k > 0.0));
             assert_invariants_close(&cal.theta, &PAPER, &tol);
             assert_eq!(cal.residuals.len(), 24);
-            let l2: f64 = cal.residuals.iter().map(|e| e * e).sum();
+            // scipy's least_squares cost: half the sum of squares.
+            let l2: f64 = 0.5 * cal.residuals.iter().map(|e| e * e).sum::<f64>();
             assert!((cal.cost - l2).abs() <= 1e-12 * l2);
         }
     }
@@ -556,10 +557,8 @@ fn calibrate_many_gives_each_data_set_its_own_calibration_and_stops_when_cancell
         assert_eq!(got.nfev, alone.nfev, "data set {k}");
     }
     let stop = AtomicBool::new(true);
-    let cancelled = calibrate_many(&raw, rows, &base, &seeds, None, &stop).unwrap();
-    assert!(cancelled
-        .iter()
-        .all(|r| matches!(r, Err(Error::NotConverged(m)) if m == "cancelled")));
+    let cancelled = calibrate_many(&raw, rows, &base, &seeds, None, &stop);
+    assert!(matches!(cancelled, Err(Error::Cancelled)), "{cancelled:?}");
     let wrong = calibrate_many(&raw, rows, &base, &seeds[..2], None, &go).unwrap_err();
     assert_eq!(field(&wrong), "seeds");
 }
@@ -596,5 +595,36 @@ fn unit_covariance_is_the_inverse_normal_matrix_in_parameter_terms() {
                 }
             }
         }
+    }
+}
+
+proptest::proptest! {
+    /// The pool never has more threads than data sets, whatever workers or RAYON_NUM_THREADS
+    /// ask (2000 threads for 2 sets took 9.6 s to start), and always at least one.
+    #[test]
+    fn the_batch_pool_is_capped_at_the_work(workers in proptest::option::of(0usize..5000), sets in 0usize..5000) {
+        let threads = batch_threads(workers, sets);
+        proptest::prop_assert!(threads >= 1 && threads <= sets.max(1));
+        if let Some(w) = workers {
+            proptest::prop_assert_eq!(threads, w.min(sets).max(1));
+        }
+    }
+}
+
+#[test]
+fn a_cancelled_calibration_stops_with_cancelled() {
+    let raw = simulate(&PAPER, &positions(45.0).unwrap(), 1e-5, 3);
+    let optimizer = quick_optimizer();
+    let stop = AtomicBool::new(true);
+    for procedure in [Procedure::Joint, Procedure::Staged] {
+        let s = Settings {
+            procedure,
+            ..settings(&optimizer)
+        };
+        let got = calibrate_cancellable(&raw, &s, &mut (), &stop);
+        assert!(
+            matches!(got, Err(Error::Cancelled)),
+            "{procedure:?}: {got:?}"
+        );
     }
 }

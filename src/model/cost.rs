@@ -1,11 +1,19 @@
 //! The residuals e_i = |A_i| - g (Eq. 12), the cost (Eq. 13 and its L2 twin) and their Jacobian.
+//!
+//! The L2 cost is 1/2 sum e_i^2, as `scipy.optimize.least_squares` reports `cost`: every cost the
+//! package reports (the cost function, a calibration's cost, the optimizers' histories) and the
+//! one the optimizers minimise are that, so the two never differ by a factor of 2.
 
 #[cfg(target_arch = "x86_64")]
 use super::lanes::{Avx2, Avx2Isa};
 use super::lanes::{Lanes4, Portable};
 use super::params::N_PARAMS;
 use super::sensor::Sensor;
-use crate::error::{Error, Result, Shown};
+use crate::error::{check_cancel, never_cancelled, try_filled, Error, Result, Shown};
+use std::sync::atomic::AtomicBool;
+
+/// Rows a row-by-row loop does between two looks at its cancel flag (well under a millisecond).
+const ROWS_PER_POLL: usize = 4096;
 use nalgebra::Vector3;
 
 /// How residuals are summed into a cost.
@@ -13,7 +21,8 @@ use nalgebra::Vector3;
 pub enum Loss {
     /// Eq. (13): sum of |e_i|, the paper's cost.
     L1,
-    /// Sum of e_i^2: the maximum-likelihood cost under Gaussian noise (scipy's least squares).
+    /// 1/2 sum of e_i^2: the maximum-likelihood cost under Gaussian noise, scaled as
+    /// `scipy.optimize.least_squares` reports its `cost`.
     L2,
 }
 
@@ -31,16 +40,32 @@ impl Loss {
         }
     }
 
-    /// The contribution of one residual.
+    /// The contribution of one residual: |e| or e^2 / 2.
     #[inline]
     pub fn term(self, e: f64) -> f64 {
+        self.finish(self.unscaled_term(e))
+    }
+
+    /// |e| or e^2: the terms as summed; [`Loss::finish`] scales the sum once.
+    #[inline]
+    fn unscaled_term(self, e: f64) -> f64 {
         match self {
             Loss::L1 => e.abs(),
             Loss::L2 => e * e,
         }
     }
 
-    /// [`Loss::term`] of four residuals at once.
+    /// The cost of a sum of unscaled terms: the sum (L1) or half of it (L2). Halving is exact,
+    /// so the cost equals the sum of [`Loss::term`]s to the bit.
+    #[inline(always)]
+    fn finish(self, sum: f64) -> f64 {
+        match self {
+            Loss::L1 => sum,
+            Loss::L2 => 0.5 * sum,
+        }
+    }
+
+    /// [`Loss::unscaled_term`] of four residuals at once.
     #[inline(always)]
     fn terms<V: Lanes4>(self, e: V) -> V {
         match self {
@@ -150,8 +175,8 @@ pub fn total_cost(e: &[f64], loss: Loss) -> f64 {
     }
     let tail = e[grouped..]
         .iter()
-        .fold(0.0, |tail, &e| tail + loss.term(e));
-    not_nan_or_infinite(sums.sum() + tail)
+        .fold(0.0, |tail, &e| tail + loss.unscaled_term(e));
+    not_nan_or_infinite(loss.finish(sums.sum() + tail))
 }
 
 /// A cost that is NaN came from a row the model cannot invert: +inf, the optimizers' "refused".
@@ -167,9 +192,22 @@ fn not_nan_or_infinite(total: f64) -> f64 {
 /// Eq. (10) row by row: raw outputs N (n x 3) for specific forces `a` (n x 3); an error names
 /// a row that is not finite or whose output overflows.
 pub fn forward_rows(sensor: &Sensor, a: &[f64]) -> Result<Vec<f64>> {
+    forward_rows_cancellable(sensor, a, never_cancelled())
+}
+
+/// [`forward_rows`], ending with [`Error::Cancelled`] once `cancel` is set.
+pub fn forward_rows_cancellable(
+    sensor: &Sensor,
+    a: &[f64],
+    cancel: &AtomicBool,
+) -> Result<Vec<f64>> {
     check_rows("A", a)?;
-    let mut out = Vec::with_capacity(a.len());
+    let mut out = try_filled(a.len(), 0.0, "the raw outputs")?;
+    out.clear();
     for i in 0..a.len() / 3 {
+        if i % ROWS_PER_POLL == 0 {
+            check_cancel(cancel)?;
+        }
         let n = sensor.forward(&row(a, i));
         if !n.iter().all(|v| v.is_finite()) {
             return Err(Error::invalid(
@@ -189,9 +227,22 @@ pub fn forward_rows(sensor: &Sensor, a: &[f64]) -> Result<Vec<f64>> {
 /// The exact inverse row by row: specific forces (n x 3) for raw outputs `raw` (n x 3); an
 /// error names the first row that no specific force produces.
 pub fn inverse_rows(sensor: &Sensor, raw: &[f64]) -> Result<Vec<f64>> {
+    inverse_rows_cancellable(sensor, raw, never_cancelled())
+}
+
+/// [`inverse_rows`], ending with [`Error::Cancelled`] once `cancel` is set.
+pub fn inverse_rows_cancellable(
+    sensor: &Sensor,
+    raw: &[f64],
+    cancel: &AtomicBool,
+) -> Result<Vec<f64>> {
     check_rows("N", raw)?;
-    let mut out = Vec::with_capacity(raw.len());
+    let mut out = try_filled(raw.len(), 0.0, "the specific forces")?;
+    out.clear();
     for i in 0..raw.len() / 3 {
+        if i % ROWS_PER_POLL == 0 {
+            check_cancel(cancel)?;
+        }
         let n = row(raw, i);
         let a = sensor.inverse(&n).ok_or_else(|| {
             Error::invalid(
@@ -210,7 +261,7 @@ pub fn inverse_rows(sensor: &Sensor, raw: &[f64]) -> Result<Vec<f64>> {
 pub fn residuals(sensor: &Sensor, raw: &[f64], g: f64) -> Result<Vec<f64>> {
     check_g(g)?;
     let n = check_rows("raw", raw)?;
-    let mut out = vec![0.0; n];
+    let mut out = try_filled(n, 0.0, "the residuals")?;
     residuals_into(sensor, raw, g, &mut out);
     match out.iter().position(|e| e.is_nan()) {
         Some(i) => Err(not_invertible(i, &row(raw, i))),
@@ -225,7 +276,7 @@ pub fn checked_cost(sensor: &Sensor, raw: &[f64], g: f64, loss: Loss) -> Result<
     Ok(cost(sensor, raw, g, loss))
 }
 
-/// Eq. (13) (`Loss::L1`) or the sum of squares (`Loss::L2`); +inf where the model cannot be
+/// Eq. (13) (`Loss::L1`) or half the sum of squares (`Loss::L2`, as scipy's `least_squares`); +inf where the model cannot be
 /// inverted. No allocation: this is the optimizers' hot path. On x86-64 processors with AVX2
 /// the same code runs compiled for 256-bit vectors (four rows per instruction); Rust never fuses
 /// a multiply and an add on its own, so both builds give the same bits.
@@ -253,17 +304,17 @@ fn cost_in<V: Lanes4>(isa: V::Isa, sensor: &Sensor, raw: &[f64], g: f64, loss: L
     // A NaN norm makes a NaN term and a NaN total, whatever else: the cost is +inf then.
     for_each_norm::<V>(isa, sensor, raw, |norms| match norms {
         Norms::Group(_, norms) => sums = sums.add(loss.terms(norms.sub(gravity))),
-        Norms::Row(_, norm) => tail += loss.term(norm - g),
+        Norms::Row(_, norm) => tail += loss.unscaled_term(norm - g),
     });
-    not_nan_or_infinite(sums.sum() + tail)
+    not_nan_or_infinite(loss.finish(sums.sum() + tail))
 }
 
 /// The n x 15 Jacobian d e_i / d theta (row-major) and the residuals, both at `sensor`.
 pub fn jacobian(sensor: &Sensor, raw: &[f64], g: f64) -> Result<(Vec<f64>, Vec<f64>)> {
     check_g(g)?;
     let n = check_rows("raw", raw)?;
-    let mut jac = vec![0.0; n * N_PARAMS];
-    let mut res = vec![0.0; n];
+    let mut jac = try_filled(n * N_PARAMS, 0.0, "the Jacobian")?;
+    let mut res = try_filled(n, 0.0, "the residuals")?;
     for i in 0..n {
         let a = sensor
             .inverse(&row(raw, i))
@@ -293,6 +344,9 @@ fn shown_row(v: &Vector3<f64>) -> String {
     format!("[{}, {}, {}]", v[0].shown(), v[1].shown(), v[2].shown())
 }
 
+/// Standard gravity (m/s^2), the default g.
+pub const STANDARD_GRAVITY: f64 = 9.80665;
+
 /// The largest gravity accepted, in any unit of the data (the paper's is 9.80665 m/s^2).
 pub const MAX_GRAVITY: f64 = 1e6;
 
@@ -304,7 +358,7 @@ pub fn check_g(g: f64) -> Result<()> {
         Err(Error::invalid(
             "g",
             g,
-            "a local gravity in (0, 1e6] (m/s^2, or the unit of the data)",
+            format!("a local gravity in (0, {MAX_GRAVITY:e}] (m/s^2, or the unit of the data)"),
         ))
     }
 }

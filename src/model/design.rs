@@ -2,11 +2,12 @@
 
 use super::cost::{check_rows, row};
 use super::sensor::Sensor;
-use crate::error::{Error, Result};
+use crate::error::{check_cancel, never_cancelled, try_filled, Error, Result};
 use crate::optim::Rng;
 use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
+use std::sync::atomic::AtomicBool;
 
 /// Unit directions of the specific force (gravity reaction, "up") in the sensor frame for the
 /// paper's scheme: three groups, each turning the sensor about one of its axes held horizontal,
@@ -24,7 +25,14 @@ pub fn positions(step_deg: f64) -> Result<Vec<f64>> {
             "a step in [0.01, 180] degrees that divides 360 (45 gives 24 positions, 30 gives 36)",
         ));
     }
-    let mut rows = Vec::with_capacity(9 * per_group as usize);
+    let mut rows = Vec::new();
+    rows.try_reserve_exact(9 * per_group as usize)
+        .map_err(|_| {
+            Error::OutOfMemory(format!(
+                "positions: could not allocate {} rows",
+                3.0 * per_group
+            ))
+        })?;
     for axis in 0..3 {
         for k in 0..per_group as usize {
             let t = (k as f64 * step_deg).to_radians();
@@ -61,6 +69,12 @@ pub struct SimulationSettings {
     pub seed: u64,
 }
 
+/// The most samples per position [`simulate_static`] averages (it draws 3 normals per sample).
+pub const MAX_SAMPLES: usize = 10_000_000;
+
+/// Samples drawn between two looks at the cancel flag: about 0.1 ms of work.
+const SAMPLES_PER_POLL: usize = 1024;
+
 /// Raw outputs N (pulses, row-major n x 3) at the static positions `directions` (unit vectors,
 /// any length is normalised away): each sample is forward(g u + noise g xi) with xi standard
 /// normal per axis, and each row is the mean of `samples` samples.
@@ -68,6 +82,17 @@ pub fn simulate_static(
     sensor: &Sensor,
     directions: &[f64],
     settings: &SimulationSettings,
+) -> Result<Vec<f64>> {
+    simulate_static_cancellable(sensor, directions, settings, never_cancelled())
+}
+
+/// [`simulate_static`], ending with [`Error::Cancelled`] within [`SAMPLES_PER_POLL`] samples of
+/// `cancel` being set.
+pub fn simulate_static_cancellable(
+    sensor: &Sensor,
+    directions: &[f64],
+    settings: &SimulationSettings,
+    cancel: &AtomicBool,
 ) -> Result<Vec<f64>> {
     super::cost::check_g(settings.g)?;
     let n = check_rows("directions", directions)?;
@@ -78,17 +103,19 @@ pub fn simulate_static(
             "a finite noise >= 0 (units of g)",
         ));
     }
-    if settings.samples == 0 || settings.samples > 10_000_000 {
+    if settings.samples == 0 || settings.samples > MAX_SAMPLES {
         return Err(Error::invalid(
             "samples",
             settings.samples,
-            "an integer in [1, 10^7]",
+            format!("an integer in [1, {MAX_SAMPLES}]"),
         ));
     }
     let mut rng = Rng::seed_from_u64(settings.seed);
     let sigma = settings.noise * settings.g;
-    let mut raw = Vec::with_capacity(3 * n);
+    let mut raw = try_filled(3 * n, 0.0, "simulate_static's output")?;
+    raw.clear();
     for i in 0..n {
+        check_cancel(cancel)?;
         let u = row(directions, i);
         let norm = u.norm();
         if norm == 0.0 {
@@ -100,7 +127,10 @@ pub fn simulate_static(
         }
         let a = u * (settings.g / norm);
         let mut sum = Vector3::zeros();
-        for _ in 0..settings.samples {
+        for k in 0..settings.samples {
+            if k % SAMPLES_PER_POLL == SAMPLES_PER_POLL - 1 {
+                check_cancel(cancel)?;
+            }
             let xi = Vector3::from_fn(|_, _| StandardNormal.sample(&mut rng));
             sum += sensor.forward(&(a + xi * sigma));
         }

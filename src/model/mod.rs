@@ -10,10 +10,12 @@ mod sensor;
 
 pub(crate) use cost::check_rows;
 pub use cost::{
-    check_g, checked_cost, cost, forward_rows, inverse_rows, jacobian, residuals, total_cost, Loss,
-    MAX_GRAVITY,
+    check_g, checked_cost, cost, forward_rows, forward_rows_cancellable, inverse_rows,
+    inverse_rows_cancellable, jacobian, residuals, total_cost, Loss, MAX_GRAVITY, STANDARD_GRAVITY,
 };
-pub use design::{positions, simulate_static, SimulationSettings};
+pub use design::{
+    positions, simulate_static, simulate_static_cancellable, SimulationSettings, MAX_SAMPLES,
+};
 pub use params::{Params, NAMES, N_PARAMS, PAPER_TABLE_1};
 pub use sensor::{MatrixCache, Sensor};
 

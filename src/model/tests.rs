@@ -185,7 +185,8 @@ fn cost_sums_the_residuals() {
         let raw = noisy_raw(sensor, 40 + k as u64);
         let e = residuals(sensor, &raw, G).unwrap();
         let l1: f64 = e.iter().map(|v| v.abs()).sum();
-        let l2: f64 = e.iter().map(|v| v * v).sum();
+        // scipy's least_squares reports cost = 1/2 sum e^2: so does Loss::L2.
+        let l2: f64 = 0.5 * e.iter().map(|v| v * v).sum::<f64>();
         assert!((cost(sensor, &raw, G, Loss::L1) - l1).abs() <= 1e-12 * l1);
         assert!((cost(sensor, &raw, G, Loss::L2) - l2).abs() <= 1e-12 * l2);
         assert!(l1 > 0.0);
@@ -198,7 +199,7 @@ fn loss_parse() {
     assert_eq!(Loss::parse("l2").unwrap(), Loss::L2);
     assert_eq!(field(&Loss::parse("L2").unwrap_err()), "loss");
     assert_eq!(Loss::L1.term(-2.0), 2.0);
-    assert_eq!(Loss::L2.term(-2.0), 4.0);
+    assert_eq!(Loss::L2.term(-2.0), 2.0);
 }
 
 #[test]
@@ -633,4 +634,44 @@ fn a_model_matrix_whose_determinant_overflows_is_refused() {
     let mut t = PAPER;
     t[0..3].fill(1e103);
     assert!(Sensor::new(Params(t)).is_err());
+}
+
+// ------------------------------------------------------------------------------------ cancellation
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+    /// A set cancel flag ends every long row loop with Error::Cancelled, whatever the size; an
+    /// unset one changes nothing.
+    #[test]
+    fn a_set_cancel_flag_ends_the_row_loops(rows in 1usize..3000, samples in 1usize..3000) {
+        use std::sync::atomic::AtomicBool;
+        let sensor = &sensors()[0];
+        let dirs: Vec<f64> = (0..rows).flat_map(|i| [1.0, i as f64 * 1e-3, -0.5]).collect();
+        let settings = SimulationSettings { g: G, noise: 1e-5, samples, seed: 1 };
+        let stop = AtomicBool::new(true);
+        let go = AtomicBool::new(false);
+        let cancelled = |r: crate::Result<Vec<f64>>| matches!(r, Err(Error::Cancelled));
+        proptest::prop_assert!(cancelled(simulate_static_cancellable(sensor, &dirs, &settings, &stop)));
+        proptest::prop_assert!(cancelled(forward_rows_cancellable(sensor, &dirs, &stop)));
+        proptest::prop_assert!(cancelled(inverse_rows_cancellable(sensor, &dirs, &stop)));
+        let forward = forward_rows_cancellable(sensor, &dirs, &go).unwrap();
+        proptest::prop_assert_eq!(&forward, &forward_rows(sensor, &dirs).unwrap());
+        proptest::prop_assert_eq!(
+            inverse_rows_cancellable(sensor, &forward, &go).unwrap(),
+            inverse_rows(sensor, &forward).unwrap()
+        );
+    }
+}
+
+#[test]
+fn samples_beyond_the_limit_are_refused_naming_it() {
+    let settings = SimulationSettings {
+        g: G,
+        noise: 0.0,
+        samples: MAX_SAMPLES + 1,
+        seed: 1,
+    };
+    let err = simulate_static(&sensors()[0], &[0.0, 0.0, 1.0], &settings).unwrap_err();
+    assert_eq!(field(&err), "samples");
+    assert!(err.to_string().contains(&MAX_SAMPLES.to_string()), "{err}");
 }

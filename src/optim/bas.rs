@@ -48,13 +48,13 @@ impl BasSettings {
         non_negative("min_antenna", self.min_antenna)
     }
 
-    /// The fixed points s_0/(1-c_s) and d_0/(1-c_d) of Eq. (6) and (4).
     /// Eq. (4) and (6): d = c_d d + d_0, s = c_s s + s_0.
     pub(crate) fn shrink(&self, state: &mut State) {
         state.step = self.step_decay * state.step + self.min_step;
         state.antenna = self.antenna_decay * state.antenna + self.min_antenna;
     }
 
+    /// The fixed points s_0/(1-c_s) and d_0/(1-c_d) of Eq. (6) and (4).
     pub fn resolutions(&self) -> (f64, f64) {
         (
             self.min_step / (1.0 - self.step_decay),
@@ -114,6 +114,10 @@ impl Bas {
 impl Algorithm for Bas {
     fn base(&self) -> &BasSettings {
         &self.settings
+    }
+
+    fn beetles(&self) -> usize {
+        1
     }
 
     fn iterate(

@@ -106,6 +106,10 @@ impl Algorithm for Bsas {
         &self.settings.base
     }
 
+    fn beetles(&self) -> usize {
+        self.settings.beetles
+    }
+
     fn iterate(
         &self,
         state: &mut State,

@@ -11,10 +11,10 @@ mod bsas;
 mod space;
 
 pub use bas::{Bas, BasSettings};
-pub use bsas::{Bsas, BsasSettings};
+pub use bsas::{Bsas, BsasSettings, MAX_BEETLES};
 pub use space::SearchSpace;
 
-use crate::error::{Error, Result};
+use crate::error::{try_grow, Error, Result};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -78,11 +78,13 @@ impl Observer for () {
     }
 }
 
-/// Why a run ended. Every reason is a success: BAS and BSAS have no convergence test of their own
-/// beyond the iteration budget k_max.
+/// Why a run ended, with scipy's convention (`differential_evolution`, `minimize`): a run that
+/// only used up its budget is not a success; a target reached, step and antenna at their
+/// resolution, or the observer's stop are. BAS and BSAS have no evaluation budget of their own:
+/// their evaluations are fixed by k_max (1 + 3m per iteration), so k_max is the only cap.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Termination {
-    /// k_max iterations were done.
+    /// k_max iterations were done without another reason to stop: not a success.
     MaxIterations,
     /// The best cost reached the requested target.
     TargetReached,
@@ -93,7 +95,15 @@ pub enum Termination {
 }
 
 impl Termination {
-    /// The scipy-style status code.
+    /// Every termination, in the order of their status codes.
+    pub const ALL: [Termination; 4] = [
+        Termination::MaxIterations,
+        Termination::TargetReached,
+        Termination::StepConverged,
+        Termination::Stopped,
+    ];
+
+    /// The status code of `OptimizeResult.status`.
     pub fn status(self) -> i32 {
         match self {
             Termination::MaxIterations => 1,
@@ -103,16 +113,37 @@ impl Termination {
         }
     }
 
+    /// `OptimizeResult.success`: false only when the iteration budget ended the run.
+    pub fn success(self) -> bool {
+        self != Termination::MaxIterations
+    }
+
+    /// The name of the status (`beetlecal.Status` members).
+    pub fn name(self) -> &'static str {
+        match self {
+            Termination::MaxIterations => "MAX_ITERATIONS",
+            Termination::TargetReached => "TARGET_REACHED",
+            Termination::StepConverged => "STEP_CONVERGED",
+            Termination::Stopped => "STOPPED",
+        }
+    }
+
     /// A sentence for `OptimizeResult.message`.
     pub fn message(self) -> &'static str {
         match self {
-            Termination::MaxIterations => "maximum number of iterations reached",
+            Termination::MaxIterations => {
+                "maximum number of iterations reached (max_iter) before any other stop"
+            }
             Termination::TargetReached => "target cost reached",
             Termination::StepConverged => "step and antenna reached their minimum resolution",
             Termination::Stopped => "stopped by the callback (StopIteration)",
         }
     }
 }
+
+/// The most values (beetles x coordinates) one iteration's swarm may hold: its 2m antennae of
+/// n coordinates are in memory at once (2 x 8 x 10^8 bytes = 1.6 GB at the limit).
+pub const MAX_SWARM_VALUES: usize = 100_000_000;
 
 /// The state an [`Algorithm`] advances, one iteration at a time.
 #[derive(Debug, Clone)]
@@ -139,6 +170,8 @@ pub struct State {
 pub trait Algorithm: Sync {
     /// The settings both share: k_max, s, d, their decays and resolutions (Table 2).
     fn base(&self) -> &BasSettings;
+    /// Beetles per iteration (m; 1 for BAS).
+    fn beetles(&self) -> usize;
     /// One iteration: moves `state`, updates its best, step and antenna.
     fn iterate(
         &self,
@@ -177,6 +210,7 @@ pub fn minimize(
     target: Option<f64>,
     seed: u64,
 ) -> Result<Minimum> {
+    check_swarm_size(algorithm.beetles(), space.x0().len())?;
     let mut rng = Rng::seed_from_u64(seed);
     let mut state = initial_state(algorithm, space, objective)?;
     let mut history = vec![state.best_f];
@@ -213,6 +247,19 @@ pub fn minimize(
         termination,
         history,
     })
+}
+
+/// Refuses a swarm whose buffers (beetles x coordinates values, twice for the antennae) exceed
+/// [`MAX_SWARM_VALUES`], before anything is allocated.
+pub fn check_swarm_size(beetles: usize, dim: usize) -> Result<()> {
+    match beetles.checked_mul(dim) {
+        Some(values) if values <= MAX_SWARM_VALUES => Ok(()),
+        _ => Err(Error::invalid(
+            "beetles",
+            format!("{beetles} beetles x {dim} coordinates of x0"),
+            format!("beetles * len(x0) <= {MAX_SWARM_VALUES} (the swarm's antennae are held in memory at once)"),
+        )),
+    }
 }
 
 fn initial_state(
@@ -274,8 +321,13 @@ fn swarm_moves(
 ) -> Result<()> {
     let n = from.len();
     let moves = &mut state.moves;
-    random_directions_into(&mut moves.directions, beetles, n, rng);
-    moves.antennae.resize(2 * beetles * n, 0.0);
+    random_directions_into(&mut moves.directions, beetles, n, rng)?;
+    try_grow(
+        &mut moves.antennae,
+        2 * beetles * n,
+        0.0,
+        "the swarm's antennae",
+    )?;
     for (b, dir) in moves.directions.chunks_exact(n).enumerate() {
         let (left, right) = moves.antennae[2 * b * n..2 * (b + 1) * n].split_at_mut(n);
         space.offset_into(from, dir, -state.antenna, left);
@@ -288,7 +340,12 @@ fn swarm_moves(
         &mut moves.smells,
         &mut state.nfev,
     )?;
-    moves.positions.resize(beetles * n, 0.0);
+    try_grow(
+        &mut moves.positions,
+        beetles * n,
+        0.0,
+        "the swarm's positions",
+    )?;
     for (b, dir) in moves.directions.chunks_exact(n).enumerate() {
         let (f_left, f_right) = (moves.smells[2 * b], moves.smells[2 * b + 1]);
         let sign = if f_right < f_left {
@@ -322,7 +379,7 @@ fn evaluate_sanitized(
     values: &mut Vec<f64>,
     nfev: &mut usize,
 ) -> Result<()> {
-    values.resize(points.len() / dim, 0.0);
+    try_grow(values, points.len() / dim, 0.0, "the swarm's values")?;
     objective.evaluate(points, dim, values)?;
     *nfev += values.len();
     for v in values.iter_mut().filter(|v| !v.is_finite()) {
@@ -335,13 +392,18 @@ fn evaluate_sanitized(
 #[cfg(test)]
 fn random_directions(count: usize, n: usize, rng: &mut Rng) -> Vec<f64> {
     let mut dirs = Vec::new();
-    random_directions_into(&mut dirs, count, n, rng);
+    random_directions_into(&mut dirs, count, n, rng).unwrap();
     dirs
 }
 
 /// Eq. (1) into `dirs` (resized to count x n, row-major).
-fn random_directions_into(dirs: &mut Vec<f64>, count: usize, n: usize, rng: &mut Rng) {
-    dirs.resize(count * n, 0.0);
+fn random_directions_into(
+    dirs: &mut Vec<f64>,
+    count: usize,
+    n: usize,
+    rng: &mut Rng,
+) -> Result<()> {
+    try_grow(dirs, count * n, 0.0, "the swarm's directions")?;
     for dir in dirs.chunks_exact_mut(n) {
         loop {
             dir.iter_mut().for_each(|d| *d = StandardNormal.sample(rng));
@@ -352,6 +414,7 @@ fn random_directions_into(dirs: &mut Vec<f64>, count: usize, n: usize, rng: &mut
             }
         }
     }
+    Ok(())
 }
 
 #[cfg(test)]

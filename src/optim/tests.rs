@@ -995,3 +995,59 @@ proptest! {
         prop_assert_eq!(again.history, m.history);
     }
 }
+
+// ------------------------------------------------------------------------------------ status and sizes
+
+#[test]
+fn only_the_iteration_budget_is_not_a_success() {
+    // scipy's convention: the budget ran out is status 1 and success False.
+    let codes: Vec<i32> = Termination::ALL.iter().map(|t| t.status()).collect();
+    assert_eq!(codes, [1, 2, 3, 4]);
+    for t in Termination::ALL {
+        assert_eq!(t.success(), t != Termination::MaxIterations, "{t:?}");
+        assert!(!t.message().is_empty() && !t.name().is_empty());
+    }
+    let m = run(&bsas(10, 3), sphere, &[0.5, -2.0], 0);
+    assert_eq!(m.termination, Termination::MaxIterations);
+    assert!(!m.termination.success());
+}
+
+/// An objective that must never be called (the run is refused before it starts).
+struct Untouchable;
+
+impl Objective for Untouchable {
+    fn evaluate(&mut self, _: &[f64], _: usize, _: &mut [f64]) -> Result<()> {
+        panic!("the objective was evaluated");
+    }
+}
+
+proptest! {
+    /// A swarm of beetles x dim values beyond MAX_SWARM_VALUES is refused, naming `beetles`,
+    /// before anything of that size is allocated (10^6 beetles x 10^5 coordinates is 800 GB).
+    #[test]
+    fn a_swarm_too_large_is_refused_before_allocating(beetles in 1usize..=MAX_BEETLES, dim in 1usize..200_000) {
+        let fits = beetles.checked_mul(dim).is_some_and(|v| v <= MAX_SWARM_VALUES);
+        let checked = check_swarm_size(beetles, dim);
+        prop_assert_eq!(checked.is_ok(), fits);
+        if !fits {
+            let alg = bsas(beetles, 1);
+            let x0 = vec![0.0; dim];
+            let space = SearchSpace::new(&x0).unwrap();
+            let err = minimize(&alg, &space, &mut Untouchable, &mut (), None, 0).unwrap_err();
+            prop_assert_eq!(err.field(), Some("beetles"));
+        }
+    }
+}
+
+#[test]
+fn the_issue_s_swarm_is_refused() {
+    let alg = bsas(1_000_000, 1);
+    let x0 = vec![0.0; 100_000];
+    let space = SearchSpace::new(&x0).unwrap();
+    let err = minimize(&alg, &space, &mut Untouchable, &mut (), None, 0).unwrap_err();
+    assert!(
+        err.to_string()
+            .starts_with("beetles: got 1000000 beetles x 100000 coordinates"),
+        "{err}"
+    );
+}

@@ -304,8 +304,8 @@ def _seeds(seed: int, runs: int) -> tuple[NDArray[Any], NDArray[Any]]:
 
 
 def _calibrate_chunk(batch: NDArray[np.float64], seeds: list[int], kwargs: dict[str, Any],
-                     workers: Optional[int]) -> list[Union[AccelCalibration, ValueError]]:
-    """The runs of one chunk: a run that cannot be calibrated is its ValueError (a failure of
+                     workers: Optional[int]) -> list[Union[AccelCalibration, Exception]]:
+    """The runs of one chunk: a run that cannot be calibrated is its error (a failure of
     that run, the others kept); bad arguments raise."""
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="gauge='free'", category=UserWarning)

@@ -752,7 +752,8 @@ def fit_least_squares(
     Returns
     -------
     dict
-        ``x`` (15) fitted theta, ``cost_l2`` (``sum e**2``), ``cost_l1``
+        ``x`` (15) fitted theta, ``cost`` (scipy's own ``least_squares(...).cost`` of the L2
+        solve, ``0.5 * sum e**2`` at its answer), ``cost_l2`` (``sum e**2``), ``cost_l1``
         (``sum |e|``), ``residuals`` (n), ``nfev``, ``status``, ``message``,
         ``invariants`` (12) of ``x``.
 
@@ -779,6 +780,7 @@ def fit_least_squares(
     e = residuals(x, n, g)
     return {
         "x": x,
+        "cost": float(res.cost),
         "cost_l2": float(np.sum(e**2)),
         "cost_l1": float(np.sum(np.abs(e))),
         "residuals": e,

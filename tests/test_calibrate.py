@@ -312,7 +312,7 @@ def test_result_fields(paper_fit: bc.AccelCalibration, paper_raw: np.ndarray) ->
     assert f.success
     assert f.residuals.shape == (24,)
     np.testing.assert_allclose(f.residuals, bc.residuals(f.params, paper_raw, G), rtol=0, atol=1e-14)
-    assert f.cost == pytest.approx(np.sum(f.residuals**2), rel=1e-12)
+    assert f.cost == pytest.approx(0.5 * np.sum(f.residuals**2), rel=1e-12)  # least_squares' cost
     assert f.free.dtype == bool and f.free.all()
     assert f.covariance.shape == (15, 15)
     assert np.all(np.isfinite(f.std)) and np.all(f.std > 0)

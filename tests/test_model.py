@@ -122,7 +122,8 @@ def test_cost_matches_reference(theta: np.ndarray, noisy_raw: np.ndarray, loss: 
     c_ref = ref.cost(theta, noisy_raw, G, loss)
     assert c == pytest.approx(c_ref, rel=1e-10)
     e = bc.residuals(theta, noisy_raw, G)
-    assert c == pytest.approx(np.abs(e).sum() if loss == "l1" else (e**2).sum(), rel=1e-12)
+    # L2 as scipy's least_squares reports its cost: 1/2 sum e^2.
+    assert c == pytest.approx(np.abs(e).sum() if loss == "l1" else 0.5 * (e**2).sum(), rel=1e-12)
 
 
 def test_cost_default_is_l1(noisy_raw: np.ndarray, theta: np.ndarray) -> None:

@@ -180,7 +180,7 @@ def test_residuals_and_cost() -> None:
     e = ref.residuals(PAPER, n, G)
     np.testing.assert_allclose(e, radius - G, rtol=1e-9, atol=1e-13)
     assert ref.cost(PAPER, n, G) == pytest.approx(np.abs(radius - G).sum(), rel=1e-9)
-    assert ref.cost(PAPER, n, G, loss="l2") == pytest.approx(((radius - G) ** 2).sum(), rel=1e-8)
+    assert ref.cost(PAPER, n, G, loss="l2") == pytest.approx(0.5 * ((radius - G) ** 2).sum(), rel=1e-8)
     assert np.abs(ref.residuals(PAPER, ref.forward(PAPER, G * dirs), G)).max() < 1e-13
 
 

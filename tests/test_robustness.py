@@ -162,7 +162,7 @@ def isolated(call: str, timeout: float = 20.0) -> None:
     if answer is None:
         return
     name, message = answer
-    known = {"ValueError": ValueError, "TypeError": TypeError}
+    known = {"ValueError": ValueError, "TypeError": TypeError, "InvalidArgumentError": bc.InvalidArgumentError}
     raise known.get(name, type(name, (Exception,), {}))(message)
 
 
@@ -329,10 +329,10 @@ CASES: list[Case] = [
          r"^directions: got an empty array, expected at least one row"),
     Case("bc.simulate_static", "directions of shape (5, 2)", lambda: bc.simulate_static(P, np.ones((5, 2))), V,
          r"^directions: got an array of shape \(5, 2\), expected shape \(n, 3\)"),
-    Case("bc.simulate_static", "g=0", lambda: bc.simulate_static(P, D, g=0.0), V, r"^g: got 0(\.0)?, expected a finite local gravity > 0"),
-    Case("bc.simulate_static", "g=-9.8", lambda: bc.simulate_static(P, D, g=-9.8), V, r"^g: got -9.8, expected a finite local gravity > 0"),
-    Case("bc.simulate_static", "g=nan", lambda: bc.simulate_static(P, D, g=NAN), V, r"^g: got nan, expected a finite local gravity > 0"),
-    Case("bc.simulate_static", "g=inf", lambda: bc.simulate_static(P, D, g=INF), V, r"^g: got inf, expected a finite local gravity > 0"),
+    Case("bc.simulate_static", "g=0", lambda: bc.simulate_static(P, D, g=0.0), V, r"^g: got 0(\.0)?, expected a local gravity in \(0, 1e6\]"),
+    Case("bc.simulate_static", "g=-9.8", lambda: bc.simulate_static(P, D, g=-9.8), V, r"^g: got -9.8, expected a local gravity in \(0, 1e6\]"),
+    Case("bc.simulate_static", "g=nan", lambda: bc.simulate_static(P, D, g=NAN), V, r"^g: got (nan|NaN), expected a local gravity in \(0, 1e6\]"),
+    Case("bc.simulate_static", "g=inf", lambda: bc.simulate_static(P, D, g=INF), V, r"^g: got inf, expected a local gravity in \(0, 1e6\]"),
     Case("bc.simulate_static", "g=1e300 (the output overflows)", lambda: bc.simulate_static(P, D, g=1e300), V, r"^g: got 1e\+?300, expected"),
     Case("bc.simulate_static", "g='a' (a string)", lambda: bc.simulate_static(P, D, g="a"), T, r"^g: got 'a', expected"),
     Case("bc.simulate_static", "noise=-1", lambda: bc.simulate_static(P, D, noise=-1.0), V, r"^noise: got -1, expected a finite noise >= 0"),
@@ -349,15 +349,15 @@ CASES: list[Case] = [
     Case("bc.residuals", "params a string", lambda: bc.residuals("abc", N), T, r"^params: got .*expected an AccelParams or 15 values"),
     Case("bc.residuals", "N all NaN", lambda: bc.residuals(P, np.full((3, 3), NAN)), V, r"^N: row 0 is \[nan, nan, nan\], expected finite values"),
     Case("bc.residuals", "N empty", lambda: bc.residuals(P, np.zeros((0, 3))), V, r"^N: got an empty array, expected at least one row"),
-    Case("bc.residuals", "g=0", lambda: bc.residuals(P, N, 0.0), V, r"^g: got 0(\.0)?, expected a finite local gravity > 0"),
+    Case("bc.residuals", "g=0", lambda: bc.residuals(P, N, 0.0), V, r"^g: got 0(\.0)?, expected a local gravity in \(0, 1e6\]"),
     Case("bc.residuals", "N huge (1e300: cannot be inverted)", lambda: bc.residuals(P, N * 1e300), V,
          r"^(N|raw)\b.*\b0\b.*expected"),
     Case("bc.cost", "params of 14 values", lambda: bc.cost(np.zeros(14), N), V, r"^params: got 14 values, expected"),
     Case("bc.cost", "loss='l3'", lambda: bc.cost(P, N, loss="l3"), V, r"^loss: got 'l3', expected 'l1' or 'l2'"),
-    Case("bc.cost", "g=-1", lambda: bc.cost(P, N, -1.0), V, r"^g: got -1(\.0)?, expected a finite local gravity > 0"),
+    Case("bc.cost", "g=-1", lambda: bc.cost(P, N, -1.0), V, r"^g: got -1(\.0)?, expected a local gravity in \(0, 1e6\]"),
     Case("bc.cost", "N with inf", lambda: bc.cost(P, with_value(N, (5, 2), INF)), V, r"^N: row 5 is \[.*inf\], expected finite values"),
     Case("bc.jacobian", "N of shape (2, 4)", lambda: bc.jacobian(P, np.ones((2, 4))), V, r"^N: got an array of shape \(2, 4\), expected shape \(n, 3\)"),
-    Case("bc.jacobian", "g=nan", lambda: bc.jacobian(P, N, NAN), V, r"^g: got nan, expected a finite local gravity > 0"),
+    Case("bc.jacobian", "g=nan", lambda: bc.jacobian(P, N, NAN), V, r"^g: got (nan|NaN), expected a local gravity in \(0, 1e6\]"),
     Case("bc.jacobian", "a row of zero specific force", lambda: bc.jacobian(P, P.forward([[0.0, 0.0, 0.0]])), V,
          r"^(N|raw)\[0\]: got a row whose specific force is zero, expected rows measured under gravity"),
     Case("bc.jacobian", "N huge (1e300: cannot be inverted)", lambda: bc.jacobian(P, N * 1e300), V, r"^(N|raw)\b.*\b0\b.*expected"),
@@ -365,7 +365,7 @@ CASES: list[Case] = [
     Case("bc.observability", "kind='x'", lambda: bc.observability(P, D, kind="x"), V, r"^kind: got 'x', expected 'auto', 'directions' or 'raw'"),
     Case("bc.observability", "noise=0", lambda: bc.observability(P, D, noise=0.0), V, r"^noise: got 0(\.0)?, expected a finite noise > 0"),
     Case("bc.observability", "noise=nan", lambda: bc.observability(P, D, noise=NAN), V, r"^noise: got nan, expected a finite noise > 0"),
-    Case("bc.observability", "g=0", lambda: bc.observability(P, D, g=0.0), V, r"^g: got 0(\.0)?, expected a finite local gravity > 0"),
+    Case("bc.observability", "g=0", lambda: bc.observability(P, D, g=0.0), V, r"^g: got 0(\.0)?, expected a local gravity in \(0, 1e6\]"),
     Case("bc.observability", "g=1e300 (g times the directions overflows the model)", lambda: bc.observability(P, D, g=1e300), V,
          r"^g: got 1e\+?300, expected"),
     Case("bc.observability", "params of 14 values", lambda: bc.observability(np.zeros(14), D), V, r"^params: got 14 values, expected"),
@@ -401,10 +401,10 @@ CASES: list[Case] = [
     Case("bc.calibrate_accelerometer", "one position repeated 24 times", lambda: cal(np.repeat(N[:1], 24, axis=0)), V, r"^raw: got .*expected"),
     Case("bc.calibrate_accelerometer", "one position repeated 24 times, with a preset",
          lambda: cal(np.repeat(N[:1], 24, axis=0), preset=P), V, r"^raw: got positions that leave .* unobservable"),
-    Case("bc.calibrate_accelerometer", "g=0", lambda: cal(N, g=0.0), V, r"^g: got 0(\.0)?, expected a finite local gravity > 0"),
-    Case("bc.calibrate_accelerometer", "g=-9.8", lambda: cal(N, g=-9.8), V, r"^g: got -9.8, expected a finite local gravity > 0"),
-    Case("bc.calibrate_accelerometer", "g=nan", lambda: cal(N, g=NAN), V, r"^g: got nan, expected a finite local gravity > 0"),
-    Case("bc.calibrate_accelerometer", "g=inf", lambda: cal(N, g=INF), V, r"^g: got inf, expected a finite local gravity > 0"),
+    Case("bc.calibrate_accelerometer", "g=0", lambda: cal(N, g=0.0), V, r"^g: got 0(\.0)?, expected a local gravity in \(0, 1e6\]"),
+    Case("bc.calibrate_accelerometer", "g=-9.8", lambda: cal(N, g=-9.8), V, r"^g: got -9.8, expected a local gravity in \(0, 1e6\]"),
+    Case("bc.calibrate_accelerometer", "g=nan", lambda: cal(N, g=NAN), V, r"^g: got (nan|NaN), expected a local gravity in \(0, 1e6\]"),
+    Case("bc.calibrate_accelerometer", "g=inf", lambda: cal(N, g=INF), V, r"^g: got inf, expected a local gravity in \(0, 1e6\]"),
     Case("bc.calibrate_accelerometer", "g=1e300", lambda: cal(N, g=1e300), V, r"^(g|raw)\b.*got .*expected"),
     Case("bc.calibrate_accelerometer", "g=1.8e308 (the largest float), with a preset",
          lambda: isolated("bc.calibrate_accelerometer(N, g=sys.float_info.max, preset=bc.PAPER_TRUE_PARAMS, "
@@ -453,7 +453,7 @@ CASES: list[Case] = [
     Case("bc.calibrate_many", "an unknown keyword", lambda: many(BATCH, tolerance=1), T, r"unexpected keyword\(s\) \['tolerance'\]"),
     Case("bc.calibrate_many", "one data set with a constant axis", lambda: many(np.stack([N, N[:, [0, 0, 0]] * [1, 1, 0]])), V,
          r"^data set 1: raw: got .*expected"),
-    Case("bc.calibrate_many", "g=0", lambda: many(BATCH, g=0.0), V, r"^g: got 0(\.0)?, expected a finite local gravity > 0"),
+    Case("bc.calibrate_many", "g=0", lambda: many(BATCH, g=0.0), V, r"^g: got 0(\.0)?, expected a local gravity in \(0, 1e6\]"),
     # --- detect_static ------------------------------------------------------------------------
     Case("_log.detect_static", "rate_hz missing", lambda: detect_static(LOG), V, r"^rate_hz: expected the sampling rate in Hz \(> 0\), got None"),
     Case("_log.detect_static", "rate_hz=0", lambda: detect_static(LOG, 0), V, r"^rate_hz: expected a finite number > 0, got 0"),

@@ -64,12 +64,9 @@ def _seed(seed: Optional[int]) -> int:
 
 
 def _g(g: float) -> float:
-    """g as a float in the core's one range (0, ``_core.MAX_GRAVITY``], worded as the core words it."""
-    largest = f"{_core.MAX_GRAVITY:.0e}".replace("e+0", "e").replace("e+", "e")
-    expected = f"a local gravity in (0, {largest}] (m/s^2, or the unit of the data)"
-    g = _real(g, "g", expected)
-    if not (np.isfinite(g) and 0 < g <= _core.MAX_GRAVITY):
-        raise ValueError(f"g: got {_num(g)}, expected {expected}")
+    """g as a float, checked by the core's one range (0, ``_core.MAX_GRAVITY``] and wording."""
+    g = _real(g, "g", "a local gravity (a real number, m/s^2 or the unit of the data)")
+    _core.check_g(g)
     return g
 
 

@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 __all__ = [
     "forward", "inverse", "residuals", "cost", "jacobian", "positions", "simulate_static",
-    "check_optimizer", "gauge_basis", "SYMMETRIC_PAIRS", "minimize", "calibrate", "calibrate_many",
+    "check_optimizer", "check_g", "gauge_basis", "SYMMETRIC_PAIRS", "minimize", "calibrate", "calibrate_many",
     "PARAMETER_NAMES", "PAPER_TABLE_1", "BAS_DEFAULTS", "BSAS_DEFAULTS", "MAX_BEETLES", "MAX_SWARM_VALUES",
     "MAX_SAMPLES", "MAX_GRAVITY", "STANDARD_GRAVITY", "MAX_ROUNDS", "STATUSES",
     "BeetlecalError", "InvalidArgumentError", "NotConvergedError", "WorkerError", "OutOfMemoryError",
@@ -116,6 +116,9 @@ def simulate_static(
     seed: int,
 ) -> NDArray[np.float64]:
     """Raw means (n, 3) at static directions, noise per axis in units of g."""
+
+def check_g(g: float) -> None:
+    """InvalidArgumentError unless g is in (0, MAX_GRAVITY]: the one range of g."""
 
 def gauge_basis(gauge: str, fix: list[str]) -> NDArray[np.float64]:
     """B (15, p): theta = theta0 + B z for a gauge ("preset", "triangular", "free") with the

@@ -256,7 +256,7 @@ def _noise(noise: Optional[float]) -> Optional[float]:
     return noise
 
 
-def _results(raws: NDArray[np.float64], outs: list[dict], args: dict, noise: Optional[float],
+def _results(raws: NDArray[np.float64], outs: Sequence[Any], args: dict, noise: Optional[float],
              elapsed: float) -> list[AccelCalibration]:
     """The calibrations of the core's answers ``outs`` for data sets ``raws`` (b, n, 3), with their
     standard errors: what is left of the linear algebra runs once on the whole stack."""
@@ -356,7 +356,8 @@ def calibrate_accelerometer(
     wrapped = _wrap_callback(callback)
     _warn_free(gauge)
     start = time.perf_counter()
-    out = _core.calibrate(data, args, settings, _seed(seed if seed is not None else (optimizer.seed if optimizer else None)), wrapped)
+    seed = _seed(seed if seed is not None else (optimizer.seed if optimizer else None))
+    out = _core.calibrate(data, cast(Any, args), cast(Any, settings), seed, wrapped)
     result = _results(data[None], [out], args, noise, time.perf_counter() - start)[0]
     if out["stopped"]:
         result.message = str(out["message"])
@@ -418,7 +419,7 @@ def _calibrate_batch(raw_batch: ArrayLike, seeds: Optional[Sequence[int]], seed:
     args, settings, _ = _arguments(**given)
     _warn_free(args["gauge"])
     start = time.perf_counter()
-    outs = _core.calibrate_many(batch, args, settings, seeds, workers, keep_going)
+    outs = _core.calibrate_many(batch, cast(Any, args), cast(Any, settings), seeds, workers, keep_going)
     elapsed = (time.perf_counter() - start) / max(len(outs), 1)
     done = [i for i, o in enumerate(outs) if not isinstance(o, _core.BeetlecalError)]
     fits = iter(_results(batch[done], [outs[i] for i in done], args, noise, elapsed))

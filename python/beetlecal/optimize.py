@@ -8,7 +8,7 @@ Optimization Problems", arXiv:1807.10470 (2018). The search loop runs in Rust.
 from __future__ import annotations
 
 import enum
-from typing import Any, Callable, Mapping, Optional
+from typing import Any, Callable, Mapping, Optional, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -22,7 +22,9 @@ __all__ = ["Bas", "Bsas", "OptimizeResult", "Status"]
 _BSAS = _core.BSAS_DEFAULTS
 
 #: Why a run ended: ``OptimizeResult.status``, with the core's codes and names.
-Status = enum.IntEnum("Status", [(name, code) for name, code, _, _ in _core.STATUSES], module=__name__)
+# Made from the core's list (not retyped), so mypy cannot see the members.
+Status = enum.IntEnum(  # type: ignore[misc]
+    "Status", [(name, code) for name, code, _, _ in _core.STATUSES], module=__name__)
 Status.__doc__ = ("Why a run ended (``OptimizeResult.status``), as scipy's optimizers say it: "
                   + "; ".join(f"{code} {name} ({message}; success={success})"
                               for name, code, success, message in _core.STATUSES))
@@ -85,7 +87,7 @@ class OptimizeResult(_AttrDict):
         return (OptimizeResult, (dict(self),))
 
 
-def _wrap_callback(callback: Any) -> Optional[Callable[[dict], Any]]:
+def _wrap_callback(callback: Any) -> Optional[Callable[[Any], Any]]:
     """A user's ``callback(OptimizeResult)`` as the core calls it (with a progress dict); None
     stays None. TypeError for a callback that is not callable."""
     if callback is None:
@@ -120,7 +122,7 @@ class _Beetle:
         seed = settings.pop("seed")
         if seed is not None:
             _seed(seed)
-        _core.check_optimizer(self._method, settings)
+        _core.check_optimizer(cast(Any, self._method), cast(Any, settings))
         self._settings = settings
         self.seed: Optional[int] = seed
 
@@ -210,11 +212,10 @@ class _Beetle:
             if np.isnan(target):
                 raise ValueError("target: got nan, expected None or a number (the run stops once f_best <= target)")
         result = _core.minimize(
-            self._method, self._settings, fun, x.tolist(), lower, upper, scale_list,
+            cast(Any, self._method), cast(Any, self._settings), fun, x.tolist(), lower, upper, scale_list,
             bool(vectorized), wrapped, target, _seed(self.seed),
         )
-        result["status"] = Status(result["status"])
-        return OptimizeResult(result)
+        return OptimizeResult({**result, "status": Status(result["status"])})
 
 
 def _rebuild(cls: type, settings: dict, seed: Optional[int]) -> "_Beetle":

@@ -280,7 +280,8 @@ def cost(theta: ArrayLike, N: ArrayLike, g: float, loss: str = "l1") -> float:
     g : float
         Local gravity (m/s^2).
     loss : {"l1", "l2"}
-        ``"l1"``: ``sum |e_i|`` (the paper's Eq. 13); ``"l2"``: ``sum e_i**2``.
+        ``"l1"``: ``sum |e_i|`` (the paper's Eq. 13); ``"l2"``: ``0.5 * sum e_i**2``, the cost
+        ``scipy.optimize.least_squares`` reports.
 
     Returns
     -------
@@ -291,7 +292,7 @@ def cost(theta: ArrayLike, N: ArrayLike, g: float, loss: str = "l1") -> float:
     if loss == "l1":
         return float(np.sum(np.abs(e)))
     if loss == "l2":
-        return float(np.sum(e**2))
+        return float(0.5 * np.sum(e**2))
     raise ValueError(f"loss must be 'l1' or 'l2', got {loss!r}")
 
 

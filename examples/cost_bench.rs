@@ -780,6 +780,7 @@ fn record_staged(
         g: G,
         theta0: *preset,
         basis: &basis,
+        cancel: beetlecal::error::never_cancelled(),
     };
     let bsas = paper_bsas();
     let mut z = vec![0.0; basis.len()];

@@ -371,6 +371,12 @@ fn simulate_static<'py>(
     to_rows(py, raw)
 }
 
+/// Checks g against the core's one range (the Python layer calls it before using g itself).
+#[pyfunction]
+fn check_g(g: f64) -> PyResult<()> {
+    model::check_g(g).map_err(to_py)
+}
+
 /// B, the 15 x p map from free coordinates to parameters, of a gauge with parameters held.
 #[pyfunction]
 fn gauge_basis<'py>(
@@ -879,6 +885,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(calibrate, m)?)?;
     m.add_function(wrap_pyfunction!(calibrate_many, m)?)?;
     m.add_function(wrap_pyfunction!(gauge_basis, m)?)?;
+    m.add_function(wrap_pyfunction!(check_g, m)?)?;
     add_constants(m)?;
     Ok(())
 }

@@ -102,6 +102,7 @@ fn preparing_each_point_allocates_nothing() {
         g: G,
         theta0: model::PAPER_TABLE_1,
         basis: &basis,
+        cancel: beetlecal::error::never_cancelled(),
     };
     let mut z = vec![0.0; basis.len()];
     let mut cache = MatrixCache::default();

@@ -15,6 +15,9 @@ pub struct Fit<'a> {
     pub g: f64,
     pub theta0: [f64; N_PARAMS],
     pub basis: &'a Basis,
+    /// Looked at while a Jacobian is built and decomposed: on a million rows each takes
+    /// seconds ([`crate::error::never_cancelled`] for a fit nobody cancels).
+    pub cancel: &'a AtomicBool,
 }
 
 impl Fit<'_> {
@@ -48,7 +51,8 @@ impl Fit<'_> {
     /// Residuals (n) and their Jacobian d e / d z (n x p) at z.
     pub fn linearize(&self, z: &[f64]) -> Result<(DVector<f64>, DMatrix<f64>)> {
         let sensor = Sensor::new(Params(self.theta(z)))?;
-        let (jac_theta, res) = crate::model::jacobian(&sensor, self.raw, self.g)?;
+        let (jac_theta, res) =
+            crate::model::jacobian_cancellable(&sensor, self.raw, self.g, self.cancel)?;
         let n = res.len();
         let jz = DMatrix::from_fn(n, self.basis.len(), |i, c| {
             let row = &jac_theta[i * N_PARAMS..(i + 1) * N_PARAMS];
@@ -78,7 +82,7 @@ impl Fit<'_> {
             col *= physical_unit(&theta, i, self.g);
         }
         let floor = 1e-4 * self.g * (self.raw.len() as f64 / 3.0).sqrt();
-        let svd = bounded_svd(jz)?;
+        let svd = bounded_svd(jz, self.cancel)?;
         let s = &svd.singular_values;
         let (imin, smin) = s.argmin();
         if smin > floor {
@@ -108,7 +112,7 @@ impl Fit<'_> {
             .sqrt()
             .max(1e-12 * self.g);
         let (unit, norms) = unit_columns(&j);
-        let svd = bounded_svd(unit)?;
+        let svd = bounded_svd(unit, self.cancel)?;
         let Some(v_t) = svd.v_t.as_ref() else {
             return Err(Error::NotConverged(
                 "no singular vectors at the preset".into(),
@@ -175,8 +179,44 @@ pub(super) fn unit_columns(j: &DMatrix<f64>) -> (DMatrix<f64>, Vec<f64>) {
     (unit, norms)
 }
 
-/// An SVD that cannot hang: non-finite entries are refused and the iterations are bounded.
-fn bounded_svd(m: DMatrix<f64>) -> Result<nalgebra::SVD<f64, nalgebra::Dyn, nalgebra::Dyn>> {
+/// Rows reduced at once by [`reduce_rows`]: a few milliseconds of work between two looks at the
+/// cancel flag.
+const REDUCED_ROWS: usize = 4096;
+
+#[cfg(test)]
+pub(super) const REDUCED_ROWS_FOR_TESTS: usize = REDUCED_ROWS;
+
+/// R (p x p) with R^T R = M^T M for a tall M, by the QR of blocks of rows each stacked under the
+/// R so far: the singular values and right singular vectors of M, in O(n p^2) work that polls
+/// `cancel` between blocks (the SVD of a million rows would not). Short matrices are kept.
+pub(super) fn reduce_rows(m: DMatrix<f64>, cancel: &AtomicBool) -> Result<DMatrix<f64>> {
+    let p = m.ncols();
+    if m.nrows() <= REDUCED_ROWS || p == 0 {
+        return Ok(m);
+    }
+    let mut r = DMatrix::zeros(0, p);
+    for start in (0..m.nrows()).step_by(REDUCED_ROWS) {
+        check_cancel(cancel)?;
+        let rows = REDUCED_ROWS.min(m.nrows() - start);
+        let above = r.nrows();
+        let stacked = DMatrix::from_fn(above + rows, p, |i, c| {
+            if i < above {
+                r[(i, c)]
+            } else {
+                m[(start + i - above, c)]
+            }
+        });
+        r = stacked.qr().r();
+    }
+    Ok(r)
+}
+
+/// An SVD that cannot hang: non-finite entries are refused, the iterations are bounded, and a
+/// tall matrix is first reduced to its R ([`reduce_rows`], cancellable).
+fn bounded_svd(
+    m: DMatrix<f64>,
+    cancel: &AtomicBool,
+) -> Result<nalgebra::SVD<f64, nalgebra::Dyn, nalgebra::Dyn>> {
     let not_converged = || {
         Error::invalid(
             "raw",
@@ -187,6 +227,7 @@ fn bounded_svd(m: DMatrix<f64>) -> Result<nalgebra::SVD<f64, nalgebra::Dyn, nalg
     if !m.iter().all(|v| v.is_finite()) {
         return Err(not_converged());
     }
+    let m = reduce_rows(m, cancel)?;
     m.try_svd(false, true, f64::EPSILON, 1000)
         .ok_or_else(not_converged)
 }

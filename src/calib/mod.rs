@@ -245,12 +245,13 @@ pub fn calibrate_cancellable(
     observer: &mut dyn StageObserver,
     cancel: &AtomicBool,
 ) -> Result<Calibration> {
-    let (preset, basis, observable) = prepare(raw, settings)?;
+    let (preset, basis, observable) = prepare(raw, settings, cancel)?;
     let fit = Fit {
         raw,
         g: settings.g,
         theta0: preset.0,
         basis: &basis,
+        cancel,
     };
     let mut z = vec![0.0; basis.len()];
     let mut run = Run {
@@ -285,7 +286,11 @@ pub fn calibrate_cancellable(
 
 /// The preset the search starts from (the gauge's held terms set), the searched basis and the
 /// observable one, after checking that the data can determine them.
-fn prepare(raw: &[f64], settings: &Settings) -> Result<(Params, Basis, Basis)> {
+fn prepare(
+    raw: &[f64],
+    settings: &Settings,
+    cancel: &AtomicBool,
+) -> Result<(Params, Basis, Basis)> {
     crate::model::check_g(settings.g)?;
     let n = check_rows("raw", raw)?;
     let mut preset = match settings.preset {
@@ -322,6 +327,7 @@ fn prepare(raw: &[f64], settings: &Settings) -> Result<(Params, Basis, Basis)> {
         g: settings.g,
         theta0: preset.0,
         basis: &observable,
+        cancel,
     };
     fit.check_observable(&vec![0.0; observable.len()])?;
     if !fit

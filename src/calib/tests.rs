@@ -578,6 +578,7 @@ fn unit_covariance_is_the_inverse_normal_matrix_in_parameter_terms() {
             g: G,
             theta0: PAPER,
             basis: &basis,
+            cancel: crate::error::never_cancelled(),
         };
         let z = vec![0.0; basis.len()];
         let (_, jz) = fit.linearize(&z).unwrap();
@@ -627,4 +628,36 @@ fn a_cancelled_calibration_stops_with_cancelled() {
             "{procedure:?}: {got:?}"
         );
     }
+}
+
+#[test]
+fn reducing_a_tall_matrix_keeps_its_singular_values_and_can_be_cancelled() {
+    // 10 000 x 12 rows of a calibration's Jacobian (stacked designs): R from blocks of rows has
+    // the singular values of the whole, to round-off.
+    let raw: Vec<f64> = (0..417)
+        .flat_map(|seed| simulate(&PAPER, &positions(45.0).unwrap(), 1e-5, seed))
+        .collect();
+    let basis = Basis::new(Gauge::Preset, &[false; N_PARAMS]);
+    let fit = Fit {
+        raw: &raw,
+        g: G,
+        theta0: PAPER,
+        basis: &basis,
+        cancel: crate::error::never_cancelled(),
+    };
+    let (_, jz) = fit.linearize(&vec![0.0; basis.len()]).unwrap();
+    assert!(jz.nrows() > 2 * fit::REDUCED_ROWS_FOR_TESTS);
+    let full = jz.clone().singular_values();
+    let r = fit::reduce_rows(jz.clone(), crate::error::never_cancelled()).unwrap();
+    assert_eq!((r.nrows(), r.ncols()), (basis.len(), basis.len()));
+    let reduced = r.singular_values();
+    let mut a: Vec<f64> = full.iter().copied().collect();
+    let mut b: Vec<f64> = reduced.iter().copied().collect();
+    a.sort_by(f64::total_cmp);
+    b.sort_by(f64::total_cmp);
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x - y).abs() <= 1e-10 * a[a.len() - 1], "{x} vs {y}");
+    }
+    let stop = AtomicBool::new(true);
+    assert!(matches!(fit::reduce_rows(jz, &stop), Err(Error::Cancelled)));
 }

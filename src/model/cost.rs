@@ -311,11 +311,24 @@ fn cost_in<V: Lanes4>(isa: V::Isa, sensor: &Sensor, raw: &[f64], g: f64, loss: L
 
 /// The n x 15 Jacobian d e_i / d theta (row-major) and the residuals, both at `sensor`.
 pub fn jacobian(sensor: &Sensor, raw: &[f64], g: f64) -> Result<(Vec<f64>, Vec<f64>)> {
+    jacobian_cancellable(sensor, raw, g, never_cancelled())
+}
+
+/// [`jacobian`], ending with [`Error::Cancelled`] once `cancel` is set.
+pub fn jacobian_cancellable(
+    sensor: &Sensor,
+    raw: &[f64],
+    g: f64,
+    cancel: &AtomicBool,
+) -> Result<(Vec<f64>, Vec<f64>)> {
     check_g(g)?;
     let n = check_rows("raw", raw)?;
     let mut jac = try_filled(n * N_PARAMS, 0.0, "the Jacobian")?;
     let mut res = try_filled(n, 0.0, "the residuals")?;
     for i in 0..n {
+        if i % ROWS_PER_POLL == 0 {
+            check_cancel(cancel)?;
+        }
         let a = sensor
             .inverse(&row(raw, i))
             .ok_or_else(|| not_invertible(i, &row(raw, i)))?;

@@ -227,13 +227,14 @@ pub(crate) fn interruptible<T: Send>(
     }
 }
 
-/// The values of a numpy array in C order: borrowed when it is contiguous, copied otherwise.
+/// The values of a numpy array in C (row-major) order: borrowed when the array is C-contiguous,
+/// copied otherwise (a Fortran-ordered array is contiguous too, in the other order).
 fn values<'a, D: numpy::ndarray::Dimension>(
     array: &'a numpy::PyReadonlyArray<'_, f64, D>,
 ) -> Cow<'a, [f64]> {
     match array.as_slice() {
-        Ok(slice) => Cow::Borrowed(slice),
-        Err(_) => Cow::Owned(array.as_array().iter().copied().collect()),
+        Ok(slice) if array.is_c_contiguous() => Cow::Borrowed(slice),
+        _ => Cow::Owned(array.as_array().iter().copied().collect()),
     }
 }
 

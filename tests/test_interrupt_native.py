@@ -23,7 +23,7 @@ def test_simulate_static_with_ten_million_samples() -> None:
     )
 
 
-@pytest.mark.xfail(reason="2.0-3.8 s measured, falling with the delay of the signal: a phase before the "
+@pytest.mark.xfail(reason="1.5-3.8 s measured, falling with the delay of the signal: a phase before the "
                           "core's row loop (the finiteness check of 9e7 values or the 720 MB output) "
                           "does not poll yet", strict=False)
 def test_inverse_of_thirty_million_rows() -> None:
@@ -36,8 +36,8 @@ def test_inverse_of_thirty_million_rows() -> None:
     )
 
 
-@pytest.mark.xfail(reason="the set-up before the first iteration (two Jacobians and SVDs of 960 000 x 12, "
-                          "about 11 s) does not poll the cancel flag yet: 7.1 s measured", strict=False)
+@pytest.mark.xfail(reason="0.7 s measured (7.1 s before the Jacobians and SVDs polled the flag): some "
+                          "set-up on 960 000 rows still does not poll it", strict=False)
 def test_calibrate_accelerometer_on_960_000_rows() -> None:
     interrupt(
         setup="BIG = np.tile(RAW, (40_000, 1)) + np.random.default_rng(1).normal(0, 1e-3, (960_000, 3))",

@@ -59,6 +59,19 @@ pub fn try_filled<T: Clone>(len: usize, value: T, what: &str) -> Result<Vec<T>> 
     Ok(v)
 }
 
+/// An empty vector with room for `len` values, allocated fallibly and not written: the pages
+/// are touched as the values are pushed, inside the caller's loop that polls its cancel flag.
+pub fn try_with_capacity<T>(len: usize, what: &str) -> Result<Vec<T>> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(len).map_err(|_| {
+        Error::OutOfMemory(format!(
+            "{what}: could not allocate {len} values of {} bytes",
+            std::mem::size_of::<T>()
+        ))
+    })?;
+    Ok(v)
+}
+
 /// Resizes `v` to `len` copies of `value` (truncating or filling), the growth allocated
 /// fallibly: [`Error::OutOfMemory`] naming `what` instead of an abort.
 pub fn try_grow<T: Clone>(v: &mut Vec<T>, len: usize, value: T, what: &str) -> Result<()> {
@@ -163,6 +176,8 @@ mod tests {
     fn an_allocation_too_large_is_an_error_not_an_abort() {
         let err = try_filled(usize::MAX / 8, 0.0f64, "the test's buffer").unwrap_err();
         assert!(matches!(err, Error::OutOfMemory(ref m) if m.contains("the test's buffer")));
+        assert!(try_with_capacity::<f64>(usize::MAX / 8, "w").is_err());
+        assert!(try_with_capacity::<f64>(10, "w").unwrap().capacity() >= 10);
         let mut v = vec![1.0f64; 3];
         assert!(try_grow(&mut v, usize::MAX / 16, 0.0, "v").is_err());
         try_grow(&mut v, 1, 0.0, "v").unwrap();

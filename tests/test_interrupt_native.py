@@ -23,12 +23,9 @@ def test_simulate_static_with_ten_million_samples() -> None:
     )
 
 
-@pytest.mark.xfail(reason="1.5-3.8 s measured, falling with the delay of the signal: a phase before the "
-                          "core's row loop (the finiteness check of 9e7 values or the 720 MB output) "
-                          "does not poll yet", strict=False)
 def test_inverse_of_thirty_million_rows() -> None:
-    """The core's row loop (AccelParams.inverse also copies and checks the rows in numpy first,
-    which no signal interrupts)."""
+    """The core's row loop, called directly: AccelParams.inverse also copies and checks the rows
+    in numpy first (``_checks._as_rows``), which no signal interrupts."""
     interrupt(
         setup="N = np.tile(P.forward(9.8 * bc.positions(45)), (1_250_000, 1)); THETA = P.to_array()",
         body="bc._core.inverse(THETA, N)",
@@ -36,8 +33,9 @@ def test_inverse_of_thirty_million_rows() -> None:
     )
 
 
-@pytest.mark.xfail(reason="0.7 s measured (7.1 s before the Jacobians and SVDs polled the flag): some "
-                          "set-up on 960 000 rows still does not poll it", strict=False)
+@pytest.mark.xfail(reason="34-561 ms measured (7.1 s before the Jacobians and SVDs polled the flag): "
+                          "copies of the 960 000 x 12 Jacobian (DMatrix::from_fn, unit_columns) do not "
+                          "poll it, and the bound is sometimes missed on a loaded machine", strict=False)
 def test_calibrate_accelerometer_on_960_000_rows() -> None:
     interrupt(
         setup="BIG = np.tile(RAW, (40_000, 1)) + np.random.default_rng(1).normal(0, 1e-3, (960_000, 3))",

@@ -9,7 +9,9 @@ use super::lanes::{Avx2, Avx2Isa};
 use super::lanes::{Lanes4, Portable};
 use super::params::N_PARAMS;
 use super::sensor::Sensor;
-use crate::error::{check_cancel, never_cancelled, try_filled, Error, Result, Shown};
+use crate::error::{
+    check_cancel, never_cancelled, try_filled, try_with_capacity, Error, Result, Shown,
+};
 use std::sync::atomic::AtomicBool;
 
 /// Rows a row-by-row loop does between two looks at its cancel flag (well under a millisecond).
@@ -202,8 +204,7 @@ pub fn forward_rows_cancellable(
     cancel: &AtomicBool,
 ) -> Result<Vec<f64>> {
     check_rows("A", a)?;
-    let mut out = try_filled(a.len(), 0.0, "the raw outputs")?;
-    out.clear();
+    let mut out = try_with_capacity(a.len(), "the raw outputs")?;
     for i in 0..a.len() / 3 {
         if i % ROWS_PER_POLL == 0 {
             check_cancel(cancel)?;
@@ -237,8 +238,7 @@ pub fn inverse_rows_cancellable(
     cancel: &AtomicBool,
 ) -> Result<Vec<f64>> {
     check_rows("N", raw)?;
-    let mut out = try_filled(raw.len(), 0.0, "the specific forces")?;
-    out.clear();
+    let mut out = try_with_capacity(raw.len(), "the specific forces")?;
     for i in 0..raw.len() / 3 {
         if i % ROWS_PER_POLL == 0 {
             check_cancel(cancel)?;

@@ -2,7 +2,7 @@
 
 use super::cost::{check_rows, row};
 use super::sensor::Sensor;
-use crate::error::{check_cancel, never_cancelled, try_filled, Error, Result};
+use crate::error::{check_cancel, never_cancelled, try_with_capacity, Error, Result};
 use crate::optim::Rng;
 use nalgebra::Vector3;
 use rand::SeedableRng;
@@ -112,8 +112,7 @@ pub fn simulate_static_cancellable(
     }
     let mut rng = Rng::seed_from_u64(settings.seed);
     let sigma = settings.noise * settings.g;
-    let mut raw = try_filled(3 * n, 0.0, "simulate_static's output")?;
-    raw.clear();
+    let mut raw = try_with_capacity(3 * n, "simulate_static's output")?;
     for i in 0..n {
         check_cancel(cancel)?;
         let u = row(directions, i);

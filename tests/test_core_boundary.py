@@ -10,12 +10,12 @@ import subprocess
 import sys
 import textwrap
 
+import beetlecal as bc
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
-
-import beetlecal as bc
 from beetlecal import _core
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 G = bc.STANDARD_GRAVITY
 P = bc.PAPER_TRUE_PARAMS
@@ -224,7 +224,7 @@ def test_a_huge_rayon_num_threads_is_capped_at_the_data_sets() -> None:
         print(max(peak) - base)
     """)
     env = {**os.environ, "RAYON_NUM_THREADS": "2000"}
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300, check=False)
     assert out.returncode == 0, out.stderr
     # the batch's worker and its pool of at most 2 threads (and the sampler's slack)
     assert int(out.stdout.strip().splitlines()[-1]) <= 4, out.stdout

@@ -9,7 +9,6 @@ from __future__ import annotations
 import sys
 
 import pytest
-
 from test_interrupt import interrupt
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/self and sends POSIX signals")

@@ -2,7 +2,7 @@
 
 use crate::error::Error;
 use crate::gyro::{self, GyroFit, GyroSettings, Motion, MotionNoise, Series, N_GYRO};
-use crate::python::{rows, run_cancellable, to_py};
+use crate::python::{interruptible, rows, to_py};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -94,8 +94,10 @@ fn inputs(
     };
     Ok(Inputs {
         t: t.as_array().to_vec(),
-        raw: rows(&raw, "gyro")?,
-        force: force.map(|f| rows(&f, "acc")).transpose()?,
+        raw: rows(&raw, "gyro")?.into_owned(),
+        force: force
+            .map(|f| rows(&f, "acc").map(|c| c.into_owned()))
+            .transpose()?,
         motions,
         noise,
     })
@@ -158,20 +160,15 @@ fn gyro_calibrate<'py>(
         preset,
         bias: args.bias,
     };
-    let fit = run_cancellable(
-        py,
-        "the gyroscope calibration failed unexpectedly",
-        |cancel| {
-            gyro::calibrate_gyro(
-                &data.series(),
-                &data.motions,
-                &data.noise,
-                &settings,
-                cancel,
-            )
-        },
-    )?
-    .map_err(to_py)?;
+    let fit = interruptible(py, usize::MAX, |cancel| {
+        gyro::calibrate_gyro(
+            &data.series(),
+            &data.motions,
+            &data.noise,
+            &settings,
+            cancel,
+        )
+    })?;
     fit_dict(py, fit)
 }
 
@@ -208,7 +205,9 @@ fn gyro_rates<'py>(
 ) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
     let theta = theta_of(&theta, "theta")?;
     let raw = rows(&raw, "gyro")?;
-    let force = force.map(|f| rows(&f, "acc")).transpose()?;
+    let force = force
+        .map(|f| rows(&f, "acc").map(|c| c.into_owned()))
+        .transpose()?;
     let out = gyro::rates(&theta, &raw, force.as_deref()).map_err(to_py)?;
     let n = out.len() / 3;
     PyArray1::from_vec(py, out).reshape([n, 3])

@@ -1,7 +1,7 @@
 //! The magnetometer's bindings: argument conversion around [`crate::mag`], one core call each.
 
 use crate::mag::{self, Calibration, Model, Settings, Tie};
-use crate::python::{rows, run_cancellable, to_py, to_rows};
+use crate::python::{interruptible, rows, to_py, to_rows};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -82,7 +82,9 @@ fn calibrate_magnetometer<'py>(
         }
     };
     let model = Model::parse(model).map_err(to_py)?;
-    let acc = acc.map(|a| rows(&a, "acc")).transpose()?;
+    let acc = acc
+        .map(|a| rows(&a, "acc").map(|c| c.into_owned()))
+        .transpose()?;
     let accel = match accel {
         Some(a) => Some(
             <[f64; crate::model::N_PARAMS]>::try_from(a.as_slice()).map_err(|_| {
@@ -102,7 +104,7 @@ fn calibrate_magnetometer<'py>(
     };
     let loss = loss.to_string();
     let exclude = exclude.as_deref();
-    let result = run_cancellable(py, "a magnetometer calibration failed unexpectedly", |cancel| {
+    let result = interruptible(py, usize::MAX, |cancel| {
         let settings = Settings {
             model,
             field,
@@ -114,7 +116,7 @@ fn calibrate_magnetometer<'py>(
         };
         mag::calibrate(samples, &settings)
     })?;
-    calibration_dict(py, result.map_err(to_py)?)
+    calibration_dict(py, result)
 }
 
 /// h = W (m - b) for each row of `mag`.

@@ -62,8 +62,10 @@ def test_l2_agrees_with_scipy(name: str, design: str, noise: float, gauge: str) 
             assert expected["status"] > 0, expected["message"]
             z = sigmas(fit.invariants, expected["invariants"], std)
             assert z.max() <= 0.05, (z.round(4), preset is None)
-            # same optimum: the L2 cost is not above scipy's (to round-off)
-            assert fit.cost <= expected["cost_l2"] * (1 + 1e-8)
+            # same optimum, the same cost as scipy reports it (least_squares' .cost, 1/2 sum e^2):
+            # not above scipy's (to round-off)
+            assert fit.cost <= expected["cost"] * (1 + 1e-8)
+            assert fit.cost == pytest.approx(expected["cost"], rel=1e-6)
             assert fit.cost == pytest.approx(bc.cost(fit.params, raw, G, loss="l2"), rel=1e-12)
 
 
@@ -267,7 +269,7 @@ def test_result_fields(paper_fit: bc.AccelCalibration, paper_raw: np.ndarray) ->
     assert f.success
     assert f.residuals.shape == (24,)
     np.testing.assert_allclose(f.residuals, bc.residuals(f.params, paper_raw, G), rtol=0, atol=1e-14)
-    assert f.cost == pytest.approx(np.sum(f.residuals**2), rel=1e-12)
+    assert f.cost == pytest.approx(0.5 * np.sum(f.residuals**2), rel=1e-12)  # least_squares' cost
     assert f.free.dtype == bool and f.free.all()
     assert f.covariance.shape == (15, 15)
     assert np.all(np.isfinite(f.std)) and np.all(f.std > 0)
@@ -369,7 +371,7 @@ def test_free_gauge_is_the_observable_optimum_at_the_searched_rotation(name: str
     again = ref.fit_least_squares(raw, G, preset=fit.x, gauge="preset")
     std = crlb_std(theta, D24)
     z = sigmas(fit.invariants, again["invariants"], std)
-    assert fit.cost <= again["cost_l2"] * (1 + 1e-9)
+    assert fit.cost <= again["cost"] * (1 + 1e-9)
     assert z.max() <= 0.05
     assert np.isnan(fit.std[6:12]).all() and np.isfinite(fit.std_symmetric).all()
 

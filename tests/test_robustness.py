@@ -153,7 +153,7 @@ def isolated(call: str, timeout: float = 20.0) -> None:
     if answer is None:
         return
     name, message = answer
-    known = {"ValueError": ValueError, "TypeError": TypeError}
+    known = {"ValueError": ValueError, "TypeError": TypeError, "InvalidArgumentError": bc.InvalidArgumentError}
     raise known.get(name, type(name, (Exception,), {}))(message)
 
 
@@ -320,10 +320,10 @@ CASES: list[Case] = [
          r"^directions: got an empty array, expected at least one row"),
     Case("bc.simulate_static", "directions of shape (5, 2)", lambda: bc.simulate_static(P, np.ones((5, 2))), V,
          r"^directions: got an array of shape \(5, 2\), expected shape \(n, 3\)"),
-    Case("bc.simulate_static", "g=0", lambda: bc.simulate_static(P, D, g=0.0), V, r"^g: got 0(\.0)?, expected a finite local gravity > 0"),
-    Case("bc.simulate_static", "g=-9.8", lambda: bc.simulate_static(P, D, g=-9.8), V, r"^g: got -9.8, expected a finite local gravity > 0"),
-    Case("bc.simulate_static", "g=nan", lambda: bc.simulate_static(P, D, g=NAN), V, r"^g: got nan, expected a finite local gravity > 0"),
-    Case("bc.simulate_static", "g=inf", lambda: bc.simulate_static(P, D, g=INF), V, r"^g: got inf, expected a finite local gravity > 0"),
+    Case("bc.simulate_static", "g=0", lambda: bc.simulate_static(P, D, g=0.0), V, r"^g: got 0(\.0)?, expected a local gravity in \(0, 1e6\]"),
+    Case("bc.simulate_static", "g=-9.8", lambda: bc.simulate_static(P, D, g=-9.8), V, r"^g: got -9.8, expected a local gravity in \(0, 1e6\]"),
+    Case("bc.simulate_static", "g=nan", lambda: bc.simulate_static(P, D, g=NAN), V, r"^g: got (nan|NaN), expected a local gravity in \(0, 1e6\]"),
+    Case("bc.simulate_static", "g=inf", lambda: bc.simulate_static(P, D, g=INF), V, r"^g: got inf, expected a local gravity in \(0, 1e6\]"),
     Case("bc.simulate_static", "g=1e300 (the output overflows)", lambda: bc.simulate_static(P, D, g=1e300), V, r"^g: got 1e\+?300, expected"),
     Case("bc.simulate_static", "g='a' (a string)", lambda: bc.simulate_static(P, D, g="a"), T, r"^g: got 'a', expected"),
     Case("bc.simulate_static", "noise=-1", lambda: bc.simulate_static(P, D, noise=-1.0), V, r"^noise: got -1, expected a finite noise >= 0"),
@@ -340,15 +340,15 @@ CASES: list[Case] = [
     Case("bc.residuals", "params a string", lambda: bc.residuals("abc", N), T, r"^params: got .*expected an AccelParams or 15 values"),
     Case("bc.residuals", "N all NaN", lambda: bc.residuals(P, np.full((3, 3), NAN)), V, r"^N: row 0 is \[nan, nan, nan\], expected finite values"),
     Case("bc.residuals", "N empty", lambda: bc.residuals(P, np.zeros((0, 3))), V, r"^N: got an empty array, expected at least one row"),
-    Case("bc.residuals", "g=0", lambda: bc.residuals(P, N, 0.0), V, r"^g: got 0(\.0)?, expected a finite local gravity > 0"),
+    Case("bc.residuals", "g=0", lambda: bc.residuals(P, N, 0.0), V, r"^g: got 0(\.0)?, expected a local gravity in \(0, 1e6\]"),
     Case("bc.residuals", "N huge (1e300: cannot be inverted)", lambda: bc.residuals(P, N * 1e300), V,
          r"^(N|raw)\b.*\b0\b.*expected"),
     Case("bc.cost", "params of 14 values", lambda: bc.cost(np.zeros(14), N), V, r"^params: got 14 values, expected"),
     Case("bc.cost", "loss='l3'", lambda: bc.cost(P, N, loss="l3"), V, r"^loss: got 'l3', expected one of 'l1', 'l2'"),
-    Case("bc.cost", "g=-1", lambda: bc.cost(P, N, -1.0), V, r"^g: got -1(\.0)?, expected a finite local gravity > 0"),
+    Case("bc.cost", "g=-1", lambda: bc.cost(P, N, -1.0), V, r"^g: got -1(\.0)?, expected a local gravity in \(0, 1e6\]"),
     Case("bc.cost", "N with inf", lambda: bc.cost(P, with_value(N, (5, 2), INF)), V, r"^N: row 5 is \[.*inf\], expected finite values"),
     Case("bc.jacobian", "N of shape (2, 4)", lambda: bc.jacobian(P, np.ones((2, 4))), V, r"^N: got an array of shape \(2, 4\), expected shape \(n, 3\)"),
-    Case("bc.jacobian", "g=nan", lambda: bc.jacobian(P, N, NAN), V, r"^g: got nan, expected a finite local gravity > 0"),
+    Case("bc.jacobian", "g=nan", lambda: bc.jacobian(P, N, NAN), V, r"^g: got (nan|NaN), expected a local gravity in \(0, 1e6\]"),
     Case("bc.jacobian", "a row of zero specific force", lambda: bc.jacobian(P, P.forward([[0.0, 0.0, 0.0]])), V,
          r"^(N|raw)\[0\]: got a row whose specific force is zero, expected rows measured under gravity"),
     Case("bc.jacobian", "N huge (1e300: cannot be inverted)", lambda: bc.jacobian(P, N * 1e300), V, r"^(N|raw)\b.*\b0\b.*expected"),
@@ -356,7 +356,7 @@ CASES: list[Case] = [
     Case("bc.observability", "kind='x'", lambda: bc.observability(P, D, kind="x"), V, r"^kind: got 'x', expected one of 'auto', 'directions', 'raw'"),
     Case("bc.observability", "noise=0", lambda: bc.observability(P, D, noise=0.0), V, r"^noise: got 0(\.0)?, expected a finite noise > 0"),
     Case("bc.observability", "noise=nan", lambda: bc.observability(P, D, noise=NAN), V, r"^noise: got nan, expected a finite noise > 0"),
-    Case("bc.observability", "g=0", lambda: bc.observability(P, D, g=0.0), V, r"^g: got 0(\.0)?, expected a finite local gravity > 0"),
+    Case("bc.observability", "g=0", lambda: bc.observability(P, D, g=0.0), V, r"^g: got 0(\.0)?, expected a local gravity in \(0, 1e6\]"),
     Case("bc.observability", "g=1e300 (g times the directions overflows the model)", lambda: bc.observability(P, D, g=1e300), V,
          r"^g: got 1e\+?300, expected"),
     Case("bc.observability", "params of 14 values", lambda: bc.observability(np.zeros(14), D), V, r"^params: got 14 values, expected"),
@@ -392,10 +392,10 @@ CASES: list[Case] = [
     Case("bc.calibrate_accelerometer", "one position repeated 24 times", lambda: cal(np.repeat(N[:1], 24, axis=0)), V, r"^raw: got .*expected"),
     Case("bc.calibrate_accelerometer", "one position repeated 24 times, with a preset",
          lambda: cal(np.repeat(N[:1], 24, axis=0), preset=P), V, r"^raw: got positions that leave .* unobservable"),
-    Case("bc.calibrate_accelerometer", "g=0", lambda: cal(N, g=0.0), V, r"^g: got 0(\.0)?, expected a finite local gravity > 0"),
-    Case("bc.calibrate_accelerometer", "g=-9.8", lambda: cal(N, g=-9.8), V, r"^g: got -9.8, expected a finite local gravity > 0"),
-    Case("bc.calibrate_accelerometer", "g=nan", lambda: cal(N, g=NAN), V, r"^g: got nan, expected a finite local gravity > 0"),
-    Case("bc.calibrate_accelerometer", "g=inf", lambda: cal(N, g=INF), V, r"^g: got inf, expected a finite local gravity > 0"),
+    Case("bc.calibrate_accelerometer", "g=0", lambda: cal(N, g=0.0), V, r"^g: got 0(\.0)?, expected a local gravity in \(0, 1e6\]"),
+    Case("bc.calibrate_accelerometer", "g=-9.8", lambda: cal(N, g=-9.8), V, r"^g: got -9.8, expected a local gravity in \(0, 1e6\]"),
+    Case("bc.calibrate_accelerometer", "g=nan", lambda: cal(N, g=NAN), V, r"^g: got (nan|NaN), expected a local gravity in \(0, 1e6\]"),
+    Case("bc.calibrate_accelerometer", "g=inf", lambda: cal(N, g=INF), V, r"^g: got inf, expected a local gravity in \(0, 1e6\]"),
     Case("bc.calibrate_accelerometer", "g=1e300", lambda: cal(N, g=1e300), V, r"^(g|raw)\b.*got .*expected"),
     Case("bc.calibrate_accelerometer", "g=1.8e308 (the largest float), with a preset",
          lambda: isolated("bc.calibrate_accelerometer(N, g=sys.float_info.max, preset=bc.PAPER_TRUE_PARAMS, "
@@ -444,7 +444,7 @@ CASES: list[Case] = [
     Case("bc.calibrate_many", "an unknown keyword", lambda: many(BATCH, tolerance=1), T, r"unexpected keyword\(s\) \['tolerance'\]"),
     Case("bc.calibrate_many", "one data set with a constant axis", lambda: many(np.stack([N, N[:, [0, 0, 0]] * [1, 1, 0]])), V,
          r"^data set 1: raw: got .*expected"),
-    Case("bc.calibrate_many", "g=0", lambda: many(BATCH, g=0.0), V, r"^g: got 0(\.0)?, expected a finite local gravity > 0"),
+    Case("bc.calibrate_many", "g=0", lambda: many(BATCH, g=0.0), V, r"^g: got 0(\.0)?, expected a local gravity in \(0, 1e6\]"),
     # --- detect_static ------------------------------------------------------------------------
     Case("bc.detect_static", "rate_hz missing", lambda: bc.detect_static(LOG), V, r"^rate_hz: expected the sampling rate in Hz \(> 0\), got None"),
     Case("bc.detect_static", "rate_hz=0", lambda: bc.detect_static(LOG, 0), V, r"^rate_hz: got 0, expected a finite number > 0"),
@@ -966,17 +966,22 @@ def test_random_optimizer_settings_are_answered(swarm: bool, values: dict, integ
     assert result.nfev == 1 + 3 * m * result.nit
     assert np.all(np.diff(result.history) <= 0)
     assert result.fun == result.history[-1] == float(np.sum(result.x**2))
-    assert result.success and result.status in (1, 2, 3)
+    # scipy's convention: only the iteration budget (status 1) is not a success.
+    assert result.status in (1, 2, 3) and result.success == (result.status != 1)
     if bounds is not None:
         assert np.all((bounds[0] <= result.x) & (result.x <= bounds[1]))
 
 
 @quick(60)
 @given(behaviour=st.sampled_from(["nan", "inf", "raise", "str", "none", "array", "nan-vector", "short-vector"]),
-       every=st.integers(2, 9), vectorized=st.booleans(), seed=st.integers(0, 2**63))
-def test_misbehaving_objectives_are_answered(behaviour: str, every: int, vectorized: bool, seed: int) -> None:
+       every=st.integers(2, 9), vectorized=st.booleans(), seed=st.integers(0, 2**63),
+       text=st.one_of(st.text(), st.text(min_size=70, max_size=300), st.just("\u20ac" * 100),
+                      st.text(alphabet=st.characters(min_codepoint=0x80), min_size=20, max_size=200)))
+def test_misbehaving_objectives_are_answered(behaviour: str, every: int, vectorized: bool, seed: int,
+                                            text: str) -> None:
     """After x0, NaN and inf count as worse than any finite value; a raise reaches the caller
-    unchanged; a wrong type or shape is a ValueError naming fun."""
+    unchanged; a wrong type or shape is a ValueError naming fun, whatever the repr of what came
+    back (any unicode, long: the message cuts it on a character boundary, never panics)."""
     calls = 0
     marker = Raised("misbehaving")
 
@@ -987,7 +992,7 @@ def test_misbehaving_objectives_are_answered(behaviour: str, every: int, vectori
         if calls == 1 or calls % every:
             return good
         nan_some = np.where(np.arange(np.size(good)) % 2 == 0, NAN, good) if vectorized else NAN
-        bad: dict[str, Any] = {"nan": good * NAN, "inf": good * INF, "str": "x", "none": None, "array": np.zeros((2, 2)),
+        bad: dict[str, Any] = {"nan": good * NAN, "inf": good * INF, "str": text, "none": None, "array": np.zeros((2, 2)),
                                "nan-vector": nan_some, "short-vector": np.atleast_1d(good)[:-1]}
         if behaviour == "raise":
             raise marker
@@ -1002,6 +1007,7 @@ def test_misbehaving_objectives_are_answered(behaviour: str, every: int, vectori
     assert behaviour != "raise"
     if isinstance(result, Exception):
         assert behaviour not in ("nan", "inf", "nan-vector")
+        assert isinstance(result, bc.InvalidArgumentError) and result.field == "fun", repr(result)
         assert str(result).startswith("fun:"), result
     else:
         assert np.isfinite(result.fun) and result.fun <= 2.0

@@ -17,7 +17,7 @@ from .model import (
     residuals,
     simulate_static,
 )
-from .optimize import Bas, Bsas, OptimizeResult
+from .optimize import Bas, Bsas, OptimizeResult, Status
 from .paper.navigation import NavigationResult, static_navigation
 from .params import INVARIANT_NAMES, PAPER_BSAS_SETTINGS, PAPER_TRUE_PARAMS, AccelParams
 # --- gyroscope (issue 15) ---
@@ -28,6 +28,9 @@ from .magnetometer import (
     MAG_MODELS, MAG_NAMES, MagCalibration, MagCoverage, MagSimulation, calibrate_magnetometer,
     magnetometer_cramer_rao, simulate_magnetometer,
 )
+
+# The errors of the core, one class per kind (made in _core, so every binding raises the same).
+from ._core import BeetlecalError, InvalidArgumentError, NotConvergedError, OutOfMemoryError, WorkerError
 
 try:
     __version__ = _version("beetlecal")
@@ -48,4 +51,5 @@ __all__ = [
     "ImuCalibration", "calibrate_imu", "simulate_imu_log", "SimulatedImuLog",
     "calibrate_magnetometer", "MagCalibration", "MagCoverage", "simulate_magnetometer", "MagSimulation",
     "magnetometer_cramer_rao", "MAG_NAMES", "MAG_MODELS",
+    "Status", "BeetlecalError", "InvalidArgumentError", "NotConvergedError", "OutOfMemoryError", "WorkerError",
 ]

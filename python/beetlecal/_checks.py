@@ -12,6 +12,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _core
+
 
 def _num(x: Any) -> str:
     """A number for an error message: as Python writes it, except that a float far from 1
@@ -92,9 +94,9 @@ def _positive(value: Any, name: str, expected: str) -> float:
 
 
 def _g(g: float) -> float:
-    g = _real(g, "g", "a finite local gravity > 0 (m/s^2)")
-    if not (np.isfinite(g) and g > 0):
-        raise ValueError(f"g: got {_num(g)}, expected a finite local gravity > 0 (m/s^2)")
+    """g as a float, checked by the core's one range (0, ``_core.MAX_GRAVITY``] and wording."""
+    g = _real(g, "g", "a local gravity (a real number, m/s^2 or the unit of the data)")
+    _core.check_g(g)
     return g
 
 

@@ -58,7 +58,8 @@ class AccelCalibration:
     x : (15,) the same, Table 1 order.
     preset : AccelParams, the start actually used: the given preset or the crude estimate, with
         the triangular gauge's held terms set to zero.
-    cost : float, the final cost under ``loss``.
+    cost : float, the final cost under ``loss``: sum |e_i| for "l1" (Eq. 13), 1/2 sum e_i^2 for
+        "l2" (as ``scipy.optimize.least_squares`` reports ``cost``); the history has the same scale.
     residuals : (n,) e_i = |A_i| - g at the estimate (m/s^2).
     loss, procedure, gauge : str, as requested.
     free : (15,) bool, the parameters the fit moved.
@@ -316,6 +317,8 @@ def _arguments(g: float, preset: Any, loss: str, procedure: str, gauge: str, fix
     fix_list = _fix_names(fix)
     if rounds is not None:
         rounds = _integer(rounds, "rounds", 1, "None or an integer >= 1")
+        if rounds >= 2**64:  # the core counts in 64 bits
+            raise ValueError(f"rounds: got {rounds}, expected None or an integer in [1, 2**64)")
     args = dict(
         g=_g(g), preset=_preset_theta(preset), loss=_check_choice("loss", loss, ("l1", "l2")),
         procedure=_check_choice("procedure", procedure, ("joint", "staged")),
@@ -331,7 +334,7 @@ def _noise(noise: float | None) -> float | None:
     return _positive(noise, "noise", "None or a finite noise > 0 (units of g)")
 
 
-def _results(raws: NDArray[np.float64], outs: list[dict], args: dict, noise: float | None,
+def _results(raws: NDArray[np.float64], outs: Sequence[Any], args: dict, noise: float | None,
              elapsed: float) -> list[AccelCalibration]:
     """The calibrations of the core's answers ``outs`` for data sets ``raws`` (b, n, 3), with their
     standard errors: what is left of the linear algebra runs once on the whole stack."""
@@ -357,7 +360,7 @@ def _results(raws: NDArray[np.float64], outs: list[dict], args: dict, noise: flo
     invariants, std_sym = invariants_of(theta), _sym_std(cov)
     return [AccelCalibration(
         params=AccelParams._from_core(theta[k]), preset=AccelParams._from_core(out["preset"]), x=theta[k], cost=float(out["cost"]), residuals=res[k],
-        loss=args["loss"], procedure=args["procedure"], gauge=args["gauge"], free=free, std=std[k],
+        loss=args["loss"], procedure=args["procedure"], gauge=args["gauge"], free=free.copy(), std=std[k],
         covariance=cov[k], std_symmetric=std_sym[k], invariants=invariants[k],
         std_invariants=np.sqrt(np.clip(inv_var[k], 0, None)), noise=float(noise_used[k]),
         noise_estimated=estimated, nfev=int(out["nfev"]), nit=int(out["nit"]),
@@ -461,7 +464,7 @@ def calibrate_accelerometer(
     start = time.perf_counter()
     seed = _seed(seed if seed is not None else (optimizer.seed if optimizer else None))
     try:
-        out = _core.calibrate(data, args, settings, seed, wrapped)
+        out = _core.calibrate(data, cast(Any, args), cast(Any, settings), seed, wrapped)
     except ValueError as exc:
         raise _diagnosis(data, args, exc) from exc
     return _results(data[None], [out], args, noise, time.perf_counter() - start)[0]
@@ -495,8 +498,8 @@ def _scatter_g(raw: NDArray[np.float64], args: dict) -> float:
     """RMS of |A| - g in units of g after a scale-and-bias fit (NaN if even that fails)."""
     six = dict(args, fix=list(MODELS[6]["fix"]), loss="l2", procedure="joint", gauge="preset", polish=True)
     try:
-        out = _core.calibrate(raw, six, Bsas(max_iter=JOINT_SEARCH_ITERATIONS)._settings, 0, None)
-    except ValueError:
+        out = _core.calibrate(raw, cast(Any, six), cast(Any, Bsas(max_iter=JOINT_SEARCH_ITERATIONS)._settings), 0, None)
+    except _core.BeetlecalError:
         return float("nan")
     return float(np.sqrt(np.mean(np.square(out["residuals"])))) / args["g"]
 
@@ -565,9 +568,10 @@ def _batch_seeds(seeds: Any, seed: int | None, count: int) -> list[int]:
 
 def _calibrate_batch(raw_batch: ArrayLike, seeds: Sequence[int] | None, seed: int | None,
                      workers: int | None, kwargs: dict[str, Any],
-                     keep_going: bool) -> list[AccelCalibration | ValueError]:
+                     keep_going: bool) -> list[AccelCalibration | _core.BeetlecalError]:
     """:func:`calibrate_many`; with ``keep_going`` a data set that cannot be calibrated gives its
-    ValueError in the list (the others kept) instead of raising. Bad arguments always raise."""
+    error (a :class:`BeetlecalError`, an ``InvalidArgumentError`` for bad data) in the list (the
+    others kept) instead of raising. Bad arguments always raise."""
     if "callback" in kwargs:
         raise TypeError("calibrate_many: callback is not supported (the fits run in parallel threads)")
     defaults = _batch_defaults()
@@ -587,16 +591,18 @@ def _calibrate_batch(raw_batch: ArrayLike, seeds: Sequence[int] | None, seed: in
     seeds = _batch_seeds(seeds, seed, batch.shape[0])
     if workers is not None:
         workers = _integer(workers, "workers", 1, "None or an integer >= 1")
+        if workers >= 2**64:  # the core counts in 64 bits; the pool never exceeds the data sets
+            raise ValueError(f"workers: got {workers}, expected None or an integer in [1, 2**64)")
     given = {**defaults, **kwargs}
     noise = _noise(given.pop("noise"))
     args, settings, _ = _arguments(**given)
     _warn_free(args["gauge"])
     start = time.perf_counter()
-    outs = _core.calibrate_many(batch, args, settings, seeds, workers, keep_going)
+    outs = _core.calibrate_many(batch, cast(Any, args), cast(Any, settings), seeds, workers, keep_going)
     elapsed = (time.perf_counter() - start) / max(len(outs), 1)
-    done = [i for i, o in enumerate(outs) if not isinstance(o, ValueError)]
+    done = [i for i, o in enumerate(outs) if not isinstance(o, _core.BeetlecalError)]
     fits = iter(_results(batch[done], [outs[i] for i in done], args, noise, elapsed))
-    return [o if isinstance(o, ValueError) else next(fits) for o in outs]
+    return [o if isinstance(o, _core.BeetlecalError) else next(fits) for o in outs]
 
 
 # --------------------------------------------------------------------------------------

@@ -1,8 +1,8 @@
 //! The calibration problem in free coordinates, and its local refinement: Levenberg-Marquardt on
-//! the L2 cost (the L1 cost of Eq. 13 is then refined by successive linear programs, in `l1.rs`).
+//! the L2 cost, then successive linear programs on the L1 cost of Eq. (13) (see `l1.rs`).
 
 use super::basis::Basis;
-use crate::error::{Error, Result};
+use crate::error::{check_cancel, Error, Result};
 use crate::model::{cost, Loss, MatrixCache, Params, Sensor, NAMES, N_PARAMS};
 use crate::optim::Objective;
 use nalgebra::{DMatrix, DVector};
@@ -41,6 +41,9 @@ pub struct Fit<'a> {
     pub g: f64,
     pub theta0: [f64; N_PARAMS],
     pub basis: &'a Basis,
+    /// Looked at while a Jacobian is built and decomposed: on a million rows each takes
+    /// seconds ([`crate::error::never_cancelled`] for a fit nobody cancels).
+    pub cancel: &'a AtomicBool,
 }
 
 impl Fit<'_> {
@@ -74,7 +77,8 @@ impl Fit<'_> {
     /// Residuals (n) and their Jacobian d e / d z (n x p) at z.
     pub fn linearize(&self, z: &[f64]) -> Result<(DVector<f64>, DMatrix<f64>)> {
         let sensor = Sensor::new(Params(self.theta(z)))?;
-        let (jac_theta, res) = crate::model::jacobian(&sensor, self.raw, self.g)?;
+        let (jac_theta, res) =
+            crate::model::jacobian_cancellable(&sensor, self.raw, self.g, self.cancel)?;
         let n = res.len();
         let jz = DMatrix::from_fn(n, self.basis.len(), |i, c| {
             let row = &jac_theta[i * N_PARAMS..(i + 1) * N_PARAMS];
@@ -104,7 +108,7 @@ impl Fit<'_> {
             col *= physical_unit(&theta, i, self.g);
         }
         let floor = 1e-4 * self.g * (self.raw.len() as f64 / 3.0).sqrt();
-        let svd = bounded_svd(jz)?;
+        let svd = bounded_svd(jz, self.cancel)?;
         let s = &svd.singular_values;
         let (imin, smin) = s.argmin();
         if smin > floor {
@@ -134,7 +138,7 @@ impl Fit<'_> {
             .sqrt()
             .max(1e-12 * self.g);
         let (unit, norms) = unit_columns(&j);
-        let svd = bounded_svd(unit)?;
+        let svd = bounded_svd(unit, self.cancel)?;
         let Some(v_t) = svd.v_t.as_ref() else {
             return Err(Error::NotConverged(
                 "no singular vectors at the preset".into(),
@@ -222,9 +226,43 @@ pub(crate) fn unit_columns(j: &DMatrix<f64>) -> (DMatrix<f64>, Vec<f64>) {
     (unit, norms)
 }
 
-/// An SVD that cannot hang: non-finite entries are refused and the iterations are bounded.
+/// Rows reduced at once by [`reduce_rows`]: a few milliseconds of work between two looks at the
+/// cancel flag.
+const REDUCED_ROWS: usize = 4096;
+
+#[cfg(test)]
+pub(super) const REDUCED_ROWS_FOR_TESTS: usize = REDUCED_ROWS;
+
+/// R (p x p) with R^T R = M^T M for a tall M, by the QR of blocks of rows each stacked under the
+/// R so far: the singular values and right singular vectors of M, in O(n p^2) work that polls
+/// `cancel` between blocks (the SVD of a million rows would not). Short matrices are kept.
+pub(super) fn reduce_rows(m: DMatrix<f64>, cancel: &AtomicBool) -> Result<DMatrix<f64>> {
+    let p = m.ncols();
+    if m.nrows() <= REDUCED_ROWS || p == 0 {
+        return Ok(m);
+    }
+    let mut r = DMatrix::zeros(0, p);
+    for start in (0..m.nrows()).step_by(REDUCED_ROWS) {
+        check_cancel(cancel)?;
+        let rows = REDUCED_ROWS.min(m.nrows() - start);
+        let above = r.nrows();
+        let stacked = DMatrix::from_fn(above + rows, p, |i, c| {
+            if i < above {
+                r[(i, c)]
+            } else {
+                m[(start + i - above, c)]
+            }
+        });
+        r = stacked.qr().r();
+    }
+    Ok(r)
+}
+
+/// An SVD that cannot hang: non-finite entries are refused, the iterations are bounded, and a
+/// tall matrix is first reduced to its R ([`reduce_rows`], cancellable).
 pub(crate) fn bounded_svd(
     m: DMatrix<f64>,
+    cancel: &AtomicBool,
 ) -> Result<nalgebra::SVD<f64, nalgebra::Dyn, nalgebra::Dyn>> {
     let not_converged = || {
         Error::invalid(
@@ -236,6 +274,7 @@ pub(crate) fn bounded_svd(
     if !m.iter().all(|v| v.is_finite()) {
         return Err(not_converged());
     }
+    let m = reduce_rows(m, cancel)?;
     m.try_svd(false, true, f64::EPSILON, 1000)
         .ok_or_else(not_converged)
 }
@@ -277,12 +316,15 @@ pub struct CostObjective<'a> {
     pub z: Vec<f64>,
     /// M^-1 of the last point: a stage that moves only b0 or K2 reuses it.
     pub cache: MatrixCache,
+    /// Looked at before every point: on large data one evaluation takes milliseconds.
+    pub cancel: &'a AtomicBool,
 }
 
 impl Objective for CostObjective<'_> {
     fn evaluate(&mut self, points: &[f64], dim: usize, values: &mut [f64]) -> Result<()> {
         // Every point overwrites all active coordinates, so `z` serves as the scratch buffer.
         for (p, v) in points.chunks_exact(dim).zip(values.iter_mut()) {
+            check_cancel(self.cancel)?;
             for (&c, &x) in self.active.iter().zip(p) {
                 self.z[c] = x;
             }
@@ -305,7 +347,7 @@ pub trait LeastSquares {
         jtj: &mut DMatrix<f64>,
         jtr: &mut DVector<f64>,
     ) -> Result<f64>;
-    /// Polled once per iteration: true ends the run with an error (a Ctrl-C).
+    /// Polled once per iteration: true ends the run with [`Error::Cancelled`] (a Ctrl-C).
     fn cancelled(&self) -> bool {
         false
     }
@@ -326,6 +368,10 @@ pub trait LeastSquares {
 }
 
 impl LeastSquares for Fit<'_> {
+    fn cancelled(&self) -> bool {
+        self.cancel.load(Ordering::Relaxed)
+    }
+
     fn cost(&self, z: &[f64]) -> Result<f64> {
         Ok(self.linearize(z)?.0.norm_squared())
     }
@@ -342,8 +388,15 @@ impl LeastSquares for Fit<'_> {
     }
 }
 
-/// Levenberg-Marquardt on the accelerometer's sum of squared residuals ([`minimize_squares`]).
-pub fn levenberg_marquardt(fit: &Fit, z: &mut [f64], nfev: &mut usize) -> Result<()> {
+/// Levenberg-Marquardt on the accelerometer's sum of squared residuals ([`minimize_squares`]);
+/// [`Error::Cancelled`] once `cancel` or the fit's own flag is set.
+pub fn levenberg_marquardt(
+    fit: &Fit,
+    z: &mut [f64],
+    nfev: &mut usize,
+    cancel: &AtomicBool,
+) -> Result<()> {
+    check_cancel(cancel)?;
     minimize_squares(fit, z, nfev).map(|_| ())
 }
 
@@ -376,7 +429,7 @@ fn minimize_squares_counted(
     let mut trial = vec![0.0; p];
     while accepted < 500 && rejected < 40 && current > 0.0 {
         if problem.cancelled() {
-            return Err(Error::NotConverged("cancelled".into()));
+            return Err(Error::Cancelled);
         }
         let scale = DVector::from_fn(p, |k, _| jtj[(k, k)].max(1e-300));
         let mut damped = jtj.clone();
@@ -475,7 +528,7 @@ impl<P: Linearize + ?Sized> LeastSquares for Linearized<'_, P> {
 }
 
 /// [`minimize_squares`] on a [`Linearize`] problem that looks at `cancel` once per iteration
-/// (`NotConverged("cancelled")` when it is set), returning the residuals and Jacobian at the
+/// ([`Error::Cancelled`] when it is set), returning the residuals and Jacobian at the
 /// final z as well.
 pub fn levenberg_marquardt_cancellable<P: Linearize + ?Sized>(
     problem: &P,

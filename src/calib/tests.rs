@@ -317,7 +317,8 @@ fn calibrate_recovers_the_paper_sensor_within_its_cramer_rao_bound() {
             assert!(cal.theta[..3].iter().all(|&k| k > 0.0));
             assert_invariants_close(&cal.theta, &PAPER, &tol);
             assert_eq!(cal.residuals.len(), 24);
-            let l2: f64 = cal.residuals.iter().map(|e| e * e).sum();
+            // scipy's least_squares cost: half the sum of squares.
+            let l2: f64 = 0.5 * cal.residuals.iter().map(|e| e * e).sum::<f64>();
             assert!((cal.cost - l2).abs() <= 1e-12 * l2);
         }
     }
@@ -556,10 +557,8 @@ fn calibrate_many_gives_each_data_set_its_own_calibration_and_stops_when_cancell
         assert_eq!(got.nfev, alone.nfev, "data set {k}");
     }
     let stop = AtomicBool::new(true);
-    let cancelled = calibrate_many(&raw, rows, &base, &seeds, None, &stop).unwrap();
-    assert!(cancelled
-        .iter()
-        .all(|r| matches!(r, Err(Error::NotConverged(m)) if m == "cancelled")));
+    let cancelled = calibrate_many(&raw, rows, &base, &seeds, None, &stop);
+    assert!(matches!(cancelled, Err(Error::Cancelled)), "{cancelled:?}");
     let wrong = calibrate_many(&raw, rows, &base, &seeds[..2], None, &go).unwrap_err();
     assert_eq!(field(&wrong), "seeds");
 }
@@ -579,6 +578,7 @@ fn unit_covariance_is_the_inverse_normal_matrix_in_parameter_terms() {
             g: G,
             theta0: PAPER,
             basis: &basis,
+            cancel: crate::error::never_cancelled(),
         };
         let z = vec![0.0; basis.len()];
         let (_, jz) = fit.linearize(&z).unwrap();
@@ -597,4 +597,67 @@ fn unit_covariance_is_the_inverse_normal_matrix_in_parameter_terms() {
             }
         }
     }
+}
+
+proptest::proptest! {
+    /// The pool never has more threads than data sets, whatever workers or RAYON_NUM_THREADS
+    /// ask (2000 threads for 2 sets took 9.6 s to start), and always at least one.
+    #[test]
+    fn the_batch_pool_is_capped_at_the_work(workers in proptest::option::of(0usize..5000), sets in 0usize..5000) {
+        let threads = batch_threads(workers, sets);
+        proptest::prop_assert!(threads >= 1 && threads <= sets.max(1));
+        if let Some(w) = workers {
+            proptest::prop_assert_eq!(threads, w.min(sets).max(1));
+        }
+    }
+}
+
+#[test]
+fn a_cancelled_calibration_stops_with_cancelled() {
+    let raw = simulate(&PAPER, &positions(45.0).unwrap(), 1e-5, 3);
+    let optimizer = quick_optimizer();
+    let stop = AtomicBool::new(true);
+    for procedure in [Procedure::Joint, Procedure::Staged] {
+        let s = Settings {
+            procedure,
+            ..settings(&optimizer)
+        };
+        let got = calibrate_cancellable(&raw, &s, &mut (), &stop);
+        assert!(
+            matches!(got, Err(Error::Cancelled)),
+            "{procedure:?}: {got:?}"
+        );
+    }
+}
+
+#[test]
+fn reducing_a_tall_matrix_keeps_its_singular_values_and_can_be_cancelled() {
+    // 10 000 x 12 rows of a calibration's Jacobian (stacked designs): R from blocks of rows has
+    // the singular values of the whole, to round-off.
+    let raw: Vec<f64> = (0..417)
+        .flat_map(|seed| simulate(&PAPER, &positions(45.0).unwrap(), 1e-5, seed))
+        .collect();
+    let basis = Basis::new(Gauge::Preset, &[false; N_PARAMS]);
+    let fit = Fit {
+        raw: &raw,
+        g: G,
+        theta0: PAPER,
+        basis: &basis,
+        cancel: crate::error::never_cancelled(),
+    };
+    let (_, jz) = fit.linearize(&vec![0.0; basis.len()]).unwrap();
+    assert!(jz.nrows() > 2 * fit::REDUCED_ROWS_FOR_TESTS);
+    let full = jz.clone().singular_values();
+    let r = fit::reduce_rows(jz.clone(), crate::error::never_cancelled()).unwrap();
+    assert_eq!((r.nrows(), r.ncols()), (basis.len(), basis.len()));
+    let reduced = r.singular_values();
+    let mut a: Vec<f64> = full.iter().copied().collect();
+    let mut b: Vec<f64> = reduced.iter().copied().collect();
+    a.sort_by(f64::total_cmp);
+    b.sort_by(f64::total_cmp);
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x - y).abs() <= 1e-10 * a[a.len() - 1], "{x} vs {y}");
+    }
+    let stop = AtomicBool::new(true);
+    assert!(matches!(fit::reduce_rows(jz, &stop), Err(Error::Cancelled)));
 }

@@ -211,7 +211,7 @@ pub fn calibrate_gyro(
     let mut nfev = 0;
     let polished = levenberg_marquardt_cancellable(&problem, &mut z, &mut nfev, cancel)?;
     if cancel.load(Ordering::Relaxed) {
-        return Err(Error::NotConverged("cancelled".into()));
+        return Err(Error::Cancelled);
     }
     let (r, j, nit) = (polished.residuals, polished.jacobian, polished.accepted);
     let theta = problem.theta(&z);
@@ -334,7 +334,7 @@ fn check_observable(problem: &Closure, theta: &[f64; N_GYRO], j: &DMatrix<f64>) 
         col *= physical_unit(theta, problem.free[c], duration);
     }
     let floor = 1e-4 * (m as f64).sqrt();
-    let svd = crate::calib::bounded_svd(scaled)?;
+    let svd = crate::calib::bounded_svd(scaled, crate::error::never_cancelled())?;
     let (_, smin) = svd.singular_values.argmin();
     if smin > floor {
         return Ok(());

@@ -27,7 +27,7 @@ pub fn scale(unit: &Closure, bias: [f64; 3], cancel: &AtomicBool) -> Result<f64>
     let mut scratch = vec![0.0; 2 * unit.motions.len()];
     let mut cost = |log_k: f64| -> Result<f64> {
         if cancel.load(Ordering::Relaxed) {
-            return Err(Error::NotConverged("cancelled".into()));
+            return Err(Error::Cancelled);
         }
         Ok(unit.cost_at(&common(log_k.exp(), &bias), &mut scratch))
     };

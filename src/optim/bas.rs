@@ -116,6 +116,10 @@ impl Algorithm for Bas {
         &self.settings
     }
 
+    fn beetles(&self) -> usize {
+        1
+    }
+
     fn iterate(
         &self,
         state: &mut State,

@@ -280,7 +280,8 @@ def cost(theta: ArrayLike, N: ArrayLike, g: float, loss: str = "l1") -> float:
     g : float
         Local gravity (m/s^2).
     loss : {"l1", "l2"}
-        ``"l1"``: ``sum |e_i|`` (the paper's Eq. 13); ``"l2"``: ``sum e_i**2``.
+        ``"l1"``: ``sum |e_i|`` (the paper's Eq. 13); ``"l2"``: ``0.5 * sum e_i**2``, the cost
+        ``scipy.optimize.least_squares`` reports.
 
     Returns
     -------
@@ -291,7 +292,7 @@ def cost(theta: ArrayLike, N: ArrayLike, g: float, loss: str = "l1") -> float:
     if loss == "l1":
         return float(np.sum(np.abs(e)))
     if loss == "l2":
-        return float(np.sum(e**2))
+        return float(0.5 * np.sum(e**2))
     raise ValueError(f"loss must be 'l1' or 'l2', got {loss!r}")
 
 
@@ -752,7 +753,8 @@ def fit_least_squares(
     Returns
     -------
     dict
-        ``x`` (15) fitted theta, ``cost_l2`` (``sum e**2``), ``cost_l1``
+        ``x`` (15) fitted theta, ``cost`` (scipy's own ``least_squares(...).cost`` of the L2
+        solve, ``0.5 * sum e**2`` at its answer), ``cost_l2`` (``sum e**2``), ``cost_l1``
         (``sum |e|``), ``residuals`` (n), ``nfev``, ``status``, ``message``,
         ``invariants`` (12) of ``x``.
 
@@ -779,6 +781,7 @@ def fit_least_squares(
     e = residuals(x, n, g)
     return {
         "x": x,
+        "cost": float(res.cost),
         "cost_l2": float(np.sum(e**2)),
         "cost_l1": float(np.sum(np.abs(e))),
         "residuals": e,

@@ -4,7 +4,8 @@
 //!
 //! - [`optim`]: the BAS and BSAS optimizers (Sec. 2, Algorithms 1-2);
 //! - [`model`]: the 15-parameter sensor model, its cost and the position design (Sec. 3.1-3.3);
-//! - [`calib`]: the calibration, the paper's staged procedure (Sec. 3.4) and our joint one.
+//! - [`calib`]: the calibration, the paper's staged procedure (Sec. 3.4) and our joint one;
+//! - [`noise`]: Allan-type deviations, their confidence intervals and the IEEE 952 noise terms.
 //!
 //! The Python bindings (`beetlecal._core`) live in the `python` module behind the `python`
 //! feature; the core does not depend on pyo3.
@@ -12,10 +13,13 @@
 pub mod calib;
 pub mod error;
 pub mod model;
+pub mod noise;
 pub mod optim;
 
 pub use error::{Error, Result};
 
+#[cfg(feature = "python")]
+mod py_noise;
 #[cfg(feature = "python")]
 mod python;
 

@@ -36,7 +36,7 @@ fn carry(err: PyErr) -> Error {
     Error::Callback(Box::new(PyFailure(err)))
 }
 
-fn to_py(err: Error) -> PyErr {
+pub(crate) fn to_py(err: Error) -> PyErr {
     match err {
         Error::Callback(inner) => match inner.downcast::<PyFailure>() {
             Ok(failure) => failure.0,
@@ -659,5 +659,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(calibrate_many, m)?)?;
     m.add_function(wrap_pyfunction!(gauge_basis, m)?)?;
     m.add("SYMMETRIC_PAIRS", calib::SYMMETRIC_PAIRS.to_vec())?;
+    crate::py_noise::register(m)?;
     Ok(())
 }

@@ -13,6 +13,7 @@ from ._optimize import Bas, Bsas, OptimizeResult
 from ._navigation import NavigationResult, static_navigation
 from ._params import INVARIANT_NAMES, PAPER_BSAS_SETTINGS, PAPER_TRUE_PARAMS, AccelParams
 from ._workflow import calibrate_from_log
+from .noise import AllanDeviation, NoiseParameters, allan_deviation, noise_parameters, simulate_noise
 
 try:
     __version__ = _version("beetlecal")
@@ -27,4 +28,5 @@ __all__ = [
     "calibrate_accelerometer", "calibrate_many", "AccelCalibration",
     "detect_static", "StaticIntervals", "load_log", "LogData", "calibrate_from_log",
     "static_navigation", "NavigationResult",
+    "allan_deviation", "AllanDeviation", "noise_parameters", "NoiseParameters", "simulate_noise",
 ]

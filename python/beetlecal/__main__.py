@@ -1,4 +1,4 @@
-"""Command line: ``python -m beetlecal demo | calibrate LOG | apply CAL LOG``."""
+"""Command line: ``python -m beetlecal demo | calibrate LOG | apply CAL LOG | noise LOG``."""
 
 from __future__ import annotations
 
@@ -82,6 +82,36 @@ def _apply(args: argparse.Namespace) -> None:
         print(f"wrote {out}: {force.shape[0]} calibrated samples (m/s^2)")
 
 
+def _noise(args: argparse.Namespace) -> None:
+    from ._log import load_log
+    from .noise import allan_deviation, noise_parameters
+
+    logs = {"accelerometer": load_log(args.log, rate_hz=args.rate)}
+    if args.gyro:
+        logs["gyroscope"] = load_log(args.gyro, rate_hz=args.rate)
+    params = {}
+    for sensor, log in logs.items():
+        dev = allan_deviation(log.samples, log.rate_hz, t=log.time, resample=True)
+        params[sensor] = noise_parameters(dev)
+        print(f"{sensor} {log.path}: {len(log)} samples at {log.rate_hz:.6g} Hz ({log.duration_s:.4g} s), "
+              f"{len(dev.taus)} octave taus")
+        print(params[sensor])
+        for key, values in params[sensor].datasheet(sensor).items():
+            print(f"  {key}: " + ", ".join(f"{v:.4g}" for v in values))
+        if args.plot:
+            from . import plot
+
+            stem, dot, ext = args.plot.rpartition(".")
+            out = args.plot if len(logs) == 1 else (f"{stem}_{sensor}.{ext}" if dot else f"{args.plot}_{sensor}")
+            plot.allan(dev, params[sensor], sensors={sensor: (0, 1, 2)}, names=log.columns).savefig(out, dpi=120)
+            print(f"wrote {out}")
+    if args.yaml:
+        gyro = params.get("gyroscope")
+        params["accelerometer"].to_kalibr_yaml(gyroscope=None if gyro is None else (0, 1, 2), gyroscope_params=gyro,
+                                               path=args.yaml)
+        print(f"wrote {args.yaml}")
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m beetlecal", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -103,6 +133,13 @@ def _parser() -> argparse.ArgumentParser:
     app.add_argument("--rate", type=float, default=None)
     app.add_argument("--out", default=None, help="CSV to write (default: standard output)")
     app.set_defaults(run=_apply)
+    noise = sub.add_parser("noise", help="Allan deviation and IEEE 952 noise terms of a still log")
+    noise.add_argument("log", help="accelerometer log (m/s^2), read with load_log")
+    noise.add_argument("--gyro", default=None, help="gyroscope log (rad/s) of the same session, three columns")
+    noise.add_argument("--rate", type=float, default=None, help="sample rate in Hz (default: from the time column)")
+    noise.add_argument("--yaml", default=None, help="write Kalibr's imu.yaml noise block here")
+    noise.add_argument("--plot", default=None, help="write the Allan deviation figure here (e.g. adev.png)")
+    noise.set_defaults(run=_noise)
     return parser
 
 

@@ -1,7 +1,7 @@
 """The native core of beetlecal (Rust, via PyO3). Private: use the functions and classes of
 ``beetlecal`` itself, which validate, document and wrap these."""
 
-from typing import Any, Callable, Optional, Union
+from typing import Any, Callable, Optional, TypedDict, Union
 
 import numpy as np
 from numpy.typing import NDArray
@@ -9,6 +9,8 @@ from numpy.typing import NDArray
 __all__ = [
     "forward", "inverse", "residuals", "cost", "jacobian", "positions", "simulate_static",
     "check_optimizer", "gauge_basis", "SYMMETRIC_PAIRS", "minimize", "calibrate", "calibrate_many",
+    "allan_deviation", "fit_noise", "slope_line", "noise_term_basis", "simulate_noise", "chi2_ppf",
+    "ONE_SIGMA_CI", "DEVIATION_KINDS", "NOISE_TERMS",
 ]
 
 def forward(theta: NDArray[np.float64], specific_force: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -85,3 +87,53 @@ def calibrate_many(
 ) -> list[Union[dict[str, Any], ValueError]]:
     """Calibrations of a (b, n, 3) batch in parallel (rayon), the GIL released; with
     ``keep_going`` a data set that fails gives its ValueError in the list instead of raising."""
+
+# --- noise ---
+
+class DeviationDict(TypedDict):
+    factors: NDArray[np.uint64]
+    taus: NDArray[np.float64]
+    dev: NDArray[np.float64]
+    ci_low: NDArray[np.float64]
+    ci_high: NDArray[np.float64]
+    edf: NDArray[np.float64]
+    terms: NDArray[np.uint64]
+    phase_samples: int
+
+class NoiseFitDict(TypedDict):
+    value: NDArray[np.float64]
+    std: NDArray[np.float64]
+    chi2: NDArray[np.float64]
+    dof: NDArray[np.uint64]
+
+ONE_SIGMA_CI: float
+DEVIATION_KINDS: list[str]
+NOISE_TERMS: list[tuple[str, str, float]]
+
+def allan_deviation(
+    x: NDArray[Any], rate_hz: float, taus: Union[str, NDArray[np.float64]], kind: str, data: str, alpha: int,
+    edf: str, ci: float,
+) -> DeviationDict:
+    """Deviations of the columns of a 2-D real array (read in place, C or Fortran order), GIL released."""
+
+def fit_noise(
+    taus: NDArray[np.float64], factors: list[int], avar: NDArray[np.float64], phase_samples: int
+) -> NoiseFitDict:
+    """Weighted NNLS fit of the IEEE 952 terms to each column of avar (n_taus, k): value, std (k, 5)."""
+
+def slope_line(
+    taus: NDArray[np.float64], adev: NDArray[np.float64], ci_low: NDArray[np.float64], ci_high: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """IEEE 952 slope-line estimates (value, std), each flat (k * 5)."""
+
+def noise_term_basis(taus: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Allan variance of each term per unit squared coefficient, (n_taus, 5)."""
+
+def simulate_noise(
+    n: int, columns: int, rate_hz: float, quantization: float, white: float, bias_instability: float,
+    random_walk: float, ramp: float, seed: int,
+) -> NDArray[np.float64]:
+    """(n, columns) simulated rate samples with the IEEE 952 terms."""
+
+def chi2_ppf(p: float, dof: float) -> float:
+    """scipy.stats.chi2.ppf(p, dof)."""

@@ -11,6 +11,7 @@ Every function draws into the given ``ax``/``axes`` (or a new figure) and return
 * :func:`position_errors` -- Fig. 9 / Table 5: | |A_i| - g | per position.
 * :func:`navigation` -- Fig. 10-11: latitude/longitude error and position error of static navigation.
 * :func:`residuals` -- the residuals |A_i| - g of one calibration against its noise band.
+* :func:`allan` -- Allan deviations with confidence bands and the fitted IEEE 952 terms, one panel per sensor.
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ import numpy as np
 
 from .experiments import MICRO_G
 
-__all__ = ["convergence", "final_costs", "run_errors", "table3", "position_errors", "navigation", "residuals"]
+__all__ = ["convergence", "final_costs", "run_errors", "table3", "position_errors", "navigation", "residuals",
+           "allan"]
 
 _GROUP_TITLES = {
     "scale": "(a) scale factors K",
@@ -288,3 +290,48 @@ def residuals(calibration: Any, *, ax: Any = None, unit: str = "micro-g") -> Any
 
 def _colors(n: int) -> list[str]:
     return [f"C{k % 10}" for k in range(n)]
+
+
+def allan(adev: Any, params: Any = None, *, sensors: Optional[Mapping[str, Sequence[int]]] = None,
+          names: Optional[Sequence[str]] = None, unit: str = "", ax: Any = None) -> Any:
+    """Allan deviations of an :class:`beetlecal.noise.AllanDeviation`, one panel per sensor.
+
+    Each column is drawn with its confidence band; with ``params`` (its
+    :class:`beetlecal.noise.NoiseParameters`) the fitted model (dashed) and each fitted term's line
+    (dotted, labelled on the line with its symbol and slope, e.g. ``N -1/2``) in the column's colour.
+    ``sensors`` maps a panel title to its columns (default: six columns are an accelerometer 0-2 and
+    a gyroscope 3-5, otherwise one panel of all); ``names`` labels the columns (default x, y, z).
+    """
+    from .noise import NOISE_TERMS
+
+    columns = adev.columns
+    if sensors is None:
+        sensors = ({"accelerometer": (0, 1, 2), "gyroscope": (3, 4, 5)} if columns == 6
+                   else {"deviation": tuple(range(columns))})
+    names = list(names) if names is not None else [("x", "y", "z")[c % 3] for c in range(columns)]
+    fig, axes = _axes(ax, len(sensors), ncols=len(sensors), size=(5.5, 4.2))
+    slopes = {-1.0: "-1", -0.5: "-1/2", 0.0: "0", 0.5: "+1/2", 1.0: "+1"}
+    for a, (title, cols) in zip(axes, sensors.items()):
+        for k, c in enumerate(cols):
+            color = f"C{k % 10}"
+            a.fill_between(adev.taus, adev.ci_low[:, c], adev.ci_high[:, c], color=color, alpha=0.2, lw=0)
+            a.loglog(adev.taus, adev.adev[:, c], "o-", ms=3, color=color, label=names[c])
+            if params is None:
+                continue
+            a.loglog(adev.taus, params.model_adev()[:, c], "--", color=color, lw=1)
+            lines = np.sqrt(params.term_avar()[:, c, :])
+            for j, (_, symbol, slope) in enumerate(NOISE_TERMS):
+                if not params.values[c, j] > 0:
+                    continue
+                a.loglog(adev.taus, lines[:, j], ":", color=color, lw=1)
+                i = int(np.argmin(np.abs(lines[:, j] - adev.adev[:, c]) / adev.adev[:, c]))
+                a.text(adev.taus[i], lines[i, j], f"{symbol} {slopes.get(slope, slope)}", color=color, fontsize=7,
+                       ha="left", va="bottom")
+        a.set_ylim(0.5 * float(np.min(adev.ci_low[:, list(cols)])), 2 * float(np.max(adev.ci_high[:, list(cols)])))
+        a.set_xlabel("tau (s)")
+        a.set_ylabel(f"{adev.kind} deviation{f' ({unit})' if unit else ''}")
+        a.set_title(title)
+        a.grid(True, which="both", alpha=0.3)
+        a.legend(fontsize=8, title="band: CI, dashed: fit" if params is not None else "band: CI")
+    fig.tight_layout()
+    return fig

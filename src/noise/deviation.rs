@@ -1,0 +1,215 @@
+//! The sums of squared differences of the phase x (NIST SP 1065 eqs. 11, 14, 20, 25), O(n) per
+//! tau and no allocation per tau. The overlapping, Hadamard and total sums are tiled: a block of
+//! the phase is read once for every tau while it is in cache, and blocks are shared out among
+//! the threads. The modified sum runs along each tau (a recurrence, as allantools' cumsum).
+
+use super::Kind;
+use crate::error::{Error, Result};
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Phase samples per cache block (32 KiB).
+const BLOCK: usize = 4096;
+/// Blocks per parallel task.
+const BLOCKS_PER_TASK: usize = 16;
+/// Steps of the modified recurrence between looks at the cancel flag.
+const POLL_STEPS: usize = 1 << 16;
+
+pub fn cancelled() -> Error {
+    Error::NotConverged("cancelled".into())
+}
+
+/// Sum over i of (a[i] - 2 b[i] + c[i])^2 (first differences of the averages, Allan).
+fn second_differences(a: &[f64], b: &[f64], c: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 8];
+    let (a8, b8, c8) = (a.chunks_exact(8), b.chunks_exact(8), c.chunks_exact(8));
+    let tail = a8.remainder().len();
+    for ((a, b), c) in a8.zip(b8).zip(c8) {
+        for l in 0..8 {
+            let v = c[l] - 2.0 * b[l] + a[l];
+            acc[l] += v * v;
+        }
+    }
+    let k = a.len() - tail;
+    for i in k..a.len() {
+        let v = c[i] - 2.0 * b[i] + a[i];
+        acc[0] += v * v;
+    }
+    acc.iter().sum()
+}
+
+/// Sum over i of (d[i] - 3 c[i] + 3 b[i] - a[i])^2 (Hadamard's third differences).
+fn third_differences(a: &[f64], b: &[f64], c: &[f64], d: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 8];
+    let chunks = a.len() / 8;
+    for k in 0..chunks {
+        let r = 8 * k..8 * k + 8;
+        let (a, b, c, d) = (&a[r.clone()], &b[r.clone()], &c[r.clone()], &d[r]);
+        for l in 0..8 {
+            let v = d[l] - 3.0 * c[l] + 3.0 * b[l] - a[l];
+            acc[l] += v * v;
+        }
+    }
+    for i in 8 * chunks..a.len() {
+        let v = d[i] - 3.0 * c[i] + 3.0 * b[i] - a[i];
+        acc[0] += v * v;
+    }
+    acc.iter().sum()
+}
+
+/// x*, the phase reflected at both ends (SP 1065 eq. 25): x*(-j) = 2 x(0) - x(j),
+/// x*(n-1+j) = 2 x(n-1) - x(n-1-j).
+fn reflected(x: &[f64], i: isize) -> f64 {
+    let last = x.len() as isize - 1;
+    if i < 0 {
+        2.0 * x[0] - x[(-i) as usize]
+    } else if i > last {
+        2.0 * x[last as usize] - x[(2 * last - i) as usize]
+    } else {
+        x[i as usize]
+    }
+}
+
+/// Sum over centres c in [lo, hi) of (x*(c-m) - 2 x(c) + x*(c+m))^2 (total deviation).
+fn total_block(x: &[f64], m: usize, lo: usize, hi: usize) -> f64 {
+    let scalar = |from: usize, to: usize| -> f64 {
+        (from..to)
+            .map(|c| {
+                let (c, mi) = (c as isize, m as isize);
+                let v = reflected(x, c - mi) - 2.0 * x[c as usize] + reflected(x, c + mi);
+                v * v
+            })
+            .sum()
+    };
+    // Centres whose neighbours both lie inside the record need no reflection.
+    let (inner_lo, inner_hi) = (lo.max(m), hi.min(x.len().saturating_sub(m)));
+    if inner_lo >= inner_hi {
+        return scalar(lo, hi);
+    }
+    let (a, b, c) = (
+        &x[inner_lo - m..inner_hi - m],
+        &x[inner_lo..inner_hi],
+        &x[inner_lo + m..inner_hi + m],
+    );
+    scalar(lo, inner_lo) + second_differences(a, b, c) + scalar(inner_hi, hi)
+}
+
+/// The terms of `kind`'s sum at factor m over the index range [lo, hi), clipped to its domain.
+fn block_sum(kind: Kind, x: &[f64], m: usize, lo: usize, hi: usize) -> f64 {
+    let n = x.len();
+    match kind {
+        Kind::Overlapping => {
+            let hi = hi.min(n.saturating_sub(2 * m));
+            if lo >= hi {
+                return 0.0;
+            }
+            second_differences(&x[lo..hi], &x[lo + m..hi + m], &x[lo + 2 * m..hi + 2 * m])
+        }
+        Kind::Hadamard => {
+            let hi = hi.min(n.saturating_sub(3 * m));
+            if lo >= hi {
+                return 0.0;
+            }
+            let s = |k: usize| &x[lo + k * m..hi + k * m];
+            third_differences(s(0), s(1), s(2), s(3))
+        }
+        Kind::Total => {
+            let (lo, hi) = (lo.max(1), hi.min(n.saturating_sub(1)));
+            if lo >= hi {
+                return 0.0;
+            }
+            total_block(x, m, lo, hi)
+        }
+        Kind::Modified => unreachable!("the modified sum is a recurrence, not tiled"),
+    }
+}
+
+/// The tiled sums of `kind` at every factor of `ms`, threads sharing the blocks out; the
+/// partial sums of the tasks are added in their order, so the answer does not depend on the
+/// number of threads.
+fn tiled_sums(
+    kind: Kind,
+    x: &[f64],
+    ms: &[usize],
+    out: &mut [f64],
+    cancel: &AtomicBool,
+) -> Result<()> {
+    let task = BLOCK * BLOCKS_PER_TASK;
+    let tasks = x.len().div_ceil(task);
+    let partials: Vec<Result<Vec<f64>>> = (0..tasks)
+        .into_par_iter()
+        .map(|t| {
+            let mut sums = vec![0.0; ms.len()];
+            let end = ((t + 1) * task).min(x.len());
+            for lo in (t * task..end).step_by(BLOCK) {
+                if cancel.load(Ordering::Relaxed) {
+                    return Err(cancelled());
+                }
+                let hi = (lo + BLOCK).min(end);
+                for (sum, &m) in sums.iter_mut().zip(ms) {
+                    *sum += block_sum(kind, x, m, lo, hi);
+                }
+            }
+            Ok(sums)
+        })
+        .collect();
+    out.fill(0.0);
+    for partial in partials {
+        for (o, p) in out.iter_mut().zip(partial?) {
+            *o += p;
+        }
+    }
+    Ok(())
+}
+
+/// The modified sum at factor m (SP 1065 eq. 14, as allantools `mdev`): v_0 is the sum of the
+/// first m second differences, v_{j+1} = v_j + x(j+3m) - 3 x(j+2m) + 3 x(j+m) - x(j); the
+/// answer is the sum of the v_j^2, j = 0 .. n - 3m.
+fn modified_sum(x: &[f64], m: usize, cancel: &AtomicBool) -> Result<f64> {
+    let n = x.len();
+    let mut v = 0.0;
+    for i in 0..m {
+        v += x[i + 2 * m] - 2.0 * x[i + m] + x[i];
+    }
+    let mut sum = v * v;
+    let steps = n - 3 * m;
+    for start in (0..steps).step_by(POLL_STEPS) {
+        if cancel.load(Ordering::Relaxed) {
+            return Err(cancelled());
+        }
+        for j in start..(start + POLL_STEPS).min(steps) {
+            v += x[j + 3 * m] - 3.0 * x[j + 2 * m] + 3.0 * x[j + m] - x[j];
+            sum += v * v;
+        }
+    }
+    Ok(sum)
+}
+
+/// The sums of squares of `kind` at every factor of `ms` (each m must leave terms: see
+/// `taus::term_count`), written to `out`.
+pub fn sums(
+    kind: Kind,
+    x: &[f64],
+    ms: &[usize],
+    out: &mut [f64],
+    cancel: &AtomicBool,
+) -> Result<()> {
+    if kind != Kind::Modified {
+        return tiled_sums(kind, x, ms, out, cancel);
+    }
+    out.par_iter_mut()
+        .zip(ms.par_iter())
+        .try_for_each(|(o, &m)| modified_sum(x, m, cancel).map(|s| *o = s))
+}
+
+/// The deviation from its sum of squares at factor m, rate `rate_hz`, `n` phase samples and
+/// `terms` terms (allantools' normalisations).
+pub fn deviation(kind: Kind, sum: f64, m: usize, n: usize, terms: usize, rate_hz: f64) -> f64 {
+    let (mf, tau) = (m as f64, m as f64 / rate_hz);
+    match kind {
+        Kind::Overlapping => (sum / (2.0 * terms as f64)).sqrt() / mf * rate_hz,
+        Kind::Hadamard => (sum / 6.0 / terms as f64).sqrt() / ((1.0 / rate_hz) * mf),
+        Kind::Modified => (sum / (2.0 * mf * mf * tau * tau * terms as f64)).sqrt(),
+        Kind::Total => (sum / (2.0 * tau * tau * (n as f64 - 2.0))).sqrt(),
+    }
+}

@@ -1,0 +1,292 @@
+//! Bindings of the noise module (`crate::noise`): each function converts its arguments, calls
+//! one core function with the GIL released, and converts the answer back.
+
+use crate::noise::{self, DataType, EdfMethod, Kind, NoiseSpec, Sample, Settings, Table, TauSpec};
+use crate::python::to_py;
+use numpy::{
+    Element, PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
+};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::RecvTimeoutError;
+use std::time::Duration;
+
+/// How often the calling thread looks for Ctrl-C while the core works.
+const SIGNAL_POLL: Duration = Duration::from_millis(5);
+
+/// Runs `work` on a worker thread with the GIL released while this thread looks for Ctrl-C and
+/// sets the cancel flag when it comes (as `calibrate_many`).
+fn cancellable<R: Send>(py: Python<'_>, work: impl FnOnce(&AtomicBool) -> R + Send) -> PyResult<R> {
+    let cancel = AtomicBool::new(false);
+    let (result, interrupt) = py.detach(|| {
+        std::thread::scope(|scope| {
+            let (done, finished) = std::sync::mpsc::channel::<()>();
+            let cancel = &cancel;
+            let worker = scope.spawn(move || {
+                let r = work(cancel);
+                let _ = done.send(());
+                r
+            });
+            let mut interrupt = None;
+            while let Err(RecvTimeoutError::Timeout) = finished.recv_timeout(SIGNAL_POLL) {
+                if interrupt.is_none() {
+                    if let Err(e) = Python::attach(|py| py.check_signals()) {
+                        cancel.store(true, Ordering::Relaxed);
+                        interrupt = Some(e);
+                    }
+                }
+            }
+            (worker.join(), interrupt)
+        })
+    });
+    if let Some(e) = interrupt {
+        return Err(e);
+    }
+    result.map_err(|_| PyRuntimeError::new_err("the noise worker failed unexpectedly"))
+}
+
+fn taus_of(taus: &Bound<'_, PyAny>) -> PyResult<TauSpec> {
+    if let Ok(name) = taus.extract::<String>() {
+        return TauSpec::parse(&name).map_err(to_py);
+    }
+    let values: Vec<f64> = taus.extract().map_err(|_| {
+        PyValueError::new_err("taus: got an object that is neither a name nor numbers, expected \"octave\", \"decade\", \"all\" or an array of taus in seconds")
+    })?;
+    Ok(TauSpec::Values(values))
+}
+
+fn deviation_dict<'py>(py: Python<'py>, d: noise::Deviation) -> PyResult<Bound<'py, PyDict>> {
+    let (k, c) = (d.taus.len(), d.columns);
+    let out = PyDict::new(py);
+    out.set_item(
+        "factors",
+        PyArray1::from_vec(py, d.factors.iter().map(|&m| m as u64).collect()),
+    )?;
+    out.set_item("taus", PyArray1::from_vec(py, d.taus))?;
+    out.set_item("dev", PyArray1::from_vec(py, d.dev).reshape([k, c])?)?;
+    out.set_item("ci_low", PyArray1::from_vec(py, d.ci_low).reshape([k, c])?)?;
+    out.set_item(
+        "ci_high",
+        PyArray1::from_vec(py, d.ci_high).reshape([k, c])?,
+    )?;
+    out.set_item("edf", PyArray1::from_vec(py, d.edf))?;
+    out.set_item(
+        "terms",
+        PyArray1::from_vec(py, d.terms.iter().map(|&n| n as u64).collect()),
+    )?;
+    out.set_item("phase_samples", d.phase_samples)?;
+    Ok(out)
+}
+
+/// The deviation of a (n, k) array of element type T, borrowed (C or Fortran order).
+fn deviation_of<'py, T: Sample + Element>(
+    py: Python<'py>,
+    x: PyReadonlyArray2<'py, T>,
+    taus: &TauSpec,
+    settings: &Settings,
+) -> PyResult<Bound<'py, PyDict>> {
+    let (rows, cols) = (x.shape()[0], x.shape()[1]);
+    let (row_stride, col_stride) = if x.is_c_contiguous() {
+        (cols, 1)
+    } else {
+        (1, rows)
+    };
+    let data = x.as_slice().map_err(|_| {
+        PyValueError::new_err(
+            "x: got a non-contiguous array, expected a C- or Fortran-ordered array",
+        )
+    })?;
+    let table = Table::new(data, rows, cols, row_stride, col_stride).map_err(to_py)?;
+    let result = cancellable(py, |cancel| {
+        noise::allan_deviation(&table, taus, settings, cancel)
+    })?;
+    deviation_dict(py, result.map_err(to_py)?)
+}
+
+/// Tries each element type a numpy array may have, borrowing the first that fits.
+macro_rules! dispatch {
+    ($py:expr, $x:expr, $taus:expr, $settings:expr, [$($t:ty),*]) => {{
+        $(if let Ok(a) = $x.extract::<PyReadonlyArray2<$t>>() {
+            return deviation_of::<$t>($py, a, $taus, $settings);
+        })*
+        Err(PyValueError::new_err(
+            "x: got an array that is not 2-D of a real numeric type, expected a (n, k) array of floats or integers",
+        ))
+    }};
+}
+
+/// The deviations of the columns of a 2-D array `x` (any real numeric dtype; C or Fortran order
+/// read in place).
+#[pyfunction]
+#[pyo3(signature = (x, rate_hz, taus, kind, data, alpha, edf, ci))]
+#[allow(clippy::too_many_arguments)]
+fn allan_deviation<'py>(
+    py: Python<'py>,
+    x: &Bound<'py, PyAny>,
+    rate_hz: f64,
+    taus: &Bound<'py, PyAny>,
+    kind: &str,
+    data: &str,
+    alpha: i32,
+    edf: &str,
+    ci: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let settings = Settings {
+        rate_hz,
+        kind: Kind::parse(kind).map_err(to_py)?,
+        data: DataType::parse(data).map_err(to_py)?,
+        alpha,
+        edf: EdfMethod::parse(edf).map_err(to_py)?,
+        ci,
+    };
+    let taus = taus_of(taus)?;
+    dispatch!(
+        py,
+        x,
+        &taus,
+        &settings,
+        [f64, f32, i64, i32, i16, i8, u64, u32, u16, u8]
+    )
+}
+
+/// The weighted NNLS fit of the IEEE 952 terms to each column of `avar` (n_taus, k).
+#[pyfunction]
+fn fit_noise<'py>(
+    py: Python<'py>,
+    taus: PyReadonlyArray1<'py, f64>,
+    factors: Vec<usize>,
+    avar: PyReadonlyArray2<'py, f64>,
+    phase_samples: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    let taus = taus.as_array().to_vec();
+    let avar = avar.as_array();
+    let columns: Vec<Vec<f64>> = avar.columns().into_iter().map(|c| c.to_vec()).collect();
+    let fits = py
+        .detach(|| {
+            columns
+                .iter()
+                .map(|col| noise::fit_noise(&taus, &factors, col, phase_samples))
+                .collect::<crate::Result<Vec<_>>>()
+        })
+        .map_err(to_py)?;
+    let out = PyDict::new(py);
+    let k = fits.len();
+    let flat =
+        |f: &dyn Fn(&noise::NoiseFit) -> [f64; 5]| fits.iter().flat_map(f).collect::<Vec<f64>>();
+    out.set_item(
+        "value",
+        PyArray1::from_vec(py, flat(&|f| f.value)).reshape([k, 5])?,
+    )?;
+    out.set_item(
+        "std",
+        PyArray1::from_vec(py, flat(&|f| f.std)).reshape([k, 5])?,
+    )?;
+    out.set_item(
+        "chi2",
+        PyArray1::from_vec(py, fits.iter().map(|f| f.chi2).collect()),
+    )?;
+    out.set_item(
+        "dof",
+        PyArray1::from_vec(py, fits.iter().map(|f| f.dof as u64).collect()),
+    )?;
+    Ok(out)
+}
+
+/// (value, std), each (k, 5): IEEE 952's slope-line estimates per column.
+type SlopeLine<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
+
+#[pyfunction]
+fn slope_line<'py>(
+    py: Python<'py>,
+    taus: PyReadonlyArray1<'py, f64>,
+    adev: PyReadonlyArray2<'py, f64>,
+    ci_low: PyReadonlyArray2<'py, f64>,
+    ci_high: PyReadonlyArray2<'py, f64>,
+) -> PyResult<SlopeLine<'py>> {
+    let taus = taus.as_array().to_vec();
+    let cols = |a: &PyReadonlyArray2<f64>| -> Vec<Vec<f64>> {
+        a.as_array()
+            .columns()
+            .into_iter()
+            .map(|c| c.to_vec())
+            .collect()
+    };
+    let (d, lo, hi) = (cols(&adev), cols(&ci_low), cols(&ci_high));
+    let (mut value, mut std) = (Vec::new(), Vec::new());
+    for c in 0..d.len() {
+        let (v, s) = noise::slope_line(&taus, &d[c], &lo[c], &hi[c]);
+        value.extend(v);
+        std.extend(s);
+    }
+    Ok((PyArray1::from_vec(py, value), PyArray1::from_vec(py, std)))
+}
+
+/// The Allan variance of each IEEE 952 term per unit squared coefficient, (n_taus, 5).
+#[pyfunction]
+fn noise_term_basis<'py>(
+    py: Python<'py>,
+    taus: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
+    let flat: Vec<f64> = taus
+        .as_array()
+        .iter()
+        .flat_map(|&t| noise::term_basis(t))
+        .collect();
+    let n = flat.len() / 5;
+    PyArray1::from_vec(py, flat).reshape([n, 5])
+}
+
+/// `n` simulated rate samples of `columns` columns, (n, columns).
+#[pyfunction]
+#[pyo3(signature = (n, columns, rate_hz, quantization, white, bias_instability, random_walk, ramp, seed))]
+#[allow(clippy::too_many_arguments)]
+fn simulate_noise<'py>(
+    py: Python<'py>,
+    n: usize,
+    columns: usize,
+    rate_hz: f64,
+    quantization: f64,
+    white: f64,
+    bias_instability: f64,
+    random_walk: f64,
+    ramp: f64,
+    seed: u64,
+) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
+    let spec = NoiseSpec {
+        quantization,
+        white,
+        bias_instability,
+        random_walk,
+        ramp,
+    };
+    let out = cancellable(py, |_| {
+        noise::simulate_noise(n, columns, rate_hz, &spec, seed)
+    })?
+    .map_err(to_py)?;
+    PyArray1::from_vec(py, out).reshape([n, columns])
+}
+
+/// scipy.stats.chi2.ppf(p, dof).
+#[pyfunction]
+fn chi2_ppf(p: f64, dof: f64) -> PyResult<f64> {
+    noise::chi2_ppf(p, dof).map_err(to_py)
+}
+
+pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(allan_deviation, m)?)?;
+    m.add_function(wrap_pyfunction!(fit_noise, m)?)?;
+    m.add_function(wrap_pyfunction!(slope_line, m)?)?;
+    m.add_function(wrap_pyfunction!(noise_term_basis, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate_noise, m)?)?;
+    m.add_function(wrap_pyfunction!(chi2_ppf, m)?)?;
+    m.add("ONE_SIGMA_CI", noise::ONE_SIGMA_CI)?;
+    m.add("DEVIATION_KINDS", Kind::NAMES.to_vec())?;
+    let terms: Vec<(&str, &str, f64)> = noise::TERMS
+        .iter()
+        .map(|t| (t.name, t.symbol, t.slope))
+        .collect();
+    m.add("NOISE_TERMS", terms)?;
+    Ok(())
+}

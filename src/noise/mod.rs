@@ -234,34 +234,69 @@ fn check_settings(settings: &Settings) -> Result<()> {
     Ok(())
 }
 
-/// Writes column `c`'s phase into `x` (n + 1 values for rate data, n for phase), refusing a
-/// non-finite sample and a constant column.
+/// Sum, least and greatest sample of a column.
+#[derive(Debug, Clone, Copy)]
+struct ColumnStats {
+    total: f64,
+    low: f64,
+    high: f64,
+}
+
+/// The stats of every column in one sweep over the table (a row-major table is read once, not
+/// once per column), refusing a non-finite sample and a constant column.
+fn column_stats<T: Sample>(table: &Table<T>) -> Result<Vec<ColumnStats>> {
+    let blank = ColumnStats {
+        total: 0.0,
+        low: f64::INFINITY,
+        high: f64::NEG_INFINITY,
+    };
+    let mut stats = vec![blank; table.columns()];
+    for r in 0..table.rows() {
+        for (c, s) in stats.iter_mut().enumerate() {
+            let v = table.get(r, c);
+            (s.total, s.low, s.high) = (s.total + v, s.low.min(v), s.high.max(v));
+        }
+    }
+    for (c, s) in stats.iter().enumerate() {
+        // A NaN or an infinity makes the sum non-finite: only then is the column searched.
+        if !s.total.is_finite() {
+            return Err(
+                match (0..table.rows()).find(|&r| !table.get(r, c).is_finite()) {
+                    Some(r) => {
+                        Error::invalid(format!("x[{r}, {c}]"), table.get(r, c), "a finite sample")
+                    }
+                    None => Error::invalid(
+                        format!("x[:, {c}]"),
+                        "samples whose sum overflows",
+                        "samples below ~1e300",
+                    ),
+                },
+            );
+        }
+        if s.low == s.high {
+            return Err(Error::invalid(
+                format!("x[:, {c}]"),
+                format!("a constant signal ({})", s.low.shown()),
+                "a signal that varies (a constant one has no noise to characterise)",
+            ));
+        }
+    }
+    Ok(stats)
+}
+
+/// Writes column `c`'s phase into `x` (n + 1 values for rate data, n for phase).
 fn column_phase<T: Sample>(
     table: &Table<T>,
     c: usize,
+    stats: &ColumnStats,
     settings: &Settings,
     x: &mut [f64],
-) -> Result<()> {
+) {
     let rows = table.rows();
-    let (mut low, mut high, mut total) = (f64::INFINITY, f64::NEG_INFINITY, 0.0);
-    for r in 0..rows {
-        let v = table.get(r, c);
-        if !v.is_finite() {
-            return Err(Error::invalid(format!("x[{r}, {c}]"), v, "a finite sample"));
-        }
-        (low, high, total) = (low.min(v), high.max(v), total + v);
-    }
-    if low == high {
-        return Err(Error::invalid(
-            format!("x[:, {c}]"),
-            format!("a constant signal ({})", low.shown()),
-            "a signal that varies (a constant one has no noise to characterise)",
-        ));
-    }
     match settings.data {
         DataType::Phase => (0..rows).for_each(|r| x[r] = table.get(r, c)),
         DataType::Rate => {
-            let (mean, tau0) = (total / rows as f64, 1.0 / settings.rate_hz);
+            let (mean, tau0) = (stats.total / rows as f64, 1.0 / settings.rate_hz);
             let mut cumulative = 0.0;
             x[0] = 0.0;
             for r in 0..rows {
@@ -270,7 +305,6 @@ fn column_phase<T: Sample>(
             }
         }
     }
-    Ok(())
 }
 
 /// The EDF at factor m from n phase samples.
@@ -318,12 +352,13 @@ pub fn allan_deviation<T: Sample>(
         .collect::<Result<Vec<f64>>>()?;
     let (k, columns) = (factors.len(), table.columns());
     let mut dev = vec![0.0; k * columns];
+    let stats = column_stats(table)?;
     let (mut phase, mut sums) = (vec![0.0; n], vec![0.0; k]);
     for c in 0..columns {
         if cancel.load(Ordering::Relaxed) {
             return Err(deviation::cancelled());
         }
-        column_phase(table, c, settings, &mut phase)?;
+        column_phase(table, c, &stats[c], settings, &mut phase);
         deviation::sums(settings.kind, &phase, &factors, &mut sums, cancel)?;
         for t in 0..k {
             dev[t * columns + c] = deviation::deviation(

@@ -243,6 +243,17 @@ def _arguments(g: float, preset: Any, loss: str, procedure: str, gauge: str, fix
     return args, optimizer._settings, optimizer
 
 
+def _noise_of(noise: Any, data: NDArray[np.float64], g: float) -> Any:
+    """A NoiseParameters' white noise per sample (RMS of its first three columns, N sqrt(rate)) in units
+    of g, the output unit per m/s^2 taken from the data's mean norm; anything else unchanged."""
+    from .noise import NoiseParameters
+
+    if not isinstance(noise, NoiseParameters):
+        return noise
+    output_per_unit = float(np.mean(np.linalg.norm(data, axis=1))) / g
+    return noise.sample_noise() / output_per_unit / g
+
+
 def _noise(noise: Optional[float]) -> Optional[float]:
     if noise is None:
         return None
@@ -337,6 +348,9 @@ def calibrate_accelerometer(
     polish : after the beetle search, a local least-squares refinement in Rust on the same cost
         (Levenberg-Marquardt for L2; IRLS for L1), so the answer is the optimum.
     noise : measurement noise per axis in units of g, if known; otherwise estimated from the residuals.
+        A :class:`beetlecal.noise.NoiseParameters` of the same sensor at the same rate gives it as its white
+        noise per sample (N sqrt(rate_hz), RMS over its first three columns), converted to units of g with
+        the output per m/s^2 taken from the data's mean norm (rows of ``raw`` taken as single samples).
     seed : int, optional; the same seed gives the same result.
     callback : ``callback(progress)`` after every optimizer iteration (with ``stage``); raising
         StopIteration ends the search (no polish).
@@ -347,7 +361,7 @@ def calibrate_accelerometer(
     """
     data = _as_rows(raw, "raw")
     args, settings, _ = _arguments(g, preset, loss, procedure, gauge, fix, optimizer, rounds, polish)
-    noise = _noise(noise)
+    noise = _noise(_noise_of(noise, data, args["g"]))
     wrapped = _wrap_callback(callback)
     _warn_free(gauge)
     start = time.perf_counter()

@@ -10,6 +10,7 @@ from ._calibrate import AccelCalibration, calibrate_accelerometer
 from ._log import LogData, StaticIntervals, detect_static
 from ._model import STANDARD_GRAVITY
 from ._params import AccelParams
+from .noise import NoiseParameters
 
 __all__ = ["calibrate_from_log", "MODELS"]
 
@@ -24,10 +25,12 @@ MODELS: dict[int, dict[str, Any]] = {
 }
 
 
-def _mean_noise(intervals: StaticIntervals, g: float) -> float:
+def _mean_noise(intervals: StaticIntervals, g: float, sample_noise: Optional[float] = None) -> float:
     """The noise of one interval mean, per axis, in units of g (the sensor's output unit per g
-    estimated from the mean norm): the median over intervals of std / sqrt(count)."""
-    per_mean = np.sqrt(np.mean(intervals.std**2, axis=1)) / np.sqrt(intervals.counts)
+    estimated from the mean norm): the median over intervals of std / sqrt(count), std the
+    intervals' own scatter or ``sample_noise`` (a NoiseParameters' white noise per sample)."""
+    std = np.sqrt(np.mean(intervals.std**2, axis=1)) if sample_noise is None else sample_noise
+    per_mean = std / np.sqrt(intervals.counts)
     output_per_g = float(np.mean(np.linalg.norm(intervals.means, axis=1))) / g
     return float(np.median(per_mean)) / output_per_g / g
 
@@ -48,7 +51,10 @@ def calibrate_from_log(samples: Any, rate_hz: Optional[float] = None, *, g: floa
         "triangular", as imu_tk), 15 (the paper's full model).
     detect : keyword arguments of :func:`detect_static`.
     calibrate_kwargs : keyword arguments of :func:`calibrate_accelerometer` (``fix`` adds to the
-        model's held parameters).
+        model's held parameters). ``noise`` may be a :class:`beetlecal.noise.NoiseParameters` of the
+        sensor: the noise of each interval mean is then its white noise per sample (N sqrt(rate_hz),
+        RMS over the first three columns) over sqrt(count), in place of the intervals' own scatter
+        (white noise only: bias instability adds scatter between intervals that this leaves out).
 
     Returns
     -------
@@ -74,6 +80,9 @@ def calibrate_from_log(samples: Any, rate_hz: Optional[float] = None, *, g: floa
             f"expected at least {spec['free']} for model={model} ({spec['what']})")
     fix = list(spec["fix"]) + [f for f in calibrate_kwargs.pop("fix", None) or [] if f not in spec["fix"]]
     calibrate_kwargs.setdefault("gauge", "triangular" if model == 9 else "preset")
+    noise = calibrate_kwargs.get("noise")
+    if isinstance(noise, NoiseParameters):
+        calibrate_kwargs["noise"] = _mean_noise(intervals, g, noise.sample_noise())
     calibrate_kwargs.setdefault("noise", _mean_noise(intervals, g))
     calibration = calibrate_accelerometer(intervals.means, g=g, fix=fix, **calibrate_kwargs)
     calibration.model = model

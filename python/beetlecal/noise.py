@@ -314,6 +314,14 @@ class NoiseParameters:
         basis = _core.noise_term_basis(np.ascontiguousarray(tau))
         return basis[:, None, :] * (self._values**2)[None, :, :]
 
+    def sample_noise(self, columns: Sequence[int] = (0, 1, 2)) -> float:
+        """The standard deviation of one sample's white noise, N sqrt(rate_hz), RMS over ``columns``
+        (the data's unit): what a calibration's ``noise=`` stands for (see :func:`calibrate_accelerometer`)."""
+        cols = list(columns)
+        if not cols or min(cols) < 0 or max(cols) >= len(self.white_noise):
+            raise ValueError(f"columns: got {cols}, expected indices below {len(self.white_noise)}")
+        return float(np.sqrt(np.mean(self.white_noise[cols] ** 2) * self.rate_hz))
+
     def datasheet(self, sensor: str) -> dict[str, NDArray[np.float64]]:
         """The terms in datasheet units. ``sensor="gyroscope"`` (data in rad/s): white noise in
         deg/sqrt(h), bias instability in deg/h, random walk in deg/h/sqrt(h). ``"accelerometer"``

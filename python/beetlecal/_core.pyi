@@ -90,7 +90,7 @@ def calibrate_many(
 
 # --- noise ---
 
-class DeviationDict(TypedDict):
+class _DeviationDict(TypedDict):
     factors: NDArray[np.uint64]
     taus: NDArray[np.float64]
     dev: NDArray[np.float64]
@@ -100,7 +100,7 @@ class DeviationDict(TypedDict):
     terms: NDArray[np.uint64]
     phase_samples: int
 
-class NoiseFitDict(TypedDict):
+class _NoiseFitDict(TypedDict):
     value: NDArray[np.float64]
     std: NDArray[np.float64]
     chi2: NDArray[np.float64]
@@ -113,12 +113,12 @@ NOISE_TERMS: list[tuple[str, str, float]]
 def allan_deviation(
     x: NDArray[Any], rate_hz: float, taus: Union[str, NDArray[np.float64]], kind: str, data: str, alpha: int,
     edf: str, ci: float,
-) -> DeviationDict:
+) -> _DeviationDict:
     """Deviations of the columns of a 2-D real array (read in place, C or Fortran order), GIL released."""
 
 def fit_noise(
     taus: NDArray[np.float64], factors: list[int], avar: NDArray[np.float64], phase_samples: int
-) -> NoiseFitDict:
+) -> _NoiseFitDict:
     """Weighted NNLS fit of the IEEE 952 terms to each column of avar (n_taus, k): value, std (k, 5)."""
 
 def slope_line(

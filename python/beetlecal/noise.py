@@ -115,9 +115,9 @@ class AllanDeviation:
         """Reads what :meth:`to_json` wrote (a JSON string or a file path)."""
         d = _load_json(text_or_path, _DEV_FORMAT)
         ints = {"factors", "n_terms"}
-        arrays = {n: _frozen(d[n], np.int64 if n in ints else float)
+        arrays: dict[str, Any] = {n: _frozen(d[n], np.int64 if n in ints else float)
                   for n in ("taus", "factors", "adev", "ci_low", "ci_high", "edf", "n_terms")}
-        scalars = {n: d[n] for n in ("rate_hz", "kind", "data", "alpha", "edf_method", "ci", "phase_samples")}
+        scalars: dict[str, Any] = {n: d[n] for n in ("rate_hz", "kind", "data", "alpha", "edf_method", "ci", "phase_samples")}
         return cls(**arrays, **scalars)
 
     def __eq__(self, other: object) -> bool:
@@ -452,7 +452,7 @@ def noise_parameters(adev: AllanDeviation) -> NoiseParameters:
     return _parameters(fit["value"], {n: _frozen(fit["std"][:, j]) for j, n in enumerate(names)},
                        {n: _frozen(value[:, j]) for j, n in enumerate(names)},
                        {n: _frozen(std[:, j]) for j, n in enumerate(names)},
-                       fit["chi2"], fit["dof"], adev.taus, adev.rate_hz)
+                       fit["chi2"], np.asarray(fit["dof"], dtype=np.int64), adev.taus, adev.rate_hz)
 
 
 def simulate_noise(n: int, rate_hz: float, *, white: float = 0.0, bias_instability: float = 0.0,

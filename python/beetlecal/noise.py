@@ -117,7 +117,8 @@ class AllanDeviation:
         ints = {"factors", "n_terms"}
         arrays: dict[str, Any] = {n: _frozen(d[n], np.int64 if n in ints else float)
                   for n in ("taus", "factors", "adev", "ci_low", "ci_high", "edf", "n_terms")}
-        scalars: dict[str, Any] = {n: d[n] for n in ("rate_hz", "kind", "data", "alpha", "edf_method", "ci", "phase_samples")}
+        names = ("rate_hz", "kind", "data", "alpha", "edf_method", "ci", "phase_samples")
+        scalars: dict[str, Any] = {n: d[n] for n in names}
         return cls(**arrays, **scalars)
 
     def __eq__(self, other: object) -> bool:

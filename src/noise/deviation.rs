@@ -21,18 +21,39 @@ pub fn cancelled() -> Error {
 
 /// Sum over i of (a[i] - 2 b[i] + c[i])^2 (first differences of the averages, Allan).
 fn second_differences(a: &[f64], b: &[f64], c: &[f64]) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor has AVX2, checked just above.
+        return unsafe { second_differences_avx2(a, b, c) };
+    }
+    second_differences_portable(a, b, c)
+}
+
+/// The same loop compiled for AVX2 (4 lanes a vector instead of 2; the same operations in the
+/// same order, so the same bits: Rust does not contract a * b + c into an FMA).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn second_differences_avx2(a: &[f64], b: &[f64], c: &[f64]) -> f64 {
+    second_differences_portable(a, b, c)
+}
+
+#[inline(always)]
+fn second_differences_portable(a: &[f64], b: &[f64], c: &[f64]) -> f64 {
+    let n = a.len().min(b.len()).min(c.len());
+    let (a, b, c) = (&a[..n], &b[..n], &c[..n]);
+    // Eight independent sums: the additions pipeline and vectorise.
     let mut acc = [0.0f64; 8];
-    let (a8, b8, c8) = (a.chunks_exact(8), b.chunks_exact(8), c.chunks_exact(8));
-    let tail = a8.remainder().len();
-    for ((a, b), c) in a8.zip(b8).zip(c8) {
+    let mut i = 0;
+    while i + 8 <= n {
+        let (a8, b8, c8) = (&a[i..i + 8], &b[i..i + 8], &c[i..i + 8]);
         for l in 0..8 {
-            let v = c[l] - 2.0 * b[l] + a[l];
+            let v = c8[l] - 2.0 * b8[l] + a8[l];
             acc[l] += v * v;
         }
+        i += 8;
     }
-    let k = a.len() - tail;
-    for i in k..a.len() {
-        let v = c[i] - 2.0 * b[i] + a[i];
+    for k in i..n {
+        let v = c[k] - 2.0 * b[k] + a[k];
         acc[0] += v * v;
     }
     acc.iter().sum()
@@ -40,18 +61,36 @@ fn second_differences(a: &[f64], b: &[f64], c: &[f64]) -> f64 {
 
 /// Sum over i of (d[i] - 3 c[i] + 3 b[i] - a[i])^2 (Hadamard's third differences).
 fn third_differences(a: &[f64], b: &[f64], c: &[f64], d: &[f64]) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor has AVX2, checked just above.
+        return unsafe { third_differences_avx2(a, b, c, d) };
+    }
+    third_differences_portable(a, b, c, d)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn third_differences_avx2(a: &[f64], b: &[f64], c: &[f64], d: &[f64]) -> f64 {
+    third_differences_portable(a, b, c, d)
+}
+
+#[inline(always)]
+fn third_differences_portable(a: &[f64], b: &[f64], c: &[f64], d: &[f64]) -> f64 {
+    let n = a.len().min(b.len()).min(c.len()).min(d.len());
+    let (a, b, c, d) = (&a[..n], &b[..n], &c[..n], &d[..n]);
     let mut acc = [0.0f64; 8];
-    let chunks = a.len() / 8;
-    for k in 0..chunks {
-        let r = 8 * k..8 * k + 8;
-        let (a, b, c, d) = (&a[r.clone()], &b[r.clone()], &c[r.clone()], &d[r]);
+    let mut i = 0;
+    while i + 8 <= n {
+        let (a8, b8, c8, d8) = (&a[i..i + 8], &b[i..i + 8], &c[i..i + 8], &d[i..i + 8]);
         for l in 0..8 {
-            let v = d[l] - 3.0 * c[l] + 3.0 * b[l] - a[l];
+            let v = d8[l] - 3.0 * c8[l] + 3.0 * b8[l] - a8[l];
             acc[l] += v * v;
         }
+        i += 8;
     }
-    for i in 8 * chunks..a.len() {
-        let v = d[i] - 3.0 * c[i] + 3.0 * b[i] - a[i];
+    for k in i..n {
+        let v = d[k] - 3.0 * c[k] + 3.0 * b[k] - a[k];
         acc[0] += v * v;
     }
     acc.iter().sum()
@@ -211,5 +250,26 @@ pub fn deviation(kind: Kind, sum: f64, m: usize, n: usize, terms: usize, rate_hz
         Kind::Hadamard => (sum / 6.0 / terms as f64).sqrt() / ((1.0 / rate_hz) * mf),
         Kind::Modified => (sum / (2.0 * mf * mf * tau * tau * terms as f64)).sqrt(),
         Kind::Total => (sum / (2.0 * tau * tau * (n as f64 - 2.0))).sqrt(),
+    }
+}
+
+#[cfg(test)]
+mod kernel_tests {
+    use super::*;
+
+    #[test]
+    fn the_avx2_kernels_give_the_portable_bits() {
+        let x: Vec<f64> = (0..1003)
+            .map(|i| ((i * 7919) % 1013) as f64 * 0.37 - 100.0)
+            .collect();
+        let (a, b, c, d) = (&x[0..990], &x[3..993], &x[6..996], &x[9..999]);
+        assert_eq!(
+            second_differences(a, b, c).to_bits(),
+            second_differences_portable(a, b, c).to_bits()
+        );
+        assert_eq!(
+            third_differences(a, b, c, d).to_bits(),
+            third_differences_portable(a, b, c, d).to_bits()
+        );
     }
 }

@@ -55,19 +55,39 @@ def test_allan_without_parameters_draws_only_the_deviation() -> None:
     matplotlib.pyplot.close(fig)
 
 
-@pytest.mark.skipif(not os.path.isdir(DATA), reason="the shared real logs (../shared/data) are not present")
+def _still_log(path, white: float, walk: float, seed: int) -> str:
+    rate, n = 100.0, 60_000
+    y = simulate_noise(n, rate, white=white, random_walk=walk, columns=3, seed=seed)
+    t = np.arange(n) / rate
+    np.savetxt(path, np.column_stack([t, y]), delimiter=",", header="t,x,y,z", comments="", fmt="%.12g")
+    return str(path)
+
+
 def test_cli_noise_writes_the_report_yaml_and_figure(tmp_path, capsys) -> None:
+    acc = _still_log(tmp_path / "acc.csv", white=2e-3, walk=1e-4, seed=1)
+    gyro = _still_log(tmp_path / "gyro.csv", white=1e-4, walk=1e-6, seed=2)
     yaml, png = tmp_path / "imu.yaml", tmp_path / "adev.png"
-    code = main(["noise", os.path.join(DATA, "acc_data.txt"), "--gyro", os.path.join(DATA, "gyro_data.txt"),
-                 "--yaml", str(yaml), "--plot", str(png)])
+    code = main(["noise", acc, "--gyro", gyro, "--yaml", str(yaml), "--plot", str(png)])
     out = capsys.readouterr().out
     assert code == 0, out
     assert "white_noise_ug_per_sqrt_hz" in out and "white_noise_deg_per_sqrt_h" in out
-    keys = [line.split(":")[0] for line in yaml.read_text().splitlines()]
-    assert keys == ["accelerometer_noise_density", "accelerometer_random_walk", "gyroscope_noise_density",
-                    "gyroscope_random_walk", "update_rate"]
+    values = dict(line.split(": ") for line in yaml.read_text().splitlines())
+    assert list(values) == ["accelerometer_noise_density", "accelerometer_random_walk", "gyroscope_noise_density",
+                            "gyroscope_random_walk", "update_rate"]
+    assert float(values["accelerometer_noise_density"]) == pytest.approx(2e-3, rel=0.05)
+    assert float(values["gyroscope_noise_density"]) == pytest.approx(1e-4, rel=0.05)
+    assert float(values["update_rate"]) == 100.0
     assert (tmp_path / "adev_accelerometer.png").stat().st_size > 0
     assert (tmp_path / "adev_gyroscope.png").stat().st_size > 0
+
+
+@pytest.mark.skipif(not os.path.isdir(DATA), reason="the shared real logs (../shared/data) are not present")
+def test_cli_noise_refuses_a_kalibr_yaml_without_a_white_noise(tmp_path, capsys) -> None:
+    # data2 is turned by hand, not still: the gyroscope's motion hides its white noise entirely.
+    code = main(["noise", os.path.join(DATA, "acc_data.txt"), "--gyro", os.path.join(DATA, "gyro_data.txt"),
+                 "--yaml", str(tmp_path / "imu.yaml")])
+    assert code == 2
+    assert "gyroscope_noise_density: got 0.0" in capsys.readouterr().err
 
 
 def test_cli_noise_reports_a_bad_log_as_an_error(tmp_path, capsys) -> None:

@@ -360,8 +360,13 @@ class NoiseParameters:
             cols = list(cols)
             if not cols or min(cols) < 0 or max(cols) >= len(source.white_noise):
                 raise ValueError(f"{sensor}: got columns {cols}, expected indices below {len(source.white_noise)}")
-            lines.append(f"{sensor}_noise_density: {float(np.max(source.white_noise[cols])):.6e}")
-            lines.append(f"{sensor}_random_walk: {float(np.max(source.random_walk[cols])):.6e}")
+            for key, term in (("noise_density", source.white_noise), ("random_walk", source.random_walk)):
+                value = float(np.max(term[cols]))
+                if not (math.isfinite(value) and value > 0):
+                    # A filter given zero noise trusts the sensor blindly: refuse rather than write it.
+                    raise ValueError(f"{sensor}_{key}: got {_num(value)} (the fit finds no such term in columns "
+                                     f"{cols}), expected a density > 0; is the recording still and long enough?")
+                lines.append(f"{sensor}_{key}: {value:.6e}")
         lines.append(f"update_rate: {self.rate_hz:.6g}")
         text = "\n".join(lines) + "\n"
         if path is not None:

@@ -239,7 +239,7 @@ def test_reported_uncertainty_of_white_noise_covers_the_truth_when_the_model_is_
 
 
 def test_kalibr_yaml_and_datasheet_units() -> None:
-    y = simulate_noise(100_000, 100.0, white=1e-3, random_walk=1e-5, columns=6, seed=5)
+    y = simulate_noise(100_000, 100.0, white=1e-3, random_walk=1e-4, columns=6, seed=5)
     p = noise_parameters(allan_deviation(y, 100.0))
     text = p.to_kalibr_yaml()
     keys = [line.split(":")[0] for line in text.splitlines()]

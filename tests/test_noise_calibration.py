@@ -46,5 +46,6 @@ def test_calibrate_from_log_divides_the_sample_noise_by_each_interval_count() ->
     output_per_unit = float(np.mean(np.linalg.norm(iv.means, axis=1))) / STANDARD_GRAVITY
     want = float(np.median(params.sample_noise() / np.sqrt(iv.counts))) / output_per_unit / STANDARD_GRAVITY
     assert measured.noise == pytest.approx(want, rel=1e-12)
-    np.testing.assert_allclose(measured.x, own.x, rtol=1e-9, atol=1e-15)  # the same to ~1e-11
+    # The same estimate (to 1e-11, far inside its error bars: the polish stops at a tolerance).
+    np.testing.assert_allclose(measured.x, own.x, rtol=1e-9, atol=1e-11)
     np.testing.assert_allclose(measured.std[measured.free], own.std[own.free] * measured.noise / own.noise, rtol=1e-9)

@@ -39,13 +39,13 @@ def test_calibrate_accelerometer_takes_the_white_noise_per_sample_in_units_of_g(
 @pytest.mark.skipif(not os.path.isdir(DATA), reason="the shared real logs (../shared/data) are not present")
 def test_calibrate_from_log_divides_the_sample_noise_by_each_interval_count() -> None:
     log = load_log(os.path.join(DATA, "acc_data.txt"))
-    own = calibrate_from_log(log, model=9)
+    own = calibrate_from_log(log, model=9, seed=1)
     params = _still_noise(white=0.01, rate=log.rate_hz)
-    measured = calibrate_from_log(log, model=9, noise=params)
+    measured = calibrate_from_log(log, model=9, noise=params, seed=1)
     iv = measured.intervals
     output_per_unit = float(np.mean(np.linalg.norm(iv.means, axis=1))) / STANDARD_GRAVITY
     want = float(np.median(params.sample_noise() / np.sqrt(iv.counts))) / output_per_unit / STANDARD_GRAVITY
     assert measured.noise == pytest.approx(want, rel=1e-12)
-    # The same estimate (to 1e-11, far inside its error bars: the polish stops at a tolerance).
-    np.testing.assert_allclose(measured.x, own.x, rtol=1e-9, atol=1e-11)
+    # The same estimate: the noise changes only the error bars.
+    np.testing.assert_array_equal(measured.x, own.x)
     np.testing.assert_allclose(measured.std[measured.free], own.std[own.free] * measured.noise / own.noise, rtol=1e-9)

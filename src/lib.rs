@@ -7,6 +7,7 @@
 //! - [`calib`]: the calibration, the paper's staged procedure (Sec. 3.4) and our joint one;
 //! - [`gyro`]: the gyroscope's calibration from the same recording (Tedaldi et al., ICRA 2014).
 //! - [`mag`]: magnetometer calibration (hard and soft iron) on the same |field| = constant principle.
+//! - [`noise`]: Allan-type deviations, their confidence intervals and the IEEE 952 noise terms.
 //!
 //! The Python bindings (`beetlecal._core`) live in the `python` module behind the `python`
 //! feature; the core does not depend on pyo3.
@@ -16,6 +17,7 @@ pub mod error;
 pub mod gyro;
 pub mod mag;
 pub mod model;
+pub mod noise;
 pub mod optim;
 
 pub use error::{Error, Result};
@@ -24,6 +26,8 @@ pub use error::{Error, Result};
 mod py_gyro;
 #[cfg(feature = "python")]
 mod py_mag;
+#[cfg(feature = "python")]
+mod py_noise;
 #[cfg(feature = "python")]
 mod python;
 

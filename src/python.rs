@@ -893,5 +893,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     add_constants(m)?;
     crate::py_gyro::register(m)?;
     crate::py_mag::register(m)?;
+    crate::py_noise::register(m)?;
     Ok(())
 }

@@ -31,6 +31,7 @@ from .magnetometer import (
 
 # The errors of the core, one class per kind (made in _core, so every binding raises the same).
 from ._core import BeetlecalError, InvalidArgumentError, NotConvergedError, OutOfMemoryError, WorkerError
+from .noise import AllanDeviation, NoiseParameters, allan_deviation, noise_parameters, simulate_noise
 
 try:
     __version__ = _version("beetlecal")
@@ -52,4 +53,5 @@ __all__ = [
     "calibrate_magnetometer", "MagCalibration", "MagCoverage", "simulate_magnetometer", "MagSimulation",
     "magnetometer_cramer_rao", "MAG_NAMES", "MAG_MODELS",
     "Status", "BeetlecalError", "InvalidArgumentError", "NotConvergedError", "OutOfMemoryError", "WorkerError",
+    "allan_deviation", "AllanDeviation", "noise_parameters", "NoiseParameters", "simulate_noise",
 ]

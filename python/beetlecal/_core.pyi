@@ -7,7 +7,7 @@ iteration as ``NotConvergedError``, failed worker threads as ``WorkerError``, a 
 as ``OutOfMemoryError`` (a ``MemoryError``), Ctrl-C as ``KeyboardInterrupt``; an exception of a
 user's objective or callback comes back unchanged."""
 
-from typing import Callable, Literal, Optional, TypedDict, Union
+from typing import Any, Callable, Literal, Optional, TypedDict, Union
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,6 +21,8 @@ __all__ = [
     "gyro_calibrate", "gyro_closure", "gyro_rates", "GYRO_NAMES", "GYRO_UNITS", "GYRO_MODELS", "GYRO_T_CELLS",
     "calibrate_magnetometer", "mag_apply", "mag_cramer_rao", "MAG_NAMES", "MAG_MODELS", "MAG_COVERAGE_GRID",
     "MAG_FLAG_SIGMAS",
+    "allan_deviation", "fit_noise", "slope_line", "noise_term_basis", "simulate_noise", "chi2_ppf",
+    "ONE_SIGMA_CI", "DEVIATION_KINDS", "NOISE_TERMS",
 ]
 
 # --- errors ---
@@ -327,3 +329,53 @@ MAG_NAMES: list[str]
 MAG_MODELS: list[str]
 MAG_COVERAGE_GRID: tuple[int, int]
 MAG_FLAG_SIGMAS: float
+
+# --- noise ---
+
+class _DeviationDict(TypedDict):
+    factors: NDArray[np.uint64]
+    taus: NDArray[np.float64]
+    dev: NDArray[np.float64]
+    ci_low: NDArray[np.float64]
+    ci_high: NDArray[np.float64]
+    edf: NDArray[np.float64]
+    terms: NDArray[np.uint64]
+    phase_samples: int
+
+class _NoiseFitDict(TypedDict):
+    value: NDArray[np.float64]
+    std: NDArray[np.float64]
+    chi2: NDArray[np.float64]
+    dof: NDArray[np.uint64]
+
+ONE_SIGMA_CI: float
+DEVIATION_KINDS: list[str]
+NOISE_TERMS: list[tuple[str, str, float]]
+
+def allan_deviation(
+    x: NDArray[Any], rate_hz: float, taus: Union[str, NDArray[np.float64]], kind: str, data: str, alpha: int,
+    edf: str, ci: float,
+) -> _DeviationDict:
+    """Deviations of the columns of a 2-D real array (read in place, C or Fortran order), GIL released."""
+
+def fit_noise(
+    taus: NDArray[np.float64], factors: list[int], avar: NDArray[np.float64], phase_samples: int
+) -> _NoiseFitDict:
+    """Weighted NNLS fit of the IEEE 952 terms to each column of avar (n_taus, k): value, std (k, 5)."""
+
+def slope_line(
+    taus: NDArray[np.float64], adev: NDArray[np.float64], ci_low: NDArray[np.float64], ci_high: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """IEEE 952 slope-line estimates (value, std), each flat (k * 5)."""
+
+def noise_term_basis(taus: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Allan variance of each term per unit squared coefficient, (n_taus, 5)."""
+
+def simulate_noise(
+    n: int, columns: int, rate_hz: float, quantization: float, white: float, bias_instability: float,
+    random_walk: float, ramp: float, seed: int,
+) -> NDArray[np.float64]:
+    """(n, columns) simulated rate samples with the IEEE 952 terms."""
+
+def chi2_ppf(p: float, dof: float) -> float:
+    """scipy.stats.chi2.ppf(p, dof)."""

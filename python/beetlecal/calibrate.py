@@ -19,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 from . import _core
 from ._checks import _as_rows, _brief, _check_choice, _g, _integer, _num, _positive, _seed
 from .logs import LogData, StaticIntervals, detect_static
+from .noise import NoiseParameters
 from .logs.io import _as_samples
 from .model import STANDARD_GRAVITY, _sym_std, _theta
 from .optimize import Bas, Bsas, OptimizeResult, _wrap_callback
@@ -328,6 +329,15 @@ def _arguments(g: float, preset: Any, loss: str, procedure: str, gauge: str, fix
     return args, optimizer._settings, optimizer
 
 
+def _noise_of(noise: Any, data: NDArray[np.float64], g: float) -> Any:
+    """A NoiseParameters' white noise per sample (RMS of its first three columns, N sqrt(rate)) in units
+    of g, the output unit per m/s^2 taken from the data's mean norm; anything else unchanged."""
+    if not isinstance(noise, NoiseParameters):
+        return noise
+    output_per_unit = float(np.mean(np.linalg.norm(data, axis=1))) / g
+    return noise.sample_noise() / output_per_unit / g
+
+
 def _noise(noise: float | None) -> float | None:
     if noise is None:
         return None
@@ -421,6 +431,9 @@ def calibrate_accelerometer(
         programs, each an exact L1 regression of the linearised residuals), so the answer is the
         optimum.
     noise : measurement noise per axis in units of g, if known; otherwise estimated from the residuals.
+        A :class:`beetlecal.noise.NoiseParameters` of the same sensor at the same rate gives it as its white
+        noise per sample (N sqrt(rate_hz), RMS over its first three columns), converted to units of g with
+        the output per m/s^2 taken from the data's mean norm (rows of ``raw`` taken as single samples).
     seed : int, optional; the same seed gives the same result.
     callback : ``callback(progress)`` after every optimizer iteration (with ``stage``); raising
         StopIteration ends the search (no polish).
@@ -458,7 +471,7 @@ def calibrate_accelerometer(
     """
     data = _as_rows(raw, "raw")
     args, settings, _ = _arguments(g, preset, loss, procedure, gauge, fix, optimizer, rounds, polish)
-    noise = _noise(noise)
+    noise = _noise(_noise_of(noise, data, args["g"]))
     wrapped = _wrap_callback(callback)
     _warn_free(gauge)
     start = time.perf_counter()
@@ -631,11 +644,16 @@ def _is_quantised(samples: NDArray[np.float64]) -> bool:
     return bool(np.all(samples == np.round(samples)))
 
 
-def _mean_noise(intervals: StaticIntervals, g: float, quantised: bool = False) -> float:
+def _mean_noise(intervals: StaticIntervals, g: float, quantised: bool = False,
+                sample_noise: float | None = None) -> float:
     """The noise of one interval mean, per axis, in units of g (the sensor's output unit per g
-    estimated from the mean norm): the median over intervals of std / sqrt(count). For a log of
-    integer counts (``quantised``) each axis' spread is taken as at least one count / sqrt(12)."""
-    std = np.maximum(intervals.std, QUANTISATION_STD) if quantised else intervals.std
+    estimated from the mean norm): the median over intervals of std / sqrt(count), std the
+    intervals' own scatter or ``sample_noise`` (a NoiseParameters' white noise per sample). For a
+    log of integer counts (``quantised``) each axis' spread is taken as at least one count / sqrt(12)."""
+    if sample_noise is not None:
+        std = np.full_like(intervals.std, sample_noise)
+    else:
+        std = np.maximum(intervals.std, QUANTISATION_STD) if quantised else intervals.std
     per_mean = np.sqrt(np.mean(std**2, axis=1)) / np.sqrt(intervals.counts)
     output_per_g = float(np.mean(np.linalg.norm(intervals.means, axis=1))) / g
     return float(np.median(per_mean)) / output_per_g / g
@@ -675,7 +693,10 @@ def calibrate_from_log(samples: Any, rate_hz: float | None = None, *, g: float =
         "triangular", as imu_tk), 15 (the paper's full model).
     detect : keyword arguments of :func:`detect_static`.
     calibrate_kwargs : keyword arguments of :func:`calibrate_accelerometer` (``fix`` adds to the
-        model's held parameters).
+        model's held parameters). ``noise`` may be a :class:`beetlecal.noise.NoiseParameters` of the
+        sensor: the noise of each interval mean is then its white noise per sample (N sqrt(rate_hz),
+        RMS over the first three columns) over sqrt(count), in place of the intervals' own scatter
+        (white noise only: bias instability adds scatter between intervals that this leaves out).
 
     Returns
     -------
@@ -721,6 +742,8 @@ def calibrate_from_log(samples: Any, rate_hz: float | None = None, *, g: float =
     fix = list(spec["fix"]) + [f for f in extra_fix if f not in spec["fix"]]
     calibrate_kwargs.setdefault("gauge", "triangular" if model == 9 else "preset")
     noise_given = calibrate_kwargs.get("noise") is not None
+    if isinstance(calibrate_kwargs.get("noise"), NoiseParameters):
+        calibrate_kwargs["noise"] = _mean_noise(intervals, g, sample_noise=calibrate_kwargs["noise"].sample_noise())
     if not noise_given:
         calibrate_kwargs["noise"] = _mean_noise(intervals, g, _is_quantised(_as_samples(samples)))
     calibration = calibrate_accelerometer(intervals.means, g=g, fix=fix, **calibrate_kwargs)

@@ -414,8 +414,8 @@ def _colors(n: int) -> list[str]:
     return [f"C{k % 10}" for k in range(n)]
 
 
-def allan(adev: Any, params: Any = None, *, sensors: Optional[Mapping[str, Sequence[int]]] = None,
-          names: Optional[Sequence[str]] = None, unit: str = "", ax: Any = None) -> Any:
+def allan(adev: Any, params: Any = None, *, sensors: Mapping[str, Sequence[int]] | None = None,
+          names: Sequence[str] | None = None, unit: str = "", ax: Any = None) -> Any:
     """Allan deviations of an :class:`beetlecal.noise.AllanDeviation`, one panel per sensor.
 
     Each column is drawn with its confidence band; with ``params`` (its

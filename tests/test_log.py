@@ -556,7 +556,7 @@ def test_load_errors(tmp_path: Path) -> None:
     lines = ["t,ax,ay,az"] + [f"{a},{b},{c},{d}" for a, b, c, d in np.column_stack([t, x])]
     lines[6] = f"{t[5]},{x[5, 0]},,{x[5, 2]}"
     p.write_text("\n".join(lines) + "\n")
-    with pytest.raises(ValueError, match=r"1 row\(s\) of the acceleration columns .* not finite \(first at data row 5\)"):
+    with pytest.raises(ValueError, match=r"1 row\(s\) of the acceleration columns .* not finite \(first at data row 5, line 7\)"):
         load_log(p)
     e = tmp_path / "empty.txt"
     e.write_text("# nothing\n\n")

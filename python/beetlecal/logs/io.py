@@ -1,27 +1,49 @@
-"""Reading logs: :func:`load_log` reads a CSV / tab / whitespace text log with or without a
-header line and returns a :class:`LogData` (samples in file units, sampling rate, time, label
-column). Pure numpy (pandas is used only when a :class:`pandas.DataFrame` is passed in).
+"""Reading logs: :func:`load_log` reads a text log (CSV / TSV / ``;`` with decimal commas /
+whitespace, phone-logger exports, imu_tk's ``t x y z``), a pandas DataFrame or a ROS bag, and
+returns a :class:`LogData`: accelerometer samples in the file's unit (and which unit that is),
+gyroscope and magnetometer columns when present, time in seconds with its original unit and
+what is irregular about it. Columns are taken by their names (:mod:`.columns`); whatever is
+guessed is said in a warning.
 """
 
 from __future__ import annotations
 
-import csv
 import errno
-import math
 import os
-import re
 import warnings
-from dataclasses import dataclass
-from typing import Any, Sequence
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from .._checks import _check_positive, _frozen_array
+from .columns import axis_groups, column_role
+from .timebase import SECONDS_PER, TimeBase, time_base
 
-__all__ = ["LogData", "load_log"]
+__all__ = ["DATA_UNITS", "LogData", "data_unit", "load_log"]
 
 #: Samples larger in magnitude are refused: the moving variance sums their squares.
 MAX_ABS_SAMPLE: float = 1e150
+#: The accelerometer units a log can be in, with the magnitude of gravity in each ("counts": any).
+DATA_UNITS: dict[str, float | None] = {"m/s^2": 9.80665, "g": 1.0, "mg": 1000.0, "counts": None}
+#: A log whose median |a| is within this relative distance of gravity in a unit is in that unit.
+UNIT_TOLERANCE: float = 0.1
+
+
+def data_unit(samples: np.ndarray, declared: str | None = None) -> tuple[str, str]:
+    """(unit, how it was settled) of accelerometer samples: ``declared`` (from the user or the
+    header) when given, else from the median magnitude: about 9.8 is m/s^2, about 1 is g,
+    about 1000 is mg; anything else is counts (raw, any offset)."""
+    if declared is not None:
+        if declared not in DATA_UNITS:
+            raise ValueError(f"unit: got {declared!r}, expected one of {', '.join(map(repr, DATA_UNITS))}")
+        return declared, "given"
+    norm = float(np.median(np.linalg.norm(samples, axis=1))) if len(samples) else float("nan")
+    for unit, g in DATA_UNITS.items():
+        if g is not None and abs(norm - g) <= UNIT_TOLERANCE * g:
+            return unit, f"median |a| = {norm:.4g}"
+    return "counts", f"median |a| = {norm:.4g} is no physical unit's gravity"
 
 
 @dataclass(frozen=True, eq=False, repr=False)
@@ -31,19 +53,29 @@ class LogData:
     Attributes
     ----------
     samples : (n, 3) float64
-        The three acceleration columns, in the file's units (read-only).
+        The three acceleration columns, in the file's unit (read-only).
     rate_hz : float
-        Sampling rate: given, or from the median time step of the time column.
+        Sampling rate: given, or 1 / the median positive time step.
     time : (n,) float64 or None
-        The time column converted to seconds (nanosecond / microsecond stamps are
-        scaled), or None when the log has no time column.
+        The time column in seconds, or None when the log has none.
     columns : tuple of str
-        Names of the three acceleration columns used (``"col<i>"``, 0-based, when the
-        file has no header).
+        Names of the three acceleration columns used (``"col<i>"``, 0-based, without a header).
     path : str
-        The file read.
+        The file read (or ``"<DataFrame>"``).
     labels : (n,) object array or None
-        A text column of the log (e.g. imucal's ``part``: which face is up), or None.
+        A text column of the log (e.g. imucal's ``part``), or None.
+    gyro, mag : (n, 3) float64 or None
+        Gyroscope (file unit, usually rad/s) and magnetometer columns when the log names them.
+    unit : str
+        The accelerometer's unit ("m/s^2", "g", "mg" or "counts"); ``unit_source`` says how it
+        was settled.
+    time_unit : str or None
+        The unit of the time column in the file (``apply`` writes time back in it).
+    gaps : (k,) int64
+        Indices i where the step from sample i-1 to i is a gap (dropped samples): no static
+        interval spans one.
+    notes : tuple of str
+        What was decided about the log (columns, units, time irregularities), one line each.
     """
 
     samples: np.ndarray
@@ -52,6 +84,13 @@ class LogData:
     columns: tuple[str, ...]
     path: str
     labels: np.ndarray | None = None
+    gyro: np.ndarray | None = None
+    mag: np.ndarray | None = None
+    unit: str = "counts"
+    unit_source: str = "default"
+    time_unit: str | None = None
+    gaps: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    notes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         s = _frozen_array(self.samples, np.float64)
@@ -60,8 +99,13 @@ class LogData:
             object.__setattr__(self, "time", _frozen_array(self.time, np.float64).reshape(-1))
         if self.labels is not None:
             object.__setattr__(self, "labels", _frozen_array(self.labels, object).reshape(-1))
+        for name in ("gyro", "mag"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, _frozen_array(getattr(self, name), np.float64).reshape(-1, 3))
+        object.__setattr__(self, "gaps", _frozen_array(self.gaps, np.int64).reshape(-1))
         object.__setattr__(self, "rate_hz", float(self.rate_hz))
         object.__setattr__(self, "columns", tuple(str(c) for c in self.columns))
+        object.__setattr__(self, "notes", tuple(str(c) for c in self.notes))
         object.__setattr__(self, "path", str(self.path))
 
     def __len__(self) -> int:
@@ -73,84 +117,26 @@ class LogData:
         return len(self) / self.rate_hz
 
     def __repr__(self) -> str:
-        t = "no time column" if self.time is None else "with time"
+        t = "no time column" if self.time is None else f"time in {self.time_unit}"
         lab = "" if self.labels is None else f", labels ({len(set(self.labels.tolist()))} distinct)"
+        extra = "".join(f", {n}" for n in ("gyro", "mag") if getattr(self, n) is not None)
+        gaps = f", {len(self.gaps)} gap(s)" if len(self.gaps) else ""
         return (
             f"LogData({os.path.basename(self.path)!r}, {len(self)} samples at {self.rate_hz:.6g} Hz "
-            f"({self.duration_s:.4g} s), columns={self.columns}, {t}{lab})"
+            f"({self.duration_s:.4g} s), columns={self.columns}, unit {self.unit}, {t}{lab}{extra}{gaps})"
         )
 
 
 # --------------------------------------------------------------------------------------
-# input handling shared by detect_static and load_log
+# arrays, DataFrames and LogData as samples (shared by detect_static and calibrate)
 # --------------------------------------------------------------------------------------
-
-_AXIS_PREFIXES = ("acc_", "acc", "accel_", "accel", "acceleration_", "a_", "a", "")
-_TIME_UNIT_RE = re.compile(r"^(t|time|timestamp|times|stamp)[\s_\-\[\(]*(ns|us|µs|ms|s|sec|secs)?[\]\)]*$")
-_COUNTER_NAMES = ("sample", "samples", "index", "idx", "counter", "count", "seq", "n")
-_LABEL_NAMES = ("label", "labels", "part", "annotation", "class", "position", "face", "state")
-
-
-def _norm_name(name: Any) -> str:
-    # '%time' (rostopic echo -p), '# t' and quoted names normalise to the bare name
-    return str(name).strip().strip('"').strip("'").strip().lstrip("%#").strip().lower()
-
-
-def _find_acc_columns(names: Sequence[Any]) -> list[int] | None:
-    """Indices of acc_x/acc_y/acc_z-like columns (case-insensitive), or None."""
-    norm = [_norm_name(n) for n in names]
-    for prefix in _AXIS_PREFIXES:
-        idx = []
-        for axis in "xyz":
-            want = prefix + axis
-            hits = [i for i, n in enumerate(norm) if n == want]
-            if len(hits) != 1:
-                break
-            idx.append(hits[0])
-        else:
-            return idx
-    # suffixes such as rostopic's field.linear_acceleration.x or imu.acc_x
-    for suffix in ("acceleration.", "acceleration_", "accel.", "accel_", "acc.", "acc_"):
-        idx = []
-        for axis in "xyz":
-            hits = [i for i, n in enumerate(norm) if n.endswith(suffix + axis)]
-            if len(hits) != 1:
-                break
-            idx.append(hits[0])
-        else:
-            return idx
-    return None
-
-
-def _is_counter(name: Any, col: np.ndarray | None = None) -> bool:
-    """A sample counter: named like one (last dotted / underscored part), or integers
-    stepping by exactly one."""
-    last = re.split(r"[._\s]", _norm_name(name))[-1]
-    if last in _COUNTER_NAMES:
-        return True
-    if col is not None and col.dtype != object and col.size > 1:
-        d = np.diff(col)
-        return bool(np.all(d == 1.0) and np.all(col == np.round(col)))
-    return False
-
-
-def _is_time_name(name: Any) -> bool:
-    return bool(_TIME_UNIT_RE.match(_norm_name(name)))
-
-
-def _time_unit_from_name(name: Any) -> str | None:
-    m = _TIME_UNIT_RE.match(_norm_name(name))
-    if not m or not m.group(2):
-        return None
-    u = m.group(2)
-    return {"µs": "us", "sec": "s", "secs": "s"}.get(u, u)
 
 
 def _samples_from_dataframe(df: Any) -> np.ndarray:
     import pandas as pd  # only reached with a DataFrame, so pandas is there
 
     names = list(df.columns)
-    idx = _find_acc_columns(names)
+    idx = axis_groups(names).get("acc")
     if idx is None:
         numeric = [
             i
@@ -163,8 +149,7 @@ def _samples_from_dataframe(df: Any) -> np.ndarray:
                 f"least three numeric columns; got columns {[str(c) for c in names]} of which "
                 f"{len(numeric)} numeric ({[str(names[i]) for i in numeric]})"
             )
-        skip = [i for i in numeric if _is_time_name(names[i]) or _is_counter(names[i])]
-        rest = [i for i in numeric if i not in skip]
+        rest = [i for i in numeric if column_role(names[i]).kind in ("other", "bare")]
         idx = (rest if len(rest) >= 3 else numeric)[:3]
     try:
         return df.iloc[:, idx].to_numpy(dtype=np.float64)
@@ -223,108 +208,30 @@ def _as_samples(samples: Any) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------------------
-# load_log
+# load_log: choosing the columns of a table
 # --------------------------------------------------------------------------------------
 
 
-def _is_number(tok: str) -> bool:
-    try:
-        float(tok)
-        return True
-    except ValueError:
-        return False
+@dataclass
+class _Table:
+    """Columns of a log from any reader: ``names`` (None without a header), float64 or text
+    ``columns``, ``bad_cells`` {column: [(line, text)]}, ``lines`` (file line of each row)."""
 
+    names: list[str] | None
+    columns: list[np.ndarray]
+    path: str
+    bad_cells: dict[int, list[tuple[int, str]]] = field(default_factory=dict)
+    lines: np.ndarray | None = None
 
-def _split(line: str, delim: str | None) -> list[str]:
-    if delim is None:
-        return line.split()
-    return [t.strip() for t in next(csv.reader([line], delimiter=delim))]
+    @property
+    def labels(self) -> list[str]:
+        return list(self.names) if self.names is not None else [f"col{j}" for j in range(len(self.columns))]
 
+    def numeric(self, j: int) -> bool:
+        return self.columns[j].dtype != object and not bool(np.isnan(self.columns[j]).all())
 
-def _sniff_delimiter(line: str) -> str | None:
-    for d in (",", ";", "\t"):
-        if d in line:
-            return d
-    return None
-
-
-def _parse_numeric_column(tokens: np.ndarray) -> np.ndarray | None:
-    """float64 column if every non-empty token is a number (empties -> NaN), else None."""
-    try:
-        return tokens.astype(np.float64)
-    except ValueError:
-        pass
-    out = np.empty(tokens.shape[0])
-    for i, t in enumerate(tokens):
-        t = t.strip()
-        if not t:
-            out[i] = np.nan
-            continue
-        try:
-            out[i] = float(t)
-        except ValueError:
-            return None
-    return out
-
-
-def _read_table(path: str, delimiter: str | None) -> tuple[list[str] | None, list[np.ndarray]]:
-    """(header names or None, list of columns: float64 arrays or object arrays of text)."""
-    with open(path, encoding="utf-8", errors="replace", newline="") as fh:
-        lines = fh.read().splitlines()
-    i = 0
-    last_comment: str | None = None
-    while i < len(lines) and (not lines[i].strip() or lines[i].lstrip().startswith("#")):
-        if lines[i].strip():
-            last_comment = lines[i].lstrip()[1:]
-        i += 1
-    if i == len(lines):
-        raise ValueError(f"path: {path!r} holds no data lines")
-    first = lines[i].strip()
-    delim = delimiter if delimiter is not None else _sniff_delimiter(first)
-    if delim is not None and delim.isspace() and delim != "\t":
-        delim = None
-    toks = _split(first, delim)
-    header: list[str] | None = None
-    if any(t and not _is_number(t) for t in toks):
-        header = [t.strip().strip('"').strip("'") for t in toks]
-        i += 1
-        if delimiter is None and i < len(lines):
-            # the header may use another separator than the data ("t ax ay az" over tabs)
-            nxt = next((ln for ln in lines[i:] if ln.strip() and not ln.lstrip().startswith("#")), "")
-            d2 = _sniff_delimiter(nxt.strip())
-            if d2 != delim and len(_split(nxt.strip(), d2)) == len(header):
-                delim = d2
-    elif last_comment is not None:
-        ctoks = _split(last_comment.strip(), delim)
-        if len(ctoks) == len(toks) and any(t and not _is_number(t) for t in ctoks):
-            header = [t.strip().strip('"').strip("'") for t in ctoks]
-    body = [ln for ln in lines[i:] if ln.strip() and not ln.lstrip().startswith("#")]
-    if not body:
-        raise ValueError(f"path: {path!r} has a header line but no data lines")
-
-    # fast path: all numeric
-    try:
-        data = np.loadtxt(body, delimiter=delim, ndmin=2, dtype=np.float64, comments=None)
-        return header, [data[:, j] for j in range(data.shape[1])]
-    except ValueError:
-        pass
-    # slow path: text columns, empty fields, ragged rows
-    rows = [_split(ln.strip(), delim) for ln in body]
-    ncol = max(len(r) for r in rows)
-    if header is not None:
-        ncol = max(ncol, len(header))
-    grid = np.full((len(rows), ncol), "", dtype=object)
-    for r, row in enumerate(rows):
-        grid[r, : len(row)] = row
-    cols: list[np.ndarray] = []
-    for j in range(ncol):
-        tok = grid[:, j].astype(str)
-        num = _parse_numeric_column(tok)
-        if num is not None:
-            cols.append(num)
-        else:
-            cols.append(np.array([t.strip().strip('"').strip("'") for t in tok], dtype=object))
-    return header, cols
+    def where(self, row: int) -> str:
+        return f"data row {row}" + (f", line {int(self.lines[row])}" if self.lines is not None else "")
 
 
 def _resolve_column(spec: Any, names: list[str], arg: str) -> int:
@@ -334,8 +241,8 @@ def _resolve_column(spec: Any, names: list[str], arg: str) -> int:
             raise ValueError(f"{arg}: column index {j} out of range, the file has {len(names)} columns {names}")
         return j % len(names)
     if isinstance(spec, str):
-        norm = [_norm_name(n) for n in names]
-        hits = [k for k, n in enumerate(norm) if n == _norm_name(spec)]
+        norm = [column_role(n).base for n in names]
+        hits = [k for k, n in enumerate(norm) if n == column_role(spec).base]
         if len(hits) == 1:
             return hits[0]
         if len(hits) > 1:
@@ -344,52 +251,235 @@ def _resolve_column(spec: Any, names: list[str], arg: str) -> int:
     raise ValueError(f"{arg}: expected a column name or 0-based index, got {spec!r}")
 
 
-def _time_to_seconds(t: np.ndarray, unit: str | None) -> tuple[np.ndarray, str]:
-    if unit is None:
-        dt = np.diff(t)
-        med = float(np.median(dt)) if dt.size else 0.0
-        if med > 1e5:
-            unit = "ns"
-        elif med > 1e3:
-            unit = "us"
+def _is_counter(col: np.ndarray) -> bool:
+    """Integers stepping by exactly one (a sample counter, never an axis)."""
+    if col.dtype == object or col.size < 2:
+        return False
+    d = np.diff(col)
+    return bool(np.all(d == 1.0) and np.all(col == np.round(col)))
+
+
+def _looks_like_time(col: np.ndarray) -> bool:
+    """A headerless first column that is a clock: increasing nearly everywhere (a swapped or
+    repeated stamp allowed) and over the whole log."""
+    if col.dtype == object or col.size < 3 or not np.all(np.isfinite(col)):
+        return False
+    d = np.diff(col)
+    return bool(np.mean(d > 0) >= 0.9 and col[-1] > col[0])
+
+
+def _time_index(table: _Table, time_column: Any, exclude: list[int]) -> int | None:
+    names = table.labels
+    if time_column is None:
+        return None
+    if not (isinstance(time_column, str) and time_column == "auto"):
+        j = _resolve_column(time_column, names, "time_column")
+        if not table.numeric(j):
+            raise ValueError(f"time_column: column {names[j]!r} is not numeric")
+        return j
+    cand = [j for j in range(len(names)) if j not in exclude and table.numeric(j)]
+    if table.names is not None:
+        hits = [j for j in cand if column_role(names[j]).kind == "time"]
+        return hits[0] if hits else None
+    if len(table.columns) >= 4 and 0 in cand and _looks_like_time(table.columns[0]):
+        return 0
+    return None
+
+
+def _guess_acc(table: _Table, t_idx: int | None) -> tuple[list[int], str | None]:
+    """(acceleration column indices, a warning naming the guess or None) when the names do not say."""
+    names = table.labels
+    roles = [column_role(n) for n in names] if table.names is not None else None
+    pool = [j for j in range(len(names)) if j != t_idx and table.numeric(j) and not _is_counter(table.columns[j])
+            and (roles is None or roles[j].kind in ("other", "bare"))]
+    after = [j for j in pool if t_idx is None or j > t_idx]
+    acc = (after if len(after) >= 3 else pool)[:3]
+    if len(acc) < 3:
+        raise ValueError(f"columns: could not find three acceleration columns in {table.path!r}; columns are "
+                         f"{names}; pass columns=[...] (names or 0-based indices)")
+    plain = table.names is None and len(names) - (t_idx is not None) == 3
+    note = None if plain else (f"columns: guessed {[names[j] for j in acc]} as the accelerometer's x, y, z "
+                               f"(no acc_x/acc_y/acc_z names); pass columns=[...] to choose")
+    return acc, note
+
+
+def _acc_index(table: _Table, columns: Any, t_idx: int | None) -> tuple[list[int], str | None]:
+    names = table.labels
+    if columns is not None:
+        if isinstance(columns, (str, bytes)) or len(columns) != 3:
+            raise ValueError(f"columns: expected three column names or indices, got {columns!r}")
+        acc = [_resolve_column(c, names, "columns") for c in columns]
+        for j in acc:
+            if table.columns[j].dtype == object:
+                raise ValueError(f"columns: column {names[j]!r} is not numeric (e.g. {table.columns[j][0]!r})")
+        return acc, None
+    found = axis_groups(names).get("acc") if table.names is not None else None
+    if found is not None:
+        for j in found:
+            if table.columns[j].dtype == object:
+                raise ValueError(f"columns: column {names[j]!r} holds text (e.g. {table.columns[j][0]!r}), "
+                                 "expected numbers")
+        return found, None
+    return _guess_acc(table, t_idx)
+
+
+def _check_cells(table: _Table, used: list[int], what: str) -> None:
+    names = table.labels
+    for j in used:
+        if j in table.bad_cells:
+            line, text = table.bad_cells[j][0]
+            more = len(table.bad_cells[j]) - 1
+            raise ValueError(f"path: {what} column {names[j]!r} has a bad cell {text!r} at line {line}"
+                             f"{f' (and {more} more)' if more else ''} of {table.path!r}, expected a number")
+
+
+def _block(table: _Table, idx: list[int], what: str) -> np.ndarray:
+    _check_cells(table, idx, what)
+    block = np.column_stack([table.columns[j] for j in idx]).astype(np.float64)
+    bad = ~np.isfinite(block).all(axis=1)
+    if bad.any():
+        raise ValueError(
+            f"path: {int(bad.sum())} row(s) of the {what} columns {[table.labels[j] for j in idx]} in "
+            f"{table.path!r} are empty or not finite (first at {table.where(int(np.flatnonzero(bad)[0]))}); "
+            "clean the file first")
+    big = np.abs(block) > MAX_ABS_SAMPLE
+    if big.any():
+        raise ValueError(f"path: {what} values of magnitude above {MAX_ABS_SAMPLE:g} in {table.path!r} "
+                         f"(first at {table.where(int(np.argwhere(big)[0][0]))})")
+    return block
+
+
+def _time_and_rate(table: _Table, t_idx: int | None, time_unit: str | None,
+                   rate_given: float | None) -> tuple[TimeBase | None, float]:
+    names = table.labels
+    tb = None
+    if t_idx is not None:
+        _check_cells(table, [t_idx], "time")
+        unit, source = time_unit, "given"
+        if unit is None and table.names is not None:
+            unit = column_role(names[t_idx]).unit
+            source = f"from the column name {names[t_idx]!r}"
+        tb = time_base(table.columns[t_idx], names[t_idx], unit, source)
+    if rate_given is not None:
+        if tb is not None and abs(tb.rate_hz - rate_given) > 0.01 * rate_given:
+            warnings.warn(f"rate_hz={rate_given} given, but the time column {names[t_idx]!r} says "  # type: ignore[index]
+                          f"{tb.rate_hz:.6g} Hz; using the given rate", stacklevel=3)
+        return tb, rate_given
+    if tb is None:
+        raise ValueError(f"rate_hz: {table.path!r} has no time column (columns {names}), so the sampling rate "
+                         "must be given: load_log(..., rate_hz=...)")
+    return tb, tb.rate_hz
+
+
+def _labels(table: _Table) -> np.ndarray | None:
+    text = [j for j in range(len(table.columns)) if table.columns[j].dtype == object]
+    if not text:
+        return None
+    named = [j for j in text if column_role(table.labels[j]).kind == "label"]
+    return table.columns[(named or text)[0]]
+
+
+def _log_from_table(table: _Table, columns: Any, time_column: Any, time_unit: str | None, rate_hz: float | None,
+                    unit: str | None) -> LogData:
+    names = table.labels
+    rate_given = _check_positive("rate_hz", rate_hz) if rate_hz is not None else None
+    user = [_resolve_column(c, names, "columns") for c in columns] if columns is not None and \
+        not isinstance(columns, (str, bytes)) and len(columns) == 3 else []
+    t_idx = _time_index(table, time_column, user)
+    acc, guess = _acc_index(table, columns, t_idx)
+    if t_idx in acc:
+        t_idx = None if time_column == "auto" else t_idx
+    samples = _block(table, acc, "acceleration")
+    groups = axis_groups(names) if table.names is not None else {}
+    extra = {k: _block(table, groups[k], k) if k in groups else None for k in ("gyro", "mag")}
+    tb, rate = _time_and_rate(table, t_idx, time_unit, rate_given)
+    declared = unit if unit is not None else next((column_role(names[j]).unit for j in acc
+                                                   if column_role(names[j]).unit), None)
+    if unit is None and declared is not None:
+        unit_found, how = data_unit(samples, declared)
+        how = f"from the column names {[names[j] for j in acc]}"
+    else:
+        unit_found, how = data_unit(samples, declared)
+    notes = [f"acceleration {[names[j] for j in acc]} in {unit_found} ({how})"]
+    if guess:
+        warnings.warn(guess, UserWarning, stacklevel=3)
+        notes.append(guess)
+    if tb is not None:
+        notes.append(tb.report)
+        if tb.repeated or tb.backward or len(tb.gaps):
+            warnings.warn(f"{table.path!r}: {tb.report}", UserWarning, stacklevel=3)
+    return LogData(samples=samples, rate_hz=rate, time=None if tb is None else tb.seconds,
+                   columns=tuple(names[j] for j in acc), path=table.path, labels=_labels(table),
+                   gyro=extra["gyro"], mag=extra["mag"], unit=unit_found, unit_source=how,
+                   time_unit=None if tb is None else tb.unit, gaps=np.zeros(0) if tb is None else tb.gaps,
+                   notes=tuple(notes))
+
+
+def _table_from_dataframe(df: Any) -> _Table:
+    import pandas as pd
+
+    cols = []
+    for j in range(df.shape[1]):
+        s = df.iloc[:, j]
+        if pd.api.types.is_numeric_dtype(s) and not pd.api.types.is_bool_dtype(s):
+            cols.append(s.to_numpy(dtype=np.float64, na_value=np.nan))
         else:
-            unit = "s"
-    factor = {"ns": 1e-9, "us": 1e-6, "ms": 1e-3, "s": 1.0}[unit]
-    return t * factor, unit
+            cols.append(s.astype(str).to_numpy(dtype=object))
+    return _Table([str(c) for c in df.columns], cols, "<DataFrame>")
+
+
+def _table_from_file(path: str, delimiter: str | None, bad_rows: str) -> _Table:
+    from .text import read_text_table
+
+    t = read_text_table(path, delimiter, bad_rows)
+    return _Table(t.names, t.columns, path, t.bad_cells, t.lines)
 
 
 def load_log(
-    path: str | os.PathLike[str],
+    path: Any,
     *,
     columns: Sequence[str | int] | None = None,
     delimiter: str | None = None,
     time_column: str | int | None = "auto",
+    time_unit: str | None = None,
     rate_hz: float | None = None,
+    unit: str | None = None,
+    bad_rows: str = "raise",
+    topic: str | None = None,
 ) -> LogData:
-    """Read an accelerometer log from a CSV / tab / whitespace separated text file.
+    """Read an accelerometer log: a text file, a pandas DataFrame, or a ROS1/ROS2 bag.
 
     Parameters
     ----------
-    path : str or PathLike
-        The file. Leading blank lines and ``#`` comment lines are skipped (a last comment
-        line that looks like a header is used as one).
+    path : str, PathLike or pandas.DataFrame
+        A text log (CSV, TSV, ``;`` with decimal commas, whitespace; with a header, a ``#``
+        comment header, a units row, an Excel ``sep=`` line, or none), a ``.bag`` / ``.db3`` /
+        ``.mcap`` file or a ROS2 bag folder (needs the ``ros`` extra: ``rosbags``), or a DataFrame.
     columns : three names or 0-based indices, optional
-        The acceleration columns. Default: acc_x/acc_y/acc_z (or ax/ay/az, x/y/z, ...;
-        case-insensitive) when the header has them, else the three numeric columns after
-        the time column (after time/counter columns when there is none).
+        The acceleration columns. Default: the columns the header names as the accelerometer's
+        x, y, z (``acc_x``, ``ax``, ``AccX``, ``accel x``, ``Acceleration x (m/s^2)``,
+        ``linear_acceleration.x``, bare ``x y z``...), never a time, counter, temperature,
+        gyroscope or magnetometer column; without such names, a guess that a warning names.
     delimiter : str, optional
-        Field separator. Default: sniffed from the first line (comma, semicolon, tab,
-        else any whitespace).
+        Field separator. Default: sniffed (tab, ``;``, ``|``, comma, else whitespace).
     time_column : "auto", name, index or None
-        "auto": with a header, a column named t/time/timestamp (case-insensitive, unit
-        suffix like ``time_ns`` allowed); without a header and with 4+ columns, the first
-        column when it is non-decreasing. None: no time column. Time stamps whose median
-        step exceeds 1e3 are taken as microseconds (up to 1e5) or nanoseconds (above)
-        unless the name says the unit; ``LogData.time`` is in seconds.
+        "auto": the column the header names as time (``t``, ``time``, ``timestamp``, ``%time``,
+        ``seconds_elapsed``...); without a header and with 4+ columns, the first column when it
+        increases. None: no time column.
+    time_unit : "s", "ms", "us", "ns" or None
+        None: from the column name (``t_ms``, ``timestamp_ns``, ``time[s]``), else from the data
+        (the unit whose implied rate lies in 1 Hz-10 kHz; an epoch start or an 8 Hz-4 kHz rate
+        decides between two); a ValueError lists the choices when nothing decides.
     rate_hz : float, optional
-        Sampling rate in Hz. Default: 1 / median time step. Required when the log has no
-        time column. When given it wins over the time column (a warning is issued if they
-        disagree by more than 1 %).
+        Sampling rate in Hz; wins over the time column (a warning if they disagree by > 1 %).
+        Required when the log has no time column.
+    unit : "m/s^2", "g", "mg", "counts" or None
+        The accelerometer's unit. None: from the column names, else from the data's magnitude.
+    bad_rows : "raise" or "skip"
+        Rows whose field count differs from the header's: refused, or skipped with a warning;
+        either way their line numbers are named.
+    topic : str, optional
+        A bag's ``sensor_msgs/Imu`` topic (default: the only one).
 
     Returns
     -------
@@ -397,141 +487,29 @@ def load_log(
 
     Raises
     ------
-    FileNotFoundError
-        The file does not exist.
-    ValueError
-        Unreadable layout, columns not found, no rate, non-finite acceleration values.
+    FileNotFoundError, ValueError (naming the argument, the line and the column).
     """
+    kw = {"columns": columns, "time_column": time_column, "time_unit": time_unit, "rate_hz": rate_hz, "unit": unit}
+    if hasattr(path, "columns") and hasattr(path, "iloc"):
+        return _log_from_table(_table_from_dataframe(path), **kw)  # type: ignore[arg-type]
     try:
         p = os.fspath(path)
     except TypeError:
-        raise TypeError(f"path: got {type(path).__name__}, expected a str or os.PathLike") from None
-    if not os.path.isfile(p):
-        raise FileNotFoundError(errno.ENOENT, "accelerometer log not found", p)
-    if rate_hz is not None:
-        rate_given: float | None = _check_positive("rate_hz", rate_hz)
-    else:
-        rate_given = None
+        raise TypeError(f"path: got {type(path).__name__}, expected a str, os.PathLike or DataFrame") from None
     if delimiter is not None and (not isinstance(delimiter, str) or len(delimiter) != 1):
         raise ValueError(f"delimiter: expected a single character or None, got {delimiter!r}")
+    if time_unit is not None and time_unit not in SECONDS_PER:
+        raise ValueError(f"time_unit: got {time_unit!r}, expected one of {', '.join(map(repr, SECONDS_PER))} or None")
+    from .bag import is_bag, read_bag
 
-    header, cols = _read_table(p, delimiter)
-    ncol = len(cols)
-    names = list(header) if header is not None else [f"col{j}" for j in range(ncol)]
-    if len(names) < ncol:
-        names += [f"col{j}" for j in range(len(names), ncol)]
-    names = names[:ncol] if len(names) > ncol else names
-    # drop columns that are entirely empty (trailing separators)
-    numeric = [j for j in range(ncol) if cols[j].dtype != object and not np.isnan(cols[j]).all()]
-    text = [j for j in range(ncol) if cols[j].dtype == object]
-
-    user_cols: list[int] | None = None
-    if columns is not None:
-        if isinstance(columns, (str, bytes)) or len(columns) != 3:
-            raise ValueError(f"columns: expected three column names or indices, got {columns!r}")
-        user_cols = [_resolve_column(c, names, "columns") for c in columns]
-        for j in user_cols:
-            if cols[j].dtype == object:
-                raise ValueError(f"columns: column {names[j]!r} is not numeric (e.g. {cols[j][0]!r})")
-
-    # ---- time column --------------------------------------------------------------------
-    t_idx: int | None = None
-    if time_column is None:
-        pass
-    elif isinstance(time_column, str) and time_column == "auto":
-        if header is not None:
-            hits = [j for j in numeric if _is_time_name(names[j])]
-            if hits:
-                t_idx = hits[0]
-        elif ncol >= 4 and 0 in numeric:
-            t0 = cols[0]
-            d = np.diff(t0)
-            if d.size and np.all(np.isfinite(t0)) and np.all(d >= 0) and np.median(d) > 0:
-                t_idx = 0
-        if t_idx is not None and user_cols is not None and t_idx in user_cols:
-            t_idx = None
-    else:
-        t_idx = _resolve_column(time_column, names, "time_column")
-        if cols[t_idx].dtype == object:
-            raise ValueError(f"time_column: column {names[t_idx]!r} is not numeric")
-
-    # ---- acceleration columns --------------------------------------------------------
-    if user_cols is not None:
-        acc = user_cols
-    else:
-        found = _find_acc_columns(names) if header is not None else None
-        if found is not None and all(cols[j].dtype != object for j in found):
-            acc = found
-        else:
-            pool = [
-                j
-                for j in numeric
-                if j != t_idx
-                and not (header is not None and _is_time_name(names[j]))
-                and not _is_counter(names[j] if header is not None else "", cols[j])
-            ]
-            after = [j for j in pool if t_idx is None or j > t_idx]
-            acc = (after if len(after) >= 3 else pool)[:3]
-            if len(acc) < 3:
-                raise ValueError(
-                    f"columns: could not find three acceleration columns in {p!r}; columns are "
-                    f"{names} ({len(numeric)} numeric); pass columns=[...]"
-                )
-
-    samples = np.column_stack([cols[j] for j in acc]).astype(np.float64)
-    bad = ~np.isfinite(samples).all(axis=1)
-    if bad.any():
-        raise ValueError(
-            f"path: {int(bad.sum())} row(s) of the acceleration columns {[names[j] for j in acc]} in "
-            f"{p!r} are empty or not finite (first at data row {int(np.flatnonzero(bad)[0])}); "
-            "clean the file first"
-        )
-
-    # ---- time and rate ---------------------------------------------------------------
-    time: np.ndarray | None = None
-    rate_from_time: float | None = None
-    t_name = names[t_idx] if t_idx is not None else None
-    if t_idx is not None:
-        unit = _time_unit_from_name(names[t_idx]) if header is not None else None
-        time, unit = _time_to_seconds(cols[t_idx].astype(np.float64), unit)
-        dt = np.diff(time)
-        dt = dt[np.isfinite(dt)]
-        med = float(np.median(dt)) if dt.size else math.nan
-        if not med > 0:
-            if rate_given is None:
-                raise ValueError(
-                    f"time_column: column {names[t_idx]!r} gives no positive time step (median {med}); "
-                    "pass rate_hz"
-                )
-        else:
-            rate_from_time = 1.0 / med
-    if rate_given is not None:
-        rate = rate_given
-        if rate_from_time is not None and abs(rate_from_time - rate) > 0.01 * rate:
-            warnings.warn(
-                f"rate_hz={rate} given, but the time column {t_name!r} says {rate_from_time:.6g} Hz; "
-                "using the given rate",
-                stacklevel=2,
-            )
-    elif rate_from_time is not None:
-        rate = rate_from_time
-    else:
-        raise ValueError(
-            f"rate_hz: {p!r} has no time column (columns {names}), so the sampling rate must be "
-            "given: load_log(..., rate_hz=...)"
-        )
-
-    # ---- labels ------------------------------------------------------------------------
-    labels = None
-    if text:
-        named = [j for j in text if _norm_name(names[j]) in _LABEL_NAMES]
-        labels = cols[(named or text)[0]]
-
-    return LogData(
-        samples=samples,
-        rate_hz=rate,
-        time=time,
-        columns=tuple(names[j] for j in acc),
-        path=p,
-        labels=labels,
-    )
+    if is_bag(p):
+        return read_bag(p, topic=topic, rate_hz=rate_hz, unit=unit)
+    if os.path.isdir(p):
+        raise ValueError(f"path: {p!r} is a directory, expected a log file (or a ROS2 bag folder with metadata.yaml)")
+    if not os.path.exists(p):
+        raise FileNotFoundError(errno.ENOENT, "accelerometer log not found", p)
+    if not os.path.isfile(p):
+        raise ValueError(f"path: {p!r} is not a regular file (a FIFO or device?), expected a log file")
+    if rate_hz is not None:
+        _check_positive("rate_hz", rate_hz)
+    return _log_from_table(_table_from_file(p, delimiter, bad_rows), **kw)  # type: ignore[arg-type]

@@ -195,6 +195,15 @@ def moving_variance(samples: Any, rate_hz: float, window_s: float = 1.0) -> np.n
     return _moving_variance(_Prefix(x), x.shape[0], w)
 
 
+def _break_at_gaps(mvar: np.ndarray, gaps: np.ndarray) -> None:
+    """No static run spans a gap of the time column: the samples on both sides of each gap
+    (index i, the step from i-1 to i) are marked moving, in place."""
+    g = np.asarray(gaps, dtype=np.int64)
+    g = g[(g > 0) & (g < mvar.shape[0])]
+    mvar[g] = np.inf
+    mvar[g - 1] = np.inf
+
+
 def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     d = np.diff(np.concatenate(([0], mask.view(np.int8), [0])))
     return np.flatnonzero(d == 1), np.flatnonzero(d == -1)
@@ -482,6 +491,8 @@ def detect_static(
     min_len = max(1, int(round(mind * rate)))
     prefix = _Prefix(x)
     mvar = _moving_variance(prefix, n, w)
+    if isinstance(samples, LogData) and len(samples.gaps):
+        _break_at_gaps(mvar, samples.gaps)
 
     if threshold is not None:
         thr = _check_positive("threshold", threshold)

@@ -1,0 +1,137 @@
+"""What a log's column names mean: time, accelerometer / gyroscope / magnetometer axes,
+temperature, counters, labels, and the unit written in the name (``ax (counts)``, ``time[s]``,
+``t_ms``). One table of words, used by every reader (text, DataFrame, bag)."""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = ["DATA_UNIT_WORDS", "TIME_UNIT_WORDS", "ColumnRole", "axis_groups", "column_role"]
+
+#: Words naming a time unit in a column name or its bracket, and the unit they mean.
+TIME_UNIT_WORDS: dict[str, str] = {
+    "s": "s", "sec": "s", "secs": "s", "second": "s", "seconds": "s",
+    "ms": "ms", "msec": "ms", "millis": "ms", "millisecond": "ms", "milliseconds": "ms",
+    "us": "us", "usec": "us", "µs": "us", "micros": "us", "microsecond": "us", "microseconds": "us",
+    "ns": "ns", "nsec": "ns", "nanos": "ns", "nanosecond": "ns", "nanoseconds": "ns",
+}
+#: Words naming an accelerometer data unit, and the unit they mean.
+DATA_UNIT_WORDS: dict[str, str] = {
+    "m/s^2": "m/s^2", "m/s2": "m/s^2", "m/s²": "m/s^2", "ms^-2": "m/s^2", "m s^-2": "m/s^2", "mps2": "m/s^2",
+    "g": "g", "mg": "mg", "counts": "counts", "count": "counts", "lsb": "counts", "raw": "counts",
+    "pulses": "counts", "adc": "counts",
+}
+_TIME_WORDS = {"t", "time", "times", "timestamp", "timestamps", "stamp", "clock", "elapsed", "seconds_elapsed"}
+_GROUP_WORDS = {
+    "acc": {"a", "acc", "accel", "accelerometer", "acceleration", "accl", "lin_acc", "linear_acceleration",
+            "totalacceleration", "total_acceleration"},
+    "gyro": {"g", "gyr", "gyro", "gyroscope", "w", "omega", "angular_velocity", "angvel", "rot", "rotation_rate",
+             "rotationrate", "gy", "rate"},
+    "mag": {"m", "mag", "magn", "magnetometer", "magnetic", "magnetic_field"},
+}
+_TEMPERATURE_WORDS = {"temp", "temperature", "tmp", "celsius", "degc"}
+_COUNTER_WORDS = {"sample", "samples", "index", "idx", "counter", "count", "seq", "n", "frame", "packet"}
+#: Words of columns that are never a sensor axis although they end in x/y/z (quaternions, Euler angles).
+_OTHER_WORDS = {"orientation", "quat", "quaternion", "q", "euler", "angle", "pos", "position", "covariance"}
+_LABEL_WORDS = {"label", "labels", "part", "annotation", "class", "position", "face", "state"}
+_BRACKET = re.compile(r"[\(\[\{]([^\)\]\}]*)[\)\]\}]")
+_SPLIT = re.compile(r"[\s_.\-:/]+")
+
+
+@dataclass(frozen=True)
+class ColumnRole:
+    """What one column name says: ``kind`` is "time", "acc", "gyro", "mag", "temperature",
+    "counter", "label" or "other"; ``axis`` 0/1/2 for a sensor axis; ``unit`` the unit the
+    name states (a time unit for time, a data unit for acc), else None; ``base`` the bare
+    name."""
+
+    kind: str
+    axis: int | None
+    unit: str | None
+    base: str
+
+
+def _clean(name: Any) -> tuple[str, str | None]:
+    """(bare lower-case name, text of a bracket such as ``(counts)``) of a column name; the
+    markers of rostopic ``%time``, comment headers ``# t`` and quotes are dropped."""
+    text = str(name).strip().strip('"').strip("'").strip().lstrip("%#").strip().lower()
+    m = _BRACKET.search(text)
+    bracket = m.group(1).strip() if m else None
+    return _BRACKET.sub(" ", text).strip(), bracket
+
+
+def _axis_of(words: list[str]) -> tuple[str, int] | None:
+    """(the words before the axis, axis index) when the name ends in an axis: ``acc_x``,
+    ``ax``, ``AccX``, ``linear_acceleration.x``, bare ``x``."""
+    last = words[-1]
+    if last in ("x", "y", "z"):
+        return "_".join(words[:-1]), "xyz".index(last)
+    if len(last) >= 2 and last[-1] in "xyz":
+        return "_".join([*words[:-1], last[:-1]]), "xyz".index(last[-1])
+    return None
+
+
+def _group_of(prefix: str) -> str | None:
+    if prefix == "":
+        return ""
+    parts = prefix.split("_")
+    for group, words in _GROUP_WORDS.items():
+        if prefix in words or parts[-1] in words or any(p in words and len(p) > 1 for p in parts):
+            return group
+    return None
+
+
+def column_role(name: Any) -> ColumnRole:
+    """The :class:`ColumnRole` of a column name."""
+    base, bracket = _clean(name)
+    words = [w for w in _SPLIT.split(base) if w]
+    if not words:
+        return ColumnRole("other", None, None, base)
+    unit_word = bracket if bracket is not None else None
+    if words[0] in _TIME_WORDS or base in _TIME_WORDS or words[-1] == "stamp":
+        unit = TIME_UNIT_WORDS.get(unit_word or "") or next(
+            (TIME_UNIT_WORDS[w] for w in words[1:] if w in TIME_UNIT_WORDS), None)
+        if base == "seconds_elapsed":
+            unit = "s"
+        return ColumnRole("time", None, unit, base)
+    if any(w in _TEMPERATURE_WORDS for w in words):
+        return ColumnRole("temperature", None, None, base)
+    if words[-1] in _COUNTER_WORDS:
+        return ColumnRole("counter", None, None, base)
+    if base in _LABEL_WORDS:
+        return ColumnRole("label", None, None, base)
+    if any(w in _OTHER_WORDS for w in words[:-1]):
+        return ColumnRole("other", None, None, base)
+    axis = _axis_of(words)
+    if axis is not None:
+        group = _group_of(axis[0])
+        if group is not None:
+            unit = DATA_UNIT_WORDS.get(unit_word or "") if group in ("acc", "") else unit_word
+            return ColumnRole(group or "bare", axis[1], unit, base)
+    return ColumnRole("other", None, None, base)
+
+
+def axis_groups(names: Sequence[Any]) -> dict[str, list[int]]:
+    """{"acc" | "gyro" | "mag": [index of x, y, z]} for every group whose three axes are named
+    exactly once. Bare ``x y z`` count as the accelerometer when no column is named for it;
+    among several accelerometer groups the one not called "linear" (gravity removed, as
+    phyphox names it) is preferred."""
+    roles = [column_role(n) for n in names]
+    found: dict[str, list[int]] = {}
+    for group in ("acc", "gyro", "mag", "bare"):
+        cand = {}
+        for prefix in sorted({r.base.rsplit(r.base[-1], 1)[0] for r in roles if r.kind == group}):
+            idx = [i for i, r in enumerate(roles) if r.kind == group and r.base.rsplit(r.base[-1], 1)[0] == prefix]
+            axes = sorted(a for i in idx if (a := roles[i].axis) is not None)
+            if axes == [0, 1, 2]:
+                cand[prefix] = sorted(idx, key=lambda i: roles[i].axis or 0)
+        if cand:
+            plain = [p for p in cand if "linear" not in p] or list(cand)
+            found[group] = cand[plain[0]]
+    if "acc" not in found and "bare" in found:
+        found["acc"] = found["bare"]
+    found.pop("bare", None)
+    return found

@@ -1,0 +1,245 @@
+"""Reading a text log into columns: CSV / TSV / ``;`` with decimal commas / whitespace, with or
+without a header, a comment header (``# t ax ay az``), a units row, an Excel ``sep=,`` line, a
+UTF-8 byte-order mark. The body is parsed by pandas (numpy's ``loadtxt`` without pandas); rows
+whose field count differs are reported by line number, a bad cell by line and column."""
+
+from __future__ import annotations
+
+import csv
+import io
+import re
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["MAX_COLUMNS", "MAX_FILE_BYTES", "TextTable", "read_text_table"]
+
+#: More fields than this in a row is refused (lines that lost their newlines, binary files).
+MAX_COLUMNS: int = 1000
+#: Larger files are refused before they are read.
+MAX_FILE_BYTES: int = 4 * 2**30
+_SAMPLE_LINES = 50
+#: A line longer than this is never tokenised (a row of MAX_COLUMNS numbers fits easily).
+_MAX_LINE_CHARS = 64 * MAX_COLUMNS
+_DELIMITERS = ("\t", ";", "|", ",")  # preference when several split the sample consistently
+_DECIMAL_COMMA = re.compile(r"^[+-]?\d+,\d+(?:[eE][+-]?\d+)?$")
+
+
+@dataclass
+class TextTable:
+    """A text log's ``names`` (None without a header), its ``columns`` (float64 arrays, NaN in
+    empty or bad cells, or object arrays of text), the ``delimiter`` (None: whitespace), the
+    ``decimal`` mark, ``bad_cells`` {column: [(line, text), ...]} of numeric columns, the data's
+    file ``lines`` (1-based, one per row) and the rows ``skipped``."""
+
+    names: list[str] | None
+    columns: list[np.ndarray]
+    delimiter: str | None
+    decimal: str = "."
+    bad_cells: dict[int, list[tuple[int, str]]] = field(default_factory=dict)
+    lines: np.ndarray | None = None
+    skipped: list[int] = field(default_factory=list)
+
+
+def _decode(path: str) -> str:
+    with open(path, "rb") as fh:
+        raw = fh.read(MAX_FILE_BYTES + 1)
+    if len(raw) > MAX_FILE_BYTES:
+        raise ValueError(f"path: {path!r} is larger than {MAX_FILE_BYTES} bytes, expected a log of at most that size")
+    for bom, enc in ((b"\x00\x00\xfe\xff", "UTF-32"), (b"\xff\xfe\x00\x00", "UTF-32"),
+                     (b"\xff\xfe", "UTF-16"), (b"\xfe\xff", "UTF-16")):
+        if raw.startswith(bom):
+            raise ValueError(f"path: {path!r} is {enc} encoded, expected UTF-8 text (re-save it as UTF-8)")
+    if b"\x00" in raw[:4096]:
+        enc = "UTF-16" if raw[:4096].count(b"\x00") > len(raw[:4096]) // 4 else "binary"
+        raise ValueError(f"path: {path!r} looks {enc} (NUL bytes), expected UTF-8 text")
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        warnings.warn(f"{path!r} is not valid UTF-8 (byte {exc.start}); read as Latin-1", stacklevel=4)
+        return raw.decode("latin-1")
+
+
+def _tokens(line: str, delim: str | None) -> list[str]:
+    if delim is None:
+        return line.split()
+    return [t.strip() for t in next(csv.reader([line], delimiter=delim))]
+
+
+def _sniff(sample: list[str]) -> str | None:
+    """The delimiter that splits nearly every sample line (90 %, so one broken line does not
+    decide) into the same number (> 1) of fields, by the preference tab, ``;``, ``|``, ``,``;
+    None (whitespace) when none does."""
+    sample = [s for s in sample if len(s) <= _MAX_LINE_CHARS] or sample[:1]
+    for d in _DELIMITERS:
+        counts = [s.count(d) for s in sample]
+        top = max(set(counts), key=counts.count)
+        if top > 0 and counts.count(top) >= 0.9 * len(counts):
+            return d
+    return None
+
+
+def _is_number(tok: str, decimal: str) -> bool:
+    try:
+        float(tok.replace(decimal, ".") if decimal != "." else tok)
+        return True
+    except ValueError:
+        return False
+
+
+def _preamble(lines: list[str]) -> tuple[int, str | None, str | None]:
+    """(index of the first header/data line, delimiter of an Excel ``sep=`` line, the last
+    comment line's text)."""
+    i, sep, comment = 0, None, None
+    while i < len(lines):
+        s = lines[i].strip()
+        if s.lower().startswith("sep=") and len(s) == 5:
+            sep = s[4]
+        elif s.startswith("#"):
+            comment = s[1:].strip() or comment
+        elif s:
+            break
+        i += 1
+    return i, sep, comment
+
+
+def _header(first: list[str], nfield: int, delim: str | None, comment: str | None,
+            decimal: str) -> tuple[list[str] | None, bool]:
+    """(header names or None, whether the first line is the header)."""
+    if any(t and not _is_number(t, decimal) for t in first):
+        return [t.strip().strip('"').strip("'") for t in first], True
+    if comment is not None:
+        for d in (delim, None, ","):
+            names = _tokens(comment, d)
+            if len(names) == nfield and any(not _is_number(t, decimal) for t in names):
+                return names, False
+    return None, False
+
+
+def _layout(lines: list[str], delimiter: str | None, path: str) -> tuple[int, list[str] | None, str | None, str, int]:
+    """(index of the first data line, header names, delimiter, decimal mark, fields per row)."""
+    i, sep, comment = _preamble(lines)
+    if i == len(lines):
+        raise ValueError(f"path: {path!r} holds no data lines")
+    rest = [ln for ln in lines[i + 1:i + 1 + 4 * _SAMPLE_LINES] if ln.strip() and not ln.lstrip().startswith("#")]
+    delim = delimiter or sep
+    probe = rest[:_SAMPLE_LINES] or [lines[i]]
+    if delim is None:
+        delim = _sniff(probe)
+    toks = [t for s in probe for t in _tokens(s, delim)]
+    decimal = "," if delim != "," and toks and any(_DECIMAL_COMMA.match(t) for t in toks) else "."
+    counts = [len(_tokens(p, delim)) for p in probe if len(p) <= _MAX_LINE_CHARS] or [1]
+    nfield = max(set(counts), key=counts.count)
+    first = _tokens(lines[i].strip(), delim)
+    if len(first) != nfield and rest:
+        first = next((f for f in (_tokens(lines[i], None), _tokens(lines[i], ",")) if len(f) == nfield), first)
+    names, is_header = _header(first, nfield, delim, comment, decimal)
+    start = i + 1 if is_header else i
+    if names is not None and is_header and rest:
+        # a units row under the header ("s, m/s^2, ..."): every field text, none a number
+        j = next(k for k in range(start, len(lines)) if lines[k].strip())
+        units = _tokens(lines[j].strip(), delim)
+        if len(units) == len(names) and not any(_is_number(u, decimal) for u in units if u):
+            names = [f"{n} ({u.strip('[]()')})" if u else n for n, u in zip(names, units)]
+            start = j + 1
+    return start, names, delim, decimal, (len(names) if names is not None else nfield)
+
+
+def _fast_body(body: list[str], delim: str | None, decimal: str, nfield: int) -> np.ndarray | None:
+    """The body as an (n, nfield) float64 array when it is all numbers and rectangular, else None."""
+    text = "\n".join(body)
+    try:
+        import pandas as pd
+    except ImportError:
+        pd = None
+    try:
+        if pd is not None:
+            frame = pd.read_csv(io.StringIO(text), sep=delim if delim else r"\s+", header=None, decimal=decimal,
+                                comment="#", skip_blank_lines=True, dtype=np.float64, engine="c")
+            data = frame.to_numpy(dtype=np.float64)
+        else:
+            src = text.replace(",", ".") if decimal == "," else text
+            data = np.loadtxt(io.StringIO(src), delimiter=delim, comments="#", ndmin=2, dtype=np.float64)
+    except (ValueError, IndexError) as exc:
+        if type(exc).__name__ not in ("ValueError", "ParserError", "IndexError"):
+            raise
+        return None
+    if data.ndim != 2 or data.shape[1] != nfield or not np.isfinite(data).all():
+        return None
+    return data
+
+
+def _rows(lines: list[str], start: int, delim: str | None, nfield: int, path: str,
+          bad_rows: str) -> tuple[list[list[str]], np.ndarray, list[int]]:
+    """Tokenised data rows, their 1-based line numbers, and the line numbers skipped for a wrong
+    field count (refused unless ``bad_rows="skip"``)."""
+    rows, numbers, bad = [], [], []
+    for k in range(start, len(lines)):
+        s = lines[k].strip()
+        if not s or s.startswith("#"):
+            continue
+        if len(s) > _MAX_LINE_CHARS or (delim is not None and s.count(delim) >= MAX_COLUMNS):
+            bad.append((k + 1, s.count(delim) + 1 if delim else len(s.split())))
+            continue
+        toks = _tokens(s, delim)
+        while len(toks) > nfield and toks[-1] == "":  # trailing separators
+            toks.pop()
+        if len(toks) != nfield:
+            bad.append((k + 1, len(toks)))
+            continue
+        rows.append(toks)
+        numbers.append(k + 1)
+    if bad:
+        shown = ", ".join(f"line {ln} ({nf} fields)" for ln, nf in bad[:5]) + (", ..." if len(bad) > 5 else "")
+        msg = f"{len(bad)} row(s) of {path!r} do not have the {nfield} fields of the header/first row: {shown}"
+        if bad_rows != "skip":
+            raise ValueError(f"path: {msg}; fix the file or pass bad_rows='skip'")
+        warnings.warn(f"{msg}; skipped", UserWarning, stacklevel=4)
+    return rows, np.array(numbers, dtype=np.int64), [ln for ln, _ in bad]
+
+
+def _column(tokens: list[str], numbers: np.ndarray, decimal: str) -> tuple[np.ndarray, list[tuple[int, str]]]:
+    """A numeric column (NaN for empty and bad cells, the bad ones listed with their line) when
+    most non-empty cells are numbers; else the text."""
+    out = np.full(len(tokens), np.nan)
+    bad = []
+    for r, tok in enumerate(tokens):
+        t = tok.strip().strip('"').strip("'")
+        if not t:
+            continue
+        try:
+            out[r] = float(t.replace(decimal, ".") if decimal != "." else t)
+        except ValueError:
+            bad.append((int(numbers[r]), t))
+    filled = sum(1 for t in tokens if t.strip())
+    if filled and len(bad) > filled // 2:
+        return np.array([t.strip().strip('"').strip("'") for t in tokens], dtype=object), []
+    return out, bad
+
+
+def read_text_table(path: str, delimiter: str | None = None, bad_rows: str = "raise") -> TextTable:
+    """Read a text log's table (see the module's doc). ``bad_rows``: "raise" (default) or
+    "skip" rows whose field count differs, with a warning naming their lines."""
+    if bad_rows not in ("raise", "skip"):
+        raise ValueError(f"bad_rows: got {bad_rows!r}, expected 'raise' or 'skip'")
+    lines = _decode(path).splitlines()
+    start, names, delim, decimal, nfield = _layout(lines, delimiter, path)
+    if nfield > MAX_COLUMNS:
+        raise ValueError(f"path: {path!r} has {nfield} fields per row, expected at most {MAX_COLUMNS}")
+    body = lines[start:]
+    if not any(ln.strip() and not ln.lstrip().startswith("#") for ln in body):
+        raise ValueError(f"path: {path!r} has a header line but no data lines")
+    data = _fast_body(body, delim, decimal, nfield)
+    if data is not None:
+        return TextTable(names, [data[:, j] for j in range(nfield)], delim, decimal)
+    rows, numbers, skipped = _rows(lines, start, delim, nfield, path, bad_rows)
+    if not rows:
+        raise ValueError(f"path: {path!r} has no data row with {nfield} fields")
+    cols, bad_cells = [], {}
+    for j in range(nfield):
+        col, bad = _column([r[j] for r in rows], numbers, decimal)
+        cols.append(col)
+        if bad:
+            bad_cells[j] = bad
+    return TextTable(names, cols, delim, decimal, bad_cells, numbers, skipped)

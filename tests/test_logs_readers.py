@@ -1,0 +1,266 @@
+"""load_log over the classes of logs: every reformatting of one recording reads the same, named
+columns are used, time units are settled or refused, hostile files get a named error."""
+
+import warnings
+from pathlib import Path
+
+import beetlecal as bc
+import numpy as np
+import pytest
+from beetlecal.logs.text import MAX_COLUMNS
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+BAG = DATA / "ros2-bag" / "rosbag2_2023_08_19-15_38_14"
+TEXT4 = DATA / "ros-imu-sessions" / "data4" / "acc_data.txt"
+
+
+@pytest.fixture(scope="module")
+def sim():
+    return bc.simulate_log(seed=11, holds=6, hold_s=(1.5, 3.0), still_s=2.0, gyro=True)
+
+
+def _lines(sim, names=("t", "ax", "ay", "az"), delim=","):
+    _, data = sim.table(["t", "ax", "ay", "az"])
+    return [delim.join(names)] + [delim.join(repr(float(v)) for v in row) for row in data]
+
+
+FORMATS = {
+    "csv": {"delimiter": ",", "header": "plain"},
+    "tsv": {"delimiter": "\t", "header": "plain"},
+    "space-noheader": {"delimiter": " ", "header": "none"},
+    "comment-header": {"delimiter": ",", "header": "comment"},
+    "semicolon-decimal-comma": {"delimiter": ";", "header": "plain", "decimal": ","},
+    "tab-decimal-comma": {"delimiter": "\t", "header": "plain", "decimal": ","},
+    "reordered": {"delimiter": ",", "header": "plain", "order": ["az", "t", "ay", "ax"]},
+    "with-gyro": {"delimiter": ",", "header": "plain", "order": ["t", "gx", "gy", "gz", "ax", "ay", "az"]},
+}
+
+
+@pytest.mark.parametrize("fmt", sorted(FORMATS))
+def test_every_reformatting_reads_the_same_samples(tmp_path, sim, fmt):
+    p = tmp_path / "log.txt"
+    sim.to_text(p, **{"order": ["t", "ax", "ay", "az"], **FORMATS[fmt]})
+    log = bc.load_log(p)
+    np.testing.assert_array_equal(log.samples, sim.samples)
+    np.testing.assert_allclose(log.time, sim.time, rtol=1e-15)
+    assert log.unit == "m/s^2" and log.time_unit == "s"
+    assert (log.gyro is not None) == (fmt == "with-gyro")
+
+
+def test_bom_units_row_and_excel_sep_line(tmp_path, sim):
+    base = _lines(sim)
+    variants = {
+        "bom": "\ufeff" + "\n".join(base),
+        "units": "\n".join([base[0], "s,m/s^2,m/s^2,m/s^2", *base[1:]]),
+        "sep": "\n".join(["sep=;", *(line.replace(",", ";") for line in base)]),
+    }
+    for name, text in variants.items():
+        p = tmp_path / f"{name}.csv"
+        p.write_text(text + "\n", encoding="utf-8")
+        log = bc.load_log(p)
+        assert [c.split(" ")[0] for c in log.columns] == ["ax", "ay", "az"], name
+        assert log.unit == "m/s^2"
+        np.testing.assert_array_equal(log.samples, sim.samples)
+
+
+def test_dataframe_reads_like_the_file(tmp_path, sim):
+    df = sim.to_dataframe(["t", "gx", "gy", "gz", "az", "ay", "ax"])
+    log = bc.load_log(df)
+    np.testing.assert_array_equal(log.samples, sim.samples)
+    np.testing.assert_array_equal(log.gyro, sim.gyro)
+
+
+def test_utf16_is_refused_naming_the_encoding(tmp_path, sim):
+    p = tmp_path / "u16.csv"
+    p.write_text("\n".join(_lines(sim)), encoding="utf-16")
+    with pytest.raises(ValueError, match="UTF-16"):
+        bc.load_log(p)
+
+
+# ---- named columns --------------------------------------------------------------------------------
+
+
+def test_temperature_and_gyro_are_never_the_accelerometer(tmp_path, sim):
+    _, d = sim.table(["t", "gx", "gy", "gz", "ax", "ay", "az"])
+    p = tmp_path / "a.csv"
+    d = d.tolist()
+    rows = [f"{r[0]!r},25.5,{r[1]!r},{r[2]!r},{r[3]!r},{r[4]!r},{r[5]!r},{r[6]!r}" for r in d]
+    p.write_text("timestamp,temperature,gyro x,gyro y,gyro z,accel x,accel y,accel z\n" + "\n".join(rows))
+    log = bc.load_log(p)
+    assert log.columns == ("accel x", "accel y", "accel z")
+    np.testing.assert_array_equal(log.samples, sim.samples)
+    p2 = tmp_path / "b.csv"
+    rows = [f"{r[0]!r},25.5,{r[4]!r},{r[5]!r},{r[6]!r}" for r in d]
+    p2.write_text("timestamp,temperature,ax (counts),ay (counts),az (counts)\n" + "\n".join(rows))
+    log2 = bc.load_log(p2)
+    assert log2.columns[0] == "ax (counts)" and log2.unit == "counts"
+
+
+def test_a_bad_cell_is_reported_by_line_and_column(tmp_path, sim):
+    lines = _lines(sim)
+    lines[0] = "t,acc_x,acc_y,acc_z,temperature"
+    lines[1:] = [ln + ",25.0" for ln in lines[1:]]
+    parts = lines[40].split(",")
+    parts[1] = "-51.04.7"
+    lines[40] = ",".join(parts)
+    p = tmp_path / "bad.csv"
+    p.write_text("\n".join(lines))
+    with pytest.raises(ValueError, match=r"column 'acc_x' has a bad cell '-51.04.7' at line 41"):
+        bc.load_log(p)
+
+
+def test_guessed_columns_are_named_in_a_warning(tmp_path, sim):
+    p = tmp_path / "g.csv"
+    sim.to_text(p, order=["t", "ax", "ay", "az"])
+    text = p.read_text().replace("ax,ay,az", "u,v,w", 1)
+    p.write_text(text)
+    with pytest.warns(UserWarning, match=r"guessed \['u', 'v', 'w'\]"):
+        bc.load_log(p)
+
+
+def test_phone_logger_exports(tmp_path, sim):
+    _, arr = sim.table(["t", "ax", "ay", "az"])
+    d = arr.tolist()
+    phyphox = tmp_path / "Raw Data.csv"
+    phyphox.write_text('"Time (s)","Acceleration x (m/s^2)","Acceleration y (m/s^2)","Acceleration z (m/s^2)"\n'
+                       + "\n".join(",".join(repr(float(v)) for v in r) for r in d))
+    log = bc.load_log(phyphox)
+    np.testing.assert_array_equal(log.samples, sim.samples)
+    assert log.unit == "m/s^2" and "column names" in log.unit_source
+    # Sensor Logger: epoch nanoseconds, seconds_elapsed, axes in z, y, x order
+    sl = tmp_path / "Accelerometer.csv"
+    ns = np.round((1.7e9 + arr[:, 0]) * 1e9).astype(np.int64)
+    sl.write_text("time,seconds_elapsed,z,y,x\n" + "\n".join(
+        f"{n},{r[0]!r},{r[3]!r},{r[2]!r},{r[1]!r}" for n, r in zip(ns, d)))
+    log = bc.load_log(sl)
+    np.testing.assert_array_equal(log.samples, sim.samples)
+    assert log.time_unit == "ns" and log.rate_hz == pytest.approx(sim.rate_hz, rel=1e-6)
+
+
+def test_imu_tk_ascii(tmp_path, sim):
+    p = tmp_path / "acc.txt"
+    sim.to_text(p, delimiter=" ", header="none", order=["t", "ax", "ay", "az"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # t x y z is a known layout: nothing is guessed
+        log = bc.load_log(p)
+    np.testing.assert_array_equal(log.samples, sim.samples)
+
+
+# ---- time -----------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("time_unit", ["s", "ms", "us", "ns"])
+@pytest.mark.parametrize("rate", [10.0, 100.0, 1000.0, 2000.0])
+@pytest.mark.parametrize("named", [True, False])
+def test_time_unit_from_name_or_data(tmp_path, time_unit, rate, named):
+    sim = bc.simulate_log(seed=2, holds=1, hold_s=(1.0, 1.0), still_s=0.5, rate_hz=rate, time_unit=time_unit,
+                          )
+    p = tmp_path / "t.csv"
+    sim.to_text(p, time_name=f"t_{time_unit}" if named else "t")
+    log = bc.load_log(p)
+    assert log.time_unit == time_unit
+    assert log.rate_hz == pytest.approx(rate, rel=1e-9)
+
+
+def test_one_khz_microseconds_is_one_khz(tmp_path):
+    """The old boundary used > where >= was meant: a median step of exactly 1000 was seconds."""
+    sim = bc.simulate_log(seed=3, holds=1, still_s=1.0, rate_hz=1000.0, time_unit="us")
+    p = tmp_path / "us.csv"
+    sim.to_text(p, time_name="timestamp")
+    assert bc.load_log(p).rate_hz == pytest.approx(1000.0)
+
+
+def test_an_undecidable_time_unit_is_refused_with_the_choices(tmp_path):
+    sim = bc.simulate_log(seed=3, holds=1, still_s=1.0, rate_hz=5.0, hold_s=(5.0, 5.0), turn_s=(1.0, 1.0))
+    p = tmp_path / "slow.csv"
+    sim.to_text(p)
+    with pytest.raises(ValueError, match=r"time_unit: .*'s' \(5 Hz\), 'ms' \(5000 Hz\)"):
+        bc.load_log(p)
+    assert bc.load_log(p, time_unit="s").rate_hz == pytest.approx(5.0)
+
+
+def test_epoch_nanoseconds(tmp_path):
+    sim = bc.simulate_log(seed=3, holds=1, still_s=1.0, rate_hz=200.0, time_unit="ns", epoch_s=1.7e9)
+    p = tmp_path / "epoch.csv"
+    sim.to_text(p)
+    log = bc.load_log(p)
+    # float64 holds epoch nanoseconds to 256 ns: the rate to about 1e-5
+    assert log.time_unit == "ns" and log.rate_hz == pytest.approx(200.0, rel=1e-4)
+
+
+def test_swapped_repeated_stamps_and_drops_are_reported(tmp_path):
+    sim = bc.simulate_log(seed=4, holds=3, still_s=2.0, drop=0.02)
+    _, d = sim.table(["t", "ax", "ay", "az"])
+    d = d.copy()
+    d[[50, 51], 0] = d[[51, 50], 0]
+    d[80, 0] = d[79, 0]
+    p = tmp_path / "noheader.txt"
+    p.write_text("\n".join(" ".join(repr(float(v)) for v in r) for r in d))
+    with pytest.warns(UserWarning, match=r"repeated stamp.*backward step.*gap\(s\)"):
+        log = bc.load_log(p)
+    assert log.time is not None and log.columns == ("col1", "col2", "col3")
+    assert len(log.gaps) > 0
+
+
+def test_no_static_interval_spans_a_gap(tmp_path):
+    sim = bc.simulate_log(seed=5, holds=4, hold_s=(4.0, 5.0), noise=0.01)
+    _, d = sim.table(["t", "ax", "ay", "az"])
+    lo, hi = sim.holds[2]
+    cut = (lo + hi) // 2
+    d = np.delete(d, np.arange(cut, cut + 30), axis=0)  # 0.3 s lost inside a hold
+    p = tmp_path / "gap.csv"
+    p.write_text("t,ax,ay,az\n" + "\n".join(",".join(repr(float(v)) for v in r) for r in d))
+    with pytest.warns(UserWarning, match="gap"):
+        log = bc.load_log(p)
+    iv = bc.detect_static(log, min_duration_s=0.5)
+    assert not np.any((iv.start < cut) & (iv.stop > cut))
+
+
+# ---- hostile files --------------------------------------------------------------------------------
+
+
+def test_rows_with_another_field_count_are_named(tmp_path, sim):
+    lines = _lines(sim)
+    glued = "".join(lines[10:20])  # ten rows that lost their newlines
+    p = tmp_path / "glued.csv"
+    p.write_text("\n".join([*lines[:10], glued, *lines[20:]]))
+    with pytest.raises(ValueError, match=r"1 row\(s\) .* line 11 \(31 fields\).*bad_rows='skip'"):
+        bc.load_log(p)
+    with pytest.warns(UserWarning, match="line 11"):
+        log = bc.load_log(p, bad_rows="skip")
+    assert len(log) == len(lines) - 1 - 10
+
+
+def test_a_huge_line_is_refused_quickly(tmp_path, sim):
+    lines = _lines(sim)
+    lines[5] = ",".join(["1.0"] * 2_000_000)
+    p = tmp_path / "huge.csv"
+    p.write_text("\n".join(lines))
+    with pytest.raises(ValueError, match=r"line 6 \(2000000 fields\)"):
+        bc.load_log(p)
+    p.write_text("\n".join([",".join(["1.0"] * (MAX_COLUMNS + 1))] * 3))
+    with pytest.raises(ValueError, match=f"expected at most {MAX_COLUMNS}"):
+        bc.load_log(p)
+
+
+def test_directory_and_missing_paths(tmp_path):
+    with pytest.raises(ValueError, match="is a directory"):
+        bc.load_log(tmp_path)
+    with pytest.raises(FileNotFoundError):
+        bc.load_log(tmp_path / "nope.csv")
+
+
+# ---- bags -----------------------------------------------------------------------------------------
+
+
+def test_ros2_bag_reads_like_its_text_export():
+    pytest.importorskip("rosbags", reason="the ros extra (rosbags) is not installed")
+    if not BAG.is_dir() or not TEXT4.is_file():
+        pytest.skip(f"real data not present: {BAG} (it lives in ../shared/data beside the repository)")
+    bag, text = bc.load_log(BAG), bc.load_log(TEXT4)
+    assert bag.gyro is not None and bag.unit == text.unit == "m/s^2"
+    np.testing.assert_allclose(bag.samples[: len(text)], text.samples, atol=5e-7)
+    np.testing.assert_allclose(bag.time[: len(text)] - bag.time[0], text.time, atol=1e-6)
+    a = bc.calibrate_from_log(bag, model=9, seed=0)
+    b = bc.calibrate_from_log(text, model=9, seed=0)
+    assert np.allclose(a.invariants[:9], b.invariants[:9], rtol=1e-4, atol=1e-5)

@@ -82,8 +82,10 @@ def test_six_faces_norms_are_g(six_faces):
 
 def test_too_few_orientations_for_model_15():
     log = load_log(IMUCAL / "annotated_session.csv", rate_hz=204.8)
-    with pytest.raises(ValueError, match=r"found \d+ distinct orientations.*at least 12 for model=15"):
-        calibrate_from_log(log, 204.8, model=15)
+    # six faces determine scale and bias only: model 6 is fitted, the rest held, and a warning says so
+    with pytest.warns(UserWarning, match=r"model=15 is not determined.*fitted model 6.*record \d+ or more"):
+        cal = calibrate_from_log(log, 204.8, model=15)
+    assert cal.model == 6 and "S_axz" in cal.held and np.isnan(cal.std[6:]).all()
 
 
 def test_json_records_model_gauge_g_units_and_names(ros, tmp_path):
@@ -96,6 +98,6 @@ def test_json_records_model_gauge_g_units_and_names(ros, tmp_path):
     assert record["model"] == 9 and record["free_coordinates"] == 9
     assert record["gauge"] == "triangular" and record["g"] == G_ROS
     assert record["parameter_names"] == list(bc.AccelParams.NAMES)
-    assert record["units"]["K_ax"] == "pulses/(m/s^2)"
+    assert record["units"]["K_ax"] == "(m/s^2)/(m/s^2)" and record["input_unit"] == "m/s^2"
     back = bc.AccelCalibration.from_json(str(path))
     assert back == cal and np.array_equal(back.x, cal.x) and back.model == 9

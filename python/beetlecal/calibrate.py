@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import inspect
 import json
+import math
+import os
 import time
 import warnings
 from typing import Any, Callable, Literal, Optional, Sequence, Union, cast
@@ -16,13 +18,14 @@ from .model import STANDARD_GRAVITY, _sym_std, _theta
 from .optimize import Bas, Bsas, OptimizeResult, _wrap_callback
 from .logs import LogData, StaticIntervals, detect_static
 from .params import INVARIANT_NAMES, SYMMETRIC_NAMES, AccelParams, _invariant_jacobian, invariants_of
+from ._calibration_schema import FORMAT, parse, read_source, units_for, validate
 from ._checks import _as_rows, _brief, _g, _integer, _num, _real, _seed
 
 __all__ = ["calibrate_accelerometer", "calibrate_many", "calibrate_from_log", "AccelCalibration", "MODELS"]
 
 Optimizer = Union[Bas, Bsas]
 _GAUGES = ("preset", "triangular", "free")
-_FORMAT = "beetlecal.AccelCalibration/1"
+_FORMAT = FORMAT
 #: Iterations of the default optimizer of ``procedure="joint"`` (Table 2's BSAS otherwise).
 JOINT_SEARCH_ITERATIONS = 100
 
@@ -84,14 +87,53 @@ class AccelCalibration:
     g: float
     model: Optional[int]
     free_coordinates: int
+    # What a calibration from a log adds (defaults for calibrate_accelerometer's results).
+    input_unit: str = "pulses"
+    output_unit: str = "m/s^2"
+    requested_model: Optional[int] = None
+    held: list[str] = []
+    flagged: list[int] = []
+    noise_within: float = math.nan
+    noise_between: float = math.nan
+    chi2_dof: float = math.nan
+    verdict: str = ""
+    intervals: Optional[StaticIntervals] = None
 
     def __init__(self, **fields: Any) -> None:
         self.__dict__.update(fields)
 
     # -- use --------------------------------------------------------------------------------
-    def apply(self, raw: ArrayLike) -> NDArray[np.float64]:
-        """Specific force (m/s^2), shape (n, 3), from raw samples, by the exact model inverse."""
-        return self.params.inverse(raw)
+    def apply(self, raw: Any, *, check: bool = True) -> NDArray[np.float64]:
+        """Specific force (m/s^2) from raw samples, by the exact model inverse.
+
+        ``raw``: an (n, 3) array; an (n, 4) array with time first (returned (n, 4), the time
+        column untouched); a :class:`LogData` or a DataFrame (their acceleration columns, (n, 3)).
+        With ``check`` the data must fit the calibration's input unit: a LogData in another unit,
+        or a calibrated median |a| outside [g/2, 2 g], is refused with a ValueError saying so."""
+        from .logs.io import _as_samples
+
+        time_column, unit = None, None
+        if isinstance(raw, LogData) or (hasattr(raw, "columns") and hasattr(raw, "iloc")):
+            unit = raw.unit if isinstance(raw, LogData) else None
+            data = _as_samples(raw)
+        else:
+            data = _as_rows(raw, "raw") if np.ndim(raw) != 2 or np.shape(raw)[1] != 4 else _as_rows_with_time(raw)
+            if data.shape[1] == 4:
+                time_column, data = data[:, 0], np.ascontiguousarray(data[:, 1:])
+        known = (self.input_unit, unit)
+        if check and unit is not None and "pulses" not in known and unit != self.input_unit:
+            raise ValueError(f"raw: the log is in {unit}, expected {self.input_unit} (the calibration's input unit)")
+        force = self.params.inverse(data)
+        if check:
+            self._check_magnitude(force)
+        return force if time_column is None else np.column_stack([time_column, force])
+
+    def _check_magnitude(self, force: NDArray[np.float64]) -> None:
+        median = float(np.median(np.linalg.norm(force, axis=1)))
+        if not 0.5 * self.g <= median <= 2.0 * self.g:
+            raise ValueError(f"raw: calibrated |a| has a median of {median:.4g} m/s^2, expected about g = "
+                             f"{self.g:.6g} for data in {self.input_unit} (the calibration's input unit); is the "
+                             "data in another unit? (apply(..., check=False) skips this check)")
 
     # -- serialisation ----------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -105,10 +147,17 @@ class AccelCalibration:
             if isinstance(v, tuple):
                 return [plain(x) for x in v]
             return v
+        iv = self.intervals
         return {
             "format": _FORMAT,
             "parameter_names": list(AccelParams.NAMES),
-            "units": dict(zip(AccelParams.NAMES, AccelParams.UNITS)),
+            "units": units_for(self.input_unit),
+            "input_unit": self.input_unit, "output_unit": self.output_unit,
+            "requested_model": self.requested_model, "held": list(self.held), "flagged": list(self.flagged),
+            "noise_within": plain(self.noise_within), "noise_between": plain(self.noise_between),
+            "chi2_dof": plain(self.chi2_dof), "verdict": self.verdict,
+            "intervals": None if iv is None else {"start": iv.start.tolist(), "stop": iv.stop.tolist(),
+                                                  "counts": iv.counts.tolist()},
             "params": self.params.to_dict(),
             "preset": self.preset.to_dict(),
             "std": {n: (None if not np.isfinite(s) else float(s)) for n, s in zip(AccelParams.NAMES, self.std)},
@@ -127,43 +176,52 @@ class AccelCalibration:
             "success": self.success, "message": self.message, "elapsed": self.elapsed,
         }
 
-    def to_json(self, path: Optional[str] = None, **dumps: Any) -> str:
+    def to_json(self, path: Union[str, "os.PathLike[str]", None] = None, **dumps: Any) -> str:
         """The calibration as JSON (written to ``path`` too when given): parameters with names and
-        units, errors, covariance, gauge, loss, g, residuals and history. Round-trips exactly."""
+        units, the input unit (the data's) and output unit (m/s^2), errors, covariance, gauge,
+        model, g, loss, residuals, the intervals used and the fit's diagnostics, with a format
+        version. Round-trips exactly."""
         text = json.dumps(self.to_dict(), indent=dumps.pop("indent", 1), **dumps)
         if path is not None:
-            with open(path, "w", encoding="utf-8") as f:
+            with open(os.fspath(path), "w", encoding="utf-8") as f:
                 f.write(text)
         return text
 
     @classmethod
-    def from_json(cls, text_or_path: str) -> "AccelCalibration":
-        """Reads what :meth:`to_json` wrote (a JSON string or a file path)."""
-        text = text_or_path
-        if not text_or_path.lstrip().startswith("{"):
-            with open(text_or_path, encoding="utf-8") as f:
-                text = f.read()
-        d = json.loads(text)
-        if d.get("format") != _FORMAT:
-            raise ValueError(f"from_json: got format {d.get('format')!r}, expected {_FORMAT!r}")
+    def from_json(cls, source: Union[str, bytes, "os.PathLike[str]"]) -> "AccelCalibration":
+        """Reads what :meth:`to_json` wrote: JSON text (a str starting with ``{``, or bytes) or a
+        path (any other str, or a PathLike). The whole schema is checked first (types, ranges,
+        the units block against the input unit, the format version; size and nesting capped):
+        a ValueError names the first bad key."""
+        d = validate(parse(read_source(source)))
         nan = lambda v: np.nan if v is None else v  # noqa: E731
         free = np.array([n in d["free"] for n in AccelParams.NAMES])
-        return cls(
+        iv = d.get("intervals")
+        fields: dict[str, Any] = dict(
             params=AccelParams.from_dict(d["params"]),
             preset=AccelParams.from_dict(d["preset"]),
             x=AccelParams.from_dict(d["params"]).to_array(),
             std=np.array([nan(d["std"][n]) for n in AccelParams.NAMES], dtype=float),
             covariance=np.array([[nan(c) for c in row] for row in d["covariance"]], dtype=float),
-            std_symmetric=np.array(d["std_symmetric"], dtype=float),
+            std_symmetric=np.array([nan(v) for v in d["std_symmetric"]], dtype=float),
             invariants=np.array(d["invariants"], dtype=float),
-            std_invariants=np.array(d["std_invariants"], dtype=float),
+            std_invariants=np.array([nan(v) for v in d["std_invariants"]], dtype=float),
             free=free, model=d["model"], free_coordinates=d["free_coordinates"],
-            g=d["g"], loss=d["loss"], procedure=d["procedure"], gauge=d["gauge"],
+            g=float(d["g"]), loss=d["loss"], procedure=d["procedure"], gauge=d["gauge"],
             cost=d["cost"], residuals=np.array(d["residuals"], dtype=float), noise=d["noise"],
             noise_estimated=d["noise_estimated"], nfev=d["nfev"], nit=d["nit"],
-            history=[(name, np.array(h, dtype=float)) for name, h in d["history"]],
+            history=[(name, np.array([nan(v) for v in h], dtype=float)) for name, h in d["history"]],
             success=d["success"], message=d["message"], elapsed=d["elapsed"],
         )
+        for key in ("input_unit", "output_unit", "requested_model", "held", "flagged", "verdict"):
+            if key in d:
+                fields[key] = d[key]
+        for key in ("noise_within", "noise_between", "chi2_dof"):
+            if key in d:
+                fields[key] = nan(d[key])
+        if iv is not None:
+            fields["intervals"] = _SavedIntervals(iv["start"], iv["stop"], iv["counts"])
+        return cls(**fields)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, AccelCalibration):
@@ -184,8 +242,14 @@ class AccelCalibration:
         head = (f"AccelCalibration(loss={self.loss!r}, procedure={self.procedure!r}, gauge={self.gauge!r}, "
                 f"cost={self.cost:.6g}, residual RMS={rms:.3g} m/s^2, noise={self.noise:.3g} g"
                 f"{' (estimated)' if self.noise_estimated else ''}, nfev={self.nfev}, success={self.success})")
-        lines = [head]
-        for name, v, s, f, unit in zip(AccelParams.NAMES, self.x, self.std, self.free, AccelParams.UNITS):
+        lines = [head, f"  input unit {self.input_unit}, output unit {self.output_unit}"
+                 + (f", model {self.model}" if self.model is not None else "")
+                 + (f" (asked for {self.requested_model})" if self.requested_model not in (None, self.model) else "")]
+        if self.verdict:
+            lines.append(f"  noise of an interval mean: {self.noise_within:.3g} g within, {self.noise_between:.3g} g "
+                         f"between intervals; {self.verdict}")
+        units = units_for(self.input_unit).values()
+        for name, v, s, f, unit in zip(AccelParams.NAMES, self.x, self.std, self.free, units):
             err = f"+- {s:.2e}" if np.isfinite(s) else ("(unobservable)" if f else "(held)")
             lines.append(f"  {name:<6} = {v: .9g} {err:<11} {unit}")
         for name, v, s in zip(SYMMETRIC_NAMES, self.params.symmetric_misalignment, self.std_symmetric):
@@ -197,6 +261,29 @@ class AccelCalibration:
         else:
             lines.append("  gauge 'free': three combinations of S are not observable; their values are arbitrary")
         return "\n".join(lines)
+
+
+class _SavedIntervals:
+    """The static intervals a saved calibration used (start, stop, counts), read back by from_json."""
+
+    def __init__(self, start: Any, stop: Any, counts: Any) -> None:
+        self.start, self.stop = np.asarray(start, np.int64), np.asarray(stop, np.int64)
+        self.counts = np.asarray(counts, np.int64)
+
+    def __len__(self) -> int:
+        return int(self.start.shape[0])
+
+
+def _as_rows_with_time(raw: Any) -> NDArray[np.float64]:
+    """An (n, 4) float64 copy: time, then the three raw axes."""
+    try:
+        array = np.array(raw, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"raw: got {type(raw).__name__}, expected an (n, 3) or (n, 4) array of numbers") from exc
+    bad = ~np.isfinite(array)
+    if bad.any():
+        raise ValueError(f"raw: row {int(np.argwhere(bad)[0][0])} is not finite, expected finite values")
+    return array
 
 
 def _preset_theta(preset: Any) -> Optional[list[float]]:
@@ -433,20 +520,108 @@ MODELS: dict[int, dict[str, Any]] = {
 }
 
 
-def _mean_noise(intervals: StaticIntervals, g: float) -> float:
-    """The noise of one interval mean, per axis, in units of g (the sensor's output unit per g
-    estimated from the mean norm): the median over intervals of std / sqrt(count)."""
-    per_mean = np.sqrt(np.mean(intervals.std**2, axis=1)) / np.sqrt(intervals.counts)
-    output_per_g = float(np.mean(np.linalg.norm(intervals.means, axis=1))) / g
-    return float(np.median(per_mean)) / output_per_g / g
+#: Steps down from a model the recording does not determine: the next model tried.
+_SIMPLER = {15: 9, 9: 6}
+#: A fit whose Jacobian (unit-norm columns, in the gauge's free coordinates) has a relative
+#: singular value below this does not determine its parameters.
+DETERMINED_RTOL = 1e-6
+#: Intervals whose residual exceeds this many robust standard deviations of the scatter are flagged.
+FLAG_SIGMAS = 3.5
+#: Scatter between intervals this much above the white noise (ratio of standard deviations)
+#: is called out in the verdict.
+EXCESS_SCATTER = 1.5
+
+
+def _within_noise(intervals: StaticIntervals, theta: NDArray[np.float64], g: float, step: float) -> float:
+    """The white noise of one interval mean, per axis, in units of g: the median over intervals
+    of the per-axis spread (at least the quantisation floor step/sqrt(12)) over sqrt(count),
+    divided by the fitted scale |K_j| (output units per m/s^2) and by g."""
+    std = np.maximum(intervals.std, step / np.sqrt(12.0))
+    per_axis = std / np.abs(theta[0:3]) / np.sqrt(intervals.counts)[:, None]
+    return float(np.median(np.sqrt(np.mean(per_axis**2, axis=1)))) / g
+
+
+def _quantum(samples: Any) -> float:
+    """The quantisation step of integer-valued samples (1), else 0."""
+    x = samples.samples if isinstance(samples, LogData) else np.asarray(getattr(samples, "values", samples))
+    try:
+        head = np.asarray(x[:10_000], dtype=np.float64)
+    except (TypeError, ValueError):
+        return 0.0
+    return 1.0 if head.size and np.all(head == np.round(head)) else 0.0
+
+
+def _determined(cal: AccelCalibration, means: NDArray[np.float64], fix: list[str]) -> bool:
+    """Whether the fit's Jacobian at its estimate has full rank in the gauge's free coordinates."""
+    from .model import jacobian
+
+    basis = np.asarray(_core.gauge_basis(cal.gauge, fix))
+    jac = jacobian(cal.x, means, cal.g) @ basis
+    norms = np.linalg.norm(jac, axis=0)
+    if np.any(norms == 0):
+        return False
+    sv = np.linalg.svd(jac / norms, compute_uv=False)
+    return bool(sv[-1] > DETERMINED_RTOL * sv[0])
+
+
+def _fit_model(means: NDArray[np.float64], model: int, g: float, kwargs: dict[str, Any],
+               extra_fix: list[str]) -> tuple[AccelCalibration, list[str]]:
+    """Calibrate ``model`` on the interval means with the residual scatter as the noise; a
+    ValueError when the design does not determine it."""
+    spec = MODELS[model]
+    fix = list(spec["fix"]) + [f for f in extra_fix if f not in spec["fix"]]
+    kw = dict(kwargs)
+    kw.setdefault("gauge", "triangular" if model == 9 else "preset")
+    kw.setdefault("noise", None)
+    cal = calibrate_accelerometer(means, g=g, fix=fix, **kw)
+    if not _determined(cal, means, fix):
+        raise ValueError(f"model {model}: the fit's Jacobian is rank deficient at the estimate")
+    return cal, fix
+
+
+def _coverage_advice(intervals: StaticIntervals, model: int = 6) -> str:
+    k = intervals.orientations
+    need = {6: 6, 9: 9, 15: 12}[model]
+    return (f"{len(intervals)} static intervals in {k} distinct orientations (directions about the data's centre); "
+            f"scale and bias (model 6) need at least 6 orientations with each axis pointing up and down, imu_tk's "
+            f"model 9 at least 9 and the full model 15 at least 12 spread over the sphere: record "
+            f"{max(need - k, 1)} or more further orientations, holding each still for a few seconds")
+
+
+def _honest_errors(cal: AccelCalibration, within: float, given: Optional[float]) -> None:
+    """Scale the errors to the larger of the between-interval scatter (the residuals over n - p)
+    and the within-interval white noise of a mean, record both, chi2/dof and a verdict, and flag
+    intervals far outside the scatter. In place. A given noise is used as it is."""
+    between = float(np.sqrt(np.sum(cal.residuals**2) / max(len(cal.residuals) - cal.free_coordinates, 1))) / cal.g
+    used = given if given is not None else max(between, within)
+    ratio = used / cal.noise if cal.noise > 0 else 1.0
+    cal.covariance = cal.covariance * ratio**2
+    for name in ("std", "std_symmetric", "std_invariants"):
+        setattr(cal, name, getattr(cal, name) * ratio)
+    cal.noise, cal.noise_estimated = used, given is None
+    cal.noise_within, cal.noise_between = within, between
+    cal.chi2_dof = (between / within) ** 2 if within > 0 else math.inf
+    e = cal.residuals
+    robust = 1.4826 * float(np.median(np.abs(e - np.median(e))))
+    scale = max(robust, within * cal.g)
+    cal.flagged = [int(i) for i in np.flatnonzero(np.abs(e) > FLAG_SIGMAS * scale)]
+    cal.verdict = _verdict(cal)
+
+
+def _verdict(cal: AccelCalibration) -> str:
+    ratio = math.sqrt(cal.chi2_dof) if math.isfinite(cal.chi2_dof) else math.inf
+    flags = f"; intervals {cal.flagged} disagree with the fit (> {FLAG_SIGMAS:g} sigma)" if cal.flagged else ""
+    if ratio <= EXCESS_SCATTER:
+        return f"good: the scatter between intervals matches their white noise (chi2/dof {cal.chi2_dof:.2g}){flags}"
+    return (f"the scatter between intervals is {ratio:.2g}x their white noise (chi2/dof {cal.chi2_dof:.2g}): bias "
+            f"drift, hand wobble or effects the model lacks; the error bars use the scatter{flags}")
 
 
 def calibrate_from_log(samples: Any, rate_hz: Optional[float] = None, *, g: float = STANDARD_GRAVITY,
-                       model: int = 15, detect: Optional[dict[str, Any]] = None,
+                       model: int = 15, detect: Optional[dict[str, Any]] = None, unit: Optional[str] = None,
                        **calibrate_kwargs: Any) -> AccelCalibration:
     """Calibrate from a continuous log: :func:`detect_static`, then
-    :func:`calibrate_accelerometer` on the interval means, with the noise of each mean estimated
-    from the intervals themselves.
+    :func:`calibrate_accelerometer` on the interval means.
 
     Parameters
     ----------
@@ -454,37 +629,68 @@ def calibrate_from_log(samples: Any, rate_hz: Optional[float] = None, *, g: floa
     rate_hz : sample rate (Hz).
     g : local gravity (m/s^2).
     model : 6 (scale and bias), 9 (also the observable misalignment; default gauge
-        "triangular", as imu_tk), 15 (the paper's full model).
+        "triangular", as imu_tk), 15 (the paper's full model). When the recording does not
+        determine it (the core refuses, or the Jacobian at the estimate is rank deficient), the
+        next simpler model (15 -> 9 -> 6) is fitted, the rest held at the preset, and a warning
+        names what was held; held parameters have no standard error.
     detect : keyword arguments of :func:`detect_static`.
+    unit : the data's unit ("m/s^2", "g", "mg", "counts"); default the LogData's, else from the
+        data's magnitude. Recorded as the calibration's ``input_unit``.
     calibrate_kwargs : keyword arguments of :func:`calibrate_accelerometer` (``fix`` adds to the
-        model's held parameters).
+        model's held parameters; ``noise`` given is used as it is).
 
     Returns
     -------
     AccelCalibration
-        with the detected :class:`StaticIntervals` as its ``intervals`` attribute (not part of
-        its JSON).
+        Its standard errors use the larger of the scatter between the interval means (the
+        residuals over n - p, scipy's convention) and their white noise from inside the
+        intervals (at least the quantisation floor); ``noise_between``, ``noise_within``,
+        ``chi2_dof`` and ``verdict`` report both; ``flagged`` lists the intervals whose residual
+        exceeds 3.5 robust standard deviations (MAD); ``intervals`` the :class:`StaticIntervals` used;
+        ``held`` the parameters held; ``input_unit`` the data's unit.
 
     Raises
     ------
     ValueError
-        When the log holds too few distinct orientations for the model: the message says how
-        many were found and how many are needed.
+        When not even scale and bias are determined: the message says how many orientations
+        were found and what to record.
     """
+    from .logs.io import _as_samples, data_unit
+
     if model not in MODELS:
         raise ValueError(f"model: got {model!r}, expected one of 6, 9, 15")
+    g = _g(g)
     if rate_hz is None and isinstance(samples, LogData):
         rate_hz = samples.rate_hz
     intervals = detect_static(samples, rate_hz, **(detect or {}))
-    spec = MODELS[model]
-    if intervals.orientations < spec["free"]:
-        raise ValueError(
-            f"samples: found {intervals.orientations} distinct orientations in {len(intervals)} static intervals, "
-            f"expected at least {spec['free']} for model={model} ({spec['what']})")
-    fix = list(spec["fix"]) + [f for f in calibrate_kwargs.pop("fix", None) or [] if f not in spec["fix"]]
-    calibrate_kwargs.setdefault("gauge", "triangular" if model == 9 else "preset")
-    calibrate_kwargs.setdefault("noise", _mean_noise(intervals, g))
-    calibration = calibrate_accelerometer(intervals.means, g=g, fix=fix, **calibrate_kwargs)
-    calibration.model = model
+    if len(intervals) == 0:
+        raise ValueError("samples: no static intervals found; " + _coverage_advice(intervals))
+    given_noise = _noise(calibrate_kwargs.pop("noise", None))
+    extra_fix = calibrate_kwargs.pop("fix", None) or []
+    extra_fix = [extra_fix] if isinstance(extra_fix, str) else list(extra_fix)
+    if unit is None and isinstance(samples, LogData):
+        unit = samples.unit
+    input_unit = data_unit(_as_samples(samples), unit)[0]
+    tried, fitted, current = [], None, model
+    while fitted is None:
+        try:
+            fitted = _fit_model(intervals.means, current, g, calibrate_kwargs, extra_fix)
+        except ValueError as exc:
+            if current not in _SIMPLER:
+                raise ValueError(f"samples: this recording determines no calibration ({exc}); "
+                                 + _coverage_advice(intervals)) from None
+            tried.append(f"model {current}: {exc}")
+            current = _SIMPLER[current]
+    calibration, fix = fitted
+    if current != model:
+        held = [n for n in fix if n not in MODELS[model]["fix"]]
+        warnings.warn(f"model={model} is not determined by this recording ({'; '.join(tried)}); fitted model "
+                      f"{current} ({MODELS[current]['what']}) and held {', '.join(held)} at the preset. "
+                      + _coverage_advice(intervals, model), UserWarning, stacklevel=2)
+    within = _within_noise(intervals, calibration.x, g, _quantum(samples))
+    _honest_errors(calibration, within, given_noise)
+    calibration.model, calibration.requested_model = current, model
+    calibration.held = [n for n, f in zip(AccelParams.NAMES, calibration.free) if not f]
     calibration.intervals = intervals
+    calibration.input_unit = input_unit
     return calibration

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -47,6 +47,7 @@ class SimulatedLog:
     holds : (k, 2) int64 rows [start, stop) of the true still holds (the still start first if any).
     unit, time_unit : str; rate_hz : nominal rate; g : gravity used (m/s^2);
     noise : white noise per axis and sample, m/s^2.
+    drift_mean : (3,) mean of the bias random walk over the hold samples, m/s^2.
     """
 
     time: NDArray[np.float64]
@@ -60,6 +61,14 @@ class SimulatedLog:
     rate_hz: float
     g: float
     noise: float
+    drift_mean: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+
+    @property
+    def truth_over_holds(self) -> AccelParams:
+        """The truth with the bias the holds saw on average (the bias random walk's mean over the
+        hold samples added): what a constant-bias calibration can estimate."""
+        t = self.truth
+        return AccelParams(t.scale, t.bias + self.drift_mean, t.misalignment, t.nonlinear)
 
     def table(self, order: Sequence[str] | None = None) -> tuple[list[str], NDArray[np.float64]]:
         """(column names, (n, m) table) with ``t ax ay az [gx gy gz]`` in ``order`` (names)."""
@@ -293,6 +302,7 @@ def simulate_log(*, seed: int | None = 0, rate_hz: float = 100.0, holds: int = 3
     params = truth if truth is not None else _default_truth(unit, counts_per_g, OFFSET_BINARY if offset_binary else 0.0, rng)
     drift = np.cumsum(rng.normal(0.0, bias_walk / math.sqrt(rate), (n, 3)), axis=0) if bias_walk > 0 else 0.0
     samples = params.forward(force + rng.normal(0.0, noise, (n, 3)) + drift)
+    drift_mean = np.mean(np.broadcast_to(drift, (n, 3))[in_hold], axis=0) if in_hold.any() else np.zeros(3)
     step = 1.0 if unit == "counts" else resolution
     if step:
         samples = np.round(samples / step) * step
@@ -309,4 +319,4 @@ def simulate_log(*, seed: int | None = 0, rate_hz: float = 100.0, holds: int = 3
         time=_frozen_array(time, np.float64), samples=_frozen_array(samples[keep], np.float64),
         gyro=None if w is None else _frozen_array(w[keep], np.float64), truth=params,
         force=_frozen_array(force[keep], np.float64), holds=_frozen_array(rows, np.int64), unit=unit,
-        time_unit=time_unit, rate_hz=rate, g=float(g), noise=float(noise))
+        time_unit=time_unit, rate_hz=rate, g=float(g), noise=float(noise), drift_mean=drift_mean)

@@ -73,8 +73,9 @@ class StaticIntervals:
         Number of candidate runs below the threshold that were dropped as shorter than
         ``min_duration_s``.
     orientations : int
-        Number of distinct orientations: the unit mean directions are clustered, two
-        intervals being the same orientation if their mean directions are within
+        Number of distinct orientations: the directions of the means about their centre
+        (the centre of the sphere through them, so an offset does not matter) are
+        clustered, two intervals being the same orientation if their directions are within
         :data:`ORIENTATION_TOLERANCE_DEG` (5) degrees of the cluster's first interval.
     orientation_labels : (k,) int64
         Cluster label (0 .. orientations-1, in order of first appearance) of each interval.
@@ -209,6 +210,25 @@ def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.flatnonzero(d == 1), np.flatnonzero(d == -1)
 
 
+def _centre(means: np.ndarray) -> np.ndarray:
+    """Where the interval means are centred: the centre of the sphere through them (linear
+    least squares, |m|^2 = 2 b.m + c) when they spread enough to fix one, else the origin.
+    Directions are then judged about it, so an offset (offset-binary counts around 32768)
+    does not squeeze every orientation into a few degrees."""
+    k = means.shape[0]
+    if k < 4:
+        return np.zeros(3)
+    scale = float(np.max(np.abs(means))) or 1.0
+    m = means / scale
+    a = np.hstack([2.0 * m, np.ones((k, 1))])
+    sol, _, rank, sv = np.linalg.lstsq(a, (m * m).sum(axis=1), rcond=None)
+    b = sol[:3]
+    r2 = float(sol[3] + b @ b)
+    if rank < 4 or not np.all(np.isfinite(sol)) or r2 <= 0 or sv[-1] < 1e-6 * sv[0]:
+        return np.zeros(3)
+    return b * scale
+
+
 def _cluster_directions(means: np.ndarray, tol_deg: float = ORIENTATION_TOLERANCE_DEG) -> np.ndarray:
     """Leader clustering of mean directions: each interval joins the nearest existing
     cluster whose first interval is within ``tol_deg``, or starts a new cluster."""
@@ -216,6 +236,7 @@ def _cluster_directions(means: np.ndarray, tol_deg: float = ORIENTATION_TOLERANC
     labels = np.zeros(k, np.int64)
     if k == 0:
         return labels
+    means = means - _centre(means)
     norms = np.linalg.norm(means, axis=1)
     u = means / np.where(norms > 0, norms, 1.0)[:, None]
     cos_tol = math.cos(math.radians(tol_deg))
@@ -522,6 +543,10 @@ def detect_static(
     else:
         noise = float(np.quantile(mvar, NOISE_QUANTILE))
         how = f"{NOISE_QUANTILE:.0%} quantile of the moving variance over the whole log"
+    quantum_var = 3.0 / 12.0  # one count / sqrt(12) per axis: the floor of integer data's noise
+    if noise < quantum_var and np.all(x == np.round(x)):
+        noise = quantum_var
+        how += " (raised to the quantisation floor of integer samples, 3 x 1/12)"
     if not noise > 0:
         pos = mvar[mvar > 0]
         if pos.size:

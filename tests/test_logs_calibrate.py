@@ -1,0 +1,94 @@
+"""calibrate_from_log over the classes of logs: offsets, units, designs that determine only part
+of the model, error bars that cover the truth under interval-level disturbances."""
+
+import warnings
+
+import beetlecal as bc
+import numpy as np
+import pytest
+
+
+def _z(cal, truth, k=9):
+    return (cal.invariants[:k] - truth.invariants()[:k]) / cal.std_invariants[:k]
+
+
+def test_offset_binary_counts_calibrate():
+    """Every raw mean lies within a few degrees of every other around a 32768 offset: the 5-degree
+    clustering of raw directions found 2 orientations and refused the log."""
+    sim = bc.simulate_log(seed=1, unit="counts", offset_binary=True, holds=30)
+    cal = bc.calibrate_from_log(sim.samples, sim.rate_hz, model=9)
+    assert cal.intervals.orientations >= 25
+    assert cal.input_unit == "counts"
+    assert np.all(np.abs(_z(cal, sim.truth)) < 5)
+
+
+@pytest.mark.parametrize("unit", ["g", "mg", "m/s^2"])
+def test_the_data_unit_is_recorded(unit):
+    sim = bc.simulate_log(seed=2, unit=unit, holds=12)
+    cal = bc.calibrate_from_log(sim.samples, sim.rate_hz, model=6)
+    assert cal.input_unit == unit
+    assert unit in repr(cal) and f"{unit}" in cal.to_json()
+
+
+def test_an_under_determined_design_fits_what_it_determines():
+    ups = np.vstack([np.eye(3), -np.eye(3), [[1.0, 1.0, 1.0]]])
+    sim = bc.simulate_log(seed=3, holds=7, directions=ups)
+    with pytest.warns(UserWarning, match=r"model=15 is not determined.*fitted model 6.*held S_axz.*K2_az"):
+        cal = bc.calibrate_from_log(sim.samples, sim.rate_hz, model=15)
+    assert cal.model == 6 and cal.requested_model == 15
+    assert "K2_ax" in cal.held and "S_axz" in cal.held
+    held = np.isin(bc.AccelParams.NAMES, cal.held)
+    assert np.all(np.isnan(cal.std[held])) and np.all(np.isfinite(cal.std[~held]))
+    z = (cal.x[:6] - sim.truth.to_array()[:6]) / cal.std[:6]
+    assert np.all(np.abs(z) < 6)
+
+
+def test_nothing_determined_is_refused_saying_what_to_record():
+    sim = bc.simulate_log(seed=4, holds=3, directions=np.eye(3))
+    with pytest.raises(ValueError, match=r"determines no calibration.*record \d+ or more further orientations"):
+        bc.calibrate_from_log(sim.samples, sim.rate_hz, model=9)
+
+
+def test_quantised_log_below_one_count_has_the_quantisation_floor():
+    sim = bc.simulate_log(seed=5, unit="counts", counts_per_g=256.0, noise=0.002, holds=20)
+    assert np.all(sim.samples == np.round(sim.samples))
+    cal = bc.calibrate_from_log(sim.samples, sim.rate_hz, model=6)
+    floor = (1 / np.sqrt(12)) / np.abs(cal.x[:3]).max() / cal.g / np.sqrt(cal.intervals.counts.max())
+    assert cal.noise_within >= floor * 0.999
+    assert np.all(np.isfinite(cal.std[:6]))
+
+
+def test_a_disturbed_interval_is_flagged_by_index():
+    sim = bc.simulate_log(seed=6, holds=25, noise=0.01)
+    x = sim.samples.copy()
+    lo, hi = sim.holds[10]
+    x[lo:hi] += 1.0 * sim.truth.scale  # the hand pressed on the sensor (1 m/s^2) during one hold
+    cal = bc.calibrate_from_log(x, sim.rate_hz, model=9)
+    hit = [i for i in cal.flagged if cal.intervals.start[i] < hi and cal.intervals.stop[i] > lo]
+    assert hit, (cal.flagged, cal.verdict)
+    assert "disagree" in cal.verdict
+
+
+def test_error_bars_cover_the_truth_under_interval_level_disturbances():
+    """Bias random walk and hand wobble: the white noise inside the intervals understates the
+    scatter of their means several times; the reported errors must cover at ~68 %."""
+    inside, honest = [], []
+    for seed in range(20):
+        sim = bc.simulate_log(seed=100 + seed, holds=30, rate_hz=50.0, hold_s=(2.0, 4.0), still_s=3.0,
+                              wobble=0.03, bias_walk=0.002)
+        cal = bc.calibrate_from_log(sim.samples, sim.rate_hz, model=9)
+        z = _z(cal, sim.truth_over_holds)
+        honest.append(np.abs(z) < 1)
+        inside.append(np.abs(z * cal.noise / cal.noise_within) < 1)  # errors from the white noise alone
+        assert cal.chi2_dof > 2 and "scatter between intervals" in cal.verdict
+    coverage = float(np.mean(honest))
+    assert 0.55 <= coverage <= 0.80, coverage
+    assert np.mean(inside) < 0.4  # what the old error bars gave
+
+
+def test_clean_logs_say_good():
+    sim = bc.simulate_log(seed=7, holds=25)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        cal = bc.calibrate_from_log(sim.samples, sim.rate_hz, model=9)
+    assert cal.verdict.startswith("good") and 0.4 < cal.chi2_dof < 2.5

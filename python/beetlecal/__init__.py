@@ -7,6 +7,7 @@ from importlib.metadata import PackageNotFoundError as _PackageNotFoundError, ve
 from .calibrate import AccelCalibration, calibrate_accelerometer, calibrate_from_log, calibrate_many
 from .logs import LogData, StaticIntervals, detect_static, load_log
 from .logs.simulate import SimulatedLog, simulate_log
+from .validate import ValidationReport, validate
 from .model import (
     STANDARD_GRAVITY, Observability, cost, jacobian, observability, positions, residuals, simulate_static,
 )
@@ -27,5 +28,5 @@ __all__ = [
     "calibrate_accelerometer", "calibrate_many", "AccelCalibration",
     "detect_static", "StaticIntervals", "load_log", "LogData", "calibrate_from_log",
     "static_navigation", "NavigationResult",
-    "simulate_log", "SimulatedLog",
+    "simulate_log", "SimulatedLog", "validate", "ValidationReport",
 ]

@@ -1,0 +1,71 @@
+"""The command line on logs of other shapes: naming columns and units, time kept in its unit,
+validation, --version, one-line errors and a quiet broken pipe."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import beetlecal as bc
+
+
+def run(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "beetlecal", *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=300)
+
+
+@pytest.fixture(scope="module")
+def ms_log(tmp_path_factory):
+    """A log in g with millisecond stamps and the axes under unusual names."""
+    tmp = tmp_path_factory.mktemp("cli")
+    sim = bc.simulate_log(seed=31, holds=16, unit="g", time_unit="ms")
+    path = tmp / "log.csv"
+    sim.to_text(path, order=["t", "ax", "ay", "az"], time_name="stamp")
+    text = path.read_text().replace("stamp,ax,ay,az", "stamp,u,v,w", 1)
+    path.write_text(text)
+    cal = tmp / "cal.json"
+    out = run("calibrate", str(path), "--columns", "u,v,w", "--time-unit", "ms", "--unit", "g", "--model", "9",
+              "--out", str(cal))
+    assert out.returncode == 0, out.stderr
+    return sim, path, cal, out
+
+
+def test_calibrate_names_units_and_the_time_unit(ms_log):
+    sim, _, cal, out = ms_log
+    assert "data in g" in out.stdout and "time in ms (given)" in out.stdout
+    fitted = bc.AccelCalibration.from_json(cal)
+    assert fitted.input_unit == "g" and fitted.model == 9
+    assert np.allclose(fitted.invariants[6:9], sim.truth.invariants()[6:9], atol=1e-3)
+
+
+def test_apply_keeps_the_time_unit_and_a_broken_pipe_is_quiet(ms_log):
+    sim, path, cal, _ = ms_log
+    out = run("apply", str(cal), str(path), "--columns", "u,v,w")
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.splitlines()
+    assert lines[0] == "t_ms,ax,ay,az"
+    stamps = np.array([float(line.split(",")[0]) for line in lines[1:]])
+    np.testing.assert_allclose(stamps, sim.time, rtol=1e-15)
+    piped = subprocess.run(f"{sys.executable} -m beetlecal apply {cal} {path} --columns u,v,w | head -1",
+                           shell=True, capture_output=True, text=True, timeout=300)
+    assert piped.stdout.strip() == "t_ms,ax,ay,az" and piped.stderr == ""
+
+
+def test_validate_command_and_one_line_errors(ms_log, tmp_path):
+    sim, path, cal, _ = ms_log
+    out = run("validate", str(cal), str(path), "--columns", "u,v,w")
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith("validation (second recording)")
+    wrong = run("apply", str(cal), str(path), "--columns", "u,v,w", "--unit", "m/s^2")
+    assert wrong.returncode == 2 and "expected g" in wrong.stderr
+    assert len(wrong.stderr.strip().splitlines()) == 1 and "Traceback" not in wrong.stderr
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"format": "beetlecal.AccelCalibration/2", "g": "abc"}')
+    out = run("apply", str(bad), str(path))
+    assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1 and "Traceback" not in out.stderr
+
+
+def test_version():
+    out = run("--version")
+    assert out.returncode == 0 and out.stdout.startswith("beetlecal ")

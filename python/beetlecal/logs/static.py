@@ -294,86 +294,33 @@ def _intervals(
 # --------------------------------------------------------------------------------------
 
 
-def _gn_fit(m: np.ndarray, b: np.ndarray, k: np.ndarray, iters: int = 30) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Levenberg-Marquardt on r_i = |(m_i - b) / k| - 1; k has 1 (sphere) or 3 entries."""
-    shared = k.size == 1
-
-    def resid(b: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        u = (m - b) / k
-        nu = np.linalg.norm(u, axis=1)
-        return nu - 1.0, u, nu
-
-    r, u, nu = resid(b, k)
-    cost = float(r @ r)
-    lam = 1e-3
-    for _ in range(iters):
-        g = u / np.maximum(nu, 1e-300)[:, None]
-        jb = -g / k
-        jk = -(g * u).sum(axis=1, keepdims=True) / k if shared else -(g * u) / k
-        J = np.hstack([jb, jk])
-        JtJ = J.T @ J
-        Jtr = J.T @ r
-        improved = False
-        for _ in range(8):
-            A = JtJ + lam * np.diag(np.diag(JtJ) + 1e-12)
-            try:
-                step = np.linalg.solve(A, -Jtr)
-            except np.linalg.LinAlgError:
-                lam *= 10.0
-                continue
-            nb, nk = b + step[:3], k + step[3:]
-            if np.any(nk <= 0):
-                lam *= 10.0
-                continue
-            nr, nu_, nn = resid(nb, nk)
-            ncost = float(nr @ nr)
-            if ncost < cost:
-                b, k, r, u, nu = nb, nk, nr, nu_, nn
-                improved = cost - ncost > 1e-15 * max(cost, 1e-300)
-                cost = ncost
-                lam = max(lam / 10.0, 1e-12)
-                break
-            lam *= 10.0
-        if not improved:
-            break
-    return r, b, k
-
-
 def _fit_residuals(m: np.ndarray) -> tuple[np.ndarray, int, str] | None:
-    """Relative residuals of a gravity fit to the (orientation-averaged) means.
+    """Relative residuals |A| / g - 1 of a gravity fit to the (orientation-averaged) means.
 
-    Axis-aligned ellipsoid (bias and scale per axis, 6 parameters) from 9 orientations on,
-    a sphere (bias and one scale, 4 parameters) from 5; None below that.
+    Scale and bias per axis (6 parameters, the package's calibration: one Levenberg-Marquardt
+    in the package) from 7 orientations on; a sphere (bias and one scale, 4 parameters, its
+    linear least-squares fit |m|^2 = 2 b.m + c) from 5; None below that.
     """
+    from ..calibrate import MODELS, calibrate_accelerometer
+
     n = m.shape[0]
     scale = float(np.median(np.linalg.norm(m, axis=1)))
     if not scale > 0:
         return None
     m = m / scale
-    # sphere, linear: |m|^2 = 2 b.m + c
-    M = np.hstack([2.0 * m, np.ones((n, 1))])
-    sol, *_ = np.linalg.lstsq(M, (m * m).sum(axis=1), rcond=None)
-    b = sol[:3]
-    r2 = sol[3] + b @ b
-    if not (r2 > 0 and np.all(np.isfinite(sol))):
-        b, r2 = np.zeros(3), 1.0
-    k0 = np.array([math.sqrt(r2)])
-    if n >= MIN_GOOD_ORIENTATIONS:
-        # axis-aligned ellipsoid, linear: sum_j A_j m_j^2 + D_j m_j = 1
-        E = np.hstack([m * m, m])
-        sol, *_ = np.linalg.lstsq(E, np.ones(n), rcond=None)
-        A, D = sol[:3], sol[3:]
-        if np.all(A > 0) and np.all(np.isfinite(sol)):
-            be = -D / (2.0 * A)
-            s = 1.0 + float(np.sum(A * be * be))
-            if s > 0:
-                r, _, _ = _gn_fit(m, be, np.sqrt(s / A))
-                return r, 6, "axis-aligned ellipsoid"
-        r, _, _ = _gn_fit(m, b, np.repeat(k0, 3))
-        return r, 6, "axis-aligned ellipsoid"
+    if n >= 7:
+        try:
+            fit = calibrate_accelerometer(m, g=1.0, fix=list(MODELS[6]["fix"]), seed=0, noise=1e-3)
+            return np.asarray(fit.residuals), 6, "scale and bias per axis"
+        except ValueError:  # the core found these means do not determine it: try the sphere
+            pass
     if n >= 5:
-        r, _, _ = _gn_fit(m, b, k0)
-        return r, 4, "sphere"
+        design = np.hstack([2.0 * m, np.ones((n, 1))])
+        sol, *_ = np.linalg.lstsq(design, (m * m).sum(axis=1), rcond=None)
+        r2 = float(sol[3] + sol[:3] @ sol[:3])
+        if not (r2 > 0 and np.all(np.isfinite(sol))):
+            return None
+        return np.linalg.norm(m - sol[:3], axis=1) / math.sqrt(r2) - 1.0, 4, "sphere"
     return None
 
 
@@ -384,7 +331,7 @@ def _builtin_score_stats(iv: StaticIntervals) -> tuple[float, float]:
     is fitted to them; the score is the dof-corrected RMS of ``|K^-1 (m - b)| / g - 1`` times
     ``sqrt(p / orientations)`` (about the standard error of the p parameters), times
     ``(9 / orientations)^2`` when fewer than 9 orientations. Fewer than 5 orientations score
-    inf."""
+    inf. (A scale-and-bias fit from 7 orientations on, a sphere from 5.)"""
     if len(iv) == 0 or iv.orientations < 5:
         return math.inf, 0.0
     lab = iv.orientation_labels
@@ -468,8 +415,9 @@ def detect_static(
         ``score(intervals) -> float``, lower is better, used to rank the candidate
         thresholds (e.g. the residual of a calibration). Not called for candidates
         without intervals (they score inf); NaN counts as inf. None: the built-in score,
-        the residual spread of a quick gravity fit (axis-aligned ellipsoid from 9
-        orientations, sphere from 5; fitted to the per-orientation means), dof-corrected,
+        the residual spread of a quick gravity fit (scale and bias per axis by the
+        package's calibration from 7 orientations, a linear sphere fit from 5; fitted to
+        the per-orientation means), dof-corrected,
         scaled by sqrt(parameters / orientations) to a parameter standard error, and
         multiplied by (9 / orientations)^2 below 9 orientations. Fewer than 5
         orientations score inf.
@@ -544,7 +492,7 @@ def detect_static(
         noise = float(np.quantile(mvar, NOISE_QUANTILE))
         how = f"{NOISE_QUANTILE:.0%} quantile of the moving variance over the whole log"
     quantum_var = 3.0 / 12.0  # one count / sqrt(12) per axis: the floor of integer data's noise
-    if noise < quantum_var and np.all(x == np.round(x)):
+    if noise < quantum_var and np.any(mvar > 0) and np.all(x == np.round(x)):
         noise = quantum_var
         how += " (raised to the quantisation floor of integer samples, 3 x 1/12)"
     if not noise > 0:

@@ -261,6 +261,34 @@ def test_ros2_bag_reads_like_its_text_export():
     assert bag.gyro is not None and bag.unit == text.unit == "m/s^2"
     np.testing.assert_allclose(bag.samples[: len(text)], text.samples, atol=5e-7)
     np.testing.assert_allclose(bag.time[: len(text)] - bag.time[0], text.time, atol=1e-6)
-    a = bc.calibrate_from_log(bag, model=9, seed=0)
+    # the same detection (the text export has no gyro) gives the same calibration
+    a = bc.calibrate_from_log(bag, model=9, seed=0, detect={"gyro": None})
     b = bc.calibrate_from_log(text, model=9, seed=0)
     assert np.allclose(a.invariants[:9], b.invariants[:9], rtol=1e-4, atol=1e-5)
+    # with its gyroscope the bag's intervals shrink to the stillest part, and still calibrate alike
+    c = bc.calibrate_from_log(bag, model=9, seed=0)
+    assert np.all(np.abs(c.invariants[:9] - b.invariants[:9]) < 3 * np.hypot(c.std_invariants[:9], b.std_invariants[:9]))
+
+
+# ---- detection with a gyroscope -------------------------------------------------------------------
+
+
+def _moving_fraction(iv, sim):
+    still = np.zeros(len(sim.time), bool)
+    for lo, hi in sim.holds:
+        still[lo:hi] = True
+    inside = np.concatenate([still[a:b] for a, b in zip(iv.start, iv.stop)])
+    return 1.0 - inside.mean()
+
+
+def test_the_gyroscope_sees_slow_turns_the_accelerometer_misses():
+    """A noisy accelerometer and slow turns: its moving variance lets intervals run into the
+    turns; the gyroscope (read from the log's gyro columns) keeps them to the holds."""
+    sim = bc.simulate_log(seed=1, holds=20, hold_s=(2.0, 3.0), turn_s=(6.0, 10.0), noise=0.15, gyro=True,
+                          gyro_noise=0.002)
+    log = bc.load_log(sim.to_dataframe())
+    assert log.gyro is not None
+    blind, seeing = bc.detect_static(log, gyro=None), bc.detect_static(log)
+    # (a minimum-jerk turn starts and ends so slowly that its first and last tenths look still to both)
+    assert _moving_fraction(seeing, sim) < 0.25 < 0.4 < _moving_fraction(blind, sim)
+    assert seeing.orientations >= 15

@@ -205,6 +205,25 @@ def _break_at_gaps(mvar: np.ndarray, gaps: np.ndarray) -> None:
     mvar[g - 1] = np.inf
 
 
+def _with_gyro(mvar: np.ndarray, rates: np.ndarray, w: int, noise: float) -> np.ndarray:
+    """The accelerometer's moving variance raised where the gyroscope moves: the gyroscope's
+    moving mean square of (omega - bias), in units of its own 5 % quantile, times ``noise``
+    (so one multiple of the noise thresholds both)."""
+    if rates.ndim != 2 or rates.shape != (mvar.shape[0], 3) or not np.all(np.isfinite(rates)):
+        raise ValueError(f"gyro: expected finite values of shape ({mvar.shape[0]}, 3), got shape {rates.shape}")
+    still = mvar <= np.quantile(mvar, NOISE_QUANTILE)
+    bias = np.median(rates[still], axis=0) if still.any() else np.median(rates, axis=0)
+    n = mvar.shape[0]
+    prefix = _Prefix(rates - bias)
+    i = np.arange(n)
+    _, m, v = prefix.stats(np.clip(i - w // 2, 0, n), np.clip(i - w // 2 + w, 0, n))
+    square = (v + m * m).sum(axis=1)
+    floor = float(np.quantile(square, NOISE_QUANTILE))
+    if not floor > 0:
+        return mvar
+    return np.maximum(mvar, square / floor * noise)
+
+
 def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     d = np.diff(np.concatenate(([0], mask.view(np.int8), [0])))
     return np.flatnonzero(d == 1), np.flatnonzero(d == -1)
@@ -387,6 +406,7 @@ def detect_static(
     init_s: float | None = None,
     score: Callable[[StaticIntervals], float] | None = None,
     multiples: Sequence[float] = DEFAULT_MULTIPLES,
+    gyro: Any = "auto",
 ) -> StaticIntervals:
     """Find the intervals in which the sensor is held still.
 
@@ -423,6 +443,12 @@ def detect_static(
         orientations score inf.
     multiples : sequence of float
         Multiples of the noise variance tried when ``threshold`` is None.
+    gyro : (n, 3) array, "auto" or None
+        Gyroscope samples ("auto": a LogData's ``gyro``, if any). With the automatic threshold
+        a sample is static only if the gyroscope is quiet too: its moving mean square of
+        (omega - bias) (bias: the median rate over the stillest 5 % of the accelerometer's
+        windows) must also lie below the same multiple of its own 5 % quantile. It sees slow
+        turns that barely move the accelerometer's variance.
 
     Automatic threshold
     -------------------
@@ -505,6 +531,11 @@ def detect_static(
             noise = (scale * 1e-12) ** 2
             how += " (the log is constant; a tiny floor)"
 
+    rates = samples.gyro if (isinstance(gyro, str) and gyro == "auto" and isinstance(samples, LogData)) else \
+        (None if isinstance(gyro, str) or gyro is None else gyro)
+    if rates is not None:
+        mvar = _with_gyro(mvar, np.asarray(rates, dtype=np.float64), w, noise)
+        how += "; the gyroscope's moving mean square must be quiet too"
     score_name = "built-in gravity-fit score" if score is None else f"score={getattr(score, '__name__', repr(score))}"
     cands: list[tuple[float, StaticIntervals, float, float]] = []  # multiple, intervals, score, tie band
     for mlt in mults:

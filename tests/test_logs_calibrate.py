@@ -92,3 +92,42 @@ def test_clean_logs_say_good():
         warnings.simplefilter("error")
         cal = bc.calibrate_from_log(sim.samples, sim.rate_hz, model=9)
     assert cal.verdict.startswith("good") and 0.4 < cal.chi2_dof < 2.5
+
+
+# ---- every reformatting of one recording gives the same calibration ------------------------------
+
+
+def _physical(cal, per_unit=1.0, offset=0.0):
+    """The calibration in m/s^2 terms: K over the unit's scale, the offset taken out of b."""
+    x = cal.x.copy()
+    x[:3] /= per_unit
+    x[3:6] -= offset / cal.x[:3]
+    return x[:12]
+
+
+def test_every_reformatting_gives_the_same_calibration(tmp_path):
+    sim = bc.simulate_log(seed=8, holds=14)
+    names, table = sim.table(["t", "ax", "ay", "az"])
+    reference = bc.calibrate_from_log(bc.load_log(sim.to_dataframe(names)), model=9, seed=0)
+    variants = {}
+    for label, kw in {"csv": {}, "tsv": {"delimiter": "\t"}, "space": {"delimiter": " ", "header": "none"},
+                      "comment": {"header": "comment"}, "semicolon": {"delimiter": ";", "decimal": ","},
+                      "reordered": {"order": ["az", "ax", "t", "ay"]}}.items():
+        path = tmp_path / f"{label}.txt"
+        sim.to_text(path, **{"order": names, **kw})
+        variants[label] = (bc.load_log(path), 1.0, 0.0)
+    for unit, scale in (("ms", 1e3), ("us", 1e6), ("ns", 1e9)):
+        path = tmp_path / f"t_{unit}.csv"
+        rows = np.column_stack([np.round(table[:, 0] * scale), table[:, 1:]])
+        path.write_text(f"t_{unit},ax,ay,az\n" + "\n".join(",".join(repr(float(v)) for v in r) for r in rows))
+        variants[unit] = (bc.load_log(path), 1.0, 0.0)
+    for unit, per, offset in (("g", 1 / 9.80665, 0.0), ("counts", 1000.0, 32768.0)):
+        frame = sim.to_dataframe(names)
+        frame[["ax", "ay", "az"]] = frame[["ax", "ay", "az"]] * per + offset
+        variants[unit] = (bc.load_log(frame, unit=unit), per, offset)
+    want = _physical(reference)
+    for label, (log, per, offset) in variants.items():
+        cal = bc.calibrate_from_log(log, model=9, seed=0)
+        np.testing.assert_array_equal(cal.intervals.start, reference.intervals.start, err_msg=label)
+        got = _physical(cal, per, offset)
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max(), err_msg=label)

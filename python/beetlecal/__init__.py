@@ -8,6 +8,7 @@ from .calibrate import AccelCalibration, calibrate_accelerometer, calibrate_from
 from .logs import LogData, StaticIntervals, detect_static, load_log
 from .logs.simulate import SimulatedLog, simulate_log
 from .validate import ValidationReport, validate
+from .imu_tk import load_imu_tk_calib, save_imu_tk_calib
 from .model import (
     STANDARD_GRAVITY, Observability, cost, jacobian, observability, positions, residuals, simulate_static,
 )
@@ -29,4 +30,5 @@ __all__ = [
     "detect_static", "StaticIntervals", "load_log", "LogData", "calibrate_from_log",
     "static_navigation", "NavigationResult",
     "simulate_log", "SimulatedLog", "validate", "ValidationReport",
+    "load_imu_tk_calib", "save_imu_tk_calib",
 ]

@@ -292,3 +292,21 @@ def test_the_gyroscope_sees_slow_turns_the_accelerometer_misses():
     # (a minimum-jerk turn starts and ends so slowly that its first and last tenths look still to both)
     assert _moving_fraction(seeing, sim) < 0.25 < 0.4 < _moving_fraction(blind, sim)
     assert seeing.orientations >= 15
+
+
+def test_imu_tk_sweep_on_the_still_start_is_the_floor():
+    """With a still start, imu_tk's candidates (2..10 x the still start's variance norm, on its own
+    statistic) are scored with ours: the choice is never worse than imu_tk's best beyond the tie band."""
+    import beetlecal.logs.static as static
+
+    sim = bc.simulate_log(seed=9, holds=20, still_s=8.0, noise=0.03, wobble=0.02)
+    iv = bc.detect_static(sim.samples, sim.rate_hz, imu_tk_sweep=True)
+    assert "imu_tk's sweep" in iv.threshold_source and "imu_tk x2" in iv.threshold_source
+    import re
+
+    table = iv.threshold_source.split("per candidate [")[-1]
+    scores = {k: float(v) for k, v in re.findall(r"(imu_tk x\d+|x[\d.]+): ([\d.e+-]+|inf)", table)}
+    best_imu = min(v for k, v in scores.items() if k.startswith("imu_tk"))
+    ours = static._builtin_score_stats(iv)[0]
+    assert ours <= best_imu * (1 + 0.5)
+    assert iv.orientations >= 18

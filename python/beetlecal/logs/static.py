@@ -15,7 +15,7 @@ of g.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -33,6 +33,8 @@ __all__ = [
 
 #: Multiples of the estimated noise variance tried when ``threshold=None``.
 DEFAULT_MULTIPLES: tuple[float, ...] = (2.0, 4.0, 8.0, 16.0, 32.0, 64.0)
+#: imu_tk's threshold multipliers of the still start's variance norm (calibration.cpp: 2..10).
+IMU_TK_MULTIPLES: tuple[int, ...] = tuple(range(2, 11))
 #: Two intervals belong to the same orientation if their mean directions are closer than this.
 ORIENTATION_TOLERANCE_DEG: float = 5.0
 #: Quantile of the moving variance taken as the noise variance when no still period is given.
@@ -224,6 +226,37 @@ def _with_gyro(mvar: np.ndarray, rates: np.ndarray, w: int, noise: float) -> np.
     return np.maximum(mvar, square / floor * noise)
 
 
+def _scored(iv: StaticIntervals, score: Callable[[StaticIntervals], float] | None) -> tuple[float, float]:
+    """(score, tie band) of a candidate: inf without intervals or for NaN."""
+    band = TIE_RTOL
+    if len(iv) == 0:
+        s = math.inf
+    elif score is None:
+        s, unc = _builtin_score_stats(iv)
+        band = max(TIE_RTOL, unc)
+    else:
+        s = _score_value(score(iv))
+    return (math.inf if math.isnan(s) else s), band
+
+
+def _still_start(mvar: np.ndarray, w: int) -> int:
+    """Samples of a still start: the log's first run whose moving variance stays below 4 x that
+    of its first window, when that first window is as quiet as the log's quietest (within 2 x
+    the 5 % quantile); else 0."""
+    first = float(mvar[min(w // 2, mvar.shape[0] - 1)])
+    if not first <= 2.0 * float(np.quantile(mvar, NOISE_QUANTILE)):
+        return 0
+    moving = np.flatnonzero(mvar >= 4.0 * max(first, 1e-300))
+    return int(moving[0]) if moving.size else int(mvar.shape[0])
+
+
+def _moving_variance_norm(prefix: _Prefix, n: int, w: int) -> np.ndarray:
+    """imu_tk's statistic: the Euclidean norm of the per-axis moving variance."""
+    i = np.arange(n)
+    _, _, v = prefix.stats(np.clip(i - w // 2, 0, n), np.clip(i - w // 2 + w, 0, n))
+    return np.sqrt((v * v).sum(axis=1))
+
+
 def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     d = np.diff(np.concatenate(([0], mask.view(np.int8), [0])))
     return np.flatnonzero(d == 1), np.flatnonzero(d == -1)
@@ -407,6 +440,7 @@ def detect_static(
     score: Callable[[StaticIntervals], float] | None = None,
     multiples: Sequence[float] = DEFAULT_MULTIPLES,
     gyro: Any = "auto",
+    imu_tk_sweep: bool = False,
 ) -> StaticIntervals:
     """Find the intervals in which the sensor is held still.
 
@@ -449,6 +483,10 @@ def detect_static(
         (omega - bias) (bias: the median rate over the stillest 5 % of the accelerometer's
         windows) must also lie below the same multiple of its own 5 % quantile. It sees slow
         turns that barely move the accelerometer's variance.
+    imu_tk_sweep : bool
+        Also score imu_tk's candidates: its statistic (the norm of the per-axis moving
+        variance) thresholded at 2..10 x that of the still start (``init_s``, or the log's
+        first quiet run); the choice is then never worse than imu_tk's best beyond the tie band.
 
     Automatic threshold
     -------------------
@@ -537,20 +575,22 @@ def detect_static(
         mvar = _with_gyro(mvar, np.asarray(rates, dtype=np.float64), w, noise)
         how += "; the gyroscope's moving mean square must be quiet too"
     score_name = "built-in gravity-fit score" if score is None else f"score={getattr(score, '__name__', repr(score))}"
-    cands: list[tuple[float, StaticIntervals, float, float]] = []  # multiple, intervals, score, tie band
+    cands: list[tuple[float, StaticIntervals, float, float, str]] = []  # multiple, intervals, score, band, label
     for mlt in mults:
         iv = _intervals(x, prefix, mvar, mlt * noise, min_len, rate, "candidate")
-        band = TIE_RTOL
-        if len(iv) == 0:
-            s = math.inf
-        elif score is None:
-            s, unc = _builtin_score_stats(iv)
-            band = max(TIE_RTOL, unc)
-        else:
-            s = _score_value(score(iv))
-        if math.isnan(s):
-            s = math.inf
-        cands.append((mlt, iv, s, band))
+        cands.append((mlt, iv, *_scored(iv, score), f"x{mlt:g}"))
+    still = (m_init if init_s is not None else _still_start(mvar, w)) if imu_tk_sweep else 0
+    if still >= w:
+        # imu_tk's own sweep (its statistic, the norm of the per-axis moving variance, at 2..10 x
+        # that of the still start): the floor of what the choice must match
+        ref = float(np.linalg.norm(x[:still].var(axis=0)))
+        l2 = _moving_variance_norm(prefix, n, w)
+        if isinstance(samples, LogData) and len(samples.gaps):
+            _break_at_gaps(l2, samples.gaps)
+        for k in IMU_TK_MULTIPLES:
+            iv = _intervals(x, prefix, l2, k * ref, min_len, rate, "candidate")
+            cands.append((k * ref / noise if noise > 0 else float(k), iv, *_scored(iv, score), f"imu_tk x{k}"))
+        how += f"; plus imu_tk's sweep 2..10 x |var| of the {still / rate:.3g} s still start"
 
     finite = [c for c in cands if math.isfinite(c[2])]
     if finite:
@@ -579,10 +619,9 @@ def detect_static(
             f"({win_c[1].orientations}), then the smallest multiple"
         )
     table = ", ".join(
-        f"x{c[0]:g}: {c[2]:.3g} ({len(c[1])} int, {c[1].orientations} or)" for c in cands
+        f"{c[4]}: {c[2]:.3g} ({len(c[1])} int, {c[1].orientations} or)" for c in cands
     )
-    source = (
-        f"auto: {win_c[0]:g} x noise variance {noise:.4g} ({how}); {why}; {score_name} "
-        f"per multiple [{table}]"
-    )
-    return _intervals(x, prefix, mvar, win_c[0] * noise, min_len, rate, source)
+    chosen = (f"{win_c[0]:g} x noise variance {noise:.4g}" if not win_c[4].startswith("imu_tk") else
+              f"{win_c[4]} (threshold {win_c[1].threshold:.4g} on imu_tk's statistic)")
+    source = f"auto: {chosen} ({how}); {why}; {score_name} per candidate [{table}]"
+    return replace(win_c[1], threshold_source=source)

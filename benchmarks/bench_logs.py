@@ -18,9 +18,8 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 import beetlecal as bc
+import numpy as np
 
 TARGET_S = 2.0
 

@@ -4,10 +4,9 @@ validation, --version, one-line errors and a quiet broken pipe."""
 import subprocess
 import sys
 
+import beetlecal as bc
 import numpy as np
 import pytest
-
-import beetlecal as bc
 
 
 def run(*args, cwd=None):
@@ -53,7 +52,7 @@ def test_apply_keeps_the_time_unit_and_a_broken_pipe_is_quiet(ms_log):
 
 
 def test_validate_command_and_one_line_errors(ms_log, tmp_path):
-    sim, path, cal, _ = ms_log
+    _, path, cal, _ = ms_log
     out = run("validate", str(cal), str(path), "--columns", "u,v,w")
     assert out.returncode == 0, out.stderr
     assert out.stdout.startswith("validation (second recording)")

@@ -3,12 +3,11 @@ the argument, never another exception, never a silent partial read."""
 
 import string
 
+import beetlecal as bc
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-import beetlecal as bc
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")  # the warnings are the point, not the noise
 

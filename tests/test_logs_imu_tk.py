@@ -2,10 +2,9 @@
 
 from pathlib import Path
 
+import beetlecal as bc
 import numpy as np
 import pytest
-
-import beetlecal as bc
 from beetlecal.imu_tk import load_imu_tk_calib, save_imu_tk_calib
 from beetlecal.model import residuals
 
@@ -18,7 +17,7 @@ def test_the_file_means_what_imu_tk_computes(tmp_path):
     k = np.diag([1.01, 0.98, 1.02])
     b = np.array([0.05, -0.1, 0.2])
     path = tmp_path / "acc.calib"
-    rows = lambda a: "\n".join(" ".join(repr(float(v)) for v in r) for r in np.atleast_2d(a))  # noqa: E731
+    rows = lambda a: "\n".join(" ".join(repr(float(v)) for v in r) for r in np.atleast_2d(a))
     path.write_text(rows(t) + "\n\n" + rows(k) + "\n\n" + rows(b[:, None]) + "\n")
     params = load_imu_tk_calib(path)
     raw = np.random.default_rng(0).normal(0, 10, (50, 3))

@@ -290,14 +290,15 @@ def test_the_gyroscope_sees_slow_turns_the_accelerometer_misses():
     assert log.gyro is not None
     blind, seeing = bc.detect_static(log, gyro=None), bc.detect_static(log)
     # (a minimum-jerk turn starts and ends so slowly that its first and last tenths look still to both)
-    assert _moving_fraction(seeing, sim) < 0.25 < 0.4 < _moving_fraction(blind, sim)
+    assert _moving_fraction(seeing, sim) < 0.25
+    assert _moving_fraction(blind, sim) > 0.4
     assert seeing.orientations >= 15
 
 
 def test_imu_tk_sweep_on_the_still_start_is_the_floor():
     """With a still start, imu_tk's candidates (2..10 x the still start's variance norm, on its own
     statistic) are scored with ours: the choice is never worse than imu_tk's best beyond the tie band."""
-    import beetlecal.logs.static as static
+    from beetlecal.logs import static
 
     sim = bc.simulate_log(seed=9, holds=20, still_s=8.0, noise=0.03, wobble=0.02)
     iv = bc.detect_static(sim.samples, sim.rate_hz, imu_tk_sweep=True)

@@ -105,7 +105,7 @@ def test_apply_takes_logdata_dataframes_and_time_columns(fitted):
     force = cal.apply(sim.samples)
     lo, hi = sim.holds[1]
     assert np.allclose(np.linalg.norm(force[lo:hi].mean(axis=0)), sim.g, rtol=5e-3)  # model 6: no misalignment
-    names, table = sim.table(["t", "ax", "ay", "az"])
+    _, table = sim.table(["t", "ax", "ay", "az"])
     with_time = cal.apply(table)
     assert with_time.shape == (len(table), 4) and np.array_equal(with_time[:, 0], table[:, 0])
     np.testing.assert_array_equal(with_time[:, 1:], force)
@@ -116,10 +116,21 @@ def test_apply_takes_logdata_dataframes_and_time_columns(fitted):
 
 def test_apply_refuses_data_in_another_unit(fitted):
     """A counts calibration applied to m/s^2 data used to give |a| of a few m/s^2, silently."""
-    sim, cal = fitted
+    _, cal = fitted
     other = bc.simulate_log(seed=22, holds=3, unit="m/s^2")
     with pytest.raises(ValueError, match=r"the log is in m/s\^2, expected counts"):
         cal.apply(bc.load_log(other.to_dataframe(["t", "ax", "ay", "az"])))
     with pytest.raises(ValueError, match=r"calibrated \|a\| has a median of .* for data in counts"):
         cal.apply(other.samples)
     assert cal.apply(other.samples, check=False).shape == other.samples.shape
+
+
+def test_validate_leave_one_out_and_second_recording(fitted):
+    sim, cal = fitted
+    loo = bc.validate(cal, loo=True)
+    assert loo.method == "leave-one-interval-out" and len(loo.residuals) == len(cal.intervals)
+    assert loo.rms >= loo.fit_rms  # a prediction is never better than the fit on the same data
+    second = bc.simulate_log(seed=23, holds=10, unit="counts", offset_binary=True, truth=sim.truth)
+    report = bc.validate(cal, second.samples, rate_hz=second.rate_hz)
+    assert report.method == "second recording" and report.rms < 5 * report.fit_rms
+    assert "flagged" in str(report) and len(report.table().splitlines()) == len(report.residuals) + 1

@@ -192,7 +192,8 @@ def _log_keys(d: dict) -> None:
 def validate(d: Any) -> dict[str, Any]:
     """The whole schema of a saved calibration, or a ValueError naming the first bad key."""
     if not isinstance(d, dict):
-        raise ValueError(f"source: got a JSON {type(d).__name__}, expected a JSON object (a saved calibration)")
+        # a ValueError like every other bad content of the text (issue 19 asks for one)
+        raise ValueError(f"source: got a JSON {type(d).__name__}, expected a JSON object (a saved calibration)")  # noqa: TRY004
     if d.get("format") not in FORMATS:
         raise _fail("format", d.get("format"), f"one of {', '.join(map(repr, FORMATS))}")
     version2 = d["format"] == FORMAT

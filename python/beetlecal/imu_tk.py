@@ -61,7 +61,7 @@ def save_imu_tk_calib(params: AccelParams, path: Any) -> None:
     if np.any(params.nonlinear != 0):
         raise ValueError(f"params: K2 = {params.nonlinear.tolist()}, expected 0 (imu_tk's model has no K2)")
     m = params.scale[:, None] * params.Ta
-    q, r = np.linalg.qr(np.linalg.inv(m))
+    _, r = np.linalg.qr(np.linalg.inv(m))  # Q, the frame's rotation, is dropped
     sign = np.sign(np.diag(r))
     r = sign[:, None] * r  # positive scale factors: turn Q's columns instead
     k = np.diag(np.diag(r))

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Optional
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -76,14 +76,14 @@ def _leave_one_out(cal: AccelCalibration, means: NDArray[np.float64]) -> NDArray
     out = np.empty(means.shape[0])
     for i in range(means.shape[0]):
         rest = np.delete(means, i, axis=0)
-        fit = calibrate_accelerometer(rest, g=cal.g, preset=cal.params, fix=list(cal.held), gauge=cal.gauge,
-                                      loss=cal.loss, seed=i)
+        fit = calibrate_accelerometer(rest, g=cal.g, preset=cal.params, fix=list(cal.held),
+                                      gauge=cast(Any, cal.gauge), loss=cast(Any, cal.loss), seed=i)
         out[i] = residuals(fit.params, means[i:i + 1], cal.g)[0]
     return out
 
 
-def validate(cal: AccelCalibration, log: Any = None, *, rate_hz: Optional[float] = None, loo: bool = False,
-             detect: Optional[dict[str, Any]] = None) -> ValidationReport:
+def validate(cal: AccelCalibration, log: Any = None, *, rate_hz: float | None = None, loo: bool = False,
+             detect: dict[str, Any] | None = None) -> ValidationReport:
     """Validate ``cal`` on ``log`` (a LogData, array or DataFrame; its static intervals are found
     with ``detect``'s options), or by leave-one-interval-out when ``loo`` is true (on ``log``'s
     intervals, or on the calibration's own when ``log`` is None: each interval's residual comes

@@ -131,3 +131,15 @@ def test_every_reformatting_gives_the_same_calibration(tmp_path):
         np.testing.assert_array_equal(cal.intervals.start, reference.intervals.start, err_msg=label)
         got = _physical(cal, per, offset)
         np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max(), err_msg=label)
+
+
+def test_arguments_issue_19_found():
+    sim = bc.simulate_log(seed=9, holds=12)
+    with pytest.raises(ValueError, match=r"^g: got 0.0"):
+        bc.calibrate_from_log(sim.samples, sim.rate_hz, g=0)
+    with pytest.raises(ValueError, match=r"^model: got 9.0"):
+        bc.calibrate_from_log(sim.samples, sim.rate_hz, model=9.0)
+    with pytest.raises(ValueError, match=r"no static intervals"):
+        bc.calibrate_from_log(sim.samples, sim.rate_hz, detect={"min_duration_s": 1e307})
+    cal = bc.calibrate_from_log(sim.samples, sim.rate_hz, model=9, fix="K_ax")  # one name, not its letters
+    assert "K_ax" in cal.held and "K_ay" not in cal.held

@@ -657,7 +657,7 @@ def calibrate_from_log(samples: Any, rate_hz: Optional[float] = None, *, g: floa
     """
     from .logs.io import _as_samples, data_unit
 
-    if model not in MODELS:
+    if isinstance(model, bool) or not isinstance(model, (int, np.integer)) or model not in MODELS:
         raise ValueError(f"model: got {model!r}, expected one of 6, 9, 15")
     g = _g(g)
     if rate_hz is None and isinstance(samples, LogData):
@@ -689,7 +689,7 @@ def calibrate_from_log(samples: Any, rate_hz: Optional[float] = None, *, g: floa
                       + _coverage_advice(intervals, model), UserWarning, stacklevel=2)
     within = _within_noise(intervals, calibration.x, g, _quantum(samples))
     _honest_errors(calibration, within, given_noise)
-    calibration.model, calibration.requested_model = current, model
+    calibration.model, calibration.requested_model = int(current), int(model)
     calibration.held = [n for n, f in zip(AccelParams.NAMES, calibration.free) if not f]
     calibration.intervals = intervals
     calibration.input_unit = input_unit

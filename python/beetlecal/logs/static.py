@@ -166,8 +166,13 @@ class _Prefix:
         return cnt[:, 0], m + self.ref, v
 
 
+#: Window and duration lengths are capped here (in samples) before they become integers: 1e307 s
+#: would overflow, and no log is longer.
+_MAX_SAMPLES = 2**62
+
+
 def _window_samples(window_s: float, rate_hz: float) -> int:
-    return max(2, int(round(window_s * rate_hz)))
+    return max(2, int(round(min(window_s * rate_hz, _MAX_SAMPLES))))
 
 
 def _moving_variance(prefix: _Prefix, n: int, w: int) -> np.ndarray:
@@ -521,7 +526,7 @@ def detect_static(
             f"samples: expected at least one window of {w} samples (window_s={win} at {rate} Hz), "
             f"got {n}"
         )
-    min_len = max(1, int(round(mind * rate)))
+    min_len = max(1, int(round(min(mind * rate, _MAX_SAMPLES))))
     prefix = _Prefix(x)
     mvar = _moving_variance(prefix, n, w)
     if isinstance(samples, LogData) and len(samples.gaps):

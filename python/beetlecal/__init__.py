@@ -7,7 +7,7 @@ from importlib.metadata import PackageNotFoundError as _PackageNotFoundError, ve
 from .calibrate import AccelCalibration, calibrate_accelerometer, calibrate_from_log, calibrate_many
 from .logs import LogData, StaticIntervals, detect_static, load_log
 from .logs.simulate import SimulatedLog, simulate_log
-from .validate import ValidationReport, validate
+from .validation import ValidationReport, validate
 from .imu_tk import load_imu_tk_calib, save_imu_tk_calib
 from .model import (
     STANDARD_GRAVITY, Observability, cost, jacobian, observability, positions, residuals, simulate_static,

@@ -121,7 +121,7 @@ def _apply(args: argparse.Namespace) -> None:
 
 
 def _validate(args: argparse.Namespace) -> None:
-    from .validate import validate
+    from .validation import validate
 
     cal = AccelCalibration.from_json(args.calibration)
     report = validate(cal, _load(args, args.log), loo=args.loo, detect=_detect_options(args))

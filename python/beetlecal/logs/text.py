@@ -20,6 +20,9 @@ MAX_COLUMNS: int = 1000
 #: Larger files are refused before they are read.
 MAX_FILE_BYTES: int = 4 * 2**30
 _SAMPLE_LINES = 50
+#: The head the layout (preamble, header, delimiter, units row) is read from.
+_HEAD_LINES = 4 * 50 + 64
+_HEAD_CHARS = 1 << 22
 #: A line longer than this is never tokenised (a row of MAX_COLUMNS numbers fits easily).
 _MAX_LINE_CHARS = 64 * MAX_COLUMNS
 _DELIMITERS = ("\t", ";", "|", ",")  # preference when several split the sample consistently
@@ -146,9 +149,8 @@ def _layout(lines: list[str], delimiter: str | None, path: str) -> tuple[int, li
     return start, names, delim, decimal, (len(names) if names is not None else nfield)
 
 
-def _fast_body(body: list[str], delim: str | None, decimal: str, nfield: int) -> np.ndarray | None:
-    """The body as an (n, nfield) float64 array when it is all numbers and rectangular, else None."""
-    text = "\n".join(body)
+def _fast_body(text: str, delim: str | None, decimal: str, nfield: int) -> np.ndarray | None:
+    """The body text as an (n, nfield) float64 array when it is all numbers and rectangular, else None."""
     try:
         import pandas as pd
     except ImportError:
@@ -168,6 +170,17 @@ def _fast_body(body: list[str], delim: str | None, decimal: str, nfield: int) ->
     if data.ndim != 2 or data.shape[1] != nfield or not np.isfinite(data).all():
         return None
     return data
+
+
+def _offset_of_line(text: str, line: int) -> int:
+    """Where line ``line`` (0-based, as ``splitlines`` counts) starts in ``text``."""
+    pos = 0
+    for _ in range(line):
+        nxt = text.find("\n", pos)
+        pos = len(text) if nxt < 0 else nxt + 1
+    if len(text[:pos].splitlines()) != line:  # other line breaks (a lone \r...): count them as splitlines does
+        return len("".join(text.splitlines(keepends=True)[:line]))
+    return pos
 
 
 def _rows(lines: list[str], start: int, delim: str | None, nfield: int, path: str,
@@ -223,16 +236,18 @@ def read_text_table(path: str, delimiter: str | None = None, bad_rows: str = "ra
     "skip" rows whose field count differs, with a warning naming their lines."""
     if bad_rows not in ("raise", "skip"):
         raise ValueError(f"bad_rows: got {bad_rows!r}, expected 'raise' or 'skip'")
-    lines = _decode(path).splitlines()
-    start, names, delim, decimal, nfield = _layout(lines, delimiter, path)
+    text = _decode(path)
+    head = text[:_HEAD_CHARS].splitlines()[:_HEAD_LINES]  # the layout is read from the head only
+    start, names, delim, decimal, nfield = _layout(head, delimiter, path)
     if nfield > MAX_COLUMNS:
         raise ValueError(f"path: {path!r} has {nfield} fields per row, expected at most {MAX_COLUMNS}")
-    body = lines[start:]
-    if not any(ln.strip() and not ln.lstrip().startswith("#") for ln in body):
+    offset = _offset_of_line(text, start)
+    if not any(ln.strip() and not ln.lstrip().startswith("#") for ln in text[offset:offset + _HEAD_CHARS].splitlines()):
         raise ValueError(f"path: {path!r} has a header line but no data lines")
-    data = _fast_body(body, delim, decimal, nfield)
+    data = _fast_body(text[offset:], delim, decimal, nfield)
     if data is not None:
         return TextTable(names, [data[:, j] for j in range(nfield)], delim, decimal)
+    lines = text.splitlines()
     rows, numbers, skipped = _rows(lines, start, delim, nfield, path, bad_rows)
     if not rows:
         raise ValueError(f"path: {path!r} has no data row with {nfield} fields")

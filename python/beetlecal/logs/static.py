@@ -165,6 +165,28 @@ class _Prefix:
         np.maximum(v, 0.0, out=v)
         return cnt[:, 0], m + self.ref, v
 
+    def moving(self, w: int) -> tuple[np.ndarray, np.ndarray]:
+        """(mean, population variance per axis) of the centred window x[i - w//2 : i - w//2 + w]
+        of every sample i, clipped at the ends; the same arithmetic as :meth:`stats`, by slices
+        where the window is whole (no gather over n indices)."""
+        n = self.s1.shape[0] - 1
+        i = np.arange(n)
+        lo, hi = np.clip(i - w // 2, 0, n), np.clip(i - w // 2 + w, 0, n)
+        if n < w:
+            _, m, v = self.stats(lo, hi)
+            return m, v
+        m = np.empty((n, 3))
+        v = np.empty((n, 3))
+        inner = slice(w // 2, n - w + w // 2 + 1)
+        m[inner] = (self.s1[w:] - self.s1[:-w]) / float(w)
+        v[inner] = (self.s2[w:] - self.s2[:-w]) / float(w) - m[inner] * m[inner]
+        np.maximum(v[inner], 0.0, out=v[inner])
+        m[inner] += self.ref
+        for edge in (np.arange(0, w // 2), np.arange(n - w + w // 2 + 1, n)):
+            if edge.size:
+                _, m[edge], v[edge] = self.stats(lo[edge], hi[edge])
+        return m, v
+
 
 #: Window and duration lengths are capped here (in samples) before they become integers: 1e307 s
 #: would overflow, and no log is longer.
@@ -176,11 +198,7 @@ def _window_samples(window_s: float, rate_hz: float) -> int:
 
 
 def _moving_variance(prefix: _Prefix, n: int, w: int) -> np.ndarray:
-    i = np.arange(n)
-    lo = np.clip(i - w // 2, 0, n)
-    hi = np.clip(i - w // 2 + w, 0, n)
-    _, _, v = prefix.stats(lo, hi)
-    return v.sum(axis=1)
+    return prefix.moving(w)[1].sum(axis=1)
 
 
 def moving_variance(samples: Any, rate_hz: float, window_s: float = 1.0) -> np.ndarray:
@@ -220,10 +238,7 @@ def _with_gyro(mvar: np.ndarray, rates: np.ndarray, w: int, noise: float) -> np.
         raise ValueError(f"gyro: expected finite values of shape ({mvar.shape[0]}, 3), got shape {rates.shape}")
     still = mvar <= np.quantile(mvar, NOISE_QUANTILE)
     bias = np.median(rates[still], axis=0) if still.any() else np.median(rates, axis=0)
-    n = mvar.shape[0]
-    prefix = _Prefix(rates - bias)
-    i = np.arange(n)
-    _, m, v = prefix.stats(np.clip(i - w // 2, 0, n), np.clip(i - w // 2 + w, 0, n))
+    m, v = _Prefix(rates - bias).moving(w)  # m: the window mean of (omega - bias)
     square = (v + m * m).sum(axis=1)
     floor = float(np.quantile(square, NOISE_QUANTILE))
     if not floor > 0:
@@ -257,8 +272,7 @@ def _still_start(mvar: np.ndarray, w: int) -> int:
 
 def _moving_variance_norm(prefix: _Prefix, n: int, w: int) -> np.ndarray:
     """imu_tk's statistic: the Euclidean norm of the per-axis moving variance."""
-    i = np.arange(n)
-    _, _, v = prefix.stats(np.clip(i - w // 2, 0, n), np.clip(i - w // 2 + w, 0, n))
+    v = prefix.moving(w)[1]
     return np.sqrt((v * v).sum(axis=1))
 
 

@@ -22,7 +22,7 @@ MAX_FILE_BYTES: int = 4 * 2**30
 _SAMPLE_LINES = 50
 #: The head the layout (preamble, header, delimiter, units row) is read from.
 _HEAD_LINES = 4 * 50 + 64
-_HEAD_CHARS = 1 << 22
+_HEAD_CHARS = 1 << 20
 #: A line longer than this is never tokenised (a row of MAX_COLUMNS numbers fits easily).
 _MAX_LINE_CHARS = 64 * MAX_COLUMNS
 _DELIMITERS = ("\t", ";", "|", ",")  # preference when several split the sample consistently
@@ -149,6 +149,26 @@ def _layout(lines: list[str], delimiter: str | None, path: str) -> tuple[int, li
     return start, names, delim, decimal, (len(names) if names is not None else nfield)
 
 
+def _fast_file(path: str, start: int, delim: str | None, decimal: str, nfield: int) -> np.ndarray | None:
+    """pandas' C parser on the file itself (not a copy of its text), from line ``start``; None
+    when pandas is missing or the body is not all numbers in ``nfield`` columns."""
+    try:
+        import pandas as pd
+    except ImportError:
+        return None
+    try:
+        frame = pd.read_csv(path, sep=delim if delim else r"\s+", header=None, skiprows=start, decimal=decimal,
+                            comment="#", skip_blank_lines=True, dtype=np.float64, engine="c", encoding="utf-8-sig")
+    except (ValueError, IndexError, UnicodeDecodeError) as exc:
+        if type(exc).__name__ not in ("ValueError", "ParserError", "IndexError", "UnicodeDecodeError", "EmptyDataError"):
+            raise
+        return None
+    data = frame.to_numpy(dtype=np.float64)
+    if data.ndim != 2 or data.shape[1] != nfield or not np.isfinite(data).all():
+        return None
+    return data
+
+
 def _fast_body(text: str, delim: str | None, decimal: str, nfield: int) -> np.ndarray | None:
     """The body text as an (n, nfield) float64 array when it is all numbers and rectangular, else None."""
     try:
@@ -244,7 +264,10 @@ def read_text_table(path: str, delimiter: str | None = None, bad_rows: str = "ra
     offset = _offset_of_line(text, start)
     if not any(ln.strip() and not ln.lstrip().startswith("#") for ln in text[offset:offset + _HEAD_CHARS].splitlines()):
         raise ValueError(f"path: {path!r} has a header line but no data lines")
-    data = _fast_body(text[offset:], delim, decimal, nfield)
+    plain_breaks = offset == sum(len(s) + 1 for s in text[:offset].split("\n")[:start])
+    data = _fast_file(path, start, delim, decimal, nfield) if plain_breaks else None
+    if data is None:
+        data = _fast_body(text[offset:], delim, decimal, nfield)
     if data is not None:
         return TextTable(names, [data[:, j] for j in range(nfield)], delim, decimal)
     lines = text.splitlines()

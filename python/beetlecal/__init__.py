@@ -7,6 +7,9 @@ from importlib.metadata import version as _version
 
 from .calibrate import AccelCalibration, calibrate_accelerometer, calibrate_from_log, calibrate_many
 from .logs import LogData, StaticIntervals, detect_static, load_log
+from .logs.simulate import SimulatedLog, simulate_log
+from .validation import ValidationReport, validate
+from .imu_tk import load_imu_tk_calib, save_imu_tk_calib
 from .model import (
     STANDARD_GRAVITY,
     Observability,
@@ -54,4 +57,6 @@ __all__ = [
     "magnetometer_cramer_rao", "MAG_NAMES", "MAG_MODELS",
     "Status", "BeetlecalError", "InvalidArgumentError", "NotConvergedError", "OutOfMemoryError", "WorkerError",
     "allan_deviation", "AllanDeviation", "noise_parameters", "NoiseParameters", "simulate_noise",
+    "simulate_log", "SimulatedLog", "validate", "ValidationReport",
+    "load_imu_tk_calib", "save_imu_tk_calib",
 ]

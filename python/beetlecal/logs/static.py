@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -34,6 +34,8 @@ __all__ = [
 
 #: Multiples of the estimated noise variance tried when ``threshold=None``.
 DEFAULT_MULTIPLES: tuple[float, ...] = (2.0, 4.0, 8.0, 16.0, 32.0, 64.0)
+#: imu_tk's threshold multipliers of the still start's variance norm (calibration.cpp: 2..10).
+IMU_TK_MULTIPLES: tuple[int, ...] = tuple(range(2, 11))
 #: Two intervals belong to the same orientation if their mean directions are closer than this.
 ORIENTATION_TOLERANCE_DEG: float = 5.0
 #: Quantile of the moving variance taken as the noise variance when no still period is given.
@@ -74,8 +76,9 @@ class StaticIntervals:
         Number of candidate runs below the threshold that were dropped as shorter than
         ``min_duration_s``.
     orientations : int
-        Number of distinct orientations: the unit mean directions are clustered, two
-        intervals being the same orientation if their mean directions are within
+        Number of distinct orientations: the directions of the means about their centre
+        (the centre of the sphere through them, so an offset does not matter) are
+        clustered, two intervals being the same orientation if their directions are within
         :data:`ORIENTATION_TOLERANCE_DEG` (5) degrees of the cluster's first interval.
     orientation_labels : (k,) int64
         Cluster label (0 .. orientations-1, in order of first appearance) of each interval.
@@ -173,17 +176,40 @@ class _Prefix:
         np.maximum(v, 0.0, out=v)
         return cnt[:, 0], m + self.ref, v
 
+    def moving(self, w: int) -> tuple[np.ndarray, np.ndarray]:
+        """(mean, population variance per axis) of the centred window x[i - w//2 : i - w//2 + w]
+        of every sample i, clipped at the ends; the same arithmetic as :meth:`stats`, by slices
+        where the window is whole (no gather over n indices)."""
+        n = self.s1.shape[0] - 1
+        i = np.arange(n)
+        lo, hi = np.clip(i - w // 2, 0, n), np.clip(i - w // 2 + w, 0, n)
+        if n < w:
+            _, m, v = self.stats(lo, hi)
+            return m, v
+        m = np.empty((n, 3))
+        v = np.empty((n, 3))
+        inner = slice(w // 2, n - w + w // 2 + 1)
+        m[inner] = (self.s1[w:] - self.s1[:-w]) / float(w)
+        v[inner] = (self.s2[w:] - self.s2[:-w]) / float(w) - m[inner] * m[inner]
+        np.maximum(v[inner], 0.0, out=v[inner])
+        m[inner] += self.ref
+        for edge in (np.arange(0, w // 2), np.arange(n - w + w // 2 + 1, n)):
+            if edge.size:
+                _, m[edge], v[edge] = self.stats(lo[edge], hi[edge])
+        return m, v
+
+
+#: Window and duration lengths are capped here (in samples) before they become integers: 1e307 s
+#: would overflow, and no log is longer.
+_MAX_SAMPLES = 2**62
+
 
 def _window_samples(window_s: float, rate_hz: float) -> int:
     return max(2, _count_of(window_s, rate_hz, "window_s", MAX_COUNT))
 
 
 def _moving_variance(prefix: _Prefix, n: int, w: int) -> np.ndarray:
-    i = np.arange(n)
-    lo = np.clip(i - w // 2, 0, n)
-    hi = np.clip(i - w // 2 + w, 0, n)
-    _, _, v = prefix.stats(lo, hi)
-    return v.sum(axis=1)
+    return prefix.moving(w)[1].sum(axis=1)
 
 
 def moving_variance(samples: Any, rate_hz: float, window_s: float = 1.0) -> np.ndarray:
@@ -206,9 +232,83 @@ def moving_variance(samples: Any, rate_hz: float, window_s: float = 1.0) -> np.n
     return _moving_variance(_Prefix(x), x.shape[0], w)
 
 
+def _break_at_gaps(mvar: np.ndarray, gaps: np.ndarray) -> None:
+    """No static run spans a gap of the time column: the samples on both sides of each gap
+    (index i, the step from i-1 to i) are marked moving, in place."""
+    g = np.asarray(gaps, dtype=np.int64)
+    g = g[(g > 0) & (g < mvar.shape[0])]
+    mvar[g] = np.inf
+    mvar[g - 1] = np.inf
+
+
+def _with_gyro(mvar: np.ndarray, rates: np.ndarray, w: int, noise: float) -> np.ndarray:
+    """The accelerometer's moving variance raised where the gyroscope moves: the gyroscope's
+    moving mean square of (omega - bias), in units of its own 5 % quantile, times ``noise``
+    (so one multiple of the noise thresholds both)."""
+    if rates.ndim != 2 or rates.shape != (mvar.shape[0], 3) or not np.all(np.isfinite(rates)):
+        raise ValueError(f"gyro: expected finite values of shape ({mvar.shape[0]}, 3), got shape {rates.shape}")
+    still = mvar <= np.quantile(mvar, NOISE_QUANTILE)
+    bias = np.median(rates[still], axis=0) if still.any() else np.median(rates, axis=0)
+    m, v = _Prefix(rates - bias).moving(w)  # m: the window mean of (omega - bias)
+    square = (v + m * m).sum(axis=1)
+    floor = float(np.quantile(square, NOISE_QUANTILE))
+    if not floor > 0:
+        return mvar
+    return np.maximum(mvar, square / floor * noise)
+
+
+def _scored(iv: StaticIntervals, score: Callable[[StaticIntervals], float] | None) -> tuple[float, float]:
+    """(score, tie band) of a candidate: inf without intervals or for NaN."""
+    band = TIE_RTOL
+    if len(iv) == 0:
+        s = math.inf
+    elif score is None:
+        s, unc = _builtin_score_stats(iv)
+        band = max(TIE_RTOL, unc)
+    else:
+        s = _score_value(score(iv))
+    return (math.inf if math.isnan(s) else s), band
+
+
+def _still_start(mvar: np.ndarray, w: int) -> int:
+    """Samples of a still start: the log's first run whose moving variance stays below 4 x that
+    of its first window, when that first window is as quiet as the log's quietest (within 2 x
+    the 5 % quantile); else 0."""
+    first = float(mvar[min(w // 2, mvar.shape[0] - 1)])
+    if not first <= 2.0 * float(np.quantile(mvar, NOISE_QUANTILE)):
+        return 0
+    moving = np.flatnonzero(mvar >= 4.0 * max(first, 1e-300))
+    return int(moving[0]) if moving.size else int(mvar.shape[0])
+
+
+def _moving_variance_norm(prefix: _Prefix, n: int, w: int) -> np.ndarray:
+    """imu_tk's statistic: the Euclidean norm of the per-axis moving variance."""
+    v = prefix.moving(w)[1]
+    return np.sqrt((v * v).sum(axis=1))
+
+
 def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     d = np.diff(np.concatenate(([0], mask.view(np.int8), [0])))
     return np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+
+
+def _centre(means: np.ndarray) -> np.ndarray:
+    """Where the interval means are centred: the centre of the sphere through them (linear
+    least squares, |m|^2 = 2 b.m + c) when they spread enough to fix one, else the origin.
+    Directions are then judged about it, so an offset (offset-binary counts around 32768)
+    does not squeeze every orientation into a few degrees."""
+    k = means.shape[0]
+    if k < 4:
+        return np.zeros(3)
+    scale = float(np.max(np.abs(means))) or 1.0
+    m = means / scale
+    a = np.hstack([2.0 * m, np.ones((k, 1))])
+    sol, _, rank, sv = np.linalg.lstsq(a, (m * m).sum(axis=1), rcond=None)
+    b = sol[:3]
+    r2 = float(sol[3] + b @ b)
+    if rank < 4 or not np.all(np.isfinite(sol)) or r2 <= 0 or sv[-1] < 1e-6 * sv[0]:
+        return np.zeros(3)
+    return b * scale
 
 
 def _cluster_directions(means: np.ndarray, tol_deg: float = ORIENTATION_TOLERANCE_DEG) -> np.ndarray:
@@ -218,6 +318,7 @@ def _cluster_directions(means: np.ndarray, tol_deg: float = ORIENTATION_TOLERANC
     labels = np.zeros(k, np.int64)
     if k == 0:
         return labels
+    means = means - _centre(means)
     norms = np.linalg.norm(means, axis=1)
     u = means / np.where(norms > 0, norms, 1.0)[:, None]
     cos_tol = math.cos(math.radians(tol_deg))
@@ -275,86 +376,33 @@ def _intervals(
 # --------------------------------------------------------------------------------------
 
 
-def _gn_fit(m: np.ndarray, b: np.ndarray, k: np.ndarray, iters: int = 30) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Levenberg-Marquardt on r_i = |(m_i - b) / k| - 1; k has 1 (sphere) or 3 entries."""
-    shared = k.size == 1
-
-    def resid(b: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        u = (m - b) / k
-        nu = np.linalg.norm(u, axis=1)
-        return nu - 1.0, u, nu
-
-    r, u, nu = resid(b, k)
-    cost = float(r @ r)
-    lam = 1e-3
-    for _ in range(iters):
-        g = u / np.maximum(nu, 1e-300)[:, None]
-        jb = -g / k
-        jk = -(g * u).sum(axis=1, keepdims=True) / k if shared else -(g * u) / k
-        J = np.hstack([jb, jk])
-        JtJ = J.T @ J
-        Jtr = J.T @ r
-        improved = False
-        for _ in range(8):
-            A = JtJ + lam * np.diag(np.diag(JtJ) + 1e-12)
-            try:
-                step = np.linalg.solve(A, -Jtr)
-            except np.linalg.LinAlgError:
-                lam *= 10.0
-                continue
-            nb, nk = b + step[:3], k + step[3:]
-            if np.any(nk <= 0):
-                lam *= 10.0
-                continue
-            nr, nu_, nn = resid(nb, nk)
-            ncost = float(nr @ nr)
-            if ncost < cost:
-                b, k, r, u, nu = nb, nk, nr, nu_, nn
-                improved = cost - ncost > 1e-15 * max(cost, 1e-300)
-                cost = ncost
-                lam = max(lam / 10.0, 1e-12)
-                break
-            lam *= 10.0
-        if not improved:
-            break
-    return r, b, k
-
-
 def _fit_residuals(m: np.ndarray) -> tuple[np.ndarray, int, str] | None:
-    """Relative residuals of a gravity fit to the (orientation-averaged) means.
+    """Relative residuals |A| / g - 1 of a gravity fit to the (orientation-averaged) means.
 
-    Axis-aligned ellipsoid (bias and scale per axis, 6 parameters) from 9 orientations on,
-    a sphere (bias and one scale, 4 parameters) from 5; None below that.
+    Scale and bias per axis (6 parameters, the package's calibration: one Levenberg-Marquardt
+    in the package) from 7 orientations on; a sphere (bias and one scale, 4 parameters, its
+    linear least-squares fit |m|^2 = 2 b.m + c) from 5; None below that.
     """
+    from ..calibrate import MODELS, calibrate_accelerometer
+
     n = m.shape[0]
     scale = float(np.median(np.linalg.norm(m, axis=1)))
     if not scale > 0:
         return None
     m = m / scale
-    # sphere, linear: |m|^2 = 2 b.m + c
-    M = np.hstack([2.0 * m, np.ones((n, 1))])
-    sol, *_ = np.linalg.lstsq(M, (m * m).sum(axis=1), rcond=None)
-    b = sol[:3]
-    r2 = sol[3] + b @ b
-    if not (r2 > 0 and np.all(np.isfinite(sol))):
-        b, r2 = np.zeros(3), 1.0
-    k0 = np.array([math.sqrt(r2)])
-    if n >= MIN_GOOD_ORIENTATIONS:
-        # axis-aligned ellipsoid, linear: sum_j A_j m_j^2 + D_j m_j = 1
-        E = np.hstack([m * m, m])
-        sol, *_ = np.linalg.lstsq(E, np.ones(n), rcond=None)
-        A, D = sol[:3], sol[3:]
-        if np.all(A > 0) and np.all(np.isfinite(sol)):
-            be = -D / (2.0 * A)
-            s = 1.0 + float(np.sum(A * be * be))
-            if s > 0:
-                r, _, _ = _gn_fit(m, be, np.sqrt(s / A))
-                return r, 6, "axis-aligned ellipsoid"
-        r, _, _ = _gn_fit(m, b, np.repeat(k0, 3))
-        return r, 6, "axis-aligned ellipsoid"
+    if n >= 7:
+        try:
+            fit = calibrate_accelerometer(m, g=1.0, fix=list(MODELS[6]["fix"]), seed=0, noise=1e-3)
+            return np.asarray(fit.residuals), 6, "scale and bias per axis"
+        except ValueError:  # the core found these means do not determine it: try the sphere
+            pass
     if n >= 5:
-        r, _, _ = _gn_fit(m, b, k0)
-        return r, 4, "sphere"
+        design = np.hstack([2.0 * m, np.ones((n, 1))])
+        sol, *_ = np.linalg.lstsq(design, (m * m).sum(axis=1), rcond=None)
+        r2 = float(sol[3] + sol[:3] @ sol[:3])
+        if not (r2 > 0 and np.all(np.isfinite(sol))):
+            return None
+        return np.linalg.norm(m - sol[:3], axis=1) / math.sqrt(r2) - 1.0, 4, "sphere"
     return None
 
 
@@ -365,7 +413,7 @@ def _builtin_score_stats(iv: StaticIntervals) -> tuple[float, float]:
     is fitted to them; the score is the dof-corrected RMS of ``|K^-1 (m - b)| / g - 1`` times
     ``sqrt(p / orientations)`` (about the standard error of the p parameters), times
     ``(9 / orientations)^2`` when fewer than 9 orientations. Fewer than 5 orientations score
-    inf."""
+    inf. (A scale-and-bias fit from 7 orientations on, a sphere from 5.)"""
     if len(iv) == 0 or iv.orientations < 5:
         return math.inf, 0.0
     lab = iv.orientation_labels
@@ -421,6 +469,8 @@ def detect_static(
     init_s: float | None = None,
     score: Callable[[StaticIntervals], float] | None = None,
     multiples: Sequence[float] = DEFAULT_MULTIPLES,
+    gyro: Any = "auto",
+    imu_tk_sweep: bool = False,
 ) -> StaticIntervals:
     """Find the intervals in which the sensor is held still.
 
@@ -449,13 +499,24 @@ def detect_static(
         ``score(intervals) -> float``, lower is better, used to rank the candidate
         thresholds (e.g. the residual of a calibration). Not called for candidates
         without intervals (they score inf); NaN counts as inf. None: the built-in score,
-        the residual spread of a quick gravity fit (axis-aligned ellipsoid from 9
-        orientations, sphere from 5; fitted to the per-orientation means), dof-corrected,
+        the residual spread of a quick gravity fit (scale and bias per axis by the
+        package's calibration from 7 orientations, a linear sphere fit from 5; fitted to
+        the per-orientation means), dof-corrected,
         scaled by sqrt(parameters / orientations) to a parameter standard error, and
         multiplied by (9 / orientations)^2 below 9 orientations. Fewer than 5
         orientations score inf.
     multiples : sequence of float
         Multiples of the noise variance tried when ``threshold`` is None.
+    gyro : (n, 3) array, "auto" or None
+        Gyroscope samples ("auto": a LogData's ``gyro``, if any). With the automatic threshold
+        a sample is static only if the gyroscope is quiet too: its moving mean square of
+        (omega - bias) (bias: the median rate over the stillest 5 % of the accelerometer's
+        windows) must also lie below the same multiple of its own 5 % quantile. It sees slow
+        turns that barely move the accelerometer's variance.
+    imu_tk_sweep : bool
+        Also score imu_tk's candidates: its statistic (the norm of the per-axis moving
+        variance) thresholded at 2..10 x that of the still start (``init_s``, or the log's
+        first quiet run); the choice is then never worse than imu_tk's best beyond the tie band.
 
     Automatic threshold
     -------------------
@@ -504,6 +565,8 @@ def detect_static(
     min_len = max(1, _count_of(mind, rate, "min_duration_s", MAX_COUNT))
     prefix = _Prefix(x)
     mvar = _moving_variance(prefix, n, w)
+    if isinstance(samples, LogData) and len(samples.gaps):
+        _break_at_gaps(mvar, samples.gaps)
 
     if threshold is not None:
         thr = _check_positive("threshold", threshold)
@@ -530,6 +593,10 @@ def detect_static(
     else:
         noise = float(np.quantile(mvar, NOISE_QUANTILE))
         how = f"{NOISE_QUANTILE:.0%} quantile of the moving variance over the whole log"
+    quantum_var = 3.0 / 12.0  # one count / sqrt(12) per axis: the floor of integer data's noise
+    if noise < quantum_var and np.any(mvar > 0) and np.all(x == np.round(x)):
+        noise = quantum_var
+        how += " (raised to the quantisation floor of integer samples, 3 x 1/12)"
     if not noise > 0:
         pos = mvar[mvar > 0]
         if pos.size:
@@ -540,21 +607,28 @@ def detect_static(
             noise = (scale * 1e-12) ** 2
             how += " (the log is constant; a tiny floor)"
 
+    rates = samples.gyro if (isinstance(gyro, str) and gyro == "auto" and isinstance(samples, LogData)) else \
+        (None if isinstance(gyro, str) or gyro is None else gyro)
+    if rates is not None:
+        mvar = _with_gyro(mvar, np.asarray(rates, dtype=np.float64), w, noise)
+        how += "; the gyroscope's moving mean square must be quiet too"
     score_name = "built-in gravity-fit score" if score is None else f"score={getattr(score, '__name__', repr(score))}"
-    cands: list[tuple[float, StaticIntervals, float, float]] = []  # multiple, intervals, score, tie band
+    cands: list[tuple[float, StaticIntervals, float, float, str]] = []  # multiple, intervals, score, band, label
     for mlt in mults:
         iv = _intervals(x, prefix, mvar, mlt * noise, min_len, rate, "candidate")
-        band = TIE_RTOL
-        if len(iv) == 0:
-            s = math.inf
-        elif score is None:
-            s, unc = _builtin_score_stats(iv)
-            band = max(TIE_RTOL, unc)
-        else:
-            s = _score_value(score(iv))
-        if math.isnan(s):
-            s = math.inf
-        cands.append((mlt, iv, s, band))
+        cands.append((mlt, iv, *_scored(iv, score), f"x{mlt:g}"))
+    still = (m_init if init_s is not None else _still_start(mvar, w)) if imu_tk_sweep else 0
+    if still >= w:
+        # imu_tk's own sweep (its statistic, the norm of the per-axis moving variance, at 2..10 x
+        # that of the still start): the floor of what the choice must match
+        ref = float(np.linalg.norm(x[:still].var(axis=0)))
+        l2 = _moving_variance_norm(prefix, n, w)
+        if isinstance(samples, LogData) and len(samples.gaps):
+            _break_at_gaps(l2, samples.gaps)
+        for k in IMU_TK_MULTIPLES:
+            iv = _intervals(x, prefix, l2, k * ref, min_len, rate, "candidate")
+            cands.append((k * ref / noise if noise > 0 else float(k), iv, *_scored(iv, score), f"imu_tk x{k}"))
+        how += f"; plus imu_tk's sweep 2..10 x |var| of the {still / rate:.3g} s still start"
 
     finite = [c for c in cands if math.isfinite(c[2])]
     if finite:
@@ -583,10 +657,9 @@ def detect_static(
             f"({win_c[1].orientations}), then the smallest multiple"
         )
     table = ", ".join(
-        f"x{c[0]:g}: {c[2]:.3g} ({len(c[1])} int, {c[1].orientations} or)" for c in cands
+        f"{c[4]}: {c[2]:.3g} ({len(c[1])} int, {c[1].orientations} or)" for c in cands
     )
-    source = (
-        f"auto: {win_c[0]:g} x noise variance {noise:.4g} ({how}); {why}; {score_name} "
-        f"per multiple [{table}]"
-    )
-    return _intervals(x, prefix, mvar, win_c[0] * noise, min_len, rate, source)
+    chosen = (f"{win_c[0]:g} x noise variance {noise:.4g}" if not win_c[4].startswith("imu_tk") else
+              f"{win_c[4]} (threshold {win_c[1].threshold:.4g} on imu_tk's statistic)")
+    source = f"auto: {chosen} ({how}); {why}; {score_name} per candidate [{table}]"
+    return replace(win_c[1], threshold_source=source)

@@ -135,11 +135,11 @@ def test_every_reformatting_gives_the_same_calibration(tmp_path):
 
 def test_arguments_issue_19_found():
     sim = bc.simulate_log(seed=9, holds=12)
-    with pytest.raises(ValueError, match=r"^g: got 0.0"):
+    with pytest.raises(ValueError, match=r"^g: got 0(\.0)?,"):
         bc.calibrate_from_log(sim.samples, sim.rate_hz, g=0)
     with pytest.raises(ValueError, match=r"^model: got 9.0"):
         bc.calibrate_from_log(sim.samples, sim.rate_hz, model=9.0)
-    with pytest.raises(ValueError, match=r"no static intervals"):
+    with pytest.raises(ValueError, match=r"^min_duration_s: got 1e\+307"):  # named, not an overflow
         bc.calibrate_from_log(sim.samples, sim.rate_hz, detect={"min_duration_s": 1e307})
     cal = bc.calibrate_from_log(sim.samples, sim.rate_hz, model=9, fix="K_ax")  # one name, not its letters
     assert "K_ax" in cal.held and "K_ay" not in cal.held

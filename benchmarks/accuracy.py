@@ -34,8 +34,16 @@ def crlb_report() -> None:
 
 def efficiency_report(n_sensors: int, per_sensor: int, seed: int = 2024) -> None:
     """RMSE / CRLB of the invariants (the test holds the pooled value <= 1.1)."""
-    errors = invariant_errors(bc.simulate_static, bc.calibrate_many, D24, g=bc.STANDARD_GRAVITY, noise=NOISE,
-                              n_sensors=n_sensors, per_sensor=per_sensor, seed=seed)
+    errors = invariant_errors(
+        bc.simulate_static,
+        bc.calibrate_many,
+        D24,
+        g=bc.STANDARD_GRAVITY,
+        noise=NOISE,
+        n_sensors=n_sensors,
+        per_sensor=per_sensor,
+        seed=seed,
+    )
     print(f"== RMSE / CRLB of the invariants, {len(errors)} data sets of {n_sensors} random sensors")
     ratios = np.sqrt(np.mean(errors**2, axis=0))
     means = errors.mean(axis=0)
@@ -58,11 +66,15 @@ def navigation_report(hours: float) -> None:
         for aligned in (False, "gyrocompass"):
             for label, gb in (("calibration only", None), ("+ gyro 0.01 deg/h", gyro)):
                 r = bc.static_navigation(truth, est, hours=hours, attitude=att, aligned=aligned, gyro_bias=gb)
-                print(f"  attitude={att!s:18} aligned={aligned!s:11} {label:18}: "
-                      f"max {r.max_error_nmi:7.4f} nmi  mean {r.mean_error_nmi:7.4f} nmi")
+                print(
+                    f"  attitude={att!s:18} aligned={aligned!s:11} {label:18}: "
+                    f"max {r.max_error_nmi:7.4f} nmi  mean {r.mean_error_nmi:7.4f} nmi"
+                )
     g_only = bc.static_navigation(truth, truth, hours=hours, gyro_bias=gyro)
-    print(f"  gyro 0.01 deg/h only (level, unaligned): max {g_only.max_error_nmi:.4f} nmi, "
-          f"mean {g_only.mean_error_nmi:.4f} nmi")
+    print(
+        f"  gyro 0.01 deg/h only (level, unaligned): max {g_only.max_error_nmi:.4f} nmi, "
+        f"mean {g_only.mean_error_nmi:.4f} nmi"
+    )
 
 
 def main() -> None:

@@ -79,8 +79,7 @@ ROWS: list[Row] = []
 NOTES: list[str] = []
 
 
-def row(what: str, ours: str, peer: str = "", ratio: str = "", target: str = "",
-        met: bool | None = None) -> None:
+def row(what: str, ours: str, peer: str = "", ratio: str = "", target: str = "", met: bool | None = None) -> None:
     ROWS.append(Row(what, ours, peer, ratio, target, met))
     print(f"  {what}: ours {ours}  peer {peer}  ratio {ratio}  target {target}", flush=True)
 
@@ -174,21 +173,24 @@ def bench_native(quick: bool, mode: str) -> None:
         tail = (done.stderr or done.stdout).strip().splitlines()[-3:]
         row("native cost", f"failed (exit {done.returncode}): {' | '.join(tail)}")
         return
-    print(textwrap.indent("\n".join(line for line in done.stdout.splitlines() if not line.startswith("JSON ")),
-                          "    "))
+    print(textwrap.indent("\n".join(line for line in done.stdout.splitlines() if not line.startswith("JSON ")), "    "))
     r = json.loads(lines[-1][5:])
     for line in done.stdout.splitlines():
         if line.startswith("WARNING"):
             note("cost_bench: " + line)
     peak = r["flops_per_ns"]
-    note(f"machine peak: scalar mul+add {peak:.2f} Gflop/s (packed SSE2 {r['packed_flops_per_ns']:.2f}), "
-         f"sqrt {r['sqrt_per_ns']:.3f}/ns, div {r['div_per_ns']:.3f}/ns, dependent add {r['add_latency_ns']:.3f} ns; "
-         f"the cost's vector code: {r['cost_flops_per_ns']:.2f} Gflop/s, sqrt {r['cost_sqrt_per_ns']:.3f}/ns")
-    note(f"work per evaluation at Table 1: {r['flops_per_eval']:.0f} flops + {r['sqrt_per_eval']:.0f} sqrt "
-         f"({r['sweeps_per_position']:.2f} fixed-point sweeps per position); replayed staged mix: "
-         f"{r['replay_flops_per_eval']:.0f} flops, {r['replay_newton_evals']} of {r['replay_evals']} "
-         f"evaluations needed Newton; the limits below are at the rates of the code the cost runs "
-         f"(cost only at scalar rates: {r['cost_limit_scalar_ns']:.0f} ns)")
+    note(
+        f"machine peak: scalar mul+add {peak:.2f} Gflop/s (packed SSE2 {r['packed_flops_per_ns']:.2f}), "
+        f"sqrt {r['sqrt_per_ns']:.3f}/ns, div {r['div_per_ns']:.3f}/ns, dependent add {r['add_latency_ns']:.3f} ns; "
+        f"the cost's vector code: {r['cost_flops_per_ns']:.2f} Gflop/s, sqrt {r['cost_sqrt_per_ns']:.3f}/ns"
+    )
+    note(
+        f"work per evaluation at Table 1: {r['flops_per_eval']:.0f} flops + {r['sqrt_per_eval']:.0f} sqrt "
+        f"({r['sweeps_per_position']:.2f} fixed-point sweeps per position); replayed staged mix: "
+        f"{r['replay_flops_per_eval']:.0f} flops, {r['replay_newton_evals']} of {r['replay_evals']} "
+        f"evaluations needed Newton; the limits below are at the rates of the code the cost runs "
+        f"(cost only at scalar rates: {r['cost_limit_scalar_ns']:.0f} ns)"
+    )
     # The target (within 2x of the limit) is one evaluation of Eq. (12)-(13); the rows with
     # Sensor::new add the parameters' validation and M^-1, scalar code, and are context.
     for what, ours, limit, target in [
@@ -202,8 +204,13 @@ def bench_native(quick: bool, mode: str) -> None:
         else:
             row(what, f"{ours:.0f} ns", f"limit {limit:.0f} ns", f"{ratio:.2f}x", "(context)")
     per_eval = r["calib_ms"] * 1e6 / r["calib_nfev"]
-    row("native staged BSAS calibration (Rust, no Python)", f"{r['calib_ms']:.2f} ms",
-        f"{r['calib_nfev']} evals", f"{per_eval:.0f} ns/eval", "")
+    row(
+        "native staged BSAS calibration (Rust, no Python)",
+        f"{r['calib_ms']:.2f} ms",
+        f"{r['calib_nfev']} evals",
+        f"{per_eval:.0f} ns/eval",
+        "",
+    )
     row("native BSAS own overhead per evaluation", f"{r['bsas_overhead_ns']:.1f} ns", "", "", "")
 
 
@@ -218,8 +225,9 @@ def bench_paper(quick: bool) -> None:
     optimizer = bc.Bsas(**settings)
 
     def ours() -> Any:
-        return bc.calibrate_accelerometer(raw, procedure="staged", loss="l1", rounds=1, polish=False,
-                                          preset=preset, optimizer=optimizer, seed=1)
+        return bc.calibrate_accelerometer(
+            raw, procedure="staged", loss="l1", rounds=1, polish=False, preset=preset, optimizer=optimizer, seed=1
+        )
 
     def peer() -> Any:
         return numpy_bsas.calibrate_staged(raw, preset, seed=1, max_iter=settings["max_iter"])
@@ -229,13 +237,21 @@ def bench_paper(quick: bool) -> None:
     (t_ours, r_ours), (t_peer, r_peer) = interleaved([ours, peer], 2 if quick else 3)
     _, l1_peer, nfev_peer = r_peer
     ratio = t_peer / t_ours
-    row(f"staged BSAS calibration, 24 positions ({r_ours.nfev} vs {nfev_peer} evals)", fmt_time(t_ours),
-        f"numpy {fmt_time(t_peer)}", f"{ratio:.0f}x", ">= 200x", ratio >= 200)
+    row(
+        f"staged BSAS calibration, 24 positions ({r_ours.nfev} vs {nfev_peer} evals)",
+        fmt_time(t_ours),
+        f"numpy {fmt_time(t_peer)}",
+        f"{ratio:.0f}x",
+        ">= 200x",
+        ratio >= 200,
+    )
     per_ours, per_peer = t_ours / r_ours.nfev, t_peer / nfev_peer
     row("  per evaluation", fmt_time(per_ours), fmt_time(per_peer), f"{per_peer / per_ours:.0f}x", "")
-    note(f"final L1 cost: ours {r_ours.cost:.3e}, numpy {l1_peer:.3e} (different random streams); "
-         f"numpy and beetlecal cost at Table 1 differ by "
-         f"{abs(numpy_bsas.cost(bc.PAPER_TRUE_PARAMS.to_array(), raw) - bc.cost(bc.PAPER_TRUE_PARAMS, raw, G)):.1e}")
+    note(
+        f"final L1 cost: ours {r_ours.cost:.3e}, numpy {l1_peer:.3e} (different random streams); "
+        f"numpy and beetlecal cost at Table 1 differ by "
+        f"{abs(numpy_bsas.cost(bc.PAPER_TRUE_PARAMS.to_array(), raw) - bc.cost(bc.PAPER_TRUE_PARAMS, raw, G)):.1e}"
+    )
 
 
 def bench_scipy(quick: bool) -> None:
@@ -252,15 +268,29 @@ def bench_scipy(quick: bool) -> None:
     ours(), peer()  # warm-up (imports, first calls)
     (t_ours, r_ours), (t_peer, r_peer) = interleaved([ours, peer], 3 if quick else 7)
     ratio = t_peer / t_ours
-    row("default calibrate_accelerometer (joint BSAS + LM polish)", fmt_time(t_ours),
-        f"scipy {fmt_time(t_peer)}", f"{ratio:.1f}x", "faster (> 1x)", ratio > 1)
+    row(
+        "default calibrate_accelerometer (joint BSAS + LM polish)",
+        fmt_time(t_ours),
+        f"scipy {fmt_time(t_peer)}",
+        f"{ratio:.1f}x",
+        "faster (> 1x)",
+        ratio > 1,
+    )
     crlb = ref.crlb(r_ours.x, bc.positions(45), G, NOISE, gauge="preset")["std_invariants"]
     diff = np.abs(np.asarray(r_ours.invariants) - np.asarray(r_peer["invariants"])) / crlb
     worst = int(np.argmax(diff))
-    row("  answers: max |d invariant| / CRLB std", f"{diff.max():.1e}",
-        f"({bc.INVARIANT_NAMES[worst]})", "", "< 0.01", bool(diff.max() < 0.01))
-    note(f"L2 cost: ours {np.sum(r_ours.residuals ** 2):.6e}, scipy {r_peer['cost_l2']:.6e}; "
-         f"scipy nfev {r_peer['nfev']}, ours nfev {r_ours.nfev}")
+    row(
+        "  answers: max |d invariant| / CRLB std",
+        f"{diff.max():.1e}",
+        f"({bc.INVARIANT_NAMES[worst]})",
+        "",
+        "< 0.01",
+        bool(diff.max() < 0.01),
+    )
+    note(
+        f"L2 cost: ours {np.sum(r_ours.residuals**2):.6e}, scipy {r_peer['cost_l2']:.6e}; "
+        f"scipy nfev {r_peer['nfev']}, ours nfev {r_ours.nfev}"
+    )
 
 
 def bench_python_objective(quick: bool) -> None:
@@ -288,9 +318,14 @@ def bench_python_objective(quick: bool) -> None:
     repeats = 5 if quick else 9
     (t_direct, _), (t_through, res) = interleaved([direct, through], repeats)
     overhead = (t_through - t_direct) / res.nfev
-    row(f"minimize overhead per evaluation (trivial fun, {dim}-D, {res.nfev} evals)",
-        fmt_time(max(overhead, 0.0)), f"call {fmt_time(t_direct / nfev)}",
-        f"{t_through / t_direct:.1f}x the calls", "<= 1 us", overhead <= 1e-6)
+    row(
+        f"minimize overhead per evaluation (trivial fun, {dim}-D, {res.nfev} evals)",
+        fmt_time(max(overhead, 0.0)),
+        f"call {fmt_time(t_direct / nfev)}",
+        f"{t_through / t_direct:.1f}x the calls",
+        "<= 1 us",
+        overhead <= 1e-6,
+    )
 
     def rastrigin(x: np.ndarray) -> Any:
         return 10.0 * x.shape[-1] + np.sum(x * x - 10.0 * np.cos(2 * np.pi * x), axis=-1)
@@ -306,9 +341,14 @@ def bench_python_objective(quick: bool) -> None:
     (t_plain, r_plain), (t_vec, r_vec) = interleaved([plain, vectorized], repeats)
     same = bool(np.array_equal(r_plain.x, r_vec.x) and r_plain.fun == r_vec.fun)
     speedup = t_plain / t_vec
-    row(f"vectorized=True, Rastrigin {dim}-D ({r_vec.nfev} evals)", fmt_time(t_vec),
-        f"one call per point {fmt_time(t_plain)}", f"{speedup:.1f}x", "faster (> 1x), same result",
-        speedup > 1 and same)
+    row(
+        f"vectorized=True, Rastrigin {dim}-D ({r_vec.nfev} evals)",
+        fmt_time(t_vec),
+        f"one call per point {fmt_time(t_plain)}",
+        f"{speedup:.1f}x",
+        "faster (> 1x), same result",
+        speedup > 1 and same,
+    )
     if not same:
         note("vectorized=True gave a different result from vectorized=False with the same seed")
 
@@ -357,10 +397,14 @@ def parallel_capacity(loops: int) -> float:
     2 t(1 alone) / t(2 together) (2.0 on 2 idle cores), from the loop times the children print
     (the interpreters' start-up left out). A busy or throttled machine shows here first, and
     bounds what any 2-worker speed-up can be."""
+
     def run(k: int) -> float:
-        procs = [subprocess.Popen([sys.executable, "-c", _BUSY_CHILD, str(loops)], stdout=subprocess.PIPE,
-                                  text=True) for _ in range(k)]
+        procs = [
+            subprocess.Popen([sys.executable, "-c", _BUSY_CHILD, str(loops)], stdout=subprocess.PIPE, text=True)
+            for _ in range(k)
+        ]
         return max(float(proc.communicate()[0]) for proc in procs)
+
     one = min(run(1) for _ in range(2))
     two = min(run(2) for _ in range(2))
     return 2 * one / two
@@ -391,20 +435,30 @@ def bench_many(quick: bool) -> None:
     alone = bc.calibrate_accelerometer(batch[0], seed=seeds[0])
     same = same and np.array_equal(alone.x, r1[0].x)
     speedup = t1 / t2
-    row(f"calibrate_many b={b}: workers=2 vs workers=1", fmt_time(t2), f"workers=1 {fmt_time(t1)}",
-        f"{speedup:.2f}x", ">= 1.7x on 2 cores" if cores >= 2 else "(1 core: none)",
-        speedup >= 1.7 if cores >= 2 else None)
+    row(
+        f"calibrate_many b={b}: workers=2 vs workers=1",
+        fmt_time(t2),
+        f"workers=1 {fmt_time(t1)}",
+        f"{speedup:.2f}x",
+        ">= 1.7x on 2 cores" if cores >= 2 else "(1 core: none)",
+        speedup >= 1.7 if cores >= 2 else None,
+    )
     row("  workers=None (default) vs workers=1", fmt_time(td), "", f"{t1 / td:.2f}x", "")
-    row("  the machine now: 2 busy processes vs 1 (throughput)", f"{capacity:.2f}x", "",
-        f"CPU/wall with workers=2: {busy:.2f}", "2x on an idle 2-core machine")
-    row("  results identical (workers 1, 2, default, and alone)", "yes" if same else "NO", "", "",
-        "identical", same)
+    row(
+        "  the machine now: 2 busy processes vs 1 (throughput)",
+        f"{capacity:.2f}x",
+        "",
+        f"CPU/wall with workers=2: {busy:.2f}",
+        "2x on an idle 2-core machine",
+    )
+    row("  results identical (workers 1, 2, default, and alone)", "yes" if same else "NO", "", "", "identical", same)
 
     sizes = [10, 20, 40] if quick else [100, 200, 400]
     rss, py_peak = [], []
     for size in sizes:
-        done = subprocess.run([sys.executable, "-c", _MEMORY_CHILD, str(size)], capture_output=True,
-                              text=True, timeout=1800)
+        done = subprocess.run(
+            [sys.executable, "-c", _MEMORY_CHILD, str(size)], capture_output=True, text=True, timeout=1800
+        )
         if done.returncode != 0:
             row("calibrate_many memory", f"failed: {done.stderr.strip().splitlines()[-1:]}")
             return
@@ -413,25 +467,39 @@ def bench_many(quick: bool) -> None:
         py_peak.append(out["py_peak"])
     per_set = [p / s / 1024 for p, s in zip(py_peak, sizes, strict=True)]
     s_py = slope(sizes, py_peak)
-    row(f"calibrate_many memory, Python side (tracemalloc peak), b={sizes}",
-        " / ".join(f"{p / 2**20:.2f}" for p in py_peak) + " MiB", f"{np.mean(per_set):.1f} KiB per data set",
-        f"slope {s_py:.2f}", "linear (slope ~1)", 0.8 <= s_py <= 1.2)
+    row(
+        f"calibrate_many memory, Python side (tracemalloc peak), b={sizes}",
+        " / ".join(f"{p / 2**20:.2f}" for p in py_peak) + " MiB",
+        f"{np.mean(per_set):.1f} KiB per data set",
+        f"slope {s_py:.2f}",
+        "linear (slope ~1)",
+        0.8 <= s_py <= 1.2,
+    )
     s_rss = slope(sizes, rss)
     per_set_rss = np.polyfit(sizes, rss, 1)[0]
     resolved = max(rss) >= 4096  # below a few MiB, allocator retention (worker arenas) blurs it
-    row(f"  process resident-set growth, b={sizes}", " / ".join(f"{r / 1024:.1f}" for r in rss) + " MiB",
-        f"{per_set_rss:.1f} KiB per data set", f"slope {s_rss:.2f}" if resolved else "below resolution",
-        "linear (slope ~1)", (0.8 <= s_rss <= 1.2) if resolved else None)
+    row(
+        f"  process resident-set growth, b={sizes}",
+        " / ".join(f"{r / 1024:.1f}" for r in rss) + " MiB",
+        f"{per_set_rss:.1f} KiB per data set",
+        f"slope {s_rss:.2f}" if resolved else "below resolution",
+        "linear (slope ~1)",
+        (0.8 <= s_rss <= 1.2) if resolved else None,
+    )
 
 
 def growth_row(what: str, unit: str, sizes: list[int], times: list[float]) -> None:
     """One growth row: the times, the fitted t = a + b size, the log-log slope."""
     s = slope(sizes, times)
     fixed, per_unit, dev = affine(sizes, times)
-    row(what, " / ".join(fmt_time(t) for t in times),
+    row(
+        what,
+        " / ".join(fmt_time(t) for t in times),
         f"t = {fmt_time(max(fixed, 0.0))} + {fmt_time(per_unit)}/{unit}",
-        f"log-log slope {s:.2f}; off the line by <= {100 * dev:.0f} %", "at most linear (slope <= 1.1)",
-        s <= 1.1)
+        f"log-log slope {s:.2f}; off the line by <= {100 * dev:.0f} %",
+        "at most linear (slope <= 1.1)",
+        s <= 1.1,
+    )
 
 
 def bench_growth(quick: bool) -> None:
@@ -445,8 +513,10 @@ def bench_growth(quick: bool) -> None:
     raw = paper_data(seed=13)
     iters = [25, 50, 100] if quick else [100, 200, 400, 800]
     optimizers = [bc.Bsas(**{**bc.PAPER_BSAS_SETTINGS, "max_iter": k}) for k in iters]
-    times = [best_of(lambda o=o: bc.calibrate_accelerometer(raw, optimizer=o, polish=False, seed=2), repeats)[0]
-             for o in optimizers]
+    times = [
+        best_of(lambda o=o: bc.calibrate_accelerometer(raw, optimizer=o, polish=False, seed=2), repeats)[0]
+        for o in optimizers
+    ]
     growth_row(f"joint BSAS search time vs max_iter={iters} (no polish)", "iteration", iters, times)
 
 
@@ -471,14 +541,17 @@ def machine_line() -> str:
         load = "load average " + " ".join(f"{v:.2f}" for v in os.getloadavg())
     except OSError:
         load = "load average unknown"
-    return (f"machine: {cores} logical cores ({usable} usable), {model}; {load}; "
-            f"Python {platform.python_version()}, numpy {np.__version__}, beetlecal {getattr(bc, '__version__', '?')}")
+    return (
+        f"machine: {cores} logical cores ({usable} usable), {model}; {load}; "
+        f"Python {platform.python_version()}, numpy {np.__version__}, beetlecal {getattr(bc, '__version__', '?')}"
+    )
 
 
 def print_table() -> None:
     headers = ("what", "ours", "peer", "ratio", "target", "met")
-    cells = [(r.what, r.ours, r.peer, r.ratio, r.target,
-              "" if r.met is None else ("yes" if r.met else "NO")) for r in ROWS]
+    cells = [
+        (r.what, r.ours, r.peer, r.ratio, r.target, "" if r.met is None else ("yes" if r.met else "NO")) for r in ROWS
+    ]
     widths = [max(len(h), *(len(c[i]) for c in cells)) for i, h in enumerate(headers)]
     line = " | ".join(h.ljust(w) for h, w in zip(headers, widths, strict=True))
     print()
@@ -492,13 +565,22 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="a small version (a few seconds), for CI")
     native = parser.add_mutually_exclusive_group()
-    native.add_argument("--native", dest="native", action="store_const", const="run", default="auto",
-                        help="always run the Rust example (cargo run --release; also with --quick)")
-    native.add_argument("--no-native", dest="native", action="store_const", const="skip",
-                        help="skip the Rust example")
-    parser.add_argument("--only", nargs="*", default=None,
-                        choices=["native", "paper", "scipy", "python", "many", "growth"],
-                        help="run only these sections")
+    native.add_argument(
+        "--native",
+        dest="native",
+        action="store_const",
+        const="run",
+        default="auto",
+        help="always run the Rust example (cargo run --release; also with --quick)",
+    )
+    native.add_argument("--no-native", dest="native", action="store_const", const="skip", help="skip the Rust example")
+    parser.add_argument(
+        "--only",
+        nargs="*",
+        default=None,
+        choices=["native", "paper", "scipy", "python", "many", "growth"],
+        help="run only these sections",
+    )
     args = parser.parse_args(argv)
     header = machine_line()
     print(header, flush=True)
@@ -519,8 +601,10 @@ def main(argv: list[str] | None = None) -> int:
     print(header)
     for text in NOTES:
         print(f"- {text}")
-    print(f"({'quick' if args.quick else 'full'} run, {time.perf_counter() - start:.1f} s; timings are the best "
-          f"of several runs; 'met' is informative only: this script never fails on a number)")
+    print(
+        f"({'quick' if args.quick else 'full'} run, {time.perf_counter() - start:.1f} s; timings are the best "
+        f"of several runs; 'met' is informative only: this script never fails on a number)"
+    )
     return 0
 
 

@@ -19,8 +19,9 @@ import tempfile
 import time
 from pathlib import Path
 
-import beetlecal as bc
 import numpy as np
+
+import beetlecal as bc
 from beetlecal import gyro as gyro_module
 from beetlecal.testing import gyro_reference as ref
 
@@ -54,8 +55,13 @@ def imu_tk_time(exe: str, t, acc, gyro, g: float) -> float | None:
         a, w = os.path.join(tmp, "acc.txt"), os.path.join(tmp, "gyro.txt")
         np.savetxt(a, np.column_stack([t, acc]), fmt="%.9g", delimiter="\t")
         np.savetxt(w, np.column_stack([t, gyro]), fmt="%.9g", delimiter="\t")
-        out = subprocess.run([exe, a, w, str(g), "5", "1", os.path.join(tmp, "a.calib"), os.path.join(tmp, "g.calib"),
-                              "0", "151"], check=False, capture_output=True, text=True, timeout=600).stdout
+        out = subprocess.run(
+            [exe, a, w, str(g), "5", "1", os.path.join(tmp, "a.calib"), os.path.join(tmp, "g.calib"), "0", "151"],
+            check=False,
+            capture_output=True,
+            text=True,
+            timeout=600,
+        ).stdout
     found = re.search(r"TIME calibrateAccGyro_s=([0-9.eE+-]+)", out)
     return float(found.group(1)) if found else None
 
@@ -71,10 +77,13 @@ def main() -> None:
     whole, cal = best_of(repeats, lambda: bc.calibrate_imu(log.acc, log.gyro, t=log.t, g=G))
     accel_only, _ = best_of(repeats, lambda: bc.calibrate_from_log(log.acc, log.rate_hz, g=G, model=9, seed=0))
     iv = cal.accel.intervals
-    gyro_only, _ = best_of(repeats, lambda: bc.calibrate_gyroscope(log.gyro, t=log.t, intervals=iv, acc_t=log.t,
-                                                                   accel=cal.accel))
-    print(f"  {len(iv)} static intervals, {len(cal.gyro.closure_deg)} motions, gyro closure RMS "
-          f"{cal.gyro.closure_rms_deg:.4f} deg, {cal.gyro.nit} LM steps")
+    gyro_only, _ = best_of(
+        repeats, lambda: bc.calibrate_gyroscope(log.gyro, t=log.t, intervals=iv, acc_t=log.t, accel=cal.accel)
+    )
+    print(
+        f"  {len(iv)} static intervals, {len(cal.gyro.closure_deg)} motions, gyro closure RMS "
+        f"{cal.gyro.closure_rms_deg:.4f} deg, {cal.gyro.nit} LM steps"
+    )
     whole_cpu, _ = best_of(repeats, lambda: bc.calibrate_imu(log.acc, log.gyro, t=log.t, g=G), time.process_time)
     print(f"machine load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print(f"beetlecal accel + gyro (calibrate_imu): {1e3 * whole:8.1f} ms wall, {1e3 * whole_cpu:.1f} ms CPU")
@@ -85,24 +94,41 @@ def main() -> None:
     used, ranges, _ = gyro_module._select_motions(log.t, spans, np.zeros(len(log.t), bool), gyro_module.MAX_MOTION_S)
     used_a = np.asarray(used)
     free = np.flatnonzero(cal.gyro.free)
-    scipy_time, out = best_of(1, lambda: ref.calibrate(log.t, log.gyro, ranges, dirs[used_a], dirs[used_a + 1],
-                                                       np.asarray(cal.gyro.weights), cal.gyro.preset.to_array(), free))
+    scipy_time, out = best_of(
+        1,
+        lambda: ref.calibrate(
+            log.t,
+            log.gyro,
+            ranges,
+            dirs[used_a],
+            dirs[used_a + 1],
+            np.asarray(cal.gyro.weights),
+            cal.gyro.preset.to_array(),
+            free,
+        ),
+    )
     gap = np.max(np.abs((out["theta"][free] - cal.gyro.x[free]) / cal.gyro.std[free]))
-    print(f"scipy reference, gyro stage from the same start: {1e3 * scipy_time:8.1f} ms "
-          f"(beetlecal's gyro stage {scipy_time / gyro_only:.1f}x faster; answers within {gap:.3f} std)")
+    print(
+        f"scipy reference, gyro stage from the same start: {1e3 * scipy_time:8.1f} ms "
+        f"(beetlecal's gyro stage {scipy_time / gyro_only:.1f}x faster; answers within {gap:.3f} std)"
+    )
     if os.path.isfile(args.imu_tk) and os.access(args.imu_tk, os.X_OK):
         theirs = imu_tk_time(args.imu_tk, log.t, log.acc, log.gyro, G)
         if theirs is not None:
-            print(f"imu_tk calibrateAccGyro (its own timer): {1e3 * theirs:8.1f} ms "
-                  f"(beetlecal accel + gyro {theirs / whole:.1f}x faster)")
+            print(
+                f"imu_tk calibrateAccGyro (its own timer): {1e3 * theirs:8.1f} ms "
+                f"(beetlecal accel + gyro {theirs / whole:.1f}x faster)"
+            )
         if not args.quick and SESSIONS.is_dir():
             for s in ("data2", "data3", "data4"):
                 acc, gyro = bc.load_log(SESSIONS / s / "acc_data.txt"), bc.load_log(SESSIONS / s / "gyro_data.txt")
                 ours, _ = best_of(3, lambda acc=acc, gyro=gyro: bc.calibrate_imu(acc, gyro, g=9.81744))
                 theirs = imu_tk_time(args.imu_tk, acc.time, acc.samples, gyro.samples, 9.81744)
                 if theirs is not None:
-                    print(f"  session {s}: beetlecal {1e3 * ours:7.1f} ms, imu_tk {1e3 * theirs:7.1f} ms "
-                          f"({theirs / ours:.1f}x)")
+                    print(
+                        f"  session {s}: beetlecal {1e3 * ours:7.1f} ms, imu_tk {1e3 * theirs:7.1f} ms "
+                        f"({theirs / ours:.1f}x)"
+                    )
     else:
         print(f"imu_tk: not timed ({args.imu_tk} is not built; see the module docstring)")
 

@@ -18,8 +18,9 @@ import tempfile
 import time
 from pathlib import Path
 
-import beetlecal as bc
 import numpy as np
+
+import beetlecal as bc
 
 TARGET_S = 2.0
 
@@ -80,8 +81,10 @@ def main() -> None:
     print(f"{'what':<40} {'seconds':>9}")
     print(f"{'load_log':<40} {t_load:>9.3f}")
     print(f"{'detect_static':<40} {t_seg:>9.3f}  ({len(iv)} intervals)")
-    print(f"{'load + segment (ours)':<40} {ours:>9.3f}  target < {TARGET_S:g} s for 1 hour"
-          f"{'' if not args.quick else ' (quick: 5 min)'}")
+    print(
+        f"{'load + segment (ours)':<40} {ours:>9.3f}  target < {TARGET_S:g} s for 1 hour"
+        f"{'' if not args.quick else ' (quick: 5 min)'}"
+    )
     print(f"{'pandas.read_csv + numpy threshold (peer)':<40} {t_peer:>9.3f}")
     print(f"ratio ours / peer: {ours / t_peer:.2f}")
 

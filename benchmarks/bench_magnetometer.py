@@ -32,6 +32,7 @@ ARGS = _parse() if __name__ == "__main__" else argparse.Namespace(quick=True, th
 os.environ["RAYON_NUM_THREADS"] = str(ARGS.threads)
 
 import numpy as np
+
 from beetlecal import calibrate_magnetometer, simulate_magnetometer
 from beetlecal.testing import magnetometer_reference as reference
 
@@ -59,10 +60,14 @@ def main() -> int:
     free = np.isfinite(cal.std)
     agree = float(np.max(np.abs(cal.x - ref["theta"])[free] / cal.std[free]))
     print(f"{'what':<44} {'ours':>10} {'scipy':>10} {'ratio':>8}  target")
-    print(f"{'ellipsoid fit, ' + format(n, ',') + ' samples (s)':<44} {ours:>10.4f} {peer:>10.3f} "
-          f"{peer / ours:>7.1f}x  < 0.2 s at 10^6, >= 10x")
-    print(f"{'  the same, CPU time of this process (s)':<44} {ours_cpu:>10.4f} {peer_cpu:>10.3f} "
-          f"{peer_cpu / ours_cpu:>7.1f}x")
+    print(
+        f"{'ellipsoid fit, ' + format(n, ',') + ' samples (s)':<44} {ours:>10.4f} {peer:>10.3f} "
+        f"{peer / ours:>7.1f}x  < 0.2 s at 10^6, >= 10x"
+    )
+    print(
+        f"{'  the same, CPU time of this process (s)':<44} {ours_cpu:>10.4f} {peer_cpu:>10.3f} "
+        f"{peer_cpu / ours_cpu:>7.1f}x"
+    )
     print(f"{'largest difference (standard errors)':<44} {agree:>10.2e}")
     sizes = [10**4, 3 * 10**4, 10**5] + ([] if ARGS.quick else [3 * 10**5, 10**6])
     times = []

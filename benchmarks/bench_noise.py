@@ -38,7 +38,7 @@ def _input(n: int, columns: int, seed: int) -> np.ndarray:
     x = np.empty((n, columns))
     step = 1 << 18
     for i in range(0, n, step):
-        rng.standard_normal(out=x[i:i + step])
+        rng.standard_normal(out=x[i : i + step])
     return x
 
 
@@ -52,8 +52,13 @@ def _child(case: str, n: int, columns: int) -> dict:
     dev = allan_deviation(x, 400.0)
     ours = time.perf_counter() - start
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-    out = {"ours_s": ours, "input_bytes": x.nbytes, "peak_above_base": max(peak, before) - base,
-           "rss_peak": peak, "taus": len(dev.taus)}
+    out = {
+        "ours_s": ours,
+        "input_bytes": x.nbytes,
+        "peak_above_base": max(peak, before) - base,
+        "rss_peak": peak,
+        "taus": len(dev.taus),
+    }
     if case == "peer":
         import allantools
 
@@ -88,15 +93,19 @@ def main() -> None:
 
     n = 10_000_000 // scale
     r = _run("peer", n, 3, threads=1)
-    print(f"1. oadev, {n} samples x 3 axes, octave ({r['taus']} taus), one core: beetlecal {r['ours_s']:.3f} s, "
-          f"allantools {r['peer_s']:.2f} s -> {r['peer_s'] / r['ours_s']:.1f}x (target >= 30x); "
-          f"same taus {r['same_taus']}, max relative difference {r['max_rel_diff']:.1e}")
+    print(
+        f"1. oadev, {n} samples x 3 axes, octave ({r['taus']} taus), one core: beetlecal {r['ours_s']:.3f} s, "
+        f"allantools {r['peer_s']:.2f} s -> {r['peer_s'] / r['ours_s']:.1f}x (target >= 30x); "
+        f"same taus {r['same_taus']}, max relative difference {r['max_rel_diff']:.1e}"
+    )
 
     n = 3 * 3600 * 400 // scale
     r = _run("ours", n, 6, threads=2)
-    print(f"2. {n} x 6 values ({n * 6 / 1e6:.1f} M, {r['input_bytes'] / 1e6:.0f} MB), two cores: {r['ours_s']:.3f} s "
-          f"(target < 3 s); peak memory above the bare interpreter {r['peak_above_base'] / 1e6:.0f} MB = "
-          f"{r['peak_above_base'] / r['input_bytes']:.2f}x the input (target < 2x)")
+    print(
+        f"2. {n} x 6 values ({n * 6 / 1e6:.1f} M, {r['input_bytes'] / 1e6:.0f} MB), two cores: {r['ours_s']:.3f} s "
+        f"(target < 3 s); peak memory above the bare interpreter {r['peak_above_base'] / 1e6:.0f} MB = "
+        f"{r['peak_above_base'] / r['input_bytes']:.2f}x the input (target < 2x)"
+    )
 
     ns = [n // 16, n // 8, n // 4, n // 2, n]
     runs = [_run("ours", k, 6, threads=2) for k in ns]
@@ -104,8 +113,11 @@ def main() -> None:
     extra = [r["peak_above_base"] - r["input_bytes"] for r in runs]
     print("3. N: " + ", ".join(str(k) for k in ns))
     print("   time (s): " + ", ".join(f"{t:.3f}" for t in times) + f"  slope {_slope(ns, times):.2f}")
-    print("   memory beyond the input (MB): " + ", ".join(f"{m / 1e6:.1f}" for m in extra)
-          + f"  slope {_slope(ns, [max(m, 1) for m in extra]):.2f}")
+    print(
+        "   memory beyond the input (MB): "
+        + ", ".join(f"{m / 1e6:.1f}" for m in extra)
+        + f"  slope {_slope(ns, [max(m, 1) for m in extra]):.2f}"
+    )
 
 
 if __name__ == "__main__":

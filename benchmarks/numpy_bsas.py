@@ -52,12 +52,23 @@ def cost(theta: np.ndarray, raw: np.ndarray, g: float = G) -> float:
     return float(np.sum(np.abs(np.sqrt(np.sum(a * a, axis=1)) - g)))
 
 
-def bsas(fun: Callable[[np.ndarray], float], x0: np.ndarray, rng: np.random.Generator, *,
-         beetles: int = TABLE2["beetles"], p_pos: float = TABLE2["p_pos"], p_st: float = TABLE2["p_st"],
-         n_st: int = TABLE2["n_st"], step: float = TABLE2["step"], step_decay: float = TABLE2["step_decay"],
-         antenna: float = TABLE2["antenna"], antenna_decay: float = TABLE2["antenna_decay"],
-         min_step: float = TABLE2["min_step"], min_antenna: float = TABLE2["min_antenna"],
-         max_iter: int = TABLE2["max_iter"]) -> tuple[np.ndarray, float, int]:
+def bsas(
+    fun: Callable[[np.ndarray], float],
+    x0: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    beetles: int = TABLE2["beetles"],
+    p_pos: float = TABLE2["p_pos"],
+    p_st: float = TABLE2["p_st"],
+    n_st: int = TABLE2["n_st"],
+    step: float = TABLE2["step"],
+    step_decay: float = TABLE2["step_decay"],
+    antenna: float = TABLE2["antenna"],
+    antenna_decay: float = TABLE2["antenna_decay"],
+    min_step: float = TABLE2["min_step"],
+    min_antenna: float = TABLE2["min_antenna"],
+    max_iter: int = TABLE2["max_iter"],
+) -> tuple[np.ndarray, float, int]:
     """Algorithm 2 (BSAS), with beetlecal's reading of it: every beetle starts from the best
     point; each smells at x +- d dir and steps s dir towards the better antenna; among the
     beetles that improved, the best is taken with probability p_pos, else a random one; after a
@@ -108,8 +119,9 @@ STAGES = [
 ]
 
 
-def calibrate_staged(raw: np.ndarray, preset: np.ndarray, *, g: float = G, seed: int | None = None,
-                     **settings: float) -> tuple[np.ndarray, float, int]:
+def calibrate_staged(
+    raw: np.ndarray, preset: np.ndarray, *, g: float = G, seed: int | None = None, **settings: float
+) -> tuple[np.ndarray, float, int]:
     """One round of the staged procedure from ``preset``: each class of parameters searched by
     BSAS in turn, the others held. Returns (theta, L1 cost, evaluations)."""
     rng = np.random.default_rng(seed)
@@ -123,8 +135,9 @@ def calibrate_staged(raw: np.ndarray, preset: np.ndarray, *, g: float = G, seed:
         return theta, cost(theta, raw, g), total
 
 
-def _stage(raw: np.ndarray, theta: np.ndarray, columns: list, g: float, rng: np.random.Generator,
-           opts: dict) -> tuple[np.ndarray, int]:
+def _stage(
+    raw: np.ndarray, theta: np.ndarray, columns: list, g: float, rng: np.random.Generator, opts: dict
+) -> tuple[np.ndarray, int]:
     """One stage: BSAS over the stage's coordinates z, theta = base + B z."""
     base = theta.copy()
     basis = np.zeros((15, len(columns)))
@@ -143,17 +156,18 @@ def main() -> None:
     start = time.perf_counter()
     _, l1, nfev = calibrate_staged(raw, preset, seed=1)
     numpy_s = time.perf_counter() - start
+
     def run_ours() -> Any:
-        return bc.calibrate_accelerometer(raw, procedure="staged", loss="l1", rounds=1, polish=False,
-                                          preset=preset, seed=1)
+        return bc.calibrate_accelerometer(
+            raw, procedure="staged", loss="l1", rounds=1, polish=False, preset=preset, seed=1
+        )
 
     run_ours()  # warm-up: the first call's setup is not the algorithm's time
     start = time.perf_counter()
     ours = run_ours()
     ours_s = time.perf_counter() - start
     print(f"numpy:     {numpy_s:8.3f} s, {nfev} evaluations, L1 cost {l1:.3e}")
-    print(f"beetlecal: {ours_s:8.3f} s, {ours.nfev} evaluations, L1 cost {ours.cost:.3e}"
-          f"  -> {numpy_s / ours_s:.0f}x")
+    print(f"beetlecal: {ours_s:8.3f} s, {ours.nfev} evaluations, L1 cost {ours.cost:.3e}  -> {numpy_s / ours_s:.0f}x")
 
 
 if __name__ == "__main__":

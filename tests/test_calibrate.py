@@ -69,8 +69,16 @@ def test_l2_agrees_with_scipy(name: str, design: str, noise: float, gauge: str) 
             assert fit.cost == pytest.approx(bc.cost(fit.params, raw, G, loss="l2"), rel=1e-12)
 
 
-L1_CASES = [("paper", 0), ("paper", 1), ("random0", 0), ("random1", 0), ("random2", 1), ("random3", 0),
-            ("random4", 1), ("random5", 0)]
+L1_CASES = [
+    ("paper", 0),
+    ("paper", 1),
+    ("random0", 0),
+    ("random1", 0),
+    ("random2", 1),
+    ("random3", 0),
+    ("random4", 1),
+    ("random5", 0),
+]
 
 
 @pytest.fixture(scope="module")
@@ -81,8 +89,10 @@ def l1_fits() -> dict[tuple[str, int], dict[str, Any]]:
         theta = SENSORS[name]
         raw = bc.simulate_static(theta, D24, noise=NOISE, seed=300 + k)
         out[(name, k)] = dict(
-            raw=raw, fit=bc.calibrate_accelerometer(raw, loss="l1", seed=k),
-            l2=ref.fit_least_squares(raw, G, loss="l2"), l1=ref.fit_least_squares(raw, G, loss="l1"),
+            raw=raw,
+            fit=bc.calibrate_accelerometer(raw, loss="l1", seed=k),
+            l2=ref.fit_least_squares(raw, G, loss="l2"),
+            l1=ref.fit_least_squares(raw, G, loss="l1"),
         )
     return out
 
@@ -206,8 +216,15 @@ def test_monte_carlo_rmse_reaches_the_cramer_rao_bound() -> None:
 def test_paper_protocol_runs_and_lowers_the_cost(preset: str) -> None:
     raw = bc.simulate_static(PAPER, D24, noise=NOISE, seed=11)
     start = ref.crude_preset(raw, G) if preset == "crude" else drifted(PAPER, np.random.default_rng(5))
-    fit = bc.calibrate_accelerometer(raw, procedure="staged", loss="l1", optimizer=bc.Bsas(), rounds=2, seed=4,
-                                     preset=None if preset == "crude" else start)
+    fit = bc.calibrate_accelerometer(
+        raw,
+        procedure="staged",
+        loss="l1",
+        optimizer=bc.Bsas(),
+        rounds=2,
+        seed=4,
+        preset=None if preset == "crude" else start,
+    )
     start_cost = bc.cost(start, raw, G, loss="l1")
     names = [name for name, _ in fit.history]
     assert names == [f"{g}/{r}" for r in (1, 2) for g in ("scale", "bias", "misalignment", "nonlinear")]
@@ -288,12 +305,15 @@ def test_given_noise_gives_the_cramer_rao_errors(paper_raw: np.ndarray) -> None:
     expected = ref.crlb(PAPER, D24, G, NOISE)
     np.testing.assert_allclose(fit.std_invariants, expected["std_invariants"], rtol=0.05)
     np.testing.assert_allclose(fit.std_symmetric, expected["std_sym"], rtol=0.05)
-    np.testing.assert_allclose(fit.std[[0, 1, 2, 3, 4, 5, 12, 13, 14]],
-                               expected["std_theta"][[0, 1, 2, 3, 4, 5, 12, 13, 14]], rtol=0.05)
+    np.testing.assert_allclose(
+        fit.std[[0, 1, 2, 3, 4, 5, 12, 13, 14]], expected["std_theta"][[0, 1, 2, 3, 4, 5, 12, 13, 14]], rtol=0.05
+    )
 
 
-@pytest.mark.parametrize("gauge, fix", [("preset", []), ("triangular", []), ("free", []),
-                                       ("preset", K2_NAMES), ("preset", ["b_y0", "S_ayx"])])
+@pytest.mark.parametrize(
+    "gauge, fix",
+    [("preset", []), ("triangular", []), ("free", []), ("preset", K2_NAMES), ("preset", ["b_y0", "S_ayx"])],
+)
 def test_core_covariance_is_the_oracles(monkeypatch: pytest.MonkeyPatch, gauge: str, fix: list[str]) -> None:
     """The core computes B (B^T J^T J B)^+ B^T with each calibration (in the worker threads of a
     batch); on noise-free data at the truth it must be the independent oracle's B F^-1 B^T for
@@ -396,8 +416,10 @@ def test_apply_gives_gravity(paper_fit: bc.AccelCalibration, paper_raw: np.ndarr
 
 
 def test_json_round_trip(paper_raw: np.ndarray, tmp_path: Any) -> None:
-    for fit in (bc.calibrate_accelerometer(paper_raw, seed=5, fix=K2_NAMES),
-                bc.calibrate_accelerometer(paper_raw, seed=5, loss="l1", procedure="staged", rounds=1)):
+    for fit in (
+        bc.calibrate_accelerometer(paper_raw, seed=5, fix=K2_NAMES),
+        bc.calibrate_accelerometer(paper_raw, seed=5, loss="l1", procedure="staged", rounds=1),
+    ):
         text = fit.to_json()
         assert json.loads(text)["params"] == fit.params.to_dict()
         back = bc.AccelCalibration.from_json(text)
@@ -606,8 +628,10 @@ def test_bad_g(paper_raw: np.ndarray, g: float) -> None:
         bc.calibrate_accelerometer(paper_raw, g=g)
 
 
-@pytest.mark.parametrize("argument, value", [("loss", "l3"), ("loss", "L1"), ("procedure", "stages"),
-                                             ("gauge", "rotation"), ("rounds", 0), ("noise", -1.0)])
+@pytest.mark.parametrize(
+    "argument, value",
+    [("loss", "l3"), ("loss", "L1"), ("procedure", "stages"), ("gauge", "rotation"), ("rounds", 0), ("noise", -1.0)],
+)
 def test_bad_choices(paper_raw: np.ndarray, argument: str, value: Any) -> None:
     with pytest.raises(ValueError, match=argument):
         bc.calibrate_accelerometer(paper_raw, **{argument: value})

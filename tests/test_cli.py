@@ -10,8 +10,9 @@ import beetlecal as bc
 
 
 def run(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "beetlecal", *args], capture_output=True, text=True, cwd=cwd,
-                          timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "beetlecal", *args], capture_output=True, text=True, cwd=cwd, timeout=300
+    )
 
 
 def test_demo_prints_truth_estimates_and_invariants():
@@ -65,10 +66,13 @@ def test_calibrate_then_apply(tmp_path):
     assert np.allclose(still, 9.81, atol=0.05)
 
 
-@pytest.mark.parametrize("args, text", [
-    (("calibrate", "no-such-file.txt", "--rate", "100"), "no-such-file.txt"),
-    (("apply", "no-such-cal.json", "no-such-file.txt"), "no-such-cal.json"),
-])
+@pytest.mark.parametrize(
+    "args, text",
+    [
+        (("calibrate", "no-such-file.txt", "--rate", "100"), "no-such-file.txt"),
+        (("apply", "no-such-cal.json", "no-such-file.txt"), "no-such-cal.json"),
+    ],
+)
 def test_errors_are_one_line_without_traceback(tmp_path, args, text):
     out = run(*args, cwd=tmp_path)
     assert out.returncode != 0

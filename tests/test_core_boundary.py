@@ -10,12 +10,13 @@ import subprocess
 import sys
 import textwrap
 
-import beetlecal as bc
 import numpy as np
 import pytest
-from beetlecal import _core
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
+import beetlecal as bc
+from beetlecal import _core
 
 G = bc.STANDARD_GRAVITY
 P = bc.PAPER_TRUE_PARAMS
@@ -28,6 +29,7 @@ def raw() -> np.ndarray:
 
 
 # --- one exception per kind of core error --------------------------------------------------
+
 
 def test_the_exception_classes_are_exported_with_their_bases() -> None:
     assert issubclass(bc.InvalidArgumentError, bc.BeetlecalError)
@@ -58,12 +60,14 @@ def test_every_binding_raises_the_same_class_for_the_same_refusal(raw: np.ndarra
         bc.calibrate_many(np.stack([raw, flat]), seed=1)
     assert alone.value.field == batch.value.field == "raw"
     from beetlecal.calibrate import _calibrate_batch
+
     kept = _calibrate_batch(np.stack([raw, flat]), [1, 2], None, None, {}, keep_going=True)
     assert isinstance(kept[0], bc.AccelCalibration)
     assert isinstance(kept[1], bc.InvalidArgumentError) and kept[1].field == "raw"
 
 
 # --- success and status as scipy's ---------------------------------------------------------
+
 
 def sphere(x: np.ndarray) -> float:
     return float(x @ x)
@@ -78,8 +82,9 @@ def test_the_iteration_budget_is_not_a_success() -> None:
 def test_target_resolution_and_stop_iteration_are_successes() -> None:
     r = bc.Bsas(seed=1).minimize(sphere, np.ones(3), target=1e-2)
     assert (r.status, r.success) == (bc.Status.TARGET_REACHED, True)
-    r = bc.Bas(max_iter=10**6, step_decay=0.5, antenna_decay=0.5, min_step=1e-3, min_antenna=1e-3,
-               seed=1).minimize(sphere, np.ones(3))
+    r = bc.Bas(max_iter=10**6, step_decay=0.5, antenna_decay=0.5, min_step=1e-3, min_antenna=1e-3, seed=1).minimize(
+        sphere, np.ones(3)
+    )
     assert (r.status, r.success) == (bc.Status.STEP_CONVERGED, True)
 
     def stop(progress: bc.OptimizeResult) -> None:
@@ -95,6 +100,7 @@ def test_the_status_codes_are_the_core_s() -> None:
 
 
 # --- the L2 cost as scipy reports it -------------------------------------------------------
+
 
 def test_the_l2_cost_is_half_the_sum_of_squares_as_least_squares_reports(raw: np.ndarray) -> None:
     least_squares = pytest.importorskip("scipy.optimize").least_squares
@@ -118,6 +124,7 @@ def test_a_calibration_reports_the_cost_it_minimised(raw: np.ndarray) -> None:
 
 
 # --- one source of truth: the constants live in the core -----------------------------------
+
 
 def test_table_1_and_the_names_come_from_the_core() -> None:
     assert P.to_array().tolist() == list(_core.PAPER_TABLE_1)
@@ -150,6 +157,7 @@ def test_samples_are_limited_by_the_core_s_bound() -> None:
 
 
 # --- sizes and counts refused before allocating --------------------------------------------
+
 
 def test_the_issue_s_swarm_is_refused_naming_beetles() -> None:
     """10^6 beetles x 10^5 coordinates asked for 800 GB and aborted the interpreter."""
@@ -224,7 +232,9 @@ def test_a_huge_rayon_num_threads_is_capped_at_the_data_sets() -> None:
         print(max(peak) - base)
     """)
     env = {**os.environ, "RAYON_NUM_THREADS": "2000"}
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300, check=False)
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300, check=False
+    )
     assert out.returncode == 0, out.stderr
     # the batch's worker and its pool of at most 2 threads (and the sampler's slack)
     assert int(out.stdout.strip().splitlines()[-1]) <= 4, out.stdout

@@ -12,8 +12,13 @@ import beetlecal as bc
 def test_everything_public_pickles():
     raw = bc.simulate_static(bc.PAPER_TRUE_PARAMS, bc.positions(), seed=0)
     cal = bc.calibrate_accelerometer(raw, seed=0)
-    for obj in (bc.Bas(seed=1), bc.Bsas(beetles=3, seed=2), bc.PAPER_TRUE_PARAMS, cal,
-                bc.Bsas(seed=0).minimize(lambda x: float(x @ x), np.ones(2))):
+    for obj in (
+        bc.Bas(seed=1),
+        bc.Bsas(beetles=3, seed=2),
+        bc.PAPER_TRUE_PARAMS,
+        cal,
+        bc.Bsas(seed=0).minimize(lambda x: float(x @ x), np.ones(2)),
+    ):
         back = pickle.loads(pickle.dumps(obj))
         assert type(back) is type(obj)
         if isinstance(obj, bc.OptimizeResult):
@@ -28,8 +33,12 @@ def calibrate_remote(raw, seed):
 
 def test_calibrations_on_a_local_cluster_equal_local_ones():
     datasets = [bc.simulate_static(bc.PAPER_TRUE_PARAMS, bc.positions(), seed=s) for s in range(4)]
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
         futures = client.map(calibrate_remote, datasets, range(4))
         remote = client.gather(futures)
     for raw, seed, got in zip(datasets, range(4), remote, strict=True):

@@ -19,6 +19,7 @@ from conftest import P as TRUTH
 
 # ------------------------------------------------------------------------------ monte_carlo
 
+
 def test_monte_carlo_refuses_bad_arguments_instead_of_recording_failures() -> None:
     """A bad keyword or worker count is the caller's error, not a failed run of each data set."""
     with pytest.raises(ValueError, match="^loss: got 'l3'"):
@@ -131,13 +132,16 @@ def test_progress_bar_only_when_asked(capsys: pytest.CaptureFixture[str]) -> Non
 
 
 def test_no_heavy_imports_at_import_time() -> None:
-    code = ("import sys, beetlecal.experiments, beetlecal.plot; "
-            "print(any(m in sys.modules for m in ('pandas', 'matplotlib', 'tqdm')))")
+    code = (
+        "import sys, beetlecal.experiments, beetlecal.plot; "
+        "print(any(m in sys.modules for m in ('pandas', 'matplotlib', 'tqdm')))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 
 
 # ------------------------------------------------------------------------------ BAS against BSAS
+
 
 def test_paper_bsas_ends_below_bas() -> None:
     """Sec. 4.2: the staged BSAS ends below the staged BAS (final L1 cost, Fig. 5-6), here on 20
@@ -187,6 +191,7 @@ def test_convergence_structure() -> None:
 
 # ------------------------------------------------------------------------------ 36 positions
 
+
 def test_position_error_is_zero_for_the_truth_on_noise_free_data() -> None:
     raw = TRUTH.forward(bc.STANDARD_GRAVITY * bc.positions(30.0))
     pe = ex.position_error(TRUTH, raw)
@@ -227,6 +232,7 @@ def test_thirty_six_position_check() -> None:
 
 
 # ------------------------------------------------------------------------------ static navigation
+
 
 def test_static_navigation_perfect_calibration_has_no_error() -> None:
     r = ex.static_navigation(TRUTH, TRUTH, hours=2.0, dt=10.0)

@@ -6,9 +6,10 @@ from __future__ import annotations
 import math
 import warnings
 
-import beetlecal as bc
 import numpy as np
 import pytest
+
+import beetlecal as bc
 from beetlecal import gyro as gyro_module
 from beetlecal.testing import gyro_reference as ref
 
@@ -16,14 +17,16 @@ from beetlecal.testing import gyro_reference as ref
 # the very frame of the truth, so the gyro's misalignment is comparable with it.
 ACC_TRUTH = bc.AccelParams([1000.0, 1010.0, 990.0], [0.05, -0.03, 0.02], [0.0, 0.0, 0.002, 0.0, 0.0005, -0.001])
 COUNTS = math.pi / 180 / 16.4  # rad/s per count of an MPU at +-2000 deg/s
-GYRO_TRUTH = bc.GyroParams([0.002, -0.003, 0.004, 0.001, -0.002, 0.003],
-                           [COUNTS * 1.01, COUNTS * 0.99, COUNTS * 1.003], [12.0, -7.0, 3.0])
+GYRO_TRUTH = bc.GyroParams(
+    [0.002, -0.003, 0.004, 0.001, -0.002, 0.003], [COUNTS * 1.01, COUNTS * 0.99, COUNTS * 1.003], [12.0, -7.0, 3.0]
+)
 GYRO_NOISE = 0.003  # rad/s per sample
 
 
 def _log(seed: int, holds: int = 20, **kw):
-    return bc.simulate_imu_log(ACC_TRUTH, GYRO_TRUTH, holds=holds, noise=(0.02, GYRO_NOISE), seed=seed,
-                               hold_s=kw.pop("hold_s", 3.0), **kw)
+    return bc.simulate_imu_log(
+        ACC_TRUTH, GYRO_TRUTH, holds=holds, noise=(0.02, GYRO_NOISE), seed=seed, hold_s=kw.pop("hold_s", 3.0), **kw
+    )
 
 
 def _motions(times, spans, dirs):
@@ -42,10 +45,11 @@ def test_the_same_answer_as_the_scipy_reference_within_a_twentieth_of_a_standard
     dirs, _ = gyro_module._directions(cal.accel, cal.accel.intervals, len(spans))
     ranges, from_dirs, to_dirs = _motions(log.t, spans, dirs)
     free = np.flatnonzero(gyro.free)
-    out = ref.calibrate(log.t, log.gyro, ranges, from_dirs, to_dirs, np.asarray(gyro.weights),
-                        gyro.preset.to_array(), free)
+    out = ref.calibrate(
+        log.t, log.gyro, ranges, from_dirs, to_dirs, np.asarray(gyro.weights), gyro.preset.to_array(), free
+    )
     gap = (gyro.x[free] - out["theta"][free]) / gyro.std[free]
-    assert np.max(np.abs(gap)) < 0.05, dict(zip(np.array(bc.GYRO_NAMES)[free], gap))
+    assert np.max(np.abs(gap)) < 0.05, dict(zip(np.array(bc.GYRO_NAMES)[free], gap, strict=False))
     ref_std = np.sqrt(np.diag(out["covariance"]))[free]
     np.testing.assert_allclose(gyro.std[free], ref_std, rtol=0.02)
     # and the truth is where the error bars say (a loose check; the Monte Carlo below is the real one)
@@ -57,8 +61,9 @@ def test_monte_carlo_rmse_at_the_cramer_rao_bound_and_std_coverage():
     z_crlb, z_std = [], []
     for seed in range(20):
         log = _log(seed=100 + seed, holds=12)
-        cal = bc.calibrate_gyroscope(log.gyro, t=log.t, intervals=log.static_s, accel=log.directions, bias="fit",
-                                     weights="auto")
+        cal = bc.calibrate_gyroscope(
+            log.gyro, t=log.t, intervals=log.static_s, accel=log.directions, bias="fit", weights="auto"
+        )
         free = np.flatnonzero(cal.free)
         ranges, from_dirs, to_dirs = _motions(log.t, log.static_s, log.directions)
         duration = log.t[ranges[:, 1]] - log.t[ranges[:, 0]]
@@ -77,8 +82,9 @@ def test_monte_carlo_rmse_at_the_cramer_rao_bound_and_std_coverage():
 
 def test_the_scale_is_found_without_a_preset_whatever_the_unit():
     for unit in (1.0, 16.4 * 180 / math.pi, 1 / 32768):  # rad/s, counts, a tiny unit
-        truth = bc.GyroParams(GYRO_TRUTH.misalignment, GYRO_TRUTH.scale / GYRO_TRUTH.scale.mean() * unit,
-                              [0.0, 0.0, 0.0])
+        truth = bc.GyroParams(
+            GYRO_TRUTH.misalignment, GYRO_TRUTH.scale / GYRO_TRUTH.scale.mean() * unit, [0.0, 0.0, 0.0]
+        )
         log = bc.simulate_imu_log(ACC_TRUTH, truth, holds=10, noise=(0.02, GYRO_NOISE), seed=7, hold_s=2.0)
         cal = bc.calibrate_gyroscope(log.gyro, t=log.t, intervals=log.static_s, accel=log.directions)
         np.testing.assert_allclose(cal.params.scale, truth.scale, rtol=1e-3)
@@ -118,8 +124,13 @@ def test_motions_too_short_or_too_long_are_dropped_with_a_warning():
         cal = bc.calibrate_gyroscope(log.gyro, t=log.t, intervals=spans, accel=log.directions)
     assert [d[0] for d in cal.dropped] == [2]
     with pytest.warns(UserWarning, match=r"motion 4 .* too long to integrate"):
-        cal = bc.calibrate_gyroscope(log.gyro, t=log.t, intervals=log.static_s, accel=log.directions,
-                                     max_motion_s=float(np.diff(log.static_s[4:6].ravel())[1]) - 0.01)
+        cal = bc.calibrate_gyroscope(
+            log.gyro,
+            t=log.t,
+            intervals=log.static_s,
+            accel=log.directions,
+            max_motion_s=float(np.diff(log.static_s[4:6].ravel())[1]) - 0.01,
+        )
     assert 4 in [d[0] for d in cal.dropped]
 
 
@@ -147,8 +158,9 @@ def test_deg_per_s_given_with_a_rad_per_s_preset_is_warned_of_and_handled():
     truth = bc.GyroParams(GYRO_TRUTH.misalignment, [math.pi / 180] * 3, [0.0, 0.0, 0.0])
     log = bc.simulate_imu_log(ACC_TRUTH, truth, holds=12, noise=(0.02, GYRO_NOISE), seed=9, hold_s=2.0)
     with pytest.warns(UserWarning, match=r"look like deg/s given as rad/s"):
-        cal = bc.calibrate_gyroscope(log.gyro, t=log.t, intervals=log.static_s, accel=log.directions,
-                                     preset=bc.GyroParams())
+        cal = bc.calibrate_gyroscope(
+            log.gyro, t=log.t, intervals=log.static_s, accel=log.directions, preset=bc.GyroParams()
+        )
     np.testing.assert_allclose(cal.params.scale, truth.scale, rtol=1e-3)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no preset: no unit is claimed, nothing to warn of
@@ -180,8 +192,23 @@ def test_cli_imu_calibrates_both_sensors_and_applies_them(tmp_path, capsys):
     np.savetxt(acc_path, np.column_stack([log.t, log.acc]), delimiter="\t", fmt="%.10g")
     np.savetxt(gyro_path, np.column_stack([log.t, log.gyro]), delimiter="\t", fmt="%.10g")
     out, calib = tmp_path / "imu.json", tmp_path / "gyro.calib"
-    assert main(["imu", str(acc_path), "--gyro", str(gyro_path), "--g", str(log.g), "--out", str(out),
-                 "--imu-tk-out", str(calib)]) == 0
+    assert (
+        main(
+            [
+                "imu",
+                str(acc_path),
+                "--gyro",
+                str(gyro_path),
+                "--g",
+                str(log.g),
+                "--out",
+                str(out),
+                "--imu-tk-out",
+                str(calib),
+            ]
+        )
+        == 0
+    )
     printed = capsys.readouterr().out
     assert "GyroCalibration(model=12" in printed and "AccelCalibration(" in printed
     cal = bc.ImuCalibration.from_json(str(out))

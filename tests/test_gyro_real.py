@@ -12,17 +12,20 @@ from __future__ import annotations
 import itertools
 from pathlib import Path
 
-import beetlecal as bc
 import numpy as np
 import pytest
+
+import beetlecal as bc
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 ROS = DATA / "ros-imu-sessions"
 SESSIONS = ("data2", "data3", "data4")
 G_ROS = 9.81744  # the g imu_tk used for these sessions (README of the data)
 
-pytestmark = pytest.mark.skipif(not (ROS / "data2" / "gyro_data.txt").is_file(),
-                                reason="../shared/data/ros-imu-sessions (real recordings with gyro) is not beside the repo")
+pytestmark = pytest.mark.skipif(
+    not (ROS / "data2" / "gyro_data.txt").is_file(),
+    reason="../shared/data/ros-imu-sessions (real recordings with gyro) is not beside the repo",
+)
 
 
 @pytest.fixture(scope="module")
@@ -38,8 +41,9 @@ def _closure_rms(params: bc.GyroParams, tested) -> float:
     """Closure RMS (deg) of params on a session's motions, with that session's own still-start bias."""
     acc, gyro, cal = tested
     judged = bc.GyroParams(params.misalignment, params.scale, cal.gyro.params.bias)
-    errors = bc.closure_errors(judged, gyro.samples, t=gyro.time, intervals=cal.accel.intervals,
-                               accel=cal.accel, acc_t=acc.time)
+    errors = bc.closure_errors(
+        judged, gyro.samples, t=gyro.time, intervals=cal.accel.intervals, accel=cal.accel, acc_t=acc.time
+    )
     return float(np.sqrt(np.mean(errors**2)))
 
 
@@ -47,8 +51,10 @@ def _closure_rms(params: bc.GyroParams, tested) -> float:
 def test_cross_session_closure_no_worse_than_imu_tk(sessions, fitted, tested):
     ours = sessions[fitted][2].gyro.params
     imu_tk = bc.GyroParams.from_imu_tk(ROS / fitted / "test_imu_gyro.calib")
-    row = {name: _closure_rms(p, sessions[tested]) for name, p in
-           (("ours", ours), ("imu_tk", imu_tk), ("bias only", bc.GyroParams()))}
+    row = {
+        name: _closure_rms(p, sessions[tested])
+        for name, p in (("ours", ours), ("imu_tk", imu_tk), ("bias only", bc.GyroParams()))
+    }
     print(f"fitted {fitted} tested {tested}: " + ", ".join(f"{k} {v:.3f} deg" for k, v in row.items()))
     assert row["ours"] <= 1.03 * row["imu_tk"]
 
@@ -58,7 +64,7 @@ def test_cross_session_closure_lower_than_imu_tk_on_average(sessions):
     ours = [_closure_rms(sessions[a][2].gyro.params, sessions[b]) for a, b in pairs]
     theirs = [_closure_rms(bc.GyroParams.from_imu_tk(ROS / a / "test_imu_gyro.calib"), sessions[b]) for a, b in pairs]
     assert np.mean(ours) < np.mean(theirs)
-    assert sum(o <= t for o, t in zip(ours, theirs)) >= 4
+    assert sum(o <= t for o, t in zip(ours, theirs, strict=False)) >= 4
 
 
 def test_each_session_gets_error_bars_and_a_clean_fit(sessions):
@@ -83,8 +89,9 @@ def test_ferraris_turns_match_imucal():
     data = pd.read_csv(IMUCAL / "annotated_session.csv")
     gyro = {p: g[["gyr_x", "gyr_y", "gyr_z"]].to_numpy(float) for p, g in data.groupby("part")}
     static = np.concatenate([gyro[p] for p in ("x_p", "x_a", "y_p", "y_a", "z_p", "z_a")])
-    params = bc.calibrate_gyroscope_ferraris({a: gyro[f"{a}_rot"] for a in "xyz"}, rate_hz=204.8,
-                                             bias=static.mean(axis=0))
+    params = bc.calibrate_gyroscope_ferraris(
+        {a: gyro[f"{a}_rot"] for a in "xyz"}, rate_hz=204.8, bias=static.mean(axis=0)
+    )
     reference = json.loads((IMUCAL / "ferraris_reference.json").read_text())
     theirs = np.radians(np.linalg.inv(np.array(reference["R_g"])) @ np.linalg.inv(np.array(reference["K_g"])))
     theirs *= np.sign(np.diag(theirs))[:, None]

@@ -48,14 +48,31 @@ NAN, INF = float("nan"), float("inf")
 NOT_NUMBERS = st.sampled_from(["abc", "9.8", b"1", None, [1.0, 2.0], {"a": 1}, object()])
 NON_FINITE = st.sampled_from([NAN, INF, -INF])
 HUGE_INTS = st.sampled_from([2**63, 2**64, 10**30, 10**400])
-RAGGED = st.sampled_from([[[1.0, 2.0, 3.0], [1.0, 2.0]], [[1.0, 2.0]], [], np.zeros((0, 3)), "abc", 5.0,
-                          [[NAN, 0.0, 0.0]], [[INF, 1.0, 1.0]] * 3, np.zeros((2, 2, 3))])
+RAGGED = st.sampled_from(
+    [
+        [[1.0, 2.0, 3.0], [1.0, 2.0]],
+        [[1.0, 2.0]],
+        [],
+        np.zeros((0, 3)),
+        "abc",
+        5.0,
+        [[NAN, 0.0, 0.0]],
+        [[INF, 1.0, 1.0]] * 3,
+        np.zeros((2, 2, 3)),
+    ]
+)
 
 
 def positive_real_outside() -> st.SearchStrategy[Any]:
     """What a finite real > 0 is not."""
-    return st.one_of(st.just(0), st.just(0.0), st.floats(max_value=-1e-300, allow_nan=False, allow_infinity=False),
-                     NON_FINITE, NOT_NUMBERS, st.just(True))
+    return st.one_of(
+        st.just(0),
+        st.just(0.0),
+        st.floats(max_value=-1e-300, allow_nan=False, allow_infinity=False),
+        NON_FINITE,
+        NOT_NUMBERS,
+        st.just(True),
+    )
 
 
 def nonnegative_real_outside() -> st.SearchStrategy[Any]:
@@ -65,8 +82,15 @@ def nonnegative_real_outside() -> st.SearchStrategy[Any]:
 def count_outside(least: int = 1, none_ok: bool = False) -> st.SearchStrategy[Any]:
     """What an integer >= least is not: below it, huge, fractional, 9.0, text, a bool, NaN (and
     None where None is not a choice)."""
-    outside = [st.integers(max_value=least - 1, min_value=-(2**70)), HUGE_INTS, st.just(1.5),
-               st.just(float(least + 8)), st.just(NAN), st.just("3"), st.just(True)]
+    outside = [
+        st.integers(max_value=least - 1, min_value=-(2**70)),
+        HUGE_INTS,
+        st.just(1.5),
+        st.just(float(least + 8)),
+        st.just(NAN),
+        st.just("3"),
+        st.just(True),
+    ]
     return st.one_of(*outside, *([] if none_ok else [st.just(None)]))
 
 
@@ -116,69 +140,174 @@ def _from_log_detect(**kw: Any) -> Any:
 
 
 TARGETS = [
-    Target("positions", bc.positions, {"step_deg": 45.0},
-           {"step_deg": st.one_of(st.just(0.0), st.just(-45.0), NON_FINITE, NOT_NUMBERS, st.just(7.0))}),
-    Target("simulate_static", bc.simulate_static,
-           {"params": THETA, "directions": D24, "g": G, "noise": 1e-5, "samples": 1, "seed": 0},
-           {"params": params_outside(), "directions": RAGGED, "g": positive_real_outside(),
-            "noise": nonnegative_real_outside(), "samples": count_outside(1), "seed": seed_outside()}),
-    Target("residuals", bc.residuals, {"params": THETA, "N": RAW24, "g": G},
-           {"params": params_outside(), "N": RAGGED, "g": positive_real_outside()}),
-    Target("cost", bc.cost, {"params": THETA, "N": RAW24, "g": G, "loss": "l1"},
-           {"params": params_outside(), "N": RAGGED, "g": positive_real_outside(), "loss": choice_outside()}),
-    Target("observability", bc.observability, {"params": THETA, "directions_or_N": D24, "g": G, "noise": 1e-5},
-           {"params": params_outside(), "directions_or_N": RAGGED, "g": positive_real_outside(),
-            "noise": positive_real_outside(), "kind": choice_outside()}),
+    Target(
+        "positions",
+        bc.positions,
+        {"step_deg": 45.0},
+        {"step_deg": st.one_of(st.just(0.0), st.just(-45.0), NON_FINITE, NOT_NUMBERS, st.just(7.0))},
+    ),
+    Target(
+        "simulate_static",
+        bc.simulate_static,
+        {"params": THETA, "directions": D24, "g": G, "noise": 1e-5, "samples": 1, "seed": 0},
+        {
+            "params": params_outside(),
+            "directions": RAGGED,
+            "g": positive_real_outside(),
+            "noise": nonnegative_real_outside(),
+            "samples": count_outside(1),
+            "seed": seed_outside(),
+        },
+    ),
+    Target(
+        "residuals",
+        bc.residuals,
+        {"params": THETA, "N": RAW24, "g": G},
+        {"params": params_outside(), "N": RAGGED, "g": positive_real_outside()},
+    ),
+    Target(
+        "cost",
+        bc.cost,
+        {"params": THETA, "N": RAW24, "g": G, "loss": "l1"},
+        {"params": params_outside(), "N": RAGGED, "g": positive_real_outside(), "loss": choice_outside()},
+    ),
+    Target(
+        "observability",
+        bc.observability,
+        {"params": THETA, "directions_or_N": D24, "g": G, "noise": 1e-5},
+        {
+            "params": params_outside(),
+            "directions_or_N": RAGGED,
+            "g": positive_real_outside(),
+            "noise": positive_real_outside(),
+            "kind": choice_outside(),
+        },
+    ),
     Target("AccelParams.from_array", bc.AccelParams.from_array, {"theta": THETA}, {"theta": params_outside()}),
-    Target("Bsas", bc.Bsas, {},
-           {"beetles": count_outside(1), "max_iter": count_outside(0), "n_st": count_outside(0),
-            "step": positive_real_outside(), "antenna": positive_real_outside(),
+    Target(
+        "Bsas",
+        bc.Bsas,
+        {},
+        {
+            "beetles": count_outside(1),
+            "max_iter": count_outside(0),
+            "n_st": count_outside(0),
+            "step": positive_real_outside(),
+            "antenna": positive_real_outside(),
             "p_pos": st.one_of(st.just(1.5), st.just(-0.1), NON_FINITE, NOT_NUMBERS),
             "step_decay": st.one_of(st.just(0.0), st.just(1.0), st.just(2.0), NON_FINITE, NOT_NUMBERS),
-            "seed": seed_outside()}),
-    Target("Bsas.minimize", _minimize, {"x0": np.ones(3), "beetles": 2, "max_iter": 3},
-           {"x0": st.one_of(st.sampled_from([np.ones((2, 2)), "abc", [[1.0], [1.0, 2.0]], None])),
+            "seed": seed_outside(),
+        },
+    ),
+    Target(
+        "Bsas.minimize",
+        _minimize,
+        {"x0": np.ones(3), "beetles": 2, "max_iter": 3},
+        {
+            "x0": st.one_of(st.sampled_from([np.ones((2, 2)), "abc", [[1.0], [1.0, 2.0]], None])),
             "bounds": st.sampled_from([5, "ab", (np.zeros(2), np.ones(3)), (np.zeros(3),), (np.ones(3), np.zeros(3))]),
             "scale": st.sampled_from([np.ones(2), "abc", np.ones((3, 1)) * 2]),
-            "target": st.one_of(st.just(NAN), NOT_NUMBERS.filter(lambda v: v is not None))}),
-    Target("calibrate_accelerometer", bc.calibrate_accelerometer, {"raw": RAW24, "seed": 0},
-           {"raw": RAGGED, "g": positive_real_outside(), "preset": params_outside().filter(lambda v: v is not None),
-            "loss": choice_outside(), "procedure": choice_outside(), "gauge": choice_outside(),
-            "fix": st.sampled_from([["K_q"], 3, [3], ["K_ax", None], "K"]), "rounds": count_outside(1, none_ok=True),
-            "noise": positive_real_outside().filter(lambda v: v is not None), "seed": seed_outside(),
-            "optimizer": st.sampled_from([3, "bsas", bc.AccelParams]), "callback": st.sampled_from([3, "f"])}),
-    Target("calibrate_many", bc.calibrate_many, {"raw_batch": RAW24[None], "seed": 0},
-           {"raw_batch": st.one_of(RAGGED, st.just(RAW24)), "seeds": st.sampled_from([5, [1, 2], "ab", [-1], [1.5]]),
-            "seed": seed_outside(), "workers": count_outside(1, none_ok=True), "g": positive_real_outside()},
-           # The core names the data set of a batch that cannot be calibrated ("data set 0: raw: ...").
-           named={"raw_batch": "raw_batch|data set 0"}),
-    Target("calibrate_from_log", bc.calibrate_from_log, {"samples": LOG, "rate_hz": 100.0, "model": 9},
-           {"samples": RAGGED, "rate_hz": positive_real_outside().filter(lambda v: v is not None),
-            "g": positive_real_outside(), "model": st.sampled_from([9.0, 7, "9", True, None, 10**30]),
-            "fix": st.sampled_from([["K_q"], 3, "K", [None]]), "detect": st.sampled_from([3, "ab", [1]])}),
-    Target("calibrate_from_log(detect=...)", _from_log_detect, {},
-           {"min_duration_s": st.one_of(st.just(1e307), st.just(-1.0), NON_FINITE, NOT_NUMBERS),
+            "target": st.one_of(st.just(NAN), NOT_NUMBERS.filter(lambda v: v is not None)),
+        },
+    ),
+    Target(
+        "calibrate_accelerometer",
+        bc.calibrate_accelerometer,
+        {"raw": RAW24, "seed": 0},
+        {
+            "raw": RAGGED,
+            "g": positive_real_outside(),
+            "preset": params_outside().filter(lambda v: v is not None),
+            "loss": choice_outside(),
+            "procedure": choice_outside(),
+            "gauge": choice_outside(),
+            "fix": st.sampled_from([["K_q"], 3, [3], ["K_ax", None], "K"]),
+            "rounds": count_outside(1, none_ok=True),
+            "noise": positive_real_outside().filter(lambda v: v is not None),
+            "seed": seed_outside(),
+            "optimizer": st.sampled_from([3, "bsas", bc.AccelParams]),
+            "callback": st.sampled_from([3, "f"]),
+        },
+    ),
+    Target(
+        "calibrate_many",
+        bc.calibrate_many,
+        {"raw_batch": RAW24[None], "seed": 0},
+        {
+            "raw_batch": st.one_of(RAGGED, st.just(RAW24)),
+            "seeds": st.sampled_from([5, [1, 2], "ab", [-1], [1.5]]),
+            "seed": seed_outside(),
+            "workers": count_outside(1, none_ok=True),
+            "g": positive_real_outside(),
+        },
+        # The core names the data set of a batch that cannot be calibrated ("data set 0: raw: ...").
+        named={"raw_batch": "raw_batch|data set 0"},
+    ),
+    Target(
+        "calibrate_from_log",
+        bc.calibrate_from_log,
+        {"samples": LOG, "rate_hz": 100.0, "model": 9},
+        {
+            "samples": RAGGED,
+            "rate_hz": positive_real_outside().filter(lambda v: v is not None),
+            "g": positive_real_outside(),
+            "model": st.sampled_from([9.0, 7, "9", True, None, 10**30]),
+            "fix": st.sampled_from([["K_q"], 3, "K", [None]]),
+            "detect": st.sampled_from([3, "ab", [1]]),
+        },
+    ),
+    Target(
+        "calibrate_from_log(detect=...)",
+        _from_log_detect,
+        {},
+        {
+            "min_duration_s": st.one_of(st.just(1e307), st.just(-1.0), NON_FINITE, NOT_NUMBERS),
             "multiples": st.sampled_from([5, [], [-1.0], "ab", [NAN], [1e-300, "x"]]),
-            "window_s": st.one_of(st.just(1e307), st.just(0.0), NON_FINITE, NOT_NUMBERS)}),
-    Target("detect_static", _detect, {},
-           {"window_s": st.one_of(st.just(1e307), st.just(0.0), NON_FINITE, NOT_NUMBERS),
+            "window_s": st.one_of(st.just(1e307), st.just(0.0), NON_FINITE, NOT_NUMBERS),
+        },
+    ),
+    Target(
+        "detect_static",
+        _detect,
+        {},
+        {
+            "window_s": st.one_of(st.just(1e307), st.just(0.0), NON_FINITE, NOT_NUMBERS),
             "min_duration_s": st.one_of(st.just(1e307), st.just(-1.0), NON_FINITE, NOT_NUMBERS),
             "threshold": positive_real_outside().filter(lambda v: v is not None),
             "init_s": st.one_of(st.just(1e307), st.just(0.0), NON_FINITE, NOT_NUMBERS.filter(lambda v: v is not None)),
-            "multiples": st.sampled_from([5, [], [-1.0], "ab", [NAN]])}),
-    Target("static_navigation", bc.static_navigation, {"truth": THETA, "estimate": THETA, "hours": 0.01},
-           {"truth": params_outside(), "estimate": params_outside(), "hours": positive_real_outside(),
+            "multiples": st.sampled_from([5, [], [-1.0], "ab", [NAN]]),
+        },
+    ),
+    Target(
+        "static_navigation",
+        bc.static_navigation,
+        {"truth": THETA, "estimate": THETA, "hours": 0.01},
+        {
+            "truth": params_outside(),
+            "estimate": params_outside(),
+            "hours": positive_real_outside(),
             "latitude": st.one_of(st.just(90.0), st.just(-91.0), NON_FINITE, NOT_NUMBERS),
             "dt": st.one_of(st.just(0.0), st.just(60.0), NON_FINITE, NOT_NUMBERS),
-            "attitude": RAGGED, "gyro_bias": RAGGED.filter(lambda v: v is not None),
+            "attitude": RAGGED,
+            "gyro_bias": RAGGED.filter(lambda v: v is not None),
             "g": positive_real_outside().filter(lambda v: v is not None),
-            "aligned": choice_outside().filter(lambda v: v is not None)}),
-    Target("experiments.monte_carlo", ex.monte_carlo,
-           {"runs": 1, "methods": {"quick": {"optimizer": bc.Bsas(max_iter=2)}}, "progress": False},
-           {"runs": count_outside(1), "workers": count_outside(1, none_ok=True),
-            "seed": seed_outside().filter(lambda v: v is not None), "design": choice_outside(),
-            "keep_results": st.sampled_from(["yes", 1, None]), "methods": st.sampled_from([{}, 3, {"a": {"seed": 1}}]),
-            "directions": RAGGED}),
+            "aligned": choice_outside().filter(lambda v: v is not None),
+        },
+    ),
+    Target(
+        "experiments.monte_carlo",
+        ex.monte_carlo,
+        {"runs": 1, "methods": {"quick": {"optimizer": bc.Bsas(max_iter=2)}}, "progress": False},
+        {
+            "runs": count_outside(1),
+            "workers": count_outside(1, none_ok=True),
+            "seed": seed_outside().filter(lambda v: v is not None),
+            "design": choice_outside(),
+            "keep_results": st.sampled_from(["yes", 1, None]),
+            "methods": st.sampled_from([{}, 3, {"a": {"seed": 1}}]),
+            "directions": RAGGED,
+        },
+    ),
 ]
 
 
@@ -203,7 +332,8 @@ def test_every_bad_argument_is_a_named_value_or_type_error(target: Target, argum
             target.call(**kwargs)
         except (ValueError, TypeError) as exc:
             assert _named(str(exc), argument, target), (
-                f"{target.name}({argument}={value!r}): {type(exc).__name__} does not name {argument!r}: {exc}")
+                f"{target.name}({argument}={value!r}): {type(exc).__name__} does not name {argument!r}: {exc}"
+            )
             return
     pytest.fail(f"{target.name}({argument}={value!r}) was accepted")
 
@@ -228,11 +358,18 @@ def test_an_objective_returning_a_bool_is_refused_by_name() -> None:
 #: The reproductions of issue 19's "arguments the table misses", each checked by name whatever
 #: hypothesis draws above.
 KNOWN = [
-    ("calibrate_from_log", "g", 0), ("calibrate_from_log", "model", 9.0), ("calibrate_from_log", "fix", 3),
-    ("detect_static", "min_duration_s", 1e307), ("detect_static", "multiples", 5),
-    ("calibrate_from_log(detect=...)", "min_duration_s", 1e307), ("calibrate_from_log(detect=...)", "multiples", 5),
-    ("calibrate_many", "seeds", 5), ("calibrate_accelerometer", "rounds", 2**64), ("calibrate_many", "workers", 2**64),
-    ("simulate_static", "g", True), ("calibrate_accelerometer", "g", "9.8"),
+    ("calibrate_from_log", "g", 0),
+    ("calibrate_from_log", "model", 9.0),
+    ("calibrate_from_log", "fix", 3),
+    ("detect_static", "min_duration_s", 1e307),
+    ("detect_static", "multiples", 5),
+    ("calibrate_from_log(detect=...)", "min_duration_s", 1e307),
+    ("calibrate_from_log(detect=...)", "multiples", 5),
+    ("calibrate_many", "seeds", 5),
+    ("calibrate_accelerometer", "rounds", 2**64),
+    ("calibrate_many", "workers", 2**64),
+    ("simulate_static", "g", True),
+    ("calibrate_accelerometer", "g", "9.8"),
 ]
 
 

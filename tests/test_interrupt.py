@@ -80,11 +80,20 @@ def _readline(proc: subprocess.Popen, timeout: float) -> str:
 
 def interrupt(body: str, *, setup: str = "", after: str = "pass") -> dict[str, float]:
     """Runs ``body`` in a child, interrupts it with SIGINT, returns what the child measured."""
-    code = CHILD.format(setup=textwrap.dedent(setup), body=textwrap.indent(textwrap.dedent(body), "    "),
-                        after=textwrap.indent(textwrap.dedent(after), "    "))
+    code = CHILD.format(
+        setup=textwrap.dedent(setup),
+        body=textwrap.indent(textwrap.dedent(body), "    "),
+        after=textwrap.indent(textwrap.dedent(after), "    "),
+    )
     env = {**os.environ, "PYTHONUNBUFFERED": "1", "RUST_BACKTRACE": "0"}
-    proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
     try:
         first = _readline(proc, timeout=120.0)
         if first.strip() != "started":
@@ -148,7 +157,7 @@ def test_minimize_with_a_huge_max_iter(vectorized: bool) -> None:
 def test_calibrate_accelerometer_with_a_huge_max_iter(procedure: str) -> None:
     interrupt(
         body=f"bc.calibrate_accelerometer(RAW, procedure={procedure!r}, loss='l1', optimizer=bc.Bsas({ENDLESS}), "
-             "seed=1)",
+        "seed=1)",
         after="assert bc.calibrate_accelerometer(RAW, optimizer=bc.Bsas(max_iter=5), seed=1).success",
     )
 
@@ -170,5 +179,5 @@ def test_monte_carlo_with_a_huge_max_iter() -> None:
             methods={{"endless": dict(procedure="staged", loss="l1", rounds=1, optimizer=bc.Bsas({ENDLESS}))}})
         """,
         after="assert experiments.monte_carlo(runs=2, progress=False, "
-              "methods={'quick': dict(optimizer=bc.Bsas(max_iter=5))}).runs == 2",
+        "methods={'quick': dict(optimizer=bc.Bsas(max_iter=5))}).runs == 2",
     )

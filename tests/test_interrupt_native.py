@@ -32,9 +32,12 @@ def test_inverse_of_thirty_million_rows() -> None:
     )
 
 
-@pytest.mark.xfail(reason="34-561 ms measured (7.1 s before the Jacobians and SVDs polled the flag): "
-                          "copies of the 960 000 x 12 Jacobian (DMatrix::from_fn, unit_columns) do not "
-                          "poll it, and the bound is sometimes missed on a loaded machine", strict=False)
+@pytest.mark.xfail(
+    reason="34-561 ms measured (7.1 s before the Jacobians and SVDs polled the flag): "
+    "copies of the 960 000 x 12 Jacobian (DMatrix::from_fn, unit_columns) do not "
+    "poll it, and the bound is sometimes missed on a loaded machine",
+    strict=False,
+)
 def test_calibrate_accelerometer_on_960_000_rows() -> None:
     interrupt(
         setup="BIG = np.tile(RAW, (40_000, 1)) + np.random.default_rng(1).normal(0, 1e-3, (960_000, 3))",

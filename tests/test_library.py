@@ -19,8 +19,9 @@ G = bc.STANDARD_GRAVITY
 NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
 
 
-def make_log(seed: int = 0, k: int = 30, rate: float = 100.0, noise: float = 0.003, scale: float = 100.0,
-             counts: bool = False) -> np.ndarray:
+def make_log(
+    seed: int = 0, k: int = 30, rate: float = 100.0, noise: float = 0.003, scale: float = 100.0, counts: bool = False
+) -> np.ndarray:
     """A hand-turned session: k random orientations held 2 s each (specific-force noise ``noise``
     m/s^2), joined by 1 s turns with 3 m/s^2 of shake, through a sensor of ``scale``
     outputs per m/s^2; rounded to integer counts with ``counts``."""
@@ -36,8 +37,9 @@ def make_log(seed: int = 0, k: int = 30, rate: float = 100.0, noise: float = 0.0
             path /= np.linalg.norm(path, axis=1, keepdims=True)
             parts.append(G * path + rng.normal(scale=3.0, size=path.shape))
         parts.append(G * np.repeat(u[None], hold, axis=0) + rng.normal(scale=noise, size=(hold, 3)))
-    truth = bc.AccelParams(scale=[scale, scale * 1.01, scale * 0.99], bias=[0.05, -0.03, 0.02],
-                           misalignment=[1e-3, 0, -1e-3, 0, 5e-4, 0])
+    truth = bc.AccelParams(
+        scale=[scale, scale * 1.01, scale * 0.99], bias=[0.05, -0.03, 0.02], misalignment=[1e-3, 0, -1e-3, 0, 5e-4, 0]
+    )
     raw = truth.forward(np.concatenate(parts))
     return np.round(raw) if counts else raw
 
@@ -96,8 +98,9 @@ def test_an_unknown_keyword_is_calibrate_from_logs_own(log: np.ndarray) -> None:
         bc.calibrate_from_log(log, 100.0, modle=9)
 
 
-@pytest.mark.parametrize("g, exc", [(0, ValueError), (-9.8, ValueError), (float("nan"), ValueError),
-                                    ("9.8", TypeError)])
+@pytest.mark.parametrize(
+    "g, exc", [(0, ValueError), (-9.8, ValueError), (float("nan"), ValueError), ("9.8", TypeError)]
+)
 def test_from_log_refuses_a_bad_g_by_name(log: np.ndarray, g: object, exc: type) -> None:
     with pytest.raises(exc, match="^g: got "):
         bc.calibrate_from_log(log, 100.0, g=g)

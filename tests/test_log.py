@@ -379,17 +379,21 @@ def test_samples_validation() -> None:
     bad = x.copy()
     bad[[17, 30, 31], 1] = np.nan
     bad[200, 0] = np.inf
-    with pytest.raises(ValueError,
-                       match=r"samples: expected finite values, got 4 row\(s\) with NaN or inf \(first at index 17\)"):
+    with pytest.raises(
+        ValueError, match=r"samples: expected finite values, got 4 row\(s\) with NaN or inf \(first at index 17\)"
+    ):
         detect_static(bad, 100.0)
-    with pytest.raises(ValueError,
-                       match=r"samples: expected at least one window of 100 samples "
-                             r"\(window_s=1\.0 at 100\.0 Hz\), got 50"):
+    with pytest.raises(
+        ValueError,
+        match=r"samples: expected at least one window of 100 samples "
+        r"\(window_s=1\.0 at 100\.0 Hz\), got 50",
+    ):
         detect_static(x[:50], 100.0)
     with pytest.raises(TypeError, match=r"samples: expected an \(n, 3\) array of numbers"):
         detect_static([["a", "b", "c"]] * 200, 100.0)
-    with pytest.raises(ValueError,
-                       match=r"samples: expected values of magnitude <= 1e\+150 .*got 1e\+200 at row 3, axis 2"):
+    with pytest.raises(
+        ValueError, match=r"samples: expected values of magnitude <= 1e\+150 .*got 1e\+200 at row 3, axis 2"
+    ):
         detect_static(np.where(np.arange(500)[:, None] * [0, 0, 1] == 3, 1e200, x), 100.0)
 
 
@@ -508,10 +512,14 @@ def test_load_rostopic_csv_with_counter(tmp_path: Path) -> None:
     """rostopic echo -p layout: %time in ns, a seq counter, dotted acceleration names."""
     t, x = _synthetic_block(n=300)
     p = tmp_path / "imu.csv"
-    head = ("%time,field.header.seq,field.orientation.w,"
-            "field.linear_acceleration.x,field.linear_acceleration.y,field.linear_acceleration.z")
-    rows = [f"{int(round((1.7e9 + tt) * 1e9))},{i},1.0,{a:.6f},{b:.6f},{c:.6f}"
-            for i, (tt, (a, b, c)) in enumerate(zip(t, x, strict=True))]
+    head = (
+        "%time,field.header.seq,field.orientation.w,"
+        "field.linear_acceleration.x,field.linear_acceleration.y,field.linear_acceleration.z"
+    )
+    rows = [
+        f"{int(round((1.7e9 + tt) * 1e9))},{i},1.0,{a:.6f},{b:.6f},{c:.6f}"
+        for i, (tt, (a, b, c)) in enumerate(zip(t, x, strict=True))
+    ]
     p.write_text(head + "\n" + "\n".join(rows) + "\n")
     log = load_log(p)
     assert log.columns == ("field.linear_acceleration.x", "field.linear_acceleration.y", "field.linear_acceleration.z")
@@ -529,8 +537,10 @@ def test_load_labelled_csv_like_imucal(tmp_path: Path) -> None:
     p = tmp_path / "annotated.csv"
     parts = np.array(["x_p"] * 200 + ["x_a"] * 200)
     lines = ["part,samples,acc_x,acc_y,acc_z,gyr_x,gyr_y,gyr_z"]
-    lines += [f"{pt},{i + 1028},{a:.1f},{b:.1f},{c:.1f},1.0,0.0,-5.0"
-              for i, (pt, (a, b, c)) in enumerate(zip(parts, x * 200, strict=True))]
+    lines += [
+        f"{pt},{i + 1028},{a:.1f},{b:.1f},{c:.1f},1.0,0.0,-5.0"
+        for i, (pt, (a, b, c)) in enumerate(zip(parts, x * 200, strict=True))
+    ]
     p.write_text("\n".join(lines) + "\n")
     with pytest.raises(ValueError, match=r"rate_hz: .* has no time column .*'part', 'samples'"):
         load_log(p)
@@ -560,7 +570,9 @@ def test_load_errors(tmp_path: Path) -> None:
     lines = ["t,ax,ay,az"] + [f"{a},{b},{c},{d}" for a, b, c, d in np.column_stack([t, x])]
     lines[6] = f"{t[5]},{x[5, 0]},,{x[5, 2]}"
     p.write_text("\n".join(lines) + "\n")
-    with pytest.raises(ValueError, match=r"1 row\(s\) of the acceleration columns .* not finite \(first at data row 5, line 7\)"):
+    with pytest.raises(
+        ValueError, match=r"1 row\(s\) of the acceleration columns .* not finite \(first at data row 5, line 7\)"
+    ):
         load_log(p)
     e = tmp_path / "empty.txt"
     e.write_text("# nothing\n\n")

@@ -3,9 +3,10 @@ of the model, error bars that cover the truth under interval-level disturbances.
 
 import warnings
 
-import beetlecal as bc
 import numpy as np
 import pytest
+
+import beetlecal as bc
 
 
 def _z(cal, truth, k=9):
@@ -74,8 +75,9 @@ def test_error_bars_cover_the_truth_under_interval_level_disturbances():
     scatter of their means several times; the reported errors must cover at ~68 %."""
     inside, honest = [], []
     for seed in range(20):
-        sim = bc.simulate_log(seed=100 + seed, holds=30, rate_hz=50.0, hold_s=(2.0, 4.0), still_s=3.0,
-                              wobble=0.03, bias_walk=0.002)
+        sim = bc.simulate_log(
+            seed=100 + seed, holds=30, rate_hz=50.0, hold_s=(2.0, 4.0), still_s=3.0, wobble=0.03, bias_walk=0.002
+        )
         cal = bc.calibrate_from_log(sim.samples, sim.rate_hz, model=9)
         z = _z(cal, sim.truth_over_holds)
         honest.append(np.abs(z) < 1)
@@ -110,9 +112,14 @@ def test_every_reformatting_gives_the_same_calibration(tmp_path):
     names, table = sim.table(["t", "ax", "ay", "az"])
     reference = bc.calibrate_from_log(bc.load_log(sim.to_dataframe(names)), model=9, seed=0)
     variants = {}
-    for label, kw in {"csv": {}, "tsv": {"delimiter": "\t"}, "space": {"delimiter": " ", "header": "none"},
-                      "comment": {"header": "comment"}, "semicolon": {"delimiter": ";", "decimal": ","},
-                      "reordered": {"order": ["az", "ax", "t", "ay"]}}.items():
+    for label, kw in {
+        "csv": {},
+        "tsv": {"delimiter": "\t"},
+        "space": {"delimiter": " ", "header": "none"},
+        "comment": {"header": "comment"},
+        "semicolon": {"delimiter": ";", "decimal": ","},
+        "reordered": {"order": ["az", "ax", "t", "ay"]},
+    }.items():
         path = tmp_path / f"{label}.txt"
         sim.to_text(path, **{"order": names, **kw})
         variants[label] = (bc.load_log(path), 1.0, 0.0)

@@ -4,14 +4,16 @@ validation, --version, one-line errors and a quiet broken pipe."""
 import subprocess
 import sys
 
-import beetlecal as bc
 import numpy as np
 import pytest
 
+import beetlecal as bc
+
 
 def run(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "beetlecal", *args], capture_output=True, text=True, cwd=cwd,
-                          timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "beetlecal", *args], capture_output=True, text=True, cwd=cwd, timeout=300
+    )
 
 
 @pytest.fixture(scope="module")
@@ -24,8 +26,20 @@ def ms_log(tmp_path_factory):
     text = path.read_text().replace("stamp,ax,ay,az", "stamp,u,v,w", 1)
     path.write_text(text)
     cal = tmp / "cal.json"
-    out = run("calibrate", str(path), "--columns", "u,v,w", "--time-unit", "ms", "--unit", "g", "--model", "9",
-              "--out", str(cal))
+    out = run(
+        "calibrate",
+        str(path),
+        "--columns",
+        "u,v,w",
+        "--time-unit",
+        "ms",
+        "--unit",
+        "g",
+        "--model",
+        "9",
+        "--out",
+        str(cal),
+    )
     assert out.returncode == 0, out.stderr
     return sim, path, cal, out
 
@@ -46,8 +60,13 @@ def test_apply_keeps_the_time_unit_and_a_broken_pipe_is_quiet(ms_log):
     assert lines[0] == "t_ms,ax,ay,az"
     stamps = np.array([float(line.split(",")[0]) for line in lines[1:]])
     np.testing.assert_allclose(stamps, sim.time, rtol=1e-15)
-    piped = subprocess.run(f"{sys.executable} -m beetlecal apply {cal} {path} --columns u,v,w | head -1",
-                           shell=True, capture_output=True, text=True, timeout=300)
+    piped = subprocess.run(
+        f"{sys.executable} -m beetlecal apply {cal} {path} --columns u,v,w | head -1",
+        shell=True,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert piped.stdout.strip() == "t_ms,ax,ay,az" and piped.stderr == ""
 
 

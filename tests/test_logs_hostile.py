@@ -3,11 +3,12 @@ the argument, never another exception, never a silent partial read."""
 
 import string
 
-import beetlecal as bc
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+
+import beetlecal as bc
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")  # the warnings are the point, not the noise
 
@@ -19,8 +20,13 @@ def _text(rows, delim):
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(rows=st.lists(_ROW, min_size=5, max_size=40), delim=st.sampled_from([",", "\t", ";", " "]),
-       cut=st.integers(0, 39), extra=st.text(string.printable, max_size=30), header=st.booleans())
+@given(
+    rows=st.lists(_ROW, min_size=5, max_size=40),
+    delim=st.sampled_from([",", "\t", ";", " "]),
+    cut=st.integers(0, 39),
+    extra=st.text(string.printable, max_size=30),
+    header=st.booleans(),
+)
 def test_damaged_tables_are_read_or_refused_by_name(tmp_path, rows, delim, cut, extra, header):
     lines = _text(rows, delim).split("\n")
     lines.insert(min(cut, len(lines)), extra)  # a stray line anywhere
@@ -51,7 +57,7 @@ def test_arbitrary_bytes_never_crash(tmp_path, blob, bom):
 @given(rows=st.lists(_ROW, min_size=10, max_size=30), glued=st.integers(2, 9), at=st.integers(1, 8))
 def test_glued_rows_are_never_dropped_silently(tmp_path, rows, glued, at):
     lines = _text(rows, ",").split("\n")
-    lines[at:at + glued] = ["".join(lines[at:at + glued])]
+    lines[at : at + glued] = ["".join(lines[at : at + glued])]
     path = tmp_path / "glued.csv"
     path.write_text("t,ax,ay,az\n" + "\n".join(lines))
     try:

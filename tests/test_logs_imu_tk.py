@@ -2,9 +2,10 @@
 
 from pathlib import Path
 
-import beetlecal as bc
 import numpy as np
 import pytest
+
+import beetlecal as bc
 from beetlecal.imu_tk import load_imu_tk_calib, save_imu_tk_calib
 from beetlecal.model import residuals
 
@@ -48,7 +49,9 @@ def test_at_least_as_good_as_imu_tk_on_the_real_logs(session):
     iv = bc.detect_static(log, threshold=10 * still, window_s=1.51, min_duration_s=1.0)
     ours = bc.calibrate_from_log(log, model=9, g=G_ROS, seed=0)
     theirs = load_imu_tk_calib(calib)
-    rms = {name: float(np.sqrt(np.mean(residuals(p, iv.means, G_ROS) ** 2)))
-           for name, p in (("beetlecal", ours.params), ("imu_tk", theirs))}
+    rms = {
+        name: float(np.sqrt(np.mean(residuals(p, iv.means, G_ROS) ** 2)))
+        for name, p in (("beetlecal", ours.params), ("imu_tk", theirs))
+    }
     print(session, rms)
     assert rms["beetlecal"] <= rms["imu_tk"]

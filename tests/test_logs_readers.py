@@ -4,9 +4,10 @@ columns are used, time units are settled or refused, hostile files get a named e
 import warnings
 from pathlib import Path
 
-import beetlecal as bc
 import numpy as np
 import pytest
+
+import beetlecal as bc
 from beetlecal.logs.text import MAX_COLUMNS
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
@@ -122,16 +123,20 @@ def test_phone_logger_exports(tmp_path, sim):
     _, arr = sim.table(["t", "ax", "ay", "az"])
     d = arr.tolist()
     phyphox = tmp_path / "Raw Data.csv"
-    phyphox.write_text('"Time (s)","Acceleration x (m/s^2)","Acceleration y (m/s^2)","Acceleration z (m/s^2)"\n'
-                       + "\n".join(",".join(repr(float(v)) for v in r) for r in d))
+    phyphox.write_text(
+        '"Time (s)","Acceleration x (m/s^2)","Acceleration y (m/s^2)","Acceleration z (m/s^2)"\n'
+        + "\n".join(",".join(repr(float(v)) for v in r) for r in d)
+    )
     log = bc.load_log(phyphox)
     np.testing.assert_array_equal(log.samples, sim.samples)
     assert log.unit == "m/s^2" and "column names" in log.unit_source
     # Sensor Logger: epoch nanoseconds, seconds_elapsed, axes in z, y, x order
     sl = tmp_path / "Accelerometer.csv"
     ns = np.round((1.7e9 + arr[:, 0]) * 1e9).astype(np.int64)
-    sl.write_text("time,seconds_elapsed,z,y,x\n" + "\n".join(
-        f"{n},{r[0]!r},{r[3]!r},{r[2]!r},{r[1]!r}" for n, r in zip(ns, d)))
+    sl.write_text(
+        "time,seconds_elapsed,z,y,x\n"
+        + "\n".join(f"{n},{r[0]!r},{r[3]!r},{r[2]!r},{r[1]!r}" for n, r in zip(ns, d, strict=False))
+    )
     log = bc.load_log(sl)
     np.testing.assert_array_equal(log.samples, sim.samples)
     assert log.time_unit == "ns" and log.rate_hz == pytest.approx(sim.rate_hz, rel=1e-6)
@@ -153,8 +158,14 @@ def test_imu_tk_ascii(tmp_path, sim):
 @pytest.mark.parametrize("rate", [10.0, 100.0, 1000.0, 2000.0])
 @pytest.mark.parametrize("named", [True, False])
 def test_time_unit_from_name_or_data(tmp_path, time_unit, rate, named):
-    sim = bc.simulate_log(seed=2, holds=1, hold_s=(1.0, 1.0), still_s=0.5, rate_hz=rate, time_unit=time_unit,
-                          )
+    sim = bc.simulate_log(
+        seed=2,
+        holds=1,
+        hold_s=(1.0, 1.0),
+        still_s=0.5,
+        rate_hz=rate,
+        time_unit=time_unit,
+    )
     p = tmp_path / "t.csv"
     sim.to_text(p, time_name=f"t_{time_unit}" if named else "t")
     log = bc.load_log(p)
@@ -267,7 +278,9 @@ def test_ros2_bag_reads_like_its_text_export():
     assert np.allclose(a.invariants[:9], b.invariants[:9], rtol=1e-4, atol=1e-5)
     # with its gyroscope the bag's intervals shrink to the stillest part, and still calibrate alike
     c = bc.calibrate_from_log(bag, model=9, seed=0)
-    assert np.all(np.abs(c.invariants[:9] - b.invariants[:9]) < 3 * np.hypot(c.std_invariants[:9], b.std_invariants[:9]))
+    assert np.all(
+        np.abs(c.invariants[:9] - b.invariants[:9]) < 3 * np.hypot(c.std_invariants[:9], b.std_invariants[:9])
+    )
 
 
 # ---- detection with a gyroscope -------------------------------------------------------------------
@@ -277,15 +290,16 @@ def _moving_fraction(iv, sim):
     still = np.zeros(len(sim.time), bool)
     for lo, hi in sim.holds:
         still[lo:hi] = True
-    inside = np.concatenate([still[a:b] for a, b in zip(iv.start, iv.stop)])
+    inside = np.concatenate([still[a:b] for a, b in zip(iv.start, iv.stop, strict=False)])
     return 1.0 - inside.mean()
 
 
 def test_the_gyroscope_sees_slow_turns_the_accelerometer_misses():
     """A noisy accelerometer and slow turns: its moving variance lets intervals run into the
     turns; the gyroscope (read from the log's gyro columns) keeps them to the holds."""
-    sim = bc.simulate_log(seed=1, holds=20, hold_s=(2.0, 3.0), turn_s=(6.0, 10.0), noise=0.15, gyro=True,
-                          gyro_noise=0.002)
+    sim = bc.simulate_log(
+        seed=1, holds=20, hold_s=(2.0, 3.0), turn_s=(6.0, 10.0), noise=0.15, gyro=True, gyro_noise=0.002
+    )
     log = bc.load_log(sim.to_dataframe())
     assert log.gyro is not None
     blind, seeing = bc.detect_static(log, gyro=None), bc.detect_static(log)

@@ -4,11 +4,12 @@ round-trip, and apply refuses data of another unit."""
 import json
 import pathlib
 
-import beetlecal as bc
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+
+import beetlecal as bc
 
 
 @pytest.fixture(scope="module")
@@ -39,13 +40,24 @@ def _with(cal, **changes):
     return json.dumps(d)
 
 
-@pytest.mark.parametrize("change, key", [
-    (dict(g="abc"), "g"), (dict(g=-5), "g"), (dict(model=4), "model"), (dict(model=9.0), "model"),
-    (dict(gauge="bogus"), "gauge"), (dict(loss=None), "loss"), (dict(input_unit="furlongs"), "input_unit"),
-    (dict(units={"K_ax": "m/s^2"}), "units"), (dict(nfev=True), "nfev"), (dict(flagged=[-1]), "flagged"),
-    (dict(covariance=[[0.0] * 15] * 14), "covariance"), (dict(params={"K_ax": 1.0}), "params"),
-    (dict(format="beetlecal.AccelCalibration/9"), "format"),
-])
+@pytest.mark.parametrize(
+    "change, key",
+    [
+        (dict(g="abc"), "g"),
+        (dict(g=-5), "g"),
+        (dict(model=4), "model"),
+        (dict(model=9.0), "model"),
+        (dict(gauge="bogus"), "gauge"),
+        (dict(loss=None), "loss"),
+        (dict(input_unit="furlongs"), "input_unit"),
+        (dict(units={"K_ax": "m/s^2"}), "units"),
+        (dict(nfev=True), "nfev"),
+        (dict(flagged=[-1]), "flagged"),
+        (dict(covariance=[[0.0] * 15] * 14), "covariance"),
+        (dict(params={"K_ax": 1.0}), "params"),
+        (dict(format="beetlecal.AccelCalibration/9"), "format"),
+    ],
+)
 def test_a_bad_key_is_a_value_error_naming_it(fitted, change, key):
     _, cal = fitted
     with pytest.raises(ValueError, match=rf"^{key}"):
@@ -81,11 +93,35 @@ def test_hostile_texts(fitted, tmp_path):
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(key=st.sampled_from(["g", "model", "gauge", "loss", "noise", "nfev", "params", "std", "free", "history",
-                            "input_unit", "intervals", "residuals", "invariants"]),
-       value=st.one_of(st.none(), st.booleans(), st.integers(-10**30, 10**30), st.floats(allow_nan=True),
-                       st.text(max_size=5), st.lists(st.integers(), max_size=3), st.dictionaries(st.text(max_size=3),
-                                                                                               st.integers(), max_size=2)))
+@given(
+    key=st.sampled_from(
+        [
+            "g",
+            "model",
+            "gauge",
+            "loss",
+            "noise",
+            "nfev",
+            "params",
+            "std",
+            "free",
+            "history",
+            "input_unit",
+            "intervals",
+            "residuals",
+            "invariants",
+        ]
+    ),
+    value=st.one_of(
+        st.none(),
+        st.booleans(),
+        st.integers(-(10**30), 10**30),
+        st.floats(allow_nan=True),
+        st.text(max_size=5),
+        st.lists(st.integers(), max_size=3),
+        st.dictionaries(st.text(max_size=3), st.integers(), max_size=2),
+    ),
+)
 def test_any_value_is_read_or_refused_naming_its_key(fitted, key, value):
     _, cal = fitted
     text = _with(cal, **{key: value})

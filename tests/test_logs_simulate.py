@@ -1,8 +1,9 @@
 """The log simulator: its truth is what the samples say, in every unit and time unit."""
 
-import beetlecal as bc
 import numpy as np
 import pytest
+
+import beetlecal as bc
 from beetlecal.logs.simulate import OFFSET_BINARY, TIME_UNIT_SECONDS
 
 
@@ -51,8 +52,10 @@ def test_same_seed_same_log_and_disturbances_widen_the_scatter():
     assert np.array_equal(a.samples, b.samples)
     quiet = bc.simulate_log(seed=5, holds=5, noise=0.0)
     shaky = bc.simulate_log(seed=5, holds=5, noise=0.0, wobble=0.05, bias_walk=0.01)
-    spread = [np.ptp([np.linalg.norm(s.truth.inverse(s.samples[lo:hi]).mean(axis=0)) for lo, hi in s.holds])
-              for s in (quiet, shaky)]
+    spread = [
+        np.ptp([np.linalg.norm(s.truth.inverse(s.samples[lo:hi]).mean(axis=0)) for lo, hi in s.holds])
+        for s in (quiet, shaky)
+    ]
     assert spread[0] < 1e-9 < spread[1]
 
 

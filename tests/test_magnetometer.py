@@ -7,6 +7,7 @@ import pickle
 
 import numpy as np
 import pytest
+
 from beetlecal import (
     MagCalibration,
     calibrate_magnetometer,
@@ -99,7 +100,7 @@ def test_a_five_times_oversampled_orientation_leaves_the_balanced_answer_unbiase
         mag = np.vstack([sim.mag, extra.mag[keep]])
         cal = calibrate_magnetometer(mag, model="ellipsoid", field=F, balance=True)
         errors.append(cal.x[:12] - sim.theta[:12])
-        piled_weight.append(cal.weights[-keep.sum():].sum() / cal.weights.sum())
+        piled_weight.append(cal.weights[-keep.sum() :].sum() / cal.weights.sum())
     errors = np.array(errors)
     se = errors.std(axis=0, ddof=1) / np.sqrt(len(errors))
     ok = se > 0
@@ -146,11 +147,14 @@ def test_apply_serialisation_and_printout():
     assert '"format": "beetlecal.MagCalibration/1"' in cal.to_json()
 
 
-@pytest.mark.parametrize("kwargs,match", [
-    ({"motion": "planar"}, r"^mag: got motion within a plane"),
-    ({"motion": "single"}, r"^mag: got samples of a single orientation"),
-    ({"n": 60}, r"^mag: got 60 samples, expected at least 90"),
-])
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        ({"motion": "planar"}, r"^mag: got motion within a plane"),
+        ({"motion": "single"}, r"^mag: got samples of a single orientation"),
+        ({"n": 60}, r"^mag: got 60 samples, expected at least 90"),
+    ],
+)
 def test_degenerate_motion_is_refused_naming_what_to_record(kwargs, match):
     sim = _sim("ellipsoid", seed=5, **kwargs)
     with pytest.raises(ValueError, match=match):
@@ -169,13 +173,16 @@ def test_saturated_axes_and_an_implausible_field_are_refused():
         calibrate_magnetometer(sim.mag, field=-1.0)
 
 
-@pytest.mark.parametrize("kwargs,match", [
-    ({"model": "sphere"}, r"^model: got 'sphere'"),
-    ({"loss": "l1"}, r"^loss: got 'l1'"),
-    ({"model": "full"}, r"^model: got \"full\" without the accelerometer"),
-    ({"accel": np.r_[np.ones(3), np.zeros(12)]}, r"^accel: got an accelerometer calibration and no acc"),
-    ({"exclude": np.zeros(5, bool)}, r"^exclude: got an array of shape \(5,\)"),
-])
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        ({"model": "sphere"}, r"^model: got 'sphere'"),
+        ({"loss": "l1"}, r"^loss: got 'l1'"),
+        ({"model": "full"}, r"^model: got \"full\" without the accelerometer"),
+        ({"accel": np.r_[np.ones(3), np.zeros(12)]}, r"^accel: got an accelerometer calibration and no acc"),
+        ({"exclude": np.zeros(5, bool)}, r"^exclude: got an array of shape \(5,\)"),
+    ],
+)
 def test_bad_arguments_name_themselves(kwargs, match):
     sim = _sim("ellipsoid", n=500, seed=7)
     with pytest.raises(ValueError, match=match):
@@ -193,6 +200,7 @@ def test_non_finite_samples_are_named():
 def test_plot_draws_the_raw_ellipsoid_the_calibrated_sphere_and_the_coverage():
     pytest.importorskip("matplotlib")
     import matplotlib
+
     matplotlib.use("Agg")
     from beetlecal import plot
 

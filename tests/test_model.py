@@ -72,8 +72,13 @@ def test_inverse_of_forward_is_identity(theta: np.ndarray) -> None:
     """inverse(forward(A)) == A to 1e-12 relative for |A_j| <= 60 g."""
     p = bc.AccelParams.from_array(theta)
     rng = np.random.default_rng(2)
-    a = np.vstack([rng.uniform(-60 * G, 60 * G, (300, 3)), G * random_directions(rng, 100),
-                   60 * G * np.array([[1, 1, 1], [-1, -1, -1], [1, -1, 1], [-1, 1, -1.0]])])
+    a = np.vstack(
+        [
+            rng.uniform(-60 * G, 60 * G, (300, 3)),
+            G * random_directions(rng, 100),
+            60 * G * np.array([[1, 1, 1], [-1, -1, -1], [1, -1, 1], [-1, 1, -1.0]]),
+        ]
+    )
     back = p.inverse(p.forward(a))
     rel = np.linalg.norm(back - a, axis=1) / np.linalg.norm(a, axis=1)
     assert rel.max() <= 1e-12
@@ -113,8 +118,9 @@ def test_residuals_match_reference(theta: np.ndarray, noisy_raw: np.ndarray) -> 
 
 
 def test_residuals_depend_on_g(theta: np.ndarray, noisy_raw: np.ndarray) -> None:
-    np.testing.assert_allclose(bc.residuals(theta, noisy_raw, 9.0), ref.residuals(theta, noisy_raw, 9.0),
-                               rtol=0, atol=1e-12 * G)
+    np.testing.assert_allclose(
+        bc.residuals(theta, noisy_raw, 9.0), ref.residuals(theta, noisy_raw, 9.0), rtol=0, atol=1e-12 * G
+    )
 
 
 @pytest.mark.parametrize("loss", ["l1", "l2"])
@@ -210,8 +216,9 @@ def test_simulate_static_without_noise_is_the_forward_model(theta: np.ndarray) -
 def test_simulate_static_normalises_directions() -> None:
     d = random_directions(np.random.default_rng(10), 20)
     scaled = d * np.random.default_rng(11).uniform(0.1, 10, (20, 1))
-    np.testing.assert_allclose(bc.simulate_static(PAPER, scaled, seed=3), bc.simulate_static(PAPER, d, seed=3),
-                               rtol=1e-13)
+    np.testing.assert_allclose(
+        bc.simulate_static(PAPER, scaled, seed=3), bc.simulate_static(PAPER, d, seed=3), rtol=1e-13
+    )
 
 
 @pytest.mark.parametrize("samples", [1, 4, 16])
@@ -280,8 +287,12 @@ def test_observability_crlb_magnitudes_for_the_paper() -> None:
     (computed from the reference's Fisher matrix): ~3e-3 on K, 1.1e-4 on b, 1e-5 on each symmetric
     sum and 1e-3 on K2 -- the paper's Table 3 errors lie far below them."""
     obs = bc.observability(bc.PAPER_TRUE_PARAMS, bc.positions(45), noise=10e-6)
-    bounds = {("K_ax", "K_ay", "K_az"): 3e-3, ("b_x0", "b_y0", "b_z0"): 1.1e-4,
-              ("S_axz+S_ayz", "S_axy+S_azy", "S_ayx+S_azx"): 1e-5, ("K2_ax", "K2_ay", "K2_az"): 1.05e-3}
+    bounds = {
+        ("K_ax", "K_ay", "K_az"): 3e-3,
+        ("b_x0", "b_y0", "b_z0"): 1.1e-4,
+        ("S_axz+S_ayz", "S_axy+S_azy", "S_ayx+S_azx"): 1e-5,
+        ("K2_ax", "K2_ay", "K2_az"): 1.05e-3,
+    }
     for keys, value in bounds.items():
         for key in keys:
             assert obs.crlb[key] == pytest.approx(value, rel=0.06), key
@@ -304,8 +315,9 @@ def test_observability_crlb_matches_reference_random(name: str) -> None:
     got = [obs.crlb[n] for n in ("K_ax", "K_ay", "K_az", "b_x0", "b_y0", "b_z0")]
     # The reference differentiates numerically (about 1e-9 relative); the two agree to ~1e-12.
     np.testing.assert_allclose(got, expected["std_theta"][:6], rtol=1e-8)
-    np.testing.assert_allclose([obs.crlb[n] for n in ("S_axz+S_ayz", "S_axy+S_azy", "S_ayx+S_azx")],
-                               expected["std_sym"], rtol=1e-8)
+    np.testing.assert_allclose(
+        [obs.crlb[n] for n in ("S_axz+S_ayz", "S_axy+S_azy", "S_ayx+S_azx")], expected["std_sym"], rtol=1e-8
+    )
     np.testing.assert_allclose(list(obs.crlb_invariants.values()), expected["std_invariants"], rtol=1e-8)
 
 
@@ -377,9 +389,23 @@ def test_names_units_and_order() -> None:
 
 def test_paper_true_params_are_table_1() -> None:
     # Table 1 of Sensors 2020, 20, 947 ("real values"), frozen here as printed in the paper.
-    table1 = [-734.949141, -738.738914, -714.409875, 0.00654668, -0.04285332, 0.01471738,
-              0.00050230, 0.00068317, -0.00048500, -0.00035363, 0.00023193, -0.00003365,
-              0.003654, 0.000644, -0.002654]
+    table1 = [
+        -734.949141,
+        -738.738914,
+        -714.409875,
+        0.00654668,
+        -0.04285332,
+        0.01471738,
+        0.00050230,
+        0.00068317,
+        -0.00048500,
+        -0.00035363,
+        0.00023193,
+        -0.00003365,
+        0.003654,
+        0.000644,
+        -0.002654,
+    ]
     np.testing.assert_array_equal(PAPER, table1)
 
 
@@ -479,16 +505,22 @@ def test_sign_flip_symmetry(theta: np.ndarray, j: int, noisy_raw: np.ndarray) ->
     norm, hence every residual, and every invariant are unchanged."""
     flipped = sign_flip(theta, j)
     assert not np.array_equal(flipped, theta)
-    np.testing.assert_allclose(bc.residuals(flipped, noisy_raw, G), bc.residuals(theta, noisy_raw, G),
-                               rtol=0, atol=1e-12 * G)
-    np.testing.assert_allclose(bc.AccelParams.from_array(flipped).invariants(),
-                               bc.AccelParams.from_array(theta).invariants(), rtol=1e-14, atol=0)
+    np.testing.assert_allclose(
+        bc.residuals(flipped, noisy_raw, G), bc.residuals(theta, noisy_raw, G), rtol=0, atol=1e-12 * G
+    )
+    np.testing.assert_allclose(
+        bc.AccelParams.from_array(flipped).invariants(),
+        bc.AccelParams.from_array(theta).invariants(),
+        rtol=1e-14,
+        atol=0,
+    )
     # the forward model of the flipped sensor sees the mirrored specific force
     a = np.random.default_rng(14).normal(size=(10, 3))
     mirror = np.ones(3)
     mirror[j] = -1
-    np.testing.assert_allclose(bc.AccelParams.from_array(flipped).forward(a * mirror),
-                               bc.AccelParams.from_array(theta).forward(a), rtol=1e-14)
+    np.testing.assert_allclose(
+        bc.AccelParams.from_array(flipped).forward(a * mirror), bc.AccelParams.from_array(theta).forward(a), rtol=1e-14
+    )
 
 
 def test_invariants_unchanged_by_a_rotation_of_the_frame() -> None:
@@ -503,8 +535,9 @@ def test_invariants_unchanged_by_a_rotation_of_the_frame() -> None:
     k = np.diag(m).copy()
     ta = m / k[:, None]
     rotated = np.concatenate([k, theta[:3] * theta[3:6] / k, [ta[i, j] for i, j in S_CELLS], np.zeros(3)])
-    np.testing.assert_allclose(bc.AccelParams.from_array(rotated).invariants(),
-                               bc.AccelParams.from_array(theta).invariants(), rtol=1e-12)
+    np.testing.assert_allclose(
+        bc.AccelParams.from_array(rotated).invariants(), bc.AccelParams.from_array(theta).invariants(), rtol=1e-12
+    )
     raw = bc.simulate_static(theta, bc.positions(45), noise=1e-4, seed=2)
     np.testing.assert_allclose(bc.residuals(rotated, raw, G), bc.residuals(theta, raw, G), rtol=0, atol=1e-11 * G)
 
@@ -514,11 +547,19 @@ def test_invariants_unchanged_by_a_rotation_of_the_frame() -> None:
 # ------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("part, value", [
-    ("scale", [np.nan, 1.0, 1.0]), ("bias", [0.0, np.inf, 0.0]), ("misalignment", [0.0] * 5 + [-np.inf]),
-    ("nonlinear", [0.0, 0.0, np.nan]), ("scale", [1.0, 2.0]), ("bias", [0.0] * 4),
-    ("misalignment", [0.0] * 3), ("nonlinear", [[0.0, 0.0], [0.0, 0.0]]),
-])
+@pytest.mark.parametrize(
+    "part, value",
+    [
+        ("scale", [np.nan, 1.0, 1.0]),
+        ("bias", [0.0, np.inf, 0.0]),
+        ("misalignment", [0.0] * 5 + [-np.inf]),
+        ("nonlinear", [0.0, 0.0, np.nan]),
+        ("scale", [1.0, 2.0]),
+        ("bias", [0.0] * 4),
+        ("misalignment", [0.0] * 3),
+        ("nonlinear", [[0.0, 0.0], [0.0, 0.0]]),
+    ],
+)
 def test_accelparams_rejects_bad_parts(part: str, value: list) -> None:
     parts = dict(scale=[1.0, 1.0, 1.0], bias=[0.0] * 3, misalignment=[0.0] * 6, nonlinear=[0.0] * 3)
     parts[part] = value
@@ -547,11 +588,14 @@ def test_zero_scale_is_rejected_by_the_model(j: int) -> None:
     theta[j] = 0.0
     name = bc.AccelParams.NAMES[j]
     raw = ref.forward(PAPER, G * bc.positions(45))
-    for call in (lambda: bc.AccelParams.from_array(theta).inverse(raw),
-                 lambda: bc.AccelParams.from_array(theta).forward(raw),
-                 lambda: bc.residuals(theta, raw, G), lambda: bc.cost(theta, raw, G),
-                 lambda: bc.jacobian(theta, raw, G),
-                 lambda: bc.simulate_static(theta, bc.positions(45), seed=1)):
+    for call in (
+        lambda: bc.AccelParams.from_array(theta).inverse(raw),
+        lambda: bc.AccelParams.from_array(theta).forward(raw),
+        lambda: bc.residuals(theta, raw, G),
+        lambda: bc.cost(theta, raw, G),
+        lambda: bc.jacobian(theta, raw, G),
+        lambda: bc.simulate_static(theta, bc.positions(45), seed=1),
+    ):
         with pytest.raises(ValueError, match=name):
             call()
 
@@ -562,8 +606,11 @@ def test_singular_ta_is_rejected_by_the_model() -> None:
     theta[7] = theta[9] = 0.0
     assert abs(np.linalg.det(ref.misalignment_matrix(theta))) < 1e-12
     raw = ref.forward(PAPER, G * bc.positions(45))
-    for call in (lambda: bc.residuals(theta, raw, G), lambda: bc.AccelParams.from_array(theta).inverse(raw),
-                 lambda: bc.simulate_static(theta, bc.positions(45), seed=1)):
+    for call in (
+        lambda: bc.residuals(theta, raw, G),
+        lambda: bc.AccelParams.from_array(theta).inverse(raw),
+        lambda: bc.simulate_static(theta, bc.positions(45), seed=1),
+    ):
         with pytest.raises(ValueError, match="misalignment"):
             call()
 

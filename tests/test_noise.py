@@ -7,6 +7,7 @@ import warnings
 
 import numpy as np
 import pytest
+
 from beetlecal import _core
 from beetlecal.noise import (
     ONE_SIGMA_CI,
@@ -55,7 +56,7 @@ def test_deviations_equal_allantools_at_every_tau(name: str, kind: str, data: st
         ours = allan_deviation(y, RATE, taus=taus, kind=kind, data=data)
         np.testing.assert_array_equal(ours.taus, theirs[0])
         np.testing.assert_array_equal(ours.n_terms, theirs[3])
-        assert _close(ours.adev[:, 0], theirs[1], 1e-10), (ours.adev[:, 0] / theirs[1] - 1)
+        assert _close(ours.adev[:, 0], theirs[1], 1e-10), ours.adev[:, 0] / theirs[1] - 1
 
 
 def test_all_taus_and_many_columns_equal_allantools_column_by_column() -> None:
@@ -118,14 +119,22 @@ def test_dtypes_layouts_and_axis_give_the_same_deviation(tmp_path) -> None:
     rng = np.random.default_rng(1)
     counts = rng.integers(-3000, 3000, size=(5000, 3)).astype(np.int16)
     ref = allan_deviation(counts.astype(np.float64), 100.0)
-    for x, axis in [(counts, 0), (counts.astype(np.float32), 0), (np.asfortranarray(counts), 0), (counts.T, 1),
-                    (counts.astype(np.int64)[::1], 0)]:
+    for x, axis in [
+        (counts, 0),
+        (counts.astype(np.float32), 0),
+        (np.asfortranarray(counts), 0),
+        (counts.T, 1),
+        (counts.astype(np.int64)[::1], 0),
+    ]:
         np.testing.assert_allclose(allan_deviation(x, 100.0, axis=axis).adev, ref.adev, rtol=1e-12)
     mm = np.memmap(tmp_path / "x.bin", dtype=np.float32, mode="w+", shape=(5000, 3))
     mm[:] = counts
     mm.flush()
-    np.testing.assert_allclose(allan_deviation(np.memmap(tmp_path / "x.bin", dtype=np.float32, mode="r",
-                                                         shape=(5000, 3)), 100.0).adev, ref.adev, rtol=1e-12)
+    np.testing.assert_allclose(
+        allan_deviation(np.memmap(tmp_path / "x.bin", dtype=np.float32, mode="r", shape=(5000, 3)), 100.0).adev,
+        ref.adev,
+        rtol=1e-12,
+    )
     strided = allan_deviation(np.repeat(counts, 2, axis=0)[::2], 100.0)  # a copied, non-contiguous view
     np.testing.assert_allclose(strided.adev, ref.adev, rtol=1e-12)
 
@@ -142,23 +151,26 @@ def test_results_are_immutable_and_round_trip_through_json() -> None:
     assert "NoiseParameters" in repr(params) and "AllanDeviation" in repr(dev)
 
 
-@pytest.mark.parametrize("bad, field", [
-    (dict(x=np.ones(100)), "x[:, 0]"),                          # constant signal
-    (dict(x=np.ones(1)), "x"),                                  # a single sample
-    (dict(x=np.r_[np.ones(5), np.nan, np.arange(50.0)]), "x[5, 0]"),
-    (dict(x=np.r_[np.arange(50.0), np.inf]), "x[50, 0]"),
-    (dict(taus=[1e3]), "taus"),                                 # longer than the data allow
-    (dict(taus=[-1.0]), "taus"),
-    (dict(taus="weekly"), "taus"),
-    (dict(kind="allan"), "kind"),
-    (dict(data="freq"), "data"),
-    (dict(rate_hz=0.0), "rate_hz"),
-    (dict(rate_hz=float("nan")), "rate_hz"),
-    (dict(alpha=5), "alpha"),
-    (dict(x=np.ones((10, 2), dtype=complex)), "x"),
-    (dict(t=np.r_[np.arange(50) / RATE, 2.0 + np.arange(50) / RATE]), "t"),      # a gap
-    (dict(t=np.cumsum(np.r_[0.0, np.full(99, 1 / RATE) * (1 + 0.01 * np.sin(np.arange(99)))])), "t"),
-])
+@pytest.mark.parametrize(
+    "bad, field",
+    [
+        (dict(x=np.ones(100)), "x[:, 0]"),  # constant signal
+        (dict(x=np.ones(1)), "x"),  # a single sample
+        (dict(x=np.r_[np.ones(5), np.nan, np.arange(50.0)]), "x[5, 0]"),
+        (dict(x=np.r_[np.arange(50.0), np.inf]), "x[50, 0]"),
+        (dict(taus=[1e3]), "taus"),  # longer than the data allow
+        (dict(taus=[-1.0]), "taus"),
+        (dict(taus="weekly"), "taus"),
+        (dict(kind="allan"), "kind"),
+        (dict(data="freq"), "data"),
+        (dict(rate_hz=0.0), "rate_hz"),
+        (dict(rate_hz=float("nan")), "rate_hz"),
+        (dict(alpha=5), "alpha"),
+        (dict(x=np.ones((10, 2), dtype=complex)), "x"),
+        (dict(t=np.r_[np.arange(50) / RATE, 2.0 + np.arange(50) / RATE]), "t"),  # a gap
+        (dict(t=np.cumsum(np.r_[0.0, np.full(99, 1 / RATE) * (1 + 0.01 * np.sin(np.arange(99)))])), "t"),
+    ],
+)
 def test_bad_input_is_a_value_error_naming_the_argument(bad: dict, field: str) -> None:
     args = dict(x=np.random.default_rng(0).normal(size=100), rate_hz=RATE)
     args.update(bad)
@@ -185,8 +197,10 @@ SIM_RATE, SIM_N, SEEDS = 5.0, 1 << 19, 16
 
 @pytest.fixture(scope="module")
 def fits() -> list[NoiseParameters]:
-    return [noise_parameters(allan_deviation(simulate_noise(SIM_N, SIM_RATE, seed=s, **TRUTH), SIM_RATE))
-            for s in range(SEEDS)]
+    return [
+        noise_parameters(allan_deviation(simulate_noise(SIM_N, SIM_RATE, seed=s, **TRUTH), SIM_RATE))
+        for s in range(SEEDS)
+    ]
 
 
 def _truth(name: str, truth: dict) -> float:
@@ -225,15 +239,17 @@ def test_reported_uncertainty_of_b_and_k_covers_the_truth_at_its_nominal_rate(fi
         assert 0.38 <= _coverage(fits, name, TRUTH) <= 0.98, name
 
 
-@pytest.mark.xfail(strict=True, reason="the fit treats the taus' variances as independent; the short taus that "
-                   "fix N are strongly correlated, so N's error bar is ~1.5x too small (coverage ~45 %, not 68 %)")
+@pytest.mark.xfail(
+    strict=True,
+    reason="the fit treats the taus' variances as independent; the short taus that "
+    "fix N are strongly correlated, so N's error bar is ~1.5x too small (coverage ~45 %, not 68 %)",
+)
 def test_reported_uncertainty_of_white_noise_covers_the_truth_when_the_model_is_exact() -> None:
     # White noise and random walk are simulated exactly as the model has them (the flicker bank above is
     # an approximation that falls short of 1/f near the Nyquist frequency, which biases N by ~0.2 %, a
     # model error N's statistical uncertainty, ~0.15 %, does not include).
     truth = dict(white=1e-3, random_walk=1e-5)
-    fits = [noise_parameters(allan_deviation(simulate_noise(1 << 17, 50.0, seed=s, **truth), 50.0))
-            for s in range(40)]
+    fits = [noise_parameters(allan_deviation(simulate_noise(1 << 17, 50.0, seed=s, **truth), 50.0)) for s in range(40)]
     # 40 draws at 68.3 %: the binomial 99 % band is about 0.49..0.87.
     assert 0.49 <= _coverage(fits, "white_noise", truth) <= 0.87
 
@@ -243,8 +259,13 @@ def test_kalibr_yaml_and_datasheet_units() -> None:
     p = noise_parameters(allan_deviation(y, 100.0))
     text = p.to_kalibr_yaml()
     keys = [line.split(":")[0] for line in text.splitlines()]
-    assert keys == ["accelerometer_noise_density", "accelerometer_random_walk", "gyroscope_noise_density",
-                    "gyroscope_random_walk", "update_rate"]
+    assert keys == [
+        "accelerometer_noise_density",
+        "accelerometer_random_walk",
+        "gyroscope_noise_density",
+        "gyroscope_random_walk",
+        "update_rate",
+    ]
     assert float(text.splitlines()[0].split(":")[1]) == pytest.approx(p.white_noise[:3].max(), rel=1e-6)
     gyro = p.datasheet("gyroscope")
     np.testing.assert_allclose(gyro["white_noise_deg_per_sqrt_h"], p.white_noise * 180 / np.pi * 60)

@@ -7,8 +7,18 @@ import os
 import numpy as np
 import pytest
 
-from beetlecal import (PAPER_TRUE_PARAMS, STANDARD_GRAVITY, allan_deviation, calibrate_accelerometer,
-                       calibrate_from_log, load_log, noise_parameters, positions, simulate_noise, simulate_static)
+from beetlecal import (
+    PAPER_TRUE_PARAMS,
+    STANDARD_GRAVITY,
+    allan_deviation,
+    calibrate_accelerometer,
+    calibrate_from_log,
+    load_log,
+    noise_parameters,
+    positions,
+    simulate_noise,
+    simulate_static,
+)
 
 DATA = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data", "ros-imu-sessions", "data2")
 

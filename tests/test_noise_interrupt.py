@@ -28,8 +28,9 @@ CHILD = textwrap.dedent("""
 
 @pytest.mark.parametrize("kind", ["overlapping", "modified"])
 def test_sigint_stops_a_long_deviation_within_half_a_second(kind: str) -> None:
-    child = subprocess.Popen([sys.executable, "-c", CHILD.format(kind=kind)], stdin=subprocess.PIPE,
-                             stdout=subprocess.PIPE, text=True)
+    child = subprocess.Popen(
+        [sys.executable, "-c", CHILD.format(kind=kind)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+    )
     try:
         assert child.stdout is not None and child.stdin is not None
         assert child.stdout.readline().strip() == "started"

@@ -6,6 +6,7 @@ import os
 
 import numpy as np
 import pytest
+
 from beetlecal.__main__ import main
 from beetlecal.noise import NOISE_TERMS, allan_deviation, noise_parameters, simulate_noise
 
@@ -28,7 +29,7 @@ def test_allan_draws_one_panel_per_sensor_with_bands_fit_and_labelled_terms() ->
     fig = plot.allan(dev, params, unit="rad/s")
     axes = fig.axes
     assert [a.get_title() for a in axes] == ["accelerometer", "gyroscope"]
-    for a, cols in zip(axes, [(0, 1, 2), (3, 4, 5)]):
+    for a, cols in zip(axes, [(0, 1, 2), (3, 4, 5)], strict=False):
         assert len(a.collections) == 3  # one confidence band per column
         band = a.collections[0].get_paths()[0].vertices
         assert np.isclose(band[:, 1].max(), dev.ci_high[:, cols[0]].max())
@@ -39,7 +40,8 @@ def test_allan_draws_one_panel_per_sensor_with_bands_fit_and_labelled_terms() ->
         np.testing.assert_allclose(dashed[0].get_ydata(), params.model_adev()[:, cols[0]])
         labels = {t.get_text() for t in a.texts}
         slopes = ["-1", "-1/2", "0", "+1/2", "+1"]
-        active = [f"{s} {lab}" for (_, s, _), lab, v in zip(NOISE_TERMS, slopes, params.values[cols[0]]) if v > 0]
+        terms = zip(NOISE_TERMS, slopes, params.values[cols[0]], strict=False)
+        active = [f"{s} {lab}" for (_, s, _), lab, v in terms if v > 0]
         assert "N -1/2" in labels and set(active) <= labels
         assert a.get_xscale() == "log" and a.get_yscale() == "log"
     matplotlib.pyplot.close(fig)
@@ -72,8 +74,13 @@ def test_cli_noise_writes_the_report_yaml_and_figure(tmp_path, capsys) -> None:
     assert code == 0, out
     assert "white_noise_ug_per_sqrt_hz" in out and "white_noise_deg_per_sqrt_h" in out
     values = dict(line.split(": ") for line in yaml.read_text().splitlines())
-    assert list(values) == ["accelerometer_noise_density", "accelerometer_random_walk", "gyroscope_noise_density",
-                            "gyroscope_random_walk", "update_rate"]
+    assert list(values) == [
+        "accelerometer_noise_density",
+        "accelerometer_random_walk",
+        "gyroscope_noise_density",
+        "gyroscope_random_walk",
+        "update_rate",
+    ]
     assert float(values["accelerometer_noise_density"]) == pytest.approx(2e-3, rel=0.05)
     assert float(values["gyroscope_noise_density"]) == pytest.approx(1e-4, rel=0.05)
     assert float(values["update_rate"]) == 100.0
@@ -84,8 +91,16 @@ def test_cli_noise_writes_the_report_yaml_and_figure(tmp_path, capsys) -> None:
 @pytest.mark.skipif(not os.path.isdir(DATA), reason="the shared real logs (../shared/data) are not present")
 def test_cli_noise_refuses_a_kalibr_yaml_without_a_white_noise(tmp_path, capsys) -> None:
     # data2 is turned by hand, not still: the gyroscope's motion hides its white noise entirely.
-    code = main(["noise", os.path.join(DATA, "acc_data.txt"), "--gyro", os.path.join(DATA, "gyro_data.txt"),
-                 "--yaml", str(tmp_path / "imu.yaml")])
+    code = main(
+        [
+            "noise",
+            os.path.join(DATA, "acc_data.txt"),
+            "--gyro",
+            os.path.join(DATA, "gyro_data.txt"),
+            "--yaml",
+            str(tmp_path / "imu.yaml"),
+        ]
+    )
     assert code == 2
     assert "gyroscope_noise_density: got 0.0" in capsys.readouterr().err
 

@@ -110,8 +110,11 @@ def constant(x: np.ndarray) -> float:
 # Settings for BAS in more than 2 dimensions: with the paper's c_s = 0.9 the step is gone after
 # ~40 iterations, far too few for one beetle in 10-30 dimensions; slower decays and more
 # iterations let it converge (the budget is still fewer evaluations than BSAS's default).
-BAS_SLOW = {2: {}, 10: dict(step_decay=0.99, antenna_decay=0.99, max_iter=3000),
-            30: dict(step_decay=0.995, antenna_decay=0.995, max_iter=6000)}
+BAS_SLOW = {
+    2: {},
+    10: dict(step_decay=0.99, antenna_decay=0.99, max_iter=3000),
+    30: dict(step_decay=0.995, antenna_decay=0.995, max_iter=6000),
+}
 
 
 @pytest.mark.parametrize("n", [2, 10, 30])
@@ -256,12 +259,15 @@ def test_seed_none_draws_a_fresh_seed_each_run(cls):
 # --------------------------------------------------------------------------- accounting
 
 
-@pytest.mark.parametrize("opt, m", [
-    (bc.Bas(seed=1, max_iter=40), 1),
-    (bc.Bsas(seed=1, max_iter=40, beetles=1), 1),
-    (bc.Bsas(seed=1, max_iter=40, beetles=4), 4),
-    (bc.Bsas(seed=1, max_iter=40), 10),
-])
+@pytest.mark.parametrize(
+    "opt, m",
+    [
+        (bc.Bas(seed=1, max_iter=40), 1),
+        (bc.Bsas(seed=1, max_iter=40, beetles=1), 1),
+        (bc.Bsas(seed=1, max_iter=40, beetles=4), 4),
+        (bc.Bsas(seed=1, max_iter=40), 10),
+    ],
+)
 def test_nfev_counts_every_evaluation(opt, m):
     f = Counting(rastrigin)
     seen = []
@@ -491,8 +497,9 @@ def test_step_resolution_ends_the_run_with_status_3():
     # Resolutions s_0/(1-c_s) = 2e-3 and d_0/(1-c_d) = 1e-3/0.3; the run ends once *both*
     # lengths are within twice theirs, long before max_iter. The antenna decays more slowly, so
     # the step reaches its resolution first and the run goes on until the antenna does too.
-    opt = bc.Bas(seed=0, step=1.0, antenna=1.0, step_decay=0.5, antenna_decay=0.7,
-                 min_step=1e-3, min_antenna=1e-3, max_iter=1000)
+    opt = bc.Bas(
+        seed=0, step=1.0, antenna=1.0, step_decay=0.5, antenna_decay=0.7, min_step=1e-3, min_antenna=1e-3, max_iter=1000
+    )
     r, seen = steps_of(opt, sphere, np.array([1.0, 2.0]))
     assert r.status == 3 and r.success
     assert "resolution" in r.message
@@ -505,8 +512,7 @@ def test_step_resolution_ends_the_run_with_status_3():
 
 
 def test_bsas_step_resolution_on_a_constant_function():
-    opt = bc.Bsas(seed=0, p_st=1.0, step_decay=0.5, antenna_decay=0.5, min_step=1e-3,
-                  min_antenna=1e-3, max_iter=1000)
+    opt = bc.Bsas(seed=0, p_st=1.0, step_decay=0.5, antenna_decay=0.5, min_step=1e-3, min_antenna=1e-3, max_iter=1000)
     r = opt.minimize(constant, np.zeros(3))
     assert r.status == 3 and r.nit < 50
 
@@ -789,30 +795,33 @@ def test_equal_antennae_do_not_move():
 # --------------------------------------------------------------------------- validation
 
 
-@pytest.mark.parametrize("kwargs, exc, field", [
-    (dict(beetles=0), ValueError, "beetles"),
-    (dict(beetles=-3), ValueError, "beetles"),
-    (dict(p_pos=1.5), ValueError, "p_pos"),
-    (dict(p_pos=float("nan")), ValueError, "p_pos"),
-    (dict(p_st=-0.1), ValueError, "p_st"),
-    (dict(n_st=-1), ValueError, "n_st"),
-    (dict(step=0), ValueError, "step"),
-    (dict(step=float("inf")), ValueError, "step"),
-    (dict(step="1"), TypeError, "step"),
-    (dict(antenna=-1), ValueError, "antenna"),
-    (dict(step_decay=1), ValueError, "step_decay"),
-    (dict(step_decay=float("nan")), ValueError, "step_decay"),
-    (dict(antenna_decay=0), ValueError, "antenna_decay"),
-    (dict(min_step=-1e-3), ValueError, "min_step"),
-    (dict(min_antenna=float("inf")), ValueError, "min_antenna"),
-    (dict(max_iter=-1), ValueError, "max_iter"),
-    (dict(max_iter=2.5), TypeError, "max_iter"),
-    (dict(seed=-1), ValueError, "seed"),
-    (dict(seed=2**64), ValueError, "seed"),
-    (dict(seed=1.5), TypeError, "seed"),
-    (dict(seed=True), TypeError, "seed"),
-    (dict(seed="7"), TypeError, "seed"),
-])
+@pytest.mark.parametrize(
+    "kwargs, exc, field",
+    [
+        (dict(beetles=0), ValueError, "beetles"),
+        (dict(beetles=-3), ValueError, "beetles"),
+        (dict(p_pos=1.5), ValueError, "p_pos"),
+        (dict(p_pos=float("nan")), ValueError, "p_pos"),
+        (dict(p_st=-0.1), ValueError, "p_st"),
+        (dict(n_st=-1), ValueError, "n_st"),
+        (dict(step=0), ValueError, "step"),
+        (dict(step=float("inf")), ValueError, "step"),
+        (dict(step="1"), TypeError, "step"),
+        (dict(antenna=-1), ValueError, "antenna"),
+        (dict(step_decay=1), ValueError, "step_decay"),
+        (dict(step_decay=float("nan")), ValueError, "step_decay"),
+        (dict(antenna_decay=0), ValueError, "antenna_decay"),
+        (dict(min_step=-1e-3), ValueError, "min_step"),
+        (dict(min_antenna=float("inf")), ValueError, "min_antenna"),
+        (dict(max_iter=-1), ValueError, "max_iter"),
+        (dict(max_iter=2.5), TypeError, "max_iter"),
+        (dict(seed=-1), ValueError, "seed"),
+        (dict(seed=2**64), ValueError, "seed"),
+        (dict(seed=1.5), TypeError, "seed"),
+        (dict(seed=True), TypeError, "seed"),
+        (dict(seed="7"), TypeError, "seed"),
+    ],
+)
 def test_constructor_validation_names_the_field(kwargs, exc, field):
     with pytest.raises(exc, match=rf"^{field}: got "):
         bc.Bsas(**kwargs)
@@ -828,35 +837,41 @@ def test_bas_has_no_swarm_settings():
         bc.Bas(0.5)  # type: ignore[misc]  # keyword-only
 
 
-@pytest.mark.parametrize("call, exc, pattern", [
-    (dict(x0=[[1.0, 2.0]]), ValueError, r"^x0: .*1-D"),
-    (dict(x0=1.0), ValueError, r"^x0: .*1-D"),
-    (dict(x0=[]), ValueError, r"^x0: "),
-    (dict(x0=[1.0, np.nan]), ValueError, r"^x0\[1\]: got NaN"),
-    (dict(x0=[np.inf, 1.0]), ValueError, r"^x0\[0\]: got inf"),
-    (dict(x0=["a", "b"]), TypeError, r"^x0: "),
-    (dict(bounds=([0, 0, 0], [1, 1, 1])), ValueError, r"^bounds lower: got 3 values"),
-    (dict(bounds=([0, 0], [1, 1, 1])), ValueError, r"^bounds upper: got 3 values"),
-    (dict(bounds=np.zeros((2, 2, 2))), ValueError, r"^bounds lower: .*1-D"),
-    (dict(bounds=([0, 0], [1, 1], [2, 2])), ValueError, r"^bounds: got 3 items"),
-    (dict(bounds=([0, 2], [1, 1])), ValueError, r"^bounds\[1\]: got lower 2 > upper 1"),
-    (dict(bounds=([0, np.nan], [1, 1])), ValueError, r"^bounds\[1\]: got NaN"),
-    (dict(scale=[1.0, 0.0]), ValueError, r"^scale\[1\]: got 0"),
-    (dict(scale=[-1.0, 1.0]), ValueError, r"^scale\[0\]: got -1"),
-    (dict(scale=[1.0, np.nan]), ValueError, r"^scale\[1\]: got NaN"),
-    (dict(scale=[1.0, 1.0, 1.0]), ValueError, r"^scale: got 3 values"),
-    (dict(fun=3), TypeError, r"^fun: got int, expected a callable"),
-    (dict(callback=3), TypeError, r"^callback: got int"),
-    (dict(fun=lambda x: "a"), ValueError, r"^fun: returned 'a', expected a real number"),
-    (dict(fun=lambda x: None), ValueError, r"^fun: returned None"),
-    (dict(fun=lambda x: x), ValueError, r"^fun: returned array"),
-    (dict(fun=lambda x: 1j), ValueError, r"^fun: returned 1j"),
-    (dict(fun=lambda X: np.zeros(len(X) + 1), vectorized=True), ValueError,
-     r"^fun: with vectorized=True it returned 2 values for 1 points"),
-    (dict(fun=lambda X: np.zeros((len(X), 1)), vectorized=True), ValueError, r"^fun: with vectorized=True"),
-    (dict(fun=lambda X: 1.0, vectorized=True), ValueError, r"^fun: with vectorized=True"),
-    (dict(fun=lambda X: "abc", vectorized=True), ValueError, r"^fun: with vectorized=True"),
-])
+@pytest.mark.parametrize(
+    "call, exc, pattern",
+    [
+        (dict(x0=[[1.0, 2.0]]), ValueError, r"^x0: .*1-D"),
+        (dict(x0=1.0), ValueError, r"^x0: .*1-D"),
+        (dict(x0=[]), ValueError, r"^x0: "),
+        (dict(x0=[1.0, np.nan]), ValueError, r"^x0\[1\]: got NaN"),
+        (dict(x0=[np.inf, 1.0]), ValueError, r"^x0\[0\]: got inf"),
+        (dict(x0=["a", "b"]), TypeError, r"^x0: "),
+        (dict(bounds=([0, 0, 0], [1, 1, 1])), ValueError, r"^bounds lower: got 3 values"),
+        (dict(bounds=([0, 0], [1, 1, 1])), ValueError, r"^bounds upper: got 3 values"),
+        (dict(bounds=np.zeros((2, 2, 2))), ValueError, r"^bounds lower: .*1-D"),
+        (dict(bounds=([0, 0], [1, 1], [2, 2])), ValueError, r"^bounds: got 3 items"),
+        (dict(bounds=([0, 2], [1, 1])), ValueError, r"^bounds\[1\]: got lower 2 > upper 1"),
+        (dict(bounds=([0, np.nan], [1, 1])), ValueError, r"^bounds\[1\]: got NaN"),
+        (dict(scale=[1.0, 0.0]), ValueError, r"^scale\[1\]: got 0"),
+        (dict(scale=[-1.0, 1.0]), ValueError, r"^scale\[0\]: got -1"),
+        (dict(scale=[1.0, np.nan]), ValueError, r"^scale\[1\]: got NaN"),
+        (dict(scale=[1.0, 1.0, 1.0]), ValueError, r"^scale: got 3 values"),
+        (dict(fun=3), TypeError, r"^fun: got int, expected a callable"),
+        (dict(callback=3), TypeError, r"^callback: got int"),
+        (dict(fun=lambda x: "a"), ValueError, r"^fun: returned 'a', expected a real number"),
+        (dict(fun=lambda x: None), ValueError, r"^fun: returned None"),
+        (dict(fun=lambda x: x), ValueError, r"^fun: returned array"),
+        (dict(fun=lambda x: 1j), ValueError, r"^fun: returned 1j"),
+        (
+            dict(fun=lambda X: np.zeros(len(X) + 1), vectorized=True),
+            ValueError,
+            r"^fun: with vectorized=True it returned 2 values for 1 points",
+        ),
+        (dict(fun=lambda X: np.zeros((len(X), 1)), vectorized=True), ValueError, r"^fun: with vectorized=True"),
+        (dict(fun=lambda X: 1.0, vectorized=True), ValueError, r"^fun: with vectorized=True"),
+        (dict(fun=lambda X: "abc", vectorized=True), ValueError, r"^fun: with vectorized=True"),
+    ],
+)
 def test_minimize_validation_names_the_argument(call, exc, pattern):
     args = dict(fun=sphere, x0=[1.0, 2.0])
     args.update(call)
@@ -887,12 +902,15 @@ def test_fun_may_return_numpy_scalars_and_ints():
 # --------------------------------------------------------------------------- pickling, repr, settings
 
 
-@pytest.mark.parametrize("opt", [
-    bc.Bas(),
-    bc.Bas(step=0.5, antenna=3.0, max_iter=10, seed=123),
-    bc.Bsas(),
-    bc.Bsas(beetles=4, p_pos=0.3, p_st=0.1, n_st=5, step_decay=0.95, max_iter=10, seed=2**63),
-])
+@pytest.mark.parametrize(
+    "opt",
+    [
+        bc.Bas(),
+        bc.Bas(step=0.5, antenna=3.0, max_iter=10, seed=123),
+        bc.Bsas(),
+        bc.Bsas(beetles=4, p_pos=0.3, p_st=0.1, n_st=5, step_decay=0.95, max_iter=10, seed=2**63),
+    ],
+)
 def test_optimizers_pickle_and_repr_round_trip(opt):
     back = pickle.loads(pickle.dumps(opt))
     assert type(back) is type(opt) and back == opt
@@ -909,9 +927,19 @@ def test_optimizers_pickle_and_repr_round_trip(opt):
 def test_settings_and_attributes():
     opt = bc.Bsas(beetles=4, p_pos=0.3, max_iter=10, seed=5)
     assert opt.beetles == 4 and opt.p_pos == 0.3 and opt.max_iter == 10 and opt.seed == 5
-    assert opt.settings == dict(beetles=4, p_pos=0.3, p_st=0.8, n_st=2, step=0.98, step_decay=0.9,
-                                antenna=2.0, antenna_decay=0.9, min_step=2.22e-16,
-                                min_antenna=2.22e-16, max_iter=10)
+    assert opt.settings == dict(
+        beetles=4,
+        p_pos=0.3,
+        p_st=0.8,
+        n_st=2,
+        step=0.98,
+        step_decay=0.9,
+        antenna=2.0,
+        antenna_decay=0.9,
+        min_step=2.22e-16,
+        min_antenna=2.22e-16,
+        max_iter=10,
+    )
     opt.settings["beetles"] = 99  # a copy
     assert opt.beetles == 4
     assert bc.Bsas(seed=1) != bc.Bsas(seed=2) and bc.Bas() != bc.Bsas()

@@ -16,8 +16,9 @@ import pytest
 README = Path(__file__).resolve().parents[1] / "README.md"
 MAX_README_BYTES = 10_000
 
-_BLOCK = re.compile(r"(?:<!-- readme-test: skip (?P<skip>[^>]*?) -->\s*\n)?^```python\n(?P<code>.*?)^```",
-                    re.MULTILINE | re.DOTALL)
+_BLOCK = re.compile(
+    r"(?:<!-- readme-test: skip (?P<skip>[^>]*?) -->\s*\n)?^```python\n(?P<code>.*?)^```", re.MULTILINE | re.DOTALL
+)
 
 
 @dataclass(frozen=True)
@@ -53,8 +54,9 @@ def test_readme_has_python_blocks() -> None:
     assert len(python_blocks(text)) >= 5
 
 
-def test_readme_python_blocks_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                  capsys: pytest.CaptureFixture[str]) -> None:
+def test_readme_python_blocks_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     monkeypatch.chdir(tmp_path)
     namespace: dict[str, object] = {"__name__": "__readme__"}
     skipped = []

@@ -5,11 +5,34 @@ optimizers, after Sensors 2020, 20, 947. The numerical core is Rust (``beetlecal
 from importlib.metadata import PackageNotFoundError as _PackageNotFoundError
 from importlib.metadata import version as _version
 
+# The errors of the core, one class per kind (made in _core, so every binding raises the same).
+from ._core import BeetlecalError, InvalidArgumentError, NotConvergedError, OutOfMemoryError, WorkerError
 from .calibrate import AccelCalibration, calibrate_accelerometer, calibrate_from_log, calibrate_many
+
+# --- gyroscope (issue 15) ---
+from .gyro import (
+    GYRO_NAMES,
+    GYRO_UNITS,
+    GyroCalibration,
+    GyroParams,
+    calibrate_gyroscope,
+    calibrate_gyroscope_ferraris,
+    closure_errors,
+)
+from .imu import ImuCalibration, SimulatedImuLog, calibrate_imu, simulate_imu_log
+from .imu_tk import load_imu_tk_calib, save_imu_tk_calib
 from .logs import LogData, StaticIntervals, detect_static, load_log
 from .logs.simulate import SimulatedLog, simulate_log
-from .validation import ValidationReport, validate
-from .imu_tk import load_imu_tk_calib, save_imu_tk_calib
+from .magnetometer import (
+    MAG_MODELS,
+    MAG_NAMES,
+    MagCalibration,
+    MagCoverage,
+    MagSimulation,
+    calibrate_magnetometer,
+    magnetometer_cramer_rao,
+    simulate_magnetometer,
+)
 from .model import (
     STANDARD_GRAVITY,
     Observability,
@@ -20,21 +43,11 @@ from .model import (
     residuals,
     simulate_static,
 )
+from .noise import AllanDeviation, NoiseParameters, allan_deviation, noise_parameters, simulate_noise
 from .optimize import Bas, Bsas, OptimizeResult, Status
 from .paper.navigation import NavigationResult, static_navigation
 from .params import INVARIANT_NAMES, PAPER_BSAS_SETTINGS, PAPER_TRUE_PARAMS, AccelParams
-# --- gyroscope (issue 15) ---
-from .gyro import (GYRO_NAMES, GYRO_UNITS, GyroCalibration, GyroParams, calibrate_gyroscope,
-                   calibrate_gyroscope_ferraris, closure_errors)
-from .imu import ImuCalibration, SimulatedImuLog, calibrate_imu, simulate_imu_log
-from .magnetometer import (
-    MAG_MODELS, MAG_NAMES, MagCalibration, MagCoverage, MagSimulation, calibrate_magnetometer,
-    magnetometer_cramer_rao, simulate_magnetometer,
-)
-
-# The errors of the core, one class per kind (made in _core, so every binding raises the same).
-from ._core import BeetlecalError, InvalidArgumentError, NotConvergedError, OutOfMemoryError, WorkerError
-from .noise import AllanDeviation, NoiseParameters, allan_deviation, noise_parameters, simulate_noise
+from .validation import ValidationReport, validate
 
 try:
     __version__ = _version("beetlecal")
@@ -43,20 +56,66 @@ except _PackageNotFoundError:  # pragma: no cover - running from a source tree w
 
 __all__ = [
     "__version__",
-    "Bas", "Bsas", "OptimizeResult",
-    "AccelParams", "PAPER_TRUE_PARAMS", "PAPER_BSAS_SETTINGS", "INVARIANT_NAMES", "STANDARD_GRAVITY",
-    "positions", "simulate_static", "residuals", "cost", "jacobian", "observability", "Observability",
-    "calibrate_accelerometer", "calibrate_many", "AccelCalibration",
-    "detect_static", "StaticIntervals", "load_log", "LogData", "calibrate_from_log",
-    "static_navigation", "NavigationResult",
+    "Bas",
+    "Bsas",
+    "OptimizeResult",
+    "AccelParams",
+    "PAPER_TRUE_PARAMS",
+    "PAPER_BSAS_SETTINGS",
+    "INVARIANT_NAMES",
+    "STANDARD_GRAVITY",
+    "positions",
+    "simulate_static",
+    "residuals",
+    "cost",
+    "jacobian",
+    "observability",
+    "Observability",
+    "calibrate_accelerometer",
+    "calibrate_many",
+    "AccelCalibration",
+    "detect_static",
+    "StaticIntervals",
+    "load_log",
+    "LogData",
+    "calibrate_from_log",
+    "static_navigation",
+    "NavigationResult",
     # gyroscope (issue 15)
-    "GyroParams", "GyroCalibration", "calibrate_gyroscope", "calibrate_gyroscope_ferraris", "closure_errors",
-    "GYRO_NAMES", "GYRO_UNITS",
-    "ImuCalibration", "calibrate_imu", "simulate_imu_log", "SimulatedImuLog",
-    "calibrate_magnetometer", "MagCalibration", "MagCoverage", "simulate_magnetometer", "MagSimulation",
-    "magnetometer_cramer_rao", "MAG_NAMES", "MAG_MODELS",
-    "Status", "BeetlecalError", "InvalidArgumentError", "NotConvergedError", "OutOfMemoryError", "WorkerError",
-    "allan_deviation", "AllanDeviation", "noise_parameters", "NoiseParameters", "simulate_noise",
-    "simulate_log", "SimulatedLog", "validate", "ValidationReport",
-    "load_imu_tk_calib", "save_imu_tk_calib",
+    "GyroParams",
+    "GyroCalibration",
+    "calibrate_gyroscope",
+    "calibrate_gyroscope_ferraris",
+    "closure_errors",
+    "GYRO_NAMES",
+    "GYRO_UNITS",
+    "ImuCalibration",
+    "calibrate_imu",
+    "simulate_imu_log",
+    "SimulatedImuLog",
+    "calibrate_magnetometer",
+    "MagCalibration",
+    "MagCoverage",
+    "simulate_magnetometer",
+    "MagSimulation",
+    "magnetometer_cramer_rao",
+    "MAG_NAMES",
+    "MAG_MODELS",
+    "Status",
+    "BeetlecalError",
+    "InvalidArgumentError",
+    "NotConvergedError",
+    "OutOfMemoryError",
+    "WorkerError",
+    "allan_deviation",
+    "AllanDeviation",
+    "noise_parameters",
+    "NoiseParameters",
+    "simulate_noise",
+    "simulate_log",
+    "SimulatedLog",
+    "validate",
+    "ValidationReport",
+    "load_imu_tk_calib",
+    "save_imu_tk_calib",
 ]

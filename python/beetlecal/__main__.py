@@ -6,8 +6,8 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import warnings
 import time
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -32,8 +32,9 @@ from .params import INVARIANT_NAMES, SYMMETRIC_NAMES
 #: on the same data (not the paper's published numbers, which came from other noise draws).
 _DEMO_RUNS: dict[str, dict[str, Any]] = {
     "default (joint BSAS + least squares, L2)": dict(),
-    "paper's procedure rerun (staged BSAS, L1, Table 2)": dict(procedure="staged", loss="l1", optimizer=Bsas(),
-                                                               polish=False),
+    "paper's procedure rerun (staged BSAS, L1, Table 2)": dict(
+        procedure="staged", loss="l1", optimizer=Bsas(), polish=False
+    ),
 }
 _RERUN = "paper rerun"
 
@@ -42,17 +43,22 @@ def _demo(args: argparse.Namespace) -> None:
     truth = PAPER_TRUE_PARAMS
     directions = positions(45.0)
     raw = simulate_static(truth, directions, noise=args.noise, seed=args.seed)
-    print(f"beetlecal demo: the paper's sensor (Table 1), 24 positions (Sec. 3.3), noise {args.noise:g} g per axis, "
-          f"seed {args.seed}")
+    print(
+        f"beetlecal demo: the paper's sensor (Table 1), 24 positions (Sec. 3.3), noise {args.noise:g} g per axis, "
+        f"seed {args.seed}"
+    )
     print("preset: the truth drifted as an aged manufacturer's table (beetlecal.experiments.aged_preset)")
     print(f"'{_RERUN}': the paper's procedure run again here on the same data, not its published numbers\n")
     fits = {}
     for label, kwargs in _DEMO_RUNS.items():
         start = time.perf_counter()
-        fits[label] = calibrate_accelerometer(raw, preset=aged_preset(truth), seed=args.seed, noise=args.noise,
-                                              **kwargs)
-        print(f"{label}: {time.perf_counter() - start:.3f} s, cost {fits[label].cost:.4g} ({fits[label].loss}), "
-              f"{fits[label].nfev} evaluations")
+        fits[label] = calibrate_accelerometer(
+            raw, preset=aged_preset(truth), seed=args.seed, noise=args.noise, **kwargs
+        )
+        print(
+            f"{label}: {time.perf_counter() - start:.3f} s, cost {fits[label].cost:.4g} ({fits[label].loss}), "
+            f"{fits[label].nfev} evaluations"
+        )
     default, rerun = fits.values()
     _print_parameters(truth, default, rerun)
     _print_invariants(truth, default, rerun, observability(truth, directions, noise=args.noise))
@@ -67,21 +73,30 @@ def _print_parameters(truth: AccelParams, default: AccelCalibration, rerun: Acce
     for i, name in enumerate(AccelParams.NAMES):
         std = "(gauge)" if i in range(6, 12) else f"{default.std[i]:.2e}"
         print(f"  {name:<11} {truth.to_array()[i]:>14.8g} {default.x[i]:>14.8g} {std:>9} {rerun.x[i]:>14.8g}")
-    sums = zip(SYMMETRIC_NAMES, truth.symmetric_misalignment, default.params.symmetric_misalignment,
-               default.std_symmetric, rerun.params.symmetric_misalignment, strict=False)
+    sums = zip(
+        SYMMETRIC_NAMES,
+        truth.symmetric_misalignment,
+        default.params.symmetric_misalignment,
+        default.std_symmetric,
+        rerun.params.symmetric_misalignment,
+        strict=False,
+    )
     for name, t, d, s, r in sums:
         print(f"  {name:<11} {t:>14.8g} {d:>14.8g} {s:>9.2e} {r:>14.8g}")
 
 
-def _print_invariants(truth: AccelParams, default: AccelCalibration, rerun: AccelCalibration,
-                      crlb: Observability) -> None:
+def _print_invariants(
+    truth: AccelParams, default: AccelCalibration, rerun: AccelCalibration, crlb: Observability
+) -> None:
     print("\nWhat the data can see: the 12 rotation invariants, error / Cramer-Rao std:")
     true_inv = truth.invariants()
     bound = np.array([crlb.crlb_invariants[n] for n in INVARIANT_NAMES])
     print(f"  {'invariant':<8} {'default':>9} {_RERUN:>12}")
     for k, name in enumerate(INVARIANT_NAMES):
-        print(f"  {name:<8} {(default.invariants[k] - true_inv[k]) / bound[k]:>9.2f} "
-              f"{(rerun.invariants[k] - true_inv[k]) / bound[k]:>12.2f}")
+        print(
+            f"  {name:<8} {(default.invariants[k] - true_inv[k]) / bound[k]:>9.2f} "
+            f"{(rerun.invariants[k] - true_inv[k]) / bound[k]:>12.2f}"
+        )
 
 
 def _columns(text: str | None) -> list | None:
@@ -102,13 +117,25 @@ def _load(args: argparse.Namespace, path: str):  # -> LogData
         time_column = None
     elif time_column is None:
         time_column = "auto"
-    return load_log(path, columns=_columns(args.columns), delimiter=args.delimiter, time_column=time_column,
-                    time_unit=args.time_unit, rate_hz=args.rate, unit=args.unit, bad_rows=args.bad_rows)
+    return load_log(
+        path,
+        columns=_columns(args.columns),
+        delimiter=args.delimiter,
+        time_column=time_column,
+        time_unit=args.time_unit,
+        rate_hz=args.rate,
+        unit=args.unit,
+        bad_rows=args.bad_rows,
+    )
 
 
 def _detect_options(args: argparse.Namespace) -> dict:
-    options = {"window_s": args.window, "threshold": args.threshold, "min_duration_s": args.min_duration,
-               "init_s": args.init}
+    options = {
+        "window_s": args.window,
+        "threshold": args.threshold,
+        "min_duration_s": args.min_duration,
+        "init_s": args.init,
+    }
     return {k: v for k, v in options.items() if v is not None}
 
 
@@ -119,16 +146,19 @@ def _calibrate(args: argparse.Namespace) -> None:
         _imu(args)
         return
     log = _load(args, args.log)
-    cal = calibrate_from_log(log, log.rate_hz, g=args.g, model=args.model, seed=args.seed,
-                             detect=_detect_options(args))
+    cal = calibrate_from_log(log, log.rate_hz, g=args.g, model=args.model, seed=args.seed, detect=_detect_options(args))
     if args.out:  # first: a reader that goes away (| head) must not lose the calibration
         cal.to_json(args.out)
     iv = cal.intervals
+    assert iv is not None  # a calibration from a log has them
     print(f"{args.log}: {log.samples.shape[0]} samples at {log.rate_hz:.4g} Hz, data in {log.unit}")
     for note in log.notes:
         print(f"  {note}")
-    print(f"static intervals: {len(iv)} ({iv.orientations} distinct orientations, {iv.dropped} too short dropped); "
-          f"threshold {iv.threshold:.4g} {log.unit}^2 ({iv.threshold_source.splitlines()[0] if iv.threshold_source else ''})")
+    print(
+        f"static intervals: {len(iv)} ({iv.orientations} distinct orientations, {iv.dropped} too short dropped); "
+        f"threshold {iv.threshold:.4g} {log.unit}^2 "
+        f"({iv.threshold_source.splitlines()[0] if iv.threshold_source else ''})"
+    )
     print(cal)
     rms = float(np.sqrt(np.mean(cal.residuals**2)))
     print(f"residual RMS of |a| - g on the static intervals: {rms:.5g} m/s^2 (data in {cal.input_unit})")
@@ -139,13 +169,15 @@ def _calibrate(args: argparse.Namespace) -> None:
 def _imu(args: argparse.Namespace) -> None:
     """Both sensors: the accelerometer from the static intervals of LOG, the gyroscope of GYROLOG on
     the turns between them."""
-    from .logs import load_log
     from .imu import calibrate_imu
+    from .logs import load_log
 
     acc, gyro = load_log(args.log, rate_hz=args.rate), load_log(args.gyro, rate_hz=args.rate)
-    cal = calibrate_imu(acc, gyro, g=args.g, accel_model=args.model,
-                        gyro_model=args.gyro_model, bias=args.bias, seed=args.seed)
+    cal = calibrate_imu(
+        acc, gyro, g=args.g, accel_model=args.model, gyro_model=args.gyro_model, bias=args.bias, seed=args.seed
+    )
     iv = cal.accel.intervals
+    assert iv is not None  # a calibration from a log has them
     print(f"{args.log}: {len(acc)} accelerometer samples, {args.gyro}: {len(gyro)} gyro samples")
     print(f"static intervals: {len(iv)} ({iv.orientations} distinct orientations)")
     print(cal.accel)
@@ -169,7 +201,7 @@ def _apply(args: argparse.Namespace) -> None:
     force = cal.apply(log)
     out = args.out or "-"
     if log.time is None:
-        header, table, fmt = "ax,ay,az", force, "%.9g"
+        header, table, fmt = "ax,ay,az", force, ["%.9g"] * 3
     else:
         unit = log.time_unit or "s"
         stamps = log.time / SECONDS_PER[unit]  # back in the input's time unit
@@ -183,14 +215,16 @@ def _apply(args: argparse.Namespace) -> None:
 
 def _apply_imu(args: argparse.Namespace) -> None:
     """Both sensors of an ImuCalibration JSON on an accelerometer and a gyro log sampled together."""
-    from .logs import load_log
     from .imu import ImuCalibration
+    from .logs import load_log
 
     cal = ImuCalibration.from_json(args.calibration)
     acc, gyro = load_log(args.log, rate_hz=args.rate), load_log(args.gyro, rate_hz=args.rate)
     if len(acc) != len(gyro):
-        raise ValueError(f"gyro: got {len(gyro)} samples for {len(acc)} accelerometer samples, expected a log "
-                         "sampled with the accelerometer's")
+        raise ValueError(
+            f"gyro: got {len(gyro)} samples for {len(acc)} accelerometer samples, expected a log "
+            "sampled with the accelerometer's"
+        )
     force, omega = cal.apply(acc, gyro)
     header = "ax,ay,az,wx,wy,wz" if acc.time is None else "t,ax,ay,az,wx,wy,wz"
     table = np.column_stack([force, omega] if acc.time is None else [acc.time, force, omega])
@@ -201,12 +235,22 @@ def _apply_imu(args: argparse.Namespace) -> None:
 
 
 def _imu_arguments(parser: argparse.ArgumentParser, gyro_required: bool) -> None:
-    parser.add_argument("--gyro", required=gyro_required, default=None,
-                        help="the gyroscope log of the same recording (t wx wy wz): calibrate both sensors")
+    parser.add_argument(
+        "--gyro",
+        required=gyro_required,
+        default=None,
+        help="the gyroscope log of the same recording (t wx wy wz): calibrate both sensors",
+    )
     parser.add_argument("--gyro-model", type=int, default=12, choices=(12, 21))
-    parser.add_argument("--bias", default="still", choices=("still", "intervals", "fit"),
-                        help="gyro bias: mean of the still start, of every static interval, or fitted")
+    parser.add_argument(
+        "--bias",
+        default="still",
+        choices=("still", "intervals", "fit"),
+        help="gyro bias: mean of the still start, of every static interval, or fitted",
+    )
     parser.add_argument("--imu-tk-out", default=None, help="also write the gyro calibration as imu_tk's .calib")
+
+
 def _noise(args: argparse.Namespace) -> None:
     from .logs import load_log
     from .noise import allan_deviation, noise_parameters
@@ -218,8 +262,10 @@ def _noise(args: argparse.Namespace) -> None:
     for sensor, log in logs.items():
         dev = allan_deviation(log.samples, log.rate_hz, t=log.time, resample=True)
         params[sensor] = noise_parameters(dev)
-        print(f"{sensor} {log.path}: {len(log)} samples at {log.rate_hz:.6g} Hz ({log.duration_s:.4g} s), "
-              f"{len(dev.taus)} octave taus")
+        print(
+            f"{sensor} {log.path}: {len(log)} samples at {log.rate_hz:.6g} Hz ({log.duration_s:.4g} s), "
+            f"{len(dev.taus)} octave taus"
+        )
         print(params[sensor])
         for key, values in params[sensor].datasheet(sensor).items():
             print(f"  {key}: " + ", ".join(f"{v:.4g}" for v in values))
@@ -232,8 +278,9 @@ def _noise(args: argparse.Namespace) -> None:
             print(f"wrote {out}")
     if args.yaml:
         gyro = params.get("gyroscope")
-        params["accelerometer"].to_kalibr_yaml(gyroscope=None if gyro is None else (0, 1, 2), gyroscope_params=gyro,
-                                               path=args.yaml)
+        params["accelerometer"].to_kalibr_yaml(
+            gyroscope=None if gyro is None else (0, 1, 2), gyroscope_params=gyro, path=args.yaml
+        )
         print(f"wrote {args.yaml}")
 
 
@@ -249,13 +296,25 @@ def _log_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=float, default=None, help="sample rate in Hz (default: from the time column)")
     p.add_argument("--columns", default=None, help="the three acceleration columns, names or 0-based indices: ax,ay,az")
     p.add_argument("--time-column", default=None, help="time column name or index, or 'none' (default: by name)")
-    p.add_argument("--time-unit", default=None, choices=("s", "ms", "us", "ns"),
-                   help="unit of the time column (default: from its name, else from the data)")
-    p.add_argument("--unit", default=None, choices=("m/s^2", "g", "mg", "counts"),
-                   help="unit of the acceleration data (default: from the names, else its magnitude)")
+    p.add_argument(
+        "--time-unit",
+        default=None,
+        choices=("s", "ms", "us", "ns"),
+        help="unit of the time column (default: from its name, else from the data)",
+    )
+    p.add_argument(
+        "--unit",
+        default=None,
+        choices=("m/s^2", "g", "mg", "counts"),
+        help="unit of the acceleration data (default: from the names, else its magnitude)",
+    )
     p.add_argument("--delimiter", default=None, help="field separator (default: sniffed)")
-    p.add_argument("--bad-rows", default="raise", choices=("raise", "skip"),
-                   help="rows with another field count: refuse (default) or skip with a warning")
+    p.add_argument(
+        "--bad-rows",
+        default="raise",
+        choices=("raise", "skip"),
+        help="rows with another field count: refuse (default) or skip with a warning",
+    )
     p.add_argument("--window", type=float, default=None, help="static detection: moving window, s")
     p.add_argument("--threshold", type=float, default=None, help="static detection: moving-variance threshold")
     p.add_argument("--min-duration", type=float, default=None, help="static detection: shortest interval, s")
@@ -268,8 +327,9 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m beetlecal", description=__doc__)
     parser.add_argument("--version", action="version", version=f"beetlecal {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="calibrate the paper's simulated sensor with the default and the paper's "
-                                        "procedure (rerun)")
+    demo = sub.add_parser(
+        "demo", help="calibrate the paper's simulated sensor with the default and the paper's procedure (rerun)"
+    )
     demo.add_argument("--seed", type=int, default=1)
     demo.add_argument("--noise", type=float, default=10e-6, help="white noise per axis, units of g (default 1e-5)")
     demo.set_defaults(run=_demo)

@@ -34,7 +34,7 @@ _STRINGS = re.compile(r'"(?:[^"\\]|\\.)*"')
 def units_for(input_unit: str) -> dict[str, str]:
     """The parameters' units when the raw data is in ``input_unit`` (Table 1 with "pulses" renamed)."""
     shown = f"({input_unit})" if "/" in input_unit else input_unit
-    return {n: u.replace("pulses", shown) for n, u in zip(AccelParams.NAMES, AccelParams.UNITS)}
+    return {n: u.replace("pulses", shown) for n, u in zip(AccelParams.NAMES, AccelParams.UNITS, strict=False)}
 
 
 def read_source(source: Any) -> str:
@@ -92,7 +92,9 @@ def _real(d: dict, key: str, *, positive: bool = False, optional: bool = False) 
         return
     ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and (not positive or v > 0)
     if not ok:
-        raise _fail(key, v, ("None or " if optional else "") + ("a finite number > 0" if positive else "a finite number"))
+        raise _fail(
+            key, v, ("None or " if optional else "") + ("a finite number > 0" if positive else "a finite number")
+        )
 
 
 def _reals(d: dict, key: str, size: int | None, *, nullable: bool = False) -> None:
@@ -158,8 +160,18 @@ def _core_keys(d: dict) -> None:
     _reals(d, "std_invariants", 12, nullable=True)
     _reals(d, "residuals", None)
     _names(d, "free")
-    _types(d, {"free_coordinates": int, "nfev": int, "nit": int, "noise_estimated": bool, "success": bool,
-               "message": str, "history": list})
+    _types(
+        d,
+        {
+            "free_coordinates": int,
+            "nfev": int,
+            "nit": int,
+            "noise_estimated": bool,
+            "success": bool,
+            "message": str,
+            "history": list,
+        },
+    )
     for key in ("cost", "elapsed"):
         _real(d, key)
     _real(d, "noise", positive=True)
@@ -197,12 +209,46 @@ def validate(d: Any) -> dict[str, Any]:
     if d.get("format") not in FORMATS:
         raise _fail("format", d.get("format"), f"one of {', '.join(map(repr, FORMATS))}")
     version2 = d["format"] == FORMAT
-    required = ["params", "preset", "std", "covariance", "std_symmetric", "invariants", "std_invariants", "model",
-                "free_coordinates", "free", "g", "loss", "procedure", "gauge", "cost", "residuals", "noise",
-                "noise_estimated", "nfev", "nit", "history", "success", "message", "elapsed", "units"]
+    required = [
+        "params",
+        "preset",
+        "std",
+        "covariance",
+        "std_symmetric",
+        "invariants",
+        "std_invariants",
+        "model",
+        "free_coordinates",
+        "free",
+        "g",
+        "loss",
+        "procedure",
+        "gauge",
+        "cost",
+        "residuals",
+        "noise",
+        "noise_estimated",
+        "nfev",
+        "nit",
+        "history",
+        "success",
+        "message",
+        "elapsed",
+        "units",
+    ]
     if version2:
-        required += ["input_unit", "output_unit", "requested_model", "held", "flagged", "noise_within",
-                     "noise_between", "chi2_dof", "verdict", "intervals"]
+        required += [
+            "input_unit",
+            "output_unit",
+            "requested_model",
+            "held",
+            "flagged",
+            "noise_within",
+            "noise_between",
+            "chi2_dof",
+            "verdict",
+            "intervals",
+        ]
     missing = [k for k in required if k not in d]
     if missing:
         raise ValueError(f"{missing[0]}: missing, expected the keys {required} ({len(missing)} missing: {missing})")

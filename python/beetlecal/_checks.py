@@ -162,8 +162,10 @@ def _count_of(seconds: float, rate_hz: float, name: str, most: int) -> int:
     samples overflows, or exceeds any log, is refused naming ``name``)."""
     count = seconds * rate_hz
     if not count <= most:
-        raise ValueError(f"{name}: got {_num(seconds)} s ({_num(count)} samples at {_num(rate_hz)} Hz), "
-                         f"expected a duration of at most {most} samples")
+        raise ValueError(
+            f"{name}: got {_num(seconds)} s ({_num(count)} samples at {_num(rate_hz)} Hz), "
+            f"expected a duration of at most {most} samples"
+        )
     return int(round(count))
 
 

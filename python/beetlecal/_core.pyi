@@ -7,29 +7,74 @@ iteration as ``NotConvergedError``, failed worker threads as ``WorkerError``, a 
 as ``OutOfMemoryError`` (a ``MemoryError``), Ctrl-C as ``KeyboardInterrupt``; an exception of a
 user's objective or callback comes back unchanged."""
 
-from typing import Any, Callable, Literal, Optional, TypedDict, Union
+from collections.abc import Callable
+from typing import Any, Literal, TypedDict
 
 import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
-    "forward", "inverse", "residuals", "cost", "jacobian", "positions", "simulate_static",
-    "check_optimizer", "check_g", "gauge_basis", "SYMMETRIC_PAIRS", "minimize", "calibrate", "calibrate_many",
-    "PARAMETER_NAMES", "PAPER_TABLE_1", "BAS_DEFAULTS", "BSAS_DEFAULTS", "MAX_BEETLES", "MAX_SWARM_VALUES",
-    "MAX_SAMPLES", "MAX_GRAVITY", "STANDARD_GRAVITY", "MAX_ROUNDS", "STATUSES",
-    "BeetlecalError", "InvalidArgumentError", "NotConvergedError", "WorkerError", "OutOfMemoryError",
-    "gyro_calibrate", "gyro_closure", "gyro_rates", "GYRO_NAMES", "GYRO_UNITS", "GYRO_MODELS", "GYRO_T_CELLS",
-    "calibrate_magnetometer", "mag_apply", "mag_cramer_rao", "MAG_NAMES", "MAG_MODELS", "MAG_COVERAGE_GRID",
+    "forward",
+    "inverse",
+    "residuals",
+    "cost",
+    "jacobian",
+    "positions",
+    "simulate_static",
+    "check_optimizer",
+    "check_g",
+    "gauge_basis",
+    "SYMMETRIC_PAIRS",
+    "minimize",
+    "calibrate",
+    "calibrate_many",
+    "PARAMETER_NAMES",
+    "PAPER_TABLE_1",
+    "BAS_DEFAULTS",
+    "BSAS_DEFAULTS",
+    "MAX_BEETLES",
+    "MAX_SWARM_VALUES",
+    "MAX_SAMPLES",
+    "MAX_GRAVITY",
+    "STANDARD_GRAVITY",
+    "MAX_ROUNDS",
+    "STATUSES",
+    "BeetlecalError",
+    "InvalidArgumentError",
+    "NotConvergedError",
+    "WorkerError",
+    "OutOfMemoryError",
+    "gyro_calibrate",
+    "gyro_closure",
+    "gyro_rates",
+    "GYRO_NAMES",
+    "GYRO_UNITS",
+    "GYRO_MODELS",
+    "GYRO_T_CELLS",
+    "calibrate_magnetometer",
+    "mag_apply",
+    "mag_cramer_rao",
+    "MAG_NAMES",
+    "MAG_MODELS",
+    "MAG_COVERAGE_GRID",
     "MAG_FLAG_SIGMAS",
-    "allan_deviation", "fit_noise", "slope_line", "noise_term_basis", "simulate_noise", "chi2_ppf",
-    "ONE_SIGMA_CI", "DEVIATION_KINDS", "NOISE_TERMS",
+    "allan_deviation",
+    "fit_noise",
+    "slope_line",
+    "noise_term_basis",
+    "simulate_noise",
+    "chi2_ppf",
+    "ONE_SIGMA_CI",
+    "DEVIATION_KINDS",
+    "NOISE_TERMS",
 ]
 
 # --- errors ---
 
 class BeetlecalError(Exception):
     """The base of every error beetlecal raises for a reason of its own."""
-    field: Optional[str]
+
+    field: str | None
 
 class InvalidArgumentError(BeetlecalError, ValueError):
     """An argument out of its domain; ``field`` names it (``field: got X, expected Y``)."""
@@ -52,6 +97,7 @@ PAPER_TABLE_1: list[float]
 
 class _BasSettings(TypedDict):
     """The settings of BAS (the keywords of ``beetlecal.Bas``), as the core checks them."""
+
     step: float
     step_decay: float
     antenna: float
@@ -62,6 +108,7 @@ class _BasSettings(TypedDict):
 
 class _BsasSettings(_BasSettings):
     """The settings of BSAS (the keywords of ``beetlecal.Bsas``)."""
+
     beetles: int
     p_pos: float
     p_st: float
@@ -133,6 +180,7 @@ def gauge_basis(gauge: str, fix: list[str]) -> NDArray[np.float64]:
 
 class _Progress(TypedDict, total=False):
     """What a callback is given after each iteration (``stage`` only in a calibration)."""
+
     x: NDArray[np.float64]
     fun: float
     nit: int
@@ -143,6 +191,7 @@ class _Progress(TypedDict, total=False):
 
 class _MinimizeResult(TypedDict):
     """The answer of ``minimize``: scipy's names; ``success`` False when max_iter ended the run."""
+
     x: NDArray[np.float64]
     fun: float
     nit: int
@@ -152,20 +201,20 @@ class _MinimizeResult(TypedDict):
     message: str
     history: NDArray[np.float64]
 
-def check_optimizer(method: Literal["bas", "bsas"], settings: Union[_BasSettings, _BsasSettings]) -> None:
+def check_optimizer(method: Literal["bas", "bsas"], settings: _BasSettings | _BsasSettings) -> None:
     """Validates BAS ("bas") or BSAS ("bsas") settings; InvalidArgumentError naming the bad field."""
 
 def minimize(
     method: Literal["bas", "bsas"],
-    settings: Union[_BasSettings, _BsasSettings],
+    settings: _BasSettings | _BsasSettings,
     fun: Callable[[NDArray[np.float64]], object],
     x0: list[float],
     lower: list[float] | None,
     upper: list[float] | None,
     scale: list[float] | None,
     vectorized: bool,
-    callback: Optional[Callable[[_Progress], object]],
-    target: Optional[float],
+    callback: Callable[[_Progress], object] | None,
+    target: float | None,
     seed: int,
 ) -> _MinimizeResult:
     """Runs BAS or BSAS on a Python objective, on a worker thread that Ctrl-C cancels."""
@@ -174,14 +223,15 @@ def minimize(
 
 class _CalibrateArgs(TypedDict):
     """The arguments of a calibration, as the Python layer passes them."""
+
     g: float
-    preset: Optional[list[float]]
+    preset: list[float] | None
     loss: Literal["l1", "l2"]
     procedure: Literal["joint", "staged"]
     gauge: Literal["preset", "triangular", "free"]
     fix: list[str]
     method: Literal["bas", "bsas"]
-    rounds: Optional[int]
+    rounds: int | None
     polish: bool
 
 class _Calibration(TypedDict):
@@ -189,6 +239,7 @@ class _Calibration(TypedDict):
     residuals (n,), the basis B (15, p) of the observable coordinates, B (B^T J^T J B)^+ B^T
     (15, 15), the optimizer runs' histories by stage, counts, message, and whether the callback
     stopped it."""
+
     theta: NDArray[np.float64]
     preset: NDArray[np.float64]
     cost: float
@@ -204,23 +255,22 @@ class _Calibration(TypedDict):
 def calibrate(
     raw: NDArray[np.float64],
     args: _CalibrateArgs,
-    settings: Union[_BasSettings, _BsasSettings],
+    settings: _BasSettings | _BsasSettings,
     seed: int,
-    callback: Optional[Callable[[_Progress], object]],
+    callback: Callable[[_Progress], object] | None,
 ) -> _Calibration:
     """One calibration, on a worker thread with the GIL released (Ctrl-C cancels it)."""
 
 def calibrate_many(
     raw_batch: NDArray[np.float64],
     args: _CalibrateArgs,
-    settings: Union[_BasSettings, _BsasSettings],
+    settings: _BasSettings | _BsasSettings,
     seeds: list[int],
     workers: int | None,
     keep_going: bool,
-) -> list[Union[_Calibration, BeetlecalError]]:
+) -> list[_Calibration | BeetlecalError]:
     """Calibrations of a (b, n, 3) batch in parallel (rayon, at most one thread per data set),
     the GIL released; with ``keep_going`` a data set that fails gives its error in the list."""
-
 
 # --- gyro ---
 GYRO_NAMES: list[str]
@@ -234,13 +284,13 @@ GYRO_T_CELLS: list[tuple[int, int, float]]
 class _GyroArgs(TypedDict):
     model: int
     fit_bias: bool
-    preset: Optional[list[float]]
+    preset: list[float] | None
     bias: list[float]
 
 class _GyroFitDict(TypedDict):
     theta: NDArray[np.float64]
     start: NDArray[np.float64]
-    searched_scale: Optional[float]
+    searched_scale: float | None
     free: list[int]
     residuals: NDArray[np.float64]
     weights: NDArray[np.float64]
@@ -254,7 +304,7 @@ class _GyroFitDict(TypedDict):
 def gyro_calibrate(
     t: NDArray[np.float64],
     raw: NDArray[np.float64],
-    force: Optional[NDArray[np.float64]],
+    force: NDArray[np.float64] | None,
     ranges: NDArray[np.int64],
     from_dirs: NDArray[np.float64],
     to_dirs: NDArray[np.float64],
@@ -267,7 +317,7 @@ def gyro_calibrate(
 def gyro_closure(
     t: NDArray[np.float64],
     raw: NDArray[np.float64],
-    force: Optional[NDArray[np.float64]],
+    force: NDArray[np.float64] | None,
     ranges: NDArray[np.int64],
     from_dirs: NDArray[np.float64],
     to_dirs: NDArray[np.float64],
@@ -275,10 +325,9 @@ def gyro_closure(
 ) -> NDArray[np.float64]:
     """The closure angle (rad) of each motion under the 21 parameters theta."""
 
-def gyro_rates(
-    theta: list[float], raw: NDArray[np.float64], force: Optional[NDArray[np.float64]]
-) -> NDArray[np.float64]:
+def gyro_rates(theta: list[float], raw: NDArray[np.float64], force: NDArray[np.float64] | None) -> NDArray[np.float64]:
     """omega = T_g K_g (raw - b_g) - G a (rad/s), (n, 3)."""
+
 # --- magnetometer ---
 class _MagCoverageDict(TypedDict):
     counts: NDArray[np.float64]
@@ -308,12 +357,12 @@ class _MagCalibrationDict(TypedDict):
 def calibrate_magnetometer(
     mag: NDArray[np.float64],
     model: str,
-    field: Optional[float],
+    field: float | None,
     loss: str,
     balance: bool,
-    exclude: Optional[list[bool]],
-    accel: Optional[list[float]],
-    acc: Optional[NDArray[np.float64]],
+    exclude: list[bool] | None,
+    accel: list[float] | None,
+    acc: NDArray[np.float64] | None,
 ) -> _MagCalibrationDict:
     """One magnetometer calibration (GIL released, Ctrl-C polled)."""
 
@@ -321,7 +370,7 @@ def mag_apply(theta_values: NDArray[np.float64], mag: NDArray[np.float64]) -> ND
     """h = W (m - b) for each row of mag; theta in MAG_NAMES order."""
 
 def mag_cramer_rao(
-    mag: NDArray[np.float64], theta_values: NDArray[np.float64], model: str, field: Optional[float], noise: float
+    mag: NDArray[np.float64], theta_values: NDArray[np.float64], model: str, field: float | None, noise: float
 ) -> NDArray[np.float64]:
     """The Cramer-Rao bound (13, 13) for isotropic raw noise, without the tie."""
 
@@ -353,8 +402,14 @@ DEVIATION_KINDS: list[str]
 NOISE_TERMS: list[tuple[str, str, float]]
 
 def allan_deviation(
-    x: NDArray[Any], rate_hz: float, taus: Union[str, NDArray[np.float64]], kind: str, data: str, alpha: int,
-    edf: str, ci: float,
+    x: NDArray[Any],
+    rate_hz: float,
+    taus: str | NDArray[np.float64],
+    kind: str,
+    data: str,
+    alpha: int,
+    edf: str,
+    ci: float,
 ) -> _DeviationDict:
     """Deviations of the columns of a 2-D real array (read in place, C or Fortran order), GIL released."""
 
@@ -372,8 +427,15 @@ def noise_term_basis(taus: NDArray[np.float64]) -> NDArray[np.float64]:
     """Allan variance of each term per unit squared coefficient, (n_taus, 5)."""
 
 def simulate_noise(
-    n: int, columns: int, rate_hz: float, quantization: float, white: float, bias_instability: float,
-    random_walk: float, ramp: float, seed: int,
+    n: int,
+    columns: int,
+    rate_hz: float,
+    quantization: float,
+    white: float,
+    bias_instability: float,
+    random_walk: float,
+    ramp: float,
+    seed: int,
 ) -> NDArray[np.float64]:
     """(n, columns) simulated rate samples with the IEEE 952 terms."""
 

@@ -13,16 +13,17 @@ import os
 import time
 import warnings
 from collections.abc import Callable, Sequence
-from typing import Any, Literal, Union, cast
+from typing import Any, Literal, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
+from ._calibration_schema import FORMAT, parse, read_source, units_for, validate
 from ._checks import _as_rows, _brief, _check_choice, _g, _integer, _num, _positive, _seed
 from .logs import LogData, StaticIntervals, detect_static
-from .noise import NoiseParameters
 from .model import STANDARD_GRAVITY, _sym_std, _theta
+from .noise import NoiseParameters
 from .optimize import Bas, Bsas, OptimizeResult, _wrap_callback
 from .params import (
     INVARIANT_NAMES,
@@ -32,11 +33,10 @@ from .params import (
     _invariant_jacobian,
     invariants_of,
 )
-from ._calibration_schema import FORMAT, parse, read_source, units_for, validate
 
 __all__ = ["calibrate_accelerometer", "calibrate_many", "calibrate_from_log", "AccelCalibration", "MODELS"]
 
-Optimizer = Union[Bas, Bsas]
+Optimizer = Bas | Bsas
 _GAUGES = ("preset", "triangular", "free")
 _FORMAT = FORMAT
 #: Iterations of the default optimizer of ``procedure="joint"`` (Table 2's BSAS otherwise).
@@ -186,9 +186,11 @@ class AccelCalibration:
     def _check_magnitude(self, force: NDArray[np.float64]) -> None:
         median = float(np.median(np.linalg.norm(force, axis=1)))
         if not 0.5 * self.g <= median <= 2.0 * self.g:
-            raise ValueError(f"raw: calibrated |a| has a median of {median:.4g} m/s^2, expected about g = "
-                             f"{self.g:.6g} for data in {self.input_unit} (the calibration's input unit); is the "
-                             "data in another unit? (apply(..., check=False) skips this check)")
+            raise ValueError(
+                f"raw: calibrated |a| has a median of {median:.4g} m/s^2, expected about g = "
+                f"{self.g:.6g} for data in {self.input_unit} (the calibration's input unit); is the "
+                "data in another unit? (apply(..., check=False) skips this check)"
+            )
 
     # -- serialisation ----------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -202,20 +204,29 @@ class AccelCalibration:
             if isinstance(v, tuple):
                 return [plain(x) for x in v]
             return v
+
         iv = self.intervals
         return {
             "format": _FORMAT,
             "parameter_names": list(AccelParams.NAMES),
             "units": units_for(self.input_unit),
-            "input_unit": self.input_unit, "output_unit": self.output_unit,
-            "requested_model": self.requested_model, "held": list(self.held), "flagged": list(self.flagged),
-            "noise_within": plain(self.noise_within), "noise_between": plain(self.noise_between),
-            "chi2_dof": plain(self.chi2_dof), "verdict": self.verdict,
-            "intervals": None if iv is None else {"start": iv.start.tolist(), "stop": iv.stop.tolist(),
-                                                  "counts": iv.counts.tolist()},
+            "input_unit": self.input_unit,
+            "output_unit": self.output_unit,
+            "requested_model": self.requested_model,
+            "held": list(self.held),
+            "flagged": list(self.flagged),
+            "noise_within": plain(self.noise_within),
+            "noise_between": plain(self.noise_between),
+            "chi2_dof": plain(self.chi2_dof),
+            "verdict": self.verdict,
+            "intervals": None
+            if iv is None
+            else {"start": iv.start.tolist(), "stop": iv.stop.tolist(), "counts": iv.counts.tolist()},
             "params": self.params.to_dict(),
             "preset": self.preset.to_dict(),
-            "std": {n: (None if not np.isfinite(s) else float(s)) for n, s in zip(AccelParams.NAMES, self.std, strict=False)},
+            "std": {
+                n: (None if not np.isfinite(s) else float(s)) for n, s in zip(AccelParams.NAMES, self.std, strict=False)
+            },
             "covariance": [[None if not np.isfinite(c) else float(c) for c in row] for row in self.covariance],
             "std_symmetric": plain(self.std_symmetric),
             "invariant_names": list(INVARIANT_NAMES),
@@ -224,11 +235,20 @@ class AccelCalibration:
             "model": self.model,
             "free_coordinates": self.free_coordinates,
             "free": [n for n, f in zip(AccelParams.NAMES, self.free, strict=False) if f],
-            "g": self.g, "loss": self.loss, "procedure": self.procedure, "gauge": self.gauge,
-            "cost": self.cost, "residuals": plain(self.residuals), "noise": self.noise,
-            "noise_estimated": self.noise_estimated, "nfev": self.nfev, "nit": self.nit,
+            "g": self.g,
+            "loss": self.loss,
+            "procedure": self.procedure,
+            "gauge": self.gauge,
+            "cost": self.cost,
+            "residuals": plain(self.residuals),
+            "noise": self.noise,
+            "noise_estimated": self.noise_estimated,
+            "nfev": self.nfev,
+            "nit": self.nit,
             "history": [[name, plain(h)] for name, h in self.history],
-            "success": self.success, "message": self.message, "elapsed": self.elapsed,
+            "success": self.success,
+            "message": self.message,
+            "elapsed": self.elapsed,
         }
 
     def to_json(self, path: str | os.PathLike[str] | None = None, **dumps: Any) -> str:
@@ -261,12 +281,23 @@ class AccelCalibration:
             std_symmetric=np.array([nan(v) for v in d["std_symmetric"]], dtype=float),
             invariants=np.array(d["invariants"], dtype=float),
             std_invariants=np.array([nan(v) for v in d["std_invariants"]], dtype=float),
-            free=free, model=d["model"], free_coordinates=d["free_coordinates"],
-            g=float(d["g"]), loss=d["loss"], procedure=d["procedure"], gauge=d["gauge"],
-            cost=d["cost"], residuals=np.array(d["residuals"], dtype=float), noise=d["noise"],
-            noise_estimated=d["noise_estimated"], nfev=d["nfev"], nit=d["nit"],
+            free=free,
+            model=d["model"],
+            free_coordinates=d["free_coordinates"],
+            g=float(d["g"]),
+            loss=d["loss"],
+            procedure=d["procedure"],
+            gauge=d["gauge"],
+            cost=d["cost"],
+            residuals=np.array(d["residuals"], dtype=float),
+            noise=d["noise"],
+            noise_estimated=d["noise_estimated"],
+            nfev=d["nfev"],
+            nit=d["nit"],
             history=[(name, np.array([nan(v) for v in h], dtype=float)) for name, h in d["history"]],
-            success=d["success"], message=d["message"], elapsed=d["elapsed"],
+            success=d["success"],
+            message=d["message"],
+            elapsed=d["elapsed"],
         )
         for key in ("input_unit", "output_unit", "requested_model", "held", "flagged", "verdict"):
             if key in d:
@@ -294,15 +325,22 @@ class AccelCalibration:
 
     def __repr__(self) -> str:
         rms = float(np.sqrt(np.mean(self.residuals**2)))
-        head = (f"AccelCalibration(loss={self.loss!r}, procedure={self.procedure!r}, gauge={self.gauge!r}, "
-                f"cost={self.cost:.6g}, residual RMS={rms:.3g} m/s^2, noise={self.noise:.3g} g"
-                f"{' (estimated)' if self.noise_estimated else ''}, nfev={self.nfev}, success={self.success})")
-        lines = [head, f"  input unit {self.input_unit}, output unit {self.output_unit}"
-                 + (f", model {self.model}" if self.model is not None else "")
-                 + (f" (asked for {self.requested_model})" if self.requested_model not in (None, self.model) else "")]
+        head = (
+            f"AccelCalibration(loss={self.loss!r}, procedure={self.procedure!r}, gauge={self.gauge!r}, "
+            f"cost={self.cost:.6g}, residual RMS={rms:.3g} m/s^2, noise={self.noise:.3g} g"
+            f"{' (estimated)' if self.noise_estimated else ''}, nfev={self.nfev}, success={self.success})"
+        )
+        lines = [
+            head,
+            f"  input unit {self.input_unit}, output unit {self.output_unit}"
+            + (f", model {self.model}" if self.model is not None else "")
+            + (f" (asked for {self.requested_model})" if self.requested_model not in (None, self.model) else ""),
+        ]
         if self.verdict:
-            lines.append(f"  noise of an interval mean: {self.noise_within:.3g} g within, {self.noise_between:.3g} g "
-                         f"between intervals; {self.verdict}")
+            lines.append(
+                f"  noise of an interval mean: {self.noise_within:.3g} g within, {self.noise_between:.3g} g "
+                f"between intervals; {self.verdict}"
+            )
         return "\n".join([*lines, *self._parameter_lines(), *self._sum_lines(), _GAUGE_MEANING[self.gauge]])
 
     __str__ = __repr__
@@ -313,8 +351,9 @@ class AccelCalibration:
         never an error bar that would read as its distance from the truth."""
         lines = []
         units = units_for(self.input_unit).values()
-        for i, (name, v, s, f, unit) in enumerate(zip(AccelParams.NAMES, self.x, self.std, self.free, units,
-                                                      strict=False)):
+        for i, (name, v, s, f, unit) in enumerate(
+            zip(AccelParams.NAMES, self.x, self.std, self.free, units, strict=False)
+        ):
             if not f:
                 note = "(held)"
             elif i in _MISALIGNMENT:
@@ -328,8 +367,9 @@ class AccelCalibration:
         """The three observable misalignment sums with their errors; a sum both of whose terms
         are held is reported as held, not as an observed 0 +- 0."""
         lines = ["  observable misalignment sums:"]
-        for (i, j), name, v, s in zip(SYMMETRIC_PAIRS, SYMMETRIC_NAMES, self.params.symmetric_misalignment,
-                                      self.std_symmetric, strict=False):
+        for (i, j), name, v, s in zip(
+            SYMMETRIC_PAIRS, SYMMETRIC_NAMES, self.params.symmetric_misalignment, self.std_symmetric, strict=False
+        ):
             held = not (self.free[i] or self.free[j])
             note = "(held)" if held else (f"+- {s:.2e}" if np.isfinite(s) else "(unobservable)")
             lines.append(f"  {name:<11} = {v: .6e} {note}")
@@ -345,12 +385,18 @@ _S_TERM_MEANING = {
     "free": "(arbitrary)",
 }
 _GAUGE_MEANING = {
-    "preset": ("  gauge 'preset': each S term is half its observable sum plus the preset's half difference "
-               "(the rotation of the frame is not observable and is held at the preset); compare sums, not terms"),
-    "triangular": ("  gauge 'triangular': S_axz = S_axy = S_ayx = 0 (the frame fixed to the sensor axes), so "
-                   "S_ayz, S_azy, S_azx carry the observable sums; compare sums, not terms"),
-    "free": ("  gauge 'free': three combinations of S are not observable; the terms' values are arbitrary "
-             "(the search's), only the sums mean something"),
+    "preset": (
+        "  gauge 'preset': each S term is half its observable sum plus the preset's half difference "
+        "(the rotation of the frame is not observable and is held at the preset); compare sums, not terms"
+    ),
+    "triangular": (
+        "  gauge 'triangular': S_axz = S_axy = S_ayx = 0 (the frame fixed to the sensor axes), so "
+        "S_ayz, S_azy, S_azx carry the observable sums; compare sums, not terms"
+    ),
+    "free": (
+        "  gauge 'free': three combinations of S are not observable; the terms' values are arbitrary "
+        "(the search's), only the sums mean something"
+    ),
 }
 
 
@@ -393,12 +439,23 @@ def _fix_names(fix: Any) -> list[str]:
         raise TypeError(f"fix: got {type(fix).__name__}, expected a sequence of parameter names") from None
     for name in fix_list:
         if not isinstance(name, str) or name not in AccelParams.NAMES:
-            raise ValueError(f"fix: got unknown name {_brief(name)}, expected names among {', '.join(AccelParams.NAMES)}")
+            raise ValueError(
+                f"fix: got unknown name {_brief(name)}, expected names among {', '.join(AccelParams.NAMES)}"
+            )
     return fix_list
 
 
-def _arguments(g: float, preset: Any, loss: str, procedure: str, gauge: str, fix: Sequence[str] | None,
-               optimizer: Optimizer | None, rounds: int | None, polish: bool) -> tuple[dict, dict, Optimizer]:
+def _arguments(
+    g: float,
+    preset: Any,
+    loss: str,
+    procedure: str,
+    gauge: str,
+    fix: Sequence[str] | None,
+    optimizer: Optimizer | None,
+    rounds: int | None,
+    polish: bool,
+) -> tuple[dict, dict, Optimizer]:
     if optimizer is None:
         # The joint search only has to land in the optimum's basin, the polish does the rest:
         # 100 iterations serve. The staged procedure is the paper's, with Table 2's 300.
@@ -411,10 +468,15 @@ def _arguments(g: float, preset: Any, loss: str, procedure: str, gauge: str, fix
         if rounds >= 2**64:  # the core counts in 64 bits
             raise ValueError(f"rounds: got {rounds}, expected None or an integer in [1, 2**64)")
     args = dict(
-        g=_g(g), preset=_preset_theta(preset), loss=_check_choice("loss", loss, ("l1", "l2")),
+        g=_g(g),
+        preset=_preset_theta(preset),
+        loss=_check_choice("loss", loss, ("l1", "l2")),
         procedure=_check_choice("procedure", procedure, ("joint", "staged")),
-        gauge=_check_choice("gauge", gauge, _GAUGES), fix=fix_list, method=optimizer._method,
-        rounds=None if rounds is None else int(rounds), polish=bool(polish),
+        gauge=_check_choice("gauge", gauge, _GAUGES),
+        fix=fix_list,
+        method=optimizer._method,
+        rounds=None if rounds is None else int(rounds),
+        polish=bool(polish),
     )
     return args, optimizer._settings, optimizer
 
@@ -434,8 +496,9 @@ def _noise(noise: float | None) -> float | None:
     return _positive(noise, "noise", "None or a finite noise > 0 (units of g)")
 
 
-def _results(raws: NDArray[np.float64], outs: Sequence[Any], args: dict, noise: float | None,
-             elapsed: float) -> list[AccelCalibration]:
+def _results(
+    raws: NDArray[np.float64], outs: Sequence[Any], args: dict, noise: float | None, elapsed: float
+) -> list[AccelCalibration]:
     """The calibrations of the core's answers ``outs`` for data sets ``raws`` (b, n, 3), with their
     standard errors: what is left of the linear algebra runs once on the whole stack."""
     theta = np.array([o["theta"] for o in outs]).reshape(len(outs), 15)
@@ -458,15 +521,36 @@ def _results(raws: NDArray[np.float64], outs: Sequence[Any], args: dict, noise: 
     dinv = _invariant_jacobian(theta)
     inv_var = np.diagonal(dinv @ cov @ np.swapaxes(dinv, -1, -2), axis1=-2, axis2=-1)
     invariants, std_sym = invariants_of(theta), _sym_std(cov)
-    return [AccelCalibration(
-        params=AccelParams._from_core(theta[k]), preset=AccelParams._from_core(out["preset"]), x=theta[k], cost=float(out["cost"]), residuals=res[k],
-        loss=args["loss"], procedure=args["procedure"], gauge=args["gauge"], free=free.copy(), std=std[k],
-        covariance=cov[k], std_symmetric=std_sym[k], invariants=invariants[k],
-        std_invariants=np.sqrt(np.clip(inv_var[k], 0, None)), noise=float(noise_used[k]),
-        noise_estimated=estimated, nfev=int(out["nfev"]), nit=int(out["nit"]),
-        history=[(name, np.asarray(h)) for name, h in out["stages"]], success=True,
-        message=str(out["message"]), elapsed=elapsed, g=args["g"], model=None, free_coordinates=p,
-    ) for k, out in enumerate(outs)]
+    return [
+        AccelCalibration(
+            params=AccelParams._from_core(theta[k]),
+            preset=AccelParams._from_core(out["preset"]),
+            x=theta[k],
+            cost=float(out["cost"]),
+            residuals=res[k],
+            loss=args["loss"],
+            procedure=args["procedure"],
+            gauge=args["gauge"],
+            free=free.copy(),
+            std=std[k],
+            covariance=cov[k],
+            std_symmetric=std_sym[k],
+            invariants=invariants[k],
+            std_invariants=np.sqrt(np.clip(inv_var[k], 0, None)),
+            noise=float(noise_used[k]),
+            noise_estimated=estimated,
+            nfev=int(out["nfev"]),
+            nit=int(out["nit"]),
+            history=[(name, np.asarray(h)) for name, h in out["stages"]],
+            success=True,
+            message=str(out["message"]),
+            elapsed=elapsed,
+            g=args["g"],
+            model=None,
+            free_coordinates=p,
+        )
+        for k, out in enumerate(outs)
+    ]
 
 
 def _warn_free(gauge: str) -> None:
@@ -474,15 +558,25 @@ def _warn_free(gauge: str) -> None:
         warnings.warn(
             "gauge='free' estimates all six misalignment terms as the paper does, but only their three "
             "symmetric sums are observable from |A|: the antisymmetric parts are arbitrary (not reported with errors)",
-            UserWarning, stacklevel=3)
+            UserWarning,
+            stacklevel=3,
+        )
 
 
 def calibrate_accelerometer(
-    raw: ArrayLike, *, g: float = STANDARD_GRAVITY, preset: AccelParams | ArrayLike | None = None,
-    loss: Literal["l1", "l2"] = "l2", procedure: Literal["joint", "staged"] = "joint",
-    gauge: Literal["preset", "triangular", "free"] = "preset", fix: Sequence[str] | None = None,
-    optimizer: Optimizer | None = None, rounds: int | None = None, polish: bool = True,
-    noise: float | None = None, seed: int | None = None,
+    raw: ArrayLike,
+    *,
+    g: float = STANDARD_GRAVITY,
+    preset: AccelParams | ArrayLike | None = None,
+    loss: Literal["l1", "l2"] = "l2",
+    procedure: Literal["joint", "staged"] = "joint",
+    gauge: Literal["preset", "triangular", "free"] = "preset",
+    fix: Sequence[str] | None = None,
+    optimizer: Optimizer | None = None,
+    rounds: int | None = None,
+    polish: bool = True,
+    noise: float | None = None,
+    seed: int | None = None,
     callback: Callable[[OptimizeResult], Any] | None = None,
 ) -> AccelCalibration:
     """Calibrate a triaxial accelerometer from static positions, with gravity's magnitude as the
@@ -617,13 +711,15 @@ def _diagnosis(raw: NDArray[np.float64], args: dict, exc: ValueError) -> ValueEr
         j, value, count = saturated
         return ValueError(
             f"raw: got axis {'xyz'[j]} at the same extreme value {_num(value)} in {count} positions (saturated), "
-            "expected outputs inside the sensor's range: drop those positions or record with a larger range")
+            "expected outputs inside the sensor's range: drop those positions or record with a larger range"
+        )
     scatter = _scatter_g(raw, args)
     if scatter > MAX_SCATTER_G:
         return ValueError(
             f"raw: got static means whose |A| scatters by {scatter:.3g} g RMS about g, expected a scatter below "
             f"{MAX_SCATTER_G:g} g: the data are too noisy (or the sensor moved), not badly placed; average "
-            "longer still intervals")
+            "longer still intervals"
+        )
     return exc
 
 
@@ -631,12 +727,21 @@ def _batch_defaults() -> dict[str, Any]:
     """The keyword arguments :func:`calibrate_many` passes on, with the defaults of
     :func:`calibrate_accelerometer` (read off its signature, so they live in one place)."""
     skip = {"seed", "callback"}
-    return {name: p.default for name, p in inspect.signature(calibrate_accelerometer).parameters.items()
-            if p.kind is inspect.Parameter.KEYWORD_ONLY and name not in skip}
+    return {
+        name: p.default
+        for name, p in inspect.signature(calibrate_accelerometer).parameters.items()
+        if p.kind is inspect.Parameter.KEYWORD_ONLY and name not in skip
+    }
 
 
-def calibrate_many(raw_batch: ArrayLike, *, seeds: Sequence[int] | None = None, seed: int | None = None,
-                   workers: int | None = None, **kwargs: Any) -> list[AccelCalibration]:
+def calibrate_many(
+    raw_batch: ArrayLike,
+    *,
+    seeds: Sequence[int] | None = None,
+    seed: int | None = None,
+    workers: int | None = None,
+    **kwargs: Any,
+) -> list[AccelCalibration]:
     """Calibrate a batch of data sets, shape (b, n, 3), in parallel on every core (Rust threads,
     the GIL released). Keyword arguments are those of :func:`calibrate_accelerometer` (no
     callback). Data set i uses ``seeds[i]``; by default the seeds are drawn from ``seed``, so a
@@ -669,9 +774,14 @@ def _batch_seeds(seeds: Any, seed: int | None, count: int) -> list[int]:
     return [_seed(s, f"seeds[{i}]") for i, s in enumerate(seeds)]
 
 
-def _calibrate_batch(raw_batch: ArrayLike, seeds: Sequence[int] | None, seed: int | None,
-                     workers: int | None, kwargs: dict[str, Any],
-                     keep_going: bool) -> list[AccelCalibration | _core.BeetlecalError]:
+def _calibrate_batch(
+    raw_batch: ArrayLike,
+    seeds: Sequence[int] | None,
+    seed: int | None,
+    workers: int | None,
+    kwargs: dict[str, Any],
+    keep_going: bool,
+) -> list[AccelCalibration | _core.BeetlecalError]:
     """:func:`calibrate_many`; with ``keep_going`` a data set that cannot be calibrated gives its
     error (a :class:`BeetlecalError`, an ``InvalidArgumentError`` for bad data) in the list (the
     others kept) instead of raising. Bad arguments always raise."""
@@ -799,8 +909,9 @@ def _determined(cal: AccelCalibration, means: NDArray[np.float64], fix: list[str
     return bool(sv[-1] > DETERMINED_RTOL * sv[0])
 
 
-def _fit_model(means: NDArray[np.float64], model: int, g: float, kwargs: dict[str, Any],
-               extra_fix: list[str]) -> tuple[AccelCalibration, list[str]]:
+def _fit_model(
+    means: NDArray[np.float64], model: int, g: float, kwargs: dict[str, Any], extra_fix: list[str]
+) -> tuple[AccelCalibration, list[str]]:
     """Calibrate ``model`` on the interval means with the residual scatter as the noise; a
     ValueError when the design does not determine it."""
     spec = MODELS[model]
@@ -817,10 +928,12 @@ def _fit_model(means: NDArray[np.float64], model: int, g: float, kwargs: dict[st
 def _coverage_advice(intervals: StaticIntervals, model: int = 6) -> str:
     k = intervals.orientations
     need = {6: 6, 9: 9, 15: 12}[model]
-    return (f"{len(intervals)} static intervals in {k} distinct orientations (directions about the data's centre); "
-            f"scale and bias (model 6) need at least 6 orientations with each axis pointing up and down, imu_tk's "
-            f"model 9 at least 9 and the full model 15 at least 12 spread over the sphere: record "
-            f"{max(need - k, 1)} or more further orientations, holding each still for a few seconds")
+    return (
+        f"{len(intervals)} static intervals in {k} distinct orientations (directions about the data's centre); "
+        f"scale and bias (model 6) need at least 6 orientations with each axis pointing up and down, imu_tk's "
+        f"model 9 at least 9 and the full model 15 at least 12 spread over the sphere: record "
+        f"{max(need - k, 1)} or more further orientations, holding each still for a few seconds"
+    )
 
 
 def _honest_errors(cal: AccelCalibration, within: float, given: float | None) -> None:
@@ -830,10 +943,17 @@ def _honest_errors(cal: AccelCalibration, within: float, given: float | None) ->
     between = float(np.sqrt(np.sum(cal.residuals**2) / max(len(cal.residuals) - cal.free_coordinates, 1))) / cal.g
     used = given if given is not None else max(between, within)
     ratio = used / cal.noise if cal.noise > 0 else 1.0
-    cal._amend(covariance=cal.covariance * ratio**2,
-               **{name: getattr(cal, name) * ratio for name in ("std", "std_symmetric", "std_invariants")})
-    cal._amend(noise=used, noise_estimated=given is None, noise_within=within, noise_between=between,
-               chi2_dof=(between / within) ** 2 if within > 0 else math.inf)
+    cal._amend(
+        covariance=cal.covariance * ratio**2,
+        **{name: getattr(cal, name) * ratio for name in ("std", "std_symmetric", "std_invariants")},
+    )
+    cal._amend(
+        noise=used,
+        noise_estimated=given is None,
+        noise_within=within,
+        noise_between=between,
+        chi2_dof=(between / within) ** 2 if within > 0 else math.inf,
+    )
     e = cal.residuals
     robust = 1.4826 * float(np.median(np.abs(e - np.median(e))))
     scale = max(robust, within * cal.g)
@@ -846,13 +966,22 @@ def _verdict(cal: AccelCalibration) -> str:
     flags = f"; intervals {cal.flagged} disagree with the fit (> {FLAG_SIGMAS:g} sigma)" if cal.flagged else ""
     if ratio <= EXCESS_SCATTER:
         return f"good: the scatter between intervals matches their white noise (chi2/dof {cal.chi2_dof:.2g}){flags}"
-    return (f"the scatter between intervals is {ratio:.2g}x their white noise (chi2/dof {cal.chi2_dof:.2g}): bias "
-            f"drift, hand wobble or effects the model lacks; the error bars use the scatter{flags}")
+    return (
+        f"the scatter between intervals is {ratio:.2g}x their white noise (chi2/dof {cal.chi2_dof:.2g}): bias "
+        f"drift, hand wobble or effects the model lacks; the error bars use the scatter{flags}"
+    )
 
 
-def calibrate_from_log(samples: Any, rate_hz: float | None = None, *, g: float = STANDARD_GRAVITY,
-                       model: int = 15, detect: dict[str, Any] | None = None, unit: str | None = None,
-                       **calibrate_kwargs: Any) -> AccelCalibration:
+def calibrate_from_log(
+    samples: Any,
+    rate_hz: float | None = None,
+    *,
+    g: float = STANDARD_GRAVITY,
+    model: int = 15,
+    detect: dict[str, Any] | None = None,
+    unit: str | None = None,
+    **calibrate_kwargs: Any,
+) -> AccelCalibration:
     """Calibrate from a continuous log: :func:`detect_static`, then
     :func:`calibrate_accelerometer` on the interval means.
 
@@ -933,18 +1062,28 @@ def calibrate_from_log(samples: Any, rate_hz: float | None = None, *, g: float =
             fitted = _fit_model(intervals.means, current, g, calibrate_kwargs, extra_fix)
         except ValueError as exc:
             if current not in _SIMPLER:
-                raise ValueError(f"samples: this recording determines no calibration ({exc}); "
-                                 + _coverage_advice(intervals)) from None
+                raise ValueError(
+                    f"samples: this recording determines no calibration ({exc}); " + _coverage_advice(intervals)
+                ) from None
             tried.append(f"model {current}: {exc}")
             current = _SIMPLER[current]
     calibration, fix = fitted
     if current != model:
         held = [n for n in fix if n not in MODELS[model]["fix"]]
-        warnings.warn(f"model={model} is not determined by this recording ({'; '.join(tried)}); fitted model "
-                      f"{current} ({MODELS[current]['what']}) and held {', '.join(held)} at the preset. "
-                      + _coverage_advice(intervals, model), UserWarning, stacklevel=2)
+        warnings.warn(
+            f"model={model} is not determined by this recording ({'; '.join(tried)}); fitted model "
+            f"{current} ({MODELS[current]['what']}) and held {', '.join(held)} at the preset. "
+            + _coverage_advice(intervals, model),
+            UserWarning,
+            stacklevel=2,
+        )
     within = _within_noise(intervals, calibration.x, g, _quantum(samples))
     _honest_errors(calibration, within, given_noise)
-    calibration._amend(model=int(current), requested_model=int(model), intervals=intervals, input_unit=input_unit,
-                       held=[n for n, f in zip(AccelParams.NAMES, calibration.free, strict=False) if not f])
+    calibration._amend(
+        model=int(current),
+        requested_model=int(model),
+        intervals=intervals,
+        input_unit=input_unit,
+        held=[n for n, f in zip(AccelParams.NAMES, calibration.free, strict=False) if not f],
+    )
     return calibration

@@ -20,9 +20,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
+from ._checks import _brief
 from .calibrate import AccelCalibration
 from .logs import StaticIntervals
-from ._checks import _brief
 
 __all__ = ["GYRO_NAMES", "GYRO_UNITS", "GyroCalibration", "GyroParams", "calibrate_gyroscope"]
 
@@ -84,11 +84,17 @@ class GyroParams:
     NAMES = GYRO_NAMES
     UNITS = GYRO_UNITS
 
-    def __init__(self, misalignment: ArrayLike = (0.0,) * 6, scale: ArrayLike = (1.0,) * 3,
-                 bias: ArrayLike = (0.0,) * 3, g_sensitivity: ArrayLike | None = None) -> None:
+    def __init__(
+        self,
+        misalignment: ArrayLike = (0.0,) * 6,
+        scale: ArrayLike = (1.0,) * 3,
+        bias: ArrayLike = (0.0,) * 3,
+        g_sensitivity: ArrayLike | None = None,
+    ) -> None:
         g = np.zeros(9) if g_sensitivity is None else _vector(g_sensitivity, "g_sensitivity", 9)
-        self._theta = np.concatenate([_vector(misalignment, "misalignment", 6), _vector(scale, "scale", 3),
-                                      _vector(bias, "bias", 3), g])
+        self._theta = np.concatenate(
+            [_vector(misalignment, "misalignment", 6), _vector(scale, "scale", 3), _vector(bias, "bias", 3), g]
+        )
         self._theta.setflags(write=False)
         self._has_g = g_sensitivity is not None
         zero = [GYRO_NAMES[6 + j] for j in range(3) if self._theta[6 + j] == 0.0]
@@ -116,7 +122,7 @@ class GyroParams:
         return 21 if self._has_g else 12
 
     def to_dict(self) -> dict[str, float]:
-        return {n: float(v) for n, v in zip(GYRO_NAMES[:self.model], self._theta)}
+        return {n: float(v) for n, v in zip(GYRO_NAMES[: self.model], self._theta, strict=False)}
 
     @classmethod
     def from_dict(cls, values: dict[str, float]) -> GyroParams:
@@ -200,7 +206,7 @@ class GyroParams:
 
     def __repr__(self) -> str:
         lines = ["GyroParams("]
-        for name, value, unit in zip(GYRO_NAMES[:self.model], self._theta, GYRO_UNITS):
+        for name, value, unit in zip(GYRO_NAMES[: self.model], self._theta, GYRO_UNITS, strict=False):
             lines.append(f"  {name:<5} = {value: .9g}{' ' + unit if unit else ''}")
         return "\n".join(lines) + "\n)"
 
@@ -219,8 +225,12 @@ def _plain(v: Any) -> Any:
 
 
 def _unplain(v: Any) -> NDArray[np.float64]:
-    return np.array([np.nan if x is None else x for x in v] if v and not isinstance(v[0], list)
-                    else [[np.nan if x is None else x for x in row] for row in v], dtype=float)
+    return np.array(
+        [np.nan if x is None else x for x in v]
+        if v and not isinstance(v[0], list)
+        else [[np.nan if x is None else x for x in row] for row in v],
+        dtype=float,
+    )
 
 
 class GyroCalibration:
@@ -249,8 +259,10 @@ class GyroCalibration:
     nfev, nit : ints; elapsed : seconds; message : str.
     """
 
-    GAUGE = ("gyroscope axes expressed in the calibrated accelerometer frame (the gravity directions' frame); "
-             "all six misalignment terms are observable")
+    GAUGE = (
+        "gyroscope axes expressed in the calibrated accelerometer frame (the gravity directions' frame); "
+        "all six misalignment terms are observable"
+    )
 
     params: GyroParams
     x: NDArray[np.float64]
@@ -305,16 +317,30 @@ class GyroCalibration:
         f = self._fields
         names = list(GYRO_NAMES)
         return {
-            "format": _FORMAT, "parameter_names": names, "units": dict(zip(names, GYRO_UNITS)),
-            "params": f["params"].to_dict(), "preset": f["preset"].to_dict(),
-            "std": dict(zip(names, _plain(f["std"]))), "covariance": _plain(f["covariance"]),
-            "free": [n for n, v in zip(names, f["free"]) if v], "model": f["model"],
-            "bias_mode": f["bias_mode"], "bias_source": f["bias_source"],
-            "closure_deg": _plain(f["closure_deg"]), "closure_rms_deg": f["closure_rms_deg"],
-            "closure_start_deg": _plain(f["closure_start_deg"]), "motions_s": _plain(f["motions"]),
-            "dropped": [list(d) for d in f["dropped"]], "weights": _plain(f["weights"]), "sigma": f["sigma"],
-            "searched_scale": f["searched_scale"], "gauge": f["gauge"], "nfev": f["nfev"], "nit": f["nit"],
-            "elapsed": f["elapsed"], "message": f["message"],
+            "format": _FORMAT,
+            "parameter_names": names,
+            "units": dict(zip(names, GYRO_UNITS, strict=False)),
+            "params": f["params"].to_dict(),
+            "preset": f["preset"].to_dict(),
+            "std": dict(zip(names, _plain(f["std"]), strict=False)),
+            "covariance": _plain(f["covariance"]),
+            "free": [n for n, v in zip(names, f["free"], strict=False) if v],
+            "model": f["model"],
+            "bias_mode": f["bias_mode"],
+            "bias_source": f["bias_source"],
+            "closure_deg": _plain(f["closure_deg"]),
+            "closure_rms_deg": f["closure_rms_deg"],
+            "closure_start_deg": _plain(f["closure_start_deg"]),
+            "motions_s": _plain(f["motions"]),
+            "dropped": [list(d) for d in f["dropped"]],
+            "weights": _plain(f["weights"]),
+            "sigma": f["sigma"],
+            "searched_scale": f["searched_scale"],
+            "gauge": f["gauge"],
+            "nfev": f["nfev"],
+            "nit": f["nit"],
+            "elapsed": f["elapsed"],
+            "message": f["message"],
         }
 
     def to_json(self, path: str | None = None, **dumps: Any) -> str:
@@ -328,14 +354,28 @@ class GyroCalibration:
             raise ValueError(f"from_json: got format {d.get('format')!r}, expected {_FORMAT!r}")
         params = GyroParams.from_dict(d["params"])
         return cls(
-            params=params, x=params.to_array(), std=_unplain([d["std"][n] for n in GYRO_NAMES]),
-            covariance=_unplain(d["covariance"]), free=np.array([n in d["free"] for n in GYRO_NAMES]),
-            model=d["model"], bias_mode=d["bias_mode"], bias_source=d["bias_source"],
-            closure_deg=_unplain(d["closure_deg"]), closure_rms_deg=d["closure_rms_deg"],
-            closure_start_deg=_unplain(d["closure_start_deg"]), motions=np.array(d["motions_s"], dtype=float).reshape(-1, 2),
-            dropped=[tuple(x) for x in d["dropped"]], weights=_unplain(d["weights"]), sigma=d["sigma"],
-            searched_scale=d["searched_scale"], preset=GyroParams.from_dict(d["preset"]), gauge=d["gauge"],
-            nfev=d["nfev"], nit=d["nit"], elapsed=d["elapsed"], message=d["message"],
+            params=params,
+            x=params.to_array(),
+            std=_unplain([d["std"][n] for n in GYRO_NAMES]),
+            covariance=_unplain(d["covariance"]),
+            free=np.array([n in d["free"] for n in GYRO_NAMES]),
+            model=d["model"],
+            bias_mode=d["bias_mode"],
+            bias_source=d["bias_source"],
+            closure_deg=_unplain(d["closure_deg"]),
+            closure_rms_deg=d["closure_rms_deg"],
+            closure_start_deg=_unplain(d["closure_start_deg"]),
+            motions=np.array(d["motions_s"], dtype=float).reshape(-1, 2),
+            dropped=[tuple(x) for x in d["dropped"]],
+            weights=_unplain(d["weights"]),
+            sigma=d["sigma"],
+            searched_scale=d["searched_scale"],
+            preset=GyroParams.from_dict(d["preset"]),
+            gauge=d["gauge"],
+            nfev=d["nfev"],
+            nit=d["nit"],
+            elapsed=d["elapsed"],
+            message=d["message"],
         )
 
     @classmethod
@@ -358,11 +398,13 @@ class GyroCalibration:
 
     def __repr__(self) -> str:
         f = self._fields
-        head = (f"GyroCalibration(model={f['model']}, bias={f['bias_mode']!r}, {len(f['closure_deg'])} motions, "
-                f"closure RMS={f['closure_rms_deg']:.3g} deg (start {_rms(f['closure_start_deg']):.3g}), "
-                f"sigma={f['sigma']:.3g}, nit={f['nit']}, nfev={f['nfev']})")
+        head = (
+            f"GyroCalibration(model={f['model']}, bias={f['bias_mode']!r}, {len(f['closure_deg'])} motions, "
+            f"closure RMS={f['closure_rms_deg']:.3g} deg (start {_rms(f['closure_start_deg']):.3g}), "
+            f"sigma={f['sigma']:.3g}, nit={f['nit']}, nfev={f['nfev']})"
+        )
         lines = [head]
-        for k, (name, unit) in enumerate(zip(GYRO_NAMES[:f["model"]], GYRO_UNITS)):
+        for k, (name, unit) in enumerate(zip(GYRO_NAMES[: f["model"]], GYRO_UNITS, strict=False)):
             s = f["std"][k]
             err = f"+- {s:.2e}" if np.isfinite(s) else "(held)"
             lines.append(f"  {name:<5} = {f['x'][k]: .9g} {err:<11} {unit}")
@@ -412,13 +454,17 @@ def _spans(intervals: StaticIntervals | ArrayLike, acc_t: ArrayLike | None) -> N
         else:
             times = np.asarray(acc_t, dtype=np.float64).reshape(-1)
             if times.shape[0] < int(intervals.stop.max(initial=0)):
-                raise ValueError(f"acc_t: got {times.shape[0]} time stamps, expected one per accelerometer sample "
-                                 f"(at least {int(intervals.stop.max())})")
+                raise ValueError(
+                    f"acc_t: got {times.shape[0]} time stamps, expected one per accelerometer sample "
+                    f"(at least {int(intervals.stop.max())})"
+                )
         return np.column_stack([times[intervals.start], times[intervals.stop - 1]])
     spans = np.asarray(intervals, dtype=np.float64)
     if spans.ndim != 2 or spans.shape[1] != 2 or not np.all(spans[:, 1] >= spans[:, 0]):
-        raise ValueError(f"intervals: got an array of shape {spans.shape}, expected StaticIntervals or (k, 2) "
-                         "start and end times (s) with end >= start")
+        raise ValueError(
+            f"intervals: got an array of shape {spans.shape}, expected StaticIntervals or (k, 2) "
+            "start and end times (s) with end >= start"
+        )
     return spans
 
 
@@ -427,8 +473,10 @@ def _directions(accel: Any, intervals: Any, k: int) -> tuple[NDArray[np.float64]
     components, from an AccelCalibration and the intervals' means and spreads, or given."""
     if isinstance(accel, AccelCalibration):
         if not isinstance(intervals, StaticIntervals):
-            raise TypeError("accel: an AccelCalibration needs intervals=StaticIntervals (their means); "
-                            "pass the gravity directions as an (k, 3) array otherwise")
+            raise TypeError(
+                "accel: an AccelCalibration needs intervals=StaticIntervals (their means); "
+                "pass the gravity directions as an (k, 3) array otherwise"
+            )
         force = accel.apply(intervals.means)
         spread = np.mean(intervals.std**2, axis=1) / np.maximum(intervals.counts, 1)
         var = spread / np.sum(intervals.means**2, axis=1)
@@ -436,8 +484,10 @@ def _directions(accel: Any, intervals: Any, k: int) -> tuple[NDArray[np.float64]
         force = _rows(accel, "accel") if np.ndim(accel) == 2 and len(accel) >= 2 else np.asarray(accel, float)
         var = np.zeros(len(force))
     if force.shape != (k, 3):
-        raise ValueError(f"accel: got {force.shape[0] if force.ndim else 0} gravity directions, expected {k} "
-                         "(one per static interval)")
+        raise ValueError(
+            f"accel: got {force.shape[0] if force.ndim else 0} gravity directions, expected {k} "
+            "(one per static interval)"
+        )
     return force / np.linalg.norm(force, axis=1, keepdims=True), var
 
 
@@ -455,8 +505,9 @@ def _saturated(gyro: NDArray[np.float64], saturation: float | None) -> NDArray[n
     return flags
 
 
-def _select_motions(t: NDArray[np.float64], spans: NDArray[np.float64], clipped: NDArray[np.bool_],
-                    max_motion_s: float) -> tuple[list[int], NDArray[np.int64], list[tuple[int, str]]]:
+def _select_motions(
+    t: NDArray[np.float64], spans: NDArray[np.float64], clipped: NDArray[np.bool_], max_motion_s: float
+) -> tuple[list[int], NDArray[np.int64], list[tuple[int, str]]]:
     """The motions between consecutive intervals that can be integrated: their indices, gyro sample
     ranges (last sample at or before the first interval's end, first at or after the next one's
     start) and the dropped ones with the reason, each warned about."""
@@ -472,8 +523,8 @@ def _select_motions(t: NDArray[np.float64], spans: NDArray[np.float64], clipped:
             reason = f"too short to integrate ({i1 - i0 + 1} gyro samples, expected >= {MIN_MOTION_SAMPLES})"
         elif t1 - t0 > max_motion_s:
             reason = f"too long to integrate ({t1 - t0:.1f} s > max_motion_s={max_motion_s:g} s)"
-        elif clipped[i0:i1 + 1].any():
-            reason = f"{int(clipped[i0:i1 + 1].sum())} saturated gyro samples (clipped)"
+        elif clipped[i0 : i1 + 1].any():
+            reason = f"{int(clipped[i0 : i1 + 1].sum())} saturated gyro samples (clipped)"
         if reason is None:
             used.append(k)
             ranges.append((i0, i1))
@@ -486,12 +537,13 @@ def _select_motions(t: NDArray[np.float64], spans: NDArray[np.float64], clipped:
 def _static_mask(t: NDArray[np.float64], spans: NDArray[np.float64]) -> NDArray[np.bool_]:
     inside = np.zeros(t.shape[0], dtype=bool)
     for a, b in spans:
-        inside[np.searchsorted(t, a, "left"):np.searchsorted(t, b, "right")] = True
+        inside[np.searchsorted(t, a, "left") : np.searchsorted(t, b, "right")] = True
     return inside
 
 
-def _bias(gyro: NDArray[np.float64], t: NDArray[np.float64], spans: NDArray[np.float64], mode: str,
-          still_s: float | None) -> tuple[NDArray[np.float64], str]:
+def _bias(
+    gyro: NDArray[np.float64], t: NDArray[np.float64], spans: NDArray[np.float64], mode: str, still_s: float | None
+) -> tuple[NDArray[np.float64], str]:
     """b_g's value (held, or the start of the fit) and how it was obtained."""
     if mode == "still":
         if still_s is not None:
@@ -505,15 +557,19 @@ def _bias(gyro: NDArray[np.float64], t: NDArray[np.float64], spans: NDArray[np.f
         how = f"mean rate over all {len(spans)} static intervals"
         how = ("intervals: " + how) if mode == "intervals" else ("fit: free parameters, started at the " + how)
     if pick.sum() < 2:
-        raise ValueError(f"bias: got {int(pick.sum())} gyro samples in the still period, expected at least 2 "
-                         "(do the gyro and accelerometer logs overlap in time?)")
+        raise ValueError(
+            f"bias: got {int(pick.sum())} gyro samples in the still period, expected at least 2 "
+            "(do the gyro and accelerometer logs overlap in time?)"
+        )
     return gyro[pick].mean(axis=0), f"{how}, {int(pick.sum())} samples"
 
 
 def _check_overlap(t: NDArray[np.float64], spans: NDArray[np.float64]) -> None:
     if t[-1] < spans[0, 1] or t[0] > spans[-1, 0] or _static_mask(t, spans).sum() == 0:
-        raise ValueError(f"t: the gyro log ({t[0]:.3f}-{t[-1]:.3f} s) and the accelerometer's static intervals "
-                         f"({spans[0, 0]:.3f}-{spans[-1, 1]:.3f} s) do not overlap in time; expected the same clock")
+        raise ValueError(
+            f"t: the gyro log ({t[0]:.3f}-{t[-1]:.3f} s) and the accelerometer's static intervals "
+            f"({spans[0, 0]:.3f}-{spans[-1, 1]:.3f} s) do not overlap in time; expected the same clock"
+        )
 
 
 def _check_units(fit: _core._GyroFitDict, preset: GyroParams | None) -> None:
@@ -525,12 +581,22 @@ def _check_units(fit: _core._GyroFitDict, preset: GyroParams | None) -> None:
     ratio = (fit["searched_scale"] or k) / float(np.mean(np.abs(preset.scale)))
     for factor, what in ((math.pi / 180, "deg/s given as rad/s"), (180 / math.pi, "rad/s given as deg/s")):
         if abs(ratio / factor - 1) < 0.05:
-            warnings.warn(f"gyro: the data's scale is {ratio:.5g} x the preset's: the rates look like {what}; "
-                          f"K_g = {k:.5g} converts them to rad/s", UserWarning, stacklevel=3)
+            warnings.warn(
+                f"gyro: the data's scale is {ratio:.5g} x the preset's: the rates look like {what}; "
+                f"K_g = {k:.5g} converts them to rad/s",
+                UserWarning,
+                stacklevel=3,
+            )
 
 
-def _noise_terms(gyro: NDArray[np.float64], t: NDArray[np.float64], spans: NDArray[np.float64],
-                 ranges: NDArray[np.int64], used: list[int], dir_var: NDArray[np.float64]) -> NDArray[np.float64]:
+def _noise_terms(
+    gyro: NDArray[np.float64],
+    t: NDArray[np.float64],
+    spans: NDArray[np.float64],
+    ranges: NDArray[np.int64],
+    used: list[int],
+    dir_var: NDArray[np.float64],
+) -> NDArray[np.float64]:
     """(m, 2) per motion: the integrated raw-rate noise variance sigma_raw^2 dt T (raw^2 s^2, the core
     scales it by K^2) and the variance of the two gravity directions (rad^2)."""
     inside = _static_mask(t, spans)
@@ -542,12 +608,21 @@ def _noise_terms(gyro: NDArray[np.float64], t: NDArray[np.float64], spans: NDArr
 
 
 def calibrate_gyroscope(
-    gyro: ArrayLike, *, t: ArrayLike | None = None, rate_hz: float | None = None,
-    intervals: StaticIntervals | ArrayLike, accel: AccelCalibration | ArrayLike,
-    acc_t: ArrayLike | None = None, acc: ArrayLike | None = None, model: int = 12,
-    preset: GyroParams | ArrayLike | None = None, bias: Literal["still", "intervals", "fit"] = "still",
-    still_s: float | None = None, weights: Literal["auto", "equal"] = "equal",
-    saturation: float | None = None, max_motion_s: float = MAX_MOTION_S,
+    gyro: ArrayLike,
+    *,
+    t: ArrayLike | None = None,
+    rate_hz: float | None = None,
+    intervals: StaticIntervals | ArrayLike,
+    accel: AccelCalibration | ArrayLike,
+    acc_t: ArrayLike | None = None,
+    acc: ArrayLike | None = None,
+    model: int = 12,
+    preset: GyroParams | ArrayLike | None = None,
+    bias: Literal["still", "intervals", "fit"] = "still",
+    still_s: float | None = None,
+    weights: Literal["auto", "equal"] = "equal",
+    saturation: float | None = None,
+    max_motion_s: float = MAX_MOTION_S,
 ) -> GyroCalibration:
     """Calibrate a gyroscope from the motions between the static intervals of an accelerometer log.
 
@@ -601,39 +676,66 @@ def calibrate_gyroscope(
         raise ValueError(f"weights: got {weights!r}, expected 'auto' or 'equal'")
     spans = _spans(intervals, acc_t)
     if len(spans) < 2:
-        raise ValueError(f"intervals: got {len(spans)} static intervals, expected at least 2 (motions lie between them)")
+        raise ValueError(
+            f"intervals: got {len(spans)} static intervals, expected at least 2 (motions lie between them)"
+        )
     _check_overlap(times, spans)
     dirs, dir_var = _directions(accel, intervals, len(spans))
     used, ranges, dropped = _select_motions(times, spans, _saturated(raw, saturation), max_motion_s)
     b0, bias_source = _bias(raw, times, spans, bias, still_s)
     start = None if preset is None else (preset if isinstance(preset, GyroParams) else GyroParams.from_array(preset))
     force = _force(accel, acc, acc_t, intervals, times) if model == 21 else None
-    noise = (_noise_terms(raw, times, spans, ranges, used, dir_var) if weights == "auto"
-             else np.zeros((len(used), 2)))
+    noise = _noise_terms(raw, times, spans, ranges, used, dir_var) if weights == "auto" else np.zeros((len(used), 2))
     used_a = np.asarray(used, dtype=np.int64)
-    args: _core._GyroArgs = {"model": model, "fit_bias": bias == "fit", "preset": None if start is None else start.to_array().tolist(),
-                "bias": [float(v) for v in b0]}
-    out = _core.gyro_calibrate(times, raw, force, ranges, np.ascontiguousarray(dirs[used_a]),
-                               np.ascontiguousarray(dirs[used_a + 1]), noise, args)
+    args: _core._GyroArgs = {
+        "model": model,
+        "fit_bias": bias == "fit",
+        "preset": None if start is None else start.to_array().tolist(),
+        "bias": [float(v) for v in b0],
+    }
+    out = _core.gyro_calibrate(
+        times,
+        raw,
+        force,
+        ranges,
+        np.ascontiguousarray(dirs[used_a]),
+        np.ascontiguousarray(dirs[used_a + 1]),
+        noise,
+        args,
+    )
     _check_units(out, start)
     return _result(out, model, bias, bias_source, spans, used_a, dropped, time.perf_counter() - start_time)
 
 
-def _force(accel: Any, acc: ArrayLike | None, acc_t: ArrayLike | None, intervals: Any,
-           times: NDArray[np.float64]) -> NDArray[np.float64]:
+def _force(
+    accel: Any, acc: ArrayLike | None, acc_t: ArrayLike | None, intervals: Any, times: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """The calibrated specific force at the gyro's time stamps, for the g-sensitive model."""
     if acc is None or not isinstance(accel, AccelCalibration):
-        raise ValueError("acc: got None, expected the raw accelerometer samples and accel=AccelCalibration "
-                         "for model=21 (G needs the specific force at every gyro sample)")
+        raise ValueError(
+            "acc: got None, expected the raw accelerometer samples and accel=AccelCalibration "
+            "for model=21 (G needs the specific force at every gyro sample)"
+        )
     samples = _rows(acc, "acc")
-    at = (np.arange(samples.shape[0]) / intervals.rate_hz if acc_t is None
-          else np.asarray(acc_t, dtype=np.float64).reshape(-1))
+    at = (
+        np.arange(samples.shape[0]) / intervals.rate_hz
+        if acc_t is None
+        else np.asarray(acc_t, dtype=np.float64).reshape(-1)
+    )
     calibrated = accel.apply(samples)
     return np.ascontiguousarray(np.column_stack([np.interp(times, at, calibrated[:, j]) for j in range(3)]))
 
 
-def _result(out: _core._GyroFitDict, model: int, bias: str, bias_source: str, spans: NDArray[np.float64],
-            used: NDArray[np.int64], dropped: list[tuple[int, str]], elapsed: float) -> GyroCalibration:
+def _result(
+    out: _core._GyroFitDict,
+    model: int,
+    bias: str,
+    bias_source: str,
+    spans: NDArray[np.float64],
+    used: NDArray[np.int64],
+    dropped: list[tuple[int, str]],
+    elapsed: float,
+) -> GyroCalibration:
     free = np.zeros(21, dtype=bool)
     free[np.asarray(out["free"], dtype=np.int64)] = True
     n, p = len(out["residuals"]), int(free.sum())
@@ -643,21 +745,42 @@ def _result(out: _core._GyroFitDict, model: int, bias: str, bias_source: str, sp
     theta = np.asarray(out["theta"])
     angles = np.degrees(np.asarray(out["angles"]))
     return GyroCalibration(
-        params=GyroParams.from_array(theta[:model]), x=theta, std=std, covariance=cov, free=free, model=model,
-        bias_mode=bias, bias_source=bias_source, closure_deg=angles, closure_rms_deg=_rms(angles),
+        params=GyroParams.from_array(theta[:model]),
+        x=theta,
+        std=std,
+        covariance=cov,
+        free=free,
+        model=model,
+        bias_mode=bias,
+        bias_source=bias_source,
+        closure_deg=angles,
+        closure_rms_deg=_rms(angles),
         closure_start_deg=np.degrees(np.asarray(out["angles_start"])),
-        motions=np.column_stack([spans[used, 1], spans[used + 1, 0]]), dropped=dropped,
-        weights=np.asarray(out["weights"]), sigma=sigma, searched_scale=out["searched_scale"],
-        preset=GyroParams.from_array(np.asarray(out["start"])[:model]), gauge=GyroCalibration.GAUGE,
-        nfev=int(out["nfev"]), nit=int(out["nit"]), elapsed=elapsed,
+        motions=np.column_stack([spans[used, 1], spans[used + 1, 0]]),
+        dropped=dropped,
+        weights=np.asarray(out["weights"]),
+        sigma=sigma,
+        searched_scale=out["searched_scale"],
+        preset=GyroParams.from_array(np.asarray(out["start"])[:model]),
+        gauge=GyroCalibration.GAUGE,
+        nfev=int(out["nfev"]),
+        nit=int(out["nit"]),
+        elapsed=elapsed,
         message=f"converged in {int(out['nit'])} Levenberg-Marquardt steps",
     )
 
 
-def closure_errors(params: GyroParams, gyro: ArrayLike, *, t: ArrayLike | None = None,
-                   rate_hz: float | None = None, intervals: StaticIntervals | ArrayLike,
-                   accel: AccelCalibration | ArrayLike, acc_t: ArrayLike | None = None,
-                   max_motion_s: float = MAX_MOTION_S) -> NDArray[np.float64]:
+def closure_errors(
+    params: GyroParams,
+    gyro: ArrayLike,
+    *,
+    t: ArrayLike | None = None,
+    rate_hz: float | None = None,
+    intervals: StaticIntervals | ArrayLike,
+    accel: AccelCalibration | ArrayLike,
+    acc_t: ArrayLike | None = None,
+    max_motion_s: float = MAX_MOTION_S,
+) -> NDArray[np.float64]:
     """The closure angle (degrees) of each usable motion of a log under ``params``: how well a
     calibration carries gravity between the static intervals of data it was not fitted to."""
     raw = _rows(gyro, "gyro")
@@ -667,16 +790,24 @@ def closure_errors(params: GyroParams, gyro: ArrayLike, *, t: ArrayLike | None =
     dirs, _ = _directions(accel, intervals, len(spans))
     used, ranges, _ = _select_motions(times, spans, np.zeros(raw.shape[0], dtype=bool), max_motion_s)
     used_a = np.asarray(used, dtype=np.int64)
-    angles = _core.gyro_closure(times, raw, None, ranges, np.ascontiguousarray(dirs[used_a]),
-                                np.ascontiguousarray(dirs[used_a + 1]), params.to_array().tolist())
+    angles = _core.gyro_closure(
+        times,
+        raw,
+        None,
+        ranges,
+        np.ascontiguousarray(dirs[used_a]),
+        np.ascontiguousarray(dirs[used_a + 1]),
+        params.to_array().tolist(),
+    )
     return np.degrees(angles)
 
 
 __all__ += ["closure_errors"]
 
 
-def calibrate_gyroscope_ferraris(turns: dict[str, ArrayLike], *, rate_hz: float, bias: ArrayLike,
-                                 angle_deg: float = 360.0) -> GyroParams:
+def calibrate_gyroscope_ferraris(
+    turns: dict[str, ArrayLike], *, rate_hz: float, bias: ArrayLike, angle_deg: float = 360.0
+) -> GyroParams:
     """The Ferraris protocol (Ferraris et al., Sensors and Actuators A 1995; imucal's gyro half):
     turns of a known angle about each sensor axis in turn. About a fixed body axis a, the
     integral of omega is the angle times a, so M = T_g K_g solves M [U_x U_y U_z] = angle I with
@@ -697,8 +828,9 @@ def calibrate_gyroscope_ferraris(turns: dict[str, ArrayLike], *, rate_hz: float,
     if set(turns) != {"x", "y", "z"}:
         raise ValueError(f"turns: got keys {sorted(turns)}, expected 'x', 'y' and 'z'")
     b = _vector(bias, "bias", 3)
-    integrals = np.column_stack([np.trapezoid(_rows(turns[axis], f"turns[{axis!r}]") - b, dx=1.0 / rate_hz, axis=0)
-                                 for axis in "xyz"])
+    integrals = np.column_stack(
+        [np.trapezoid(_rows(turns[axis], f"turns[{axis!r}]") - b, dx=1.0 / rate_hz, axis=0) for axis in "xyz"]
+    )
     m = math.radians(angle_deg) * np.linalg.inv(integrals)
     m *= np.sign(np.diag(m))[:, None]  # a turn by -angle flips the sign of its row of M
     scale = np.diag(m).copy()

@@ -11,12 +11,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .calibrate import AccelCalibration
+from .calibrate import AccelCalibration, calibrate_from_log
+from .gyro import GyroCalibration, GyroParams, _read_text, _write_text, calibrate_gyroscope
 from .logs import LogData
 from .model import STANDARD_GRAVITY
 from .params import AccelParams
-from .calibrate import calibrate_from_log
-from .gyro import GyroCalibration, GyroParams, _read_text, _write_text, calibrate_gyroscope
 
 __all__ = ["ImuCalibration", "SimulatedImuLog", "calibrate_imu", "simulate_imu_log"]
 
@@ -30,8 +29,9 @@ class ImuCalibration:
     accel: AccelCalibration
     gyro: GyroCalibration
 
-    def apply(self, acc: ArrayLike | LogData, gyro: ArrayLike | LogData
-              ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def apply(
+        self, acc: ArrayLike | LogData, gyro: ArrayLike | LogData
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(specific force in m/s^2, rates in rad/s) of raw samples; for a g-sensitive gyro the
         two must be sampled together (the calibrated specific force of each row is used)."""
         a = acc.samples if isinstance(acc, LogData) else acc
@@ -41,8 +41,9 @@ class ImuCalibration:
 
     def to_json(self, path: str | None = None) -> str:
         """Both calibrations as one JSON document (format version, units inside each)."""
-        return _write_text(json.dumps({"format": _FORMAT, "accel": self.accel.to_dict(),
-                                       "gyro": self.gyro.to_dict()}, indent=1), path)
+        return _write_text(
+            json.dumps({"format": _FORMAT, "accel": self.accel.to_dict(), "gyro": self.gyro.to_dict()}, indent=1), path
+        )
 
     @classmethod
     def from_json(cls, text_or_path: str) -> ImuCalibration:
@@ -55,8 +56,9 @@ class ImuCalibration:
         return f"ImuCalibration(\naccel={self.accel!r},\ngyro={self.gyro!r})"
 
 
-def _samples_and_times(data: ArrayLike | LogData, t: ArrayLike | None, rate_hz: float | None,
-                       name: str) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+def _samples_and_times(
+    data: ArrayLike | LogData, t: ArrayLike | None, rate_hz: float | None, name: str
+) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
     stamps: ArrayLike | None
     rate: float | None
     if isinstance(data, LogData):
@@ -73,10 +75,20 @@ def _samples_and_times(data: ArrayLike | LogData, t: ArrayLike | None, rate_hz: 
     return samples, times, float(rate)
 
 
-def calibrate_imu(acc: ArrayLike | LogData, gyro: ArrayLike | LogData, *, t: ArrayLike | None = None,
-                  rate_hz: float | None = None, gyro_t: ArrayLike | None = None, g: float = STANDARD_GRAVITY,
-                  accel_model: int = 9, gyro_model: int = 12, detect: dict[str, Any] | None = None,
-                  seed: int | None = 0, **gyro_kwargs: Any) -> ImuCalibration:
+def calibrate_imu(
+    acc: ArrayLike | LogData,
+    gyro: ArrayLike | LogData,
+    *,
+    t: ArrayLike | None = None,
+    rate_hz: float | None = None,
+    gyro_t: ArrayLike | None = None,
+    g: float = STANDARD_GRAVITY,
+    accel_model: int = 9,
+    gyro_model: int = 12,
+    detect: dict[str, Any] | None = None,
+    seed: int | None = 0,
+    **gyro_kwargs: Any,
+) -> ImuCalibration:
     """Calibrate the accelerometer (:func:`calibrate_from_log`: static intervals, ``accel_model``), then
     the gyroscope on the turns between those intervals (:func:`calibrate_gyroscope`), no preset needed.
 
@@ -96,9 +108,18 @@ def calibrate_imu(acc: ArrayLike | LogData, gyro: ArrayLike | LogData, *, t: Arr
     else:
         gyro_samples, gyro_times = np.asarray(gyro, dtype=np.float64), acc_times
     accel = calibrate_from_log(acc_samples, acc_rate, g=g, model=accel_model, detect=detect, seed=seed)
-    intervals = accel.intervals  # type: ignore[attr-defined]  # set by calibrate_from_log
-    gyro_cal = calibrate_gyroscope(gyro_samples, t=gyro_times, intervals=intervals, acc_t=acc_times,
-                                   accel=accel, acc=acc_samples, model=gyro_model, **gyro_kwargs)
+    intervals = accel.intervals  # set by calibrate_from_log
+    assert intervals is not None  # calibrate_from_log always gives them
+    gyro_cal = calibrate_gyroscope(
+        gyro_samples,
+        t=gyro_times,
+        intervals=intervals,
+        acc_t=acc_times,
+        accel=accel,
+        acc=acc_samples,
+        model=gyro_model,
+        **gyro_kwargs,
+    )
     return ImuCalibration(accel, gyro_cal)
 
 
@@ -131,8 +152,9 @@ def _rotate(axis: NDArray[np.float64], angles: NDArray[np.float64], v: NDArray[n
     return v * c + np.cross(axis, v) * s + axis * (axis @ v) * (1 - c)
 
 
-def _turn(rng: np.random.Generator, dts: NDArray[np.float64], g_body: NDArray[np.float64]
-          ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def _turn(
+    rng: np.random.Generator, dts: NDArray[np.float64], g_body: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """One hand turn about a random body axis with a minimum-jerk profile over the steps ``dts``:
     rates (L, 3) and gravity directions (L, 3). The angle is the trapezoid integral of the sampled
     rate, so that rates linear between samples (the integrator's assumption) are the exact truth."""
@@ -145,10 +167,22 @@ def _turn(rng: np.random.Generator, dts: NDArray[np.float64], g_body: NDArray[np
     return speed[:, None] * axis, _rotate(axis, -theta, g_body)
 
 
-def simulate_imu_log(accel_params: AccelParams, gyro_params: GyroParams, *, rate_hz: float = 100.0, holds: int = 40,
-                     motions: int = 2, noise: tuple[float, float] = (0.02, 0.003), bias_walk: float = 0.0,
-                     seed: int = 0, still_s: float = 8.0, hold_s: float = 4.0, turn_s: tuple[float, float] = (0.8, 1.6),
-                     jitter: float = 0.0, g: float = STANDARD_GRAVITY) -> SimulatedImuLog:
+def simulate_imu_log(
+    accel_params: AccelParams,
+    gyro_params: GyroParams,
+    *,
+    rate_hz: float = 100.0,
+    holds: int = 40,
+    motions: int = 2,
+    noise: tuple[float, float] = (0.02, 0.003),
+    bias_walk: float = 0.0,
+    seed: int = 0,
+    still_s: float = 8.0,
+    hold_s: float = 4.0,
+    turn_s: tuple[float, float] = (0.8, 1.6),
+    jitter: float = 0.0,
+    g: float = STANDARD_GRAVITY,
+) -> SimulatedImuLog:
     """A recording as a person makes one: a still start, then ``holds`` times a hand motion (``motions``
     turns about random axes, each 40-120 degrees with a minimum-jerk profile of ``turn_s`` seconds)
     and a hold of about ``hold_s`` seconds (+-20 %).
@@ -191,10 +225,21 @@ def simulate_imu_log(accel_params: AccelParams, gyro_params: GyroParams, *, rate
     t = np.cumsum(all_steps) - all_steps[0]
     omega, force = np.concatenate(omegas), g * np.concatenate(dirs)
     walk = np.cumsum(rng.normal(scale=bias_walk * np.sqrt(dt), size=omega.shape), axis=0)
-    gyro = gyro_params.raw_of(omega + walk + rng.normal(scale=noise[1], size=omega.shape),
-                              force if gyro_params.model == 21 else None)
+    gyro = gyro_params.raw_of(
+        omega + walk + rng.normal(scale=noise[1], size=omega.shape), force if gyro_params.model == 21 else None
+    )
     acc = accel_params.forward(force + rng.normal(scale=noise[0], size=force.shape))
     idx = np.array(spans)
-    return SimulatedImuLog(t=t, acc=acc, gyro=gyro, rate_hz=rate_hz, accel_params=accel_params,
-                           gyro_params=gyro_params, g=g, omega=omega, force=force,
-                           static_s=t[idx], directions=np.array(directions))
+    return SimulatedImuLog(
+        t=t,
+        acc=acc,
+        gyro=gyro,
+        rate_hz=rate_hz,
+        accel_params=accel_params,
+        gyro_params=gyro_params,
+        g=g,
+        omega=omega,
+        force=force,
+        static_s=t[idx],
+        directions=np.array(directions),
+    )

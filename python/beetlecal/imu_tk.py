@@ -31,7 +31,9 @@ def _blocks(path: str) -> list[np.ndarray]:
             try:
                 rows.append([float(v) for v in line.split()])
             except ValueError:
-                raise ValueError(f"path: {path!r} line {line!r} is not numbers, expected an imu_tk .calib file") from None
+                raise ValueError(
+                    f"path: {path!r} line {line!r} is not numbers, expected an imu_tk .calib file"
+                ) from None
         elif rows:
             blocks.append(np.array(rows, dtype=np.float64) if len({len(r) for r in rows}) == 1 else np.zeros(0))
             rows = []

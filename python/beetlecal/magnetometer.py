@@ -69,18 +69,28 @@ class MagCoverage:
 
     @classmethod
     def _from(cls, d: dict[str, Any]) -> MagCoverage:
-        return cls(counts=_frozen(d["counts"]), fraction=float(d["fraction"]), scatter=_frozen(d["scatter"]),
-                   thinnest=_frozen(d["thinnest"]), widest=_frozen(d["widest"]))
+        return cls(
+            counts=_frozen(d["counts"]),
+            fraction=float(d["fraction"]),
+            scatter=_frozen(d["scatter"]),
+            thinnest=_frozen(d["thinnest"]),
+            widest=_frozen(d["widest"]),
+        )
 
     def to_dict(self) -> dict[str, Any]:
-        return {"counts": self.counts.tolist(), "fraction": self.fraction, "scatter": self.scatter.tolist(),
-                "thinnest": self.thinnest.tolist(), "widest": self.widest.tolist()}
+        return {
+            "counts": self.counts.tolist(),
+            "fraction": self.fraction,
+            "scatter": self.scatter.tolist(),
+            "thinnest": self.thinnest.tolist(),
+            "widest": self.widest.tolist(),
+        }
 
 
 def _segments(flagged: NDArray[np.bool_]) -> list[tuple[int, int]]:
     """Runs [start, stop) of consecutive flagged samples."""
     edges = np.diff(np.concatenate([[0], flagged.astype(np.int8), [0]]))
-    return list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist()))
+    return list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist(), strict=False))
 
 
 class MagCalibration:
@@ -97,16 +107,38 @@ class MagCalibration:
     field_known : bool. model : str fitted; requested_model : str asked for.
     gauge : str, how the frame's rotation is held. loss : str. balance : bool.
     dip_deg : float or None, asin(-cos_dip) in degrees with the tie.
-    coverage : MagCoverage. singular_values : (p,) of the Jacobian with unit columns, descending (their squares sum to p).
+    coverage : MagCoverage. singular_values : (p,) of the Jacobian with unit columns, descending (their
+        squares sum to p).
     residuals : (n,) r_i = |h_i| - F. dip_residuals : (n,) or empty.
     flagged : (n,) bool, |r_i| > 5 robust standard deviations (or excluded); segments : runs
         [start, stop) of flagged samples. weights : (n,) or empty (all 1).
     warnings : tuple of str (a reduced model names what it held). cost, nfev, elapsed.
     """
 
-    _FIELDS = ("x", "std", "covariance", "sigma", "field", "field_known", "model", "requested_model", "gauge",
-               "loss", "balance", "tied", "coverage", "singular_values", "residuals", "dip_residuals", "flagged",
-               "weights", "warnings", "cost", "nfev", "elapsed")
+    _FIELDS = (
+        "x",
+        "std",
+        "covariance",
+        "sigma",
+        "field",
+        "field_known",
+        "model",
+        "requested_model",
+        "gauge",
+        "loss",
+        "balance",
+        "tied",
+        "coverage",
+        "singular_values",
+        "residuals",
+        "dip_residuals",
+        "flagged",
+        "weights",
+        "warnings",
+        "cost",
+        "nfev",
+        "elapsed",
+    )
 
     def __init__(self, **fields: Any) -> None:
         for name in self._FIELDS:
@@ -162,25 +194,44 @@ class MagCalibration:
     def cramer_rao(self, mag: ArrayLike, noise: float) -> NDArray[np.float64]:
         """The Cramer-Rao bound (13, 13) at this estimate for samples ``mag`` with raw noise
         ``noise`` per axis (see :func:`magnetometer_cramer_rao`)."""
-        return magnetometer_cramer_rao(mag, self.x, model=self.model, field=self.field if self.field_known else None,
-                                       noise=noise)
+        return magnetometer_cramer_rao(
+            mag, self.x, model=self.model, field=self.field if self.field_known else None, noise=noise
+        )
 
     # -- serialisation ----------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
         nan = lambda v: None if not np.isfinite(v) else float(v)
         return {
-            "format": _FORMAT, "parameter_names": list(MAG_NAMES),
-            "units": {"b": "units of mag", "W": "units of h per unit of mag", "cos_dip": "1",
-                      "h": "units of field" if self.field_known else "local field magnitude (unit sphere)"},
-            "x": self.x.tolist(), "std": [nan(s) for s in self.std],
+            "format": _FORMAT,
+            "parameter_names": list(MAG_NAMES),
+            "units": {
+                "b": "units of mag",
+                "W": "units of h per unit of mag",
+                "cos_dip": "1",
+                "h": "units of field" if self.field_known else "local field magnitude (unit sphere)",
+            },
+            "x": self.x.tolist(),
+            "std": [nan(s) for s in self.std],
             "covariance": [[nan(c) for c in row] for row in self.covariance],
-            "sigma": self.sigma, "field": self.field, "field_known": self.field_known, "model": self.model,
-            "requested_model": self.requested_model, "gauge": self.gauge, "loss": self.loss,
-            "balance": self.balance, "tied": self.tied, "coverage": self.coverage.to_dict(),
-            "singular_values": self.singular_values.tolist(), "residuals": self.residuals.tolist(),
-            "dip_residuals": self.dip_residuals.tolist(), "flagged": self.flagged.tolist(),
-            "weights": self.weights.tolist(), "warnings": list(self.warnings), "cost": self.cost,
-            "nfev": self.nfev, "elapsed": self.elapsed,
+            "sigma": self.sigma,
+            "field": self.field,
+            "field_known": self.field_known,
+            "model": self.model,
+            "requested_model": self.requested_model,
+            "gauge": self.gauge,
+            "loss": self.loss,
+            "balance": self.balance,
+            "tied": self.tied,
+            "coverage": self.coverage.to_dict(),
+            "singular_values": self.singular_values.tolist(),
+            "residuals": self.residuals.tolist(),
+            "dip_residuals": self.dip_residuals.tolist(),
+            "flagged": self.flagged.tolist(),
+            "weights": self.weights.tolist(),
+            "warnings": list(self.warnings),
+            "cost": self.cost,
+            "nfev": self.nfev,
+            "elapsed": self.elapsed,
         }
 
     def to_json(self, path: str | None = None, **dumps: Any) -> str:
@@ -203,10 +254,17 @@ class MagCalibration:
             raise ValueError(f"from_json: got format {d.get('format')!r}, expected {_FORMAT!r}")
         nan = lambda v: np.nan if v is None else v
         arrays = {k: _frozen(d[k]) for k in ("x", "singular_values", "residuals", "dip_residuals", "weights")}
-        return cls(**{**d, **arrays, "std": _frozen([nan(s) for s in d["std"]]),
-                      "covariance": _frozen([[nan(c) for c in row] for row in d["covariance"]]),
-                      "flagged": _frozen(d["flagged"], bool), "coverage": MagCoverage._from(d["coverage"]),
-                      "warnings": tuple(d["warnings"])})
+        return cls(
+            **{
+                **d,
+                **arrays,
+                "std": _frozen([nan(s) for s in d["std"]]),
+                "covariance": _frozen([[nan(c) for c in row] for row in d["covariance"]]),
+                "flagged": _frozen(d["flagged"], bool),
+                "coverage": MagCoverage._from(d["coverage"]),
+                "warnings": tuple(d["warnings"]),
+            }
+        )
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, MagCalibration):
@@ -224,12 +282,14 @@ class MagCalibration:
     def __repr__(self) -> str:
         rms = float(np.sqrt(np.mean(self.residuals**2)))
         unit = "" if self.field_known else " (unit sphere)"
-        head = (f"MagCalibration(model={self.model!r}, loss={self.loss!r}, balance={self.balance}, "
-                f"F={self.field:.6g}{unit}, residual RMS={rms:.3g}, sigma={self.sigma:.3g}, "
-                f"coverage={100 * self.coverage.fraction:.0f} %, flagged={int(self.flagged.sum())}, nfev={self.nfev})")
+        head = (
+            f"MagCalibration(model={self.model!r}, loss={self.loss!r}, balance={self.balance}, "
+            f"F={self.field:.6g}{unit}, residual RMS={rms:.3g}, sigma={self.sigma:.3g}, "
+            f"coverage={100 * self.coverage.fraction:.0f} %, flagged={int(self.flagged.sum())}, nfev={self.nfev})"
+        )
         lines = [head]
         free = np.isfinite(self.std)
-        for name, v, s, f in zip(MAG_NAMES, self.x, self.std, free):
+        for name, v, s, f in zip(MAG_NAMES, self.x, self.std, free, strict=False):
             if name == "cos_dip" and not self.tied:
                 continue
             err = f"+- {s:.2e}" if f else "(held)"
@@ -237,7 +297,9 @@ class MagCalibration:
         if self.tied:
             lines.append(f"  dip     = {self.dip_deg:.4f} deg")
         lines.append(f"  gauge: {self.gauge}")
-        lines.append("  coverage: direction scatter eigenvalues " + ", ".join(f"{e:.3f}" for e in self.coverage.scatter))
+        lines.append(
+            "  coverage: direction scatter eigenvalues " + ", ".join(f"{e:.3f}" for e in self.coverage.scatter)
+        )
         lines.extend(f"  warning: {w}" for w in self.warnings)
         return "\n".join(lines)
 
@@ -264,16 +326,23 @@ def _exclude(exclude: ArrayLike | None, n: int) -> list[bool] | None:
         return None
     mask = np.asarray(exclude)
     if mask.dtype != bool or mask.shape != (n,):
-        raise ValueError(f"exclude: got an array of shape {mask.shape} and dtype {mask.dtype}, "
-                         f"expected a boolean mask of shape ({n},)")
+        raise ValueError(
+            f"exclude: got an array of shape {mask.shape} and dtype {mask.dtype}, "
+            f"expected a boolean mask of shape ({n},)"
+        )
     return mask.tolist()
 
 
 def calibrate_magnetometer(
-    mag: ArrayLike, *, field: float | None = None,
+    mag: ArrayLike,
+    *,
+    field: float | None = None,
     model: Literal["hard", "diagonal", "ellipsoid", "full"] = "ellipsoid",
-    accel: AccelParams | ArrayLike | Any | None = None, acc: ArrayLike | None = None,
-    loss: Literal["l2", "huber", "cauchy"] = "l2", balance: bool = False, exclude: ArrayLike | None = None,
+    accel: AccelParams | ArrayLike | Any | None = None,
+    acc: ArrayLike | None = None,
+    loss: Literal["l2", "huber", "cauchy"] = "l2",
+    balance: bool = False,
+    exclude: ArrayLike | None = None,
 ) -> MagCalibration:
     """Calibrate a magnetometer waved around in a steady field.
 
@@ -315,37 +384,57 @@ def calibrate_magnetometer(
     model = _choice("model", model, MAG_MODELS)  # type: ignore[assignment]
     loss = _choice("loss", loss, _LOSSES)  # type: ignore[assignment]
     if (accel is None) != (acc is None):
-        raise ValueError(f"accel: got {'no' if accel is None else 'an'} accelerometer calibration and "
-                         f"{'no' if acc is None else ''} acc samples, expected both or neither")
+        raise ValueError(
+            f"accel: got {'no' if accel is None else 'an'} accelerometer calibration and "
+            f"{'no' if acc is None else ''} acc samples, expected both or neither"
+        )
     accel_theta = None if accel is None else _theta(accel, "accel").tolist()
     acc_rows = None if acc is None else _as_rows(acc, "acc")
     start = time.perf_counter()
-    out = _core.calibrate_magnetometer(data, model, f, loss, bool(balance), _exclude(exclude, len(data)),
-                                       accel_theta, acc_rows)
+    out = _core.calibrate_magnetometer(
+        data, model, f, loss, bool(balance), _exclude(exclude, len(data)), accel_theta, acc_rows
+    )
     elapsed = time.perf_counter() - start
     return _result(out, model, loss, bool(balance), f is not None, accel is not None, elapsed)
 
 
-def _result(out: Mapping[str, Any], requested: str, loss: str, balance: bool, field_known: bool, tied: bool,
-            elapsed: float) -> MagCalibration:
+def _result(
+    out: Mapping[str, Any], requested: str, loss: str, balance: bool, field_known: bool, tied: bool, elapsed: float
+) -> MagCalibration:
     unit = np.asarray(out["unit_covariance"])
     sigma = float(out["sigma"])
     cov = sigma**2 * unit
     free = np.asarray(out["free"], dtype=bool)
     std = np.where(free, np.sqrt(np.clip(np.diag(cov), 0, None)), np.nan)
     return MagCalibration(
-        x=_frozen(out["theta"]), std=_frozen(std), covariance=_frozen(cov), sigma=sigma, field=float(out["field"]),
-        field_known=field_known, model=str(out["model"]), requested_model=requested, gauge=str(out["gauge"]),
-        loss=loss, balance=balance, tied=tied, coverage=MagCoverage._from(out["coverage"]),
-        singular_values=_frozen(out["singular_values"]), residuals=_frozen(out["residuals"]),
-        dip_residuals=_frozen(out["dip_residuals"]), flagged=_frozen(out["flagged"], bool),
-        weights=_frozen(out["weights"]), warnings=tuple(out["warnings"]), cost=float(out["cost"]),
-        nfev=int(out["nfev"]), elapsed=elapsed,
+        x=_frozen(out["theta"]),
+        std=_frozen(std),
+        covariance=_frozen(cov),
+        sigma=sigma,
+        field=float(out["field"]),
+        field_known=field_known,
+        model=str(out["model"]),
+        requested_model=requested,
+        gauge=str(out["gauge"]),
+        loss=loss,
+        balance=balance,
+        tied=tied,
+        coverage=MagCoverage._from(out["coverage"]),
+        singular_values=_frozen(out["singular_values"]),
+        residuals=_frozen(out["residuals"]),
+        dip_residuals=_frozen(out["dip_residuals"]),
+        flagged=_frozen(out["flagged"], bool),
+        weights=_frozen(out["weights"]),
+        warnings=tuple(out["warnings"]),
+        cost=float(out["cost"]),
+        nfev=int(out["nfev"]),
+        elapsed=elapsed,
     )
 
 
-def magnetometer_cramer_rao(mag: ArrayLike, theta: ArrayLike, *, model: str = "ellipsoid",
-                            field: float | None = None, noise: float) -> NDArray[np.float64]:
+def magnetometer_cramer_rao(
+    mag: ArrayLike, theta: ArrayLike, *, model: str = "ellipsoid", field: float | None = None, noise: float
+) -> NDArray[np.float64]:
     """The Cramer-Rao bound (13, 13) on the parameters of ``model`` for samples ``mag`` of a
     sensor with parameters ``theta`` (13 values, MAG_NAMES order) and isotropic raw noise
     ``noise`` per axis: (sum_i J_i J_i^T / var_i)^+ with var_i = noise^2 |W^T u_i|^2, the
@@ -377,9 +466,20 @@ def _rotations(n: int, motion: str, rng: np.random.Generator) -> NDArray[np.floa
         q = rng.standard_normal((n, 4))
         q /= np.linalg.norm(q, axis=1, keepdims=True)
         w, x, y, z = q.T
-        r = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
-                      2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
-                      2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=1)
+        r = np.stack(
+            [
+                1 - 2 * (y * y + z * z),
+                2 * (x * y - z * w),
+                2 * (x * z + y * w),
+                2 * (x * y + z * w),
+                1 - 2 * (x * x + z * z),
+                2 * (y * z - x * w),
+                2 * (x * z - y * w),
+                2 * (y * z + x * w),
+                1 - 2 * (x * x + y * y),
+            ],
+            axis=1,
+        )
         return r.reshape(n, 3, 3)
     t = np.linspace(0.0, 1.0, n)
     angles = np.zeros((3, n))
@@ -397,10 +497,16 @@ def _rotations(n: int, motion: str, rng: np.random.Generator) -> NDArray[np.floa
 
 
 def simulate_magnetometer(
-    n: int = 2000, *, hard_iron: ArrayLike = (12.0, -30.0, 7.5),
+    n: int = 2000,
+    *,
+    hard_iron: ArrayLike = (12.0, -30.0, 7.5),
     soft_iron: ArrayLike = ((1.08, 0.04, -0.03), (0.04, 0.93, 0.02), (-0.03, 0.02, 1.01)),
-    field: float = 50.0, dip_deg: float = 60.0, noise: float = 0.2, accel_noise: float = 0.02,
-    motion: Literal["waved", "uniform", "planar", "single"] = "waved", seed: int | None = None,
+    field: float = 50.0,
+    dip_deg: float = 60.0,
+    noise: float = 0.2,
+    accel_noise: float = 0.02,
+    motion: Literal["waved", "uniform", "planar", "single"] = "waved",
+    seed: int | None = None,
 ) -> MagSimulation:
     """Samples of a magnetometer (and an ideal accelerometer) moved through orientations in a
     steady field of magnitude ``field`` and dip ``dip_deg``: m = W^-1 h + b + noise, with h the

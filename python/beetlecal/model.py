@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Literal, Union
+from typing import Any, Literal, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -14,8 +14,14 @@ from .optimize import Bas
 from .params import INVARIANT_NAMES, SYMMETRIC_NAMES, SYMMETRIC_PAIRS, AccelParams, _invariant_jacobian
 
 __all__ = [
-    "positions", "simulate_static", "residuals", "cost", "jacobian", "observability",
-    "Observability", "STANDARD_GRAVITY",
+    "positions",
+    "simulate_static",
+    "residuals",
+    "cost",
+    "jacobian",
+    "observability",
+    "Observability",
+    "STANDARD_GRAVITY",
 ]
 
 #: Standard gravity (m/s^2), the default g (the core's).
@@ -23,7 +29,7 @@ STANDARD_GRAVITY: float = _core.STANDARD_GRAVITY
 #: The most samples per position simulate_static averages (it draws 3 normals per sample).
 MAX_SAMPLES: int = _core.MAX_SAMPLES
 
-ParamsLike = Union[AccelParams, ArrayLike]
+ParamsLike = AccelParams | ArrayLike
 
 
 def _theta(params: Any, name: str = "params") -> NDArray[np.float64]:
@@ -68,8 +74,15 @@ def positions(step_deg: float = 45.0) -> NDArray[np.float64]:
     return _core.positions(_real(step_deg, "step_deg", "a step in degrees (a real number) that divides 360"))
 
 
-def simulate_static(params: ParamsLike, directions: ArrayLike, *, g: float = STANDARD_GRAVITY,
-                    noise: float = 10e-6, samples: int = 1, seed: int | None = None) -> NDArray[np.float64]:
+def simulate_static(
+    params: ParamsLike,
+    directions: ArrayLike,
+    *,
+    g: float = STANDARD_GRAVITY,
+    noise: float = 10e-6,
+    samples: int = 1,
+    seed: int | None = None,
+) -> NDArray[np.float64]:
     """Raw outputs (pulses, (n, 3)) of a sensor held still at ``directions``.
 
     Each sample is ``forward(g*u + noise*g*xi)`` with xi standard normal per axis: ``noise`` is the
@@ -90,11 +103,13 @@ def simulate_static(params: ParamsLike, directions: ArrayLike, *, g: float = STA
     """
     samples = _integer(samples, "samples", 1, "an integer >= 1")
     if samples > MAX_SAMPLES:
-        raise ValueError(f"samples: got {int(samples)}, expected an integer in [1, {MAX_SAMPLES}] "
-                         "(samples averaged per position)")
+        raise ValueError(
+            f"samples: got {int(samples)}, expected an integer in [1, {MAX_SAMPLES}] (samples averaged per position)"
+        )
     noise_f = _real(noise, "noise", "a finite noise >= 0 (units of g)")
-    return _core.simulate_static(_theta(params), _as_rows(directions, "directions"), _g(g), noise_f,
-                                 int(samples), _seed(seed))
+    return _core.simulate_static(
+        _theta(params), _as_rows(directions, "directions"), _g(g), noise_f, int(samples), _seed(seed)
+    )
 
 
 def residuals(params: ParamsLike, N: ArrayLike, g: float = STANDARD_GRAVITY) -> NDArray[np.float64]:
@@ -112,8 +127,7 @@ def residuals(params: ParamsLike, N: ArrayLike, g: float = STANDARD_GRAVITY) -> 
     return _core.residuals(_theta(params), _as_rows(N, "N"), _g(g))
 
 
-def cost(params: ParamsLike, N: ArrayLike, g: float = STANDARD_GRAVITY,
-         loss: Literal["l1", "l2"] = "l1") -> float:
+def cost(params: ParamsLike, N: ArrayLike, g: float = STANDARD_GRAVITY, loss: Literal["l1", "l2"] = "l1") -> float:
     """Eq. (13)'s L1 cost sum |e_i| (``loss="l1"``), or 1/2 sum e_i^2 (``"l2"``): the
     maximum-likelihood cost under Gaussian noise, scaled as ``scipy.optimize.least_squares``
     reports its ``cost``. Every L2 cost of the package (a calibration's ``cost``, its history)
@@ -131,8 +145,8 @@ def cost(params: ParamsLike, N: ArrayLike, g: float = STANDARD_GRAVITY,
     >>> bool(np.isclose(bc.cost(p, raw, loss="l2"), 0.5 * np.sum(e**2)))  # scipy's cost
     True
     """
-    loss = _check_choice("loss", loss, ("l1", "l2"))
-    return float(_core.cost(_theta(params), _as_rows(N, "N"), _g(g), loss))
+    checked = cast(Literal["l1", "l2"], _check_choice("loss", loss, ("l1", "l2")))
+    return float(_core.cost(_theta(params), _as_rows(N, "N"), _g(g), checked))
 
 
 def jacobian(params: ParamsLike, N: ArrayLike, g: float = STANDARD_GRAVITY) -> NDArray[np.float64]:
@@ -162,10 +176,19 @@ def _unit_covariance(theta: NDArray[np.float64], raw: NDArray[np.float64], g: fl
     iteration, no polish). NaN where the core finds that the rows cannot determine the model
     (fewer rows than parameters, positions in a plane, ...): no error bar is better than a
     pseudo-inverse's number for a combination the data do not see."""
-    args = {"g": g, "preset": theta.tolist(), "loss": "l2", "procedure": "joint", "gauge": "preset", "fix": [],
-            "method": _STAY._method, "rounds": None, "polish": False}
+    args = {
+        "g": g,
+        "preset": theta.tolist(),
+        "loss": "l2",
+        "procedure": "joint",
+        "gauge": "preset",
+        "fix": [],
+        "method": _STAY._method,
+        "rounds": None,
+        "polish": False,
+    }
     try:
-        out = _core.calibrate(raw, args, _STAY._settings, 0, None)
+        out = _core.calibrate(raw, cast(Any, args), cast(Any, _STAY._settings), 0, None)
     except ValueError:
         return np.full((15, 15), np.nan)
     return np.asarray(out["unit_covariance"], dtype=np.float64).reshape(15, 15)
@@ -224,8 +247,10 @@ class Observability:
     noise: float = 10e-6
 
     def __str__(self) -> str:
-        lines = [f"Observability: rank {self.rank} of 15 (relative singular values down to "
-                 f"{self.relative_singular_values[-1]:.2e})"]
+        lines = [
+            f"Observability: rank {self.rank} of 15 (relative singular values down to "
+            f"{self.relative_singular_values[-1]:.2e})"
+        ]
         lines += [f"  not observable: {u}" for u in self.unobservable]
         lines.append(f"  Cramer-Rao standard deviations at noise {self.noise:g} g:")
         lines += [f"    {k:<12} {v:.3e}" for k, v in self.crlb.items()]
@@ -256,8 +281,14 @@ def _raw_at(theta: NDArray[np.float64], directions: NDArray[np.float64], g: floa
     return raw
 
 
-def observability(params: ParamsLike, directions_or_N: ArrayLike, *, g: float = STANDARD_GRAVITY,
-                  noise: float = 10e-6, kind: Literal["auto", "directions", "raw"] = "auto") -> Observability:
+def observability(
+    params: ParamsLike,
+    directions_or_N: ArrayLike,
+    *,
+    g: float = STANDARD_GRAVITY,
+    noise: float = 10e-6,
+    kind: Literal["auto", "directions", "raw"] = "auto",
+) -> Observability:
     """The Jacobian of the residuals, its singular values, what cannot be observed, and the
     Cramer-Rao bounds, for a set of static positions.
 
@@ -296,7 +327,7 @@ def observability(params: ParamsLike, directions_or_N: ArrayLike, *, g: float = 
     """
     theta = _theta(params)
     rows = _as_rows(directions_or_N, "directions_or_N")
-    kind = _check_choice("kind", kind, ("auto", "directions", "raw"))
+    kind = cast(Literal["auto", "directions", "raw"], _check_choice("kind", kind, ("auto", "directions", "raw")))
     if kind == "auto":
         kind = "directions" if np.allclose(np.linalg.norm(rows, axis=1), 1.0, atol=1e-6) else "raw"
     g = _g(g)
@@ -319,7 +350,8 @@ def observability(params: ParamsLike, directions_or_N: ArrayLike, *, g: float = 
         unobservable.append(
             f"{max(extra, 12 - raw.shape[0])} further combination(s) beyond the rotation: these positions "
             f"cannot determine the model ({raw.shape[0]} positions; the 12 observable quantities need at "
-            "least 12 spread over the sphere)")
+            "least 12 spread over the sphere)"
+        )
     cov = (noise * g) ** 2 * _unit_covariance(theta, raw, g)
     std = np.sqrt(np.clip(np.diag(cov), 0, None))
     sym = _sym_std(cov)
@@ -330,9 +362,14 @@ def observability(params: ParamsLike, directions_or_N: ArrayLike, *, g: float = 
     dinv = _invariant_jacobian(theta)
     inv_std = np.sqrt(np.clip(np.diag(dinv @ cov @ dinv.T), 0, None))
     return Observability(
-        jacobian=jac, singular_values=s * 1.0, relative_singular_values=rel, rank=int(np.sum(rel > _NULL_THRESHOLD)),
-        null_directions=null, unobservable=unobservable, crlb=crlb,
-        crlb_invariants=dict(zip(INVARIANT_NAMES, map(float, inv_std), strict=False)), covariance=cov, noise=noise,
+        jacobian=jac,
+        singular_values=s * 1.0,
+        relative_singular_values=rel,
+        rank=int(np.sum(rel > _NULL_THRESHOLD)),
+        null_directions=null,
+        unobservable=unobservable,
+        crlb=crlb,
+        crlb_invariants=dict(zip(INVARIANT_NAMES, map(float, inv_std), strict=False)),
+        covariance=cov,
+        noise=noise,
     )
-
-

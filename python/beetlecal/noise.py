@@ -21,8 +21,9 @@ from __future__ import annotations
 import json
 import math
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Optional, Sequence, Union
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -31,8 +32,15 @@ from . import _core
 from ._checks import _brief, _num
 
 __all__ = [
-    "AllanDeviation", "NoiseParameters", "allan_deviation", "noise_parameters", "simulate_noise",
-    "ONE_SIGMA_CI", "DEVIATION_KINDS", "NOISE_TERMS", "TIME_STEP_TOLERANCE",
+    "AllanDeviation",
+    "NoiseParameters",
+    "allan_deviation",
+    "noise_parameters",
+    "simulate_noise",
+    "ONE_SIGMA_CI",
+    "DEVIATION_KINDS",
+    "NOISE_TERMS",
+    "TIME_STEP_TOLERANCE",
 ]
 
 #: Confidence of a one-sigma interval, erf(1/sqrt 2) (allantools' default).
@@ -106,17 +114,19 @@ class AllanDeviation:
             d[name] = getattr(self, name)
         return d
 
-    def to_json(self, path: Optional[str] = None) -> str:
+    def to_json(self, path: str | None = None) -> str:
         """The deviation as JSON (written to ``path`` too when given); round-trips exactly."""
         return _dump_json(self.to_dict(), path)
 
     @classmethod
-    def from_json(cls, text_or_path: str) -> "AllanDeviation":
+    def from_json(cls, text_or_path: str) -> AllanDeviation:
         """Reads what :meth:`to_json` wrote (a JSON string or a file path)."""
         d = _load_json(text_or_path, _DEV_FORMAT)
         ints = {"factors", "n_terms"}
-        arrays: dict[str, Any] = {n: _frozen(d[n], np.int64 if n in ints else float)
-                  for n in ("taus", "factors", "adev", "ci_low", "ci_high", "edf", "n_terms")}
+        arrays: dict[str, Any] = {
+            n: _frozen(d[n], np.int64 if n in ints else float)
+            for n in ("taus", "factors", "adev", "ci_low", "ci_high", "edf", "n_terms")
+        }
         names = ("rate_hz", "kind", "data", "alpha", "edf_method", "ci", "phase_samples")
         scalars: dict[str, Any] = {n: d[n] for n in names}
         return cls(**arrays, **scalars)
@@ -129,9 +139,11 @@ class AllanDeviation:
     __hash__ = None  # type: ignore[assignment]
 
     def __repr__(self) -> str:
-        head = (f"AllanDeviation(kind={self.kind!r}, data={self.data!r}, rate_hz={_num(self.rate_hz)}, "
-                f"{len(self.taus)} taus {self.taus[0]:.3g}..{self.taus[-1]:.3g} s, {self.columns} columns, "
-                f"edf={self.edf_method} alpha={self.alpha}, ci={self.ci:.4g})")
+        head = (
+            f"AllanDeviation(kind={self.kind!r}, data={self.data!r}, rate_hz={_num(self.rate_hz)}, "
+            f"{len(self.taus)} taus {self.taus[0]:.3g}..{self.taus[-1]:.3g} s, {self.columns} columns, "
+            f"edf={self.edf_method} alpha={self.alpha}, ci={self.ci:.4g})"
+        )
         rows = [head]
         for i in range(len(self.taus)):
             devs = " ".join(f"{v:.4e}" for v in self.adev[i])
@@ -139,7 +151,7 @@ class AllanDeviation:
         return "\n".join(rows)
 
 
-def _dump_json(d: dict[str, Any], path: Optional[str]) -> str:
+def _dump_json(d: dict[str, Any], path: str | None) -> str:
     text = json.dumps(d)
     if path is not None:
         with open(path, "w", encoding="utf-8") as f:
@@ -169,23 +181,30 @@ def _uniform(x: NDArray[Any], t: Any, rate_hz: float, resample: bool) -> NDArray
     steps = np.diff(t)
     if np.any(steps <= 0):
         i = int(np.argmax(steps <= 0))
-        raise ValueError(f"t[{i + 1}]: got {_num(float(t[i + 1]))} after {_num(float(t[i]))}, "
-                         "expected strictly increasing time stamps")
+        raise ValueError(
+            f"t[{i + 1}]: got {_num(float(t[i + 1]))} after {_num(float(t[i]))}, "
+            "expected strictly increasing time stamps"
+        )
     tau0 = 1.0 / rate_hz
     worst = float(np.max(np.abs(steps - tau0)) / tau0) if len(steps) else 0.0
     if worst <= TIME_STEP_TOLERANCE:
         return x
     gap = float(np.max(steps))
     if not resample:
-        raise ValueError(f"t: got time steps from {_num(float(steps.min()))} to {_num(gap)} s (up to "
-                         f"{100 * worst:.3g} % off 1/rate_hz = {_num(tau0)} s), expected uniform sampling; "
-                         "pass resample=True to interpolate onto a uniform grid")
+        raise ValueError(
+            f"t: got time steps from {_num(float(steps.min()))} to {_num(gap)} s (up to "
+            f"{100 * worst:.3g} % off 1/rate_hz = {_num(tau0)} s), expected uniform sampling; "
+            "pass resample=True to interpolate onto a uniform grid"
+        )
     grid = t[0] + tau0 * np.arange(int(math.floor((t[-1] - t[0]) / tau0)) + 1)
     out = np.column_stack([np.interp(grid, t, x[:, c].astype(float)) for c in range(x.shape[1])])
-    warnings.warn(f"allan_deviation: resampled {x.shape[0]} samples onto {len(grid)} at {_num(rate_hz)} Hz by linear "
-                  f"interpolation: time steps were up to {100 * worst:.3g} % off 1/rate_hz, the longest gap "
-                  f"{_num(gap)} s (interpolation smooths the noise above the gaps' frequency)",
-                  RuntimeWarning, stacklevel=3)
+    warnings.warn(
+        f"allan_deviation: resampled {x.shape[0]} samples onto {len(grid)} at {_num(rate_hz)} Hz by linear "
+        f"interpolation: time steps were up to {100 * worst:.3g} % off 1/rate_hz, the longest gap "
+        f"{_num(gap)} s (interpolation smooths the noise above the gaps' frequency)",
+        RuntimeWarning,
+        stacklevel=3,
+    )
     return out
 
 
@@ -209,10 +228,20 @@ def _as_table(x: ArrayLike, axis: int) -> NDArray[Any]:
     return a
 
 
-def allan_deviation(x: ArrayLike, rate_hz: float, *, taus: Union[str, ArrayLike] = "octave",
-                    kind: str = "overlapping", data: str = "rate", axis: int = 0, t: Optional[ArrayLike] = None,
-                    resample: bool = False, alpha: int = 0, edf: str = "greenhall",
-                    ci: float = ONE_SIGMA_CI) -> AllanDeviation:
+def allan_deviation(
+    x: ArrayLike,
+    rate_hz: float,
+    *,
+    taus: str | ArrayLike = "octave",
+    kind: str = "overlapping",
+    data: str = "rate",
+    axis: int = 0,
+    t: ArrayLike | None = None,
+    resample: bool = False,
+    alpha: int = 0,
+    edf: str = "greenhall",
+    ci: float = ONE_SIGMA_CI,
+) -> AllanDeviation:
     """The deviation of every column of ``x`` at each tau, with EDF and confidence intervals.
 
     Parameters
@@ -260,10 +289,21 @@ def allan_deviation(x: ArrayLike, rate_hz: float, *, taus: Union[str, ArrayLike]
         raise ValueError(f"alpha: got {_brief(alpha)}, expected an integer noise exponent in -4..2")
     out = _core.allan_deviation(table, rate, spec, kind, data, int(alpha), edf, float(ci))
     return AllanDeviation(
-        taus=_frozen(out["taus"]), factors=_frozen(out["factors"], np.int64), adev=_frozen(out["dev"]),
-        ci_low=_frozen(out["ci_low"]), ci_high=_frozen(out["ci_high"]), edf=_frozen(out["edf"]),
-        n_terms=_frozen(out["terms"], np.int64), rate_hz=rate, kind=kind, data=data, alpha=int(alpha),
-        edf_method=edf, ci=float(ci), phase_samples=int(out["phase_samples"]))
+        taus=_frozen(out["taus"]),
+        factors=_frozen(out["factors"], np.int64),
+        adev=_frozen(out["dev"]),
+        ci_low=_frozen(out["ci_low"]),
+        ci_high=_frozen(out["ci_high"]),
+        edf=_frozen(out["edf"]),
+        n_terms=_frozen(out["terms"], np.int64),
+        rate_hz=rate,
+        kind=kind,
+        data=data,
+        alpha=int(alpha),
+        edf_method=edf,
+        ci=float(ci),
+        phase_samples=int(out["phase_samples"]),
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -305,11 +345,11 @@ class NoiseParameters:
         """(c, 5) the fitted terms in :data:`NOISE_TERMS` order."""
         return self._values
 
-    def model_adev(self, taus: Optional[ArrayLike] = None) -> NDArray[np.float64]:
+    def model_adev(self, taus: ArrayLike | None = None) -> NDArray[np.float64]:
         """(k, c) the fitted model's Allan deviation at ``taus`` (default: the fitted taus)."""
         return np.sqrt(self.term_avar(taus).sum(axis=2))
 
-    def term_avar(self, taus: Optional[ArrayLike] = None) -> NDArray[np.float64]:
+    def term_avar(self, taus: ArrayLike | None = None) -> NDArray[np.float64]:
         """(k, c, 5) each term's Allan variance at ``taus``: its line, for plotting."""
         tau = self.taus if taus is None else np.asarray(taus, dtype=float).ravel()
         basis = _core.noise_term_basis(np.ascontiguousarray(tau))
@@ -329,19 +369,28 @@ class NoiseParameters:
         (data in m/s^2): white noise in micro-g/sqrt(Hz), bias instability in micro-g, random walk in
         micro-g sqrt(Hz) (g = 9.80665 m/s^2)."""
         if sensor == "gyroscope":
-            return {"white_noise_deg_per_sqrt_h": self.white_noise * _DEG * 60.0,
-                    "bias_instability_deg_per_h": self.bias_instability * _DEG * 3600.0,
-                    "random_walk_deg_per_h_sqrt_h": self.random_walk * _DEG * 3600.0 * 60.0}
+            return {
+                "white_noise_deg_per_sqrt_h": self.white_noise * _DEG * 60.0,
+                "bias_instability_deg_per_h": self.bias_instability * _DEG * 3600.0,
+                "random_walk_deg_per_h_sqrt_h": self.random_walk * _DEG * 3600.0 * 60.0,
+            }
         if sensor == "accelerometer":
             micro_g = 1e6 / _STANDARD_GRAVITY
-            return {"white_noise_ug_per_sqrt_hz": self.white_noise * micro_g,
-                    "bias_instability_ug": self.bias_instability * micro_g,
-                    "random_walk_ug_sqrt_hz": self.random_walk * micro_g}
+            return {
+                "white_noise_ug_per_sqrt_hz": self.white_noise * micro_g,
+                "bias_instability_ug": self.bias_instability * micro_g,
+                "random_walk_ug_sqrt_hz": self.random_walk * micro_g,
+            }
         raise ValueError(f"sensor: got {_brief(sensor)}, expected 'gyroscope' or 'accelerometer'")
 
-    def to_kalibr_yaml(self, accelerometer: Optional[Sequence[int]] = (0, 1, 2),
-                       gyroscope: Optional[Sequence[int]] = (3, 4, 5), *,
-                       gyroscope_params: Optional["NoiseParameters"] = None, path: Optional[str] = None) -> str:
+    def to_kalibr_yaml(
+        self,
+        accelerometer: Sequence[int] | None = (0, 1, 2),
+        gyroscope: Sequence[int] | None = (3, 4, 5),
+        *,
+        gyroscope_params: NoiseParameters | None = None,
+        path: str | None = None,
+    ) -> str:
         """Kalibr's ``imu.yaml`` noise block.
 
         Convention: Kalibr takes continuous-time densities and discretises them itself
@@ -353,8 +402,10 @@ class NoiseParameters:
         are taken from ``gyroscope_params`` when given (a separate recording); ``None`` leaves a sensor out.
         """
         lines = []
-        for sensor, cols, source in (("accelerometer", accelerometer, self),
-                                     ("gyroscope", gyroscope, gyroscope_params or self)):
+        for sensor, cols, source in (
+            ("accelerometer", accelerometer, self),
+            ("gyroscope", gyroscope, gyroscope_params or self),
+        ):
             if cols is None:
                 continue
             cols = list(cols)
@@ -364,8 +415,10 @@ class NoiseParameters:
                 value = float(np.max(term[cols]))
                 if not (math.isfinite(value) and value > 0):
                     # A filter given zero noise trusts the sensor blindly: refuse rather than write it.
-                    raise ValueError(f"{sensor}_{key}: got {_num(value)} (the fit finds no such term in columns "
-                                     f"{cols}), expected a density > 0; is the recording still and long enough?")
+                    raise ValueError(
+                        f"{sensor}_{key}: got {_num(value)} (the fit finds no such term in columns "
+                        f"{cols}), expected a density > 0; is the recording still and long enough?"
+                    )
                 lines.append(f"{sensor}_{key}: {value:.6e}")
         lines.append(f"update_rate: {self.rate_hz:.6g}")
         text = "\n".join(lines) + "\n"
@@ -376,34 +429,50 @@ class NoiseParameters:
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict (format version and units included; NaN as null)."""
+
         def plain(a: Any) -> Any:
             return [None if not math.isfinite(v) else v for v in np.asarray(a, dtype=float).tolist()]
+
         return {
             "format": _PARAM_FORMAT,
-            "units": {"quantization": "u s", "white_noise": "u/sqrt(Hz)", "bias_instability": "u",
-                      "random_walk": "u sqrt(Hz)", "ramp": "u/s", "taus": "s"},
+            "units": {
+                "quantization": "u s",
+                "white_noise": "u/sqrt(Hz)",
+                "bias_instability": "u",
+                "random_walk": "u sqrt(Hz)",
+                "ramp": "u/s",
+                "taus": "s",
+            },
             "terms": {n: plain(getattr(self, n)) for n in _TERM_NAMES},
             "std": {n: plain(v) for n, v in self.std.items()},
             "slope_line": {n: plain(v) for n, v in self.slope_line.items()},
             "slope_line_std": {n: plain(v) for n, v in self.slope_line_std.items()},
-            "chi2": plain(self.chi2), "dof": np.asarray(self.dof).tolist(), "taus": plain(self.taus),
+            "chi2": plain(self.chi2),
+            "dof": np.asarray(self.dof).tolist(),
+            "taus": plain(self.taus),
             "rate_hz": self.rate_hz,
         }
 
-    def to_json(self, path: Optional[str] = None) -> str:
+    def to_json(self, path: str | None = None) -> str:
         """The terms as JSON (written to ``path`` too when given); round-trips exactly."""
         return _dump_json(self.to_dict(), path)
 
     @classmethod
-    def from_json(cls, text_or_path: str) -> "NoiseParameters":
+    def from_json(cls, text_or_path: str) -> NoiseParameters:
         """Reads what :meth:`to_json` wrote (a JSON string or a file path)."""
         d = _load_json(text_or_path, _PARAM_FORMAT)
         arr = lambda v: _frozen([math.nan if x is None else x for x in v])  # noqa: E731
         values = np.column_stack([arr(d["terms"][n]) for n in _TERM_NAMES])
-        return _parameters(values, {n: arr(v) for n, v in d["std"].items()},
-                           {n: arr(v) for n, v in d["slope_line"].items()},
-                           {n: arr(v) for n, v in d["slope_line_std"].items()},
-                           arr(d["chi2"]), _frozen(d["dof"], np.int64), arr(d["taus"]), d["rate_hz"])
+        return _parameters(
+            values,
+            {n: arr(v) for n, v in d["std"].items()},
+            {n: arr(v) for n, v in d["slope_line"].items()},
+            {n: arr(v) for n, v in d["slope_line_std"].items()},
+            arr(d["chi2"]),
+            _frozen(d["dof"], np.int64),
+            arr(d["taus"]),
+            d["rate_hz"],
+        )
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, NoiseParameters):
@@ -413,24 +482,41 @@ class NoiseParameters:
     __hash__ = None  # type: ignore[assignment]
 
     def __repr__(self) -> str:
-        rows = [f"NoiseParameters({len(self.white_noise)} columns, {len(self.taus)} taus, rate_hz={_num(self.rate_hz)};"
-                " weighted NNLS fit, +- one sigma; [slope-line])"]
+        rows = [
+            f"NoiseParameters({len(self.white_noise)} columns, {len(self.taus)} taus, rate_hz={_num(self.rate_hz)};"
+            " weighted NNLS fit, +- one sigma; [slope-line])"
+        ]
         for c in range(len(self.white_noise)):
             parts = []
-            for (name, symbol, _), v in zip(NOISE_TERMS, self._values[c]):
+            for (name, symbol, _), v in zip(NOISE_TERMS, self._values[c], strict=False):
                 parts.append(f"{symbol}={v:.3e}+-{self.std[name][c]:.1e} [{self.slope_line[name][c]:.3e}]")
             rows.append(f"  column {c}: " + ", ".join(parts))
         return "\n".join(rows)
 
 
-def _parameters(values: NDArray[np.float64], std: dict[str, NDArray[np.float64]],
-                slope: dict[str, NDArray[np.float64]], slope_std: dict[str, NDArray[np.float64]],
-                chi2: NDArray[np.float64], dof: NDArray[np.int64], taus: NDArray[np.float64],
-                rate_hz: float) -> NoiseParameters:
+def _parameters(
+    values: NDArray[np.float64],
+    std: dict[str, NDArray[np.float64]],
+    slope: dict[str, NDArray[np.float64]],
+    slope_std: dict[str, NDArray[np.float64]],
+    chi2: NDArray[np.float64],
+    dof: NDArray[np.int64],
+    taus: NDArray[np.float64],
+    rate_hz: float,
+) -> NoiseParameters:
     values = _frozen(values)
     per_term = {n: _frozen(values[:, j]) for j, n in enumerate(_TERM_NAMES)}
-    return NoiseParameters(**per_term, std=std, slope_line=slope, slope_line_std=slope_std, chi2=_frozen(chi2),
-                           dof=_frozen(dof, np.int64), taus=_frozen(taus), rate_hz=float(rate_hz), _values=values)
+    return NoiseParameters(
+        **per_term,
+        std=std,
+        slope_line=slope,
+        slope_line_std=slope_std,
+        chi2=_frozen(chi2),
+        dof=_frozen(dof, np.int64),
+        taus=_frozen(taus),
+        rate_hz=float(rate_hz),
+        _values=values,
+    )
 
 
 def noise_parameters(adev: AllanDeviation) -> NoiseParameters:
@@ -447,23 +533,47 @@ def noise_parameters(adev: AllanDeviation) -> NoiseParameters:
     if not isinstance(adev, AllanDeviation):
         raise ValueError(f"adev: got {_brief(adev)}, expected an AllanDeviation")
     if adev.kind != "overlapping":
-        raise ValueError(f"adev.kind: got {adev.kind!r}, expected 'overlapping' (the IEEE 952 terms are those of "
-                         "the Allan variance)")
-    fit = _core.fit_noise(np.ascontiguousarray(adev.taus), [int(m) for m in adev.factors],
-                          np.ascontiguousarray(adev.adev**2), adev.phase_samples)
-    value, std = _core.slope_line(np.ascontiguousarray(adev.taus), np.ascontiguousarray(adev.adev),
-                                  np.ascontiguousarray(adev.ci_low), np.ascontiguousarray(adev.ci_high))
+        raise ValueError(
+            f"adev.kind: got {adev.kind!r}, expected 'overlapping' (the IEEE 952 terms are those of the Allan variance)"
+        )
+    fit = _core.fit_noise(
+        np.ascontiguousarray(adev.taus),
+        [int(m) for m in adev.factors],
+        np.ascontiguousarray(adev.adev**2),
+        adev.phase_samples,
+    )
+    value, std = _core.slope_line(
+        np.ascontiguousarray(adev.taus),
+        np.ascontiguousarray(adev.adev),
+        np.ascontiguousarray(adev.ci_low),
+        np.ascontiguousarray(adev.ci_high),
+    )
     value, std = value.reshape(-1, 5), std.reshape(-1, 5)
     names = _TERM_NAMES
-    return _parameters(fit["value"], {n: _frozen(fit["std"][:, j]) for j, n in enumerate(names)},
-                       {n: _frozen(value[:, j]) for j, n in enumerate(names)},
-                       {n: _frozen(std[:, j]) for j, n in enumerate(names)},
-                       fit["chi2"], np.asarray(fit["dof"], dtype=np.int64), adev.taus, adev.rate_hz)
+    return _parameters(
+        fit["value"],
+        {n: _frozen(fit["std"][:, j]) for j, n in enumerate(names)},
+        {n: _frozen(value[:, j]) for j, n in enumerate(names)},
+        {n: _frozen(std[:, j]) for j, n in enumerate(names)},
+        fit["chi2"],
+        np.asarray(fit["dof"], dtype=np.int64),
+        adev.taus,
+        adev.rate_hz,
+    )
 
 
-def simulate_noise(n: int, rate_hz: float, *, white: float = 0.0, bias_instability: float = 0.0,
-                   random_walk: float = 0.0, ramp: float = 0.0, quantization: float = 0.0, columns: int = 1,
-                   seed: int = 0) -> NDArray[np.float64]:
+def simulate_noise(
+    n: int,
+    rate_hz: float,
+    *,
+    white: float = 0.0,
+    bias_instability: float = 0.0,
+    random_walk: float = 0.0,
+    ramp: float = 0.0,
+    quantization: float = 0.0,
+    columns: int = 1,
+    seed: int = 0,
+) -> NDArray[np.float64]:
     """(n, columns) rate samples at ``rate_hz`` with the given IEEE 952 terms (units as
     :class:`NoiseParameters`), each column independent (Xoshiro256PlusPlus, its own stream).
 
@@ -474,5 +584,14 @@ def simulate_noise(n: int, rate_hz: float, *, white: float = 0.0, bias_instabili
     the Allan deviation's plateau is B sqrt(2 ln 2 / pi) away from the ends); b a random walk with steps
     ``random_walk / sqrt(rate_hz)``.
     """
-    return _core.simulate_noise(int(n), int(columns), float(rate_hz), float(quantization), float(white),
-                                float(bias_instability), float(random_walk), float(ramp), int(seed))
+    return _core.simulate_noise(
+        int(n),
+        int(columns),
+        float(rate_hz),
+        float(quantization),
+        float(white),
+        float(bias_instability),
+        float(random_walk),
+        float(ramp),
+        int(seed),
+    )

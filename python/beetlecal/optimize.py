@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import enum
 from collections.abc import Callable, Mapping
-from typing import Any, Optional, cast
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -25,10 +25,11 @@ _BSAS = _core.BSAS_DEFAULTS
 #: Why a run ended: ``OptimizeResult.status``, with the core's codes and names.
 # Made from the core's list (not retyped), so mypy cannot see the members.
 Status = enum.IntEnum(  # type: ignore[misc]
-    "Status", [(name, code) for name, code, _, _ in _core.STATUSES], module=__name__)
-Status.__doc__ = ("Why a run ended (``OptimizeResult.status``), as scipy's optimizers say it: "
-                  + "; ".join(f"{code} {name} ({message}; success={success})"
-                              for name, code, success, message in _core.STATUSES))
+    "Status", [(name, code) for name, code, _, _ in _core.STATUSES], module=__name__
+)
+Status.__doc__ = "Why a run ended (``OptimizeResult.status``), as scipy's optimizers say it: " + "; ".join(
+    f"{code} {name} ({message}; success={success})" for name, code, success, message in _core.STATUSES
+)
 
 
 class _AttrDict(dict):
@@ -100,7 +101,7 @@ class OptimizeResult(_AttrDict):
         return (OptimizeResult, (dict(self),))
 
 
-def _wrap_callback(callback: Any) -> Optional[Callable[[Any], Any]]:
+def _wrap_callback(callback: Any) -> Callable[[Any], Any] | None:
     """A user's ``callback(OptimizeResult)`` as the core calls it (with a progress dict); None
     stays None. TypeError for a callback that is not callable."""
     if callback is None:
@@ -110,6 +111,7 @@ def _wrap_callback(callback: Any) -> Optional[Callable[[Any], Any]]:
 
     def wrapped(progress: dict) -> Any:
         return callback(OptimizeResult(progress))
+
     return wrapped
 
 
@@ -241,9 +243,17 @@ class _Beetle:
             if np.isnan(target):
                 raise ValueError("target: got nan, expected None or a number (the run stops once f_best <= target)")
         result = _core.minimize(
-            cast(Any, self._method), cast(Any, self._settings), _refusing_bools(fun, bool(vectorized)), x.tolist(),
-            lower, upper, scale_list,
-            bool(vectorized), wrapped, target, _seed(self.seed),
+            cast(Any, self._method),
+            cast(Any, self._settings),
+            _refusing_bools(fun, bool(vectorized)),
+            x.tolist(),
+            lower,
+            upper,
+            scale_list,
+            bool(vectorized),
+            wrapped,
+            target,
+            _seed(self.seed),
         )
         return OptimizeResult({**result, "status": Status(result["status"])})
 
@@ -251,6 +261,7 @@ class _Beetle:
 def _refusing_bools(fun: Callable[..., Any], vectorized: bool) -> Callable[..., Any]:
     """``fun`` with its answers checked for bools: True is a comparison, not a cost of 1.0 (the
     core takes any real number, and a bool converts to one)."""
+
     def scalar(x: Any) -> Any:
         value = fun(x)
         if isinstance(value, (bool, np.bool_)):
@@ -260,11 +271,17 @@ def _refusing_bools(fun: Callable[..., Any], vectorized: bool) -> Callable[..., 
 
     def batch(xs: Any) -> Any:
         values = fun(xs)
-        if isinstance(values, (bool, np.bool_)) or getattr(values, "dtype", None) == np.bool_ or (
-                isinstance(values, (list, tuple)) and any(isinstance(v, (bool, np.bool_)) for v in values)):
-            raise ValueError("fun: with vectorized=True it returned booleans, expected an array of real numbers "
-                             "(a bool is not a cost)")
+        if (
+            isinstance(values, (bool, np.bool_))
+            or getattr(values, "dtype", None) == np.bool_
+            or (isinstance(values, (list, tuple)) and any(isinstance(v, (bool, np.bool_)) for v in values))
+        ):
+            raise ValueError(
+                "fun: with vectorized=True it returned booleans, expected an array of real numbers "
+                "(a bool is not a cost)"
+            )
         return values
+
     return batch if vectorized else scalar
 
 
@@ -313,13 +330,27 @@ class Bas(_Beetle):
     _fields = ("step", "step_decay", "antenna", "antenna_decay", "min_step", "min_antenna", "max_iter")
 
     def __init__(
-        self, *, step: float = _BSAS["step"], step_decay: float = _BSAS["step_decay"],
-        antenna: float = _BSAS["antenna"], antenna_decay: float = _BSAS["antenna_decay"],
-        min_step: float = _BSAS["min_step"], min_antenna: float = _BSAS["min_antenna"],
-        max_iter: int = _BSAS["max_iter"], seed: Optional[int] = None,
+        self,
+        *,
+        step: float = _BSAS["step"],
+        step_decay: float = _BSAS["step_decay"],
+        antenna: float = _BSAS["antenna"],
+        antenna_decay: float = _BSAS["antenna_decay"],
+        min_step: float = _BSAS["min_step"],
+        min_antenna: float = _BSAS["min_antenna"],
+        max_iter: int = _BSAS["max_iter"],
+        seed: int | None = None,
     ) -> None:
-        super().__init__(step=step, step_decay=step_decay, antenna=antenna, antenna_decay=antenna_decay,
-                         min_step=min_step, min_antenna=min_antenna, max_iter=max_iter, seed=seed)
+        super().__init__(
+            step=step,
+            step_decay=step_decay,
+            antenna=antenna,
+            antenna_decay=antenna_decay,
+            min_step=min_step,
+            min_antenna=min_antenna,
+            max_iter=max_iter,
+            seed=seed,
+        )
 
 
 class Bsas(_Beetle):
@@ -360,12 +391,32 @@ class Bsas(_Beetle):
     _fields = ("beetles", "p_pos", "p_st", "n_st") + Bas._fields
 
     def __init__(
-        self, *, beetles: int = _BSAS["beetles"], p_pos: float = _BSAS["p_pos"], p_st: float = _BSAS["p_st"],
-        n_st: int = _BSAS["n_st"], step: float = _BSAS["step"], step_decay: float = _BSAS["step_decay"],
-        antenna: float = _BSAS["antenna"], antenna_decay: float = _BSAS["antenna_decay"],
-        min_step: float = _BSAS["min_step"], min_antenna: float = _BSAS["min_antenna"],
-        max_iter: int = _BSAS["max_iter"], seed: Optional[int] = None,
+        self,
+        *,
+        beetles: int = _BSAS["beetles"],
+        p_pos: float = _BSAS["p_pos"],
+        p_st: float = _BSAS["p_st"],
+        n_st: int = _BSAS["n_st"],
+        step: float = _BSAS["step"],
+        step_decay: float = _BSAS["step_decay"],
+        antenna: float = _BSAS["antenna"],
+        antenna_decay: float = _BSAS["antenna_decay"],
+        min_step: float = _BSAS["min_step"],
+        min_antenna: float = _BSAS["min_antenna"],
+        max_iter: int = _BSAS["max_iter"],
+        seed: int | None = None,
     ) -> None:
-        super().__init__(beetles=beetles, p_pos=p_pos, p_st=p_st, n_st=n_st, step=step,
-                         step_decay=step_decay, antenna=antenna, antenna_decay=antenna_decay,
-                         min_step=min_step, min_antenna=min_antenna, max_iter=max_iter, seed=seed)
+        super().__init__(
+            beetles=beetles,
+            p_pos=p_pos,
+            p_st=p_st,
+            n_st=n_st,
+            step=step,
+            step_decay=step_decay,
+            antenna=antenna,
+            antenna_decay=antenna_decay,
+            min_step=min_step,
+            min_antenna=min_antenna,
+            max_iter=max_iter,
+            seed=seed,
+        )

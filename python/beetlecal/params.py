@@ -24,8 +24,18 @@ SYMMETRIC_NAMES: tuple[str, ...] = tuple(f"{_NAMES[i]}+{_NAMES[j]}" for i, j in 
 
 #: The quantities a rotation of the sensor frame leaves unchanged, in :meth:`AccelParams.invariants` order.
 INVARIANT_NAMES = (
-    "MMt_xx", "MMt_yy", "MMt_zz", "MMt_xy", "MMt_xz", "MMt_yz", "Kb_x", "Kb_y", "Kb_z",
-    "K2_ax", "K2_ay", "K2_az",
+    "MMt_xx",
+    "MMt_yy",
+    "MMt_zz",
+    "MMt_xy",
+    "MMt_xz",
+    "MMt_yz",
+    "Kb_x",
+    "Kb_y",
+    "Kb_z",
+    "K2_ax",
+    "K2_ay",
+    "K2_az",
 )
 
 
@@ -81,8 +91,9 @@ def _invariant_jacobian(theta: NDArray[np.float64]) -> NDArray[np.float64]:
     t_ij = (ta[..., i, :] * ta[..., j, :]).sum(-1)  # (Ta Ta^T)_ij, one per row of the triangle
     out = np.zeros(theta.shape[:-1] + (12, 15))
     out[..., 0:6, 0:3] = t_ij[..., :, None] * (k[..., j, None] * _ROW_I + k[..., i, None] * _ROW_J)
-    out[..., 0:6, 6:12] = (_S_IN_I * k[..., i, None] * m[..., _J_C[0], _J_C[1]]
-                           + _S_IN_J * k[..., j, None] * m[..., _I_C[0], _I_C[1]])
+    out[..., 0:6, 6:12] = (
+        _S_IN_I * k[..., i, None] * m[..., _J_C[0], _J_C[1]] + _S_IN_J * k[..., j, None] * m[..., _I_C[0], _I_C[1]]
+    )
     out[..., _DIAG_ROWS, _DIAG_COLS] = np.concatenate([theta[..., 3:6], k, np.ones_like(k)], -1)
     return out
 
@@ -128,8 +139,9 @@ class AccelParams:
     NAMES = _NAMES
     UNITS = _UNITS
 
-    def __init__(self, scale: ArrayLike, bias: ArrayLike, misalignment: ArrayLike = (0.0,) * 6,
-                 nonlinear: ArrayLike = (0.0,) * 3) -> None:
+    def __init__(
+        self, scale: ArrayLike, bias: ArrayLike, misalignment: ArrayLike = (0.0,) * 6, nonlinear: ArrayLike = (0.0,) * 3
+    ) -> None:
         parts = {"scale": (scale, 3), "bias": (bias, 3), "misalignment": (misalignment, 6), "nonlinear": (nonlinear, 3)}
         arrays = []
         for name, (value, size) in parts.items():
@@ -149,8 +161,9 @@ class AccelParams:
             raise ValueError(f"scale: got {', '.join(z + ' = 0' for z in zero)}, expected non-zero scale factors")
         det = float(np.linalg.det(self.Ta))
         if abs(det) < 1e-9:
-            raise ValueError(f"misalignment: got a matrix Ta with determinant {det:.3e}, "
-                             "expected an invertible Ta (|det| >= 1e-9)")
+            raise ValueError(
+                f"misalignment: got a matrix Ta with determinant {det:.3e}, expected an invertible Ta (|det| >= 1e-9)"
+            )
 
     # -- conversions -------------------------------------------------------------------------
     @classmethod
@@ -159,8 +172,9 @@ class AccelParams:
         try:
             array = np.array(theta, dtype=np.float64).reshape(-1)
         except (TypeError, ValueError) as exc:
-            raise TypeError(f"theta: got {_brief(theta)}, expected 15 real numbers in the order "
-                            f"{', '.join(_NAMES)}") from exc
+            raise TypeError(
+                f"theta: got {_brief(theta)}, expected 15 real numbers in the order {', '.join(_NAMES)}"
+            ) from exc
         if array.size != 15:
             raise ValueError(f"theta: got {array.size} values, expected 15 in the order {', '.join(_NAMES)}")
         try:

@@ -26,8 +26,17 @@ import numpy as np
 from ._checks import _check_choice
 from .paper.experiments import MICRO_G
 
-__all__ = ["convergence", "final_costs", "run_errors", "table3", "position_errors", "navigation", "residuals",
-           "magnetometer", "allan"]
+__all__ = [
+    "convergence",
+    "final_costs",
+    "run_errors",
+    "table3",
+    "position_errors",
+    "navigation",
+    "residuals",
+    "magnetometer",
+    "allan",
+]
 
 _GROUP_TITLES = {
     "scale": "(a) scale factors K",
@@ -78,8 +87,9 @@ def _panels(histories: Mapping[str, Mapping[str, Any]]) -> list[str]:
     return list(dict.fromkeys(names)) or ["joint"]
 
 
-def convergence(result: Any, *, ax: Any = None, logy: bool = True,
-                paper: Mapping[str, Sequence[float]] | None = None) -> Any:
+def convergence(
+    result: Any, *, ax: Any = None, logy: bool = True, paper: Mapping[str, Sequence[float]] | None = None
+) -> Any:
     """Fig. 3-4: one panel per parameter class, the best cost after each iteration for every
     optimizer of a :func:`beetlecal.experiments.convergence` result (the L1 cost of Eq. 13, m/s^2;
     rounds of the same class are drawn one after the other), or of one AccelCalibration (its
@@ -125,8 +135,14 @@ def convergence(result: Any, *, ax: Any = None, logy: bool = True,
     return fig
 
 
-def final_costs(costs: Mapping[str, Any], *, ax: Any = None, logy: bool = True,
-                paper: Mapping[str, tuple[float, float]] | None = None, floor: float | None = None) -> Any:
+def final_costs(
+    costs: Mapping[str, Any],
+    *,
+    ax: Any = None,
+    logy: bool = True,
+    paper: Mapping[str, tuple[float, float]] | None = None,
+    floor: float | None = None,
+) -> Any:
     """Fig. 5-6: the final L1 cost of each run, one series per label ({label: (runs,) array}).
     ``paper``: {label: (low, high)} the range the paper reports, drawn as a band; ``floor``: the
     L1 cost of the truth (a horizontal line).
@@ -159,8 +175,13 @@ def final_costs(costs: Mapping[str, Any], *, ax: Any = None, logy: bool = True,
     return fig
 
 
-def run_errors(result: Mapping[str, Any], names: Sequence[str] = ("K_ax", "K_ay", "K_az"), *,
-               methods: Sequence[str] | None = None, ax: Any = None) -> Any:
+def run_errors(
+    result: Mapping[str, Any],
+    names: Sequence[str] = ("K_ax", "K_ay", "K_az"),
+    *,
+    methods: Sequence[str] | None = None,
+    ax: Any = None,
+) -> Any:
     """Fig. 7: estimate minus truth of ``names`` for each run of a Monte Carlo result, one panel
     per name, one series per method; the shaded band is +- the Cramer-Rao bound.
 
@@ -194,9 +215,15 @@ def run_errors(result: Mapping[str, Any], names: Sequence[str] = ("K_ax", "K_ay"
     return fig
 
 
-def table3(result: Mapping[str, Any], kind: str = "invariants", *, style: str = "rmse",
-           methods: Sequence[str] | None = None, paper: Mapping[str, Mapping[str, float]] | None = None,
-           ax: Any = None) -> Any:
+def table3(
+    result: Mapping[str, Any],
+    kind: str = "invariants",
+    *,
+    style: str = "rmse",
+    methods: Sequence[str] | None = None,
+    paper: Mapping[str, Mapping[str, float]] | None = None,
+    ax: Any = None,
+) -> Any:
     """Table 3 as a figure, every quantity in units of its Cramer-Rao bound (1 = the best any
     unbiased estimator can do with these positions and this noise).
 
@@ -296,8 +323,13 @@ def position_errors(results: Any, *, ax: Any = None, paper: Mapping[str, tuple[f
     return fig
 
 
-def navigation(results: Any, *, ax: Any = None, panels: Sequence[str] = ("latlon", "position"),
-               paper: Mapping[str, tuple[float, float]] | None = None) -> Any:
+def navigation(
+    results: Any,
+    *,
+    ax: Any = None,
+    panels: Sequence[str] = ("latlon", "position"),
+    paper: Mapping[str, tuple[float, float]] | None = None,
+) -> Any:
     """Fig. 10-11 of static navigation ({label: NavigationResult} or one result):
     "latlon" -- latitude and longitude error (degrees) against time; "position" -- position error
     of Eq. 23 (nautical miles). ``paper``: {label: (max, mean)} from Table 6, shown in the legend.
@@ -369,7 +401,7 @@ def residuals(calibration: Any, *, ax: Any = None, unit: str = "micro-g") -> Any
     b.hist(y, bins=max(5, min(30, e.size // 2)), color="C0", alpha=0.7)
     b.set_xlabel(f"|A| - g ({unit})")
     b.set_ylabel("positions")
-    b.set_title(f"RMS {np.sqrt(np.mean(y ** 2)):.3g} {unit}")
+    b.set_title(f"RMS {np.sqrt(np.mean(y**2)):.3g} {unit}")
     fig.tight_layout()
     return fig
 
@@ -414,8 +446,15 @@ def _colors(n: int) -> list[str]:
     return [f"C{k % 10}" for k in range(n)]
 
 
-def allan(adev: Any, params: Any = None, *, sensors: Mapping[str, Sequence[int]] | None = None,
-          names: Sequence[str] | None = None, unit: str = "", ax: Any = None) -> Any:
+def allan(
+    adev: Any,
+    params: Any = None,
+    *,
+    sensors: Mapping[str, Sequence[int]] | None = None,
+    names: Sequence[str] | None = None,
+    unit: str = "",
+    ax: Any = None,
+) -> Any:
     """Allan deviations of an :class:`beetlecal.noise.AllanDeviation`, one panel per sensor.
 
     Each column is drawn with its confidence band; with ``params`` (its
@@ -428,12 +467,15 @@ def allan(adev: Any, params: Any = None, *, sensors: Mapping[str, Sequence[int]]
 
     columns = adev.columns
     if sensors is None:
-        sensors = ({"accelerometer": (0, 1, 2), "gyroscope": (3, 4, 5)} if columns == 6
-                   else {"deviation": tuple(range(columns))})
+        sensors = (
+            {"accelerometer": (0, 1, 2), "gyroscope": (3, 4, 5)}
+            if columns == 6
+            else {"deviation": tuple(range(columns))}
+        )
     names = list(names) if names is not None else [("x", "y", "z")[c % 3] for c in range(columns)]
     fig, axes = _axes(ax, len(sensors), ncols=len(sensors), size=(5.5, 4.2))
     slopes = {-1.0: "-1", -0.5: "-1/2", 0.0: "0", 0.5: "+1/2", 1.0: "+1"}
-    for a, (title, cols) in zip(axes, sensors.items()):
+    for a, (title, cols) in zip(axes, sensors.items(), strict=False):
         for k, c in enumerate(cols):
             color = f"C{k % 10}"
             a.fill_between(adev.taus, adev.ci_low[:, c], adev.ci_high[:, c], color=color, alpha=0.2, lw=0)
@@ -447,8 +489,15 @@ def allan(adev: Any, params: Any = None, *, sensors: Mapping[str, Sequence[int]]
                     continue
                 a.loglog(adev.taus, lines[:, j], ":", color=color, lw=1)
                 i = int(np.argmin(np.abs(lines[:, j] - adev.adev[:, c]) / adev.adev[:, c]))
-                a.text(adev.taus[i], lines[i, j], f"{symbol} {slopes.get(slope, slope)}", color=color, fontsize=7,
-                       ha="left", va="bottom")
+                a.text(
+                    adev.taus[i],
+                    lines[i, j],
+                    f"{symbol} {slopes.get(slope, slope)}",
+                    color=color,
+                    fontsize=7,
+                    ha="left",
+                    va="bottom",
+                )
         a.set_ylim(0.5 * float(np.min(adev.ci_low[:, list(cols)])), 2 * float(np.max(adev.ci_high[:, list(cols)])))
         a.set_xlabel("tau (s)")
         a.set_ylabel(f"{adev.kind} deviation{f' ({unit})' if unit else ''}")

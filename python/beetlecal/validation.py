@@ -43,15 +43,17 @@ class ValidationReport:
     def table(self) -> str:
         """One line per interval: index, start, stop, samples, residual (m/s^2), flag."""
         lines = [f"{'#':>4} {'start':>9} {'stop':>9} {'samples':>8} {'|A|-g (m/s^2)':>14}"]
-        for i, (a, b, e) in enumerate(zip(self.intervals.start, self.intervals.stop, self.residuals)):
+        for i, (a, b, e) in enumerate(zip(self.intervals.start, self.intervals.stop, self.residuals, strict=False)):
             mark = "  flagged" if i in self.flagged else ""
             lines.append(f"{i:>4} {a:>9} {b:>9} {b - a:>8} {e:>14.4g}{mark}")
         return "\n".join(lines)
 
     def __str__(self) -> str:
         ratio = self.rms / self.fit_rms if self.fit_rms > 0 else math.inf
-        head = (f"validation ({self.method}): {len(self.residuals)} intervals, residual RMS {self.rms:.4g} m/s^2, "
-                f"{ratio:.3g}x the fit's own {self.fit_rms:.4g} m/s^2; flagged {list(self.flagged)}")
+        head = (
+            f"validation ({self.method}): {len(self.residuals)} intervals, residual RMS {self.rms:.4g} m/s^2, "
+            f"{ratio:.3g}x the fit's own {self.fit_rms:.4g} m/s^2; flagged {list(self.flagged)}"
+        )
         return head + "\n" + self.table()
 
     def plot(self, ax: Any = None) -> Any:
@@ -76,14 +78,27 @@ def _leave_one_out(cal: AccelCalibration, means: NDArray[np.float64]) -> NDArray
     out = np.empty(means.shape[0])
     for i in range(means.shape[0]):
         rest = np.delete(means, i, axis=0)
-        fit = calibrate_accelerometer(rest, g=cal.g, preset=cal.params, fix=list(cal.held),
-                                      gauge=cast(Any, cal.gauge), loss=cast(Any, cal.loss), seed=i)
-        out[i] = residuals(fit.params, means[i:i + 1], cal.g)[0]
+        fit = calibrate_accelerometer(
+            rest,
+            g=cal.g,
+            preset=cal.params,
+            fix=list(cal.held),
+            gauge=cast(Any, cal.gauge),
+            loss=cast(Any, cal.loss),
+            seed=i,
+        )
+        out[i] = residuals(fit.params, means[i : i + 1], cal.g)[0]
     return out
 
 
-def validate(cal: AccelCalibration, log: Any = None, *, rate_hz: float | None = None, loo: bool = False,
-             detect: dict[str, Any] | None = None) -> ValidationReport:
+def validate(
+    cal: AccelCalibration,
+    log: Any = None,
+    *,
+    rate_hz: float | None = None,
+    loo: bool = False,
+    detect: dict[str, Any] | None = None,
+) -> ValidationReport:
     """Validate ``cal`` on ``log`` (a LogData, array or DataFrame; its static intervals are found
     with ``detect``'s options), or by leave-one-interval-out when ``loo`` is true (on ``log``'s
     intervals, or on the calibration's own when ``log`` is None: each interval's residual comes
@@ -108,5 +123,11 @@ def validate(cal: AccelCalibration, log: Any = None, *, rate_hz: float | None = 
         cal.apply(iv.means)  # the unit and magnitude checks
         e = residuals(cal.params, iv.means, cal.g)
     fit_rms = float(np.sqrt(np.mean(cal.residuals**2)))
-    return ValidationReport(method="leave-one-interval-out" if loo else "second recording", residuals=e,
-                            rms=float(np.sqrt(np.mean(e**2))), fit_rms=fit_rms, flagged=_flagged(e), intervals=iv)
+    return ValidationReport(
+        method="leave-one-interval-out" if loo else "second recording",
+        residuals=e,
+        rms=float(np.sqrt(np.mean(e**2))),
+        fit_rms=fit_rms,
+        flagged=_flagged(e),
+        intervals=iv,
+    )

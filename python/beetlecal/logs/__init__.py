@@ -5,5 +5,14 @@ from .io import LogData, load_log
 from .simulate import SimulatedLog, simulate_log
 from .static import DEFAULT_MULTIPLES, ORIENTATION_TOLERANCE_DEG, StaticIntervals, detect_static, moving_variance
 
-__all__ = ["LogData", "load_log", "StaticIntervals", "detect_static", "moving_variance", "DEFAULT_MULTIPLES",
-           "ORIENTATION_TOLERANCE_DEG", "SimulatedLog", "simulate_log"]
+__all__ = [
+    "LogData",
+    "load_log",
+    "StaticIntervals",
+    "detect_static",
+    "moving_variance",
+    "DEFAULT_MULTIPLES",
+    "ORIENTATION_TOLERANCE_DEG",
+    "SimulatedLog",
+    "simulate_log",
+]

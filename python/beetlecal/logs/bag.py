@@ -29,7 +29,9 @@ def _open(path: str) -> Any:
         from rosbags.highlevel import AnyReader
         from rosbags.typesys import Stores, get_typestore
     except ImportError:
-        raise ImportError(f"path: {path!r} is a ROS bag; reading it needs rosbags (pip install 'beetlecal[ros]')") from None
+        raise ImportError(
+            f"path: {path!r} is a ROS bag; reading it needs rosbags (pip install 'beetlecal[ros]')"
+        ) from None
     p = Path(path)
     if p.suffix.lower() in (".db3", ".mcap") and (p.parent / "metadata.yaml").is_file():
         p = p.parent  # a ROS2 bag's storage file: open its folder

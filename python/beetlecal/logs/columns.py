@@ -13,23 +13,74 @@ __all__ = ["DATA_UNIT_WORDS", "TIME_UNIT_WORDS", "ColumnRole", "axis_groups", "c
 
 #: Words naming a time unit in a column name or its bracket, and the unit they mean.
 TIME_UNIT_WORDS: dict[str, str] = {
-    "s": "s", "sec": "s", "secs": "s", "second": "s", "seconds": "s",
-    "ms": "ms", "msec": "ms", "millis": "ms", "millisecond": "ms", "milliseconds": "ms",
-    "us": "us", "usec": "us", "µs": "us", "micros": "us", "microsecond": "us", "microseconds": "us",
-    "ns": "ns", "nsec": "ns", "nanos": "ns", "nanosecond": "ns", "nanoseconds": "ns",
+    "s": "s",
+    "sec": "s",
+    "secs": "s",
+    "second": "s",
+    "seconds": "s",
+    "ms": "ms",
+    "msec": "ms",
+    "millis": "ms",
+    "millisecond": "ms",
+    "milliseconds": "ms",
+    "us": "us",
+    "usec": "us",
+    "µs": "us",
+    "micros": "us",
+    "microsecond": "us",
+    "microseconds": "us",
+    "ns": "ns",
+    "nsec": "ns",
+    "nanos": "ns",
+    "nanosecond": "ns",
+    "nanoseconds": "ns",
 }
 #: Words naming an accelerometer data unit, and the unit they mean.
 DATA_UNIT_WORDS: dict[str, str] = {
-    "m/s^2": "m/s^2", "m/s2": "m/s^2", "m/s²": "m/s^2", "ms^-2": "m/s^2", "m s^-2": "m/s^2", "mps2": "m/s^2",
-    "g": "g", "mg": "mg", "counts": "counts", "count": "counts", "lsb": "counts", "raw": "counts",
-    "pulses": "counts", "adc": "counts",
+    "m/s^2": "m/s^2",
+    "m/s2": "m/s^2",
+    "m/s²": "m/s^2",
+    "ms^-2": "m/s^2",
+    "m s^-2": "m/s^2",
+    "mps2": "m/s^2",
+    "g": "g",
+    "mg": "mg",
+    "counts": "counts",
+    "count": "counts",
+    "lsb": "counts",
+    "raw": "counts",
+    "pulses": "counts",
+    "adc": "counts",
 }
 _TIME_WORDS = {"t", "time", "times", "timestamp", "timestamps", "stamp", "clock", "elapsed", "seconds_elapsed"}
 _GROUP_WORDS = {
-    "acc": {"a", "acc", "accel", "accelerometer", "acceleration", "accl", "lin_acc", "linear_acceleration",
-            "totalacceleration", "total_acceleration"},
-    "gyro": {"g", "gyr", "gyro", "gyroscope", "w", "omega", "angular_velocity", "angvel", "rot", "rotation_rate",
-             "rotationrate", "gy", "rate"},
+    "acc": {
+        "a",
+        "acc",
+        "accel",
+        "accelerometer",
+        "acceleration",
+        "accl",
+        "lin_acc",
+        "linear_acceleration",
+        "totalacceleration",
+        "total_acceleration",
+    },
+    "gyro": {
+        "g",
+        "gyr",
+        "gyro",
+        "gyroscope",
+        "w",
+        "omega",
+        "angular_velocity",
+        "angvel",
+        "rot",
+        "rotation_rate",
+        "rotationrate",
+        "gy",
+        "rate",
+    },
     "mag": {"m", "mag", "magn", "magnetometer", "magnetic", "magnetic_field"},
 }
 _TEMPERATURE_WORDS = {"temp", "temperature", "tmp", "celsius", "degc"}
@@ -93,7 +144,8 @@ def column_role(name: Any) -> ColumnRole:
     unit_word = bracket if bracket is not None else None
     if words[0] in _TIME_WORDS or base in _TIME_WORDS or words[-1] == "stamp":
         unit = TIME_UNIT_WORDS.get(unit_word or "") or next(
-            (TIME_UNIT_WORDS[w] for w in words[1:] if w in TIME_UNIT_WORDS), None)
+            (TIME_UNIT_WORDS[w] for w in words[1:] if w in TIME_UNIT_WORDS), None
+        )
         if base == "seconds_elapsed":
             unit = "s"
         return ColumnRole("time", None, unit, base)

@@ -181,7 +181,8 @@ def _as_samples(samples: Any) -> np.ndarray:
             arr = np.asarray(samples)
         except Exception as exc:  # ragged lists and the like
             raise ValueError(
-                f"samples: expected an (n, 3) array of numbers, got {type(samples).__name__} ({exc})") from None
+                f"samples: expected an (n, 3) array of numbers, got {type(samples).__name__} ({exc})"
+            ) from None
         if arr.dtype == object:  # e.g. Decimal or Fraction values: numbers if float() takes them
             try:
                 arr = arr.astype(np.float64)
@@ -302,16 +303,30 @@ def _guess_acc(table: _Table, t_idx: int | None) -> tuple[list[int], str | None]
     """(acceleration column indices, a warning naming the guess or None) when the names do not say."""
     names = table.labels
     roles = [column_role(n) for n in names] if table.names is not None else None
-    pool = [j for j in range(len(names)) if j != t_idx and table.numeric(j) and not _is_counter(table.columns[j])
-            and (roles is None or roles[j].kind in ("other", "bare"))]
+    pool = [
+        j
+        for j in range(len(names))
+        if j != t_idx
+        and table.numeric(j)
+        and not _is_counter(table.columns[j])
+        and (roles is None or roles[j].kind in ("other", "bare"))
+    ]
     after = [j for j in pool if t_idx is None or j > t_idx]
     acc = (after if len(after) >= 3 else pool)[:3]
     if len(acc) < 3:
-        raise ValueError(f"columns: could not find three acceleration columns in {table.path!r}; columns are "
-                         f"{names}; pass columns=[...] (names or 0-based indices)")
+        raise ValueError(
+            f"columns: could not find three acceleration columns in {table.path!r}; columns are "
+            f"{names}; pass columns=[...] (names or 0-based indices)"
+        )
     plain = table.names is None and len(names) - (t_idx is not None) == 3
-    note = None if plain else (f"columns: guessed {[names[j] for j in acc]} as the accelerometer's x, y, z "
-                               f"(no acc_x/acc_y/acc_z names); pass columns=[...] to choose")
+    note = (
+        None
+        if plain
+        else (
+            f"columns: guessed {[names[j] for j in acc]} as the accelerometer's x, y, z "
+            f"(no acc_x/acc_y/acc_z names); pass columns=[...] to choose"
+        )
+    )
     return acc, note
 
 
@@ -329,8 +344,9 @@ def _acc_index(table: _Table, columns: Any, t_idx: int | None) -> tuple[list[int
     if found is not None:
         for j in found:
             if table.columns[j].dtype == object:
-                raise ValueError(f"columns: column {names[j]!r} holds text (e.g. {table.columns[j][0]!r}), "
-                                 "expected numbers")
+                raise ValueError(
+                    f"columns: column {names[j]!r} holds text (e.g. {table.columns[j][0]!r}), expected numbers"
+                )
         return found, None
     return _guess_acc(table, t_idx)
 
@@ -341,8 +357,10 @@ def _check_cells(table: _Table, used: list[int], what: str) -> None:
         if j in table.bad_cells:
             line, text = table.bad_cells[j][0]
             more = len(table.bad_cells[j]) - 1
-            raise ValueError(f"path: {what} column {names[j]!r} has a bad cell {text!r} at line {line}"
-                             f"{f' (and {more} more)' if more else ''} of {table.path!r}, expected a number")
+            raise ValueError(
+                f"path: {what} column {names[j]!r} has a bad cell {text!r} at line {line}"
+                f"{f' (and {more} more)' if more else ''} of {table.path!r}, expected a number"
+            )
 
 
 def _block(table: _Table, idx: list[int], what: str) -> np.ndarray:
@@ -353,16 +371,20 @@ def _block(table: _Table, idx: list[int], what: str) -> np.ndarray:
         raise ValueError(
             f"path: {int(bad.sum())} row(s) of the {what} columns {[table.labels[j] for j in idx]} in "
             f"{table.path!r} are empty or not finite (first at {table.where(int(np.flatnonzero(bad)[0]))}); "
-            "clean the file first")
+            "clean the file first"
+        )
     big = np.abs(block) > MAX_ABS_SAMPLE
     if big.any():
-        raise ValueError(f"path: {what} values of magnitude above {MAX_ABS_SAMPLE:g} in {table.path!r} "
-                         f"(first at {table.where(int(np.argwhere(big)[0][0]))})")
+        raise ValueError(
+            f"path: {what} values of magnitude above {MAX_ABS_SAMPLE:g} in {table.path!r} "
+            f"(first at {table.where(int(np.argwhere(big)[0][0]))})"
+        )
     return block
 
 
-def _time_and_rate(table: _Table, t_idx: int | None, time_unit: str | None,
-                   rate_given: float | None) -> tuple[TimeBase | None, float]:
+def _time_and_rate(
+    table: _Table, t_idx: int | None, time_unit: str | None, rate_given: float | None
+) -> tuple[TimeBase | None, float]:
     names = table.labels
     tb = None
     if t_idx is not None:
@@ -374,12 +396,17 @@ def _time_and_rate(table: _Table, t_idx: int | None, time_unit: str | None,
         tb = time_base(table.columns[t_idx], names[t_idx], unit, source)
     if rate_given is not None:
         if tb is not None and abs(tb.rate_hz - rate_given) > 0.01 * rate_given:
-            warnings.warn(f"rate_hz={rate_given} given, but the time column {names[t_idx]!r} says "  # type: ignore[index]
-                          f"{tb.rate_hz:.6g} Hz; using the given rate", stacklevel=3)
+            warnings.warn(
+                f"rate_hz={rate_given} given, but the time column {names[t_idx]!r} says "  # type: ignore[index]
+                f"{tb.rate_hz:.6g} Hz; using the given rate",
+                stacklevel=3,
+            )
         return tb, rate_given
     if tb is None:
-        raise ValueError(f"rate_hz: {table.path!r} has no time column (columns {names}), so the sampling rate "
-                         "must be given: load_log(..., rate_hz=...)")
+        raise ValueError(
+            f"rate_hz: {table.path!r} has no time column (columns {names}), so the sampling rate "
+            "must be given: load_log(..., rate_hz=...)"
+        )
     return tb, tb.rate_hz
 
 
@@ -391,12 +418,16 @@ def _labels(table: _Table) -> np.ndarray | None:
     return table.columns[(named or text)[0]]
 
 
-def _log_from_table(table: _Table, columns: Any, time_column: Any, time_unit: str | None, rate_hz: float | None,
-                    unit: str | None) -> LogData:
+def _log_from_table(
+    table: _Table, columns: Any, time_column: Any, time_unit: str | None, rate_hz: float | None, unit: str | None
+) -> LogData:
     names = table.labels
     rate_given = _check_positive("rate_hz", rate_hz) if rate_hz is not None else None
-    user = [_resolve_column(c, names, "columns") for c in columns] if columns is not None and \
-        not isinstance(columns, (str, bytes)) and len(columns) == 3 else []
+    user = (
+        [_resolve_column(c, names, "columns") for c in columns]
+        if columns is not None and not isinstance(columns, (str, bytes)) and len(columns) == 3
+        else []
+    )
     t_idx = _time_index(table, time_column, user)
     acc, guess = _acc_index(table, columns, t_idx)
     if t_idx in acc:
@@ -405,8 +436,11 @@ def _log_from_table(table: _Table, columns: Any, time_column: Any, time_unit: st
     groups = axis_groups(names) if table.names is not None else {}
     extra = {k: _block(table, groups[k], k) if k in groups else None for k in ("gyro", "mag")}
     tb, rate = _time_and_rate(table, t_idx, time_unit, rate_given)
-    declared = unit if unit is not None else next((column_role(names[j]).unit for j in acc
-                                                   if column_role(names[j]).unit), None)
+    declared = (
+        unit
+        if unit is not None
+        else next((column_role(names[j]).unit for j in acc if column_role(names[j]).unit), None)
+    )
     if unit is None and declared is not None:
         unit_found, how = data_unit(samples, declared)
         how = f"from the column names {[names[j] for j in acc]}"
@@ -420,11 +454,21 @@ def _log_from_table(table: _Table, columns: Any, time_column: Any, time_unit: st
         notes.append(tb.report)
         if tb.repeated or tb.backward or len(tb.gaps):
             warnings.warn(f"{table.path!r}: {tb.report}", UserWarning, stacklevel=3)
-    return LogData(samples=samples, rate_hz=rate, time=None if tb is None else tb.seconds,
-                   columns=tuple(names[j] for j in acc), path=table.path, labels=_labels(table),
-                   gyro=extra["gyro"], mag=extra["mag"], unit=unit_found, unit_source=how,
-                   time_unit=None if tb is None else tb.unit, gaps=np.zeros(0) if tb is None else tb.gaps,
-                   notes=tuple(notes))
+    return LogData(
+        samples=samples,
+        rate_hz=rate,
+        time=None if tb is None else tb.seconds,
+        columns=tuple(names[j] for j in acc),
+        path=table.path,
+        labels=_labels(table),
+        gyro=extra["gyro"],
+        mag=extra["mag"],
+        unit=unit_found,
+        unit_source=how,
+        time_unit=None if tb is None else tb.unit,
+        gaps=np.zeros(0) if tb is None else tb.gaps,
+        notes=tuple(notes),
+    )
 
 
 def _table_from_dataframe(df: Any) -> _Table:

@@ -78,8 +78,16 @@ class SimulatedLog:
         names = list(order) if order is not None else list(cols)
         return names, np.column_stack([cols[n] for n in names])
 
-    def to_text(self, path: Any, *, delimiter: str = ",", header: str = "plain", decimal: str = ".",
-                order: Sequence[str] | None = None, time_name: str | None = None) -> None:
+    def to_text(
+        self,
+        path: Any,
+        *,
+        delimiter: str = ",",
+        header: str = "plain",
+        decimal: str = ".",
+        order: Sequence[str] | None = None,
+        time_name: str | None = None,
+    ) -> None:
         """Write the log as text: ``header`` "plain", "comment" (``# t ax ...``) or "none";
         ``decimal=","`` writes decimal commas (use with ``delimiter=";"``); ``time_name`` renames t.
         Values are written with 17 significant digits, so a reader gets the same float64."""
@@ -112,8 +120,15 @@ class SimulatedLog:
 def _qmul(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
     aw, ax, ay, az = np.moveaxis(a, -1, 0)
     bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        -1,
+    )
 
 
 def _qexp(v: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -164,16 +179,22 @@ def _lowpass_noise(rng: np.random.Generator, n: int, rate: float, tau_s: float, 
         return np.zeros((n, 3))
     m = max(1, round(tau_s * rate))
     c = np.concatenate([np.zeros((1, 3)), np.cumsum(rng.normal(0.0, 1.0, (n + m, 3)), axis=0)])
-    return (c[m:m + n] - c[:n]) * (rms / math.sqrt(m))
+    return (c[m : m + n] - c[:n]) * (rms / math.sqrt(m))
 
 
-def _segments(rng: np.random.Generator, n_holds: int, hold_s: tuple[float, float], turn_s: tuple[float, float],
-              still_s: float, rate: float) -> tuple[list[tuple[str, int]], NDArray[np.int64]]:
+def _segments(
+    rng: np.random.Generator,
+    n_holds: int,
+    hold_s: tuple[float, float],
+    turn_s: tuple[float, float],
+    still_s: float,
+    rate: float,
+) -> tuple[list[tuple[str, int]], NDArray[np.int64]]:
     """[(kind, length in samples)] of the session and the [start, stop) rows of its holds."""
     segs: list[tuple[str, int]] = []
     if still_s > 0:
         segs.append(("hold", max(2, round(still_s * rate))))
-    for i in range(n_holds):
+    for _ in range(n_holds):
         if segs:
             segs.append(("turn", max(2, round(rng.uniform(*turn_s) * rate))))
         segs.append(("hold", max(2, round(rng.uniform(*hold_s) * rate))))
@@ -186,8 +207,9 @@ def _segments(rng: np.random.Generator, n_holds: int, hold_s: tuple[float, float
     return segs, np.array(bounds, dtype=np.int64).reshape(-1, 2)
 
 
-def _motion(rng: np.random.Generator, segs: list[tuple[str, int]], quats: NDArray[np.float64],
-            rate: float) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+def _motion(
+    rng: np.random.Generator, segs: list[tuple[str, int]], quats: NDArray[np.float64], rate: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Per sample: orientation (n, 4), body angular rate (n, 3) rad/s, linear acceleration in
     the world frame (n, 3) m/s^2, from holds at ``quats`` joined by minimum-jerk slerps."""
     n = sum(length for _, length in segs)
@@ -242,13 +264,31 @@ def _choice(name: str, value: Any, choices: Sequence[str]) -> str:
     return str(value)
 
 
-def simulate_log(*, seed: int | None = 0, rate_hz: float = 100.0, holds: int = 30,
-                 hold_s: tuple[float, float] = (2.0, 5.0), turn_s: tuple[float, float] = (1.0, 2.5),
-                 still_s: float = 5.0, directions: Any = None, unit: str = "m/s^2", counts_per_g: float = 4096.0,
-                 offset_binary: bool = False, resolution: float | None = None, noise: float = 0.02,
-                 bias_walk: float = 0.0, wobble: float = 0.0, truth: AccelParams | None = None,
-                 g: float = STANDARD_GRAVITY, time_unit: str = "s", epoch_s: float = 0.0, jitter: float = 0.0,
-                 drop: float = 0.0, gyro: bool = False, gyro_noise: float = 0.005) -> SimulatedLog:
+def simulate_log(
+    *,
+    seed: int | None = 0,
+    rate_hz: float = 100.0,
+    holds: int = 30,
+    hold_s: tuple[float, float] = (2.0, 5.0),
+    turn_s: tuple[float, float] = (1.0, 2.5),
+    still_s: float = 5.0,
+    directions: Any = None,
+    unit: str = "m/s^2",
+    counts_per_g: float = 4096.0,
+    offset_binary: bool = False,
+    resolution: float | None = None,
+    noise: float = 0.02,
+    bias_walk: float = 0.0,
+    wobble: float = 0.0,
+    truth: AccelParams | None = None,
+    g: float = STANDARD_GRAVITY,
+    time_unit: str = "s",
+    epoch_s: float = 0.0,
+    jitter: float = 0.0,
+    drop: float = 0.0,
+    gyro: bool = False,
+    gyro_noise: float = 0.005,
+) -> SimulatedLog:
     """Simulate a hand-held calibration recording with a known truth.
 
     Parameters
@@ -299,7 +339,9 @@ def simulate_log(*, seed: int | None = 0, rate_hz: float = 100.0, holds: int = 3
     trem = _lowpass_noise(rng, n, rate, 0.7, wobble) * in_hold[:, None]
     q = _qmul(q, _qexp(trem / g))  # the tremor's small rotation
     force = _to_body(q, np.array([0.0, 0.0, g]) + lin + trem)
-    params = truth if truth is not None else _default_truth(unit, counts_per_g, OFFSET_BINARY if offset_binary else 0.0, rng)
+    params = (
+        truth if truth is not None else _default_truth(unit, counts_per_g, OFFSET_BINARY if offset_binary else 0.0, rng)
+    )
     drift = np.cumsum(rng.normal(0.0, bias_walk / math.sqrt(rate), (n, 3)), axis=0) if bias_walk > 0 else 0.0
     samples = params.forward(force + rng.normal(0.0, noise, (n, 3)) + drift)
     drift_mean = np.mean(np.broadcast_to(drift, (n, 3))[in_hold], axis=0) if in_hold.any() else np.zeros(3)
@@ -316,7 +358,16 @@ def simulate_log(*, seed: int | None = 0, rate_hz: float = 100.0, holds: int = 3
     rows = np.column_stack([new_index[hold_rows[:, 0]], new_index[np.maximum(hold_rows[:, 1] - 1, 0)] + 1])
     time = (t[keep] + epoch_s) / TIME_UNIT_SECONDS[time_unit]
     return SimulatedLog(
-        time=_frozen_array(time, np.float64), samples=_frozen_array(samples[keep], np.float64),
-        gyro=None if w is None else _frozen_array(w[keep], np.float64), truth=params,
-        force=_frozen_array(force[keep], np.float64), holds=_frozen_array(rows, np.int64), unit=unit,
-        time_unit=time_unit, rate_hz=rate, g=float(g), noise=float(noise), drift_mean=drift_mean)
+        time=_frozen_array(time, np.float64),
+        samples=_frozen_array(samples[keep], np.float64),
+        gyro=None if w is None else _frozen_array(w[keep], np.float64),
+        truth=params,
+        force=_frozen_array(force[keep], np.float64),
+        holds=_frozen_array(rows, np.int64),
+        unit=unit,
+        time_unit=time_unit,
+        rate_hz=rate,
+        g=float(g),
+        noise=float(noise),
+        drift_mean=drift_mean,
+    )

@@ -116,9 +116,7 @@ class StaticIntervals:
         object.__setattr__(self, "means", _frozen_array(self.means, np.float64).reshape(k, 3))
         object.__setattr__(self, "counts", _frozen_array(self.counts, np.int64).reshape(k))
         object.__setattr__(self, "std", _frozen_array(self.std, np.float64).reshape(k, 3))
-        object.__setattr__(
-            self, "orientation_labels", _frozen_array(self.orientation_labels, np.int64).reshape(k)
-        )
+        object.__setattr__(self, "orientation_labels", _frozen_array(self.orientation_labels, np.int64).reshape(k))
         object.__setattr__(self, "threshold", float(self.threshold))
         object.__setattr__(self, "dropped", int(self.dropped))
         object.__setattr__(self, "orientations", int(self.orientations))
@@ -137,8 +135,9 @@ class StaticIntervals:
         if k:
             d = self.counts / self.rate_hz if math.isfinite(self.rate_hz) and self.rate_hz > 0 else None
             span = (
-                f", durations {d.min():.3g}-{d.max():.3g} s" if d is not None else
-                f", {int(self.counts.min())}-{int(self.counts.max())} samples"
+                f", durations {d.min():.3g}-{d.max():.3g} s"
+                if d is not None
+                else f", {int(self.counts.min())}-{int(self.counts.max())} samples"
             )
         else:
             span = ""
@@ -226,8 +225,7 @@ def moving_variance(samples: Any, rate_hz: float, window_s: float = 1.0) -> np.n
     w = _window_samples(win, rate)
     if x.shape[0] < w:
         raise ValueError(
-            f"samples: expected at least one window of {w} samples (window_s={win} at {rate} Hz), "
-            f"got {x.shape[0]}"
+            f"samples: expected at least one window of {w} samples (window_s={win} at {rate} Hz), got {x.shape[0]}"
         )
     return _moving_variance(_Prefix(x), x.shape[0], w)
 
@@ -558,10 +556,7 @@ def detect_static(
     n = x.shape[0]
     w = _window_samples(win, rate)
     if n < w:
-        raise ValueError(
-            f"samples: expected at least one window of {w} samples (window_s={win} at {rate} Hz), "
-            f"got {n}"
-        )
+        raise ValueError(f"samples: expected at least one window of {w} samples (window_s={win} at {rate} Hz), got {n}")
     min_len = max(1, _count_of(mind, rate, "min_duration_s", MAX_COUNT))
     prefix = _Prefix(x)
     mvar = _moving_variance(prefix, n, w)
@@ -607,8 +602,11 @@ def detect_static(
             noise = (scale * 1e-12) ** 2
             how += " (the log is constant; a tiny floor)"
 
-    rates = samples.gyro if (isinstance(gyro, str) and gyro == "auto" and isinstance(samples, LogData)) else \
-        (None if isinstance(gyro, str) or gyro is None else gyro)
+    rates = (
+        samples.gyro
+        if (isinstance(gyro, str) and gyro == "auto" and isinstance(samples, LogData))
+        else (None if isinstance(gyro, str) or gyro is None else gyro)
+    )
     if rates is not None:
         mvar = _with_gyro(mvar, np.asarray(rates, dtype=np.float64), w, noise)
         how += "; the gyroscope's moving mean square must be quiet too"
@@ -656,10 +654,11 @@ def detect_static(
             "no candidate had a finite score; kept the one with the most orientations "
             f"({win_c[1].orientations}), then the smallest multiple"
         )
-    table = ", ".join(
-        f"{c[4]}: {c[2]:.3g} ({len(c[1])} int, {c[1].orientations} or)" for c in cands
+    table = ", ".join(f"{c[4]}: {c[2]:.3g} ({len(c[1])} int, {c[1].orientations} or)" for c in cands)
+    chosen = (
+        f"{win_c[0]:g} x noise variance {noise:.4g}"
+        if not win_c[4].startswith("imu_tk")
+        else f"{win_c[4]} (threshold {win_c[1].threshold:.4g} on imu_tk's statistic)"
     )
-    chosen = (f"{win_c[0]:g} x noise variance {noise:.4g}" if not win_c[4].startswith("imu_tk") else
-              f"{win_c[4]} (threshold {win_c[1].threshold:.4g} on imu_tk's statistic)")
     source = f"auto: {chosen} ({how}); {why}; {score_name} per candidate [{table}]"
     return replace(win_c[1], threshold_source=source)

@@ -50,8 +50,12 @@ def _decode(path: str) -> str:
         raw = fh.read(MAX_FILE_BYTES + 1)
     if len(raw) > MAX_FILE_BYTES:
         raise ValueError(f"path: {path!r} is larger than {MAX_FILE_BYTES} bytes, expected a log of at most that size")
-    for bom, enc in ((b"\x00\x00\xfe\xff", "UTF-32"), (b"\xff\xfe\x00\x00", "UTF-32"),
-                     (b"\xff\xfe", "UTF-16"), (b"\xfe\xff", "UTF-16")):
+    for bom, enc in (
+        (b"\x00\x00\xfe\xff", "UTF-32"),
+        (b"\xff\xfe\x00\x00", "UTF-32"),
+        (b"\xff\xfe", "UTF-16"),
+        (b"\xfe\xff", "UTF-16"),
+    ):
         if raw.startswith(bom):
             raise ValueError(f"path: {path!r} is {enc} encoded, expected UTF-8 text (re-save it as UTF-8)")
     if b"\x00" in raw[:4096]:
@@ -107,8 +111,9 @@ def _preamble(lines: list[str]) -> tuple[int, str | None, str | None]:
     return i, sep, comment
 
 
-def _header(first: list[str], nfield: int, delim: str | None, comment: str | None,
-            decimal: str) -> tuple[list[str] | None, bool]:
+def _header(
+    first: list[str], nfield: int, delim: str | None, comment: str | None, decimal: str
+) -> tuple[list[str] | None, bool]:
     """(header names or None, whether the first line is the header)."""
     if any(t and not _is_number(t, decimal) for t in first):
         return [t.strip().strip('"').strip("'") for t in first], True
@@ -125,7 +130,7 @@ def _layout(lines: list[str], delimiter: str | None, path: str) -> tuple[int, li
     i, sep, comment = _preamble(lines)
     if i == len(lines):
         raise ValueError(f"path: {path!r} holds no data lines")
-    rest = [ln for ln in lines[i + 1:i + 1 + 4 * _SAMPLE_LINES] if ln.strip() and not ln.lstrip().startswith("#")]
+    rest = [ln for ln in lines[i + 1 : i + 1 + 4 * _SAMPLE_LINES] if ln.strip() and not ln.lstrip().startswith("#")]
     delim = delimiter or sep
     probe = rest[:_SAMPLE_LINES] or [lines[i]]
     if delim is None:
@@ -144,7 +149,7 @@ def _layout(lines: list[str], delimiter: str | None, path: str) -> tuple[int, li
         j = next(k for k in range(start, len(lines)) if lines[k].strip())
         units = _tokens(lines[j].strip(), delim)
         if len(units) == len(names) and not any(_is_number(u, decimal) for u in units if u):
-            names = [f"{n} ({u.strip('[]()')})" if u else n for n, u in zip(names, units)]
+            names = [f"{n} ({u.strip('[]()')})" if u else n for n, u in zip(names, units, strict=False)]
             start = j + 1
     return start, names, delim, decimal, (len(names) if names is not None else nfield)
 
@@ -157,10 +162,26 @@ def _fast_file(path: str, start: int, delim: str | None, decimal: str, nfield: i
     except ImportError:
         return None
     try:
-        frame = pd.read_csv(path, sep=delim if delim else r"\s+", header=None, skiprows=start, decimal=decimal,
-                            comment="#", skip_blank_lines=True, dtype=np.float64, engine="c", encoding="utf-8-sig")
+        frame = pd.read_csv(
+            path,
+            sep=delim if delim else r"\s+",
+            header=None,
+            skiprows=start,
+            decimal=decimal,
+            comment="#",
+            skip_blank_lines=True,
+            dtype=np.float64,
+            engine="c",
+            encoding="utf-8-sig",
+        )
     except (ValueError, IndexError, UnicodeDecodeError) as exc:
-        if type(exc).__name__ not in ("ValueError", "ParserError", "IndexError", "UnicodeDecodeError", "EmptyDataError"):
+        if type(exc).__name__ not in (
+            "ValueError",
+            "ParserError",
+            "IndexError",
+            "UnicodeDecodeError",
+            "EmptyDataError",
+        ):
             raise
         return None
     data = frame.to_numpy(dtype=np.float64)
@@ -177,8 +198,16 @@ def _fast_body(text: str, delim: str | None, decimal: str, nfield: int) -> np.nd
         pd = None
     try:
         if pd is not None:
-            frame = pd.read_csv(io.StringIO(text), sep=delim if delim else r"\s+", header=None, decimal=decimal,
-                                comment="#", skip_blank_lines=True, dtype=np.float64, engine="c")
+            frame = pd.read_csv(
+                io.StringIO(text),
+                sep=delim if delim else r"\s+",
+                header=None,
+                decimal=decimal,
+                comment="#",
+                skip_blank_lines=True,
+                dtype=np.float64,
+                engine="c",
+            )
             data = frame.to_numpy(dtype=np.float64)
         else:
             src = text.replace(",", ".") if decimal == "," else text
@@ -203,8 +232,9 @@ def _offset_of_line(text: str, line: int) -> int:
     return pos
 
 
-def _rows(lines: list[str], start: int, delim: str | None, nfield: int, path: str,
-          bad_rows: str) -> tuple[list[list[str]], np.ndarray, list[int]]:
+def _rows(
+    lines: list[str], start: int, delim: str | None, nfield: int, path: str, bad_rows: str
+) -> tuple[list[list[str]], np.ndarray, list[int]]:
     """Tokenised data rows, their 1-based line numbers, and the line numbers skipped for a wrong
     field count (refused unless ``bad_rows="skip"``)."""
     rows, numbers, bad = [], [], []
@@ -262,7 +292,9 @@ def read_text_table(path: str, delimiter: str | None = None, bad_rows: str = "ra
     if nfield > MAX_COLUMNS:
         raise ValueError(f"path: {path!r} has {nfield} fields per row, expected at most {MAX_COLUMNS}")
     offset = _offset_of_line(text, start)
-    if not any(ln.strip() and not ln.lstrip().startswith("#") for ln in text[offset:offset + _HEAD_CHARS].splitlines()):
+    if not any(
+        ln.strip() and not ln.lstrip().startswith("#") for ln in text[offset : offset + _HEAD_CHARS].splitlines()
+    ):
         raise ValueError(f"path: {path!r} has a header line but no data lines")
     plain_breaks = offset == sum(len(s) + 1 for s in text[:offset].split("\n")[:start])
     data = _fast_file(path, start, delim, decimal, nfield) if plain_breaks else None

@@ -73,13 +73,18 @@ def _unit_from_data(t: np.ndarray, name: str) -> tuple[str, str]:
     t0 = float(t[np.isfinite(t)][0])
     epoch = [u for u in possible if EPOCH_S[0] <= abs(t0) * SECONDS_PER[u] <= EPOCH_S[1]]
     typical = [u for u in possible if TYPICAL_RATE_HZ[0] <= rates[u] <= TYPICAL_RATE_HZ[1]]
-    for found, why in ((possible, "the only unit giving an IMU rate"), (epoch, "an epoch start"),
-                       (typical, "the only unit giving a typical IMU rate")):
+    for found, why in (
+        (possible, "the only unit giving an IMU rate"),
+        (epoch, "an epoch start"),
+        (typical, "the only unit giving a typical IMU rate"),
+    ):
         if len(found) == 1:
             return found[0], f"from the data: median step {step:.6g} -> {rates[found[0]]:.6g} Hz, {why}"
     choices = ", ".join(f"{u!r} ({rates[u]:.6g} Hz)" for u in (possible or list(rates)))
-    raise ValueError(f"time_unit: column {name!r} steps by a median {step:.6g}, which does not settle its unit; "
-                     f"expected time_unit= one of {choices}")
+    raise ValueError(
+        f"time_unit: column {name!r} steps by a median {step:.6g}, which does not settle its unit; "
+        f"expected time_unit= one of {choices}"
+    )
 
 
 def time_base(raw: np.ndarray, name: str, unit: str | None = None, unit_source: str = "given") -> TimeBase:
@@ -103,5 +108,14 @@ def time_base(raw: np.ndarray, name: str, unit: str | None = None, unit_source: 
     dropped = int(np.sum(np.round(d[gaps - 1] / step) - 1)) if gaps.size else 0
     pos = d[(d > 0) & (d <= GAP_STEPS * step)]
     jitter = float(np.median(np.abs(pos - step)) / step) if pos.size else 0.0
-    return TimeBase(seconds=sec, unit=unit, unit_source=unit_source, rate_hz=1.0 / step, gaps=gaps,
-                    repeated=int(np.sum(d == 0)), backward=int(np.sum(d < 0)), dropped=dropped, jitter=jitter)
+    return TimeBase(
+        seconds=sec,
+        unit=unit,
+        unit_source=unit_source,
+        rate_hz=1.0 / step,
+        gaps=gaps,
+        repeated=int(np.sum(d == 0)),
+        backward=int(np.sum(d < 0)),
+        dropped=dropped,
+        jitter=jitter,
+    )

@@ -35,7 +35,7 @@ import time
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal, Union
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -50,17 +50,28 @@ from .navigation import NavigationResult
 from .navigation import static_navigation as _static_navigation
 
 __all__ = [
-    "AGED_PRESET_DRIFT", "aged_preset", "paper_methods", "PAPER_METHOD_NAMES", "MICRO_G",
-    "monte_carlo", "MonteCarloResult", "SYMMETRIC_NAMES",
-    "convergence", "ConvergenceResult", "final_costs",
-    "position_error", "PositionError", "thirty_six_position_check",
-    "static_navigation", "NavigationResult",
+    "AGED_PRESET_DRIFT",
+    "aged_preset",
+    "paper_methods",
+    "PAPER_METHOD_NAMES",
+    "MICRO_G",
+    "monte_carlo",
+    "MonteCarloResult",
+    "SYMMETRIC_NAMES",
+    "convergence",
+    "ConvergenceResult",
+    "final_costs",
+    "position_error",
+    "PositionError",
+    "thirty_six_position_check",
+    "static_navigation",
+    "NavigationResult",
 ]
 
 #: One micro-g in m/s^2 (1e-6 standard gravity, by definition of the unit).
 MICRO_G = 1e-6 * STANDARD_GRAVITY
 
-ParamsLike = Union[AccelParams, AccelCalibration, ArrayLike]
+ParamsLike = AccelParams | AccelCalibration | ArrayLike
 
 # --------------------------------------------------------------------------------------------
 # The manufacturer's table that aged
@@ -157,6 +168,7 @@ def paper_methods() -> dict[str, dict[str, Any]]:
 # Progress
 # --------------------------------------------------------------------------------------------
 
+
 def _in_jupyter() -> bool:
     ipython = sys.modules.get("IPython")
     if ipython is None:
@@ -203,6 +215,7 @@ def _bar(show: bool, total: int, desc: str) -> Any:
 # --------------------------------------------------------------------------------------------
 # Monte Carlo (Table 3)
 # --------------------------------------------------------------------------------------------
+
 
 class MonteCarloResult(_AttrDict):
     """The result of :func:`monte_carlo`: a dict with attribute access.
@@ -257,36 +270,50 @@ class MonteCarloResult(_AttrDict):
         try:
             import pandas as pd
         except ImportError as exc:  # pragma: no cover - depends on the environment
-            raise ImportError("MonteCarloResult.to_dataframe needs pandas (pip install pandas); "
-                              "the same numbers are in result.table") from exc
+            raise ImportError(
+                "MonteCarloResult.to_dataframe needs pandas (pip install pandas); the same numbers are in result.table"
+            ) from exc
         rows = self._rows(kind)
         columns = [("truth", ""), ("CRLB", "")] + [(m, s) for m in self.method_names for s in stats]
         data = [[r["truth"], r["crlb"]] + [r[s][m] for m in self.method_names for s in stats] for r in rows]
-        return pd.DataFrame(data, index=pd.Index([r["name"] for r in rows], name=kind),
-                            columns=pd.MultiIndex.from_tuples(columns, names=["method", "statistic"]))
+        return pd.DataFrame(
+            data,
+            index=pd.Index([r["name"] for r in rows], name=kind),
+            columns=pd.MultiIndex.from_tuples(columns, names=["method", "statistic"]),
+        )
 
     def _rows(self, kind: str) -> list[dict[str, Any]]:
         return self["table"][_check_choice("kind", kind, tuple(self["table"]))]
 
-    def format_table(self, kind: str = "parameters", stats: Sequence[str] = ("mean", "rmse", "sd"),
-                     methods: Sequence[str] | None = None) -> str:
+    def format_table(
+        self,
+        kind: str = "parameters",
+        stats: Sequence[str] = ("mean", "rmse", "sd"),
+        methods: Sequence[str] | None = None,
+    ) -> str:
         """A plain-text Table 3 (no pandas needed)."""
         methods = list(methods) if methods is not None else self.method_names
         rows = self._rows(kind)
         head = ["name", "truth", "CRLB"] + [f"{m} {s}" for m in methods for s in stats]
-        body = [[r["name"], _fmt(r["truth"]), _fmt(r["crlb"])] + [_fmt(r[s][m]) for m in methods for s in stats]
-                for r in rows]
+        body = [
+            [r["name"], _fmt(r["truth"]), _fmt(r["crlb"])] + [_fmt(r[s][m]) for m in methods for s in stats]
+            for r in rows
+        ]
         widths = [max(len(str(x)) for x in col) for col in zip(head, *body, strict=False)]
         lines = ["  ".join(str(x).rjust(w) for x, w in zip(line, widths, strict=False)) for line in [head] + body]
         return "\n".join(lines)
 
     def __repr__(self) -> str:
-        lines = [f"MonteCarloResult({self['runs']} runs, design={self['design']!r}, noise={self['noise']:g} g, "
-                 f"{len(self['directions'])} positions, seed={self['seed']})"]
+        lines = [
+            f"MonteCarloResult({self['runs']} runs, design={self['design']!r}, noise={self['noise']:g} g, "
+            f"{len(self['directions'])} positions, seed={self['seed']})"
+        ]
         for m in self.method_names:
             c = self["cost_l1"][m]
-            lines.append(f"  {m}: median L1 cost {np.nanmedian(c):.4g}, {len(self['failures'][m])} failures, "
-                         f"{self['elapsed'][m]:.2f} s")
+            lines.append(
+                f"  {m}: median L1 cost {np.nanmedian(c):.4g}, {len(self['failures'][m])} failures, "
+                f"{self['elapsed'][m]:.2f} s"
+            )
         return "\n".join(lines)
 
     __str__ = __repr__
@@ -326,8 +353,9 @@ def _seeds(seed: int, runs: int) -> tuple[NDArray[Any], NDArray[Any]]:
     return data_ss.generate_state(runs, np.uint64), opt_ss.generate_state(runs, np.uint64)
 
 
-def _calibrate_chunk(batch: NDArray[np.float64], seeds: list[int], kwargs: dict[str, Any],
-                     workers: int | None) -> list[AccelCalibration | Exception]:
+def _calibrate_chunk(
+    batch: NDArray[np.float64], seeds: list[int], kwargs: dict[str, Any], workers: int | None
+) -> Sequence[AccelCalibration | Exception]:
     """The runs of one chunk: a run that cannot be calibrated is its error (a failure of
     that run, the others kept); bad arguments raise."""
     with warnings.catch_warnings():
@@ -418,8 +446,10 @@ def monte_carlo(
     data, data_seeds = _simulate_runs(truth_p, dirs, design, data_seeds, runs, g, noise, samples)
     bar = _bar(_show_progress(progress), runs * len(methods), "monte_carlo")
     try:
-        per_method = {name: _run_method(name, kw, data, opt_seeds, preset_p, g, workers, bar, bool(keep_results))
-                      for name, kw in methods.items()}
+        per_method = {
+            name: _run_method(name, kw, data, opt_seeds, preset_p, g, workers, bar, bool(keep_results))
+            for name, kw in methods.items()
+        }
     finally:
         bar.close()
     out = {key: {name: fits[key] for name, fits in per_method.items()} for key in _PER_METHOD_KEYS}
@@ -433,10 +463,23 @@ def monte_carlo(
     }
     described = {name: {k: v for k, v in kw.items() if k != "preset"} for name, kw in methods.items()}
     return MonteCarloResult(
-        runs=runs, design=design, noise=float(noise), g=float(g), seed=int(seed), samples=int(samples),
-        truth=truth_p, preset=preset_p, directions=dirs, data=data,
-        data_seeds=data_seeds, optimizer_seeds=opt_seeds, methods=described, **out, crlb=crlb,
-        truth_values=truth_values, table=_tables(list(methods), out, truth_values, crlb),
+        runs=runs,
+        design=design,
+        noise=float(noise),
+        g=float(g),
+        seed=int(seed),
+        samples=int(samples),
+        truth=truth_p,
+        preset=preset_p,
+        directions=dirs,
+        data=data,
+        data_seeds=data_seeds,
+        optimizer_seeds=opt_seeds,
+        methods=described,
+        **out,
+        crlb=crlb,
+        truth_values=truth_values,
+        table=_tables(list(methods), out, truth_values, crlb),
     )
 
 
@@ -458,20 +501,38 @@ def _check_methods(methods: Mapping[str, Mapping[str, Any]] | None) -> dict[str,
     return methods
 
 
-def _simulate_runs(truth: AccelParams, dirs: NDArray[np.float64], design: str, data_seeds: NDArray[Any], runs: int,
-                   g: float, noise: float, samples: int) -> tuple[NDArray[np.float64], NDArray[Any]]:
+def _simulate_runs(
+    truth: AccelParams,
+    dirs: NDArray[np.float64],
+    design: str,
+    data_seeds: NDArray[Any],
+    runs: int,
+    g: float,
+    noise: float,
+    samples: int,
+) -> tuple[NDArray[np.float64], NDArray[Any]]:
     """(runs, n, 3) raw data and the data seeds used: one draw per run ("fresh"), or one draw
     repeated ("fixed", one seed)."""
     if design == "fresh":
-        data = np.stack([simulate_static(truth, dirs, g=g, noise=noise, samples=samples, seed=int(s))
-                         for s in data_seeds])
+        data = np.stack(
+            [simulate_static(truth, dirs, g=g, noise=noise, samples=samples, seed=int(s)) for s in data_seeds]
+        )
         return data, data_seeds
     one = simulate_static(truth, dirs, g=g, noise=noise, samples=samples, seed=int(data_seeds[0]))
     return np.repeat(one[None], runs, axis=0), data_seeds[:1]
 
 
-def _run_method(name: str, kw: Mapping[str, Any], data: NDArray[np.float64], opt_seeds: NDArray[Any],
-                preset: AccelParams, g: float, workers: int | None, bar: Any, keep: bool) -> dict[str, Any]:
+def _run_method(
+    name: str,
+    kw: Mapping[str, Any],
+    data: NDArray[np.float64],
+    opt_seeds: NDArray[Any],
+    preset: AccelParams,
+    g: float,
+    workers: int | None,
+    bar: Any,
+    keep: bool,
+) -> dict[str, Any]:
     """One method's calibrations of every run, in chunks of a few per worker, as summaries
     (NaN rows for a failed run) and, with ``keep``, the calibrations themselves."""
     runs = data.shape[0]
@@ -480,9 +541,14 @@ def _run_method(name: str, kw: Mapping[str, Any], data: NDArray[np.float64], opt
     kwargs.setdefault("g", g)
     fit_g = float(kwargs["g"])
     fits: dict[str, Any] = {
-        "estimates": np.full((runs, 15), np.nan), "invariants": np.full((runs, 12), np.nan),
-        "symmetric": np.full((runs, 3), np.nan), "cost": np.full(runs, np.nan), "cost_l1": np.full(runs, np.nan),
-        "nfev": np.zeros(runs, dtype=np.int64), "failures": [], "calibrations": [None] * runs if keep else None,
+        "estimates": np.full((runs, 15), np.nan),
+        "invariants": np.full((runs, 12), np.nan),
+        "symmetric": np.full((runs, 3), np.nan),
+        "cost": np.full(runs, np.nan),
+        "cost_l1": np.full(runs, np.nan),
+        "nfev": np.zeros(runs, dtype=np.int64),
+        "failures": [],
+        "calibrations": [None] * runs if keep else None,
     }
     bar.set_postfix_str(name)
     start = time.perf_counter()
@@ -520,8 +586,12 @@ def _summarise(fits: dict[str, Any], i: int, cal: AccelCalibration, raw: NDArray
     fits["nfev"][i] = cal.nfev
 
 
-def _tables(methods: list[str], out: Mapping[str, Mapping[str, Any]], truth_values: Mapping[str, NDArray[np.float64]],
-            crlb: Mapping[str, Mapping[str, float]]) -> dict[str, list[dict[str, Any]]]:
+def _tables(
+    methods: list[str],
+    out: Mapping[str, Mapping[str, Any]],
+    truth_values: Mapping[str, NDArray[np.float64]],
+    crlb: Mapping[str, Mapping[str, float]],
+) -> dict[str, list[dict[str, Any]]]:
     """Table 3's rows for parameters, invariants and symmetric sums: truth, CRLB and each method's
     mean, bias, RMSE and SD."""
     names = {"parameters": AccelParams.NAMES, "invariants": INVARIANT_NAMES, "symmetric": SYMMETRIC_NAMES}
@@ -529,16 +599,22 @@ def _tables(methods: list[str], out: Mapping[str, Mapping[str, Any]], truth_valu
     table: dict[str, list[dict[str, Any]]] = {}
     for kind in ("parameters", "invariants", "symmetric"):
         per_method = {m: _stats(source[kind][m], truth_values[kind]) for m in methods}
-        table[kind] = [{
-            "name": name, "truth": float(truth_values[kind][j]), "crlb": float(crlb[kind][name]),
-            **{s: {m: float(per_method[m][s][j]) for m in methods} for s in ("mean", "bias", "rmse", "sd")},
-        } for j, name in enumerate(names[kind])]
+        table[kind] = [
+            {
+                "name": name,
+                "truth": float(truth_values[kind][j]),
+                "crlb": float(crlb[kind][name]),
+                **{s: {m: float(per_method[m][s][j]) for m in methods} for s in ("mean", "bias", "rmse", "sd")},
+            }
+            for j, name in enumerate(names[kind])
+        ]
     return table
 
 
 # --------------------------------------------------------------------------------------------
 # Convergence (Fig. 3-4) and final costs (Fig. 5-6)
 # --------------------------------------------------------------------------------------------
+
 
 def _default_optimizers() -> dict[str, Bas | Bsas]:
     return {"BAS": Bas(), "BSAS": Bsas()}
@@ -609,14 +685,34 @@ def convergence(
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="gauge='free'", category=UserWarning)
         for label, opt in optimizers.items():
-            cal: Any = calibrate_accelerometer(raw, g=g, preset=preset_p, loss="l1", procedure="staged", gauge=gauge,
-                                          optimizer=opt, rounds=rounds, polish=False, seed=int(opt_seeds[0]))
+            cal: Any = calibrate_accelerometer(
+                raw,
+                g=g,
+                preset=preset_p,
+                loss="l1",
+                procedure="staged",
+                gauge=gauge,
+                optimizer=opt,
+                rounds=rounds,
+                polish=False,
+                seed=int(opt_seeds[0]),
+            )
             histories[label] = {stage: np.asarray(h) for stage, h in cal.history}
             final[label] = float(cal.cost)
             cals[label] = cal
-    return ConvergenceResult(raw=raw, truth=truth_p, preset=preset_p, histories=histories, final_cost=final,
-                             calibrations=cals, cost_at_truth=float(_cost(truth_p, raw, g, loss="l1")),
-                             rounds=rounds, gauge=gauge, noise=float(noise), seed=int(seed))
+    return ConvergenceResult(
+        raw=raw,
+        truth=truth_p,
+        preset=preset_p,
+        histories=histories,
+        final_cost=final,
+        calibrations=cals,
+        cost_at_truth=float(_cost(truth_p, raw, g, loss="l1")),
+        rounds=rounds,
+        gauge=gauge,
+        noise=float(noise),
+        seed=int(seed),
+    )
 
 
 def final_costs(
@@ -649,16 +745,30 @@ def final_costs(
     (3,)
     """
     optimizers = _default_optimizers() if optimizers is None else dict(optimizers)
-    methods = {label: dict(procedure="staged", loss="l1", gauge=gauge, polish=False, rounds=rounds, optimizer=opt)
-               for label, opt in optimizers.items()}
-    mc = monte_carlo(runs, truth=truth, directions=directions, noise=noise, preset=preset, methods=methods,
-                     design=design, seed=seed, g=g, progress=progress, workers=workers)
+    methods = {
+        label: dict(procedure="staged", loss="l1", gauge=gauge, polish=False, rounds=rounds, optimizer=opt)
+        for label, opt in optimizers.items()
+    }
+    mc = monte_carlo(
+        runs,
+        truth=truth,
+        directions=directions,
+        noise=noise,
+        preset=preset,
+        methods=methods,
+        design=design,
+        seed=seed,
+        g=g,
+        progress=progress,
+        workers=workers,
+    )
     return {label: mc["cost_l1"][label] for label in optimizers}
 
 
 # --------------------------------------------------------------------------------------------
 # The 36-position check (Sec. 5.1, Eq. 22, Table 5)
 # --------------------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class PositionError:
@@ -693,12 +803,19 @@ class PositionError:
     g: float
 
     def __repr__(self) -> str:
-        return (f"PositionError({self.errors_ug.size} positions: mean {self.mean_ug:.3f} ug, "
-                f"SD {self.sd_ug:.3f} ug, max {self.max_ug:.3f} ug)")
+        return (
+            f"PositionError({self.errors_ug.size} positions: mean {self.mean_ug:.3f} ug, "
+            f"SD {self.sd_ug:.3f} ug, max {self.max_ug:.3f} ug)"
+        )
 
     def to_dict(self) -> dict[str, Any]:
-        return {"errors_ug": self.errors_ug.tolist(), "mean_ug": self.mean_ug, "sd_ug": self.sd_ug,
-                "max_ug": self.max_ug, "g": self.g}
+        return {
+            "errors_ug": self.errors_ug.tolist(),
+            "mean_ug": self.mean_ug,
+            "sd_ug": self.sd_ug,
+            "max_ug": self.max_ug,
+            "g": self.g,
+        }
 
 
 def position_error(params: ParamsLike, raw: ArrayLike, g: float = STANDARD_GRAVITY) -> PositionError:
@@ -721,8 +838,15 @@ def position_error(params: ParamsLike, raw: ArrayLike, g: float = STANDARD_GRAVI
     groups = np.repeat(np.arange(3), n // 3) if n % 3 == 0 else np.zeros(n, dtype=np.int64)
     for a in (ug, e, groups):
         a.setflags(write=False)
-    return PositionError(errors_ug=ug, residuals=e, mean_ug=float(ug.mean()), sd_ug=float(ug.std(ddof=0)),
-                         max_ug=float(ug.max()), groups=groups.astype(np.int64), g=float(g))
+    return PositionError(
+        errors_ug=ug,
+        residuals=e,
+        mean_ug=float(ug.mean()),
+        sd_ug=float(ug.std(ddof=0)),
+        max_ug=float(ug.max()),
+        groups=groups.astype(np.int64),
+        g=float(g),
+    )
 
 
 def thirty_six_position_check(
@@ -774,4 +898,3 @@ def _plain(value: Any) -> Any:
 
 
 static_navigation.__doc__ = _static_navigation.__doc__
-

@@ -92,9 +92,7 @@ def _split(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarra
     return p[0:3], p[3:6], _misalignment_matrix(p), p[12:15]
 
 
-def _accel_error(
-    truth: np.ndarray, estimate: np.ndarray, f: np.ndarray, *, tol: float = 1e-15
-) -> np.ndarray:
+def _accel_error(truth: np.ndarray, estimate: np.ndarray, f: np.ndarray, *, tol: float = 1e-15) -> np.ndarray:
     """``f_hat - f`` where ``f_hat = inverse(estimate, forward(truth, f))``.
 
     Newton on the estimate's model, as the core's inverse, but written for the increment
@@ -107,11 +105,7 @@ def _accel_error(
     kt, bt, tt, k2t = _split(truth)
     ke, be, te, k2e = _split(estimate)
     # forward(t, f) - forward(e, f), term by term.
-    r = (
-        (kt - ke) * (tt @ f + bt)
-        + ke * ((tt - te) @ f + (bt - be))
-        + (k2t - k2e) * f * f
-    )
+    r = (kt - ke) * (tt @ f + bt) + ke * ((tt - te) @ f + (bt - be)) + (k2t - k2e) * f * f
     if not np.any(r):
         return np.zeros(3)
     kte = ke[:, None] * te
@@ -423,24 +417,41 @@ class _Scenario:
     aligned: str
 
 
-def _scenario(truth: Any, estimate: Any, hours: Any, latitude: Any, attitude: Any, gyro_bias: Any, dt: Any,
-              g: Any, aligned: Any) -> _Scenario:
+def _scenario(
+    truth: Any, estimate: Any, hours: Any, latitude: Any, attitude: Any, gyro_bias: Any, dt: Any, g: Any, aligned: Any
+) -> _Scenario:
     """Every argument checked (``name: got X, expected Y``), the run's step count included."""
     hours_f = _in_range(hours, "hours", "a finite number of hours > 0", 0.0, math.inf)
     dt_f = _in_range(dt, "dt", "a finite step in seconds with 0 < dt < 60", 0.0, 60.0)
     lat_deg = _in_range(latitude, "latitude", "a latitude in degrees in (-90, 90)", -90.0, 90.0)
     att = _vector3(attitude, "attitude", "3 finite numbers (roll, pitch, yaw in degrees)")
-    eps_b = np.zeros(3) if gyro_bias is None else _vector3(gyro_bias, "gyro_bias",
-                                                           "3 finite numbers (body-frame gyro bias in rad/s)")
-    g_f = normal_gravity(lat_deg) if g is None else _in_range(
-        g, "g", "a finite gravity magnitude > 0 in m/s^2", 0.0, math.inf)
+    eps_b = (
+        np.zeros(3)
+        if gyro_bias is None
+        else _vector3(gyro_bias, "gyro_bias", "3 finite numbers (body-frame gyro bias in rad/s)")
+    )
+    g_f = (
+        normal_gravity(lat_deg)
+        if g is None
+        else _in_range(g, "g", "a finite gravity magnitude > 0 in m/s^2", 0.0, math.inf)
+    )
     n_steps = hours_f * 3600.0 / dt_f  # a float: inf for hours near the largest double
     if n_steps > _MAX_STEPS:
-        raise ValueError(f"hours: got {_num(hours_f)} (hours / dt = {n_steps:.3g} steps at dt={_num(dt_f)}), "
-                         f"expected at most {_MAX_STEPS} steps: use a larger dt")
-    return _Scenario(truth=_as_params(truth, "truth"), estimate=_as_params(estimate, "estimate"),
-                     total_s=hours_f * 3600.0, dt=dt_f, latitude_deg=lat_deg, attitude=att, gyro_bias=eps_b,
-                     gravity=g_f, aligned=_alignment_mode(aligned))
+        raise ValueError(
+            f"hours: got {_num(hours_f)} (hours / dt = {n_steps:.3g} steps at dt={_num(dt_f)}), "
+            f"expected at most {_MAX_STEPS} steps: use a larger dt"
+        )
+    return _Scenario(
+        truth=_as_params(truth, "truth"),
+        estimate=_as_params(estimate, "estimate"),
+        total_s=hours_f * 3600.0,
+        dt=dt_f,
+        latitude_deg=lat_deg,
+        attitude=att,
+        gyro_bias=eps_b,
+        gravity=g_f,
+        aligned=_alignment_mode(aligned),
+    )
 
 
 def _step_count(total_s: float, dt: float) -> tuple[int, float, int]:
@@ -459,8 +470,10 @@ def _specific_force_error(truth: np.ndarray, estimate: np.ndarray, f_body: np.nd
         try:
             truth_raw = _core.forward(truth, f_body[None, :])
         except ValueError as exc:
-            raise ValueError(f"truth: got parameters whose output at the sensor's specific force ({g:.6g} m/s^2) "
-                             f"cannot be formed ({exc}), expected the parameters of a plausible sensor") from exc
+            raise ValueError(
+                f"truth: got parameters whose output at the sensor's specific force ({g:.6g} m/s^2) "
+                f"cannot be formed ({exc}), expected the parameters of a plausible sensor"
+            ) from exc
     if not np.all(np.isfinite(truth_raw)):
         raise ValueError(
             f"truth: got parameters whose output at the sensor's specific force ({g:.6g} m/s^2) "
@@ -471,11 +484,15 @@ def _specific_force_error(truth: np.ndarray, estimate: np.ndarray, f_body: np.nd
         with np.errstate(over="ignore", invalid="ignore"):
             df_body = _accel_error(truth, estimate, f_body)
     except ValueError as exc:
-        raise ValueError(f"estimate: got parameters whose model cannot be inverted at the sensor's specific "
-                         f"force ({g:.6g} m/s^2; {exc}), {expected}") from exc
+        raise ValueError(
+            f"estimate: got parameters whose model cannot be inverted at the sensor's specific "
+            f"force ({g:.6g} m/s^2; {exc}), {expected}"
+        ) from exc
     if not np.all(np.isfinite(df_body)):
-        raise ValueError(f"estimate: got parameters whose model cannot be inverted at the sensor's specific "
-                         f"force ({g:.6g} m/s^2; the inverse gives {df_body.tolist()}), {expected}")
+        raise ValueError(
+            f"estimate: got parameters whose model cannot be inverted at the sensor's specific "
+            f"force ({g:.6g} m/s^2; the inverse gives {df_body.tolist()}), {expected}"
+        )
     return df_body
 
 
@@ -523,8 +540,9 @@ def _propagate(system: np.ndarray, x0: np.ndarray, dt: float, total_s: float) ->
     return time, states
 
 
-def _navigation_result(sc: _Scenario, time: np.ndarray, states: np.ndarray, df_body: np.ndarray,
-                       df_nav: np.ndarray) -> NavigationResult:
+def _navigation_result(
+    sc: _Scenario, time: np.ndarray, states: np.ndarray, df_body: np.ndarray, df_nav: np.ndarray
+) -> NavigationResult:
     """Eq. 23's position error and its statistics, with the states, as a read-only result."""
     lat = math.radians(sc.latitude_deg)
     dlat = states[:, _DLAT]
@@ -532,7 +550,7 @@ def _navigation_result(sc: _Scenario, time: np.ndarray, states: np.ndarray, df_b
     pos_m = EARTH_RADIUS_M * np.sqrt(dlat**2 + (dlon * math.cos(lat)) ** 2)
     pos_nmi = pos_m / NAUTICAL_MILE_M
     if time.size > 1:
-        trap = getattr(np, "trapezoid", None) or np.trapz
+        trap = getattr(np, "trapezoid", None) or getattr(np, "trapz")  # noqa: B009 - numpy < 2 has only trapz
         mean_nmi = float(trap(pos_nmi, time) / (time[-1] - time[0]))
     else:  # a run shorter than a billionth of a step has no step at all
         mean_nmi = float(pos_nmi[0])

@@ -20,8 +20,9 @@ def _matrix(theta: NDArray[np.float64]) -> NDArray[np.float64]:
     return t * theta[:, None, 6:9]
 
 
-def rates(theta: NDArray[np.float64], raw: NDArray[np.float64],
-          force: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+def rates(
+    theta: NDArray[np.float64], raw: NDArray[np.float64], force: NDArray[np.float64] | None = None
+) -> NDArray[np.float64]:
     """omega (B, n, 3) for parameter vectors theta (B, 21) and raw samples (n, 3)."""
     theta = np.atleast_2d(theta)
     u = raw[None, :, :] - theta[:, None, 9:12]
@@ -35,12 +36,20 @@ def _qmul_pure(q: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray[np.flo
     """q (x) (0, w) for (..., 4) and (..., 3)."""
     q0, q1, q2, q3 = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     w0, w1, w2 = w[..., 0], w[..., 1], w[..., 2]
-    return np.stack([-q1 * w0 - q2 * w1 - q3 * w2, q0 * w0 + q2 * w2 - q3 * w1,
-                     q0 * w1 - q1 * w2 + q3 * w0, q0 * w2 + q1 * w1 - q2 * w0], -1)
+    return np.stack(
+        [
+            -q1 * w0 - q2 * w1 - q3 * w2,
+            q0 * w0 + q2 * w2 - q3 * w1,
+            q0 * w1 - q1 * w2 + q3 * w0,
+            q0 * w2 + q1 * w1 - q2 * w0,
+        ],
+        -1,
+    )
 
 
-def _rk4(q: NDArray[np.float64], w0: NDArray[np.float64], w1: NDArray[np.float64],
-         dt: NDArray[np.float64]) -> NDArray[np.float64]:
+def _rk4(
+    q: NDArray[np.float64], w0: NDArray[np.float64], w1: NDArray[np.float64], dt: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """One classical RK4 step of q' = q (x) omega / 2, omega linear from w0 to w1 over dt."""
     wm, h = 0.5 * (w0 + w1), dt[..., None]
     k1 = 0.5 * _qmul_pure(q, w0)
@@ -71,10 +80,14 @@ def _attitudes(t: NDArray[np.float64], omega: NDArray[np.float64], ranges: NDArr
 def _rotate_back(q: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
     """R(q)^T v with R the rotation matrix of the unit quaternion q (w, x, y, z)."""
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    r = np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
+    r = np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        -2,
+    )
     return np.einsum("...ji,...j->...i", r, v)
 
 
@@ -83,9 +96,15 @@ def _tangents(to: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.array([np.linalg.svd(g[None, :])[2][1:] for g in to])
 
 
-def closure_residuals(theta: NDArray[np.float64], t: NDArray[np.float64], raw: NDArray[np.float64],
-                      ranges: NDArray[np.int64], from_dirs: NDArray[np.float64], to_dirs: NDArray[np.float64],
-                      weights: NDArray[np.float64]) -> NDArray[np.float64]:
+def closure_residuals(
+    theta: NDArray[np.float64],
+    t: NDArray[np.float64],
+    raw: NDArray[np.float64],
+    ranges: NDArray[np.int64],
+    from_dirs: NDArray[np.float64],
+    to_dirs: NDArray[np.float64],
+    weights: NDArray[np.float64],
+) -> NDArray[np.float64]:
     """Weighted tangent residuals (B, 2m) of parameter vectors theta (B, 21)."""
     f = from_dirs / np.linalg.norm(from_dirs, axis=1, keepdims=True)
     g = to_dirs / np.linalg.norm(to_dirs, axis=1, keepdims=True)
@@ -95,9 +114,14 @@ def closure_residuals(theta: NDArray[np.float64], t: NDArray[np.float64], raw: N
     return r.reshape(r.shape[0], -1)
 
 
-def closure_angles(theta: NDArray[np.float64], t: NDArray[np.float64], raw: NDArray[np.float64],
-                   ranges: NDArray[np.int64], from_dirs: NDArray[np.float64],
-                   to_dirs: NDArray[np.float64]) -> NDArray[np.float64]:
+def closure_angles(
+    theta: NDArray[np.float64],
+    t: NDArray[np.float64],
+    raw: NDArray[np.float64],
+    ranges: NDArray[np.int64],
+    from_dirs: NDArray[np.float64],
+    to_dirs: NDArray[np.float64],
+) -> NDArray[np.float64]:
     """Closure angle (rad) of each motion under one parameter vector."""
     f = from_dirs / np.linalg.norm(from_dirs, axis=1, keepdims=True)
     g = to_dirs / np.linalg.norm(to_dirs, axis=1, keepdims=True)
@@ -120,9 +144,16 @@ def closure_jacobian(theta: NDArray[np.float64], free: NDArray[np.int64], *args:
     return ((r[0::2] - r[1::2]) / (2 * h[:, None])).T
 
 
-def calibrate(t: NDArray[np.float64], raw: NDArray[np.float64], ranges: NDArray[np.int64],
-              from_dirs: NDArray[np.float64], to_dirs: NDArray[np.float64], weights: NDArray[np.float64],
-              theta0: NDArray[np.float64], free: NDArray[np.int64]) -> dict:
+def calibrate(
+    t: NDArray[np.float64],
+    raw: NDArray[np.float64],
+    ranges: NDArray[np.int64],
+    from_dirs: NDArray[np.float64],
+    to_dirs: NDArray[np.float64],
+    weights: NDArray[np.float64],
+    theta0: NDArray[np.float64],
+    free: NDArray[np.int64],
+) -> dict:
     """Least squares on the closure residuals from theta0, moving theta[free]: the estimate, its
     covariance sigma^2 (J^T J)^-1 with sigma^2 = sum r^2 / (n - p), and the residuals."""
     args = (t, raw, ranges, from_dirs, to_dirs, weights)
@@ -133,9 +164,16 @@ def calibrate(t: NDArray[np.float64], raw: NDArray[np.float64], ranges: NDArray[
         theta[free] = x
         return theta
 
-    sol = least_squares(lambda x: closure_residuals(full(x)[None], *args)[0], theta0[free],
-                        jac=lambda x: closure_jacobian(full(x), free, *args), method="lm",
-                        xtol=1e-14, ftol=1e-14, gtol=1e-14, x_scale="jac")
+    sol = least_squares(
+        lambda x: closure_residuals(full(x)[None], *args)[0],
+        theta0[free],
+        jac=lambda x: closure_jacobian(full(x), free, *args),
+        method="lm",
+        xtol=1e-14,
+        ftol=1e-14,
+        gtol=1e-14,
+        x_scale="jac",
+    )
     theta = full(sol.x)
     j = closure_jacobian(theta, free, *args)
     n, p = j.shape

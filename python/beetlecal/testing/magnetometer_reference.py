@@ -32,7 +32,7 @@ def _unpack(z: NDArray[np.float64], model: str, field_known: bool) -> tuple[NDAr
     b = z[:3]
     if model == "hard":
         w = np.eye(3) * (1.0 if field_known else z[3])
-        rest = z[3 + (not field_known):]
+        rest = z[3 + (not field_known) :]
     elif model == "diagonal":
         w, rest = np.diag(z[3:6]), z[6:]
     elif model == "ellipsoid":
@@ -67,8 +67,13 @@ def _mad(r: NDArray[np.float64]) -> float:
     return float(1.4826 * np.median(np.abs(r)))
 
 
-def calibrate(mag: NDArray[np.float64], *, model: str = "ellipsoid", field: float | None = None,
-              up: NDArray[np.float64] | None = None) -> dict:
+def calibrate(
+    mag: NDArray[np.float64],
+    *,
+    model: str = "ellipsoid",
+    field: float | None = None,
+    up: NDArray[np.float64] | None = None,
+) -> dict:
     """theta (13, core order), std (13, NaN when held), sigma, nfev of the reference fit. ``up``:
     the accelerometer's unit "up" per sample, for the dip residual (weighted, as the core does,
     by the ratio of the two residuals' robust scales)."""
@@ -97,23 +102,31 @@ def calibrate(mag: NDArray[np.float64], *, model: str = "ellipsoid", field: floa
 
     n = len(mag)
     dip_scale = f
-    fit = least_squares(residuals, z0, args=(dip_scale,), method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15,
-                        x_scale="jac")
+    fit = least_squares(
+        residuals, z0, args=(dip_scale,), method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15, x_scale="jac"
+    )
     if tied:
         rr = residuals(fit.x, 1.0)
         dip_scale = _mad(rr[:n]) / _mad(rr[n:])
-        fit = least_squares(residuals, fit.x, args=(dip_scale,), method="lm", xtol=1e-15, ftol=1e-15,
-                            gtol=1e-15, x_scale="jac")
+        fit = least_squares(
+            residuals, fit.x, args=(dip_scale,), method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15, x_scale="jac"
+        )
     r = residuals(fit.x, dip_scale)
     p = fit.x.size
     sigma2 = float(r @ r) / (r.size - p)
     cov_z = sigma2 * np.linalg.inv(fit.jac.T @ fit.jac)
     # theta = A z + const: the map from the reference's coordinates to the core's 13.
     eye = np.eye(p)
-    a = np.column_stack([_theta(eye[k], model, field is not None) - _theta(0 * eye[k], model, field is not None)
-                         for k in range(p)])
+    a = np.column_stack(
+        [_theta(eye[k], model, field is not None) - _theta(0 * eye[k], model, field is not None) for k in range(p)]
+    )
     cov = a @ cov_z @ a.T
     free = np.any(a != 0, axis=1)
     std = np.where(free, np.sqrt(np.clip(np.diag(cov), 0, None)), np.nan)
-    return {"theta": _theta(fit.x, model, field is not None), "std": std, "covariance": cov,
-            "sigma": float(np.sqrt(sigma2)), "nfev": fit.nfev}
+    return {
+        "theta": _theta(fit.x, model, field is not None),
+        "std": std,
+        "covariance": cov,
+        "sigma": float(np.sqrt(sigma2)),
+        "nfev": fit.nfev,
+    }

@@ -35,9 +35,17 @@ def drifted(theta: NDArray[np.float64], rng: np.random.Generator) -> NDArray[np.
     return out
 
 
-def invariant_errors(simulate: Callable[..., Any], calibrate_many: Callable[..., Any], directions: NDArray[np.float64],
-                     *, g: float, noise: float, n_sensors: int = 40, per_sensor: int = 5,
-                     seed: int = 2024) -> NDArray[np.float64]:
+def invariant_errors(
+    simulate: Callable[..., Any],
+    calibrate_many: Callable[..., Any],
+    directions: NDArray[np.float64],
+    *,
+    g: float,
+    noise: float,
+    n_sensors: int = 40,
+    per_sensor: int = 5,
+    seed: int = 2024,
+) -> NDArray[np.float64]:
     """(n_sensors * per_sensor, 12) errors of the twelve rotation invariants, each in units of its
     Cramer-Rao standard deviation at the truth: ``per_sensor`` noisy data sets of each of
     ``n_sensors`` random sensors, calibrated as one batch from a drifted preset.
@@ -50,8 +58,9 @@ def invariant_errors(simulate: Callable[..., Any], calibrate_many: Callable[...,
         theta = random_sensor(rng)
         std = np.asarray(crlb(theta, directions, g, noise)["std_invariants"])
         truth = invariants(theta)
-        batch = np.stack([simulate(theta, directions, noise=noise, seed=int(rng.integers(2**62)))
-                          for _ in range(per_sensor)])
+        batch = np.stack(
+            [simulate(theta, directions, noise=noise, seed=int(rng.integers(2**62))) for _ in range(per_sensor)]
+        )
         fits = calibrate_many(batch, preset=drifted(theta, rng), seed=int(rng.integers(2**62)))
         z.extend((f.invariants - truth) / std for f in fits)
     return np.array(z)

@@ -81,8 +81,14 @@ def _browser():  # -> selenium WebDriver
         raise SystemExit("check_docs: chromium not found (apt-get install -y chromium chromium-driver)")
     options = webdriver.ChromeOptions()
     options.binary_location = chromium
-    for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
-                 "--window-size=1280,900", "--allow-file-access-from-files"):
+    for flag in (
+        "--headless=new",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-dev-shm-usage",
+        "--window-size=1280,900",
+        "--allow-file-access-from-files",
+    ):
         options.add_argument(flag)
     options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
     return webdriver.Chrome(service=Service(driver_path), options=options)
@@ -128,8 +134,11 @@ def _search_problems(driver, site: Path) -> list[str]:
     while time.monotonic() < deadline:
         titles = [a.text for a in driver.find_elements(By.CSS_SELECTOR, "#search-results li a")]
         if any(expected in t for t in titles):
-            return [f"search.html: JavaScript error: {e['message']}" for e in driver.get_log("browser")
-                    if e["level"] == "SEVERE"]
+            return [
+                f"search.html: JavaScript error: {e['message']}"
+                for e in driver.get_log("browser")
+                if e["level"] == "SEVERE"
+            ]
         time.sleep(0.25)
     return [f"search.html?q={query}: no result titled {expected!r} within 20 s"]
 

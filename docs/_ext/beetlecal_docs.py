@@ -11,8 +11,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import beetlecal
 from sphinx.pycode import ModuleAnalyzer, PycodeError
+
+import beetlecal
 
 
 def _documented_at_top_level(*modules: str) -> dict[str, list[str]]:
@@ -21,8 +22,11 @@ def _documented_at_top_level(*modules: str) -> dict[str, list[str]]:
     shared = {}
     for module_name in modules:
         module = importlib.import_module(module_name)
-        shared[module_name] = [name for name in module.__all__
-                               if name in beetlecal.__all__ and getattr(module, name) is getattr(beetlecal, name)]
+        shared[module_name] = [
+            name
+            for name in module.__all__
+            if name in beetlecal.__all__ and getattr(module, name) is getattr(beetlecal, name)
+        ]
     return shared
 
 
@@ -73,8 +77,9 @@ def errors_table(docs: Path) -> str:
     if written.is_file():
         return written.read_text(encoding="utf-8")
     script = docs.parent / "tests" / "test_robustness.py"
-    done = subprocess.run([sys.executable, str(script), "--table"], capture_output=True, text=True, cwd=docs.parent,
-                          check=True)
+    done = subprocess.run(
+        [sys.executable, str(script), "--table"], capture_output=True, text=True, cwd=docs.parent, check=True
+    )
     return done.stdout
 
 
@@ -102,7 +107,9 @@ def _bad_inputs(table: str) -> dict[str, list[dict[str, str]]]:
         function, bad, raises, message = cells[:4]
         parts = function.strip("`").removeprefix("bc.").split(".")
         if parts[0] == "":
-            targets = [n for n in public if inspect.isclass(getattr(beetlecal, n)) and hasattr(getattr(beetlecal, n), parts[1])]
+            targets = [
+                n for n in public if inspect.isclass(getattr(beetlecal, n)) and hasattr(getattr(beetlecal, n), parts[1])
+            ]
         elif parts[0] in public:
             targets = [parts[0]]
         else:
@@ -118,7 +125,7 @@ def _table1() -> str:
     kinds = {"K_": "scale factor", "b_": "bias", "S_": "installation error", "K2": "second-order coefficient"}
     rows = ["| # | name | what | unit | Table 1 value |", "|---|---|---|---|---|"]
     values = beetlecal.PAPER_TRUE_PARAMS.to_array()
-    for k, (name, unit) in enumerate(zip(beetlecal.AccelParams.NAMES, beetlecal.AccelParams.UNITS)):
+    for k, (name, unit) in enumerate(zip(beetlecal.AccelParams.NAMES, beetlecal.AccelParams.UNITS, strict=False)):
         kind = kinds["K2" if name.startswith("K2") else name[:2]]
         rows.append(f"| {k} | `{name}` | {kind} | {unit or '(dimensionless)'} | {values[k]:.9g} |")
     return "\n".join(rows) + "\n"
@@ -131,8 +138,11 @@ def write_generated(docs: Path, errors: str) -> None:
     (generated / "table1.md").write_text(_table1(), encoding="utf-8")
     (generated / "errors_table.md").write_text(errors, encoding="utf-8")
     changelog = docs.parent / "CHANGELOG.md"
-    text = changelog.read_text(encoding="utf-8") if changelog.is_file() else (
-        "No `CHANGELOG.md` in this version of the repository yet; the history is in the git log.\n")
+    text = (
+        changelog.read_text(encoding="utf-8")
+        if changelog.is_file()
+        else ("No `CHANGELOG.md` in this version of the repository yet; the history is in the git log.\n")
+    )
     text = re.sub(r"\A\s*# [^\n]*\n", "", text)  # the page has its own title
     (generated / "changelog.md").write_text(text, encoding="utf-8")
 
@@ -162,12 +172,15 @@ def _drop_type_docstring(app: Any, what: str, name: str, obj: Any, options: Any,
 _ALIAS_REPR = re.compile(r"TypeAliasForwardRef\('([^']*)'\)")
 
 
-def _plain_aliases(app: Any, what: str, name: str, obj: Any, options: Any, signature: str | None,
-                   return_annotation: str | None) -> tuple[str | None, str | None]:
+def _plain_aliases(
+    app: Any, what: str, name: str, obj: Any, options: Any, signature: str | None, return_annotation: str | None
+) -> tuple[str | None, str | None]:
     """An alias of autodoc_type_aliases inside a union or tuple prints as TypeAliasForwardRef('X'):
     write it as X, as at the top level of an annotation."""
+
     def plain(text: str | None) -> str | None:
         return None if text is None else _ALIAS_REPR.sub(r"\1", text)
+
     return plain(signature), plain(return_annotation)
 
 

@@ -79,6 +79,13 @@ class GyroParams:
     scale : (3,) K_gx, K_gy, K_gz, (rad/s) per raw unit (1 for a gyro already in rad/s).
     bias : (3,) b_gx, b_gy, b_gz, raw units.
     g_sensitivity : (3, 3) G, (rad/s) per m/s^2 of specific force a, or None (the 12-parameter model).
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> p = bc.GyroParams(scale=[1e-3, 1e-3, 1e-3], bias=[12.0, -7.0, 3.0])
+    >>> p.bias
+    array([12., -7.,  3.])
     """
 
     NAMES = GYRO_NAMES
@@ -257,6 +264,16 @@ class GyroCalibration:
     preset : GyroParams, where the polish started.
     gauge : str, what fixes the frame.
     nfev, nit : ints; elapsed : seconds; message : str.
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> acc = bc.AccelParams([1000.0, 1010.0, 990.0], [0.05, -0.03, 0.02], [0.0] * 6)
+    >>> gyro = bc.GyroParams(scale=[1e-3] * 3, bias=[12.0, -7.0, 3.0])
+    >>> log = bc.simulate_imu_log(acc, gyro, holds=10, hold_s=2.0, seed=1)
+    >>> cal = bc.calibrate_gyroscope(log.gyro, t=log.t, intervals=log.static_s, accel=log.directions)
+    >>> cal.params.bias.round(0)
+    array([12., -7.,  3.])
     """
 
     GAUGE = (
@@ -664,6 +681,16 @@ def calibrate_gyroscope(
     ValueError
         Too few motions for the model, logs that do not overlap in time, motions that leave a
         combination of the parameters unobservable (named).
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> acc = bc.AccelParams([1000.0, 1010.0, 990.0], [0.05, -0.03, 0.02], [0.0] * 6)
+    >>> gyro = bc.GyroParams(scale=[1e-3] * 3, bias=[12.0, -7.0, 3.0])
+    >>> log = bc.simulate_imu_log(acc, gyro, holds=10, hold_s=2.0, seed=1)
+    >>> cal = bc.calibrate_gyroscope(log.gyro, t=log.t, intervals=log.static_s, accel=log.directions)
+    >>> bool(abs(cal.params.scale - 1e-3).max() < 1e-5)
+    True
     """
     start_time = time.perf_counter()
     raw = _rows(gyro, "gyro")
@@ -782,7 +809,18 @@ def closure_errors(
     max_motion_s: float = MAX_MOTION_S,
 ) -> NDArray[np.float64]:
     """The closure angle (degrees) of each usable motion of a log under ``params``: how well a
-    calibration carries gravity between the static intervals of data it was not fitted to."""
+    calibration carries gravity between the static intervals of data it was not fitted to.
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> acc = bc.AccelParams([1000.0, 1010.0, 990.0], [0.05, -0.03, 0.02], [0.0] * 6)
+    >>> gyro = bc.GyroParams(scale=[1e-3] * 3, bias=[12.0, -7.0, 3.0])
+    >>> log = bc.simulate_imu_log(acc, gyro, holds=10, hold_s=2.0, seed=1)
+    >>> err = bc.closure_errors(gyro, log.gyro, t=log.t, intervals=log.static_s, accel=log.directions)
+    >>> err.shape  # one closure error per motion between holds
+    (10,)
+    """
     raw = _rows(gyro, "gyro")
     times = _times(t, rate_hz, raw.shape[0], "t")
     spans = _spans(intervals, acc_t)
@@ -824,6 +862,17 @@ def calibrate_gyroscope_ferraris(
     Returns
     -------
     GyroParams in rad/s per raw unit.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import beetlecal as bc
+    >>> rate_hz, n = 100.0, 400  # one 360 degree turn in 4 s about each axis, 1 mrad/s per count
+    >>> counts = 2 * np.pi / (n / rate_hz) / 1e-3
+    >>> turns = {a: np.tile(counts * np.eye(3)[i], (n, 1)) for i, a in enumerate("xyz")}
+    >>> p = bc.calibrate_gyroscope_ferraris(turns, rate_hz=rate_hz, bias=[0.0, 0.0, 0.0])
+    >>> p.scale.round(4)
+    array([0.001, 0.001, 0.001])
     """
     if set(turns) != {"x", "y", "z"}:
         raise ValueError(f"turns: got keys {sorted(turns)}, expected 'x', 'y' and 'z'")

@@ -24,7 +24,18 @@ _FORMAT = "beetlecal.ImuCalibration/1"
 
 @dataclass(frozen=True, eq=False)
 class ImuCalibration:
-    """An accelerometer and a gyroscope calibration of one IMU (:func:`calibrate_imu`)."""
+    """An accelerometer and a gyroscope calibration of one IMU (:func:`calibrate_imu`).
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> acc = bc.AccelParams([1000.0, 1010.0, 990.0], [0.05, -0.03, 0.02], [0.0] * 6)
+    >>> gyro = bc.GyroParams(scale=[1e-3] * 3, bias=[12.0, -7.0, 3.0])
+    >>> log = bc.simulate_imu_log(acc, gyro, holds=10, hold_s=2.0, seed=1)
+    >>> cal = bc.calibrate_imu(log.acc, log.gyro, t=log.t, g=log.g)
+    >>> type(cal.accel).__name__, type(cal.gyro).__name__
+    ('AccelCalibration', 'GyroCalibration')
+    """
 
     accel: AccelCalibration
     gyro: GyroCalibration
@@ -101,6 +112,16 @@ def calibrate_imu(
     accel_model : 6, 9 or 15 (see :data:`MODELS`); gyro_model : 12 or 21.
     detect : keyword arguments of :func:`detect_static`.
     gyro_kwargs : keyword arguments of :func:`calibrate_gyroscope` (``bias``, ``preset``, ...).
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> acc = bc.AccelParams([1000.0, 1010.0, 990.0], [0.05, -0.03, 0.02], [0.0] * 6)
+    >>> gyro = bc.GyroParams(scale=[1e-3] * 3, bias=[12.0, -7.0, 3.0])
+    >>> log = bc.simulate_imu_log(acc, gyro, holds=10, hold_s=2.0, seed=1)
+    >>> cal = bc.calibrate_imu(log.acc, log.gyro, t=log.t, g=log.g)
+    >>> cal.gyro.params.bias.round(0)
+    array([12., -7.,  3.])
     """
     acc_samples, acc_times, acc_rate = _samples_and_times(acc, t, rate_hz, "acc")
     if isinstance(gyro, LogData) or gyro_t is not None:
@@ -131,6 +152,15 @@ class SimulatedImuLog:
     accel_params, gyro_params : the truth; g : gravity; omega : (n, 3) true rates (rad/s);
     force : (n, 3) true specific force (m/s^2); static_s : (k, 2) true hold spans (s); directions :
     (k, 3) true gravity direction of each hold.
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> acc = bc.AccelParams([1000.0, 1010.0, 990.0], [0.05, -0.03, 0.02], [0.0] * 6)
+    >>> gyro = bc.GyroParams(scale=[1e-3] * 3, bias=[12.0, -7.0, 3.0])
+    >>> log = bc.simulate_imu_log(acc, gyro, holds=10, hold_s=2.0, seed=1)
+    >>> len(log.static_s) == len(log.directions)  # the holds and the true direction of gravity in each
+    True
     """
 
     t: NDArray[np.float64]
@@ -190,6 +220,15 @@ def simulate_imu_log(
     noise : (accelerometer m/s^2, gyroscope rad/s) white noise per sample and axis.
     bias_walk : gyro bias random walk (rad/s per sqrt(s)).
     jitter : relative jitter of the sample steps (irregular time stamps).
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> acc = bc.AccelParams([1000.0, 1010.0, 990.0], [0.05, -0.03, 0.02], [0.0] * 6)
+    >>> gyro = bc.GyroParams(scale=[1e-3] * 3, bias=[12.0, -7.0, 3.0])
+    >>> log = bc.simulate_imu_log(acc, gyro, holds=10, hold_s=2.0, seed=1)
+    >>> log.acc.shape == log.gyro.shape == (len(log.t), 3)
+    True
     """
     rng = np.random.default_rng(seed)
     dt = 1.0 / rate_hz

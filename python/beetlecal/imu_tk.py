@@ -45,7 +45,17 @@ def _blocks(path: str) -> list[np.ndarray]:
 
 def load_imu_tk_calib(path: Any) -> AccelParams:
     """The :class:`AccelParams` of an imu_tk accelerometer ``.calib`` file (imu_tk's
-    upper-triangular frame: S_ayz = S_azy = S_azx = 0; K2 = 0)."""
+    upper-triangular frame: S_ayz = S_azy = S_azx = 0; K2 = 0).
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> import beetlecal as bc
+    >>> path = os.path.join(tempfile.mkdtemp(), "acc.calib")
+    >>> bc.save_imu_tk_calib(bc.AccelParams([1.0, 1.0, 1.0], [0.1, 0.0, -0.1]), path)
+    >>> bc.load_imu_tk_calib(path).bias.round(3)
+    array([ 0.1,  0. , -0.1])
+    """
     t, k, b = _blocks(os.fspath(path))
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(k)) and np.all(np.isfinite(b))):
         raise ValueError(f"path: {os.fspath(path)!r} holds non-finite values, expected finite T, K and b")
@@ -57,7 +67,17 @@ def load_imu_tk_calib(path: Any) -> AccelParams:
 
 def save_imu_tk_calib(params: AccelParams, path: Any) -> None:
     """Write ``params`` as an imu_tk accelerometer ``.calib`` file (in imu_tk's frame, which
-    differs from beetlecal's by a rotation no norm can see). ValueError if K2 is not zero."""
+    differs from beetlecal's by a rotation no norm can see). ValueError if K2 is not zero.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> import beetlecal as bc
+    >>> path = os.path.join(tempfile.mkdtemp(), "acc.calib")
+    >>> bc.save_imu_tk_calib(bc.AccelParams([1.0, 1.0, 1.0], [0.1, 0.0, -0.1]), path)
+    >>> os.path.getsize(path) > 0
+    True
+    """
     if not isinstance(params, AccelParams):
         raise TypeError(f"params: got {type(params).__name__}, expected an AccelParams")
     if np.any(params.nonlinear != 0):

@@ -59,6 +59,13 @@ class MagCoverage:
     scatter : (3,) eigenvalues of the mean u u^T of the unit raw directions u, ascending
         (1/3 each for an even cover; the smallest near 0 for a planar motion).
     thinnest, widest : (3,) the eigenvectors of the smallest and largest.
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> cal = bc.calibrate_magnetometer(bc.simulate_magnetometer(500, seed=0).mag, field=50.0)
+    >>> bool(0.5 < cal.coverage.fraction <= 1.0)
+    True
     """
 
     counts: NDArray[np.float64]
@@ -113,6 +120,13 @@ class MagCalibration:
     flagged : (n,) bool, |r_i| > 5 robust standard deviations (or excluded); segments : runs
         [start, stop) of flagged samples. weights : (n,) or empty (all 1).
     warnings : tuple of str (a reduced model names what it held). cost, nfev, elapsed.
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> cal = bc.calibrate_magnetometer(bc.simulate_magnetometer(500, seed=0).mag, field=50.0)
+    >>> bc.MagCalibration.from_json(cal.to_json()).model
+    'ellipsoid'
     """
 
     _FIELDS = (
@@ -378,6 +392,14 @@ def calibrate_magnetometer(
     ValueError
         Naming the argument: too few samples, saturated axes, a single orientation, planar or
         narrow motion (with the motion to record), an implausible field, a bad option.
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> sim = bc.simulate_magnetometer(500, seed=0)
+    >>> cal = bc.calibrate_magnetometer(sim.mag, field=50.0)
+    >>> cal.hard_iron.round(1)  # the simulation's hard iron is (12, -30, 7.5)
+    array([ 11.9, -30. ,   7.5])
     """
     data = _as_rows(mag, "mag")
     f = _field(field)
@@ -438,14 +460,30 @@ def magnetometer_cramer_rao(
     """The Cramer-Rao bound (13, 13) on the parameters of ``model`` for samples ``mag`` of a
     sensor with parameters ``theta`` (13 values, MAG_NAMES order) and isotropic raw noise
     ``noise`` per axis: (sum_i J_i J_i^T / var_i)^+ with var_i = noise^2 |W^T u_i|^2, the
-    variance of r_i to first order. Held parameters have zero rows. Without the tie."""
+    variance of r_i to first order. Held parameters have zero rows. Without the tie.
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> sim = bc.simulate_magnetometer(500, seed=0)
+    >>> bc.magnetometer_cramer_rao(sim.mag, sim.theta, noise=0.2).shape
+    (13, 13)
+    """
     t = np.asarray(theta, dtype=np.float64).reshape(-1)
     noise = _real(noise, "noise", "a finite noise > 0 (units of mag)")
     return _core.mag_cramer_rao(_as_rows(mag, "mag"), t, _choice("model", model, MAG_MODELS), _field(field), noise)
 
 
 class MagSimulation(NamedTuple):
-    """What :func:`simulate_magnetometer` returns."""
+    """What :func:`simulate_magnetometer` returns.
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> sim = bc.simulate_magnetometer(200, seed=0)
+    >>> sim.theta.shape  # the true parameters, in the order of MAG_NAMES
+    (13,)
+    """
 
     mag: NDArray[np.float64]
     """(n, 3) raw magnetometer samples."""
@@ -512,7 +550,15 @@ def simulate_magnetometer(
     steady field of magnitude ``field`` and dip ``dip_deg``: m = W^-1 h + b + noise, with h the
     field in the accelerometer's frame, W = ``soft_iron`` (the calibration's h = W (m - b)) and
     b = ``hard_iron``; acc = g up + noise (slow motion). ``noise`` and ``accel_noise`` are
-    standard deviations per axis (units of mag; m/s^2)."""
+    standard deviations per axis (units of mag; m/s^2).
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> sim = bc.simulate_magnetometer(500, seed=0)
+    >>> sim.mag.shape, sim.acc.shape
+    ((500, 3), (500, 3))
+    """
     n = _integer(n, "n", 1, "an integer >= 1")
     w = np.array(soft_iron, dtype=np.float64).reshape(3, 3)
     b = np.array(hard_iron, dtype=np.float64).reshape(3)

@@ -83,6 +83,13 @@ class AllanDeviation:
     n_terms : (k,) the number of terms of each sum (allantools' ``ns``).
     rate_hz, kind, data, alpha, edf_method, ci : what was asked.
     phase_samples : int, n + 1 for n rate samples, n for phase samples.
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> ad = bc.allan_deviation(bc.simulate_noise(20000, 100.0, white=0.01, seed=0), 100.0)
+    >>> ad.adev.shape == (len(ad.taus), 1)
+    True
     """
 
     taus: NDArray[np.float64]
@@ -275,6 +282,14 @@ def allan_deviation(
     ------
     ValueError naming the argument: a single sample, a NaN or infinite sample, a constant column,
     a tau the data cannot reach, non-uniform time stamps, unknown names.
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> x = bc.simulate_noise(20000, 100.0, white=0.01, seed=0)
+    >>> ad = bc.allan_deviation(x, 100.0)
+    >>> float(ad.adev[0, 0] * ad.taus[0] ** 0.5).__round__(3)  # white noise: sigma(tau) = N / sqrt(tau)
+    0.01
     """
     table = _as_table(x, axis)
     rate = float(rate_hz) if isinstance(rate_hz, (int, float, np.integer, np.floating)) else math.nan
@@ -324,6 +339,14 @@ class NoiseParameters:
         (NaN where no tau shows the term's slope within 0.25).
     chi2, dof : (c,) the fit's weighted residual sum of squares and degrees of freedom.
     taus : (k,) the taus fitted; rate_hz : float.
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> ad = bc.allan_deviation(bc.simulate_noise(20000, 100.0, white=0.01, seed=0), 100.0)
+    >>> p = bc.noise_parameters(ad)
+    >>> bool(p.white_noise[0] > 3 * p.std["white_noise"][0])
+    True
     """
 
     quantization: NDArray[np.float64]
@@ -529,6 +552,13 @@ def noise_parameters(adev: AllanDeviation) -> NoiseParameters:
     estimates read each term off the line of its slope through the tau whose local slope is nearest
     (B at the minimum of the deviation: sigma_min / sqrt(2 ln 2 / pi)); their uncertainty is half the
     deviation's confidence interval there, relative.
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> ad = bc.allan_deviation(bc.simulate_noise(20000, 100.0, white=0.01, seed=0), 100.0)
+    >>> bc.noise_parameters(ad).white_noise.round(3)
+    array([0.01])
     """
     if not isinstance(adev, AllanDeviation):
         raise ValueError(f"adev: got {_brief(adev)}, expected an AllanDeviation")
@@ -583,6 +613,13 @@ def simulate_noise(
     record, whose two-sided spectrum is B^2 / (2 pi f) between them (IEEE 952's two-sided convention;
     the Allan deviation's plateau is B sqrt(2 ln 2 / pi) away from the ends); b a random walk with steps
     ``random_walk / sqrt(rate_hz)``.
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> x = bc.simulate_noise(10000, 100.0, white=0.01, columns=3, seed=0)
+    >>> x.shape, round(float(x.std()), 2)  # per sample: the white density N times sqrt(rate_hz)
+    ((10000, 3), 0.1)
     """
     return _core.simulate_noise(
         int(n),

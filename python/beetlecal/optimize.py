@@ -29,6 +29,9 @@ Status = enum.IntEnum(  # type: ignore[misc]
 )
 Status.__doc__ = "Why a run ended (``OptimizeResult.status``), as scipy's optimizers say it: " + "; ".join(
     f"{code} {name} ({message}; success={success})" for name, code, success, message in _core.STATUSES
+) + (
+    "\n\nExamples\n--------\n>>> import beetlecal as bc\n>>> bc.Status(3).name, bc.Status.STEP_CONVERGED == 3\n"
+    "('STEP_CONVERGED', True)\n"
 )
 
 
@@ -320,7 +323,7 @@ class Bas(_Beetle):
     >>> import beetlecal as bc
     >>> opt = bc.Bas(seed=1, max_iter=500)
     >>> res = opt.minimize(lambda x: float(np.sum((x - 1.0) ** 2)), np.zeros(2))
-    >>> res.status, res.message             # it stopped before max_iter: the step shrank to nothing
+    >>> int(res.status), res.message             # it stopped before max_iter: the step shrank to nothing
     (3, 'step and antenna reached their minimum resolution')
     >>> res.nfev == 1 + 3 * res.nit, bool(res.fun < 1e-3)     # three evaluations per iteration
     (True, True)
@@ -384,7 +387,7 @@ class Bsas(_Beetle):
     True
     >>> res = bc.Bsas(seed=1).minimize(lambda x: float(np.sum((x - 1.0) ** 2)), np.zeros(2))
     >>> bool(res.fun < 1e-6), res.message
-    (True, 'maximum number of iterations reached')
+    (True, 'maximum number of iterations reached...')
     """
 
     _method = "bsas"

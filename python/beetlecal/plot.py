@@ -411,7 +411,15 @@ def magnetometer(calibration: Any, mag: Any, *, ax: Any = None, max_points: int 
     x-y projection ("raw") with the fitted ellipsoid's section h_z = 0 ("fitted ellipsoid");
     (2) the calibrated samples ("calibrated") with the circle |h| = F ("sphere"); (3) the
     samples per coverage cell (bands of z, sectors of longitude about the start's centre).
-    At most ``max_points`` samples are drawn (evenly spaced)."""
+    At most ``max_points`` samples are drawn (evenly spaced).
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> from beetlecal import plot
+    >>> sim = bc.simulate_magnetometer(500, seed=0)
+    >>> fig = plot.magnetometer(bc.calibrate_magnetometer(sim.mag, field=50.0), sim.mag)
+    """
     raw = np.asarray(mag, dtype=float)
     step = max(1, raw.shape[0] // max_points)
     shown = raw[::step]
@@ -462,6 +470,13 @@ def allan(
     (dotted, labelled on the line with its symbol and slope, e.g. ``N -1/2``) in the column's colour.
     ``sensors`` maps a panel title to its columns (default: six columns are an accelerometer 0-2 and
     a gyroscope 3-5, otherwise one panel of all); ``names`` labels the columns (default x, y, z).
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> from beetlecal import plot
+    >>> ad = bc.allan_deviation(bc.simulate_noise(20000, 100.0, white=0.01, seed=0), 100.0)
+    >>> fig = plot.allan(ad, bc.noise_parameters(ad))
     """
     from .noise import NOISE_TERMS
 

@@ -31,6 +31,14 @@ class ValidationReport:
     fit_rms : RMS of the calibration's own residuals (on the data it was fitted to), m/s^2.
     flagged : indices of intervals beyond 3.5 robust standard deviations (MAD) of the residuals.
     intervals : the StaticIntervals validated on.
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> log = bc.simulate_log(seed=0)
+    >>> cal = bc.calibrate_from_log(log.samples, log.rate_hz, model=9, seed=0)
+    >>> bc.validate(cal, loo=True).method
+    'leave-one-interval-out'
     """
 
     method: str
@@ -103,6 +111,15 @@ def validate(
     with ``detect``'s options), or by leave-one-interval-out when ``loo`` is true (on ``log``'s
     intervals, or on the calibration's own when ``log`` is None: each interval's residual comes
     from a fit to the others, with the calibration's model, gauge and loss).
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> log = bc.simulate_log(seed=0)
+    >>> cal = bc.calibrate_from_log(log.samples, log.rate_hz, model=9, seed=0)
+    >>> report = bc.validate(cal, loo=True)
+    >>> bool(report.rms < 0.05)
+    True
     """
     if not isinstance(cal, AccelCalibration):
         raise TypeError(f"cal: got {type(cal).__name__}, expected an AccelCalibration")

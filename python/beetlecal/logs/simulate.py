@@ -48,6 +48,13 @@ class SimulatedLog:
     unit, time_unit : str; rate_hz : nominal rate; g : gravity used (m/s^2);
     noise : white noise per axis and sample, m/s^2.
     drift_mean : (3,) mean of the bias random walk over the hold samples, m/s^2.
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> log = bc.simulate_log(seed=0, holds=12)
+    >>> len(log.time) == len(log.samples)
+    True
     """
 
     time: NDArray[np.float64]
@@ -313,6 +320,13 @@ def simulate_log(
     jitter : time-stamp jitter, standard deviation as a fraction of the sampling interval.
     drop : fraction of samples dropped at random (0 <= drop < 0.5).
     gyro : also simulate gyroscope columns (rad/s, white noise ``gyro_noise``).
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> log = bc.simulate_log(seed=0)
+    >>> log.samples.shape[1], log.unit
+    (3, 'm/s^2')
     """
     rng = np.random.default_rng(_seed(seed))
     rate = _check_positive("rate_hz", rate_hz)

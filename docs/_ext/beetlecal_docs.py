@@ -8,6 +8,7 @@ import inspect
 import re
 import subprocess
 import sys
+import types
 from pathlib import Path
 from typing import Any
 
@@ -171,7 +172,16 @@ def _plain_aliases(app: Any, what: str, name: str, obj: Any, options: Any, signa
     return plain(signature), plain(return_annotation)
 
 
+def _skip_int_methods(app: Any, what: str, name: str, obj: Any, skip: bool, options: Any) -> bool | None:
+    """An IntEnum (Status) inherits int's methods, whose docstrings are not reStructuredText: its
+    page lists its members, not int's."""
+    if what == "class" and name in vars(int) and not isinstance(obj, property | types.FunctionType):
+        return True
+    return None
+
+
 def setup(app: Any) -> dict[str, Any]:
+    app.connect("autodoc-skip-member", _skip_int_methods)
     app.connect("autodoc-process-signature", _plain_aliases)
     app.connect("autodoc-process-docstring", _drop_type_docstring, priority=400)
     app.connect("autodoc-process-docstring", _escape_norm_bars, priority=600)

@@ -51,7 +51,8 @@ def _read_only(values: Any) -> NDArray[np.float64]:
 
 class AccelCalibration:
     """The result of :func:`calibrate_accelerometer`: immutable (attributes cannot be set and
-    every array is read-only, so ``x``, ``params``, :meth:`apply` and :meth:`to_json` always agree).
+    every array is read-only, so ``x``, ``params``, :meth:`~beetlecal.AccelCalibration.apply` and
+    :meth:`~beetlecal.AccelCalibration.to_json` always agree).
 
     Attributes
     ----------

@@ -109,7 +109,7 @@ def calibrate_imu(
     t : time stamps (s) of ``acc`` (and of ``gyro`` unless ``gyro_t`` is given), or ``rate_hz``.
     gyro_t : the gyroscope's own time stamps when it is sampled apart, on the same clock.
     g : local gravity (m/s^2).
-    accel_model : 6, 9 or 15 (see :data:`MODELS`); gyro_model : 12 or 21.
+    accel_model : 6, 9 or 15 (see ``beetlecal.calibrate.MODELS``); gyro_model : 12 or 21.
     detect : keyword arguments of :func:`detect_static`.
     gyro_kwargs : keyword arguments of :func:`calibrate_gyroscope` (``bias``, ``preset``, ...).
 

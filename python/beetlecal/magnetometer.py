@@ -34,7 +34,7 @@ __all__ = [
     "simulate_magnetometer",
 ]
 
-#: Names of the 13 parameters: hard iron b, soft iron W (row-major), cos_dip = up . h/|h|.
+#: Names of the 13 parameters: hard iron b, soft iron W (row-major), cos_dip = up . h / norm(h).
 MAG_NAMES: tuple[str, ...] = tuple(_core.MAG_NAMES)
 #: The models, simplest first.
 MAG_MODELS: tuple[str, ...] = tuple(_core.MAG_MODELS)

@@ -87,8 +87,8 @@ def simulate_static(
 
     Each sample is ``forward(g*u + noise*g*xi)`` with xi standard normal per axis: ``noise`` is the
     white noise of each axis in units of g, in the specific-force domain (the paper's 10 micro-g).
-    ``samples > 1`` (at most :data:`MAX_SAMPLES`) averages that many samples per position, as a static interval
-    of a recording does. Seeded and repeatable; ``seed=None`` draws a fresh seed.
+    ``samples > 1`` (at most ``beetlecal.model.MAX_SAMPLES``) averages that many samples per position, as a
+    static interval of a recording does. Seeded and repeatable; ``seed=None`` draws a fresh seed.
 
     Examples
     --------

@@ -266,7 +266,7 @@ def allan_deviation(
         "total" (``totdev``).
     data : "rate" (allantools "freq": integrated to phase after removing the mean) or "phase".
     t : optional time stamps (s), one per sample, checked against 1/rate_hz (tolerance
-        :data:`TIME_STEP_TOLERANCE`): non-uniform steps or gaps are a ValueError, unless ``resample``
+        ``beetlecal.noise.TIME_STEP_TOLERANCE``): non-uniform steps or gaps are a ValueError, unless ``resample``
         interpolates linearly onto a uniform grid (with a RuntimeWarning saying how much).
     alpha : the noise exponent (S_y(f) ~ f^alpha) assumed by the EDF: 2 white phase, 1 flicker
         phase, 0 white rate (default; an IMU's white noise), -1 flicker rate, -2 rate random walk.
@@ -365,7 +365,7 @@ class NoiseParameters:
 
     @property
     def values(self) -> NDArray[np.float64]:
-        """(c, 5) the fitted terms in :data:`NOISE_TERMS` order."""
+        """(c, 5) the fitted terms in ``beetlecal.noise.NOISE_TERMS`` order."""
         return self._values
 
     def model_adev(self, taus: ArrayLike | None = None) -> NDArray[np.float64]:

@@ -51,7 +51,8 @@ def _read_only(values: Any) -> NDArray[np.float64]:
 
 class AccelCalibration:
     """The result of :func:`calibrate_accelerometer`: immutable (attributes cannot be set and
-    every array is read-only, so ``x``, ``params``, :meth:`apply` and :meth:`to_json` always agree).
+    every array is read-only, so ``x``, ``params``, :meth:`~beetlecal.AccelCalibration.apply` and
+    :meth:`~beetlecal.AccelCalibration.to_json` always agree).
 
     Attributes
     ----------
@@ -651,7 +652,7 @@ def calibrate_accelerometer(
     >>> bc.calibrate_accelerometer(raw[:5], preset=truth)
     Traceback (most recent call last):
         ...
-    ValueError: raw: got 5 positions, expected at least ...
+    beetlecal.InvalidArgumentError: raw: got 5 positions, expected at least ...
     """
     data = _as_rows(raw, "raw")
     args, settings, _ = _arguments(g, preset, loss, procedure, gauge, fix, optimizer, rounds, polish)

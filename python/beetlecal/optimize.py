@@ -27,11 +27,13 @@ _BSAS = _core.BSAS_DEFAULTS
 Status = enum.IntEnum(  # type: ignore[misc]
     "Status", [(name, code) for name, code, _, _ in _core.STATUSES], module=__name__
 )
-Status.__doc__ = "Why a run ended (``OptimizeResult.status``), as scipy's optimizers say it: " + "; ".join(
-    f"{code} {name} ({message}; success={success})" for name, code, success, message in _core.STATUSES
-) + (
-    "\n\nExamples\n--------\n>>> import beetlecal as bc\n>>> bc.Status(3).name, bc.Status.STEP_CONVERGED == 3\n"
-    "('STEP_CONVERGED', True)\n"
+Status.__doc__ = (
+    "Why a run ended (``OptimizeResult.status``), as scipy's optimizers say it: "
+    + "; ".join(f"{code} {name} ({message}; success={success})" for name, code, success, message in _core.STATUSES)
+    + (
+        "\n\nExamples\n--------\n>>> import beetlecal as bc\n>>> bc.Status(3).name, bc.Status.STEP_CONVERGED == 3\n"
+        "('STEP_CONVERGED', True)\n"
+    )
 )
 
 

@@ -1061,7 +1061,7 @@ def calibrate_from_log(
     while fitted is None:
         try:
             fitted = _fit_model(intervals.means, current, g, calibrate_kwargs, extra_fix)
-        except ValueError as exc:
+        except (ValueError, _core.BeetlecalError) as exc:  # refused or not converged: a simpler model
             if current not in _SIMPLER:
                 raise ValueError(
                     f"samples: this recording determines no calibration ({exc}); " + _coverage_advice(intervals)

@@ -189,7 +189,7 @@ def _unit_covariance(theta: NDArray[np.float64], raw: NDArray[np.float64], g: fl
     }
     try:
         out = _core.calibrate(raw, cast(Any, args), cast(Any, _STAY._settings), 0, None)
-    except ValueError:
+    except (ValueError, _core.BeetlecalError):  # since the error classes, a non-convergence is no ValueError
         return np.full((15, 15), np.nan)
     return np.asarray(out["unit_covariance"], dtype=np.float64).reshape(15, 15)
 

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import _core
 from .._checks import MAX_COUNT, _check_positive, _count_of, _frozen_array, _positive_numbers
 from .io import LogData, _as_samples
 
@@ -392,7 +393,7 @@ def _fit_residuals(m: np.ndarray) -> tuple[np.ndarray, int, str] | None:
         try:
             fit = calibrate_accelerometer(m, g=1.0, fix=list(MODELS[6]["fix"]), seed=0, noise=1e-3)
             return np.asarray(fit.residuals), 6, "scale and bias per axis"
-        except ValueError:  # the core found these means do not determine it: try the sphere
+        except (ValueError, _core.BeetlecalError):  # not determined, or not converged: try the sphere
             pass
     if n >= 5:
         design = np.hstack([2.0 * m, np.ones((n, 1))])

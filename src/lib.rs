@@ -8,6 +8,7 @@
 //! - [`gyro`]: the gyroscope's calibration from the same recording (Tedaldi et al., ICRA 2014).
 //! - [`mag`]: magnetometer calibration (hard and soft iron) on the same |field| = constant principle.
 //! - [`noise`]: Allan-type deviations, their confidence intervals and the IEEE 952 noise terms.
+//! - [`statics`]: the sliding-window statistics of static-interval detection in a log.
 //!
 //! The Python bindings (`beetlecal._core`) live in the `python` module behind the `python`
 //! feature; the core does not depend on pyo3.
@@ -19,6 +20,7 @@ pub mod mag;
 pub mod model;
 pub mod noise;
 pub mod optim;
+pub mod statics;
 
 pub use error::{Error, Result};
 
@@ -28,6 +30,8 @@ mod py_gyro;
 mod py_mag;
 #[cfg(feature = "python")]
 mod py_noise;
+#[cfg(feature = "python")]
+mod py_statics;
 #[cfg(feature = "python")]
 mod python;
 

@@ -894,5 +894,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     crate::py_gyro::register(m)?;
     crate::py_mag::register(m)?;
     crate::py_noise::register(m)?;
+    crate::py_statics::register(m)?;
     Ok(())
 }

@@ -165,7 +165,8 @@ def test_auto_threshold_rejects_merging_through_a_slow_creep() -> None:
     extra = np.vstack([creep, hold]) * SCALE + BIAS + rng.normal(scale=0.03, size=(1600, 3))
     x2 = np.vstack([x, extra])
 
-    iv = detect_static(x2, 100.0)
+    assert len(detect_static(x2, 100.0)) == 17  # the default, imu_tk's sweep among the candidates
+    iv = detect_static(x2, 100.0, imu_tk_sweep=False)  # our multiples alone
     assert len(iv) == 17 and iv.orientations == 17
     noise = float(iv.threshold_source.split("noise variance ")[1].split()[0])
     assert iv.threshold <= 4 * noise * 1.0001
@@ -184,7 +185,7 @@ def test_auto_threshold_keeps_short_holds(seed: int) -> None:
     rng = np.random.default_rng(seed)
     dirs = random_directions(rng, 20)
     x, truth = simulate(rng, dirs, hold_s=(1.7, 2.3), trans_s=(1.0, 1.5), shake=0.1)
-    tight = detect_static(x, 100.0, multiples=(2.0,))
+    tight = detect_static(x, 100.0, multiples=(2.0,), imu_tk_sweep=False)
     assert len(tight) < 20 and tight.dropped > 0
     iv = detect_static(x, 100.0)
     assert iv.orientations >= tight.orientations
@@ -219,10 +220,12 @@ def test_injected_score_decides() -> None:
         assert isinstance(iv, StaticIntervals) and len(iv) > 0
         return abs(np.log2(iv.threshold / noise) - 3.0)  # lowest at 8 x noise
 
-    noise = float(np.quantile(moving_variance(x, 100.0), 0.05))
-    iv = detect_static(x, 100.0, score=prefer_eight)
+    # the reference variance the detector reports (here the still start's: the first hold)
+    plain = detect_static(x, 100.0, imu_tk_sweep=False)
+    noise = float(plain.threshold_source.split("noise variance ")[1].split()[0])
+    iv = detect_static(x, 100.0, score=prefer_eight, imu_tk_sweep=False)  # our 6 multiples alone
     assert len(seen) == 6
-    np.testing.assert_allclose(iv.threshold, 8 * noise)
+    np.testing.assert_allclose(iv.threshold, 8 * noise, rtol=1e-3)  # (the source prints 4 digits)
     assert "score=prefer_eight" in iv.threshold_source
     assert iv.threshold_source.startswith("auto: 8 x noise variance")
 

@@ -441,3 +441,20 @@ def simulate_noise(
 
 def chi2_ppf(p: float, dof: float) -> float:
     """scipy.stats.chi2.ppf(p, dof)."""
+
+# --- static detection (sliding-window statistics of a log) ---
+WINDOW_STATISTICS: list[str]
+
+def moving_statistic(x: NDArray[np.float64], w: int, statistic: str) -> NDArray[np.float64]:
+    """(n,) the statistic (one of WINDOW_STATISTICS) of the centred window of w samples of each
+    sample of a C-contiguous (n, 3) array, clipped at the ends."""
+
+def runs_below(
+    statistic: NDArray[np.float64], threshold: float, min_len: int
+) -> tuple[NDArray[np.int64], NDArray[np.int64], int]:
+    """(start, stop, dropped): the runs of statistic < threshold of at least min_len samples."""
+
+def interval_statistics(
+    x: NDArray[np.float64], start: NDArray[np.int64], stop: NDArray[np.int64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(means, population variances), each (k, 3), of the intervals x[start[j]:stop[j]]."""

@@ -39,7 +39,8 @@ def data_unit(samples: np.ndarray, declared: str | None = None) -> tuple[str, st
         if declared not in DATA_UNITS:
             raise ValueError(f"unit: got {declared!r}, expected one of {', '.join(map(repr, DATA_UNITS))}")
         return declared, "given"
-    norm = float(np.median(np.linalg.norm(samples, axis=1))) if len(samples) else float("nan")
+    s = np.asarray(samples, dtype=np.float64)
+    norm = float(np.sqrt(np.median(np.einsum("ij,ij->i", s, s)))) if len(s) else float("nan")
     for unit, g in DATA_UNITS.items():
         if g is not None and abs(norm - g) <= UNIT_TOLERANCE * g:
             return unit, f"median |a| = {norm:.4g}"
@@ -170,6 +171,11 @@ def _samples_from_dataframe(df: Any) -> np.ndarray:
         ) from None
 
 
+def _all_plausible(block: np.ndarray) -> bool:
+    """Every value finite and of magnitude <= MAX_ABS_SAMPLE (NaN fails the comparison)."""
+    return bool(np.all(np.abs(block) <= MAX_ABS_SAMPLE))
+
+
 def _as_samples(samples: Any) -> np.ndarray:
     """(n, 3) float64 array from an array-like, LogData or DataFrame, validated."""
     if isinstance(samples, LogData):
@@ -200,6 +206,9 @@ def _as_samples(samples: Any) -> np.ndarray:
         if arr.ndim == 2 and arr.shape[0] == 3:
             hint = "; it looks axis-major, pass samples.T"
         raise ValueError(f"samples: expected shape (n, 3), got shape {arr.shape}{hint}")
+    arr = np.ascontiguousarray(arr, dtype=np.float64)
+    if _all_plausible(arr):  # one pass in the usual case; the checks below name what is wrong
+        return arr
     bad = ~np.isfinite(arr).all(axis=1)
     if bad.any():
         first = int(np.flatnonzero(bad)[0])
@@ -365,7 +374,9 @@ def _check_cells(table: _Table, used: list[int], what: str) -> None:
 
 def _block(table: _Table, idx: list[int], what: str) -> np.ndarray:
     _check_cells(table, idx, what)
-    block = np.column_stack([table.columns[j] for j in idx]).astype(np.float64)
+    block = np.column_stack([table.columns[j] for j in idx]).astype(np.float64, copy=False)
+    if _all_plausible(block):
+        return block
     bad = ~np.isfinite(block).all(axis=1)
     if bad.any():
         raise ValueError(

@@ -156,47 +156,11 @@ class StaticIntervals:
 # --------------------------------------------------------------------------------------
 
 
-class _Prefix:
-    """Prefix sums of (x - ref) and (x - ref)**2 for O(1) window / interval statistics."""
-
-    def __init__(self, x: np.ndarray) -> None:
-        self.ref = x.mean(axis=0)  # centring keeps the sums well conditioned
-        d = x - self.ref
-        n = x.shape[0]
-        self.s1 = np.zeros((n + 1, 3))
-        self.s2 = np.zeros((n + 1, 3))
-        np.cumsum(d, axis=0, out=self.s1[1:])
-        np.cumsum(d * d, axis=0, out=self.s2[1:])
-
-    def stats(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(count, mean, population variance per axis) of x[lo:hi] for arrays lo, hi."""
-        cnt = (hi - lo).astype(np.float64)[:, None]
-        m = (self.s1[hi] - self.s1[lo]) / cnt
-        v = (self.s2[hi] - self.s2[lo]) / cnt - m * m
-        np.maximum(v, 0.0, out=v)
-        return cnt[:, 0], m + self.ref, v
-
-    def moving(self, w: int) -> tuple[np.ndarray, np.ndarray]:
-        """(mean, population variance per axis) of the centred window x[i - w//2 : i - w//2 + w]
-        of every sample i, clipped at the ends; the same arithmetic as :meth:`stats`, by slices
-        where the window is whole (no gather over n indices)."""
-        n = self.s1.shape[0] - 1
-        i = np.arange(n)
-        lo, hi = np.clip(i - w // 2, 0, n), np.clip(i - w // 2 + w, 0, n)
-        if n < w:
-            _, m, v = self.stats(lo, hi)
-            return m, v
-        m = np.empty((n, 3))
-        v = np.empty((n, 3))
-        inner = slice(w // 2, n - w + w // 2 + 1)
-        m[inner] = (self.s1[w:] - self.s1[:-w]) / float(w)
-        v[inner] = (self.s2[w:] - self.s2[:-w]) / float(w) - m[inner] * m[inner]
-        np.maximum(v[inner], 0.0, out=v[inner])
-        m[inner] += self.ref
-        for edge in (np.arange(0, w // 2), np.arange(n - w + w // 2 + 1, n)):
-            if edge.size:
-                _, m[edge], v[edge] = self.stats(lo[edge], hi[edge])
-        return m, v
+def _moving(x: np.ndarray, w: int, statistic: str) -> np.ndarray:
+    """The core's ``statistic`` (one of ``_core.WINDOW_STATISTICS``) of the centred window
+    ``x[i - w//2 : i - w//2 + w]`` (clipped at the ends) of every sample ``i``: one native pass,
+    the GIL released, Ctrl-C honoured."""
+    return _core.moving_statistic(np.ascontiguousarray(x, dtype=np.float64), w, statistic)
 
 
 #: Window and duration lengths are capped here (in samples) before they become integers: 1e307 s
@@ -208,8 +172,8 @@ def _window_samples(window_s: float, rate_hz: float) -> int:
     return max(2, _count_of(window_s, rate_hz, "window_s", MAX_COUNT))
 
 
-def _moving_variance(prefix: _Prefix, n: int, w: int) -> np.ndarray:
-    return prefix.moving(w)[1].sum(axis=1)
+def _moving_variance(x: np.ndarray, w: int) -> np.ndarray:
+    return _moving(x, w, "variance_sum")
 
 
 def moving_variance(samples: Any, rate_hz: float, window_s: float = 1.0) -> np.ndarray:
@@ -218,7 +182,7 @@ def moving_variance(samples: Any, rate_hz: float, window_s: float = 1.0) -> np.n
     For each sample ``i`` the window is ``samples[i - w//2 : i - w//2 + w]`` with
     ``w = round(window_s * rate_hz)`` (at least 2), clipped at the ends of the log; the
     value is the sum over the three axes of the per-axis population variance in that
-    window. Computed with cumulative sums in O(n).
+    window. Computed natively in one O(n) pass (sliding sums about the log's mean).
     """
     x = _as_samples(samples)
     rate = _check_positive("rate_hz", rate_hz)
@@ -228,7 +192,7 @@ def moving_variance(samples: Any, rate_hz: float, window_s: float = 1.0) -> np.n
         raise ValueError(
             f"samples: expected at least one window of {w} samples (window_s={win} at {rate} Hz), got {x.shape[0]}"
         )
-    return _moving_variance(_Prefix(x), x.shape[0], w)
+    return _moving_variance(x, w)
 
 
 def _break_at_gaps(mvar: np.ndarray, gaps: np.ndarray) -> None:
@@ -248,8 +212,7 @@ def _with_gyro(mvar: np.ndarray, rates: np.ndarray, w: int, noise: float) -> np.
         raise ValueError(f"gyro: expected finite values of shape ({mvar.shape[0]}, 3), got shape {rates.shape}")
     still = mvar <= np.quantile(mvar, NOISE_QUANTILE)
     bias = np.median(rates[still], axis=0) if still.any() else np.median(rates, axis=0)
-    m, v = _Prefix(rates - bias).moving(w)  # m: the window mean of (omega - bias)
-    square = (v + m * m).sum(axis=1)
+    square = _moving(rates - bias, w, "mean_square_sum")
     floor = float(np.quantile(square, NOISE_QUANTILE))
     if not floor > 0:
         return mvar
@@ -280,15 +243,57 @@ def _still_start(mvar: np.ndarray, w: int) -> int:
     return int(moving[0]) if moving.size else int(mvar.shape[0])
 
 
-def _moving_variance_norm(prefix: _Prefix, n: int, w: int) -> np.ndarray:
+def _given_noise(noise: Any, rate: float) -> tuple[float, str]:
+    """(reference variance, how) of a measured noise model: a NoiseParameters' white noise N per
+    axis at this log's rate (sigma^2 = N^2 rate_hz, summed over the first three columns), or a
+    white-noise figure sigma per axis and sample (3 sigma^2)."""
+    from ..noise import NoiseParameters
+
+    if isinstance(noise, NoiseParameters):
+        if len(noise.white_noise) < 3:
+            raise ValueError(f"noise: got a noise model of {len(noise.white_noise)} columns, expected 3 (x, y, z)")
+        var = float(np.sum(noise.white_noise[:3] ** 2) * rate)
+        return var, f"white noise of the given noise model, sum N^2 x {rate:g} Hz"
+    sigma = _check_positive("noise", noise)
+    return 3.0 * sigma * sigma, f"given white noise {sigma:.4g} per axis and sample, 3 sigma^2"
+
+
+def _reference_variance(
+    x: np.ndarray, mvar: np.ndarray, w: int, rate: float, init_s: float | None, noise: Any
+) -> tuple[float, str, int]:
+    """(reference noise variance, how it was found, samples of the still start, 0 if none): a
+    measured noise model when given; else the median moving variance of the still start
+    (``init_s``, or the log's first quiet run when it holds a whole window); else the 5 %
+    quantile of the moving variance over the whole log."""
+    n = x.shape[0]
+    if noise is not None and init_s is not None:
+        raise ValueError(f"noise: got a noise model and init_s={init_s!r}, expected one of them (or neither)")
+    if init_s is not None:
+        ini = _check_positive("init_s", init_s)
+        still = _count_of(ini, rate, "init_s", MAX_COUNT)
+        if still < 2 or still > n:
+            raise ValueError(
+                f"init_s: expected a still period of 2..{n} samples ({2 / rate:.3g}..{n / rate:.6g} s "
+                f"at {rate} Hz), got {ini} s = {still} samples"
+            )
+        if still < w:
+            return float(x[:still].var(axis=0).sum()), f"variance of the first init_s={ini:g} s", still
+        what = f"the first init_s={ini:g} s"
+    else:
+        still = _still_start(mvar, w)
+        if noise is not None:
+            return (*_given_noise(noise, rate), still)
+        if still < w:
+            how = f"{NOISE_QUANTILE:.0%} quantile of the moving variance over the whole log"
+            return float(np.quantile(mvar, NOISE_QUANTILE)), how, still
+        what = f"the {still / rate:.3g} s still start"
+    centres = np.arange(w // 2, still - w + w // 2 + 1)  # windows entirely inside the still period
+    return float(np.median(mvar[centres])), f"median moving variance over {what}", still
+
+
+def _moving_variance_norm(x: np.ndarray, w: int) -> np.ndarray:
     """imu_tk's statistic: the Euclidean norm of the per-axis moving variance."""
-    v = prefix.moving(w)[1]
-    return np.sqrt((v * v).sum(axis=1))
-
-
-def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    d = np.diff(np.concatenate(([0], mask.view(np.int8), [0])))
-    return np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    return _moving(x, w, "variance_norm")
 
 
 def _centre(means: np.ndarray) -> np.ndarray:
@@ -321,36 +326,35 @@ def _cluster_directions(means: np.ndarray, tol_deg: float = ORIENTATION_TOLERANC
     norms = np.linalg.norm(means, axis=1)
     u = means / np.where(norms > 0, norms, 1.0)[:, None]
     cos_tol = math.cos(math.radians(tol_deg))
-    leaders = np.empty((k, 3))
-    nl = 0
-    for i in range(k):
-        if nl:
-            c = leaders[:nl] @ u[i]
-            j = int(np.argmax(c))
-            if c[j] >= cos_tol:
-                labels[i] = j
-                continue
-        leaders[nl] = u[i]
-        labels[i] = nl
-        nl += 1
+    leaders = u[:1]
+    i = 1  # interval 0 leads cluster 0; labels[0] = 0
+    while i < k:
+        # every remaining interval against the current leaders at once, up to the first that
+        # joins none (it leads a new cluster): the same labels as one interval at a time
+        cos = u[i:] @ leaders.T
+        best = cos.max(axis=1)
+        lost = np.flatnonzero(best < cos_tol)
+        stop = int(lost[0]) if lost.size else k - i
+        labels[i : i + stop] = np.argmax(cos[:stop], axis=1)
+        if stop < k - i:
+            labels[i + stop] = leaders.shape[0]
+            leaders = np.vstack([leaders, u[i + stop]])
+        i += stop + 1
     return labels
 
 
 def _intervals(
     x: np.ndarray,
-    prefix: _Prefix,
     mvar: np.ndarray,
     threshold: float,
     min_len: int,
     rate_hz: float,
     source: str,
 ) -> StaticIntervals:
-    start, stop = _runs(mvar < threshold)
-    keep = (stop - start) >= min_len
-    dropped = int((~keep).sum())
-    start, stop = start[keep], stop[keep]
+    start, stop, dropped = _core.runs_below(np.ascontiguousarray(mvar, dtype=np.float64), threshold, min_len)
     if start.size:
-        cnt, means, var = prefix.stats(start, stop)
+        means, var = _core.interval_statistics(x, start, stop)
+        cnt = (stop - start).astype(np.float64)
         std = np.sqrt(var * (cnt / np.maximum(cnt - 1.0, 1.0))[:, None])
     else:
         cnt, means, std = np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3))
@@ -469,7 +473,8 @@ def detect_static(
     score: Callable[[StaticIntervals], float] | None = None,
     multiples: Sequence[float] = DEFAULT_MULTIPLES,
     gyro: Any = "auto",
-    imu_tk_sweep: bool = False,
+    imu_tk_sweep: bool = True,
+    noise: Any = None,
 ) -> StaticIntervals:
     """Find the intervals in which the sensor is held still.
 
@@ -492,8 +497,10 @@ def detect_static(
         Static runs shorter than this are dropped (and counted in ``dropped``).
     init_s : float or None
         Length of a still period at the start of the log used to estimate the noise
-        variance (the median moving variance inside it). None: the 5 % quantile of the
-        moving variance over the whole log.
+        variance (the median moving variance inside it). None: the log's still start when it
+        has one (its first run whose moving variance stays below 4 x that of its first window,
+        when that window is as quiet as the log's quietest and the run holds a whole window),
+        else the 5 % quantile of the moving variance over the whole log.
     score : callable or None
         ``score(intervals) -> float``, lower is better, used to rank the candidate
         thresholds (e.g. the residual of a calibration). Not called for candidates
@@ -513,9 +520,16 @@ def detect_static(
         windows) must also lie below the same multiple of its own 5 % quantile. It sees slow
         turns that barely move the accelerometer's variance.
     imu_tk_sweep : bool
-        Also score imu_tk's candidates: its statistic (the norm of the per-axis moving
-        variance) thresholded at 2..10 x that of the still start (``init_s``, or the log's
-        first quiet run); the choice is then never worse than imu_tk's best beyond the tie band.
+        When the log has a still start (``init_s``, or the one found as above), also score
+        imu_tk's candidates: its statistic (the norm of the per-axis moving variance)
+        thresholded at 2..10 x that of the still start; the choice is then never worse than
+        imu_tk's best beyond the tie band. Default True.
+    noise : NoiseParameters, float or None
+        A measured noise model the reference variance is taken from, instead of the still start
+        or the quantile: a :class:`~beetlecal.NoiseParameters` of the same sensor (its white
+        noise N per axis at this log's rate, ``sum N^2 rate_hz`` over the first three columns)
+        or a white-noise figure sigma per axis and sample in the samples' unit (``3 sigma^2``).
+        Not with ``init_s``.
 
     Automatic threshold
     -------------------
@@ -559,36 +573,19 @@ def detect_static(
     if n < w:
         raise ValueError(f"samples: expected at least one window of {w} samples (window_s={win} at {rate} Hz), got {n}")
     min_len = max(1, _count_of(mind, rate, "min_duration_s", MAX_COUNT))
-    prefix = _Prefix(x)
-    mvar = _moving_variance(prefix, n, w)
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    mvar = _moving_variance(x, w)
     if isinstance(samples, LogData) and len(samples.gaps):
         _break_at_gaps(mvar, samples.gaps)
 
     if threshold is not None:
         thr = _check_positive("threshold", threshold)
-        return _intervals(x, prefix, mvar, thr, min_len, rate, f"given: threshold={thr:.6g}")
+        return _intervals(x, mvar, thr, min_len, rate, f"given: threshold={thr:.6g}")
 
     # ---- automatic choice -------------------------------------------------------------
     mults = sorted(set(_positive_numbers(multiples, "multiples")))
-    if init_s is not None:
-        ini = _check_positive("init_s", init_s)
-        m_init = _count_of(ini, rate, "init_s", MAX_COUNT)
-        if m_init < 2 or m_init > n:
-            raise ValueError(
-                f"init_s: expected a still period of 2..{n} samples ({2 / rate:.3g}..{n / rate:.6g} s "
-                f"at {rate} Hz), got {ini} s = {m_init} samples"
-            )
-        if m_init >= w:
-            # windows entirely inside the initial period
-            centres = np.arange(w // 2, m_init - w + w // 2 + 1)
-            noise = float(np.median(mvar[centres]))
-            how = f"median moving variance over the first init_s={ini:g} s"
-        else:
-            noise = float(x[:m_init].var(axis=0).sum())
-            how = f"variance of the first init_s={ini:g} s"
-    else:
-        noise = float(np.quantile(mvar, NOISE_QUANTILE))
-        how = f"{NOISE_QUANTILE:.0%} quantile of the moving variance over the whole log"
+    noise_var, how, still = _reference_variance(x, mvar, w, rate, init_s, noise)
+    noise = noise_var
     quantum_var = 3.0 / 12.0  # one count / sqrt(12) per axis: the floor of integer data's noise
     if noise < quantum_var and np.any(mvar > 0) and np.all(x == np.round(x)):
         noise = quantum_var
@@ -614,18 +611,17 @@ def detect_static(
     score_name = "built-in gravity-fit score" if score is None else f"score={getattr(score, '__name__', repr(score))}"
     cands: list[tuple[float, StaticIntervals, float, float, str]] = []  # multiple, intervals, score, band, label
     for mlt in mults:
-        iv = _intervals(x, prefix, mvar, mlt * noise, min_len, rate, "candidate")
+        iv = _intervals(x, mvar, mlt * noise, min_len, rate, "candidate")
         cands.append((mlt, iv, *_scored(iv, score), f"x{mlt:g}"))
-    still = (m_init if init_s is not None else _still_start(mvar, w)) if imu_tk_sweep else 0
-    if still >= w:
+    if imu_tk_sweep and still >= w:
         # imu_tk's own sweep (its statistic, the norm of the per-axis moving variance, at 2..10 x
         # that of the still start): the floor of what the choice must match
         ref = float(np.linalg.norm(x[:still].var(axis=0)))
-        l2 = _moving_variance_norm(prefix, n, w)
+        l2 = _moving_variance_norm(x, w)
         if isinstance(samples, LogData) and len(samples.gaps):
             _break_at_gaps(l2, samples.gaps)
         for k in IMU_TK_MULTIPLES:
-            iv = _intervals(x, prefix, l2, k * ref, min_len, rate, "candidate")
+            iv = _intervals(x, l2, k * ref, min_len, rate, "candidate")
             cands.append((k * ref / noise if noise > 0 else float(k), iv, *_scored(iv, score), f"imu_tk x{k}"))
         how += f"; plus imu_tk's sweep 2..10 x |var| of the {still / rate:.3g} s still start"
 
@@ -659,7 +655,7 @@ def detect_static(
     chosen = (
         f"{win_c[0]:g} x noise variance {noise:.4g}"
         if not win_c[4].startswith("imu_tk")
-        else f"{win_c[4]} (threshold {win_c[1].threshold:.4g} on imu_tk's statistic)"
+        else f"{win_c[4]}: threshold {win_c[1].threshold:.4g} on imu_tk's statistic, beside noise variance {noise:.4g}"
     )
     source = f"auto: {chosen} ({how}); {why}; {score_name} per candidate [{table}]"
     return replace(win_c[1], threshold_source=source)

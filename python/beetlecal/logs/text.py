@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import io
+import os
 import re
 import warnings
 from dataclasses import dataclass, field
@@ -23,6 +24,8 @@ _SAMPLE_LINES = 50
 #: The head the layout (preamble, header, delimiter, units row) is read from.
 _HEAD_LINES = 4 * 50 + 64
 _HEAD_CHARS = 1 << 20
+#: A file larger than this has only its head decoded until pandas has tried the body.
+_HEAD_BYTES = 2 * _HEAD_CHARS
 #: A line longer than this is never tokenised (a row of MAX_COLUMNS numbers fits easily).
 _MAX_LINE_CHARS = 64 * MAX_COLUMNS
 _DELIMITERS = ("\t", ";", "|", ",")  # preference when several split the sample consistently
@@ -125,6 +128,24 @@ def _header(
     return None, False
 
 
+def _decode_head(path: str) -> tuple[str, bool]:
+    """(text, whether it is the whole file): a large file's first :data:`_HEAD_BYTES` up to a line
+    break, enough for its layout, so the body is decoded only when pandas cannot parse the file
+    itself; the whole text (see :func:`_decode`) otherwise."""
+    size = os.path.getsize(path)
+    if size > MAX_FILE_BYTES or size <= _HEAD_BYTES:
+        return _decode(path), True
+    with open(path, "rb") as fh:
+        raw = fh.read(_HEAD_BYTES)
+    cut = raw.rfind(b"\n")
+    if b"\x00" in raw[:4096] or cut < 0 or raw.startswith((b"\xff\xfe", b"\xfe\xff", b"\x00\x00\xfe\xff")):
+        return _decode(path), True
+    try:
+        return raw[: cut + 1].decode("utf-8-sig"), False
+    except UnicodeDecodeError:
+        return _decode(path), True
+
+
 def _layout(lines: list[str], delimiter: str | None, path: str) -> tuple[int, list[str] | None, str | None, str, int]:
     """(index of the first data line, header names, delimiter, decimal mark, fields per row)."""
     i, sep, comment = _preamble(lines)
@@ -154,40 +175,44 @@ def _layout(lines: list[str], delimiter: str | None, path: str) -> tuple[int, li
     return start, names, delim, decimal, (len(names) if names is not None else nfield)
 
 
-def _fast_file(path: str, start: int, delim: str | None, decimal: str, nfield: int) -> np.ndarray | None:
+def _fast_file(path: str, start: int, delim: str | None, decimal: str, nfield: int) -> list[np.ndarray] | None:
     """pandas' C parser on the file itself (not a copy of its text), from line ``start``; None
-    when pandas is missing or the body is not all numbers in ``nfield`` columns."""
+    when pandas is missing or the body is not all numbers in ``nfield`` columns (else the columns,
+    each contiguous, none copied into a table). Comment lines
+    are looked for only when the plain parse fails (looking costs a third of the parse)."""
     try:
         import pandas as pd
     except ImportError:
         return None
-    try:
-        frame = pd.read_csv(
-            path,
-            sep=delim if delim else r"\s+",
-            header=None,
-            skiprows=start,
-            decimal=decimal,
-            comment="#",
-            skip_blank_lines=True,
-            dtype=np.float64,
-            engine="c",
-            encoding="utf-8-sig",
-        )
-    except (ValueError, IndexError, UnicodeDecodeError) as exc:
-        if type(exc).__name__ not in (
-            "ValueError",
-            "ParserError",
-            "IndexError",
-            "UnicodeDecodeError",
-            "EmptyDataError",
-        ):
-            raise
-        return None
-    data = frame.to_numpy(dtype=np.float64)
-    if data.ndim != 2 or data.shape[1] != nfield or not np.isfinite(data).all():
-        return None
-    return data
+    for comment in (None, "#"):
+        try:
+            frame = pd.read_csv(
+                path,
+                sep=delim if delim else r"\s+",
+                header=None,
+                skiprows=start,
+                decimal=decimal,
+                comment=comment,
+                skip_blank_lines=True,
+                dtype=np.float64,
+                engine="c",
+                encoding="utf-8-sig",
+            )
+        except (ValueError, IndexError, UnicodeDecodeError) as exc:
+            if type(exc).__name__ not in (
+                "ValueError",
+                "ParserError",
+                "IndexError",
+                "UnicodeDecodeError",
+                "EmptyDataError",
+            ):
+                raise
+            continue
+        if frame.shape[1] == nfield:
+            columns = [frame.iloc[:, j].to_numpy(dtype=np.float64) for j in range(nfield)]
+            if all(np.isfinite(c).all() for c in columns):
+                return columns
+    return None
 
 
 def _fast_body(text: str, delim: str | None, decimal: str, nfield: int) -> np.ndarray | None:
@@ -286,7 +311,7 @@ def read_text_table(path: str, delimiter: str | None = None, bad_rows: str = "ra
     "skip" rows whose field count differs, with a warning naming their lines."""
     if bad_rows not in ("raise", "skip"):
         raise ValueError(f"bad_rows: got {bad_rows!r}, expected 'raise' or 'skip'")
-    text = _decode(path)
+    text, complete = _decode_head(path)
     head = text[:_HEAD_CHARS].splitlines()[:_HEAD_LINES]  # the layout is read from the head only
     start, names, delim, decimal, nfield = _layout(head, delimiter, path)
     if nfield > MAX_COLUMNS:
@@ -297,9 +322,12 @@ def read_text_table(path: str, delimiter: str | None = None, bad_rows: str = "ra
     ):
         raise ValueError(f"path: {path!r} has a header line but no data lines")
     plain_breaks = offset == sum(len(s) + 1 for s in text[:offset].split("\n")[:start])
-    data = _fast_file(path, start, delim, decimal, nfield) if plain_breaks else None
-    if data is None:
-        data = _fast_body(text[offset:], delim, decimal, nfield)
+    fast = _fast_file(path, start, delim, decimal, nfield) if plain_breaks else None
+    if fast is not None:
+        return TextTable(names, fast, delim, decimal)
+    if not complete:
+        text = _decode(path)
+    data = _fast_body(text[offset:], delim, decimal, nfield)
     if data is not None:
         return TextTable(names, [data[:, j] for j in range(nfield)], delim, decimal)
     lines = text.splitlines()

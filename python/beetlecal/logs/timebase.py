@@ -56,8 +56,9 @@ class TimeBase:
         return "; ".join(parts)
 
 
-def _median_step(t: np.ndarray) -> float:
-    d = np.diff(t)
+def _median_step(t: np.ndarray, d: np.ndarray | None = None) -> float:
+    """Median positive step of ``t`` (``d``: its steps, when already at hand)."""
+    d = np.diff(t) if d is None else d
     d = d[np.isfinite(d) & (d > 0)]
     return float(np.median(d)) if d.size else math.nan
 
@@ -101,7 +102,7 @@ def time_base(raw: np.ndarray, name: str, unit: str | None = None, unit_source: 
         raise ValueError(f"time_unit: got {unit!r}, expected one of {', '.join(map(repr, SECONDS_PER))}")
     sec = t * SECONDS_PER[unit]
     d = np.diff(sec)
-    step = _median_step(sec)
+    step = _median_step(sec, d)
     if not step > 0:
         raise ValueError(f"time_column: column {name!r} gives no positive time step; pass rate_hz or time_column=None")
     gaps = np.flatnonzero(d > GAP_STEPS * step) + 1

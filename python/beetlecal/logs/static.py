@@ -620,6 +620,8 @@ def detect_static(
         l2 = _moving_variance_norm(x, w)
         if isinstance(samples, LogData) and len(samples.gaps):
             _break_at_gaps(l2, samples.gaps)
+        if rates is not None:  # the gyroscope vetoes imu_tk's candidates as it does ours
+            l2 = _with_gyro(l2, np.asarray(rates, dtype=np.float64), w, ref)
         for k in IMU_TK_MULTIPLES:
             iv = _intervals(x, l2, k * ref, min_len, rate, "candidate")
             cands.append((k * ref / noise if noise > 0 else float(k), iv, *_scored(iv, score), f"imu_tk x{k}"))

@@ -49,6 +49,11 @@ fn moving_statistic<'py>(
     Ok(PyArray1::from_vec(py, out))
 }
 
+/// (start, stop, dropped) of [`runs_below`].
+type Runs<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<i64>>, usize);
+/// (means, variances), each (k, 3), of [`interval_statistics`].
+type MeansAndVariances<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>);
+
 /// (start, stop, dropped): the runs of `statistic < threshold` of at least `min_len` samples.
 #[pyfunction]
 fn runs_below<'py>(
@@ -56,7 +61,7 @@ fn runs_below<'py>(
     statistic: PyReadonlyArray1<'py, f64>,
     threshold: f64,
     min_len: usize,
-) -> PyResult<(Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<i64>>, usize)> {
+) -> PyResult<Runs<'py>> {
     let s = statistic.as_slice().map_err(|_| {
         PyValueError::new_err(
             "statistic: got a non-contiguous array, expected a contiguous 1-D array",
@@ -80,7 +85,7 @@ fn interval_statistics<'py>(
     x: PyReadonlyArray2<'py, f64>,
     start: PyReadonlyArray1<'py, i64>,
     stop: PyReadonlyArray1<'py, i64>,
-) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
+) -> PyResult<MeansAndVariances<'py>> {
     let data = rows(&x, "x")?;
     let (lo, hi) = (indices(&start, "start")?, indices(&stop, "stop")?);
     let size = hi.iter().zip(&lo).map(|(h, l)| h.saturating_sub(*l)).sum();

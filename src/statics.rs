@@ -89,6 +89,16 @@ fn window_sums(x: &[[f64; 3]], lo: usize, hi: usize, centre: &[f64; 3]) -> ([f64
     (s1, s2)
 }
 
+/// Adds (`sign` 1) or removes (-1) one row from the window's sums.
+#[inline(always)]
+fn slide(s1: &mut [f64; 3], s2: &mut [f64; 3], row: &[f64; 3], centre: &[f64; 3], sign: f64) {
+    for k in 0..3 {
+        let d = row[k] - centre[k];
+        s1[k] += sign * d;
+        s2[k] += sign * d * d;
+    }
+}
+
 /// The statistic `stat` of the window `x[i - w/2 .. i - w/2 + w]` (clipped to `0..n`) of every
 /// sample `i`. Sums are taken about the log's mean (well conditioned for offset counts) and
 /// re-summed exactly every [`RESUM_EVERY`] samples. `w` must lie in `2..=n`.
@@ -117,14 +127,12 @@ pub fn moving_statistic(
             if i % RESUM_EVERY == 0 {
                 (s1, s2) = window_sums(x, new_lo, new_hi, &centre);
             } else {
-                for (from, to, sign) in [(lo, new_lo, -1.0), (hi, new_hi, 1.0)] {
-                    for row in &x[from..to] {
-                        for k in 0..3 {
-                            let d = row[k] - centre[k];
-                            s1[k] += sign * d;
-                            s2[k] += sign * d * d;
-                        }
-                    }
+                // the window moves by at most one sample at each end
+                if new_lo > lo {
+                    slide(&mut s1, &mut s2, &x[lo], &centre, -1.0);
+                }
+                if new_hi > hi {
+                    slide(&mut s1, &mut s2, &x[hi], &centre, 1.0);
                 }
             }
             (lo, hi) = (new_lo, new_hi);
@@ -177,6 +185,9 @@ pub fn runs_below(
     Ok((start, stop, dropped))
 }
 
+/// (means, population variances per axis), one row per interval.
+pub type IntervalStatistics = (Vec<[f64; 3]>, Vec<[f64; 3]>);
+
 /// Mean and population variance per axis of each interval `x[start[j]..stop[j]]` (two passes,
 /// exact); every interval must be non-empty and inside the log.
 pub fn interval_statistics(
@@ -184,7 +195,7 @@ pub fn interval_statistics(
     start: &[usize],
     stop: &[usize],
     cancel: &AtomicBool,
-) -> Result<(Vec<[f64; 3]>, Vec<[f64; 3]>)> {
+) -> Result<IntervalStatistics> {
     if start.len() != stop.len() {
         return Err(Error::invalid(
             "stop",

@@ -67,6 +67,10 @@ __all__ = [
     "ONE_SIGMA_CI",
     "DEVIATION_KINDS",
     "NOISE_TERMS",
+    "moving_statistic",
+    "runs_below",
+    "interval_statistics",
+    "WINDOW_STATISTICS",
 ]
 
 # --- errors ---

@@ -40,7 +40,7 @@ def data_unit(samples: np.ndarray, declared: str | None = None) -> tuple[str, st
             raise ValueError(f"unit: got {declared!r}, expected one of {', '.join(map(repr, DATA_UNITS))}")
         return declared, "given"
     s = np.asarray(samples, dtype=np.float64)
-    norm = float(np.sqrt(np.median(np.einsum("ij,ij->i", s, s)))) if len(s) else float("nan")
+    norm = float(np.sqrt(np.median(np.einsum("ij,ij->i", s, s), overwrite_input=True))) if len(s) else float("nan")
     for unit, g in DATA_UNITS.items():
         if g is not None and abs(norm - g) <= UNIT_TOLERANCE * g:
             return unit, f"median |a| = {norm:.4g}"
@@ -172,8 +172,9 @@ def _samples_from_dataframe(df: Any) -> np.ndarray:
 
 
 def _all_plausible(block: np.ndarray) -> bool:
-    """Every value finite and of magnitude <= MAX_ABS_SAMPLE (NaN fails the comparison)."""
-    return bool(np.all(np.abs(block) <= MAX_ABS_SAMPLE))
+    """Every value finite and of magnitude <= MAX_ABS_SAMPLE (a NaN makes max and min NaN, which
+    fails the comparisons); two reductions, no temporary array."""
+    return bool(block.size == 0 or (block.max() <= MAX_ABS_SAMPLE and block.min() >= -MAX_ABS_SAMPLE))
 
 
 def _as_samples(samples: Any) -> np.ndarray:

@@ -59,14 +59,13 @@ class TimeBase:
 def _median_step(t: np.ndarray, d: np.ndarray | None = None) -> float:
     """Median positive step of ``t`` (``d``: its steps, when already at hand)."""
     d = np.diff(t) if d is None else d
-    d = d[np.isfinite(d) & (d > 0)]
-    return float(np.median(d)) if d.size else math.nan
+    d = d[np.isfinite(d) & (d > 0)]  # a copy, so the median may partition it in place
+    return float(np.median(d, overwrite_input=True)) if d.size else math.nan
 
 
-def _unit_from_data(t: np.ndarray, name: str) -> tuple[str, str]:
-    """(unit, how) from the median step and the first stamp, or a ValueError listing the units
-    still possible."""
-    step = _median_step(t)
+def _unit_from_data(t: np.ndarray, name: str, step: float) -> tuple[str, str]:
+    """(unit, how) from the median step ``step`` of ``t`` and its first stamp, or a ValueError
+    listing the units still possible."""
     if not step > 0:
         raise ValueError(f"time_column: column {name!r} gives no positive time step; pass rate_hz or time_column=None")
     rates = {u: 1.0 / (step * f) for u, f in SECONDS_PER.items()}
@@ -96,19 +95,25 @@ def time_base(raw: np.ndarray, name: str, unit: str | None = None, unit_source: 
     if not np.all(np.isfinite(t)):
         bad = int(np.flatnonzero(~np.isfinite(t))[0])
         raise ValueError(f"time_column: column {name!r} has an empty or non-finite stamp at data row {bad}")
+    raw_steps = raw_step = None
     if unit is None:
-        unit, unit_source = _unit_from_data(t, name)
+        raw_steps = np.diff(t)
+        raw_step = _median_step(t, raw_steps)
+        unit, unit_source = _unit_from_data(t, name, raw_step)
     if unit not in SECONDS_PER:
         raise ValueError(f"time_unit: got {unit!r}, expected one of {', '.join(map(repr, SECONDS_PER))}")
     sec = t * SECONDS_PER[unit]
-    d = np.diff(sec)
-    step = _median_step(sec, d)
+    if raw_steps is not None and raw_step is not None and SECONDS_PER[unit] == 1.0:
+        d, step = raw_steps, raw_step  # seconds already: the same steps, not computed twice
+    else:
+        d = np.diff(sec)
+        step = _median_step(sec, d)
     if not step > 0:
         raise ValueError(f"time_column: column {name!r} gives no positive time step; pass rate_hz or time_column=None")
     gaps = np.flatnonzero(d > GAP_STEPS * step) + 1
     dropped = int(np.sum(np.round(d[gaps - 1] / step) - 1)) if gaps.size else 0
     pos = d[(d > 0) & (d <= GAP_STEPS * step)]
-    jitter = float(np.median(np.abs(pos - step)) / step) if pos.size else 0.0
+    jitter = float(np.median(np.abs(pos - step), overwrite_input=True) / step) if pos.size else 0.0
     return TimeBase(
         seconds=sec,
         unit=unit,

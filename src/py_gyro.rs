@@ -111,6 +111,10 @@ struct GyroArgs {
     fit_bias: bool,
     preset: Option<Vec<f64>>,
     bias: [f64; 3],
+    robust: bool,
+    /// "search" or "bsas", and BSAS's seed.
+    global_stage: String,
+    seed: u64,
 }
 
 fn fit_dict<'py>(py: Python<'py>, fit: GyroFit) -> PyResult<Bound<'py, PyDict>> {
@@ -118,6 +122,7 @@ fn fit_dict<'py>(py: Python<'py>, fit: GyroFit) -> PyResult<Bound<'py, PyDict>> 
     d.set_item("theta", PyArray1::from_slice(py, &fit.theta))?;
     d.set_item("start", PyArray1::from_slice(py, &fit.start))?;
     d.set_item("searched_scale", fit.searched_scale)?;
+    d.set_item("search_nfev", fit.search_nfev)?;
     d.set_item("free", fit.free)?;
     d.set_item("residuals", PyArray1::from_vec(py, fit.residuals))?;
     d.set_item("weights", PyArray1::from_vec(py, fit.weights))?;
@@ -130,6 +135,7 @@ fn fit_dict<'py>(py: Python<'py>, fit: GyroFit) -> PyResult<Bound<'py, PyDict>> 
     d.set_item("cost", fit.cost)?;
     d.set_item("nfev", fit.nfev)?;
     d.set_item("nit", fit.nit)?;
+    d.set_item("rounds", fit.rounds)?;
     Ok(d)
 }
 
@@ -159,6 +165,18 @@ fn gyro_calibrate<'py>(
         fit_bias: args.fit_bias,
         preset,
         bias: args.bias,
+        robust: args.robust,
+        global: match args.global_stage.as_str() {
+            "search" => gyro::GlobalStage::Search,
+            "bsas" => gyro::GlobalStage::Bsas { seed: args.seed },
+            other => {
+                return Err(to_py(Error::invalid(
+                    "global_stage",
+                    format!("{other:?}"),
+                    "\"search\" or \"bsas\"",
+                )))
+            }
+        },
     };
     let fit = interruptible(py, usize::MAX, |cancel| {
         gyro::calibrate_gyro(
@@ -221,5 +239,7 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("GYRO_UNITS", gyro::GYRO_UNITS.to_vec())?;
     m.add("GYRO_MODELS", gyro::GYRO_MODELS.to_vec())?;
     m.add("GYRO_T_CELLS", gyro::T_CELLS.to_vec())?;
+    m.add("GYRO_HUBER_C", gyro::HUBER_C)?;
+    m.add("EARTH_RATE", gyro::EARTH_RATE)?;
     Ok(())
 }

@@ -1,11 +1,23 @@
 """The gyroscope calibration on real recordings in ../shared/data (skipped when absent): fitted on each
 ros-imu session and judged on the other two by the closure RMS of their motions, against imu_tk's
 calibration of the fitting session (its test_imu_gyro.calib) and against a bias-only correction.
+Every row judges on the tested session's own motions, gravity directions and still-start bias.
 
-Measured (this test prints the table): ours is below imu_tk in 4 of the 6 pairs and within 2.5 % of
-it in the other two (data2 -> data4, data3 -> data2), where the sessions disagree with each other by
-more than their error bars (K_gy 1.0068 +- 0.0014 on data2, 1.0002 +- 0.0015 on data4) and on data4
-even the bias-only correction does best: what is asserted is that margin, and a lower mean."""
+Measured (`pytest tests/test_gyro_real.py -s -k cross` prints the table), closure RMS in degrees:
+
+    fitted -> tested   ours (Huber)   imu_tk   bias only   ours, least squares
+    data2  -> data3       0.193        0.256     0.298        0.217
+    data2  -> data4       0.363        0.396     0.341        0.404
+    data3  -> data2       0.476        0.485     0.569        0.488
+    data3  -> data4       0.356        0.361     0.341        0.346
+    data4  -> data2       0.546        0.590     0.569        0.538
+    data4  -> data3       0.263        0.298     0.298        0.257
+
+Least squares lost two pairs (by 2.2 % and 0.5 %): one motion of data2 closes at 1.5 degrees against
+0.1-0.5 for the others and carried a third of that fit's cost. Huber's loss (the default) bounds
+it. The closest pairs are within the sampling scatter of the closure RMS (a paired bootstrap over
+the tested motions gives ours / imu_tk 0.985 [0.955, 1.070] for data3 -> data4, 0.982 [0.961,
+1.004] for data3 -> data2): "no worse in every pair" holds here, but is not a margin to lean on."""
 
 from __future__ import annotations
 
@@ -33,13 +45,21 @@ def sessions():
     out = {}
     for s in SESSIONS:
         acc, gyro = bc.load_log(ROS / s / "acc_data.txt"), bc.load_log(ROS / s / "gyro_data.txt")
-        out[s] = (acc, gyro, bc.calibrate_imu(acc, gyro, g=G_ROS, accel_model=9, gyro_model=12))
+        cal = bc.calibrate_imu(acc, gyro, g=G_ROS, accel_model=9, gyro_model=12)
+        out[s] = (
+            acc,
+            gyro,
+            cal,
+            bc.calibrate_gyroscope(
+                gyro.samples, t=gyro.time, intervals=cal.accel.intervals, accel=cal.accel, acc_t=acc.time, loss="linear"
+            ),
+        )
     return out
 
 
 def _closure_rms(params: bc.GyroParams, tested) -> float:
     """Closure RMS (deg) of params on a session's motions, with that session's own still-start bias."""
-    acc, gyro, cal = tested
+    acc, gyro, cal, _ = tested
     judged = bc.GyroParams(params.misalignment, params.scale, cal.gyro.params.bias)
     errors = bc.closure_errors(
         judged, gyro.samples, t=gyro.time, intervals=cal.accel.intervals, accel=cal.accel, acc_t=acc.time
@@ -53,18 +73,22 @@ def test_cross_session_closure_no_worse_than_imu_tk(sessions, fitted, tested):
     imu_tk = bc.GyroParams.from_imu_tk(ROS / fitted / "test_imu_gyro.calib")
     row = {
         name: _closure_rms(p, sessions[tested])
-        for name, p in (("ours", ours), ("imu_tk", imu_tk), ("bias only", bc.GyroParams()))
+        for name, p in (
+            ("ours", ours),
+            ("imu_tk", imu_tk),
+            ("bias only", bc.GyroParams()),
+            ("ours, least squares", sessions[fitted][3].params),
+        )
     }
     print(f"fitted {fitted} tested {tested}: " + ", ".join(f"{k} {v:.3f} deg" for k, v in row.items()))
-    assert row["ours"] <= 1.03 * row["imu_tk"]
+    assert row["ours"] <= row["imu_tk"]
 
 
 def test_cross_session_closure_lower_than_imu_tk_on_average(sessions):
     pairs = list(itertools.permutations(SESSIONS, 2))
     ours = [_closure_rms(sessions[a][2].gyro.params, sessions[b]) for a, b in pairs]
     theirs = [_closure_rms(bc.GyroParams.from_imu_tk(ROS / a / "test_imu_gyro.calib"), sessions[b]) for a, b in pairs]
-    assert np.mean(ours) < np.mean(theirs)
-    assert sum(o <= t for o, t in zip(ours, theirs, strict=False)) >= 4
+    assert np.mean(ours) < 0.95 * np.mean(theirs)  # measured: 0.92
 
 
 def test_each_session_gets_error_bars_and_a_clean_fit(sessions):

@@ -51,6 +51,8 @@ __all__ = [
     "GYRO_UNITS",
     "GYRO_MODELS",
     "GYRO_T_CELLS",
+    "GYRO_HUBER_C",
+    "EARTH_RATE",
     "calibrate_magnetometer",
     "mag_apply",
     "mag_cramer_rao",
@@ -280,17 +282,25 @@ GYRO_MODELS: list[int]
 """12 (T_g, K_g, b_g) or 21 (and G)."""
 GYRO_T_CELLS: list[tuple[int, int, float]]
 """(row, column, sign) of each misalignment term in T_g."""
+GYRO_HUBER_C: float
+"""Huber's constant of the robust gyro fit, in robust standard deviations of the closure angles."""
+EARTH_RATE: float
+"""The Earth's rotation rate (rad/s, WGS-84)."""
 
 class _GyroArgs(TypedDict):
     model: int
     fit_bias: bool
     preset: list[float] | None
     bias: list[float]
+    robust: bool
+    global_stage: str
+    seed: int
 
 class _GyroFitDict(TypedDict):
     theta: NDArray[np.float64]
     start: NDArray[np.float64]
     searched_scale: float | None
+    search_nfev: int
     free: list[int]
     residuals: NDArray[np.float64]
     weights: NDArray[np.float64]
@@ -300,6 +310,7 @@ class _GyroFitDict(TypedDict):
     cost: float
     nfev: int
     nit: int
+    rounds: int
 
 def gyro_calibrate(
     t: NDArray[np.float64],

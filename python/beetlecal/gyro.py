@@ -24,7 +24,7 @@ from ._checks import _brief
 from .calibrate import AccelCalibration
 from .logs import StaticIntervals
 
-__all__ = ["GYRO_NAMES", "GYRO_UNITS", "GyroCalibration", "GyroParams", "calibrate_gyroscope"]
+__all__ = ["EARTH_RATE", "GYRO_NAMES", "GYRO_UNITS", "HUBER_C", "GyroCalibration", "GyroParams", "calibrate_gyroscope"]
 
 #: Parameter names, in order: imu_tk's misalignment terms, K_g, b_g, then G row by row.
 GYRO_NAMES: tuple[str, ...] = tuple(_core.GYRO_NAMES)
@@ -33,6 +33,12 @@ GYRO_UNITS: tuple[str, ...] = tuple(_core.GYRO_UNITS)
 _T_CELLS: tuple[tuple[int, int, float], ...] = tuple((int(r), int(c), float(s)) for r, c, s in _core.GYRO_T_CELLS)
 _FORMAT = "beetlecal.GyroCalibration/1"
 _BIAS_MODES = ("still", "intervals", "fit")
+_LOSSES = ("huber", "linear")
+#: The Earth's rotation rate Omega (rad/s), which :func:`calibrate_gyroscope` subtracts in part
+#: when given a latitude.
+EARTH_RATE: float = float(_core.EARTH_RATE)
+#: Huber's constant of ``loss="huber"``, in robust standard deviations of the closure angles.
+HUBER_C: float = float(_core.GYRO_HUBER_C)
 #: Motions longer than this (s) are dropped by default: a bias error grows into the closure.
 MAX_MOTION_S = 30.0
 #: Fewest gyro samples a motion needs to be integrated.
@@ -253,14 +259,18 @@ class GyroCalibration:
     free : (21,) bool, the parameters the fit moved.
     model : 12 or 21.
     bias_mode : "still", "intervals" or "fit"; bias_source : str, how b_g was obtained.
+    loss : "huber" or "linear" (see :func:`calibrate_gyroscope`).
     closure_deg : (m,) the closure angle of each motion used (degrees), between the carried and
         the observed gravity direction; closure_rms_deg : their RMS.
     closure_start_deg : (m,) the same before the polish (at the scale search's or preset's start).
     motions : (m, 2) start and end times (s) of the motions used.
     dropped : list of (motion index, reason) of motions left out, as warned.
-    weights : (m,) the weight of each motion's residuals (1 / their predicted std, rad^-1).
+    weights : (m,) the weight of each motion's residuals (1 / their predicted std, rad^-1, or 1 with
+        ``weights="equal"``; times Huber's multiplier with ``loss="huber"``).
     sigma : float, the residual scale sqrt(sum (w e)^2 / (n - p)) (about 1 when the noise model fits).
-    searched_scale : float or None, the common scale (rad/s per raw unit) the coarse search found.
+    searched_scale : float or None, the common scale (rad/s per raw unit) the coarse search found
+        (the mean of BSAS's three with ``global_stage="bsas"``); search_nfev : int, the closure-cost
+        evaluations that search took.
     preset : GyroParams, where the polish started.
     gauge : str, what fixes the frame.
     nfev, nit : ints; elapsed : seconds; message : str.
@@ -280,6 +290,11 @@ class GyroCalibration:
         "gyroscope axes expressed in the calibrated accelerometer frame (the gravity directions' frame); "
         "all six misalignment terms are observable"
     )
+    G_GAUGE = (
+        "; G is known up to its isotropic part c I (a rate along the specific force turns gravity about "
+        "itself, which the closures barely see): G_zz is held at 0, so G_xx and G_yy are G_xx - G_zz, "
+        "G_yy - G_zz of the sensor's"
+    )
 
     params: GyroParams
     x: NDArray[np.float64]
@@ -289,6 +304,7 @@ class GyroCalibration:
     model: int
     bias_mode: str
     bias_source: str
+    loss: str
     closure_deg: NDArray[np.float64]
     closure_rms_deg: float
     closure_start_deg: NDArray[np.float64]
@@ -297,6 +313,7 @@ class GyroCalibration:
     weights: NDArray[np.float64]
     sigma: float
     searched_scale: float | None
+    search_nfev: int
     preset: GyroParams
     gauge: str
     nfev: int
@@ -345,6 +362,7 @@ class GyroCalibration:
             "model": f["model"],
             "bias_mode": f["bias_mode"],
             "bias_source": f["bias_source"],
+            "loss": f["loss"],
             "closure_deg": _plain(f["closure_deg"]),
             "closure_rms_deg": f["closure_rms_deg"],
             "closure_start_deg": _plain(f["closure_start_deg"]),
@@ -353,6 +371,7 @@ class GyroCalibration:
             "weights": _plain(f["weights"]),
             "sigma": f["sigma"],
             "searched_scale": f["searched_scale"],
+            "search_nfev": f["search_nfev"],
             "gauge": f["gauge"],
             "nfev": f["nfev"],
             "nit": f["nit"],
@@ -379,6 +398,7 @@ class GyroCalibration:
             model=d["model"],
             bias_mode=d["bias_mode"],
             bias_source=d["bias_source"],
+            loss=d.get("loss", "linear"),  # files written before the robust fit was least squares
             closure_deg=_unplain(d["closure_deg"]),
             closure_rms_deg=d["closure_rms_deg"],
             closure_start_deg=_unplain(d["closure_start_deg"]),
@@ -387,6 +407,7 @@ class GyroCalibration:
             weights=_unplain(d["weights"]),
             sigma=d["sigma"],
             searched_scale=d["searched_scale"],
+            search_nfev=d.get("search_nfev", 0),
             preset=GyroParams.from_dict(d["preset"]),
             gauge=d["gauge"],
             nfev=d["nfev"],
@@ -416,7 +437,8 @@ class GyroCalibration:
     def __repr__(self) -> str:
         f = self._fields
         head = (
-            f"GyroCalibration(model={f['model']}, bias={f['bias_mode']!r}, {len(f['closure_deg'])} motions, "
+            f"GyroCalibration(model={f['model']}, bias={f['bias_mode']!r}, loss={f['loss']!r}, "
+            f"{len(f['closure_deg'])} motions, "
             f"closure RMS={f['closure_rms_deg']:.3g} deg (start {_rms(f['closure_start_deg']):.3g}), "
             f"sigma={f['sigma']:.3g}, nit={f['nit']}, nfev={f['nfev']})"
         )
@@ -581,6 +603,27 @@ def _bias(
     return gyro[pick].mean(axis=0), f"{how}, {int(pick.sum())} samples"
 
 
+def _earth_rate(
+    t: NDArray[np.float64], spans: NDArray[np.float64], dirs: NDArray[np.float64], mode: str, latitude_deg: float
+) -> tuple[NDArray[np.float64], str]:
+    """c (rad/s, accelerometer frame): the Earth rate's vertical part Omega sin(latitude) u_k along the
+    up direction u_k of each interval the bias mean is taken over, weighted by its gyro samples, and
+    what was subtracted. The horizontal part needs the heading and is left (up to Omega cos(lat))."""
+    lat = math.radians(latitude_deg)
+    vertical, horizontal = EARTH_RATE * math.sin(lat), EARTH_RATE * math.cos(lat)
+    if mode == "still":
+        rate = vertical * dirs[0]
+    else:
+        counts = np.searchsorted(t, spans[:, 1], "right") - np.searchsorted(t, spans[:, 0], "left")
+        rate = vertical * (counts @ dirs) / max(int(counts.sum()), 1)
+    note = (
+        f"; minus the Earth rate's vertical part Omega sin(lat) = {vertical:.4g} rad/s along each interval's "
+        f"up direction ({np.linalg.norm(rate):.4g} rad/s on average); its horizontal part Omega cos(lat) = "
+        f"{horizontal:.4g} rad/s needs the heading and stays in b_g (up to that much)"
+    )
+    return rate, note
+
+
 def _check_overlap(t: NDArray[np.float64], spans: NDArray[np.float64]) -> None:
     if t[-1] < spans[0, 1] or t[0] > spans[-1, 0] or _static_mask(t, spans).sum() == 0:
         raise ValueError(
@@ -638,6 +681,10 @@ def calibrate_gyroscope(
     bias: Literal["still", "intervals", "fit"] = "still",
     still_s: float | None = None,
     weights: Literal["auto", "equal"] = "equal",
+    loss: Literal["huber", "linear"] = "huber",
+    latitude_deg: float | None = None,
+    global_stage: Literal["search", "bsas"] = "search",
+    seed: int = 0,
     saturation: float | None = None,
     max_motion_s: float = MAX_MOTION_S,
 ) -> GyroCalibration:
@@ -668,6 +715,25 @@ def calibrate_gyroscope(
         noise), the efficient choice when that noise is white (simulations reach the Cramer-Rao
         bound with it). On the real ros-imu sessions "equal" carried gravity better across sessions
         in 5 of 6 pairs: real closure errors are not dominated by white noise.
+    loss : "huber" (default): Huber's M-estimator on the motions' closure angles (c =
+        :data:`HUBER_C` robust standard deviations, the scale 1.4826 x their median), by
+        reweighting the motions until their weights settle; a motion spoilt by a bump or a
+        misdetected hold pulls the fit no more than a bounded amount. It keeps about 95 % of least
+        squares' efficiency on Gaussian errors (the Monte Carlo reaches the Cramer-Rao bound with
+        it). "linear": plain least squares (imu_tk's).
+    latitude_deg : the latitude (degrees), for a gyroscope good enough to see the Earth turn: with
+        bias "still" or "intervals", b_g is the mean raw rate minus the Earth rate's vertical part,
+        M^-1 Omega sin(latitude) u_k along each static interval's measured up direction u_k (the
+        calibrated accelerometer's), averaged as the samples are. The horizontal part, Omega
+        cos(latitude) towards north, is not subtracted: its direction in the sensor needs the
+        heading, which a level-free recording does not give, so up to Omega cos(latitude) of it
+        stays in b_g (``bias_source`` says how much). "fit" ignores it: the closures of motions
+        of a few seconds cannot see the Earth rate.
+    global_stage : how the scale is found without a preset: "search" (default: the path-length
+        estimate, a grid over two decades either side, a golden section) or "bsas" (the
+        accelerometer's global optimizer, Table 2's BSAS, over the three log K_g within the same
+        two decades, seeded by ``seed``). Both end in the same Levenberg-Marquardt polish; the
+        tests show they reach the same optimum and "search" in a fraction of BSAS's evaluations.
     saturation : |raw| at which the gyro clips; None: an axis's extreme value repeated 3+ times.
         Motions with clipped samples are dropped with a warning.
     max_motion_s : longer motions are dropped with a warning (a bias error grows with time).
@@ -701,6 +767,10 @@ def calibrate_gyroscope(
         raise ValueError(f"bias: got {bias!r}, expected one of 'still', 'intervals', 'fit'")
     if weights not in ("auto", "equal"):
         raise ValueError(f"weights: got {weights!r}, expected 'auto' or 'equal'")
+    if loss not in _LOSSES:
+        raise ValueError(f"loss: got {loss!r}, expected 'huber' or 'linear'")
+    if latitude_deg is not None and not (np.isfinite(latitude_deg) and abs(latitude_deg) <= 90):
+        raise ValueError(f"latitude_deg: got {latitude_deg!r}, expected a latitude in [-90, 90] degrees")
     spans = _spans(intervals, acc_t)
     if len(spans) < 2:
         raise ValueError(
@@ -719,19 +789,24 @@ def calibrate_gyroscope(
         "fit_bias": bias == "fit",
         "preset": None if start is None else start.to_array().tolist(),
         "bias": [float(v) for v in b0],
+        "robust": loss == "huber",
+        "global_stage": global_stage,
+        "seed": int(seed),
     }
-    out = _core.gyro_calibrate(
-        times,
-        raw,
-        force,
-        ranges,
-        np.ascontiguousarray(dirs[used_a]),
-        np.ascontiguousarray(dirs[used_a + 1]),
-        noise,
-        args,
-    )
+    motions = (ranges, np.ascontiguousarray(dirs[used_a]), np.ascontiguousarray(dirs[used_a + 1]), noise)
+    out = _core.gyro_calibrate(times, raw, force, *motions, args)
+    if latitude_deg is not None and bias != "fit":
+        rate, note = _earth_rate(times, spans, dirs, bias, latitude_deg)
+        theta = np.asarray(out["theta"])
+        # b_g = mean raw - M^-1 c needs M: a second polish from the first, at the corrected b_g.
+        b0 = b0 - np.linalg.solve(GyroParams.from_array(theta[:model]).M, rate)
+        again: _core._GyroArgs = {**args, "preset": theta.tolist(), "bias": [float(v) for v in b0]}
+        out = _core.gyro_calibrate(times, raw, force, *motions, again)
+        bias_source += note
+    elif latitude_deg is not None:
+        bias_source += "; latitude_deg not used (the closures do not see the Earth rate)"
     _check_units(out, start)
-    return _result(out, model, bias, bias_source, spans, used_a, dropped, time.perf_counter() - start_time)
+    return _result(out, (model, bias, loss), bias_source, spans, used_a, dropped, time.perf_counter() - start_time)
 
 
 def _force(
@@ -755,14 +830,14 @@ def _force(
 
 def _result(
     out: _core._GyroFitDict,
-    model: int,
-    bias: str,
+    how: tuple[int, str, str],
     bias_source: str,
     spans: NDArray[np.float64],
     used: NDArray[np.int64],
     dropped: list[tuple[int, str]],
     elapsed: float,
 ) -> GyroCalibration:
+    model, bias, loss = how
     free = np.zeros(21, dtype=bool)
     free[np.asarray(out["free"], dtype=np.int64)] = True
     n, p = len(out["residuals"]), int(free.sum())
@@ -780,6 +855,7 @@ def _result(
         model=model,
         bias_mode=bias,
         bias_source=bias_source,
+        loss=loss,
         closure_deg=angles,
         closure_rms_deg=_rms(angles),
         closure_start_deg=np.degrees(np.asarray(out["angles_start"])),
@@ -788,12 +864,14 @@ def _result(
         weights=np.asarray(out["weights"]),
         sigma=sigma,
         searched_scale=out["searched_scale"],
+        search_nfev=int(out["search_nfev"]),
         preset=GyroParams.from_array(np.asarray(out["start"])[:model]),
-        gauge=GyroCalibration.GAUGE,
+        gauge=GyroCalibration.GAUGE + (GyroCalibration.G_GAUGE if model == 21 else ""),
         nfev=int(out["nfev"]),
         nit=int(out["nit"]),
         elapsed=elapsed,
-        message=f"converged in {int(out['nit'])} Levenberg-Marquardt steps",
+        message=f"converged in {int(out['nit'])} Levenberg-Marquardt steps"
+        + (f", {int(out['rounds'])} Huber reweighting rounds" if loss == "huber" else ""),
     )
 
 

@@ -7,10 +7,12 @@
 //! gyroscope's six misalignment terms are all observable and express the gyroscope axes in that
 //! frame (under the accelerometer's triangular gauge: the accelerometer's own axes). A turn about
 //! gravity itself is not seen by one motion; many motions about varied axes see every term.
+//! With the g-sensitivity G, its isotropic part is not seen (see [`G_HELD`]): G_zz is held at 0.
 
 mod closure;
 mod integrate;
 mod params;
+mod robust;
 mod search;
 
 #[cfg(test)]
@@ -19,11 +21,13 @@ mod tests;
 pub use closure::{Closure, Motion};
 pub use integrate::{integrate, rotate_back, Quat, Series};
 pub use params::{
-    misalignment, scale_matrix, Sensitivity, Source, B_AT, GYRO_MODELS, GYRO_NAMES, GYRO_UNITS,
-    G_AT, K_AT, N_GYRO, T_CELLS,
+    misalignment, scale_matrix, Sensitivity, Source, B_AT, EARTH_RATE, GYRO_MODELS, GYRO_NAMES,
+    GYRO_UNITS, G_AT, K_AT, N_GYRO, T_CELLS,
 };
+pub use robust::HUBER_C;
+pub use search::GlobalStage;
 
-use crate::calib::levenberg_marquardt_cancellable;
+use crate::calib::{levenberg_marquardt_cancellable, Polished};
 use crate::error::{ensure_finite, Error, Result};
 use nalgebra::DMatrix;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -43,6 +47,10 @@ pub struct GyroSettings {
     pub preset: Option<[f64; N_GYRO]>,
     /// b_g held (or the start when fitted), raw units.
     pub bias: [f64; 3],
+    /// Huber's loss on the motions' closure angles ([`robust`]) instead of least squares.
+    pub robust: bool,
+    /// How the scale is found without a preset.
+    pub global: GlobalStage,
 }
 
 /// Per-motion variances from which the weights follow: the integrated-noise variance of the
@@ -62,6 +70,8 @@ pub struct GyroFit {
     pub start: [f64; N_GYRO],
     /// The scale of the coarse search (rad/s per raw unit), when it ran.
     pub searched_scale: Option<f64>,
+    /// Closure-cost evaluations of the global stage (the scale search or BSAS).
+    pub search_nfev: usize,
     /// Indices of the free parameters.
     pub free: Vec<usize>,
     /// Weighted residuals, 2 per motion, and the weights.
@@ -75,8 +85,18 @@ pub struct GyroFit {
     pub unit_covariance: Vec<f64>,
     pub cost: f64,
     pub nfev: usize,
+    /// Accepted Levenberg-Marquardt steps, over all reweighting rounds.
     pub nit: usize,
+    /// Huber's reweighting rounds after the first polish (0 for least squares).
+    pub rounds: usize,
 }
+
+/// The g-sensitivity term held at zero: G's isotropic part c I is a rate c a along the specific
+/// force, which at rest turns gravity about itself and in a hand turn (a ~ g) nearly so: the
+/// closures see it only through the turns' small accelerations (on simulated turns its standard
+/// error is a thousand times the other terms'). Holding G_zz expresses G up to that part: the
+/// differences G_xx - G_zz, G_yy - G_zz and the off-diagonal terms are what is estimated.
+pub const G_HELD: usize = N_GYRO - 1;
 
 /// Indices of the free parameters of a model.
 pub fn free_parameters(model: usize, fit_bias: bool) -> Result<Vec<usize>> {
@@ -88,7 +108,7 @@ pub fn free_parameters(model: usize, fit_bias: bool) -> Result<Vec<usize>> {
         free.extend(B_AT..G_AT);
     }
     if model == 21 {
-        free.extend(G_AT..N_GYRO);
+        free.extend((G_AT..N_GYRO).filter(|&k| k != G_HELD));
     }
     Ok(free)
 }
@@ -193,27 +213,29 @@ pub fn calibrate_gyro(
         ));
     }
     let mut motions = normalized(motions);
-    let (mut start, searched_scale) = starting_point(series, &motions, settings, cancel)?;
+    let (mut start, searched_scale, search_nfev) =
+        starting_point(series, &motions, settings, cancel)?;
     start[B_AT..G_AT].copy_from_slice(&settings.bias);
     if settings.model == 12 {
         start[G_AT..].fill(0.0);
     }
     set_weights(&mut motions, noise, &start);
-    let problem = Closure {
-        series: *series,
-        motions: &motions,
-        theta0: start,
-        free: &free,
-        stride: 1,
-    };
-    let angles_start = problem.angles(&start);
     let mut z = vec![0.0; free.len()];
     let mut nfev = 0;
-    let polished = levenberg_marquardt_cancellable(&problem, &mut z, &mut nfev, cancel)?;
+    let angles_start = closure(series, &motions, start, &free).angles(&start);
+    let (polished, nit, rounds) = polish(
+        series,
+        &mut motions,
+        (start, &free),
+        settings.robust,
+        (&mut z, &mut nfev),
+        cancel,
+    )?;
     if cancel.load(Ordering::Relaxed) {
         return Err(Error::Cancelled);
     }
-    let (r, j, nit) = (polished.residuals, polished.jacobian, polished.accepted);
+    let problem = closure(series, &motions, start, &free);
+    let (r, j) = (polished.residuals, polished.jacobian);
     let theta = problem.theta(&z);
     check_observable(&problem, &theta, &j)?;
     let unit_covariance = expand(&crate::calib::normal_pseudo_inverse(&j), &free);
@@ -221,6 +243,7 @@ pub fn calibrate_gyro(
         theta,
         start,
         searched_scale,
+        search_nfev,
         angles: problem.angles(&theta),
         angles_start,
         weights: motions.iter().map(|m| m.weight).collect(),
@@ -230,7 +253,58 @@ pub fn calibrate_gyro(
         free,
         nfev,
         nit,
+        rounds,
     })
+}
+
+/// The closure problem of the motions, integrating every sample.
+fn closure<'a>(
+    series: &Series<'a>,
+    motions: &'a [Motion],
+    theta0: [f64; N_GYRO],
+    free: &'a [usize],
+) -> Closure<'a> {
+    Closure {
+        series: *series,
+        motions,
+        theta0,
+        free,
+        stride: 1,
+    }
+}
+
+/// Levenberg-Marquardt from z; with `robust`, then Huber's reweighting of the motions (their
+/// noise weights times [`robust::huber_multipliers`] at the estimate) and a new polish, until
+/// the weights settle: the estimate is the weighted least-squares one at the weights the motions
+/// hold on return. Gives the last polish, the accepted steps in all and the reweighting rounds.
+fn polish(
+    series: &Series,
+    motions: &mut [Motion],
+    (theta0, free): ([f64; N_GYRO], &[usize]),
+    robust: bool,
+    (z, nfev): (&mut [f64], &mut usize),
+    cancel: &AtomicBool,
+) -> Result<(Polished, usize, usize)> {
+    let base: Vec<f64> = motions.iter().map(|mo| mo.weight).collect();
+    let (mut nit, mut rounds) = (0, 0);
+    loop {
+        let problem = closure(series, motions, theta0, free);
+        let polished = levenberg_marquardt_cancellable(&problem, z, nfev, cancel)?;
+        nit += polished.accepted;
+        if !robust || rounds == robust::ROUNDS {
+            return Ok((polished, nit, rounds));
+        }
+        let multipliers = robust::huber_multipliers(&problem.angles(&problem.theta(z)), &base);
+        let weights: Vec<f64> = base.iter().zip(&multipliers).map(|(b, m)| b * m).collect();
+        let held: Vec<f64> = motions.iter().map(|mo| mo.weight).collect();
+        if robust::settled(&held, &weights) {
+            return Ok((polished, nit, rounds));
+        }
+        for (mo, w) in motions.iter_mut().zip(weights) {
+            mo.weight = w;
+        }
+        rounds += 1;
+    }
 }
 
 /// Where the polish starts, and the scale the search found: the preset, unless the search (run
@@ -242,7 +316,7 @@ fn starting_point(
     motions: &[Motion],
     settings: &GyroSettings,
     cancel: &AtomicBool,
-) -> Result<([f64; N_GYRO], Option<f64>)> {
+) -> Result<([f64; N_GYRO], Option<f64>, usize)> {
     let unit = Closure {
         series: *series,
         motions,
@@ -251,16 +325,26 @@ fn starting_point(
         stride: search::STRIDE,
     };
     let Some(preset) = settings.preset else {
-        let k = search::scale(&unit, settings.bias, cancel)?;
         let mut start = [0.0; N_GYRO];
-        start[K_AT..B_AT].fill(k);
-        return Ok((start, Some(k)));
+        let (k, evaluations) = match settings.global {
+            GlobalStage::Search => {
+                let (k, evaluations) = search::scale(&unit, settings.bias, cancel)?;
+                start[K_AT..B_AT].fill(k);
+                (k, evaluations)
+            }
+            GlobalStage::Bsas { seed } => {
+                let (ks, evaluations) = search::scale_bsas(&unit, settings.bias, seed, cancel)?;
+                start[K_AT..B_AT].copy_from_slice(&ks);
+                (ks.iter().sum::<f64>() / 3.0, evaluations)
+            }
+        };
+        return Ok((start, Some(k), evaluations));
     };
     ensure_finite("preset", &preset)?;
-    let k = match search::scale(&unit, settings.bias, cancel) {
-        Ok(k) => k,
+    let (k, evaluations) = match search::scale(&unit, settings.bias, cancel) {
+        Ok(found) => found,
         Err(Error::NotConverged(m)) => return Err(Error::NotConverged(m)),
-        Err(_) => return Ok((preset, None)),
+        Err(_) => return Ok((preset, None, 0)),
     };
     let preset_k = preset[K_AT..B_AT].iter().map(|v| v.abs()).sum::<f64>() / 3.0;
     let mut start = preset;
@@ -269,7 +353,7 @@ fn starting_point(
             start[i] = k * preset[i].signum();
         }
     }
-    Ok((start, Some(k)))
+    Ok((start, Some(k), evaluations))
 }
 
 /// Weight of each motion: 1 / sqrt(K^2 raw_angle_var + direction_var) with K the mean |K_g| of

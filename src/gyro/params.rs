@@ -4,6 +4,9 @@
 /// Number of parameters of the full model (T_g: 6, K_g: 3, b_g: 3, G: 9).
 pub const N_GYRO: usize = 21;
 
+/// The Earth's rotation rate Omega (rad/s, WGS-84), which a good gyroscope sees at rest.
+pub const EARTH_RATE: f64 = 7.292_115e-5;
+
 /// Parameter names, in order: imu_tk's six misalignment terms (misYZ, misZY, misZX, misXZ,
 /// misXY, misYX), the scale factors K_g, the biases b_g, then G row by row (G_ij: rate about
 /// axis i per unit specific force along axis j).

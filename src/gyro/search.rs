@@ -21,14 +21,17 @@ const GOLDEN_ITERATIONS: usize = 14;
 /// Motions turning less than this (rad) say little about the scale from their path length.
 const MIN_TURN: f64 = 0.3;
 
-/// k of a common scale, by the path-length estimate, the coarse grid and a golden section.
-pub fn scale(unit: &Closure, bias: [f64; 3], cancel: &AtomicBool) -> Result<f64> {
+/// k of a common scale, by the path-length estimate, the coarse grid and a golden section, and
+/// the closure-cost evaluations it took.
+pub fn scale(unit: &Closure, bias: [f64; 3], cancel: &AtomicBool) -> Result<(f64, usize)> {
     let guess = path_length_scale(unit, &bias)?;
     let mut scratch = vec![0.0; 2 * unit.motions.len()];
+    let mut evaluations = 0;
     let mut cost = |log_k: f64| -> Result<f64> {
         if cancel.load(Ordering::Relaxed) {
             return Err(Error::Cancelled);
         }
+        evaluations += 1;
         Ok(unit.cost_at(&common(log_k.exp(), &bias), &mut scratch))
     };
     let step = std::f64::consts::LN_10 / GRID_PER_DECADE as f64;
@@ -56,7 +59,7 @@ pub fn scale(unit: &Closure, bias: [f64; 3], cancel: &AtomicBool) -> Result<f64>
             c2 = cost(x2)?;
         }
     }
-    Ok(((a + b) / 2.0).exp())
+    Ok((((a + b) / 2.0).exp(), evaluations))
 }
 
 /// T_g = I, K_g = k I, b_g = bias, G = 0.
@@ -99,4 +102,60 @@ fn path_length_scale(unit: &Closure, bias: &[f64; 3]) -> Result<f64> {
     }
     ratios.sort_by(f64::total_cmp);
     Ok(ratios[ratios.len() / 2])
+}
+
+/// The global stage that finds the starting scale.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum GlobalStage {
+    /// The path-length estimate, a coarse grid of a common scale and a golden section.
+    #[default]
+    Search,
+    /// BSAS (Table 2's settings) over the three log K_g (T_g = I), from the path-length
+    /// estimate, a decade its unit step, two decades either way its bounds; seeded.
+    Bsas { seed: u64 },
+}
+
+/// K_g = diag(exp(x)) found by BSAS on the strided closure cost, T_g = I, b_g = bias, and the
+/// closure-cost evaluations it took.
+pub fn scale_bsas(
+    unit: &Closure,
+    bias: [f64; 3],
+    seed: u64,
+    cancel: &AtomicBool,
+) -> Result<([f64; 3], usize)> {
+    use crate::calib::default_optimizer;
+    use crate::optim::{minimize, FnObjective, SearchSpace};
+    let guess = path_length_scale(unit, &bias)?.ln();
+    let width = GRID_DECADES as f64 * std::f64::consts::LN_10;
+    let space = SearchSpace::new(&[guess; 3])?
+        .with_scale(&[std::f64::consts::LN_10; 3])?
+        .with_bounds(&[guess - width; 3], &[guess + width; 3])?;
+    let mut scratch = vec![0.0; 2 * unit.motions.len()];
+    let mut objective = FnObjective(|x: &[f64]| {
+        let mut theta = common(1.0, &bias);
+        for (k, v) in theta[K_AT..B_AT].iter_mut().zip(x) {
+            *k = v.exp();
+        }
+        unit.cost_at(&theta, &mut scratch)
+    });
+    let mut observer = CancelObserver(cancel);
+    let found = minimize(
+        &default_optimizer(),
+        &space,
+        &mut objective,
+        &mut observer,
+        None,
+        seed,
+    )?;
+    Ok(([0, 1, 2].map(|i| found.x[i].exp()), found.nfev))
+}
+
+/// Ends a BSAS run with [`Error::Cancelled`] once the flag is set.
+struct CancelObserver<'a>(&'a AtomicBool);
+
+impl crate::optim::Observer for CancelObserver<'_> {
+    fn observe(&mut self, _: &crate::optim::Progress) -> Result<crate::optim::Control> {
+        crate::error::check_cancel(self.0)?;
+        Ok(crate::optim::Control::Continue)
+    }
 }

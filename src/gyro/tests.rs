@@ -148,6 +148,8 @@ fn noiseless_turns_give_back_the_truth_from_no_preset() {
         fit_bias: false,
         preset: None,
         bias: [12.0, -7.0, 3.0],
+        robust: false,
+        global: GlobalStage::Search,
     };
     let noise = vec![MotionNoise::default(); motions.len()];
     let fit = calibrate_gyro(
@@ -200,6 +202,8 @@ fn turns_about_two_axes_only_leave_the_third_scale_unobservable() {
         fit_bias: false,
         preset: Some(theta),
         bias: [12.0, -7.0, 3.0],
+        robust: false,
+        global: GlobalStage::Search,
     };
     let noise = vec![MotionNoise::default(); motions.len()];
     let err = calibrate_gyro(
@@ -231,6 +235,8 @@ fn too_few_motions_and_a_cancel_are_refused() {
         fit_bias: true,
         preset: None,
         bias: [0.0; 3],
+        robust: false,
+        global: GlobalStage::Search,
     };
     let noise = vec![MotionNoise::default(); motions.len()];
     let err = calibrate_gyro(

@@ -104,11 +104,13 @@ def closure_residuals(
     from_dirs: NDArray[np.float64],
     to_dirs: NDArray[np.float64],
     weights: NDArray[np.float64],
+    force: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
-    """Weighted tangent residuals (B, 2m) of parameter vectors theta (B, 21)."""
+    """Weighted tangent residuals (B, 2m) of parameter vectors theta (B, 21); ``force`` (n, 3) the
+    specific force at the samples, for G."""
     f = from_dirs / np.linalg.norm(from_dirs, axis=1, keepdims=True)
     g = to_dirs / np.linalg.norm(to_dirs, axis=1, keepdims=True)
-    q = _attitudes(t, rates(theta, raw), ranges)
+    q = _attitudes(t, rates(theta, raw, force), ranges)
     v = _rotate_back(q, f[None])
     r = np.einsum("mkj,bmj->bmk", _tangents(g), v) * weights[None, :, None]
     return r.reshape(r.shape[0], -1)
@@ -133,14 +135,24 @@ def _steps(theta: NDArray[np.float64], free: NDArray[np.int64]) -> NDArray[np.fl
     return 1e-6 * np.maximum(np.abs(theta[free]), np.where(free < 9, 1e-3, 1e-3 * np.abs(theta[6:9]).mean()))
 
 
-def closure_jacobian(theta: NDArray[np.float64], free: NDArray[np.int64], *args: NDArray) -> NDArray[np.float64]:
+def closure_jacobian(
+    theta: NDArray[np.float64],
+    free: NDArray[np.int64],
+    t: NDArray[np.float64],
+    raw: NDArray[np.float64],
+    ranges: NDArray[np.int64],
+    from_dirs: NDArray[np.float64],
+    to_dirs: NDArray[np.float64],
+    weights: NDArray[np.float64],
+    force: NDArray[np.float64] | None = None,
+) -> NDArray[np.float64]:
     """d residuals / d theta[free] by central differences, all perturbed vectors integrated at once."""
     h = _steps(theta, free)
     batch = np.repeat(theta[None], 2 * len(free), 0)
     for c, k in enumerate(free):
         batch[2 * c, k] += h[c]
         batch[2 * c + 1, k] -= h[c]
-    r = closure_residuals(batch, *args)
+    r = closure_residuals(batch, t, raw, ranges, from_dirs, to_dirs, weights, force)
     return ((r[0::2] - r[1::2]) / (2 * h[:, None])).T
 
 

@@ -49,6 +49,19 @@ def best_of(repeats: int, run, clock=time.perf_counter):
     return min(times), out
 
 
+def wall_and_cpu(repeats: int, run):
+    """(best wall time, best CPU time of this process, the last result) of ``repeats`` runs. The CPU
+    time counts every thread of the process (rayon's included): above the wall time when the work
+    ran in parallel, close to it otherwise."""
+    walls, cpus, out = [], [], None
+    for _ in range(repeats):
+        wall, cpu = time.perf_counter(), time.process_time()
+        out = run()
+        walls.append(time.perf_counter() - wall)
+        cpus.append(time.process_time() - cpu)
+    return min(walls), min(cpus), out
+
+
 def imu_tk_time(exe: str, t, acc, gyro, g: float) -> float | None:
     """imu_tk's own timing of its calibrateAccGyro call on the log (written as its ASCII files)."""
     with tempfile.TemporaryDirectory() as tmp:
@@ -69,55 +82,63 @@ def imu_tk_time(exe: str, t, acc, gyro, g: float) -> float | None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="one repetition, no real sessions")
-    parser.add_argument("--imu-tk", default=shutil.which("imu_tk_calib") or "/tmp/imutk/imu_tk_calib")
+    parser.add_argument(
+        "--imu-tk", default=os.environ.get("IMU_TK_CALIB") or shutil.which("imu_tk_calib") or "imu_tk_calib"
+    )
     args = parser.parse_args()
     repeats = 1 if args.quick else 5
     log = simulated_log()
     print(f"simulated log: {len(log.t)} samples, {log.t[-1] / 60:.2f} min at {log.rate_hz:g} Hz")
-    whole, cal = best_of(repeats, lambda: bc.calibrate_imu(log.acc, log.gyro, t=log.t, g=G))
-    accel_only, _ = best_of(repeats, lambda: bc.calibrate_from_log(log.acc, log.rate_hz, g=G, model=9, seed=0))
+    whole, whole_cpu, cal = wall_and_cpu(repeats, lambda: bc.calibrate_imu(log.acc, log.gyro, t=log.t, g=G))
+    accel_only, accel_cpu, _ = wall_and_cpu(
+        repeats, lambda: bc.calibrate_from_log(log.acc, log.rate_hz, g=G, model=9, seed=0)
+    )
     iv = cal.accel.intervals
-    gyro_only, _ = best_of(
+    gyro_only, gyro_cpu, _ = wall_and_cpu(
         repeats, lambda: bc.calibrate_gyroscope(log.gyro, t=log.t, intervals=iv, acc_t=log.t, accel=cal.accel)
     )
     print(
         f"  {len(iv)} static intervals, {len(cal.gyro.closure_deg)} motions, gyro closure RMS "
-        f"{cal.gyro.closure_rms_deg:.4f} deg, {cal.gyro.nit} LM steps"
+        f"{cal.gyro.closure_rms_deg:.4f} deg, {cal.gyro.message}"
     )
-    whole_cpu, _ = best_of(repeats, lambda: bc.calibrate_imu(log.acc, log.gyro, t=log.t, g=G), time.process_time)
     print(f"machine load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
-    print(f"beetlecal accel + gyro (calibrate_imu): {1e3 * whole:8.1f} ms wall, {1e3 * whole_cpu:.1f} ms CPU")
-    print(f"  of which accelerometer (detect_static + fit): {1e3 * accel_only:8.1f} ms")
-    print(f"  of which gyroscope (calibrate_gyroscope):     {1e3 * gyro_only:8.1f} ms")
+    print(f"beetlecal accel + gyro (calibrate_imu): {1e3 * whole:8.1f} ms wall, {1e3 * whole_cpu:8.1f} ms CPU")
+    print(f"  of which accelerometer (detect + fit):  {1e3 * accel_only:8.1f} ms wall, {1e3 * accel_cpu:8.1f} ms CPU")
+    print(f"  of which gyroscope (Huber, default):    {1e3 * gyro_only:8.1f} ms wall, {1e3 * gyro_cpu:8.1f} ms CPU")
     spans = gyro_module._spans(iv, log.t)
     dirs, _ = gyro_module._directions(cal.accel, iv, len(spans))
     used, ranges, _ = gyro_module._select_motions(log.t, spans, np.zeros(len(log.t), bool), gyro_module.MAX_MOTION_S)
     used_a = np.asarray(used)
     free = np.flatnonzero(cal.gyro.free)
-    scipy_time, out = best_of(
-        1,
-        lambda: ref.calibrate(
-            log.t,
-            log.gyro,
-            ranges,
-            dirs[used_a],
-            dirs[used_a + 1],
-            np.asarray(cal.gyro.weights),
-            cal.gyro.preset.to_array(),
-            free,
+    linear, linear_cpu, lin = wall_and_cpu(
+        repeats,
+        lambda: bc.calibrate_gyroscope(
+            log.gyro, t=log.t, intervals=iv, acc_t=log.t, accel=cal.accel, loss="linear", preset=cal.gyro.preset
         ),
     )
-    gap = np.max(np.abs((out["theta"][free] - cal.gyro.x[free]) / cal.gyro.std[free]))
+    scipy_time, scipy_cpu, out = wall_and_cpu(
+        1,
+        lambda: ref.calibrate(
+            log.t, log.gyro, ranges, dirs[used_a], dirs[used_a + 1], np.ones(len(used_a)), lin.preset.to_array(), free
+        ),
+    )
+    gap = np.max(np.abs((out["theta"][free] - lin.x[free]) / lin.std[free]))
     print(
-        f"scipy reference, gyro stage from the same start: {1e3 * scipy_time:8.1f} ms "
-        f"(beetlecal's gyro stage {scipy_time / gyro_only:.1f}x faster; answers within {gap:.3f} std)"
+        f"least-squares gyro stage from the same start: beetlecal {1e3 * linear:8.1f} ms wall, "
+        f"{1e3 * linear_cpu:8.1f} ms CPU; scipy reference {1e3 * scipy_time:8.1f} ms wall, "
+        f"{1e3 * scipy_cpu:8.1f} ms CPU"
+    )
+    print(
+        f"  beetlecal {scipy_time / linear:.1f}x faster (wall), {scipy_cpu / linear_cpu:.1f}x (CPU); "
+        f"answers within {gap:.3f} std. Whole accel + gyro vs the scipy gyro stage alone: "
+        f"{scipy_time / whole:.1f}x (wall), {scipy_cpu / whole_cpu:.1f}x (CPU)"
     )
     if os.path.isfile(args.imu_tk) and os.access(args.imu_tk, os.X_OK):
         theirs = imu_tk_time(args.imu_tk, log.t, log.acc, log.gyro, G)
         if theirs is not None:
             print(
-                f"imu_tk calibrateAccGyro (its own timer): {1e3 * theirs:8.1f} ms "
-                f"(beetlecal accel + gyro {theirs / whole:.1f}x faster)"
+                f"imu_tk calibrateAccGyro (its own timer, wall): {1e3 * theirs:8.1f} ms "
+                f"(beetlecal accel + gyro {theirs / whole:.1f}x faster, wall against wall)"
             )
         if not args.quick and SESSIONS.is_dir():
             for s in ("data2", "data3", "data4"):

@@ -2,11 +2,11 @@
 
 use crate::error::Error;
 use crate::gyro::{self, GyroFit, GyroSettings, Motion, MotionNoise, Series, N_GYRO};
-use crate::python::{interruptible, rows, to_py};
+use crate::python::{interruptible, rows, to_py, to_py_within};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyList};
 
 fn theta_of(theta: &[f64], field: &str) -> PyResult<[f64; N_GYRO]> {
     theta.try_into().map_err(|_| {
@@ -139,6 +139,94 @@ fn fit_dict<'py>(py: Python<'py>, fit: GyroFit) -> PyResult<Bound<'py, PyDict>> 
     Ok(d)
 }
 
+/// The core's settings of the Python layer's arguments.
+fn settings_of(args: &GyroArgs) -> PyResult<GyroSettings> {
+    let preset = args
+        .preset
+        .as_deref()
+        .map(|p| theta_of(p, "preset"))
+        .transpose()?;
+    let global = match args.global_stage.as_str() {
+        "search" => gyro::GlobalStage::Search,
+        "bsas" => gyro::GlobalStage::Bsas { seed: args.seed },
+        other => {
+            return Err(to_py(Error::invalid(
+                "global_stage",
+                format!("{other:?}"),
+                "\"search\" or \"bsas\"",
+            )))
+        }
+    };
+    Ok(GyroSettings {
+        model: args.model,
+        fit_bias: args.fit_bias,
+        preset,
+        bias: args.bias,
+        robust: args.robust,
+        global,
+    })
+}
+
+/// The arguments of one [`gyro_calibrate`], as a tuple, for a batch.
+type JobArgs<'py> = (
+    PyReadonlyArray1<'py, f64>,
+    PyReadonlyArray2<'py, f64>,
+    Option<PyReadonlyArray2<'py, f64>>,
+    PyReadonlyArray2<'py, i64>,
+    PyReadonlyArray2<'py, f64>,
+    PyReadonlyArray2<'py, f64>,
+    PyReadonlyArray2<'py, f64>,
+    GyroArgs,
+);
+
+/// Calibrates each gyroscope of a batch in parallel ([`gyro::calibrate_gyro_many`], GIL released,
+/// Ctrl-C polled). A job that fails raises its error naming it, or with `keep_going` takes its
+/// exception's place in the list, the others kept.
+#[pyfunction]
+#[pyo3(signature = (jobs, workers, keep_going))]
+fn gyro_calibrate_many<'py>(
+    py: Python<'py>,
+    jobs: Vec<JobArgs<'py>>,
+    workers: Option<usize>,
+    keep_going: bool,
+) -> PyResult<Bound<'py, PyList>> {
+    let mut data = Vec::with_capacity(jobs.len());
+    for (t, raw, force, ranges, from, to, noise, args) in jobs {
+        let settings = settings_of(&args)?;
+        data.push((
+            inputs((t, raw, force), ranges, (from, to), Some(noise))?,
+            settings,
+        ));
+    }
+    let batch: Vec<gyro::GyroJob> = data
+        .iter()
+        .map(|(d, settings)| gyro::GyroJob {
+            series: d.series(),
+            motions: &d.motions,
+            noise: &d.noise,
+            settings: settings.clone(),
+        })
+        .collect();
+    let results = interruptible(py, usize::MAX, |cancel| {
+        gyro::calibrate_gyro_many(&batch, workers, cancel)
+    })?;
+    let list = PyList::empty(py);
+    for (i, r) in results.into_iter().enumerate() {
+        match r {
+            Ok(fit) => list.append(fit_dict(py, fit)?)?,
+            Err(e @ Error::Cancelled) => return Err(to_py(e)),
+            Err(other) => {
+                let error = to_py_within(other, &format!("log {i}: "));
+                if !keep_going {
+                    return Err(error);
+                }
+                list.append(error.into_value(py))?;
+            }
+        }
+    }
+    Ok(list)
+}
+
 /// Calibrates a gyroscope from its samples and the motions between static intervals.
 #[pyfunction]
 #[pyo3(signature = (t, raw, force, ranges, from_dirs, to_dirs, noise, args))]
@@ -155,29 +243,7 @@ fn gyro_calibrate<'py>(
     args: GyroArgs,
 ) -> PyResult<Bound<'py, PyDict>> {
     let data = inputs((t, raw, force), ranges, (from_dirs, to_dirs), Some(noise))?;
-    let preset = args
-        .preset
-        .as_deref()
-        .map(|p| theta_of(p, "preset"))
-        .transpose()?;
-    let settings = GyroSettings {
-        model: args.model,
-        fit_bias: args.fit_bias,
-        preset,
-        bias: args.bias,
-        robust: args.robust,
-        global: match args.global_stage.as_str() {
-            "search" => gyro::GlobalStage::Search,
-            "bsas" => gyro::GlobalStage::Bsas { seed: args.seed },
-            other => {
-                return Err(to_py(Error::invalid(
-                    "global_stage",
-                    format!("{other:?}"),
-                    "\"search\" or \"bsas\"",
-                )))
-            }
-        },
-    };
+    let settings = settings_of(&args)?;
     let fit = interruptible(py, usize::MAX, |cancel| {
         gyro::calibrate_gyro(
             &data.series(),
@@ -233,6 +299,7 @@ fn gyro_rates<'py>(
 
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(gyro_calibrate, m)?)?;
+    m.add_function(wrap_pyfunction!(gyro_calibrate_many, m)?)?;
     m.add_function(wrap_pyfunction!(gyro_closure, m)?)?;
     m.add_function(wrap_pyfunction!(gyro_rates, m)?)?;
     m.add("GYRO_NAMES", gyro::GYRO_NAMES.to_vec())?;

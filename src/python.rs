@@ -140,7 +140,7 @@ pub(crate) fn to_py(err: Error) -> PyErr {
 }
 
 /// [`to_py`] with `context` (say "data set 3: ") in front of the message.
-fn to_py_within(err: Error, context: &str) -> PyErr {
+pub(crate) fn to_py_within(err: Error, context: &str) -> PyErr {
     Python::attach(|py| {
         let classes = match exceptions(py) {
             Ok(classes) => classes,

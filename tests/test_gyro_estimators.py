@@ -173,3 +173,27 @@ def test_the_default_scale_search_reaches_the_optimum_every_time_and_bsas_at_far
         reached += np.max(np.abs(bsas.x[free] - default.x[free]) / default.std[free]) < 1e-3
         assert default.search_nfev * 100 < bsas.search_nfev, (default.search_nfev, bsas.search_nfev)
     assert reached >= 1  # BSAS is available and does find it, sometimes
+
+
+# -- batches -----------------------------------------------------------------------------------
+
+
+def test_a_batch_of_imu_logs_gives_each_its_own_calibration_and_names_the_one_that_fails():
+    logs = [
+        bc.simulate_imu_log(ACC_TRUTH, GYRO_TRUTH, holds=12, noise=(0.02, 0.003), seed=40 + s, hold_s=2.0)
+        for s in range(3)
+    ]
+    pairs = [(log.acc, log.gyro) for log in logs]
+    cals = bc.calibrate_imu_many(pairs, rate_hz=100.0, g=logs[0].g, workers=2)
+    for log, cal in zip(logs, cals, strict=True):
+        alone = bc.calibrate_imu(log.acc, log.gyro, rate_hz=100.0, g=log.g)
+        assert isinstance(cal, bc.ImuCalibration)
+        assert np.array_equal(cal.gyro.x, alone.gyro.x) and cal.gyro.bias_source == alone.gyro.bias_source
+    short = logs[0].gyro.copy()
+    short[:, 2] = short[0, 2]  # no turn about z: K_gz and the terms it scales are not seen
+    bad = [pairs[0], (logs[0].acc, short), pairs[2]]
+    kw = {"rate_hz": 100.0, "g": logs[0].g, "saturation": 1e12}  # the held axis is not a clipped one
+    with pytest.raises(ValueError, match=r"^log 1: motions: got motions that leave .* unobservable"):
+        bc.calibrate_imu_many(bad, **kw)
+    kept = bc.calibrate_imu_many(bad, keep_going=True, **kw)
+    assert isinstance(kept[1], ValueError) and np.array_equal(kept[2].gyro.x, cals[2].gyro.x)

@@ -19,7 +19,7 @@ from .gyro import (
     calibrate_gyroscope_ferraris,
     closure_errors,
 )
-from .imu import ImuCalibration, SimulatedImuLog, calibrate_imu, simulate_imu_log
+from .imu import ImuCalibration, SimulatedImuLog, calibrate_imu, calibrate_imu_many, simulate_imu_log
 from .imu_tk import load_imu_tk_calib, save_imu_tk_calib
 from .logs import LogData, StaticIntervals, detect_static, load_log
 from .logs.simulate import SimulatedLog, simulate_log
@@ -91,6 +91,7 @@ __all__ = [
     "GYRO_UNITS",
     "ImuCalibration",
     "calibrate_imu",
+    "calibrate_imu_many",
     "simulate_imu_log",
     "SimulatedImuLog",
     "calibrate_magnetometer",

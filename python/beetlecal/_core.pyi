@@ -45,6 +45,7 @@ __all__ = [
     "WorkerError",
     "OutOfMemoryError",
     "gyro_calibrate",
+    "gyro_calibrate_many",
     "gyro_closure",
     "gyro_rates",
     "GYRO_NAMES",
@@ -324,6 +325,25 @@ def gyro_calibrate(
 ) -> _GyroFitDict:
     """Calibrates a gyroscope on the motions (sample ranges, gravity directions before and after,
     (m, 2) noise variances) between static intervals; the GIL released, Ctrl-C polled."""
+
+def gyro_calibrate_many(
+    jobs: list[
+        tuple[
+            NDArray[np.float64],
+            NDArray[np.float64],
+            NDArray[np.float64] | None,
+            NDArray[np.int64],
+            NDArray[np.float64],
+            NDArray[np.float64],
+            NDArray[np.float64],
+            _GyroArgs,
+        ]
+    ],
+    workers: int | None,
+    keep_going: bool,
+) -> list[_GyroFitDict | Exception]:
+    """gyro_calibrate on each job (its arguments as a tuple) in parallel, the GIL released, Ctrl-C
+    polled; with ``keep_going`` a job that fails gives its error in the list."""
 
 def gyro_closure(
     t: NDArray[np.float64],

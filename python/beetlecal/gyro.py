@@ -14,6 +14,7 @@ import math
 import os
 import time
 import warnings
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
@@ -758,9 +759,82 @@ def calibrate_gyroscope(
     >>> bool(abs(cal.params.scale - 1e-3).max() < 1e-5)
     True
     """
+    return _finish(*_run(_prepare(gyro, locals())))
+
+
+@dataclass(frozen=True)
+class _Job:
+    """One gyroscope calibration prepared for the core: the arguments of ``_core.gyro_calibrate``
+    (``arrays`` and ``args``) and what its result needs (``how``: model, bias mode, loss; the rest as named)."""
+
+    arrays: tuple[
+        NDArray[np.float64],
+        NDArray[np.float64],
+        NDArray[np.float64] | None,
+        NDArray[np.int64],
+        NDArray[np.float64],
+        NDArray[np.float64],
+        NDArray[np.float64],
+    ]
+    args: _core._GyroArgs
+    how: tuple[int, str, str]
+    latitude: float | None
+    bias_source: str
+    spans: NDArray[np.float64]
+    dirs: NDArray[np.float64]
+    used: NDArray[np.int64]
+    dropped: list[tuple[int, str]]
+    start: GyroParams | None
+    started: float
+
+
+def _prepare(gyro: ArrayLike, kw: dict[str, Any]) -> _Job:
+    """Checks the arguments of :func:`calibrate_gyroscope` (``kw``, its keywords) and sets the job up."""
     start_time = time.perf_counter()
     raw = _rows(gyro, "gyro")
-    times = _times(t, rate_hz, raw.shape[0], "t")
+    times = _times(kw["t"], kw["rate_hz"], raw.shape[0], "t")
+    model, bias, loss, latitude = kw["model"], kw["bias"], kw["loss"], kw["latitude_deg"]
+    _check_choices(model, bias, kw["weights"], loss, latitude)
+    intervals, accel, acc_t, preset = kw["intervals"], kw["accel"], kw["acc_t"], kw["preset"]
+    spans = _spans(intervals, acc_t)
+    if len(spans) < 2:
+        raise ValueError(
+            f"intervals: got {len(spans)} static intervals, expected at least 2 (motions lie between them)"
+        )
+    _check_overlap(times, spans)
+    dirs, dir_var = _directions(accel, intervals, len(spans))
+    used, ranges, dropped = _select_motions(times, spans, _saturated(raw, kw["saturation"]), kw["max_motion_s"])
+    b0, bias_source = _bias(raw, times, spans, bias, kw["still_s"])
+    start = None if preset is None else (preset if isinstance(preset, GyroParams) else GyroParams.from_array(preset))
+    force = _force(accel, kw["acc"], acc_t, intervals, times) if model == 21 else None
+    auto = kw["weights"] == "auto"
+    noise = _noise_terms(raw, times, spans, ranges, used, dir_var) if auto else np.zeros((len(used), 2))
+    used_a = np.asarray(used, dtype=np.int64)
+    args: _core._GyroArgs = {
+        "model": model,
+        "fit_bias": bias == "fit",
+        "preset": None if start is None else start.to_array().tolist(),
+        "bias": [float(v) for v in b0],
+        "robust": loss == "huber",
+        "global_stage": kw["global_stage"],
+        "seed": int(kw["seed"]),
+    }
+    return _Job(
+        (times, raw, force, ranges, np.ascontiguousarray(dirs[used_a]), np.ascontiguousarray(dirs[used_a + 1]), noise),
+        args,
+        how=(model, bias, loss),
+        latitude=latitude,
+        bias_source=bias_source,
+        spans=spans,
+        dirs=dirs,
+        used=used_a,
+        dropped=dropped,
+        start=start,
+        started=start_time,
+    )
+
+
+def _check_choices(model: int, bias: str, weights: str, loss: str, latitude_deg: float | None) -> None:
     if model not in _core.GYRO_MODELS:
         raise ValueError(f"model: got {model!r}, expected 12 or 21")
     if bias not in _BIAS_MODES:
@@ -771,42 +845,29 @@ def calibrate_gyroscope(
         raise ValueError(f"loss: got {loss!r}, expected 'huber' or 'linear'")
     if latitude_deg is not None and not (np.isfinite(latitude_deg) and abs(latitude_deg) <= 90):
         raise ValueError(f"latitude_deg: got {latitude_deg!r}, expected a latitude in [-90, 90] degrees")
-    spans = _spans(intervals, acc_t)
-    if len(spans) < 2:
-        raise ValueError(
-            f"intervals: got {len(spans)} static intervals, expected at least 2 (motions lie between them)"
-        )
-    _check_overlap(times, spans)
-    dirs, dir_var = _directions(accel, intervals, len(spans))
-    used, ranges, dropped = _select_motions(times, spans, _saturated(raw, saturation), max_motion_s)
-    b0, bias_source = _bias(raw, times, spans, bias, still_s)
-    start = None if preset is None else (preset if isinstance(preset, GyroParams) else GyroParams.from_array(preset))
-    force = _force(accel, acc, acc_t, intervals, times) if model == 21 else None
-    noise = _noise_terms(raw, times, spans, ranges, used, dir_var) if weights == "auto" else np.zeros((len(used), 2))
-    used_a = np.asarray(used, dtype=np.int64)
-    args: _core._GyroArgs = {
-        "model": model,
-        "fit_bias": bias == "fit",
-        "preset": None if start is None else start.to_array().tolist(),
-        "bias": [float(v) for v in b0],
-        "robust": loss == "huber",
-        "global_stage": global_stage,
-        "seed": int(seed),
-    }
-    motions = (ranges, np.ascontiguousarray(dirs[used_a]), np.ascontiguousarray(dirs[used_a + 1]), noise)
-    out = _core.gyro_calibrate(times, raw, force, *motions, args)
-    if latitude_deg is not None and bias != "fit":
-        rate, note = _earth_rate(times, spans, dirs, bias, latitude_deg)
+
+
+def _run(job: _Job) -> tuple[_Job, _core._GyroFitDict]:
+    return job, _core.gyro_calibrate(*job.arrays, job.args)
+
+
+def _finish(job: _Job, out: _core._GyroFitDict) -> GyroCalibration:
+    """The result of the core's fit of a job; with a latitude, first the Earth rate out of the held
+    bias and a second polish from the first (b_g = mean raw - M^-1 c needs M)."""
+    model, bias, _ = job.how
+    bias_source = job.bias_source
+    if job.latitude is not None and bias != "fit":
+        rate, note = _earth_rate(job.arrays[0], job.spans, job.dirs, bias, job.latitude)
         theta = np.asarray(out["theta"])
-        # b_g = mean raw - M^-1 c needs M: a second polish from the first, at the corrected b_g.
-        b0 = b0 - np.linalg.solve(GyroParams.from_array(theta[:model]).M, rate)
-        again: _core._GyroArgs = {**args, "preset": theta.tolist(), "bias": [float(v) for v in b0]}
-        out = _core.gyro_calibrate(times, raw, force, *motions, again)
+        b0 = np.asarray(job.args["bias"]) - np.linalg.solve(GyroParams.from_array(theta[:model]).M, rate)
+        again: _core._GyroArgs = {**job.args, "preset": theta.tolist(), "bias": [float(v) for v in b0]}
+        out = _core.gyro_calibrate(*job.arrays, again)
         bias_source += note
-    elif latitude_deg is not None:
+    elif job.latitude is not None:
         bias_source += "; latitude_deg not used (the closures do not see the Earth rate)"
-    _check_units(out, start)
-    return _result(out, (model, bias, loss), bias_source, spans, used_a, dropped, time.perf_counter() - start_time)
+    _check_units(out, job.start)
+    elapsed = time.perf_counter() - job.started
+    return _result(out, job.how, bias_source, job.spans, job.used, job.dropped, elapsed)
 
 
 def _force(

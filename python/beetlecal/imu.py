@@ -4,13 +4,18 @@ with a known truth (:func:`simulate_imu_log`)."""
 
 from __future__ import annotations
 
+import inspect
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _core
+from . import gyro as _gyro
+from ._core import BeetlecalError
 from .calibrate import AccelCalibration, calibrate_from_log
 from .gyro import GyroCalibration, GyroParams, _read_text, _write_text, calibrate_gyroscope
 from .logs import LogData
@@ -282,3 +287,86 @@ def simulate_imu_log(
         static_s=t[idx],
         directions=np.array(directions),
     )
+
+
+def calibrate_imu_many(
+    logs: Sequence[tuple[ArrayLike | LogData, ArrayLike | LogData]],
+    *,
+    rate_hz: float | None = None,
+    g: float = STANDARD_GRAVITY,
+    accel_model: int = 9,
+    gyro_model: int = 12,
+    detect: dict[str, Any] | None = None,
+    seed: int | None = 0,
+    workers: int | None = None,
+    keep_going: bool = False,
+    **gyro_kwargs: Any,
+) -> list[ImuCalibration | Exception]:
+    """:func:`calibrate_imu` on each ``(acc, gyro)`` log of a batch (an IMU's sessions, a fleet's
+    sensors): the accelerometers one after the other, then every gyroscope fit in parallel in the
+    core (``workers`` threads, default all cores; the GIL released, Ctrl-C stops them). Each result
+    is what ``calibrate_imu`` gives that log alone.
+
+    Parameters
+    ----------
+    logs : (acc, gyro) pairs, LogData (their time columns used) or (n, 3) arrays at ``rate_hz``.
+    keep_going : a log that cannot be calibrated gives its exception in the list instead of
+        raising it (its message names the log).
+    rate_hz, g, accel_model, gyro_model, detect, seed, gyro_kwargs : as for :func:`calibrate_imu`.
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> acc = bc.AccelParams([1000.0, 1010.0, 990.0], [0.05, -0.03, 0.02], [0.0] * 6)
+    >>> gyro = bc.GyroParams(scale=[1e-3] * 3, bias=[12.0, -7.0, 3.0])
+    >>> logs = [bc.simulate_imu_log(acc, gyro, holds=10, hold_s=2.0, seed=s) for s in (1, 2)]
+    >>> cals = bc.calibrate_imu_many([(log.acc, log.gyro) for log in logs], rate_hz=100.0, g=logs[0].g)
+    >>> [c.gyro.params.bias.round(0).tolist() for c in cals]
+    [[12.0, -7.0, 3.0], [12.0, -7.0, 3.0]]
+    """
+    prepared: list[tuple[AccelCalibration, Any] | Exception] = []
+    for i, (acc, gyro) in enumerate(logs):
+        try:
+            prepared.append(_prepare_log(acc, gyro, rate_hz, (g, accel_model, gyro_model, detect, seed), gyro_kwargs))
+        except (ValueError, TypeError, BeetlecalError) as exc:
+            if not keep_going:
+                raise
+            exc.args = (f"log {i}: {exc.args[0] if exc.args else exc}", *exc.args[1:])  # as the core names it
+            prepared.append(exc)
+    ready = [p for p in prepared if not isinstance(p, Exception)]
+    outs = iter(_core.gyro_calibrate_many([(*job.arrays, job.args) for _, job in ready], workers, keep_going))
+    results: list[ImuCalibration | Exception] = []
+    for p in prepared:
+        out = p if isinstance(p, Exception) else next(outs)
+        if isinstance(out, Exception):
+            results.append(out)
+        else:
+            accel, job = p  # type: ignore[misc]  # not an Exception here
+            results.append(ImuCalibration(accel, _gyro._finish(job, out)))
+    return results
+
+
+def _prepare_log(
+    acc: ArrayLike | LogData, gyro: ArrayLike | LogData, rate_hz: float | None, how: tuple, gyro_kwargs: dict[str, Any]
+) -> tuple[AccelCalibration, Any]:
+    """The accelerometer calibration of one log of a batch and its gyroscope job for the core."""
+    g, accel_model, gyro_model, detect, seed = how
+    acc_samples, acc_times, acc_rate = _samples_and_times(acc, None, rate_hz, "acc")
+    if isinstance(gyro, LogData):
+        gyro_samples, gyro_times, _ = _samples_and_times(gyro, None, None, "gyro")
+    else:
+        gyro_samples, gyro_times = np.asarray(gyro, dtype=np.float64), acc_times
+    accel = calibrate_from_log(acc_samples, acc_rate, g=g, model=accel_model, detect=detect, seed=seed)
+    kw = {**_GYRO_DEFAULTS, **gyro_kwargs, "model": gyro_model, "t": gyro_times, "acc_t": acc_times}
+    kw.update(intervals=accel.intervals, accel=accel, acc=acc_samples)
+    return accel, _gyro._prepare(gyro_samples, kw)
+
+
+#: calibrate_gyroscope's keyword defaults, for the batch (read from its signature: one place).
+_GYRO_DEFAULTS: dict[str, Any] = {
+    name: p.default
+    for name, p in inspect.signature(calibrate_gyroscope).parameters.items()
+    if p.default is not inspect.Parameter.empty
+}
+
+__all__ += ["calibrate_imu_many"]

@@ -257,6 +257,41 @@ pub fn calibrate_gyro(
     })
 }
 
+/// One gyroscope calibration of a batch ([`calibrate_gyro_many`]).
+#[derive(Debug, Clone)]
+pub struct GyroJob<'a> {
+    pub series: Series<'a>,
+    pub motions: &'a [Motion],
+    pub noise: &'a [MotionNoise],
+    pub settings: GyroSettings,
+}
+
+/// [`calibrate_gyro`] on each job of a batch (an IMU's sessions, a fleet's sensors), in parallel
+/// on [`crate::calib::batch_threads`] threads; each result is what the job gives alone. Setting
+/// `cancel` ends all of them (jobs not yet started are skipped): the answer is then
+/// [`Error::Cancelled`]. Otherwise an error is only for the thread pool.
+pub fn calibrate_gyro_many(
+    jobs: &[GyroJob],
+    workers: Option<usize>,
+    cancel: &AtomicBool,
+) -> Result<Vec<Result<GyroFit>>> {
+    use rayon::prelude::*;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(crate::calib::batch_threads(workers, jobs.len()))
+        .build()
+        .map_err(|e| Error::ThreadPool(e.to_string()))?;
+    let results: Vec<Result<GyroFit>> = pool.install(|| {
+        jobs.par_iter()
+            .map(|job| {
+                crate::error::check_cancel(cancel)?;
+                calibrate_gyro(&job.series, job.motions, job.noise, &job.settings, cancel)
+            })
+            .collect()
+    });
+    crate::error::check_cancel(cancel)?;
+    Ok(results)
+}
+
 /// The closure problem of the motions, integrating every sample.
 fn closure<'a>(
     series: &Series<'a>,

@@ -262,3 +262,43 @@ fn too_few_motions_and_a_cancel_are_refused() {
         calibrate_gyro(&series, &motions, &noise, &settings, &AtomicBool::new(true)).unwrap_err();
     assert_eq!(err.to_string(), "cancelled");
 }
+
+#[test]
+fn a_batch_gives_each_job_its_own_fit_and_stops_when_cancelled() {
+    let theta = truth();
+    let (t, raw, motions) = simulate(&theta, &axes(), 1.6);
+    let series = Series {
+        t: &t,
+        raw: &raw,
+        force: None,
+    };
+    let noise = vec![MotionNoise::default(); motions.len()];
+    let settings = |robust| GyroSettings {
+        model: 12,
+        fit_bias: false,
+        preset: None,
+        bias: [12.0, -7.0, 3.0],
+        robust,
+        global: GlobalStage::Search,
+    };
+    let jobs: Vec<GyroJob> = [false, true, false]
+        .iter()
+        .map(|&robust| GyroJob {
+            series,
+            motions: &motions,
+            noise: &noise,
+            settings: settings(robust),
+        })
+        .collect();
+    let go = AtomicBool::new(false);
+    let fits = calibrate_gyro_many(&jobs, Some(2), &go).unwrap();
+    for (fit, job) in fits.iter().zip(&jobs) {
+        let alone = calibrate_gyro(&series, &motions, &noise, &job.settings, &go).unwrap();
+        assert_eq!(fit.as_ref().unwrap().theta, alone.theta);
+    }
+    let stop = AtomicBool::new(true);
+    assert!(matches!(
+        calibrate_gyro_many(&jobs, None, &stop),
+        Err(Error::Cancelled)
+    ));
+}

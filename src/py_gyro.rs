@@ -2,11 +2,11 @@
 
 use crate::error::Error;
 use crate::gyro::{self, GyroFit, GyroSettings, Motion, MotionNoise, Series, N_GYRO};
-use crate::python::{interruptible, rows, to_py};
+use crate::python::{interruptible, rows, to_py, to_py_within};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyList};
 
 fn theta_of(theta: &[f64], field: &str) -> PyResult<[f64; N_GYRO]> {
     theta.try_into().map_err(|_| {
@@ -111,6 +111,10 @@ struct GyroArgs {
     fit_bias: bool,
     preset: Option<Vec<f64>>,
     bias: [f64; 3],
+    robust: bool,
+    /// "search" or "bsas", and BSAS's seed.
+    global_stage: String,
+    seed: u64,
 }
 
 fn fit_dict<'py>(py: Python<'py>, fit: GyroFit) -> PyResult<Bound<'py, PyDict>> {
@@ -118,6 +122,7 @@ fn fit_dict<'py>(py: Python<'py>, fit: GyroFit) -> PyResult<Bound<'py, PyDict>> 
     d.set_item("theta", PyArray1::from_slice(py, &fit.theta))?;
     d.set_item("start", PyArray1::from_slice(py, &fit.start))?;
     d.set_item("searched_scale", fit.searched_scale)?;
+    d.set_item("search_nfev", fit.search_nfev)?;
     d.set_item("free", fit.free)?;
     d.set_item("residuals", PyArray1::from_vec(py, fit.residuals))?;
     d.set_item("weights", PyArray1::from_vec(py, fit.weights))?;
@@ -130,7 +135,96 @@ fn fit_dict<'py>(py: Python<'py>, fit: GyroFit) -> PyResult<Bound<'py, PyDict>> 
     d.set_item("cost", fit.cost)?;
     d.set_item("nfev", fit.nfev)?;
     d.set_item("nit", fit.nit)?;
+    d.set_item("rounds", fit.rounds)?;
     Ok(d)
+}
+
+/// The core's settings of the Python layer's arguments.
+fn settings_of(args: &GyroArgs) -> PyResult<GyroSettings> {
+    let preset = args
+        .preset
+        .as_deref()
+        .map(|p| theta_of(p, "preset"))
+        .transpose()?;
+    let global = match args.global_stage.as_str() {
+        "search" => gyro::GlobalStage::Search,
+        "bsas" => gyro::GlobalStage::Bsas { seed: args.seed },
+        other => {
+            return Err(to_py(Error::invalid(
+                "global_stage",
+                format!("{other:?}"),
+                "\"search\" or \"bsas\"",
+            )))
+        }
+    };
+    Ok(GyroSettings {
+        model: args.model,
+        fit_bias: args.fit_bias,
+        preset,
+        bias: args.bias,
+        robust: args.robust,
+        global,
+    })
+}
+
+/// The arguments of one [`gyro_calibrate`], as a tuple, for a batch.
+type JobArgs<'py> = (
+    PyReadonlyArray1<'py, f64>,
+    PyReadonlyArray2<'py, f64>,
+    Option<PyReadonlyArray2<'py, f64>>,
+    PyReadonlyArray2<'py, i64>,
+    PyReadonlyArray2<'py, f64>,
+    PyReadonlyArray2<'py, f64>,
+    PyReadonlyArray2<'py, f64>,
+    GyroArgs,
+);
+
+/// Calibrates each gyroscope of a batch in parallel ([`gyro::calibrate_gyro_many`], GIL released,
+/// Ctrl-C polled). A job that fails raises its error naming it, or with `keep_going` takes its
+/// exception's place in the list, the others kept.
+#[pyfunction]
+#[pyo3(signature = (jobs, workers, keep_going))]
+fn gyro_calibrate_many<'py>(
+    py: Python<'py>,
+    jobs: Vec<JobArgs<'py>>,
+    workers: Option<usize>,
+    keep_going: bool,
+) -> PyResult<Bound<'py, PyList>> {
+    let mut data = Vec::with_capacity(jobs.len());
+    for (t, raw, force, ranges, from, to, noise, args) in jobs {
+        let settings = settings_of(&args)?;
+        data.push((
+            inputs((t, raw, force), ranges, (from, to), Some(noise))?,
+            settings,
+        ));
+    }
+    let batch: Vec<gyro::GyroJob> = data
+        .iter()
+        .map(|(d, settings)| gyro::GyroJob {
+            series: d.series(),
+            motions: &d.motions,
+            noise: &d.noise,
+            settings: settings.clone(),
+        })
+        .collect();
+    let results = interruptible(py, usize::MAX, |cancel| {
+        gyro::calibrate_gyro_many(&batch, workers, cancel)
+    })?;
+    let list = PyList::empty(py);
+    for (i, r) in results.into_iter().enumerate() {
+        match r {
+            Ok(fit) => list.append(fit_dict(py, fit)?)?,
+            Err(e @ Error::Cancelled) => return Err(to_py(e)),
+            Err(other) => {
+                let error = to_py_within(other, &format!("log {i}: "));
+                if !keep_going {
+                    return Err(error);
+                }
+                list.append(error.into_value(py))?;
+            }
+        }
+    }
+    Ok(list)
 }
 
 /// Calibrates a gyroscope from its samples and the motions between static intervals.
@@ -149,17 +243,7 @@ fn gyro_calibrate<'py>(
     args: GyroArgs,
 ) -> PyResult<Bound<'py, PyDict>> {
     let data = inputs((t, raw, force), ranges, (from_dirs, to_dirs), Some(noise))?;
-    let preset = args
-        .preset
-        .as_deref()
-        .map(|p| theta_of(p, "preset"))
-        .transpose()?;
-    let settings = GyroSettings {
-        model: args.model,
-        fit_bias: args.fit_bias,
-        preset,
-        bias: args.bias,
-    };
+    let settings = settings_of(&args)?;
     let fit = interruptible(py, usize::MAX, |cancel| {
         gyro::calibrate_gyro(
             &data.series(),
@@ -215,11 +299,14 @@ fn gyro_rates<'py>(
 
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(gyro_calibrate, m)?)?;
+    m.add_function(wrap_pyfunction!(gyro_calibrate_many, m)?)?;
     m.add_function(wrap_pyfunction!(gyro_closure, m)?)?;
     m.add_function(wrap_pyfunction!(gyro_rates, m)?)?;
     m.add("GYRO_NAMES", gyro::GYRO_NAMES.to_vec())?;
     m.add("GYRO_UNITS", gyro::GYRO_UNITS.to_vec())?;
     m.add("GYRO_MODELS", gyro::GYRO_MODELS.to_vec())?;
     m.add("GYRO_T_CELLS", gyro::T_CELLS.to_vec())?;
+    m.add("GYRO_HUBER_C", gyro::HUBER_C)?;
+    m.add("EARTH_RATE", gyro::EARTH_RATE)?;
     Ok(())
 }

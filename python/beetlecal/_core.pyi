@@ -45,12 +45,15 @@ __all__ = [
     "WorkerError",
     "OutOfMemoryError",
     "gyro_calibrate",
+    "gyro_calibrate_many",
     "gyro_closure",
     "gyro_rates",
     "GYRO_NAMES",
     "GYRO_UNITS",
     "GYRO_MODELS",
     "GYRO_T_CELLS",
+    "GYRO_HUBER_C",
+    "EARTH_RATE",
     "calibrate_magnetometer",
     "mag_apply",
     "mag_cramer_rao",
@@ -284,17 +287,25 @@ GYRO_MODELS: list[int]
 """12 (T_g, K_g, b_g) or 21 (and G)."""
 GYRO_T_CELLS: list[tuple[int, int, float]]
 """(row, column, sign) of each misalignment term in T_g."""
+GYRO_HUBER_C: float
+"""Huber's constant of the robust gyro fit, in robust standard deviations of the closure angles."""
+EARTH_RATE: float
+"""The Earth's rotation rate (rad/s, WGS-84)."""
 
 class _GyroArgs(TypedDict):
     model: int
     fit_bias: bool
     preset: list[float] | None
     bias: list[float]
+    robust: bool
+    global_stage: str
+    seed: int
 
 class _GyroFitDict(TypedDict):
     theta: NDArray[np.float64]
     start: NDArray[np.float64]
     searched_scale: float | None
+    search_nfev: int
     free: list[int]
     residuals: NDArray[np.float64]
     weights: NDArray[np.float64]
@@ -304,6 +315,7 @@ class _GyroFitDict(TypedDict):
     cost: float
     nfev: int
     nit: int
+    rounds: int
 
 def gyro_calibrate(
     t: NDArray[np.float64],
@@ -317,6 +329,25 @@ def gyro_calibrate(
 ) -> _GyroFitDict:
     """Calibrates a gyroscope on the motions (sample ranges, gravity directions before and after,
     (m, 2) noise variances) between static intervals; the GIL released, Ctrl-C polled."""
+
+def gyro_calibrate_many(
+    jobs: list[
+        tuple[
+            NDArray[np.float64],
+            NDArray[np.float64],
+            NDArray[np.float64] | None,
+            NDArray[np.int64],
+            NDArray[np.float64],
+            NDArray[np.float64],
+            NDArray[np.float64],
+            _GyroArgs,
+        ]
+    ],
+    workers: int | None,
+    keep_going: bool,
+) -> list[_GyroFitDict | Exception]:
+    """gyro_calibrate on each job (its arguments as a tuple) in parallel, the GIL released, Ctrl-C
+    polled; with ``keep_going`` a job that fails gives its error in the list."""
 
 def gyro_closure(
     t: NDArray[np.float64],

@@ -51,28 +51,87 @@ struct Exceptions {
 
 static EXCEPTIONS: PyOnceLock<Exceptions> = PyOnceLock::new();
 
+/// The docstring of `BeetlecalError` (numpydoc, its example a doctest: the API page shows it).
+const BASE_DOC: &str = "The base of every error beetlecal raises for a reason of its own.\n\n\
+    Each subclass is also the built-in exception of its kind (``ValueError``, ``RuntimeError``, \
+    ``MemoryError``), so handlers written for those still catch it.\n\n\
+    Attributes\n\
+    ----------\n\
+    field : str or None\n    \
+        The argument at fault (an :class:`InvalidArgumentError`'s); None for the other kinds.\n\n\
+    Examples\n\
+    --------\n\
+    >>> import beetlecal as bc\n\
+    >>> try:\n\
+    ...     bc.positions(7)\n\
+    ... except bc.BeetlecalError as err:\n\
+    ...     print(type(err).__name__, err.field)\n\
+    InvalidArgumentError step_deg\n";
+
 /// (name, Python bases, doc) of each class of [`Exceptions`] after the base, in field order.
+/// Each doc is numpydoc with an example that runs as a doctest.
 const EXCEPTION_CLASSES: [(&str, &str, &str); 4] = [
     (
         "InvalidArgumentError",
         "ValueError",
         "An argument out of its domain; ``field`` names it (the message reads \
-         ``field: got X, expected Y``).",
+         ``field: got X, expected Y``).\n\n\
+         Also a ``ValueError``: ``except ValueError`` catches it.\n\n\
+         Examples\n\
+         --------\n\
+         >>> import beetlecal as bc\n\
+         >>> try:\n\
+         ...     bc.positions(7)\n\
+         ... except ValueError as err:\n\
+         ...     print(type(err).__name__, err.field, str(err).startswith(\"step_deg: got 7, expected\"))\n\
+         InvalidArgumentError step_deg True\n",
     ),
     (
         "NotConvergedError",
         "RuntimeError",
-        "An iteration of the core (a search's set-up, a refinement) did not converge.",
+        "An iteration of the core (a search's set-up, a refinement) did not converge.\n\n\
+         Also a ``RuntimeError``. The data gave the iteration nothing to work with (no singular \
+         vectors at the preset, a Fisher information that cannot be decomposed): try another \
+         preset, more orientations or a smaller model (:func:`calibrate_from_log` steps down to \
+         a smaller model itself when a fit raises it).\n\n\
+         Examples\n\
+         --------\n\
+         >>> import beetlecal as bc\n\
+         >>> try:\n\
+         ...     raise bc.NotConvergedError(\"no singular vectors at the preset\")\n\
+         ... except RuntimeError as err:\n\
+         ...     print(type(err).__name__, isinstance(err, bc.BeetlecalError), err.field)\n\
+         NotConvergedError True None\n",
     ),
     (
         "WorkerError",
         "RuntimeError",
-        "The worker threads of a native run could not be started, or one of them failed.",
+        "The worker threads of a native run could not be started, or one of them failed.\n\n\
+         Also a ``RuntimeError``; the message says which. A batch (:func:`calibrate_many`, a \
+         Monte Carlo) can be rerun with fewer ``workers``.\n\n\
+         Examples\n\
+         --------\n\
+         >>> import beetlecal as bc\n\
+         >>> try:\n\
+         ...     raise bc.WorkerError(\"could not start the worker threads\")\n\
+         ... except RuntimeError as err:\n\
+         ...     print(type(err).__name__, isinstance(err, bc.BeetlecalError), err.field)\n\
+         WorkerError True None\n",
     ),
     (
         "OutOfMemoryError",
         "MemoryError",
-        "A buffer of the size the arguments ask for could not be allocated.",
+        "A buffer of the size the arguments ask for could not be allocated.\n\n\
+         Also a ``MemoryError``; the message names the buffer. \
+         Ask for fewer samples, positions or beetles at once.\n\n\
+         Examples\n\
+         --------\n\
+         >>> import beetlecal as bc\n\
+         >>> try:\n\
+         ...     raise bc.OutOfMemoryError(\"positions: could not allocate 108000 rows\")\n\
+         ... except MemoryError as err:\n\
+         ...     print(type(err).__name__, isinstance(err, bc.BeetlecalError), err.field)\n\
+         OutOfMemoryError True None\n",
     ),
 ];
 
@@ -94,12 +153,7 @@ fn exceptions(py: Python<'_>) -> PyResult<&Exceptions> {
     EXCEPTIONS.get_or_try_init(py, || {
         let builtins = py.import("builtins")?;
         let base_bases = PyTuple::new(py, [builtins.getattr("Exception")?])?;
-        let base = make_class(
-            py,
-            "BeetlecalError",
-            base_bases,
-            "The base of every error beetlecal raises for a reason of its own.",
-        )?;
+        let base = make_class(py, "BeetlecalError", base_bases, BASE_DOC)?;
         let mut made = Vec::new();
         for (name, other, doc) in EXCEPTION_CLASSES {
             let bases = PyTuple::new(

@@ -2,20 +2,28 @@
 
 1. Internal links: every relative href/src of every page points to a file of the site, and every
    #fragment to an id in that file.
-2. A real browser (headless Chromium through selenium and Debian's chromedriver): the landing page,
+2. The navigation: no two of its entries share a title (two pages, or two top-level headings of
+   one page, listed under the same name).
+3. The API reference: every name of ``beetlecal.__all__`` has a page, and every page of a public
+   name (not of a module) shows an Examples section with a doctest.
+4. A real browser (headless Chromium through selenium and Debian's chromedriver): the landing page,
    the calibrate_accelerometer API page and a concept page render with their title, navigation and
    search box and log no JavaScript error, the concept page's formulas are typeset (MathJax comes
    with the site), and a search finds a concept page. The landing page's screenshot is saved
    as docs/_build/screenshot.png.
 
-Usage: python .ci/check_docs.py [--links-only] [SITE]   (SITE defaults to docs/_build/html)
+Usage: python .ci/check_docs.py [--links-only] [SITE]   (SITE defaults to docs/_build/html;
+--links-only skips the browser, 4.)
 """
 
 from __future__ import annotations
 
+import html
+import re
 import shutil
 import sys
 import time
+from collections import defaultdict
 from html.parser import HTMLParser
 from pathlib import Path
 from urllib.parse import unquote, urlsplit
@@ -69,6 +77,63 @@ def broken_links(site: Path) -> list[str]:
             elif parts.fragment and target.suffix == ".html" and unquote(parts.fragment) not in parse(target).ids:
                 broken.append(f"{page.relative_to(site)}: {link} (no id {parts.fragment!r})")
     return broken
+
+
+_NAV_LINK = re.compile(r'<a class="reference internal" href="([^"]*)">(.*?)</a>', re.DOTALL)
+
+
+def duplicate_nav_titles(site: Path) -> list[str]:
+    """``title: href, href`` for every title the sidebar (the same on every page) lists for more
+    than one target: two pages with one title, or a page whose second top-level heading shows
+    as an entry of its own."""
+    page = (site / "index.html").read_text(encoding="utf-8", errors="replace")
+    start = page.find('class="sidebar-tree"')
+    if start < 0:
+        return ["index.html: no sidebar-tree (furo's navigation) found"]
+    tree = page[start : page.find("</div>", page.find("</ul>", start))]
+    targets: dict[str, set[str]] = defaultdict(set)
+    for href, text in _NAV_LINK.findall(tree):
+        targets[html.unescape(re.sub(r"<[^>]+>", "", text)).strip()].add(href)
+    return [f"navigation: {t!r} names {', '.join(sorted(h))}" for t, h in sorted(targets.items()) if len(h) > 1]
+
+
+_EXAMPLE = re.compile(r'<p class="rubric">Examples</p>.*?&gt;&gt;&gt;', re.DOTALL)
+
+
+def _api_object(stem: str) -> object:
+    """The object a page of api/generated documents, from its file name (``beetlecal.plot.allan``)."""
+    import importlib
+
+    parts = stem.split(".")
+    for split in range(len(parts), 0, -1):
+        try:
+            obj: object = importlib.import_module(".".join(parts[:split]))
+        except ImportError:
+            continue
+        for part in parts[split:]:
+            obj = getattr(obj, part)
+        return obj
+    raise ImportError(stem)
+
+
+def pages_without_examples(site: Path) -> list[str]:
+    """Every public name's reference page shows an example (a rubric "Examples" then a doctest)."""
+    import inspect
+
+    import beetlecal
+
+    generated = site / "api" / "generated"
+    problems = [
+        f"api/generated/beetlecal.{n}.html: missing"
+        for n in beetlecal.__all__
+        if not (generated / f"beetlecal.{n}.html").is_file()
+    ]
+    for page in sorted(generated.glob("beetlecal*.html")):
+        if inspect.ismodule(_api_object(page.stem)):
+            continue
+        if not _EXAMPLE.search(page.read_text(encoding="utf-8", errors="replace")):
+            problems.append(f"{page.relative_to(site)}: no Examples section with a >>> line")
+    return problems
 
 
 def _browser():  # -> selenium WebDriver
@@ -166,6 +231,11 @@ def main(argv: list[str]) -> int:
         return 1
     problems = broken_links(site)
     print(f"internal links: {len(problems)} broken in {sum(1 for _ in site.rglob('*.html'))} pages")
+    navigation = duplicate_nav_titles(site)
+    print(f"navigation: {len(navigation)} titles shared by two entries")
+    examples = pages_without_examples(site)
+    print(f"API reference: {len(examples)} pages of public names without an example")
+    problems += navigation + examples
     if not links_only:
         screenshot = site.parent / "screenshot.png"
         found = browser_problems(site, screenshot)

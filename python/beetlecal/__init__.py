@@ -50,6 +50,12 @@ from .params import INVARIANT_NAMES, PAPER_BSAS_SETTINGS, PAPER_TRUE_PARAMS, Acc
 from .validation import ValidationReport, validate
 
 try:
+    #: The version of the installed package (from its metadata: the crate's, ``Cargo.toml``).
+    #:
+    #: Examples
+    #: --------
+    #: >>> import beetlecal as bc
+    #: >>> major, minor, patch = bc.__version__.split(".")[:3]  # quote it beside a result
     __version__ = _version("beetlecal")
 except _PackageNotFoundError:  # pragma: no cover - running from a source tree without metadata
     __version__ = "0.0.0"

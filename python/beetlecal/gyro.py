@@ -27,8 +27,20 @@ from .logs import StaticIntervals
 __all__ = ["GYRO_NAMES", "GYRO_UNITS", "GyroCalibration", "GyroParams", "calibrate_gyroscope"]
 
 #: Parameter names, in order: imu_tk's misalignment terms, K_g, b_g, then G row by row.
+#:
+#: Examples
+#: --------
+#: >>> import beetlecal as bc
+#: >>> len(bc.GYRO_NAMES), bc.GYRO_NAMES[6:12]  # 12 without the g-sensitivity G, 21 with it
+#: (21, ('K_gx', 'K_gy', 'K_gz', 'b_gx', 'b_gy', 'b_gz'))
 GYRO_NAMES: tuple[str, ...] = tuple(_core.GYRO_NAMES)
 #: The unit of each parameter ("raw": the gyroscope's output unit).
+#:
+#: Examples
+#: --------
+#: >>> import beetlecal as bc
+#: >>> dict(zip(bc.GYRO_NAMES, bc.GYRO_UNITS))["K_gx"]
+#: '(rad/s)/raw'
 GYRO_UNITS: tuple[str, ...] = tuple(_core.GYRO_UNITS)
 _T_CELLS: tuple[tuple[int, int, float], ...] = tuple((int(r), int(c), float(s)) for r, c, s in _core.GYRO_T_CELLS)
 _FORMAT = "beetlecal.GyroCalibration/1"

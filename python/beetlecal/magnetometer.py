@@ -35,8 +35,20 @@ __all__ = [
 ]
 
 #: Names of the 13 parameters: hard iron b, soft iron W (row-major), cos_dip = up . h / norm(h).
+#:
+#: Examples
+#: --------
+#: >>> import beetlecal as bc
+#: >>> len(bc.MAG_NAMES), bc.MAG_NAMES[:4], bc.MAG_NAMES[-1]
+#: (13, ('b_x', 'b_y', 'b_z', 'W_xx'), 'cos_dip')
 MAG_NAMES: tuple[str, ...] = tuple(_core.MAG_NAMES)
 #: The models, simplest first.
+#:
+#: Examples
+#: --------
+#: >>> import beetlecal as bc
+#: >>> bc.MAG_MODELS  # model= of calibrate_magnetometer; "full" needs the accelerometer
+#: ('hard', 'diagonal', 'ellipsoid', 'full')
 MAG_MODELS: tuple[str, ...] = tuple(_core.MAG_MODELS)
 _FORMAT = "beetlecal.MagCalibration/1"
 _LOSSES = ("l2", "huber", "cauchy")

@@ -25,6 +25,15 @@ __all__ = [
 ]
 
 #: Standard gravity (m/s^2), the default g (the core's).
+#:
+#: Examples
+#: --------
+#: >>> import beetlecal as bc
+#: >>> bc.STANDARD_GRAVITY  # by definition (CGPM 1901); pass your local g where it matters
+#: 9.80665
+#: >>> force = bc.STANDARD_GRAVITY * bc.positions(45)  # the specific force of the 24 positions
+#: >>> force.shape
+#: (24, 3)
 STANDARD_GRAVITY: float = _core.STANDARD_GRAVITY
 #: The most samples per position simulate_static averages (it draws 3 normals per sample).
 MAX_SAMPLES: int = _core.MAX_SAMPLES

@@ -20,9 +20,27 @@ _UNITS = ("pulses/(m/s^2)",) * 3 + ("m/s^2",) * 3 + ("",) * 6 + ("pulses/(m/s^2)
 #: The (S_axz, S_ayz), (S_axy, S_azy), (S_ayx, S_azx) pairs (indices into theta) whose sums are
 #: observable, and the sums' names.
 SYMMETRIC_PAIRS: tuple[tuple[int, int], ...] = tuple(_core.SYMMETRIC_PAIRS)
+#: The names of the three observable sums of installation terms, in
+#: :attr:`~beetlecal.AccelParams.symmetric_misalignment` order (the gauge leaves only these to the data).
+#:
+#: Examples
+#: --------
+#: >>> import beetlecal as bc
+#: >>> from beetlecal import experiments as ex
+#: >>> dict(zip(ex.SYMMETRIC_NAMES, bc.PAPER_TRUE_PARAMS.symmetric_misalignment.round(8).tolist()))
+#: {'S_axz+S_ayz': 1.73e-05, 'S_axy+S_azy': 0.0009151, 'S_ayx+S_azx': -0.00038728}
 SYMMETRIC_NAMES: tuple[str, ...] = tuple(f"{_NAMES[i]}+{_NAMES[j]}" for i, j in SYMMETRIC_PAIRS)
 
 #: The quantities a rotation of the sensor frame leaves unchanged, in :meth:`AccelParams.invariants` order.
+#:
+#: Examples
+#: --------
+#: >>> import beetlecal as bc
+#: >>> len(bc.INVARIANT_NAMES), bc.INVARIANT_NAMES[:3], bc.INVARIANT_NAMES[-3:]
+#: (12, ('MMt_xx', 'MMt_yy', 'MMt_zz'), ('K2_ax', 'K2_ay', 'K2_az'))
+#: >>> invariants = dict(zip(bc.INVARIANT_NAMES, bc.PAPER_TRUE_PARAMS.invariants().tolist()))
+#: >>> round(invariants["K2_ax"], 6)
+#: 0.003654
 INVARIANT_NAMES = (
     "MMt_xx",
     "MMt_yy",
@@ -287,8 +305,25 @@ class AccelParams:
 
 
 #: The true parameters of the paper's simulations, Table 1 (the core's ``PAPER_TABLE_1``).
+#:
+#: Examples
+#: --------
+#: >>> import beetlecal as bc
+#: >>> bc.PAPER_TRUE_PARAMS.scale  # K_ax, K_ay, K_az, pulses/(m/s^2)
+#: array([-734.949141, -738.738914, -714.409875])
+#: >>> raw = bc.simulate_static(bc.PAPER_TRUE_PARAMS, bc.positions(45), noise=10e-6, seed=0)
+#: >>> raw.shape  # the raw outputs of the paper's 24 positions
+#: (24, 3)
 PAPER_TRUE_PARAMS = AccelParams.from_array(_core.PAPER_TABLE_1)
 
 #: The BSAS settings of the paper's Table 2 (s_0 = d_0 from Sec. 4.1), as Bsas keywords: the
 #: core's defaults (``_core.BSAS_DEFAULTS``).
+#:
+#: Examples
+#: --------
+#: >>> import beetlecal as bc
+#: >>> bc.PAPER_BSAS_SETTINGS["beetles"], bc.PAPER_BSAS_SETTINGS["max_iter"]
+#: (10, 300)
+#: >>> bc.Bsas(**{**bc.PAPER_BSAS_SETTINGS, "beetles": 6}).beetles  # Table 2 with one setting changed
+#: 6
 PAPER_BSAS_SETTINGS: dict[str, Any] = dict(_core.BSAS_DEFAULTS)

@@ -69,6 +69,12 @@ __all__ = [
 ]
 
 #: One micro-g in m/s^2 (1e-6 standard gravity, by definition of the unit).
+#:
+#: Examples
+#: --------
+#: >>> from beetlecal import experiments as ex
+#: >>> round(10 * ex.MICRO_G, 12)  # the paper's 10 micro-g noise, in m/s^2
+#: 9.80665e-05
 MICRO_G = 1e-6 * STANDARD_GRAVITY
 
 ParamsLike = AccelParams | AccelCalibration | ArrayLike
@@ -90,6 +96,16 @@ ParamsLike = AccelParams | AccelCalibration | ArrayLike
 #:   the sums by (+5e-5, -5e-5, 0) -- a real non-orthogonality change -- and of the differences by
 #:   (0, 0, +5e-5) -- a rotation of the frame, which no gravity-only method can undo.
 #: * ``nonlinear_factor``: K2 * 1.2 (the second-order coefficient 20 % off; about 10 micro-g at 1 g).
+#:
+#: Examples
+#: --------
+#: >>> import beetlecal as bc
+#: >>> from beetlecal import experiments as ex
+#: >>> ex.AGED_PRESET_DRIFT["scale_ppm"]
+#: (80.0, -80.0, 80.0)
+#: >>> preset = ex.aged_preset()  # the truth drifted by these amounts
+#: >>> round(float(preset.scale[0] / bc.PAPER_TRUE_PARAMS.scale[0] - 1) * 1e6, 3)
+#: 80.0
 AGED_PRESET_DRIFT: dict[str, tuple[float, ...]] = {
     "scale_ppm": (80.0, -80.0, 80.0),
     "bias": (4e-4, -4e-4, 4e-4),
@@ -127,6 +143,12 @@ def aged_preset(truth: ParamsLike = PAPER_TRUE_PARAMS) -> AccelParams:
 # --------------------------------------------------------------------------------------------
 
 #: The default method names of :func:`monte_carlo`.
+#:
+#: Examples
+#: --------
+#: >>> from beetlecal import experiments as ex
+#: >>> ex.PAPER_METHOD_NAMES == tuple(ex.paper_methods())
+#: True
 PAPER_METHOD_NAMES = ("paper BAS", "paper BSAS", "beetlecal")
 
 

@@ -73,9 +73,16 @@ class AccelCalibration:
     std_symmetric : (3,) standard errors of the observable sums S_axz+S_ayz, S_axy+S_azy, S_ayx+S_azx.
     invariants, std_invariants : (12,) the rotation invariants (INVARIANT_NAMES) and their errors.
     noise : float, the per-axis noise (units of g) used for the errors: given, or estimated from
-        the residuals as sqrt(sum e^2 / (n - p)) / g (by :func:`calibrate_from_log`: from the
-        spread of the samples within the static intervals).
+        the residuals as sqrt(sum e^2 / (n - p)) / g (by :func:`calibrate_from_log`: the larger of
+        ``noise_between`` and ``noise_within``).
     noise_estimated : bool, False only when the caller gave ``noise``.
+    noise_within, noise_between, chi2_dof, verdict, flagged : from :func:`calibrate_from_log` only
+        (NaN, "" and [] otherwise): the white noise of an interval mean from the samples' spread
+        inside the intervals, the scatter of the interval means about the fit (units of g), the
+        ratio of their squares, a sentence on what it means, and the intervals whose residual
+        exceeds 3.5 robust standard deviations.
+    intervals : StaticIntervals or None; held : list of str; input_unit, output_unit : str;
+        requested_model : int or None (from :func:`calibrate_from_log`).
     nfev, nit : ints; history : list of (stage name, best cost after each iteration).
     success : bool; message : str; elapsed : seconds.
     g : float.

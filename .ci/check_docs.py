@@ -18,7 +18,6 @@ Usage: python .ci/check_docs.py [--links-only] [SITE]   (SITE defaults to docs/_
 
 from __future__ import annotations
 
-import html
 import re
 import shutil
 import sys
@@ -79,21 +78,46 @@ def broken_links(site: Path) -> list[str]:
     return broken
 
 
-_NAV_LINK = re.compile(r'<a class="reference internal" href="([^"]*)">(.*?)</a>', re.DOTALL)
+class _Navigation(HTMLParser):
+    """The (href, text) of every link inside furo's sidebar tree (``div.sidebar-tree``)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.depth = 0  # open <div>s from the sidebar tree's own, 0 outside it
+        self.links: list[tuple[str, str]] = []
+        self._href: str | None = None
+        self._text: list[str] = []
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        classes = (dict(attrs).get("class") or "").split()
+        if tag == "div" and (self.depth or "sidebar-tree" in classes):
+            self.depth += 1
+        elif tag == "a" and self.depth:
+            self._href, self._text = dict(attrs).get("href") or "", []
+
+    def handle_endtag(self, tag: str) -> None:
+        if tag == "div" and self.depth:
+            self.depth -= 1
+        elif tag == "a" and self._href is not None:
+            self.links.append((self._href, "".join(self._text).strip()))
+            self._href = None
+
+    def handle_data(self, data: str) -> None:
+        if self._href is not None:
+            self._text.append(data)
 
 
 def duplicate_nav_titles(site: Path) -> list[str]:
     """``title: href, href`` for every title the sidebar (the same on every page) lists for more
     than one target: two pages with one title, or a page whose second top-level heading shows
     as an entry of its own."""
-    page = (site / "index.html").read_text(encoding="utf-8", errors="replace")
-    start = page.find('class="sidebar-tree"')
-    if start < 0:
-        return ["index.html: no sidebar-tree (furo's navigation) found"]
-    tree = page[start : page.find("</div>", page.find("</ul>", start))]
+    parser = _Navigation()
+    parser.feed((site / "index.html").read_text(encoding="utf-8", errors="replace"))
+    if len(parser.links) < 5:
+        return [f"index.html: {len(parser.links)} links in the sidebar tree (furo's navigation), expected the site's"]
     targets: dict[str, set[str]] = defaultdict(set)
-    for href, text in _NAV_LINK.findall(tree):
-        targets[html.unescape(re.sub(r"<[^>]+>", "", text)).strip()].add(href)
+    for href, text in parser.links:
+        targets[text].add(href)
     return [f"navigation: {t!r} names {', '.join(sorted(h))}" for t, h in sorted(targets.items()) if len(h) > 1]
 
 

@@ -1,6 +1,7 @@
-"""beetlecal: in-field calibration of triaxial accelerometers from static orientations and the
-magnitude of gravity, with the Beetle Antennae Search (BAS) and Beetle Swarm Antenna Search (BSAS)
-optimizers, after Sensors 2020, 20, 947. The numerical core is Rust (``beetlecal._core``)."""
+"""beetlecal: in-field calibration of inertial sensors (accelerometer, gyroscope, magnetometer) and
+the characterisation of their noise, from static orientations, the magnitude of gravity and of the
+Earth's field; the accelerometer after Sensors 2020, 20, 947, with the Beetle Antennae Search (BAS)
+and Beetle Swarm Antenna Search (BSAS) optimizers. The numerical core is Rust (``beetlecal._core``)."""
 
 from importlib.metadata import PackageNotFoundError as _PackageNotFoundError
 from importlib.metadata import version as _version

@@ -148,6 +148,19 @@ def test_a_saturated_motion_is_flagged_and_dropped():
     assert cal.closure_rms_deg < 0.5
 
 
+def test_an_extreme_value_revisited_by_quantisation_is_not_clipping():
+    """A quantised gyro touches its extreme now and then (3 separate samples): no motion dropped."""
+    log = _log(seed=4, holds=12)
+    raw, spans = log.gyro.copy(), log.static_s
+    top = int(np.argmax(raw[:, 0]))
+    for i in (top - 6, top - 3, top):  # three separate samples share the extreme, none held
+        raw[i, 0] = raw[top, 0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        cal = bc.calibrate_gyroscope(raw, t=log.t, intervals=spans, accel=log.directions)
+    assert not cal.dropped
+
+
 def test_gyro_and_accelerometer_logs_that_do_not_overlap_are_refused():
     log = _log(seed=1, holds=10)
     with pytest.raises(ValueError, match=r"^t: the gyro log .* do not overlap in time"):

@@ -6,18 +6,20 @@ Every row judges on the tested session's own motions, gravity directions and sti
 Measured (`pytest tests/test_gyro_real.py -s -k cross` prints the table), closure RMS in degrees:
 
     fitted -> tested   ours (Huber)   imu_tk   bias only   ours, least squares
-    data2  -> data3       0.193        0.256     0.298        0.217
-    data2  -> data4       0.363        0.396     0.341        0.404
+    data2  -> data3       0.202        0.256     0.298        0.225
+    data2  -> data4       0.350        0.396     0.341        0.389
     data3  -> data2       0.476        0.485     0.569        0.488
     data3  -> data4       0.356        0.361     0.341        0.346
     data4  -> data2       0.546        0.590     0.569        0.538
     data4  -> data3       0.263        0.298     0.298        0.257
 
-Least squares lost two pairs (by 2.2 % and 0.5 %): one motion of data2 closes at 1.5 degrees against
-0.1-0.5 for the others and carried a third of that fit's cost. Huber's loss (the default) bounds
-it. The closest pairs are within the sampling scatter of the closure RMS (a paired bootstrap over
-the tested motions gives ours / imu_tk 0.985 [0.955, 1.070] for data3 -> data4, 0.982 [0.961,
-1.004] for data3 -> data2): "no worse in every pair" holds here, but is not a margin to lean on."""
+Least squares loses one pair (data3 -> data2, by 0.6 %; two, by 2.2 % and 0.5 %, while motion 22 of
+data2 was wrongly dropped as clipped because quantisation revisits an extreme): one motion of data2
+closes at 1.5 degrees against 0.1-0.5 for the others and carries a large share of that fit's cost.
+Huber's loss (the default) bounds it. The closest pairs are within the sampling scatter of the
+closure RMS (a paired bootstrap over the tested motions, before that fix, gave ours / imu_tk 0.985
+[0.955, 1.070] for data3 -> data4, 0.982 [0.961, 1.004] for data3 -> data2): "no worse in every
+pair" holds here, but is not a margin to lean on."""
 
 from __future__ import annotations
 

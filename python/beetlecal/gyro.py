@@ -545,16 +545,29 @@ def _directions(accel: Any, intervals: Any, k: int) -> tuple[NDArray[np.float64]
 
 def _saturated(gyro: NDArray[np.float64], saturation: float | None) -> NDArray[np.bool_]:
     """Samples at the sensor's limit: |raw| >= saturation, or (None) an axis's extreme value held by
-    three or more samples (a clipped output repeats its rail)."""
+    three or more consecutive samples (a clipped output stays on its rail; a quantised one merely
+    revisits its extreme now and then, which is not clipping)."""
     if saturation is not None:
         return np.any(np.abs(gyro) >= saturation, axis=1)
     flags = np.zeros(gyro.shape[0], dtype=bool)
     for axis in range(3):
         for rail in (gyro[:, axis].max(), gyro[:, axis].min()):
-            at = gyro[:, axis] == rail
-            if at.sum() >= 3:
-                flags |= at
+            flags |= _held_runs(gyro[:, axis] == rail, RAIL_RUN_SAMPLES)
     return flags
+
+
+RAIL_RUN_SAMPLES = 3  # consecutive samples on an axis's extreme that mark it as clipped
+
+
+def _held_runs(at: NDArray[np.bool_], length: int) -> NDArray[np.bool_]:
+    """The samples of ``at`` that lie in runs of at least ``length`` consecutive True values."""
+    edges = np.diff(np.concatenate([[0], at.astype(np.int8), [0]]))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    held = np.zeros(at.size, dtype=bool)
+    for start, end in zip(starts, ends, strict=True):
+        if end - start >= length:
+            held[start:end] = True
+    return held
 
 
 def _select_motions(
@@ -747,7 +760,7 @@ def calibrate_gyroscope(
         accelerometer's global optimizer, Table 2's BSAS, over the three log K_g within the same
         two decades, seeded by ``seed``). Both end in the same Levenberg-Marquardt polish; the
         tests show they reach the same optimum and "search" in a fraction of BSAS's evaluations.
-    saturation : |raw| at which the gyro clips; None: an axis's extreme value repeated 3+ times.
+    saturation : |raw| at which the gyro clips; None: an axis's extreme value held by 3+ consecutive samples.
         Motions with clipped samples are dropped with a warning.
     max_motion_s : longer motions are dropped with a warning (a bias error grows with time).
 

@@ -48,12 +48,13 @@ def _child(case: str, n: int, columns: int) -> dict:
     base = _rss_bytes()
     x = _input(n, columns, seed=1)
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     dev = allan_deviation(x, 400.0)
-    ours = time.perf_counter() - start
+    ours, ours_cpu = time.perf_counter() - start, time.process_time() - cpu
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     out = {
         "ours_s": ours,
+        "ours_cpu_s": ours_cpu,
         "input_bytes": x.nbytes,
         "peak_above_base": max(peak, before) - base,
         "rss_peak": peak,
@@ -62,9 +63,9 @@ def _child(case: str, n: int, columns: int) -> dict:
     if case == "peer":
         import allantools
 
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         theirs = [allantools.oadev(x[:, c], rate=400.0, data_type="freq", taus="octave") for c in range(columns)]
-        out["peer_s"] = time.perf_counter() - start
+        out["peer_s"], out["peer_cpu_s"] = time.perf_counter() - start, time.process_time() - cpu
         out["max_rel_diff"] = max(float(np.max(np.abs(dev.adev[:, c] / t[1] - 1))) for c, t in enumerate(theirs))
         out["same_taus"] = all(np.array_equal(dev.taus, t[0]) for t in theirs)
     return out
@@ -94,8 +95,9 @@ def main() -> None:
     n = 10_000_000 // scale
     r = _run("peer", n, 3, threads=1)
     print(
-        f"1. oadev, {n} samples x 3 axes, octave ({r['taus']} taus), one core: beetlecal {r['ours_s']:.3f} s, "
-        f"allantools {r['peer_s']:.2f} s -> {r['peer_s'] / r['ours_s']:.1f}x (target >= 30x); "
+        f"1. oadev, {n} samples x 3 axes, octave ({r['taus']} taus), one core: beetlecal {r['ours_s']:.3f} s "
+        f"(CPU {r['ours_cpu_s']:.3f} s), allantools {r['peer_s']:.2f} s (CPU {r['peer_cpu_s']:.2f} s) -> "
+        f"{r['peer_s'] / r['ours_s']:.1f}x wall, {r['peer_cpu_s'] / r['ours_cpu_s']:.1f}x CPU (target >= 30x); "
         f"same taus {r['same_taus']}, max relative difference {r['max_rel_diff']:.1e}"
     )
 
@@ -103,6 +105,7 @@ def main() -> None:
     r = _run("ours", n, 6, threads=2)
     print(
         f"2. {n} x 6 values ({n * 6 / 1e6:.1f} M, {r['input_bytes'] / 1e6:.0f} MB), two cores: {r['ours_s']:.3f} s "
+        f"(CPU {r['ours_cpu_s']:.3f} s) "
         f"(target < 3 s); peak memory above the bare interpreter {r['peak_above_base'] / 1e6:.0f} MB = "
         f"{r['peak_above_base'] / r['input_bytes']:.2f}x the input (target < 2x)"
     )

@@ -43,13 +43,8 @@ fn deviation_dict<'py>(py: Python<'py>, d: noise::Deviation) -> PyResult<Bound<'
     Ok(out)
 }
 
-/// The deviation of a (n, k) array of element type T, borrowed (C or Fortran order).
-fn deviation_of<'py, T: Sample + Element>(
-    py: Python<'py>,
-    x: PyReadonlyArray2<'py, T>,
-    taus: &TauSpec,
-    settings: &Settings,
-) -> PyResult<Bound<'py, PyDict>> {
+/// The (n, k) array `x` of element type T as a table, borrowed (C or Fortran order).
+fn table_of<'a, T: Sample + Element>(x: &'a PyReadonlyArray2<'_, T>) -> PyResult<Table<'a, T>> {
     let (rows, cols) = (x.shape()[0], x.shape()[1]);
     let (row_stride, col_stride) = if x.is_c_contiguous() {
         (cols, 1)
@@ -61,7 +56,17 @@ fn deviation_of<'py, T: Sample + Element>(
             "x: got a non-contiguous array, expected a C- or Fortran-ordered array",
         )
     })?;
-    let table = Table::new(data, rows, cols, row_stride, col_stride).map_err(to_py)?;
+    Table::new(data, rows, cols, row_stride, col_stride).map_err(to_py)
+}
+
+/// The deviation of a (n, k) array of element type T, borrowed (C or Fortran order).
+fn deviation_of<'py, T: Sample + Element>(
+    py: Python<'py>,
+    x: PyReadonlyArray2<'py, T>,
+    taus: &TauSpec,
+    settings: &Settings,
+) -> PyResult<Bound<'py, PyDict>> {
+    let table = table_of(&x)?;
     let result = interruptible(py, usize::MAX, |cancel| {
         noise::allan_deviation(&table, taus, settings, cancel)
     })?;
@@ -80,6 +85,92 @@ macro_rules! dispatch {
     }};
 }
 
+/// The settings of a deviation from their names.
+fn settings_of(
+    rate_hz: f64,
+    kind: &str,
+    data: &str,
+    alpha: i32,
+    edf: &str,
+    ci: f64,
+) -> PyResult<Settings> {
+    Ok(Settings {
+        rate_hz,
+        kind: Kind::parse(kind).map_err(to_py)?,
+        data: DataType::parse(data).map_err(to_py)?,
+        alpha,
+        edf: EdfMethod::parse(edf).map_err(to_py)?,
+        ci,
+    })
+}
+
+/// A recording fed in chunks of rows (`noise::Accumulator`): the phase of every column so far.
+#[pyclass(module = "beetlecal._core")]
+struct AllanAccumulator {
+    inner: noise::Accumulator,
+}
+
+/// Appends the chunk `x` of element type T.
+fn add_chunk<T: Sample + Element>(
+    py: Python<'_>,
+    acc: &mut noise::Accumulator,
+    x: PyReadonlyArray2<'_, T>,
+) -> PyResult<()> {
+    let table = table_of(&x)?;
+    py.detach(|| acc.add(&table)).map_err(to_py)
+}
+
+#[pymethods]
+impl AllanAccumulator {
+    #[new]
+    fn new(rate_hz: f64, data: &str, columns: usize) -> PyResult<Self> {
+        let data = DataType::parse(data).map_err(to_py)?;
+        let inner = noise::Accumulator::new(rate_hz, data, columns).map_err(to_py)?;
+        Ok(AllanAccumulator { inner })
+    }
+
+    /// Appends a (rows, columns) chunk of any real numeric dtype (read in place).
+    fn add(&mut self, py: Python<'_>, x: &Bound<'_, PyAny>) -> PyResult<()> {
+        macro_rules! try_types {
+            ($($t:ty),*) => {{
+                $(if let Ok(a) = x.extract::<PyReadonlyArray2<$t>>() {
+                    return add_chunk::<$t>(py, &mut self.inner, a);
+                })*
+            }};
+        }
+        try_types!(f64, f32, i64, i32, i16, i8, u64, u32, u16, u8);
+        Err(PyValueError::new_err(
+            "x: got an array that is not 2-D of a real numeric type, expected a (n, k) array of floats or integers",
+        ))
+    }
+
+    #[getter]
+    fn rows(&self) -> usize {
+        self.inner.rows()
+    }
+
+    /// The deviation of the rows so far, as `allan_deviation` returns it.
+    #[pyo3(signature = (taus, kind, alpha, edf, ci))]
+    fn deviation<'py>(
+        &self,
+        py: Python<'py>,
+        taus: &Bound<'py, PyAny>,
+        kind: &str,
+        alpha: i32,
+        edf: &str,
+        ci: f64,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        // rate_hz and data are the accumulator's; these two only fill the settings.
+        let settings = settings_of(1.0, kind, "rate", alpha, edf, ci)?;
+        let taus = taus_of(taus)?;
+        let inner = &self.inner;
+        let result = interruptible(py, usize::MAX, |cancel| {
+            inner.deviation(&taus, &settings, cancel)
+        })?;
+        deviation_dict(py, result)
+    }
+}
+
 /// The deviations of the columns of a 2-D array `x` (any real numeric dtype; C or Fortran order
 /// read in place).
 #[pyfunction]
@@ -96,14 +187,7 @@ fn allan_deviation<'py>(
     edf: &str,
     ci: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let settings = Settings {
-        rate_hz,
-        kind: Kind::parse(kind).map_err(to_py)?,
-        data: DataType::parse(data).map_err(to_py)?,
-        alpha,
-        edf: EdfMethod::parse(edf).map_err(to_py)?,
-        ci,
-    };
+    let settings = settings_of(rate_hz, kind, data, alpha, edf, ci)?;
     let taus = taus_of(taus)?;
     dispatch!(
         py,
@@ -154,6 +238,11 @@ fn fit_noise<'py>(
         "dof",
         PyArray1::from_vec(py, fits.iter().map(|f| f.dof as u64).collect()),
     )?;
+    // The same taus are kept for every column (the thinning depends on the taus alone).
+    let used = fits
+        .first()
+        .map_or(Vec::new(), |f| f.used.iter().map(|&i| i as u64).collect());
+    out.set_item("used", PyArray1::from_vec(py, used))?;
     Ok(out)
 }
 
@@ -238,6 +327,9 @@ fn chi2_ppf(p: f64, dof: f64) -> PyResult<f64> {
 
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(allan_deviation, m)?)?;
+    m.add_class::<AllanAccumulator>()?;
+    m.add("PHASE_OFFSET_ROWS", noise::OFFSET_ROWS)?;
+    m.add("FIT_TAU_RATIO", noise::FIT_TAU_RATIO)?;
     m.add_function(wrap_pyfunction!(fit_noise, m)?)?;
     m.add_function(wrap_pyfunction!(slope_line, m)?)?;
     m.add_function(wrap_pyfunction!(noise_term_basis, m)?)?;

@@ -11,6 +11,7 @@ import pytest
 from beetlecal import _core
 from beetlecal.noise import (
     ONE_SIGMA_CI,
+    AllanAccumulator,
     AllanDeviation,
     NoiseParameters,
     allan_deviation,
@@ -139,6 +140,31 @@ def test_dtypes_layouts_and_axis_give_the_same_deviation(tmp_path) -> None:
     np.testing.assert_allclose(strided.adev, ref.adev, rtol=1e-12)
 
 
+def test_an_accumulator_fed_in_chunks_gives_exactly_one_call(tmp_path) -> None:
+    rng = np.random.default_rng(8)
+    counts = (rng.normal(size=(20_000, 3)) * 300 + [100, -50, 4000]).astype(np.int16)
+    mm = np.memmap(tmp_path / "log.bin", dtype=np.int16, mode="w+", shape=counts.shape)
+    mm[:] = counts
+    mm.flush()
+    log = np.memmap(tmp_path / "log.bin", dtype=np.int16, mode="r", shape=counts.shape)
+    for kind in ("overlapping", "modified", "total"):
+        acc = AllanAccumulator(200.0, columns=3)
+        for start in range(0, len(log), 3001):  # blocks of a memmap, read in place
+            acc.add(log[start : start + 3001])
+        assert acc.rows == len(counts)
+        assert acc.deviation(kind=kind) == allan_deviation(counts, 200.0, kind=kind)
+    y = counts[:, 0].astype(np.float32)
+    acc = AllanAccumulator(200.0, columns=1, data="phase")
+    for part in np.array_split(y, 9):
+        acc.add(part)
+    assert acc.deviation(taus="all") == allan_deviation(y, 200.0, data="phase", taus="all")
+    with pytest.raises(ValueError, match=r"^x\[20003, 0\]: got NaN"):
+        acc.add(np.r_[np.ones(3), np.nan])
+    with pytest.raises(ValueError, match="^chunk: got 3 columns, expected 1"):
+        acc.add(counts[:10])
+    assert "rows=20000" in repr(acc)
+
+
 def test_results_are_immutable_and_round_trip_through_json() -> None:
     dev = allan_deviation(_series("mixed", 5000, 2), RATE)
     with pytest.raises(ValueError):
@@ -220,14 +246,17 @@ def test_white_noise_alone_is_recovered_within_2_percent_with_every_seed() -> No
         assert abs(p.slope_line["white_noise"][0] / 3e-3 - 1) < 0.05
 
 
-def test_mixed_terms_are_recovered_white_within_2_and_b_k_within_10_percent(fits: list[NoiseParameters]) -> None:
+def test_mixed_terms_are_recovered_white_within_2_and_b_within_10_percent(fits: list[NoiseParameters]) -> None:
     for name, tol in (("white_noise", 0.02), ("bias_instability", 0.10), ("random_walk", 0.10)):
         est = np.array([getattr(p, name)[0] for p in fits]) / _truth(name, TRUTH)
         assert abs(np.median(est) - 1) < tol, (name, est)
-    # Each seed: white noise within 2 %, bias instability within 10 % (the random walk, seen over the last
-    # decade of taus only, scatters by +-40 % from seed to seed: its median is what is held to 10 %).
+    # Each seed: white noise within 2 %, bias instability within 10 % (their reported 1-sigma, ~0.2 % and
+    # ~2 %, put 2 % and 10 % beyond 5 sigma). The random walk is seen over the last decade of taus only:
+    # its reported 1-sigma is ~25 % here, so "within 10 %" cannot hold per seed for this record (see
+    # test_random_walk_is_within_10_percent_per_seed_where_its_error_bar_allows); its median is held to it.
     assert all(abs(p.white_noise[0] / TRUTH["white"] - 1) < 0.02 for p in fits)
     assert all(abs(p.bias_instability[0] / TRUTH["bias_instability"] - 1) < 0.10 for p in fits)
+    assert all(p.std["random_walk"][0] / TRUTH["random_walk"] > 0.1 for p in fits)
     # The slope-line method sees the plateau too (less exactly: the white noise still adds to it there).
     slope_b = np.median([p.slope_line["bias_instability"][0] for p in fits]) / TRUTH["bias_instability"]
     assert 0.95 < slope_b < 1.25
@@ -239,19 +268,47 @@ def test_reported_uncertainty_of_b_and_k_covers_the_truth_at_its_nominal_rate(fi
         assert 0.38 <= _coverage(fits, name, TRUTH) <= 0.98, name
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the fit treats the taus' variances as independent; the short taus that "
-    "fix N are strongly correlated, so N's error bar is ~1.5x too small (coverage ~45 %, not 68 %)",
-)
-def test_reported_uncertainty_of_white_noise_covers_the_truth_when_the_model_is_exact() -> None:
-    # White noise and random walk are simulated exactly as the model has them (the flicker bank above is
-    # an approximation that falls short of 1/f near the Nyquist frequency, which biases N by ~0.2 %, a
-    # model error N's statistical uncertainty, ~0.15 %, does not include).
-    truth = dict(white=1e-3, random_walk=1e-5)
-    fits = [noise_parameters(allan_deviation(simulate_noise(1 << 17, 50.0, seed=s, **truth), 50.0)) for s in range(40)]
-    # 40 draws at 68.3 %: the binomial 99 % band is about 0.49..0.87.
-    assert 0.49 <= _coverage(fits, "white_noise", truth) <= 0.87
+# White noise and random walk simulated exactly as the model has them (the flicker bank above is an
+# approximation that falls short of 1/f near the Nyquist frequency, which biases N by ~0.2 %, a model
+# error N's statistical uncertainty, ~0.2 %, does not include).
+EXACT = dict(white=1e-3, random_walk=1e-5)
+
+
+@pytest.fixture(scope="module")
+def exact_fits() -> list[NoiseParameters]:
+    return [noise_parameters(allan_deviation(simulate_noise(1 << 17, 50.0, seed=s, **EXACT), 50.0)) for s in range(40)]
+
+
+def test_reported_uncertainty_of_white_noise_covers_the_truth_when_the_model_is_exact(
+    exact_fits: list[NoiseParameters],
+) -> None:
+    # The short taus that fix N share their samples (neighbouring octaves correlate by ~0.5): the error
+    # bar holds only because the fit's covariance includes that correlation. 40 draws at 68.3 %: the
+    # binomial 99 % band is about 0.49..0.87.
+    assert 0.49 <= _coverage(exact_fits, "white_noise", EXACT) <= 0.87
+    # No estimator beats the Cramer-Rao bound, N / sqrt(2 n) for white noise of n samples: an error bar
+    # below it is wrong (the fit that took the taus as independent reported ~0.8 of it). Where the fit
+    # also puts a small Q or K in (first order, they widen N's bar), the bar errs wide, never far.
+    bound = EXACT["white"] / np.sqrt(2 * (1 << 17))
+    reported = np.array([p.std["white_noise"][0] for p in exact_fits])
+    scatter = np.std([p.white_noise[0] for p in exact_fits])
+    assert np.all(reported > 0.95 * bound) and scatter > bound
+    assert np.median(reported) < 2 * scatter
+
+
+def test_random_walk_is_within_10_percent_per_seed_where_its_error_bar_allows() -> None:
+    # "Within 10 %" per seed is a statement about the estimator's sampling distribution: it holds at a
+    # 99 % rate where the reported 1-sigma (shown honest above) is below 10 % / 2.58 = 3.9 %. Such a
+    # record: white noise meeting the random walk at tau = sqrt(3) N / K = 1.7 s, 5200 s long, so the walk
+    # rules three decades of taus. 16 seeds at 99 %: at most one outside by chance (P(2+) ~ 1 %).
+    truth = dict(white=1e-3, random_walk=1e-3)
+    fits = [noise_parameters(allan_deviation(simulate_noise(1 << 18, 50.0, seed=s, **truth), 50.0)) for s in range(16)]
+    reported = np.array([p.std["random_walk"][0] for p in fits]) / truth["random_walk"]
+    scatter = np.std([p.random_walk[0] for p in fits]) / truth["random_walk"]
+    assert np.median(reported) < 0.039 and scatter < 0.039, (reported, scatter)
+    within = [abs(p.random_walk[0] / truth["random_walk"] - 1) < 0.10 for p in fits]
+    assert sum(within) >= 15, [p.random_walk[0] for p in fits]
+    assert 0.38 <= _coverage(fits, "random_walk", truth) <= 0.98
 
 
 def test_kalibr_yaml_and_datasheet_units() -> None:

@@ -43,7 +43,7 @@ from .model import (
     residuals,
     simulate_static,
 )
-from .noise import AllanDeviation, NoiseParameters, allan_deviation, noise_parameters, simulate_noise
+from .noise import AllanAccumulator, AllanDeviation, NoiseParameters, allan_deviation, noise_parameters, simulate_noise
 from .optimize import Bas, Bsas, OptimizeResult, Status
 from .paper.navigation import NavigationResult, static_navigation
 from .params import INVARIANT_NAMES, PAPER_BSAS_SETTINGS, PAPER_TRUE_PARAMS, AccelParams
@@ -108,6 +108,7 @@ __all__ = [
     "OutOfMemoryError",
     "WorkerError",
     "allan_deviation",
+    "AllanAccumulator",
     "AllanDeviation",
     "noise_parameters",
     "NoiseParameters",

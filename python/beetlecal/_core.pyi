@@ -8,7 +8,7 @@ as ``OutOfMemoryError`` (a ``MemoryError``), Ctrl-C as ``KeyboardInterrupt``; an
 user's objective or callback comes back unchanged."""
 
 from collections.abc import Callable
-from typing import Any, Literal, TypedDict
+from typing import Any, Literal, TypedDict, final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -67,6 +67,9 @@ __all__ = [
     "ONE_SIGMA_CI",
     "DEVIATION_KINDS",
     "NOISE_TERMS",
+    "AllanAccumulator",
+    "PHASE_OFFSET_ROWS",
+    "FIT_TAU_RATIO",
 ]
 
 # --- errors ---
@@ -396,8 +399,11 @@ class _NoiseFitDict(TypedDict):
     std: NDArray[np.float64]
     chi2: NDArray[np.float64]
     dof: NDArray[np.uint64]
+    used: NDArray[np.uint64]
 
 ONE_SIGMA_CI: float
+PHASE_OFFSET_ROWS: int
+FIT_TAU_RATIO: float
 DEVIATION_KINDS: list[str]
 NOISE_TERMS: list[tuple[str, str, float]]
 
@@ -416,7 +422,20 @@ def allan_deviation(
 def fit_noise(
     taus: NDArray[np.float64], factors: list[int], avar: NDArray[np.float64], phase_samples: int
 ) -> _NoiseFitDict:
-    """Weighted NNLS fit of the IEEE 952 terms to each column of avar (n_taus, k): value, std (k, 5)."""
+    """Generalised NNLS fit of the IEEE 952 terms to each column of avar (n_taus, k): value, std (k, 5),
+    the taus used."""
+
+@final
+class AllanAccumulator:
+    """A recording fed in chunks of rows: every column's phase so far."""
+
+    def __new__(cls, rate_hz: float, data: str, columns: int) -> AllanAccumulator: ...
+    def add(self, x: NDArray[Any]) -> None:
+        """Appends a (rows, columns) chunk of any real numeric dtype."""
+    @property
+    def rows(self) -> int: ...
+    def deviation(self, taus: str | NDArray[np.float64], kind: str, alpha: int, edf: str, ci: float) -> _DeviationDict:
+        """The deviation of the rows so far."""
 
 def slope_line(
     taus: NDArray[np.float64], adev: NDArray[np.float64], ci_low: NDArray[np.float64], ci_high: NDArray[np.float64]

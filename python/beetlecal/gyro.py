@@ -23,6 +23,7 @@ from . import _core
 from ._checks import _brief
 from .calibrate import AccelCalibration
 from .logs import StaticIntervals
+from .noise import NoiseParameters
 
 __all__ = ["GYRO_NAMES", "GYRO_UNITS", "GyroCalibration", "GyroParams", "calibrate_gyroscope"]
 
@@ -248,7 +249,8 @@ class GyroCalibration:
     params : GyroParams, the estimate.
     x : (21,) the same, :data:`GYRO_NAMES` order (G zero for the 12-parameter model).
     std : (21,) standard errors (NaN for parameters not estimated: b_g unless ``bias="fit"``, G
-        unless ``model=21``), from the residual scatter: sigma^2 = sum (w e)^2 / (n - p).
+        unless ``model=21``), from the residual scatter: sigma^2 = sum (w e)^2 / (n - p); or, with a
+        noise model given, from it alone (``noise_source``).
     covariance : (21, 21).
     free : (21,) bool, the parameters the fit moved.
     model : 12 or 21.
@@ -260,6 +262,8 @@ class GyroCalibration:
     dropped : list of (motion index, reason) of motions left out, as warned.
     weights : (m,) the weight of each motion's residuals (1 / their predicted std, rad^-1).
     sigma : float, the residual scale sqrt(sum (w e)^2 / (n - p)) (about 1 when the noise model fits).
+    noise_source : str, what the standard errors assume: the residual scatter (``std`` scaled by
+        ``sigma``), or the noise model given as ``noise=``.
     searched_scale : float or None, the common scale (rad/s per raw unit) the coarse search found.
     preset : GyroParams, where the polish started.
     gauge : str, what fixes the frame.
@@ -296,6 +300,7 @@ class GyroCalibration:
     dropped: list[tuple[int, str]]
     weights: NDArray[np.float64]
     sigma: float
+    noise_source: str
     searched_scale: float | None
     preset: GyroParams
     gauge: str
@@ -352,6 +357,7 @@ class GyroCalibration:
             "dropped": [list(d) for d in f["dropped"]],
             "weights": _plain(f["weights"]),
             "sigma": f["sigma"],
+            "noise_source": f["noise_source"],
             "searched_scale": f["searched_scale"],
             "gauge": f["gauge"],
             "nfev": f["nfev"],
@@ -386,6 +392,7 @@ class GyroCalibration:
             dropped=[tuple(x) for x in d["dropped"]],
             weights=_unplain(d["weights"]),
             sigma=d["sigma"],
+            noise_source=d.get("noise_source", _RESIDUAL_NOISE),
             searched_scale=d["searched_scale"],
             preset=GyroParams.from_dict(d["preset"]),
             gauge=d["gauge"],
@@ -606,6 +613,10 @@ def _check_units(fit: _core._GyroFitDict, preset: GyroParams | None) -> None:
             )
 
 
+#: The ``noise_source`` of standard errors scaled by the residual scatter.
+_RESIDUAL_NOISE = "residuals: the covariance scaled by sigma^2"
+
+
 def _noise_terms(
     gyro: NDArray[np.float64],
     t: NDArray[np.float64],
@@ -613,15 +624,32 @@ def _noise_terms(
     ranges: NDArray[np.int64],
     used: list[int],
     dir_var: NDArray[np.float64],
+    density: float | None = None,
 ) -> NDArray[np.float64]:
-    """(m, 2) per motion: the integrated raw-rate noise variance sigma_raw^2 dt T (raw^2 s^2, the core
-    scales it by K^2) and the variance of the two gravity directions (rad^2)."""
-    inside = _static_mask(t, spans)
-    var_raw = float(np.mean(np.var(gyro[inside], axis=0))) if inside.sum() > 2 else 0.0
-    dt = float(np.median(np.diff(t)))
+    """(m, 2) per motion: the integrated raw-rate noise variance N^2 T (raw^2 s, the core scales it by
+    K^2) and the variance of the two gravity directions (rad^2). N^2 is ``density`` (raw^2/Hz, a
+    measured noise model) or the static samples' variance times dt."""
+    if density is None:
+        inside = _static_mask(t, spans)
+        var_raw = float(np.mean(np.var(gyro[inside], axis=0))) if inside.sum() > 2 else 0.0
+        density = var_raw * float(np.median(np.diff(t)))
     duration = t[ranges[:, 1]] - t[ranges[:, 0]]
     used_a = np.asarray(used, dtype=np.int64)
-    return np.column_stack([var_raw * dt * duration, dir_var[used_a] + dir_var[used_a + 1]])
+    return np.column_stack([density * duration, dir_var[used_a] + dir_var[used_a + 1]])
+
+
+def _gyro_density(noise: NoiseParameters) -> float:
+    """N^2 (raw^2/Hz) of a NoiseParameters of the raw gyroscope: the mean square white noise of its
+    three columns (the last three of six: an IMU's accelerometer then gyroscope, as Kalibr's)."""
+    if not isinstance(noise, NoiseParameters):
+        raise ValueError(f"noise: got {_brief(noise)}, expected None or a NoiseParameters of the raw gyroscope")
+    columns = len(noise.white_noise)
+    if columns not in (3, 6):
+        raise ValueError(f"noise: got a NoiseParameters of {columns} columns, expected 3 (gyroscope) or 6 (IMU)")
+    white = noise.white_noise[columns - 3 :]
+    if not np.all(np.isfinite(white) & (white > 0)):
+        raise ValueError(f"noise.white_noise: got {white.tolist()} for the gyroscope, expected densities > 0")
+    return float(np.mean(white**2))
 
 
 def calibrate_gyroscope(
@@ -637,7 +665,8 @@ def calibrate_gyroscope(
     preset: GyroParams | ArrayLike | None = None,
     bias: Literal["still", "intervals", "fit"] = "still",
     still_s: float | None = None,
-    weights: Literal["auto", "equal"] = "equal",
+    weights: Literal["auto", "equal"] | None = None,
+    noise: NoiseParameters | None = None,
     saturation: float | None = None,
     max_motion_s: float = MAX_MOTION_S,
 ) -> GyroCalibration:
@@ -663,11 +692,18 @@ def calibrate_gyroscope(
     bias : "still" (imu_tk's: the mean rate of the still start, the first static interval, or the
         first ``still_s`` seconds), "intervals" (the mean rate over every static interval) or "fit"
         (free parameters of the fit, started from the "intervals" mean).
-    weights : "equal" (default, as imu_tk) or "auto": each motion weighed by its predicted closure
-        noise (the static gyro noise integrated over its duration, and the two gravity directions'
-        noise), the efficient choice when that noise is white (simulations reach the Cramer-Rao
-        bound with it). On the real ros-imu sessions "equal" carried gravity better across sessions
-        in 5 of 6 pairs: real closure errors are not dominated by white noise.
+    weights : "equal" (default without ``noise``, as imu_tk) or "auto" (default with it): each motion
+        weighed by its predicted closure noise (the gyro's white noise integrated over its duration,
+        and the two gravity directions' noise), the efficient choice when that noise is white
+        (simulations reach the Cramer-Rao bound with it). On the real ros-imu sessions "equal" carried
+        gravity better across sessions in 5 of 6 pairs: real closure errors are not dominated by white
+        noise.
+    noise : a :class:`beetlecal.noise.NoiseParameters` of the raw gyroscope (its unit, from a still
+        recording: 3 columns, or 6 with the gyroscope last). Its white noise N (RMS of the three axes)
+        replaces the static samples' scatter in the weights (N^2 T for a motion of T s), and the
+        standard errors are then those of that noise model, (J^T W J)^-1, not rescaled by the residuals
+        (``sigma`` still reports the residual scale: about 1 when the model holds). Needs ``weights``
+        "auto".
     saturation : |raw| at which the gyro clips; None: an axis's extreme value repeated 3+ times.
         Motions with clipped samples are dropped with a warning.
     max_motion_s : longer motions are dropped with a warning (a bias error grows with time).
@@ -699,8 +735,15 @@ def calibrate_gyroscope(
         raise ValueError(f"model: got {model!r}, expected 12 or 21")
     if bias not in _BIAS_MODES:
         raise ValueError(f"bias: got {bias!r}, expected one of 'still', 'intervals', 'fit'")
+    density = None if noise is None else _gyro_density(noise)
+    weights = weights or ("equal" if noise is None else "auto")
     if weights not in ("auto", "equal"):
         raise ValueError(f"weights: got {weights!r}, expected 'auto' or 'equal'")
+    if noise is not None and weights != "auto":
+        raise ValueError(
+            f"weights: got {weights!r} with noise=NoiseParameters, expected 'auto' (the noise model weighs "
+            "each motion by its predicted closure noise)"
+        )
     spans = _spans(intervals, acc_t)
     if len(spans) < 2:
         raise ValueError(
@@ -712,7 +755,11 @@ def calibrate_gyroscope(
     b0, bias_source = _bias(raw, times, spans, bias, still_s)
     start = None if preset is None else (preset if isinstance(preset, GyroParams) else GyroParams.from_array(preset))
     force = _force(accel, acc, acc_t, intervals, times) if model == 21 else None
-    noise = _noise_terms(raw, times, spans, ranges, used, dir_var) if weights == "auto" else np.zeros((len(used), 2))
+    motion_noise = (
+        _noise_terms(raw, times, spans, ranges, used, dir_var, density)
+        if weights == "auto"
+        else np.zeros((len(used), 2))
+    )
     used_a = np.asarray(used, dtype=np.int64)
     args: _core._GyroArgs = {
         "model": model,
@@ -727,11 +774,23 @@ def calibrate_gyroscope(
         ranges,
         np.ascontiguousarray(dirs[used_a]),
         np.ascontiguousarray(dirs[used_a + 1]),
-        noise,
+        motion_noise,
         args,
     )
     _check_units(out, start)
-    return _result(out, model, bias, bias_source, spans, used_a, dropped, time.perf_counter() - start_time)
+    fit = _result(out, model, bias, bias_source, spans, used_a, dropped, time.perf_counter() - start_time)
+    return fit if noise is None else _with_noise_model(fit, out, density)
+
+
+def _with_noise_model(fit: GyroCalibration, out: _core._GyroFitDict, density: float | None) -> GyroCalibration:
+    """``fit`` with the covariance of the given noise model: the weights are 1 / the predicted
+    residual standard deviation, so (J^T W J)^-1 is the covariance as it is, not times sigma^2."""
+    fields = dict(fit.__dict__["_fields"])
+    cov = np.asarray(out["unit_covariance"])
+    fields["covariance"] = cov
+    fields["std"] = np.where(fit.free, np.sqrt(np.clip(np.diag(cov), 0, None)), np.nan)
+    fields["noise_source"] = f"noise model: white noise N = {math.sqrt(density or 0.0):.4g} raw/sqrt(Hz)"
+    return GyroCalibration(**fields)
 
 
 def _force(
@@ -788,6 +847,7 @@ def _result(
         weights=np.asarray(out["weights"]),
         sigma=sigma,
         searched_scale=out["searched_scale"],
+        noise_source=_RESIDUAL_NOISE,
         preset=GyroParams.from_array(np.asarray(out["start"])[:model]),
         gauge=GyroCalibration.GAUGE,
         nfev=int(out["nfev"]),

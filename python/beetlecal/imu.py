@@ -11,10 +11,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._checks import _brief
 from .calibrate import AccelCalibration, calibrate_from_log
 from .gyro import GyroCalibration, GyroParams, _read_text, _write_text, calibrate_gyroscope
 from .logs import LogData
 from .model import STANDARD_GRAVITY
+from .noise import NoiseParameters
 from .params import AccelParams
 
 __all__ = ["ImuCalibration", "SimulatedImuLog", "calibrate_imu", "simulate_imu_log"]
@@ -98,6 +100,7 @@ def calibrate_imu(
     gyro_model: int = 12,
     detect: dict[str, Any] | None = None,
     seed: int | None = 0,
+    noise: NoiseParameters | None = None,
     **gyro_kwargs: Any,
 ) -> ImuCalibration:
     """Calibrate the accelerometer (:func:`calibrate_from_log`: static intervals, ``accel_model``), then
@@ -111,6 +114,9 @@ def calibrate_imu(
     g : local gravity (m/s^2).
     accel_model : 6, 9 or 15 (see ``beetlecal.calibrate.MODELS``); gyro_model : 12 or 21.
     detect : keyword arguments of :func:`detect_static`.
+    noise : a :class:`beetlecal.noise.NoiseParameters` of the still IMU, 6 columns in the raw units: the
+        accelerometer's three (``noise=`` of :func:`calibrate_from_log`) then the gyroscope's
+        (``noise=`` of :func:`calibrate_gyroscope`); the standard errors of both then use it.
     gyro_kwargs : keyword arguments of :func:`calibrate_gyroscope` (``bias``, ``preset``, ...).
 
     Examples
@@ -128,7 +134,9 @@ def calibrate_imu(
         gyro_samples, gyro_times, _ = _samples_and_times(gyro, gyro_t, None, "gyro")
     else:
         gyro_samples, gyro_times = np.asarray(gyro, dtype=np.float64), acc_times
-    accel = calibrate_from_log(acc_samples, acc_rate, g=g, model=accel_model, detect=detect, seed=seed)
+    if noise is not None and (not isinstance(noise, NoiseParameters) or len(noise.white_noise) != 6):
+        raise ValueError(f"noise: got {_brief(noise)}, expected None or a NoiseParameters of 6 columns (acc, gyro)")
+    accel = calibrate_from_log(acc_samples, acc_rate, g=g, model=accel_model, detect=detect, seed=seed, noise=noise)
     intervals = accel.intervals  # set by calibrate_from_log
     assert intervals is not None  # calibrate_from_log always gives them
     gyro_cal = calibrate_gyroscope(
@@ -139,6 +147,7 @@ def calibrate_imu(
         accel=accel,
         acc=acc_samples,
         model=gyro_model,
+        noise=noise,
         **gyro_kwargs,
     )
     return ImuCalibration(accel, gyro_cal)

@@ -32,6 +32,7 @@ from . import _core
 from ._checks import _brief, _num
 
 __all__ = [
+    "AllanAccumulator",
     "AllanDeviation",
     "NoiseParameters",
     "allan_deviation",
@@ -41,6 +42,8 @@ __all__ = [
     "DEVIATION_KINDS",
     "NOISE_TERMS",
     "TIME_STEP_TOLERANCE",
+    "PHASE_OFFSET_ROWS",
+    "FIT_TAU_RATIO",
 ]
 
 #: Confidence of a one-sigma interval, erf(1/sqrt 2) (allantools' default).
@@ -50,6 +53,10 @@ DEVIATION_KINDS: tuple[str, ...] = tuple(_core.DEVIATION_KINDS)
 #: (name, IEEE 952 symbol, slope of its line in the log-log Allan deviation) of each term, in the
 #: order of every per-term array.
 NOISE_TERMS: tuple[tuple[str, str, float], ...] = tuple(tuple(t) for t in _core.NOISE_TERMS)  # type: ignore[misc]
+#: A rate's first samples whose mean is taken off before it is integrated to phase.
+PHASE_OFFSET_ROWS: int = _core.PHASE_OFFSET_ROWS
+#: The noise fit keeps a tau only this far above the last one it kept (closer ones add nothing).
+FIT_TAU_RATIO: float = _core.FIT_TAU_RATIO
 #: Time stamps whose steps differ from 1/rate_hz by more than this fraction are non-uniform.
 TIME_STEP_TOLERANCE: float = 1e-3
 
@@ -297,12 +304,22 @@ def allan_deviation(
         raise ValueError(f"rate_hz: got {_brief(rate_hz)}, expected a finite sample rate > 0 (Hz)")
     if t is not None:
         table = _uniform(table, t, rate, resample)
+    spec = _tau_spec(taus, alpha)
+    out = _core.allan_deviation(table, rate, spec, kind, data, int(alpha), edf, float(ci))
+    return _deviation(out, rate, kind, data, int(alpha), edf, float(ci))
+
+
+def _tau_spec(taus: str | ArrayLike, alpha: Any) -> Any:
+    """``taus`` as the core takes it, after the checks it leaves to Python (and ``alpha``'s)."""
     spec: Any = taus if isinstance(taus, str) else np.asarray(taus, dtype=float).ravel()
     if not isinstance(spec, str) and not np.all(np.isfinite(spec) & (spec > 0)):
         raise ValueError(f"taus: got {_brief(taus)}, expected taus > 0 in seconds")
     if not isinstance(alpha, (int, np.integer)) or isinstance(alpha, bool):
         raise ValueError(f"alpha: got {_brief(alpha)}, expected an integer noise exponent in -4..2")
-    out = _core.allan_deviation(table, rate, spec, kind, data, int(alpha), edf, float(ci))
+    return spec
+
+
+def _deviation(out: Any, rate: float, kind: str, data: str, alpha: int, edf: str, ci: float) -> AllanDeviation:
     return AllanDeviation(
         taus=_frozen(out["taus"]),
         factors=_frozen(out["factors"], np.int64),
@@ -314,18 +331,86 @@ def allan_deviation(
         rate_hz=rate,
         kind=kind,
         data=data,
-        alpha=int(alpha),
+        alpha=alpha,
         edf_method=edf,
-        ci=float(ci),
+        ci=ci,
         phase_samples=int(out["phase_samples"]),
     )
+
+
+class AllanAccumulator:
+    """A recording fed in chunks of rows, for one longer than is convenient to hold whole.
+
+    Each :meth:`add` extends every column's phase in the core (n + 1 doubles a column: the
+    samples themselves are not kept), and :meth:`deviation` gives exactly, bit for bit, what
+    :func:`allan_deviation` gives for all the rows read at once. A rate's offset is the mean of its
+    first ``beetlecal.noise.PHASE_OFFSET_ROWS`` samples (the deviations do not depend on it; it only
+    keeps the integral small), so no chunk needs to see ahead.
+
+    Parameters
+    ----------
+    rate_hz : the sample rate (Hz).
+    columns : the number of columns of every chunk.
+    data : "rate" or "phase", as :func:`allan_deviation`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import beetlecal as bc
+    >>> x = bc.simulate_noise(30000, 100.0, white=0.01, columns=3, seed=0)
+    >>> acc = bc.AllanAccumulator(100.0, columns=3)
+    >>> for chunk in np.array_split(x, 7):
+    ...     acc.add(chunk)
+    >>> acc.rows, acc.deviation() == bc.allan_deviation(x, 100.0)
+    (30000, True)
+    """
+
+    def __init__(self, rate_hz: float, *, columns: int, data: str = "rate") -> None:
+        if not isinstance(columns, (int, np.integer)) or isinstance(columns, bool) or columns < 1:
+            raise ValueError(f"columns: got {_brief(columns)}, expected an integer >= 1")
+        rate = float(rate_hz) if isinstance(rate_hz, (int, float, np.integer, np.floating)) else math.nan
+        self._core = _core.AllanAccumulator(rate, data, int(columns))
+        self._rate, self._data, self._columns = rate, data, int(columns)
+
+    @property
+    def rows(self) -> int:
+        """Rows taken in so far."""
+        return int(self._core.rows)
+
+    def add(self, chunk: ArrayLike) -> None:
+        """Appends ``chunk``, (rows, columns) (or (rows,) for one column), any real dtype, read in place.
+        A chunk with a NaN or infinite sample is refused whole (ValueError naming its row in the recording)."""
+        table = _as_table(chunk, 0)
+        if table.shape[1] != self._columns:
+            raise ValueError(f"chunk: got {table.shape[1]} columns, expected {self._columns}")
+        self._core.add(table)
+
+    def deviation(
+        self,
+        *,
+        taus: str | ArrayLike = "octave",
+        kind: str = "overlapping",
+        alpha: int = 0,
+        edf: str = "greenhall",
+        ci: float = ONE_SIGMA_CI,
+    ) -> AllanDeviation:
+        """The deviation of the rows so far; the arguments are :func:`allan_deviation`'s."""
+        spec = _tau_spec(taus, alpha)
+        out = self._core.deviation(spec, kind, int(alpha), edf, float(ci))
+        return _deviation(out, self._rate, kind, self._data, int(alpha), edf, float(ci))
+
+    def __repr__(self) -> str:
+        return (
+            f"AllanAccumulator(rate_hz={_num(self._rate)}, columns={self._columns}, data={self._data!r}, "
+            f"rows={self.rows})"
+        )
 
 
 @dataclass(frozen=True, eq=False)
 class NoiseParameters:
     """The IEEE 952 noise terms of each column (the result of :func:`noise_parameters`).
 
-    The primary estimates are the weighted NNLS fit of all five terms; ``slope_line`` holds the
+    The primary estimates are the generalised NNLS fit of all five terms; ``slope_line`` holds the
     standard's slope-line estimates. Units follow the data's unit u (u = rad/s for a gyroscope,
     m/s^2 for an accelerometer): Q in u s, N in u/sqrt(Hz), B in u, K in u sqrt(Hz), R in u/s.
 
@@ -333,12 +418,12 @@ class NoiseParameters:
     ----------
     quantization, white_noise, bias_instability, random_walk, ramp : (c,) the fitted terms
         (0 where the fit finds none).
-    std : dict term name -> (c,) standard uncertainty (first order, treating the taus' variances as
-        independent chi-square estimates; NaN for a term fitted at zero).
+    std : dict term name -> (c,) standard uncertainty (first order, from the covariance of the taus'
+        variances, their correlation included; NaN for a term fitted at zero).
     slope_line, slope_line_std : dict term name -> (c,) the slope-line estimates and uncertainties
         (NaN where no tau shows the term's slope within 0.25).
-    chi2, dof : (c,) the fit's weighted residual sum of squares and degrees of freedom.
-    taus : (k,) the taus fitted; rate_hz : float.
+    chi2, dof : (c,) the fit's generalised residual sum of squares r^T C^-1 r and degrees of freedom.
+    taus : (k,) the taus fitted (the deviation's, thinned to ``FIT_TAU_RATIO`` apart); rate_hz : float.
 
     Examples
     --------
@@ -545,10 +630,15 @@ def _parameters(
 def noise_parameters(adev: AllanDeviation) -> NoiseParameters:
     """The IEEE 952 noise terms of each column of an overlapping Allan deviation of rate data.
 
-    The fit minimises sum_i w_i (sigma_i^2 - model(tau_i))^2 over the five squared terms, all >= 0
-    (Lawson-Hanson NNLS), with w_i = edf_i / (2 model_i^2) the inverse variance of a chi-square
-    variance estimate; edf_i is Greenhall's for the noise of the term that dominates the model at
-    tau_i (Q: alpha=2, N: 0, B: -1, K and R: -2), iterated from the observed variance. The slope-line
+    The fit minimises sum_i (sigma_i^2 - model(tau_i))^2 / s_i^2 over the five squared terms, all >= 0
+    (Lawson-Hanson NNLS), s_i^2 = 2 model_i^2 / edf_i the variance of a chi-square variance estimate
+    (edf_i Greenhall's for the noise of the term that dominates the model at tau_i: Q alpha=2, N 0,
+    B -1, K and R -2), iterated from the observed variance; taus closer than ``FIT_TAU_RATIO`` are
+    thinned out. The estimates at different taus share samples and are correlated (neighbouring
+    octaves of white noise by ~0.5): C_ij = rho_ij s_i s_j, rho computed under the fitted model's
+    spectrum. The uncertainties are this fit's sandwich covariance with C,
+    (A^T W A)^-1 A^T W C W A (A^T W A)^-1, scaled up by chi2 over its expectation under C when above 1
+    (weighting by C^-1 itself would bias the terms low: Peelle's puzzle). The slope-line
     estimates read each term off the line of its slope through the tau whose local slope is nearest
     (B at the minimum of the deviation: sigma_min / sqrt(2 ln 2 / pi)); their uncertainty is half the
     deviation's confidence interval there, relative.
@@ -587,7 +677,7 @@ def noise_parameters(adev: AllanDeviation) -> NoiseParameters:
         {n: _frozen(std[:, j]) for j, n in enumerate(names)},
         fit["chi2"],
         np.asarray(fit["dof"], dtype=np.int64),
-        adev.taus,
+        adev.taus[np.asarray(fit["used"], dtype=np.int64)],
         adev.rate_hz,
     )
 

@@ -12,6 +12,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 const BLOCK: usize = 4096;
 /// Blocks per parallel task.
 const BLOCKS_PER_TASK: usize = 16;
+/// Independent partial sums of the difference kernels.
+const LANES: usize = 16;
 /// Steps of the modified recurrence between looks at the cancel flag.
 const POLL_STEPS: usize = 1 << 16;
 
@@ -41,16 +43,16 @@ unsafe fn second_differences_avx2(a: &[f64], b: &[f64], c: &[f64]) -> f64 {
 fn second_differences_portable(a: &[f64], b: &[f64], c: &[f64]) -> f64 {
     let n = a.len().min(b.len()).min(c.len());
     let (a, b, c) = (&a[..n], &b[..n], &c[..n]);
-    // Eight independent sums: the additions pipeline and vectorise.
-    let mut acc = [0.0f64; 8];
+    // LANES independent sums: four vectors of four, enough to cover the latency of an addition.
+    let mut acc = [0.0f64; LANES];
     let mut i = 0;
-    while i + 8 <= n {
-        let (a8, b8, c8) = (&a[i..i + 8], &b[i..i + 8], &c[i..i + 8]);
-        for l in 0..8 {
+    while i + LANES <= n {
+        let (a8, b8, c8) = (&a[i..i + LANES], &b[i..i + LANES], &c[i..i + LANES]);
+        for l in 0..LANES {
             let v = c8[l] - 2.0 * b8[l] + a8[l];
             acc[l] += v * v;
         }
-        i += 8;
+        i += LANES;
     }
     for k in i..n {
         let v = c[k] - 2.0 * b[k] + a[k];
@@ -79,15 +81,20 @@ unsafe fn third_differences_avx2(a: &[f64], b: &[f64], c: &[f64], d: &[f64]) -> 
 fn third_differences_portable(a: &[f64], b: &[f64], c: &[f64], d: &[f64]) -> f64 {
     let n = a.len().min(b.len()).min(c.len()).min(d.len());
     let (a, b, c, d) = (&a[..n], &b[..n], &c[..n], &d[..n]);
-    let mut acc = [0.0f64; 8];
+    let mut acc = [0.0f64; LANES];
     let mut i = 0;
-    while i + 8 <= n {
-        let (a8, b8, c8, d8) = (&a[i..i + 8], &b[i..i + 8], &c[i..i + 8], &d[i..i + 8]);
-        for l in 0..8 {
+    while i + LANES <= n {
+        let (a8, b8, c8, d8) = (
+            &a[i..i + LANES],
+            &b[i..i + LANES],
+            &c[i..i + LANES],
+            &d[i..i + LANES],
+        );
+        for l in 0..LANES {
             let v = d8[l] - 3.0 * c8[l] + 3.0 * b8[l] - a8[l];
             acc[l] += v * v;
         }
-        i += 8;
+        i += LANES;
     }
     for k in i..n {
         let v = d[k] - 3.0 * c[k] + 3.0 * b[k] - a[k];

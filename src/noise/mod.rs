@@ -5,26 +5,32 @@
 //!
 //! Rate data y (allantools' "freq") become phase by x(0) = 0, x(i+1) = tau0 sum_{k<=i} (y(k) - mean y)
 //! (allantools `frequency2phase`), so n rate samples give n + 1 phase samples; phase data are
-//! used as they are. The data are read where they lie (any numeric type, any row/column
-//! stride); one column's phase, n + 1 doubles, is the only buffer, so a table of k columns
-//! needs 1/k of its size (in doubles) besides itself.
+//! used as they are (see `phase` for the offset taken off a rate). The data are read where they
+//! lie (any numeric type, any row/column stride); one column's phase, n + 1 doubles, is the only
+//! buffer, so a table of k columns needs 1/k of its size (in doubles) besides itself. A
+//! recording fed in chunks accumulates the same phase ([`Accumulator`]).
 
+mod accumulate;
+mod correlation;
 mod deviation;
 mod edf;
 mod gamma;
 mod model;
+mod phase;
 mod simulate;
 mod taus;
 #[cfg(test)]
 mod tests;
 
+pub use accumulate::Accumulator;
 pub use edf::{confidence_interval, edf_greenhall, edf_simple, edf_totdev, ONE_SIGMA_CI};
 pub use gamma::{chi2_ppf, inverse_regularized_gamma_p, ln_gamma, regularized_gamma_p};
-pub use model::{fit_noise, slope_line, term_basis, NoiseFit, Term, TERMS};
+pub use model::{fit_noise, slope_line, term_basis, NoiseFit, Term, FIT_TAU_RATIO, TERMS};
+pub use phase::OFFSET_ROWS;
 pub use simulate::{simulate_noise, NoiseSpec};
 pub use taus::{averaging_factors, term_count, TauSpec};
 
-use crate::error::{Error, Result, Shown};
+use crate::error::{try_with_capacity, Error, Result};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 /// The deviations this module computes.
@@ -186,6 +192,15 @@ impl<'a, T: Sample> Table<'a, T> {
     fn get(&self, r: usize, c: usize) -> f64 {
         self.data[r * self.row_stride + c * self.column_stride].value()
     }
+
+    /// Column `c`'s samples in row order (no bounds check per sample).
+    fn column(&self, c: usize) -> impl Iterator<Item = f64> + '_ {
+        self.data[c * self.column_stride..]
+            .iter()
+            .step_by(self.row_stride.max(1))
+            .take(self.rows)
+            .map(|v| v.value())
+    }
 }
 
 /// Everything [`allan_deviation`] needs besides the data and the taus.
@@ -234,79 +249,6 @@ fn check_settings(settings: &Settings) -> Result<()> {
     Ok(())
 }
 
-/// Sum, least and greatest sample of a column.
-#[derive(Debug, Clone, Copy)]
-struct ColumnStats {
-    total: f64,
-    low: f64,
-    high: f64,
-}
-
-/// The stats of every column in one sweep over the table (a row-major table is read once, not
-/// once per column), refusing a non-finite sample and a constant column.
-fn column_stats<T: Sample>(table: &Table<T>) -> Result<Vec<ColumnStats>> {
-    let blank = ColumnStats {
-        total: 0.0,
-        low: f64::INFINITY,
-        high: f64::NEG_INFINITY,
-    };
-    let mut stats = vec![blank; table.columns()];
-    for r in 0..table.rows() {
-        for (c, s) in stats.iter_mut().enumerate() {
-            let v = table.get(r, c);
-            (s.total, s.low, s.high) = (s.total + v, s.low.min(v), s.high.max(v));
-        }
-    }
-    for (c, s) in stats.iter().enumerate() {
-        // A NaN or an infinity makes the sum non-finite: only then is the column searched.
-        if !s.total.is_finite() {
-            return Err(
-                match (0..table.rows()).find(|&r| !table.get(r, c).is_finite()) {
-                    Some(r) => {
-                        Error::invalid(format!("x[{r}, {c}]"), table.get(r, c), "a finite sample")
-                    }
-                    None => Error::invalid(
-                        format!("x[:, {c}]"),
-                        "samples whose sum overflows",
-                        "samples below ~1e300",
-                    ),
-                },
-            );
-        }
-        if s.low == s.high {
-            return Err(Error::invalid(
-                format!("x[:, {c}]"),
-                format!("a constant signal ({})", s.low.shown()),
-                "a signal that varies (a constant one has no noise to characterise)",
-            ));
-        }
-    }
-    Ok(stats)
-}
-
-/// Writes column `c`'s phase into `x` (n + 1 values for rate data, n for phase).
-fn column_phase<T: Sample>(
-    table: &Table<T>,
-    c: usize,
-    stats: &ColumnStats,
-    settings: &Settings,
-    x: &mut [f64],
-) {
-    let rows = table.rows();
-    match settings.data {
-        DataType::Phase => (0..rows).for_each(|r| x[r] = table.get(r, c)),
-        DataType::Rate => {
-            let (mean, tau0) = (stats.total / rows as f64, 1.0 / settings.rate_hz);
-            let mut cumulative = 0.0;
-            x[0] = 0.0;
-            for r in 0..rows {
-                cumulative += table.get(r, c) - mean;
-                x[r + 1] = cumulative * tau0;
-            }
-        }
-    }
-}
-
 /// The EDF at factor m from n phase samples.
 fn degrees_of_freedom(settings: &Settings, m: usize, n: usize) -> Result<f64> {
     let (mf, nf, alpha) = (m as f64, n as f64, settings.alpha);
@@ -321,6 +263,26 @@ fn degrees_of_freedom(settings: &Settings, m: usize, n: usize) -> Result<f64> {
             true,
             kind == Kind::Modified,
         ),
+    }
+}
+
+/// Where [`assemble`] gets each column's phase from.
+trait PhaseSource {
+    fn phase(&mut self, c: usize) -> Result<&[f64]>;
+}
+
+/// A table's columns integrated one at a time into one reused buffer.
+struct TablePhases<'t, 'a, T> {
+    table: &'t Table<'a, T>,
+    data: DataType,
+    tau0: f64,
+    buffer: Vec<f64>,
+}
+
+impl<T: Sample> PhaseSource for TablePhases<'_, '_, T> {
+    fn phase(&mut self, c: usize) -> Result<&[f64]> {
+        phase::table_phase(self.table, c, self.data, self.tau0, &mut self.buffer)?;
+        Ok(&self.buffer)
     }
 }
 
@@ -340,7 +302,26 @@ pub fn allan_deviation<T: Sample>(
             "at least 2 samples per column",
         ));
     }
-    let n = table.rows() + usize::from(settings.data == DataType::Rate);
+    let n = phase::phase_len(table.rows(), settings.data);
+    let mut source = TablePhases {
+        table,
+        data: settings.data,
+        tau0: 1.0 / settings.rate_hz,
+        buffer: try_with_capacity(n, "phase")?,
+    };
+    assemble(n, table.columns(), taus, settings, cancel, &mut source)
+}
+
+/// The deviations of `columns` phases of `n` samples each, as `source` hands them out.
+fn assemble<S: PhaseSource>(
+    n: usize,
+    columns: usize,
+    taus: &TauSpec,
+    settings: &Settings,
+    cancel: &AtomicBool,
+    source: &mut S,
+) -> Result<Deviation> {
+    check_settings(settings)?;
     let factors = averaging_factors(taus, settings.kind, n, settings.rate_hz)?;
     let terms: Vec<usize> = factors
         .iter()
@@ -350,16 +331,15 @@ pub fn allan_deviation<T: Sample>(
         .iter()
         .map(|&m| degrees_of_freedom(settings, m, n))
         .collect::<Result<Vec<f64>>>()?;
-    let (k, columns) = (factors.len(), table.columns());
+    let k = factors.len();
     let mut dev = vec![0.0; k * columns];
-    let stats = column_stats(table)?;
-    let (mut phase, mut sums) = (vec![0.0; n], vec![0.0; k]);
+    let mut sums = vec![0.0; k];
     for c in 0..columns {
         if cancel.load(Ordering::Relaxed) {
             return Err(deviation::cancelled());
         }
-        column_phase(table, c, &stats[c], settings, &mut phase);
-        deviation::sums(settings.kind, &phase, &factors, &mut sums, cancel)?;
+        let phase = source.phase(c)?;
+        deviation::sums(settings.kind, phase, &factors, &mut sums, cancel)?;
         for t in 0..k {
             dev[t * columns + c] = deviation::deviation(
                 settings.kind,

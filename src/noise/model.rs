@@ -4,9 +4,11 @@
 //!
 //! with Q quantization (phase unit), N white noise (angle/velocity random walk, unit/sqrt(Hz)),
 //! B bias instability (unit), K rate random walk (unit sqrt(Hz)) and R rate ramp (unit/s). Two
-//! estimates: the slope-line method of the standard, and a weighted non-negative least-squares
-//! fit of all five terms to the variance at once.
+//! estimates: the slope-line method of the standard, and a generalised non-negative
+//! least-squares fit of all five terms to the variance at once, with the correlation between
+//! the taus (`correlation`).
 
+use super::correlation::PairIntegrals;
 use super::edf::{edf_greenhall, edf_simple};
 use crate::error::{Error, Result};
 use nalgebra::{DMatrix, DVector};
@@ -75,9 +77,27 @@ pub fn term_basis(tau: f64) -> [f64; 5] {
 pub struct NoiseFit {
     pub value: [f64; 5],
     pub std: [f64; 5],
-    /// Weighted residual sum of squares and its degrees of freedom (taus - active terms).
+    /// Generalised residual sum of squares r^T C^-1 r and its degrees of freedom (taus fitted -
+    /// active terms).
     pub chi2: f64,
     pub dof: usize,
+    /// Indices of the taus fitted (see [`FIT_TAU_RATIO`]).
+    pub used: Vec<usize>,
+}
+
+/// The fit keeps a tau only this far above the last one kept: closer taus are nearly the same
+/// estimate (their correlation near 1 makes the covariance singular) and add nothing.
+pub const FIT_TAU_RATIO: f64 = 1.4;
+
+/// Indices of the taus ascending at least [`FIT_TAU_RATIO`] apart, from the first.
+fn thinned(taus: &[f64]) -> Vec<usize> {
+    let mut used: Vec<usize> = Vec::new();
+    for (i, &t) in taus.iter().enumerate() {
+        if used.last().is_none_or(|&j| t >= taus[j] * FIT_TAU_RATIO) {
+            used.push(i);
+        }
+    }
+    used
 }
 
 /// Lawson & Hanson's non-negative least squares: min |A z - b|, z >= 0 (A is small).
@@ -140,15 +160,72 @@ fn edf_of(dominant: usize, m: usize, n: usize) -> f64 {
 }
 
 /// The weighted NNLS fit of the five terms to the overlapping Allan variance `avar` at `taus`
-/// (factors `factors`, from `phase_samples` phase samples). Each tau weighs 1 / Var(avar) =
-/// edf / (2 model^2), its EDF (Greenhall) for the noise of the term that dominates the model
-/// there, iterated from the observed variance. The taus are taken as independent.
+/// (factors `factors`, from `phase_samples` phase samples), and its uncertainty with the taus'
+/// correlation. Each tau weighs 1 / s_i^2, s_i^2 = 2 model_i^2 / edf_i the variance of a
+/// chi-square estimate, edf_i Greenhall's for the noise of the term that dominates the model at
+/// tau_i, iterated from the observed variance. The estimates at different taus are correlated
+/// (they share samples: `correlation`), C_ij = rho_ij s_i s_j; the coefficients' covariance is
+/// the sandwich (A^T W A)^-1 A^T W C W A (A^T W A)^-1 of this estimator, scaled up by chi2 over
+/// its expectation under C when above 1. (A fit weighted by C^-1 itself would be biased low by
+/// the model-proportional, strongly correlated errors: Peelle's puzzle.) Taus closer than
+/// [`FIT_TAU_RATIO`] are thinned out first.
 pub fn fit_noise(
     taus: &[f64],
     factors: &[usize],
     avar: &[f64],
     phase_samples: usize,
 ) -> Result<NoiseFit> {
+    check_fit_input(taus, factors, avar)?;
+    let used = thinned(taus);
+    let pick = |v: &[f64]| -> Vec<f64> { used.iter().map(|&i| v[i]).collect() };
+    let (taus_u, avar_u) = (pick(taus), pick(avar));
+    let factors_u: Vec<usize> = used.iter().map(|&i| factors[i]).collect();
+    let k = used.len();
+    let basis: Vec<[f64; 5]> = taus_u.iter().map(|&t| term_basis(t)).collect();
+    let mut model = avar_u.clone();
+    let (mut coef, mut active) = (DVector::zeros(5), vec![false; 5]);
+    let mut scale = vec![1.0; k];
+    for _ in 0..6 {
+        scale = estimate_std(&basis, &coef, &factors_u, phase_samples, &model);
+        (coef, active) = whitened_nnls(&basis, &avar_u, &diagonal_whitener(&scale));
+        model = model_of(&basis, &coef);
+    }
+    let whitener = diagonal_whitener(&scale);
+    let pairs = PairIntegrals::new(&factors_u, taus[0] / factors[0] as f64);
+    let rho = pairs
+        .correlation(coef.as_slice())
+        .unwrap_or_else(|| DMatrix::<f64>::identity(k, k).as_slice().to_vec());
+    // C in whitened units: W^1/2 C W^1/2 = rho (the scales are the s_i).
+    let rho = DMatrix::from_row_slice(k, k, &rho);
+    let residual =
+        &whitener * (DVector::from_column_slice(&avar_u) - DVector::from_column_slice(&model));
+    let chi2 = residual.norm_squared();
+    let dof = k.saturating_sub(active.iter().filter(|a| **a).count());
+    let (variance, expected_chi2) = sandwich(&basis, &whitener, &active, &rho);
+    // A model that misses the data by more than their scatter is less certain than it says.
+    let birge = if expected_chi2 > 0.0 {
+        (chi2 / expected_chi2).max(1.0)
+    } else {
+        1.0
+    };
+    let mut fit = NoiseFit {
+        value: [0.0; 5],
+        std: [f64::NAN; 5],
+        chi2,
+        dof,
+        used,
+    };
+    for j in 0..5 {
+        fit.value[j] = coef[j].sqrt();
+        if active[j] {
+            // sigma(sqrt c) = sigma(c) / (2 sqrt c), to first order.
+            fit.std[j] = (variance[j] * birge).sqrt() / (2.0 * fit.value[j]);
+        }
+    }
+    Ok(fit)
+}
+
+fn check_fit_input(taus: &[f64], factors: &[usize], avar: &[f64]) -> Result<()> {
     let k = taus.len();
     if k < 2 || factors.len() != k || avar.len() != k {
         return Err(Error::invalid(
@@ -164,52 +241,49 @@ pub fn fit_noise(
             "a finite deviation > 0",
         ));
     }
-    let basis: Vec<[f64; 5]> = taus.iter().map(|&t| term_basis(t)).collect();
-    let mut model = avar.to_vec();
-    let (mut coef, mut active, mut edf) = (DVector::zeros(5), vec![false; 5], vec![0.0; k]);
-    for _ in 0..6 {
-        for i in 0..k {
-            let dominant = dominant_term(&basis[i], &coef).unwrap_or(1);
-            edf[i] = edf_of(dominant, factors[i], phase_samples);
-        }
-        let weights: Vec<f64> = (0..k).map(|i| (edf[i] / 2.0).sqrt() / model[i]).collect();
-        (coef, active) = weighted_nnls(&basis, avar, &weights);
-        model = (0..k)
-            .map(|i| {
-                (0..5)
-                    .map(|j| basis[i][j] * coef[j])
-                    .sum::<f64>()
-                    .max(f64::MIN_POSITIVE)
-            })
-            .collect();
+    if let Some(i) = (1..k).find(|&i| taus[i] <= taus[i - 1] || taus[i].is_nan()) {
+        return Err(Error::invalid(
+            format!("taus[{i}]"),
+            taus[i],
+            "taus increasing",
+        ));
     }
-    let weights: Vec<f64> = (0..k).map(|i| (edf[i] / 2.0).sqrt() / model[i]).collect();
-    let chi2: f64 = (0..k)
-        .map(|i| ((avar[i] - model[i]) * weights[i]).powi(2))
-        .sum();
-    // The covariance scaled by the Birge ratio chi2 / dof when above 1: a model that misses
-    // the data by more than their scatter is less certain than the scatter says.
-    let dof = k.saturating_sub(active.iter().filter(|a| **a).count());
-    let birge = if dof > 0 {
-        (chi2 / dof as f64).max(1.0)
-    } else {
-        1.0
-    };
-    let variance = coefficient_variance(&basis, &weights, &active).map(|v| v * birge);
-    let mut fit = NoiseFit {
-        value: [0.0; 5],
-        std: [f64::NAN; 5],
-        chi2,
-        dof,
-    };
-    for j in 0..5 {
-        fit.value[j] = coef[j].sqrt();
-        if active[j] {
-            // sigma(sqrt c) = sigma(c) / (2 sqrt c), to first order.
-            fit.std[j] = variance[j].sqrt() / (2.0 * fit.value[j]);
-        }
-    }
-    Ok(fit)
+    Ok(())
+}
+
+fn model_of(basis: &[[f64; 5]], coef: &DVector<f64>) -> Vec<f64> {
+    basis
+        .iter()
+        .map(|b| {
+            (0..5)
+                .map(|j| b[j] * coef[j])
+                .sum::<f64>()
+                .max(f64::MIN_POSITIVE)
+        })
+        .collect()
+}
+
+/// s_i, the standard deviation of the variance estimate at each tau under the model.
+fn estimate_std(
+    basis: &[[f64; 5]],
+    coef: &DVector<f64>,
+    factors: &[usize],
+    phase_samples: usize,
+    model: &[f64],
+) -> Vec<f64> {
+    (0..model.len())
+        .map(|i| {
+            let dominant = dominant_term(&basis[i], coef).unwrap_or(1);
+            (2.0 / edf_of(dominant, factors[i], phase_samples)).sqrt() * model[i]
+        })
+        .collect()
+}
+
+fn diagonal_whitener(scale: &[f64]) -> DMatrix<f64> {
+    DMatrix::from_diagonal(&DVector::from_iterator(
+        scale.len(),
+        scale.iter().map(|s| 1.0 / s),
+    ))
 }
 
 fn dominant_term(basis: &[f64; 5], coef: &DVector<f64>) -> Option<usize> {
@@ -218,9 +292,13 @@ fn dominant_term(basis: &[f64; 5], coef: &DVector<f64>) -> Option<usize> {
         .max_by(|&i, &j| (basis[i] * coef[i]).total_cmp(&(basis[j] * coef[j])))
 }
 
-/// The NNLS of the weighted rows, each column scaled to unit norm (the terms span many decades).
-fn weighted_nnls(basis: &[[f64; 5]], avar: &[f64], weights: &[f64]) -> (DVector<f64>, Vec<bool>) {
-    let (a, b, norms) = scaled_system(basis, avar, weights);
+/// The NNLS of the whitened rows, each column scaled to unit norm (the terms span many decades).
+fn whitened_nnls(
+    basis: &[[f64; 5]],
+    avar: &[f64],
+    whitener: &DMatrix<f64>,
+) -> (DVector<f64>, Vec<bool>) {
+    let (a, b, norms) = whitened_system(basis, avar, whitener);
     let (z, active) = nnls(&a, &b);
     (
         DVector::from_iterator(5, (0..5).map(|j| z[j] / norms[j])),
@@ -228,37 +306,44 @@ fn weighted_nnls(basis: &[[f64; 5]], avar: &[f64], weights: &[f64]) -> (DVector<
     )
 }
 
-fn scaled_system(
+fn whitened_system(
     basis: &[[f64; 5]],
     avar: &[f64],
-    weights: &[f64],
+    whitener: &DMatrix<f64>,
 ) -> (DMatrix<f64>, DVector<f64>, [f64; 5]) {
     let k = basis.len();
-    let mut a = DMatrix::from_fn(k, 5, |i, j| basis[i][j] * weights[i]);
+    let mut a = whitener * DMatrix::from_fn(k, 5, |i, j| basis[i][j]);
     let mut norms = [1.0; 5];
     for (j, norm) in norms.iter_mut().enumerate() {
         *norm = a.column(j).norm().max(f64::MIN_POSITIVE);
         a.column_mut(j).scale_mut(1.0 / *norm);
     }
-    (
-        a,
-        DVector::from_iterator(k, (0..k).map(|i| avar[i] * weights[i])),
-        norms,
-    )
+    (a, whitener * DVector::from_column_slice(avar), norms)
 }
 
-/// The variances of the active coefficients c_j (the squared terms), (A^T W A)^-1 on them.
-fn coefficient_variance(basis: &[[f64; 5]], weights: &[f64], active: &[bool]) -> [f64; 5] {
-    let (a, _, norms) = scaled_system(basis, &vec![0.0; basis.len()], weights);
+/// The variances of the active coefficients c_j (the squared terms) of the weighted fit whose
+/// whitened estimates have correlation `rho`: the diagonal of B rho B^T, B = (A^T A)^-1 A^T on
+/// the whitened active columns; and the expected chi2, tr((I - P) rho (I - P)), P = A B.
+fn sandwich(
+    basis: &[[f64; 5]],
+    whitener: &DMatrix<f64>,
+    active: &[bool],
+    rho: &DMatrix<f64>,
+) -> ([f64; 5], f64) {
+    let (a, _, norms) = whitened_system(basis, &vec![0.0; basis.len()], whitener);
     let idx: Vec<usize> = (0..5).filter(|&j| active[j]).collect();
     let sub = a.select_columns(&idx);
     let mut out = [f64::NAN; 5];
-    if let Some(inv) = (sub.transpose() * &sub).try_inverse() {
-        for (k, &j) in idx.iter().enumerate() {
-            out[j] = inv[(k, k)] / (norms[j] * norms[j]);
-        }
+    let Some(inv) = (sub.transpose() * &sub).try_inverse() else {
+        return (out, 0.0);
+    };
+    let b = &inv * sub.transpose();
+    let cov = &b * rho * b.transpose();
+    for (k, &j) in idx.iter().enumerate() {
+        out[j] = cov[(k, k)] / (norms[j] * norms[j]);
     }
-    out
+    let rest = DMatrix::identity(basis.len(), basis.len()) - &sub * &b;
+    (out, (&rest * rho * rest.transpose()).trace())
 }
 
 /// IEEE 952's slope-line estimates from one column's deviation `adev` at `taus` with its

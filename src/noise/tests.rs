@@ -217,3 +217,47 @@ fn simulated_columns_do_not_depend_on_how_many_there_are() {
     assert!((0..100).all(|r| one[r] == three[3 * r]));
     assert!(three[1] != three[0]);
 }
+
+#[test]
+fn a_recording_fed_in_chunks_gives_the_bits_of_one_call() {
+    // Rows past OFFSET_ROWS, chunks of uneven sizes (one shorter than the offset's rows).
+    let n = 3 * OFFSET_ROWS + 777;
+    let y: Vec<f64> = random_walk(2 * n, 11).iter().map(|v| v + 9.8).collect();
+    let whole = Table::row_major(&y, 2).unwrap();
+    for data in [DataType::Rate, DataType::Phase] {
+        for kind in [Kind::Overlapping, Kind::Modified, Kind::Total] {
+            let s = settings(kind, data);
+            let one =
+                allan_deviation(&whole, &TauSpec::Octave, &s, &AtomicBool::new(false)).unwrap();
+            let mut acc = Accumulator::new(s.rate_hz, data, 2).unwrap();
+            let mut row = 0;
+            for size in [1000, 5000, 1, OFFSET_ROWS, n] {
+                let end = (row + size).min(n);
+                acc.add(&Table::row_major(&y[2 * row..2 * end], 2).unwrap())
+                    .unwrap();
+                row = end;
+            }
+            assert_eq!(acc.rows(), n);
+            let chunked = acc
+                .deviation(&TauSpec::Octave, &s, &AtomicBool::new(false))
+                .unwrap();
+            assert_eq!(chunked, one, "{kind:?} {data:?}");
+        }
+    }
+    // Fewer rows than fix the offset: still the same.
+    let short = Table::row_major(&y[..200], 2).unwrap();
+    let s = settings(Kind::Overlapping, DataType::Rate);
+    let mut acc = Accumulator::new(s.rate_hz, DataType::Rate, 2).unwrap();
+    acc.add(&short).unwrap();
+    let no = AtomicBool::new(false);
+    assert_eq!(
+        acc.deviation(&TauSpec::Octave, &s, &no).unwrap(),
+        allan_deviation(&short, &TauSpec::Octave, &s, &no).unwrap()
+    );
+    let mut bad = y[..20].to_vec();
+    bad[13] = f64::INFINITY;
+    assert_eq!(
+        field(&acc.add(&Table::row_major(&bad, 2).unwrap()).unwrap_err()),
+        "x[106, 1]"
+    );
+}

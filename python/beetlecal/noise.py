@@ -271,7 +271,8 @@ def allan_deviation(
         dropped, as allantools does.
     kind : "overlapping" (allantools ``oadev``), "modified" (``mdev``), "hadamard" (``ohdev``) or
         "total" (``totdev``).
-    data : "rate" (allantools "freq": integrated to phase after removing the mean) or "phase".
+    data : "rate" (allantools "freq": integrated to phase after removing the mean of its first
+        ``PHASE_OFFSET_ROWS`` samples, which the deviations do not depend on) or "phase".
     t : optional time stamps (s), one per sample, checked against 1/rate_hz (tolerance
         ``beetlecal.noise.TIME_STEP_TOLERANCE``): non-uniform steps or gaps are a ValueError, unless ``resample``
         interpolates linearly onto a uniform grid (with a RuntimeWarning saying how much).

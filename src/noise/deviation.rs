@@ -1,17 +1,24 @@
 //! The sums of squared differences of the phase x (NIST SP 1065 eqs. 11, 14, 20, 25), O(n) per
 //! tau and no allocation per tau. The overlapping, Hadamard and total sums are tiled: a block of
-//! the phase is read once for every tau while it is in cache, and blocks are shared out among
-//! the threads. The modified sum runs along each tau (a recurrence, as allantools' cumsum).
+//! the phase is read once for every short tau while it is in cache, and blocks are shared out
+//! among the threads; long taus (multiples of a block) are walked in strides of a tau, so that
+//! a run of up to GROUP_SPAN octaves reads the phase from memory once, not once per tau. The modified sum runs along each tau (a recurrence, as allantools' cumsum).
 
 use super::Kind;
 use crate::error::{Error, Result};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-/// Phase samples per cache block (32 KiB).
-const BLOCK: usize = 4096;
+/// Phase samples per cache block (8 KiB: the three streams of a short tau, within three blocks,
+/// stay in a core's 32 KiB L1 cache).
+const BLOCK: usize = 1024;
 /// Blocks per parallel task.
-const BLOCKS_PER_TASK: usize = 16;
+const BLOCKS_PER_TASK: usize = 64;
+/// The widest ratio of the factors of one strided walk: its window, 2 x 8 + 1 blocks (136 KiB),
+/// stays in a core's L2 cache.
+const GROUP_SPAN: usize = 8;
+/// Blocks of one piece of a strided walk.
+const WALK_STEPS: usize = 256;
 /// Independent partial sums of the difference kernels.
 const LANES: usize = 16;
 /// Steps of the modified recurrence between looks at the cancel flag.
@@ -208,6 +215,67 @@ fn tiled_sums(
     Ok(())
 }
 
+/// Factors of `ms` (ascending) split into runs that a strided walk serves together: runs of
+/// multiples of BLOCK, each a multiple of its run's first and at most GROUP_SPAN times it. The
+/// rest (short factors, whose three streams lie within a few blocks) are tiled in order.
+fn walk_groups(ms: &[usize]) -> (Vec<usize>, Vec<Vec<usize>>) {
+    let (mut tiled, mut groups): (Vec<usize>, Vec<Vec<usize>>) = (Vec::new(), Vec::new());
+    for &m in ms {
+        if m < BLOCK || m % BLOCK != 0 {
+            tiled.push(m);
+            continue;
+        }
+        match groups.last_mut() {
+            Some(g) if m % g[0] == 0 && m <= GROUP_SPAN * g[0] => g.push(m),
+            _ => groups.push(vec![m]),
+        }
+    }
+    (tiled, groups)
+}
+
+/// The tiled sums of `kind` at the factors of `group`, the blocks visited by strides of its
+/// first factor m1: block lo + k m1 then needs the blocks lo + (k + 2 m / m1) m1, which later
+/// steps read again while they are in cache, so the phase comes from memory once per group
+/// instead of once per factor. Threads share the start blocks out; partial sums are added in
+/// their order (the answer does not depend on the number of threads).
+fn strided_sums(kind: Kind, x: &[f64], group: &[usize], cancel: &AtomicBool) -> Result<Vec<f64>> {
+    let stride = group[0];
+    // Pieces of walks (first block, steps): enough of them for the threads even for a stride of
+    // one block, long enough that refilling the window at their starts costs little.
+    let pieces: Vec<(usize, usize)> = (0..stride)
+        .step_by(BLOCK)
+        .flat_map(|start| {
+            let steps = (x.len().saturating_sub(start)).div_ceil(stride);
+            (0..steps)
+                .step_by(WALK_STEPS)
+                .map(move |k| (start + k * stride, WALK_STEPS.min(steps - k)))
+        })
+        .collect();
+    let partials: Vec<Result<Vec<f64>>> = pieces
+        .par_iter()
+        .map(|&(first, steps)| {
+            if cancel.load(Ordering::Relaxed) {
+                return Err(cancelled());
+            }
+            let mut sums = vec![0.0; group.len()];
+            for lo in (first..x.len()).step_by(stride).take(steps) {
+                let hi = (lo + BLOCK).min(x.len());
+                for (sum, &m) in sums.iter_mut().zip(group) {
+                    *sum += block_sum(kind, x, m, lo, hi);
+                }
+            }
+            Ok(sums)
+        })
+        .collect();
+    let mut out = vec![0.0; group.len()];
+    for partial in partials {
+        for (o, p) in out.iter_mut().zip(partial?) {
+            *o += p;
+        }
+    }
+    Ok(out)
+}
+
 /// The modified sum at factor m (SP 1065 eq. 14, as allantools `mdev`): v_0 is the sum of the
 /// first m second differences, v_{j+1} = v_j + x(j+3m) - 3 x(j+2m) + 3 x(j+m) - x(j); the
 /// answer is the sum of the v_j^2, j = 0 .. n - 3m.
@@ -241,7 +309,25 @@ pub fn sums(
     cancel: &AtomicBool,
 ) -> Result<()> {
     if kind != Kind::Modified {
-        return tiled_sums(kind, x, ms, out, cancel);
+        let (tiled, groups) = walk_groups(ms);
+        let mut found = vec![0.0; tiled.len()];
+        tiled_sums(kind, x, &tiled, &mut found, cancel)?;
+        let mut by_factor: Vec<(usize, f64)> = tiled.into_iter().zip(found).collect();
+        for group in &groups {
+            by_factor.extend(
+                group
+                    .iter()
+                    .copied()
+                    .zip(strided_sums(kind, x, group, cancel)?),
+            );
+        }
+        for (o, &m) in out.iter_mut().zip(ms) {
+            *o = by_factor
+                .iter()
+                .find(|(f, _)| *f == m)
+                .map_or(0.0, |(_, s)| *s);
+        }
+        return Ok(());
     }
     out.par_iter_mut()
         .zip(ms.par_iter())

@@ -78,14 +78,18 @@ fn every_kind_equals_its_definition_on_phase_data_across_blocks() {
     ] {
         let s = settings(kind, DataType::Phase);
         let table = Table::row_major(&x, 1).unwrap();
-        let dev = allan_deviation(
-            &table,
-            &TauSpec::Values(vec![0.1, 0.3, 409.6, 2000.0]),
-            &s,
-            &AtomicBool::new(false),
-        );
+        // 409.6, 819.2 and 3276.8 s: factors 4096, 8192, 32768, one strided walk (the last too long
+        // for the third differences).
+        let mut taus = vec![0.1, 0.3, 409.6, 819.2, 2000.0];
+        if matches!(kind, Kind::Overlapping | Kind::Total) {
+            taus.push(3276.8);
+        }
+        let dev = allan_deviation(&table, &TauSpec::Values(taus), &s, &AtomicBool::new(false));
         let dev = dev.unwrap();
         for (t, &m) in dev.factors.iter().enumerate() {
+            if kind == Kind::Modified && m > 4096 {
+                continue; // its definition costs n m: the recurrence is not tiled anyway
+            }
             let want = naive(kind, &x, m, 10.0);
             assert!(
                 (dev.dev[t] - want).abs() <= 1e-11 * want,

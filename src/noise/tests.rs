@@ -78,14 +78,18 @@ fn every_kind_equals_its_definition_on_phase_data_across_blocks() {
     ] {
         let s = settings(kind, DataType::Phase);
         let table = Table::row_major(&x, 1).unwrap();
-        let dev = allan_deviation(
-            &table,
-            &TauSpec::Values(vec![0.1, 0.3, 409.6, 2000.0]),
-            &s,
-            &AtomicBool::new(false),
-        );
+        // 409.6, 819.2 and 3276.8 s: factors 4096, 8192, 32768, one strided walk (the last too long
+        // for the third differences).
+        let mut taus = vec![0.1, 0.3, 409.6, 819.2, 2000.0];
+        if matches!(kind, Kind::Overlapping | Kind::Total) {
+            taus.push(3276.8);
+        }
+        let dev = allan_deviation(&table, &TauSpec::Values(taus), &s, &AtomicBool::new(false));
         let dev = dev.unwrap();
         for (t, &m) in dev.factors.iter().enumerate() {
+            if kind == Kind::Modified && m > 4096 {
+                continue; // its definition costs n m: the recurrence is not tiled anyway
+            }
             let want = naive(kind, &x, m, 10.0);
             assert!(
                 (dev.dev[t] - want).abs() <= 1e-11 * want,
@@ -216,4 +220,48 @@ fn simulated_columns_do_not_depend_on_how_many_there_are() {
     let three = simulate_noise(100, 3, 10.0, &spec, 9).unwrap();
     assert!((0..100).all(|r| one[r] == three[3 * r]));
     assert!(three[1] != three[0]);
+}
+
+#[test]
+fn a_recording_fed_in_chunks_gives_the_bits_of_one_call() {
+    // Rows past OFFSET_ROWS, chunks of uneven sizes (one shorter than the offset's rows).
+    let n = 3 * OFFSET_ROWS + 777;
+    let y: Vec<f64> = random_walk(2 * n, 11).iter().map(|v| v + 9.8).collect();
+    let whole = Table::row_major(&y, 2).unwrap();
+    for data in [DataType::Rate, DataType::Phase] {
+        for kind in [Kind::Overlapping, Kind::Modified, Kind::Total] {
+            let s = settings(kind, data);
+            let one =
+                allan_deviation(&whole, &TauSpec::Octave, &s, &AtomicBool::new(false)).unwrap();
+            let mut acc = Accumulator::new(s.rate_hz, data, 2).unwrap();
+            let mut row = 0;
+            for size in [1000, 5000, 1, OFFSET_ROWS, n] {
+                let end = (row + size).min(n);
+                acc.add(&Table::row_major(&y[2 * row..2 * end], 2).unwrap())
+                    .unwrap();
+                row = end;
+            }
+            assert_eq!(acc.rows(), n);
+            let chunked = acc
+                .deviation(&TauSpec::Octave, &s, &AtomicBool::new(false))
+                .unwrap();
+            assert_eq!(chunked, one, "{kind:?} {data:?}");
+        }
+    }
+    // Fewer rows than fix the offset: still the same.
+    let short = Table::row_major(&y[..200], 2).unwrap();
+    let s = settings(Kind::Overlapping, DataType::Rate);
+    let mut acc = Accumulator::new(s.rate_hz, DataType::Rate, 2).unwrap();
+    acc.add(&short).unwrap();
+    let no = AtomicBool::new(false);
+    assert_eq!(
+        acc.deviation(&TauSpec::Octave, &s, &no).unwrap(),
+        allan_deviation(&short, &TauSpec::Octave, &s, &no).unwrap()
+    );
+    let mut bad = y[..20].to_vec();
+    bad[13] = f64::INFINITY;
+    assert_eq!(
+        field(&acc.add(&Table::row_major(&bad, 2).unwrap()).unwrap_err()),
+        "x[106, 1]"
+    );
 }

@@ -15,8 +15,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from . import gyro as _gyro
-from ._core import BeetlecalError
 from ._checks import _brief
+from ._core import BeetlecalError
 from .calibrate import AccelCalibration, calibrate_from_log
 from .gyro import GyroCalibration, GyroParams, _read_text, _write_text, calibrate_gyroscope
 from .logs import LogData

@@ -674,6 +674,11 @@ struct CalibrateArgs {
     method: String,
     rounds: Option<usize>,
     polish: bool,
+    /// Optional keys: a caller that asks for no robust loss need not name one.
+    #[pyo3(default)]
+    robust: Option<String>,
+    #[pyo3(default)]
+    robust_scale: Option<f64>,
 }
 
 struct Prepared {
@@ -686,6 +691,7 @@ struct Prepared {
     optimizer: Optimizer,
     rounds: Option<usize>,
     polish: bool,
+    robust: Option<calib::Robust>,
 }
 
 impl Prepared {
@@ -704,6 +710,8 @@ impl Prepared {
             optimizer: optimizer(&args.method, settings)?,
             rounds: args.rounds,
             polish: args.polish,
+            robust: calib::Robust::parse(args.robust.as_deref(), args.robust_scale)
+                .map_err(to_py)?,
         })
     }
 
@@ -718,6 +726,7 @@ impl Prepared {
             optimizer: self.optimizer.as_algorithm(),
             rounds: self.rounds,
             polish: self.polish,
+            robust: self.robust,
             seed,
         }
     }
@@ -742,6 +751,12 @@ fn calibration_dict<'py>(py: Python<'py>, c: Calibration) -> PyResult<Bound<'py,
     for stage in c.stages {
         stages.append((stage.name, PyArray1::from_vec(py, stage.history)))?;
     }
+    d.set_item(
+        "robust",
+        (c.robust != calib::RobustLoss::Squares).then(|| c.robust.name()),
+    )?;
+    d.set_item("robust_scale", c.robust.scale())?;
+    d.set_item("scatter", c.scatter)?;
     d.set_item("stages", stages)?;
     d.set_item("nit", c.nit)?;
     d.set_item("nfev", c.nfev)?;
@@ -860,6 +875,13 @@ fn add_constants(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("MAX_GRAVITY", model::MAX_GRAVITY)?;
     m.add("STANDARD_GRAVITY", model::STANDARD_GRAVITY)?;
     m.add("MAX_ROUNDS", calib::MAX_ROUNDS)?;
+    m.add("ROBUST_LOSSES", PyTuple::new(py, calib::ROBUST_LOSSES)?)?;
+    m.add("MAD_TO_SIGMA", calib::MAD_TO_SIGMA)?;
+    let thresholds = PyDict::new(py);
+    for (name, k) in calib::EFFICIENT_THRESHOLDS {
+        thresholds.set_item(name, k)?;
+    }
+    m.add("EFFICIENT_THRESHOLDS", thresholds)?;
     let statuses: Vec<(&str, i32, bool, &str)> = Termination::ALL
         .iter()
         .map(|t| (t.name(), t.status(), t.success(), t.message()))

@@ -342,6 +342,7 @@ fn calibrate_with_the_largest_gravity_is_refused_as_g() {
         optimizer: &bsas,
         rounds: Some(1),
         polish: true,
+        robust: None,
         seed: 1,
     };
     let refused = calib::calibrate(&raw, &settings, &mut ()).unwrap_err();

@@ -20,6 +20,7 @@ from . import (
     AccelParams,
     Bsas,
     Observability,
+    _core,
     calibrate_accelerometer,
     observability,
     positions,
@@ -143,10 +144,17 @@ def _calibrate(args: argparse.Namespace) -> None:
     from .calibrate import calibrate_from_log
 
     if args.gyro:
+        if args.robust is not None:
+            raise ValueError(
+                f"--robust: got {args.robust!r} with --gyro, expected it without --gyro (accelerometer only)"
+            )
         _imu(args)
         return
     log = _load(args, args.log)
-    cal = calibrate_from_log(log, log.rate_hz, g=args.g, model=args.model, seed=args.seed, detect=_detect_options(args))
+    robust = {} if args.robust is None else {"robust": args.robust, "robust_scale": args.robust_scale}
+    cal = calibrate_from_log(
+        log, log.rate_hz, g=args.g, model=args.model, seed=args.seed, detect=_detect_options(args), **robust
+    )
     if args.out:  # first: a reader that goes away (| head) must not lose the calibration
         cal.to_json(args.out)
     iv = cal.intervals
@@ -340,6 +348,15 @@ def _parser() -> argparse.ArgumentParser:
     cal.add_argument("--model", type=int, default=15, choices=(6, 9, 15))
     cal.add_argument("--out", default=None, help="write the calibration JSON here")
     cal.add_argument("--seed", type=int, default=0)
+    cal.add_argument(
+        "--robust",
+        default=None,
+        choices=_core.ROBUST_LOSSES,
+        help="a robust loss that down-weights intervals far from the fit (they are flagged)",
+    )
+    cal.add_argument(
+        "--robust-scale", type=float, default=None, help="its threshold in m/s^2 (default: 1.4826 MAD of the residuals)"
+    )
     _imu_arguments(cal, gyro_required=False)
     cal.set_defaults(run=_calibrate)
     imu = sub.add_parser("imu", help="calibrate accelerometer and gyroscope: LOG and --gyro GYROLOG of one recording")

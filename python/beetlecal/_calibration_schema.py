@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _core
 from ._checks import _brief
 from .params import AccelParams
 
@@ -201,6 +202,14 @@ def _log_keys(d: dict) -> None:
             _reals(iv, key, len(iv["start"]) if isinstance(iv["start"], list) else None)
 
 
+def _robust_keys(d: dict) -> None:
+    """The robust loss and its threshold: optional keys (files written before them have none)."""
+    _choice(d, "robust", (None, *_core.ROBUST_LOSSES))
+    _real(d, "robust_scale", positive=True, optional=True)
+    if (d.get("robust") is None) != (d.get("robust_scale") is None):
+        raise _fail("robust_scale", d.get("robust_scale"), "a threshold exactly when robust names a loss")
+
+
 def validate(d: Any) -> dict[str, Any]:
     """The whole schema of a saved calibration, or a ValueError naming the first bad key."""
     if not isinstance(d, dict):
@@ -253,6 +262,7 @@ def validate(d: Any) -> dict[str, Any]:
     if missing:
         raise ValueError(f"{missing[0]}: missing, expected the keys {required} ({len(missing)} missing: {missing})")
     _core_keys(d)
+    _robust_keys(d)
     if version2:
         _log_keys(d)
     unit = d.get("input_unit", "pulses")

@@ -130,6 +130,12 @@ STANDARD_GRAVITY: float
 """Standard gravity (m/s^2), the default g."""
 MAX_ROUNDS: int
 """Most rounds of the staged procedure when no count is given."""
+ROBUST_LOSSES: tuple[str, ...]
+"""The robust losses by name (scipy's ``loss=`` names): huber, soft_l1, cauchy."""
+EFFICIENT_THRESHOLDS: dict[str, float]
+"""Each robust loss's threshold in standard deviations of the residuals at 95 % Gaussian efficiency."""
+MAD_TO_SIGMA: float
+"""1.4826: times the median absolute deviation, the standard deviation of Gaussian residuals."""
 STATUSES: list[tuple[str, int, bool, str]]
 """(name, status code, success, message) of every way a minimisation ends."""
 SYMMETRIC_PAIRS: list[tuple[int, int]]
@@ -233,12 +239,16 @@ class _CalibrateArgs(TypedDict):
     method: Literal["bas", "bsas"]
     rounds: int | None
     polish: bool
+    robust: Literal["huber", "soft_l1", "cauchy"] | None  # optional for the core (default None)
+    robust_scale: float | None
 
 class _Calibration(TypedDict):
     """One calibration: the estimate theta (15,), the preset used, the cost (as ``cost``), the
     residuals (n,), the basis B (15, p) of the observable coordinates, B (B^T J^T J B)^+ B^T
-    (15, 15), the optimizer runs' histories by stage, counts, message, and whether the callback
-    stopped it."""
+    (15, 15) (under a robust loss with J's rows rescaled by sqrt(psi')), the robust loss and its
+    threshold (None for none), the residuals' scatter under the loss (sigma_e, by which the unit
+    covariance is multiplied), the optimizer runs' histories by stage, counts, message, and
+    whether the callback stopped it."""
 
     theta: NDArray[np.float64]
     preset: NDArray[np.float64]
@@ -246,6 +256,9 @@ class _Calibration(TypedDict):
     residuals: NDArray[np.float64]
     basis: NDArray[np.float64]
     unit_covariance: NDArray[np.float64]
+    robust: Literal["huber", "soft_l1", "cauchy"] | None
+    robust_scale: float | None
+    scatter: float
     stages: list[tuple[str, NDArray[np.float64]]]
     nit: int
     nfev: int

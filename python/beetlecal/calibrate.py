@@ -64,6 +64,9 @@ class AccelCalibration:
         the triangular gauge's held terms set to zero.
     cost : float, the final cost under ``loss``: sum |e_i| for "l1" (Eq. 13), 1/2 sum e_i^2 for
         "l2" (as ``scipy.optimize.least_squares`` reports ``cost``); the history has the same scale.
+        Under a robust loss scipy's robust cost, 1/2 sum C^2 rho((e_i / C)^2).
+    robust : str or None, the robust loss that refined the fit ("huber", "soft_l1", "cauchy");
+        robust_scale : float or None, its threshold C (m/s^2, scipy's ``f_scale``).
     residuals : (n,) e_i = |A_i| - g at the estimate (m/s^2).
     loss, procedure, gauge : str, as requested.
     free : (15,) bool, the parameters the fit moved.
@@ -130,6 +133,8 @@ class AccelCalibration:
     requested_model: int | None = None
     held: list[str] = []
     flagged: list[int] = []
+    robust: str | None = None
+    robust_scale: float | None = None
     noise_within: float = math.nan
     noise_between: float = math.nan
     chi2_dof: float = math.nan
@@ -216,6 +221,8 @@ class AccelCalibration:
             "requested_model": self.requested_model,
             "held": list(self.held),
             "flagged": list(self.flagged),
+            "robust": self.robust,
+            "robust_scale": self.robust_scale,
             "noise_within": plain(self.noise_within),
             "noise_between": plain(self.noise_between),
             "chi2_dof": plain(self.chi2_dof),
@@ -300,7 +307,16 @@ class AccelCalibration:
             message=d["message"],
             elapsed=d["elapsed"],
         )
-        for key in ("input_unit", "output_unit", "requested_model", "held", "flagged", "verdict"):
+        for key in (
+            "input_unit",
+            "output_unit",
+            "requested_model",
+            "held",
+            "flagged",
+            "verdict",
+            "robust",
+            "robust_scale",
+        ):
             if key in d:
                 fields[key] = d[key]
         for key in ("noise_within", "noise_between", "chi2_dof"):
@@ -327,7 +343,9 @@ class AccelCalibration:
     def __repr__(self) -> str:
         rms = float(np.sqrt(np.mean(self.residuals**2)))
         head = (
-            f"AccelCalibration(loss={self.loss!r}, procedure={self.procedure!r}, gauge={self.gauge!r}, "
+            f"AccelCalibration(loss={self.loss!r}"
+            + (f", robust={self.robust!r} (C = {self.robust_scale:.3g} m/s^2)" if self.robust else "")
+            + f", procedure={self.procedure!r}, gauge={self.gauge!r}, "
             f"cost={self.cost:.6g}, residual RMS={rms:.3g} m/s^2, noise={self.noise:.3g} g"
             f"{' (estimated)' if self.noise_estimated else ''}, nfev={self.nfev}, success={self.success})"
         )
@@ -456,6 +474,8 @@ def _arguments(
     optimizer: Optimizer | None,
     rounds: int | None,
     polish: bool,
+    robust: str | None = None,
+    robust_scale: float | None = None,
 ) -> tuple[dict, dict, Optimizer]:
     if optimizer is None:
         # The joint search only has to land in the optimum's basin, the polish does the rest:
@@ -464,6 +484,7 @@ def _arguments(
     if not isinstance(optimizer, (Bas, Bsas)):
         raise TypeError(f"optimizer: got {type(optimizer).__name__}, expected a Bas or Bsas instance")
     fix_list = _fix_names(fix)
+    robust, robust_scale = _robust_arguments(robust, robust_scale)
     if rounds is not None:
         rounds = _integer(rounds, "rounds", 1, "None or an integer >= 1")
         if rounds >= 2**64:  # the core counts in 64 bits
@@ -478,8 +499,22 @@ def _arguments(
         method=optimizer._method,
         rounds=None if rounds is None else int(rounds),
         polish=bool(polish),
+        robust=robust,
+        robust_scale=robust_scale,
     )
     return args, optimizer._settings, optimizer
+
+
+def _robust_arguments(robust: Any, robust_scale: Any) -> tuple[str | None, float | None]:
+    """``robust`` (None or one of the core's ROBUST_LOSSES) and its threshold (None, or > 0 with a loss)."""
+    if robust is None and robust_scale is not None:
+        raise ValueError(
+            f"robust_scale: got {_num(robust_scale)} with robust=None, expected None without a robust loss"
+        )
+    robust = None if robust is None else _check_choice("robust", robust, _core.ROBUST_LOSSES)
+    if robust_scale is not None:
+        robust_scale = _positive(robust_scale, "robust_scale", "None or a finite scale > 0 (m/s^2)")
+    return robust, robust_scale
 
 
 def _noise_of(noise: Any, data: NDArray[np.float64], g: float) -> Any:
@@ -505,9 +540,10 @@ def _results(
     theta = np.array([o["theta"] for o in outs]).reshape(len(outs), 15)
     basis = np.asarray(outs[0]["basis"]) if outs else np.zeros((15, 0))
     res = np.array([o["residuals"] for o in outs]).reshape(len(outs), raws.shape[1])
-    n, p = raws.shape[1], basis.shape[1]
+    p = basis.shape[1]
     if noise is None:
-        sigma_e = np.sqrt(np.sum(res**2, axis=1) / max(n - p, 1))
+        # The core's scatter of the residuals under the fit's loss: sqrt(sum e^2 / (n - p)) for L2.
+        sigma_e = np.array([o["scatter"] for o in outs], dtype=np.float64)
         noise_used, estimated = sigma_e / args["g"], True
     else:
         sigma_e, noise_used, estimated = np.full(len(outs), noise * args["g"]), np.full(len(outs), noise), False
@@ -549,9 +585,26 @@ def _results(
             g=args["g"],
             model=None,
             free_coordinates=p,
+            **_robust_fields(out, res[k]),
         )
         for k, out in enumerate(outs)
     ]
+
+
+def _robust_sigma(loss: str, threshold: float) -> float:
+    """The residuals' standard deviation a robust loss's threshold C stands for: C over the loss's
+    95 %-efficient multiple (the core's table), the scale the flags use too."""
+    return threshold / _core.EFFICIENT_THRESHOLDS[loss]
+
+
+def _robust_fields(out: Any, residuals: NDArray[np.float64]) -> dict[str, Any]:
+    """The robust loss the core used, its threshold C and the rows whose residual exceeds
+    FLAG_SIGMAS standard deviations of the scatter that C stands for; nothing for L2."""
+    if out["robust"] is None:
+        return {}
+    loss, scale = str(out["robust"]), float(out["robust_scale"])
+    flagged = [int(i) for i in np.flatnonzero(np.abs(residuals) > FLAG_SIGMAS * _robust_sigma(loss, scale))]
+    return dict(robust=loss, robust_scale=scale, flagged=flagged)
 
 
 def _warn_free(gauge: str) -> None:
@@ -576,6 +629,8 @@ def calibrate_accelerometer(
     optimizer: Optimizer | None = None,
     rounds: int | None = None,
     polish: bool = True,
+    robust: Literal["huber", "soft_l1", "cauchy"] | None = None,
+    robust_scale: float | None = None,
     noise: float | None = None,
     seed: int | None = None,
     callback: Callable[[OptimizeResult], Any] | None = None,
@@ -615,6 +670,22 @@ def calibrate_accelerometer(
         (Levenberg-Marquardt for L2; for L1, Levenberg-Marquardt and then successive linear
         programs, each an exact L1 regression of the linearised residuals), so the answer is the
         optimum.
+    robust : None, "huber", "soft_l1" or "cauchy": after the L2 polish, Levenberg-Marquardt on
+        the robust cost sum C^2 rho((e_i / C)^2) of ``scipy.optimize.least_squares(loss=...,
+        f_scale=C)`` (the same rho, the same rescaled rows, the same ``cost``), which down-weights
+        positions far from the fit. Needs ``loss="l2"`` and ``polish=True``. The result's
+        ``flagged`` lists the positions whose |e_i| exceeds ``FLAG_SIGMAS`` (3.5) standard
+        deviations of the scatter that C stands for, C / k (Huber's loss weighs them below
+        k / 3.5 = 0.38). Its errors use the M-estimator's sandwich in Huber's
+        homoscedastic form: (J^T W J)^+ with W = psi'(e_i) (scipy's rescaled Jacobian), times
+        sigma_psi^2 = n sum psi_i^2 / ((n - p) sum psi'_i), psi = rho' e; for squares this is the
+        usual residual variance over n - p.
+    robust_scale : C in m/s^2 (finite, > 0). None: k sigma, with k the loss's 95 %-efficient
+        multiple (``_core.EFFICIENT_THRESHOLDS``: 1.345 Huber, 1.287 soft-L1, 2.385 Cauchy) and
+        sigma the residuals' robust scatter, 1.4826 times their median |e_i| (the median absolute
+        deviation) times sqrt(n / (n - p)) (over n - p, as the L2 scatter), from the L2 fit and
+        then re-estimated at each robust fit until it settles (to 0.1 %, at most 20 rounds): the
+        L2 fit's own residuals are spread by the outliers.
     noise : measurement noise per axis in units of g, if known; otherwise estimated from the residuals.
         A :class:`beetlecal.noise.NoiseParameters` of the same sensor at the same rate gives it as its white
         noise per sample (N sqrt(rate_hz), RMS over its first three columns), converted to units of g with
@@ -653,9 +724,19 @@ def calibrate_accelerometer(
     Traceback (most recent call last):
         ...
     beetlecal.InvalidArgumentError: raw: got 5 positions, expected at least ...
+
+    A position held in a wrong orientation, down-weighted by Huber's loss and flagged:
+
+    >>> bad = raw.copy()
+    >>> bad[7] *= 1.01
+    >>> huber = bc.calibrate_accelerometer(bad, preset=truth, robust="huber", seed=0)
+    >>> huber.robust, huber.flagged
+    ('huber', [7])
     """
     data = _as_rows(raw, "raw")
-    args, settings, _ = _arguments(g, preset, loss, procedure, gauge, fix, optimizer, rounds, polish)
+    args, settings, _ = _arguments(
+        g, preset, loss, procedure, gauge, fix, optimizer, rounds, polish, robust, robust_scale
+    )
     noise = _noise(_noise_of(noise, data, args["g"]))
     wrapped = _wrap_callback(callback)
     _warn_free(gauge)
@@ -694,7 +775,7 @@ def _saturated_axis(raw: NDArray[np.float64]) -> tuple[int, float, int] | None:
 
 def _scatter_g(raw: NDArray[np.float64], args: dict) -> float:
     """RMS of |A| - g in units of g after a scale-and-bias fit (NaN if even that fails)."""
-    six = dict(args, fix=list(MODELS[6]["fix"]), loss="l2", procedure="joint", gauge="preset", polish=True)
+    six = dict(args, fix=list(MODELS[6]["fix"]), loss="l2", procedure="joint", gauge="preset", polish=True, robust=None)
     try:
         out = _core.calibrate(raw, cast(Any, six), cast(Any, Bsas(max_iter=JOINT_SEARCH_ITERATIONS)._settings), 0, None)
     except _core.BeetlecalError:
@@ -871,7 +952,8 @@ _SIMPLER = {15: 9, 9: 6}
 #: A fit whose Jacobian (unit-norm columns, in the gauge's free coordinates) has a relative
 #: singular value below this does not determine its parameters.
 DETERMINED_RTOL = 1e-6
-#: Intervals whose residual exceeds this many robust standard deviations of the scatter are flagged.
+#: Intervals whose residual exceeds this many robust standard deviations of the scatter (under a
+#: robust loss: of the scatter its threshold stands for, C / k) are flagged.
 FLAG_SIGMAS = 3.5
 #: Scatter between intervals this much above the white noise (ratio of standard deviations)
 #: is called out in the verdict.
@@ -940,8 +1022,13 @@ def _coverage_advice(intervals: StaticIntervals, model: int = 6) -> str:
 def _honest_errors(cal: AccelCalibration, within: float, given: float | None) -> None:
     """Scale the errors to the larger of the between-interval scatter (the residuals over n - p)
     and the within-interval white noise of a mean, record both, chi2/dof and a verdict, and flag
-    intervals far outside the scatter. In place. A given noise is used as it is."""
-    between = float(np.sqrt(np.sum(cal.residuals**2) / max(len(cal.residuals) - cal.free_coordinates, 1))) / cal.g
+    intervals far outside the scatter. In place. A given noise is used as it is. Under a robust
+    loss the scatter is the loss's (the core's sigma_psi, which a few outliers do not inflate) and
+    the flags use its threshold C, so that the flagged intervals are those the loss down-weights."""
+    if cal.noise_estimated:  # the core's scatter under the fit's loss: sqrt(sum e^2 / (n - p)) for L2
+        between = cal.noise
+    else:
+        between = float(np.sqrt(np.sum(cal.residuals**2) / max(len(cal.residuals) - cal.free_coordinates, 1))) / cal.g
     used = given if given is not None else max(between, within)
     ratio = used / cal.noise if cal.noise > 0 else 1.0
     cal._amend(
@@ -956,7 +1043,10 @@ def _honest_errors(cal: AccelCalibration, within: float, given: float | None) ->
         chi2_dof=(between / within) ** 2 if within > 0 else math.inf,
     )
     e = cal.residuals
-    robust = 1.4826 * float(np.median(np.abs(e - np.median(e))))
+    if cal.robust is not None and cal.robust_scale is not None:
+        robust = _robust_sigma(cal.robust, cal.robust_scale)
+    else:
+        robust = _core.MAD_TO_SIGMA * float(np.median(np.abs(e - np.median(e))))
     scale = max(robust, within * cal.g)
     cal._amend(flagged=[int(i) for i in np.flatnonzero(np.abs(e) > FLAG_SIGMAS * scale)])
     cal._amend(verdict=_verdict(cal))
@@ -1000,7 +1090,9 @@ def calibrate_from_log(
     unit : the data's unit ("m/s^2", "g", "mg", "counts"); default the LogData's, else from the
         data's magnitude. Recorded as the calibration's ``input_unit``.
     calibrate_kwargs : keyword arguments of :func:`calibrate_accelerometer` (``fix`` adds to the
-        model's held parameters; ``noise`` given is used as it is). ``noise`` may be a
+        model's held parameters; ``noise`` given is used as it is; ``robust="huber"``,
+        ``"soft_l1"`` or ``"cauchy"`` with ``robust_scale`` down-weights intervals far from the
+        fit, whose indices ``flagged`` lists). ``noise`` may be a
         :class:`beetlecal.noise.NoiseParameters` of the sensor: the noise of each interval mean is then its
         white noise per sample (N sqrt(rate_hz), RMS over the first three columns) over sqrt(count), in place
         of the intervals' own scatter (white noise only: bias instability adds scatter between intervals that
@@ -1013,7 +1105,9 @@ def calibrate_from_log(
         residuals over n - p, scipy's convention) and their white noise from inside the
         intervals (at least the quantisation floor); ``noise_between``, ``noise_within``,
         ``chi2_dof`` and ``verdict`` report both; ``flagged`` lists the intervals whose residual
-        exceeds 3.5 robust standard deviations (MAD); ``intervals`` the :class:`StaticIntervals` used;
+        exceeds 3.5 robust standard deviations (MAD; under ``robust=``, the scatter its threshold
+        stands for, C / k),
+        at least 3.5 times the white noise of a mean; ``intervals`` the :class:`StaticIntervals` used;
         ``held`` the parameters held; ``input_unit`` the data's unit.
 
     Raises
@@ -1043,6 +1137,8 @@ def calibrate_from_log(
     model = _model(model)
     g = _g(g)
     extra_fix = _log_keywords(calibrate_kwargs)
+    # A bad robust loss is the caller's mistake, not a design that a simpler model would cure.
+    _robust_arguments(calibrate_kwargs.get("robust"), calibrate_kwargs.get("robust_scale"))
     if detect is not None and not isinstance(detect, dict):
         raise TypeError(f"detect: got {_brief(detect)}, expected None or a dict of detect_static keywords")
     if rate_hz is None and isinstance(samples, LogData):

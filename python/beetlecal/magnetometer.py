@@ -376,7 +376,8 @@ def calibrate_magnetometer(
         and its raw samples simultaneous with ``mag`` (slow motion: specific force ~ -gravity).
         Adds the residual up_i . h_i/|h_i| - cos_dip, the dip angle being constant, which ties
         the magnetometer's frame to the accelerometer's.
-    loss : "l2" (least squares), "huber" or "cauchy" (robust, IRLS inside Levenberg-Marquardt,
+    loss : "l2" (least squares), "huber" or "cauchy" (robust: the core's Levenberg-Marquardt on rows
+        rescaled as ``scipy.optimize.least_squares`` does, the one the accelerometer's ``robust=`` uses;
         thresholds 1.345 and 2.385 robust standard deviations of the residuals).
     balance : weight the samples so that each occupied coverage cell (equal-area cells of the
         raw directions about the start's centre) carries the same total weight: a pile-up in

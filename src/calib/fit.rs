@@ -2,6 +2,7 @@
 //! the L2 cost, then successive linear programs on the L1 cost of Eq. (13) (see `l1.rs`).
 
 use super::basis::Basis;
+use super::robust::RobustLoss;
 use crate::error::{check_cancel, Error, Result};
 use crate::model::{cost, Loss, MatrixCache, Params, Sensor, NAMES, N_PARAMS};
 use crate::optim::Objective;
@@ -486,20 +487,25 @@ pub struct Polished {
     pub jacobian: DMatrix<f64>,
 }
 
-/// A [`Linearize`] problem as [`minimize_squares`] sees it, with a cancel flag: one
-/// Levenberg-Marquardt serves the problems that give residuals and Jacobians (the
-/// gyroscope's closure) and those that give normal equations (the magnetometer's sums).
+/// A [`Linearize`] problem under a loss as [`minimize_squares`] sees it, with a cancel flag: one
+/// Levenberg-Marquardt serves the problems that give residuals and Jacobians (the gyroscope's
+/// closure, the accelerometer's robust polish) and those that give normal equations (the
+/// magnetometer's sums); a robust loss rescales the rows ([`RobustLoss::scale_rows`]).
 struct Linearized<'a, P: ?Sized> {
     problem: &'a P,
+    loss: RobustLoss,
     cancel: &'a AtomicBool,
 }
 
 impl<P: Linearize + ?Sized> LeastSquares for Linearized<'_, P> {
     fn cost(&self, z: &[f64]) -> Result<f64> {
-        match self.problem.cost(z)? {
-            Some(cost) => Ok(cost),
-            None => Ok(self.problem.linearize(z)?.0.norm_squared()),
+        if self.loss == RobustLoss::Squares {
+            if let Some(cost) = self.problem.cost(z)? {
+                return Ok(cost);
+            }
         }
+        let r = self.problem.linearize(z)?.0;
+        Ok(r.iter().map(|&e| self.loss.rho(e)).sum())
     }
 
     fn normal_equations(
@@ -508,9 +514,13 @@ impl<P: Linearize + ?Sized> LeastSquares for Linearized<'_, P> {
         jtj: &mut DMatrix<f64>,
         jtr: &mut DVector<f64>,
     ) -> Result<f64> {
-        let (r, j) = self.problem.linearize(z)?;
+        let (mut r, mut j) = self.problem.linearize(z)?;
+        let cost = match self.loss {
+            RobustLoss::Squares => r.norm_squared(),
+            loss => loss.scale_rows(&mut r, &mut j),
+        };
         (*jtj, *jtr) = (j.transpose() * &j, j.transpose() * &r);
-        Ok(r.norm_squared())
+        Ok(cost)
     }
 
     fn cancelled(&self) -> bool {
@@ -536,7 +546,7 @@ pub fn levenberg_marquardt_cancellable<P: Linearize + ?Sized>(
     nfev: &mut usize,
     cancel: &AtomicBool,
 ) -> Result<Polished> {
-    let (_, accepted) = minimize_squares_counted(&Linearized { problem, cancel }, z, nfev)?;
+    let accepted = levenberg_marquardt_robust(problem, RobustLoss::Squares, z, nfev, cancel)?;
     let (residuals, jacobian) = problem.linearize(z)?;
     *nfev += 1;
     Ok(Polished {
@@ -544,4 +554,22 @@ pub fn levenberg_marquardt_cancellable<P: Linearize + ?Sized>(
         residuals,
         jacobian,
     })
+}
+
+/// [`minimize_squares`] on the cost sum C^2 rho((e_i / C)^2) of a [`Linearize`] problem under
+/// `loss` (scipy's robust least squares; squares for [`RobustLoss::Squares`]), looking at
+/// `cancel` once per iteration. Returns the accepted steps.
+pub fn levenberg_marquardt_robust<P: Linearize + ?Sized>(
+    problem: &P,
+    loss: RobustLoss,
+    z: &mut [f64],
+    nfev: &mut usize,
+    cancel: &AtomicBool,
+) -> Result<usize> {
+    let linearized = Linearized {
+        problem,
+        loss,
+        cancel,
+    };
+    Ok(minimize_squares_counted(&linearized, z, nfev)?.1)
 }

@@ -5,14 +5,19 @@
 mod basis;
 mod fit;
 mod l1;
+mod robust;
 
 pub use basis::{fixed_mask, Basis, Column, Gauge, Group, SYMMETRIC_PAIRS, TRIANGULAR_HELD};
 pub(crate) use fit::{bounded_svd, normal_pseudo_inverse, scaled_pseudo_inverse, through_basis};
 pub use fit::{
-    levenberg_marquardt, levenberg_marquardt_cancellable, minimize_squares, CostObjective, Fit,
-    LeastSquares, Linearize, Polished,
+    levenberg_marquardt, levenberg_marquardt_cancellable, levenberg_marquardt_robust,
+    minimize_squares, CostObjective, Fit, LeastSquares, Linearize, Polished,
 };
 pub use l1::minimize_l1;
+pub use robust::{
+    check_scale, robust_sigma, Robust, RobustLoss, EFFICIENT_THRESHOLDS, MAD_TO_SIGMA,
+    ROBUST_LOSSES,
+};
 
 use crate::error::{check_cancel, never_cancelled, Error, Result, Shown};
 use crate::model::{check_rows, Loss, Params, N_PARAMS};
@@ -68,6 +73,8 @@ pub struct Settings<'a> {
     /// [`ROUND_GAIN`] of it (at most [`MAX_ROUNDS`]).
     pub rounds: Option<usize>,
     pub polish: bool,
+    /// A robust loss refining the L2 polish ([`robust_polish`]); None: none.
+    pub robust: Option<Robust>,
     pub seed: u64,
 }
 
@@ -91,6 +98,11 @@ pub struct Calibration {
     /// B (B^T J^T J B)^+ B^T at the estimate (15 x 15, row-major): the covariance of theta
     /// per unit residual variance ([`Fit::unit_covariance`]).
     pub unit_covariance: Vec<f64>,
+    /// The loss of the final polish: [`RobustLoss::Squares`] unless a robust one refined it.
+    pub robust: RobustLoss,
+    /// The residuals' scatter under that loss ([`RobustLoss::scatter`]: sqrt(sum e^2 / (n - p))
+    /// for squares), the sigma_e that `unit_covariance` is multiplied by.
+    pub scatter: f64,
     pub stages: Vec<Stage>,
     pub nit: usize,
     pub nfev: usize,
@@ -282,10 +294,14 @@ pub fn calibrate_cancellable(
     };
     let mut w = vec![0.0; observable.len()];
     let polished = settings.polish && !run.stopped;
+    let mut robust = RobustLoss::Squares;
     if polished {
         run.nfev += polish(&refined, settings.loss, &mut w, cancel)?;
+        if let Some(asked) = settings.robust {
+            robust = robust_polish(&refined, asked, &mut w, &mut run.nfev, cancel)?;
+        }
     }
-    conclude(&refined, &w, preset, settings, polished, run)
+    conclude(&refined, &w, preset, settings, (polished, robust), run)
 }
 
 /// The preset the search starts from (the gauge's held terms set), the searched basis and the
@@ -297,6 +313,7 @@ fn prepare(
 ) -> Result<(Params, Basis, Basis)> {
     crate::model::check_g(settings.g)?;
     let n = check_rows("raw", raw)?;
+    check_robust(settings)?;
     let mut preset = match settings.preset {
         Some(p) => p,
         None => crude_preset(raw, settings.g)?,
@@ -351,7 +368,7 @@ fn conclude(
     w: &[f64],
     preset: Params,
     settings: &Settings,
-    polished: bool,
+    (polished, robust): (bool, RobustLoss),
     run: Run,
 ) -> Result<Calibration> {
     let mut message = format!("{} search done", settings.procedure.name());
@@ -361,9 +378,15 @@ fn conclude(
     if run.stopped {
         message = "stopped by the callback (StopIteration)".to_string();
     }
+    if robust != RobustLoss::Squares {
+        message.push_str(&format!(", then under the {} loss", robust.name()));
+    }
     let theta = refined.theta(w);
-    let (_, jz) = refined.linearize(w)?;
+    let (mut r, mut jz) = refined.linearize(w)?;
     refined.check_observable_with(w, jz.clone())?;
+    // Under a robust loss (J^T W J)^+ with W = psi' (scipy's rescaled Jacobian), which times
+    // [`RobustLoss::scatter`]^2 is the M-estimator's sandwich.
+    robust.scale_rows(&mut r, &mut jz);
     let unit_covariance = refined.unit_covariance(&jz);
     if polished {
         // A degenerate design shows as an absurd optimum; a search that was not polished
@@ -372,11 +395,18 @@ fn conclude(
     }
     let sensor = crate::model::Sensor::new(Params(theta))?;
     let residuals = crate::model::residuals(&sensor, refined.raw, settings.g)?;
+    let cost = match robust {
+        // The cost's own sum of the residuals' terms (the model's tests hold the two equal).
+        RobustLoss::Squares => crate::model::total_cost(&residuals, settings.loss),
+        // scipy's cost: 1/2 sum C^2 rho, as 1/2 sum e^2 for L2.
+        loss => 0.5 * residuals.iter().map(|&e| loss.rho(e)).sum::<f64>(),
+    };
     Ok(Calibration {
         theta,
         preset: preset.0,
-        // The cost's own sum of the residuals' terms (the model's tests hold the two equal).
-        cost: crate::model::total_cost(&residuals, settings.loss),
+        cost,
+        scatter: robust.scatter(&residuals, refined.basis.len()),
+        robust,
         residuals,
         basis: refined.basis.clone(),
         unit_covariance,
@@ -402,6 +432,62 @@ fn polish(fit: &Fit, loss: Loss, z: &mut [f64], cancel: &AtomicBool) -> Result<u
         }
     }
     Ok(nfev)
+}
+
+/// Rounds of the robust refinement at most, when its threshold follows the residuals.
+pub const ROBUST_ROUNDS: usize = 20;
+/// The rounds end once the threshold moves by less than this fraction of itself.
+pub const ROBUST_SETTLED: f64 = 1e-3;
+
+/// The robust refinement after the L2 polish: Levenberg-Marquardt on the rows rescaled by the
+/// loss, with the threshold asked for, or else with the efficient C ([`RobustLoss::efficient`])
+/// for sigma = [`robust_sigma`] sqrt(n / (n - p)) of the residuals (the MAD's scatter over
+/// n - p, as the L2 scatter), re-estimated at each robust fit
+/// until it settles ([`ROBUST_SETTLED`], at most [`ROBUST_ROUNDS`]): from the L2 fit that the
+/// outliers drag, the first threshold is too wide to reject them. Returns the loss of the last run.
+fn robust_polish(
+    fit: &Fit,
+    asked: Robust,
+    z: &mut [f64],
+    nfev: &mut usize,
+    cancel: &AtomicBool,
+) -> Result<RobustLoss> {
+    // A noise-free fit has residuals at rounding level: a threshold of 1e-12 g keeps C^2 finite.
+    let floor = 1e-12 * fit.g;
+    let threshold = |z: &[f64]| -> Result<f64> {
+        let (r, _) = fit.linearize(z)?;
+        let n = r.len() as f64;
+        let dof = (r.len().saturating_sub(z.len())).max(1) as f64;
+        Ok(robust_sigma(r.as_slice()) * (n / dof).sqrt())
+    };
+    let mut loss = asked.loss(threshold(z)?, floor);
+    for round in 1..=ROBUST_ROUNDS {
+        check_cancel(cancel)?;
+        levenberg_marquardt_robust(fit, loss, z, nfev, cancel)?;
+        if asked.scale.is_some() || round == ROBUST_ROUNDS {
+            break;
+        }
+        let next = asked.loss(threshold(z)?, floor);
+        let (was, now) = (loss.scale().unwrap_or(1.0), next.scale().unwrap_or(1.0));
+        if (now - was).abs() <= ROBUST_SETTLED * was {
+            break;
+        }
+        loss = next;
+    }
+    // The loss of the last fit, so that its cost and errors are of the estimate's own loss.
+    Ok(loss)
+}
+
+/// A robust loss refines the L2 polish: refused with the L1 cost or without the polish.
+fn check_robust(settings: &Settings) -> Result<()> {
+    match settings.robust {
+        Some(r) if settings.loss != Loss::L2 || !settings.polish => Err(Error::invalid(
+            "robust",
+            format!("{:?} with loss=\"l1\" or polish=False", r.name),
+            "None, or a robust loss with loss=\"l2\" and polish=True (it refines the L2 polish)",
+        )),
+        _ => Ok(()),
+    }
 }
 
 /// Largest |K2_j| g / |K_j|: the second-order term's share of the output at 1 g.

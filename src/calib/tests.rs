@@ -75,6 +75,7 @@ fn settings<'a>(optimizer: &'a dyn Algorithm) -> Settings<'a> {
         optimizer,
         rounds: None,
         polish: true,
+        robust: None,
         seed: 1,
     }
 }

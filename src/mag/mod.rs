@@ -1,7 +1,8 @@
 //! Magnetometer calibration from the same principle as the accelerometer's: in a steady field a
 //! calibrated triaxial sensor reads a constant magnitude, |h_i| = F with h = W (m - b) (hard iron
 //! b, soft iron W). An algebraic quadric fit starts Levenberg-Marquardt on r_i = |h_i| - F over
-//! all samples (or with coverage-balanced weights), with squares or a robust loss (IRLS); the
+//! all samples (or with coverage-balanced weights), with squares or a robust loss (the core's
+//! [`RobustLoss`], rows rescaled as scipy does); the
 //! accelerometer's tie adds the dip residual up_i . h_i/|h_i| - cos_dip, which sees the frame's
 //! rotation. Coverage, observability, refusals and error bars as for the accelerometer.
 
@@ -10,12 +11,13 @@ mod model;
 mod problem;
 mod start;
 
+pub use crate::calib::{robust_sigma, RobustLoss};
 pub use coverage::{
     balance_weights, cells, coverage, Coverage, BANDS, CELLS, MIN_FRACTION, NARROW_MIN, PLANAR_MAX,
     SECTORS, SINGLE_ORIENTATION,
 };
 pub use model::{apply, sample_residuals, Model, B, COS_DIP, NAMES, N_PARAMS, W};
-pub use problem::{Pass, Problem, RobustLoss, Sums, CAUCHY_K, HUBER_K, PARALLEL_MIN};
+pub use problem::{loss_for, Pass, Problem, Sums, PARALLEL_MIN};
 
 use crate::calib::{minimize_squares, scaled_pseudo_inverse, through_basis, Basis};
 use crate::error::{Error, Result, Shown};
@@ -69,7 +71,8 @@ pub struct Calibration {
     pub field: f64,
     pub gauge: &'static str,
     /// Covariance of theta per unit residual variance (13 x 13, row-major): the sandwich
-    /// A^+ (J^T W^2 J) A^+ with A = J^T W J through B (A^+ for squares and unit weights).
+    /// A^+ (J^T W^2 J) A^+ with A = J^T W J through B (A^+ for squares and unit weights; the
+    /// weights those of the core's [`RobustLoss::row_scales`]).
     pub unit_covariance: Vec<f64>,
     /// sigma_r = sqrt(sum r^2 / (n - p)) over the samples used (not excluded; for a robust loss
     /// not flagged).
@@ -225,7 +228,7 @@ fn start_theta(
 /// Calibrates a magnetometer from raw samples `mag` (n x 3, row-major).
 pub fn calibrate(mag: &[f64], settings: &Settings) -> Result<Calibration> {
     let field = check_field(settings.field)?;
-    RobustLoss::parse(settings.loss, 1.0)?;
+    loss_for(settings.loss, 1.0)?;
     let n = crate::model::check_rows("mag", mag)?;
     let up = settings
         .tie
@@ -352,17 +355,6 @@ fn mean_cos_dip(mag: &[f64], up: &[f64], theta: &[f64; N_PARAMS]) -> f64 {
         / n
 }
 
-/// 1.4826 times the median absolute residual: the residuals' scale, blind to outliers.
-pub fn robust_sigma(r: &[f64]) -> f64 {
-    let mut a: Vec<f64> = r.iter().map(|v| v.abs()).collect();
-    if a.is_empty() {
-        return 0.0;
-    }
-    let mid = a.len() / 2;
-    let (_, median, _) = a.select_nth_unstable_by(mid, f64::total_cmp);
-    1.4826 * *median
-}
-
 /// The state shared by the fits of one calibration (model by model).
 struct Fitting<'a> {
     mag: &'a [f64],
@@ -427,7 +419,7 @@ impl Fitting<'_> {
     }
 
     /// Squares first; for the tie, the dip residual rescaled to the field residual's noise
-    /// and solved again; for a robust loss, two IRLS rounds with the scale of the residuals.
+    /// and solved again; for a robust loss, two rounds, each with the threshold from the scale of the residuals.
     fn run(&mut self, model: Model, theta0: [f64; N_PARAMS]) -> Result<Outcome> {
         let basis = model.basis(self.field_known, self.up.is_some());
         let mut dip_scale = self.field;
@@ -452,7 +444,7 @@ impl Fitting<'_> {
             let (r, _) = self
                 .problem(&basis, theta, loss, dip_scale)
                 .residuals(&theta);
-            loss = RobustLoss::parse(self.loss, robust_sigma(&r).max(f64::MIN_POSITIVE))?;
+            loss = loss_for(self.loss, robust_sigma(&r).max(f64::MIN_POSITIVE))?;
             (theta, normal) = self.solve(&basis, theta, loss, dip_scale)?;
         }
         let problem = self.problem(&basis, theta, loss, dip_scale);

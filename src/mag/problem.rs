@@ -2,7 +2,7 @@
 //! accumulated without allocating, in parallel over blocks of samples for large n.
 
 use super::model::{sample_residuals, sample_values, N_PARAMS};
-use crate::calib::{Basis, LeastSquares};
+use crate::calib::{Basis, LeastSquares, RobustLoss};
 use crate::error::{Error, Result};
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
@@ -13,61 +13,19 @@ pub const PARALLEL_MIN: usize = 65_536;
 /// Samples per parallel block.
 const BLOCK: usize = 16_384;
 
-/// The loss on each residual: squares, or a robust one with threshold k (units of the residual),
-/// minimised by iteratively reweighted least squares inside Levenberg-Marquardt.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum RobustLoss {
-    Squares,
-    /// rho = r^2 for |r| <= k, 2 k |r| - k^2 beyond.
-    Huber(f64),
-    /// rho = k^2 ln(1 + r^2 / k^2).
-    Cauchy(f64),
-}
-
 /// Levenberg-Marquardt stops when a step gains and moves less than this fraction of the cost
 /// per residual.
 pub const CONVERGED: f64 = 1e-6;
-/// Huber's threshold in units of the residuals' scale (95 % efficiency under Gaussian noise).
-pub const HUBER_K: f64 = 1.345;
-/// Cauchy's threshold in units of the residuals' scale (95 % efficiency under Gaussian noise).
-pub const CAUCHY_K: f64 = 2.3849;
-
-impl RobustLoss {
-    /// The loss named `name` ("l2", "huber", "cauchy") with its threshold for residuals of
-    /// scale `sigma`.
-    pub fn parse(name: &str, sigma: f64) -> Result<Self> {
-        match name {
-            "l2" => Ok(RobustLoss::Squares),
-            "huber" => Ok(RobustLoss::Huber(HUBER_K * sigma)),
-            "cauchy" => Ok(RobustLoss::Cauchy(CAUCHY_K * sigma)),
-            other => Err(Error::invalid(
-                "loss",
-                format!("{other:?}"),
-                "\"l2\", \"huber\" or \"cauchy\"",
-            )),
-        }
-    }
-
-    /// rho(r), equal to r^2 near 0.
-    #[inline(always)]
-    pub fn rho(self, r: f64) -> f64 {
-        match self {
-            RobustLoss::Squares => r * r,
-            RobustLoss::Huber(k) if r.abs() <= k => r * r,
-            RobustLoss::Huber(k) => 2.0 * k * r.abs() - k * k,
-            RobustLoss::Cauchy(k) => k * k * (r * r / (k * k)).ln_1p(),
-        }
-    }
-
-    /// IRLS weight rho'(r) / (2 r).
-    #[inline(always)]
-    pub fn weight(self, r: f64) -> f64 {
-        match self {
-            RobustLoss::Squares => 1.0,
-            RobustLoss::Huber(k) if r.abs() <= k => 1.0,
-            RobustLoss::Huber(k) => k / r.abs(),
-            RobustLoss::Cauchy(k) => 1.0 / (1.0 + r * r / (k * k)),
-        }
+/// The magnetometer's loss named `name` ("l2", "huber", "cauchy"): the core's [`RobustLoss`]
+/// with its 95 %-efficient threshold for residuals of scale `sigma` ([`RobustLoss::efficient`]).
+pub fn loss_for(name: &str, sigma: f64) -> Result<RobustLoss> {
+    match name {
+        "l2" | "huber" | "cauchy" => RobustLoss::efficient(name, sigma),
+        other => Err(Error::invalid(
+            "loss",
+            format!("{other:?}"),
+            "\"l2\", \"huber\" or \"cauchy\"",
+        )),
     }
 }
 
@@ -100,8 +58,8 @@ pub enum Pass {
     Covariance,
 }
 
-/// Sums over samples: the cost, J^T W J (upper triangle, stride N_PARAMS), J^T W r, and
-/// J^T W^2 J for the sandwich covariance.
+/// Sums over samples: the cost, J^T W J (upper triangle, stride N_PARAMS; W the loss's curvature
+/// js^2, [`RobustLoss::row_scales`]), J^T W r (W: rho'), and J^T W^2 J (W: rho') for the sandwich.
 #[derive(Clone, Copy)]
 pub struct Sums {
     pub cost: f64,
@@ -227,14 +185,19 @@ impl Problem<'_> {
             let mut add_row = |residual: f64, grad: &[f64; N_PARAMS], scale: f64| {
                 let e = scale * residual;
                 sums.cost += beta * self.loss.rho(e);
-                let omega = beta * self.loss.weight(e);
+                // The core's row scaling (scipy's): J^T r gets rho' e, J^T J the curvature js^2.
+                let (rs, js) = self.loss.row_scales(e);
+                let weights = Weights {
+                    gradient: beta * rs * js,
+                    curvature: beta * js * js,
+                };
                 let mut jz = [0.0; P];
                 for &(k, c, coef) in entries {
                     if c < P {
                         jz[c] += coef * scale * grad[k];
                     }
                 }
-                accumulate::<P>(&mut sums, &jz, e, omega, pass == Pass::Covariance);
+                accumulate::<P>(&mut sums, &jz, e, weights, pass == Pass::Covariance);
             };
             add_row(r, &g, 1.0);
             if self.up.is_some() {
@@ -264,19 +227,26 @@ impl Problem<'_> {
     }
 }
 
-/// Adds one row's omega j j^T, omega j e and omega^2 j j^T (upper triangles).
+/// One row's weights: beta rho' in J^T W r (and, squared, in J^T W^2 J), beta js^2 in J^T W J.
+#[derive(Clone, Copy)]
+struct Weights {
+    gradient: f64,
+    curvature: f64,
+}
+
+/// Adds one row's curvature j j^T, gradient j e and gradient^2 j j^T (upper triangles).
 #[inline(always)]
-fn accumulate<const P: usize>(sums: &mut Sums, jz: &[f64; P], e: f64, omega: f64, squared: bool) {
+fn accumulate<const P: usize>(sums: &mut Sums, jz: &[f64; P], e: f64, w: Weights, squared: bool) {
     for a in 0..P {
-        let wa = omega * jz[a];
-        sums.jtr[a] += wa * e;
-        let row = a * N_PARAMS;
+        sums.jtr[a] += w.gradient * jz[a] * e;
+        let (wa, row) = (w.curvature * jz[a], a * N_PARAMS);
         for (s, &jb) in sums.jtj[row + a..row + P].iter_mut().zip(&jz[a..]) {
             *s += wa * jb;
         }
         if squared {
+            let ga = w.gradient * w.gradient * jz[a];
             for (s, &jb) in sums.jtwwj[row + a..row + P].iter_mut().zip(&jz[a..]) {
-                *s += omega * wa * jb;
+                *s += ga * jb;
             }
         }
     }

@@ -842,6 +842,7 @@ fn staged_settings<'a>(bsas: &'a Bsas, preset: &[f64; N_PARAMS], seed: u64) -> S
         optimizer: bsas,
         rounds: Some(1),
         polish: false,
+        robust: None,
         seed,
     }
 }

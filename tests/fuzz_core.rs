@@ -682,6 +682,7 @@ proptest! {
             optimizer,
             rounds,
             polish,
+            robust: None,
             seed,
         };
         match calib::calibrate(&raw, &settings, &mut ()) {

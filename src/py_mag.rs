@@ -131,8 +131,11 @@ fn mag_apply<'py>(
     to_rows(py, py.detach(|| mag::apply(&t, &samples)))
 }
 
-/// The Cramer-Rao bound on theta (13 x 13) for isotropic raw noise, without the tie.
+/// The Cramer-Rao bound on theta (13 x 13) for isotropic raw noise; with `up` and `up_noise`,
+/// the tied bound (the dip residuals' information included).
 #[pyfunction]
+#[pyo3(signature = (mag, theta_values, model, field, noise, up=None, up_noise=None))]
+#[allow(clippy::too_many_arguments)]
 fn mag_cramer_rao<'py>(
     py: Python<'py>,
     mag: PyReadonlyArray2<f64>,
@@ -140,12 +143,26 @@ fn mag_cramer_rao<'py>(
     model: &str,
     field: Option<f64>,
     noise: f64,
+    up: Option<PyReadonlyArray2<f64>>,
+    up_noise: Option<f64>,
 ) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
     let t = theta(theta_values)?;
     let samples = rows(&mag, "mag")?;
     let model = Model::parse(model).map_err(to_py)?;
+    let up = up
+        .map(|u| rows(&u, "up").map(|c| c.into_owned()))
+        .transpose()?;
+    let tie = match (up.as_deref(), up_noise) {
+        (Some(up), Some(noise)) => Some(mag::UpNoise { up, noise }),
+        (None, None) => None,
+        _ => {
+            return Err(PyValueError::new_err(
+                "up: got only one of up and up_noise, expected both or neither",
+            ))
+        }
+    };
     let bound = py
-        .detach(|| mag::cramer_rao(&samples, &t, model, field, noise))
+        .detach(|| mag::cramer_rao(&samples, &t, model, field, noise, tie))
         .map_err(to_py)?;
     PyArray1::from_vec(py, bound).reshape([mag::N_PARAMS, mag::N_PARAMS])
 }

@@ -214,7 +214,10 @@ fn closure_allocations(per_motion: usize) {
 
 #[test]
 fn the_magnetometer_sums_allocate_nothing() {
-    use beetlecal::mag::{Model, Pass, Problem, RobustLoss, N_PARAMS as MAG_PARAMS, PARALLEL_MIN};
+    use beetlecal::calib::LeastSquares;
+    use beetlecal::mag::{
+        Cached, Model, Pass, Problem, RobustLoss, N_PARAMS as MAG_PARAMS, PARALLEL_MIN,
+    };
     // A serial-sized sample set (the parallel path's blocks are rayon's, not ours).
     let n = PARALLEL_MIN / 4;
     let mag: Vec<f64> = (0..n)
@@ -255,6 +258,18 @@ fn the_magnetometer_sums_allocate_nothing() {
                 }
             });
             assert_eq!(made, 0, "{model:?} {loss:?}");
+            // What Levenberg-Marquardt calls: a trial's cost (which keeps the normal sums), then
+            // the normal equations at an accepted point and at a new one.
+            let cached = Cached::new(problem);
+            let p = basis.len();
+            let (mut jtj, mut jtr) = (nalgebra::DMatrix::zeros(p, p), nalgebra::DVector::zeros(p));
+            let (z, moved) = (vec![0.0; p], vec![1e-3; p]);
+            let made = allocations(|| {
+                black_box(cached.cost(black_box(&z)).unwrap());
+                black_box(cached.normal_equations(&z, &mut jtj, &mut jtr).unwrap());
+                black_box(cached.normal_equations(&moved, &mut jtj, &mut jtr).unwrap());
+            });
+            assert_eq!(made, 0, "{model:?} {loss:?}, cached");
         }
     }
 }

@@ -247,3 +247,53 @@ def test_the_memory_layout_of_the_samples_does_not_matter():
     strided = calibrate_magnetometer(np.repeat(sim.mag, 2, axis=1)[:, ::2], field=F)
     np.testing.assert_array_equal(c_order.x, fortran.x)
     np.testing.assert_array_equal(c_order.x, strided.x)
+
+
+ROTATED = np.array([[1, -0.05, 0.03], [0.05, 1, -0.04], [-0.03, 0.04, 1]]) @ np.array(
+    [[1.08, 0.04, -0.03], [0.04, 0.93, 0.02], [-0.03, 0.02, 1.01]]
+)
+
+
+def test_monte_carlo_of_the_tied_full_model_is_at_its_cramer_rao_bound_and_covers():
+    errors, stds, bounds = [], [], []
+    for seed in range(200):
+        sim = simulate_magnetometer(n=2000, soft_iron=ROTATED, motion="uniform", seed=3000 + seed)
+        cal = calibrate_magnetometer(sim.mag, model="full", field=F, accel=sim.accel, acc=sim.acc)
+        errors.append(cal.x - sim.theta)
+        stds.append(cal.std)
+        if seed < 20:
+            # The dip residual's information: the accelerometer's 0.02 m/s^2 per axis over g.
+            crlb = magnetometer_cramer_rao(
+                sim.mag, sim.theta, model="full", field=F, noise=0.2, up=sim.up, up_noise=0.02 / 9.80665
+            )
+            bounds.append(np.diag(crlb))
+    errors, stds = np.array(errors), np.array(stds)
+    ratio = np.sqrt(np.mean(errors**2, axis=0) / np.mean(bounds, axis=0))
+    overall = float(np.sqrt(np.mean(ratio**2)))
+    assert 0.9 <= overall <= 1.1, ratio
+    assert np.all(ratio <= 1.25), ratio
+    inside = np.mean(np.abs(errors) <= 1.96 * stds)
+    assert 0.93 <= inside <= 0.97, inside
+    # Without the dip residuals the bound is far weaker: the tie is what the estimate stands on.
+    untied = magnetometer_cramer_rao(sim.mag, sim.theta, model="ellipsoid", field=F, noise=0.2)
+    assert np.mean(bounds, axis=0)[12] > 0 and untied[12, 12] == 0
+
+
+@pytest.mark.parametrize("loss", ["huber", "cauchy"])
+def test_robust_error_bars_cover_the_truth_among_outliers(loss):
+    errors, stds = [], []
+    for seed in range(200):
+        sim = _sim("ellipsoid", n=2000, motion="uniform", seed=4000 + seed)
+        rng = np.random.default_rng(seed)
+        mag = sim.mag.copy()
+        bad = rng.random(len(mag)) < 0.05  # 5 % of the samples kicked by ~15 noise sigmas
+        mag[bad] += rng.normal(0.0, 3.0, (int(bad.sum()), 3))
+        cal = calibrate_magnetometer(mag, field=F, loss=loss)
+        errors.append((cal.x - sim.theta)[:12])
+        stds.append(cal.std[:12])
+    errors, stds = np.array(errors), np.array(stds)
+    inside = np.mean(np.abs(errors) <= 1.96 * stds)
+    assert 0.93 <= inside <= 0.97, inside
+    # The sandwich's standard errors are the spread of the estimates, parameter by parameter.
+    spread = np.sqrt(np.mean(errors**2, axis=0)) / np.mean(stds, axis=0)
+    assert np.all((0.8 <= spread) & (spread <= 1.2)), spread

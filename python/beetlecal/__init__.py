@@ -32,6 +32,7 @@ from .magnetometer import (
     calibrate_magnetometer,
     magnetometer_cramer_rao,
     simulate_magnetometer,
+    simulate_magnetometer_along,
 )
 from .model import (
     STANDARD_GRAVITY,
@@ -97,6 +98,7 @@ __all__ = [
     "MagCalibration",
     "MagCoverage",
     "simulate_magnetometer",
+    "simulate_magnetometer_along",
     "MagSimulation",
     "magnetometer_cramer_rao",
     "MAG_NAMES",

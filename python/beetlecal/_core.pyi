@@ -370,9 +370,15 @@ def mag_apply(theta_values: NDArray[np.float64], mag: NDArray[np.float64]) -> ND
     """h = W (m - b) for each row of mag; theta in MAG_NAMES order."""
 
 def mag_cramer_rao(
-    mag: NDArray[np.float64], theta_values: NDArray[np.float64], model: str, field: float | None, noise: float
+    mag: NDArray[np.float64],
+    theta_values: NDArray[np.float64],
+    model: str,
+    field: float | None,
+    noise: float,
+    up: NDArray[np.float64] | None = None,
+    up_noise: float | None = None,
 ) -> NDArray[np.float64]:
-    """The Cramer-Rao bound (13, 13) for isotropic raw noise, without the tie."""
+    """The Cramer-Rao bound (13, 13) for isotropic raw noise; with up and up_noise, the tied bound."""
 
 MAG_NAMES: list[str]
 MAG_MODELS: list[str]

@@ -32,6 +32,7 @@ __all__ = [
     "calibrate_magnetometer",
     "magnetometer_cramer_rao",
     "simulate_magnetometer",
+    "simulate_magnetometer_along",
 ]
 
 #: Names of the 13 parameters: hard iron b, soft iron W (row-major), cos_dip = up . h / norm(h).
@@ -455,12 +456,23 @@ def _result(
 
 
 def magnetometer_cramer_rao(
-    mag: ArrayLike, theta: ArrayLike, *, model: str = "ellipsoid", field: float | None = None, noise: float
+    mag: ArrayLike,
+    theta: ArrayLike,
+    *,
+    model: str = "ellipsoid",
+    field: float | None = None,
+    noise: float,
+    up: ArrayLike | None = None,
+    up_noise: float | None = None,
 ) -> NDArray[np.float64]:
     """The Cramer-Rao bound (13, 13) on the parameters of ``model`` for samples ``mag`` of a
     sensor with parameters ``theta`` (13 values, MAG_NAMES order) and isotropic raw noise
-    ``noise`` per axis: (sum_i J_i J_i^T / var_i)^+ with var_i = noise^2 |W^T u_i|^2, the
-    variance of r_i to first order. Held parameters have zero rows. Without the tie.
+    ``noise`` per axis: (sum_i J_i^T C_i^-1 J_i)^+. Without the tie, J_i = d r_i / d theta and
+    C_i = noise^2 norm(W^T u_i)^2, the variance of r_i to first order. With ``up`` ((n, 3), the
+    true unit "up" of each sample) and ``up_noise`` (the noise of its direction, radians per
+    axis: the specific force's noise over g), the tied bound: J_i adds the dip residual's row and
+    C_i is the 2 x 2 covariance of (r_i, s_i), which share the magnetometer's noise; the
+    accelerometer's calibration is taken as known. Held parameters have zero rows.
 
     Examples
     --------
@@ -468,10 +480,20 @@ def magnetometer_cramer_rao(
     >>> sim = bc.simulate_magnetometer(500, seed=0)
     >>> bc.magnetometer_cramer_rao(sim.mag, sim.theta, noise=0.2).shape
     (13, 13)
+    >>> tied = bc.magnetometer_cramer_rao(sim.mag, sim.theta, model="full", field=50.0, noise=0.2,
+    ...                                   up=sim.up, up_noise=0.02 / 9.81)
+    >>> bool(tied[12, 12] > 0)  # cos_dip is estimated with the tie
+    True
     """
     t = np.asarray(theta, dtype=np.float64).reshape(-1)
     noise = _real(noise, "noise", "a finite noise > 0 (units of mag)")
-    return _core.mag_cramer_rao(_as_rows(mag, "mag"), t, _choice("model", model, MAG_MODELS), _field(field), noise)
+    if (up is None) != (up_noise is None):
+        raise ValueError("up: got only one of up and up_noise, expected both or neither")
+    up_rows = None if up is None else _as_rows(up, "up")
+    spread = None if up_noise is None else _real(up_noise, "up_noise", "a finite noise >= 0 (radians)")
+    return _core.mag_cramer_rao(
+        _as_rows(mag, "mag"), t, _choice("model", model, MAG_MODELS), _field(field), noise, up_rows, spread
+    )
 
 
 class MagSimulation(NamedTuple):
@@ -534,11 +556,25 @@ def _rotations(n: int, motion: str, rng: np.random.Generator) -> NDArray[np.floa
     return np.swapaxes(world_from_body, 1, 2)
 
 
+#: The simulations' default hard iron b and soft iron W (h = W (m - b)).
+_HARD_IRON = (12.0, -30.0, 7.5)
+_SOFT_IRON = ((1.08, 0.04, -0.03), (0.04, 0.93, 0.02), (-0.03, 0.02, 1.01))
+
+
+def _raw(
+    h_body: NDArray[np.float64], soft_iron: ArrayLike, hard_iron: ArrayLike, noise: float, rng: np.random.Generator
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Raw samples m = W^-1 h + b + noise of the field h (n, 3) in the sensor's frame, and W, b."""
+    w = np.array(soft_iron, dtype=np.float64).reshape(3, 3)
+    b = np.array(hard_iron, dtype=np.float64).reshape(3)
+    return np.linalg.solve(w, h_body.T).T + b + noise * rng.standard_normal(h_body.shape), w, b
+
+
 def simulate_magnetometer(
     n: int = 2000,
     *,
-    hard_iron: ArrayLike = (12.0, -30.0, 7.5),
-    soft_iron: ArrayLike = ((1.08, 0.04, -0.03), (0.04, 0.93, 0.02), (-0.03, 0.02, 1.01)),
+    hard_iron: ArrayLike = _HARD_IRON,
+    soft_iron: ArrayLike = _SOFT_IRON,
     field: float = 50.0,
     dip_deg: float = 60.0,
     noise: float = 0.2,
@@ -560,16 +596,64 @@ def simulate_magnetometer(
     ((500, 3), (500, 3))
     """
     n = _integer(n, "n", 1, "an integer >= 1")
-    w = np.array(soft_iron, dtype=np.float64).reshape(3, 3)
-    b = np.array(hard_iron, dtype=np.float64).reshape(3)
     rng = np.random.default_rng(seed)
     rot = _rotations(n, _choice("motion", motion, ("waved", "uniform", "planar", "single")), rng)
     dip = np.radians(_real(dip_deg, "dip_deg", "an angle in degrees"))
     h_world = field * np.array([np.cos(dip), 0.0, -np.sin(dip)])
-    h_body = rot @ h_world
     up = rot @ np.array([0.0, 0.0, 1.0])
-    mag = np.linalg.solve(w, h_body.T).T + b + noise * rng.standard_normal((n, 3))
+    mag, w, b = _raw(rot @ h_world, soft_iron, hard_iron, noise, rng)
     acc = STANDARD_GRAVITY * up + accel_noise * rng.standard_normal((n, 3))
     theta = np.concatenate([b, w.reshape(-1), [-np.sin(dip)]])
     accel = AccelParams.from_array(np.r_[np.ones(3), np.zeros(12)]).to_array()
     return MagSimulation(mag=mag, acc=acc, theta=theta, accel=accel, up=up)
+
+
+def _turned(omega: NDArray[np.float64], t: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(n, 3) a fixed world vector ``v`` (given in the first sample's frame) in the body frame of
+    each sample of a motion of turns about fixed body axes with rates ``omega`` (rad/s) at times
+    ``t``: each step turns it by -(trapezoid of the rate) about the rate's axis, the rule by which
+    :func:`simulate_imu_log` turns gravity (a turn's first step counts from rest)."""
+    out = np.empty((len(t), 3))
+    out[0] = v
+    speed = np.linalg.norm(omega, axis=1)
+    for k in range(1, len(t)):
+        if speed[k] == 0.0:
+            out[k] = out[k - 1]
+            continue
+        axis = omega[k] / speed[k]
+        same_turn = omega[k - 1] @ axis > (1 - 1e-9) * speed[k - 1] > 0.0
+        angle = -0.5 * (t[k] - t[k - 1]) * (speed[k] + (speed[k - 1] if same_turn else 0.0))
+        x, s, c = out[k - 1], np.sin(angle), np.cos(angle)
+        out[k] = x * c + np.cross(axis, x) * s + axis * (axis @ x) * (1 - c)
+    return out
+
+
+def simulate_magnetometer_along(
+    log: Any,
+    *,
+    hard_iron: ArrayLike = _HARD_IRON,
+    soft_iron: ArrayLike = _SOFT_IRON,
+    field: float = 50.0,
+    dip_deg: float = 60.0,
+    noise: float = 0.2,
+    seed: int | None = None,
+) -> MagSimulation:
+    """Magnetometer samples of the motion of a :func:`simulate_imu_log` recording, one per row of
+    its accelerometer, in the accelerometer's frame: the field (magnitude ``field``, dip ``dip_deg``,
+    north along the first sample's x) turned as the log turns gravity, then m = W^-1 h + b + noise.
+
+    Examples
+    --------
+    >>> import beetlecal as bc
+    >>> acc = bc.AccelParams([1.0] * 3, [0.0] * 3, [0.0] * 6)
+    >>> log = bc.simulate_imu_log(acc, bc.GyroParams(), holds=10, seed=1)
+    >>> sim = bc.simulate_magnetometer_along(log, seed=2)
+    >>> sim.mag.shape == log.acc.shape
+    True
+    """
+    dip = np.radians(_real(dip_deg, "dip_deg", "an angle in degrees"))
+    h_body = _turned(log.omega, log.t, field * np.array([np.cos(dip), 0.0, -np.sin(dip)]))
+    mag, w, b = _raw(h_body, soft_iron, hard_iron, noise, np.random.default_rng(seed))
+    up = log.force / np.linalg.norm(log.force, axis=1, keepdims=True)
+    theta = np.concatenate([b, w.reshape(-1), [-np.sin(dip)]])
+    return MagSimulation(mag=mag, acc=log.acc, theta=theta, accel=log.accel_params.to_array(), up=up)

@@ -27,19 +27,41 @@ pub struct Coverage {
     pub widest: [f64; 3],
 }
 
-/// The cell of a unit direction.
+/// The cell of a unit direction: band of u_z, sector of the longitude atan2(u_y, u_x) + pi.
 #[inline]
 pub fn cell(u: &[f64; 3]) -> usize {
     let band = (((u[2] + 1.0) * 0.5 * BANDS as f64) as usize).min(BANDS - 1);
-    let longitude = (u[1].atan2(u[0]) + std::f64::consts::PI) / std::f64::consts::TAU;
-    let sector = ((longitude * SECTORS as f64) as usize).min(SECTORS - 1);
-    band * SECTORS + sector
+    band * SECTORS + sector(u[0], u[1])
+}
+
+const _: () = assert!(SECTORS == 16, "sector() splits each quadrant in four");
+/// tan(pi/8) and tan(3 pi/8): the sector boundaries inside a quadrant.
+const TAN_1_8: f64 = std::f64::consts::SQRT_2 - 1.0;
+const TAN_3_8: f64 = std::f64::consts::SQRT_2 + 1.0;
+
+/// floor(16 (atan2(y, x) + pi) / (2 pi)) by comparisons, without atan2 (the coverage pass's
+/// costliest step) and without branches: (-x, -y) reflected into the upper half plane, then
+/// turned into the first quadrant, then which of the boundaries at pi/8, pi/4 and 3 pi/8 it
+/// passes. On the seam y = 0, x < 0 it gives sector 0.
+#[inline]
+fn sector(x: f64, y: f64) -> usize {
+    let (x, y) = (-x, -y);
+    if x == 0.0 && y == 0.0 {
+        return SECTORS / 2; // the pole: atan2(0, 0) + pi = pi
+    }
+    let lower = y < 0.0 || (y == 0.0 && x < 0.0);
+    let (x, y) = if lower { (-x, -y) } else { (x, y) };
+    let left = x <= 0.0;
+    let (a, b) = if left { (y, -x) } else { (x, y) };
+    let passed = (b > TAN_1_8 * a) as usize + (b > a) as usize + (b > TAN_3_8 * a) as usize;
+    4 * (2 * lower as usize + left as usize) + passed
 }
 
 fn direction(mag: &[f64], i: usize, centre: &[f64; 3]) -> Option<[f64; 3]> {
     let d: [f64; 3] = std::array::from_fn(|k| mag[3 * i + k] - centre[k]);
     let norm = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-    (norm > 0.0).then(|| [d[0] / norm, d[1] / norm, d[2] / norm])
+    let inverse = 1.0 / norm;
+    (norm > 0.0).then(|| d.map(|v| v * inverse))
 }
 
 /// Each sample's cell (`CELLS` for a sample at the centre itself).
@@ -52,16 +74,26 @@ pub fn cells(mag: &[f64], centre: &[f64; 3]) -> Vec<usize> {
 /// The coverage of the directions of `mag` about `centre`.
 pub fn coverage(mag: &[f64], centre: &[f64; 3]) -> Coverage {
     let mut counts = vec![0; CELLS + 1];
-    let mut scatter = Matrix3::zeros();
+    // The upper triangle of sum u u^T: xx, xy, xz, yy, yz, zz.
+    let mut sums = [0.0; 6];
     for i in 0..mag.len() / 3 {
         let Some(u) = direction(mag, i, centre) else {
             counts[CELLS] += 1;
             continue;
         };
         counts[cell(&u)] += 1;
-        let u = Vector3::from(u);
-        scatter += u * u.transpose();
+        let products = [
+            u[0] * u[0],
+            u[0] * u[1],
+            u[0] * u[2],
+            u[1] * u[1],
+            u[1] * u[2],
+            u[2] * u[2],
+        ];
+        sums.iter_mut().zip(products).for_each(|(s, p)| *s += p);
     }
+    let [xx, xy, xz, yy, yz, zz] = sums;
+    let scatter = Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz);
     counts.truncate(CELLS);
     let n = (mag.len() / 3).max(1) as f64;
     let eigen = (scatter / n).symmetric_eigen();
@@ -136,29 +168,59 @@ pub fn check(c: &Coverage) -> Result<()> {
     Ok(())
 }
 
+/// The two smallest distinct values of a column seen so far and how often each came.
+#[derive(Clone, Copy)]
+struct Lowest {
+    value: f64,
+    count: usize,
+    next: f64,
+    next_count: usize,
+}
+
+impl Lowest {
+    const EMPTY: Lowest = Lowest {
+        value: f64::INFINITY,
+        count: 0,
+        next: f64::INFINITY,
+        next_count: 0,
+    };
+
+    #[inline]
+    fn add(&mut self, v: f64) {
+        if v > self.next {
+            return; // nearly every sample: one comparison
+        }
+        if v < self.value {
+            (self.next, self.next_count) = (self.value, self.count);
+            (self.value, self.count) = (v, 1);
+        } else if v == self.value {
+            self.count += 1;
+        } else if v < self.next {
+            (self.next, self.next_count) = (v, 1);
+        } else if v == self.next {
+            self.next_count += 1;
+        }
+    }
+}
+
 /// Refuses an axis pinned at one value: its extreme taken by at least 0.5 % of the samples
-/// (and 5) and five times as often as the next value in.
-pub fn check_saturation(mag: &[f64]) -> Result<()> {
+/// (and 5) and five times as often as the next value in. One pass over the samples; returns
+/// the per-axis midrange.
+pub fn check_saturation(mag: &[f64]) -> Result<[f64; 3]> {
     let n = mag.len() / 3;
-    for axis in 0..3 {
-        let column = || mag.iter().skip(axis).step_by(3).copied();
-        let (lo, hi) = column().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-            (lo.min(v), hi.max(v))
-        });
-        // For each end: the count at the extreme, and at the next value in.
-        for (extreme, inward) in [(lo, 1.0), (hi, -1.0)] {
-            let at = column().filter(|&v| v == extreme).count();
-            let next = column()
-                .filter(|&v| v != extreme)
-                .fold(f64::NAN, |best: f64, v| {
-                    if best.is_nan() || inward * (v - best) < 0.0 {
-                        v
-                    } else {
-                        best
-                    }
-                });
-            let near = column().filter(|&v| v == next).count();
+    // Per axis, the lowest values and the lowest of -v (the highest).
+    let mut ends = [[Lowest::EMPTY; 2]; 3];
+    for m in mag.chunks_exact(3) {
+        for (end, &v) in ends.iter_mut().zip(m) {
+            end[0].add(v);
+            end[1].add(-v);
+        }
+    }
+    for (axis, end) in ends.iter().enumerate() {
+        for (side, e) in end.iter().enumerate() {
+            let (at, near) = (e.count, e.next_count);
             if at >= 5 && at as f64 >= 0.005 * n as f64 && at >= 5 * near.max(1) {
+                let extreme = if side == 0 { e.value } else { -e.value };
                 return Err(Error::invalid(
                     format!("mag[:, {axis}]"),
                     format!("{at} of {n} samples pinned at {extreme} (saturated)"),
@@ -167,7 +229,7 @@ pub fn check_saturation(mag: &[f64]) -> Result<()> {
             }
         }
     }
-    Ok(())
+    Ok(ends.map(|[lo, hi]| 0.5 * (lo.value - hi.value)))
 }
 
 /// Largest spread sqrt(lambda_max(cov m)) relative to |mean m| below which the samples are

@@ -15,10 +15,10 @@ pub use coverage::{
     SECTORS, SINGLE_ORIENTATION,
 };
 pub use model::{apply, sample_residuals, Model, B, COS_DIP, NAMES, N_PARAMS, W};
-pub use problem::{Pass, Problem, RobustLoss, Sums, CAUCHY_K, HUBER_K, PARALLEL_MIN};
+pub use problem::{Cached, Pass, Problem, RobustLoss, Sums, CAUCHY_K, HUBER_K, PARALLEL_MIN};
 
 use crate::calib::{minimize_squares, scaled_pseudo_inverse, through_basis, Basis};
-use crate::error::{Error, Result, Shown};
+use crate::error::{check_cancel, Error, Result, Shown};
 use nalgebra::DMatrix;
 use std::sync::atomic::AtomicBool;
 
@@ -68,8 +68,11 @@ pub struct Calibration {
     /// F used: the given field, or 1.
     pub field: f64,
     pub gauge: &'static str,
-    /// Covariance of theta per unit residual variance (13 x 13, row-major): the sandwich
-    /// A^+ (J^T W^2 J) A^+ with A = J^T W J through B (A^+ for squares and unit weights).
+    /// Covariance of theta per unit residual variance (13 x 13, row-major), through B: for
+    /// squares (A^+ M A^+) with A = sum beta j j^T, M = sum beta^2 j j^T (A^+ for unit
+    /// weights), sigma^2 times it the covariance; for a robust loss the M-estimator's sandwich
+    /// A^+ M A^+ with A = sum beta psi'(e) j j^T, M = sum beta^2 psi(e)^2 j j^T (Huber 1981,
+    /// the scale k held fixed), divided by sigma^2 so that sigma^2 times it is that sandwich.
     pub unit_covariance: Vec<f64>,
     /// sigma_r = sqrt(sum r^2 / (n - p)) over the samples used (not excluded; for a robust loss
     /// not flagged).
@@ -129,8 +132,9 @@ fn up_directions(tie: &Tie, n: usize) -> Result<Vec<f64>> {
     Ok(up)
 }
 
-/// The refusals that need no fit: sample count, saturation, a single orientation.
-fn check_samples(mag: &[f64], settings: &Settings, tied: bool) -> Result<usize> {
+/// The refusals that need no fit and see every sample: sample count, saturation. Returns the
+/// per-axis midrange (a centre for the first coverage check).
+fn check_samples(mag: &[f64], settings: &Settings, tied: bool) -> Result<[f64; 3]> {
     let n = crate::model::check_rows("mag", mag)?;
     if settings.model == Model::Full && !tied {
         return Err(Error::invalid(
@@ -160,21 +164,13 @@ fn check_samples(mag: &[f64], settings: &Settings, tied: bool) -> Result<usize> 
             ));
         }
     }
-    coverage::check_saturation(mag)?;
-    coverage::check_spread(mag)?;
-    Ok(n)
+    coverage::check_saturation(mag)
 }
 
-/// The per-axis midrange: a centre for the first coverage check that needs no fit.
-fn midrange(mag: &[f64]) -> [f64; 3] {
-    std::array::from_fn(|k| {
-        let column = mag.iter().skip(k).step_by(3);
-        let (lo, hi) = column.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
-            (lo.min(v), hi.max(v))
-        });
-        0.5 * (lo + hi)
-    })
-}
+/// Samples the refusals before the fit and the algebraic start look at (a strided subset):
+/// the start's error is then a few standard errors of the full fit, which Levenberg-Marquardt
+/// removes in the same steps as the algebraic bias it removes anyway.
+pub const START_SAMPLES: usize = 100_000;
 
 /// The algebraic start for `model`, with the field's plausibility checked.
 fn start_theta(
@@ -232,23 +228,24 @@ pub fn calibrate(mag: &[f64], settings: &Settings) -> Result<Calibration> {
         .as_ref()
         .map(|t| up_directions(t, n))
         .transpose()?;
-    check_samples(mag, settings, up.is_some())?;
-    // The refusal before any fit needs no more than 10^5 samples' directions.
-    let stride = (n / 100_000).max(1);
-    let thinned: Vec<f64> = mag
-        .chunks_exact(3)
-        .step_by(stride)
-        .flatten()
-        .copied()
-        .collect();
-    coverage::check(&coverage::coverage(&thinned, &midrange(mag)))?;
+    // Between the passes over all samples, Ctrl-C is looked for (the fit's passes look within).
+    let poll = || settings.cancel.map_or(Ok(()), check_cancel);
+    let midrange = check_samples(mag, settings, up.is_some())?;
+    poll()?;
+    let stride = (n / START_SAMPLES).max(1);
+    let thinned = every(mag, 3, stride);
+    coverage::check_spread(&thinned)?;
+    coverage::check(&coverage::coverage(&thinned, &midrange))?;
     let kept: Option<Vec<f64>> = settings
         .exclude
         .map(|ex| ex.iter().map(|&e| if e { 0.0 } else { 1.0 }).collect());
-    let mut theta0 = start_theta(mag, kept.as_deref(), settings.model, settings.field)?;
+    let thinned_kept = kept.as_ref().map(|k| every(k, 1, stride));
+    let start = |model| start_theta(&thinned, thinned_kept.as_deref(), model, settings.field);
+    let mut theta0 = start(settings.model)?;
     let centre = [theta0[B], theta0[B + 1], theta0[B + 2]];
     let cover = coverage::coverage(mag, &centre);
     coverage::check(&cover)?;
+    poll()?;
     let mut weights = if settings.balance {
         balance_weights(mag, &centre)
     } else {
@@ -298,12 +295,21 @@ pub fn calibrate(mag: &[f64], settings: &Settings) -> Result<Calibration> {
             relative_smallest(&outcome.singular_values)
         ));
         // The richer model's start and estimate wander along what it could not see: start afresh.
-        theta0 = start_theta(mag, kept.as_deref(), simpler, settings.field)?;
+        theta0 = start(simpler)?;
         if let Some(up) = &up {
             theta0[COS_DIP] = mean_cos_dip(mag, up, &theta0);
         }
         model = simpler;
     }
+}
+
+/// Every `stride`-th row of `width` values.
+fn every(values: &[f64], width: usize, stride: usize) -> Vec<f64> {
+    let mut out = Vec::with_capacity(values.len() / stride + width);
+    for row in values.chunks_exact(width).step_by(stride) {
+        out.extend_from_slice(row);
+    }
+    out
 }
 
 /// Largest [`Fitting::misfit`] of a reduced model: about 1 when the model fits.
@@ -340,13 +346,12 @@ fn unobservable(model: Model, s: &[f64]) -> Error {
 
 /// Mean of up . h/|h| at theta: the start of cos_dip.
 fn mean_cos_dip(mag: &[f64], up: &[f64], theta: &[f64; N_PARAMS]) -> f64 {
-    let h = apply(theta, mag);
     let n = (mag.len() / 3) as f64;
-    h.chunks_exact(3)
+    mag.chunks_exact(3)
         .zip(up.chunks_exact(3))
-        .map(|(h, u)| {
-            (h[0] * u[0] + h[1] * u[1] + h[2] * u[2])
-                / (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt()
+        .map(|(m, u)| {
+            let (_, h, norm) = model::field_of(theta, m);
+            (h[0] * u[0] + h[1] * u[1] + h[2] * u[2]) / norm
         })
         .sum::<f64>()
         / n
@@ -364,6 +369,7 @@ pub fn robust_sigma(r: &[f64]) -> f64 {
 }
 
 /// The state shared by the fits of one calibration (model by model).
+#[derive(Clone, Copy)]
 struct Fitting<'a> {
     mag: &'a [f64],
     up: Option<&'a [f64]>,
@@ -382,8 +388,8 @@ struct Outcome {
     loss: RobustLoss,
     dip_scale: f64,
     cost: f64,
-    /// A = J^T W J and J^T W^2 J at the estimate.
-    normal: DMatrix<f64>,
+    /// The sandwich's bread and middle ([`Sums`]) at the estimate.
+    bread: DMatrix<f64>,
     middle: DMatrix<f64>,
     singular_values: Vec<f64>,
     observable: bool,
@@ -410,20 +416,51 @@ impl Fitting<'_> {
         }
     }
 
-    /// Levenberg-Marquardt from theta under `loss`; returns the estimate and J^T W J there.
+    /// Levenberg-Marquardt from theta under `loss`; returns the estimate, J^T W J and the cost
+    /// there (the last pass's, kept: no further pass).
     fn solve(
         &mut self,
         basis: &Basis,
         theta: [f64; N_PARAMS],
         loss: RobustLoss,
         dip_scale: f64,
-    ) -> Result<([f64; N_PARAMS], DMatrix<f64>)> {
-        let problem = self.problem(basis, theta, loss, dip_scale);
+    ) -> Result<([f64; N_PARAMS], DMatrix<f64>, f64)> {
+        let problem = Cached::new(self.problem(basis, theta, loss, dip_scale));
         let (mut z, mut nfev) = (vec![0.0; basis.len()], 0);
         let normal = minimize_squares(&problem, &mut z, &mut nfev)?;
-        let theta = problem.theta(&z);
+        let theta = problem.problem.theta(&z);
+        let cost = problem.sums_at(&theta)?.cost;
         self.nfev += nfev;
-        Ok((theta, normal))
+        Ok((theta, normal, cost))
+    }
+
+    /// For n >= 2 [`START_SAMPLES`], squares on every (n / START_SAMPLES)-th sample first: the
+    /// algebraic start's bias, which does not shrink with n, is removed there, and the full fit
+    /// starts a few of its standard errors away, one Gauss-Newton step from converged (two
+    /// passes over all the samples instead of three).
+    fn prefit(
+        &mut self,
+        basis: &Basis,
+        theta0: [f64; N_PARAMS],
+        dip_scale: f64,
+    ) -> Result<[f64; N_PARAMS]> {
+        let stride = self.mag.len() / 3 / START_SAMPLES;
+        if stride < 2 {
+            return Ok(theta0);
+        }
+        let mag = every(self.mag, 3, stride);
+        let up = self.up.map(|u| every(u, 3, stride));
+        let weights = self.weights.map(|w| every(w, 1, stride));
+        let mut subset = Fitting {
+            mag: &mag,
+            up: up.as_deref(),
+            weights: weights.as_deref(),
+            nfev: 0,
+            ..*self
+        };
+        let (theta, _, _) = subset.solve(basis, theta0, RobustLoss::Squares, dip_scale)?;
+        self.nfev += subset.nfev;
+        Ok(theta)
     }
 
     /// Squares first; for the tie, the dip residual rescaled to the field residual's noise
@@ -431,7 +468,9 @@ impl Fitting<'_> {
     fn run(&mut self, model: Model, theta0: [f64; N_PARAMS]) -> Result<Outcome> {
         let basis = model.basis(self.field_known, self.up.is_some());
         let mut dip_scale = self.field;
-        let (mut theta, mut normal) = self.solve(&basis, theta0, RobustLoss::Squares, dip_scale)?;
+        let theta0 = self.prefit(&basis, theta0, dip_scale)?;
+        let (mut theta, mut normal, mut cost) =
+            self.solve(&basis, theta0, RobustLoss::Squares, dip_scale)?;
         if self.up.is_some() {
             let (r, s) = self
                 .problem(&basis, theta, RobustLoss::Squares, 1.0)
@@ -442,7 +481,7 @@ impl Fitting<'_> {
             } else {
                 self.field
             };
-            (theta, normal) = self.solve(&basis, theta, RobustLoss::Squares, dip_scale)?;
+            (theta, normal, cost) = self.solve(&basis, theta, RobustLoss::Squares, dip_scale)?;
         }
         let mut loss = RobustLoss::Squares;
         for _ in 0..2 {
@@ -453,16 +492,21 @@ impl Fitting<'_> {
                 .problem(&basis, theta, loss, dip_scale)
                 .residuals(&theta);
             loss = RobustLoss::parse(self.loss, robust_sigma(&r).max(f64::MIN_POSITIVE))?;
-            (theta, normal) = self.solve(&basis, theta, loss, dip_scale)?;
+            (theta, normal, cost) = self.solve(&basis, theta, loss, dip_scale)?;
         }
         let problem = self.problem(&basis, theta, loss, dip_scale);
         // With unit weights J^T W^2 J is J^T J, which the last step formed: no further pass.
-        let (cost, middle) = if self.weights.is_none() && loss == RobustLoss::Squares {
-            (problem.sums(&theta, Pass::Cost).cost, normal.clone())
+        let (cost, bread, middle) = if self.weights.is_none() && loss == RobustLoss::Squares {
+            (cost, normal.clone(), normal.clone())
         } else {
             let sums = problem.sums(&theta, Pass::Covariance);
+            self.cancel.map_or(Ok(()), check_cancel)?;
             normal = problem.normal_matrix(&sums.jtj);
-            (sums.cost, problem.normal_matrix(&sums.jtwwj))
+            let (bread, middle) = (
+                problem.normal_matrix(&sums.bread),
+                problem.normal_matrix(&sums.middle),
+            );
+            (sums.cost, bread, middle)
         };
         let singular_values = unit_singular_values(&normal);
         let observable = relative_smallest(&singular_values) > OBSERVABLE_MIN;
@@ -472,7 +516,7 @@ impl Fitting<'_> {
             loss,
             dip_scale,
             cost,
-            normal,
+            bread,
             middle,
             singular_values,
             observable,
@@ -533,7 +577,11 @@ impl Fitting<'_> {
                 });
         let p = o.basis.len();
         let sigma = (sum / count.saturating_sub(p).max(1) as f64).sqrt();
-        let unit_covariance = sandwich(&o.basis, &o.normal, &o.middle);
+        let mut unit_covariance = sandwich(&o.basis, &o.bread, &o.middle);
+        if o.loss != RobustLoss::Squares {
+            let variance = (sigma * sigma).max(f64::MIN_POSITIVE);
+            unit_covariance.iter_mut().for_each(|c| *c /= variance);
+        }
         let free = std::array::from_fn(|i| o.basis.entries().iter().any(|&(k, _, _)| k == i));
         Calibration {
             theta: o.theta,
@@ -577,7 +625,7 @@ fn unit_singular_values(normal: &DMatrix<f64>) -> Vec<f64> {
     s
 }
 
-/// A^+ (J^T W^2 J) A^+ through B, A = J^T W J: the covariance of theta per unit variance.
+/// A^+ M A^+ through B (A the bread, M the middle of [`Sums`]): the covariance of theta.
 fn sandwich(basis: &Basis, normal: &DMatrix<f64>, middle: &DMatrix<f64>) -> Vec<f64> {
     match pseudo_inverse(normal) {
         Some(inverse) => through_basis(basis, &(&inverse * middle * &inverse)),
@@ -600,19 +648,34 @@ fn pseudo_inverse(a: &DMatrix<f64>) -> Option<DMatrix<f64>> {
     scaled_pseudo_inverse(&scaled, &norms)
 }
 
+/// The accelerometer's side of the tied Cramer-Rao bound: the true unit "up" of each sample
+/// (n x 3) and the noise of its direction, radians per axis (the specific force's noise per
+/// axis over |f|, about g).
+#[derive(Debug, Clone, Copy)]
+pub struct UpNoise<'a> {
+    pub up: &'a [f64],
+    pub noise: f64,
+}
+
 /// The Cramer-Rao bound on theta (13 x 13, row-major) for samples `mag` of a sensor with
 /// parameters `theta` (the truth, or the estimate), isotropic raw noise `noise` per axis and
-/// the free coordinates of `model`: (sum_i J_i J_i^T / var_i)^+ through B, with
-/// var_i = noise^2 |W^T u_i|^2 the variance of r_i. Without the tie.
+/// the free coordinates of `model`: (sum_i J_i^T C_i^-1 J_i)^+ through B. Without the tie J_i
+/// is d r_i / d theta and C_i = noise^2 |W^T u_i|^2, the variance of r_i. With it (`tie`) J_i
+/// has the rows of r_i and of the dip residual s_i = up_i . h_i/|h_i| - cos_dip, and C_i is
+/// their 2 x 2 covariance to first order: both see the magnetometer's noise (through W^T u_i
+/// and W^T v_i, v_i = (up_i - q_i u_i)/|h_i|, so they correlate), s_i also the direction of
+/// up, variance tie.noise^2 (1 - q_i^2). The orientation of each sample is a nuisance these
+/// two residuals have eliminated; the accelerometer's calibration is taken as known.
 pub fn cramer_rao(
     mag: &[f64],
     theta: &[f64; N_PARAMS],
     model: Model,
     field: Option<f64>,
     noise: f64,
+    tie: Option<UpNoise>,
 ) -> Result<Vec<f64>> {
     let f = check_field(field)?;
-    crate::model::check_rows("mag", mag)?;
+    let n = crate::model::check_rows("mag", mag)?;
     if !(noise.is_finite() && noise > 0.0) {
         return Err(Error::invalid(
             "noise",
@@ -620,31 +683,70 @@ pub fn cramer_rao(
             "a finite noise > 0 (units of mag)",
         ));
     }
-    let basis = model.basis(field.is_some(), false);
+    if let Some(t) = &tie {
+        let rows = crate::model::check_rows("up", t.up)?;
+        if rows != n {
+            return Err(Error::invalid(
+                "up",
+                format!("{rows} rows"),
+                format!("one per sample ({n})"),
+            ));
+        }
+        if !(t.noise.is_finite() && t.noise >= 0.0) {
+            return Err(Error::invalid(
+                "up_noise",
+                t.noise,
+                "a finite noise >= 0 (radians)",
+            ));
+        }
+    }
+    let basis = model.basis(field.is_some(), tie.is_some());
+    let mut information = Sums::ZERO;
     let (mut g, mut gd) = ([0.0; N_PARAMS], [0.0; N_PARAMS]);
-    let inverse_var: Vec<f64> = mag
-        .chunks_exact(3)
-        .map(|m| {
-            sample_residuals(theta, f, m, None, &mut g, &mut gd);
-            // d r / d m = W^T u = -(d r / d b).
-            1.0 / (noise * noise * (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]))
-        })
-        .collect();
+    for (i, m) in mag.chunks_exact(3).enumerate() {
+        let up = tie.as_ref().map(|t| &t.up[3 * i..3 * i + 3]);
+        let (_, s, _) = sample_residuals(theta, f, m, up, &mut g, &mut gd);
+        // d r / d m = W^T u = -(d r / d b); d s / d m = W^T v = -(d s / d b).
+        let (a_r, a_s) = ([-g[0], -g[1], -g[2]], [-gd[0], -gd[1], -gd[2]]);
+        let dot = |x: &[f64; 3], y: &[f64; 3]| x[0] * y[0] + x[1] * y[1] + x[2] * y[2];
+        let c_rr = noise * noise * dot(&a_r, &a_r);
+        let Some(t) = &tie else {
+            add_information(&mut information, &g, &g, 1.0 / c_rr);
+            continue;
+        };
+        let q = s + theta[COS_DIP];
+        let c_rs = noise * noise * dot(&a_r, &a_s);
+        let c_ss = noise * noise * dot(&a_s, &a_s) + t.noise * t.noise * (1.0 - q * q);
+        let det = c_rr * c_ss - c_rs * c_rs;
+        add_information(&mut information, &g, &g, c_ss / det);
+        add_information(&mut information, &g, &gd, -c_rs / det);
+        add_information(&mut information, &gd, &g, -c_rs / det);
+        add_information(&mut information, &gd, &gd, c_rr / det);
+    }
     let problem = Problem {
         mag,
-        up: None,
+        up: tie.map(|t| t.up),
         field: f,
         theta0: *theta,
         basis: &basis,
-        weights: Some(&inverse_var),
+        weights: None,
         loss: RobustLoss::Squares,
         dip_scale: 1.0,
         cancel: None,
     };
-    let sums = problem.sums(theta, Pass::Normal);
-    pseudo_inverse(&problem.normal_matrix(&sums.jtj))
+    let reduced = problem.reduce(&information);
+    pseudo_inverse(&problem.normal_matrix(&reduced.jtj))
         .map(|inverse| through_basis(&basis, &inverse))
         .ok_or_else(|| Error::NotConverged("the Fisher information could not be decomposed".into()))
+}
+
+/// information += c x y^T (its upper triangle, stride N_PARAMS).
+fn add_information(information: &mut Sums, x: &[f64; N_PARAMS], y: &[f64; N_PARAMS], c: f64) {
+    for (a, row) in information.jtj.chunks_exact_mut(N_PARAMS).enumerate() {
+        for (entry, &yb) in row[a..].iter_mut().zip(&y[a..]) {
+            *entry += c * x[a] * yb;
+        }
+    }
 }
 
 #[cfg(test)]

@@ -155,11 +155,8 @@ impl Model {
 /// d = m - b, h = W d and |h| of one sample.
 #[inline(always)]
 pub fn field_of(theta: &[f64; N_PARAMS], m: &[f64]) -> ([f64; 3], [f64; 3], f64) {
-    let d = [m[0] - theta[B], m[1] - theta[B + 1], m[2] - theta[B + 2]];
-    let w = |j: usize, k: usize| theta[W + 3 * j + k];
-    let h: [f64; 3] = std::array::from_fn(|j| w(j, 0) * d[0] + w(j, 1) * d[1] + w(j, 2) * d[2]);
-    let norm = (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt();
-    (d, h, norm)
+    let (d, h, squared) = field_parts(theta, m);
+    (d, h, squared.sqrt())
 }
 
 /// One sample's residuals without their gradients: r = |h| - F and, with `up`, the dip
@@ -191,17 +188,40 @@ pub fn sample_residuals(
     dip_grad: &mut [f64; N_PARAMS],
 ) -> (f64, f64, f64) {
     let (d, h, norm) = field_of(theta, m);
-    let u = [h[0] / norm, h[1] / norm, h[2] / norm];
-    gradient_through(theta, &u, &d, grad);
+    residuals_of(theta, field, (&d, &h, norm, 1.0 / norm), up, grad, dip_grad)
+}
+
+/// [`sample_residuals`] from d = m - b, h = W d, |h| and 1/|h| (a caller that forms several
+/// samples' square roots and inverses together, in one vector instruction each).
+#[inline(always)]
+pub fn residuals_of(
+    theta: &[f64; N_PARAMS],
+    field: f64,
+    (d, h, norm, inverse): (&[f64; 3], &[f64; 3], f64, f64),
+    up: Option<&[f64]>,
+    grad: &mut [f64; N_PARAMS],
+    dip_grad: &mut [f64; N_PARAMS],
+) -> (f64, f64, f64) {
+    let u = h.map(|v| v * inverse);
+    gradient_through(theta, &u, d, grad);
     let Some(up) = up else {
         return (norm - field, 0.0, norm);
     };
     // d(up . h/|h|)/dh = (up - q u)/|h|.
     let q = up[0] * u[0] + up[1] * u[1] + up[2] * u[2];
-    let v: [f64; 3] = std::array::from_fn(|j| (up[j] - q * u[j]) / norm);
-    gradient_through(theta, &v, &d, dip_grad);
+    let v: [f64; 3] = std::array::from_fn(|j| (up[j] - q * u[j]) * inverse);
+    gradient_through(theta, &v, d, dip_grad);
     dip_grad[COS_DIP] = -1.0;
     (norm - field, q - theta[COS_DIP], norm)
+}
+
+/// d = m - b and h = W d of one sample, and |h|^2.
+#[inline(always)]
+pub fn field_parts(theta: &[f64; N_PARAMS], m: &[f64]) -> ([f64; 3], [f64; 3], f64) {
+    let d = [m[0] - theta[B], m[1] - theta[B + 1], m[2] - theta[B + 2]];
+    let w = |j: usize, k: usize| theta[W + 3 * j + k];
+    let h: [f64; 3] = std::array::from_fn(|j| w(j, 0) * d[0] + w(j, 1) * d[1] + w(j, 2) * d[2]);
+    (d, h, h[0] * h[0] + h[1] * h[1] + h[2] * h[2])
 }
 
 /// The gradient in theta of a function of h whose gradient in h is `g`: -W^T g for b,

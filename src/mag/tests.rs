@@ -1,6 +1,7 @@
 // Index loops over parameter numbers read as the formulas do.
 #![allow(clippy::needless_range_loop)]
 
+use super::coverage::cell;
 use super::*;
 use crate::optim::Rng;
 use rand::SeedableRng;
@@ -357,4 +358,62 @@ fn narrow_motion_reduces_the_model_with_a_warning_or_refuses_it() {
     let err = calibrate(&mag, &settings(Model::Ellipsoid, Some(50.0))).unwrap_err();
     assert_eq!(crate::test_support::field(&err), "mag");
     assert!(err.to_string().contains("what it held matters"), "{err}");
+}
+
+#[test]
+fn cells_by_comparisons_equal_the_atan2_formula() {
+    let mut rng = Rng::seed_from_u64(21);
+    let atan2_cell = |u: &[f64; 3]| {
+        let band = (((u[2] + 1.0) * 0.5 * BANDS as f64) as usize).min(BANDS - 1);
+        let longitude = (u[1].atan2(u[0]) + std::f64::consts::PI) / std::f64::consts::TAU;
+        band * SECTORS + ((longitude * SECTORS as f64) as usize).min(SECTORS - 1)
+    };
+    // Not (-1, 0, 0): on that seam atan2 gives sector 15 or 0 by the sign of the zero.
+    let axes = [
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, -1.0, 0.0],
+        [0.0, 0.0, 1.0],
+    ];
+    for u in axes {
+        assert_eq!(cell(&u), atan2_cell(&u), "{u:?}");
+    }
+    for _ in 0..200_000 {
+        let g: [f64; 3] = std::array::from_fn(|_| StandardNormal.sample(&mut rng));
+        let norm = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+        let u = g.map(|v| v / norm);
+        assert_eq!(cell(&u), atan2_cell(&u), "{u:?}");
+    }
+}
+
+#[test]
+fn saturation_is_found_at_either_end_of_any_axis_in_one_pass() {
+    let theta = truth(Model::Ellipsoid);
+    let clean = simulate(&theta, 50.0, 0.2, 2000, 22);
+    assert!(coverage::check_saturation(&clean).is_ok());
+    for axis in 0..3 {
+        for high in [false, true] {
+            let mut mag = clean.clone();
+            let column: Vec<f64> = mag.iter().skip(axis).step_by(3).copied().collect();
+            let mut sorted = column.clone();
+            sorted.sort_by(f64::total_cmp);
+            // Clip the outer 5 % of one end.
+            let limit = if high { sorted[1900] } else { sorted[100] };
+            mag.iter_mut().skip(axis).step_by(3).for_each(|v| {
+                *v = if high { v.min(limit) } else { v.max(limit) };
+            });
+            let err = coverage::check_saturation(&mag).unwrap_err().to_string();
+            assert!(err.starts_with(&format!("mag[:, {axis}]: got")), "{err}");
+            assert!(err.contains(&format!("pinned at {limit}")), "{err}");
+        }
+    }
+    let mid = coverage::check_saturation(&clean).unwrap();
+    let column = |k: usize| clean.iter().skip(k).step_by(3).copied();
+    for k in 0..3 {
+        let (lo, hi) = (
+            column(k).fold(f64::INFINITY, f64::min),
+            column(k).fold(f64::NEG_INFINITY, f64::max),
+        );
+        assert_eq!(mid[k], 0.5 * (lo + hi));
+    }
 }

@@ -1,5 +1,5 @@
 """Command line: ``python -m beetlecal demo | calibrate LOG [--gyro GYROLOG] | imu LOG --gyro GYROLOG |
-apply CAL LOG [--gyro GYROLOG] | noise LOG | validate CAL [LOG]``."""
+apply CAL LOG [--gyro GYROLOG] | noise LOG | validate CAL [LOG] | magnetometer LOG``."""
 
 from __future__ import annotations
 
@@ -292,6 +292,64 @@ def _validate(args: argparse.Namespace) -> None:
     print(report)
 
 
+def _read_mag_log(args: argparse.Namespace, columns: list | None):  # -> LogData
+    from .logs import load_log
+
+    def read(rate: float | None):  # noqa: ANN202
+        return load_log(args.log, columns=columns, delimiter=args.delimiter, rate_hz=rate, bad_rows=args.bad_rows)
+
+    try:
+        return read(args.rate)
+    except ValueError as exc:
+        if args.rate is not None or not str(exc).startswith("rate_hz:"):
+            raise
+        return read(1.0)  # no time column: the magnetometer's fit needs no sample rate
+
+
+def _mag_samples(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray | None, str]:
+    """(magnetometer samples, the accelerometer's of the same rows or None, which columns): from
+    --columns, else the columns the log's header names for the magnetometer."""
+    from .logs.columns import axis_groups
+    from .logs.text import read_text_table
+
+    if args.columns is not None:
+        log = _read_mag_log(args, _columns(args.columns))
+        return log.samples, None, f"columns {list(log.columns)}"
+    names = read_text_table(args.log, args.delimiter, args.bad_rows).names
+    groups = axis_groups(names) if names else {}
+    if "mag" not in groups:
+        raise ValueError(
+            f"columns: got no magnetometer columns named in {args.log!r} (columns {names}), expected a header "
+            "naming them (e.g. mag_x, mag_y, mag_z) or --columns"
+        )
+    picked = [names[j] for j in groups["mag"]]  # type: ignore[index]
+    if "acc" not in groups:
+        return _read_mag_log(args, groups["mag"]).samples, None, f"columns {picked}"
+    log = _read_mag_log(args, None)
+    assert log.mag is not None  # the header names them
+    return log.mag, log.samples, f"columns {picked}, accelerometer {list(log.columns)}"
+
+
+def _magnetometer(args: argparse.Namespace) -> None:
+    """Hard and soft iron of the magnetometer columns of LOG (tied to the accelerometer's frame with
+    --accel and accelerometer columns in the same rows)."""
+    from .magnetometer import calibrate_magnetometer
+
+    mag, acc, picked = _mag_samples(args)
+    tie: dict[str, Any] = {}
+    if args.accel is not None:
+        if acc is None:
+            raise ValueError(f"accel: got a calibration but {args.log!r} has no accelerometer columns, expected both")
+        tie = {"accel": AccelCalibration.from_json(args.accel), "acc": acc}
+    cal = calibrate_magnetometer(mag, field=args.field, model=args.model, loss=args.loss, balance=args.balance, **tie)
+    if args.json:  # first: a reader that goes away (| head) must not lose the calibration
+        cal.to_json(args.json)
+    print(f"{args.log}: {len(mag)} magnetometer samples ({picked}), fitted in {cal.elapsed:.3g} s")
+    print(cal)
+    if args.json:
+        print(f"wrote {args.json}")
+
+
 def _log_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=float, default=None, help="sample rate in Hz (default: from the time column)")
     p.add_argument("--columns", default=None, help="the three acceleration columns, names or 0-based indices: ax,ay,az")
@@ -371,7 +429,26 @@ def _parser() -> argparse.ArgumentParser:
     val.add_argument("--loo", action="store_true", help="leave-one-interval-out on the log's intervals")
     _log_options(val)
     val.set_defaults(run=_validate)
+    _magnetometer_parser(sub)
     return parser
+
+
+def _magnetometer_parser(sub: Any) -> None:
+    from .magnetometer import MAG_MODELS
+
+    mag = sub.add_parser("magnetometer", help="hard and soft iron from a log of the sensor waved around")
+    mag.add_argument("log", help="a log whose header names the magnetometer columns (or --columns)")
+    mag.add_argument("--field", type=float, default=None, help="local field magnitude (default: the unit sphere)")
+    mag.add_argument("--model", default="ellipsoid", choices=MAG_MODELS)
+    mag.add_argument("--loss", default="l2", choices=("l2", "huber", "cauchy"))
+    mag.add_argument("--balance", action="store_true", help="weigh each coverage cell alike (pile-ups count once)")
+    mag.add_argument("--accel", default=None, help="an accelerometer calibration JSON: tie the frames (dip angle)")
+    mag.add_argument("--json", default=None, help="write the MagCalibration JSON here")
+    mag.add_argument("--columns", default=None, help="the three magnetometer columns, names or 0-based indices")
+    mag.add_argument("--rate", type=float, default=None, help="sample rate in Hz (not needed by the fit)")
+    mag.add_argument("--delimiter", default=None, help="field separator (default: sniffed)")
+    mag.add_argument("--bad-rows", default="raise", choices=("raise", "skip"))
+    mag.set_defaults(run=_magnetometer)
 
 
 def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:  # noqa: ANN001

@@ -5,8 +5,9 @@ with a known truth (:func:`simulate_imu_log`)."""
 from __future__ import annotations
 
 import json
+import warnings
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -14,6 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 from .calibrate import AccelCalibration, calibrate_from_log
 from .gyro import GyroCalibration, GyroParams, _read_text, _write_text, calibrate_gyroscope
 from .logs import LogData
+from .magnetometer import MagCalibration, calibrate_magnetometer
 from .model import STANDARD_GRAVITY
 from .params import AccelParams
 
@@ -24,7 +26,9 @@ _FORMAT = "beetlecal.ImuCalibration/1"
 
 @dataclass(frozen=True, eq=False)
 class ImuCalibration:
-    """An accelerometer and a gyroscope calibration of one IMU (:func:`calibrate_imu`).
+    """An accelerometer, a gyroscope and optionally a magnetometer calibration of one IMU
+    (:func:`calibrate_imu`). ``mag`` is None without a magnetometer; tied to the accelerometer
+    (``mag.gauge``), its h is in the accelerometer's frame.
 
     Examples
     --------
@@ -39,32 +43,74 @@ class ImuCalibration:
 
     accel: AccelCalibration
     gyro: GyroCalibration
+    mag: MagCalibration | None = None
 
+    @overload
     def apply(
         self, acc: ArrayLike | LogData, gyro: ArrayLike | LogData
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """(specific force in m/s^2, rates in rad/s) of raw samples; for a g-sensitive gyro the
-        two must be sampled together (the calibrated specific force of each row is used)."""
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]: ...
+    @overload
+    def apply(
+        self, acc: ArrayLike | LogData, gyro: ArrayLike | LogData, mag: ArrayLike | LogData
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]: ...
+    def apply(
+        self, acc: ArrayLike | LogData, gyro: ArrayLike | LogData, mag: ArrayLike | LogData | None = None
+    ) -> tuple[NDArray[np.float64], ...]:
+        """(specific force in m/s^2, rates in rad/s) of raw samples, and with ``mag`` the calibrated
+        field h (units of the calibration's field); for a g-sensitive gyro the two must be sampled
+        together (the calibrated specific force of each row is used)."""
         a = acc.samples if isinstance(acc, LogData) else acc
         w = gyro.samples if isinstance(gyro, LogData) else gyro
         force = self.accel.apply(a)
-        return force, self.gyro.apply(w, force if self.gyro.model == 21 else None)
+        omega = self.gyro.apply(w, force if self.gyro.model == 21 else None)
+        if mag is None:
+            return force, omega
+        if self.mag is None:
+            raise ValueError("mag: got magnetometer samples, expected none (this calibration has no magnetometer)")
+        return force, omega, self.mag.apply(_mag_rows(mag))
 
     def to_json(self, path: str | None = None) -> str:
-        """Both calibrations as one JSON document (format version, units inside each)."""
-        return _write_text(
-            json.dumps({"format": _FORMAT, "accel": self.accel.to_dict(), "gyro": self.gyro.to_dict()}, indent=1), path
-        )
+        """The calibrations as one JSON document (format version, units inside each)."""
+        d = {"format": _FORMAT, "accel": self.accel.to_dict(), "gyro": self.gyro.to_dict()}
+        if self.mag is not None:
+            d["mag"] = self.mag.to_dict()
+        return _write_text(json.dumps(d, indent=1), path)
 
     @classmethod
     def from_json(cls, text_or_path: str) -> ImuCalibration:
         d = json.loads(_read_text(text_or_path))
         if d.get("format") != _FORMAT:
             raise ValueError(f"from_json: got format {d.get('format')!r}, expected {_FORMAT!r}")
-        return cls(AccelCalibration.from_json(json.dumps(d["accel"])), GyroCalibration.from_dict(d["gyro"]))
+        mag = None if d.get("mag") is None else MagCalibration.from_json(json.dumps(d["mag"]))
+        return cls(AccelCalibration.from_json(json.dumps(d["accel"])), GyroCalibration.from_dict(d["gyro"]), mag)
 
     def __repr__(self) -> str:
-        return f"ImuCalibration(\naccel={self.accel!r},\ngyro={self.gyro!r})"
+        mag = "" if self.mag is None else f",\nmag={self.mag!r}"
+        return f"ImuCalibration(\naccel={self.accel!r},\ngyro={self.gyro!r}{mag})"
+
+
+def _mag_rows(mag: ArrayLike | LogData) -> NDArray[np.float64]:
+    """Magnetometer samples: a LogData's magnetometer columns (its samples if it names none)."""
+    if isinstance(mag, LogData):
+        return mag.mag if mag.mag is not None else mag.samples
+    return np.asarray(mag, dtype=np.float64)
+
+
+def _calibrate_mag(
+    mag: ArrayLike | LogData, accel: AccelCalibration, acc: NDArray[np.float64], options: dict[str, Any]
+) -> MagCalibration:
+    """The magnetometer; with one sample per accelerometer row, its frame tied to the
+    accelerometer's through the dip angle (model "full" unless ``options`` names one)."""
+    samples = _mag_rows(mag)
+    if len(samples) != len(acc):
+        warnings.warn(
+            f"mag: {len(samples)} samples for {len(acc)} accelerometer rows, so the frames are not tied "
+            "(the soft iron is held symmetric); record both sensors on the same rows to tie them",
+            UserWarning,
+            stacklevel=3,
+        )
+        return calibrate_magnetometer(samples, **{"model": "ellipsoid", **options})
+    return calibrate_magnetometer(samples, **{"model": "full", **options, "accel": accel, "acc": acc})
 
 
 def _samples_and_times(
@@ -98,10 +144,13 @@ def calibrate_imu(
     gyro_model: int = 12,
     detect: dict[str, Any] | None = None,
     seed: int | None = 0,
+    mag: ArrayLike | LogData | None = None,
+    mag_options: dict[str, Any] | None = None,
     **gyro_kwargs: Any,
 ) -> ImuCalibration:
     """Calibrate the accelerometer (:func:`calibrate_from_log`: static intervals, ``accel_model``), then
-    the gyroscope on the turns between those intervals (:func:`calibrate_gyroscope`), no preset needed.
+    the gyroscope on the turns between those intervals (:func:`calibrate_gyroscope`), no preset needed;
+    and with ``mag``, the magnetometer (:func:`calibrate_magnetometer`) on all its samples.
 
     Parameters
     ----------
@@ -111,6 +160,10 @@ def calibrate_imu(
     g : local gravity (m/s^2).
     accel_model : 6, 9 or 15 (see ``beetlecal.calibrate.MODELS``); gyro_model : 12 or 21.
     detect : keyword arguments of :func:`detect_static`.
+    mag : (n, 3) magnetometer samples, or LogData (its magnetometer columns, as :func:`load_log` reads
+        them). One per accelerometer row: the frame is tied to the accelerometer's through the dip
+        angle (model "full"); otherwise not (a warning; model "ellipsoid").
+    mag_options : keyword arguments of :func:`calibrate_magnetometer` (``field``, ``model``, ``loss``, ...).
     gyro_kwargs : keyword arguments of :func:`calibrate_gyroscope` (``bias``, ``preset``, ...).
 
     Examples
@@ -141,7 +194,8 @@ def calibrate_imu(
         model=gyro_model,
         **gyro_kwargs,
     )
-    return ImuCalibration(accel, gyro_cal)
+    mag_cal = None if mag is None else _calibrate_mag(mag, accel, acc_samples, dict(mag_options or {}))
+    return ImuCalibration(accel, gyro_cal, mag_cal)
 
 
 @dataclass(frozen=True, eq=False)

@@ -130,6 +130,8 @@ fn fit_dict<'py>(py: Python<'py>, fit: GyroFit) -> PyResult<Bound<'py, PyDict>> 
     d.set_item("cost", fit.cost)?;
     d.set_item("nfev", fit.nfev)?;
     d.set_item("nit", fit.nit)?;
+    d.set_item("success", fit.success)?;
+    d.set_item("message", fit.message)?;
     Ok(d)
 }
 

@@ -54,6 +54,8 @@ fn calibration_dict<'py>(py: Python<'py>, c: Calibration) -> PyResult<Bound<'py,
     d.set_item("weights", PyArray1::from_vec(py, c.weights))?;
     d.set_item("cost", c.cost)?;
     d.set_item("nfev", c.nfev)?;
+    d.set_item("success", c.success)?;
+    d.set_item("message", c.message)?;
     Ok(d)
 }
 

@@ -745,6 +745,7 @@ fn calibration_dict<'py>(py: Python<'py>, c: Calibration) -> PyResult<Bound<'py,
     d.set_item("stages", stages)?;
     d.set_item("nit", c.nit)?;
     d.set_item("nfev", c.nfev)?;
+    d.set_item("success", c.success)?;
     d.set_item("message", c.message)?;
     d.set_item("stopped", c.stopped)?;
     Ok(d)
@@ -860,6 +861,15 @@ fn add_constants(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("MAX_GRAVITY", model::MAX_GRAVITY)?;
     m.add("STANDARD_GRAVITY", model::STANDARD_GRAVITY)?;
     m.add("MAX_ROUNDS", calib::MAX_ROUNDS)?;
+    m.add("JOINT_SEARCH_ITERATIONS", calib::JOINT_SEARCH_ITERATIONS)?;
+    m.add("MAX_LM_STEPS", calib::MAX_LM_STEPS)?;
+    m.add("MAX_L1_STEPS", calib::MAX_L1_STEPS)?;
+    m.add("OUTPUT_UNIT", model::OUTPUT_UNIT)?;
+    m.add("DEFAULT_INPUT_UNIT", model::DEFAULT_INPUT_UNIT)?;
+    m.add("PARAMETER_UNITS", PyTuple::new(py, model::PARAMETER_UNITS)?)?;
+    m.add("INPUT_UNITS", PyTuple::new(py, model::INPUT_UNITS)?)?;
+    m.add("DATA_UNITS", model::DATA_UNITS.to_vec())?;
+    m.add("DATA_UNIT_WORDS", model::DATA_UNIT_WORDS.to_vec())?;
     let statuses: Vec<(&str, i32, bool, &str)> = Termination::ALL
         .iter()
         .map(|t| (t.name(), t.status(), t.success(), t.message()))

@@ -99,6 +99,56 @@ def test_the_status_codes_are_the_core_s() -> None:
     assert [success for _, _, success, _ in _core.STATUSES] == [s != bc.Status.MAX_ITERATIONS for s in bc.Status]
 
 
+# --- a calibration's success as scipy's -----------------------------------------------------
+
+
+def test_a_polished_calibration_is_a_success(raw: np.ndarray) -> None:
+    for loss in ("l2", "l1"):
+        cal = bc.calibrate_accelerometer(raw, loss=loss, seed=1)
+        assert cal.success is True and "polished" in cal.message
+    assert all(c.success for c in bc.calibrate_many(np.stack([raw, raw]), seeds=[1, 2]))
+
+
+def test_a_search_that_only_used_its_budget_is_not_a_success(raw: np.ndarray) -> None:
+    """success was True whatever happened: an unpolished search cut at max_iter=5 is not an optimum."""
+    tiny = bc.Bsas(max_iter=5)
+    cal = bc.calibrate_accelerometer(raw, polish=False, optimizer=tiny, seed=1)
+    assert cal.success is False and "max_iter" in cal.message
+    assert "success=False" in repr(cal)
+    again = bc.AccelCalibration.from_json(cal.to_json())
+    assert (again.success, again.message) == (False, cal.message)
+    batch = bc.calibrate_many(np.stack([raw, raw]), seeds=[1, 2], polish=False, optimizer=tiny)
+    assert [c.success for c in batch] == [False, False]
+
+
+def test_a_callback_stop_before_the_polish_is_not_a_success(raw: np.ndarray) -> None:
+    def stop(progress: object) -> None:
+        raise StopIteration
+
+    cal = bc.calibrate_accelerometer(raw, seed=1, callback=stop)
+    assert cal.success is False and "StopIteration" in cal.message and cal.nit == 1
+
+
+def test_gyro_and_magnetometer_results_say_whether_their_polish_converged() -> None:
+    mag = bc.calibrate_magnetometer(bc.simulate_magnetometer(500, seed=0).mag, field=50.0)
+    assert mag.success is True and mag.message == "converged"
+    assert bc.MagCalibration.from_json(mag.to_json()).success is True
+    acc = bc.AccelParams([1000.0, 1010.0, 990.0], [0.05, -0.03, 0.02], [0.0] * 6)
+    log = bc.simulate_imu_log(acc, bc.GyroParams(scale=[1e-3] * 3, bias=[12.0, -7.0, 3.0]), holds=10, seed=1)
+    gyro = bc.calibrate_gyroscope(log.gyro, t=log.t, intervals=log.static_s, accel=log.directions)
+    assert gyro.success is True and gyro.message.startswith("converged in ")
+    saved = gyro.to_dict()
+    assert saved["success"] is True
+    del saved["success"]  # a file written before the field existed
+    assert bc.GyroCalibration.from_dict(saved).success is True
+
+
+def test_the_step_caps_behind_success_are_the_core_s() -> None:
+    doc = bc.AccelCalibration.__doc__ or ""
+    assert f"{_core.MAX_LM_STEPS} Levenberg-Marquardt steps" in doc
+    assert f"{_core.MAX_L1_STEPS} L1 linear programs" in doc
+
+
 # --- the L2 cost as scipy reports it -------------------------------------------------------
 
 
@@ -130,6 +180,50 @@ def test_table_1_and_the_names_come_from_the_core() -> None:
     assert P.to_array().tolist() == list(_core.PAPER_TABLE_1)
     assert bc.AccelParams.NAMES == _core.PARAMETER_NAMES
     assert bc.STANDARD_GRAVITY == _core.STANDARD_GRAVITY
+
+
+def test_the_unit_tables_and_the_joint_budget_come_from_the_core() -> None:
+    from beetlecal import calibrate, logs
+    from beetlecal._calibration_schema import INPUT_UNITS, units_for
+
+    assert calibrate.JOINT_SEARCH_ITERATIONS == _core.JOINT_SEARCH_ITERATIONS
+    assert logs.io.DATA_UNITS == dict(_core.DATA_UNITS)
+    assert logs.columns.DATA_UNIT_WORDS == dict(_core.DATA_UNIT_WORDS)
+    assert INPUT_UNITS == _core.INPUT_UNITS and bc.AccelParams.UNITS == _core.PARAMETER_UNITS
+    assert set(logs.simulate.UNIT_PER_MS2) == {u for u, at_rest in _core.DATA_UNITS if at_rest is not None}
+    assert units_for(_core.DEFAULT_INPUT_UNIT) == dict(zip(bc.AccelParams.NAMES, _core.PARAMETER_UNITS, strict=True))
+    assert (bc.AccelCalibration.input_unit, bc.AccelCalibration.output_unit) == (
+        _core.DEFAULT_INPUT_UNIT,
+        _core.OUTPUT_UNIT,
+    )
+
+
+#: Literals that must not be retyped in the package: each is a table of the core.
+_CORE_LITERALS = {
+    "JOINT_SEARCH_ITERATIONS = 1": "calib::JOINT_SEARCH_ITERATIONS",
+    '"mps2"': "model::DATA_UNIT_WORDS",
+    '"lsb"': "model::DATA_UNIT_WORDS",
+    '"mg": 1000': "model::DATA_UNITS",
+    '"pulses/(m/s^2)"': "model::PARAMETER_UNITS",
+    '("pulses", "counts"': "model::INPUT_UNITS",
+    "GRAVITY = 9.80665": "model::STANDARD_GRAVITY",
+}
+
+
+def test_the_package_keeps_no_copy_of_the_core_s_tables() -> None:
+    """grep: the unit tables, the joint budget and g live in the core only (the independent test
+    oracle beetlecal.testing is exempt by design)."""
+    from pathlib import Path
+
+    package = Path(bc.__file__).parent
+    copies = [
+        f"{path.relative_to(package)}: {literal} (the core's {table})"
+        for path in package.rglob("*.py")
+        if "testing" not in path.parts
+        for literal, table in _CORE_LITERALS.items()
+        if literal in path.read_text(encoding="utf-8")
+    ]
+    assert copies == []
 
 
 @pytest.mark.parametrize("cls, defaults", [(bc.Bas, _core.BAS_DEFAULTS), (bc.Bsas, _core.BSAS_DEFAULTS)])

@@ -25,6 +25,7 @@ from . import (
     positions,
     simulate_static,
 )
+from .logs.io import DATA_UNITS
 from .paper.experiments import aged_preset
 from .params import INVARIANT_NAMES, SYMMETRIC_NAMES
 
@@ -305,7 +306,7 @@ def _log_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--unit",
         default=None,
-        choices=("m/s^2", "g", "mg", "counts"),
+        choices=tuple(DATA_UNITS),
         help="unit of the acceleration data (default: from the names, else its magnitude)",
     )
     p.add_argument("--delimiter", default=None, help="field separator (default: sniffed)")

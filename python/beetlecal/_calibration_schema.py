@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _core
 from ._checks import _brief
 from .params import AccelParams
 
@@ -25,8 +26,9 @@ FORMATS = ("beetlecal.AccelCalibration/1", FORMAT)
 MAX_JSON_BYTES: int = 64 * 2**20
 #: Deeper nesting is refused before it is parsed (a calibration needs 3 levels).
 MAX_DEPTH: int = 32
-#: The units a calibration's input can be in ("pulses": calibrate_accelerometer's raw outputs).
-INPUT_UNITS = ("pulses", "counts", "m/s^2", "g", "mg")
+#: The units a calibration's input can be in ("pulses": calibrate_accelerometer's raw outputs),
+#: the core's ``_core.INPUT_UNITS``.
+INPUT_UNITS: tuple[str, ...] = tuple(_core.INPUT_UNITS)
 _MODELS = (6, 9, 15)
 _STRINGS = re.compile(r'"(?:[^"\\]|\\.)*"')
 
@@ -34,7 +36,10 @@ _STRINGS = re.compile(r'"(?:[^"\\]|\\.)*"')
 def units_for(input_unit: str) -> dict[str, str]:
     """The parameters' units when the raw data is in ``input_unit`` (Table 1 with "pulses" renamed)."""
     shown = f"({input_unit})" if "/" in input_unit else input_unit
-    return {n: u.replace("pulses", shown) for n, u in zip(AccelParams.NAMES, AccelParams.UNITS, strict=False)}
+    return {
+        n: u.replace(_core.DEFAULT_INPUT_UNIT, shown)
+        for n, u in zip(AccelParams.NAMES, AccelParams.UNITS, strict=False)
+    }
 
 
 def read_source(source: Any) -> str:
@@ -183,8 +188,8 @@ def _core_keys(d: dict) -> None:
 
 def _log_keys(d: dict) -> None:
     _choice(d, "input_unit", INPUT_UNITS)
-    if d.get("output_unit") != "m/s^2":
-        raise _fail("output_unit", d.get("output_unit"), "'m/s^2'")
+    if d.get("output_unit") != _core.OUTPUT_UNIT:
+        raise _fail("output_unit", d.get("output_unit"), repr(_core.OUTPUT_UNIT))
     _choice(d, "requested_model", (None, *_MODELS))
     _names(d, "held")
     flagged = d.get("flagged")
@@ -255,7 +260,7 @@ def validate(d: Any) -> dict[str, Any]:
     _core_keys(d)
     if version2:
         _log_keys(d)
-    unit = d.get("input_unit", "pulses")
+    unit = d.get("input_unit", _core.DEFAULT_INPUT_UNIT)
     if d["units"] != units_for(unit):
         raise _fail("units", d["units"], f"the units of a calibration of {unit} data: {units_for(unit)}")
     return d

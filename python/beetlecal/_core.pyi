@@ -38,6 +38,15 @@ __all__ = [
     "MAX_GRAVITY",
     "STANDARD_GRAVITY",
     "MAX_ROUNDS",
+    "JOINT_SEARCH_ITERATIONS",
+    "MAX_LM_STEPS",
+    "MAX_L1_STEPS",
+    "OUTPUT_UNIT",
+    "DEFAULT_INPUT_UNIT",
+    "PARAMETER_UNITS",
+    "INPUT_UNITS",
+    "DATA_UNITS",
+    "DATA_UNIT_WORDS",
     "STATUSES",
     "BeetlecalError",
     "InvalidArgumentError",
@@ -130,6 +139,24 @@ STANDARD_GRAVITY: float
 """Standard gravity (m/s^2), the default g."""
 MAX_ROUNDS: int
 """Most rounds of the staged procedure when no count is given."""
+JOINT_SEARCH_ITERATIONS: int
+"""max_iter of the joint procedure's default BSAS (Table 2's otherwise)."""
+MAX_LM_STEPS: int
+"""Accepted Levenberg-Marquardt steps after which a polish is not converged (success False)."""
+MAX_L1_STEPS: int
+"""Linear programs after which the L1 polish is not converged (success False)."""
+OUTPUT_UNIT: str
+"""The unit of calibrated specific force ("m/s^2")."""
+DEFAULT_INPUT_UNIT: str
+"""The raw unit of Table 1 ("pulses"), a calibration's input unit when none was given."""
+PARAMETER_UNITS: tuple[str, ...]
+"""Table 1's parameter units with raw data in DEFAULT_INPUT_UNIT, Table 1 order."""
+INPUT_UNITS: tuple[str, ...]
+"""The input units a saved calibration may name."""
+DATA_UNITS: list[tuple[str, float | None]]
+"""(unit, |a| at rest in it) of each unit a log's accelerometer data can be in (None: counts)."""
+DATA_UNIT_WORDS: list[tuple[str, str]]
+"""(word, unit) of the words a column header may use for a data unit."""
 STATUSES: list[tuple[str, int, bool, str]]
 """(name, status code, success, message) of every way a minimisation ends."""
 SYMMETRIC_PAIRS: list[tuple[int, int]]
@@ -237,7 +264,9 @@ class _CalibrateArgs(TypedDict):
 class _Calibration(TypedDict):
     """One calibration: the estimate theta (15,), the preset used, the cost (as ``cost``), the
     residuals (n,), the basis B (15, p) of the observable coordinates, B (B^T J^T J B)^+ B^T
-    (15, 15), the optimizer runs' histories by stage, counts, message, and whether the callback
+    (15, 15), the optimizer runs' histories by stage, counts, success and message (scipy's meaning:
+    success False when the callback stopped the run, the polish ended on its step cap, or, without
+    a polish, a search ended on max_iter or the estimate is implausible), and whether the callback
     stopped it."""
 
     theta: NDArray[np.float64]
@@ -249,6 +278,7 @@ class _Calibration(TypedDict):
     stages: list[tuple[str, NDArray[np.float64]]]
     nit: int
     nfev: int
+    success: bool
     message: str
     stopped: bool
 
@@ -300,6 +330,9 @@ class _GyroFitDict(TypedDict):
     cost: float
     nfev: int
     nit: int
+    success: bool
+    """False when the polish ended on its cap of Levenberg-Marquardt steps (``message`` says so)."""
+    message: str
 
 def gyro_calibrate(
     t: NDArray[np.float64],
@@ -353,6 +386,9 @@ class _MagCalibrationDict(TypedDict):
     weights: NDArray[np.float64]
     cost: float
     nfev: int
+    success: bool
+    """False when a Levenberg-Marquardt run of the fitted model ended on its step cap."""
+    message: str
 
 def calibrate_magnetometer(
     mag: NDArray[np.float64],

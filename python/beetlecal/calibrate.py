@@ -39,8 +39,8 @@ __all__ = ["calibrate_accelerometer", "calibrate_many", "calibrate_from_log", "A
 Optimizer = Bas | Bsas
 _GAUGES = ("preset", "triangular", "free")
 _FORMAT = FORMAT
-#: Iterations of the default optimizer of ``procedure="joint"`` (Table 2's BSAS otherwise).
-JOINT_SEARCH_ITERATIONS = 100
+#: Iterations of the default optimizer of ``procedure="joint"`` (Table 2's BSAS otherwise), the core's.
+JOINT_SEARCH_ITERATIONS: int = _core.JOINT_SEARCH_ITERATIONS
 
 
 def _read_only(values: Any) -> NDArray[np.float64]:
@@ -77,7 +77,14 @@ class AccelCalibration:
         spread of the samples within the static intervals).
     noise_estimated : bool, False only when the caller gave ``noise``.
     nfev, nit : ints; history : list of (stage name, best cost after each iteration).
-    success : bool; message : str; elapsed : seconds.
+    success : bool
+        scipy's meaning (``least_squares``, ``differential_evolution``): False when the estimate
+        is not a converged optimum, and ``message`` says why: the callback stopped the run
+        (StopIteration: no polish), the polish ended on its cap (500 Levenberg-Marquardt steps,
+        or 30 L1 linear programs) before converging, or, with ``polish=False``, a search ended
+        on its ``max_iter`` or the estimate is implausible (K2 over 1 % of the output at 1 g,
+        which a polished fit is refused for). True otherwise.
+    message : str; elapsed : seconds.
     g : float.
     model : 6, 9 or 15 when the fit came from :func:`calibrate_from_log` (its ``model``); None
         otherwise.
@@ -125,8 +132,8 @@ class AccelCalibration:
     model: int | None
     free_coordinates: int
     # What a calibration from a log adds (defaults for calibrate_accelerometer's results).
-    input_unit: str = "pulses"
-    output_unit: str = "m/s^2"
+    input_unit: str = _core.DEFAULT_INPUT_UNIT
+    output_unit: str = _core.OUTPUT_UNIT
     requested_model: int | None = None
     held: list[str] = []
     flagged: list[int] = []
@@ -177,7 +184,7 @@ class AccelCalibration:
             if data.shape[1] == 4:
                 time_column, data = data[:, 0], np.ascontiguousarray(data[:, 1:])
         known = (self.input_unit, unit)
-        if check and unit is not None and "pulses" not in known and unit != self.input_unit:
+        if check and unit is not None and _core.DEFAULT_INPUT_UNIT not in known and unit != self.input_unit:
             raise ValueError(f"raw: the log is in {unit}, expected {self.input_unit} (the calibration's input unit)")
         force = self.params.inverse(data)
         if check:
@@ -543,7 +550,7 @@ def _results(
             nfev=int(out["nfev"]),
             nit=int(out["nit"]),
             history=[(name, np.asarray(h)) for name, h in out["stages"]],
-            success=True,
+            success=bool(out["success"]),
             message=str(out["message"]),
             elapsed=elapsed,
             g=args["g"],

@@ -263,7 +263,10 @@ class GyroCalibration:
     searched_scale : float or None, the common scale (rad/s per raw unit) the coarse search found.
     preset : GyroParams, where the polish started.
     gauge : str, what fixes the frame.
-    nfev, nit : ints; elapsed : seconds; message : str.
+    nfev, nit : ints; elapsed : seconds.
+    success : bool, scipy's meaning: False when the polish ended on its cap of Levenberg-Marquardt
+        steps before converging; ``message`` says which.
+    message : str.
 
     Examples
     --------
@@ -302,6 +305,7 @@ class GyroCalibration:
     nfev: int
     nit: int
     elapsed: float
+    success: bool
     message: str
 
     def __init__(self, **fields: Any) -> None:
@@ -357,6 +361,7 @@ class GyroCalibration:
             "nfev": f["nfev"],
             "nit": f["nit"],
             "elapsed": f["elapsed"],
+            "success": f["success"],
             "message": f["message"],
         }
 
@@ -392,6 +397,8 @@ class GyroCalibration:
             nfev=d["nfev"],
             nit=d["nit"],
             elapsed=d["elapsed"],
+            # Files written before success existed claimed convergence in their message.
+            success=d.get("success", True),
             message=d["message"],
         )
 
@@ -418,9 +425,9 @@ class GyroCalibration:
         head = (
             f"GyroCalibration(model={f['model']}, bias={f['bias_mode']!r}, {len(f['closure_deg'])} motions, "
             f"closure RMS={f['closure_rms_deg']:.3g} deg (start {_rms(f['closure_start_deg']):.3g}), "
-            f"sigma={f['sigma']:.3g}, nit={f['nit']}, nfev={f['nfev']})"
+            f"sigma={f['sigma']:.3g}, nit={f['nit']}, nfev={f['nfev']}, success={f['success']})"
         )
-        lines = [head]
+        lines = [head] if f["success"] else [head, f"  {f['message']}"]
         for k, (name, unit) in enumerate(zip(GYRO_NAMES[: f["model"]], GYRO_UNITS, strict=False)):
             s = f["std"][k]
             err = f"+- {s:.2e}" if np.isfinite(s) else "(held)"
@@ -793,7 +800,8 @@ def _result(
         nfev=int(out["nfev"]),
         nit=int(out["nit"]),
         elapsed=elapsed,
-        message=f"converged in {int(out['nit'])} Levenberg-Marquardt steps",
+        success=bool(out["success"]),
+        message=str(out["message"]),
     )
 
 

@@ -120,6 +120,8 @@ class MagCalibration:
     flagged : (n,) bool, |r_i| > 5 robust standard deviations (or excluded); segments : runs
         [start, stop) of flagged samples. weights : (n,) or empty (all 1).
     warnings : tuple of str (a reduced model names what it held). cost, nfev, elapsed.
+    success : bool, scipy's meaning: False when a Levenberg-Marquardt run of the fitted model
+        ended on its step cap before converging; ``message`` : str says which.
 
     Examples
     --------
@@ -152,6 +154,8 @@ class MagCalibration:
         "cost",
         "nfev",
         "elapsed",
+        "success",
+        "message",
     )
 
     def __init__(self, **fields: Any) -> None:
@@ -180,6 +184,8 @@ class MagCalibration:
     cost: float
     nfev: int
     elapsed: float
+    success: bool
+    message: str
 
     def __setattr__(self, name: str, value: Any) -> None:
         raise AttributeError(f"MagCalibration is immutable: cannot set {name!r}")
@@ -246,6 +252,8 @@ class MagCalibration:
             "cost": self.cost,
             "nfev": self.nfev,
             "elapsed": self.elapsed,
+            "success": self.success,
+            "message": self.message,
         }
 
     def to_json(self, path: str | None = None, **dumps: Any) -> str:
@@ -268,8 +276,11 @@ class MagCalibration:
             raise ValueError(f"from_json: got format {d.get('format')!r}, expected {_FORMAT!r}")
         nan = lambda v: np.nan if v is None else v
         arrays = {k: _frozen(d[k]) for k in ("x", "singular_values", "residuals", "dip_residuals", "weights")}
+        # Files written before success existed carry neither key; their fits claimed nothing.
         return cls(
             **{
+                "success": True,
+                "message": "",
                 **d,
                 **arrays,
                 "std": _frozen([nan(s) for s in d["std"]]),
@@ -299,9 +310,10 @@ class MagCalibration:
         head = (
             f"MagCalibration(model={self.model!r}, loss={self.loss!r}, balance={self.balance}, "
             f"F={self.field:.6g}{unit}, residual RMS={rms:.3g}, sigma={self.sigma:.3g}, "
-            f"coverage={100 * self.coverage.fraction:.0f} %, flagged={int(self.flagged.sum())}, nfev={self.nfev})"
+            f"coverage={100 * self.coverage.fraction:.0f} %, flagged={int(self.flagged.sum())}, nfev={self.nfev}, "
+            f"success={self.success})"
         )
-        lines = [head]
+        lines = [head] if self.success else [head, f"  {self.message}"]
         free = np.isfinite(self.std)
         for name, v, s, f in zip(MAG_NAMES, self.x, self.std, free, strict=False):
             if name == "cos_dip" and not self.tied:
@@ -450,6 +462,8 @@ def _result(
         warnings=tuple(out["warnings"]),
         cost=float(out["cost"]),
         nfev=int(out["nfev"]),
+        success=bool(out["success"]),
+        message=str(out["message"]),
         elapsed=elapsed,
     )
 

@@ -57,7 +57,7 @@ _TERM_NAMES = tuple(t[0] for t in NOISE_TERMS)
 _DEV_FORMAT = "beetlecal.AllanDeviation/1"
 _PARAM_FORMAT = "beetlecal.NoiseParameters/1"
 _DEG = 180.0 / math.pi
-_STANDARD_GRAVITY = 9.80665
+_STANDARD_GRAVITY = _core.STANDARD_GRAVITY  # the core's, as model.STANDARD_GRAVITY
 
 
 def _frozen(a: Any, dtype: Any = float) -> NDArray[Any]:

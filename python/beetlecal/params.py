@@ -15,7 +15,8 @@ __all__ = ["AccelParams", "PAPER_TRUE_PARAMS", "PAPER_BSAS_SETTINGS", "INVARIANT
 
 #: The parameter names in Table 1 order, from the core (``_core.PARAMETER_NAMES``).
 _NAMES: tuple[str, ...] = tuple(_core.PARAMETER_NAMES)
-_UNITS = ("pulses/(m/s^2)",) * 3 + ("m/s^2",) * 3 + ("",) * 6 + ("pulses/(m/s^2)^2",) * 3
+#: Their units with raw data in pulses, from the core (``_core.PARAMETER_UNITS``).
+_UNITS: tuple[str, ...] = tuple(_core.PARAMETER_UNITS)
 
 #: The (S_axz, S_ayz), (S_axy, S_azy), (S_ayx, S_azx) pairs (indices into theta) whose sums are
 #: observable, and the sums' names.

@@ -389,37 +389,55 @@ impl LeastSquares for Fit<'_> {
 }
 
 /// Levenberg-Marquardt on the accelerometer's sum of squared residuals ([`minimize_squares`]);
-/// [`Error::Cancelled`] once `cancel` or the fit's own flag is set.
+/// [`Error::Cancelled`] once `cancel` or the fit's own flag is set. Returns whether it converged
+/// (false: it ended on its cap of [`MAX_LM_STEPS`] accepted steps).
 pub fn levenberg_marquardt(
     fit: &Fit,
     z: &mut [f64],
     nfev: &mut usize,
     cancel: &AtomicBool,
-) -> Result<()> {
+) -> Result<bool> {
     check_cancel(cancel)?;
-    minimize_squares(fit, z, nfev).map(|_| ())
+    minimize_squares_counted(fit, z, nfev).map(|descent| descent.converged)
+}
+
+/// The cap on accepted Levenberg-Marquardt steps: a run that reaches it has not converged.
+pub const MAX_LM_STEPS: usize = 500;
+/// Trials in a row that fail to lower the cost before Levenberg-Marquardt stops: the damping has
+/// then grown some 4^40 times, so no step can lower the cost at floating-point resolution (a
+/// stationary point, a convergence).
+const MAX_LM_REJECTIONS: usize = 40;
+
+/// How a Levenberg-Marquardt run ended.
+struct Descent {
+    /// J^T W J at the final z.
+    normal: DMatrix<f64>,
+    accepted: usize,
+    /// False when the run ended on [`MAX_LM_STEPS`] rather than on a convergence test.
+    converged: bool,
 }
 
 /// Levenberg-Marquardt from z, with Marquardt's column scaling so the damping does not depend
 /// on the parameters' units. Stops when an accepted step is [`LeastSquares::converged`] (by
 /// default: it changes the cost by less than 1e-15 of it and moves no coordinate by more than
-/// 1e-6 of the residual norm), or when 40 trials in a row fail, or after 500 accepted steps.
+/// 1e-6 of the residual norm), or when 40 trials in a row fail, or after [`MAX_LM_STEPS`] accepted steps.
 /// Adds its evaluations to `nfev`. A trial point is only costed; the normal equations are
-/// formed where a step is accepted. Returns J^T W J at the final z.
+/// formed where a step is accepted. Returns J^T W J at the final z, and whether the run converged
+/// (false: it ended on [`MAX_LM_STEPS`]).
 pub fn minimize_squares(
     problem: &dyn LeastSquares,
     z: &mut [f64],
     nfev: &mut usize,
-) -> Result<DMatrix<f64>> {
-    minimize_squares_counted(problem, z, nfev).map(|(normal, _)| normal)
+) -> Result<(DMatrix<f64>, bool)> {
+    minimize_squares_counted(problem, z, nfev).map(|descent| (descent.normal, descent.converged))
 }
 
-/// [`minimize_squares`], with the number of accepted steps.
+/// [`minimize_squares`], with the number of accepted steps and whether it converged.
 fn minimize_squares_counted(
     problem: &dyn LeastSquares,
     z: &mut [f64],
     nfev: &mut usize,
-) -> Result<(DMatrix<f64>, usize)> {
+) -> Result<Descent> {
     let p = z.len();
     let (mut jtj, mut jtr) = (DMatrix::zeros(p, p), DVector::zeros(p));
     let mut current = problem.normal_equations(z, &mut jtj, &mut jtr)?;
@@ -427,7 +445,8 @@ fn minimize_squares_counted(
     let mut lambda = 1e-3;
     let (mut accepted, mut rejected) = (0, 0);
     let mut trial = vec![0.0; p];
-    while accepted < 500 && rejected < 40 && current > 0.0 {
+    let mut converged = false;
+    while accepted < MAX_LM_STEPS && rejected < MAX_LM_REJECTIONS && current > 0.0 {
         if problem.cancelled() {
             return Err(Error::Cancelled);
         }
@@ -446,6 +465,7 @@ fn minimize_squares_counted(
             let predicted = -(2.0 * step.dot(&jtr) + step.dot(&(&jtj * &step)));
             let moved: f64 = (0..p).map(|k| step[k] * step[k] * scale[k]).sum();
             if problem.converged(predicted, current, moved) {
+                converged = true;
                 break;
             }
         }
@@ -465,6 +485,7 @@ fn minimize_squares_counted(
                 lambda = (lambda / 3.0).max(1e-15);
                 rejected = 0;
                 if problem.converged(gain, current, moved) {
+                    converged = true;
                     break;
                 }
             }
@@ -474,14 +495,21 @@ fn minimize_squares_counted(
             }
         }
     }
-    Ok((jtj, accepted))
+    // An exact fit, or no step that lowers the cost, is a convergence too; only the cap is not.
+    converged |= accepted < MAX_LM_STEPS;
+    Ok(Descent {
+        normal: jtj,
+        accepted,
+        converged,
+    })
 }
 
-/// Where [`levenberg_marquardt_cancellable`] ended: its accepted steps, and the residuals and
-/// Jacobian at the final z.
+/// Where [`levenberg_marquardt_cancellable`] ended: its accepted steps, whether it converged
+/// (false: it ended on [`MAX_LM_STEPS`]), and the residuals and Jacobian at the final z.
 #[derive(Debug, Clone)]
 pub struct Polished {
     pub accepted: usize,
+    pub converged: bool,
     pub residuals: DVector<f64>,
     pub jacobian: DMatrix<f64>,
 }
@@ -536,11 +564,12 @@ pub fn levenberg_marquardt_cancellable<P: Linearize + ?Sized>(
     nfev: &mut usize,
     cancel: &AtomicBool,
 ) -> Result<Polished> {
-    let (_, accepted) = minimize_squares_counted(&Linearized { problem, cancel }, z, nfev)?;
+    let descent = minimize_squares_counted(&Linearized { problem, cancel }, z, nfev)?;
     let (residuals, jacobian) = problem.linearize(z)?;
     *nfev += 1;
     Ok(Polished {
-        accepted,
+        accepted: descent.accepted,
+        converged: descent.converged,
         residuals,
         jacobian,
     })

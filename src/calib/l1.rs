@@ -11,19 +11,28 @@ use std::sync::atomic::AtomicBool;
 /// Pivots one LP may take before giving up.
 const MAX_PIVOTS: usize = 2000;
 
-/// Minimises the L1 cost from z (at most 30 linearisations); never raises it. Adds its
-/// evaluations to `nfev`; [`crate::Error::Cancelled`] once `cancel` is set (looked at every
-/// linearisation).
-pub fn minimize_l1(fit: &Fit, z: &mut [f64], nfev: &mut usize, cancel: &AtomicBool) -> Result<()> {
+/// Linearisations the L1 polish may take.
+pub const MAX_L1_STEPS: usize = 30;
+
+/// Minimises the L1 cost from z (at most [`MAX_L1_STEPS`] linearisations); never raises it. Adds
+/// its evaluations to `nfev`; [`crate::Error::Cancelled`] once `cancel` is set (looked at every
+/// linearisation). Returns whether it converged: false when it was still gaining at its cap, or
+/// when a linearisation or its LP (at most [`MAX_PIVOTS`] pivots) failed.
+pub fn minimize_l1(
+    fit: &Fit,
+    z: &mut [f64],
+    nfev: &mut usize,
+    cancel: &AtomicBool,
+) -> Result<bool> {
     let mut best = fit.cost(z, Loss::L1);
-    for _ in 0..30 {
+    for _ in 0..MAX_L1_STEPS {
         check_cancel(cancel)?;
         let Ok((r, j)) = fit.linearize(z) else {
-            break;
+            return Ok(false);
         };
         *nfev += 1;
         let Some(step) = linear_l1_step(&r, &j) else {
-            break;
+            return Ok(false);
         };
         let mut t = 1.0;
         let mut improved = false;
@@ -41,10 +50,11 @@ pub fn minimize_l1(fit: &Fit, z: &mut [f64], nfev: &mut usize, cancel: &AtomicBo
             t *= 0.5;
         }
         if !improved {
-            break;
+            // No step of the LP's direction lowers the cost by more than rounding: an optimum.
+            return Ok(true);
         }
     }
-    Ok(())
+    Ok(false)
 }
 
 /// argmin_d sum |r + J d|, with J's columns scaled to unit norm for the pivoting.

@@ -10,9 +10,9 @@ pub use basis::{fixed_mask, Basis, Column, Gauge, Group, SYMMETRIC_PAIRS, TRIANG
 pub(crate) use fit::{bounded_svd, normal_pseudo_inverse, scaled_pseudo_inverse, through_basis};
 pub use fit::{
     levenberg_marquardt, levenberg_marquardt_cancellable, minimize_squares, CostObjective, Fit,
-    LeastSquares, Linearize, Polished,
+    LeastSquares, Linearize, Polished, MAX_LM_STEPS,
 };
-pub use l1::minimize_l1;
+pub use l1::{minimize_l1, MAX_L1_STEPS};
 
 use crate::error::{check_cancel, never_cancelled, Error, Result, Shown};
 use crate::model::{check_rows, Loss, Params, N_PARAMS};
@@ -45,6 +45,10 @@ impl Procedure {
         }
     }
 }
+
+/// Iterations of the default optimizer of the joint procedure (Table 2's BSAS otherwise): its
+/// search only has to land in the optimum's basin, the polish does the rest.
+pub const JOINT_SEARCH_ITERATIONS: usize = 100;
 
 /// Most rounds of the staged procedure when no count is given.
 pub const MAX_ROUNDS: usize = 20;
@@ -94,6 +98,9 @@ pub struct Calibration {
     pub stages: Vec<Stage>,
     pub nit: usize,
     pub nfev: usize,
+    /// scipy's meaning: false when the estimate is not a converged optimum, `message` says why
+    /// (see [`conclude`]'s rule).
+    pub success: bool,
     pub message: String,
     pub stopped: bool,
 }
@@ -267,6 +274,7 @@ pub fn calibrate_cancellable(
         nit: 0,
         nfev: 0,
         stopped: false,
+        capped: None,
     };
     match settings.procedure {
         Procedure::Joint => run.joint(&mut z)?,
@@ -282,10 +290,17 @@ pub fn calibrate_cancellable(
     };
     let mut w = vec![0.0; observable.len()];
     let polished = settings.polish && !run.stopped;
+    let mut polish_converged = true;
     if polished {
-        run.nfev += polish(&refined, settings.loss, &mut w, cancel)?;
+        let (nfev, converged) = polish(&refined, settings.loss, &mut w, cancel)?;
+        run.nfev += nfev;
+        polish_converged = converged;
     }
-    conclude(&refined, &w, preset, settings, polished, run)
+    let ending = Ending {
+        polished,
+        polish_converged,
+    };
+    conclude(&refined, &w, preset, settings, ending, run)
 }
 
 /// The preset the search starts from (the gauge's held terms set), the searched basis and the
@@ -344,6 +359,61 @@ fn prepare(
     Ok((preset, basis, observable))
 }
 
+/// Whether the polish ran, and whether it converged (true when it did not run).
+struct Ending {
+    polished: bool,
+    polish_converged: bool,
+}
+
+/// `Calibration.success` and `message`, scipy's meaning: false when the callback stopped the
+/// run (no polish), when the polish ended on its cap ([`MAX_LM_STEPS`], [`MAX_L1_STEPS`]),
+/// when an unpolished search ended on its `max_iter`, or when an unpolished estimate fails
+/// [`check_plausible`] (a polished one that fails it is refused outright); true otherwise.
+fn verdict(
+    settings: &Settings,
+    ending: &Ending,
+    run: &Run,
+    theta: &[f64; N_PARAMS],
+) -> (bool, String) {
+    let search = settings.procedure.name();
+    if run.stopped {
+        let why =
+            "stopped by the callback (StopIteration): the search ended early and was not polished";
+        return (false, why.to_string());
+    }
+    if ending.polished {
+        if ending.polish_converged {
+            return (
+                true,
+                format!("{search} search done, polished by least squares"),
+            );
+        }
+        let why = format!(
+            "{search} search done; the least-squares polish ended on its cap ({MAX_LM_STEPS} \
+             Levenberg-Marquardt steps or {MAX_L1_STEPS} L1 linear programs) before converging",
+        );
+        return (false, why);
+    }
+    if let Err(implausible) = check_plausible(theta, settings.g) {
+        return (
+            false,
+            format!("{search} search done, not polished, implausible: {implausible}"),
+        );
+    }
+    match &run.capped {
+        Some(stage) => {
+            let why = format!(
+                "{search} search ended on max_iter (stage {stage}) and was not polished: not a converged optimum"
+            );
+            (false, why)
+        }
+        None => (
+            true,
+            format!("{search} search done (converged), not polished"),
+        ),
+    }
+}
+
 /// The calibration at `refined.theta(w)`: its error bars (one Jacobian for the observability
 /// check and the covariance), the plausibility check of a polished fit, the residuals and cost.
 fn conclude(
@@ -351,25 +421,19 @@ fn conclude(
     w: &[f64],
     preset: Params,
     settings: &Settings,
-    polished: bool,
+    ending: Ending,
     run: Run,
 ) -> Result<Calibration> {
-    let mut message = format!("{} search done", settings.procedure.name());
-    if polished {
-        message.push_str(", polished by least squares");
-    }
-    if run.stopped {
-        message = "stopped by the callback (StopIteration)".to_string();
-    }
     let theta = refined.theta(w);
     let (_, jz) = refined.linearize(w)?;
     refined.check_observable_with(w, jz.clone())?;
     let unit_covariance = refined.unit_covariance(&jz);
-    if polished {
+    if ending.polished {
         // A degenerate design shows as an absurd optimum; a search that was not polished
-        // may simply have stopped far from it.
+        // may simply have stopped far from it (it is then only not a success).
         check_plausible(&theta, settings.g)?;
     }
+    let (success, message) = verdict(settings, &ending, &run, &theta);
     let sensor = crate::model::Sensor::new(Params(theta))?;
     let residuals = crate::model::residuals(&sensor, refined.raw, settings.g)?;
     Ok(Calibration {
@@ -383,6 +447,7 @@ fn conclude(
         stages: run.stages,
         nit: run.nit,
         nfev: run.nfev,
+        success,
         message,
         stopped: run.stopped,
     })
@@ -390,18 +455,18 @@ fn conclude(
 
 /// The local refinement: Levenberg-Marquardt for L2; for L1, L2 first and then successive
 /// linear programs, keeping whichever point has the lowest L1 cost (the start included).
-/// Returns the evaluations spent.
-fn polish(fit: &Fit, loss: Loss, z: &mut [f64], cancel: &AtomicBool) -> Result<usize> {
+/// Returns the evaluations spent and whether the last refinement converged (not on its cap).
+fn polish(fit: &Fit, loss: Loss, z: &mut [f64], cancel: &AtomicBool) -> Result<(usize, bool)> {
     let mut nfev = 0;
     let start = z.to_vec();
-    levenberg_marquardt(fit, z, &mut nfev, cancel)?;
+    let mut converged = levenberg_marquardt(fit, z, &mut nfev, cancel)?;
     if loss == Loss::L1 {
-        minimize_l1(fit, z, &mut nfev, cancel)?;
+        converged = minimize_l1(fit, z, &mut nfev, cancel)?;
         if fit.cost(&start, Loss::L1) < fit.cost(z, Loss::L1) {
             z.copy_from_slice(&start);
         }
     }
-    Ok(nfev)
+    Ok((nfev, converged))
 }
 
 /// Largest |K2_j| g / |K_j|: the second-order term's share of the output at 1 g.
@@ -448,6 +513,8 @@ struct Run<'a, 'b> {
     nit: usize,
     nfev: usize,
     stopped: bool,
+    /// The first search that ended on its `max_iter` (scipy: not a success on its own).
+    capped: Option<String>,
 }
 
 impl Run<'_, '_> {
@@ -487,6 +554,9 @@ impl Run<'_, '_> {
             seed,
         )?;
         self.stopped |= tagged.stopped;
+        if !found.termination.success() && self.capped.is_none() {
+            self.capped = Some(name.clone());
+        }
         for (&c, &x) in active.iter().zip(&found.x) {
             z[c] = x;
         }

@@ -661,3 +661,51 @@ fn reducing_a_tall_matrix_keeps_its_singular_values_and_can_be_cancelled() {
     let stop = AtomicBool::new(true);
     assert!(matches!(fit::reduce_rows(jz, &stop), Err(Error::Cancelled)));
 }
+
+/// r(z) = 1 / (1 + z): every Gauss-Newton step about doubles 1 + z and lowers the cost by some
+/// three quarters, so Levenberg-Marquardt never meets its convergence test and ends on its cap.
+struct Receding;
+
+impl LeastSquares for Receding {
+    fn cost(&self, z: &[f64]) -> Result<f64> {
+        Ok((1.0 / (1.0 + z[0])).powi(2))
+    }
+
+    fn normal_equations(
+        &self,
+        z: &[f64],
+        jtj: &mut nalgebra::DMatrix<f64>,
+        jtr: &mut nalgebra::DVector<f64>,
+    ) -> Result<f64> {
+        let (r, j) = (1.0 / (1.0 + z[0]), -1.0 / (1.0 + z[0]).powi(2));
+        (jtj[(0, 0)], jtr[0]) = (j * j, j * r);
+        Ok(r * r)
+    }
+}
+
+#[test]
+fn levenberg_marquardt_says_when_it_ended_on_its_step_cap() {
+    let (mut z, mut nfev) = (vec![0.0], 0);
+    let (_, converged) = minimize_squares(&Receding, &mut z, &mut nfev).unwrap();
+    assert!(!converged, "the cap ended the run at z = {}", z[0]);
+    assert!(nfev > MAX_LM_STEPS, "{nfev} evaluations");
+    // A problem with a finite minimum converges well before the cap.
+    let optimizer = quick_optimizer();
+    let fit_settings = settings(&optimizer);
+    let raw = simulate(&PAPER, &positions(45.0).unwrap(), 1e-5, 3);
+    let cal = calibrate(&raw, &fit_settings, &mut ()).unwrap();
+    assert!(cal.success, "{}", cal.message);
+}
+
+#[test]
+fn an_unpolished_search_that_used_its_budget_is_not_a_success() {
+    let optimizer = quick_optimizer();
+    let unpolished = Settings {
+        polish: false,
+        ..settings(&optimizer)
+    };
+    let raw = simulate(&PAPER, &positions(45.0).unwrap(), 1e-5, 3);
+    let cal = calibrate(&raw, &unpolished, &mut ()).unwrap();
+    assert!(!cal.success);
+    assert!(cal.message.contains("max_iter"), "{}", cal.message);
+}

@@ -76,6 +76,10 @@ pub struct GyroFit {
     pub cost: f64,
     pub nfev: usize,
     pub nit: usize,
+    /// scipy's meaning: false when the polish ended on its cap
+    /// ([`crate::calib::MAX_LM_STEPS`]) rather than converging; `message` says which.
+    pub success: bool,
+    pub message: String,
 }
 
 /// Indices of the free parameters of a model.
@@ -230,7 +234,18 @@ pub fn calibrate_gyro(
         free,
         nfev,
         nit,
+        success: polished.converged,
+        message: polish_message(nit, polished.converged),
     })
+}
+
+/// What the polish's end says of the estimate.
+fn polish_message(steps: usize, converged: bool) -> String {
+    if converged {
+        format!("converged in {steps} Levenberg-Marquardt steps")
+    } else {
+        format!("not converged: the polish ended on its cap of {steps} Levenberg-Marquardt steps")
+    }
 }
 
 /// Where the polish starts, and the scale the search found: the preset, unless the search (run

@@ -17,7 +17,7 @@ pub use coverage::{
 pub use model::{apply, sample_residuals, Model, B, COS_DIP, NAMES, N_PARAMS, W};
 pub use problem::{Pass, Problem, RobustLoss, Sums, CAUCHY_K, HUBER_K, PARALLEL_MIN};
 
-use crate::calib::{minimize_squares, scaled_pseudo_inverse, through_basis, Basis};
+use crate::calib::{minimize_squares, scaled_pseudo_inverse, through_basis, Basis, MAX_LM_STEPS};
 use crate::error::{Error, Result, Shown};
 use nalgebra::DMatrix;
 use std::sync::atomic::AtomicBool;
@@ -88,6 +88,10 @@ pub struct Calibration {
     pub weights: Vec<f64>,
     pub cost: f64,
     pub nfev: usize,
+    /// scipy's meaning: false when a Levenberg-Marquardt run of the fitted model ended on its cap
+    /// ([`crate::calib::MAX_LM_STEPS`]) rather than converging; `message` says which.
+    pub success: bool,
+    pub message: String,
 }
 
 /// Checks F: finite and positive.
@@ -270,6 +274,7 @@ pub fn calibrate(mag: &[f64], settings: &Settings) -> Result<Calibration> {
         loss: settings.loss,
         cancel: settings.cancel,
         nfev: 0,
+        capped: false,
     };
     let mut model = settings.model;
     let mut warnings = Vec::new();
@@ -373,6 +378,8 @@ struct Fitting<'a> {
     loss: &'a str,
     cancel: Option<&'a AtomicBool>,
     nfev: usize,
+    /// Whether a Levenberg-Marquardt run of the current model ended on its step cap.
+    capped: bool,
 }
 
 /// One model's fit.
@@ -420,8 +427,9 @@ impl Fitting<'_> {
     ) -> Result<([f64; N_PARAMS], DMatrix<f64>)> {
         let problem = self.problem(basis, theta, loss, dip_scale);
         let (mut z, mut nfev) = (vec![0.0; basis.len()], 0);
-        let normal = minimize_squares(&problem, &mut z, &mut nfev)?;
+        let (normal, converged) = minimize_squares(&problem, &mut z, &mut nfev)?;
         let theta = problem.theta(&z);
+        self.capped |= !converged;
         self.nfev += nfev;
         Ok((theta, normal))
     }
@@ -429,6 +437,8 @@ impl Fitting<'_> {
     /// Squares first; for the tie, the dip residual rescaled to the field residual's noise
     /// and solved again; for a robust loss, two IRLS rounds with the scale of the residuals.
     fn run(&mut self, model: Model, theta0: [f64; N_PARAMS]) -> Result<Outcome> {
+        // Only the fitted model's own runs say whether its estimate converged.
+        self.capped = false;
         let basis = model.basis(self.field_known, self.up.is_some());
         let mut dip_scale = self.field;
         let (mut theta, mut normal) = self.solve(&basis, theta0, RobustLoss::Squares, dip_scale)?;
@@ -552,6 +562,12 @@ impl Fitting<'_> {
             weights,
             cost: o.cost,
             nfev: self.nfev,
+            success: !self.capped,
+            message: if self.capped {
+                format!("not converged: a Levenberg-Marquardt run ended on its cap of {MAX_LM_STEPS} steps")
+            } else {
+                "converged".to_string()
+            },
         }
     }
 }

@@ -7,6 +7,7 @@ mod design;
 mod lanes;
 mod params;
 mod sensor;
+mod units;
 
 pub(crate) use cost::check_rows;
 pub use cost::{
@@ -19,6 +20,9 @@ pub use design::{
 };
 pub use params::{Params, NAMES, N_PARAMS, PAPER_TABLE_1};
 pub use sensor::{MatrixCache, Sensor};
+pub use units::{
+    DATA_UNITS, DATA_UNIT_WORDS, DEFAULT_INPUT_UNIT, INPUT_UNITS, OUTPUT_UNIT, PARAMETER_UNITS,
+};
 
 #[cfg(test)]
 mod tests;

@@ -9,6 +9,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from .. import _core
+
 __all__ = ["DATA_UNIT_WORDS", "TIME_UNIT_WORDS", "ColumnRole", "axis_groups", "column_role"]
 
 #: Words naming a time unit in a column name or its bracket, and the unit they mean.
@@ -35,23 +37,8 @@ TIME_UNIT_WORDS: dict[str, str] = {
     "nanosecond": "ns",
     "nanoseconds": "ns",
 }
-#: Words naming an accelerometer data unit, and the unit they mean.
-DATA_UNIT_WORDS: dict[str, str] = {
-    "m/s^2": "m/s^2",
-    "m/s2": "m/s^2",
-    "m/s²": "m/s^2",
-    "ms^-2": "m/s^2",
-    "m s^-2": "m/s^2",
-    "mps2": "m/s^2",
-    "g": "g",
-    "mg": "mg",
-    "counts": "counts",
-    "count": "counts",
-    "lsb": "counts",
-    "raw": "counts",
-    "pulses": "counts",
-    "adc": "counts",
-}
+#: Words naming an accelerometer data unit, and the unit they mean (``_core.DATA_UNIT_WORDS``).
+DATA_UNIT_WORDS: dict[str, str] = dict(_core.DATA_UNIT_WORDS)
 _TIME_WORDS = {"t", "time", "times", "timestamp", "timestamps", "stamp", "clock", "elapsed", "seconds_elapsed"}
 _GROUP_WORDS = {
     "acc": {

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import _core
 from .._checks import _check_positive, _frozen_array
 from .columns import axis_groups, column_role
 from .timebase import SECONDS_PER, TimeBase, time_base
@@ -25,8 +26,9 @@ __all__ = ["DATA_UNITS", "LogData", "data_unit", "load_log"]
 
 #: Samples larger in magnitude are refused: the moving variance sums their squares.
 MAX_ABS_SAMPLE: float = 1e150
-#: The accelerometer units a log can be in, with the magnitude of gravity in each ("counts": any).
-DATA_UNITS: dict[str, float | None] = {"m/s^2": 9.80665, "g": 1.0, "mg": 1000.0, "counts": None}
+#: The accelerometer units a log can be in, with the magnitude of gravity in each ("counts": any);
+#: the core's table (``_core.DATA_UNITS``).
+DATA_UNITS: dict[str, float | None] = dict(_core.DATA_UNITS)
 #: A log whose median |a| is within this relative distance of gravity in a unit is in that unit.
 UNIT_TOLERANCE: float = 0.1
 

@@ -19,14 +19,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import _core
 from .._checks import _check_positive, _frozen_array, _seed
 from ..model import STANDARD_GRAVITY
 from ..params import AccelParams
 
 __all__ = ["TIME_UNIT_SECONDS", "UNIT_PER_MS2", "SimulatedLog", "simulate_log"]
 
-#: Output units of a simulated sensor per m/s^2 of specific force ("counts" uses ``counts_per_g``).
-UNIT_PER_MS2: dict[str, float] = {"m/s^2": 1.0, "g": 1.0 / STANDARD_GRAVITY, "mg": 1000.0 / STANDARD_GRAVITY}
+#: Output units of a simulated sensor per m/s^2 of specific force ("counts" uses ``counts_per_g``):
+#: |a| at rest in each of the core's data units (``_core.DATA_UNITS``) over standard gravity.
+UNIT_PER_MS2: dict[str, float] = {
+    unit: at_rest / STANDARD_GRAVITY for unit, at_rest in _core.DATA_UNITS if at_rest is not None
+}
 #: Seconds per time unit.
 TIME_UNIT_SECONDS: dict[str, float] = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 #: Offset of unsigned 16-bit offset-binary counts (zero specific force reads this).
@@ -330,7 +334,7 @@ def simulate_log(
     """
     rng = np.random.default_rng(_seed(seed))
     rate = _check_positive("rate_hz", rate_hz)
-    unit = _choice("unit", unit, ("m/s^2", "g", "mg", "counts"))
+    unit = _choice("unit", unit, tuple(name for name, _ in _core.DATA_UNITS))
     time_unit = _choice("time_unit", time_unit, tuple(TIME_UNIT_SECONDS))
     if offset_binary and unit != "counts":
         raise ValueError(f"offset_binary: got True with unit={unit!r}, expected unit='counts'")

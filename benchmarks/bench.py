@@ -5,8 +5,9 @@ peer in one run, printed as one table (what, ours, peer, ratio, target).
     python benchmarks/bench.py --quick    # a small version for CI (a few seconds)
 
 Rows:
-- native cost (Rust, examples/cost_bench.rs): ns per evaluation of Eq. (12)-(13) on 24 positions
-  against the arithmetic limit (flops counted from the code / the machine's measured peak);
+- native cost (Rust, the criterion benchmark benches/cost): ns per evaluation of Eq. (12)-(13) on
+  24 positions against the arithmetic limit (flops counted from the code / the machine's peak,
+  measured in the same run); with --quick only with --native (CI never runs it);
 - the paper's algorithm (staged BSAS, L1, Table 2, rounds=1) against the same algorithm written
   in plain numpy (benchmarks/numpy_bsas.py), same number of evaluations;
 - the default calibration against scipy's least_squares (beetlecal.reference), and how well the
@@ -16,7 +17,8 @@ Rows:
 - calibrate_many: speed-up with 2 workers, identical results, memory growth with the batch;
 - cost growth with the number of positions and with the iteration budget (log-log slopes).
 
-The timings are the best of several runs (wall clock); the machine's load is printed with the
+The timings are the best of several runs (wall clock, with the CPU time of that run beside it:
+CPU below wall means the process waited for a core); the machine's load is printed with the
 table because another process on a 2-core machine changes every number. The script never fails
 on a number: it exits 0 unless something crashes.
 """
@@ -27,9 +29,11 @@ import argparse
 import json
 import os
 import platform
+import resource
 import shutil
 import subprocess
 import sys
+import tempfile
 import textwrap
 import time
 from collections.abc import Callable
@@ -55,7 +59,7 @@ def manufacturer_preset() -> np.ndarray:
     """The "manufacturer's table" the field calibration starts from (Sec. 4.1 presets the
     parameters with a turntable calibration): Table 1 with the scale factors off by 5e-4 of
     themselves, the biases by 5e-3 m/s^2, the misalignment halved and no K2. The same preset as
-    examples/cost_bench.rs."""
+    benches/cost/fixtures.rs."""
     p = bc.PAPER_TRUE_PARAMS.to_array().copy()
     signs = np.array([1.0, -1.0, 1.0])
     p[0:3] *= 1 + 5e-4 * signs
@@ -101,15 +105,29 @@ def best_of(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
 
 def interleaved(fns: list[Callable[[], Any]], repeats: int) -> list[tuple[float, Any]]:
     """Best wall time of each function, the runs interleaved so that a change of load hits all
-    of them alike."""
+    of them alike (the CPU time of each best run is kept in CPU_OF_BEST, in the same order)."""
     best = [np.inf] * len(fns)
+    cpu = [np.nan] * len(fns)
     outs: list[Any] = [None] * len(fns)
     for _ in range(repeats):
         for i, fn in enumerate(fns):
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             outs[i] = fn()
-            best[i] = min(best[i], time.perf_counter() - start)
+            wall = time.perf_counter() - start
+            if wall < best[i]:
+                best[i], cpu[i] = wall, time.process_time() - start_cpu
+    CPU_OF_BEST[:] = cpu
     return list(zip(best, outs, strict=True))
+
+
+#: The CPU time (time.process_time, all threads) of each best run of the last interleaved().
+CPU_OF_BEST: list[float] = []
+
+
+def cpu_note(what: str, names: list[str]) -> None:
+    """A note with the CPU time of the best runs of the last interleaved(), named in order."""
+    runs = ", ".join(f"{n} {fmt_time(c)}" for n, c in zip(names, CPU_OF_BEST, strict=True))
+    note(f"{what}, CPU time of the best runs: {runs}")
 
 
 def fmt_time(seconds: float) -> str:
@@ -144,74 +162,124 @@ def paper_data(seed: int = 7, n_repeat: int = 1) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 
 
+def criterion_medians(home: Path) -> dict[str, float]:
+    """Criterion's median time per iteration (ns) of every benchmark written under ``home``, by
+    "group/id"."""
+    medians = {}
+    for path in home.glob("*/*/new/estimates.json"):
+        group, bench = path.relative_to(home).parts[:2]
+        medians[f"{group}/{bench}"] = float(json.loads(path.read_text())["median"]["point_estimate"])
+    return medians
+
+
+def run_criterion(quick: bool) -> tuple[dict[str, float], dict[str, float], float, float] | str:
+    """Builds and runs benches/cost (criterion) into a fresh CRITERION_HOME: (its WORK line, the
+    medians, the run's wall and CPU seconds), or why it could not."""
+    with tempfile.TemporaryDirectory() as home:
+        env = dict(os.environ, CRITERION_HOME=home)
+        bench = ["cargo", "bench", "--quiet", "--bench", "cost"]
+        try:
+            built = subprocess.run(
+                [*bench, "--no-run"], cwd=ROOT, env=env, capture_output=True, text=True, timeout=3600
+            )
+            if built.returncode != 0:
+                return f"build failed: {' | '.join(built.stderr.strip().splitlines()[-3:])}"
+            before, start = resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
+            args = ["--quick", "--warm-up-time", "0.5", "--measurement-time", "1"] if quick else []
+            done = subprocess.run(
+                [*bench, "--", *args], cwd=ROOT, env=env, capture_output=True, text=True, timeout=3600
+            )
+            wall, after = time.perf_counter() - start, resource.getrusage(resource.RUSAGE_CHILDREN)
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            return str(exc)
+        lines = [line for line in done.stdout.splitlines() if line.startswith("WORK ")]
+        if done.returncode != 0 or not lines:
+            return (
+                f"failed (exit {done.returncode}): {' | '.join((done.stderr or done.stdout).strip().splitlines()[-3:])}"
+            )
+        print(
+            textwrap.indent(
+                "\n".join(line for line in done.stdout.splitlines() if not line.startswith("WORK ")), "    "
+            )
+        )
+        for line in done.stdout.splitlines():
+            if line.startswith("WARNING"):
+                note("benches/cost: " + line)
+        cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+        return json.loads(lines[-1][5:]), criterion_medians(Path(home)), wall, cpu
+
+
 def bench_native(quick: bool, mode: str) -> None:
-    """The Rust example: cost per evaluation against the arithmetic limit."""
-    print("native cost (examples/cost_bench.rs)", flush=True)
-    binary = ROOT / "target" / "release" / "examples" / "cost_bench"
+    """The criterion benchmark: cost per evaluation against the arithmetic limit of the machine,
+    both measured in the same run."""
+    print("native cost (benches/cost, criterion)", flush=True)
     if mode == "skip":
         row("native cost", "skipped (--no-native)")
         return
     if quick and mode == "auto":
-        if not binary.exists():
-            row("native cost", "skipped in --quick: build with `cargo build --release --example cost_bench`")
-            return
-        command = [str(binary), "--json", "--quick"]
-    else:
-        if shutil.which("cargo") is None:
-            row("native cost", "skipped: cargo not found")
-            return
-        command = ["cargo", "run", "--quiet", "--release", "--example", "cost_bench", "--", "--json"]
-        if quick:
-            command.append("--quick")
-    try:
-        done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=1800)
-    except (OSError, subprocess.TimeoutExpired) as exc:
-        row("native cost", f"skipped: {exc}")
+        row("native cost", "skipped in --quick (CI): `python benchmarks/bench.py --native --only native` runs it")
         return
-    lines = [line for line in done.stdout.splitlines() if line.startswith("JSON ")]
-    if done.returncode != 0 or not lines:
-        tail = (done.stderr or done.stdout).strip().splitlines()[-3:]
-        row("native cost", f"failed (exit {done.returncode}): {' | '.join(tail)}")
+    if shutil.which("cargo") is None:
+        row("native cost", "skipped: cargo not found")
         return
-    print(textwrap.indent("\n".join(line for line in done.stdout.splitlines() if not line.startswith("JSON ")), "    "))
-    r = json.loads(lines[-1][5:])
-    for line in done.stdout.splitlines():
-        if line.startswith("WARNING"):
-            note("cost_bench: " + line)
-    peak = r["flops_per_ns"]
+    outcome = run_criterion(quick)
+    if isinstance(outcome, str):
+        row("native cost", f"skipped: {outcome}")
+        return
+    work, medians, wall, cpu = outcome
+    per_unit = {k: t / work[f"units:{k}"] for k, t in medians.items() if f"units:{k}" in work}
+    native_rows(work, per_unit)
     note(
-        f"machine peak: scalar mul+add {peak:.2f} Gflop/s (packed SSE2 {r['packed_flops_per_ns']:.2f}), "
-        f"sqrt {r['sqrt_per_ns']:.3f}/ns, div {r['div_per_ns']:.3f}/ns, dependent add {r['add_latency_ns']:.3f} ns; "
-        f"the cost's vector code: {r['cost_flops_per_ns']:.2f} Gflop/s, sqrt {r['cost_sqrt_per_ns']:.3f}/ns"
+        f"the criterion run: wall {wall:.1f} s, CPU {cpu:.1f} s "
+        f"(CPU/wall {cpu / wall:.2f}: below 1, it waited for a core)"
+    )
+
+
+def native_rows(work: dict[str, float], ns: dict[str, float]) -> None:
+    """The rows of the criterion run: ``ns`` is ns per unit of work ("group/id")."""
+    flops_per_ns, sqrt_per_ns = 1 / ns["machine/scalar_mul_add"], 1 / ns["machine/scalar_sqrt"]
+    div_per_ns = 1 / ns["machine/scalar_div"]
+    # The cost's own arithmetic at the rates of the code it runs: AVX2 lanes where the processor
+    # has them, else scalar; Sensor::new and Fit::theta are scalar code.
+    avx2 = bool(work["avx2"]) and "machine/avx2_mul_add" in ns
+    cost_flops = 1 / ns["machine/avx2_mul_add"] if avx2 else flops_per_ns
+    cost_sqrt = 1 / ns["machine/avx2_sqrt"] if avx2 else sqrt_per_ns
+    limit_cost = work["flops_per_eval"] / cost_flops + work["sqrt_per_eval"] / cost_sqrt
+    scalar_new = work["new_flops"] / flops_per_ns + work["new_divs"] / div_per_ns
+    replay_limit = (
+        work["replay_flops_per_eval"] / cost_flops
+        + work["replay_sqrt_per_eval"] / cost_sqrt
+        + work["theta_flops"] / flops_per_ns
+        + scalar_new
+    )
+    packed = 1 / ns["machine/packed_mul_add"]
+    note(
+        f"machine peak: scalar mul+add {flops_per_ns:.2f} Gflop/s (packed SSE2 {packed:.2f}), "
+        f"sqrt {sqrt_per_ns:.3f}/ns, div {div_per_ns:.3f}/ns, dependent add {ns['machine/add_latency']:.3f} ns; "
+        f"the cost's code ({'AVX2' if avx2 else 'scalar'}): {cost_flops:.2f} Gflop/s, sqrt {cost_sqrt:.3f}/ns"
     )
     note(
-        f"work per evaluation at Table 1: {r['flops_per_eval']:.0f} flops + {r['sqrt_per_eval']:.0f} sqrt "
-        f"({r['sweeps_per_position']:.2f} fixed-point sweeps per position); replayed staged mix: "
-        f"{r['replay_flops_per_eval']:.0f} flops, {r['replay_newton_evals']} of {r['replay_evals']} "
-        f"evaluations needed Newton; the limits below are at the rates of the code the cost runs "
-        f"(cost only at scalar rates: {r['cost_limit_scalar_ns']:.0f} ns)"
+        f"work per evaluation at Table 1: {work['flops_per_eval']:.0f} flops + {work['sqrt_per_eval']:.0f} sqrt "
+        f"({work['sweeps_per_position']:.2f} fixed-point sweeps per position); replayed staged mix: "
+        f"{work['replay_flops_per_eval']:.0f} flops, {work['replay_newton_evals']:.0f} of {work['replay_evals']:.0f} "
+        "evaluations needed Newton"
     )
     # The target (within 2x of the limit) is one evaluation of Eq. (12)-(13); the rows with
     # Sensor::new add the parameters' validation and M^-1, scalar code, and are context.
-    for what, ours, limit, target in [
-        ("native cost only, prepared Sensor (ns/eval)", r["cost_ns"], r["cost_limit_ns"], True),
-        ("native Sensor::new + cost (ns/eval)", r["new_cost_ns"], r["new_cost_limit_ns"], False),
-        ("native Sensor::new + cost, staged-BSAS mix (ns/eval)", r["replay_ns"], r["replay_limit_ns"], False),
+    for what, key, limit, target in [
+        ("native cost only, prepared Sensor (ns/eval)", "cost/prepared", limit_cost, True),
+        ("native Sensor::new + cost (ns/eval)", "cost/new_plus_cost", limit_cost + scalar_new, False),
+        ("native Sensor::new + cost, staged-BSAS mix (ns/eval)", "replay/all", replay_limit, False),
     ]:
+        ours = ns[key]
         ratio = ours / limit
-        if target:
-            row(what, f"{ours:.0f} ns", f"limit {limit:.0f} ns", f"{ratio:.2f}x", "<= 2x", ratio <= 2)
-        else:
-            row(what, f"{ours:.0f} ns", f"limit {limit:.0f} ns", f"{ratio:.2f}x", "(context)")
-    per_eval = r["calib_ms"] * 1e6 / r["calib_nfev"]
-    row(
-        "native staged BSAS calibration (Rust, no Python)",
-        f"{r['calib_ms']:.2f} ms",
-        f"{r['calib_nfev']} evals",
-        f"{per_eval:.0f} ns/eval",
-        "",
-    )
-    row("native BSAS own overhead per evaluation", f"{r['bsas_overhead_ns']:.1f} ns", "", "", "")
+        met = ratio <= 2 if target else None
+        row(what, f"{ours:.0f} ns", f"limit {limit:.0f} ns", f"{ratio:.2f}x", "<= 2x" if target else "(context)", met)
+    per_eval = ns["calib/staged_bsas"]
+    total_ms = per_eval * work["units:calib/staged_bsas"] / 1e6
+    evals = f"{work['units:calib/staged_bsas']:.0f} evals"
+    row("native staged BSAS calibration (Rust, no Python)", f"{total_ms:.2f} ms", evals, f"{per_eval:.0f} ns/eval", "")
+    row("native BSAS own overhead per evaluation", f"{ns['calib/bsas_overhead']:.1f} ns", "", "", "")
 
 
 def bench_paper(quick: bool) -> None:
@@ -235,6 +303,7 @@ def bench_paper(quick: bool) -> None:
     ours()  # warm-up
     # The same number of interleaved runs for both, the best of each.
     (t_ours, r_ours), (t_peer, r_peer) = interleaved([ours, peer], 2 if quick else 3)
+    cpu_note("staged BSAS calibration", ["ours", "numpy"])
     _, l1_peer, nfev_peer = r_peer
     ratio = t_peer / t_ours
     row(
@@ -267,6 +336,7 @@ def bench_scipy(quick: bool) -> None:
 
     ours(), peer()  # warm-up (imports, first calls)
     (t_ours, r_ours), (t_peer, r_peer) = interleaved([ours, peer], 3 if quick else 7)
+    cpu_note("default calibration", ["ours", "scipy"])
     ratio = t_peer / t_ours
     row(
         "default calibrate_accelerometer (joint BSAS + LM polish)",
@@ -571,9 +641,11 @@ def main(argv: list[str] | None = None) -> int:
         action="store_const",
         const="run",
         default="auto",
-        help="always run the Rust example (cargo run --release; also with --quick)",
+        help="always run the criterion benchmark benches/cost (cargo bench; also with --quick)",
     )
-    native.add_argument("--no-native", dest="native", action="store_const", const="skip", help="skip the Rust example")
+    native.add_argument(
+        "--no-native", dest="native", action="store_const", const="skip", help="skip the criterion benchmark"
+    )
     parser.add_argument(
         "--only",
         nargs="*",

@@ -172,11 +172,12 @@ def criterion_medians(home: Path) -> dict[str, float]:
     return medians
 
 
-def run_criterion(quick: bool) -> tuple[dict[str, float], dict[str, float], float, float] | str:
-    """Builds and runs benches/cost (criterion) into a fresh CRITERION_HOME: (its WORK line, the
-    medians, the run's wall and CPU seconds), or why it could not."""
+def run_criterion(quick: bool, clock: str) -> tuple[dict[str, float], dict[str, float], float, float] | str:
+    """Builds and runs benches/cost (criterion) into a fresh CRITERION_HOME, timed by ``clock``
+    ("wall", or "cpu": the thread's CPU time): (its WORK line, the medians, the run's wall and
+    CPU seconds), or why it could not."""
     with tempfile.TemporaryDirectory() as home:
-        env = dict(os.environ, CRITERION_HOME=home)
+        env = dict(os.environ, CRITERION_HOME=home, BENCH_CLOCK=clock)
         bench = ["cargo", "bench", "--quiet", "--bench", "cost"]
         try:
             built = subprocess.run(
@@ -222,21 +223,25 @@ def bench_native(quick: bool, mode: str) -> None:
     if shutil.which("cargo") is None:
         row("native cost", "skipped: cargo not found")
         return
-    outcome = run_criterion(quick)
-    if isinstance(outcome, str):
-        row("native cost", f"skipped: {outcome}")
-        return
-    work, medians, wall, cpu = outcome
-    per_unit = {k: t / work[f"units:{k}"] for k, t in medians.items() if f"units:{k}" in work}
-    native_rows(work, per_unit)
-    note(
-        f"the criterion run: wall {wall:.1f} s, CPU {cpu:.1f} s "
-        f"(CPU/wall {cpu / wall:.2f}: below 1, it waited for a core)"
-    )
+    # Timed once by the wall clock and once by the thread's CPU time: on a loaded machine the
+    # second leaves out the waits for a core, which hit the cost and the peaks unequally.
+    for clock, label in (("wall", ""), ("cpu", " [thread CPU time]")):
+        outcome = run_criterion(quick, clock)
+        if isinstance(outcome, str):
+            row(f"native cost{label}", f"skipped: {outcome}")
+            continue
+        work, medians, wall, cpu = outcome
+        per_unit = {k: t / work[f"units:{k}"] for k, t in medians.items() if f"units:{k}" in work}
+        native_rows(work, per_unit, label)
+        note(
+            f"the criterion run{label}: wall {wall:.1f} s, CPU {cpu:.1f} s "
+            f"(CPU/wall {cpu / wall:.2f}: below 1, it waited for a core)"
+        )
 
 
-def native_rows(work: dict[str, float], ns: dict[str, float]) -> None:
-    """The rows of the criterion run: ``ns`` is ns per unit of work ("group/id")."""
+def native_rows(work: dict[str, float], ns: dict[str, float], label: str) -> None:
+    """The rows of one criterion run: ``ns`` is ns per unit of work ("group/id"), ``label`` names
+    the clock."""
     flops_per_ns, sqrt_per_ns = 1 / ns["machine/scalar_mul_add"], 1 / ns["machine/scalar_sqrt"]
     div_per_ns = 1 / ns["machine/scalar_div"]
     # The cost's own arithmetic at the rates of the code it runs: AVX2 lanes where the processor
@@ -254,7 +259,7 @@ def native_rows(work: dict[str, float], ns: dict[str, float]) -> None:
     )
     packed = 1 / ns["machine/packed_mul_add"]
     note(
-        f"machine peak: scalar mul+add {flops_per_ns:.2f} Gflop/s (packed SSE2 {packed:.2f}), "
+        f"machine peak{label}: scalar mul+add {flops_per_ns:.2f} Gflop/s (packed SSE2 {packed:.2f}), "
         f"sqrt {sqrt_per_ns:.3f}/ns, div {div_per_ns:.3f}/ns, dependent add {ns['machine/add_latency']:.3f} ns; "
         f"the cost's code ({'AVX2' if avx2 else 'scalar'}): {cost_flops:.2f} Gflop/s, sqrt {cost_sqrt:.3f}/ns"
     )
@@ -271,6 +276,7 @@ def native_rows(work: dict[str, float], ns: dict[str, float]) -> None:
         ("native Sensor::new + cost (ns/eval)", "cost/new_plus_cost", limit_cost + scalar_new, False),
         ("native Sensor::new + cost, staged-BSAS mix (ns/eval)", "replay/all", replay_limit, False),
     ]:
+        what += label
         ours = ns[key]
         ratio = ours / limit
         met = ratio <= 2 if target else None
@@ -278,8 +284,8 @@ def native_rows(work: dict[str, float], ns: dict[str, float]) -> None:
     per_eval = ns["calib/staged_bsas"]
     total_ms = per_eval * work["units:calib/staged_bsas"] / 1e6
     evals = f"{work['units:calib/staged_bsas']:.0f} evals"
-    row("native staged BSAS calibration (Rust, no Python)", f"{total_ms:.2f} ms", evals, f"{per_eval:.0f} ns/eval", "")
-    row("native BSAS own overhead per evaluation", f"{ns['calib/bsas_overhead']:.1f} ns", "", "", "")
+    row(f"native staged BSAS calibration{label}", f"{total_ms:.2f} ms", evals, f"{per_eval:.0f} ns/eval", "")
+    row(f"native BSAS own overhead per evaluation{label}", f"{ns['calib/bsas_overhead']:.1f} ns", "", "", "")
 
 
 def bench_paper(quick: bool) -> None:

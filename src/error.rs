@@ -35,6 +35,32 @@ pub enum Error {
 }
 
 /// The cancel flag of a run that nobody cancels.
+/// The names of a choice as an error's "expected" says them: `"a", "b" or "c"`.
+pub fn one_of(names: &[&str]) -> String {
+    let quoted: Vec<String> = names.iter().map(|n| format!("{n:?}")).collect();
+    match quoted.split_last() {
+        Some((last, [])) => last.clone(),
+        Some((last, rest)) => format!("{} or {last}", rest.join(", ")),
+        None => String::new(),
+    }
+}
+
+/// The variant of `all` whose `name` is `name`, or the error of `field` listing every name.
+pub fn parse_choice<T: Copy>(
+    field: &str,
+    name: &str,
+    all: &[T],
+    name_of: fn(T) -> &'static str,
+) -> Result<T> {
+    all.iter()
+        .copied()
+        .find(|&v| name_of(v) == name)
+        .ok_or_else(|| {
+            let names: Vec<&str> = all.iter().map(|&v| name_of(v)).collect();
+            Error::invalid(field, format!("{name:?}"), one_of(&names))
+        })
+}
+
 pub fn never_cancelled() -> &'static AtomicBool {
     static NEVER: AtomicBool = AtomicBool::new(false);
     &NEVER

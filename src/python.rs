@@ -862,6 +862,22 @@ fn add_constants(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("STANDARD_GRAVITY", model::STANDARD_GRAVITY)?;
     m.add("MAX_ROUNDS", calib::MAX_ROUNDS)?;
     m.add("JOINT_SEARCH_ITERATIONS", calib::JOINT_SEARCH_ITERATIONS)?;
+    // The names of each choice, from the core's own lists (what `parse` accepts).
+    let choices = [
+        ("LOSSES", model::Loss::ALL.map(model::Loss::name).to_vec()),
+        (
+            "PROCEDURES",
+            calib::Procedure::ALL.map(calib::Procedure::name).to_vec(),
+        ),
+        ("GAUGES", calib::Gauge::ALL.map(calib::Gauge::name).to_vec()),
+        (
+            "STAGES",
+            calib::Group::STAGES.map(calib::Group::name).to_vec(),
+        ),
+    ];
+    for (name, names) in choices {
+        m.add(name, PyTuple::new(py, names)?)?;
+    }
     m.add("MAX_LM_STEPS", calib::MAX_LM_STEPS)?;
     m.add("MAX_L1_STEPS", calib::MAX_L1_STEPS)?;
     m.add("OUTPUT_UNIT", model::OUTPUT_UNIT)?;

@@ -187,6 +187,7 @@ def test_the_unit_tables_and_the_joint_budget_come_from_the_core() -> None:
     from beetlecal._calibration_schema import INPUT_UNITS, units_for
 
     assert calibrate.JOINT_SEARCH_ITERATIONS == _core.JOINT_SEARCH_ITERATIONS
+    assert (_core.LOSSES, _core.PROCEDURES, _core.GAUGES) == (("l1", "l2"), ("joint", "staged"), calibrate._GAUGES)
     assert logs.io.DATA_UNITS == dict(_core.DATA_UNITS)
     assert logs.columns.DATA_UNIT_WORDS == dict(_core.DATA_UNIT_WORDS)
     assert INPUT_UNITS == _core.INPUT_UNITS and bc.AccelParams.UNITS == _core.PARAMETER_UNITS
@@ -207,6 +208,10 @@ _CORE_LITERALS = {
     '"pulses/(m/s^2)"': "model::PARAMETER_UNITS",
     '("pulses", "counts"': "model::INPUT_UNITS",
     "GRAVITY = 9.80665": "model::STANDARD_GRAVITY",
+    '("l1", "l2")': "model::Loss::ALL",
+    '("joint", "staged")': "calib::Procedure::ALL",
+    '("preset", "triangular", "free")': "calib::Gauge::ALL",
+    '("scale", "bias", "misalignment", "nonlinear")': "calib::Group::STAGES",
 }
 
 

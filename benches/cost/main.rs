@@ -29,6 +29,7 @@
 //! benchmarks/bench.py reads next to criterion's estimates to turn the times into ratios against
 //! the arithmetic limit measured in the same run.
 
+mod clock;
 mod fixtures;
 mod machine;
 mod record;
@@ -37,6 +38,7 @@ mod replica;
 use beetlecal::calib;
 use beetlecal::model::{self, Loss, Params, Sensor, N_PARAMS};
 use beetlecal::optim::{self, FnObjective, SearchSpace};
+use criterion::measurement::Measurement;
 use criterion::{BenchmarkGroup, Criterion, Throughput};
 use fixtures::{library_cost, manufacturer_preset, paper_bsas, staged_settings, G, TRUE_THETA};
 use replica::{flops, replica_cost, sqrts, Work};
@@ -50,7 +52,7 @@ const NEW_FLOPS: f64 = 102.0;
 const NEW_DIVS: f64 = 1.0;
 const THETA_FLOPS: f64 = 30.0;
 /// The stages of the paper's procedure, in the order [`record::record_staged`] records them.
-const STAGES: [&str; 4] = ["scale", "bias", "misalignment", "nonlinear"];
+const STAGES: [calib::Group; 4] = calib::Group::STAGES;
 
 /// The parameter sets of one staged run, split by stage.
 struct Replay {
@@ -112,7 +114,8 @@ fn report_work(raw: &[f64], replay: &Replay, units: &[(String, f64)]) {
          {} not invertible, {} needed Newton",
         mix.mismatches, mix.invalid, mix.failed, mix.newton_evals
     );
-    for (name, w) in STAGES.iter().zip(&mix.per_stage) {
+    for (group, w) in STAGES.iter().zip(&mix.per_stage) {
+        let name = group.name();
         println!(
             "  stage {name:13} sweeps/row {:.2}, rows swept past 3 {:.2} %, Newton {} iterations",
             w.sweeps_per_row(),
@@ -161,7 +164,7 @@ fn avx2_detected() -> bool {
 }
 
 /// One benchmark of `units` units of work per iteration, its units recorded for the report.
-fn timed<M: criterion::measurement::Measurement>(
+fn timed<M: Measurement>(
     group: &mut BenchmarkGroup<'_, M>,
     units: &mut Vec<(String, f64)>,
     (group_name, id): (&str, &str),
@@ -174,7 +177,7 @@ fn timed<M: criterion::measurement::Measurement>(
 }
 
 /// The machine's peaks: the yardstick, measured in the same run as the cost.
-fn bench_machine(c: &mut Criterion, units: &mut Vec<(String, f64)>) {
+fn bench_machine<M: Measurement>(c: &mut Criterion<M>, units: &mut Vec<(String, f64)>) {
     let mut g = c.benchmark_group("machine");
     timed(
         &mut g,
@@ -182,7 +185,7 @@ fn bench_machine(c: &mut Criterion, units: &mut Vec<(String, f64)>) {
         ("machine", "scalar_mul_add"),
         12 * TRIPS,
         || {
-            black_box(machine::peak_mul_add(TRIPS));
+            black_box(machine::peak_mul_add(black_box(TRIPS)));
         },
     );
     timed(
@@ -191,17 +194,17 @@ fn bench_machine(c: &mut Criterion, units: &mut Vec<(String, f64)>) {
         ("machine", "packed_mul_add"),
         24 * TRIPS,
         || {
-            black_box(machine::peak_packed(TRIPS));
+            black_box(machine::peak_packed(black_box(TRIPS)));
         },
     );
     timed(&mut g, units, ("machine", "add_latency"), TRIPS, || {
-        black_box(machine::dependent_add(TRIPS));
+        black_box(machine::dependent_add(black_box(TRIPS)));
     });
     timed(&mut g, units, ("machine", "scalar_sqrt"), 8 * TRIPS, || {
-        black_box(machine::peak_sqrt(TRIPS));
+        black_box(machine::peak_sqrt(black_box(TRIPS)));
     });
     timed(&mut g, units, ("machine", "scalar_div"), 8 * TRIPS, || {
-        black_box(machine::peak_div(TRIPS));
+        black_box(machine::peak_div(black_box(TRIPS)));
     });
     #[cfg(target_arch = "x86_64")]
     if avx2_detected() {
@@ -212,18 +215,18 @@ fn bench_machine(c: &mut Criterion, units: &mut Vec<(String, f64)>) {
             ("machine", "avx2_mul_add"),
             48 * TRIPS,
             || {
-                black_box(unsafe { machine::avx2::peak_mul_add(TRIPS) });
+                black_box(unsafe { machine::avx2::peak_mul_add(black_box(TRIPS)) });
             },
         );
         timed(&mut g, units, ("machine", "avx2_sqrt"), 32 * TRIPS, || {
-            black_box(unsafe { machine::avx2::peak_sqrt(TRIPS) });
+            black_box(unsafe { machine::avx2::peak_sqrt(black_box(TRIPS)) });
         });
     }
     g.finish();
 }
 
 /// One evaluation of the cost: prepared sensor, fresh sensor, the sensor alone.
-fn bench_cost(c: &mut Criterion, units: &mut Vec<(String, f64)>, raw: &[f64]) {
+fn bench_cost<M: Measurement>(c: &mut Criterion<M>, units: &mut Vec<(String, f64)>, raw: &[f64]) {
     let sensor = Sensor::new(Params(TRUE_THETA)).expect("Table 1 is a valid sensor");
     let mut g = c.benchmark_group("cost");
     timed(&mut g, units, ("cost", "prepared"), 1, || {
@@ -239,7 +242,12 @@ fn bench_cost(c: &mut Criterion, units: &mut Vec<(String, f64)>, raw: &[f64]) {
 }
 
 /// `Sensor::new + cost` over the recorded parameter sets, all and stage by stage.
-fn bench_replay(c: &mut Criterion, units: &mut Vec<(String, f64)>, raw: &[f64], replay: &Replay) {
+fn bench_replay<M: Measurement>(
+    c: &mut Criterion<M>,
+    units: &mut Vec<(String, f64)>,
+    raw: &[f64],
+    replay: &Replay,
+) {
     let cost_all = |thetas: &[[f64; N_PARAMS]]| {
         let sum: f64 = thetas
             .iter()
@@ -256,17 +264,25 @@ fn bench_replay(c: &mut Criterion, units: &mut Vec<(String, f64)>, raw: &[f64], 
         replay.thetas.len() as u64,
         || cost_all(&replay.thetas),
     );
-    for (k, name) in STAGES.iter().enumerate() {
+    for (k, group) in STAGES.iter().enumerate() {
         let chunk = replay.stage(k);
-        timed(&mut g, units, ("replay", name), chunk.len() as u64, || {
-            cost_all(chunk)
-        });
+        timed(
+            &mut g,
+            units,
+            ("replay", group.name()),
+            chunk.len() as u64,
+            || cost_all(chunk),
+        );
     }
     g.finish();
 }
 
 /// The whole staged calibration, and BSAS's own overhead on a trivial 3-D objective.
-fn bench_calibration(c: &mut Criterion, units: &mut Vec<(String, f64)>, raw: &[f64]) {
+fn bench_calibration<M: Measurement>(
+    c: &mut Criterion<M>,
+    units: &mut Vec<(String, f64)>,
+    raw: &[f64],
+) {
     let (bsas, preset) = (paper_bsas(), manufacturer_preset());
     let settings = staged_settings(&bsas, &preset, 1);
     let calibrate = || calib::calibrate(raw, &settings, &mut ()).expect("calibrates");
@@ -297,19 +313,30 @@ fn num_cores() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
+/// Every benchmark with the measurement of `c`, then the work report.
+fn run<M: Measurement>(mut c: Criterion<M>, raw: &[f64], replay: &Replay, clock: &str) {
+    let mut units = Vec::new();
+    bench_machine(&mut c, &mut units);
+    bench_cost(&mut c, &mut units, raw);
+    bench_replay(&mut c, &mut units, raw, replay);
+    bench_calibration(&mut c, &mut units, raw);
+    println!("clock: {clock}");
+    report_work(raw, replay, &units);
+    c.final_summary();
+}
+
 fn main() {
     let raw = fixtures::simulated_raw();
     let (thetas, starts) = record::record_staged(&raw, &manufacturer_preset(), 1);
     let replay = Replay { thetas, starts };
-    let mut c = Criterion::default()
+    let c = Criterion::default()
         .warm_up_time(Duration::from_secs(1))
-        .measurement_time(Duration::from_secs(3))
-        .configure_from_args();
-    let mut units = Vec::new();
-    bench_machine(&mut c, &mut units);
-    bench_cost(&mut c, &mut units, &raw);
-    bench_replay(&mut c, &mut units, &raw, &replay);
-    bench_calibration(&mut c, &mut units, &raw);
-    report_work(&raw, &replay, &units);
-    c.final_summary();
+        .measurement_time(Duration::from_secs(3));
+    // The wall clock by default; BENCH_CLOCK=cpu the thread's CPU time (see `clock`).
+    if std::env::var("BENCH_CLOCK").as_deref() == Ok("cpu") {
+        let c = c.with_measurement(clock::CpuTime::new());
+        run(c.configure_from_args(), &raw, &replay, "thread CPU time");
+    } else {
+        run(c.configure_from_args(), &raw, &replay, "wall");
+    }
 }

@@ -147,9 +147,9 @@ def _core_keys(d: dict) -> None:
     _params(d, "preset")
     _real(d, "g", positive=True)
     _choice(d, "model", (None, *_MODELS))
-    _choice(d, "loss", ("l1", "l2"))
-    _choice(d, "procedure", ("joint", "staged"))
-    _choice(d, "gauge", ("preset", "triangular", "free"))
+    _choice(d, "loss", _core.LOSSES)
+    _choice(d, "procedure", _core.PROCEDURES)
+    _choice(d, "gauge", _core.GAUGES)
     std = d.get("std")
     if not isinstance(std, dict) or set(std) != set(AccelParams.NAMES):
         raise _fail("std", std, "an object with the 15 parameter names")

@@ -39,6 +39,10 @@ __all__ = [
     "STANDARD_GRAVITY",
     "MAX_ROUNDS",
     "JOINT_SEARCH_ITERATIONS",
+    "LOSSES",
+    "PROCEDURES",
+    "GAUGES",
+    "STAGES",
     "MAX_LM_STEPS",
     "MAX_L1_STEPS",
     "OUTPUT_UNIT",
@@ -139,6 +143,14 @@ STANDARD_GRAVITY: float
 """Standard gravity (m/s^2), the default g."""
 MAX_ROUNDS: int
 """Most rounds of the staged procedure when no count is given."""
+LOSSES: tuple[str, ...]
+"""The names of the losses ("l1", "l2")."""
+PROCEDURES: tuple[str, ...]
+"""The names of the calibration procedures ("joint", "staged")."""
+GAUGES: tuple[str, ...]
+"""The names of the gauges ("preset", "triangular", "free")."""
+STAGES: tuple[str, ...]
+"""The parameter classes of the staged procedure in Sec. 3.4's order."""
 JOINT_SEARCH_ITERATIONS: int
 """max_iter of the joint procedure's default BSAS (Table 2's otherwise)."""
 MAX_LM_STEPS: int

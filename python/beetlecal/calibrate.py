@@ -37,7 +37,7 @@ from .params import (
 __all__ = ["calibrate_accelerometer", "calibrate_many", "calibrate_from_log", "AccelCalibration", "MODELS"]
 
 Optimizer = Bas | Bsas
-_GAUGES = ("preset", "triangular", "free")
+_GAUGES: tuple[str, ...] = _core.GAUGES
 _FORMAT = FORMAT
 #: Iterations of the default optimizer of ``procedure="joint"`` (Table 2's BSAS otherwise), the core's.
 JOINT_SEARCH_ITERATIONS: int = _core.JOINT_SEARCH_ITERATIONS
@@ -478,8 +478,8 @@ def _arguments(
     args = dict(
         g=_g(g),
         preset=_preset_theta(preset),
-        loss=_check_choice("loss", loss, ("l1", "l2")),
-        procedure=_check_choice("procedure", procedure, ("joint", "staged")),
+        loss=_check_choice("loss", loss, _core.LOSSES),
+        procedure=_check_choice("procedure", procedure, _core.PROCEDURES),
         gauge=_check_choice("gauge", gauge, _GAUGES),
         fix=fix_list,
         method=optimizer._method,

@@ -145,7 +145,7 @@ def cost(params: ParamsLike, N: ArrayLike, g: float = STANDARD_GRAVITY, loss: Li
     >>> bool(np.isclose(bc.cost(p, raw, loss="l2"), 0.5 * np.sum(e**2)))  # scipy's cost
     True
     """
-    checked = cast(Literal["l1", "l2"], _check_choice("loss", loss, ("l1", "l2")))
+    checked = cast(Literal["l1", "l2"], _check_choice("loss", loss, _core.LOSSES))
     return float(_core.cost(_theta(params), _as_rows(N, "N"), _g(g), checked))
 
 

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _core
 from ._checks import _check_choice
 from .paper.experiments import MICRO_G
 
@@ -44,7 +45,8 @@ _GROUP_TITLES = {
     "misalignment": "(c) installation angles S",
     "nonlinear": "(d) second-order K2",
 }
-_STAGE_ORDER = ("scale", "bias", "misalignment", "nonlinear")
+#: Sec. 3.4's order of the stages (the core's ``_core.STAGES``).
+_STAGE_ORDER: tuple[str, ...] = _core.STAGES
 
 
 def _plt() -> Any:

@@ -27,17 +27,20 @@ impl Gauge {
         }
     }
 
-    pub fn parse(name: &str) -> Result<Self> {
-        match name {
-            "preset" => Ok(Gauge::Preset),
-            "triangular" => Ok(Gauge::Triangular),
-            "free" => Ok(Gauge::Free),
-            other => Err(Error::invalid(
-                "gauge",
-                format!("{other:?}"),
-                "\"preset\", \"triangular\" or \"free\"",
-            )),
+    /// Every gauge, in the order their names are listed (`_core.GAUGES`).
+    pub const ALL: [Gauge; 3] = [Gauge::Preset, Gauge::Triangular, Gauge::Free];
+
+    /// The gauge's name: "preset", "triangular" or "free".
+    pub fn name(self) -> &'static str {
+        match self {
+            Gauge::Preset => "preset",
+            Gauge::Triangular => "triangular",
+            Gauge::Free => "free",
         }
+    }
+
+    pub fn parse(name: &str) -> Result<Self> {
+        crate::error::parse_choice("gauge", name, &Self::ALL, Self::name)
     }
 }
 

@@ -33,16 +33,11 @@ pub enum Procedure {
 }
 
 impl Procedure {
+    /// Every procedure, in the order their names are listed (`_core.PROCEDURES`).
+    pub const ALL: [Procedure; 2] = [Procedure::Joint, Procedure::Staged];
+
     pub fn parse(name: &str) -> Result<Self> {
-        match name {
-            "joint" => Ok(Procedure::Joint),
-            "staged" => Ok(Procedure::Staged),
-            other => Err(Error::invalid(
-                "procedure",
-                format!("{other:?}"),
-                "\"joint\" or \"staged\"",
-            )),
-        }
+        crate::error::parse_choice("procedure", name, &Self::ALL, Self::name)
     }
 }
 
@@ -496,7 +491,8 @@ fn check_plausible(theta: &[f64; N_PARAMS], g: f64) -> Result<()> {
 }
 
 impl Procedure {
-    fn name(self) -> &'static str {
+    /// The procedure's name: "joint" or "staged".
+    pub fn name(self) -> &'static str {
         match self {
             Procedure::Joint => "joint",
             Procedure::Staged => "staged",

@@ -29,17 +29,20 @@ pub enum Loss {
 }
 
 impl Loss {
+    /// Every loss, in the order their names are listed (`_core.LOSSES`).
+    pub const ALL: [Loss; 2] = [Loss::L1, Loss::L2];
+
+    /// The loss's name: "l1" or "l2".
+    pub fn name(self) -> &'static str {
+        match self {
+            Loss::L1 => "l1",
+            Loss::L2 => "l2",
+        }
+    }
+
     /// Parses "l1" or "l2".
     pub fn parse(name: &str) -> Result<Self> {
-        match name {
-            "l1" => Ok(Loss::L1),
-            "l2" => Ok(Loss::L2),
-            other => Err(Error::invalid(
-                "loss",
-                format!("{other:?}"),
-                "\"l1\" or \"l2\"",
-            )),
-        }
+        crate::error::parse_choice("loss", name, &Self::ALL, Self::name)
     }
 
     /// The contribution of one residual: |e| or e^2 / 2.

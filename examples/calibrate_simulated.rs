@@ -33,9 +33,13 @@ fn main() -> beetlecal::Result<()> {
         base,
         ..BsasSettings::default()
     })?;
+    // The start: a manufacturer's table a little off (without one, `preset: None` starts from an
+    // axis-aligned ellipsoid with positive K, and finds a sensor with negative K as its mirror).
+    let mut table = PAPER_TABLE_1;
+    table[..3].iter_mut().for_each(|k| *k *= 1.001);
     let settings = Settings {
         g: STANDARD_GRAVITY,
-        preset: None, // a crude preset from the data alone
+        preset: Some(Params(table)),
         loss: Loss::L2,
         procedure: Procedure::Joint,
         gauge: Gauge::Preset,

@@ -814,6 +814,7 @@ fn calibration_dict<'py>(py: Python<'py>, c: Calibration) -> PyResult<Bound<'py,
     d.set_item("stages", stages)?;
     d.set_item("nit", c.nit)?;
     d.set_item("nfev", c.nfev)?;
+    d.set_item("success", c.success)?;
     d.set_item("message", c.message)?;
     d.set_item("stopped", c.stopped)?;
     Ok(d)
@@ -936,6 +937,31 @@ fn add_constants(m: &Bound<'_, PyModule>) -> PyResult<()> {
         thresholds.set_item(name, k)?;
     }
     m.add("EFFICIENT_THRESHOLDS", thresholds)?;
+    m.add("JOINT_SEARCH_ITERATIONS", calib::JOINT_SEARCH_ITERATIONS)?;
+    // The names of each choice, from the core's own lists (what `parse` accepts).
+    let choices = [
+        ("LOSSES", model::Loss::ALL.map(model::Loss::name).to_vec()),
+        (
+            "PROCEDURES",
+            calib::Procedure::ALL.map(calib::Procedure::name).to_vec(),
+        ),
+        ("GAUGES", calib::Gauge::ALL.map(calib::Gauge::name).to_vec()),
+        (
+            "STAGES",
+            calib::Group::STAGES.map(calib::Group::name).to_vec(),
+        ),
+    ];
+    for (name, names) in choices {
+        m.add(name, PyTuple::new(py, names)?)?;
+    }
+    m.add("MAX_LM_STEPS", calib::MAX_LM_STEPS)?;
+    m.add("MAX_L1_STEPS", calib::MAX_L1_STEPS)?;
+    m.add("OUTPUT_UNIT", model::OUTPUT_UNIT)?;
+    m.add("DEFAULT_INPUT_UNIT", model::DEFAULT_INPUT_UNIT)?;
+    m.add("PARAMETER_UNITS", PyTuple::new(py, model::PARAMETER_UNITS)?)?;
+    m.add("INPUT_UNITS", PyTuple::new(py, model::INPUT_UNITS)?)?;
+    m.add("DATA_UNITS", model::DATA_UNITS.to_vec())?;
+    m.add("DATA_UNIT_WORDS", model::DATA_UNIT_WORDS.to_vec())?;
     let statuses: Vec<(&str, i32, bool, &str)> = Termination::ALL
         .iter()
         .map(|t| (t.name(), t.status(), t.success(), t.message()))

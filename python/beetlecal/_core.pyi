@@ -41,6 +41,19 @@ __all__ = [
     "ROBUST_LOSSES",
     "EFFICIENT_THRESHOLDS",
     "MAD_TO_SIGMA",
+    "JOINT_SEARCH_ITERATIONS",
+    "LOSSES",
+    "PROCEDURES",
+    "GAUGES",
+    "STAGES",
+    "MAX_LM_STEPS",
+    "MAX_L1_STEPS",
+    "OUTPUT_UNIT",
+    "DEFAULT_INPUT_UNIT",
+    "PARAMETER_UNITS",
+    "INPUT_UNITS",
+    "DATA_UNITS",
+    "DATA_UNIT_WORDS",
     "STATUSES",
     "BeetlecalError",
     "InvalidArgumentError",
@@ -149,6 +162,32 @@ EFFICIENT_THRESHOLDS: dict[str, float]
 """Each robust loss's threshold in standard deviations of the residuals at 95 % Gaussian efficiency."""
 MAD_TO_SIGMA: float
 """1.4826: times the median absolute deviation, the standard deviation of Gaussian residuals."""
+LOSSES: tuple[str, ...]
+"""The names of the losses ("l1", "l2")."""
+PROCEDURES: tuple[str, ...]
+"""The names of the calibration procedures ("joint", "staged")."""
+GAUGES: tuple[str, ...]
+"""The names of the gauges ("preset", "triangular", "free")."""
+STAGES: tuple[str, ...]
+"""The parameter classes of the staged procedure in Sec. 3.4's order."""
+JOINT_SEARCH_ITERATIONS: int
+"""max_iter of the joint procedure's default BSAS (Table 2's otherwise)."""
+MAX_LM_STEPS: int
+"""Accepted Levenberg-Marquardt steps after which a polish is not converged (success False)."""
+MAX_L1_STEPS: int
+"""Linear programs after which the L1 polish is not converged (success False)."""
+OUTPUT_UNIT: str
+"""The unit of calibrated specific force ("m/s^2")."""
+DEFAULT_INPUT_UNIT: str
+"""The raw unit of Table 1 ("pulses"), a calibration's input unit when none was given."""
+PARAMETER_UNITS: tuple[str, ...]
+"""Table 1's parameter units with raw data in DEFAULT_INPUT_UNIT, Table 1 order."""
+INPUT_UNITS: tuple[str, ...]
+"""The input units a saved calibration may name."""
+DATA_UNITS: list[tuple[str, float | None]]
+"""(unit, |a| at rest in it) of each unit a log's accelerometer data can be in (None: counts)."""
+DATA_UNIT_WORDS: list[tuple[str, str]]
+"""(word, unit) of the words a column header may use for a data unit."""
 STATUSES: list[tuple[str, int, bool, str]]
 """(name, status code, success, message) of every way a minimisation ends."""
 SYMMETRIC_PAIRS: list[tuple[int, int]]
@@ -260,7 +299,9 @@ class _Calibration(TypedDict):
     residuals (n,), the basis B (15, p) of the observable coordinates, B (B^T J^T J B)^+ B^T
     (15, 15) (under a robust loss with J's rows rescaled by sqrt(psi')), the robust loss and its
     threshold (None for none), the residuals' scatter under the loss (sigma_e, by which the unit
-    covariance is multiplied), the optimizer runs' histories by stage, counts, message, and
+    covariance is multiplied), the optimizer runs' histories by stage, counts, success and message
+    (scipy's meaning: success False when the callback stopped the run, the polish ended on its step
+    cap, or, without a polish, a search ended on max_iter or the estimate is implausible), and
     whether the callback stopped it."""
 
     theta: NDArray[np.float64]
@@ -275,6 +316,7 @@ class _Calibration(TypedDict):
     stages: list[tuple[str, NDArray[np.float64]]]
     nit: int
     nfev: int
+    success: bool
     message: str
     stopped: bool
 
@@ -335,6 +377,9 @@ class _GyroFitDict(TypedDict):
     nfev: int
     nit: int
     rounds: int
+    success: bool
+    """False when the polish ended on its cap of Levenberg-Marquardt steps (``message`` says so)."""
+    message: str
 
 def gyro_calibrate(
     t: NDArray[np.float64],
@@ -407,6 +452,9 @@ class _MagCalibrationDict(TypedDict):
     weights: NDArray[np.float64]
     cost: float
     nfev: int
+    success: bool
+    """False when a Levenberg-Marquardt run of the fitted model ended on its step cap."""
+    message: str
 
 def calibrate_magnetometer(
     mag: NDArray[np.float64],

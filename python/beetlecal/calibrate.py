@@ -37,10 +37,10 @@ from .params import (
 __all__ = ["calibrate_accelerometer", "calibrate_many", "calibrate_from_log", "AccelCalibration", "MODELS"]
 
 Optimizer = Bas | Bsas
-_GAUGES = ("preset", "triangular", "free")
+_GAUGES: tuple[str, ...] = _core.GAUGES
 _FORMAT = FORMAT
-#: Iterations of the default optimizer of ``procedure="joint"`` (Table 2's BSAS otherwise).
-JOINT_SEARCH_ITERATIONS = 100
+#: Iterations of the default optimizer of ``procedure="joint"`` (Table 2's BSAS otherwise), the core's.
+JOINT_SEARCH_ITERATIONS: int = _core.JOINT_SEARCH_ITERATIONS
 
 
 def _read_only(values: Any) -> NDArray[np.float64]:
@@ -87,7 +87,14 @@ class AccelCalibration:
     intervals : StaticIntervals or None; held : list of str; input_unit, output_unit : str;
         requested_model : int or None (from :func:`calibrate_from_log`).
     nfev, nit : ints; history : list of (stage name, best cost after each iteration).
-    success : bool; message : str; elapsed : seconds.
+    success : bool
+        scipy's meaning (``least_squares``, ``differential_evolution``): False when the estimate
+        is not a converged optimum, and ``message`` says why: the callback stopped the run
+        (StopIteration: no polish), the polish ended on its cap (500 Levenberg-Marquardt steps,
+        or 30 L1 linear programs) before converging, or, with ``polish=False``, a search ended
+        on its ``max_iter`` or the estimate is implausible (K2 over 1 % of the output at 1 g,
+        which a polished fit is refused for). True otherwise.
+    message : str; elapsed : seconds.
     g : float.
     model : 6, 9 or 15 when the fit came from :func:`calibrate_from_log` (its ``model``); None
         otherwise.
@@ -135,8 +142,8 @@ class AccelCalibration:
     model: int | None
     free_coordinates: int
     # What a calibration from a log adds (defaults for calibrate_accelerometer's results).
-    input_unit: str = "pulses"
-    output_unit: str = "m/s^2"
+    input_unit: str = _core.DEFAULT_INPUT_UNIT
+    output_unit: str = _core.OUTPUT_UNIT
     requested_model: int | None = None
     held: list[str] = []
     flagged: list[int] = []
@@ -189,7 +196,7 @@ class AccelCalibration:
             if data.shape[1] == 4:
                 time_column, data = data[:, 0], np.ascontiguousarray(data[:, 1:])
         known = (self.input_unit, unit)
-        if check and unit is not None and "pulses" not in known and unit != self.input_unit:
+        if check and unit is not None and _core.DEFAULT_INPUT_UNIT not in known and unit != self.input_unit:
             raise ValueError(f"raw: the log is in {unit}, expected {self.input_unit} (the calibration's input unit)")
         force = self.params.inverse(data)
         if check:
@@ -499,8 +506,8 @@ def _arguments(
     args = dict(
         g=_g(g),
         preset=_preset_theta(preset),
-        loss=_check_choice("loss", loss, ("l1", "l2")),
-        procedure=_check_choice("procedure", procedure, ("joint", "staged")),
+        loss=_check_choice("loss", loss, _core.LOSSES),
+        procedure=_check_choice("procedure", procedure, _core.PROCEDURES),
         gauge=_check_choice("gauge", gauge, _GAUGES),
         fix=fix_list,
         method=optimizer._method,
@@ -586,7 +593,7 @@ def _results(
             nfev=int(out["nfev"]),
             nit=int(out["nit"]),
             history=[(name, np.asarray(h)) for name, h in out["stages"]],
-            success=True,
+            success=bool(out["success"]),
             message=str(out["message"]),
             elapsed=elapsed,
             g=args["g"],

@@ -11,9 +11,9 @@ pub use basis::{fixed_mask, Basis, Column, Gauge, Group, SYMMETRIC_PAIRS, TRIANG
 pub(crate) use fit::{bounded_svd, normal_pseudo_inverse, scaled_pseudo_inverse, through_basis};
 pub use fit::{
     levenberg_marquardt, levenberg_marquardt_cancellable, levenberg_marquardt_robust,
-    minimize_squares, CostObjective, Fit, LeastSquares, Linearize, Polished,
+    minimize_squares, CostObjective, Fit, LeastSquares, Linearize, Polished, MAX_LM_STEPS,
 };
-pub use l1::minimize_l1;
+pub use l1::{minimize_l1, MAX_L1_STEPS};
 pub use robust::{
     check_scale, robust_sigma, Robust, RobustLoss, EFFICIENT_THRESHOLDS, MAD_TO_SIGMA,
     ROBUST_LOSSES,
@@ -38,18 +38,17 @@ pub enum Procedure {
 }
 
 impl Procedure {
+    /// Every procedure, in the order their names are listed (`_core.PROCEDURES`).
+    pub const ALL: [Procedure; 2] = [Procedure::Joint, Procedure::Staged];
+
     pub fn parse(name: &str) -> Result<Self> {
-        match name {
-            "joint" => Ok(Procedure::Joint),
-            "staged" => Ok(Procedure::Staged),
-            other => Err(Error::invalid(
-                "procedure",
-                format!("{other:?}"),
-                "\"joint\" or \"staged\"",
-            )),
-        }
+        crate::error::parse_choice("procedure", name, &Self::ALL, Self::name)
     }
 }
+
+/// Iterations of the default optimizer of the joint procedure (Table 2's BSAS otherwise): its
+/// search only has to land in the optimum's basin, the polish does the rest.
+pub const JOINT_SEARCH_ITERATIONS: usize = 100;
 
 /// Most rounds of the staged procedure when no count is given.
 pub const MAX_ROUNDS: usize = 20;
@@ -106,6 +105,9 @@ pub struct Calibration {
     pub stages: Vec<Stage>,
     pub nit: usize,
     pub nfev: usize,
+    /// scipy's meaning: false when the estimate is not a converged optimum, `message` says why
+    /// (see [`conclude`]'s rule).
+    pub success: bool,
     pub message: String,
     pub stopped: bool,
 }
@@ -279,6 +281,7 @@ pub fn calibrate_cancellable(
         nit: 0,
         nfev: 0,
         stopped: false,
+        capped: None,
     };
     match settings.procedure {
         Procedure::Joint => run.joint(&mut z)?,
@@ -294,14 +297,22 @@ pub fn calibrate_cancellable(
     };
     let mut w = vec![0.0; observable.len()];
     let polished = settings.polish && !run.stopped;
-    let mut robust = RobustLoss::Squares;
+    let (mut robust, mut polish_converged) = (RobustLoss::Squares, true);
     if polished {
-        run.nfev += polish(&refined, settings.loss, &mut w, cancel)?;
+        let (nfev, converged) = polish(&refined, settings.loss, &mut w, cancel)?;
+        run.nfev += nfev;
+        polish_converged = converged;
         if let Some(asked) = settings.robust {
-            robust = robust_polish(&refined, asked, &mut w, &mut run.nfev, cancel)?;
+            (robust, polish_converged) =
+                robust_polish(&refined, asked, &mut w, &mut run.nfev, cancel)?;
         }
     }
-    conclude(&refined, &w, preset, settings, (polished, robust), run)
+    let ending = Ending {
+        polished,
+        polish_converged,
+        robust,
+    };
+    conclude(&refined, &w, preset, settings, ending, run)
 }
 
 /// The preset the search starts from (the gauge's held terms set), the searched basis and the
@@ -361,6 +372,64 @@ fn prepare(
     Ok((preset, basis, observable))
 }
 
+/// Whether the polish ran, and whether it converged (true when it did not run).
+struct Ending {
+    polished: bool,
+    polish_converged: bool,
+    /// The loss of the last polish ([`RobustLoss::Squares`] unless a robust one was asked for).
+    robust: RobustLoss,
+}
+
+/// `Calibration.success` and `message`, scipy's meaning: false when the callback stopped the
+/// run (no polish), when the polish ended on its cap ([`MAX_LM_STEPS`], [`MAX_L1_STEPS`]),
+/// when an unpolished search ended on its `max_iter`, or when an unpolished estimate fails
+/// [`check_plausible`] (a polished one that fails it is refused outright); true otherwise.
+fn verdict(
+    settings: &Settings,
+    ending: &Ending,
+    run: &Run,
+    theta: &[f64; N_PARAMS],
+) -> (bool, String) {
+    let search = settings.procedure.name();
+    if run.stopped {
+        let why =
+            "stopped by the callback (StopIteration): the search ended early and was not polished";
+        return (false, why.to_string());
+    }
+    if ending.polished {
+        if ending.polish_converged {
+            let mut message = format!("{search} search done, polished by least squares");
+            if ending.robust != RobustLoss::Squares {
+                message.push_str(&format!(", then under the {} loss", ending.robust.name()));
+            }
+            return (true, message);
+        }
+        let why = format!(
+            "{search} search done; the least-squares polish ended on its cap ({MAX_LM_STEPS} \
+             Levenberg-Marquardt steps or {MAX_L1_STEPS} L1 linear programs) before converging",
+        );
+        return (false, why);
+    }
+    if let Err(implausible) = check_plausible(theta, settings.g) {
+        return (
+            false,
+            format!("{search} search done, not polished, implausible: {implausible}"),
+        );
+    }
+    match &run.capped {
+        Some(stage) => {
+            let why = format!(
+                "{search} search ended on max_iter (stage {stage}) and was not polished: not a converged optimum"
+            );
+            (false, why)
+        }
+        None => (
+            true,
+            format!("{search} search done (converged), not polished"),
+        ),
+    }
+}
+
 /// The calibration at `refined.theta(w)`: its error bars (one Jacobian for the observability
 /// check and the covariance), the plausibility check of a polished fit, the residuals and cost.
 fn conclude(
@@ -368,19 +437,10 @@ fn conclude(
     w: &[f64],
     preset: Params,
     settings: &Settings,
-    (polished, robust): (bool, RobustLoss),
+    ending: Ending,
     run: Run,
 ) -> Result<Calibration> {
-    let mut message = format!("{} search done", settings.procedure.name());
-    if polished {
-        message.push_str(", polished by least squares");
-    }
-    if run.stopped {
-        message = "stopped by the callback (StopIteration)".to_string();
-    }
-    if robust != RobustLoss::Squares {
-        message.push_str(&format!(", then under the {} loss", robust.name()));
-    }
+    let robust = ending.robust;
     let theta = refined.theta(w);
     let (mut r, mut jz) = refined.linearize(w)?;
     refined.check_observable_with(w, jz.clone())?;
@@ -388,11 +448,12 @@ fn conclude(
     // [`RobustLoss::scatter`]^2 is the M-estimator's sandwich.
     robust.scale_rows(&mut r, &mut jz);
     let unit_covariance = refined.unit_covariance(&jz);
-    if polished {
+    if ending.polished {
         // A degenerate design shows as an absurd optimum; a search that was not polished
-        // may simply have stopped far from it.
+        // may simply have stopped far from it (it is then only not a success).
         check_plausible(&theta, settings.g)?;
     }
+    let (success, message) = verdict(settings, &ending, &run, &theta);
     let sensor = crate::model::Sensor::new(Params(theta))?;
     let residuals = crate::model::residuals(&sensor, refined.raw, settings.g)?;
     let cost = match robust {
@@ -413,6 +474,7 @@ fn conclude(
         stages: run.stages,
         nit: run.nit,
         nfev: run.nfev,
+        success,
         message,
         stopped: run.stopped,
     })
@@ -420,18 +482,18 @@ fn conclude(
 
 /// The local refinement: Levenberg-Marquardt for L2; for L1, L2 first and then successive
 /// linear programs, keeping whichever point has the lowest L1 cost (the start included).
-/// Returns the evaluations spent.
-fn polish(fit: &Fit, loss: Loss, z: &mut [f64], cancel: &AtomicBool) -> Result<usize> {
+/// Returns the evaluations spent and whether the last refinement converged (not on its cap).
+fn polish(fit: &Fit, loss: Loss, z: &mut [f64], cancel: &AtomicBool) -> Result<(usize, bool)> {
     let mut nfev = 0;
     let start = z.to_vec();
-    levenberg_marquardt(fit, z, &mut nfev, cancel)?;
+    let mut converged = levenberg_marquardt(fit, z, &mut nfev, cancel)?;
     if loss == Loss::L1 {
-        minimize_l1(fit, z, &mut nfev, cancel)?;
+        converged = minimize_l1(fit, z, &mut nfev, cancel)?;
         if fit.cost(&start, Loss::L1) < fit.cost(z, Loss::L1) {
             z.copy_from_slice(&start);
         }
     }
-    Ok(nfev)
+    Ok((nfev, converged))
 }
 
 /// Rounds of the robust refinement at most, when its threshold follows the residuals.
@@ -444,14 +506,15 @@ pub const ROBUST_SETTLED: f64 = 1e-3;
 /// for sigma = [`robust_sigma`] sqrt(n / (n - p)) of the residuals (the MAD's scatter over
 /// n - p, as the L2 scatter), re-estimated at each robust fit
 /// until it settles ([`ROBUST_SETTLED`], at most [`ROBUST_ROUNDS`]): from the L2 fit that the
-/// outliers drag, the first threshold is too wide to reject them. Returns the loss of the last run.
+/// outliers drag, the first threshold is too wide to reject them. Returns the loss of the last run
+/// and whether that run converged (false: it ended on [`MAX_LM_STEPS`]).
 fn robust_polish(
     fit: &Fit,
     asked: Robust,
     z: &mut [f64],
     nfev: &mut usize,
     cancel: &AtomicBool,
-) -> Result<RobustLoss> {
+) -> Result<(RobustLoss, bool)> {
     // A noise-free fit has residuals at rounding level: a threshold of 1e-12 g keeps C^2 finite.
     let floor = 1e-12 * fit.g;
     let threshold = |z: &[f64]| -> Result<f64> {
@@ -461,9 +524,10 @@ fn robust_polish(
         Ok(robust_sigma(r.as_slice()) * (n / dof).sqrt())
     };
     let mut loss = asked.loss(threshold(z)?, floor);
+    let mut converged = true;
     for round in 1..=ROBUST_ROUNDS {
         check_cancel(cancel)?;
-        levenberg_marquardt_robust(fit, loss, z, nfev, cancel)?;
+        converged = levenberg_marquardt_robust(fit, loss, z, nfev, cancel)?.1;
         if asked.scale.is_some() || round == ROBUST_ROUNDS {
             break;
         }
@@ -475,7 +539,7 @@ fn robust_polish(
         loss = next;
     }
     // The loss of the last fit, so that its cost and errors are of the estimate's own loss.
-    Ok(loss)
+    Ok((loss, converged))
 }
 
 /// A robust loss refines the L2 polish: refused with the L1 cost or without the polish.
@@ -517,7 +581,8 @@ fn check_plausible(theta: &[f64; N_PARAMS], g: f64) -> Result<()> {
 }
 
 impl Procedure {
-    fn name(self) -> &'static str {
+    /// The procedure's name: "joint" or "staged".
+    pub fn name(self) -> &'static str {
         match self {
             Procedure::Joint => "joint",
             Procedure::Staged => "staged",
@@ -534,6 +599,8 @@ struct Run<'a, 'b> {
     nit: usize,
     nfev: usize,
     stopped: bool,
+    /// The first search that ended on its `max_iter` (scipy: not a success on its own).
+    capped: Option<String>,
 }
 
 impl Run<'_, '_> {
@@ -573,6 +640,9 @@ impl Run<'_, '_> {
             seed,
         )?;
         self.stopped |= tagged.stopped;
+        if !found.termination.success() && self.capped.is_none() {
+            self.capped = Some(name.clone());
+        }
         for (&c, &x) in active.iter().zip(&found.x) {
             z[c] = x;
         }

@@ -89,6 +89,10 @@ pub struct GyroFit {
     pub nit: usize,
     /// Huber's reweighting rounds after the first polish (0 for least squares).
     pub rounds: usize,
+    /// scipy's meaning: false when the polish ended on its cap
+    /// ([`crate::calib::MAX_LM_STEPS`]) rather than converging; `message` says which.
+    pub success: bool,
+    pub message: String,
 }
 
 /// The g-sensitivity term held at zero: G's isotropic part c I is a rate c a along the specific
@@ -254,6 +258,8 @@ pub fn calibrate_gyro(
         nfev,
         nit,
         rounds,
+        success: polished.converged,
+        message: polish_message(nit, rounds, polished.converged),
     })
 }
 
@@ -339,6 +345,20 @@ fn polish(
             mo.weight = w;
         }
         rounds += 1;
+    }
+}
+
+/// What the polish's end says of the estimate.
+fn polish_message(steps: usize, rounds: usize, converged: bool) -> String {
+    let reweighted = if rounds > 0 {
+        format!(", {rounds} Huber reweighting rounds")
+    } else {
+        String::new()
+    };
+    if converged {
+        format!("converged in {steps} Levenberg-Marquardt steps{reweighted}")
+    } else {
+        format!("not converged: the polish ended on its cap of {steps} Levenberg-Marquardt steps{reweighted}")
     }
 }
 

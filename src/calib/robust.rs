@@ -12,8 +12,18 @@ pub const ROBUST_LOSSES: [&str; 3] = ["huber", "soft_l1", "cauchy"];
 /// Each robust loss's threshold in units of the residuals' standard deviation that gives 95 %
 /// efficiency under Gaussian noise ((E psi')^2 / E psi^2 = 0.95 for a location): the default C is
 /// this times the residuals' robust scatter.
-pub const EFFICIENT_THRESHOLDS: [(&str, f64); 3] =
-    [("huber", 1.345), ("soft_l1", 1.287), ("cauchy", 2.3849)];
+pub const EFFICIENT_THRESHOLDS: [(&str, f64); 3] = [
+    ("huber", HUBER_EFFICIENT),
+    ("soft_l1", SOFT_L1_EFFICIENT),
+    ("cauchy", CAUCHY_EFFICIENT),
+];
+/// Huber's 95 %-efficient threshold (Huber 1964's 1.345), for [`EFFICIENT_THRESHOLDS`] and the
+/// magnetometer's and gyroscope's own reweighting.
+pub const HUBER_EFFICIENT: f64 = 1.345;
+/// Soft-L1's 95 %-efficient threshold (computed for this package).
+pub const SOFT_L1_EFFICIENT: f64 = 1.287;
+/// Cauchy's 95 %-efficient threshold.
+pub const CAUCHY_EFFICIENT: f64 = 2.3849;
 /// The normal-consistency factor of the median absolute deviation: 1.4826 MAD estimates the
 /// standard deviation of Gaussian residuals.
 pub const MAD_TO_SIGMA: f64 = 1.4826;

@@ -7,9 +7,8 @@
 //! errors are Gaussian and bounds the pull of the others (Huber, Ann. Math. Stat. 1964).
 
 /// Huber's constant c, in robust standard deviations: 95 % efficiency under Gaussian errors.
-pub const HUBER_C: f64 = 1.345;
-/// The normal distribution's 1 / Phi^-1(3/4): the median absolute value times it estimates sigma.
-const MAD_TO_SIGMA: f64 = 1.482_6;
+pub const HUBER_C: f64 = crate::calib::HUBER_EFFICIENT;
+use crate::calib::MAD_TO_SIGMA;
 /// Reweighting rounds at most, and the relative change of every weight that ends them.
 pub const ROUNDS: usize = 20;
 pub const WEIGHT_TOLERANCE: f64 = 1e-3;

@@ -362,16 +362,7 @@ fn mean_cos_dip(mag: &[f64], up: &[f64], theta: &[f64; N_PARAMS]) -> f64 {
         / n
 }
 
-/// 1.4826 times the median absolute residual: the residuals' scale, blind to outliers.
-pub fn robust_sigma(r: &[f64]) -> f64 {
-    let mut a: Vec<f64> = r.iter().map(|v| v.abs()).collect();
-    if a.is_empty() {
-        return 0.0;
-    }
-    let mid = a.len() / 2;
-    let (_, median, _) = a.select_nth_unstable_by(mid, f64::total_cmp);
-    1.4826 * *median
-}
+pub use crate::calib::robust_sigma;
 
 /// The state shared by the fits of one calibration (model by model).
 #[derive(Clone, Copy)]

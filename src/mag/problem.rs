@@ -31,9 +31,9 @@ pub enum RobustLoss {
 /// per residual.
 pub const CONVERGED: f64 = 1e-6;
 /// Huber's threshold in units of the residuals' scale (95 % efficiency under Gaussian noise).
-pub const HUBER_K: f64 = 1.345;
+pub const HUBER_K: f64 = crate::calib::HUBER_EFFICIENT;
 /// Cauchy's threshold in units of the residuals' scale (95 % efficiency under Gaussian noise).
-pub const CAUCHY_K: f64 = 2.3849;
+pub const CAUCHY_K: f64 = crate::calib::CAUCHY_EFFICIENT;
 
 impl RobustLoss {
     /// The loss named `name` ("l2", "huber", "cauchy") with its threshold for residuals of

@@ -302,9 +302,9 @@ fn residuals<'py>(
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let sensor = params(theta)?;
     let raw = rows(&raw, "N")?;
-    let out = py
-        .detach(|| model::residuals(&sensor, &raw, g))
-        .map_err(to_py)?;
+    let out = interruptible(py, raw.len() / 3, |cancel| {
+        model::residuals_cancellable(&sensor, &raw, g, cancel)
+    })?;
     Ok(PyArray1::from_vec(py, out))
 }
 
@@ -335,9 +335,9 @@ fn jacobian<'py>(
 ) -> PyResult<JacobianAndResiduals<'py>> {
     let sensor = params(theta)?;
     let raw = rows(&raw, "N")?;
-    let (jac, res) = py
-        .detach(|| model::jacobian(&sensor, &raw, g))
-        .map_err(to_py)?;
+    let (jac, res) = interruptible(py, raw.len() / 3, |cancel| {
+        model::jacobian_cancellable(&sensor, &raw, g, cancel)
+    })?;
     let n = res.len();
     Ok((
         PyArray1::from_vec(py, jac).reshape([n, model::N_PARAMS])?,

@@ -32,12 +32,6 @@ def test_inverse_of_thirty_million_rows() -> None:
     )
 
 
-@pytest.mark.xfail(
-    reason="34-561 ms measured (7.1 s before the Jacobians and SVDs polled the flag): "
-    "copies of the 960 000 x 12 Jacobian (DMatrix::from_fn, unit_columns) do not "
-    "poll it, and the bound is sometimes missed on a loaded machine",
-    strict=False,
-)
 def test_calibrate_accelerometer_on_960_000_rows() -> None:
     interrupt(
         setup="BIG = np.tile(RAW, (40_000, 1)) + np.random.default_rng(1).normal(0, 1e-3, (960_000, 3))",
@@ -46,9 +40,84 @@ def test_calibrate_accelerometer_on_960_000_rows() -> None:
     )
 
 
+def test_the_polish_and_error_bars_of_960_000_rows() -> None:
+    """A one-iteration search: the signal lands in the Levenberg-Marquardt polish, its Jacobians,
+    normal equations and the error bars' copies of the 960 000 x 12 Jacobian, which poll the
+    flag between blocks of rows (they did not: 34-561 ms)."""
+    interrupt(
+        setup="BIG = np.tile(RAW, (40_000, 1)) + np.random.default_rng(1).normal(0, 1e-3, (960_000, 3))",
+        body="bc.calibrate_accelerometer(BIG, optimizer=bc.Bsas(max_iter=1), seed=1)",
+        after="assert bc.calibrate_accelerometer(RAW, seed=1).cost > 0",
+    )
+
+
+@pytest.mark.parametrize("dtype", ["float64", "float32", "int32"])
+def test_the_public_inverse_and_apply_of_thirty_million_rows(dtype: str) -> None:
+    """Through the Python layer: a float64 array is borrowed, another dtype converted once (no
+    full copy that no signal interrupts), the NaN check is a pass with no temporary."""
+    interrupt(
+        setup=f"N = np.tile(np.round(RAW), (1_250_000, 1)).astype({dtype!r}); CAL = bc.calibrate_accelerometer(RAW, "
+        "seed=1)",
+        body="for _ in range(100): CAL.apply(N)",
+        after="assert CAL.apply(N[:24]).shape == (24, 3)",
+    )
+
+
+@pytest.mark.parametrize("function", ["residuals", "jacobian"])
+def test_the_models_residuals_and_jacobian_of_millions_of_rows(function: str) -> None:
+    rows = 3_000_000 if function == "jacobian" else 30_000_000
+    interrupt(
+        setup=f"N = np.tile(RAW, ({rows // 24}, 1))",
+        body=f"for _ in range(100): bc.{function}(P, N)",
+        after=f"assert np.all(np.isfinite(bc.{function}(P, RAW)))",
+    )
+
+
+@pytest.mark.xfail(
+    reason="0.3-1.8 s measured on a loaded 2-core machine: the magnetometer's start (ellipsoid normal "
+    "equations), coverage, balance weights and the sums of each Levenberg-Marquardt iteration are "
+    "passes over all samples that do not poll the flag (it is looked at once per iteration)",
+    strict=False,
+)
+def test_calibrate_magnetometer_on_three_million_samples() -> None:
+    interrupt(
+        setup="MAG = np.tile(bc.simulate_magnetometer(2000, seed=1).mag, (1500, 1)); "
+        "bc.calibrate_magnetometer(MAG[:2000], field=50.0)",  # the thread pool is started before
+        body="for _ in range(100): bc.calibrate_magnetometer(MAG, field=50.0)",
+        after="assert bc.calibrate_magnetometer(MAG[:2000], field=50.0).hard_iron.shape == (3,)",
+    )
+
+
 def test_calibrate_many_on_100_000_data_sets() -> None:
     interrupt(
         setup="MANY = np.tile(RAW, (100_000, 1, 1)) + np.random.default_rng(1).normal(0, 1e-3, (100_000, 24, 3))",
         body="bc.calibrate_many(MANY, seed=1)",
         after="assert len(bc.calibrate_many(MANY[:2], seed=1)) == 2",
+    )
+
+
+@pytest.mark.xfail(
+    reason="1.0-1.1 s measured on 2e7 samples (loaded 2-core machine): detect_static is numpy over the "
+    "whole log (cumulative sums, moving windows, runs), and a signal waits for each whole-array call",
+    strict=False,
+)
+def test_detect_static_on_twenty_million_samples() -> None:
+    interrupt(
+        setup="L = bc.simulate_log(seed=3); X = np.tile(L.samples, (20_000_000 // len(L.samples), 1))",
+        body="for _ in range(100): bc.detect_static(X, L.rate_hz)",
+        after="assert len(bc.detect_static(L.samples, L.rate_hz)) > 0",
+    )
+
+
+def test_load_log_of_a_large_text_file(tmp_path) -> None:
+    path = tmp_path / "big.csv"
+    interrupt(
+        setup=f"""
+        L = bc.simulate_log(seed=3)
+        X = np.tile(L.samples, (1_500_000 // len(L.samples), 1))
+        np.savetxt({str(path)!r}, np.column_stack([np.arange(len(X)) / 100.0, X]), delimiter=",",
+                   header="t,ax,ay,az", comments="", fmt="%.6f")
+        """,
+        body=f"for _ in range(100): bc.load_log({str(path)!r})",
+        after=f"assert len(bc.load_log({str(path)!r})) > 0",
     )

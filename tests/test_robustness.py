@@ -921,6 +921,13 @@ CASES: list[Case] = [
     ),
     Case(
         "bc.calibrate_accelerometer",
+        "loss l1 on 2 400 positions (the L1 polish's linear program holds 2 n^2 values)",
+        lambda: cal(np.tile(N, (100, 1)), loss="l1"),
+        V,
+        r'^raw: got 2400 positions with loss "l1", expected at most 2048 positions for the L1 polish',
+    ),
+    Case(
+        "bc.calibrate_accelerometer",
         "raw of shape (24, 2)",
         lambda: cal(N[:, :2]),
         V,

@@ -2,6 +2,7 @@
 //! the L2 cost, then successive linear programs on the L1 cost of Eq. (13) (see `l1.rs`).
 
 use super::basis::Basis;
+use super::blocks;
 use crate::error::{check_cancel, Error, Result};
 use crate::model::{cost, Loss, MatrixCache, Params, Sensor, NAMES, N_PARAMS};
 use crate::optim::Objective;
@@ -80,14 +81,14 @@ impl Fit<'_> {
         let (jac_theta, res) =
             crate::model::jacobian_cancellable(&sensor, self.raw, self.g, self.cancel)?;
         let n = res.len();
-        let jz = DMatrix::from_fn(n, self.basis.len(), |i, c| {
+        let jz = blocks::from_fn(n, self.basis.len(), "the Jacobian", self.cancel, |i, c| {
             let row = &jac_theta[i * N_PARAMS..(i + 1) * N_PARAMS];
             self.basis.columns()[c]
                 .entries
                 .iter()
                 .map(|&(k, coef)| coef * row[k])
                 .sum()
-        });
+        })?;
         Ok((DVector::from_vec(res), jz))
     }
 
@@ -104,6 +105,7 @@ impl Fit<'_> {
     pub fn check_observable_with(&self, z: &[f64], mut jz: DMatrix<f64>) -> Result<()> {
         let theta = self.theta(z);
         for (c, mut col) in jz.column_iter_mut().enumerate() {
+            check_cancel(self.cancel)?;
             let (i, _) = self.basis.columns()[c].entries[0];
             col *= physical_unit(&theta, i, self.g);
         }
@@ -137,7 +139,7 @@ impl Fit<'_> {
         let rms = (r.norm_squared() / r.len() as f64)
             .sqrt()
             .max(1e-12 * self.g);
-        let (unit, norms) = unit_columns(&j);
+        let (unit, norms) = unit_columns_cancellable(&j, self.cancel)?;
         let svd = bounded_svd(unit, self.cancel)?;
         let Some(v_t) = svd.v_t.as_ref() else {
             return Err(Error::NotConverged(
@@ -163,13 +165,15 @@ impl Fit<'_> {
     /// fails. Computed as the Python package's `_covariance` does: columns of J B scaled to
     /// unit norm ([`unit_columns`]), eigenvalues of the normal matrix below 1e-13 of the
     /// largest dropped. Runs where the calibration runs, so that a batch computes its
-    /// covariances in parallel.
-    pub fn unit_covariance(&self, jz: &DMatrix<f64>) -> Vec<f64> {
-        let (scaled, norms) = unit_columns(jz);
-        match scaled_pseudo_inverse(&(scaled.transpose() * &scaled), &norms) {
-            Some(inverse) => through_basis(self.basis, &inverse),
-            None => vec![f64::NAN; N_PARAMS * N_PARAMS],
-        }
+    /// covariances in parallel. [`Error::Cancelled`] once the fit's flag is set.
+    pub fn unit_covariance(&self, jz: &DMatrix<f64>) -> Result<Vec<f64>> {
+        let (scaled, norms) = unit_columns_cancellable(jz, self.cancel)?;
+        Ok(
+            match scaled_pseudo_inverse(&blocks::gram(&scaled, self.cancel)?, &norms) {
+                Some(inverse) => through_basis(self.basis, &inverse),
+                None => vec![f64::NAN; N_PARAMS * N_PARAMS],
+            },
+        )
     }
 }
 
@@ -215,15 +219,32 @@ pub(crate) fn normal_pseudo_inverse(jz: &DMatrix<f64>) -> Option<DMatrix<f64>> {
 /// J with each column divided by its norm, and the norms (a zero column's taken as 1: it stays
 /// zero, and dividing by its norm again gives no NaN).
 pub(crate) fn unit_columns(j: &DMatrix<f64>) -> (DMatrix<f64>, Vec<f64>) {
-    let norms: Vec<f64> = j
-        .column_iter()
+    let norms = column_norms(j);
+    let unit = DMatrix::from_fn(j.nrows(), j.ncols(), |i, c| j[(i, c)] / norms[c]);
+    (unit, norms)
+}
+
+/// [`unit_columns`], the copy made in blocks of rows that poll `cancel` ([`Error::Cancelled`])
+/// and allocated fallibly.
+pub(crate) fn unit_columns_cancellable(
+    j: &DMatrix<f64>,
+    cancel: &AtomicBool,
+) -> Result<(DMatrix<f64>, Vec<f64>)> {
+    let norms = column_norms(j);
+    let unit = blocks::from_fn(j.nrows(), j.ncols(), "the Jacobian", cancel, |i, c| {
+        j[(i, c)] / norms[c]
+    })?;
+    Ok((unit, norms))
+}
+
+/// The norm of each column of J (a zero column's taken as 1).
+fn column_norms(j: &DMatrix<f64>) -> Vec<f64> {
+    j.column_iter()
         .map(|c| match c.norm() {
             0.0 => 1.0,
             norm => norm,
         })
-        .collect();
-    let unit = DMatrix::from_fn(j.nrows(), j.ncols(), |i, c| j[(i, c)] / norms[c]);
-    (unit, norms)
+        .collect()
 }
 
 /// Rows reduced at once by [`reduce_rows`]: a few milliseconds of work between two looks at the
@@ -383,7 +404,7 @@ impl LeastSquares for Fit<'_> {
         jtr: &mut DVector<f64>,
     ) -> Result<f64> {
         let (r, j) = self.linearize(z)?;
-        (*jtj, *jtr) = (j.transpose() * &j, j.transpose() * &r);
+        (*jtj, *jtr) = blocks::normal_equations(&j, &r, self.cancel)?;
         Ok(r.norm_squared())
     }
 }
@@ -509,7 +530,7 @@ impl<P: Linearize + ?Sized> LeastSquares for Linearized<'_, P> {
         jtr: &mut DVector<f64>,
     ) -> Result<f64> {
         let (r, j) = self.problem.linearize(z)?;
-        (*jtj, *jtr) = (j.transpose() * &j, j.transpose() * &r);
+        (*jtj, *jtr) = blocks::normal_equations(&j, &r, self.cancel)?;
         Ok(r.norm_squared())
     }
 

@@ -11,6 +11,11 @@ use std::sync::atomic::AtomicBool;
 /// Pivots one LP may take before giving up.
 const MAX_PIVOTS: usize = 2000;
 
+/// The most rows (positions) whose L1 polish is solved: the tableau holds about 2 n^2 values
+/// (64 MB at this n) and each pivot sweeps all of them (milliseconds between two looks at the
+/// cancel flag). Beyond it a calibration with loss "l1" and the polish is refused up front.
+pub const MAX_L1_ROWS: usize = 2048;
+
 /// Minimises the L1 cost from z (at most 30 linearisations); never raises it. Adds its
 /// evaluations to `nfev`; [`crate::Error::Cancelled`] once `cancel` is set (looked at every
 /// linearisation).
@@ -22,7 +27,7 @@ pub fn minimize_l1(fit: &Fit, z: &mut [f64], nfev: &mut usize, cancel: &AtomicBo
             break;
         };
         *nfev += 1;
-        let Some(step) = linear_l1_step(&r, &j) else {
+        let Some(step) = linear_l1_step(&r, &j, cancel)? else {
             break;
         };
         let mut t = 1.0;
@@ -48,16 +53,30 @@ pub fn minimize_l1(fit: &Fit, z: &mut [f64], nfev: &mut usize, cancel: &AtomicBo
 }
 
 /// argmin_d sum |r + J d|, with J's columns scaled to unit norm for the pivoting.
-fn linear_l1_step(r: &DVector<f64>, j: &DMatrix<f64>) -> Option<DVector<f64>> {
+fn linear_l1_step(
+    r: &DVector<f64>,
+    j: &DMatrix<f64>,
+    cancel: &AtomicBool,
+) -> Result<Option<DVector<f64>>> {
     let (scaled, norms) = unit_columns(j);
-    let d = l1_regression(r, &scaled)?;
-    Some(DVector::from_fn(d.len(), |k, _| d[k] / norms[k]))
+    let Some(d) = l1_regression(r, &scaled, cancel)? else {
+        return Ok(None);
+    };
+    Ok(Some(DVector::from_fn(d.len(), |k, _| d[k] / norms[k])))
 }
 
 /// The LP  min sum(u + v)  s.t.  J (d+ - d-) - u + v = -r,  all variables >= 0, by the tableau
 /// simplex with Bland's rule (no cycling), from the basis of u or v that makes each row feasible.
-fn l1_regression(r: &DVector<f64>, j: &DMatrix<f64>) -> Option<Vec<f64>> {
+/// None past [`MAX_L1_ROWS`] rows or [`MAX_PIVOTS`] pivots; `cancel` is polled at every pivot.
+fn l1_regression(
+    r: &DVector<f64>,
+    j: &DMatrix<f64>,
+    cancel: &AtomicBool,
+) -> Result<Option<Vec<f64>>> {
     let (n, p) = (j.nrows(), j.ncols());
+    if n > MAX_L1_ROWS {
+        return Ok(None);
+    }
     let cols = 2 * p + 2 * n;
     let (u0, v0) = (2 * p, 2 * p + n);
     let mut tab = DMatrix::<f64>::zeros(n, cols + 1);
@@ -76,14 +95,15 @@ fn l1_regression(r: &DVector<f64>, j: &DMatrix<f64>) -> Option<Vec<f64>> {
     let cost = |c: usize| if c >= u0 { 1.0 } else { 0.0 };
     let tol = 1e-11;
     for _ in 0..MAX_PIVOTS {
+        check_cancel(cancel)?;
         let reduced =
             |c: usize| cost(c) - (0..n).map(|i| cost(basis[i]) * tab[(i, c)]).sum::<f64>();
         let Some(enter) = (0..cols).find(|&c| !basis.contains(&c) && reduced(c) < -tol) else {
-            return Some(
+            return Ok(Some(
                 (0..p)
                     .map(|k| value(&tab, &basis, k) - value(&tab, &basis, p + k))
                     .collect(),
-            );
+            ));
         };
         let leave = (0..n).filter(|&i| tab[(i, enter)] > tol).min_by(|&a, &b| {
             let (ra, rb) = (
@@ -91,11 +111,14 @@ fn l1_regression(r: &DVector<f64>, j: &DMatrix<f64>) -> Option<Vec<f64>> {
                 tab[(b, cols)] / tab[(b, enter)],
             );
             ra.total_cmp(&rb).then(basis[a].cmp(&basis[b]))
-        })?;
+        });
+        let Some(leave) = leave else {
+            return Ok(None);
+        };
         pivot(&mut tab, leave, enter);
         basis[leave] = enter;
     }
-    None
+    Ok(None)
 }
 
 fn value(tab: &DMatrix<f64>, basis: &[usize], c: usize) -> f64 {

@@ -3,6 +3,7 @@
 //! least-squares refinement, with the unobservable rotation of the frame held by a [`Gauge`].
 
 mod basis;
+mod blocks;
 mod fit;
 mod l1;
 
@@ -324,6 +325,7 @@ fn prepare(
             ),
         ));
     }
+    check_l1_size(n, settings)?;
     // The coordinates the data can see: the gauge's own, or the preset gauge's for "free".
     let observable = Basis::new(settings.gauge.observable(), &settings.fixed);
     let fit = Fit {
@@ -342,6 +344,23 @@ fn prepare(
         crate::model::residuals(&crate::model::Sensor::new(preset)?, raw, settings.g)?;
     }
     Ok((preset, basis, observable))
+}
+
+/// Refuses an L1 polish of more positions than its linear program can hold
+/// ([`l1::MAX_L1_ROWS`]), before any search is spent on it.
+fn check_l1_size(n: usize, settings: &Settings) -> Result<()> {
+    if settings.loss == Loss::L1 && settings.polish && n > l1::MAX_L1_ROWS {
+        return Err(Error::invalid(
+            "raw",
+            format!("{n} positions with loss \"l1\""),
+            format!(
+                "at most {} positions for the L1 polish (its linear program holds 2 n^2 values): \
+                 loss=\"l2\", polish=False, or the means of the static intervals",
+                l1::MAX_L1_ROWS
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// The calibration at `refined.theta(w)`: its error bars (one Jacobian for the observability
@@ -363,15 +382,17 @@ fn conclude(
     }
     let theta = refined.theta(w);
     let (_, jz) = refined.linearize(w)?;
-    refined.check_observable_with(w, jz.clone())?;
-    let unit_covariance = refined.unit_covariance(&jz);
+    // The covariance first: the check then takes the Jacobian (no copy of n x p values).
+    let unit_covariance = refined.unit_covariance(&jz)?;
+    refined.check_observable_with(w, jz)?;
     if polished {
         // A degenerate design shows as an absurd optimum; a search that was not polished
         // may simply have stopped far from it.
         check_plausible(&theta, settings.g)?;
     }
     let sensor = crate::model::Sensor::new(Params(theta))?;
-    let residuals = crate::model::residuals(&sensor, refined.raw, settings.g)?;
+    let residuals =
+        crate::model::residuals_cancellable(&sensor, refined.raw, settings.g, refined.cancel)?;
     Ok(Calibration {
         theta,
         preset: preset.0,

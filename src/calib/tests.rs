@@ -582,7 +582,7 @@ fn unit_covariance_is_the_inverse_normal_matrix_in_parameter_terms() {
         };
         let z = vec![0.0; basis.len()];
         let (_, jz) = fit.linearize(&z).unwrap();
-        let got = fit.unit_covariance(&jz);
+        let got = fit.unit_covariance(&jz).unwrap();
         let inverse = (jz.transpose() * &jz).try_inverse().unwrap();
         let b = nalgebra::DMatrix::from_row_slice(N_PARAMS, basis.len(), &basis.dense());
         let want = &b * inverse * b.transpose();

@@ -9,9 +9,7 @@ use super::lanes::{Avx2, Avx2Isa};
 use super::lanes::{Lanes4, Portable};
 use super::params::N_PARAMS;
 use super::sensor::Sensor;
-use crate::error::{
-    check_cancel, never_cancelled, try_filled, try_with_capacity, Error, Result, Shown,
-};
+use crate::error::{check_cancel, never_cancelled, try_with_capacity, Error, Result, Shown};
 use std::sync::atomic::AtomicBool;
 
 /// Rows a row-by-row loop does between two looks at its cancel flag (well under a millisecond).
@@ -259,10 +257,31 @@ pub fn inverse_rows_cancellable(
 /// The residuals as a vector, after checking the inputs; an error names the first row the
 /// model cannot invert.
 pub fn residuals(sensor: &Sensor, raw: &[f64], g: f64) -> Result<Vec<f64>> {
+    residuals_cancellable(sensor, raw, g, never_cancelled())
+}
+
+/// Rows of one block of [`residuals_cancellable`]: whole batches of [`GROUPS`] groups of four
+/// (about [`ROWS_PER_POLL`]), so that every row takes the path it takes in one pass over all.
+const RESIDUAL_BLOCK_ROWS: usize = 4 * GROUPS * (ROWS_PER_POLL / (4 * GROUPS));
+
+/// [`residuals`], computed in blocks of [`RESIDUAL_BLOCK_ROWS`] rows with a look at `cancel`
+/// between blocks ([`Error::Cancelled`]): the same bits as one pass.
+pub fn residuals_cancellable(
+    sensor: &Sensor,
+    raw: &[f64],
+    g: f64,
+    cancel: &AtomicBool,
+) -> Result<Vec<f64>> {
     check_g(g)?;
     let n = check_rows("raw", raw)?;
-    let mut out = try_filled(n, 0.0, "the residuals")?;
-    residuals_into(sensor, raw, g, &mut out);
+    // Reserved, not zeroed: each block's pages are first touched in the polled loop.
+    let mut out = try_with_capacity(n, "the residuals")?;
+    for block in raw.chunks(3 * RESIDUAL_BLOCK_ROWS) {
+        check_cancel(cancel)?;
+        let start = out.len();
+        out.resize(start + block.len() / 3, 0.0);
+        residuals_into(sensor, block, g, &mut out[start..]);
+    }
     match out.iter().position(|e| e.is_nan()) {
         Some(i) => Err(not_invertible(i, &row(raw, i))),
         None => Ok(out),
@@ -323,8 +342,10 @@ pub fn jacobian_cancellable(
 ) -> Result<(Vec<f64>, Vec<f64>)> {
     check_g(g)?;
     let n = check_rows("raw", raw)?;
-    let mut jac = try_filled(n * N_PARAMS, 0.0, "the Jacobian")?;
-    let mut res = try_filled(n, 0.0, "the residuals")?;
+    // Reserved, not written: the pages are touched row by row inside the polled loop (zeroing
+    // 15 n values first is a pass over 115 MB at a million rows that nothing interrupts).
+    let mut jac = try_with_capacity(n.saturating_mul(N_PARAMS), "the Jacobian")?;
+    let mut res = try_with_capacity(n, "the residuals")?;
     for i in 0..n {
         if i % ROWS_PER_POLL == 0 {
             check_cancel(cancel)?;
@@ -332,7 +353,8 @@ pub fn jacobian_cancellable(
         let a = sensor
             .inverse(&row(raw, i))
             .ok_or_else(|| not_invertible(i, &row(raw, i)))?;
-        res[i] = a.norm() - g;
+        res.push(a.norm() - g);
+        jac.extend_from_slice(&[0.0; N_PARAMS]);
         if !sensor.residual_gradient(&a, &mut jac[i * N_PARAMS..(i + 1) * N_PARAMS]) {
             return Err(Error::invalid(
                 format!("raw[{i}]"),

@@ -113,22 +113,67 @@ def _float_vector(value: ArrayLike, name: str, size: int | None = None) -> NDArr
 
 
 def _as_rows(value: ArrayLike, name: str) -> NDArray[np.float64]:
-    """An (n, 3) float64 copy of ``value``; a single row (3,) is accepted as (1, 3)."""
+    """``value`` as a C-ordered (n, 3) float64 array, for the core to read (never to write): such
+    an array is borrowed, not copied; another dtype or order is converted once, in blocks of
+    rows (between which Ctrl-C is seen); a list once. A single row (3,) is accepted as (1, 3)."""
     try:
-        array = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
+        array = np.asarray(value) if isinstance(value, np.ndarray) else np.asarray(value, dtype=np.float64)
+        if array.ndim == 1 and array.shape[0] == 3:
+            array = array[None, :]
+        if array.ndim != 2 or array.shape[1] != 3:
+            raise ValueError(f"{name}: got an array of shape {array.shape}, expected shape (n, 3)")
+        array = _c_float64(array)
+    except TypeError as exc:
         raise TypeError(f"{name}: got {type(value).__name__}, expected an (n, 3) array of numbers") from exc
-    if array.ndim == 1 and array.shape[0] == 3:
-        array = array[None, :]
-    if array.ndim != 2 or array.shape[1] != 3:
-        raise ValueError(f"{name}: got an array of shape {array.shape}, expected shape (n, 3)")
+    except ValueError as exc:
+        if str(exc).startswith(f"{name}: "):
+            raise
+        raise TypeError(f"{name}: got {type(value).__name__}, expected an (n, 3) array of numbers") from exc
     if array.shape[0] == 0:
         raise ValueError(f"{name}: got an empty array, expected at least one row")
-    bad = ~np.isfinite(array)
-    if bad.any():
-        i = int(np.argwhere(bad)[0][0])
-        raise ValueError(f"{name}: row {i} is {array[i].tolist()}, expected finite values")
+    _check_finite_rows(array, name)
     return array
+
+
+#: Rows converted or checked at once: a millisecond of work, so that Python sees a Ctrl-C
+#: between two blocks of a 30-million-row array (one numpy call over all of it takes seconds).
+_BLOCK_ROWS = 65_536
+
+
+def _c_float64(array: np.ndarray) -> NDArray[np.float64]:
+    """``array`` itself when it is C-ordered float64, else its C-ordered float64 copy made in
+    blocks of rows (a ValueError or TypeError for what float64 cannot hold)."""
+    if array.dtype == np.float64 and array.flags.c_contiguous:
+        return array
+    if array.dtype.kind not in "biuf":
+        return np.ascontiguousarray(array, dtype=np.float64)  # strings, objects: numpy's refusal
+    out = np.empty(array.shape, dtype=np.float64)
+    for start in range(0, array.shape[0], _BLOCK_ROWS):
+        out[start : start + _BLOCK_ROWS] = array[start : start + _BLOCK_ROWS]
+    return out
+
+
+def _has_non_finite(array: NDArray[np.float64]) -> bool:
+    """Whether an array may hold a NaN or an infinity: a pass in blocks of rows with no
+    temporary array (a block's sum is finite when every term is; True may also be an
+    overflowing sum of finite terms, for an exact look to sort out)."""
+    for start in range(0, array.shape[0], _BLOCK_ROWS):
+        with np.errstate(over="ignore", invalid="ignore"):
+            if not np.isfinite(np.add.reduce(array[start : start + _BLOCK_ROWS], axis=None)):
+                return True
+    return False
+
+
+def _check_finite_rows(array: NDArray[np.float64], name: str) -> None:
+    """Refuses a 2-D array with a NaN or an infinity, naming its first such row; the common
+    case is :func:`_has_non_finite`'s pass with no temporary array."""
+    if not _has_non_finite(array):
+        return
+    for start in range(0, array.shape[0], _BLOCK_ROWS):
+        bad = ~np.isfinite(array[start : start + _BLOCK_ROWS])
+        if bad.any():
+            i = start + int(np.argwhere(bad)[0][0])
+            raise ValueError(f"{name}: row {i} is {array[i].tolist()}, expected finite values")
 
 
 def _frozen_array(a: Any, dtype: Any) -> np.ndarray:

@@ -20,7 +20,18 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from ._calibration_schema import FORMAT, parse, read_source, units_for, validate
-from ._checks import _as_rows, _brief, _check_choice, _g, _integer, _num, _positive, _seed
+from ._checks import (
+    _as_rows,
+    _brief,
+    _check_choice,
+    _check_finite_rows,
+    _g,
+    _has_non_finite,
+    _integer,
+    _num,
+    _positive,
+    _seed,
+)
 from .logs import LogData, StaticIntervals, detect_static
 from .model import STANDARD_GRAVITY, _sym_std, _theta
 from .noise import NoiseParameters
@@ -413,14 +424,12 @@ class _SavedIntervals:
 
 
 def _as_rows_with_time(raw: Any) -> NDArray[np.float64]:
-    """An (n, 4) float64 copy: time, then the three raw axes."""
+    """An (n, 4) float64 array (borrowed when it is one): time, then the three raw axes."""
     try:
-        array = np.array(raw, dtype=np.float64)
+        array = np.asarray(raw, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise TypeError(f"raw: got {type(raw).__name__}, expected an (n, 3) or (n, 4) array of numbers") from exc
-    bad = ~np.isfinite(array)
-    if bad.any():
-        raise ValueError(f"raw: row {int(np.argwhere(bad)[0][0])} is not finite, expected finite values")
+    _check_finite_rows(array, "raw")
     return array
 
 
@@ -793,12 +802,12 @@ def _calibrate_batch(
     if unknown:
         raise TypeError(f"calibrate_many: unexpected keyword(s) {sorted(unknown)}")
     try:
-        batch = np.array(raw_batch, dtype=np.float64)
+        batch = np.asarray(raw_batch, dtype=np.float64)  # borrowed: the core only reads it
     except (TypeError, ValueError) as exc:
         raise TypeError(f"raw_batch: got {type(raw_batch).__name__}, expected a (b, n, 3) array") from exc
     if batch.ndim != 3 or batch.shape[2] != 3 or batch.shape[1] == 0:
         raise ValueError(f"raw_batch: got shape {batch.shape}, expected (b, n, 3) with n >= 1")
-    bad = ~np.isfinite(batch)
+    bad = ~np.isfinite(batch) if _has_non_finite(batch) else np.zeros(0, dtype=bool)
     if bad.any():
         b, i, _ = np.argwhere(bad)[0]
         raise ValueError(f"raw_batch: data set {b}, row {i} is {batch[b, i].tolist()}, expected finite values")

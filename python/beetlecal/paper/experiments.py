@@ -471,7 +471,7 @@ def monte_carlo(
         samples=int(samples),
         truth=truth_p,
         preset=preset_p,
-        directions=dirs,
+        directions=np.array(dirs),  # a copy: _as_rows borrows the caller's array
         data=data,
         data_seeds=data_seeds,
         optimizer_seeds=opt_seeds,

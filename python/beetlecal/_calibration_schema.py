@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from ._checks import _brief
+from ._checks import _brief, _missing_file
 from .params import AccelParams
 
 __all__ = ["FORMAT", "FORMATS", "MAX_DEPTH", "MAX_JSON_BYTES", "parse", "read_source", "units_for", "validate"]
@@ -49,7 +49,9 @@ def read_source(source: Any) -> str:
         if os.path.isdir(path):
             raise ValueError(f"path: {path!r} is a directory, expected a calibration JSON file")
         if not os.path.exists(path):
-            raise FileNotFoundError(2, "calibration file not found", path)
+            raise _missing_file(path, "calibration file")
+        if not os.path.isfile(path):  # a FIFO's open() would wait for a writer forever
+            raise ValueError(f"path: {path!r} is not a regular file (a FIFO or device?), expected a calibration JSON")
         if os.path.getsize(path) > MAX_JSON_BYTES:
             raise ValueError(f"path: {path!r} is larger than {MAX_JSON_BYTES} bytes, expected a calibration JSON")
         with open(path, encoding="utf-8", errors="replace") as fh:

@@ -4,7 +4,9 @@ Private; the public functions call these before they hand arrays to ``_core``.""
 
 from __future__ import annotations
 
+import errno
 import math
+import os
 import secrets
 from collections.abc import Sequence
 from typing import Any
@@ -234,3 +236,16 @@ def _vector3(value: Any, name: str, expected: str) -> NDArray[np.float64]:
     if array.shape != (3,) or not np.all(np.isfinite(array)):
         raise ValueError(f"{name}: got {_brief(value)}, expected {expected}")
     return array
+
+
+def _missing_file(path: str, what: str) -> OSError | ValueError:
+    """The error for a ``path`` that os.path.exists does not find: a ValueError naming a symbolic
+    link loop or a link to nothing (which "not found" would hide), else FileNotFoundError."""
+    if os.path.islink(path):
+        try:
+            os.stat(path)
+        except OSError as exc:
+            if exc.errno == errno.ELOOP:
+                return ValueError(f"path: {path!r} is a loop of symbolic links, expected a path to the {what}")
+            return ValueError(f"path: {path!r} is a symbolic link to {os.readlink(path)!r}, which does not exist")
+    return FileNotFoundError(errno.ENOENT, f"{what} not found", path)

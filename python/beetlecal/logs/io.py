@@ -8,7 +8,6 @@ guessed is said in a warning.
 
 from __future__ import annotations
 
-import errno
 import os
 import warnings
 from collections.abc import Sequence
@@ -17,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .._checks import _check_positive, _frozen_array
+from .._checks import _check_positive, _frozen_array, _missing_file
 from .columns import axis_groups, column_role
 from .timebase import SECONDS_PER, TimeBase, time_base
 
@@ -576,7 +575,7 @@ def load_log(
     if os.path.isdir(p):
         raise ValueError(f"path: {p!r} is a directory, expected a log file (or a ROS2 bag folder with metadata.yaml)")
     if not os.path.exists(p):
-        raise FileNotFoundError(errno.ENOENT, "accelerometer log not found", p)
+        raise _missing_file(p, "accelerometer log")
     if not os.path.isfile(p):
         raise ValueError(f"path: {p!r} is not a regular file (a FIFO or device?), expected a log file")
     if rate_hz is not None:

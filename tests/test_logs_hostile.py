@@ -66,3 +66,27 @@ def test_glued_rows_are_never_dropped_silently(tmp_path, rows, glued, at):
         assert "fields" in str(exc) or str(exc).startswith(("columns", "path", "time")), str(exc)
     else:  # read whole only when every row kept its four fields
         assert len(log) == len(lines)
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    rows=st.lists(_ROW, min_size=5, max_size=30),
+    width=st.integers(40, 60_000),
+    at=st.integers(1, 29),
+    delim=st.sampled_from([",", "\t", ";"]),
+)
+def test_a_wide_line_is_refused_by_name(tmp_path, rows, width, at, delim):
+    """Rows that lost their newlines make one line of many fields: refused with a ValueError
+    naming the argument, and the line where the reader got that far (pandas made every row as
+    wide as the widest line: one line of 2 million fields took over 5 minutes and 1.1 GB)."""
+    lines = _text(rows, delim).split("\n")
+    line = min(at, len(lines) - 1)
+    lines[line] = delim.join(["1.5"] * width)
+    path = tmp_path / "wide.txt"
+    path.write_text("t,ax,ay,az\n".replace(",", delim) + "\n".join(lines) + "\n", encoding="utf-8")
+    with pytest.raises(ValueError) as info:
+        bc.load_log(path, rate_hz=100.0)
+    message = str(info.value)
+    assert message.split(":")[0] in ("path", "columns"), message
+    if message.startswith("path:"):
+        assert f"line {line + 2} ({width} fields)" in message, message

@@ -281,6 +281,18 @@ def _column(tokens: list[str], numbers: np.ndarray, decimal: str) -> tuple[np.nd
     return out, bad
 
 
+def _has_wide_line(body: str, delim: str | None, nfield: int) -> bool:
+    """Whether a line of ``body`` has more fields than ``nfield`` (with a one-character
+    delimiter: counted exactly; with whitespace: a line longer than 64 characters a field), in
+    one vectorised pass over its bytes."""
+    buf = np.frombuffer(body.encode("utf-8", errors="replace"), dtype=np.uint8)
+    bounds = np.r_[-1, np.flatnonzero(buf == ord("\n")), buf.size]
+    if delim is None or len(delim) != 1 or ord(delim) > 127:
+        return bool(np.diff(bounds).max(initial=0) > 64 * nfield)
+    per_line = np.diff(np.searchsorted(np.flatnonzero(buf == ord(delim)), bounds))
+    return bool(per_line.max(initial=0) > nfield - 1)
+
+
 def read_text_table(path: str, delimiter: str | None = None, bad_rows: str = "raise") -> TextTable:
     """Read a text log's table (see the module's doc). ``bad_rows``: "raise" (default) or
     "skip" rows whose field count differs, with a warning naming their lines."""
@@ -297,8 +309,11 @@ def read_text_table(path: str, delimiter: str | None = None, bad_rows: str = "ra
     ):
         raise ValueError(f"path: {path!r} has a header line but no data lines")
     plain_breaks = offset == sum(len(s) + 1 for s in text[:offset].split("\n")[:start])
-    data = _fast_file(path, start, delim, decimal, nfield) if plain_breaks else None
-    if data is None:
+    # pandas makes every row as wide as the widest line: one line of 20 000 fields (rows that
+    # lost their newlines) took minutes and gigabytes. Such a body goes to the line reader.
+    rectangular = not _has_wide_line(text[offset:], delim, nfield)
+    data = _fast_file(path, start, delim, decimal, nfield) if plain_breaks and rectangular else None
+    if data is None and rectangular:
         data = _fast_body(text[offset:], delim, decimal, nfield)
     if data is not None:
         return TextTable(names, [data[:, j] for j in range(nfield)], delim, decimal)

@@ -17,7 +17,7 @@
 //! Every column draws from its own stream of Xoshiro256PlusPlus (seeded from `seed`, then
 //! jumped 2^128 steps per column), so a column does not depend on how many there are.
 
-use crate::error::{Error, Result};
+use crate::error::{try_filled, try_with_capacity, Error, Result};
 use crate::optim::Rng;
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
@@ -136,7 +136,17 @@ pub fn simulate_noise(
             "at least one sample of at least one column",
         ));
     }
-    let mut rngs = Vec::with_capacity(columns);
+    // Sizes checked and the output allocated fallibly before any work: columns of 10^15 asked
+    // for an impossible vector of generators (an abort, found by the `sizes` fuzz target).
+    let total = n.checked_mul(columns).ok_or_else(|| {
+        Error::invalid(
+            "n",
+            format!("{n} samples x {columns} columns"),
+            "samples x columns that fit in memory",
+        )
+    })?;
+    let mut out = try_filled(total, 0.0, "the simulated noise")?;
+    let mut rngs = try_with_capacity(columns, "the simulated noise")?;
     let mut rng = Rng::seed_from_u64(seed);
     for _ in 0..columns {
         rngs.push(rng.clone());
@@ -146,7 +156,6 @@ pub fn simulate_noise(
         .into_par_iter()
         .map(|r| column(n, rate_hz, spec, r))
         .collect();
-    let mut out = vec![0.0; n * columns];
     for (c, col) in cols.iter().enumerate() {
         for (r, v) in col.iter().enumerate() {
             out[r * columns + c] = *v;

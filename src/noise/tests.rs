@@ -217,3 +217,25 @@ fn simulated_columns_do_not_depend_on_how_many_there_are() {
     assert!((0..100).all(|r| one[r] == three[3 * r]));
     assert!(three[1] != three[0]);
 }
+
+/// The `sizes` fuzz target's crash: 10^15 columns asked for an impossible vector (an abort).
+/// Any n x columns too large is a named error or OutOfMemory, never an abort.
+#[test]
+fn impossible_simulation_sizes_are_errors_not_aborts() {
+    let spec = NoiseSpec {
+        white: 1.0,
+        ..NoiseSpec::default()
+    };
+    for (n, columns) in [
+        (7_696_581_394_432, 4_514_594_743_648_256),
+        (usize::MAX, 2),
+        (1, usize::MAX / 4),
+        (1 << 40, 1 << 10),
+    ] {
+        match simulate_noise(n, columns, 10.0, &spec, 1) {
+            Err(Error::InvalidArgument { ref field, .. }) => assert_eq!(field, "n"),
+            Err(Error::OutOfMemory(_)) => {}
+            other => panic!("{n} x {columns}: {other:?}"),
+        }
+    }
+}

@@ -74,7 +74,7 @@ def test_the_models_residuals_and_jacobian_of_millions_of_rows(function: str) ->
 
 
 @pytest.mark.xfail(
-    reason="0.3-1.8 s measured on a loaded 2-core machine: the magnetometer's start (ellipsoid normal "
+    reason="111-116 ms at load 2, 0.3-1.8 s at load 12 (2 cores): the magnetometer's start (ellipsoid normal "
     "equations), coverage, balance weights and the sums of each Levenberg-Marquardt iteration are "
     "passes over all samples that do not poll the flag (it is looked at once per iteration)",
     strict=False,
@@ -82,7 +82,7 @@ def test_the_models_residuals_and_jacobian_of_millions_of_rows(function: str) ->
 def test_calibrate_magnetometer_on_three_million_samples() -> None:
     interrupt(
         setup="MAG = np.tile(bc.simulate_magnetometer(2000, seed=1).mag, (1500, 1)); "
-        "bc.calibrate_magnetometer(MAG[:2000], field=50.0)",  # the thread pool is started before
+        "bc.calibrate_magnetometer(MAG[:70_000], field=50.0)",  # starts the thread pool before
         body="for _ in range(100): bc.calibrate_magnetometer(MAG, field=50.0)",
         after="assert bc.calibrate_magnetometer(MAG[:2000], field=50.0).hard_iron.shape == (3,)",
     )
@@ -97,7 +97,7 @@ def test_calibrate_many_on_100_000_data_sets() -> None:
 
 
 @pytest.mark.xfail(
-    reason="1.0-1.1 s measured on 2e7 samples (loaded 2-core machine): detect_static is numpy over the "
+    reason="7-86 ms at load 2 but 1.0-1.1 s at load 12 (2 cores) on 2e7 samples: detect_static is numpy over the "
     "whole log (cumulative sums, moving windows, runs), and a signal waits for each whole-array call",
     strict=False,
 )

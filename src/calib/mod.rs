@@ -3,6 +3,7 @@
 //! least-squares refinement, with the unobservable rotation of the frame held by a [`Gauge`].
 
 mod basis;
+mod blocks;
 mod fit;
 mod l1;
 mod robust;
@@ -352,6 +353,7 @@ fn prepare(
             ),
         ));
     }
+    check_l1_size(n, settings)?;
     // The coordinates the data can see: the gauge's own, or the preset gauge's for "free".
     let observable = Basis::new(settings.gauge.observable(), &settings.fixed);
     let fit = Fit {
@@ -430,6 +432,23 @@ fn verdict(
     }
 }
 
+/// Refuses an L1 polish of more positions than its linear program can hold
+/// ([`l1::MAX_L1_ROWS`]), before any search is spent on it.
+fn check_l1_size(n: usize, settings: &Settings) -> Result<()> {
+    if settings.loss == Loss::L1 && settings.polish && n > l1::MAX_L1_ROWS {
+        return Err(Error::invalid(
+            "raw",
+            format!("{n} positions with loss \"l1\""),
+            format!(
+                "at most {} positions for the L1 polish (its linear program holds 2 n^2 values): \
+                 loss=\"l2\", polish=False, or the means of the static intervals",
+                l1::MAX_L1_ROWS
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// The calibration at `refined.theta(w)`: its error bars (one Jacobian for the observability
 /// check and the covariance), the plausibility check of a polished fit, the residuals and cost.
 fn conclude(
@@ -443,11 +462,18 @@ fn conclude(
     let robust = ending.robust;
     let theta = refined.theta(w);
     let (mut r, mut jz) = refined.linearize(w)?;
-    refined.check_observable_with(w, jz.clone())?;
-    // Under a robust loss (J^T W J)^+ with W = psi' (scipy's rescaled Jacobian), which times
-    // [`RobustLoss::scatter`]^2 is the M-estimator's sandwich.
-    robust.scale_rows(&mut r, &mut jz);
-    let unit_covariance = refined.unit_covariance(&jz);
+    if robust != RobustLoss::Squares {
+        // The design's observability, before the loss rescales the rows; then (J^T W J)^+ with
+        // W = psi' (scipy's rescaled Jacobian), which times [`RobustLoss::scatter`]^2 is the
+        // M-estimator's sandwich.
+        refined.check_observable_with(w, jz.clone())?;
+        robust.scale_rows(&mut r, &mut jz);
+    }
+    // The covariance first: the check then takes the Jacobian (no copy of n x p values).
+    let unit_covariance = refined.unit_covariance(&jz)?;
+    if robust == RobustLoss::Squares {
+        refined.check_observable_with(w, jz)?;
+    }
     if ending.polished {
         // A degenerate design shows as an absurd optimum; a search that was not polished
         // may simply have stopped far from it (it is then only not a success).
@@ -455,7 +481,8 @@ fn conclude(
     }
     let (success, message) = verdict(settings, &ending, &run, &theta);
     let sensor = crate::model::Sensor::new(Params(theta))?;
-    let residuals = crate::model::residuals(&sensor, refined.raw, settings.g)?;
+    let residuals =
+        crate::model::residuals_cancellable(&sensor, refined.raw, settings.g, refined.cancel)?;
     let cost = match robust {
         // The cost's own sum of the residuals' terms (the model's tests hold the two equal).
         RobustLoss::Squares => crate::model::total_cost(&residuals, settings.loss),

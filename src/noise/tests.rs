@@ -265,3 +265,25 @@ fn a_recording_fed_in_chunks_gives_the_bits_of_one_call() {
         "x[106, 1]"
     );
 }
+
+/// The `sizes` fuzz target's crash: 10^15 columns asked for an impossible vector (an abort).
+/// Any n x columns too large is a named error or OutOfMemory, never an abort.
+#[test]
+fn impossible_simulation_sizes_are_errors_not_aborts() {
+    let spec = NoiseSpec {
+        white: 1.0,
+        ..NoiseSpec::default()
+    };
+    for (n, columns) in [
+        (7_696_581_394_432, 4_514_594_743_648_256),
+        (usize::MAX, 2),
+        (1, usize::MAX / 4),
+        (1 << 40, 1 << 10),
+    ] {
+        match simulate_noise(n, columns, 10.0, &spec, 1) {
+            Err(Error::InvalidArgument { ref field, .. }) => assert_eq!(field, "n"),
+            Err(Error::OutOfMemory(_)) => {}
+            other => panic!("{n} x {columns}: {other:?}"),
+        }
+    }
+}

@@ -15,6 +15,7 @@ A block preceded by ``<!-- docs-test: skip REASON -->`` is not run, and the test
 from __future__ import annotations
 
 import re
+import textwrap
 from pathlib import Path
 
 import pytest
@@ -23,7 +24,8 @@ DOCS = Path(__file__).resolve().parents[1] / "docs"
 SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 
 _BLOCK = re.compile(
-    r"(?:<!-- docs-test: skip (?P<skip>[^>]*?) -->\s*\n)?^```python\n(?P<code>.*?)^```", re.MULTILINE | re.DOTALL
+    r"(?:<!-- docs-test: skip (?P<skip>[^>]*?) -->\s*\n)?^(?P<indent>[ \t]*)```python\n(?P<code>.*?)^(?P=indent)```",
+    re.MULTILINE | re.DOTALL,
 )
 _FILES = re.compile(r"<!-- docs-test: files (?P<pairs>[^>]*?) -->")
 _SETUP = re.compile(r"^<!-- docs-test: setup\n(?P<code>.*?)^-->", re.MULTILINE | re.DOTALL)
@@ -76,4 +78,4 @@ def test_docs_python_blocks_run(
             with capsys.disabled():
                 print(f"\nskipped a block of {page.name}:{line}: {match.group('skip')}")
             continue
-        run(match.group("code"), line, page, namespace)
+        run(textwrap.dedent(match.group("code")), line, page, namespace)  # a block in a list is indented

@@ -65,8 +65,9 @@ def test_finite_values_whose_sum_overflows_are_accepted() -> None:
 def test_the_public_inverse_borrows_its_input() -> None:
     """tracemalloc counts numpy's buffers (not the core's output): P.inverse on a C-ordered
     float64 array allocates nothing the size of its input (the copy of ``np.array(x, dtype=float)``
-    and the NaN check's temporaries were 113 % of it)."""
-    n = 200_000
+    and the NaN check's temporaries were 113 % of it). The input is large (48 MB) so that what other
+    threads of the test session allocate meanwhile (a few hundred kB seen) stays below the bound."""
+    n = 2_000_000
     raw = np.tile(bc.PAPER_TRUE_PARAMS.forward(9.8 * bc.positions(45)), (n // 24 + 1, 1))[:n]
     bc.PAPER_TRUE_PARAMS.inverse(raw[:10])
     tracemalloc.start()

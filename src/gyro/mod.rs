@@ -27,7 +27,7 @@ pub use params::{
 pub use robust::HUBER_C;
 pub use search::GlobalStage;
 
-use crate::calib::{levenberg_marquardt_cancellable, Polished};
+use crate::calib::{levenberg_marquardt_cancellable, Linearize, Polished};
 use crate::error::{ensure_finite, Error, Result};
 use nalgebra::DMatrix;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -317,7 +317,10 @@ fn closure<'a>(
 /// Levenberg-Marquardt from z; with `robust`, then Huber's reweighting of the motions (their
 /// noise weights times [`robust::huber_multipliers`] at the estimate) and a new polish, until
 /// the weights settle: the estimate is the weighted least-squares one at the weights the motions
-/// hold on return. Gives the last polish, the accepted steps in all and the reweighting rounds.
+/// hold on return. Each round starts where the last stopped and stops loosely
+/// ([`robust::LOOSE_GAIN`]) until the weights settle (or the rounds run out); the polish is then
+/// run to the closure's own tolerance at those weights and the weights checked again. Gives the
+/// last polish, the accepted steps in all and the reweighting rounds.
 fn polish(
     series: &Series,
     motions: &mut [Motion],
@@ -327,19 +330,38 @@ fn polish(
     cancel: &AtomicBool,
 ) -> Result<(Polished, usize, usize)> {
     let base: Vec<f64> = motions.iter().map(|mo| mo.weight).collect();
-    let (mut nit, mut rounds) = (0, 0);
+    let last = std::cell::RefCell::new(None);
+    let (mut nit, mut rounds, mut tight) = (0, 0, !robust);
     loop {
-        let problem = closure(series, motions, theta0, free);
+        let closure = closure(series, motions, theta0, free);
+        let gain = if tight {
+            closure.converged_gain()
+        } else {
+            robust::LOOSE_GAIN
+        };
+        let problem = robust::Reweighted {
+            closure,
+            gain,
+            last: &last,
+        };
         let polished = levenberg_marquardt_cancellable(&problem, z, nfev, cancel)?;
         nit += polished.accepted;
-        if !robust || rounds == robust::ROUNDS {
+        if !robust {
             return Ok((polished, nit, rounds));
         }
-        let multipliers = robust::huber_multipliers(&problem.angles(&problem.theta(z)), &base);
-        let weights: Vec<f64> = base.iter().zip(&multipliers).map(|(b, m)| b * m).collect();
+        let angles = problem.closure.angles(&problem.closure.theta(z));
+        let weights: Vec<f64> = base
+            .iter()
+            .zip(robust::huber_multipliers(&angles, &base))
+            .map(|(b, m)| b * m)
+            .collect();
         let held: Vec<f64> = motions.iter().map(|mo| mo.weight).collect();
-        if robust::settled(&held, &weights) {
-            return Ok((polished, nit, rounds));
+        if rounds == robust::ROUNDS || robust::settled(&held, &weights) {
+            if tight {
+                return Ok((polished, nit, rounds));
+            }
+            tight = true;
+            continue;
         }
         for (mo, w) in motions.iter_mut().zip(weights) {
             mo.weight = w;

@@ -8,7 +8,11 @@
 
 /// Huber's constant c, in robust standard deviations: 95 % efficiency under Gaussian errors.
 pub const HUBER_C: f64 = crate::calib::HUBER_EFFICIENT;
-use crate::calib::MAD_TO_SIGMA;
+use super::closure::Closure;
+use crate::calib::{Linearize, MAD_TO_SIGMA};
+use crate::error::Result;
+use nalgebra::{DMatrix, DVector};
+use std::cell::RefCell;
 /// Reweighting rounds at most, and the relative change of every weight that ends them.
 pub const ROUNDS: usize = 20;
 pub const WEIGHT_TOLERANCE: f64 = 1e-3;
@@ -39,6 +43,74 @@ pub fn huber_multipliers(angles: &[f64], base: &[f64]) -> Vec<f64> {
             }
         })
         .collect()
+}
+
+/// Stopping gain (the fraction of the cost a step would still gain) of the polish while the weights
+/// still move by more than [`WEIGHT_TOLERANCE`]: the estimate within ~1e-4 of its standard errors,
+/// not the closure's own 1e-6 ([`Linearize::converged_gain`]) that the settled weights get.
+pub const LOOSE_GAIN: f64 = 1e-8;
+
+/// The last linearization of the closure: z, the motions' weights then, residuals and Jacobian.
+#[derive(Debug, Clone)]
+pub struct Linearization {
+    z: Vec<f64>,
+    weights: Vec<f64>,
+    residuals: DVector<f64>,
+    jacobian: DMatrix<f64>,
+}
+
+/// The closure under the weights its motions hold, remembering its last linearization: Levenberg-
+/// Marquardt linearizes again where it stopped (for the residuals it returns), and the next round
+/// starts there under new weights, which only rescale each motion's two rows. Both reuse it
+/// instead of integrating every sample again with the derivatives.
+pub struct Reweighted<'a> {
+    pub closure: Closure<'a>,
+    /// See [`LOOSE_GAIN`].
+    pub gain: f64,
+    pub last: &'a RefCell<Option<Linearization>>,
+}
+
+impl Reweighted<'_> {
+    /// The remembered linearization at z, its rows rescaled to the motions' current weights.
+    fn remembered(&self, z: &[f64]) -> Option<(DVector<f64>, DMatrix<f64>)> {
+        let last = self.last.borrow();
+        let last = last.as_ref().filter(|l| l.z == z)?;
+        let (mut r, mut j) = (last.residuals.clone(), last.jacobian.clone());
+        for (k, (mo, &old)) in self.closure.motions.iter().zip(&last.weights).enumerate() {
+            if mo.weight != old {
+                let ratio = mo.weight / old;
+                for row in [2 * k, 2 * k + 1] {
+                    r[row] *= ratio;
+                    j.row_mut(row).scale_mut(ratio);
+                }
+            }
+        }
+        Some((r, j))
+    }
+}
+
+impl Linearize for Reweighted<'_> {
+    fn linearize(&self, z: &[f64]) -> Result<(DVector<f64>, DMatrix<f64>)> {
+        if let Some(found) = self.remembered(z) {
+            return Ok(found);
+        }
+        let (r, j) = self.closure.linearize(z)?;
+        *self.last.borrow_mut() = Some(Linearization {
+            z: z.to_vec(),
+            weights: self.closure.motions.iter().map(|mo| mo.weight).collect(),
+            residuals: r.clone(),
+            jacobian: j.clone(),
+        });
+        Ok((r, j))
+    }
+
+    fn cost(&self, z: &[f64]) -> Result<Option<f64>> {
+        self.closure.cost(z)
+    }
+
+    fn converged_gain(&self) -> f64 {
+        self.gain
+    }
 }
 
 /// Whether every new weight is within [`WEIGHT_TOLERANCE`] (relative) of the old one.

@@ -302,3 +302,51 @@ fn a_batch_gives_each_job_its_own_fit_and_stops_when_cancelled() {
         Err(Error::Cancelled)
     ));
 }
+
+#[test]
+fn a_remembered_linearization_is_a_fresh_one_under_new_weights() {
+    let theta = truth();
+    let (t, raw, mut motions) = simulate(&theta, &axes(), 1.4);
+    let series = Series {
+        t: &t,
+        raw: &raw,
+        force: None,
+    };
+    let free = free_parameters(12, true).unwrap();
+    let z = vec![1e-3; free.len()];
+    let last = std::cell::RefCell::new(None);
+    fn reweighted<'a>(
+        closure: Closure<'a>,
+        last: &'a std::cell::RefCell<Option<robust::Linearization>>,
+    ) -> robust::Reweighted<'a> {
+        robust::Reweighted {
+            closure,
+            gain: robust::LOOSE_GAIN,
+            last,
+        }
+    }
+    reweighted(closure(&series, &motions, theta, &free), &last)
+        .linearize(&z)
+        .unwrap();
+    for (k, mo) in motions.iter_mut().enumerate() {
+        mo.weight = 0.5 + k as f64;
+    }
+    let (r, j) = reweighted(closure(&series, &motions, theta, &free), &last)
+        .linearize(&z)
+        .unwrap();
+    let (fresh_r, fresh_j) = closure(&series, &motions, theta, &free)
+        .linearize(&z)
+        .unwrap();
+    assert!((&r - &fresh_r).amax() <= 1e-12 * fresh_r.amax());
+    assert!((&j - &fresh_j).amax() <= 1e-12 * fresh_j.amax());
+    // Elsewhere it integrates again: the last linearization is not served for another z.
+    let moved = vec![2e-3; free.len()];
+    let (r_moved, _) = reweighted(closure(&series, &motions, theta, &free), &last)
+        .linearize(&moved)
+        .unwrap();
+    let fresh_moved = closure(&series, &motions, theta, &free)
+        .linearize(&moved)
+        .unwrap()
+        .0;
+    assert_eq!(r_moved, fresh_moved);
+}

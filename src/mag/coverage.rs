@@ -1,8 +1,10 @@
 //! How much of the sphere the motion covered: equal-area cells of the raw directions about a
 //! centre, the directions' scatter, and the per-sample weights that balance the cells.
 
-use crate::error::{Error, Result};
+use super::problem::polled_blocks;
+use crate::error::{check_cancel, Error, Result};
 use nalgebra::{Matrix3, Vector3};
+use std::sync::atomic::AtomicBool;
 
 /// Bands of equal height in z (equal area, Archimedes) of the coverage grid.
 pub const BANDS: usize = 8;
@@ -64,19 +66,20 @@ fn direction(mag: &[f64], i: usize, centre: &[f64; 3]) -> Option<[f64; 3]> {
     (norm > 0.0).then(|| d.map(|v| v * inverse))
 }
 
-/// Each sample's cell (`CELLS` for a sample at the centre itself).
-pub fn cells(mag: &[f64], centre: &[f64; 3]) -> Vec<usize> {
-    (0..mag.len() / 3)
+/// Each sample's cell (`CELLS` for a sample at the centre itself; cut short once `cancel` is set).
+pub fn cells(mag: &[f64], centre: &[f64; 3], cancel: Option<&AtomicBool>) -> Vec<usize> {
+    polled_blocks(mag.len() / 3, cancel)
+        .flatten()
         .map(|i| direction(mag, i, centre).map_or(CELLS, |u| cell(&u)))
         .collect()
 }
 
-/// The coverage of the directions of `mag` about `centre`.
-pub fn coverage(mag: &[f64], centre: &[f64; 3]) -> Coverage {
+/// The coverage of the directions of `mag` about `centre` (partial once `cancel` is set).
+pub fn coverage(mag: &[f64], centre: &[f64; 3], cancel: Option<&AtomicBool>) -> Coverage {
     let mut counts = vec![0; CELLS + 1];
     // The upper triangle of sum u u^T: xx, xy, xz, yy, yz, zz.
     let mut sums = [0.0; 6];
-    for i in 0..mag.len() / 3 {
+    for i in polled_blocks(mag.len() / 3, cancel).flatten() {
         let Some(u) = direction(mag, i, centre) else {
             counts[CELLS] += 1;
             continue;
@@ -111,8 +114,8 @@ pub fn coverage(mag: &[f64], centre: &[f64; 3]) -> Coverage {
 
 /// Weights giving each occupied cell the same total weight, n / (occupied cells), split evenly
 /// over its samples; a pile-up in one orientation then counts as one cell. Sum: n.
-pub fn balance_weights(mag: &[f64], centre: &[f64; 3]) -> Vec<f64> {
-    let cells = cells(mag, centre);
+pub fn balance_weights(mag: &[f64], centre: &[f64; 3], cancel: Option<&AtomicBool>) -> Vec<f64> {
+    let cells = cells(mag, centre, cancel);
     let mut counts = vec![0usize; CELLS + 1];
     cells.iter().for_each(|&c| counts[c] += 1);
     let occupied = counts.iter().filter(|&&c| c > 0).count() as f64;
@@ -204,18 +207,21 @@ impl Lowest {
 }
 
 /// Refuses an axis pinned at one value: its extreme taken by at least 0.5 % of the samples
-/// (and 5) and five times as often as the next value in. One pass over the samples; returns
-/// the per-axis midrange.
-pub fn check_saturation(mag: &[f64]) -> Result<[f64; 3]> {
+/// (and 5) and five times as often as the next value in. One pass over the samples (Ctrl-C
+/// looked for per block); returns the per-axis midrange.
+pub fn check_saturation(mag: &[f64], cancel: Option<&AtomicBool>) -> Result<[f64; 3]> {
     let n = mag.len() / 3;
     // Per axis, the lowest values and the lowest of -v (the highest).
     let mut ends = [[Lowest::EMPTY; 2]; 3];
-    for m in mag.chunks_exact(3) {
-        for (end, &v) in ends.iter_mut().zip(m) {
-            end[0].add(v);
-            end[1].add(-v);
+    for block in polled_blocks(n, cancel) {
+        for m in mag[3 * block.start..3 * block.end].chunks_exact(3) {
+            for (end, &v) in ends.iter_mut().zip(m) {
+                end[0].add(v);
+                end[1].add(-v);
+            }
         }
     }
+    cancel.map_or(Ok(()), check_cancel)?;
     for (axis, end) in ends.iter().enumerate() {
         for (side, e) in end.iter().enumerate() {
             let (at, near) = (e.count, e.next_count);

@@ -15,10 +15,11 @@ pub use coverage::{
     SECTORS, SINGLE_ORIENTATION,
 };
 pub use model::{apply, sample_residuals, Model, B, COS_DIP, NAMES, N_PARAMS, W};
+use problem::polled_blocks;
 pub use problem::{Cached, Pass, Problem, RobustLoss, Sums, CAUCHY_K, HUBER_K, PARALLEL_MIN};
 
 use crate::calib::{minimize_squares, scaled_pseudo_inverse, through_basis, Basis, MAX_LM_STEPS};
-use crate::error::{check_cancel, Error, Result, Shown};
+use crate::error::{check_cancel, never_cancelled, Error, Result, Shown};
 use nalgebra::DMatrix;
 use std::sync::atomic::AtomicBool;
 
@@ -111,7 +112,7 @@ fn check_field(field: Option<f64>) -> Result<f64> {
 }
 
 /// The accelerometer's unit "up" at each sample: its calibrated specific force, normalised.
-fn up_directions(tie: &Tie, n: usize) -> Result<Vec<f64>> {
+fn up_directions(tie: &Tie, n: usize, settings: &Settings) -> Result<Vec<f64>> {
     let rows = crate::model::check_rows("acc", tie.acc)?;
     if rows != n {
         return Err(Error::invalid(
@@ -121,7 +122,8 @@ fn up_directions(tie: &Tie, n: usize) -> Result<Vec<f64>> {
         ));
     }
     let sensor = crate::model::Sensor::new(crate::model::Params::from_slice(&tie.accel)?)?;
-    let mut up = crate::model::inverse_rows(&sensor, tie.acc)?;
+    let cancel = settings.cancel.unwrap_or(never_cancelled());
+    let mut up = crate::model::inverse_rows_cancellable(&sensor, tie.acc, cancel)?;
     for (i, a) in up.chunks_exact_mut(3).enumerate() {
         let norm = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
         if norm.is_nan() || norm == 0.0 {
@@ -168,7 +170,7 @@ fn check_samples(mag: &[f64], settings: &Settings, tied: bool) -> Result<[f64; 3
             ));
         }
     }
-    coverage::check_saturation(mag)
+    coverage::check_saturation(mag, settings.cancel)
 }
 
 /// Samples the refusals before the fit and the algebraic start look at (a strided subset):
@@ -230,7 +232,7 @@ pub fn calibrate(mag: &[f64], settings: &Settings) -> Result<Calibration> {
     let up = settings
         .tie
         .as_ref()
-        .map(|t| up_directions(t, n))
+        .map(|t| up_directions(t, n, settings))
         .transpose()?;
     // Between the passes over all samples, Ctrl-C is looked for (the fit's passes look within).
     let poll = || settings.cancel.map_or(Ok(()), check_cancel);
@@ -239,7 +241,7 @@ pub fn calibrate(mag: &[f64], settings: &Settings) -> Result<Calibration> {
     let stride = (n / START_SAMPLES).max(1);
     let thinned = every(mag, 3, stride);
     coverage::check_spread(&thinned)?;
-    coverage::check(&coverage::coverage(&thinned, &midrange))?;
+    coverage::check(&coverage::coverage(&thinned, &midrange, None))?;
     let kept: Option<Vec<f64>> = settings
         .exclude
         .map(|ex| ex.iter().map(|&e| if e { 0.0 } else { 1.0 }).collect());
@@ -247,20 +249,22 @@ pub fn calibrate(mag: &[f64], settings: &Settings) -> Result<Calibration> {
     let start = |model| start_theta(&thinned, thinned_kept.as_deref(), model, settings.field);
     let mut theta0 = start(settings.model)?;
     let centre = [theta0[B], theta0[B + 1], theta0[B + 2]];
-    let cover = coverage::coverage(mag, &centre);
-    coverage::check(&cover)?;
+    let cover = coverage::coverage(mag, &centre, settings.cancel);
     poll()?;
+    coverage::check(&cover)?;
     let mut weights = if settings.balance {
-        balance_weights(mag, &centre)
+        balance_weights(mag, &centre, settings.cancel)
     } else {
         Vec::new()
     };
+    poll()?;
     if let Some(kept) = &kept {
         weights.resize(n, 1.0);
         weights.iter_mut().zip(kept).for_each(|(w, k)| *w *= k);
     }
     if let Some(up) = &up {
-        theta0[COS_DIP] = mean_cos_dip(mag, up, &theta0);
+        theta0[COS_DIP] = mean_cos_dip(mag, up, &theta0, settings.cancel);
+        poll()?;
     }
     let mut fit = Fitting {
         mag,
@@ -282,11 +286,14 @@ pub fn calibrate(mag: &[f64], settings: &Settings) -> Result<Calibration> {
             // need: refused rather than reported with error bars that ignore it.
             if !warnings.is_empty() {
                 let misfit = fit.misfit(&outcome);
+                poll()?;
                 if misfit > MAX_MISFIT {
                     return Err(misfit_after_reduction(model, misfit, &warnings));
                 }
             }
-            return Ok(fit.finish(model, outcome, cover, warnings, weights.clone()));
+            let calibration = fit.finish(model, outcome, cover, warnings, weights.clone());
+            poll()?; // the residuals of `finish` are cut short by Ctrl-C
+            return Ok(calibration);
         }
         let Some(simpler) = model.reduced() else {
             return Err(unobservable(model, &outcome.singular_values));
@@ -302,7 +309,8 @@ pub fn calibrate(mag: &[f64], settings: &Settings) -> Result<Calibration> {
         // The richer model's start and estimate wander along what it could not see: start afresh.
         theta0 = start(simpler)?;
         if let Some(up) = &up {
-            theta0[COS_DIP] = mean_cos_dip(mag, up, &theta0);
+            theta0[COS_DIP] = mean_cos_dip(mag, up, &theta0, settings.cancel);
+            poll()?;
         }
         model = simpler;
     }
@@ -350,16 +358,22 @@ fn unobservable(model: Model, s: &[f64]) -> Error {
 }
 
 /// Mean of up . h/|h| at theta: the start of cos_dip.
-fn mean_cos_dip(mag: &[f64], up: &[f64], theta: &[f64; N_PARAMS]) -> f64 {
-    let n = (mag.len() / 3) as f64;
-    mag.chunks_exact(3)
-        .zip(up.chunks_exact(3))
-        .map(|(m, u)| {
+fn mean_cos_dip(
+    mag: &[f64],
+    up: &[f64],
+    theta: &[f64; N_PARAMS],
+    cancel: Option<&AtomicBool>,
+) -> f64 {
+    let n = mag.len() / 3;
+    polled_blocks(n, cancel)
+        .flatten()
+        .map(|i| {
+            let (m, u) = (&mag[3 * i..3 * i + 3], &up[3 * i..3 * i + 3]);
             let (_, h, norm) = model::field_of(theta, m);
             (h[0] * u[0] + h[1] * u[1] + h[2] * u[2]) / norm
         })
         .sum::<f64>()
-        / n
+        / n as f64
 }
 
 pub use crate::calib::robust_sigma;
@@ -476,6 +490,7 @@ impl Fitting<'_> {
             let (r, s) = self
                 .problem(&basis, theta, RobustLoss::Squares, 1.0)
                 .residuals(&theta);
+            self.cancel.map_or(Ok(()), check_cancel)?;
             let ratio = robust_sigma(&r) / robust_sigma(&s).max(f64::MIN_POSITIVE);
             dip_scale = if ratio.is_finite() && ratio > 0.0 {
                 ratio
@@ -492,6 +507,7 @@ impl Fitting<'_> {
             let (r, _) = self
                 .problem(&basis, theta, loss, dip_scale)
                 .residuals(&theta);
+            self.cancel.map_or(Ok(()), check_cancel)?;
             loss = RobustLoss::parse(self.loss, robust_sigma(&r).max(f64::MIN_POSITIVE))?;
             (theta, normal, cost) = self.solve(&basis, theta, loss, dip_scale)?;
         }
@@ -531,7 +547,11 @@ impl Fitting<'_> {
         let (r, _) = self
             .problem(&o.basis, o.theta, o.loss, o.dip_scale)
             .residuals(&o.theta);
-        let cells = cells(self.mag, &[o.theta[B], o.theta[B + 1], o.theta[B + 2]]);
+        let cells = cells(
+            self.mag,
+            &[o.theta[B], o.theta[B + 1], o.theta[B + 2]],
+            self.cancel,
+        );
         let (mut sums, mut counts) = (vec![0.0; CELLS + 1], vec![0usize; CELLS + 1]);
         for (i, (&c, &e)) in cells.iter().zip(&r).enumerate() {
             if self.weights.is_none_or(|w| w[i] > 0.0) {

@@ -11,10 +11,22 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Below this many samples the sums run on the calling thread (no rayon, no allocation).
 pub const PARALLEL_MIN: usize = 65_536;
-/// Samples per parallel block.
+/// Samples per parallel block, and between two looks at the cancel flag in a serial pass.
 const BLOCK: usize = 16_384;
 /// Entries of theta a sample's gradient has without the tie (cos_dip's is always 0 then).
 const UNTIED: usize = N_PARAMS - 1;
+
+/// The sample ranges of a serial pass over `n` samples, block by block ([`BLOCK`]), ending early
+/// once `cancel` is set (the caller then sees the flag): Ctrl-C stops the pass within a block,
+/// and the samples are visited in their order, so that the sums are those of a plain loop.
+pub fn polled_blocks(
+    n: usize,
+    cancel: Option<&AtomicBool>,
+) -> impl Iterator<Item = std::ops::Range<usize>> + '_ {
+    (0..n.div_ceil(BLOCK))
+        .take_while(move |_| !cancel.is_some_and(|c| c.load(Ordering::Relaxed)))
+        .map(move |b| b * BLOCK..((b + 1) * BLOCK).min(n))
+}
 
 /// The loss on each residual: squares, or a robust one with threshold k (units of the residual),
 /// minimised by iteratively reweighted least squares inside Levenberg-Marquardt.
@@ -184,9 +196,11 @@ impl Problem<'_> {
         theta
     }
 
-    /// The residuals at theta: (field residuals r_i, dip residuals s_i scaled, both n long).
+    /// The residuals at theta: (field residuals r_i, dip residuals s_i scaled, both n long; cut
+    /// short once the cancel flag is set).
     pub fn residuals(&self, theta: &[f64; N_PARAMS]) -> (Vec<f64>, Vec<f64>) {
-        (0..self.n())
+        polled_blocks(self.n(), self.cancel)
+            .flatten()
             .map(|i| {
                 let up = self.up.map(|u| &u[3 * i..3 * i + 3]);
                 let (r, s) = sample_values(theta, self.field, &self.mag[3 * i..3 * i + 3], up);

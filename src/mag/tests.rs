@@ -310,8 +310,8 @@ fn balanced_weights_give_each_occupied_cell_the_same_weight() {
     let theta = truth(Model::Ellipsoid);
     let mag = simulate(&theta, 50.0, 0.2, 5000, 15);
     let centre = [theta[B], theta[B + 1], theta[B + 2]];
-    let w = balance_weights(&mag, &centre);
-    let cells = cells(&mag, &centre);
+    let w = balance_weights(&mag, &centre, None);
+    let cells = cells(&mag, &centre, None);
     let mut totals = vec![0.0; CELLS + 1];
     cells.iter().zip(&w).for_each(|(&c, &x)| totals[c] += x);
     let occupied: Vec<f64> = totals.into_iter().filter(|&t| t > 0.0).collect();
@@ -390,7 +390,7 @@ fn cells_by_comparisons_equal_the_atan2_formula() {
 fn saturation_is_found_at_either_end_of_any_axis_in_one_pass() {
     let theta = truth(Model::Ellipsoid);
     let clean = simulate(&theta, 50.0, 0.2, 2000, 22);
-    assert!(coverage::check_saturation(&clean).is_ok());
+    assert!(coverage::check_saturation(&clean, None).is_ok());
     for axis in 0..3 {
         for high in [false, true] {
             let mut mag = clean.clone();
@@ -402,12 +402,14 @@ fn saturation_is_found_at_either_end_of_any_axis_in_one_pass() {
             mag.iter_mut().skip(axis).step_by(3).for_each(|v| {
                 *v = if high { v.min(limit) } else { v.max(limit) };
             });
-            let err = coverage::check_saturation(&mag).unwrap_err().to_string();
+            let err = coverage::check_saturation(&mag, None)
+                .unwrap_err()
+                .to_string();
             assert!(err.starts_with(&format!("mag[:, {axis}]: got")), "{err}");
             assert!(err.contains(&format!("pinned at {limit}")), "{err}");
         }
     }
-    let mid = coverage::check_saturation(&clean).unwrap();
+    let mid = coverage::check_saturation(&clean, None).unwrap();
     let column = |k: usize| clean.iter().skip(k).step_by(3).copied();
     for k in 0..3 {
         let (lo, hi) = (

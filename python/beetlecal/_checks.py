@@ -166,6 +166,16 @@ def _has_non_finite(array: NDArray[np.float64]) -> bool:
     return False
 
 
+def _is_whole(array: NDArray[np.float64]) -> bool:
+    """Whether every value is a whole number: a pass in blocks of rows (Ctrl-C is seen between
+    two blocks, where ``np.all(x == np.round(x))`` over a log of 2e7 rows holds it for a second),
+    ending at the first block with a fraction."""
+    return all(
+        np.array_equal(block, np.round(block))
+        for block in (array[start : start + _BLOCK_ROWS] for start in range(0, array.shape[0], _BLOCK_ROWS))
+    )
+
+
 def _check_finite_rows(array: NDArray[np.float64], name: str) -> None:
     """Refuses a 2-D array with a NaN or an infinity, naming its first such row; the common
     case is :func:`_has_non_finite`'s pass with no temporary array."""

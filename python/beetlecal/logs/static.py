@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from .. import _core
-from .._checks import MAX_COUNT, _check_positive, _count_of, _frozen_array, _positive_numbers
+from .._checks import _BLOCK_ROWS, MAX_COUNT, _check_positive, _count_of, _frozen_array, _is_whole, _positive_numbers
 from .io import LogData, _as_samples
 
 __all__ = [
@@ -232,12 +232,31 @@ def _scored(iv: StaticIntervals, score: Callable[[StaticIntervals], float] | Non
     return (math.inf if math.isnan(s) else s), band
 
 
+def _at_most_quantile(values: np.ndarray, q: float, level: float) -> bool:
+    """Whether ``level <= np.quantile(values, q)`` (1-D, no NaN), from counts of the values below
+    ``level`` taken in blocks, between which Ctrl-C is seen (np.quantile copies and partitions a
+    log of 2e7 samples in one call); np.quantile decides when the counts are within two of its
+    order statistic, where they cannot."""
+    n = values.shape[0]
+    k = int((n - 1) * q)  # the quantile lies between the k-th and (k+1)-th smallest values (0-based)
+    below = at_or_below = 0
+    for start in range(0, n, _BLOCK_ROWS):
+        block = values[start : start + _BLOCK_ROWS]
+        below += int(np.count_nonzero(block < level))
+        at_or_below += int(np.count_nonzero(block <= level))
+    if at_or_below <= k - 1:
+        return True  # the k-th smallest and those after it are above level
+    if below >= k + 3:
+        return False  # the (k+2)-th smallest and those before it are below level
+    return level <= float(np.quantile(values, q))
+
+
 def _still_start(mvar: np.ndarray, w: int) -> int:
     """Samples of a still start: the log's first run whose moving variance stays below 4 x that
     of its first window, when that first window is as quiet as the log's quietest (within 2 x
     the 5 % quantile); else 0."""
     first = float(mvar[min(w // 2, mvar.shape[0] - 1)])
-    if not first <= 2.0 * float(np.quantile(mvar, NOISE_QUANTILE)):
+    if not _at_most_quantile(mvar, NOISE_QUANTILE, first / 2.0):
         return 0
     moving = np.flatnonzero(mvar >= 4.0 * max(first, 1e-300))
     return int(moving[0]) if moving.size else int(mvar.shape[0])
@@ -587,7 +606,7 @@ def detect_static(
     noise_var, how, still = _reference_variance(x, mvar, w, rate, init_s, noise)
     noise = noise_var
     quantum_var = 3.0 / 12.0  # one count / sqrt(12) per axis: the floor of integer data's noise
-    if noise < quantum_var and np.any(mvar > 0) and np.all(x == np.round(x)):
+    if noise < quantum_var and np.any(mvar > 0) and _is_whole(x):
         noise = quantum_var
         how += " (raised to the quantisation floor of integer samples, 3 x 1/12)"
     if not noise > 0:

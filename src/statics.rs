@@ -7,7 +7,7 @@
 //! - [`runs_below`]: the runs of samples whose statistic is strictly below a threshold;
 //! - [`interval_statistics`]: mean and population variance per axis of given intervals.
 
-use crate::error::{check_cancel, try_filled, Error, Result};
+use crate::error::{check_cancel, try_with_capacity, Error, Result};
 use std::sync::atomic::AtomicBool;
 
 /// Samples between two polls of the cancel flag (about a millisecond of work).
@@ -68,12 +68,26 @@ impl WindowStatistic {
 
 fn mean_of(x: &[[f64; 3]]) -> [f64; 3] {
     let mut m = [0.0; 3];
+    add_rows(&mut m, x);
+    m.map(|s| s / x.len().max(1) as f64)
+}
+
+/// [`mean_of`] a log, looking at `cancel` every [`CANCEL_EVERY`] rows (the same sums, in order).
+fn mean_of_polled(x: &[[f64; 3]], cancel: &AtomicBool) -> Result<[f64; 3]> {
+    let mut m = [0.0; 3];
+    for rows in x.chunks(CANCEL_EVERY) {
+        check_cancel(cancel)?;
+        add_rows(&mut m, rows);
+    }
+    Ok(m.map(|s| s / x.len().max(1) as f64))
+}
+
+fn add_rows(m: &mut [f64; 3], x: &[[f64; 3]]) {
     for row in x {
         for k in 0..3 {
             m[k] += row[k];
         }
     }
-    m.map(|s| s / x.len().max(1) as f64)
 }
 
 /// Sums of `x - centre` and of its square over `x[lo..hi]`.
@@ -116,12 +130,13 @@ pub fn moving_statistic(
             format!("2..={n} samples (at least 2, at most the log's length)"),
         ));
     }
-    let centre = mean_of(x);
+    let centre = mean_of_polled(x, cancel)?;
     let half = w / 2;
-    let mut out = try_filled(n, 0.0, "the moving statistic")?;
+    // Filled as computed (not zeroed first: a pass over 8n bytes that no poll interrupts).
+    let mut out = try_with_capacity(n, "the moving statistic")?;
     let (mut s1, mut s2) = window_sums(x, 0, w - half, &centre);
     let (mut lo, mut hi) = (0usize, w - half);
-    for (i, value) in out.iter_mut().enumerate() {
+    for i in 0..n {
         if i > 0 {
             let (new_lo, new_hi) = (i.saturating_sub(half), (i + w - half).min(n));
             if i % RESUM_EVERY == 0 {
@@ -140,7 +155,7 @@ pub fn moving_statistic(
                 check_cancel(cancel)?;
             }
         }
-        *value = stat.of(&s1, &s2, hi - lo, &centre);
+        out.push(stat.of(&s1, &s2, hi - lo, &centre));
     }
     Ok(out)
 }

@@ -73,12 +73,6 @@ def test_the_models_residuals_and_jacobian_of_millions_of_rows(function: str) ->
     )
 
 
-@pytest.mark.xfail(
-    reason="111-116 ms at load 2, 0.3-1.8 s at load 12 (2 cores): the magnetometer's start (ellipsoid normal "
-    "equations), coverage, balance weights and the sums of each Levenberg-Marquardt iteration are "
-    "passes over all samples that do not poll the flag (it is looked at once per iteration)",
-    strict=False,
-)
 def test_calibrate_magnetometer_on_three_million_samples() -> None:
     interrupt(
         setup="MAG = np.tile(bc.simulate_magnetometer(2000, seed=1).mag, (1500, 1)); "
@@ -96,12 +90,10 @@ def test_calibrate_many_on_100_000_data_sets() -> None:
     )
 
 
-@pytest.mark.xfail(
-    reason="7-86 ms at load 2 but 1.0-1.1 s at load 12 (2 cores) on 2e7 samples: detect_static is numpy over the "
-    "whole log (cumulative sums, moving windows, runs), and a signal waits for each whole-array call",
-    strict=False,
-)
 def test_detect_static_on_twenty_million_samples() -> None:
+    """The moving statistic's mean and output, the integer check and the still start's quantile
+    and first motion were single passes over the whole log that no signal interrupted (1.0-1.1 s
+    at load 12); they now look at the flag, or return to Python, between blocks."""
     interrupt(
         setup="L = bc.simulate_log(seed=3); X = np.tile(L.samples, (20_000_000 // len(L.samples), 1))",
         body="for _ in range(100): bc.detect_static(X, L.rate_hz)",

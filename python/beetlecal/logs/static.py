@@ -258,8 +258,17 @@ def _still_start(mvar: np.ndarray, w: int) -> int:
     first = float(mvar[min(w // 2, mvar.shape[0] - 1)])
     if not _at_most_quantile(mvar, NOISE_QUANTILE, first / 2.0):
         return 0
-    moving = np.flatnonzero(mvar >= 4.0 * max(first, 1e-300))
-    return int(moving[0]) if moving.size else int(mvar.shape[0])
+    return _first_at_least(mvar, 4.0 * max(first, 1e-300))
+
+
+def _first_at_least(values: np.ndarray, level: float) -> int:
+    """Index of the first value ``>= level`` (the length if none), block by block: Ctrl-C is seen
+    between blocks, and the search ends at the first hit."""
+    for start in range(0, values.shape[0], _BLOCK_ROWS):
+        hit = np.flatnonzero(values[start : start + _BLOCK_ROWS] >= level)
+        if hit.size:
+            return start + int(hit[0])
+    return int(values.shape[0])
 
 
 def _given_noise(noise: Any, rate: float) -> tuple[float, str]:

@@ -101,6 +101,20 @@ def test_detect_static_on_twenty_million_samples() -> None:
     )
 
 
+def test_detect_static_without_a_still_start_on_twenty_million_samples() -> None:
+    """No still start: the reference is the 5 % quantile of the whole log's moving variance, which
+    np.quantile took in one uninterruptible call of about half a second; it is taken in blocks."""
+    interrupt(
+        setup="""
+        L = bc.simulate_log(seed=3, still_s=0.0)
+        X = np.tile(L.samples, (20_000_000 // len(L.samples), 1))
+        X[:300] += 3 * np.sin(np.arange(300) / 5.0)[:, None]  # the log starts moving
+        """,
+        body="for _ in range(100): bc.detect_static(X, L.rate_hz)",
+        after="assert 'quantile of the moving variance' in bc.detect_static(X[:50_000], L.rate_hz).threshold_source",
+    )
+
+
 def test_load_log_of_a_large_text_file(tmp_path) -> None:
     path = tmp_path / "big.csv"
     interrupt(

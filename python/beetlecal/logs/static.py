@@ -210,10 +210,10 @@ def _with_gyro(mvar: np.ndarray, rates: np.ndarray, w: int, noise: float) -> np.
     (so one multiple of the noise thresholds both)."""
     if rates.ndim != 2 or rates.shape != (mvar.shape[0], 3) or not np.all(np.isfinite(rates)):
         raise ValueError(f"gyro: expected finite values of shape ({mvar.shape[0]}, 3), got shape {rates.shape}")
-    still = mvar <= np.quantile(mvar, NOISE_QUANTILE)
+    still = mvar <= _quantile(mvar, NOISE_QUANTILE)
     bias = np.median(rates[still], axis=0) if still.any() else np.median(rates, axis=0)
     square = _moving(rates - bias, w, "mean_square_sum")
-    floor = float(np.quantile(square, NOISE_QUANTILE))
+    floor = _quantile(square, NOISE_QUANTILE)
     if not floor > 0:
         return mvar
     return np.maximum(mvar, square / floor * noise)
@@ -232,6 +232,40 @@ def _scored(iv: StaticIntervals, score: Callable[[StaticIntervals], float] | Non
     return (math.inf if math.isnan(s) else s), band
 
 
+_QUANTILE_BUCKETS = 4096  # buckets of the counting pass of _quantile
+
+
+def _quantile(values: np.ndarray, q: float) -> float:
+    """``np.quantile(values, q)`` (1-D, no NaN; its linear method, the same value), from passes in
+    blocks between which Ctrl-C is seen: np.quantile copies and partitions a log of 2e7 samples in
+    one call of about half a second. A pass counts the values per bucket of [min, max] (infinities,
+    the moving variance at a gap, in the last), and np.quantile's own interpolation is taken
+    between the k-th and (k+1)-th smallest values gathered from the buckets that hold them."""
+    n = values.shape[0]
+    if n <= _BLOCK_ROWS:
+        return float(np.quantile(values, q))
+    blocks = [values[start : start + _BLOCK_ROWS] for start in range(0, n, _BLOCK_ROWS)]
+    finite = [np.isfinite(b) for b in blocks]
+    lo = min(float(np.min(b, initial=np.inf, where=f)) for b, f in zip(blocks, finite, strict=True))
+    hi = max(float(np.max(b, initial=-np.inf, where=f)) for b, f in zip(blocks, finite, strict=True))
+    scale = _QUANTILE_BUCKETS / (hi - lo) if math.isfinite(hi - lo) and hi > lo else 0.0
+
+    def bucket(block: np.ndarray) -> np.ndarray:  # monotone in the value: buckets are ordered ranges
+        f = np.nan_to_num((block - lo) * scale, nan=_QUANTILE_BUCKETS - 1, posinf=_QUANTILE_BUCKETS - 1)
+        return np.clip(f, 0, _QUANTILE_BUCKETS - 1).astype(np.int64)
+
+    counts = sum(np.bincount(bucket(b), minlength=_QUANTILE_BUCKETS) for b in blocks)
+    cum = np.cumsum(counts)
+    position = (n - 1) * q
+    k = int(math.floor(position))
+    first, last = np.searchsorted(cum, [k + 1, min(k + 2, n)])
+    below = int(cum[first - 1]) if first > 0 else 0
+    picked = np.sort(np.concatenate([b[(i >= first) & (i <= last)] for b in blocks for i in (bucket(b),)]))
+    pair = picked[k - below : k + 2 - below] if k + 1 < n else picked[[k - below] * 2]
+    # np.quantile of the pair at the same fraction: numpy's own interpolation of the two values
+    return float(np.quantile(pair, position - k))
+
+
 def _at_most_quantile(values: np.ndarray, q: float, level: float) -> bool:
     """Whether ``level <= np.quantile(values, q)`` (1-D, no NaN), from counts of the values below
     ``level`` taken in blocks, between which Ctrl-C is seen (np.quantile copies and partitions a
@@ -248,7 +282,7 @@ def _at_most_quantile(values: np.ndarray, q: float, level: float) -> bool:
         return True  # the k-th smallest and those after it are above level
     if below >= k + 3:
         return False  # the (k+2)-th smallest and those before it are below level
-    return level <= float(np.quantile(values, q))
+    return level <= _quantile(values, q)
 
 
 def _still_start(mvar: np.ndarray, w: int) -> int:
@@ -313,7 +347,7 @@ def _reference_variance(
             return (*_given_noise(noise, rate), still)
         if still < w:
             how = f"{NOISE_QUANTILE:.0%} quantile of the moving variance over the whole log"
-            return float(np.quantile(mvar, NOISE_QUANTILE)), how, still
+            return _quantile(mvar, NOISE_QUANTILE), how, still
         what = f"the {still / rate:.3g} s still start"
     centres = np.arange(w // 2, still - w + w // 2 + 1)  # windows entirely inside the still period
     return float(np.median(mvar[centres])), f"median moving variance over {what}", still
@@ -621,7 +655,7 @@ def detect_static(
     if not noise > 0:
         pos = mvar[mvar > 0]
         if pos.size:
-            noise = float(np.quantile(pos, NOISE_QUANTILE))
+            noise = _quantile(pos, NOISE_QUANTILE)
             how += " (zero; taken over the non-zero values)"
         else:
             scale = float(np.abs(x).max()) or 1.0

@@ -373,8 +373,9 @@ fn cost(
     let sensor = params(theta)?;
     let raw = rows(&raw, "N")?;
     let loss = Loss::parse(loss).map_err(to_py)?;
-    py.detach(|| model::checked_cost(&sensor, &raw, g, loss))
-        .map_err(to_py)
+    interruptible(py, raw.len() / 3, |cancel| {
+        model::checked_cost_cancellable(&sensor, &raw, g, loss, cancel)
+    })
 }
 
 /// (d e / d theta, e) as numpy arrays.

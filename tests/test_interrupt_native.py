@@ -63,8 +63,10 @@ def test_the_public_inverse_and_apply_of_thirty_million_rows(dtype: str) -> None
     )
 
 
-@pytest.mark.parametrize("function", ["residuals", "jacobian"])
-def test_the_models_residuals_and_jacobian_of_millions_of_rows(function: str) -> None:
+@pytest.mark.parametrize("function", ["residuals", "jacobian", "cost"])
+def test_the_models_residuals_jacobian_and_cost_of_millions_of_rows(function: str) -> None:
+    """The cost (one pass of about 0.26 s CPU on 3e7 rows) looks at the flag between blocks that
+    keep its bits (whole batches of row groups)."""
     rows = 3_000_000 if function == "jacobian" else 30_000_000
     interrupt(
         setup=f"N = np.tile(RAW, ({rows // 24}, 1))",

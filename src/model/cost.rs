@@ -320,15 +320,81 @@ unsafe fn cost_avx2(isa: Avx2Isa, sensor: &Sensor, raw: &[f64], g: f64, loss: Lo
 
 #[inline(always)]
 fn cost_in<V: Lanes4>(isa: V::Isa, sensor: &Sensor, raw: &[f64], g: f64, loss: Loss) -> f64 {
+    let mut sums = (V::splat(isa, 0.0), 0.0);
+    add_terms::<V>(isa, sensor, raw, g, loss, &mut sums);
+    not_nan_or_infinite(loss.finish(sums.0.sum() + sums.1))
+}
+
+/// Adds the cost's terms of the rows of `raw` to `sums` (the lanes' sums of whole groups, and
+/// the per-row tail's). A NaN norm makes a NaN term and a NaN total, whatever else: the cost is
+/// +inf then.
+#[inline(always)]
+fn add_terms<V: Lanes4>(
+    isa: V::Isa,
+    sensor: &Sensor,
+    raw: &[f64],
+    g: f64,
+    loss: Loss,
+    sums: &mut (V, f64),
+) {
     let gravity = V::splat(isa, g);
-    let mut sums = V::splat(isa, 0.0);
-    let mut tail = 0.0;
-    // A NaN norm makes a NaN term and a NaN total, whatever else: the cost is +inf then.
     for_each_norm::<V>(isa, sensor, raw, |norms| match norms {
-        Norms::Group(_, norms) => sums = sums.add(loss.terms(norms.sub(gravity))),
-        Norms::Row(_, norm) => tail += loss.unscaled_term(norm - g),
+        Norms::Group(_, norms) => sums.0 = sums.0.add(loss.terms(norms.sub(gravity))),
+        Norms::Row(_, norm) => sums.1 += loss.unscaled_term(norm - g),
     });
-    not_nan_or_infinite(loss.finish(sums.sum() + tail))
+}
+
+/// Rows of a block of [`checked_cost_cancellable`]: whole batches of [`GROUPS`] groups of four,
+/// so that the lanes add the groups in the order one pass over all the rows does.
+const COST_BLOCK_ROWS: usize = 4 * GROUPS * 2048;
+
+/// [`checked_cost`] in blocks of [`COST_BLOCK_ROWS`] rows, ending with [`Error::Cancelled`] once
+/// `cancel` is set (looked at between blocks): the same bits as [`cost`].
+pub fn checked_cost_cancellable(
+    sensor: &Sensor,
+    raw: &[f64],
+    g: f64,
+    loss: Loss,
+    cancel: &AtomicBool,
+) -> Result<f64> {
+    check_g(g)?;
+    check_rows("N", raw)?;
+    #[cfg(target_arch = "x86_64")]
+    if let Some(isa) = Avx2Isa::detect() {
+        // SAFETY: the token says the processor supports AVX2.
+        return unsafe { cost_blocks_avx2(isa, sensor, raw, g, loss, cancel) };
+    }
+    cost_blocks::<Portable>((), sensor, raw, g, loss, cancel)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn cost_blocks_avx2(
+    isa: Avx2Isa,
+    sensor: &Sensor,
+    raw: &[f64],
+    g: f64,
+    loss: Loss,
+    cancel: &AtomicBool,
+) -> Result<f64> {
+    cost_blocks::<Avx2>(isa, sensor, raw, g, loss, cancel)
+}
+
+#[inline(always)]
+fn cost_blocks<V: Lanes4>(
+    isa: V::Isa,
+    sensor: &Sensor,
+    raw: &[f64],
+    g: f64,
+    loss: Loss,
+    cancel: &AtomicBool,
+) -> Result<f64> {
+    let mut sums = (V::splat(isa, 0.0), 0.0);
+    for block in raw.chunks(3 * COST_BLOCK_ROWS) {
+        check_cancel(cancel)?;
+        add_terms::<V>(isa, sensor, block, g, loss, &mut sums);
+    }
+    Ok(not_nan_or_infinite(loss.finish(sums.0.sum() + sums.1)))
 }
 
 /// The n x 15 Jacobian d e_i / d theta (row-major) and the residuals, both at `sensor`.

@@ -11,9 +11,9 @@ mod units;
 
 pub(crate) use cost::check_rows;
 pub use cost::{
-    check_g, checked_cost, cost, forward_rows, forward_rows_cancellable, inverse_rows,
-    inverse_rows_cancellable, jacobian, jacobian_cancellable, residuals, residuals_cancellable,
-    total_cost, Loss, MAX_GRAVITY, STANDARD_GRAVITY,
+    check_g, checked_cost, checked_cost_cancellable, cost, forward_rows, forward_rows_cancellable,
+    inverse_rows, inverse_rows_cancellable, jacobian, jacobian_cancellable, residuals,
+    residuals_cancellable, total_cost, Loss, MAX_GRAVITY, STANDARD_GRAVITY,
 };
 pub use design::{
     positions, simulate_static, simulate_static_cancellable, SimulationSettings, MAX_SAMPLES,

@@ -6,6 +6,7 @@ use crate::optim::Rng;
 use nalgebra::Vector3;
 use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
+use std::sync::atomic::AtomicBool;
 
 const G: f64 = 9.80665;
 
@@ -449,6 +450,33 @@ fn cost_is_the_sum_of_the_residuals_to_the_bit() {
             }
         }
     }
+}
+
+#[test]
+fn the_cost_in_blocks_has_the_bits_of_one_pass() {
+    // Row counts across the block boundary (49 152 rows a block), with batches, groups and a tail.
+    let sensor = &sensors()[1];
+    let once = noisy_raw(sensor, 5);
+    let rows_once = once.len() / 3;
+    let raw: Vec<f64> = once
+        .iter()
+        .cycle()
+        .take(3 * (2 * 49_152 + 30))
+        .copied()
+        .collect();
+    for rows in [rows_once, 49_151, 49_152, 49_153, 2 * 49_152 + 30] {
+        let raw = &raw[..3 * rows];
+        for loss in [Loss::L1, Loss::L2] {
+            let blocked = checked_cost_cancellable(sensor, raw, G, loss, &AtomicBool::new(false));
+            assert_eq!(
+                blocked.unwrap().to_bits(),
+                cost(sensor, raw, G, loss).to_bits(),
+                "{rows} rows"
+            );
+        }
+    }
+    let cancelled = checked_cost_cancellable(sensor, &raw, G, Loss::L2, &AtomicBool::new(true));
+    assert!(matches!(cancelled, Err(Error::Cancelled)));
 }
 
 #[test]

@@ -785,8 +785,8 @@ def calibrate_gyroscope(
         (``sigma`` still reports the residual scale: about 1 when the model holds). Needs ``weights``
         "auto".
     loss : "huber" (default): Huber's M-estimator on the motions' closure angles (c =
-        :data:`HUBER_C` robust standard deviations, the scale 1.4826 x their median), by
-        reweighting the motions until their weights settle; a motion spoilt by a bump or a
+        ``beetlecal.gyro.HUBER_C``, 1.345 robust standard deviations, the scale 1.4826 x their
+        median), by reweighting the motions until their weights settle; a motion spoilt by a bump or a
         misdetected hold pulls the fit no more than a bounded amount. It keeps about 95 % of least
         squares' efficiency on Gaussian errors (the Monte Carlo reaches the Cramer-Rao bound with
         it). "linear": plain least squares (imu_tk's).

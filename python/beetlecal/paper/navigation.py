@@ -60,8 +60,8 @@ __all__ = ["NavigationResult", "static_navigation"]
 
 #: Mean Earth radius used for the Schuler loop and Eq. 23 [m].
 EARTH_RADIUS_M = 6_371_000.0
-#: Earth rotation rate (WGS-84) [rad/s].
-EARTH_RATE = 7.292115e-5
+#: Earth rotation rate (WGS-84) [rad/s], the core's (the gyroscope's Earth-rate bias uses it too).
+EARTH_RATE = float(_core.EARTH_RATE)
 #: One international nautical mile [m].
 NAUTICAL_MILE_M = 1852.0
 

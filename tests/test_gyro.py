@@ -230,4 +230,6 @@ def test_cli_imu_calibrates_both_sensors_and_applies_them(tmp_path, capsys):
     assert main(["apply", str(out), str(acc_path), "--gyro", str(gyro_path), "--out", str(csv)]) == 0
     table = np.loadtxt(csv, delimiter=",", skiprows=1)
     np.testing.assert_allclose(table[:, 4:7], cal.gyro.apply(log.gyro), rtol=1e-6, atol=1e-8)
+    assert csv.read_text().splitlines()[0] == "t_s,ax,ay,az,wx,wy,wz"
+    np.testing.assert_allclose(table[:, 0], log.t, rtol=1e-9)  # the time column kept, in its unit
     assert main(["calibrate", str(acc_path), "--gyro", str(gyro_path), "--model", "9"]) == 0

@@ -69,7 +69,8 @@ def test_cli_noise_writes_the_report_yaml_and_figure(tmp_path, capsys) -> None:
     acc = _still_log(tmp_path / "acc.csv", white=2e-3, walk=1e-4, seed=1)
     gyro = _still_log(tmp_path / "gyro.csv", white=1e-4, walk=1e-6, seed=2)
     yaml, png = tmp_path / "imu.yaml", tmp_path / "adev.png"
-    code = main(["noise", acc, "--gyro", gyro, "--yaml", str(yaml), "--plot", str(png)])
+    # The simulated accelerometer has no gravity in it, so its unit must be declared.
+    code = main(["noise", acc, "--unit", "m/s^2", "--gyro", gyro, "--yaml", str(yaml), "--plot", str(png)])
     out = capsys.readouterr().out
     assert code == 0, out
     assert "white_noise_ug_per_sqrt_hz" in out and "white_noise_deg_per_sqrt_h" in out

@@ -4,6 +4,8 @@ apply CAL LOG [--gyro GYROLOG] | noise LOG | validate CAL [LOG] | magnetometer L
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import os
 import sys
 import time
@@ -200,26 +202,30 @@ def _imu(args: argparse.Namespace) -> None:
 
 
 def _apply(args: argparse.Namespace) -> None:
-    from .logs.timebase import SECONDS_PER
-
     if args.gyro:
         _apply_imu(args)
         return
     cal = AccelCalibration.from_json(args.calibration)
     log = _load(args, args.log)
-    force = cal.apply(log)
-    out = args.out or "-"
-    if log.time is None:
-        header, table, fmt = "ax,ay,az", force, ["%.9g"] * 3
-    else:
+    _write_calibrated(args.out, log, [cal.apply(log)], ["ax", "ay", "az"], "m/s^2")
+
+
+def _write_calibrated(out: str | None, log: Any, blocks: list[np.ndarray], names: list[str], units: str) -> None:
+    """CSV of calibrated columns, after the log's time column written back in its own unit."""
+    from .logs.timebase import SECONDS_PER
+
+    table = np.column_stack(blocks)
+    fmt = ["%.9g"] * table.shape[1]
+    if log.time is not None:
         unit = log.time_unit or "s"
         stamps = log.time / SECONDS_PER[unit]  # back in the input's time unit
-        header, table = f"t_{unit},ax,ay,az", np.column_stack([stamps, force])
-        fmt = ["%.17g", "%.9g", "%.9g", "%.9g"]
-    target = sys.stdout if out == "-" else out
-    np.savetxt(target, table, delimiter=",", header=header, comments="", fmt=fmt)
-    if out != "-":
-        print(f"wrote {out}: {force.shape[0]} calibrated samples (m/s^2)")
+        names, table, fmt = [f"t_{unit}", *names], np.column_stack([stamps, table]), ["%.17g", *fmt]
+    target = out or "-"
+    np.savetxt(
+        sys.stdout if target == "-" else target, table, delimiter=",", header=",".join(names), comments="", fmt=fmt
+    )
+    if target != "-":
+        print(f"wrote {target}: {table.shape[0]} calibrated samples ({units})")
 
 
 def _apply_imu(args: argparse.Namespace) -> None:
@@ -228,19 +234,14 @@ def _apply_imu(args: argparse.Namespace) -> None:
     from .logs import load_log
 
     cal = ImuCalibration.from_json(args.calibration)
-    acc, gyro = load_log(args.log, rate_hz=args.rate), load_log(args.gyro, rate_hz=args.rate)
+    acc, gyro = _load(args, args.log), load_log(args.gyro, rate_hz=args.rate)
     if len(acc) != len(gyro):
         raise ValueError(
             f"gyro: got {len(gyro)} samples for {len(acc)} accelerometer samples, expected a log "
             "sampled with the accelerometer's"
         )
     force, omega = cal.apply(acc, gyro)
-    header = "ax,ay,az,wx,wy,wz" if acc.time is None else "t,ax,ay,az,wx,wy,wz"
-    table = np.column_stack([force, omega] if acc.time is None else [acc.time, force, omega])
-    out = args.out or "-"
-    np.savetxt(sys.stdout if out == "-" else out, table, delimiter=",", header=header, comments="", fmt="%.9g")
-    if out != "-":
-        print(f"wrote {out}: {len(acc)} calibrated samples (m/s^2, rad/s)")
+    _write_calibrated(args.out, acc, [force, omega], ["ax", "ay", "az", "wx", "wy", "wz"], "m/s^2, rad/s")
 
 
 def _imu_arguments(parser: argparse.ArgumentParser, gyro_required: bool) -> None:
@@ -260,37 +261,99 @@ def _imu_arguments(parser: argparse.ArgumentParser, gyro_required: bool) -> None
     parser.add_argument("--imu-tk-out", default=None, help="also write the gyro calibration as imu_tk's .calib")
 
 
-def _noise(args: argparse.Namespace) -> None:
+def _calibration_for_noise(path: str | None) -> tuple[AccelCalibration | None, Any]:
+    """(accelerometer calibration, ImuCalibration or None) from an AccelCalibration or ImuCalibration JSON."""
+    if path is None:
+        return None, None
+    from .gyro import _read_text
+    from .imu import _FORMAT as IMU_FORMAT
+    from .imu import ImuCalibration
+
+    if json.loads(_read_text(path)).get("format") == IMU_FORMAT:
+        imu = ImuCalibration.from_json(path)
+        return imu.accel, imu
+    return AccelCalibration.from_json(path), None
+
+
+def _accel_in_si(log: Any, cal: AccelCalibration | None) -> tuple[np.ndarray, str]:
+    """The accelerometer samples in m/s^2 and what was done to them: a calibration applied, a unit
+    scaled, or (counts without a calibration) the samples as they are, which the caller must not
+    express in datasheet units."""
+    if cal is not None:
+        return cal.apply(log), f"calibrated by the given calibration (input unit {cal.input_unit})"
+    gravity = DATA_UNITS.get(log.unit)
+    if gravity is None:
+        return log.samples, f"in {log.unit} ({log.unit_source})"
+    return log.samples * (STANDARD_GRAVITY / gravity), f"in {log.unit} ({log.unit_source}), as m/s^2"
+
+
+def _gyro_series(args: argparse.Namespace, acc: Any, imu: Any) -> tuple[np.ndarray, float, Any, str] | None:
+    """(rates in rad/s, rate, time, what was done) of --gyro GYROLOG, else of the log's own gyro columns."""
     from .logs import load_log
+
+    gyro_log = load_log(args.gyro, rate_hz=args.rate) if args.gyro else None
+    raw = gyro_log.samples if gyro_log is not None else acc.gyro
+    if raw is None:
+        return None
+    src = gyro_log if gyro_log is not None else acc
+    if imu is not None:
+        if gyro_log is not None and len(gyro_log) != len(acc):
+            raise ValueError(
+                f"gyro: got {len(gyro_log)} samples for {len(acc)} accelerometer samples, expected a log "
+                "sampled with the accelerometer's (the calibration's g-sensitivity needs both)"
+            )
+        return imu.apply(acc, raw)[1], src.rate_hz, src.time, "calibrated by the given calibration"
+    scale = math.pi / 180.0 if args.gyro_unit == "deg/s" else 1.0
+    return np.asarray(raw, dtype=np.float64) * scale, src.rate_hz, src.time, f"in {args.gyro_unit}, as rad/s"
+
+
+def _noise(args: argparse.Namespace) -> None:
     from .noise import allan_deviation, noise_parameters
 
-    logs = {"accelerometer": load_log(args.log, rate_hz=args.rate)}
-    if args.gyro:
-        logs["gyroscope"] = load_log(args.gyro, rate_hz=args.rate)
+    acc_cal, imu = _calibration_for_noise(args.calibration)
+    acc = _load(args, args.log)
+    force, acc_how = _accel_in_si(acc, acc_cal)
+    series = {"accelerometer": (force, acc.rate_hz, acc.time, acc_how, acc)}
+    gyro = _gyro_series(args, acc, imu)
+    if gyro is not None:
+        series["gyroscope"] = (*gyro, acc)
+    physical = acc_cal is not None or DATA_UNITS.get(acc.unit) is not None
+    if args.yaml and not physical:
+        raise ValueError(
+            f"--yaml: the accelerometer log is in counts ({acc.unit_source}), expected m/s^2 for Kalibr's "
+            "imu.yaml; pass --calibration CAL.json (a beetlecal calibration of this sensor) or --unit"
+        )
     params = {}
-    for sensor, log in logs.items():
-        dev = allan_deviation(log.samples, log.rate_hz, t=log.time, resample=True)
+    for sensor, (data, rate, t, how, log) in series.items():
+        dev = allan_deviation(data, rate, t=t, resample=True)
         params[sensor] = noise_parameters(dev)
         print(
-            f"{sensor} {log.path}: {len(log)} samples at {log.rate_hz:.6g} Hz ({log.duration_s:.4g} s), "
+            f"{sensor} {log.path}: {len(data)} samples at {rate:.6g} Hz ({len(data) / rate:.4g} s), {how}, "
             f"{len(dev.taus)} octave taus"
         )
         print(params[sensor])
-        for key, values in params[sensor].datasheet(sensor).items():
-            print(f"  {key}: " + ", ".join(f"{v:.4g}" for v in values))
+        if sensor == "gyroscope" or physical:
+            for key, values in params[sensor].datasheet(sensor).items():
+                print(f"  {key}: " + ", ".join(f"{v:.4g}" for v in values))
+        else:
+            print("  (no datasheet units for counts: pass --calibration CAL.json or --unit)")
         if args.plot:
-            from . import plot
-
-            stem, dot, ext = args.plot.rpartition(".")
-            out = args.plot if len(logs) == 1 else (f"{stem}_{sensor}.{ext}" if dot else f"{args.plot}_{sensor}")
-            plot.allan(dev, params[sensor], sensors={sensor: (0, 1, 2)}, names=log.columns).savefig(out, dpi=120)
-            print(f"wrote {out}")
+            _plot_noise(args.plot, dev, params[sensor], sensor, len(series), log.columns)
     if args.yaml:
-        gyro = params.get("gyroscope")
+        gyro_params = params.get("gyroscope")
         params["accelerometer"].to_kalibr_yaml(
-            gyroscope=None if gyro is None else (0, 1, 2), gyroscope_params=gyro, path=args.yaml
+            gyroscope=None if gyro_params is None else (0, 1, 2), gyroscope_params=gyro_params, path=args.yaml
         )
         print(f"wrote {args.yaml}")
+
+
+def _plot_noise(path: str, dev: Any, params: Any, sensor: str, sensors: int, names: Any) -> None:
+    from . import plot
+
+    stem, dot, ext = path.rpartition(".")
+    out = path if sensors == 1 else (f"{stem}_{sensor}.{ext}" if dot else f"{path}_{sensor}")
+    plot.allan(dev, params, sensors={sensor: (0, 1, 2)}, names=names).savefig(out, dpi=120)
+    print(f"wrote {out}")
 
 
 def _validate(args: argparse.Namespace) -> None:
@@ -360,6 +423,14 @@ def _magnetometer(args: argparse.Namespace) -> None:
 
 
 def _log_options(p: argparse.ArgumentParser) -> None:
+    _read_options(p)
+    p.add_argument("--window", type=float, default=None, help="static detection: moving window, s")
+    p.add_argument("--threshold", type=float, default=None, help="static detection: moving-variance threshold")
+    p.add_argument("--min-duration", type=float, default=None, help="static detection: shortest interval, s")
+    p.add_argument("--init", type=float, default=None, help="static detection: length of the still start, s")
+
+
+def _read_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=float, default=None, help="sample rate in Hz (default: from the time column)")
     p.add_argument("--columns", default=None, help="the three acceleration columns, names or 0-based indices: ax,ay,az")
     p.add_argument("--time-column", default=None, help="time column name or index, or 'none' (default: by name)")
@@ -382,10 +453,6 @@ def _log_options(p: argparse.ArgumentParser) -> None:
         choices=("raise", "skip"),
         help="rows with another field count: refuse (default) or skip with a warning",
     )
-    p.add_argument("--window", type=float, default=None, help="static detection: moving window, s")
-    p.add_argument("--threshold", type=float, default=None, help="static detection: moving-variance threshold")
-    p.add_argument("--min-duration", type=float, default=None, help="static detection: shortest interval, s")
-    p.add_argument("--init", type=float, default=None, help="static detection: length of the still start, s")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -435,9 +502,17 @@ def _parser() -> argparse.ArgumentParser:
     app.add_argument("--gyro", default=None, help="a gyro log sampled with LOG: apply an ImuCalibration to both")
     app.set_defaults(run=_apply)
     noise = sub.add_parser("noise", help="Allan deviation and IEEE 952 noise terms of a still log")
-    noise.add_argument("log", help="accelerometer log (m/s^2), read with load_log")
-    noise.add_argument("--gyro", default=None, help="gyroscope log (rad/s) of the same session, three columns")
-    noise.add_argument("--rate", type=float, default=None, help="sample rate in Hz (default: from the time column)")
+    noise.add_argument("log", help="a still log, read with load_log (its gyro columns too, when it has them)")
+    _read_options(noise)
+    noise.add_argument("--gyro", default=None, help="a gyroscope log of the same session, three columns")
+    noise.add_argument(
+        "--gyro-unit", default="rad/s", choices=("rad/s", "deg/s"), help="unit of the raw gyro data (default rad/s)"
+    )
+    noise.add_argument(
+        "--calibration",
+        default=None,
+        help="an AccelCalibration or ImuCalibration JSON: characterise the calibrated data (counts logs need it)",
+    )
     noise.add_argument("--yaml", default=None, help="write Kalibr's imu.yaml noise block here")
     noise.add_argument("--plot", default=None, help="write the Allan deviation figure here (e.g. adev.png)")
     noise.set_defaults(run=_noise)

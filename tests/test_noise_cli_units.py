@@ -1,0 +1,88 @@
+"""``python -m beetlecal noise`` reads a still log in any unit and time unit and reports the same noise
+in m/s^2 (and rad/s), or refuses datasheet figures for counts it cannot scale."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+import beetlecal as bc
+from beetlecal.__main__ import main
+from beetlecal.noise import simulate_noise
+
+RATE, N, G = 200.0, 40_000, bc.STANDARD_GRAVITY
+
+
+def _still_force(seed: int = 4) -> np.ndarray:
+    """A still accelerometer (gravity on z) with white noise and a bias random walk, m/s^2."""
+    noise = simulate_noise(N, RATE, white=3e-3, random_walk=2e-4, columns=3, seed=seed)
+    return noise + np.array([0.3, -0.2, G])
+
+
+def _write(path, table: np.ndarray, header: str, delimiter: str = ",") -> str:
+    np.savetxt(path, table, delimiter=delimiter, header=header, comments="", fmt="%.17g")
+    return str(path)
+
+
+def _white_noise(out: str, sensor: str = "accelerometer") -> np.ndarray:
+    """The white-noise line printed after ``sensor``'s header, as numbers."""
+    block = out[out.index(sensor) :]
+    line = next(line for line in block.splitlines() if line.strip().startswith("white_noise_"))
+    return np.array([float(v) for v in re.split(r"[:,]", line)[1:]])
+
+
+def _run(capsys, *args: str) -> str:
+    code = main(["noise", *args])
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    return out.out
+
+
+def test_the_same_still_log_in_m_s2_g_and_ms_gives_the_same_noise(tmp_path, capsys) -> None:
+    force = _still_force()
+    t = np.arange(N) / RATE
+    si = _write(tmp_path / "si.csv", np.column_stack([t, force]), "t,ax,ay,az")
+    in_g = _write(tmp_path / "g.csv", np.column_stack([t * 1e3, force / G]), "t_ms ax ay az", delimiter=" ")
+    reference = _white_noise(_run(capsys, si))
+    assert reference == pytest.approx(3e-3 * 1e6 / G, rel=0.1)  # micro-g/sqrt(Hz)
+    out = _run(capsys, in_g)
+    assert "in g" in out and "as m/s^2" in out
+    np.testing.assert_allclose(_white_noise(out), reference, rtol=1e-9)
+
+
+def test_counts_need_a_calibration_and_give_the_same_noise_with_it(tmp_path, capsys) -> None:
+    sim = bc.simulate_log(seed=2, unit="counts", offset_binary=True, holds=24, noise=0.01)
+    cal = bc.calibrate_from_log(sim.samples, sim.rate_hz, unit="counts")
+    force = _still_force()
+    t = np.arange(N) / RATE
+    counts = _write(tmp_path / "counts.csv", np.column_stack([t, cal.params.forward(force)]), "t,ax,ay,az")
+    si = _write(tmp_path / "si.csv", np.column_stack([t, force]), "t,ax,ay,az")
+    cal_path = tmp_path / "cal.json"
+    cal.to_json(str(cal_path))
+
+    out = _run(capsys, counts)
+    assert "no datasheet units for counts" in out and "white_noise_ug" not in out
+    assert main(["noise", counts, "--yaml", str(tmp_path / "imu.yaml")]) == 2
+    err = capsys.readouterr().err
+    assert "--yaml" in err and "counts" in err and "--calibration" in err
+    assert not (tmp_path / "imu.yaml").exists()
+
+    calibrated = _white_noise(_run(capsys, counts, "--calibration", str(cal_path)))
+    np.testing.assert_allclose(calibrated, _white_noise(_run(capsys, si)), rtol=1e-6)
+
+
+def test_the_logs_own_gyro_columns_are_characterised_in_rad_s(tmp_path, capsys) -> None:
+    force = _still_force()
+    rates = simulate_noise(N, RATE, white=2e-4, columns=3, seed=9)
+    t = np.arange(N) / RATE
+    rad = _write(tmp_path / "imu.csv", np.column_stack([t, force, rates]), "t,ax,ay,az,gx,gy,gz")
+    deg = _write(tmp_path / "deg.csv", np.column_stack([t, force, np.degrees(rates)]), "t,ax,ay,az,gx,gy,gz")
+    out = _run(capsys, rad)
+    assert "gyroscope" in out and "in rad/s" in out
+    reference = _white_noise(out, "gyroscope")
+    assert reference == pytest.approx(np.degrees(2e-4) * 60.0, rel=0.1)  # deg/sqrt(h)
+    np.testing.assert_allclose(
+        _white_noise(_run(capsys, deg, "--gyro-unit", "deg/s"), "gyroscope"), reference, rtol=1e-9
+    )

@@ -86,3 +86,16 @@ def test_the_logs_own_gyro_columns_are_characterised_in_rad_s(tmp_path, capsys) 
     np.testing.assert_allclose(
         _white_noise(_run(capsys, deg, "--gyro-unit", "deg/s"), "gyroscope"), reference, rtol=1e-9
     )
+
+
+def test_whole_numbered_gyro_data_are_counts_and_kept_out_of_the_yaml(tmp_path, capsys) -> None:
+    force = _still_force()
+    counts = np.round(simulate_noise(N, RATE, white=0.3, columns=3, seed=5) * 30.0) + 12.0
+    t = np.arange(N) / RATE
+    log = _write(tmp_path / "imu.csv", np.column_stack([t, force, counts]), "t,ax,ay,az,gx,gy,gz")
+    out = _run(capsys, log)
+    assert "in counts (whole numbers)" in out
+    assert "white_noise_deg_per_sqrt_h" not in out and "white_noise_ug_per_sqrt_hz" in out
+    assert main(["noise", log, "--yaml", str(tmp_path / "imu.yaml")]) == 2
+    assert "the gyroscope data are in counts" in capsys.readouterr().err
+    assert "white_noise_deg_per_sqrt_h" in _run(capsys, log, "--gyro-unit", "deg/s")

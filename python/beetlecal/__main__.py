@@ -287,8 +287,10 @@ def _accel_in_si(log: Any, cal: AccelCalibration | None) -> tuple[np.ndarray, st
     return log.samples * (STANDARD_GRAVITY / gravity), f"in {log.unit} ({log.unit_source}), as m/s^2"
 
 
-def _gyro_series(args: argparse.Namespace, acc: Any, imu: Any) -> tuple[np.ndarray, float, Any, str] | None:
-    """(rates in rad/s, rate, time, what was done) of --gyro GYROLOG, else of the log's own gyro columns."""
+def _gyro_series(args: argparse.Namespace, acc: Any, imu: Any) -> tuple[np.ndarray, float, Any, str, bool] | None:
+    """(rates, rate, time, what was done, whether in rad/s) of --gyro GYROLOG, else of the log's own
+    gyro columns; whole-numbered raw data with no --gyro-unit are taken as counts."""
+    from ._checks import _is_whole
     from .logs import load_log
 
     gyro_log = load_log(args.gyro, rate_hz=args.rate) if args.gyro else None
@@ -302,9 +304,15 @@ def _gyro_series(args: argparse.Namespace, acc: Any, imu: Any) -> tuple[np.ndarr
                 f"gyro: got {len(gyro_log)} samples for {len(acc)} accelerometer samples, expected a log "
                 "sampled with the accelerometer's (the calibration's g-sensitivity needs both)"
             )
-        return imu.apply(acc, raw)[1], src.rate_hz, src.time, "calibrated by the given calibration"
-    scale = math.pi / 180.0 if args.gyro_unit == "deg/s" else 1.0
-    return np.asarray(raw, dtype=np.float64) * scale, src.rate_hz, src.time, f"in {args.gyro_unit}, as rad/s"
+        return imu.apply(acc, raw)[1], src.rate_hz, src.time, "calibrated by the given calibration", True
+    raw = np.asarray(raw, dtype=np.float64)
+    unit, how = args.gyro_unit, "given"
+    if unit is None:
+        unit, how = ("counts", "whole numbers") if _is_whole(raw) else ("rad/s", "assumed")
+    if unit == "counts":
+        return raw, src.rate_hz, src.time, f"in counts ({how})", False
+    scale = math.pi / 180.0 if unit == "deg/s" else 1.0
+    return raw * scale, src.rate_hz, src.time, f"in {unit} ({how}), as rad/s", True
 
 
 def _noise(args: argparse.Namespace) -> None:
@@ -313,18 +321,14 @@ def _noise(args: argparse.Namespace) -> None:
     acc_cal, imu = _calibration_for_noise(args.calibration)
     acc = _load(args, args.log)
     force, acc_how = _accel_in_si(acc, acc_cal)
-    series = {"accelerometer": (force, acc.rate_hz, acc.time, acc_how, acc)}
+    physical = acc_cal is not None or DATA_UNITS.get(acc.unit) is not None
+    series = {"accelerometer": (force, acc.rate_hz, acc.time, acc_how, physical, acc)}
     gyro = _gyro_series(args, acc, imu)
     if gyro is not None:
         series["gyroscope"] = (*gyro, acc)
-    physical = acc_cal is not None or DATA_UNITS.get(acc.unit) is not None
-    if args.yaml and not physical:
-        raise ValueError(
-            f"--yaml: the accelerometer log is in counts ({acc.unit_source}), expected m/s^2 for Kalibr's "
-            "imu.yaml; pass --calibration CAL.json (a beetlecal calibration of this sensor) or --unit"
-        )
+    _refuse_counts_in_yaml(args.yaml, series)
     params = {}
-    for sensor, (data, rate, t, how, log) in series.items():
+    for sensor, (data, rate, t, how, si, log) in series.items():
         dev = allan_deviation(data, rate, t=t, resample=True)
         params[sensor] = noise_parameters(dev)
         print(
@@ -332,11 +336,11 @@ def _noise(args: argparse.Namespace) -> None:
             f"{len(dev.taus)} octave taus"
         )
         print(params[sensor])
-        if sensor == "gyroscope" or physical:
+        if si:
             for key, values in params[sensor].datasheet(sensor).items():
                 print(f"  {key}: " + ", ".join(f"{v:.4g}" for v in values))
         else:
-            print("  (no datasheet units for counts: pass --calibration CAL.json or --unit)")
+            print("  (no datasheet units for counts: pass --calibration CAL.json, or the data's unit)")
         if args.plot:
             _plot_noise(args.plot, dev, params[sensor], sensor, len(series), log.columns)
     if args.yaml:
@@ -345,6 +349,17 @@ def _noise(args: argparse.Namespace) -> None:
             gyroscope=None if gyro_params is None else (0, 1, 2), gyroscope_params=gyro_params, path=args.yaml
         )
         print(f"wrote {args.yaml}")
+
+
+def _refuse_counts_in_yaml(yaml: str | None, series: dict[str, tuple]) -> None:
+    """Kalibr's densities are in SI units: a sensor still in counts cannot be written there."""
+    for sensor, (_, _, _, how, si, _) in series.items():
+        if yaml and not si:
+            raise ValueError(
+                f"--yaml: the {sensor} data are {how}, expected SI units for Kalibr's imu.yaml; pass "
+                "--calibration CAL.json (a beetlecal calibration of this sensor), or the data's unit "
+                "(--unit, --gyro-unit)"
+            )
 
 
 def _plot_noise(path: str, dev: Any, params: Any, sensor: str, sensors: int, names: Any) -> None:
@@ -506,7 +521,10 @@ def _parser() -> argparse.ArgumentParser:
     _read_options(noise)
     noise.add_argument("--gyro", default=None, help="a gyroscope log of the same session, three columns")
     noise.add_argument(
-        "--gyro-unit", default="rad/s", choices=("rad/s", "deg/s"), help="unit of the raw gyro data (default rad/s)"
+        "--gyro-unit",
+        default=None,
+        choices=("rad/s", "deg/s", "counts"),
+        help="unit of the raw gyro data (default: counts if whole numbers, else rad/s)",
     )
     noise.add_argument(
         "--calibration",

@@ -290,6 +290,12 @@ def _refusing_bools(fun: Callable[..., Any], vectorized: bool) -> Callable[..., 
     return batch if vectorized else scalar
 
 
+def _named(fields: tuple[str, ...], arguments: dict[str, Any]) -> dict[str, Any]:
+    """The settings among a constructor's arguments: the signatures stay explicit (help, stubs,
+    editors) while the list of fields is written once, in ``_fields``."""
+    return {name: arguments[name] for name in fields}
+
+
 def _rebuild(cls: type, settings: dict, seed: int | None) -> _Beetle:
     return cls(**settings, seed=seed)
 
@@ -346,16 +352,7 @@ class Bas(_Beetle):
         max_iter: int = _BSAS["max_iter"],
         seed: int | None = None,
     ) -> None:
-        super().__init__(
-            step=step,
-            step_decay=step_decay,
-            antenna=antenna,
-            antenna_decay=antenna_decay,
-            min_step=min_step,
-            min_antenna=min_antenna,
-            max_iter=max_iter,
-            seed=seed,
-        )
+        super().__init__(**_named(self._fields, locals()), seed=seed)
 
 
 class Bsas(_Beetle):
@@ -411,17 +408,4 @@ class Bsas(_Beetle):
         max_iter: int = _BSAS["max_iter"],
         seed: int | None = None,
     ) -> None:
-        super().__init__(
-            beetles=beetles,
-            p_pos=p_pos,
-            p_st=p_st,
-            n_st=n_st,
-            step=step,
-            step_decay=step_decay,
-            antenna=antenna,
-            antenna_decay=antenna_decay,
-            min_step=min_step,
-            min_antenna=min_antenna,
-            max_iter=max_iter,
-            seed=seed,
-        )
+        super().__init__(**_named(self._fields, locals()), seed=seed)

@@ -177,5 +177,7 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("MAG_MODELS", Model::ALL.map(Model::name).to_vec())?;
     m.add("MAG_COVERAGE_GRID", (mag::BANDS, mag::SECTORS))?;
     m.add("MAG_FLAG_SIGMAS", mag::FLAG_SIGMAS)?;
+    m.add("MAG_UNITS", mag::MAG_UNITS.to_vec())?;
+    m.add("MAG_UNIT_WORDS", mag::MAG_UNIT_WORDS.to_vec())?;
     Ok(())
 }

@@ -77,6 +77,8 @@ __all__ = [
     "MAG_MODELS",
     "MAG_COVERAGE_GRID",
     "MAG_FLAG_SIGMAS",
+    "MAG_UNITS",
+    "MAG_UNIT_WORDS",
     "allan_deviation",
     "fit_noise",
     "slope_line",
@@ -486,6 +488,10 @@ MAG_NAMES: list[str]
 MAG_MODELS: list[str]
 MAG_COVERAGE_GRID: tuple[int, int]
 MAG_FLAG_SIGMAS: float
+MAG_UNITS: list[tuple[str, float | None]]
+"""(unit, microtesla per unit) of each unit a log's magnetometer data can be in (None: counts)."""
+MAG_UNIT_WORDS: list[tuple[str, str]]
+"""(word, unit): the words a magnetometer column's name uses for its unit (lower case)."""
 
 # --- noise ---
 

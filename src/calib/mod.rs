@@ -16,8 +16,8 @@ pub use fit::{
 };
 pub use l1::{minimize_l1, MAX_L1_STEPS};
 pub use robust::{
-    check_scale, robust_sigma, Robust, RobustLoss, CAUCHY_EFFICIENT, EFFICIENT_THRESHOLDS,
-    HUBER_EFFICIENT, MAD_TO_SIGMA, ROBUST_LOSSES, SOFT_L1_EFFICIENT,
+    check_scale, robust_sigma, robust_sigma_polled, Robust, RobustLoss, CAUCHY_EFFICIENT,
+    EFFICIENT_THRESHOLDS, HUBER_EFFICIENT, MAD_TO_SIGMA, ROBUST_LOSSES, SOFT_L1_EFFICIENT,
 };
 
 use crate::error::{check_cancel, never_cancelled, Error, Result, Shown};

@@ -4,8 +4,9 @@
 //! ([`RobustLoss::row_scales`], scipy's `scale_for_robust_loss_function`). Every least-squares
 //! problem of the crate (the accelerometer's polish, the magnetometer's fit) weighs its rows here.
 
-use crate::error::{Error, Result};
+use crate::error::{check_cancel, Error, Result};
 use nalgebra::{DMatrix, DVector};
+use std::sync::atomic::AtomicBool;
 
 /// The robust losses by name (scipy's `loss=` names), besides "l2".
 pub const ROBUST_LOSSES: [&str; 3] = ["huber", "soft_l1", "cauchy"];
@@ -130,6 +131,16 @@ impl RobustLoss {
         self.derivatives(r).0[1]
     }
 
+    /// (C^2 rho, rho', psi') at r from one evaluation of the loss: the cost, the IRLS weight
+    /// ([`RobustLoss::weight`]) and the curvature psi'(r) = rho' + 2 rho'' z of psi = rho' r,
+    /// unclamped (0 beyond Huber's C, negative beyond Cauchy's): the M-estimator sandwich's
+    /// bread. (r^2, 1, 1) for squares.
+    #[inline(always)]
+    pub fn terms(self, r: f64) -> (f64, f64, f64) {
+        let ([rho, d1, d2], c2) = self.derivatives(r);
+        (c2 * rho, d1, d1 + 2.0 * d2 * (r * r / c2))
+    }
+
     /// The factors (of the residual, of its Jacobian row) that make Gauss-Newton on the
     /// rescaled rows a step on the robust cost (scipy's `scale_for_robust_loss_function`):
     /// js = sqrt(max(rho' + 2 rho'' z, eps)), the residual times rho' / js. So J^T J gets
@@ -198,6 +209,121 @@ pub fn robust_sigma(r: &[f64]) -> f64 {
     MAD_TO_SIGMA * *median
 }
 
+/// Below this many values a selection runs without looking at the cancel flag (std's
+/// `select_nth_unstable`, about a millisecond).
+const SELECT_UNPOLLED: usize = 1 << 16;
+
+/// [`robust_sigma`], the same value, with the cancel flag looked at every [`POLL_BLOCK`] values:
+/// Ctrl-C stops a median of 10^7 residuals within a block, not at its end. Large inputs take one
+/// pass ([`bracketed_select`]), which is also faster than a full selection; the rare miss falls
+/// back to polled partitions ([`select_polled`]).
+pub fn robust_sigma_polled(r: &[f64], cancel: Option<&AtomicBool>) -> Result<f64> {
+    if r.len() <= SELECT_UNPOLLED {
+        return Ok(robust_sigma(r));
+    }
+    let mid = r.len() / 2;
+    if let Some(median) = bracketed_select(r, mid, cancel)? {
+        return Ok(MAD_TO_SIGMA * median);
+    }
+    let mut a: Vec<f64> = r.iter().map(|v| v.abs()).collect();
+    Ok(MAD_TO_SIGMA * select_polled(&mut a, mid, cancel)?)
+}
+
+/// Values between two looks at the cancel flag in a polled pass.
+const POLL_BLOCK: usize = 16_384;
+/// The strided sample of |r| the bracket of [`bracketed_select`] is read from.
+const BRACKET_SAMPLE: usize = 16_384;
+
+/// The value of rank `k` of |r| (total order) in one polled pass: ranks k s/n -+ 4 sqrt(s) of a
+/// strided sample of s values bracket it (a miss is 8 standard deviations of the sample's rank
+/// away); the pass counts the values below the bracket and keeps those inside, among which std
+/// selects. None when the bracket misses rank k.
+fn bracketed_select(r: &[f64], k: usize, cancel: Option<&AtomicBool>) -> Result<Option<f64>> {
+    use std::cmp::Ordering::{Greater, Less};
+    let n = r.len();
+    let mut sample: Vec<f64> = r
+        .iter()
+        .step_by((n / BRACKET_SAMPLE).max(1))
+        .map(|v| v.abs())
+        .collect();
+    let s = sample.len();
+    let margin = 4 * (s as f64).sqrt() as usize;
+    let centre = ((k as f64 / n as f64) * s as f64) as usize;
+    let (lo_rank, hi_rank) = (centre.saturating_sub(margin), (centre + margin).min(s - 1));
+    let lo = *sample.select_nth_unstable_by(lo_rank, f64::total_cmp).1;
+    let hi = *sample.select_nth_unstable_by(hi_rank, f64::total_cmp).1;
+    let (mut below, mut inside) = (
+        0usize,
+        Vec::with_capacity(n * 2 * (hi_rank - lo_rank + 1) / s + 1024),
+    );
+    for block in r.chunks(POLL_BLOCK) {
+        if let Some(flag) = cancel {
+            check_cancel(flag)?;
+        }
+        for v in block {
+            let a = v.abs();
+            if a.total_cmp(&lo) == Less {
+                below += 1;
+            } else if a.total_cmp(&hi) != Greater {
+                inside.push(a);
+            }
+        }
+    }
+    if k < below || k >= below + inside.len() {
+        return Ok(None);
+    }
+    Ok(Some(
+        *inside.select_nth_unstable_by(k - below, f64::total_cmp).1,
+    ))
+}
+
+/// The value of rank `k` of `a` (total order), as `select_nth_unstable_by` finds it: three-way
+/// partitions about a pseudo-random pivot narrow the range holding rank k (ties end the search),
+/// the flag looked at before each; the last [`SELECT_UNPOLLED`] values go to std.
+fn select_polled(a: &mut [f64], k: usize, cancel: Option<&AtomicBool>) -> Result<f64> {
+    let (mut lo, mut hi, mut seed) = (0, a.len(), 0x9E37_79B9_7F4A_7C15_u64);
+    while hi - lo > SELECT_UNPOLLED {
+        if let Some(flag) = cancel {
+            check_cancel(flag)?;
+        }
+        seed = seed
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        let pivot = a[lo + ((seed >> 33) as usize) % (hi - lo)];
+        let (less, equal) = partition3(&mut a[lo..hi], pivot);
+        if k < lo + less {
+            hi = lo + less;
+        } else if k < lo + less + equal {
+            return Ok(pivot);
+        } else {
+            lo += less + equal;
+        }
+    }
+    let (_, value, _) = a[lo..hi].select_nth_unstable_by(k - lo, f64::total_cmp);
+    Ok(*value)
+}
+
+/// Dutch-flag partition of `a` about `pivot` (total order): (count below, count equal).
+fn partition3(a: &mut [f64], pivot: f64) -> (usize, usize) {
+    use std::cmp::Ordering::{Equal, Greater, Less};
+    let (mut lt, mut i, mut gt) = (0, 0, a.len());
+    while i < gt {
+        match a[i].total_cmp(&pivot) {
+            Less => {
+                a.swap(lt, i);
+                lt += 1;
+                i += 1;
+            }
+            Equal => i += 1,
+            Greater => {
+                gt -= 1;
+                a.swap(i, gt);
+            }
+        }
+    }
+    (lt, gt - lt)
+}
+
 /// A robust loss asked for by name, with its threshold given or (None) its 95 %-efficient one
 /// for the residuals' robust scatter ([`RobustLoss::efficient`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -243,6 +369,63 @@ impl Robust {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The polled median is std's, on ties, duplicates, sorted and shuffled values, and stops on the flag.
+    #[test]
+    fn polled_robust_sigma_is_robust_sigma_and_stops_on_the_flag() {
+        let n = 5 * SELECT_UNPOLLED + 7;
+        let shuffled: Vec<f64> = (0..n).map(|i| ((i * 7919) % 1000) as f64 - 500.0).collect();
+        let sorted: Vec<f64> = (0..n).map(|i| i as f64).collect();
+        let ties = vec![2.5; n];
+        for r in [&shuffled, &sorted, &ties, &shuffled[..1001]] {
+            assert_eq!(robust_sigma_polled(r, None).unwrap(), robust_sigma(r));
+            let mut abs: Vec<f64> = r.iter().map(|v| v.abs()).collect();
+            let mid = abs.len() / 2;
+            let expected = *abs.clone().select_nth_unstable_by(mid, f64::total_cmp).1;
+            assert_eq!(select_polled(&mut abs, mid, None).unwrap(), expected);
+        }
+        // a sample that misses the median (the big values all where the stride does not look)
+        let mut skewed = vec![1.0; n];
+        skewed
+            .iter_mut()
+            .enumerate()
+            .filter(|(i, _)| i % 4 != 0)
+            .for_each(|(_, v)| *v = 9.0);
+        assert_eq!(bracketed_select(&skewed, n / 2, None).unwrap(), None);
+        assert_eq!(
+            robust_sigma_polled(&skewed, None).unwrap(),
+            robust_sigma(&skewed)
+        );
+        assert_eq!(robust_sigma_polled(&[], None).unwrap(), 0.0);
+        let stop = AtomicBool::new(true);
+        assert!(matches!(
+            robust_sigma_polled(&shuffled, Some(&stop)),
+            Err(Error::Cancelled)
+        ));
+    }
+
+    /// terms() is (rho, weight, the derivative of psi = weight r) for every loss.
+    #[test]
+    fn terms_are_rho_weight_and_the_slope_of_psi() {
+        for loss in [
+            RobustLoss::Squares,
+            RobustLoss::Huber(1.3),
+            RobustLoss::Cauchy(2.0),
+            RobustLoss::SoftL1(0.7),
+        ] {
+            for r in [-5.0, -0.4, 0.3, 1.0, 4.0] {
+                let (rho, w, slope) = loss.terms(r);
+                assert_eq!((rho, w), (loss.rho(r), loss.weight(r)));
+                let h = 1e-6;
+                let numeric =
+                    (loss.weight(r + h) * (r + h) - loss.weight(r - h) * (r - h)) / (2.0 * h);
+                assert!(
+                    (slope - numeric).abs() < 1e-6,
+                    "{loss:?} at {r}: {slope} vs {numeric}"
+                );
+            }
+        }
+    }
 
     /// rho' and rho'' against central differences of rho, for every loss, inside and outside C.
     #[test]

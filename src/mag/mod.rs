@@ -9,6 +9,7 @@ mod coverage;
 mod model;
 mod problem;
 mod start;
+mod units;
 
 pub use coverage::{
     balance_weights, cells, coverage, Coverage, BANDS, CELLS, MIN_FRACTION, NARROW_MIN, PLANAR_MAX,
@@ -16,7 +17,10 @@ pub use coverage::{
 };
 pub use model::{apply, sample_residuals, Model, B, COS_DIP, NAMES, N_PARAMS, W};
 use problem::polled_blocks;
-pub use problem::{Cached, Pass, Problem, RobustLoss, Sums, CAUCHY_K, HUBER_K, PARALLEL_MIN};
+pub use problem::{
+    parse_loss, Cached, Pass, Problem, RobustLoss, Sums, CAUCHY_K, HUBER_K, PARALLEL_MIN,
+};
+pub use units::{MAG_UNITS, MAG_UNIT_WORDS};
 
 use crate::calib::{minimize_squares, scaled_pseudo_inverse, through_basis, Basis, MAX_LM_STEPS};
 use crate::error::{check_cancel, never_cancelled, Error, Result, Shown};
@@ -227,7 +231,7 @@ fn start_theta(
 /// Calibrates a magnetometer from raw samples `mag` (n x 3, row-major).
 pub fn calibrate(mag: &[f64], settings: &Settings) -> Result<Calibration> {
     let field = check_field(settings.field)?;
-    RobustLoss::parse(settings.loss, 1.0)?;
+    parse_loss(settings.loss, 1.0)?;
     let n = crate::model::check_rows("mag", mag)?;
     let up = settings
         .tie
@@ -285,13 +289,13 @@ pub fn calibrate(mag: &[f64], settings: &Settings) -> Result<Calibration> {
             // A reduced model whose residuals follow the direction held something the data
             // need: refused rather than reported with error bars that ignore it.
             if !warnings.is_empty() {
-                let misfit = fit.misfit(&outcome);
+                let misfit = fit.misfit(&outcome)?;
                 poll()?;
                 if misfit > MAX_MISFIT {
                     return Err(misfit_after_reduction(model, misfit, &warnings));
                 }
             }
-            let calibration = fit.finish(model, outcome, cover, warnings, weights.clone());
+            let calibration = fit.finish(model, outcome, cover, warnings, weights.clone())?;
             poll()?; // the residuals of `finish` are cut short by Ctrl-C
             return Ok(calibration);
         }
@@ -376,7 +380,7 @@ fn mean_cos_dip(
         / n as f64
 }
 
-pub use crate::calib::robust_sigma;
+pub use crate::calib::{robust_sigma, robust_sigma_polled};
 
 /// The state shared by the fits of one calibration (model by model).
 #[derive(Clone, Copy)]
@@ -491,7 +495,8 @@ impl Fitting<'_> {
                 .problem(&basis, theta, RobustLoss::Squares, 1.0)
                 .residuals(&theta);
             self.cancel.map_or(Ok(()), check_cancel)?;
-            let ratio = robust_sigma(&r) / robust_sigma(&s).max(f64::MIN_POSITIVE);
+            let ratio = robust_sigma_polled(&r, self.cancel)?
+                / robust_sigma_polled(&s, self.cancel)?.max(f64::MIN_POSITIVE);
             dip_scale = if ratio.is_finite() && ratio > 0.0 {
                 ratio
             } else {
@@ -508,7 +513,10 @@ impl Fitting<'_> {
                 .problem(&basis, theta, loss, dip_scale)
                 .residuals(&theta);
             self.cancel.map_or(Ok(()), check_cancel)?;
-            loss = RobustLoss::parse(self.loss, robust_sigma(&r).max(f64::MIN_POSITIVE))?;
+            // A scale under EPSILON^2 F is no noise (exact samples): floored there, so that the
+            // loss's (r / C)^2 stays finite for any residual.
+            let floor = f64::EPSILON * f64::EPSILON * self.field;
+            loss = parse_loss(self.loss, robust_sigma_polled(&r, self.cancel)?.max(floor))?;
             (theta, normal, cost) = self.solve(&basis, theta, loss, dip_scale)?;
         }
         let problem = self.problem(&basis, theta, loss, dip_scale);
@@ -543,7 +551,7 @@ impl Fitting<'_> {
     /// sum_c n_c mean_c(r)^2 / (sigma^2 cells) over the occupied coverage cells about the
     /// estimate's centre: about 1 when the residuals are noise, large when they follow the
     /// direction (a model that misses soft iron).
-    fn misfit(&self, o: &Outcome) -> f64 {
+    fn misfit(&self, o: &Outcome) -> Result<f64> {
         let (r, _) = self
             .problem(&o.basis, o.theta, o.loss, o.dip_scale)
             .residuals(&o.theta);
@@ -559,7 +567,7 @@ impl Fitting<'_> {
                 counts[c] += 1;
             }
         }
-        let sigma = robust_sigma(&r).max(f64::MIN_POSITIVE);
+        let sigma = robust_sigma_polled(&r, self.cancel)?.max(f64::MIN_POSITIVE);
         let occupied = counts.iter().filter(|&&k| k > 0).count().max(1) as f64;
         let between: f64 = sums
             .iter()
@@ -567,7 +575,7 @@ impl Fitting<'_> {
             .filter(|(_, &k)| k > 0)
             .map(|(s, &k)| s * s / k as f64)
             .sum();
-        between / (sigma * sigma * occupied)
+        Ok(between / (sigma * sigma * occupied))
     }
 
     fn finish(
@@ -577,10 +585,11 @@ impl Fitting<'_> {
         coverage: Coverage,
         warnings: Vec<String>,
         weights: Vec<f64>,
-    ) -> Calibration {
+    ) -> Result<Calibration> {
         let problem = self.problem(&o.basis, o.theta, o.loss, o.dip_scale);
         let (residuals, dip) = problem.residuals(&o.theta);
-        let scale = robust_sigma(&residuals);
+        // The median over every sample: polled, so Ctrl-C does not wait for it (tens of ms at 10^6).
+        let scale = robust_sigma_polled(&residuals, self.cancel)?;
         let excluded = |i: usize| self.weights.is_some_and(|w| w[i] == 0.0);
         let flagged: Vec<bool> = (0..residuals.len())
             .map(|i| excluded(i) || residuals[i].abs() > FLAG_SIGMAS * scale)
@@ -604,7 +613,7 @@ impl Fitting<'_> {
             unit_covariance.iter_mut().for_each(|c| *c /= variance);
         }
         let free = std::array::from_fn(|i| o.basis.entries().iter().any(|&(k, _, _)| k == i));
-        Calibration {
+        Ok(Calibration {
             theta: o.theta,
             model,
             free,
@@ -627,7 +636,7 @@ impl Fitting<'_> {
             } else {
                 "converged".to_string()
             },
-        }
+        })
     }
 }
 

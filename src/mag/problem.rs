@@ -28,16 +28,10 @@ pub fn polled_blocks(
         .map(move |b| b * BLOCK..((b + 1) * BLOCK).min(n))
 }
 
-/// The loss on each residual: squares, or a robust one with threshold k (units of the residual),
-/// minimised by iteratively reweighted least squares inside Levenberg-Marquardt.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum RobustLoss {
-    Squares,
-    /// rho = r^2 for |r| <= k, 2 k |r| - k^2 beyond.
-    Huber(f64),
-    /// rho = k^2 ln(1 + r^2 / k^2).
-    Cauchy(f64),
-}
+/// The loss on each residual: the core's ([`crate::calib::RobustLoss`], scipy's definitions),
+/// squares, Huber or Cauchy with threshold k (units of the residual), minimised by iteratively
+/// reweighted least squares inside Levenberg-Marquardt.
+pub use crate::calib::RobustLoss;
 
 /// Levenberg-Marquardt stops when a step gains and moves less than this fraction of the cost
 /// per residual.
@@ -47,70 +41,18 @@ pub const HUBER_K: f64 = crate::calib::HUBER_EFFICIENT;
 /// Cauchy's threshold in units of the residuals' scale (95 % efficiency under Gaussian noise).
 pub const CAUCHY_K: f64 = crate::calib::CAUCHY_EFFICIENT;
 
-impl RobustLoss {
-    /// The loss named `name` ("l2", "huber", "cauchy") with its threshold for residuals of
-    /// scale `sigma`.
-    pub fn parse(name: &str, sigma: f64) -> Result<Self> {
-        match name {
-            "l2" => Ok(RobustLoss::Squares),
-            "huber" => Ok(RobustLoss::Huber(HUBER_K * sigma)),
-            "cauchy" => Ok(RobustLoss::Cauchy(CAUCHY_K * sigma)),
-            other => Err(Error::invalid(
-                "loss",
-                format!("{other:?}"),
-                "\"l2\", \"huber\" or \"cauchy\"",
-            )),
-        }
-    }
-
-    /// rho(r), equal to r^2 near 0.
-    #[inline(always)]
-    pub fn rho(self, r: f64) -> f64 {
-        match self {
-            RobustLoss::Squares => r * r,
-            RobustLoss::Huber(k) if r.abs() <= k => r * r,
-            RobustLoss::Huber(k) => 2.0 * k * r.abs() - k * k,
-            RobustLoss::Cauchy(k) => k * k * (r * r / (k * k)).ln_1p(),
-        }
-    }
-
-    /// IRLS weight rho'(r) / (2 r).
-    #[inline(always)]
-    pub fn weight(self, r: f64) -> f64 {
-        match self {
-            RobustLoss::Squares => 1.0,
-            RobustLoss::Huber(k) if r.abs() <= k => 1.0,
-            RobustLoss::Huber(k) => k / r.abs(),
-            RobustLoss::Cauchy(k) => 1.0 / (1.0 + r * r / (k * k)),
-        }
-    }
-
-    /// psi'(r), psi(r) = rho'(r) / 2 = weight(r) r: the M-estimator sandwich's bread (1 for
-    /// squares; 0 beyond Huber's k; negative beyond Cauchy's).
-    #[inline(always)]
-    pub fn slope(self, r: f64) -> f64 {
-        match self {
-            RobustLoss::Squares => 1.0,
-            RobustLoss::Huber(k) if r.abs() <= k => 1.0,
-            RobustLoss::Huber(_) => 0.0,
-            RobustLoss::Cauchy(k) => {
-                let t = r * r / (k * k);
-                (1.0 - t) / ((1.0 + t) * (1.0 + t))
-            }
-        }
-    }
-
-    /// The sandwich's middle: psi(r)^2 for a robust loss; 1 for squares, whose covariance is
-    /// sigma^2 A^-1 M A^-1 with sigma^2 estimated from the residuals.
-    #[inline(always)]
-    pub fn middle(self, r: f64) -> f64 {
-        match self {
-            RobustLoss::Squares => 1.0,
-            _ => {
-                let psi = self.weight(r) * r;
-                psi * psi
-            }
-        }
+/// The magnetometer's loss named `name` ("l2", "huber", "cauchy") with its threshold for
+/// residuals of scale `sigma` (soft_l1, which the accelerometer's polish also offers, is not one).
+pub fn parse_loss(name: &str, sigma: f64) -> Result<RobustLoss> {
+    match name {
+        "l2" => Ok(RobustLoss::Squares),
+        "huber" => Ok(RobustLoss::Huber(HUBER_K * sigma)),
+        "cauchy" => Ok(RobustLoss::Cauchy(CAUCHY_K * sigma)),
+        other => Err(Error::invalid(
+            "loss",
+            format!("{other:?}"),
+            "\"l2\", \"huber\" or \"cauchy\"",
+        )),
     }
 }
 
@@ -455,14 +397,22 @@ impl<const N: usize> Moments<N> {
         beta: f64,
     ) {
         let e = scale * residual;
-        self.cost += beta * loss.rho(e);
+        let (rho, weight, slope) = loss.terms(e);
+        self.cost += beta * rho;
         let k = self.count;
         self.pending[k] = std::array::from_fn(|i| scale * grad[i]);
         self.residual[k] = e;
-        self.coefficients[k][0] = beta * loss.weight(e);
+        self.coefficients[k][0] = beta * weight;
         if SQUARED {
-            self.coefficients[k][1] = beta * loss.slope(e);
-            self.coefficients[k][2] = beta * beta * loss.middle(e);
+            // The sandwich's middle: psi^2 for a robust loss; 1 for squares, whose covariance
+            // is sigma^2 A^-1 M A^-1 with sigma^2 estimated from the residuals.
+            let middle = if loss == RobustLoss::Squares {
+                1.0
+            } else {
+                (weight * e) * (weight * e)
+            };
+            self.coefficients[k][1] = beta * slope;
+            self.coefficients[k][2] = beta * beta * middle;
         }
         self.count += 1;
         if self.count == LANES {

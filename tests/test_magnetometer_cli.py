@@ -70,7 +70,7 @@ def test_the_accelerometer_tie_from_a_calibration_json(tmp_path, sim):
 @pytest.mark.parametrize(
     "header, motion, extra, message",
     [
-        ("ax,ay,az", "waved", [], "columns: got no magnetometer columns named in"),
+        ("ax,ay,az", "waved", [], "columns: got accelerometer columns in"),
         ("mx,my,mz", "planar", [], "mag: got motion within a plane"),
         ("mx,my,mz", "waved", ["--field", "-3"], "field: got -3"),
         ("mx,my,mz", "waved", ["--accel", "none.json"], "accel: got a calibration but"),

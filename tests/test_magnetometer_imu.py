@@ -74,3 +74,35 @@ def test_a_log_with_magnetometer_columns_and_a_magnetometer_sampled_apart(tmp_pa
     with pytest.warns(UserWarning, match=r"^mag: \d+ samples for \d+ accelerometer rows, so the frames are not tied"):
         apart = bc.calibrate_imu(log.acc, log.gyro, t=log.t, g=log.g, mag=sim.mag[::2], mag_options={"field": F})
     assert apart.mag is not None and not apart.mag.tied and apart.mag.model == "ellipsoid"
+
+
+def _tied_z_scores(seeds, holds):
+    """Per seed, an accelerometer calibration refitted on its own log and the tied magnetometer fit:
+    (estimate - truth) / std with the accelerometer's share, and without it."""
+    import warnings
+
+    with_share, without = [], []
+    for s in range(seeds):
+        log = bc.simulate_imu_log(ACCEL, GYRO, holds=holds, seed=100 + s)
+        sim = bc.simulate_magnetometer_along(log, soft_iron=SOFT, field=F, seed=200 + s)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the short logs' notes on the accelerometer fit
+            accel = bc.calibrate_from_log(log.acc, log.rate_hz, g=log.g, seed=0)
+        cal = bc.calibrate_magnetometer(sim.mag, field=F, model="full", accel=accel, acc=log.acc)
+        free = np.isfinite(cal.std)
+        error = (cal.x - sim.theta)[free]
+        with_share.append(error / cal.std[free])
+        without.append(error / np.sqrt(np.diag(cal.covariance - cal.accel_covariance))[free])
+    return np.array(with_share), np.array(without)
+
+
+def test_tied_error_bars_carry_the_accelerometer_calibrations_uncertainty():
+    """Coverage over seeds, the accelerometer refitted per seed: with its share the reported std
+    covers the truth at the nominal rate; without it b and cos_dip came out overconfident (their
+    z scores' RMS 1.2-1.5 in a 40-seed run), which is why the share is there."""
+    z, bare = _tied_z_scores(seeds=40, holds=30)
+    assert z.shape[1] == 13
+    rms = np.sqrt(np.mean(z**2))
+    assert 0.85 < rms < 1.15, rms
+    assert np.mean(np.abs(z) < 1.96) > 0.9
+    assert np.sqrt(np.mean(bare**2)) > rms  # the share is a real part of the error bars

@@ -160,7 +160,7 @@ def _calibrate(args: argparse.Namespace) -> None:
         cal.to_json(args.out)
     iv = cal.intervals
     assert iv is not None  # a calibration from a log has them
-    print(f"{args.log}: {log.samples.shape[0]} samples at {log.rate_hz:.4g} Hz, data in {log.unit}")
+    print(f"{args.log}: {len(log)} samples at {log.rate_hz:.4g} Hz, data in {log.unit}")
     for note in log.notes:
         print(f"  {note}")
     print(
@@ -269,7 +269,8 @@ def _noise(args: argparse.Namespace) -> None:
         logs["gyroscope"] = load_log(args.gyro, rate_hz=args.rate)
     params = {}
     for sensor, log in logs.items():
-        dev = allan_deviation(log.samples, log.rate_hz, t=log.time, resample=True)
+        rows = log.gyro if sensor == "gyroscope" and log.gyro is not None else log.sensor("acc")
+        dev = allan_deviation(rows, log.rate_hz, t=log.time, resample=True)
         params[sensor] = noise_parameters(dev)
         print(
             f"{sensor} {log.path}: {len(log)} samples at {log.rate_hz:.6g} Hz ({log.duration_s:.4g} s), "
@@ -305,7 +306,14 @@ def _read_mag_log(args: argparse.Namespace, columns: list | None):  # -> LogData
     from .logs import load_log
 
     def read(rate: float | None):  # noqa: ANN202
-        return load_log(args.log, columns=columns, delimiter=args.delimiter, rate_hz=rate, bad_rows=args.bad_rows)
+        return load_log(
+            args.log,
+            columns=columns,
+            delimiter=args.delimiter,
+            rate_hz=rate,
+            bad_rows=args.bad_rows,
+            mag_unit=args.mag_unit,
+        )
 
     try:
         return read(args.rate)
@@ -315,28 +323,19 @@ def _read_mag_log(args: argparse.Namespace, columns: list | None):  # -> LogData
         return read(1.0)  # no time column: the magnetometer's fit needs no sample rate
 
 
-def _mag_samples(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray | None, str]:
-    """(magnetometer samples, the accelerometer's of the same rows or None, which columns): from
-    --columns, else the columns the log's header names for the magnetometer."""
-    from .logs.columns import axis_groups
-    from .logs.text import read_text_table
+def _mag_samples(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray | None, str | None, list[str]]:
+    """(magnetometer samples, the accelerometer's of the same rows or None, their unit, what was
+    read): from --columns, else the columns the log's header names for the magnetometer (a log
+    without them is refused in one line naming the columns it has)."""
+    from .logs.io import mag_unit
 
     if args.columns is not None:
         log = _read_mag_log(args, _columns(args.columns))
-        return log.samples, None, f"columns {list(log.columns)}"
-    names = read_text_table(args.log, args.delimiter, args.bad_rows).names
-    groups = axis_groups(names) if names else {}
-    if "mag" not in groups:
-        raise ValueError(
-            f"columns: got no magnetometer columns named in {args.log!r} (columns {names}), expected a header "
-            "naming them (e.g. mag_x, mag_y, mag_z) or --columns"
-        )
-    picked = [names[j] for j in groups["mag"]]  # type: ignore[index]
-    if "acc" not in groups:
-        return _read_mag_log(args, groups["mag"]).samples, None, f"columns {picked}"
+        unit, how = mag_unit(list(log.columns), args.mag_unit)
+        return log.sensor("acc"), None, unit, [f"magnetometer {list(log.columns)} in {unit} ({how})"]
     log = _read_mag_log(args, None)
-    assert log.mag is not None  # the header names them
-    return log.mag, log.samples, f"columns {picked}, accelerometer {list(log.columns)}"
+    notes = [n for n in log.notes if not n.startswith("acceleration")] if args.accel is None else list(log.notes)
+    return log.sensor("mag"), log.samples, log.mag_unit, notes
 
 
 def _magnetometer(args: argparse.Namespace) -> None:
@@ -344,16 +343,23 @@ def _magnetometer(args: argparse.Namespace) -> None:
     --accel and accelerometer columns in the same rows)."""
     from .magnetometer import calibrate_magnetometer
 
-    mag, acc, picked = _mag_samples(args)
+    mag, acc, unit, notes = _mag_samples(args)
     tie: dict[str, Any] = {}
     if args.accel is not None:
         if acc is None:
-            raise ValueError(f"accel: got a calibration but {args.log!r} has no accelerometer columns, expected both")
+            raise ValueError(
+                f"accel: got a calibration but {args.log!r} has no accelerometer columns (it has "
+                f"{'; '.join(notes)}), expected acc_x/acc_y/acc_z columns in the same rows"
+            )
         tie = {"accel": AccelCalibration.from_json(args.accel), "acc": acc}
-    cal = calibrate_magnetometer(mag, field=args.field, model=args.model, loss=args.loss, balance=args.balance, **tie)
+    cal = calibrate_magnetometer(
+        mag, field=args.field, model=args.model, loss=args.loss, balance=args.balance, unit=unit, **tie
+    )
     if args.json:  # first: a reader that goes away (| head) must not lose the calibration
         cal.to_json(args.json)
-    print(f"{args.log}: {len(mag)} magnetometer samples ({picked}), fitted in {cal.elapsed:.3g} s")
+    print(f"{args.log}: {len(mag)} magnetometer samples in {unit}, fitted in {cal.elapsed:.3g} s")
+    for note in notes:
+        print(f"  {note}")
     print(cal)
     if args.json:
         print(f"wrote {args.json}")
@@ -452,10 +458,15 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _magnetometer_parser(sub: Any) -> None:
+    from .logs.io import MAG_UNITS
     from .magnetometer import MAG_MODELS
 
     mag = sub.add_parser("magnetometer", help="hard and soft iron from a log of the sensor waved around")
-    mag.add_argument("log", help="a log whose header names the magnetometer columns (or --columns)")
+    mag.add_argument(
+        "log",
+        help="a log whose header names the magnetometer columns (mag_x (uT), mx, Magnetic field x (µT)...; "
+        "accelerometer columns only with --accel), or --columns",
+    )
     mag.add_argument("--field", type=float, default=None, help="local field magnitude (default: the unit sphere)")
     mag.add_argument("--model", default="ellipsoid", choices=MAG_MODELS)
     mag.add_argument("--loss", default="l2", choices=("l2", "huber", "cauchy"))
@@ -466,6 +477,12 @@ def _magnetometer_parser(sub: Any) -> None:
     mag.add_argument("--rate", type=float, default=None, help="sample rate in Hz (not needed by the fit)")
     mag.add_argument("--delimiter", default=None, help="field separator (default: sniffed)")
     mag.add_argument("--bad-rows", default="raise", choices=("raise", "skip"))
+    mag.add_argument(
+        "--mag-unit",
+        default=None,
+        choices=tuple(MAG_UNITS),
+        help="unit of the magnetometer data (default: from the column names, e.g. mag_x (uT), else counts)",
+    )
     mag.set_defaults(run=_magnetometer)
 
 

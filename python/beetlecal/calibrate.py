@@ -994,7 +994,7 @@ def _within_noise(intervals: StaticIntervals, theta: NDArray[np.float64], g: flo
 
 def _quantum(samples: Any) -> float:
     """The quantisation step of integer-valued samples (1), else 0."""
-    x = samples.samples if isinstance(samples, LogData) else np.asarray(getattr(samples, "values", samples))
+    x = samples.sensor("acc") if isinstance(samples, LogData) else np.asarray(getattr(samples, "values", samples))
     try:
         head = np.asarray(x[:10_000], dtype=np.float64)
     except (TypeError, ValueError):

@@ -66,8 +66,8 @@ class ImuCalibration:
         """(specific force in m/s^2, rates in rad/s) of raw samples, and with ``mag`` the calibrated
         field h (units of the calibration's field); for a g-sensitive gyro the two must be sampled
         together (the calibrated specific force of each row is used)."""
-        a = acc.samples if isinstance(acc, LogData) else acc
-        w = gyro.samples if isinstance(gyro, LogData) else gyro
+        a = acc.sensor("acc") if isinstance(acc, LogData) else acc
+        w = _gyro_rows(gyro) if isinstance(gyro, LogData) else gyro
         force = self.accel.apply(a)
         omega = self.gyro.apply(w, force if self.gyro.model == 21 else None)
         if mag is None:
@@ -99,8 +99,14 @@ class ImuCalibration:
 def _mag_rows(mag: ArrayLike | LogData) -> NDArray[np.float64]:
     """Magnetometer samples: a LogData's magnetometer columns (its samples if it names none)."""
     if isinstance(mag, LogData):
-        return mag.mag if mag.mag is not None else mag.samples
+        return mag.sensor("mag") if mag.mag is not None or mag.samples is None else mag.samples
     return np.asarray(mag, dtype=np.float64)
+
+
+def _gyro_rows(log: LogData) -> NDArray[np.float64]:
+    """A gyroscope log's samples: its named gyroscope columns, else its three unnamed ones (imu_tk's
+    files); a log with neither is refused in one line."""
+    return log.gyro if log.gyro is not None else log.sensor("acc")
 
 
 def _calibrate_mag(
@@ -126,7 +132,7 @@ def _samples_and_times(
     stamps: ArrayLike | None
     rate: float | None
     if isinstance(data, LogData):
-        samples, stamps, rate = data.samples, data.time, data.rate_hz
+        samples, stamps, rate = _gyro_rows(data) if name == "gyro" else data.sensor("acc"), data.time, data.rate_hz
     else:
         samples, stamps, rate = np.asarray(data, dtype=np.float64), t, rate_hz
     if stamps is None:

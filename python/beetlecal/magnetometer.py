@@ -20,6 +20,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from ._checks import _as_rows, _brief, _integer, _num, _real
+from .logs.io import MAG_UNITS, LogData
+from .logs.simulate import TIME_UNIT_SECONDS
 from .model import STANDARD_GRAVITY, _theta
 from .params import AccelParams
 
@@ -52,6 +54,9 @@ MAG_NAMES: tuple[str, ...] = tuple(_core.MAG_NAMES)
 #: ('hard', 'diagonal', 'ellipsoid', 'full')
 MAG_MODELS: tuple[str, ...] = tuple(_core.MAG_MODELS)
 _FORMAT = "beetlecal.MagCalibration/1"
+#: Counts per microtesla of a simulated magnetometer in "counts" (:meth:`MagSimulation.in_unit`):
+#: 0.15 uT per count, a common 16-bit part's resolution.
+COUNTS_PER_UT: float = 1 / 0.15
 _LOSSES = ("l2", "huber", "cauchy")
 
 
@@ -135,6 +140,12 @@ class MagCalibration:
     warnings : tuple of str (a reduced model names what it held). cost, nfev, elapsed.
     success : bool, scipy's meaning: False when a Levenberg-Marquardt run of the fitted model
         ended on its step cap before converging; ``message`` : str says which.
+    accel_covariance : (13, 13), the accelerometer calibration's share of ``covariance`` when the
+        frame is tied to it (``accel=`` an AccelCalibration, which carries its covariance): first
+        order, G C_a G^T with G the tied estimate's response to the accelerometer's parameters.
+        Zero otherwise (bare AccelParams are taken as exact).
+    unit : str or None, the raw samples' unit ("uT", "nT", "mG", "gauss", "counts": a log's
+        ``mag_unit``, or ``unit=``); b is in it. None: not said.
 
     Examples
     --------
@@ -169,9 +180,13 @@ class MagCalibration:
         "elapsed",
         "success",
         "message",
+        "unit",
+        "accel_covariance",
     )
 
     def __init__(self, **fields: Any) -> None:
+        fields.setdefault("unit", None)  # files and callers from before the unit was recorded
+        fields.setdefault("accel_covariance", _frozen(np.zeros((13, 13))))
         for name in self._FIELDS:
             object.__setattr__(self, name, fields[name])
 
@@ -199,6 +214,8 @@ class MagCalibration:
     elapsed: float
     success: bool
     message: str
+    unit: str | None
+    accel_covariance: NDArray[np.float64]
 
     def __setattr__(self, name: str, value: Any) -> None:
         raise AttributeError(f"MagCalibration is immutable: cannot set {name!r}")
@@ -238,8 +255,8 @@ class MagCalibration:
             "format": _FORMAT,
             "parameter_names": list(MAG_NAMES),
             "units": {
-                "b": "units of mag",
-                "W": "units of h per unit of mag",
+                "b": self.unit or "units of mag",
+                "W": f"units of h per {self.unit or 'unit of mag'}",
                 "cos_dip": "1",
                 "h": "units of field" if self.field_known else "local field magnitude (unit sphere)",
             },
@@ -267,6 +284,8 @@ class MagCalibration:
             "elapsed": self.elapsed,
             "success": self.success,
             "message": self.message,
+            "unit": self.unit,
+            "accel_covariance": self.accel_covariance.tolist(),
         }
 
     def to_json(self, path: str | None = None, **dumps: Any) -> str:
@@ -289,6 +308,8 @@ class MagCalibration:
             raise ValueError(f"from_json: got format {d.get('format')!r}, expected {_FORMAT!r}")
         nan = lambda v: np.nan if v is None else v
         arrays = {k: _frozen(d[k]) for k in ("x", "singular_values", "residuals", "dip_residuals", "weights")}
+        if "accel_covariance" in d:
+            arrays["accel_covariance"] = _frozen(d["accel_covariance"])
         # Files written before success existed carry neither key; their fits claimed nothing.
         return cls(
             **{
@@ -322,6 +343,7 @@ class MagCalibration:
         unit = "" if self.field_known else " (unit sphere)"
         head = (
             f"MagCalibration(model={self.model!r}, loss={self.loss!r}, balance={self.balance}, "
+            f"data in {self.unit or 'units of mag'}, "
             f"F={self.field:.6g}{unit}, residual RMS={rms:.3g}, sigma={self.sigma:.3g}, "
             f"coverage={100 * self.coverage.fraction:.0f} %, flagged={int(self.flagged.sum())}, nfev={self.nfev}, "
             f"success={self.success})"
@@ -335,6 +357,8 @@ class MagCalibration:
             lines.append(f"  {name:<7} = {v: .9g} {err}")
         if self.tied:
             lines.append(f"  dip     = {self.dip_deg:.4f} deg")
+            shared = "include" if np.any(self.accel_covariance) else "exclude (accel given without a covariance)"
+            lines.append(f"  error bars {shared} the accelerometer calibration's uncertainty")
         lines.append(f"  gauge: {self.gauge}")
         lines.append(
             "  coverage: direction scatter eigenvalues " + ", ".join(f"{e:.3f}" for e in self.coverage.scatter)
@@ -382,14 +406,16 @@ def calibrate_magnetometer(
     loss: Literal["l2", "huber", "cauchy"] = "l2",
     balance: bool = False,
     exclude: ArrayLike | None = None,
+    unit: str | None = None,
 ) -> MagCalibration:
     """Calibrate a magnetometer waved around in a steady field.
 
     Parameters
     ----------
-    mag : (n, 3)
+    mag : (n, 3) or LogData
         Raw samples, continuous (the sensor turned through many orientations); 10 per free
-        parameter at least.
+        parameter at least. A :class:`~beetlecal.LogData` gives its magnetometer columns and
+        their unit (``mag_unit``); one without them is refused in one line.
     field : float, optional
         The local field magnitude F (e.g. from a geomagnetic model) in the units wanted for h.
         None: the unit sphere (h in units of the local field).
@@ -400,7 +426,11 @@ def calibrate_magnetometer(
     accel, acc : the accelerometer's calibration (AccelCalibration, AccelParams or 15 values)
         and its raw samples simultaneous with ``mag`` (slow motion: specific force ~ -gravity).
         Adds the residual up_i . h_i/|h_i| - cos_dip, the dip angle being constant, which ties
-        the magnetometer's frame to the accelerometer's.
+        the magnetometer's frame to the accelerometer's. An AccelCalibration's own uncertainty is
+        carried into the error bars (first order: ``accel_covariance``; 2 refits per free
+        accelerometer parameter on at most :data:`ACCEL_SENSITIVITY_SAMPLES` samples); it is not
+        negligible (the error bars of b and cos_dip were 20-50 % too small without it at 2 10^4
+        samples and 30 holds). AccelParams or values are taken as exact.
     loss : "l2" (least squares), "huber" or "cauchy" (robust: the core's Levenberg-Marquardt on rows
         rescaled as ``scipy.optimize.least_squares`` does, the one the accelerometer's ``robust=`` uses;
         thresholds 1.345 and 2.385 robust standard deviations of the residuals).
@@ -408,6 +438,10 @@ def calibrate_magnetometer(
         raw directions about the start's centre) carries the same total weight: a pile-up in
         one orientation then counts once. False: every sample weighs 1.
     exclude : (n,) bool, samples to leave out (known local disturbances).
+    unit : str, optional
+        The samples' unit, recorded in the result (:data:`~beetlecal.logs.io.MAG_UNITS`); default:
+        a LogData's ``mag_unit``, else not said. The fit is the same in any unit: rescaling the
+        samples by k rescales b by k and W by 1/k (with F in the units wanted for h).
 
     Returns
     -------
@@ -427,7 +461,9 @@ def calibrate_magnetometer(
     >>> cal.hard_iron.round(1)  # the simulation's hard iron is (12, -30, 7.5)
     array([ 11.9, -30. ,   7.5])
     """
-    data = _as_rows(mag, "mag")
+    data, unit = _mag_and_unit(mag, unit)
+    if isinstance(acc, LogData):
+        acc = acc.sensor("acc")
     f = _field(field)
     model = _choice("model", model, MAG_MODELS)  # type: ignore[assignment]
     loss = _choice("loss", loss, _LOSSES)  # type: ignore[assignment]
@@ -439,20 +475,80 @@ def calibrate_magnetometer(
     accel_theta = None if accel is None else _theta(accel, "accel").tolist()
     acc_rows = None if acc is None else _as_rows(acc, "acc")
     start = time.perf_counter()
-    out = _core.calibrate_magnetometer(
-        data, model, f, loss, bool(balance), _exclude(exclude, len(data)), accel_theta, acc_rows
-    )
+    mask = _exclude(exclude, len(data))
+    out = _core.calibrate_magnetometer(data, model, f, loss, bool(balance), mask, accel_theta, acc_rows)
+    accel_share, accel_cov = None, _accel_covariance(accel)
+    if acc_rows is not None and accel_theta is not None and accel_cov is not None:
+        fit = lambda theta, rows: _core.calibrate_magnetometer(  # noqa: E731
+            data[rows], str(out["model"]), f, loss, bool(balance), _subset(mask, rows), theta, acc_rows[rows]
+        )["theta"]
+        accel_share = _accel_share(fit, np.asarray(accel_theta), accel_cov, len(data))
     elapsed = time.perf_counter() - start
-    return _result(out, model, loss, bool(balance), f is not None, accel is not None, elapsed)
+    return _result(out, model, loss, bool(balance), f is not None, accel is not None, elapsed, unit, accel_share)
+
+
+#: The samples (every k-th) on which the tied fit's response to the accelerometer's parameters is
+#: measured: a systematic change of "up" moves the estimate by an average over the samples, which
+#: a subset of this size gives to a few per cent, at a fraction of a full fit's cost.
+ACCEL_SENSITIVITY_SAMPLES: int = 5_000
+
+
+def _accel_covariance(accel: Any) -> NDArray[np.float64] | None:
+    """The accelerometer calibration's (15, 15) covariance (NaN, for held parameters, as 0), or
+    None when ``accel`` is bare parameters or the covariance is all zero."""
+    cov = getattr(accel, "covariance", None)
+    if cov is None:
+        return None
+    cov = np.nan_to_num(np.asarray(cov, dtype=np.float64).reshape(15, 15), nan=0.0)
+    return cov if np.any(cov) else None
+
+
+def _subset(mask: list[bool] | None, rows: slice) -> list[bool] | None:
+    return None if mask is None else list(np.asarray(mask)[rows])
+
+
+def _accel_share(fit: Any, theta: NDArray[np.float64], cov: NDArray[np.float64], n: int) -> NDArray[np.float64]:
+    """G C_a G^T, the first-order share of the accelerometer's covariance C_a in the tied estimate:
+    G's columns along each principal direction v_k of C_a (standard deviation s_k) are central
+    differences of refits, (x(theta + s_k v_k) - x(theta - s_k v_k)) / 2 (one standard deviation:
+    well inside the linear range), on every k-th sample (:data:`ACCEL_SENSITIVITY_SAMPLES`)."""
+    rows = slice(None, None, max(1, n // ACCEL_SENSITIVITY_SAMPLES))
+    values, vectors = np.linalg.eigh((cov + cov.T) / 2)
+    share = np.zeros((13, 13))
+    for s2, v in zip(values, vectors.T, strict=True):
+        if s2 <= 1e-12 * values.max():
+            continue
+        step = np.sqrt(s2) * v
+        column = (np.asarray(fit((theta + step).tolist(), rows)) - np.asarray(fit((theta - step).tolist(), rows))) / 2
+        share += np.outer(column, column)
+    return share
+
+
+def _mag_and_unit(mag: Any, unit: str | None) -> tuple[NDArray[np.float64], str | None]:
+    """(samples, unit): a LogData's magnetometer columns and unit, or an array and ``unit``."""
+    if unit is not None and unit not in MAG_UNITS:
+        raise ValueError(f"unit: got {_brief(unit)}, expected None or one of {', '.join(map(repr, MAG_UNITS))}")
+    if isinstance(mag, LogData):
+        return _as_rows(mag.sensor("mag"), "mag"), unit if unit is not None else mag.mag_unit
+    return _as_rows(mag, "mag"), unit
 
 
 def _result(
-    out: Mapping[str, Any], requested: str, loss: str, balance: bool, field_known: bool, tied: bool, elapsed: float
+    out: Mapping[str, Any],
+    requested: str,
+    loss: str,
+    balance: bool,
+    field_known: bool,
+    tied: bool,
+    elapsed: float,
+    unit: str | None = None,
+    accel_share: NDArray[np.float64] | None = None,
 ) -> MagCalibration:
-    unit = np.asarray(out["unit_covariance"])
+    unit_covariance = np.asarray(out["unit_covariance"])
     sigma = float(out["sigma"])
-    cov = sigma**2 * unit
     free = np.asarray(out["free"], dtype=bool)
+    share = np.zeros((13, 13)) if accel_share is None else np.where(np.outer(free, free), accel_share, 0.0)
+    cov = sigma**2 * unit_covariance + share
     std = np.where(free, np.sqrt(np.clip(np.diag(cov), 0, None)), np.nan)
     return MagCalibration(
         x=_frozen(out["theta"]),
@@ -479,6 +575,8 @@ def _result(
         success=bool(out["success"]),
         message=str(out["message"]),
         elapsed=elapsed,
+        unit=unit,
+        accel_covariance=_frozen(share),
     )
 
 
@@ -544,6 +642,99 @@ class MagSimulation(NamedTuple):
     """(15,) the accelerometer's parameters (K = 1, no bias: raw = specific force)."""
     up: NDArray[np.float64]
     """(n, 3) the true unit "up" in the accelerometer's frame."""
+
+    def in_unit(self, unit: str, *, counts_per_ut: float = COUNTS_PER_UT, offset: float = 0.0) -> MagSimulation:
+        """The same recording with the magnetometer in ``unit`` (:data:`~beetlecal.logs.io.MAG_UNITS`;
+        the simulation's is uT): m' = k m + ``offset``, k the unit's per-microtesla (``counts_per_ut``
+        for "counts"), and the truth with it: b' = k b + offset, W' = W / k (h still in uT).
+
+        Examples
+        --------
+        >>> import beetlecal as bc
+        >>> sim = bc.simulate_magnetometer(200, seed=0)
+        >>> float(sim.in_unit("nT").theta[0])  # the hard iron's x, 12 uT
+        12000.0
+        """
+        per_ut = MAG_UNITS.get(unit, 0.0) if unit != "counts" else 1.0 / _real(counts_per_ut, "counts_per_ut", "> 0")
+        if unit not in MAG_UNITS or not per_ut or per_ut <= 0:
+            raise ValueError(f"unit: got {_brief(unit)}, expected one of {', '.join(map(repr, MAG_UNITS))}")
+        k, o = 1.0 / per_ut, _real(offset, "offset", "a finite offset")
+        theta = np.concatenate([k * self.theta[:3] + o, self.theta[3:12] / k, self.theta[12:]])
+        return self._replace(mag=k * self.mag + o, theta=theta)
+
+    def table(
+        self,
+        unit: str = "uT",
+        *,
+        rate_hz: float = 100.0,
+        time_unit: str = "s",
+        style: Literal["plain", "phone"] = "plain",
+        acc: bool = False,
+    ) -> tuple[list[str], NDArray[np.float64]]:
+        """(column names, (n, m) table) of a log of the recording: time at ``rate_hz`` in
+        ``time_unit``, the magnetometer (already in ``unit``: see :meth:`in_unit`), and with
+        ``acc`` the accelerometer (m/s^2). ``style`` "plain" names ``t[s]``, ``mag_x[uT]`` (no spaces:
+        any delimiter);
+        "phone" as phyphox exports: ``Time (s)``, ``Magnetic field x (µT)``, ``Absolute field``.
+
+        Examples
+        --------
+        >>> import beetlecal as bc
+        >>> names, data = bc.simulate_magnetometer(100, seed=0).table(rate_hz=50.0, time_unit="ms")
+        >>> names, data.shape, float(data[1, 0])
+        (['t[ms]', 'mag_x[uT]', 'mag_y[uT]', 'mag_z[uT]'], (100, 4), 20.0)
+        """
+        t = np.arange(len(self.mag)) / _real(rate_hz, "rate_hz", "> 0") / TIME_UNIT_SECONDS[time_unit]
+        shown = "µT" if unit == "uT" and style == "phone" else unit
+        if style == "phone":
+            names = [f"Time ({time_unit})", *(f"Magnetic field {a} ({shown})" for a in "xyz")]
+            cols = [t, *self.mag.T]
+            names.append(f"Absolute field ({shown})")
+            cols.append(np.linalg.norm(self.mag, axis=1))
+        else:
+            names, cols = [f"t[{time_unit}]", *(f"mag_{a}[{shown}]" for a in "xyz")], [t, *self.mag.T]
+        if acc:
+            names += [f"acc_{a}[m/s^2]" for a in "xyz"]
+            cols += list(self.acc.T)
+        return names, np.column_stack(cols)
+
+    def to_text(
+        self, path: Any, unit: str = "uT", *, delimiter: str = ",", header: str = "plain", **table: Any
+    ) -> None:
+        """Write :meth:`table` as text (``header`` "plain" or "comment": ``# t[s] ...``), 17
+        significant digits, so a reader gets the same float64.
+
+        Examples
+        --------
+        >>> import os, tempfile
+        >>> import numpy as np
+        >>> import beetlecal as bc
+        >>> sim = bc.simulate_magnetometer(100, seed=0)
+        >>> path = os.path.join(tempfile.mkdtemp(), "mag.txt")
+        >>> sim.to_text(path, delimiter=" ", header="comment")
+        >>> bool(np.array_equal(bc.load_log(path).mag, sim.mag))
+        True
+        """
+        names, data = self.table(unit, **table)
+        head = delimiter.join(names)
+        lines = [head if header == "plain" else f"# {head}"]
+        lines += [delimiter.join(repr(float(v)) for v in row) for row in data]
+        with open(path, "w", encoding="utf-8") as fh:
+            fh.write("\n".join(lines) + "\n")
+
+    def to_dataframe(self, unit: str = "uT", **table: Any) -> Any:
+        """:meth:`table` as a pandas DataFrame (pandas needed).
+
+        Examples
+        --------
+        >>> import beetlecal as bc
+        >>> bc.load_log(bc.simulate_magnetometer(100, seed=0).to_dataframe(style="phone")).mag_unit
+        'uT'
+        """
+        import pandas as pd
+
+        names, data = self.table(unit, **table)
+        return pd.DataFrame(data, columns=names)
 
 
 def _rotations(n: int, motion: str, rng: np.random.Generator) -> NDArray[np.float64]:

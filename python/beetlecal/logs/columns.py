@@ -11,7 +11,7 @@ from typing import Any
 
 from .. import _core
 
-__all__ = ["DATA_UNIT_WORDS", "TIME_UNIT_WORDS", "ColumnRole", "axis_groups", "column_role"]
+__all__ = ["DATA_UNIT_WORDS", "MAG_UNIT_WORDS", "TIME_UNIT_WORDS", "ColumnRole", "axis_groups", "column_role"]
 
 #: Words naming a time unit in a column name or its bracket, and the unit they mean.
 TIME_UNIT_WORDS: dict[str, str] = {
@@ -39,6 +39,8 @@ TIME_UNIT_WORDS: dict[str, str] = {
 }
 #: Words naming an accelerometer data unit, and the unit they mean (``_core.DATA_UNIT_WORDS``).
 DATA_UNIT_WORDS: dict[str, str] = dict(_core.DATA_UNIT_WORDS)
+#: Words naming a magnetometer data unit, and the unit they mean (``_core.MAG_UNIT_WORDS``).
+MAG_UNIT_WORDS: dict[str, str] = dict(_core.MAG_UNIT_WORDS)
 _TIME_WORDS = {"t", "time", "times", "timestamp", "timestamps", "stamp", "clock", "elapsed", "seconds_elapsed"}
 _GROUP_WORDS = {
     "acc": {
@@ -83,8 +85,8 @@ _SPLIT = re.compile(r"[\s_.\-:/]+")
 class ColumnRole:
     """What one column name says: ``kind`` is "time", "acc", "gyro", "mag", "temperature",
     "counter", "label" or "other"; ``axis`` 0/1/2 for a sensor axis; ``unit`` the unit the
-    name states (a time unit for time, a data unit for acc), else None; ``base`` the bare
-    name."""
+    name states (a time unit for time, a data unit for acc, a :data:`MAG_UNIT_WORDS` unit for
+    mag, the text for gyro), else None; ``base`` the bare name."""
 
     kind: str
     axis: int | None
@@ -145,12 +147,26 @@ def column_role(name: Any) -> ColumnRole:
     if any(w in _OTHER_WORDS for w in words[:-1]):
         return ColumnRole("other", None, None, base)
     axis = _axis_of(words)
+    if axis is None and len(words) >= 2 and unit_word is None and words[-1] in {*DATA_UNIT_WORDS, *MAG_UNIT_WORDS}:
+        # the unit as the name's last word: mx_nT, acc_x_g
+        axis, unit_word, words = _axis_of(words[:-1]), words[-1], words[:-1]
+        base = "_".join(words)
     if axis is not None:
         group = _group_of(axis[0])
         if group is not None:
-            unit = DATA_UNIT_WORDS.get(unit_word or "") if group in ("acc", "") else unit_word
+            unit = _unit_of(group, unit_word)
             return ColumnRole(group or "bare", axis[1], unit, base)
     return ColumnRole("other", None, None, base)
+
+
+def _unit_of(group: str, word: str | None) -> str | None:
+    """The unit ``word`` names for a sensor ``group``'s column ("mg" is milli-g for the
+    accelerometer, milligauss for the magnetometer)."""
+    if group in ("acc", ""):
+        return DATA_UNIT_WORDS.get(word or "")
+    if group == "mag":
+        return MAG_UNIT_WORDS.get(word or "")
+    return word
 
 
 def axis_groups(names: Sequence[Any]) -> dict[str, list[int]]:

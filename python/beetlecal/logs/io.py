@@ -21,7 +21,7 @@ from .._checks import _check_positive, _frozen_array, _missing_file
 from .columns import axis_groups, column_role
 from .timebase import SECONDS_PER, TimeBase, time_base
 
-__all__ = ["DATA_UNITS", "LogData", "data_unit", "load_log"]
+__all__ = ["DATA_UNITS", "MAG_UNITS", "LogData", "data_unit", "load_log", "mag_unit"]
 
 #: Samples larger in magnitude are refused: the moving variance sums their squares.
 MAX_ABS_SAMPLE: float = 1e150
@@ -30,6 +30,16 @@ MAX_ABS_SAMPLE: float = 1e150
 DATA_UNITS: dict[str, float | None] = dict(_core.DATA_UNITS)
 #: A log whose median |a| is within this relative distance of gravity in a unit is in that unit.
 UNIT_TOLERANCE: float = 0.1
+#: The magnetometer units a log can be in, with microtesla per unit ("counts": the device's scale);
+#: the core's table (``_core.MAG_UNITS``).
+MAG_UNITS: dict[str, float | None] = dict(_core.MAG_UNITS)
+#: What each sensor's samples are called in messages, and the column names that would show them.
+_SENSOR_WORDS = {
+    "acc": ("accelerometer", "acc_x/acc_y/acc_z (or ax/ay/az, or bare x/y/z)"),
+    "gyro": ("gyroscope", "gyr_x/gyr_y/gyr_z (or gx/gy/gz)"),
+    "mag": ("magnetometer", "mag_x/mag_y/mag_z (or mx/my/mz)"),
+}
+_ATTR = {"acc": "samples", "gyro": "gyro", "mag": "mag"}
 
 
 def data_unit(samples: np.ndarray, declared: str | None = None) -> tuple[str, str]:
@@ -54,20 +64,28 @@ class LogData:
 
     Attributes
     ----------
-    samples : (n, 3) float64
-        The three acceleration columns, in the file's unit (read-only).
+    samples : (n, 3) float64 or None
+        The three acceleration columns, in the file's unit (read-only); None when the log names
+        only other sensors' columns (a magnetometer-only log): :meth:`sensor` then says so.
     rate_hz : float
         Sampling rate: given, or 1 / the median positive time step.
     time : (n,) float64 or None
         The time column in seconds, or None when the log has none.
     columns : tuple of str
-        Names of the three acceleration columns used (``"col<i>"``, 0-based, without a header).
+        Names of the three acceleration columns used (``"col<i>"``, 0-based, without a header);
+        empty without an accelerometer.
     path : str
         The file read (or ``"<DataFrame>"``).
     labels : (n,) object array or None
         A text column of the log (e.g. imucal's ``part``), or None.
     gyro, mag : (n, 3) float64 or None
         Gyroscope (file unit, usually rad/s) and magnetometer columns when the log names them.
+    mag_unit : str or None
+        The magnetometer's unit ("uT", "nT", "mG", "gauss" or "counts", :data:`MAG_UNITS`): given,
+        or from the column names (``mag_x (uT)``, ``Magnetic field x (µT)``, ``mx_nT``); "counts"
+        when they name none (the device's scale, any offset). None without magnetometer columns.
+    names : tuple of str
+        Every column of the log (what a refusal names).
     unit : str
         The accelerometer's unit ("m/s^2", "g", "mg" or "counts"); ``unit_source`` says how it
         was settled.
@@ -91,7 +109,7 @@ class LogData:
     (50.0, 4.0, True)
     """
 
-    samples: np.ndarray
+    samples: np.ndarray | None
     rate_hz: float
     time: np.ndarray | None
     columns: tuple[str, ...]
@@ -104,10 +122,14 @@ class LogData:
     time_unit: str | None = None
     gaps: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     notes: tuple[str, ...] = ()
+    mag_unit: str | None = None
+    names: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
-        s = _frozen_array(self.samples, np.float64)
-        object.__setattr__(self, "samples", s)
+        if self.samples is not None:
+            object.__setattr__(self, "samples", _frozen_array(self.samples, np.float64))
+        if self.samples is None and self.gyro is None and self.mag is None:
+            raise ValueError("samples: got no sensor columns, expected accelerometer, gyroscope or magnetometer ones")
         if self.time is not None:
             object.__setattr__(self, "time", _frozen_array(self.time, np.float64).reshape(-1))
         if self.labels is not None:
@@ -119,10 +141,47 @@ class LogData:
         object.__setattr__(self, "rate_hz", float(self.rate_hz))
         object.__setattr__(self, "columns", tuple(str(c) for c in self.columns))
         object.__setattr__(self, "notes", tuple(str(c) for c in self.notes))
+        object.__setattr__(self, "names", tuple(str(c) for c in self.names))
         object.__setattr__(self, "path", str(self.path))
 
     def __len__(self) -> int:
-        return int(self.samples.shape[0])
+        first = next(b for b in (self.samples, self.gyro, self.mag) if b is not None)
+        return int(first.shape[0])
+
+    def sensor(self, kind: str) -> np.ndarray:
+        """The (n, 3) samples of one sensor: ``kind`` "acc" (:attr:`samples`), "gyro" or "mag".
+
+        Raises
+        ------
+        ValueError
+            In one line, when the log has no such columns: which columns it has, which it needs.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> import pandas as pd
+        >>> import beetlecal as bc
+        >>> t = np.arange(100) / 50.0
+        >>> df = pd.DataFrame({"t": t, "mag_x (uT)": 20 + t, "mag_y (uT)": -t, "mag_z (uT)": 40 - t})
+        >>> log = bc.load_log(df)
+        >>> log.sensor("mag").shape, log.mag_unit
+        ((100, 3), 'uT')
+        >>> log.sensor("acc")
+        Traceback (most recent call last):
+        ...
+        ValueError: columns: got magnetometer columns in '<DataFrame>' (...), expected accelerometer columns: ...
+        """
+        if kind not in _SENSOR_WORDS:
+            raise ValueError(f"kind: got {kind!r}, expected one of {', '.join(map(repr, _SENSOR_WORDS))}")
+        block = {"acc": self.samples, "gyro": self.gyro, "mag": self.mag}[kind]
+        if block is not None:
+            return block
+        word, wanted = _SENSOR_WORDS[kind]
+        have = [_SENSOR_WORDS[k][0] for k in ("acc", "gyro", "mag") if getattr(self, _ATTR[k]) is not None]
+        raise ValueError(
+            f"columns: got {' and '.join(have)} columns in {self.path!r} ({list(self.names)}), "
+            f"expected {word} columns: {wanted}, or columns=[...]"
+        )
 
     @property
     def duration_s(self) -> float:
@@ -133,10 +192,13 @@ class LogData:
         t = "no time column" if self.time is None else f"time in {self.time_unit}"
         lab = "" if self.labels is None else f", labels ({len(set(self.labels.tolist()))} distinct)"
         extra = "".join(f", {n}" for n in ("gyro", "mag") if getattr(self, n) is not None)
+        extra += f" in {self.mag_unit}" if self.mag is not None else ""
         gaps = f", {len(self.gaps)} gap(s)" if len(self.gaps) else ""
+        acc_unit = self.unit if self.samples is not None else "-"
         return (
             f"LogData({os.path.basename(self.path)!r}, {len(self)} samples at {self.rate_hz:.6g} Hz "
-            f"({self.duration_s:.4g} s), columns={self.columns}, unit {self.unit}, {t}{lab}{extra}{gaps})"
+            f"({self.duration_s:.4g} s), columns={self.columns}, unit {acc_unit}, "
+            f"{t}{lab}{extra}{gaps})"
         )
 
 
@@ -181,7 +243,7 @@ def _all_plausible(block: np.ndarray) -> bool:
 def _as_samples(samples: Any) -> np.ndarray:
     """(n, 3) float64 array from an array-like, LogData or DataFrame, validated."""
     if isinstance(samples, LogData):
-        arr = samples.samples
+        arr = samples.sensor("acc")
     elif hasattr(samples, "columns") and hasattr(samples, "iloc"):
         arr = _samples_from_dataframe(samples)
     else:
@@ -351,7 +413,13 @@ def _acc_index(table: _Table, columns: Any, t_idx: int | None) -> tuple[list[int
             if table.columns[j].dtype == object:
                 raise ValueError(f"columns: column {names[j]!r} is not numeric (e.g. {table.columns[j][0]!r})")
         return acc, None
-    found = axis_groups(names).get("acc") if table.names is not None else None
+    groups = axis_groups(names) if table.names is not None else {}
+    found = groups.get("acc")
+    if found is None and ("gyro" in groups or "mag" in groups):
+        try:  # other sensors named: a guess needs three more columns, else the log has no accelerometer
+            return _guess_acc(table, t_idx)
+        except ValueError:
+            return [], None
     if found is not None:
         for j in found:
             if table.columns[j].dtype == object:
@@ -431,8 +499,55 @@ def _labels(table: _Table) -> np.ndarray | None:
     return table.columns[(named or text)[0]]
 
 
+def mag_unit(names: Sequence[str], declared: str | None = None) -> tuple[str, str]:
+    """(unit, how it was settled) of magnetometer columns ``names``: ``declared`` when given, else
+    the unit their names state (``mag_x (uT)``, ``mx_nT``, ``Magnetic field x (µT)``: one for all
+    three), else "counts" (the device's scale, any offset).
+
+    Examples
+    --------
+    >>> from beetlecal.logs.io import mag_unit
+    >>> mag_unit(["mag_x (uT)", "mag_y (uT)", "mag_z (uT)"])
+    ('uT', 'from the column names')
+    >>> mag_unit(["mx", "my", "mz"])[0], mag_unit(["mx", "my", "mz"], "gauss")
+    ('counts', ('gauss', 'given'))
+    """
+    if declared is not None:
+        if declared not in MAG_UNITS:
+            raise ValueError(f"mag_unit: got {declared!r}, expected one of {', '.join(map(repr, MAG_UNITS))}")
+        return declared, "given"
+    units = [column_role(n).unit for n in names]
+    stated = {u for u in units if u is not None}
+    if len(stated) == 1 and None not in units:
+        return stated.pop(), "from the column names"
+    if len(stated) > 1:
+        raise ValueError(
+            f"mag_unit: the magnetometer columns {list(names)} name different units {sorted(stated)}, "
+            "expected one unit for the three axes (or pass mag_unit=...)"
+        )
+    return "counts", f"no unit in the column names {list(names)} (one of {', '.join(MAG_UNITS)} would say)"
+
+
+def _acc_unit(table: _Table, acc: list[int], samples: np.ndarray, unit: str | None) -> tuple[str, str]:
+    names = table.labels
+    declared = (
+        unit
+        if unit is not None
+        else next((column_role(names[j]).unit for j in acc if column_role(names[j]).unit), None)
+    )
+    if unit is None and declared is not None:
+        return data_unit(samples, declared)[0], f"from the column names {[names[j] for j in acc]}"
+    return data_unit(samples, declared)
+
+
 def _log_from_table(
-    table: _Table, columns: Any, time_column: Any, time_unit: str | None, rate_hz: float | None, unit: str | None
+    table: _Table,
+    columns: Any,
+    time_column: Any,
+    time_unit: str | None,
+    rate_hz: float | None,
+    unit: str | None,
+    mag_unit_given: str | None = None,
 ) -> LogData:
     names = table.labels
     rate_given = _check_positive("rate_hz", rate_hz) if rate_hz is not None else None
@@ -445,21 +560,24 @@ def _log_from_table(
     acc, guess = _acc_index(table, columns, t_idx)
     if t_idx in acc:
         t_idx = None if time_column == "auto" else t_idx
-    samples = _block(table, acc, "acceleration")
+    samples = _block(table, acc, "acceleration") if acc else None
     groups = axis_groups(names) if table.names is not None else {}
     extra = {k: _block(table, groups[k], k) if k in groups else None for k in ("gyro", "mag")}
     tb, rate = _time_and_rate(table, t_idx, time_unit, rate_given)
-    declared = (
-        unit
-        if unit is not None
-        else next((column_role(names[j]).unit for j in acc if column_role(names[j]).unit), None)
-    )
-    if unit is None and declared is not None:
-        unit_found, how = data_unit(samples, declared)
-        how = f"from the column names {[names[j] for j in acc]}"
-    else:
-        unit_found, how = data_unit(samples, declared)
-    notes = [f"acceleration {[names[j] for j in acc]} in {unit_found} ({how})"]
+    notes = []
+    unit_found, how = "counts", "no accelerometer columns"
+    if samples is not None:
+        unit_found, how = _acc_unit(table, acc, samples, unit)
+        notes.append(f"acceleration {[names[j] for j in acc]} in {unit_found} ({how})")
+    found_mag_unit = None
+    for kind, word in (("gyro", "gyroscope"), ("mag", "magnetometer")):
+        if kind in groups:
+            picked = [names[j] for j in groups[kind]]
+            if kind == "mag":
+                found_mag_unit, mag_how = mag_unit(picked, mag_unit_given)
+                notes.append(f"{word} {picked} in {found_mag_unit} ({mag_how})")
+            else:
+                notes.append(f"{word} {picked}")
     if guess:
         warnings.warn(guess, UserWarning, stacklevel=3)
         notes.append(guess)
@@ -481,6 +599,8 @@ def _log_from_table(
         time_unit=None if tb is None else tb.unit,
         gaps=np.zeros(0) if tb is None else tb.gaps,
         notes=tuple(notes),
+        mag_unit=found_mag_unit,
+        names=tuple(names),
     )
 
 
@@ -515,8 +635,11 @@ def load_log(
     unit: str | None = None,
     bad_rows: str = "raise",
     topic: str | None = None,
+    mag_unit: str | None = None,
 ) -> LogData:
-    """Read an accelerometer log: a text file, a pandas DataFrame, or a ROS1/ROS2 bag.
+    """Read a sensor log (accelerometer, gyroscope and magnetometer columns, any of them): a text
+    file, a pandas DataFrame, or a ROS1/ROS2 bag. A log without accelerometer columns (a
+    magnetometer-only one) is read; :meth:`LogData.sensor` refuses what it lacks, in one line.
 
     Parameters
     ----------
@@ -548,7 +671,11 @@ def load_log(
         Rows whose field count differs from the header's: refused, or skipped with a warning;
         either way their line numbers are named.
     topic : str, optional
-        A bag's ``sensor_msgs/Imu`` topic (default: the only one).
+        A bag's ``sensor_msgs/Imu`` or ``sensor_msgs/MagneticField`` topic (default: the only
+        one of each; a bag with both kinds is read on the same stamps only if they match).
+    mag_unit : "uT", "nT", "mG", "gauss", "counts" or None
+        The magnetometer's unit (:data:`MAG_UNITS`). None: from the column names (``mag_x (uT)``,
+        ``mx_nT``, ``Magnetic field x (µT)``; "mg" is milligauss there), else "counts".
 
     Returns
     -------
@@ -572,6 +699,7 @@ def load_log(
     ((500, 3), 100.0, ('acc_x', 'acc_y', 'acc_z'))
     """
     kw = {"columns": columns, "time_column": time_column, "time_unit": time_unit, "rate_hz": rate_hz, "unit": unit}
+    kw["mag_unit_given"] = mag_unit
     if hasattr(path, "columns") and hasattr(path, "iloc"):
         return _log_from_table(_table_from_dataframe(path), **kw)  # type: ignore[arg-type]
     try:
@@ -585,7 +713,7 @@ def load_log(
     from .bag import is_bag, read_bag
 
     if is_bag(p):
-        return read_bag(p, topic=topic, rate_hz=rate_hz, unit=unit)
+        return read_bag(p, topic=topic, rate_hz=rate_hz, unit=unit, mag_unit=mag_unit)
     if os.path.isdir(p):
         raise ValueError(f"path: {p!r} is a directory, expected a log file (or a ROS2 bag folder with metadata.yaml)")
     if not os.path.exists(p):

@@ -162,7 +162,7 @@ def _calibrate(args: argparse.Namespace) -> None:
         cal.to_json(args.out)
     iv = cal.intervals
     assert iv is not None  # a calibration from a log has them
-    print(f"{args.log}: {log.samples.shape[0]} samples at {log.rate_hz:.4g} Hz, data in {log.unit}")
+    print(f"{args.log}: {len(log)} samples at {log.rate_hz:.4g} Hz, data in {log.unit}")
     for note in log.notes:
         print(f"  {note}")
     print(
@@ -281,20 +281,20 @@ def _accel_in_si(log: Any, cal: AccelCalibration | None) -> tuple[np.ndarray, st
     express in datasheet units."""
     if cal is not None:
         return cal.apply(log), f"calibrated by the given calibration (input unit {cal.input_unit})"
-    gravity = DATA_UNITS.get(log.unit)
+    samples, gravity = log.sensor("acc"), DATA_UNITS.get(log.unit)
     if gravity is None:
-        return log.samples, f"in {log.unit} ({log.unit_source})"
-    return log.samples * (STANDARD_GRAVITY / gravity), f"in {log.unit} ({log.unit_source}), as m/s^2"
+        return samples, f"in {log.unit} ({log.unit_source})"
+    return samples * (STANDARD_GRAVITY / gravity), f"in {log.unit} ({log.unit_source}), as m/s^2"
 
 
-def _gyro_series(args: argparse.Namespace, acc: Any, imu: Any) -> tuple[np.ndarray, float, Any, str, bool] | None:
-    """(rates, rate, time, what was done, whether in rad/s) of --gyro GYROLOG, else of the log's own
+def _gyro_series(args: argparse.Namespace, acc: Any, imu: Any) -> tuple[np.ndarray, float, Any, str, bool, Any] | None:
+    """(rates, rate, time, what was done, whether in rad/s, the log) of --gyro GYROLOG, else of the log's own
     gyro columns; whole-numbered raw data with no --gyro-unit are taken as counts."""
     from ._checks import _is_whole
     from .logs import load_log
 
     gyro_log = load_log(args.gyro, rate_hz=args.rate) if args.gyro else None
-    raw = gyro_log.samples if gyro_log is not None else acc.gyro
+    raw = acc.gyro if gyro_log is None else (gyro_log.samples if gyro_log.gyro is None else gyro_log.gyro)
     if raw is None:
         return None
     src = gyro_log if gyro_log is not None else acc
@@ -304,15 +304,15 @@ def _gyro_series(args: argparse.Namespace, acc: Any, imu: Any) -> tuple[np.ndarr
                 f"gyro: got {len(gyro_log)} samples for {len(acc)} accelerometer samples, expected a log "
                 "sampled with the accelerometer's (the calibration's g-sensitivity needs both)"
             )
-        return imu.apply(acc, raw)[1], src.rate_hz, src.time, "calibrated by the given calibration", True
+        return imu.apply(acc, raw)[1], src.rate_hz, src.time, "calibrated by the given calibration", True, src
     raw = np.asarray(raw, dtype=np.float64)
     unit, how = args.gyro_unit, "given"
     if unit is None:
         unit, how = ("counts", "whole numbers") if _is_whole(raw) else ("rad/s", "assumed")
     if unit == "counts":
-        return raw, src.rate_hz, src.time, f"in counts ({how})", False
+        return raw, src.rate_hz, src.time, f"in counts ({how})", False, src
     scale = math.pi / 180.0 if unit == "deg/s" else 1.0
-    return raw * scale, src.rate_hz, src.time, f"in {unit} ({how}), as rad/s", True
+    return raw * scale, src.rate_hz, src.time, f"in {unit} ({how}), as rad/s", True, src
 
 
 def _noise(args: argparse.Namespace) -> None:
@@ -325,7 +325,7 @@ def _noise(args: argparse.Namespace) -> None:
     series = {"accelerometer": (force, acc.rate_hz, acc.time, acc_how, physical, acc)}
     gyro = _gyro_series(args, acc, imu)
     if gyro is not None:
-        series["gyroscope"] = (*gyro, acc)
+        series["gyroscope"] = gyro
     _refuse_counts_in_yaml(args.yaml, series)
     params = {}
     for sensor, (data, rate, t, how, si, log) in series.items():
@@ -383,7 +383,14 @@ def _read_mag_log(args: argparse.Namespace, columns: list | None):  # -> LogData
     from .logs import load_log
 
     def read(rate: float | None):  # noqa: ANN202
-        return load_log(args.log, columns=columns, delimiter=args.delimiter, rate_hz=rate, bad_rows=args.bad_rows)
+        return load_log(
+            args.log,
+            columns=columns,
+            delimiter=args.delimiter,
+            rate_hz=rate,
+            bad_rows=args.bad_rows,
+            mag_unit=args.mag_unit,
+        )
 
     try:
         return read(args.rate)
@@ -393,28 +400,19 @@ def _read_mag_log(args: argparse.Namespace, columns: list | None):  # -> LogData
         return read(1.0)  # no time column: the magnetometer's fit needs no sample rate
 
 
-def _mag_samples(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray | None, str]:
-    """(magnetometer samples, the accelerometer's of the same rows or None, which columns): from
-    --columns, else the columns the log's header names for the magnetometer."""
-    from .logs.columns import axis_groups
-    from .logs.text import read_text_table
+def _mag_samples(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray | None, str | None, list[str]]:
+    """(magnetometer samples, the accelerometer's of the same rows or None, their unit, what was
+    read): from --columns, else the columns the log's header names for the magnetometer (a log
+    without them is refused in one line naming the columns it has)."""
+    from .logs.io import mag_unit
 
     if args.columns is not None:
         log = _read_mag_log(args, _columns(args.columns))
-        return log.samples, None, f"columns {list(log.columns)}"
-    names = read_text_table(args.log, args.delimiter, args.bad_rows).names
-    groups = axis_groups(names) if names else {}
-    if "mag" not in groups:
-        raise ValueError(
-            f"columns: got no magnetometer columns named in {args.log!r} (columns {names}), expected a header "
-            "naming them (e.g. mag_x, mag_y, mag_z) or --columns"
-        )
-    picked = [names[j] for j in groups["mag"]]  # type: ignore[index]
-    if "acc" not in groups:
-        return _read_mag_log(args, groups["mag"]).samples, None, f"columns {picked}"
+        unit, how = mag_unit(list(log.columns), args.mag_unit)
+        return log.sensor("acc"), None, unit, [f"magnetometer {list(log.columns)} in {unit} ({how})"]
     log = _read_mag_log(args, None)
-    assert log.mag is not None  # the header names them
-    return log.mag, log.samples, f"columns {picked}, accelerometer {list(log.columns)}"
+    notes = [n for n in log.notes if not n.startswith("acceleration")] if args.accel is None else list(log.notes)
+    return log.sensor("mag"), log.samples, log.mag_unit, notes
 
 
 def _magnetometer(args: argparse.Namespace) -> None:
@@ -422,16 +420,23 @@ def _magnetometer(args: argparse.Namespace) -> None:
     --accel and accelerometer columns in the same rows)."""
     from .magnetometer import calibrate_magnetometer
 
-    mag, acc, picked = _mag_samples(args)
+    mag, acc, unit, notes = _mag_samples(args)
     tie: dict[str, Any] = {}
     if args.accel is not None:
         if acc is None:
-            raise ValueError(f"accel: got a calibration but {args.log!r} has no accelerometer columns, expected both")
+            raise ValueError(
+                f"accel: got a calibration but {args.log!r} has no accelerometer columns (it has "
+                f"{'; '.join(notes)}), expected acc_x/acc_y/acc_z columns in the same rows"
+            )
         tie = {"accel": AccelCalibration.from_json(args.accel), "acc": acc}
-    cal = calibrate_magnetometer(mag, field=args.field, model=args.model, loss=args.loss, balance=args.balance, **tie)
+    cal = calibrate_magnetometer(
+        mag, field=args.field, model=args.model, loss=args.loss, balance=args.balance, unit=unit, **tie
+    )
     if args.json:  # first: a reader that goes away (| head) must not lose the calibration
         cal.to_json(args.json)
-    print(f"{args.log}: {len(mag)} magnetometer samples ({picked}), fitted in {cal.elapsed:.3g} s")
+    print(f"{args.log}: {len(mag)} magnetometer samples in {unit}, fitted in {cal.elapsed:.3g} s")
+    for note in notes:
+        print(f"  {note}")
     print(cal)
     if args.json:
         print(f"wrote {args.json}")
@@ -545,10 +550,15 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _magnetometer_parser(sub: Any) -> None:
+    from .logs.io import MAG_UNITS
     from .magnetometer import MAG_MODELS
 
     mag = sub.add_parser("magnetometer", help="hard and soft iron from a log of the sensor waved around")
-    mag.add_argument("log", help="a log whose header names the magnetometer columns (or --columns)")
+    mag.add_argument(
+        "log",
+        help="a log whose header names the magnetometer columns (mag_x (uT), mx, Magnetic field x (µT)...; "
+        "accelerometer columns only with --accel), or --columns",
+    )
     mag.add_argument("--field", type=float, default=None, help="local field magnitude (default: the unit sphere)")
     mag.add_argument("--model", default="ellipsoid", choices=MAG_MODELS)
     mag.add_argument("--loss", default="l2", choices=("l2", "huber", "cauchy"))
@@ -559,6 +569,12 @@ def _magnetometer_parser(sub: Any) -> None:
     mag.add_argument("--rate", type=float, default=None, help="sample rate in Hz (not needed by the fit)")
     mag.add_argument("--delimiter", default=None, help="field separator (default: sniffed)")
     mag.add_argument("--bad-rows", default="raise", choices=("raise", "skip"))
+    mag.add_argument(
+        "--mag-unit",
+        default=None,
+        choices=tuple(MAG_UNITS),
+        help="unit of the magnetometer data (default: from the column names, e.g. mag_x (uT), else counts)",
+    )
     mag.set_defaults(run=_magnetometer)
 
 

@@ -53,14 +53,19 @@ CLASSES = [
         dict(rate_hz=200.0, holds=30, hold_s=(1.5, 4.0), turn_s=(1.0, 3.0), still_s=1.0, noise=0.01),
     ),
 ]
-#: Measured exceptions, strict (they fail the day they pass). At 200 Hz with a 0.01 m/s^2 noise and
-#: a still start shorter than the 1 s window (so no imu_tk sweep), the built-in score, a 6-parameter
-#: fit whose misalignment error (~5e-4 g) hides sub-milli-g contamination, picks the loosest multiple
-#: (x64): two intervals run 0.25 s into the slow start of a turn (10-12 standard errors, ~1e-3 g).
-#: In the mostly-moving class the last hold runs into the simulator's final "put down", a 5 cm
-#: translation over 3-8 s without rotation (~0.04 m/s^2 peak against a 0.05 m/s^2 noise): neither the
-#: accelerometer's variance nor the gyroscope sees it, so the mean picks up 3-9 standard errors.
-KNOWN = {("200Hz-still1s-noise0.01", 1), ("100Hz-mostly-moving-gyro", 1), ("100Hz-mostly-moving-gyro", 2)}
+#: Measured exceptions, strict (they fail the day they pass). In the mostly-moving class the last hold
+#: runs into the simulator's final "put down": a translation of ~5 cm over 3-8 s without rotation
+#: (peak 0.04-0.15 m/s^2 against a 0.05 m/s^2 noise), which neither the accelerometer's 1 s variance
+#: nor the gyroscope sees, so the interval runs to the end of the log and its halves differ by 3-9
+#: standard errors (in seed 3 also the still start, joined to the first hold across a turn about the
+#: vertical with its own translation: 3.1). Undecidable from the data at an honest false-alarm rate:
+#: a change-in-mean (CUSUM) statistic of those intervals is 38-195, while real holds of the ROS
+#: sessions reach 31-99 (median 18-33) from their own slow noise. And harmless: a translation from
+#: rest to rest has zero mean acceleration (the velocity change), so the interval's mean force is the
+#: hold's to within noise (0.0-0.7 standard errors: test_the_known_intervals_have_the_mean_force_...).
+KNOWN = {("100Hz-mostly-moving-gyro", seed) for seed in (1, 2, 3)}
+#: Seeds swept per class.
+SEEDS = (1, 2, 3)
 
 
 def _motion_se(force: np.ndarray, start: int, stop: int, sigma: float) -> float:
@@ -104,7 +109,7 @@ def _imu_tk_choice(sim: bc.SimulatedLog, still_s: float) -> np.ndarray:
 
 def _cases():
     for name, kw in CLASSES:
-        for seed in (1, 2):
+        for seed in SEEDS:
             marks = pytest.mark.xfail(strict=True, reason="see KNOWN") if (name, seed) in KNOWN else ()
             yield pytest.param(name, kw, seed, marks=marks, id=f"{name}-seed{seed}")
 
@@ -119,6 +124,22 @@ def test_default_detection_finds_what_imu_tk_finds_and_never_spans_a_motion(name
     min_len = int(round(sim.rate_hz))
     ours, theirs = _holds_found(rows, sim, min_len), _holds_found(_imu_tk_choice(sim, kw["still_s"]), sim, min_len)
     assert ours >= theirs, f"{name}: {ours} true holds found, imu_tk's sweep {theirs}"
+
+
+@pytest.mark.parametrize(("name", "seed"), sorted(KNOWN))
+def test_the_known_intervals_have_the_mean_force_of_their_hold(name, seed):
+    """What KNOWN says of its intervals: every one the motion check flags has the mean true force of
+    the hold it covers most to within 3 standard errors (the calibration's input is unbiased)."""
+    sim = bc.simulate_log(seed=seed, **dict(CLASSES)[name])
+    iv = bc.detect_static(sim.samples, sim.rate_hz, gyro=sim.gyro)
+    rows = zip(iv.start, iv.stop, strict=True)
+    flagged = [(s, e) for s, e in rows if _motion_se(sim.force, s, e, sim.noise) > MAX_SE]
+    assert flagged
+    for s, e in flagged:
+        cover = np.minimum(e, sim.holds[:, 1]) - np.maximum(s, sim.holds[:, 0])
+        lo, hi = sim.holds[int(np.argmax(cover))]
+        error = np.linalg.norm(sim.force[s:e].mean(axis=0) - sim.force[lo:hi].mean(axis=0))
+        assert error <= MAX_SE * sim.noise * np.sqrt(3.0 / (e - s))
 
 
 def test_a_measured_noise_model_gives_the_reference_variance():

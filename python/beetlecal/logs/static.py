@@ -46,6 +46,9 @@ NOISE_QUANTILE: float = 0.05
 TIE_RTOL: float = 0.05
 #: The built-in score penalises candidates covering fewer distinct orientations than this.
 MIN_GOOD_ORIENTATIONS: int = 9
+#: From this many orientations the built-in score fits the misalignment too (imu_tk's 9-parameter
+#: model; imu_tk asks for 12 intervals): 3 residual degrees of freedom per 9 parameters at least.
+MIN_MISALIGNMENT_ORIENTATIONS: int = 12
 
 
 @dataclass(frozen=True, eq=False, repr=False)
@@ -441,12 +444,14 @@ def _intervals(
 # --------------------------------------------------------------------------------------
 
 
-def _fit_residuals(m: np.ndarray) -> tuple[np.ndarray, int, str] | None:
-    """Relative residuals |A| / g - 1 of a gravity fit to the (orientation-averaged) means.
+def _fit_residuals(m: np.ndarray, orientations: int) -> tuple[np.ndarray, int, str] | None:
+    """Relative residuals |A| / g - 1 of a gravity fit to the means ``m`` (of that many distinct
+    orientations, which decide the model).
 
-    Scale and bias per axis (6 parameters, the package's calibration: one Levenberg-Marquardt
-    in the package) from 7 orientations on; a sphere (bias and one scale, 4 parameters, its
-    linear least-squares fit |m|^2 = 2 b.m + c) from 5; None below that.
+    Scale, bias and the observable misalignment (9 parameters, imu_tk's model) from
+    :data:`MIN_MISALIGNMENT_ORIENTATIONS` orientations on; scale and bias per axis (6) from 7;
+    both by the package's calibration (one Levenberg-Marquardt). A sphere (bias and one scale,
+    4 parameters, its linear least-squares fit |m|^2 = 2 b.m + c) from 5; None below that.
     """
     from ..calibrate import MODELS, calibrate_accelerometer
 
@@ -455,13 +460,20 @@ def _fit_residuals(m: np.ndarray) -> tuple[np.ndarray, int, str] | None:
     if not scale > 0:
         return None
     m = m / scale
-    if n >= 7:
+    # a sensor's misalignment (a few mrad, ~1e-3 g of residual) left out of the fit would hide a
+    # contamination of the means below it: a loose threshold running into turns would score as well
+    for model, least, what in (
+        (9, MIN_MISALIGNMENT_ORIENTATIONS, "scale, bias and misalignment"),
+        (6, 7, "scale and bias per axis"),
+    ):
+        if orientations < least:
+            continue
         try:
-            fit = calibrate_accelerometer(m, g=1.0, fix=list(MODELS[6]["fix"]), seed=0, noise=1e-3)
-            return np.asarray(fit.residuals), 6, "scale and bias per axis"
-        except (ValueError, _core.BeetlecalError):  # not determined, or not converged: try the sphere
+            fit = calibrate_accelerometer(m, g=1.0, fix=list(MODELS[model]["fix"]), seed=0, noise=1e-3)
+            return np.asarray(fit.residuals), model, what
+        except (ValueError, _core.BeetlecalError):  # not determined, or not converged: a smaller model
             pass
-    if n >= 5:
+    if orientations >= 5:
         design = np.hstack([2.0 * m, np.ones((n, 1))])
         sol, *_ = np.linalg.lstsq(design, (m * m).sum(axis=1), rcond=None)
         r2 = float(sol[3] + sol[:3] @ sol[:3])
@@ -473,31 +485,28 @@ def _fit_residuals(m: np.ndarray) -> tuple[np.ndarray, int, str] | None:
 
 def _builtin_score_stats(iv: StaticIntervals) -> tuple[float, float]:
     """(score, relative statistical uncertainty of the score). The score is the residual spread
-    of a quick gravity fit, turned into a parameter standard error: the interval means are
-    averaged per orientation; a bias + per-axis scale ellipsoid (sphere below 9 orientations)
-    is fitted to them; the score is the dof-corrected RMS of ``|K^-1 (m - b)| / g - 1`` times
+    of a quick gravity fit to the interval means, turned into a parameter standard error: scale,
+    bias and misalignment (from 12 orientations; scale and bias from 7, a sphere from 5) are fitted
+    to the means; the score is the dof-corrected RMS of ``|K^-1 (m - b)| / g - 1`` times
     ``sqrt(p / orientations)`` (about the standard error of the p parameters), times
-    ``(9 / orientations)^2`` when fewer than 9 orientations. Fewer than 5 orientations score
-    inf. (A scale-and-bias fit from 7 orientations on, a sphere from 5.)"""
+    ``(9 / orientations)^2`` when fewer than 9 orientations. Fewer than 5 orientations score inf.
+
+    The means are fitted one by one, not averaged per orientation: two holds within the clustering
+    tolerance (5 degrees) are still different directions, and their average is shorter than g by up
+    to 1 - cos(2.5 deg) ~ 1e-3, which would hide a contamination as large."""
     if len(iv) == 0 or iv.orientations < 5:
         return math.inf, 0.0
-    lab = iv.orientation_labels
-    w = iv.counts.astype(np.float64)
-    sums = np.zeros((iv.orientations, 3))
-    np.add.at(sums, lab, iv.means * w[:, None])
-    tot = np.bincount(lab, weights=w, minlength=iv.orientations)
-    m = sums / tot[:, None]
-    fit = _fit_residuals(m)
+    fit = _fit_residuals(iv.means, iv.orientations)
     if fit is None:
         return math.inf, 0.0
     r, p, _ = fit
-    dof = m.shape[0] - p
+    dof = r.shape[0] - p
     if dof <= 0:
         return math.inf, 0.0
     rms = math.sqrt(float(r @ r) / dof)
     # residual spread -> typical standard error of the p fitted parameters (relative to g):
     # more orientations pin the fit down better, contaminated means raise the spread
-    rms *= math.sqrt(p / m.shape[0])
+    rms *= math.sqrt(p / iv.orientations)
     if iv.orientations < MIN_GOOD_ORIENTATIONS:
         rms *= (MIN_GOOD_ORIENTATIONS / iv.orientations) ** 2
     # an RMS estimated with `dof` degrees of freedom is uncertain by about 1/sqrt(2 dof)
@@ -567,8 +576,9 @@ def detect_static(
         ``score(intervals) -> float``, lower is better, used to rank the candidate
         thresholds (e.g. the residual of a calibration). Not called for candidates
         without intervals (they score inf); NaN counts as inf. None: the built-in score,
-        the residual spread of a quick gravity fit (scale and bias per axis by the
-        package's calibration from 7 orientations, a linear sphere fit from 5; fitted to
+        the residual spread of a quick gravity fit (scale, bias and misalignment by the
+        package's calibration from 12 orientations, scale and bias per axis from 7, a
+        linear sphere fit from 5; fitted to
         the per-orientation means), dof-corrected,
         scaled by sqrt(parameters / orientations) to a parameter standard error, and
         multiplied by (9 / orientations)^2 below 9 orientations. Fewer than 5

@@ -100,10 +100,29 @@ fn interval_statistics<'py>(
     ))
 }
 
+/// (k,) leader-clustering labels of the unit rows of a (k, 3) array (see
+/// [`statics::cluster_directions`]).
+#[pyfunction]
+fn cluster_directions<'py>(
+    py: Python<'py>,
+    u: PyReadonlyArray2<'py, f64>,
+    cos_tol: f64,
+) -> PyResult<Bound<'py, PyArray1<i64>>> {
+    let data = rows(&u, "u")?;
+    let labels = interruptible(py, data.len() * data.len(), |cancel| {
+        statics::cluster_directions(data, cos_tol, cancel)
+    })?;
+    Ok(PyArray1::from_vec(
+        py,
+        labels.into_iter().map(|l| l as i64).collect(),
+    ))
+}
+
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(moving_statistic, m)?)?;
     m.add_function(wrap_pyfunction!(runs_below, m)?)?;
     m.add_function(wrap_pyfunction!(interval_statistics, m)?)?;
+    m.add_function(wrap_pyfunction!(cluster_directions, m)?)?;
     m.add("WINDOW_STATISTICS", WindowStatistic::NAMES.to_vec())?;
     Ok(())
 }

@@ -5,7 +5,8 @@
 //! - [`moving_statistic`]: per sample `i`, a statistic of the centred window
 //!   `x[i - w/2 .. i - w/2 + w]` clipped at the ends of the log;
 //! - [`runs_below`]: the runs of samples whose statistic is strictly below a threshold;
-//! - [`interval_statistics`]: mean and population variance per axis of given intervals.
+//! - [`interval_statistics`]: mean and population variance per axis of given intervals;
+//! - [`cluster_directions`]: the distinct orientations among the intervals' mean directions.
 
 use crate::error::{check_cancel, try_with_capacity, Error, Result};
 use std::sync::atomic::AtomicBool;
@@ -244,6 +245,38 @@ pub fn interval_statistics(
     Ok((means, vars))
 }
 
+/// Leader clustering of unit vectors `u` (the intervals' mean directions, in time order): each
+/// joins the existing cluster whose leader (its first member) is nearest, the largest cosine (the
+/// first such leader on a tie), if that cosine is at least `cos_tol`; else it leads a new cluster.
+/// Returns the label (0.., in order of first appearance) of each vector.
+pub fn cluster_directions(u: &[[f64; 3]], cos_tol: f64, cancel: &AtomicBool) -> Result<Vec<usize>> {
+    let mut leaders: Vec<[f64; 3]> = Vec::new();
+    let mut labels = Vec::with_capacity(u.len());
+    let mut work = 0usize;
+    for v in u {
+        let mut best: Option<(usize, f64)> = None;
+        for (j, l) in leaders.iter().enumerate() {
+            let cos = v[0] * l[0] + v[1] * l[1] + v[2] * l[2];
+            if best.is_none_or(|(_, b)| cos > b) {
+                best = Some((j, cos));
+            }
+        }
+        match best {
+            Some((j, cos)) if cos >= cos_tol => labels.push(j),
+            _ => {
+                labels.push(leaders.len());
+                leaders.push(*v);
+            }
+        }
+        work += leaders.len();
+        if work >= CANCEL_EVERY {
+            check_cancel(cancel)?;
+            work = 0;
+        }
+    }
+    Ok(labels)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -334,5 +367,24 @@ mod tests {
         assert_eq!(v[1], s2.map(|s| s / 2900.0));
         assert!(interval_statistics(&x, &[5], &[5], never_cancelled()).is_err());
         assert!(interval_statistics(&x, &[0], &[3001], never_cancelled()).is_err());
+    }
+
+    #[test]
+    fn directions_join_the_nearest_leader_within_the_tolerance() {
+        let c5 = 5f64.to_radians().cos();
+        let (a, b) = (4f64.to_radians(), 8f64.to_radians());
+        let u = [
+            [0.0, 0.0, 1.0],
+            [a.sin(), 0.0, a.cos()], // 4 deg from leader 0: joins it
+            [b.sin(), 0.0, b.cos()], // 8 deg from leader 0: a new leader
+            [1.0, 0.0, 0.0],
+            [(6f64.to_radians()).sin(), 0.0, (6f64.to_radians()).cos()], // nearer leader 2 (2 deg)
+            [0.0, 0.0, -1.0],
+        ];
+        let labels = cluster_directions(&u, c5, never_cancelled()).unwrap();
+        assert_eq!(labels, vec![0, 0, 1, 2, 1, 3]);
+        assert!(cluster_directions(&[], c5, never_cancelled())
+            .unwrap()
+            .is_empty());
     }
 }

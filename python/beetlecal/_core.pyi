@@ -89,6 +89,7 @@ __all__ = [
     "moving_statistic",
     "runs_below",
     "interval_statistics",
+    "cluster_directions",
     "WINDOW_STATISTICS",
     "AllanAccumulator",
     "PHASE_OFFSET_ROWS",
@@ -582,3 +583,7 @@ def interval_statistics(
     x: NDArray[np.float64], start: NDArray[np.int64], stop: NDArray[np.int64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(means, population variances), each (k, 3), of the intervals x[start[j]:stop[j]]."""
+
+def cluster_directions(u: NDArray[np.float64], cos_tol: float) -> NDArray[np.int64]:
+    """(k,) labels of leader clustering of the unit rows of a C-contiguous (k, 3) array: each row
+    joins the nearest earlier leader with a cosine >= cos_tol, else leads a new cluster."""

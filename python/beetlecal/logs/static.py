@@ -46,6 +46,16 @@ NOISE_QUANTILE: float = 0.05
 TIE_RTOL: float = 0.05
 #: The built-in score penalises candidates covering fewer distinct orientations than this.
 MIN_GOOD_ORIENTATIONS: int = 9
+#: The built-in score fits the misalignment when the F statistic of its 3 parameters exceeds this. F's
+#: 99 % point is 3.8 for white noise and equal holds; the slow ends of turns and unequal holds raise
+#: it on clean logs of a sensor without misalignment (up to 7 over 30 simulated logs), while a few
+#: mrad of misalignment give 70-800 at 0.01-0.02 m/s^2 of noise (6-40 at 0.1 m/s^2, where the noise
+#: hides what it would mask): a clear margin, not a test at 1 %.
+MISALIGNMENT_F: float = 10.0
+#: Beetle-search iterations of the score's fit before its Levenberg-Marquardt polish. The means of
+#: static holds lie on a near-sphere whose crude axis-aligned start is already in the optimum's basin;
+#: the polish lands on the same optimum (the same residuals to ~1e-10 g) as the default 100.
+SCORE_SEARCH: int = 1
 #: From this many orientations the built-in score fits the misalignment too (imu_tk's 9-parameter
 #: model; imu_tk asks for 12 intervals): 3 residual degrees of freedom per 9 parameters at least.
 MIN_MISALIGNMENT_ORIENTATIONS: int = 12
@@ -222,17 +232,30 @@ def _with_gyro(mvar: np.ndarray, rates: np.ndarray, w: int, noise: float) -> np.
     return np.maximum(mvar, square / floor * noise)
 
 
-def _scored(iv: StaticIntervals, score: Callable[[StaticIntervals], float] | None) -> tuple[float, float]:
-    """(score, tie band) of a candidate: inf without intervals or for NaN."""
+def _scored(
+    iv: StaticIntervals,
+    score: Callable[[StaticIntervals], float] | None,
+    memo: dict[tuple[bytes, bytes], tuple[float, float]] | None = None,
+    largest: int = 6,
+) -> tuple[float, float]:
+    """(score, tie band) of a candidate: inf without intervals or for NaN. The built-in score of
+    intervals already scored (the same bounds, in ``memo``) is not fitted again; an injected one
+    is called for every candidate (it may look at more than the intervals' bounds)."""
+    key = (iv.start.tobytes(), iv.stop.tobytes())
+    if score is None and memo is not None and key in memo:
+        return memo[key]
     band = TIE_RTOL
     if len(iv) == 0:
         s = math.inf
     elif score is None:
-        s, unc = _builtin_score_stats(iv)
+        s, unc = _builtin_score_stats(iv, largest)
         band = max(TIE_RTOL, unc)
     else:
         s = _score_value(score(iv))
-    return (math.inf if math.isnan(s) else s), band
+    out = (math.inf if math.isnan(s) else s), band
+    if score is None and memo is not None:
+        memo[key] = out
+    return out
 
 
 _QUANTILE_BUCKETS = 4096  # buckets of the counting pass of _quantile
@@ -381,31 +404,15 @@ def _centre(means: np.ndarray) -> np.ndarray:
 
 
 def _cluster_directions(means: np.ndarray, tol_deg: float = ORIENTATION_TOLERANCE_DEG) -> np.ndarray:
-    """Leader clustering of mean directions: each interval joins the nearest existing
-    cluster whose first interval is within ``tol_deg``, or starts a new cluster."""
-    k = means.shape[0]
-    labels = np.zeros(k, np.int64)
-    if k == 0:
-        return labels
+    """Leader clustering of mean directions about their centre (the core's): each interval joins
+    the nearest existing cluster whose first interval is within ``tol_deg``, or starts a new
+    cluster."""
+    if means.shape[0] == 0:
+        return np.zeros(0, np.int64)
     means = means - _centre(means)
     norms = np.linalg.norm(means, axis=1)
-    u = means / np.where(norms > 0, norms, 1.0)[:, None]
-    cos_tol = math.cos(math.radians(tol_deg))
-    leaders = u[:1]
-    i = 1  # interval 0 leads cluster 0; labels[0] = 0
-    while i < k:
-        # every remaining interval against the current leaders at once, up to the first that
-        # joins none (it leads a new cluster): the same labels as one interval at a time
-        cos = u[i:] @ leaders.T
-        best = cos.max(axis=1)
-        lost = np.flatnonzero(best < cos_tol)
-        stop = int(lost[0]) if lost.size else k - i
-        labels[i : i + stop] = np.argmax(cos[:stop], axis=1)
-        if stop < k - i:
-            labels[i + stop] = leaders.shape[0]
-            leaders = np.vstack([leaders, u[i + stop]])
-        i += stop + 1
-    return labels
+    u = np.ascontiguousarray(means / np.where(norms > 0, norms, 1.0)[:, None])
+    return _core.cluster_directions(u, math.cos(math.radians(tol_deg)))
 
 
 def _intervals(
@@ -415,8 +422,15 @@ def _intervals(
     min_len: int,
     rate_hz: float,
     source: str,
+    seen: dict[bytes, StaticIntervals] | None = None,
 ) -> StaticIntervals:
+    """The runs of ``mvar`` below ``threshold`` as a StaticIntervals. With ``seen`` (runs already
+    measured in this detection, by their bounds), a candidate finding the same runs as another
+    reuses its statistics and orientation labels: the multiples of a sweep often agree."""
     start, stop, dropped = _core.runs_below(np.ascontiguousarray(mvar, dtype=np.float64), threshold, min_len)
+    key = start.tobytes() + b"|" + stop.tobytes()
+    if seen is not None and key in seen:
+        return replace(seen[key], threshold=threshold, threshold_source=source, dropped=dropped)
     if start.size:
         means, var = _core.interval_statistics(x, start, stop)
         cnt = (stop - start).astype(np.float64)
@@ -424,7 +438,7 @@ def _intervals(
     else:
         cnt, means, std = np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3))
     labels = _cluster_directions(means)
-    return StaticIntervals(
+    iv = StaticIntervals(
         start=start,
         stop=stop,
         means=means,
@@ -437,6 +451,9 @@ def _intervals(
         orientation_labels=labels,
         rate_hz=rate_hz,
     )
+    if seen is not None:
+        seen[key] = iv
+    return iv
 
 
 # --------------------------------------------------------------------------------------
@@ -444,9 +461,9 @@ def _intervals(
 # --------------------------------------------------------------------------------------
 
 
-def _fit_residuals(m: np.ndarray, orientations: int) -> tuple[np.ndarray, int, str] | None:
+def _fit_residuals(m: np.ndarray, orientations: int, largest: int = 6) -> tuple[np.ndarray, int, str] | None:
     """Relative residuals |A| / g - 1 of a gravity fit to the means ``m`` (of that many distinct
-    orientations, which decide the model).
+    orientations, which decide the model, up to the ``largest`` of 6 and 9 parameters).
 
     Scale, bias and the observable misalignment (9 parameters, imu_tk's model) from
     :data:`MIN_MISALIGNMENT_ORIENTATIONS` orientations on; scale and bias per axis (6) from 7;
@@ -454,22 +471,23 @@ def _fit_residuals(m: np.ndarray, orientations: int) -> tuple[np.ndarray, int, s
     4 parameters, its linear least-squares fit |m|^2 = 2 b.m + c) from 5; None below that.
     """
     from ..calibrate import MODELS, calibrate_accelerometer
+    from ..optimize import Bsas
 
     n = m.shape[0]
     scale = float(np.median(np.linalg.norm(m, axis=1)))
     if not scale > 0:
         return None
     m = m / scale
-    # a sensor's misalignment (a few mrad, ~1e-3 g of residual) left out of the fit would hide a
-    # contamination of the means below it: a loose threshold running into turns would score as well
     for model, least, what in (
         (9, MIN_MISALIGNMENT_ORIENTATIONS, "scale, bias and misalignment"),
         (6, 7, "scale and bias per axis"),
     ):
-        if orientations < least:
+        if orientations < least or model > largest:
             continue
         try:
-            fit = calibrate_accelerometer(m, g=1.0, fix=list(MODELS[model]["fix"]), seed=0, noise=1e-3)
+            fit = calibrate_accelerometer(
+                m, g=1.0, fix=list(MODELS[model]["fix"]), seed=0, noise=1e-3, optimizer=Bsas(max_iter=SCORE_SEARCH)
+            )
             return np.asarray(fit.residuals), model, what
         except (ValueError, _core.BeetlecalError):  # not determined, or not converged: a smaller model
             pass
@@ -483,11 +501,11 @@ def _fit_residuals(m: np.ndarray, orientations: int) -> tuple[np.ndarray, int, s
     return None
 
 
-def _builtin_score_stats(iv: StaticIntervals) -> tuple[float, float]:
+def _builtin_score_stats(iv: StaticIntervals, largest: int = 6) -> tuple[float, float]:
     """(score, relative statistical uncertainty of the score). The score is the residual spread
-    of a quick gravity fit to the interval means, turned into a parameter standard error: scale,
-    bias and misalignment (from 12 orientations; scale and bias from 7, a sphere from 5) are fitted
-    to the means; the score is the dof-corrected RMS of ``|K^-1 (m - b)| / g - 1`` times
+    of a quick gravity fit to the interval means, turned into a parameter standard error: scale
+    and bias from 7 orientations (and the misalignment from 12 with ``largest=9``; a sphere from 5)
+    are fitted to the means; the score is the dof-corrected RMS of ``|K^-1 (m - b)| / g - 1`` times
     ``sqrt(p / orientations)`` (about the standard error of the p parameters), times
     ``(9 / orientations)^2`` when fewer than 9 orientations. Fewer than 5 orientations score inf.
 
@@ -496,7 +514,7 @@ def _builtin_score_stats(iv: StaticIntervals) -> tuple[float, float]:
     to 1 - cos(2.5 deg) ~ 1e-3, which would hide a contamination as large."""
     if len(iv) == 0 or iv.orientations < 5:
         return math.inf, 0.0
-    fit = _fit_residuals(iv.means, iv.orientations)
+    fit = _fit_residuals(iv.means, iv.orientations, largest)
     if fit is None:
         return math.inf, 0.0
     r, p, _ = fit
@@ -511,6 +529,30 @@ def _builtin_score_stats(iv: StaticIntervals) -> tuple[float, float]:
         rms *= (MIN_GOOD_ORIENTATIONS / iv.orientations) ** 2
     # an RMS estimated with `dof` degrees of freedom is uncertain by about 1/sqrt(2 dof)
     return rms, 1.0 / math.sqrt(2.0 * dof)
+
+
+def _score_model(candidates: Sequence[StaticIntervals]) -> tuple[int, str]:
+    """(largest model of the built-in score, why), decided once for all candidates so that their
+    scores compare: 9 parameters when the misalignment shows, else 6. A sensor's misalignment (a
+    few mrad, ~1e-3 g of residual) left out of the fit hides a contamination of the means below it,
+    so a loose threshold running into turns scores as well as a clean one; fitted where the sensor
+    has none, its 3 parameters only cost the score degrees of freedom (and with 20 orientations
+    its residual from 11 is noisy enough to prefer fewer holds). It shows when, on the tightest
+    candidate with :data:`MIN_MISALIGNMENT_ORIENTATIONS` orientations, the 9-parameter fit lowers
+    the residual sum of squares clearly: F = (RSS6 - RSS9) / 3 / (RSS9 / (n - 9)) above
+    :data:`MISALIGNMENT_F`."""
+    ref = next((iv for iv in candidates if iv.orientations >= MIN_MISALIGNMENT_ORIENTATIONS), None)
+    if ref is None:
+        return 6, f"scale and bias (fewer than {MIN_MISALIGNMENT_ORIENTATIONS} orientations)"
+    nine, six = (_fit_residuals(ref.means, ref.orientations, largest) for largest in (9, 6))
+    if nine is None or six is None or nine[1] != 9 or six[1] != 6:
+        return 6, "scale and bias (the 9-parameter fit failed)"
+    rss9, rss6, dof = float(nine[0] @ nine[0]), float(six[0] @ six[0]), ref.means.shape[0] - 9
+    f = (rss6 - rss9) / 3.0 / (rss9 / dof) if rss9 > 0 else math.inf
+    level = MISALIGNMENT_F
+    if f > level:
+        return 9, f"scale, bias and misalignment (it shows: F = {f:.3g} > {level:.3g})"
+    return 6, f"scale and bias (the misalignment does not show: F = {f:.3g} <= {level:.3g})"
 
 
 # --------------------------------------------------------------------------------------
@@ -576,10 +618,10 @@ def detect_static(
         ``score(intervals) -> float``, lower is better, used to rank the candidate
         thresholds (e.g. the residual of a calibration). Not called for candidates
         without intervals (they score inf); NaN counts as inf. None: the built-in score,
-        the residual spread of a quick gravity fit (scale, bias and misalignment by the
-        package's calibration from 12 orientations, scale and bias per axis from 7, a
-        linear sphere fit from 5; fitted to
-        the per-orientation means), dof-corrected,
+        the residual spread of a quick gravity fit to the interval means (scale and bias per
+        axis by the package's calibration from 7 orientations, plus the misalignment from 12
+        when it shows on the tightest such candidate, an F statistic above
+        :data:`MISALIGNMENT_F`; a linear sphere fit from 5), dof-corrected,
         scaled by sqrt(parameters / orientations) to a parameter standard error, and
         multiplied by (9 / orientations)^2 below 9 orientations. Fewer than 5
         orientations score inf.
@@ -681,10 +723,11 @@ def detect_static(
         mvar = _with_gyro(mvar, np.asarray(rates, dtype=np.float64), w, noise)
         how += "; the gyroscope's moving mean square must be quiet too"
     score_name = "built-in gravity-fit score" if score is None else f"score={getattr(score, '__name__', repr(score))}"
-    cands: list[tuple[float, StaticIntervals, float, float, str]] = []  # multiple, intervals, score, band, label
+    seen: dict[bytes, StaticIntervals] = {}  # candidates finding the same runs are measured and scored once
+    memo: dict[tuple[bytes, bytes], tuple[float, float]] = {}
+    built: list[tuple[float, StaticIntervals, str]] = []  # multiple, intervals, label
     for mlt in mults:
-        iv = _intervals(x, mvar, mlt * noise, min_len, rate, "candidate")
-        cands.append((mlt, iv, *_scored(iv, score), f"x{mlt:g}"))
+        built.append((mlt, _intervals(x, mvar, mlt * noise, min_len, rate, "candidate", seen), f"x{mlt:g}"))
     if imu_tk_sweep and still >= w:
         # imu_tk's own sweep (its statistic, the norm of the per-axis moving variance, at 2..10 x
         # that of the still start): the floor of what the choice must match
@@ -695,9 +738,13 @@ def detect_static(
         if rates is not None:  # the gyroscope vetoes imu_tk's candidates as it does ours
             l2 = _with_gyro(l2, np.asarray(rates, dtype=np.float64), w, ref)
         for k in IMU_TK_MULTIPLES:
-            iv = _intervals(x, l2, k * ref, min_len, rate, "candidate")
-            cands.append((k * ref / noise if noise > 0 else float(k), iv, *_scored(iv, score), f"imu_tk x{k}"))
+            iv = _intervals(x, l2, k * ref, min_len, rate, "candidate", seen)
+            built.append((k * ref / noise if noise > 0 else float(k), iv, f"imu_tk x{k}"))
         how += f"; plus imu_tk's sweep 2..10 x |var| of the {still / rate:.3g} s still start"
+    largest, fitted = _score_model([iv for _, iv, _ in built]) if score is None else (6, "")
+    if score is None:
+        score_name += f" (fit: {fitted})"
+    cands = [(mlt, iv, *_scored(iv, score, memo, largest), label) for mlt, iv, label in built]
 
     finite = [c for c in cands if math.isfinite(c[2])]
     if finite:

@@ -49,6 +49,10 @@ CLASSES = [
         dict(rate_hz=100.0, holds=30, hold_s=(1.0, 3.0), turn_s=(3.0, 8.0), still_s=5.0, noise=0.05, gyro=True),
     ),
     (
+        "1kHz-holds1-6s-noise0.02",  # bench_logs' block: a 6-parameter score took x32-x64, 43-70 SE
+        dict(rate_hz=1000.0, holds=60, hold_s=(1.0, 6.0), still_s=5.0),
+    ),
+    (
         "200Hz-still1s-noise0.01",
         dict(rate_hz=200.0, holds=30, hold_s=(1.5, 4.0), turn_s=(1.0, 3.0), still_s=1.0, noise=0.01),
     ),

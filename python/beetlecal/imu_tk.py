@@ -59,10 +59,15 @@ def load_imu_tk_calib(path: Any) -> AccelParams:
     t, k, b = _blocks(os.fspath(path))
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(k)) and np.all(np.isfinite(b))):
         raise ValueError(f"path: {os.fspath(path)!r} holds non-finite values, expected finite T, K and b")
+    return _params_from_imu_tk(t, k, b[:, 0])
+
+
+def _params_from_imu_tk(t: np.ndarray, k: np.ndarray, b: np.ndarray) -> AccelParams:
+    """The AccelParams of imu_tk's ``a = T K (raw - b)`` (T, K 3x3, b (3,))."""
     m = np.linalg.inv(t @ k)  # raw = M a + b
     scale = np.diag(m).copy()
     ta = m / scale[:, None]
-    return AccelParams(scale, b[:, 0] / scale, ta[_CELLS[0], _CELLS[1]])
+    return AccelParams(scale, b / scale, ta[_CELLS[0], _CELLS[1]])
 
 
 def save_imu_tk_calib(params: AccelParams, path: Any) -> None:

@@ -22,29 +22,30 @@ __all__ = ["IMU_TK_MULTIPLIERS", "imu_tk_intervals", "imu_tk_static_means", "imu
 IMU_TK_MULTIPLIERS = tuple(range(2, 11))
 
 
-def _window_norms(x: NDArray[np.float64], h: int) -> NDArray[np.float64]:
-    """|var| (population, per axis) of x[i-h : i+h+1] for i = h .. n-h-1."""
+def _window_norms(x: NDArray[np.float64], h: int, ddof: int = 0) -> NDArray[np.float64]:
+    """|var| (per axis, over w - ddof) of x[i-h : i+h+1] for i = h .. n-h-1."""
     w = 2 * h + 1
     d = x - x.mean(axis=0)
     c1 = np.vstack([np.zeros((1, 3)), np.cumsum(d, axis=0)])
     c2 = np.vstack([np.zeros((1, 3)), np.cumsum(d * d, axis=0)])
     m = (c1[w:] - c1[:-w]) / w
-    v = np.maximum((c2[w:] - c2[:-w]) / w - m * m, 0.0)
+    v = np.maximum((c2[w:] - c2[:-w]) / w - m * m, 0.0) * (w / (w - ddof))
     return np.sqrt((v * v).sum(axis=1))
 
 
 def imu_tk_intervals(
-    samples: NDArray[np.float64], threshold: float, win_size: int = 101, min_samples: int = 1
+    samples: NDArray[np.float64], threshold: float, win_size: int = 101, min_samples: int = 1, ddof: int = 0
 ) -> NDArray[np.int64]:
     """(k, 2) rows [start, stop) of the static runs imu_tk finds at ``threshold`` (on |var|),
-    keeping runs of at least ``min_samples`` samples (imu_tk uses those of >= 100)."""
+    keeping runs of at least ``min_samples`` samples (imu_tk uses those of >= 100). ``ddof=1``
+    is imu_tk's own variance (over w - 1, ``dataVariance``); the judges of the tests use 0."""
     x = np.asarray(samples, dtype=np.float64)
     win = max(int(win_size), 11)
     win += 1 - win % 2
     h = win // 2
     if win >= x.shape[0]:
         return np.zeros((0, 2), np.int64)
-    still = np.concatenate([[False], _window_norms(x, h) < threshold, [False]])
+    still = np.concatenate([[False], _window_norms(x, h, ddof) < threshold, [False]])
     edges = np.flatnonzero(np.diff(still.view(np.int8)))
     rows = edges.reshape(-1, 2) + h  # centre indices i where the run starts / stops
     keep = rows[:, 1] - rows[:, 0] >= min_samples

@@ -63,10 +63,15 @@ def ros():
     return out
 
 
-#: The one comparison ours loses (measured 0.00220 vs 0.00212 m/s^2): the judge at x3 keeps about
-#: the intervals imu_tk fitted itself on (an in-sample advantage of ~sqrt(13/22) for 9 parameters
-#: from 22 means), while ours chose looser ones; fitted on the judge's own intervals our estimator
-#: gives 0.00181. Strict: it fails the day this is no longer true.
+#: The one comparison ours loses (measured 0.00220 vs 0.00212 m/s^2, 1.04x). The intervals, not the
+#: model: imu_tk (its clone, beetlecal.testing.imu_tk_calibration, reproduces its .calib) fitted the
+#: first 100 samples of its 20 runs of >= 100 at 2x the still start's |var|, and 20 of the judge's 22
+#: intervals at x3 are those runs (starts within 0-22 samples, ends within 3): in-sample for imu_tk.
+#: Ours took 64x a whole-log noise quantile (the still start was not used as the reference): 24
+#: intervals, a median 2.33 s against the judge's 1.67 s, each end a median 33 samples (0.33 s, up
+#: to 1.6 s) into a turn. Our estimator on imu_tk's runs gives 0.00188; on the judge's own
+#: intervals 0.00181; with init_s=5 0.00216; without the 64x candidate (multiples up to 32) 0.00203,
+#: and then none of the 27 cases is lost. Strict: it fails the day this is no longer true.
 IN_SAMPLE_LOSS = {("data4", "data4", 3)}
 
 

@@ -67,11 +67,13 @@ def ros():
 #: model: imu_tk (its clone, beetlecal.testing.imu_tk_calibration, reproduces its .calib) fitted the
 #: first 100 samples of its 20 runs of >= 100 at 2x the still start's |var|, and 20 of the judge's 22
 #: intervals at x3 are those runs (starts within 0-22 samples, ends within 3): in-sample for imu_tk.
-#: Ours took 64x a whole-log noise quantile (the still start was not used as the reference): 24
-#: intervals, a median 2.33 s against the judge's 1.67 s, each end a median 33 samples (0.33 s, up
-#: to 1.6 s) into a turn. Our estimator on imu_tk's runs gives 0.00188; on the judge's own
-#: intervals 0.00181; with init_s=5 0.00216; without the 64x candidate (multiples up to 32) 0.00203,
-#: and then none of the 27 cases is lost. Strict: it fails the day this is no longer true.
+#: Ours took 64x the whole log's 5 % noise quantile (the still start's first window is 3.2x that
+#: quantile, above the 2x that _still_start accepts, so neither it nor imu_tk's sweep was a
+#: candidate): 24 intervals, a median 2.33 s against the judge's 1.67 s, each end a median 33
+#: samples (0.33 s, up to 1.6 s) into a turn. Our estimator on imu_tk's runs gives 0.00188; on the
+#: judge's own intervals 0.00181; with init_s=5 0.00216; without the 64x candidate 0.00203 (none
+#: of the 27 lost, but the ROS2 bag and its text export then choose differently). Strict: it fails
+#: the day this is no longer true.
 IN_SAMPLE_LOSS = {("data4", "data4", 3)}
 
 

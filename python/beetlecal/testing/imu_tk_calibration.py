@@ -82,7 +82,9 @@ def _still_start_rows(t: NDArray[np.float64], duration: float) -> int:
     return (lo if end_ts - t[lo] < t[hi] - end_ts else hi) + 1
 
 
-def _residuals_and_jacobian(theta: NDArray[np.float64], x: NDArray[np.float64], g: float):
+def _residuals_and_jacobian(
+    theta: NDArray[np.float64], x: NDArray[np.float64], g: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """r_i = g - |T K (x_i - b)| and dr/dtheta (ceres' autodiff in imu_tk; written out here)."""
     t, k, b = imu_tk_matrices(theta)
     s = np.diag(k)

@@ -5,12 +5,14 @@ whose field count differs are reported by line number, a bad cell by line and co
 
 from __future__ import annotations
 
+import codecs
 import csv
 import io
 import os
 import re
 import warnings
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -178,7 +180,7 @@ def _layout(lines: list[str], delimiter: str | None, path: str) -> tuple[int, li
 def _fast_file(path: str, start: int, delim: str | None, decimal: str, nfield: int) -> list[np.ndarray] | None:
     """pandas' C parser on the file itself (not a copy of its text), from line ``start``; None
     when pandas is missing or the body is not all numbers in ``nfield`` columns (else the columns,
-    each contiguous, none copied into a table). Comment lines
+    each contiguous). Comment lines
     are looked for only when the plain parse fails (looking costs a third of the parse)."""
     try:
         import pandas as pd
@@ -186,18 +188,7 @@ def _fast_file(path: str, start: int, delim: str | None, decimal: str, nfield: i
         return None
     for comment in (None, "#"):
         try:
-            frame = pd.read_csv(
-                path,
-                sep=delim if delim else r"\s+",
-                header=None,
-                skiprows=start,
-                decimal=decimal,
-                comment=comment,
-                skip_blank_lines=True,
-                dtype=np.float64,
-                engine="c",
-                encoding="utf-8-sig",
-            )
+            columns = _parsed_columns(pd, path, start, delim, decimal, comment)
         except (ValueError, IndexError, UnicodeDecodeError) as exc:
             if type(exc).__name__ not in (
                 "ValueError",
@@ -208,11 +199,41 @@ def _fast_file(path: str, start: int, delim: str | None, decimal: str, nfield: i
             ):
                 raise
             continue
-        if frame.shape[1] == nfield:
-            columns = [frame.iloc[:, j].to_numpy(dtype=np.float64) for j in range(nfield)]
-            if all(np.isfinite(c).all() for c in columns):
-                return columns
+        if len(columns) == nfield and all(np.isfinite(c).all() for c in columns):
+            return columns
     return None
+
+
+#: Rows per pandas chunk: Ctrl-C is seen between two chunks (a few tens of milliseconds).
+_PARSE_CHUNK_ROWS = 500_000
+
+
+def _parsed_columns(pd: Any, path: str, start: int, delim: str | None, decimal: str, comment: str | None) -> list:
+    """The body's columns, by pandas' C parser in chunks. Chunks keep pandas on its serial reader:
+    pandas 3.1's parallel ``read_csv`` leaves its worker threads parsing after a KeyboardInterrupt
+    and the next read can crash the interpreter; and between two chunks Python sees Ctrl-C. The
+    bytes are decoded by the C parser itself (a Python decoder, which "utf-8-sig" needs, is used
+    only when the first line read has a byte-order mark): it runs no Python code mid-chunk."""
+    with open(path, "rb") as f:
+        bom = f.read(3) == codecs.BOM_UTF8
+    reader = pd.read_csv(
+        path,
+        sep=delim if delim else r"\s+",
+        header=None,
+        skiprows=start,
+        decimal=decimal,
+        comment=comment,
+        skip_blank_lines=True,
+        dtype=np.float64,
+        engine="c",
+        encoding="utf-8-sig" if bom and start == 0 else "utf-8",
+        chunksize=_PARSE_CHUNK_ROWS,
+    )
+    with reader:  # each chunk's columns as pandas holds them (no copy), then one copy per column
+        chunks = [[chunk.iloc[:, j].to_numpy(dtype=np.float64) for j in range(chunk.shape[1])] for chunk in reader]
+    if not chunks:
+        return []
+    return [np.concatenate([chunk[j] for chunk in chunks]) for j in range(len(chunks[0]))]
 
 
 def _fast_body(text: str, delim: str | None, decimal: str, nfield: int) -> np.ndarray | None:

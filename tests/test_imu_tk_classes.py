@@ -97,11 +97,11 @@ def another_recording(kw: dict, sim: bc.SimulatedLog, seed: int) -> bc.Simulated
     return bc.simulate_log(seed=seed + 1000, truth=sim.truth, **other)
 
 
-#: Measured exceptions, strict (they fail the day they pass). The one of test_logs_detection_classes:
-#: at 200 Hz with a 1 s still start the built-in score picks the loosest multiple (x64) and two
-#: intervals run into the slow start of a turn; ours 1.34e-3 m/s^2 against imu_tk's 6.8e-4 (truth
-#: 5.4e-4). Without x64 among the multiples ours is 0.64x imu_tk's there.
-KNOWN = {("200Hz-still1s-noise0.01", 1)}
+#: Measured exceptions, strict (they fail the day they pass). There was one: at 200 Hz with a 1 s
+#: still start the built-in score picked the loosest multiple (x64) and two intervals ran into the slow
+#: start of a turn (1.34e-3 m/s^2 against imu_tk's 6.8e-4, truth 5.4e-4); the score's misalignment
+#: terms and its mean-by-mean fit (detect_static) fixed it. The set stays for the next one measured.
+KNOWN: set[tuple[str, int]] = set()
 
 
 def _cases():

@@ -93,6 +93,7 @@ def main() -> None:
     scale = 10 if args.quick else 1
 
     n = 10_000_000 // scale
+    print("load average (1, 5, 15 min) before the runs: " + ", ".join(f"{a:.2f}" for a in os.getloadavg()))
     r = _run("peer", n, 3, threads=1)
     print(
         f"1. oadev, {n} samples x 3 axes, octave ({r['taus']} taus), one core: beetlecal {r['ours_s']:.3f} s "

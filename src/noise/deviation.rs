@@ -2,7 +2,10 @@
 //! tau and no allocation per tau. The overlapping, Hadamard and total sums are tiled: a block of
 //! the phase is read once for every short tau while it is in cache, and blocks are shared out
 //! among the threads; long taus (multiples of a block) are walked in strides of a tau, so that
-//! a run of up to GROUP_SPAN octaves reads the phase from memory once, not once per tau. The modified sum runs along each tau (a recurrence, as allantools' cumsum).
+//! a run of up to GROUP_SPAN octaves reads the phase from memory once, not once per tau. Within
+//! a block, the overlapping sums of an octave chain m, 2m, 4m, ... share their streams (one
+//! fused pass, where AVX2 and FMA run). The modified sum runs along each tau (a recurrence, as
+//! allantools' cumsum).
 
 use super::Kind;
 use crate::error::{Error, Result};
@@ -31,19 +34,47 @@ pub fn cancelled() -> Error {
 /// Sum over i of (a[i] - 2 b[i] + c[i])^2 (first differences of the averages, Allan).
 fn second_differences(a: &[f64], b: &[f64], c: &[f64]) -> f64 {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the processor has AVX2, checked just above.
-        return unsafe { second_differences_avx2(a, b, c) };
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        // SAFETY: the processor has AVX2 and FMA, checked just above.
+        return unsafe { second_differences_fma(a, b, c) };
     }
     second_differences_portable(a, b, c)
 }
 
-/// The same loop compiled for AVX2 (4 lanes a vector instead of 2; the same operations in the
-/// same order, so the same bits: Rust does not contract a * b + c into an FMA).
+/// The same sum with fused multiply-adds, (a + c) - 2 b and acc + v v each rounded once: three
+/// vector operations a term instead of five, the sum the portable loop's to a few ulps per term
+/// (closer to exact, not the same bits), in the same LANES partial sums.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn second_differences_avx2(a: &[f64], b: &[f64], c: &[f64]) -> f64 {
-    second_differences_portable(a, b, c)
+#[target_feature(enable = "avx2,fma")]
+unsafe fn second_differences_fma(a: &[f64], b: &[f64], c: &[f64]) -> f64 {
+    use std::arch::x86_64::*;
+    let n = a.len().min(b.len()).min(c.len());
+    let minus_two = _mm256_set1_pd(-2.0);
+    let mut acc = [_mm256_setzero_pd(); LANES / 4];
+    let mut i = 0;
+    while i + LANES <= n {
+        for (l, sum) in acc.iter_mut().enumerate() {
+            let k = i + 4 * l;
+            // SAFETY: k + 4 <= i + LANES <= n, within each of the three slices.
+            let (va, vb, vc) = unsafe {
+                let load = |s: &[f64]| _mm256_loadu_pd(s.as_ptr().add(k));
+                (load(a), load(b), load(c))
+            };
+            let v = _mm256_fmadd_pd(minus_two, vb, _mm256_add_pd(va, vc));
+            *sum = _mm256_fmadd_pd(v, v, *sum);
+        }
+        i += LANES;
+    }
+    let mut lanes = [0.0f64; LANES];
+    for (l, sum) in acc.iter().enumerate() {
+        // SAFETY: lanes has room for LANES / 4 vectors of 4.
+        unsafe { _mm256_storeu_pd(lanes.as_mut_ptr().add(4 * l), *sum) };
+    }
+    for k in i..n {
+        let v = (-2.0f64).mul_add(b[k], a[k] + c[k]);
+        lanes[0] = v.mul_add(v, lanes[0]);
+    }
+    lanes.iter().sum()
 }
 
 #[inline(always)]
@@ -177,6 +208,101 @@ fn block_sum(kind: Kind, x: &[f64], m: usize, lo: usize, hi: usize) -> f64 {
     }
 }
 
+/// Factors that one pass over a block serves at most: an octave chain m, 2m, 4m, ..., in which
+/// the far stream x(i + 2m) of one factor is the middle stream of the next, so a term costs
+/// about one load instead of three (the loads bounded the one-factor kernel).
+const CHAIN: usize = 5;
+
+/// The sums of `kind` over the block [lo, hi) at every factor of `ms`, added to `sums`:
+/// overlapping octave chains in one pass each where the fused kernel runs, the rest (and every
+/// factor on other processors) one factor at a time.
+fn block_sums(kind: Kind, x: &[f64], ms: &[usize], lo: usize, hi: usize, sums: &mut [f64]) {
+    let mut k = 0;
+    while k < ms.len() {
+        let run = if kind == Kind::Overlapping {
+            octave_run(&ms[k..])
+        } else {
+            1
+        };
+        let (chain, chain_sums) = (&ms[k..k + run], &mut sums[k..k + run]);
+        let fits = hi + 2 * chain[run - 1] <= x.len();
+        if !(fits && octave_chain_sums(x, chain, lo, hi, chain_sums)) {
+            for (sum, &m) in chain_sums.iter_mut().zip(chain) {
+                *sum += block_sum(kind, x, m, lo, hi);
+            }
+        }
+        k += run;
+    }
+}
+
+/// The length of the octave chain that `ms` starts with, at most CHAIN.
+fn octave_run(ms: &[usize]) -> usize {
+    1 + ms
+        .windows(2)
+        .take(CHAIN - 1)
+        .take_while(|w| w[1] == 2 * w[0])
+        .count()
+}
+
+/// The overlapping sums over [lo, hi) at the chain `ms` (each factor twice the one before,
+/// hi + 2 ms[last] <= x.len()) added to `sums`, by the fused kernel; false (nothing added) where
+/// it does not run: no AVX2 and FMA, or a chain of other than 4 or 5 factors.
+fn octave_chain_sums(x: &[f64], ms: &[usize], lo: usize, hi: usize, sums: &mut [f64]) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        // SAFETY: the processor has AVX2 and FMA, checked just above.
+        match ms.len() {
+            4 => unsafe { octave_chain_fma::<4>(x, ms[0], lo, hi, sums) },
+            5 => unsafe { octave_chain_fma::<5>(x, ms[0], lo, hi, sums) },
+            _ => return false,
+        }
+        return true;
+    }
+    let _ = (x, ms, lo, hi, sums);
+    false
+}
+
+/// The fused kernel of a chain of K factors m 2^k: per 4 samples, x(i) and x(i + m) once, then
+/// one load x(i + 2^(k+1) m) per factor; each term as in [`second_differences_fma`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn octave_chain_fma<const K: usize>(
+    x: &[f64],
+    m: usize,
+    lo: usize,
+    hi: usize,
+    sums: &mut [f64],
+) {
+    use std::arch::x86_64::*;
+    assert!(hi + (m << K) <= x.len() && sums.len() == K);
+    let (p, minus_two) = (x.as_ptr(), _mm256_set1_pd(-2.0));
+    let mut acc = [_mm256_setzero_pd(); K];
+    let mut i = lo;
+    while i + 4 <= hi {
+        // SAFETY: the furthest read, i + (m << K) + 3, is below hi + (m << K) <= x.len().
+        let (a, mut b) = unsafe { (_mm256_loadu_pd(p.add(i)), _mm256_loadu_pd(p.add(i + m))) };
+        for (k, sum) in acc.iter_mut().enumerate() {
+            // SAFETY: as above, k + 1 <= K.
+            let c = unsafe { _mm256_loadu_pd(p.add(i + (m << (k + 1)))) };
+            let v = _mm256_fmadd_pd(minus_two, b, _mm256_add_pd(a, c));
+            *sum = _mm256_fmadd_pd(v, v, *sum);
+            b = c;
+        }
+        i += 4;
+    }
+    for (k, (sum, vector)) in sums.iter_mut().zip(acc).enumerate() {
+        let mut lanes = [0.0f64; 4];
+        // SAFETY: lanes holds one vector of 4.
+        unsafe { _mm256_storeu_pd(lanes.as_mut_ptr(), vector) };
+        let mk = m << k;
+        for j in i..hi {
+            let v = (-2.0f64).mul_add(x[j + mk], x[j] + x[j + 2 * mk]);
+            lanes[0] = v.mul_add(v, lanes[0]);
+        }
+        *sum += lanes.iter().sum::<f64>();
+    }
+}
+
 /// The tiled sums of `kind` at every factor of `ms`, threads sharing the blocks out; the
 /// partial sums of the tasks are added in their order, so the answer does not depend on the
 /// number of threads.
@@ -199,9 +325,7 @@ fn tiled_sums(
                     return Err(cancelled());
                 }
                 let hi = (lo + BLOCK).min(end);
-                for (sum, &m) in sums.iter_mut().zip(ms) {
-                    *sum += block_sum(kind, x, m, lo, hi);
-                }
+                block_sums(kind, x, ms, lo, hi, &mut sums);
             }
             Ok(sums)
         })
@@ -260,9 +384,10 @@ fn strided_sums(kind: Kind, x: &[f64], group: &[usize], cancel: &AtomicBool) -> 
             let mut sums = vec![0.0; group.len()];
             for lo in (first..x.len()).step_by(stride).take(steps) {
                 let hi = (lo + BLOCK).min(x.len());
-                for (sum, &m) in sums.iter_mut().zip(group) {
-                    *sum += block_sum(kind, x, m, lo, hi);
-                }
+                // The one block of the next step that no step before it read: it comes from
+                // memory, at an address no hardware prefetcher can guess.
+                prefetch_block(x, lo + stride + 2 * group[group.len() - 1]);
+                block_sums(kind, x, group, lo, hi, &mut sums);
             }
             Ok(sums)
         })
@@ -274,6 +399,18 @@ fn strided_sums(kind: Kind, x: &[f64], group: &[usize], cancel: &AtomicBool) -> 
         }
     }
     Ok(out)
+}
+
+/// Asks for x[at..at + BLOCK] (what of it exists) to be brought into the caches.
+fn prefetch_block(x: &[f64], at: usize) {
+    const LINE: usize = 64 / std::mem::size_of::<f64>();
+    #[cfg(target_arch = "x86_64")]
+    for i in (at..(at + BLOCK).min(x.len())).step_by(LINE) {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        // SAFETY: a prefetch reads nothing and cannot fault; the address lies inside x anyway.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(x.as_ptr().add(i).cast()) };
+    }
+    let _ = (x, at);
 }
 
 /// The modified sum at factor m (SP 1065 eq. 14, as allantools `mdev`): v_0 is the sum of the
@@ -351,15 +488,38 @@ mod kernel_tests {
     use super::*;
 
     #[test]
-    fn the_avx2_kernels_give_the_portable_bits() {
+    fn the_fused_kernels_give_the_portable_sums() {
         let x: Vec<f64> = (0..1003)
             .map(|i| ((i * 7919) % 1013) as f64 * 0.37 - 100.0)
             .collect();
         let (a, b, c, d) = (&x[0..990], &x[3..993], &x[6..996], &x[9..999]);
-        assert_eq!(
-            second_differences(a, b, c).to_bits(),
-            second_differences_portable(a, b, c).to_bits()
-        );
+        // The fused kernel rounds each term once or twice less: the same sum to a few ulps.
+        for len in [0, 5, 16, 17, 990] {
+            let (fast, portable) = (
+                second_differences(&a[..len], &b[..len], &c[..len]),
+                second_differences_portable(&a[..len], &b[..len], &c[..len]),
+            );
+            assert!(
+                (fast - portable).abs() <= 1e-14 * portable.abs(),
+                "{len}: {fast} vs {portable}"
+            );
+        }
+        for (m, chain, lo, hi) in [(1, 5, 0, 37), (3, 4, 5, 906), (2, 5, 3, 3), (1, 3, 0, 990)] {
+            let ms: Vec<usize> = (0..chain).map(|k| m << k).collect();
+            let mut fused = vec![0.0; chain];
+            block_sums(Kind::Overlapping, &x, &ms, lo, hi, &mut fused);
+            for (sum, &m) in fused.iter().zip(&ms) {
+                let portable = second_differences_portable(
+                    &x[lo..hi],
+                    &x[lo + m..hi + m],
+                    &x[lo + 2 * m..hi + 2 * m],
+                );
+                assert!(
+                    (sum - portable).abs() <= 1e-14 * portable.abs(),
+                    "m {m}: {sum} vs {portable}"
+                );
+            }
+        }
         assert_eq!(
             third_differences(a, b, c, d).to_bits(),
             third_differences_portable(a, b, c, d).to_bits()

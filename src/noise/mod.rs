@@ -30,7 +30,7 @@ pub use phase::OFFSET_ROWS;
 pub use simulate::{simulate_noise, NoiseSpec};
 pub use taus::{averaging_factors, term_count, TauSpec};
 
-use crate::error::{try_with_capacity, Error, Result};
+use crate::error::{Error, Result};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 /// The deviations this module computes.
@@ -193,13 +193,14 @@ impl<'a, T: Sample> Table<'a, T> {
         self.data[r * self.row_stride + c * self.column_stride].value()
     }
 
-    /// Column `c`'s samples in row order (no bounds check per sample).
-    fn column(&self, c: usize) -> impl Iterator<Item = f64> + '_ {
-        self.data[c * self.column_stride..]
-            .iter()
-            .step_by(self.row_stride.max(1))
-            .take(self.rows)
-            .map(|v| v.value())
+    /// Column `c`'s samples in row order. An indexed range, not `step_by`: the latter's fold is
+    /// an outlined call that keeps the loop's state in memory, which halved the phase's speed.
+    fn column(&self, c: usize) -> impl ExactSizeIterator<Item = f64> + '_ {
+        let stride = self.row_stride;
+        let first = c * self.column_stride;
+        // Table::new checked that the last sample lies inside the buffer.
+        let column = &self.data[first..=first + (self.rows - 1) * stride];
+        (0..self.rows).map(move |r| column[r * stride].value())
     }
 }
 
@@ -271,7 +272,9 @@ trait PhaseSource {
     fn phase(&mut self, c: usize) -> Result<&[f64]>;
 }
 
-/// A table's columns integrated one at a time into one reused buffer.
+/// A table's columns integrated one at a time into one reused buffer. (Integrating several
+/// columns per pass over the rows read the input less often but took longer: each further
+/// buffer is fresh memory, and first touching it cost more than a pass over the input.)
 struct TablePhases<'t, 'a, T> {
     table: &'t Table<'a, T>,
     data: DataType,
@@ -307,7 +310,7 @@ pub fn allan_deviation<T: Sample>(
         table,
         data: settings.data,
         tau0: 1.0 / settings.rate_hz,
-        buffer: try_with_capacity(n, "phase")?,
+        buffer: phase::phase_buffer(n)?,
     };
     assemble(n, table.columns(), taus, settings, cancel, &mut source)
 }

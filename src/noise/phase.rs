@@ -9,7 +9,7 @@
 //! (y_ref - mean) / sigma, ~1e-12 relative at n = 1e7). A chunk then needs no look ahead.
 
 use super::{DataType, Sample, Table};
-use crate::error::{Error, Result, Shown};
+use crate::error::{try_with_capacity, Error, Result, Shown};
 
 /// Samples whose mean y_ref is taken off a rate before it is integrated.
 pub const OFFSET_ROWS: usize = 4096;
@@ -43,28 +43,28 @@ impl Integrator {
     }
 
     /// Writes the phase of `samples` into `out`, continuing the column (`data`, tau0). The
-    /// state lives in locals for the loop: through `self` it would be stored and reloaded every
-    /// sample, on the chain of additions.
+    /// state lives in locals and the phase goes straight into the reserved slots: through `self`
+    /// or `Vec::push` it would be stored and reloaded every sample, on the chain of additions.
     pub fn extend(
         &mut self,
-        samples: impl Iterator<Item = f64>,
+        samples: impl ExactSizeIterator<Item = f64>,
         data: DataType,
         tau0: f64,
         out: &mut Vec<f64>,
     ) {
-        let (offset, first) = (self.offset, self.first);
+        let (offset, first, rate) = (self.offset, self.first, data == DataType::Rate);
         let (mut cumulative, mut varies) = (self.cumulative, self.varies);
-        let mut step = |y: f64| {
+        let count = samples.len();
+        out.reserve(count);
+        let mut written = 0;
+        for (slot, y) in out.spare_capacity_mut()[..count].iter_mut().zip(samples) {
             cumulative += y - offset;
             varies |= y != first;
-            cumulative
-        };
-        match data {
-            DataType::Rate => out.extend(samples.map(|y| step(y) * tau0)),
-            DataType::Phase => out.extend(samples.inspect(|&y| {
-                step(y);
-            })),
+            slot.write(if rate { cumulative * tau0 } else { y });
+            written += 1;
         }
+        // SAFETY: the loop initialised the first `written` (<= count, reserved) spare slots.
+        unsafe { out.set_len(out.len() + written) };
         (self.cumulative, self.varies) = (cumulative, varies);
     }
 
@@ -131,3 +131,31 @@ pub(super) fn table_phase<T: Sample>(
     integrator.check_finite(c, 0, table.column(c))?;
     integrator.check_varies(c)
 }
+
+/// A buffer for a phase of `n` doubles, on 2 MiB pages where Linux offers them: first touching
+/// 10^7 doubles on 4 KiB pages is 20 000 page faults, which took longer than integrating them.
+pub(super) fn phase_buffer(n: usize) -> Result<Vec<f64>> {
+    let mut buffer = try_with_capacity(n, "phase")?;
+    advise_huge_pages(&mut buffer);
+    Ok(buffer)
+}
+
+#[cfg(target_os = "linux")]
+fn advise_huge_pages(buffer: &mut Vec<f64>) {
+    const HUGE_PAGE: usize = 2 << 20;
+    let start = buffer.as_mut_ptr() as usize;
+    let end = start + buffer.capacity() * std::mem::size_of::<f64>();
+    let (lo, hi) = (
+        start.next_multiple_of(HUGE_PAGE),
+        end / HUGE_PAGE * HUGE_PAGE,
+    );
+    if lo < hi {
+        // SAFETY: [lo, hi) lies inside the buffer's allocation, mapped while `buffer` lives;
+        // MADV_HUGEPAGE changes how pages are backed, not what they hold. Its failure leaves
+        // 4 KiB pages, so the result is not needed.
+        unsafe { libc::madvise(lo as *mut libc::c_void, hi - lo, libc::MADV_HUGEPAGE) };
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn advise_huge_pages(_buffer: &mut Vec<f64>) {}

@@ -192,6 +192,9 @@ def test_results_are_immutable_and_round_trip_through_json() -> None:
         (dict(rate_hz=0.0), "rate_hz"),
         (dict(rate_hz=float("nan")), "rate_hz"),
         (dict(alpha=5), "alpha"),
+        (dict(ci=1e-304), "ci"),  # inside (0, 1), but its upper tail 1 - ci / 2 rounds to 1
+        (dict(ci=1.0 - 1e-16), "ci"),
+        (dict(ci=0.0), "ci"),
         (dict(x=np.ones((10, 2), dtype=complex)), "x"),
         (dict(t=np.r_[np.arange(50) / RATE, 2.0 + np.arange(50) / RATE]), "t"),  # a gap
         (dict(t=np.cumsum(np.r_[0.0, np.full(99, 1 / RATE) * (1 + 0.01 * np.sin(np.arange(99)))])), "t"),

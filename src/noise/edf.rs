@@ -246,12 +246,23 @@ pub fn edf_totdev(n: f64, m: f64, alpha: i32) -> f64 {
     b * (n / m) - c
 }
 
+/// Refuses a confidence `ci` outside (0, 1), or so near 0 or 1 that the upper tail's
+/// probability 1 - min(ci, 1 - ci) / 2 rounds to 1 (then `chi2_ppf` would blame its `p`).
+pub fn check_confidence(ci: f64) -> Result<()> {
+    if ci > 0.0 && ci < 1.0 && 1.0 - ci.min(1.0 - ci) / 2.0 < 1.0 {
+        return Ok(());
+    }
+    Err(Error::invalid(
+        "ci",
+        ci,
+        "a confidence 0 < ci < 1, min(ci, 1 - ci) > 1.11e-16 (narrower tails round off)",
+    ))
+}
+
 /// The interval (low, high) of a deviation `dev` with `edf` degrees of freedom at confidence
 /// `ci` (NIST SP 1065 eq. 45; allantools `confidence_interval`). NaN bounds for a NaN EDF.
 pub fn confidence_interval(dev: f64, edf: f64, ci: f64) -> Result<(f64, f64)> {
-    if !(ci > 0.0 && ci < 1.0) {
-        return Err(Error::invalid("ci", ci, "a confidence 0 < ci < 1"));
-    }
+    check_confidence(ci)?;
     if !(edf > 0.0 && edf.is_finite()) {
         return Ok((f64::NAN, f64::NAN));
     }

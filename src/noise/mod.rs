@@ -244,10 +244,7 @@ fn check_settings(settings: &Settings) -> Result<()> {
             "a finite sample rate > 0 (Hz)",
         ));
     }
-    if !(settings.ci > 0.0 && settings.ci < 1.0) {
-        return Err(Error::invalid("ci", settings.ci, "a confidence 0 < ci < 1"));
-    }
-    Ok(())
+    edf::check_confidence(settings.ci)
 }
 
 /// The EDF at factor m from n phase samples.

@@ -190,6 +190,13 @@ impl Closure<'_> {
         }
     }
 
+    /// The weighted residuals at z (no derivatives).
+    pub fn residuals(&self, z: &[f64]) -> DVector<f64> {
+        let mut r = vec![0.0; 2 * self.motions.len()];
+        self.evaluate(&self.theta(z), &mut r, None);
+        DVector::from_vec(r)
+    }
+
     /// The weighted sum of squared residuals at theta (no derivatives).
     pub fn cost_at(&self, theta: &[f64; N_GYRO], scratch: &mut [f64]) -> f64 {
         self.evaluate(theta, scratch, None);
@@ -207,6 +214,24 @@ impl Closure<'_> {
                     .atan2(dot(&v, to))
             })
             .collect()
+    }
+
+    /// The closure angles at theta from its weighted residuals there: the two tangent components
+    /// of the carried direction are the parts of sin(angle_k) = |r_k| / w_k. Integrated again
+    /// ([`Closure::angles`]) when some angle may be past 30 degrees (asin loses the quadrant
+    /// past 90).
+    pub fn angles_from(&self, residuals: &DVector<f64>, theta: &[f64; N_GYRO]) -> Vec<f64> {
+        let sines: Vec<f64> = self
+            .motions
+            .iter()
+            .enumerate()
+            .map(|(k, mo)| residuals[2 * k].hypot(residuals[2 * k + 1]) / mo.weight)
+            .collect();
+        if sines.iter().all(|&s| s <= 0.5) {
+            sines.iter().map(|s| s.asin()).collect()
+        } else {
+            self.angles(theta)
+        }
     }
 }
 

@@ -248,7 +248,7 @@ pub fn calibrate_gyro(
         start,
         searched_scale,
         search_nfev,
-        angles: problem.angles(&theta),
+        angles: problem.angles_from(&r, &theta),
         angles_start,
         weights: motions.iter().map(|m| m.weight).collect(),
         cost: r.norm_squared(),
@@ -318,8 +318,10 @@ fn closure<'a>(
 /// noise weights times [`robust::huber_multipliers`] at the estimate) and a new polish, until
 /// the weights settle: the estimate is the weighted least-squares one at the weights the motions
 /// hold on return. Each round starts where the last stopped and stops loosely
-/// ([`robust::LOOSE_GAIN`]) until the weights settle (or the rounds run out); the polish is then
-/// run to the closure's own tolerance at those weights and the weights checked again. Gives the
+/// ([`robust::LOOSE_GAIN`]) until the weights settle (or the rounds run out), the rounds after the
+/// first on the first's last Jacobian (`stale`: residuals only; from the start itself the chord
+/// steps converge too slowly); the polish is then run with fresh Jacobians to the closure's own
+/// tolerance at those weights and the weights checked again. Gives the
 /// last polish, the accepted steps in all and the reweighting rounds.
 fn polish(
     series: &Series,
@@ -343,13 +345,16 @@ fn polish(
             closure,
             gain,
             last: &last,
+            stale: rounds > 0 && !tight,
         };
         let polished = levenberg_marquardt_cancellable(&problem, z, nfev, cancel)?;
         nit += polished.accepted;
         if !robust {
             return Ok((polished, nit, rounds));
         }
-        let angles = problem.closure.angles(&problem.closure.theta(z));
+        let angles = problem
+            .closure
+            .angles_from(&polished.residuals, &problem.closure.theta(z));
         let weights: Vec<f64> = base
             .iter()
             .zip(robust::huber_multipliers(&angles, &base))

@@ -57,24 +57,29 @@ pub struct Linearization {
     weights: Vec<f64>,
     residuals: DVector<f64>,
     jacobian: DMatrix<f64>,
+    /// Whether the Jacobian is an older point's (see [`Reweighted`]).
+    stale: bool,
 }
 
 /// The closure under the weights its motions hold, remembering its last linearization: Levenberg-
 /// Marquardt linearizes again where it stopped (for the residuals it returns), and the next round
 /// starts there under new weights, which only rescale each motion's two rows. Both reuse it
-/// instead of integrating every sample again with the derivatives.
+/// instead of integrating every sample again with the derivatives. A `stale` round (a reweighting
+/// round before the weights settle) keeps that Jacobian wherever it goes and integrates only the
+/// residuals (chord steps, a sixth of the work each: near the start the closure is nearly linear
+/// in the parameters); the tight polish that follows linearizes afresh, so the estimate is the one
+/// fresh Jacobians give (only the path to it differs).
 pub struct Reweighted<'a> {
     pub closure: Closure<'a>,
     /// See [`LOOSE_GAIN`].
     pub gain: f64,
     pub last: &'a RefCell<Option<Linearization>>,
+    pub stale: bool,
 }
 
 impl Reweighted<'_> {
-    /// The remembered linearization at z, its rows rescaled to the motions' current weights.
-    fn remembered(&self, z: &[f64]) -> Option<(DVector<f64>, DMatrix<f64>)> {
-        let last = self.last.borrow();
-        let last = last.as_ref().filter(|l| l.z == z)?;
+    /// A linearization's rows rescaled to the motions' current weights.
+    fn rescaled(&self, last: &Linearization) -> (DVector<f64>, DMatrix<f64>) {
         let (mut r, mut j) = (last.residuals.clone(), last.jacobian.clone());
         for (k, (mo, &old)) in self.closure.motions.iter().zip(&last.weights).enumerate() {
             if mo.weight != old {
@@ -85,7 +90,39 @@ impl Reweighted<'_> {
                 }
             }
         }
+        (r, j)
+    }
+
+    /// The remembered linearization at z under the current weights; when `stale`, at any z (the
+    /// residuals integrated there, remembered with the old Jacobian for the next call at z).
+    fn remembered(&self, z: &[f64]) -> Option<(DVector<f64>, DMatrix<f64>)> {
+        let mut held = self.last.borrow_mut();
+        let last = held.as_mut()?;
+        if last.z == z && (self.stale || !last.stale) {
+            return Some(self.rescaled(last));
+        }
+        if !self.stale {
+            return None;
+        }
+        let (r, j) = (self.closure.residuals(z), self.rescaled(last).1);
+        *last = self.linearization(z, &r, &j, true);
         Some((r, j))
+    }
+
+    fn linearization(
+        &self,
+        z: &[f64],
+        r: &DVector<f64>,
+        j: &DMatrix<f64>,
+        stale: bool,
+    ) -> Linearization {
+        Linearization {
+            z: z.to_vec(),
+            weights: self.closure.motions.iter().map(|mo| mo.weight).collect(),
+            residuals: r.clone(),
+            jacobian: j.clone(),
+            stale,
+        }
     }
 }
 
@@ -95,12 +132,7 @@ impl Linearize for Reweighted<'_> {
             return Ok(found);
         }
         let (r, j) = self.closure.linearize(z)?;
-        *self.last.borrow_mut() = Some(Linearization {
-            z: z.to_vec(),
-            weights: self.closure.motions.iter().map(|mo| mo.weight).collect(),
-            residuals: r.clone(),
-            jacobian: j.clone(),
-        });
+        *self.last.borrow_mut() = Some(self.linearization(z, &r, &j, false));
         Ok((r, j))
     }
 

@@ -323,6 +323,7 @@ fn a_remembered_linearization_is_a_fresh_one_under_new_weights() {
             closure,
             gain: robust::LOOSE_GAIN,
             last,
+            stale: false,
         }
     }
     reweighted(closure(&series, &motions, theta, &free), &last)
@@ -349,4 +350,40 @@ fn a_remembered_linearization_is_a_fresh_one_under_new_weights() {
         .unwrap()
         .0;
     assert_eq!(r_moved, fresh_moved);
+}
+
+#[test]
+fn a_stale_round_keeps_the_jacobian_and_takes_fresh_residuals() {
+    let theta = truth();
+    let (t, raw, motions) = simulate(&theta, &axes(), 1.4);
+    let series = Series {
+        t: &t,
+        raw: &raw,
+        force: None,
+    };
+    let free = free_parameters(12, true).unwrap();
+    let last = std::cell::RefCell::new(None);
+    let problem = |stale| robust::Reweighted {
+        closure: closure(&series, &motions, theta, &free),
+        gain: robust::LOOSE_GAIN,
+        last: &last,
+        stale,
+    };
+    let (_, j) = problem(false).linearize(&vec![0.0; free.len()]).unwrap();
+    let moved = vec![2e-3; free.len()];
+    let (r, j_stale) = problem(true).linearize(&moved).unwrap();
+    let (fresh_r, fresh_j) = closure(&series, &motions, theta, &free)
+        .linearize(&moved)
+        .unwrap();
+    assert_eq!(r, fresh_r);
+    assert_eq!(j_stale, j);
+    assert!((&fresh_j - &j).amax() > 0.0);
+    // The closure angles from those residuals are the integrated ones.
+    let problem = closure(&series, &motions, theta, &free);
+    let at = problem.theta(&moved);
+    let (from_residuals, integrated) = (problem.angles_from(&r, &at), problem.angles(&at));
+    assert!(integrated.iter().any(|a| a.abs() > 1e-4));
+    for (a, b) in from_residuals.iter().zip(&integrated) {
+        assert!((a - b).abs() <= 1e-12 * b.abs().max(1e-6), "{a} vs {b}");
+    }
 }

@@ -78,8 +78,9 @@ def _readline(proc: subprocess.Popen, timeout: float) -> str:
     return proc.stdout.readline()
 
 
-def interrupt(body: str, *, setup: str = "", after: str = "pass") -> dict[str, float]:
-    """Runs ``body`` in a child, interrupts it with SIGINT, returns what the child measured."""
+def interrupt(body: str, *, setup: str = "", after: str = "pass", wait_s: float = 0.5) -> dict[str, float]:
+    """Runs ``body`` in a child, interrupts it with SIGINT ``wait_s`` after it started (longer to
+    reach a later stage of the run), returns what the child measured."""
     code = CHILD.format(
         setup=textwrap.dedent(setup),
         body=textwrap.indent(textwrap.dedent(body), "    "),
@@ -100,7 +101,7 @@ def interrupt(body: str, *, setup: str = "", after: str = "pass") -> dict[str, f
             proc.kill()
             out, err = proc.communicate()
             pytest.fail(f"the child did not start: {first!r}{out}\n{err}")
-        time.sleep(0.5)  # let the run get deep into its native loop
+        time.sleep(wait_s)  # let the run get deep into its native loop
         assert proc.poll() is None, "the run ended before the signal"
         sent = time.monotonic()
         proc.send_signal(signal.SIGINT)

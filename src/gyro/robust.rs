@@ -9,7 +9,7 @@
 /// Huber's constant c, in robust standard deviations: 95 % efficiency under Gaussian errors.
 pub const HUBER_C: f64 = crate::calib::HUBER_EFFICIENT;
 use super::closure::Closure;
-use crate::calib::{Linearize, MAD_TO_SIGMA};
+use crate::calib::{Linearize, RobustLoss, MAD_TO_SIGMA};
 use crate::error::Result;
 use nalgebra::{DMatrix, DVector};
 use std::cell::RefCell;
@@ -18,7 +18,11 @@ pub const ROUNDS: usize = 20;
 pub const WEIGHT_TOLERANCE: f64 = 1e-3;
 
 /// Huber's residual multipliers sqrt(min(1, c s / |a_k|)) of the weighted closure angles
-/// a_k = base_k angle_k, with s = 1.4826 median |a_k| the robust scale (all 1 when s is 0).
+/// a_k = base_k angle_k, with s = 1.4826 median |a_k| the robust scale: the square roots of the
+/// core's IRLS weights ([`RobustLoss::weight`]), as the multipliers scale residuals (all 1 when
+/// s is 0). The median of an even count is the mean of the middle two, not the upper one of the
+/// core's [`crate::calib::robust_sigma`]: with that one the real session pair data3 -> data2
+/// closed at 0.477 degrees instead of 0.476, against imu_tk's 0.485.
 pub fn huber_multipliers(angles: &[f64], base: &[f64]) -> Vec<f64> {
     let scaled: Vec<f64> = angles
         .iter()
@@ -33,16 +37,11 @@ pub fn huber_multipliers(angles: &[f64], base: &[f64]) -> Vec<f64> {
         n => 0.5 * (sorted[n / 2 - 1] + sorted[n / 2]),
     };
     let threshold = HUBER_C * MAD_TO_SIGMA * median;
-    scaled
-        .iter()
-        .map(|&a| {
-            if threshold > 0.0 && a > threshold {
-                (threshold / a).sqrt()
-            } else {
-                1.0
-            }
-        })
-        .collect()
+    if threshold <= 0.0 {
+        return vec![1.0; scaled.len()];
+    }
+    let loss = RobustLoss::Huber(threshold);
+    scaled.iter().map(|&a| loss.weight(a).sqrt()).collect()
 }
 
 /// Stopping gain (the fraction of the cost a step would still gain) of the polish while the weights

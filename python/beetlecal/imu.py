@@ -367,7 +367,9 @@ def calibrate_imu_many(
 ) -> list[ImuCalibration | Exception]:
     """:func:`calibrate_imu` on each ``(acc, gyro)`` log of a batch (an IMU's sessions, a fleet's
     sensors): the accelerometers one after the other, then every gyroscope fit in parallel in the
-    core (``workers`` threads, default all cores; the GIL released, Ctrl-C stops them). Each result
+    core (``workers`` threads, default all cores; the GIL released, Ctrl-C stops them). The
+    accelerometer halves stay serial because :func:`detect_static` (Python, with its own fits) is
+    about 93 % of each: the core's parallel ``calibrate_many`` could take only the final fit. Each result
     is what ``calibrate_imu`` gives that log alone. With ``latitude_deg`` the second polish (after
     the Earth rate is taken out of the bias) runs one log at a time.
 

@@ -16,8 +16,9 @@ pub const GRID_DECADES: i32 = 2;
 /// Samples per integration step of the search (the polish integrates every sample): the
 /// closure cost only has to tell the basin.
 pub const STRIDE: usize = 4;
-/// Golden-section iterations: the bracket shrinks to 1e-3 of a grid step, plenty for the polish.
-const GOLDEN_ITERATIONS: usize = 14;
+/// Golden-section iterations: the bracket of two grid steps shrinks to 1.3 % of them (k within
+/// 0.5 %), plenty for the polish (more only add evaluations: its steps stay the same).
+const GOLDEN_ITERATIONS: usize = 9;
 /// Motions turning less than this (rad) say little about the scale from their path length.
 const MIN_TURN: f64 = 0.3;
 

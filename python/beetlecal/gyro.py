@@ -494,9 +494,10 @@ def _rows(value: ArrayLike, name: str) -> NDArray[np.float64]:
         raise TypeError(f"{name}: got {_brief(value)}, expected an (n, 3) array") from exc
     if array.ndim != 2 or array.shape[1] != 3 or array.shape[0] < 2:
         raise ValueError(f"{name}: got shape {array.shape}, expected (n, 3) with n >= 2")
-    bad = ~np.isfinite(array).all(axis=1)
-    if bad.any():
-        raise ValueError(f"{name}: row {int(np.flatnonzero(bad)[0])} is not finite, expected finite samples")
+    finite = np.isfinite(array)
+    if not finite.all():  # over the whole array first: a reduction along rows of 3 is ten times slower
+        row = int(np.flatnonzero(~finite.all(axis=1))[0])
+        raise ValueError(f"{name}: row {row} is not finite, expected finite samples")
     return array
 
 
@@ -566,7 +567,9 @@ def _saturated(gyro: NDArray[np.float64], saturation: float | None) -> NDArray[n
     flags = np.zeros(gyro.shape[0], dtype=bool)
     for axis in range(3):
         for rail in (gyro[:, axis].max(), gyro[:, axis].min()):
-            flags |= _held_runs(gyro[:, axis] == rail, RAIL_RUN_SAMPLES)
+            at = gyro[:, axis] == rail
+            if np.count_nonzero(at) >= RAIL_RUN_SAMPLES:  # else no run can be long enough
+                flags |= _held_runs(at, RAIL_RUN_SAMPLES)
     return flags
 
 
@@ -665,7 +668,8 @@ def _earth_rate(
 
 
 def _check_overlap(t: NDArray[np.float64], spans: NDArray[np.float64]) -> None:
-    if t[-1] < spans[0, 1] or t[0] > spans[-1, 0] or _static_mask(t, spans).sum() == 0:
+    inside = np.searchsorted(t, spans[:, 1], "right") - np.searchsorted(t, spans[:, 0], "left")  # as _static_mask
+    if t[-1] < spans[0, 1] or t[0] > spans[-1, 0] or not np.any(inside > 0):
         raise ValueError(
             f"t: the gyro log ({t[0]:.3f}-{t[-1]:.3f} s) and the accelerometer's static intervals "
             f"({spans[0, 0]:.3f}-{spans[-1, 1]:.3f} s) do not overlap in time; expected the same clock"

@@ -29,9 +29,11 @@ def test_calibrate_imu_many_in_its_accelerometer_halves() -> None:
 
 
 def test_calibrate_imu_many_in_its_gyroscope_batch() -> None:
-    """The gyroscope sampled 50 times as fast as the accelerometer (interpolated): the core's batch
-    of 16 fits takes several seconds after about 1.3 s of preparation in Python (measured, loaded).
-    The core looks at the flag once per Levenberg-Marquardt iteration, here tens of milliseconds."""
+    """The gyroscope sampled 50 times as fast as the accelerometer (interpolated): in each call the
+    core's batch of 16 fits takes most of the time, after the preparation in Python, so the signal
+    (3 s into a run of many calls: one call alone can end before it on a quiet machine) lands in a
+    batch most of the time. The core looks at the flag once per Levenberg-Marquardt iteration, here
+    tens of milliseconds."""
     interrupt(
         setup=SIMULATED
         + """
@@ -40,7 +42,7 @@ GYRO = bc.LogData(np.column_stack([np.interp(FINE, L.t, L.gyro[:, j]) for j in r
                   FINE, ("gx", "gy", "gz"), "")
 ACC = bc.LogData(L.acc, L.rate_hz, L.t, ("ax", "ay", "az"), "")
 """,
-        body="bc.calibrate_imu_many([(ACC, GYRO)] * 16, g=L.g)",
+        body="for _ in range(100): bc.calibrate_imu_many([(ACC, GYRO)] * 16, g=L.g)",
         after=RECOVERED,
         wait_s=3.0,
     )

@@ -6,8 +6,12 @@ target is 0.1 s, the bound asserted there is looser for a loaded 2-core machine)
 
 from __future__ import annotations
 
+import signal
+import subprocess
 import sys
+import time
 
+import numpy as np
 import pytest
 from test_interrupt import interrupt
 
@@ -121,6 +125,7 @@ def test_load_log_of_a_large_text_file(tmp_path) -> None:
     path = tmp_path / "big.csv"
     interrupt(
         setup=f"""
+        import pandas  # imported before the signal: test_a_ctrl_c_in_the_import_of_pandas has that case
         L = bc.simulate_log(seed=3)
         X = np.tile(L.samples, (1_500_000 // len(L.samples), 1))
         np.savetxt({str(path)!r}, np.column_stack([np.arange(len(X)) / 100.0, X]), delimiter=",",
@@ -129,3 +134,49 @@ def test_load_log_of_a_large_text_file(tmp_path) -> None:
         body=f"for _ in range(100): bc.load_log({str(path)!r})",
         after=f"assert len(bc.load_log({str(path)!r})) > 0",
     )
+
+
+IMPORT_CHILD = """
+import signal
+import subprocess
+import sys
+import time
+import numpy as np
+import beetlecal as bc
+assert "pandas" not in sys.modules
+print("started", flush=True)
+try:
+    bc.load_log({path!r})  # its first call imports pandas, which takes a good part of a second
+    print("finished", flush=True)
+except KeyboardInterrupt:
+    print("interrupted", "pandas" in sys.modules, flush=True)
+assert len(bc.load_log({path!r})) == 2000
+print("recovered", flush=True)
+"""
+
+
+@pytest.mark.parametrize("delay_s", [0.1, 0.2, 0.3])
+def test_a_ctrl_c_in_the_import_of_pandas_leaves_load_log_working(tmp_path, delay_s) -> None:
+    """A KeyboardInterrupt that cut the import of pandas short left it half initialised, and the
+    next read_csv crashed the interpreter (a segmentation fault; in a notebook, the kernel) at these
+    delays, measured: the import is now made with Ctrl-C held until it ends, and then raised."""
+    path = tmp_path / "small.csv"
+    rows = np.column_stack([np.arange(2000) / 100.0, np.random.default_rng(0).normal(size=(2000, 3))])
+    np.savetxt(path, rows, delimiter=",", header="t,ax,ay,az", comments="")
+    proc = subprocess.Popen(
+        [sys.executable, "-c", IMPORT_CHILD.format(path=str(path))],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "started"
+        time.sleep(delay_s)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60.0)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, (proc.returncode, out, err)
+    assert "recovered" in out, (out, err)

@@ -6,11 +6,15 @@ whose field count differs are reported by line number, a bad cell by line and co
 from __future__ import annotations
 
 import codecs
+import contextlib
 import csv
 import io
 import os
 import re
+import signal
+import threading
 import warnings
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -177,14 +181,25 @@ def _layout(lines: list[str], delimiter: str | None, path: str) -> tuple[int, li
     return start, names, delim, decimal, (len(names) if names is not None else nfield)
 
 
+def _pandas() -> Any:
+    """pandas, or None when it is not installed. Imported with Ctrl-C held to its end: an import
+    of pandas cut by a KeyboardInterrupt leaves it half initialised in ``sys.modules``, and the next
+    ``read_csv`` in that interpreter (a notebook's kernel) can crash it with a segmentation fault."""
+    with _sigint_deferred():
+        try:
+            import pandas as pd
+        except ImportError:
+            return None
+    return pd
+
+
 def _fast_file(path: str, start: int, delim: str | None, decimal: str, nfield: int) -> list[np.ndarray] | None:
     """pandas' C parser on the file itself (not a copy of its text), from line ``start``; None
     when pandas is missing or the body is not all numbers in ``nfield`` columns (else the columns,
     each contiguous). Comment lines
     are looked for only when the plain parse fails (looking costs a third of the parse)."""
-    try:
-        import pandas as pd
-    except ImportError:
+    pd = _pandas()
+    if pd is None:
         return None
     for comment in (None, "#"):
         try:
@@ -204,44 +219,76 @@ def _fast_file(path: str, start: int, delim: str | None, decimal: str, nfield: i
     return None
 
 
-#: Rows per pandas chunk: Ctrl-C is seen between two chunks (a few tens of milliseconds).
-_PARSE_CHUNK_ROWS = 500_000
+#: Rows per pandas chunk: a Ctrl-C during a chunk is raised when it ends (tens of milliseconds).
+_PARSE_CHUNK_ROWS = 250_000
 
 
 def _parsed_columns(pd: Any, path: str, start: int, delim: str | None, decimal: str, comment: str | None) -> list:
-    """The body's columns, by pandas' C parser in chunks. Chunks keep pandas on its serial reader:
-    pandas 3.1's parallel ``read_csv`` leaves its worker threads parsing after a KeyboardInterrupt
-    and the next read can crash the interpreter; and between two chunks Python sees Ctrl-C. The
-    bytes are decoded by the C parser itself (a Python decoder, which "utf-8-sig" needs, is used
-    only when the first line read has a byte-order mark): it runs no Python code mid-chunk."""
+    """The body's columns, by pandas' C parser in chunks, Ctrl-C raised between two chunks only.
+
+    Why: a KeyboardInterrupt raised inside pandas 3.1's reader leaves its C parser in a state in
+    which the next ``read_csv`` can crash the interpreter (a segmentation fault, seen in the Ctrl-C
+    tests); chunks also keep pandas off its parallel reader, whose worker threads go on parsing
+    after an interrupt. The bytes are decoded by the C parser itself (a Python decoder, which
+    "utf-8-sig" needs, is used only when the first line read has a byte-order mark)."""
     with open(path, "rb") as f:
         bom = f.read(3) == codecs.BOM_UTF8
-    reader = pd.read_csv(
-        path,
-        sep=delim if delim else r"\s+",
-        header=None,
-        skiprows=start,
-        decimal=decimal,
-        comment=comment,
-        skip_blank_lines=True,
-        dtype=np.float64,
-        engine="c",
-        encoding="utf-8-sig" if bom and start == 0 else "utf-8",
-        chunksize=_PARSE_CHUNK_ROWS,
-    )
-    with reader:  # each chunk's columns as pandas holds them (no copy), then one copy per column
-        chunks = [[chunk.iloc[:, j].to_numpy(dtype=np.float64) for j in range(chunk.shape[1])] for chunk in reader]
+    with _sigint_deferred() as deliver:
+        reader = pd.read_csv(
+            path,
+            sep=delim if delim else r"\s+",
+            header=None,
+            skiprows=start,
+            decimal=decimal,
+            comment=comment,
+            skip_blank_lines=True,
+            dtype=np.float64,
+            engine="c",
+            encoding="utf-8-sig" if bom and start == 0 else "utf-8",
+            chunksize=_PARSE_CHUNK_ROWS,
+        )
+        chunks = []
+        with reader:  # each chunk's columns as pandas holds them (no copy), then one copy per column
+            for chunk in reader:
+                chunks.append([chunk.iloc[:, j].to_numpy(dtype=np.float64) for j in range(chunk.shape[1])])
+                deliver()
     if not chunks:
         return []
     return [np.concatenate([chunk[j] for chunk in chunks]) for j in range(len(chunks[0]))]
 
 
+@contextlib.contextmanager
+def _sigint_deferred() -> Iterator[Callable[[], None]]:
+    """Holds SIGINT while the block runs and yields ``deliver``, which raises it (through the
+    handler that was installed) at a point the caller chooses; a held one is raised on leaving.
+    Outside the main thread (Python runs no handler there), or under a handler installed from C,
+    nothing is held."""
+    previous = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or previous is None:  # None: not set from Python
+        yield lambda: None
+        return
+    held: list[tuple[int, Any]] = []
+    signal.signal(signal.SIGINT, lambda signum, frame: held.append((signum, frame)))
+
+    def deliver() -> None:
+        if held:
+            signal.signal(signal.SIGINT, previous)
+            signum, frame = held.pop()
+            if callable(previous):
+                previous(signum, frame)
+            elif previous != signal.SIG_IGN:
+                raise KeyboardInterrupt
+
+    try:
+        yield deliver
+    finally:  # a held Ctrl-C wins over an error in flight, as it would have without the hold
+        signal.signal(signal.SIGINT, previous)
+        deliver()
+
+
 def _fast_body(text: str, delim: str | None, decimal: str, nfield: int) -> np.ndarray | None:
     """The body text as an (n, nfield) float64 array when it is all numbers and rectangular, else None."""
-    try:
-        import pandas as pd
-    except ImportError:
-        pd = None
+    pd = _pandas()
     try:
         if pd is not None:
             frame = pd.read_csv(

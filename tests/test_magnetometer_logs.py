@@ -143,22 +143,73 @@ def test_every_reformatting_gives_the_same_calibration(tmp_path, sim, fmt, unit,
     np.testing.assert_allclose(cal.residuals, ref.residuals, rtol=0, atol=1e-9 * F)
 
 
-OFFSET_DEFECT = (
-    "known defect: the core's single-orientation check (coverage::check_spread) compares the spread with "
-    "|mean m|, which an offset changes: planar counts with an offset are refused as a single orientation, "
-    "and a waved recording in offset-binary counts (offset 32768) is refused outright"
-)
-REFUSALS = [*REFORMATS[:-1], pytest.param(*REFORMATS[-1], marks=pytest.mark.xfail(reason=OFFSET_DEFECT, strict=True))]
-
-
-@pytest.mark.xfail(reason=OFFSET_DEFECT, strict=True)
 def test_offset_binary_counts_are_calibrated(sim):
     counts = sim.in_unit("counts", offset=32768.0)
     cal = bc.calibrate_magnetometer(counts.mag, field=F, unit="counts")
     assert np.all(np.abs(cal.hard_iron - counts.theta[:3]) < 5 * cal.std[:3])
 
 
-@pytest.mark.parametrize(("fmt", "unit", "offset", "table"), REFUSALS)
+def _cone(n, half_angle_deg, seed):
+    """Raw samples (uT) of the simulations' sensor turned only within a cone about a random axis."""
+    rng = np.random.default_rng(seed)
+    z = rng.uniform(np.cos(np.radians(half_angle_deg)), 1.0, n)
+    phi = rng.uniform(0.0, 2 * np.pi, n)
+    s = np.sqrt(1 - z * z)
+    u = np.column_stack([s * np.cos(phi), s * np.sin(phi), z]) @ np.linalg.qr(rng.standard_normal((3, 3)))[0]
+    plain = bc.simulate_magnetometer(1, seed=0)
+    w, b = plain.theta[3:12].reshape(3, 3), plain.theta[:3]
+    return np.linalg.solve(w, F * u.T).T + b + 0.2 * rng.standard_normal((n, 3))
+
+
+def _outcome(mag, **options):
+    try:
+        return bc.calibrate_magnetometer(mag, unit="counts", **options)
+    except ValueError as err:
+        return str(err)
+
+
+OFFSETS = (0.0, 2048.0, 32768.0)
+
+
+@pytest.mark.parametrize("model", ["ellipsoid", "hard"])
+def test_an_offset_shifts_the_hard_iron_and_changes_nothing_else(sim, model):
+    """Raw counts read about 0, 2048 or 32768 (offset-binary) at zero field: the same calibration,
+    the hard iron shifted by the offset, all else within 1e-9 relative."""
+    k = bc.magnetometer.COUNTS_PER_UT
+    field = F if model == "ellipsoid" else None  # the hard model's field would be in counts
+    ref, *others = [_outcome(k * sim.mag + o, field=field, model=model) for o in OFFSETS]
+    for offset, cal in zip(OFFSETS[1:], others, strict=True):
+        assert not isinstance(cal, str), cal
+        scale = np.abs(ref.hard_iron).max() + offset
+        np.testing.assert_allclose(cal.hard_iron - offset, ref.hard_iron, rtol=0, atol=1e-9 * scale)
+        np.testing.assert_allclose(cal.soft_iron, ref.soft_iron, rtol=0, atol=1e-9 * np.abs(ref.soft_iron).max())
+        np.testing.assert_allclose(cal.std, ref.std, rtol=1e-9)
+        np.testing.assert_allclose(cal.residuals, ref.residuals, rtol=0, atol=1e-9 * (F if field else 1.0))
+        assert (cal.model, cal.gauge, cal.warnings) == (ref.model, ref.gauge, ref.warnings)
+
+
+@pytest.mark.parametrize(
+    ("name", "prefix"),
+    [
+        ("single", "mag: got samples of a single orientation"),
+        ("planar", "mag: got motion within a plane"),
+        ("cone", "mag: got motion within a plane"),  # a 10 degree cap, thin as a plane seen from its middle
+    ],
+)
+@pytest.mark.parametrize("model", ["ellipsoid", "hard"])
+def test_an_offset_gives_the_same_refusal_word_for_word(name, prefix, model):
+    """The degenerate motions are refused alike about every offset (the message's figures included):
+    the single-orientation check judges the samples' scatter about a fitted surface against their
+    spread, never against |mean m|, which an offset inflates."""
+    uT = _cone(3000, 10.0, 3) if name == "cone" else bc.simulate_magnetometer(3000, motion=name, seed=33).mag
+    k = bc.magnetometer.COUNTS_PER_UT
+    messages = {_outcome(k * uT + o, model=model) for o in OFFSETS}
+    assert len(messages) == 1, messages
+    (message,) = messages
+    assert isinstance(message, str) and message.startswith(prefix), message
+
+
+@pytest.mark.parametrize(("fmt", "unit", "offset", "table"), REFORMATS)
 def test_every_reformatting_gives_the_same_refusal(tmp_path, fmt, unit, offset, table):
     planar = bc.simulate_magnetometer(3000, motion="planar", seed=32)
     with pytest.raises(ValueError) as err:

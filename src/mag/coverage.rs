@@ -3,7 +3,7 @@
 
 use super::problem::polled_blocks;
 use crate::error::{check_cancel, Error, Result};
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Matrix3;
 use std::sync::atomic::AtomicBool;
 
 /// Bands of equal height in z (equal area, Archimedes) of the coverage grid.
@@ -238,29 +238,31 @@ pub fn check_saturation(mag: &[f64], cancel: Option<&AtomicBool>) -> Result<[f64
     Ok(ends.map(|[lo, hi]| 0.5 * (lo.value - hi.value)))
 }
 
-/// Largest spread sqrt(lambda_max(cov m)) relative to |mean m| below which the samples are
-/// taken as one orientation.
-pub const SINGLE_ORIENTATION: f64 = 0.05;
+/// Largest scatter of the samples about their fitted quadric, relative to their spread
+/// (the start's `thickness`), of samples that do follow a surface: a sensor turned in a field
+/// gives its noise over the field's radius (under 0.02 for any magnetometer in use), samples of one
+/// orientation 0.25-0.45 (Gaussian, uniform or quantised noise; 0.14 with five times the noise on
+/// one axis). Free of the samples' offset and units: hard iron and an ADC's offset (offset-binary
+/// counts about 32768) are the same shift, which says nothing about the motion.
+pub const SINGLE_ORIENTATION: f64 = 0.1;
 
-/// Refuses samples of a single orientation (their spread under 5 % of their mean magnitude, or
-/// no spread at all).
-pub fn check_spread(mag: &[f64]) -> Result<()> {
-    let n = (mag.len() / 3) as f64;
-    let rows = || mag.chunks_exact(3).map(|m| Vector3::new(m[0], m[1], m[2]));
-    let mean = rows().sum::<Vector3<f64>>() / n;
-    let cov = rows()
-        .map(|m| (m - mean) * (m - mean).transpose())
-        .sum::<Matrix3<f64>>()
-        / n;
-    let spread = cov.symmetric_eigen().eigenvalues.max().max(0.0).sqrt();
-    if spread <= SINGLE_ORIENTATION * mean.norm() {
+/// Refuses samples of a single orientation: a cloud of noise that no surface passes through
+/// (`thickness` above [`SINGLE_ORIENTATION`]), or no spread at all.
+pub fn check_spread(thickness: f64) -> Result<()> {
+    if thickness.is_nan() || thickness > SINGLE_ORIENTATION {
+        let why = if thickness.is_finite() {
+            format!(
+                "their scatter about the best-fitting quadric surface is {:.0} % of their spread, above {:.0} %: \
+                 a cloud of noise, no turn of the field",
+                100.0 * thickness,
+                100.0 * SINGLE_ORIENTATION
+            )
+        } else {
+            "no spread at all".to_string()
+        };
         return Err(Error::invalid(
             "mag",
-            format!(
-                "samples of a single orientation (spread {:.3e} against a mean magnitude {:.3e})",
-                spread,
-                mean.norm()
-            ),
+            format!("samples of a single orientation ({why})"),
             "samples recorded while the sensor is turned through many orientations",
         ));
     }

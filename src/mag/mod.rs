@@ -182,10 +182,11 @@ fn check_samples(mag: &[f64], settings: &Settings, tied: bool) -> Result<[f64; 3
 /// removes in the same steps as the algebraic bias it removes anyway.
 pub const START_SAMPLES: usize = 100_000;
 
-/// The algebraic start for `model`, with the field's plausibility checked.
+/// The algebraic start for `model` (`quadric` fitted to `mag`), with the field's plausibility checked.
 fn start_theta(
     mag: &[f64],
     weights: Option<&[f64]>,
+    quadric: &start::Quadric,
     model: Model,
     field: Option<f64>,
 ) -> Result<[f64; N_PARAMS]> {
@@ -208,7 +209,7 @@ fn start_theta(
             .for_each(|&i| theta[i] = f / radius);
         theta
     } else {
-        start::ellipsoid(mag, weights, f)?
+        start::ellipsoid(quadric, f)?
     };
     let det = nalgebra::Matrix3::from_row_slice(&theta[W..W + 9])
         .determinant()
@@ -244,13 +245,24 @@ pub fn calibrate(mag: &[f64], settings: &Settings) -> Result<Calibration> {
     poll()?;
     let stride = (n / START_SAMPLES).max(1);
     let thinned = every(mag, 3, stride);
-    coverage::check_spread(&thinned)?;
-    coverage::check(&coverage::coverage(&thinned, &midrange, None))?;
     let kept: Option<Vec<f64>> = settings
         .exclude
         .map(|ex| ex.iter().map(|&e| if e { 0.0 } else { 1.0 }).collect());
     let thinned_kept = kept.as_ref().map(|k| every(k, 1, stride));
-    let start = |model| start_theta(&thinned, thinned_kept.as_deref(), model, settings.field);
+    // One quadric fit on the subset: the single-orientation check's surface and every start's.
+    let quadric = start::quadric(&thinned, thinned_kept.as_deref());
+    let thickness = start::thickness(&thinned, thinned_kept.as_deref(), &quadric);
+    coverage::check_spread(thickness)?;
+    coverage::check(&coverage::coverage(&thinned, &midrange, None))?;
+    let start = |model| {
+        start_theta(
+            &thinned,
+            thinned_kept.as_deref(),
+            &quadric,
+            model,
+            settings.field,
+        )
+    };
     let mut theta0 = start(settings.model)?;
     let centre = [theta0[B], theta0[B + 1], theta0[B + 2]];
     let cover = coverage::coverage(mag, &centre, settings.cancel);

@@ -79,10 +79,18 @@ fn not_an_ellipsoid(why: &str) -> Error {
     )
 }
 
-/// Centre b and symmetric W (h = W (m - b), |h| = `field`) of the quadric fit to the samples.
-pub fn ellipsoid(mag: &[f64], weights: Option<&[f64]>, field: f64) -> Result<[f64; N_PARAMS]> {
+/// The linear quadric fit in normalised coordinates x = (m - mu) / sigma: p of
+/// a (x^2 - z^2) + b (y^2 - z^2) + 2d yz + 2e xz + 2f xy + g.x + k = -z^2 (c = 1 - a - b, so
+/// trace(A) = 1). Shift and scale of the samples change only (mu, sigma), never p.
+pub struct Quadric {
+    /// None when the design is singular (samples on a surface of lower degree, or too few).
+    p: Option<SVector<f64, 9>>,
+    norm: (Vector3<f64>, f64),
+}
+
+/// Fits the quadric of [`Quadric`] to the samples (one pass).
+pub fn quadric(mag: &[f64], weights: Option<&[f64]>) -> Quadric {
     let norm = normalisation(mag, weights);
-    // a (x^2 - z^2) + b (y^2 - z^2) + 2d yz + 2e xz + 2f xy + g.x + k = -z^2, c = 1 - a - b.
     let (a, y) = normal_equations::<9>(mag, weights, norm, |x| {
         let [x, yy, z] = *x;
         (
@@ -100,11 +108,15 @@ pub fn ellipsoid(mag: &[f64], weights: Option<&[f64]>, field: f64) -> Result<[f6
             -z * z,
         )
     });
-    let p = a
-        .cholesky()
-        .ok_or_else(|| not_an_ellipsoid("a degenerate quadric"))?
-        .solve(&y);
-    let quadric = Matrix3::new(
+    Quadric {
+        p: a.cholesky().map(|c| c.solve(&y)),
+        norm,
+    }
+}
+
+/// A and g of the quadric x^T A x + g.x + k = 0 of p.
+fn quadric_matrix(p: &SVector<f64, 9>) -> (Matrix3<f64>, Vector3<f64>) {
+    let a = Matrix3::new(
         p[0],
         p[4],
         p[3],
@@ -115,7 +127,51 @@ pub fn ellipsoid(mag: &[f64], weights: Option<&[f64]>, field: f64) -> Result<[f6
         p[2],
         1.0 - p[0] - p[1],
     );
-    let g = Vector3::new(p[5], p[6], p[7]);
+    (a, Vector3::new(p[5], p[6], p[7]))
+}
+
+/// The samples' scatter about the fitted quadric relative to their spread: the robust standard
+/// deviation (1.4826 median) of the first-order distances e_i / |grad e_i| of the normalised
+/// samples (RMS distance 1 from their mean) to the surface. Independent of any shift (hard iron,
+/// an ADC's offset) and scale (units) of the samples: about sigma / R for a sensor turned in a
+/// field (noise sigma, radius R in raw units), 0.25-0.45 for samples of one orientation, which no
+/// surface passes through; infinite when the samples do not spread at all, 0 when the design is
+/// singular (samples exactly on a lower-degree surface, as exact planar motion: not one point).
+pub fn thickness(mag: &[f64], weights: Option<&[f64]>, quadric: &Quadric) -> f64 {
+    let (mu, sigma) = quadric.norm;
+    if !(sigma.is_finite() && sigma > 0.0) {
+        return f64::INFINITY;
+    }
+    let Some(p) = &quadric.p else {
+        return 0.0;
+    };
+    let (a, g) = quadric_matrix(p);
+    let distances: Vec<f64> = mag
+        .chunks_exact(3)
+        .enumerate()
+        .step_by((mag.len() / 3 / THICKNESS_SAMPLES).max(1))
+        .filter(|&(i, _)| weights.is_none_or(|w| w[i] > 0.0))
+        .map(|(_, m)| {
+            let x = (Vector3::new(m[0], m[1], m[2]) - mu) / sigma;
+            let ax = a * x;
+            let e = x.dot(&ax) + g.dot(&x) + p[8];
+            e / (2.0 * ax + g).norm()
+        })
+        .collect();
+    crate::calib::robust_sigma(&distances)
+}
+
+/// Samples [`thickness`] looks at (a strided subset): its median is then within about 1 % of
+/// all samples', ample for a threshold that separates 0.02 from 0.2.
+const THICKNESS_SAMPLES: usize = 10_000;
+
+/// Centre b and symmetric W (h = W (m - b), |h| = `field`) of the fitted quadric.
+pub fn ellipsoid(fit: &Quadric, field: f64) -> Result<[f64; N_PARAMS]> {
+    let norm = fit.norm;
+    let p = fit
+        .p
+        .ok_or_else(|| not_an_ellipsoid("a degenerate quadric"))?;
+    let (quadric, g) = quadric_matrix(&p);
     let inverse = quadric
         .try_inverse()
         .ok_or_else(|| not_an_ellipsoid("a singular quadric"))?;

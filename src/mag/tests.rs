@@ -98,6 +98,33 @@ fn refuses_too_few_samples_and_a_single_orientation() {
     assert!(err.to_string().contains("single orientation"), "{err}");
 }
 
+/// Offset-binary counts (about 32768 at zero field): the same start, refusal and estimate as about
+/// 0, the hard iron shifted; the single-orientation check must not read the offset as a field.
+#[test]
+fn an_adc_offset_changes_only_the_hard_iron() {
+    let theta = truth(Model::Ellipsoid);
+    let shifted = |mag: &[f64]| -> Vec<f64> { mag.iter().map(|v| v + 32768.0).collect() };
+    let waved = simulate(&theta, 50.0, 0.2, 3000, 8);
+    let (plain, offset) = (
+        calibrate(&waved, &settings(Model::Ellipsoid, Some(50.0))).unwrap(),
+        calibrate(&shifted(&waved), &settings(Model::Ellipsoid, Some(50.0))).unwrap(),
+    );
+    for i in 0..12 {
+        let moved = if i < 3 { 32768.0 } else { 0.0 };
+        assert!(
+            (offset.theta[i] - moved - plain.theta[i]).abs() < 1e-9 * 32768.0,
+            "{}",
+            NAMES[i]
+        );
+    }
+    let one = simulate(&theta, 0.0, 0.2, 500, 3);
+    let (a, b) = (
+        calibrate(&one, &settings(Model::Ellipsoid, None)).unwrap_err(),
+        calibrate(&shifted(&one), &settings(Model::Ellipsoid, None)).unwrap_err(),
+    );
+    assert_eq!(a.to_string(), b.to_string());
+}
+
 #[test]
 fn refuses_a_saturated_axis() {
     let theta = truth(Model::Ellipsoid);

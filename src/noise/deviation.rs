@@ -2,9 +2,9 @@
 //! tau and no allocation per tau. The overlapping, Hadamard and total sums are tiled: a block of
 //! the phase is read once for every short tau while it is in cache, and blocks are shared out
 //! among the threads; long taus (multiples of a block) are walked in strides of a tau, so that
-//! a run of up to GROUP_SPAN octaves reads the phase from memory once, not once per tau. Within
-//! a block, the overlapping sums of an octave chain m, 2m, 4m, ... share their streams (one
-//! fused pass, where AVX2 and FMA run). The modified sum runs along each tau (a recurrence, as
+//! a run of factors within a ratio of GROUP_SPAN reads the phase from memory once, not once per
+//! tau. Within a block, the overlapping sums of an octave chain m, 2m, 4m, ... share their
+//! streams (one fused pass, where AVX2 and FMA run). The modified sum runs along each tau (a recurrence, as
 //! allantools' cumsum).
 
 use super::Kind;
@@ -17,9 +17,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 const BLOCK: usize = 1024;
 /// Blocks per parallel task.
 const BLOCKS_PER_TASK: usize = 64;
-/// The widest ratio of the factors of one strided walk: its window, 2 x 8 + 1 blocks (136 KiB),
-/// stays in a core's L2 cache.
-const GROUP_SPAN: usize = 8;
+/// The widest ratio of the factors of one strided walk: its window, 2 x 64 + 1 blocks (~1 MiB),
+/// stays in a core's L2 and the shared L3 cache. Octave taus of 10^7 samples then take two walks
+/// a column (1024 .. 65536, 131072 .. 2^22) instead of four at a span of 8, which read the phase
+/// from memory twice as often: 0.238 s against 0.259 s for 3 columns, one core (best of 5, mean
+/// of 6 alternating runs); 128 and 512 were slower than 64.
+const GROUP_SPAN: usize = 64;
 /// Blocks of one piece of a strided walk.
 const WALK_STEPS: usize = 256;
 /// Independent partial sums of the difference kernels.

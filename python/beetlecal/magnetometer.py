@@ -428,7 +428,7 @@ def calibrate_magnetometer(
         Adds the residual up_i . h_i/|h_i| - cos_dip, the dip angle being constant, which ties
         the magnetometer's frame to the accelerometer's. An AccelCalibration's own uncertainty is
         carried into the error bars (first order: ``accel_covariance``; 2 refits per free
-        accelerometer parameter on at most :data:`ACCEL_SENSITIVITY_SAMPLES` samples); it is not
+        accelerometer parameter on at most ``ACCEL_SENSITIVITY_SAMPLES`` samples); it is not
         negligible (the error bars of b and cos_dip were 20-50 % too small without it at 2 10^4
         samples and 30 holds). AccelParams or values are taken as exact.
     loss : "l2" (least squares), "huber" or "cauchy" (robust: the core's Levenberg-Marquardt on rows
@@ -439,7 +439,7 @@ def calibrate_magnetometer(
         one orientation then counts once. False: every sample weighs 1.
     exclude : (n,) bool, samples to leave out (known local disturbances).
     unit : str, optional
-        The samples' unit, recorded in the result (:data:`~beetlecal.logs.io.MAG_UNITS`); default:
+        The samples' unit, recorded in the result (``beetlecal.logs.io.MAG_UNITS``); default:
         a LogData's ``mag_unit``, else not said. The fit is the same in any unit: rescaling the
         samples by k rescales b by k and W by 1/k (with F in the units wanted for h).
 
@@ -511,7 +511,7 @@ def _accel_share(fit: Any, theta: NDArray[np.float64], cov: NDArray[np.float64],
     """G C_a G^T, the first-order share of the accelerometer's covariance C_a in the tied estimate:
     G's columns along each principal direction v_k of C_a (standard deviation s_k) are central
     differences of refits, (x(theta + s_k v_k) - x(theta - s_k v_k)) / 2 (one standard deviation:
-    well inside the linear range), on every k-th sample (:data:`ACCEL_SENSITIVITY_SAMPLES`)."""
+    well inside the linear range), on every k-th sample (``ACCEL_SENSITIVITY_SAMPLES``)."""
     rows = slice(None, None, max(1, n // ACCEL_SENSITIVITY_SAMPLES))
     values, vectors = np.linalg.eigh((cov + cov.T) / 2)
     share = np.zeros((13, 13))
@@ -644,7 +644,7 @@ class MagSimulation(NamedTuple):
     """(n, 3) the true unit "up" in the accelerometer's frame."""
 
     def in_unit(self, unit: str, *, counts_per_ut: float = COUNTS_PER_UT, offset: float = 0.0) -> MagSimulation:
-        """The same recording with the magnetometer in ``unit`` (:data:`~beetlecal.logs.io.MAG_UNITS`;
+        """The same recording with the magnetometer in ``unit`` (``beetlecal.logs.io.MAG_UNITS``;
         the simulation's is uT): m' = k m + ``offset``, k the unit's per-microtesla (``counts_per_ut``
         for "counts"), and the truth with it: b' = k b + offset, W' = W / k (h still in uT).
 

@@ -81,7 +81,7 @@ class LogData:
     gyro, mag : (n, 3) float64 or None
         Gyroscope (file unit, usually rad/s) and magnetometer columns when the log names them.
     mag_unit : str or None
-        The magnetometer's unit ("uT", "nT", "mG", "gauss" or "counts", :data:`MAG_UNITS`): given,
+        The magnetometer's unit ("uT", "nT", "mG", "gauss" or "counts", ``MAG_UNITS``): given,
         or from the column names (``mag_x (uT)``, ``Magnetic field x (µT)``, ``mx_nT``); "counts"
         when they name none (the device's scale, any offset). None without magnetometer columns.
     names : tuple of str
@@ -149,7 +149,7 @@ class LogData:
         return int(first.shape[0])
 
     def sensor(self, kind: str) -> np.ndarray:
-        """The (n, 3) samples of one sensor: ``kind`` "acc" (:attr:`samples`), "gyro" or "mag".
+        """The (n, 3) samples of one sensor: ``kind`` "acc" (``samples``), "gyro" or "mag".
 
         Raises
         ------
@@ -674,7 +674,7 @@ def load_log(
         A bag's ``sensor_msgs/Imu`` or ``sensor_msgs/MagneticField`` topic (default: the only
         one of each; a bag with both kinds is read on the same stamps only if they match).
     mag_unit : "uT", "nT", "mG", "gauss", "counts" or None
-        The magnetometer's unit (:data:`MAG_UNITS`). None: from the column names (``mag_x (uT)``,
+        The magnetometer's unit (``MAG_UNITS``). None: from the column names (``mag_x (uT)``,
         ``mx_nT``, ``Magnetic field x (µT)``; "mg" is milligauss there), else "counts".
 
     Returns

@@ -540,7 +540,7 @@ def _score_model(candidates: Sequence[StaticIntervals]) -> tuple[int, str]:
     its residual from 11 is noisy enough to prefer fewer holds). It shows when, on the tightest
     candidate with :data:`MIN_MISALIGNMENT_ORIENTATIONS` orientations, the 9-parameter fit lowers
     the residual sum of squares clearly: F = (RSS6 - RSS9) / 3 / (RSS9 / (n - 9)) above
-    :data:`MISALIGNMENT_F`."""
+    ``MISALIGNMENT_F``."""
     ref = next((iv for iv in candidates if iv.orientations >= MIN_MISALIGNMENT_ORIENTATIONS), None)
     if ref is None:
         return 6, f"scale and bias (fewer than {MIN_MISALIGNMENT_ORIENTATIONS} orientations)"
@@ -621,7 +621,7 @@ def detect_static(
         the residual spread of a quick gravity fit to the interval means (scale and bias per
         axis by the package's calibration from 7 orientations, plus the misalignment from 12
         when it shows on the tightest such candidate, an F statistic above
-        :data:`MISALIGNMENT_F`; a linear sphere fit from 5), dof-corrected,
+        ``MISALIGNMENT_F``; a linear sphere fit from 5), dof-corrected,
         scaled by sqrt(parameters / orientations) to a parameter standard error, and
         multiplied by (9 / orientations)^2 below 9 orientations. Fewer than 5
         orientations score inf.

@@ -146,8 +146,11 @@ import beetlecal as bc
 assert "pandas" not in sys.modules
 print("started", flush=True)
 try:
-    bc.load_log({path!r})  # its first call imports pandas, which takes a good part of a second
-    print("finished", flush=True)
+    try:
+        bc.load_log({path!r})  # its first call imports pandas, which takes a good part of a second
+        print("finished", flush=True)
+    finally:  # a signal that comes after the call (a fast machine) must not end the child
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 except KeyboardInterrupt:
     print("interrupted", "pandas" in sys.modules, flush=True)
 assert len(bc.load_log({path!r})) == 2000

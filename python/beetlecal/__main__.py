@@ -269,10 +269,11 @@ def _calibration_for_noise(path: str | None) -> tuple[AccelCalibration | None, A
     from .imu import _FORMAT as IMU_FORMAT
     from .imu import ImuCalibration
 
-    if json.loads(_read_text(path)).get("format") == IMU_FORMAT:
-        imu = ImuCalibration.from_json(path)
+    text = _read_text(path)  # read once: the format field says which class it is
+    if json.loads(text).get("format") == IMU_FORMAT:
+        imu = ImuCalibration.from_json(text)
         return imu.accel, imu
-    return AccelCalibration.from_json(path), None
+    return AccelCalibration.from_json(text), None
 
 
 def _accel_in_si(log: Any, cal: AccelCalibration | None) -> tuple[np.ndarray, str]:

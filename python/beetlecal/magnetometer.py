@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from ._checks import _as_rows, _brief, _integer, _num, _real
+from ._imports import held_import
 from .logs.io import MAG_UNITS, LogData
 from .logs.simulate import TIME_UNIT_SECONDS
 from .model import STANDARD_GRAVITY, _theta
@@ -731,8 +732,7 @@ class MagSimulation(NamedTuple):
         >>> bc.load_log(bc.simulate_magnetometer(100, seed=0).to_dataframe(style="phone")).mag_unit
         'uT'
         """
-        import pandas as pd
-
+        pd = held_import("pandas", "MagSimulation.to_dataframe needs pandas (pip install pandas)")
         names, data = self.table(unit, **table)
         return pd.DataFrame(data, columns=names)
 

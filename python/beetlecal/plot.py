@@ -25,6 +25,7 @@ import numpy as np
 
 from . import _core
 from ._checks import _check_choice
+from ._imports import held_import
 from .paper.experiments import MICRO_G
 
 __all__ = [
@@ -50,11 +51,7 @@ _STAGE_ORDER: tuple[str, ...] = _core.STAGES
 
 
 def _plt() -> Any:
-    try:
-        import matplotlib.pyplot as plt
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise ImportError("beetlecal.plot needs matplotlib (pip install beetlecal[plot])") from exc
-    return plt
+    return held_import("matplotlib.pyplot", "beetlecal.plot needs matplotlib (pip install beetlecal[plot])")
 
 
 def _axes(ax: Any, n: int = 1, ncols: int | None = None, size: tuple[float, float] = (5.0, 3.6)) -> tuple[Any, list]:

@@ -66,8 +66,9 @@ class ValidationReport:
 
     def plot(self, ax: Any = None) -> Any:
         """The residual of each interval (flagged ones in red) on a matplotlib axis."""
-        import matplotlib.pyplot as plt
+        from .plot import _plt
 
+        plt = _plt()
         ax = ax if ax is not None else plt.subplots()[1]
         idx = np.arange(len(self.residuals))
         ax.bar(idx, self.residuals, color=["tab:red" if i in self.flagged else "tab:blue" for i in idx])

@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from .._imports import held_import
+
 __all__ = ["BAG_SUFFIXES", "is_bag", "read_bag"]
 
 #: File suffixes read as bags (a folder holding ``metadata.yaml`` is a ROS2 bag too).
@@ -29,19 +31,17 @@ def is_bag(path: str) -> bool:
 
 
 def _open(path: str) -> Any:
+    needed = f"path: {path!r} is a ROS bag; reading it needs rosbags (pip install 'beetlecal[ros]')"
     try:
-        from rosbags.highlevel import AnyReader
-        from rosbags.typesys import Stores, get_typestore
+        highlevel, typesys = held_import("rosbags.highlevel"), held_import("rosbags.typesys")
     except ImportError:
-        raise ImportError(
-            f"path: {path!r} is a ROS bag; reading it needs rosbags (pip install 'beetlecal[ros]')"
-        ) from None
+        raise ImportError(needed) from None
     p = Path(path)
     if p.suffix.lower() in (".db3", ".mcap") and (p.parent / "metadata.yaml").is_file():
         p = p.parent  # a ROS2 bag's storage file: open its folder
     if not p.exists():
         raise FileNotFoundError(2, "ROS bag not found", path)
-    return AnyReader([p], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+    return highlevel.AnyReader([p], default_typestore=typesys.get_typestore(typesys.Stores.ROS2_HUMBLE))
 
 
 def _connections(reader: Any, topic: str | None, path: str) -> tuple[list[Any], list[Any]]:

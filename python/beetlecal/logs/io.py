@@ -18,6 +18,7 @@ import numpy as np
 
 from .. import _core
 from .._checks import _check_positive, _frozen_array, _missing_file
+from .._imports import held_import
 from .columns import axis_groups, column_role
 from .timebase import SECONDS_PER, TimeBase, time_base
 
@@ -208,8 +209,7 @@ class LogData:
 
 
 def _samples_from_dataframe(df: Any) -> np.ndarray:
-    import pandas as pd  # only reached with a DataFrame, so pandas is there
-
+    pd = held_import("pandas")  # only reached with a DataFrame, so pandas is there
     names = list(df.columns)
     idx = axis_groups(names).get("acc")
     if idx is None:
@@ -605,8 +605,7 @@ def _log_from_table(
 
 
 def _table_from_dataframe(df: Any) -> _Table:
-    import pandas as pd
-
+    pd = held_import("pandas")  # only reached with a DataFrame
     cols = []
     for j in range(df.shape[1]):
         s = df.iloc[:, j]

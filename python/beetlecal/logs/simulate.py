@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from .. import _core
 from .._checks import _check_positive, _frozen_array, _seed
+from .._imports import held_import
 from ..model import STANDARD_GRAVITY
 from ..params import AccelParams
 
@@ -117,8 +118,7 @@ class SimulatedLog:
 
     def to_dataframe(self, order: Sequence[str] | None = None) -> Any:
         """The table as a pandas DataFrame (pandas needed)."""
-        import pandas as pd
-
+        pd = held_import("pandas", "SimulatedLog.to_dataframe needs pandas (pip install pandas)")
         names, data = self.table(order)
         return pd.DataFrame(data, columns=names)
 

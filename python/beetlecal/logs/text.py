@@ -6,19 +6,17 @@ whose field count differs are reported by line number, a bad cell by line and co
 from __future__ import annotations
 
 import codecs
-import contextlib
 import csv
 import io
 import os
 import re
-import signal
-import threading
 import warnings
-from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
+from .._imports import _sigint_deferred, optional_import
 
 __all__ = ["MAX_COLUMNS", "MAX_FILE_BYTES", "TextTable", "read_text_table"]
 
@@ -182,15 +180,8 @@ def _layout(lines: list[str], delimiter: str | None, path: str) -> tuple[int, li
 
 
 def _pandas() -> Any:
-    """pandas, or None when it is not installed. Imported with Ctrl-C held to its end: an import
-    of pandas cut by a KeyboardInterrupt leaves it half initialised in ``sys.modules``, and the next
-    ``read_csv`` in that interpreter (a notebook's kernel) can crash it with a segmentation fault."""
-    with _sigint_deferred():
-        try:
-            import pandas as pd
-        except ImportError:
-            return None
-    return pd
+    """pandas, or None when it is not installed (imported with Ctrl-C held: see ``_imports``)."""
+    return optional_import("pandas")
 
 
 def _fast_file(path: str, start: int, delim: str | None, decimal: str, nfield: int) -> list[np.ndarray] | None:
@@ -255,35 +246,6 @@ def _parsed_columns(pd: Any, path: str, start: int, delim: str | None, decimal: 
     if not chunks:
         return []
     return [np.concatenate([chunk[j] for chunk in chunks]) for j in range(len(chunks[0]))]
-
-
-@contextlib.contextmanager
-def _sigint_deferred() -> Iterator[Callable[[], None]]:
-    """Holds SIGINT while the block runs and yields ``deliver``, which raises it (through the
-    handler that was installed) at a point the caller chooses; a held one is raised on leaving.
-    Outside the main thread (Python runs no handler there), or under a handler installed from C,
-    nothing is held."""
-    previous = signal.getsignal(signal.SIGINT)
-    if threading.current_thread() is not threading.main_thread() or previous is None:  # None: not set from Python
-        yield lambda: None
-        return
-    held: list[tuple[int, Any]] = []
-    signal.signal(signal.SIGINT, lambda signum, frame: held.append((signum, frame)))
-
-    def deliver() -> None:
-        if held:
-            signal.signal(signal.SIGINT, previous)
-            signum, frame = held.pop()
-            if callable(previous):
-                previous(signum, frame)
-            elif previous != signal.SIG_IGN:
-                raise KeyboardInterrupt
-
-    try:
-        yield deliver
-    finally:  # a held Ctrl-C wins over an error in flight, as it would have without the hold
-        signal.signal(signal.SIGINT, previous)
-        deliver()
 
 
 def _fast_body(text: str, delim: str | None, decimal: str, nfield: int) -> np.ndarray | None:

@@ -41,6 +41,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._checks import _as_rows, _brief, _check_choice, _integer, _seed
+from .._imports import held_import
 from ..calibrate import AccelCalibration, _calibrate_batch, calibrate_accelerometer
 from ..model import STANDARD_GRAVITY, _theta, observability, positions, residuals, simulate_static
 from ..model import cost as _cost
@@ -289,12 +290,10 @@ class MonteCarloResult(_AttrDict):
     def to_dataframe(self, kind: str = "parameters", stats: Sequence[str] = ("mean", "bias", "rmse", "sd")) -> Any:
         """The table as a pandas DataFrame: index = quantity name, columns = a MultiIndex
         (method, statistic) after ("truth", "") and ("CRLB", ""). Needs pandas."""
-        try:
-            import pandas as pd
-        except ImportError as exc:  # pragma: no cover - depends on the environment
-            raise ImportError(
-                "MonteCarloResult.to_dataframe needs pandas (pip install pandas); the same numbers are in result.table"
-            ) from exc
+        pd = held_import(
+            "pandas",
+            "MonteCarloResult.to_dataframe needs pandas (pip install pandas); the same numbers are in result.table",
+        )
         rows = self._rows(kind)
         columns = [("truth", ""), ("CRLB", "")] + [(m, s) for m in self.method_names for s in stats]
         data = [[r["truth"], r["crlb"]] + [r[s][m] for m in self.method_names for s in stats] for r in rows]

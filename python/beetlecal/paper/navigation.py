@@ -53,6 +53,7 @@ import numpy as np
 
 from .. import _core
 from .._checks import _brief, _finite, _num, _vector3
+from .._imports import optional_import
 from ..model import _theta
 from ..params import _misalignment_matrix
 
@@ -199,11 +200,10 @@ def _expm_numpy(a: np.ndarray) -> np.ndarray:
 
 
 def _expm(a: np.ndarray) -> np.ndarray:
-    try:
-        from scipy.linalg import expm
-    except ImportError:  # pragma: no cover - exercised via _expm_numpy directly
+    linalg = optional_import("scipy.linalg")
+    if linalg is None:  # pragma: no cover - exercised via _expm_numpy directly
         return _expm_numpy(a)
-    return np.asarray(expm(a))
+    return np.asarray(linalg.expm(a))
 
 
 # --------------------------------------------------------------------------

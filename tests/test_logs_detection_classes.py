@@ -68,6 +68,20 @@ CLASSES = [
 #: rest to rest has zero mean acceleration (the velocity change), so the interval's mean force is the
 #: hold's to within noise (0.0-0.7 standard errors: test_the_known_intervals_have_the_mean_force_...).
 KNOWN = {("100Hz-mostly-moving-gyro", seed) for seed in (1, 2, 3)}
+#: The real ROS sessions' class (shared/data: 100 Hz, holds of about 2.3 s, loud noise), kept out of
+#: CLASSES, which test_imu_tk_classes also sweeps: there, in seed 2, imu_tk's residual on the judge's
+#: intervals (4.58e-3 at x6) is below the truth's own (4.66e-3), a comparison decided by noise.
+SHORT_HOLD_CLASSES = [
+    (
+        "100Hz-holds1.5-3.5s-noise0.04",
+        dict(rate_hz=100.0, holds=25, hold_s=(1.5, 3.5), turn_s=(1.0, 2.5), still_s=5.0, noise=0.04),
+    ),
+]
+#: Measured defects, strict: in seed 1 the chosen candidate (imu_tk x5) runs 32 samples (0.32 s) into
+#: the slow start of two turns, and those intervals' means are 4.7 and 6.7 standard errors off their
+#: holds' (over seeds 1-12 of this class, 3 of 12 logs have such an interval, up to 8.1). The ends of
+#: the real data4's intervals run into its turns the same way (test_logs_imu_tk, IN_SAMPLE_LOSS).
+CONTAMINATED = {("100Hz-holds1.5-3.5s-noise0.04", 1)}
 #: Seeds swept per class.
 SEEDS = (1, 2, 3)
 
@@ -112,9 +126,10 @@ def _imu_tk_choice(sim: bc.SimulatedLog, still_s: float) -> np.ndarray:
 
 
 def _cases():
-    for name, kw in CLASSES:
+    for name, kw in CLASSES + SHORT_HOLD_CLASSES:
         for seed in SEEDS:
-            marks = pytest.mark.xfail(strict=True, reason="see KNOWN") if (name, seed) in KNOWN else ()
+            known = (name, seed) in KNOWN | CONTAMINATED
+            marks = pytest.mark.xfail(strict=True, reason="see KNOWN and CONTAMINATED") if known else ()
             yield pytest.param(name, kw, seed, marks=marks, id=f"{name}-seed{seed}")
 
 

@@ -73,7 +73,17 @@ def ros():
 #: samples (0.33 s, up to 1.6 s) into a turn. Our estimator on imu_tk's runs gives 0.00188; on the
 #: judge's own intervals 0.00181; with init_s=5 0.00216; without the 64x candidate 0.00203 (none
 #: of the 27 lost, but the ROS2 bag and its text export then choose differently). Strict: it fails
-#: the day this is no longer true.
+#: the day this is no longer true. It is within the judge's noise: resampling its 22 intervals
+#: (bootstrap) gives the ratio a standard deviation of 0.22 (90 %: 0.69-1.42). Measured, not applied:
+#: a still start whose first window is white noise (von Neumann ratio >= 0.5) wins all 27 (data4
+#: 0.94), but 21 of the other 26 get worse (data4's fit on data3 0.58 -> 0.68), and on simulated logs
+#: whose still start is 1.8x louder than the holds its error against the truth does too (geometric
+#: mean over 30 seeds 0.65 -> 0.73 of imu_tk's, worst 1.4 -> 5.5); a change-point split of every
+#: interval (a 3-axis CUSUM above 25, its white-noise 99.9 % point, over the log's own slow noise)
+#: wins data4 (0.96) and removes every contaminated interval of the simulated classes, but loses
+#: data2's fit on data3 at x10 (1.02), two mostly-moving classes to imu_tk, and the bag/text equality.
+#: The simulated class of these sessions shows the defect against the truth
+#: (test_logs_detection_classes, CONTAMINATED).
 IN_SAMPLE_LOSS = {("data4", "data4", 3)}
 
 

@@ -142,6 +142,43 @@ def test_phone_logger_exports(tmp_path, sim):
     assert log.time_unit == "ns" and log.rate_hz == pytest.approx(sim.rate_hz, rel=1e-6)
 
 
+def _sensor_logger_file(path, values, rate=100.0):
+    """A Sensor Logger one-sensor export: epoch ns, seconds_elapsed, then z, y, x."""
+    t = np.arange(len(values)) / rate
+    ns = int(1.7e18) + np.round(t * 1e9).astype(np.int64)
+    rows = [f"{n},{s!r},{v[2]!r},{v[1]!r},{v[0]!r}" for n, s, v in zip(ns, t.tolist(), values.tolist(), strict=True)]
+    path.write_text("time,seconds_elapsed,z,y,x\n" + "\n".join(rows) + "\n")
+    return path
+
+
+def test_sensor_logger_one_sensor_files_are_that_sensor(tmp_path):
+    """Sensor Logger exports each sensor to its own file with bare x y z: Magnetometer.csv holds the
+    magnetometer (in uT, the app's unit), Gyroscope.csv the gyroscope, and neither an accelerometer."""
+    sim = bc.simulate_magnetometer(600, seed=1)
+    mag = np.asarray(sim.mag)
+    log = bc.load_log(_sensor_logger_file(tmp_path / "Magnetometer.csv", mag))
+    assert log.samples is None and log.gyro is None
+    np.testing.assert_array_equal(log.mag, mag)
+    assert log.mag_unit == "uT" and "Sensor Logger" in " ".join(log.notes)
+    assert bc.load_log(tmp_path / "Magnetometer.csv", mag_unit="nT").mag_unit == "nT"  # a given unit wins
+    assert bc.calibrate_magnetometer(log).unit == "uT"
+    with pytest.raises(ValueError, match="accelerometer"):
+        log.sensor("acc")
+    rates = np.random.default_rng(2).normal(0.0, 0.01, (600, 3))
+    gyro = bc.load_log(_sensor_logger_file(tmp_path / "GyroscopeUncalibrated.csv", rates))
+    assert gyro.samples is None and gyro.mag is None
+    np.testing.assert_array_equal(gyro.gyro, rates)
+    # Another logger's magnetometer file: the magnetometer still, its unit not known.
+    other = tmp_path / "magnetometer.txt"
+    body = "\n".join(f"{k / 100!r} {v[0]!r} {v[1]!r} {v[2]!r}" for k, v in enumerate(mag.tolist()))
+    other.write_text("t x y z\n" + body)
+    assert bc.load_log(other).mag_unit == "counts"
+    # Any other name: bare x y z are the accelerometer's, as before.
+    acc = bc.load_log(_sensor_logger_file(tmp_path / "Session.csv", mag))
+    assert acc.mag is None
+    np.testing.assert_array_equal(acc.samples, mag)
+
+
 def test_imu_tk_ascii(tmp_path, sim):
     p = tmp_path / "acc.txt"
     sim.to_text(p, delimiter=" ", header="none", order=["t", "ax", "ay", "az"])

@@ -28,7 +28,7 @@ def _write(path, table: np.ndarray, header: str, delimiter: str = ",") -> str:
 
 def _white_noise(out: str, sensor: str = "accelerometer") -> np.ndarray:
     """The white-noise line printed after ``sensor``'s header, as numbers."""
-    block = out[out.index(sensor) :]
+    block = out[out.index(f"\n{sensor} ") if not out.startswith(f"{sensor} ") else 0 :]  # its header line
     line = next(line for line in block.splitlines() if line.strip().startswith("white_noise_"))
     return np.array([float(v) for v in re.split(r"[:,]", line)[1:]])
 
@@ -99,3 +99,18 @@ def test_whole_numbered_gyro_data_are_counts_and_kept_out_of_the_yaml(tmp_path, 
     assert main(["noise", log, "--yaml", str(tmp_path / "imu.yaml")]) == 2
     assert "the gyroscope data are in counts" in capsys.readouterr().err
     assert "white_noise_deg_per_sqrt_h" in _run(capsys, log, "--gyro-unit", "deg/s")
+
+
+def test_a_gyroscope_only_log_is_characterised_as_the_gyroscope(tmp_path, capsys) -> None:
+    """Sensor Logger's Gyroscope.csv (bare z, y, x): the gyroscope's noise alone, the same as of the
+    same rates beside an accelerometer; no Kalibr yaml without the accelerometer."""
+    force = _still_force()
+    rates = simulate_noise(N, RATE, white=2e-4, columns=3, seed=9)
+    t = np.arange(N) / RATE
+    both = _write(tmp_path / "imu.csv", np.column_stack([t, force, rates]), "t,ax,ay,az,gx,gy,gz")
+    alone = _write(tmp_path / "Gyroscope.csv", np.column_stack([t, t, rates[:, ::-1]]), "time,seconds_elapsed,z,y,x")
+    out = _run(capsys, alone)
+    assert "gyroscope" in out and "accelerometer" not in out
+    np.testing.assert_allclose(_white_noise(out, "gyroscope"), _white_noise(_run(capsys, both), "gyroscope"))
+    assert main(["noise", alone, "--yaml", str(tmp_path / "imu.yaml")]) == 2
+    assert "with the gyroscope only" in capsys.readouterr().err

@@ -321,12 +321,19 @@ def _noise(args: argparse.Namespace) -> None:
 
     acc_cal, imu = _calibration_for_noise(args.calibration)
     acc = _load(args, args.log)
-    force, acc_how = _accel_in_si(acc, acc_cal)
-    physical = acc_cal is not None or DATA_UNITS.get(acc.unit) is not None
-    series = {"accelerometer": (force, acc.rate_hz, acc.time, acc_how, physical, acc)}
+    series = {}
+    if acc.samples is not None or acc.gyro is None or acc_cal is not None:  # else a gyroscope-only log
+        force, acc_how = _accel_in_si(acc, acc_cal)
+        physical = acc_cal is not None or DATA_UNITS.get(acc.unit) is not None
+        series["accelerometer"] = (force, acc.rate_hz, acc.time, acc_how, physical, acc)
     gyro = _gyro_series(args, acc, imu)
     if gyro is not None:
         series["gyroscope"] = gyro
+    if args.yaml and "accelerometer" not in series:
+        raise ValueError(
+            f"--yaml: Kalibr's imu.yaml holds the accelerometer's and the gyroscope's noise, got {args.log!r} "
+            "with the gyroscope only; expected the accelerometer's log, with the gyroscope's in it or as --gyro GYROLOG"
+        )
     _refuse_counts_in_yaml(args.yaml, series)
     params = {}
     for sensor, (data, rate, t, how, si, log) in series.items():

@@ -4,6 +4,7 @@ temperature, counters, labels, and the unit written in the name (``ax (counts)``
 
 from __future__ import annotations
 
+import os
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -169,11 +170,36 @@ def _unit_of(group: str, word: str | None) -> str | None:
     return word
 
 
-def axis_groups(names: Sequence[Any]) -> dict[str, list[int]]:
+#: Phone loggers' one-sensor files (Sensor Logger exports Gyroscope.csv, Magnetometer.csv, ... with
+#: bare ``x y z`` columns): the sensor their bare axes belong to, by the file name's letters.
+SENSOR_FILES = {
+    "gyroscope": "gyro",
+    "gyroscopeuncalibrated": "gyro",
+    "magnetometer": "mag",
+    "magnetometeruncalibrated": "mag",
+}
+
+
+def bare_group(path: str | None) -> str:
+    """The sensor ("acc", "gyro" or "mag") that bare ``x y z`` columns of the file ``path`` hold:
+    the one its name is (:data:`SENSOR_FILES`), else the accelerometer.
+
+    Examples
+    --------
+    >>> from beetlecal.logs.columns import bare_group
+    >>> bare_group("session/Magnetometer.csv"), bare_group("GyroscopeUncalibrated.csv"), bare_group("log.csv")
+    ('mag', 'gyro', 'acc')
+    """
+    stem = os.path.splitext(os.path.basename(path or ""))[0]
+    return SENSOR_FILES.get(re.sub(r"[^a-z]", "", stem.lower()), "acc")
+
+
+def axis_groups(names: Sequence[Any], bare: str = "acc") -> dict[str, list[int]]:
     """{"acc" | "gyro" | "mag": [index of x, y, z]} for every group whose three axes are named
-    exactly once. Bare ``x y z`` count as the accelerometer when no column is named for it;
-    among several accelerometer groups the one not called "linear" (gravity removed, as
-    phyphox names it) is preferred."""
+    exactly once. Bare ``x y z`` count as the ``bare`` sensor's (the accelerometer's unless a
+    file's name says otherwise: :func:`bare_group`) when no column is named for it; among several
+    accelerometer groups the one not called "linear" (gravity removed, as phyphox names it) is
+    preferred."""
     roles = [column_role(n) for n in names]
     found: dict[str, list[int]] = {}
     for group in ("acc", "gyro", "mag", "bare"):
@@ -186,7 +212,7 @@ def axis_groups(names: Sequence[Any]) -> dict[str, list[int]]:
         if cand:
             plain = [p for p in cand if "linear" not in p] or list(cand)
             found[group] = cand[plain[0]]
-    if "acc" not in found and "bare" in found:
-        found["acc"] = found["bare"]
+    if bare not in found and "bare" in found:
+        found[bare] = found["bare"]
     found.pop("bare", None)
     return found

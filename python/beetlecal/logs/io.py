@@ -19,7 +19,7 @@ import numpy as np
 from .. import _core
 from .._checks import _check_positive, _frozen_array, _missing_file
 from .._imports import held_import
-from .columns import axis_groups, column_role
+from .columns import axis_groups, bare_group, column_role
 from .timebase import SECONDS_PER, TimeBase, time_base
 
 __all__ = ["DATA_UNITS", "MAG_UNITS", "LogData", "data_unit", "load_log", "mag_unit"]
@@ -372,14 +372,16 @@ def _time_index(table: _Table, time_column: Any, exclude: list[int]) -> int | No
     return None
 
 
-def _guess_acc(table: _Table, t_idx: int | None) -> tuple[list[int], str | None]:
-    """(acceleration column indices, a warning naming the guess or None) when the names do not say."""
+def _guess_acc(table: _Table, t_idx: int | None, taken: Sequence[int] = ()) -> tuple[list[int], str | None]:
+    """(acceleration column indices, a warning naming the guess or None) when the names do not say;
+    ``taken``: columns another sensor holds."""
     names = table.labels
     roles = [column_role(n) for n in names] if table.names is not None else None
     pool = [
         j
         for j in range(len(names))
         if j != t_idx
+        and j not in taken
         and table.numeric(j)
         and not _is_counter(table.columns[j])
         and (roles is None or roles[j].kind in ("other", "bare"))
@@ -413,11 +415,12 @@ def _acc_index(table: _Table, columns: Any, t_idx: int | None) -> tuple[list[int
             if table.columns[j].dtype == object:
                 raise ValueError(f"columns: column {names[j]!r} is not numeric (e.g. {table.columns[j][0]!r})")
         return acc, None
-    groups = axis_groups(names) if table.names is not None else {}
+    groups = _groups(table)
     found = groups.get("acc")
     if found is None and ("gyro" in groups or "mag" in groups):
+        taken = [j for k in ("gyro", "mag") for j in groups.get(k, [])]
         try:  # other sensors named: a guess needs three more columns, else the log has no accelerometer
-            return _guess_acc(table, t_idx)
+            return _guess_acc(table, t_idx, taken)
         except ValueError:
             return [], None
     if found is not None:
@@ -540,6 +543,24 @@ def _acc_unit(table: _Table, acc: list[int], samples: np.ndarray, unit: str | No
     return data_unit(samples, declared)
 
 
+def _groups(table: _Table) -> dict[str, list[int]]:
+    """The sensors' columns by their names (and the file's name, for bare x y z)."""
+    return axis_groups(table.labels, bare_group(table.path)) if table.names is not None else {}
+
+
+#: The header word by which a Sensor Logger export is known.
+_SENSOR_LOGGER_WORD = "seconds_elapsed"
+
+
+def _export_mag_unit(table: _Table, picked: list[str]) -> tuple[str, str] | None:
+    """Sensor Logger's Magnetometer.csv: bare x y z in uT (the app's unit), known by its file name
+    and its ``seconds_elapsed`` column; None for any other file."""
+    bare = all(column_role(n).kind == "bare" for n in picked)
+    if not bare or _SENSOR_LOGGER_WORD not in [str(n).strip().lower() for n in table.labels]:
+        return None
+    return "uT", f"a Sensor Logger export, {os.path.basename(table.path)}: the app's unit"
+
+
 def _log_from_table(
     table: _Table,
     columns: Any,
@@ -561,7 +582,7 @@ def _log_from_table(
     if t_idx in acc:
         t_idx = None if time_column == "auto" else t_idx
     samples = _block(table, acc, "acceleration") if acc else None
-    groups = axis_groups(names) if table.names is not None else {}
+    groups = _groups(table)
     extra = {k: _block(table, groups[k], k) if k in groups else None for k in ("gyro", "mag")}
     tb, rate = _time_and_rate(table, t_idx, time_unit, rate_given)
     notes = []
@@ -574,7 +595,8 @@ def _log_from_table(
         if kind in groups:
             picked = [names[j] for j in groups[kind]]
             if kind == "mag":
-                found_mag_unit, mag_how = mag_unit(picked, mag_unit_given)
+                exported = _export_mag_unit(table, picked) if mag_unit_given is None else None
+                found_mag_unit, mag_how = exported or mag_unit(picked, mag_unit_given)
                 notes.append(f"{word} {picked} in {found_mag_unit} ({mag_how})")
             else:
                 notes.append(f"{word} {picked}")

@@ -193,7 +193,7 @@ def test_an_offset_shifts_the_hard_iron_and_changes_nothing_else(sim, model):
     [
         ("single", "mag: got samples of a single orientation"),
         ("planar", "mag: got motion within a plane"),
-        ("cone", "mag: got motion within a plane"),  # a 10 degree cap, thin as a plane seen from its middle
+        ("cone", "mag: got motion through small angles"),  # a 10 degree cap: thin as a plane, but no ring
     ],
 )
 @pytest.mark.parametrize("model", ["ellipsoid", "hard"])

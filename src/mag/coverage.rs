@@ -27,6 +27,10 @@ pub struct Coverage {
     pub thinnest: [f64; 3],
     /// The eigenvector of the largest (the axis of a narrow motion).
     pub widest: [f64; 3],
+    /// Fraction of the samples nearer the centre than a third of their median distance from it:
+    /// none for a turn about one axis (a ring about its centre), a few per cent for a patch of
+    /// the sphere (small turns about two axes), seen from the patch's middle.
+    pub hollow: f64,
 }
 
 /// The cell of a unit direction: band of u_z, sector of the longitude atan2(u_y, u_x) + pi.
@@ -60,10 +64,25 @@ fn sector(x: f64, y: f64) -> usize {
 }
 
 fn direction(mag: &[f64], i: usize, centre: &[f64; 3]) -> Option<[f64; 3]> {
+    direction_and_distance(mag, i, centre).map(|(u, _)| u)
+}
+
+fn direction_and_distance(mag: &[f64], i: usize, centre: &[f64; 3]) -> Option<([f64; 3], f64)> {
     let d: [f64; 3] = std::array::from_fn(|k| mag[3 * i + k] - centre[k]);
     let norm = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
     let inverse = 1.0 / norm;
-    (norm > 0.0).then(|| d.map(|v| v * inverse))
+    (norm > 0.0).then(|| (d.map(|v| v * inverse), norm))
+}
+
+/// The fraction of `distances` below a third of their median (see [`Coverage::hollow`]).
+fn hollow(distances: &mut [f64]) -> f64 {
+    if distances.is_empty() {
+        return 0.0;
+    }
+    let mid = distances.len() / 2;
+    let (_, median, _) = distances.select_nth_unstable_by(mid, f64::total_cmp);
+    let near = *median / 3.0;
+    distances.iter().filter(|&&d| d < near).count() as f64 / distances.len() as f64
 }
 
 /// Each sample's cell (`CELLS` for a sample at the centre itself; cut short once `cancel` is set).
@@ -79,11 +98,13 @@ pub fn coverage(mag: &[f64], centre: &[f64; 3], cancel: Option<&AtomicBool>) -> 
     let mut counts = vec![0; CELLS + 1];
     // The upper triangle of sum u u^T: xx, xy, xz, yy, yz, zz.
     let mut sums = [0.0; 6];
+    let mut distances = Vec::with_capacity(mag.len() / 3);
     for i in polled_blocks(mag.len() / 3, cancel).flatten() {
-        let Some(u) = direction(mag, i, centre) else {
+        let Some((u, distance)) = direction_and_distance(mag, i, centre) else {
             counts[CELLS] += 1;
             continue;
         };
+        distances.push(distance);
         counts[cell(&u)] += 1;
         let products = [
             u[0] * u[0],
@@ -109,6 +130,7 @@ pub fn coverage(mag: &[f64], centre: &[f64; 3], cancel: Option<&AtomicBool>) -> 
         scatter: order.map(|k| eigen.eigenvalues[k]),
         thinnest: axis(0),
         widest: axis(2),
+        hollow: hollow(&mut distances),
     }
 }
 
@@ -133,6 +155,9 @@ pub const PLANAR_MAX: f64 = 0.02;
 pub const NARROW_MIN: f64 = 0.9;
 /// Smallest fraction of cells visited.
 pub const MIN_FRACTION: f64 = 0.1;
+/// Largest [`Coverage::hollow`] of a turn about one axis: a ring leaves none near its centre; a
+/// patch of the sphere filled evenly leaves 5.6 %, a Gaussian blob of directions 7.4 %.
+pub const RING_MAX_HOLLOW: f64 = 0.02;
 
 fn shown(v: &[f64; 3]) -> String {
     format!("({:.2}, {:.2}, {:.2})", v[0], v[1], v[2])
@@ -144,6 +169,21 @@ pub fn check(c: &Coverage) -> Result<()> {
         "[{:.3}, {:.3}, {:.3}]",
         c.scatter[0], c.scatter[1], c.scatter[2]
     );
+    if c.scatter[0] < PLANAR_MAX && c.hollow > RING_MAX_HOLLOW {
+        // A thin patch of the sphere, not a ring: small turns about two axes.
+        return Err(Error::invalid(
+            "mag",
+            format!(
+                "motion through small angles only (the samples fill a patch of the sphere, {:.0} % of \
+                 them near its middle, where a turn about one axis leaves none; direction scatter \
+                 eigenvalues {eig}, the thinnest along {}: the field along that axis is unobservable)",
+                100.0 * c.hollow,
+                shown(&c.thinnest)
+            ),
+            "turns through large angles, pointing each axis through at least a hemisphere (a figure \
+             eight, or rolling as well as yawing)",
+        ));
+    }
     if c.scatter[0] < PLANAR_MAX {
         return Err(Error::invalid(
             "mag",

@@ -4,7 +4,7 @@
 use super::coverage::cell;
 use super::*;
 use crate::optim::Rng;
-use rand::SeedableRng;
+use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 
 /// A soft iron (symmetric, within 15 % of I) and hard iron, in uT-like units.
@@ -85,6 +85,33 @@ fn refuses_planar_motion_naming_the_axis() {
     let err = calibrate(&mag, &settings(Model::Ellipsoid, Some(45.0))).unwrap_err();
     assert_eq!(crate::test_support::field(&err), "mag");
     assert!(err.to_string().contains("plane"), "{err}");
+}
+
+/// Small turns about two axes fill a patch of the sphere, as thin as a plane seen from its middle
+/// but not a ring: refused for what they are, with the same remedy of large turns.
+#[test]
+fn refuses_a_patch_of_small_turns_as_small_angles_not_a_plane() {
+    let mut rng = Rng::seed_from_u64(4);
+    for half_angle in [5.0f64, 10.0, 15.0] {
+        let cos = half_angle.to_radians().cos();
+        let mag: Vec<f64> = (0..3000)
+            .flat_map(|_| {
+                let z = cos + (1.0 - cos) * rng.random::<f64>();
+                let phi = std::f64::consts::TAU * rng.random::<f64>();
+                let (s, e): (f64, f64) = ((1.0 - z * z).sqrt(), StandardNormal.sample(&mut rng));
+                [
+                    45.0 * s * phi.cos() + 5.0,
+                    45.0 * s * phi.sin() - 3.0,
+                    45.0 * z + 0.2 * e,
+                ]
+            })
+            .collect();
+        let err = calibrate(&mag, &settings(Model::Ellipsoid, Some(45.0))).unwrap_err();
+        assert!(
+            err.to_string().contains("small angles"),
+            "{half_angle}: {err}"
+        );
+    }
 }
 
 #[test]

@@ -33,8 +33,6 @@ __all__ = [
     "ORIENTATION_TOLERANCE_DEG",
 ]
 
-#: The centred moving window of the detector, seconds (``window_s``'s default).
-_WINDOW_S = 1.0
 #: Multiples of the estimated noise variance tried when ``threshold=None``.
 DEFAULT_MULTIPLES: tuple[float, ...] = (2.0, 4.0, 8.0, 16.0, 32.0, 64.0)
 #: imu_tk's threshold multipliers of the still start's variance norm (calibration.cpp: 2..10).
@@ -191,7 +189,7 @@ def _moving_variance(x: np.ndarray, w: int) -> np.ndarray:
     return _moving(x, w, "variance_sum")
 
 
-def moving_variance(samples: Any, rate_hz: float, window_s: float = _WINDOW_S) -> np.ndarray:
+def moving_variance(samples: Any, rate_hz: float, window_s: float = 1.0) -> np.ndarray:
     """Moving variance of a log, the statistic :func:`detect_static` thresholds.
 
     For each sample ``i`` the window is ``samples[i - w//2 : i - w//2 + w]`` with
@@ -581,7 +579,7 @@ def detect_static(
     samples: Any,
     rate_hz: float | None = None,
     *,
-    window_s: float = _WINDOW_S,
+    window_s: float = 1.0,
     threshold: float | None = None,
     min_duration_s: float = 1.0,
     init_s: float | None = None,

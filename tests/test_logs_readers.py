@@ -130,8 +130,9 @@ def test_phone_logger_exports(tmp_path, sim):
     log = bc.load_log(phyphox)
     np.testing.assert_array_equal(log.samples, sim.samples)
     assert log.unit == "m/s^2" and "column names" in log.unit_source
-    # Sensor Logger: epoch nanoseconds, seconds_elapsed, axes in z, y, x order
-    sl = tmp_path / "Accelerometer.csv"
+    # Sensor Logger: epoch nanoseconds, seconds_elapsed, axes in z, y, x order (with gravity: the
+    # TotalAcceleration file; its Accelerometer.csv has gravity removed)
+    sl = tmp_path / "TotalAcceleration.csv"
     ns = np.round((1.7e9 + arr[:, 0]) * 1e9).astype(np.int64)
     sl.write_text(
         "time,seconds_elapsed,z,y,x\n"
@@ -140,6 +141,28 @@ def test_phone_logger_exports(tmp_path, sim):
     log = bc.load_log(sl)
     np.testing.assert_array_equal(log.samples, sim.samples)
     assert log.time_unit == "ns" and log.rate_hz == pytest.approx(sim.rate_hz, rel=1e-6)
+    assert log.unit == "m/s^2" and "Sensor Logger" in log.unit_source
+
+
+def test_a_log_without_gravity_is_refused_not_calibrated_on_noise(tmp_path):
+    """Acceleration with gravity removed (Sensor Logger's Accelerometer.csv, a phone's linear
+    acceleration): its static means scatter by the noise about one point, and a fit would still
+    converge on them. Refused, named by file as a warning when read, by the data when calibrated."""
+    sim = bc.simulate_log(seed=5, rate_hz=100.0, holds=24)
+    linear = sim.samples - sim.force + np.random.default_rng(0).normal(0.0, 0.02, sim.samples.shape)
+    with pytest.warns(UserWarning, match="gravity removed"):
+        log = bc.load_log(_sensor_logger_file(tmp_path / "Accelerometer.csv", linear, sim.rate_hz))
+    assert log.unit == "m/s^2"
+    with pytest.raises(ValueError, match="holds no gravity to calibrate against"):
+        bc.calibrate_from_log(log)
+    plain = tmp_path / "linear.csv"  # no file name to go by: the data say it
+    t = np.arange(len(linear)) / sim.rate_hz
+    np.savetxt(plain, np.column_stack([t, linear]), delimiter=",", header="t,ax,ay,az", comments="", fmt="%.17g")
+    with pytest.raises(ValueError, match=r"^samples: got static intervals whose means lie within"):
+        bc.calibrate_from_log(bc.load_log(plain))
+    with pytest.warns(UserWarning, match="fused estimate of gravity"):
+        bc.load_log(_sensor_logger_file(tmp_path / "Gravity.csv", sim.force, sim.rate_hz))
+    assert bc.calibrate_from_log(sim.samples, sim.rate_hz).success  # the same recording with its gravity
 
 
 def _sensor_logger_file(path, values, rate=100.0):

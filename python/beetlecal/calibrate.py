@@ -981,6 +981,31 @@ FLAG_SIGMAS = 3.5
 #: Scatter between intervals this much above the white noise (ratio of standard deviations)
 #: is called out in the verdict.
 EXCESS_SCATTER = 1.5
+#: The least spread of the interval means about their centre, in units of the samples' own noise
+#: (3-axis standard deviation within an interval), of a log that saw gravity: its means lie on an
+#: ellipsoid of radius ~g, hundreds of times a usable sensor's noise (57 at 0.1 m/s^2 per axis),
+#: while those of a log without gravity (a phone's linear acceleration) or of one orientation
+#: scatter by about that noise.
+GRAVITY_SPREAD = 10.0
+
+
+def _check_gravity_seen(intervals: StaticIntervals, unit: str) -> None:
+    """Refuses a log whose static means do not spread over the sphere of gravity but scatter by
+    about the samples' noise: there is nothing to calibrate against, and a fit would still
+    "converge" on noise."""
+    means = np.asarray(intervals.means)
+    spread = float(np.sqrt(np.median(np.sum((means - np.median(means, axis=0)) ** 2, axis=1))))
+    noise = float(np.median(np.sqrt(np.sum(np.asarray(intervals.std) ** 2, axis=1))))
+    if not noise > 0 or spread >= GRAVITY_SPREAD * noise:
+        return
+    raise ValueError(
+        f"samples: got static intervals whose means lie within {spread:.3g} {unit} of their centre, "
+        f"{spread / noise:.2g} times the samples' own noise ({noise:.3g} {unit}): the log holds no "
+        "gravity to calibrate against (acceleration with gravity removed, as a phone's linear "
+        "acceleration or Sensor Logger's Accelerometer.csv, or a sensor that never turned), expected "
+        "the raw accelerometer's output in several orientations (Sensor Logger: "
+        "AccelerometerUncalibrated.csv or TotalAcceleration.csv)"
+    )
 
 
 def _within_noise(intervals: StaticIntervals, theta: NDArray[np.float64], g: float, step: float) -> float:
@@ -1176,6 +1201,7 @@ def calibrate_from_log(
     if unit is None and isinstance(samples, LogData):
         unit = samples.unit
     input_unit = data_unit(_as_samples(samples), unit)[0]
+    _check_gravity_seen(intervals, input_unit)
     tried, fitted, current = [], None, model
     while fitted is None:
         try:

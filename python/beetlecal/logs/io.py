@@ -9,6 +9,7 @@ guessed is said in a warning.
 from __future__ import annotations
 
 import os
+import re
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -552,13 +553,48 @@ def _groups(table: _Table) -> dict[str, list[int]]:
 _SENSOR_LOGGER_WORD = "seconds_elapsed"
 
 
+def _sensor_logger_export(table: _Table, picked: list[str]) -> bool:
+    """Whether ``picked`` are the bare x y z of a Sensor Logger export (its ``seconds_elapsed``)."""
+    bare = all(column_role(n).kind == "bare" for n in picked)
+    return bare and _SENSOR_LOGGER_WORD in [str(n).strip().lower() for n in table.labels]
+
+
 def _export_mag_unit(table: _Table, picked: list[str]) -> tuple[str, str] | None:
     """Sensor Logger's Magnetometer.csv: bare x y z in uT (the app's unit), known by its file name
     and its ``seconds_elapsed`` column; None for any other file."""
-    bare = all(column_role(n).kind == "bare" for n in picked)
-    if not bare or _SENSOR_LOGGER_WORD not in [str(n).strip().lower() for n in table.labels]:
+    if not _sensor_logger_export(table, picked):
         return None
     return "uT", f"a Sensor Logger export, {os.path.basename(table.path)}: the app's unit"
+
+
+#: Sensor Logger's accelerometer files in m/s^2 (its unit reference), by the file name's letters,
+#: with what each holds when it is not the sensor's output. (AccelerometerUncalibrated.csv is in g
+#: on iOS and m/s^2 on Android: its unit comes from the data.)
+_SENSOR_LOGGER_ACCELERATION = {
+    "totalacceleration": None,
+    "accelerometer": "the acceleration with gravity removed (the app's linear acceleration), which holds no "
+    "gravity to calibrate against",
+    "gravity": "the phone's fused estimate of gravity, not the accelerometer's output: a calibration from it "
+    "describes that filter, not the sensor",
+}
+
+
+def _export_acc_unit(table: _Table, picked: list[str]) -> tuple[str, str] | None:
+    """Sensor Logger's TotalAcceleration.csv, Accelerometer.csv and Gravity.csv: m/s^2, with a
+    warning for the two that are not the sensor's output; None for any other file."""
+    stem = re.sub(r"[^a-z]", "", os.path.splitext(os.path.basename(table.path))[0].lower())
+    if stem not in _SENSOR_LOGGER_ACCELERATION or not _sensor_logger_export(table, picked):
+        return None
+    name = os.path.basename(table.path)
+    held = _SENSOR_LOGGER_ACCELERATION[stem]
+    if held is not None:
+        warnings.warn(
+            f"{table.path!r}: Sensor Logger's {name} is {held}; calibrate from AccelerometerUncalibrated.csv "
+            "or TotalAcceleration.csv",
+            UserWarning,
+            stacklevel=4,
+        )
+    return "m/s^2", f"a Sensor Logger export, {name}: the app's unit"
 
 
 def _log_from_table(
@@ -588,7 +624,8 @@ def _log_from_table(
     notes = []
     unit_found, how = "counts", "no accelerometer columns"
     if samples is not None:
-        unit_found, how = _acc_unit(table, acc, samples, unit)
+        exported = _export_acc_unit(table, [names[j] for j in acc]) if unit is None else None
+        unit_found, how = exported or _acc_unit(table, acc, samples, unit)
         notes.append(f"acceleration {[names[j] for j in acc]} in {unit_found} ({how})")
     found_mag_unit = None
     for kind, word in (("gyro", "gyroscope"), ("mag", "magnetometer")):

@@ -983,7 +983,7 @@ FLAG_SIGMAS = 3.5
 EXCESS_SCATTER = 1.5
 #: The least spread of the interval means about their centre, in units of the samples' own noise
 #: (3-axis standard deviation within an interval), of a log that saw gravity: its means lie on an
-#: ellipsoid of radius ~g, hundreds of times a usable sensor's noise (57 at 0.1 m/s^2 per axis),
+#: ellipsoid of radius ~g, hundreds of times a usable sensor's noise (55 at 0.1 m/s^2 per axis),
 #: while those of a log without gravity (a phone's linear acceleration) or of one orientation
 #: scatter by about that noise.
 GRAVITY_SPREAD = 10.0

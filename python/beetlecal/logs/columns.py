@@ -190,8 +190,20 @@ def bare_group(path: str | None) -> str:
     >>> bare_group("session/Magnetometer.csv"), bare_group("GyroscopeUncalibrated.csv"), bare_group("log.csv")
     ('mag', 'gyro', 'acc')
     """
-    stem = os.path.splitext(os.path.basename(path or ""))[0]
-    return SENSOR_FILES.get(re.sub(r"[^a-z]", "", stem.lower()), "acc")
+    return SENSOR_FILES.get(file_letters(path), "acc")
+
+
+def file_letters(path: str | None) -> str:
+    """The letters of a file's name, lower case, without its suffix: how an export's file is known
+    (``Gyroscope Uncalibrated.csv`` and ``gyroscope_uncalibrated.csv`` alike).
+
+    Examples
+    --------
+    >>> from beetlecal.logs.columns import file_letters
+    >>> file_letters("run 3/Gyroscope Uncalibrated.csv"), file_letters("gyroscope_uncalibrated.csv")
+    ('gyroscopeuncalibrated', 'gyroscopeuncalibrated')
+    """
+    return re.sub(r"[^a-z]", "", os.path.splitext(os.path.basename(path or ""))[0].lower())
 
 
 def axis_groups(names: Sequence[Any], bare: str = "acc") -> dict[str, list[int]]:

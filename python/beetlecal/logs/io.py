@@ -9,7 +9,6 @@ guessed is said in a warning.
 from __future__ import annotations
 
 import os
-import re
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -20,7 +19,7 @@ import numpy as np
 from .. import _core
 from .._checks import _check_positive, _frozen_array, _missing_file
 from .._imports import held_import
-from .columns import axis_groups, bare_group, column_role
+from .columns import axis_groups, bare_group, column_role, file_letters
 from .timebase import SECONDS_PER, TimeBase, time_base
 
 __all__ = ["DATA_UNITS", "MAG_UNITS", "LogData", "data_unit", "load_log", "mag_unit"]
@@ -582,7 +581,7 @@ _SENSOR_LOGGER_ACCELERATION = {
 def _export_acc_unit(table: _Table, picked: list[str]) -> tuple[str, str] | None:
     """Sensor Logger's TotalAcceleration.csv, Accelerometer.csv and Gravity.csv: m/s^2, with a
     warning for the two that are not the sensor's output; None for any other file."""
-    stem = re.sub(r"[^a-z]", "", os.path.splitext(os.path.basename(table.path))[0].lower())
+    stem = file_letters(table.path)
     if stem not in _SENSOR_LOGGER_ACCELERATION or not _sensor_logger_export(table, picked):
         return None
     name = os.path.basename(table.path)

@@ -1,6 +1,7 @@
 """load_log over the classes of logs: every reformatting of one recording reads the same, named
 columns are used, time units are settled or refused, hostile files get a named error."""
 
+import dataclasses
 import warnings
 from pathlib import Path
 
@@ -385,3 +386,37 @@ def test_imu_tk_sweep_on_the_still_start_is_the_floor():
     ours = static._builtin_score_stats(iv)[0]
     assert ours <= best_imu * (1 + 0.5)
     assert iv.orientations >= 18
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(rate_hz=10.0, holds=25, hold_s=(5.0, 60.0), still_s=30.0, noise=0.1),
+        dict(rate_hz=50.0, holds=30, hold_s=(3.0, 10.0), noise=0.1),
+        dict(rate_hz=100.0, noise=0.05, wobble=0.05, bias_walk=1e-3),
+        dict(rate_hz=2000.0, holds=20, hold_s=(1.0, 4.0), noise=1e-4),
+        dict(unit="counts", offset_binary=True, resolution=1.0),
+        dict(unit="g", time_unit="ms"),
+    ],
+    ids=["10Hz-noise0.1", "50Hz-noise0.1", "100Hz-wobble-walk", "2kHz", "counts-offset", "g-ms"],
+)
+def test_the_gravity_check_leaves_a_margin_on_every_class_and_refuses_them_without_gravity(kw):
+    """Logs that saw gravity: the means' spread over the samples' noise is 55 or more (the noisiest
+    classes), at least 3x GRAVITY_SPREAD; the same logs with gravity taken out are refused."""
+    from beetlecal.calibrate import GRAVITY_SPREAD, _check_gravity_seen
+
+    for seed in (1, 2):
+        sim = bc.simulate_log(seed=seed, **kw)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            iv = bc.detect_static(sim.samples, sim.rate_hz)
+        means = np.asarray(iv.means)
+        spread = np.sqrt(np.median(np.sum((means - np.median(means, axis=0)) ** 2, axis=1)))
+        noise = np.median(np.sqrt(np.sum(np.asarray(iv.std) ** 2, axis=1)))
+        assert spread > 3 * GRAVITY_SPREAD * noise
+        _check_gravity_seen(iv, "m/s^2")
+        # The same intervals with their means drawn in to a third of the noise about their centre.
+        centre = np.median(means, axis=0)
+        flat = dataclasses.replace(iv, means=centre + (means - centre) * (0.3 * noise / spread))
+        with pytest.raises(ValueError, match="holds no gravity"):
+            _check_gravity_seen(flat, "m/s^2")

@@ -213,8 +213,9 @@ fn block_sum(kind: Kind, x: &[f64], m: usize, lo: usize, hi: usize) -> f64 {
 
 /// Factors that one pass over a block serves at most: an octave chain m, 2m, 4m, ..., in which
 /// the far stream x(i + 2m) of one factor is the middle stream of the next, so a term costs
-/// about one load instead of three (the loads bounded the one-factor kernel).
-const CHAIN: usize = 5;
+/// about one load instead of three (the loads bounded the one-factor kernel). Eight partial
+/// sums and the three streams fill 12 of the 16 vector registers.
+const CHAIN: usize = 8;
 
 /// The sums of `kind` over the block [lo, hi) at every factor of `ms`, added to `sums`:
 /// overlapping octave chains in one pass each where the fused kernel runs, the rest (and every
@@ -227,29 +228,35 @@ fn block_sums(kind: Kind, x: &[f64], ms: &[usize], lo: usize, hi: usize, sums: &
         } else {
             1
         };
-        let (chain, chain_sums) = (&ms[k..k + run], &mut sums[k..k + run]);
-        let fits = hi + 2 * chain[run - 1] <= x.len();
-        if !(fits && octave_chain_sums(x, chain, lo, hi, chain_sums)) {
-            for (sum, &m) in chain_sums.iter_mut().zip(chain) {
-                *sum += block_sum(kind, x, m, lo, hi);
-            }
+        // Near the end of the record the longest factors of a chain run out of terms first:
+        // the factors whose terms cover the block still run fused, the rest one at a time.
+        let fused = ms[k..k + run]
+            .iter()
+            .take_while(|&&m| hi + 2 * m <= x.len())
+            .count();
+        let (chain, chain_sums) = (&ms[k..k + fused], &mut sums[k..k + fused]);
+        let done = octave_chain_sums(x, chain, lo, hi, chain_sums);
+        let alone = if done { k + fused } else { k };
+        for (sum, &m) in sums[alone..k + run].iter_mut().zip(&ms[alone..k + run]) {
+            *sum += block_sum(kind, x, m, lo, hi);
         }
         k += run;
     }
 }
 
-/// The length of the octave chain that `ms` starts with, at most CHAIN.
+/// The length of the octave chain that `ms` starts with, cut so that a long chain splits into
+/// pieces of nearly equal length, each at most CHAIN (10 factors run as 5 + 5, not 8 + 2).
 fn octave_run(ms: &[usize]) -> usize {
-    1 + ms
-        .windows(2)
-        .take(CHAIN - 1)
-        .take_while(|w| w[1] == 2 * w[0])
-        .count()
+    let whole = 1 + ms.windows(2).take_while(|w| w[1] == 2 * w[0]).count();
+    let pieces = whole.div_ceil(CHAIN);
+    whole.div_ceil(pieces)
 }
 
 /// The overlapping sums over [lo, hi) at the chain `ms` (each factor twice the one before,
 /// hi + 2 ms[last] <= x.len()) added to `sums`, by the fused kernel; false (nothing added) where
-/// it does not run: no AVX2 and FMA, or a chain of other than 4 or 5 factors.
+/// it does not run: no AVX2 and FMA, or a chain of fewer than 4 factors (whose loop would wait
+/// on the 4-cycle latency of each sum's multiply-add, not on the two multiply-add units) or
+/// more than CHAIN.
 fn octave_chain_sums(x: &[f64], ms: &[usize], lo: usize, hi: usize, sums: &mut [f64]) -> bool {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
@@ -257,6 +264,9 @@ fn octave_chain_sums(x: &[f64], ms: &[usize], lo: usize, hi: usize, sums: &mut [
         match ms.len() {
             4 => unsafe { octave_chain_fma::<4>(x, ms[0], lo, hi, sums) },
             5 => unsafe { octave_chain_fma::<5>(x, ms[0], lo, hi, sums) },
+            6 => unsafe { octave_chain_fma::<6>(x, ms[0], lo, hi, sums) },
+            7 => unsafe { octave_chain_fma::<7>(x, ms[0], lo, hi, sums) },
+            8 => unsafe { octave_chain_fma::<8>(x, ms[0], lo, hi, sums) },
             _ => return false,
         }
         return true;
@@ -507,11 +517,24 @@ mod kernel_tests {
                 "{len}: {fast} vs {portable}"
             );
         }
-        for (m, chain, lo, hi) in [(1, 5, 0, 37), (3, 4, 5, 906), (2, 5, 3, 3), (1, 3, 0, 990)] {
+        let cases = [
+            (1, 5, 0, 37),
+            (3, 4, 5, 906),
+            (2, 5, 3, 3),
+            (1, 3, 0, 990),
+            (1, 6, 2, 700),
+            (1, 7, 1, 801),
+            (2, 7, 0, 490),
+            (1, 8, 0, 745),
+            // Past the end for the longest factors: the first five fused, the last three alone.
+            (1, 8, 100, 940),
+        ];
+        for (m, chain, lo, hi) in cases {
             let ms: Vec<usize> = (0..chain).map(|k| m << k).collect();
             let mut fused = vec![0.0; chain];
             block_sums(Kind::Overlapping, &x, &ms, lo, hi, &mut fused);
             for (sum, &m) in fused.iter().zip(&ms) {
+                let hi = hi.min(x.len() - 2 * m);
                 let portable = second_differences_portable(
                     &x[lo..hi],
                     &x[lo + m..hi + m],
@@ -523,6 +546,13 @@ mod kernel_tests {
                 );
             }
         }
+        // Long octave runs split evenly: pieces of 4 to 8 factors, none left short.
+        let octaves = |len: usize| (0..len).map(|k| 1usize << k).collect::<Vec<_>>();
+        let runs: Vec<usize> = [5, 6, 7, 8, 9, 10, 17]
+            .map(|len| octave_run(&octaves(len)))
+            .to_vec();
+        assert_eq!(runs, [5, 6, 7, 8, 5, 5, 6]);
+        assert_eq!(octave_run(&[1, 2, 4, 9, 18]), 3);
         assert_eq!(
             third_differences(a, b, c, d).to_bits(),
             third_differences_portable(a, b, c, d).to_bits()

@@ -276,13 +276,12 @@ struct TablePhases<'t, 'a, T> {
     table: &'t Table<'a, T>,
     data: DataType,
     tau0: f64,
-    buffer: Vec<f64>,
+    buffer: phase::PhaseBuffer,
 }
 
 impl<T: Sample> PhaseSource for TablePhases<'_, '_, T> {
     fn phase(&mut self, c: usize) -> Result<&[f64]> {
-        phase::table_phase(self.table, c, self.data, self.tau0, &mut self.buffer)?;
-        Ok(&self.buffer)
+        self.buffer.column(self.table, c, self.data, self.tau0)
     }
 }
 
@@ -307,7 +306,7 @@ pub fn allan_deviation<T: Sample>(
         table,
         data: settings.data,
         tau0: 1.0 / settings.rate_hz,
-        buffer: phase::phase_buffer(n)?,
+        buffer: phase::PhaseBuffer::new(n)?,
     };
     assemble(n, table.columns(), taus, settings, cancel, &mut source)
 }

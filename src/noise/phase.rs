@@ -1,5 +1,5 @@
 //! The phase of each column, built sample by sample in row order: a recording read whole
-//! ([`table_phase`]) and one fed in chunks ([`super::Accumulator`]) run the same operations in
+//! ([`PhaseBuffer::column`]) and one fed in chunks ([`super::Accumulator`]) run the same operations in
 //! the same order, so they give the same bits.
 //!
 //! Rate data y become phase x(0) = 0, x(i+1) = tau0 sum_{k<=i} (y(k) - y_ref), y_ref the mean of
@@ -114,30 +114,48 @@ pub(super) fn phase_len(rows: usize, data: DataType) -> usize {
     rows + usize::from(data == DataType::Rate)
 }
 
-/// Column `c`'s phase into `out` (cleared first), refusing a non-finite or constant column.
-pub(super) fn table_phase<T: Sample>(
-    table: &Table<T>,
-    c: usize,
-    data: DataType,
-    tau0: f64,
-    out: &mut Vec<f64>,
-) -> Result<()> {
-    out.clear();
-    if data == DataType::Rate {
-        out.push(0.0);
-    }
-    let mut integrator = Integrator::new(table.column(c));
-    integrator.extend(table.column(c), data, tau0, out);
-    integrator.check_finite(c, 0, table.column(c))?;
-    integrator.check_varies(c)
+/// One reused buffer for a table's phases, one column at a time. Each phase starts on a cache
+/// line: the kernels' 32-byte loads at multiples of 4 samples then never straddle two lines
+/// (1.00 : 0.95 in time for 10^7 x 3 samples, octave taus, one core, best of 6 alternating
+/// runs), whatever the offset at which the allocator placed the buffer.
+pub(super) struct PhaseBuffer {
+    buffer: Vec<f64>,
 }
 
-/// A buffer for a phase of `n` doubles, on 2 MiB pages where Linux offers them: first touching
-/// 10^7 doubles on 4 KiB pages is 20 000 page faults, which took longer than integrating them.
-pub(super) fn phase_buffer(n: usize) -> Result<Vec<f64>> {
-    let mut buffer = try_with_capacity(n, "phase")?;
-    advise_huge_pages(&mut buffer);
-    Ok(buffer)
+/// Doubles in a 64-byte cache line.
+const LINE: usize = 64 / std::mem::size_of::<f64>();
+
+impl PhaseBuffer {
+    /// Room for a phase of `n` doubles, on 2 MiB pages where Linux offers them: first touching
+    /// 10^7 doubles on 4 KiB pages is 20 000 page faults, which took longer than integrating
+    /// them.
+    pub fn new(n: usize) -> Result<Self> {
+        let mut buffer = try_with_capacity(n + LINE, "phase")?;
+        advise_huge_pages(&mut buffer);
+        Ok(PhaseBuffer { buffer })
+    }
+
+    /// Column `c`'s phase, refusing a non-finite or constant column.
+    pub fn column<T: Sample>(
+        &mut self,
+        table: &Table<T>,
+        c: usize,
+        data: DataType,
+        tau0: f64,
+    ) -> Result<&[f64]> {
+        let out = &mut self.buffer;
+        let lead = out.as_ptr().align_offset(64).min(LINE);
+        out.clear();
+        out.resize(lead, 0.0);
+        if data == DataType::Rate {
+            out.push(0.0);
+        }
+        let mut integrator = Integrator::new(table.column(c));
+        integrator.extend(table.column(c), data, tau0, out);
+        integrator.check_finite(c, 0, table.column(c))?;
+        integrator.check_varies(c)?;
+        Ok(&out[lead..])
+    }
 }
 
 #[cfg(target_os = "linux")]
@@ -159,3 +177,30 @@ fn advise_huge_pages(buffer: &mut Vec<f64>) {
 
 #[cfg(not(target_os = "linux"))]
 fn advise_huge_pages(_buffer: &mut Vec<f64>) {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_phase_starts_on_a_cache_line_and_holds_the_integral() {
+        let y: Vec<f64> = (0..50).map(|i| (i % 7) as f64).collect();
+        let table = Table::row_major(&y, 1).unwrap();
+        let mut buffer = PhaseBuffer::new(51).unwrap();
+        let offset = y[..].iter().take(OFFSET_ROWS).sum::<f64>() / 50.0;
+        for data in [DataType::Rate, DataType::Phase] {
+            let phase = buffer.column(&table, 0, data, 0.5).unwrap();
+            assert_eq!(phase.as_ptr() as usize % 64, 0);
+            let expected: Vec<f64> = match data {
+                DataType::Rate => std::iter::once(0.0)
+                    .chain(y.iter().scan(0.0, |s, v| {
+                        *s += v - offset;
+                        Some(*s * 0.5)
+                    }))
+                    .collect(),
+                DataType::Phase => y.clone(),
+            };
+            assert_eq!(phase, &expected[..]);
+        }
+    }
+}

@@ -398,8 +398,11 @@ fn strided_sums(kind: Kind, x: &[f64], group: &[usize], cancel: &AtomicBool) -> 
             for lo in (first..x.len()).step_by(stride).take(steps) {
                 let hi = (lo + BLOCK).min(x.len());
                 // The one block of the next step that no step before it read: it comes from
-                // memory, at an address no hardware prefetcher can guess.
-                prefetch_block(x, lo + stride + 2 * group[group.len() - 1]);
+                // memory, at an address no hardware prefetcher can guess (unless the walk runs
+                // block after block, where the prefetchers follow it unaided).
+                if stride > BLOCK {
+                    prefetch_block(x, lo + stride + 2 * group[group.len() - 1]);
+                }
                 block_sums(kind, x, group, lo, hi, &mut sums);
             }
             Ok(sums)

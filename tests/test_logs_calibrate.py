@@ -150,3 +150,35 @@ def test_arguments_issue_19_found():
         bc.calibrate_from_log(sim.samples, sim.rate_hz, detect={"min_duration_s": 1e307})
     cal = bc.calibrate_from_log(sim.samples, sim.rate_hz, model=9, fix="K_ax")  # one name, not its letters
     assert "K_ax" in cal.held and "K_ay" not in cal.held
+
+
+def test_error_bars_include_the_held_misalignment():
+    """Model 6 holds the misalignment at the preset (zero); the sensor's own (the simulator's, up to
+    3 mrad a term) biases scale and bias by more than the residuals show. Without its effect in the
+    errors, 42 % of these fell within one sigma, the worst 12.7 sigma (now 80 %, 2.4)."""
+    z = []
+    for seed in range(1, 21):
+        sim = bc.simulate_log(seed=seed, holds=8, noise=0.02)
+        cal = bc.calibrate_from_log(sim.samples, sim.rate_hz, model=6, seed=0)
+        assert "held misalignment" in cal.verdict
+        truth = sim.truth_over_holds
+        z.append(np.r_[(cal.x[:3] - truth.scale) / cal.std[:3], (cal.x[3:6] - truth.bias) / cal.std[3:6]])
+    z = np.abs(np.concatenate(z))
+    assert np.mean(z < 1) >= 0.68 and z.max() < 4, (np.mean(z < 1), z.max())
+
+
+def test_the_held_misalignment_costs_little_at_the_six_faces():
+    """At the axis-aligned faces a misalignment moves |a| only at second order: its errors barely grow."""
+    import beetlecal.calibrate as calibrate
+
+    sim = bc.simulate_log(seed=3, holds=6, directions=np.vstack([np.eye(3), -np.eye(3)]))
+    cal = bc.calibrate_from_log(sim.samples, sim.rate_hz, model=6, seed=0)
+    shifted = calibrate._held_misalignment_presets(cal.preset)
+    assert len(shifted) == 3
+    for p in shifted:
+        assert p.symmetric_misalignment.sum() - cal.preset.symmetric_misalignment.sum() == pytest.approx(
+            calibrate.HELD_MISALIGNMENT_STD
+        )
+    bare = bc.calibrate_accelerometer(cal.intervals.means, fix=list(calibrate.MODELS[6]["fix"]), seed=0)
+    ratio = cal.std[:6] / (bare.std[:6] * cal.noise / bare.noise)
+    assert np.all(ratio < 1.02) and np.all(ratio >= 1.0), ratio

@@ -987,6 +987,13 @@ EXCESS_SCATTER = 1.5
 #: while those of a log without gravity (a phone's linear acceleration) or of one orientation
 #: scatter by about that noise.
 GRAVITY_SPREAD = 10.0
+#: The misalignment a fit that holds it (model 6) is assumed to be off by: a standard deviation of
+#: each observable sum S_ij + S_ji, rad. Held at the preset, a misalignment the sensor has biases the
+#: fitted scale and bias by an amount its residuals cannot show (with 8 orientations at random,
+#: 42 % of the errors fell within one reported sigma against 68 %, the worst 12.7 sigma, for the
+#: simulator's sensors of up to 3 mrad per term; with this, 80 % and 2.4). The real ros-imu
+#: sensor's sums are 1-2 mrad (its imu_tk .calib files).
+HELD_MISALIGNMENT_STD = 3e-3
 
 
 def _check_gravity_seen(intervals: StaticIntervals, unit: str) -> None:
@@ -1100,6 +1107,36 @@ def _honest_errors(cal: AccelCalibration, within: float, given: float | None) ->
     cal._amend(verdict=_verdict(cal))
 
 
+def _held_misalignment_presets(preset: AccelParams) -> list[AccelParams]:
+    """The preset with each observable misalignment sum raised by HELD_MISALIGNMENT_STD (half on
+    each of its two terms): the fits held there show what one sigma of it does to the estimate."""
+    shifted = []
+    for i, j in SYMMETRIC_PAIRS:
+        theta = preset.to_array().copy()
+        theta[[i, j]] += HELD_MISALIGNMENT_STD / 2.0
+        shifted.append(AccelParams.from_array(theta))
+    return shifted
+
+
+def _add_held_misalignment(cal: AccelCalibration, shifted: list[AccelCalibration]) -> None:
+    """Widen the errors by the held misalignment's effect: each fit in ``shifted`` (held one sigma
+    off along one observable sum) moves the estimate by one sigma's worth, added in quadrature;
+    the held parameters keep no standard error. In place."""
+    free = np.asarray(cal.free, dtype=bool)
+    moves = np.array([np.where(free, c.x - cal.x, 0.0) for c in shifted])
+    inv_moves = np.array([np.asarray(c.invariants) - np.asarray(cal.invariants) for c in shifted])
+    std = np.where(free, np.sqrt(cal.std**2 + np.sum(moves**2, axis=0)), cal.std)
+    cal._amend(
+        covariance=cal.covariance + moves.T @ moves,
+        std=std,
+        std_invariants=np.sqrt(np.nan_to_num(cal.std_invariants) ** 2 + np.sum(inv_moves**2, axis=0)),
+    )
+    cal._amend(
+        verdict=cal.verdict + f"; the error bars include the held misalignment (each observable sum "
+        f"+- {HELD_MISALIGNMENT_STD * 1e3:g} mrad, HELD_MISALIGNMENT_STD)"
+    )
+
+
 def _verdict(cal: AccelCalibration) -> str:
     ratio = math.sqrt(cal.chi2_dof) if math.isfinite(cal.chi2_dof) else math.inf
     flags = f"; intervals {cal.flagged} disagree with the fit (> {FLAG_SIGMAS:g} sigma)" if cal.flagged else ""
@@ -1156,7 +1193,10 @@ def calibrate_from_log(
         exceeds 3.5 robust standard deviations (MAD; under ``robust=``, the scatter its threshold
         stands for, C / k),
         at least 3.5 times the white noise of a mean; ``intervals`` the :class:`StaticIntervals` used;
-        ``held`` the parameters held; ``input_unit`` the data's unit.
+        ``held`` the parameters held; ``input_unit`` the data's unit. A fit that holds the
+        misalignment (model 6) also carries its effect: the errors grow by the moves of the estimate
+        when each observable sum S_ij + S_ji is held ``HELD_MISALIGNMENT_STD`` (3 mrad) off the
+        preset, and ``verdict`` says so.
 
     Raises
     ------
@@ -1225,6 +1265,12 @@ def calibrate_from_log(
         )
     within = _within_noise(intervals, calibration.x, g, _quantum(samples))
     _honest_errors(calibration, within, given_noise)
+    if all(name in fix for name in _S):
+        shifted = [
+            _fit_model(intervals.means, current, g, dict(calibrate_kwargs, preset=p), extra_fix)[0]
+            for p in _held_misalignment_presets(calibration.preset)
+        ]
+        _add_held_misalignment(calibration, shifted)
     calibration._amend(
         model=int(current),
         requested_model=int(model),

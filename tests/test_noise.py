@@ -347,3 +347,20 @@ def test_a_warning_free_run() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         allan_deviation(np.random.default_rng(0).normal(size=1000), RATE)
+
+
+def test_a_term_fitted_at_zero_gets_a_bound_not_nan() -> None:
+    """A bias instability the record barely shows is often fitted at zero (here 3 of 16 seeds). Its
+    uncertainty is then the largest value within one sigma of the data, sqrt of its squared term's
+    sigma with the term freed (it was NaN, and the printout said B = 0 +- nan); the truth lies within
+    it about as often as within a fitted term's."""
+    truth = dict(white=0.01, bias_instability=1e-3)
+    z, zeros = [], 0
+    for seed in range(16):
+        p = noise_parameters(allan_deviation(simulate_noise(1 << 18, 100.0, seed=seed, **truth), 100.0))
+        b, sigma = p.bias_instability[0], p.std["bias_instability"][0]
+        assert np.isfinite(sigma) and sigma > 0
+        zeros += b == 0
+        z.append(abs(b - truth["bias_instability"]) / sigma)
+    assert zeros >= 2  # the case this test is about
+    assert 0.38 <= np.mean(np.array(z) <= 1) <= 0.98 and max(z) < 3.5, z

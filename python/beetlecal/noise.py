@@ -420,7 +420,9 @@ class NoiseParameters:
     quantization, white_noise, bias_instability, random_walk, ramp : (c,) the fitted terms
         (0 where the fit finds none).
     std : dict term name -> (c,) standard uncertainty (first order, from the covariance of the taus'
-        variances, their correlation included; NaN for a term fitted at zero).
+        variances, their correlation included). For a term fitted at zero, the largest value within
+        one sigma of the data (a one-sided bound: the square root of its squared term's sigma with the
+        term freed); NaN where the data cannot tell it from the other terms.
     slope_line, slope_line_std : dict term name -> (c,) the slope-line estimates and uncertainties
         (NaN where no tau shows the term's slope within 0.25).
     chi2, dof : (c,) the fit's generalised residual sum of squares r^T C^-1 r and degrees of freedom.

@@ -71,8 +71,9 @@ pub fn term_basis(tau: f64) -> [f64; 5] {
     ]
 }
 
-/// The terms fitted to one column: coefficient (Q, N, B, K, R) and standard uncertainty; a
-/// term the fit puts at zero has uncertainty NaN.
+/// The terms fitted to one column: coefficient (Q, N, B, K, R) and standard uncertainty; for a
+/// term the fit puts at zero, the largest value within one sigma of the data (a one-sided
+/// bound), NaN where the data cannot tell it from the other terms.
 #[derive(Debug, Clone, PartialEq)]
 pub struct NoiseFit {
     pub value: [f64; 5],
@@ -220,9 +221,29 @@ pub fn fit_noise(
         if active[j] {
             // sigma(sqrt c) = sigma(c) / (2 sqrt c), to first order.
             fit.std[j] = (variance[j] * birge).sqrt() / (2.0 * fit.value[j]);
+        } else {
+            fit.std[j] = bound_at_zero(&basis, &whitener, &active, &rho, j, birge);
         }
     }
     Ok(fit)
+}
+
+/// The uncertainty of a term the fit put at zero: freed beside the active ones, its squared
+/// coefficient c_j has a standard deviation sigma_c, and a term up to sqrt(sigma_c) is within one
+/// sigma of the data (a one-sided bound: the first-order sigma(c) / (2 sqrt c) is infinite at
+/// c = 0). NaN where the data cannot tell the term from the others (the freed fit is singular).
+fn bound_at_zero(
+    basis: &[[f64; 5]],
+    whitener: &DMatrix<f64>,
+    active: &[bool],
+    rho: &DMatrix<f64>,
+    j: usize,
+    birge: f64,
+) -> f64 {
+    let mut freed = active.to_vec();
+    freed[j] = true;
+    let (variance, _) = sandwich(basis, whitener, &freed, rho);
+    (variance[j] * birge).sqrt().sqrt()
 }
 
 fn check_fit_input(taus: &[f64], factors: &[usize], avar: &[f64]) -> Result<()> {

@@ -182,3 +182,20 @@ def test_the_held_misalignment_costs_little_at_the_six_faces():
     bare = bc.calibrate_accelerometer(cal.intervals.means, fix=list(calibrate.MODELS[6]["fix"]), seed=0)
     ratio = cal.std[:6] / (bare.std[:6] * cal.noise / bare.noise)
     assert np.all(ratio < 1.02) and np.all(ratio >= 1.0), ratio
+
+
+def test_as_many_intervals_as_parameters_get_the_white_noise_not_zero():
+    """Six faces, six parameters: the fit passes through the six means, so their scatter is not
+    measurable (it was taken as zero, and every error bar with it: imucal's six-faces log reported
+    K +- 0). The white noise within the intervals sets the errors, and the verdict says the fit is
+    unchecked."""
+    z = []
+    for seed in range(1, 21):
+        sim = bc.simulate_log(seed=seed, holds=6, directions=np.vstack([np.eye(3), -np.eye(3)]), still_s=0.0)
+        cal = bc.calibrate_from_log(sim.samples, sim.rate_hz, model=6, seed=0)
+        assert len(cal.intervals) == 6 and cal.verdict.startswith("unchecked")
+        assert np.isnan(cal.chi2_dof) and np.isnan(cal.noise_between) and cal.noise == cal.noise_within
+        truth = sim.truth_over_holds
+        z.append(np.r_[(cal.x[:3] - truth.scale) / cal.std[:3], (cal.x[3:6] - truth.bias) / cal.std[3:6]])
+    z = np.abs(np.concatenate(z))
+    assert 0.5 <= np.mean(z < 1) <= 0.85 and z.max() < 4.5, (np.mean(z < 1), z.max())

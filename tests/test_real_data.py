@@ -71,6 +71,8 @@ def test_six_faces_scale_matches_ferraris(six_faces):
     relative = np.abs(np.abs(six_faces.x[:3]) - k_ref) / k_ref
     assert six_faces.intervals.orientations >= 6
     assert np.all(relative < 5e-3), f"scale factors {six_faces.x[:3]}, imucal {k_ref}, relative difference {relative}"
+    # Six means for six parameters: no scatter to measure, the white noise within sets the errors.
+    assert np.all(six_faces.std[:6] > 0) and six_faces.verdict.startswith("unchecked")
 
 
 def test_six_faces_norms_are_g(six_faces):

@@ -1080,11 +1080,13 @@ def _honest_errors(cal: AccelCalibration, within: float, given: float | None) ->
     intervals far outside the scatter. In place. A given noise is used as it is. Under a robust
     loss the scatter is the loss's (the core's sigma_psi, which a few outliers do not inflate) and
     the flags use its threshold C, so that the flagged intervals are those the loss down-weights."""
-    if cal.noise_estimated:  # the core's scatter under the fit's loss: sqrt(sum e^2 / (n - p)) for L2
+    if _residual_dof(cal) == 0:  # no scatter to measure: not a scatter of zero
+        between = math.nan
+    elif cal.noise_estimated:  # the core's scatter under the fit's loss: sqrt(sum e^2 / (n - p)) for L2
         between = cal.noise
     else:
-        between = float(np.sqrt(np.sum(cal.residuals**2) / max(len(cal.residuals) - cal.free_coordinates, 1))) / cal.g
-    used = given if given is not None else max(between, within)
+        between = float(np.sqrt(np.sum(cal.residuals**2) / _residual_dof(cal))) / cal.g
+    used = given if given is not None else (within if math.isnan(between) else max(between, within))
     ratio = used / cal.noise if cal.noise > 0 else 1.0
     cal._amend(
         covariance=cal.covariance * ratio**2,
@@ -1095,7 +1097,7 @@ def _honest_errors(cal: AccelCalibration, within: float, given: float | None) ->
         noise_estimated=given is None,
         noise_within=within,
         noise_between=between,
-        chi2_dof=(between / within) ** 2 if within > 0 else math.inf,
+        chi2_dof=(between / within) ** 2 if within > 0 else math.inf,  # NaN without residual dof
     )
     e = cal.residuals
     if cal.robust is not None and cal.robust_scale is not None:
@@ -1137,9 +1139,20 @@ def _add_held_misalignment(cal: AccelCalibration, shifted: list[AccelCalibration
     )
 
 
+def _residual_dof(cal: AccelCalibration) -> int:
+    """Interval means beyond the free coordinates: what the scatter about the fit is measured on."""
+    return max(len(cal.residuals) - cal.free_coordinates, 0)
+
+
 def _verdict(cal: AccelCalibration) -> str:
     ratio = math.sqrt(cal.chi2_dof) if math.isfinite(cal.chi2_dof) else math.inf
     flags = f"; intervals {cal.flagged} disagree with the fit (> {FLAG_SIGMAS:g} sigma)" if cal.flagged else ""
+    if _residual_dof(cal) == 0:
+        return (
+            f"unchecked: {len(cal.residuals)} intervals for {cal.free_coordinates} free parameters leave no "
+            "scatter between intervals to check the fit against; the error bars use the white noise within "
+            "them alone (record more orientations to check it)"
+        )
     if ratio <= EXCESS_SCATTER:
         return f"good: the scatter between intervals matches their white noise (chi2/dof {cal.chi2_dof:.2g}){flags}"
     return (
@@ -1189,7 +1202,9 @@ def calibrate_from_log(
         Its standard errors use the larger of the scatter between the interval means (the
         residuals over n - p, scipy's convention) and their white noise from inside the
         intervals (at least the quantisation floor); ``noise_between``, ``noise_within``,
-        ``chi2_dof`` and ``verdict`` report both; ``flagged`` lists the intervals whose residual
+        ``chi2_dof`` and ``verdict`` report both (as many intervals as free parameters leave no
+        scatter to measure: ``noise_between`` and ``chi2_dof`` NaN, the white noise alone, a verdict
+        "unchecked"); ``flagged`` lists the intervals whose residual
         exceeds 3.5 robust standard deviations (MAD; under ``robust=``, the scatter its threshold
         stands for, C / k),
         at least 3.5 times the white noise of a mean; ``intervals`` the :class:`StaticIntervals` used;
@@ -1264,6 +1279,10 @@ def calibrate_from_log(
             stacklevel=2,
         )
     within = _within_noise(intervals, calibration.x, g, _quantum(samples))
+    if given_noise is None and _residual_dof(calibration) == 0 and within > 0:
+        # As many means as free coordinates: the fit passes through them, its scatter is zero, and
+        # error bars scaled from it were zero too. The white noise within the intervals sets them.
+        calibration = _fit_model(intervals.means, current, g, dict(calibrate_kwargs, noise=within), extra_fix)[0]
     _honest_errors(calibration, within, given_noise)
     if all(name in fix for name in _S):
         shifted = [

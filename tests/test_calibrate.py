@@ -637,3 +637,22 @@ def test_bad_choices(paper_raw: np.ndarray, argument: str, value: Any) -> None:
         bc.calibrate_accelerometer(paper_raw, **{argument: value})
     with pytest.raises(ValueError, match=argument):
         bc.calibrate_many(paper_raw[None], **{argument: value})
+
+
+def test_a_fit_through_every_position_estimates_no_noise():
+    """Six positions, six free parameters: the residuals are rounding (sqrt(sum e^2 / max(n - p, 1))
+    gave ~1e-16, and error bars of 1e-16 with it). With nothing to estimate the noise from, it is NaN
+    and so are the errors, as scipy's curve_fit reports an infinite covariance; a noise given sets them."""
+    from beetlecal.calibrate import MODELS
+
+    truth = bc.AccelParams(scale=[1.002, 0.998, 1.001], bias=[0.05, -0.03, 0.02])
+    force = 9.80665 * np.vstack([np.eye(3), -np.eye(3)])
+    raw = truth.forward(force + np.random.default_rng(0).normal(scale=0.002, size=force.shape))
+    six = list(MODELS[6]["fix"])
+    cal = bc.calibrate_accelerometer(raw, fix=six, seed=0)
+    assert cal.success and np.isnan(cal.noise) and np.all(np.isnan(cal.std[:6]))
+    assert "(no noise: give noise=)" in repr(cal)
+    given = bc.calibrate_accelerometer(raw, fix=six, seed=0, noise=2e-4)
+    assert given.noise == 2e-4 and np.all(np.isfinite(given.std[:6]) & (given.std[:6] > 0))
+    back = bc.AccelCalibration.from_json(cal.to_json())  # NaN noise written as null, read back
+    assert '"noise": null' in cal.to_json() and back == cal and np.isnan(back.noise)

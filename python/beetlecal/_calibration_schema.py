@@ -181,7 +181,7 @@ def _core_keys(d: dict) -> None:
     )
     for key in ("cost", "elapsed"):
         _real(d, key)
-    _real(d, "noise", positive=True)
+    _real(d, "noise", positive=True, optional=True)  # null: a fit through every position estimates none
     for i, h in enumerate(d["history"]):
         if not (isinstance(h, list) and len(h) == 2 and isinstance(h[0], str)):
             raise _fail(f"history[{i}]", h, "a [stage name, list of costs] pair")

@@ -88,7 +88,9 @@ class AccelCalibration:
     invariants, std_invariants : (12,) the rotation invariants (INVARIANT_NAMES) and their errors.
     noise : float, the per-axis noise (units of g) used for the errors: given, or estimated from
         the residuals as sqrt(sum e^2 / (n - p)) / g (by :func:`calibrate_from_log`: the larger of
-        ``noise_between`` and ``noise_within``).
+        ``noise_between`` and ``noise_within``). NaN, and every error with it, when n = p: a fit
+        through every position shows no scatter to estimate (scipy's ``curve_fit`` reports an
+        infinite covariance); give ``noise``.
     noise_estimated : bool, False only when the caller gave ``noise``.
     noise_within, noise_between, chi2_dof, verdict, flagged : from :func:`calibrate_from_log` only
         (NaN, "" and [] otherwise): the white noise of an interval mean from the samples' spread
@@ -274,7 +276,7 @@ class AccelCalibration:
             "gauge": self.gauge,
             "cost": self.cost,
             "residuals": plain(self.residuals),
-            "noise": self.noise,
+            "noise": plain(self.noise),
             "noise_estimated": self.noise_estimated,
             "nfev": self.nfev,
             "nit": self.nit,
@@ -323,7 +325,7 @@ class AccelCalibration:
             gauge=d["gauge"],
             cost=d["cost"],
             residuals=np.array(d["residuals"], dtype=float),
-            noise=d["noise"],
+            noise=nan(d["noise"]),
             noise_estimated=d["noise_estimated"],
             nfev=d["nfev"],
             nit=d["nit"],
@@ -403,9 +405,14 @@ class AccelCalibration:
             elif i in _MISALIGNMENT:
                 note = _S_TERM_MEANING[self.gauge]
             else:
-                note = f"+- {s:.2e}" if np.isfinite(s) else "(unobservable)"
+                note = f"+- {s:.2e}" if np.isfinite(s) else self._no_error()
             lines.append(f"  {name:<6} = {f'{v: .9g}':<16} {note:<11} {unit}".rstrip())
         return lines
+
+    def _no_error(self) -> str:
+        """Why a free parameter has no error bar: no noise to scale one by (a fit through every
+        point, noise not given), or a direction the design does not determine."""
+        return "(no noise: give noise=)" if math.isnan(self.noise) else "(unobservable)"
 
     def _sum_lines(self) -> list[str]:
         """The three observable misalignment sums with their errors; a sum both of whose terms
@@ -415,7 +422,7 @@ class AccelCalibration:
             SYMMETRIC_PAIRS, SYMMETRIC_NAMES, self.params.symmetric_misalignment, self.std_symmetric, strict=False
         ):
             held = not (self.free[i] or self.free[j])
-            note = "(held)" if held else (f"+- {s:.2e}" if np.isfinite(s) else "(unobservable)")
+            note = "(held)" if held else (f"+- {s:.2e}" if np.isfinite(s) else self._no_error())
             lines.append(f"  {name:<11} = {v: .6e} {note}")
         return lines
 

@@ -172,15 +172,20 @@ impl RobustLoss {
     /// The scatter a robust fit shows, sigma_psi^2 = n sum psi_i^2 / ((n - p) sum psi'_i) with
     /// psi = rho' r and psi' = js^2 (Huber's M-estimator covariance: times (J^T W J)^+, W =
     /// diag(psi'), it is the sandwich A^-1 B A^-1 with B = sigma_psi^2 A for homoscedastic
-    /// residuals). For squares sum r^2 / (n - p), scipy's residual variance.
+    /// residuals). For squares sum r^2 / (n - p), scipy's residual variance. NaN without residual
+    /// degrees of freedom (n <= p): a fit through every point shows no scatter to measure, not a
+    /// scatter of zero (scipy's `curve_fit` then reports an infinite covariance).
     pub fn scatter(self, residuals: &[f64], free: usize) -> f64 {
         let n = residuals.len();
+        if n <= free {
+            return f64::NAN;
+        }
         let (psi2, slope) = residuals.iter().fold((0.0, 0.0), |(a, b), &r| {
             let (rs, js) = self.row_scales(r);
             let psi = rs * js * r;
             (a + psi * psi, b + js * js)
         });
-        let dof = n.saturating_sub(free).max(1) as f64;
+        let dof = (n - free) as f64;
         (psi2 / dof * n as f64 / slope.max(f64::MIN_POSITIVE)).sqrt()
     }
 }

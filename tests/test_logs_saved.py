@@ -170,3 +170,15 @@ def test_validate_leave_one_out_and_second_recording(fitted):
     report = bc.validate(cal, second.samples, rate_hz=second.rate_hz)
     assert report.method == "second recording" and report.rms < 5 * report.fit_rms
     assert "flagged" in str(report) and len(report.table().splitlines()) == len(report.residuals) + 1
+
+
+def test_a_fit_through_every_interval_is_no_yardstick_and_cannot_leave_one_out():
+    """Six faces for six parameters: the fit's own residual is 0, so "Nx the fit's own" printed infx,
+    and leaving one interval out left five positions for six parameters (an internal "raw: got 5
+    positions" error)."""
+    sim = bc.simulate_log(seed=1, holds=6, directions=np.vstack([np.eye(3), -np.eye(3)]), still_s=0.0)
+    cal = bc.calibrate_from_log(sim.samples, sim.rate_hz, model=6, seed=0)
+    report = bc.validate(cal, sim.samples, rate_hz=sim.rate_hz)
+    assert "passes through every interval" in str(report) and "inf" not in str(report).split("\n")[0]
+    with pytest.raises(ValueError, match=r"^log: got 6 static intervals for 6 free parameters, expected more"):
+        bc.validate(cal, loo=True)

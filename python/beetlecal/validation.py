@@ -5,7 +5,6 @@ that disagree far beyond the scatter."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, cast
 
@@ -57,10 +56,13 @@ class ValidationReport:
         return "\n".join(lines)
 
     def __str__(self) -> str:
-        ratio = self.rms / self.fit_rms if self.fit_rms > 0 else math.inf
+        if self.fit_rms > 0:
+            against = f"{self.rms / self.fit_rms:.3g}x the fit's own {self.fit_rms:.4g} m/s^2"
+        else:  # a fit through every interval it was given: its own residual is no yardstick
+            against = "the fit's own residual is 0 (it passes through every interval it was fitted to)"
         head = (
             f"validation ({self.method}): {len(self.residuals)} intervals, residual RMS {self.rms:.4g} m/s^2, "
-            f"{ratio:.3g}x the fit's own {self.fit_rms:.4g} m/s^2; flagged {list(self.flagged)}"
+            f"{against}; flagged {list(self.flagged)}"
         )
         return head + "\n" + self.table()
 
@@ -136,6 +138,12 @@ def validate(
     if len(iv) == 0:
         raise ValueError("log: no static intervals found, expected a recording with still holds")
     if loo:
+        if len(iv) <= cal.free_coordinates:
+            raise ValueError(
+                f"log: got {len(iv)} static intervals for {cal.free_coordinates} free parameters, expected more "
+                "intervals than parameters: leaving one out must leave enough to refit (validate on a second "
+                "recording instead)"
+            )
         e = _leave_one_out(cal, iv.means)
     else:
         cal.apply(iv.means)  # the unit and magnitude checks

@@ -114,3 +114,19 @@ def test_a_gyroscope_only_log_is_characterised_as_the_gyroscope(tmp_path, capsys
     np.testing.assert_allclose(_white_noise(out, "gyroscope"), _white_noise(_run(capsys, both), "gyroscope"))
     assert main(["noise", alone, "--yaml", str(tmp_path / "imu.yaml")]) == 2
     assert "with the gyroscope only" in capsys.readouterr().err
+
+
+def test_a_moving_log_is_called_out_and_a_still_one_is_not(tmp_path, capsys) -> None:
+    """Noise terms of a calibration session (holds and turns) are the motion's: the command says the
+    log is not still. The still logs above, white noise and a random walk, pass quietly."""
+    sim = bc.simulate_log(seed=3, holds=12)
+    moving = _write(tmp_path / "moving.csv", np.column_stack([sim.time, sim.samples]), "t,ax,ay,az")
+    assert main(["noise", moving]) == 0
+    err = capsys.readouterr().err
+    assert re.search(r"accelerometer: \d+% of the log's 1 s windows vary more than 10 times", err), err
+    assert "not still" in err
+    t = np.arange(N) / RATE
+    for seed in (1, 2, 3):
+        still = _write(tmp_path / f"still{seed}.csv", np.column_stack([t, _still_force(seed)]), "t,ax,ay,az")
+        assert main(["noise", still]) == 0
+        assert "not still" not in capsys.readouterr().err

@@ -337,6 +337,7 @@ def _noise(args: argparse.Namespace) -> None:
     _refuse_counts_in_yaml(args.yaml, series)
     params = {}
     for sensor, (data, rate, t, how, si, log) in series.items():
+        _warn_if_moving(sensor, data, rate)
         dev = allan_deviation(data, rate, t=t, resample=True)
         params[sensor] = noise_parameters(dev)
         print(
@@ -357,6 +358,32 @@ def _noise(args: argparse.Namespace) -> None:
             gyroscope=None if gyro_params is None else (0, 1, 2), gyroscope_params=gyro_params, path=args.yaml
         )
         print(f"wrote {args.yaml}")
+
+
+#: A 1 s window of a still log varies about as much as any other (its variance, about a
+#: hundred samples' worth, spreads by tens of per cent); this many times the median is motion.
+STILL_WINDOW_RATIO = 10.0
+#: The share of such windows above which a log is called moving (a bump or two passes).
+STILL_MOVING_SHARE = 0.01
+
+
+def _warn_if_moving(sensor: str, data: np.ndarray, rate: float) -> None:
+    """Warn when the log is not still: its noise terms would be the motion's, not the sensor's."""
+    from ._checks import _is_whole
+    from .logs.static import moving_variance
+
+    mvar = moving_variance(data[:, :3], rate, window_s=1.0)
+    floor = 3.0 / 12.0 if _is_whole(data) else 0.0  # one count's quantisation per axis
+    typical = max(float(np.median(mvar)), floor)
+    share = float(np.mean(mvar > STILL_WINDOW_RATIO * typical)) if typical > 0 else 0.0
+    if share > STILL_MOVING_SHARE:
+        warnings.warn(
+            f"{sensor}: {share:.0%} of the log's 1 s windows vary more than {STILL_WINDOW_RATIO:g} times the "
+            "median window: the log is not still (a motion, bumps, a hand on it), and its noise terms include "
+            "that; record the sensor resting untouched, for hours to see its bias instability",
+            UserWarning,
+            stacklevel=2,
+        )
 
 
 def _refuse_counts_in_yaml(yaml: str | None, series: dict[str, tuple]) -> None:

@@ -53,7 +53,12 @@ def sessions():
             gyro,
             cal,
             bc.calibrate_gyroscope(
-                gyro.samples, t=gyro.time, intervals=cal.accel.intervals, accel=cal.accel, acc_t=acc.time, loss="linear"
+                gyro.sensor("gyro"),
+                t=gyro.time,
+                intervals=cal.accel.intervals,
+                accel=cal.accel,
+                acc_t=acc.time,
+                loss="linear",
             ),
         )
     return out
@@ -64,7 +69,7 @@ def _closure_rms(params: bc.GyroParams, tested) -> float:
     acc, gyro, cal, _ = tested
     judged = bc.GyroParams(params.misalignment, params.scale, cal.gyro.params.bias)
     errors = bc.closure_errors(
-        judged, gyro.samples, t=gyro.time, intervals=cal.accel.intervals, accel=cal.accel, acc_t=acc.time
+        judged, gyro.sensor("gyro"), t=gyro.time, intervals=cal.accel.intervals, accel=cal.accel, acc_t=acc.time
     )
     return float(np.sqrt(np.mean(errors**2)))
 

@@ -420,3 +420,23 @@ def test_the_gravity_check_leaves_a_margin_on_every_class_and_refuses_them_witho
         flat = dataclasses.replace(iv, means=centre + (means - centre) * (0.3 * noise / spread))
         with pytest.raises(ValueError, match="holds no gravity"):
             _check_gravity_seen(flat, "m/s^2")
+
+
+def test_unnamed_columns_belong_to_the_sensor_the_file_name_says(tmp_path):
+    """imu_tk's ASCII files, t x y z without a header: gyro_data.txt holds the gyroscope, read as the
+    accelerometer's samples "in counts" before (so `noise` reported a gyroscope as an accelerometer).
+    acc_data.txt, and a name that says no sensor or two, keep the accelerometer."""
+    rates = np.random.default_rng(3).normal(0.0, 0.01, (500, 3))
+    body = "\n".join(f"{k / 100!r}\t{v[0]!r}\t{v[1]!r}\t{v[2]!r}" for k, v in enumerate(rates.tolist()))
+    for name, kind in (
+        ("gyro_data.txt", "gyro"),
+        ("xsens_mag.txt", "mag"),
+        ("acc_data.txt", "acc"),
+        ("log.txt", "acc"),
+        ("acc_gyro.txt", "acc"),
+    ):
+        (tmp_path / name).write_text(body)
+        log = bc.load_log(tmp_path / name)
+        np.testing.assert_array_equal(log.sensor(kind), rates)
+        assert (log.samples is None) == (kind != "acc"), name
+    assert bc.calibrate_imu  # the gyroscope log of calibrate_imu / --gyro is read through .gyro first

@@ -351,7 +351,10 @@ def _noise(args: argparse.Namespace) -> None:
         else:
             print("  (no datasheet units for counts: pass --calibration CAL.json, or the data's unit)")
         if args.plot:
-            _plot_noise(args.plot, dev, params[sensor], sensor, len(series), log.columns)
+            # the accelerometer's column names; a gyroscope's axes are labelled x, y, z
+            _plot_noise(
+                args.plot, dev, params[sensor], sensor, len(series), log.columns if sensor == "accelerometer" else None
+            )
     if args.yaml:
         gyro_params = params.get("gyroscope")
         params["accelerometer"].to_kalibr_yaml(

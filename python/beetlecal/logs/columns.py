@@ -180,17 +180,40 @@ SENSOR_FILES = {
 }
 
 
+#: Words of a file's name that say which sensor its bare or unnamed columns hold: imu_tk's
+#: ``acc_data.txt`` and ``gyro_data.txt``, ``xsens_gyro.mat``, ``imu-mag.csv``.
+SENSOR_WORDS = {
+    "acc": "acc",
+    "accel": "acc",
+    "accelerometer": "acc",
+    "gyr": "gyro",
+    "gyro": "gyro",
+    "gyroscope": "gyro",
+    "mag": "mag",
+    "magnetometer": "mag",
+    "compass": "mag",
+}
+
+
 def bare_group(path: str | None) -> str:
-    """The sensor ("acc", "gyro" or "mag") that bare ``x y z`` columns of the file ``path`` hold:
-    the one its name is (:data:`SENSOR_FILES`), else the accelerometer.
+    """The sensor ("acc", "gyro" or "mag") that bare ``x y z`` (or unnamed) columns of the file
+    ``path`` hold: the one its name is (:data:`SENSOR_FILES`), else the one the words of its name
+    say (:data:`SENSOR_WORDS`; words of two sensors say nothing), else the accelerometer.
 
     Examples
     --------
     >>> from beetlecal.logs.columns import bare_group
     >>> bare_group("session/Magnetometer.csv"), bare_group("GyroscopeUncalibrated.csv"), bare_group("log.csv")
     ('mag', 'gyro', 'acc')
+    >>> bare_group("data2/gyro_data.txt"), bare_group("xsens_acc.mat"), bare_group("acc_gyro.csv")
+    ('gyro', 'acc', 'acc')
     """
-    return SENSOR_FILES.get(file_letters(path), "acc")
+    named = SENSOR_FILES.get(file_letters(path))
+    if named is not None:
+        return named
+    stem = os.path.splitext(os.path.basename(path or ""))[0].lower()
+    said = {SENSOR_WORDS[w] for w in re.split(r"[^a-z]+", stem) if w in SENSOR_WORDS}
+    return said.pop() if len(said) == 1 else "acc"
 
 
 def file_letters(path: str | None) -> str:

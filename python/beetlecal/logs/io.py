@@ -616,8 +616,11 @@ def _log_from_table(
     acc, guess = _acc_index(table, columns, t_idx)
     if t_idx in acc:
         t_idx = None if time_column == "auto" else t_idx
-    samples = _block(table, acc, "acceleration") if acc else None
     groups = _groups(table)
+    if table.names is None and columns is None and acc and bare_group(table.path) != "acc":
+        # Unnamed columns of a file whose name says another sensor (imu_tk's gyro_data.txt: t x y z).
+        groups[bare_group(table.path)], acc, guess = acc, [], None
+    samples = _block(table, acc, "acceleration") if acc else None
     extra = {k: _block(table, groups[k], k) if k in groups else None for k in ("gyro", "mag")}
     tb, rate = _time_and_rate(table, t_idx, time_unit, rate_given)
     notes = []

@@ -439,4 +439,3 @@ def test_unnamed_columns_belong_to_the_sensor_the_file_name_says(tmp_path):
         log = bc.load_log(tmp_path / name)
         np.testing.assert_array_equal(log.sensor(kind), rates)
         assert (log.samples is None) == (kind != "acc"), name
-    assert bc.calibrate_imu  # the gyroscope log of calibrate_imu / --gyro is read through .gyro first

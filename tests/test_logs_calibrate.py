@@ -195,6 +195,7 @@ def test_as_many_intervals_as_parameters_get_the_white_noise_not_zero():
         cal = bc.calibrate_from_log(sim.samples, sim.rate_hz, model=6, seed=0)
         assert len(cal.intervals) == 6 and cal.verdict.startswith("unchecked")
         assert np.isnan(cal.chi2_dof) and np.isnan(cal.noise_between) and cal.noise == cal.noise_within
+        assert "not measurable between intervals" in repr(cal)
         truth = sim.truth_over_holds
         z.append(np.r_[(cal.x[:3] - truth.scale) / cal.std[:3], (cal.x[3:6] - truth.bias) / cal.std[3:6]])
     z = np.abs(np.concatenate(z))

@@ -383,10 +383,12 @@ class AccelCalibration:
             + (f" (asked for {self.requested_model})" if self.requested_model not in (None, self.model) else ""),
         ]
         if self.verdict:
-            lines.append(
-                f"  noise of an interval mean: {self.noise_within:.3g} g within, {self.noise_between:.3g} g "
-                f"between intervals; {self.verdict}"
+            between = (
+                "not measurable between intervals"
+                if math.isnan(self.noise_between)
+                else f"{self.noise_between:.3g} g between intervals"
             )
+            lines.append(f"  noise of an interval mean: {self.noise_within:.3g} g within, {between}; {self.verdict}")
         return "\n".join([*lines, *self._parameter_lines(), *self._sum_lines(), _GAUGE_MEANING[self.gauge]])
 
     __str__ = __repr__

@@ -303,6 +303,31 @@ def test_rows_with_another_field_count_are_named(tmp_path, sim):
     assert len(log) == len(lines) - 1 - 10
 
 
+def test_dropped_samples_logged_as_empty_or_nan_cells_are_skipped_as_a_gap(tmp_path, sim):
+    """A logger writes a dropped sample as an empty or NaN field: refused by default, with the remedy;
+    under bad_rows='skip' the row goes (not only rows of another field count), and the time column
+    reports the gap, which no static interval then spans."""
+    lines = _lines(sim)
+    header, rows = lines[0], lines[1:]
+    for k, how in ((400, "empty"), (900, "nan")):
+        fields = rows[k].split(",")
+        fields[2] = "" if how == "empty" else "nan"
+        rows[k] = ",".join(fields)
+    p = tmp_path / "dropped.csv"
+    p.write_text("\n".join([header, *rows]))
+    with pytest.raises(
+        ValueError, match=r"2 row\(s\) .* not finite \(first at data row 400, line 402\).*bad_rows='skip'"
+    ):
+        bc.load_log(p)
+    with pytest.warns(UserWarning, match=r"skipped 2 row\(s\) .* line 402\)"):
+        log = bc.load_log(p, bad_rows="skip")
+    assert len(log) == len(rows) - 2 and np.all(np.isfinite(log.samples)) and len(log.gaps) == 2
+    iv = bc.detect_static(log, min_duration_s=0.5)
+    for t_gap in log.gaps:
+        at = int(np.searchsorted(log.time, t_gap))
+        assert not np.any((iv.start < at) & (iv.stop > at))
+
+
 def test_a_huge_line_is_refused_quickly(tmp_path, sim):
     lines = _lines(sim)
     lines[5] = ",".join(["1.0"] * 2_000_000)

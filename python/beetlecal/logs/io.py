@@ -11,7 +11,7 @@ from __future__ import annotations
 import os
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -308,6 +308,8 @@ class _Table:
     path: str
     bad_cells: dict[int, list[tuple[int, str]]] = field(default_factory=dict)
     lines: np.ndarray | None = None
+    #: ``bad_rows="skip"``: rows with an empty or non-finite value in a column used are dropped.
+    skip_bad: bool = False
 
     @property
     def labels(self) -> list[str]:
@@ -445,6 +447,31 @@ def _check_cells(table: _Table, used: list[int], what: str) -> None:
             )
 
 
+def _without_bad_rows(table: _Table, used: list[int]) -> _Table:
+    """The table without its rows that hold an empty, unreadable or non-finite value in a column
+    used (a logger's dropped samples), with a warning naming how many and the first; the time
+    column then shows the gap they leave."""
+    bad = np.zeros(len(table.columns[0]), dtype=bool)
+    for j in used:
+        if table.columns[j].dtype != object:
+            bad |= ~np.isfinite(table.columns[j])
+    if not bad.any():
+        return table
+    warnings.warn(
+        f"{table.path!r}: skipped {int(bad.sum())} row(s) with an empty or non-finite value in the columns used "
+        f"(first at {table.where(int(np.flatnonzero(bad)[0]))}); the log has a gap there",
+        UserWarning,
+        stacklevel=4,
+    )
+    keep = ~bad
+    return replace(
+        table,
+        columns=[c[keep] for c in table.columns],
+        bad_cells={j: cells for j, cells in table.bad_cells.items() if j not in used},
+        lines=None if table.lines is None else table.lines[keep],
+    )
+
+
 def _block(table: _Table, idx: list[int], what: str) -> np.ndarray:
     _check_cells(table, idx, what)
     block = np.column_stack([table.columns[j] for j in idx]).astype(np.float64, copy=False)
@@ -455,7 +482,7 @@ def _block(table: _Table, idx: list[int], what: str) -> np.ndarray:
         raise ValueError(
             f"path: {int(bad.sum())} row(s) of the {what} columns {[table.labels[j] for j in idx]} in "
             f"{table.path!r} are empty or not finite (first at {table.where(int(np.flatnonzero(bad)[0]))}); "
-            "clean the file first"
+            "clean the file, or pass bad_rows='skip' (--bad-rows skip) to drop them as a gap"
         )
     big = np.abs(block) > MAX_ABS_SAMPLE
     if big.any():
@@ -620,6 +647,10 @@ def _log_from_table(
     if table.names is None and columns is None and acc and bare_group(table.path) != "acc":
         # Unnamed columns of a file whose name says another sensor (imu_tk's gyro_data.txt: t x y z).
         groups[bare_group(table.path)], acc, guess = acc, [], None
+    if table.skip_bad:
+        table = _without_bad_rows(
+            table, [*acc, *(j for g in groups.values() for j in g), *([t_idx] if t_idx is not None else [])]
+        )
     samples = _block(table, acc, "acceleration") if acc else None
     extra = {k: _block(table, groups[k], k) if k in groups else None for k in ("gyro", "mag")}
     tb, rate = _time_and_rate(table, t_idx, time_unit, rate_given)
@@ -681,7 +712,7 @@ def _table_from_file(path: str, delimiter: str | None, bad_rows: str) -> _Table:
     from .text import read_text_table
 
     t = read_text_table(path, delimiter, bad_rows)
-    return _Table(t.names, t.columns, path, t.bad_cells, t.lines)
+    return _Table(t.names, t.columns, path, t.bad_cells, t.lines, skip_bad=bad_rows == "skip")
 
 
 def load_log(
@@ -728,8 +759,9 @@ def load_log(
     unit : "m/s^2", "g", "mg", "counts" or None
         The accelerometer's unit. None: from the column names, else from the data's magnitude.
     bad_rows : "raise" or "skip"
-        Rows whose field count differs from the header's: refused, or skipped with a warning;
-        either way their line numbers are named.
+        Rows whose field count differs from the header's, or with an empty, unreadable or
+        non-finite value in a column used (dropped samples): refused, or skipped with a warning
+        (the time column then shows the gap); either way their line numbers are named.
     topic : str, optional
         A bag's ``sensor_msgs/Imu`` or ``sensor_msgs/MagneticField`` topic (default: the only
         one of each; a bag with both kinds is read on the same stamps only if they match).

@@ -322,6 +322,14 @@ def test_dropped_samples_logged_as_empty_or_nan_cells_are_skipped_as_a_gap(tmp_p
     with pytest.warns(UserWarning, match=r"skipped 2 row\(s\) .* line 402\)"):
         log = bc.load_log(p, bad_rows="skip")
     assert len(log) == len(rows) - 2 and np.all(np.isfinite(log.samples)) and len(log.gaps) == 2
+    frame = sim.to_dataframe(["t", "ax", "ay", "az"])  # a DataFrame's NaN rows the same way
+    frame.iloc[[400, 900], 2] = np.nan
+    with pytest.raises(ValueError, match="bad_rows='skip'"):
+        bc.load_log(frame)
+    with pytest.warns(UserWarning, match=r"skipped 2 row\(s\)"):
+        assert len(bc.load_log(frame, bad_rows="skip").gaps) == 2
+    with pytest.raises(ValueError, match=r"^bad_rows: got 'drop', expected 'raise' or 'skip'"):
+        bc.load_log(frame, bad_rows="drop")
     iv = bc.detect_static(log, min_duration_s=0.5)
     for t_gap in log.gaps:
         at = int(np.searchsorted(log.time, t_gap))

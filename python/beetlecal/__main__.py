@@ -29,6 +29,7 @@ from . import (
     simulate_static,
 )
 from .logs.io import DATA_UNITS
+from .logs.text import BAD_ROWS
 from .paper.experiments import aged_preset
 from .params import INVARIANT_NAMES, SYMMETRIC_NAMES
 
@@ -508,7 +509,7 @@ def _read_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--bad-rows",
         default="raise",
-        choices=("raise", "skip"),
+        choices=BAD_ROWS,
         help="rows with another field count: refuse (default) or skip with a warning",
     )
 
@@ -606,7 +607,7 @@ def _magnetometer_parser(sub: Any) -> None:
     mag.add_argument("--columns", default=None, help="the three magnetometer columns, names or 0-based indices")
     mag.add_argument("--rate", type=float, default=None, help="sample rate in Hz (not needed by the fit)")
     mag.add_argument("--delimiter", default=None, help="field separator (default: sniffed)")
-    mag.add_argument("--bad-rows", default="raise", choices=("raise", "skip"))
+    mag.add_argument("--bad-rows", default="raise", choices=BAD_ROWS)
     mag.add_argument(
         "--mag-unit",
         default=None,

@@ -644,9 +644,10 @@ def _log_from_table(
     if t_idx in acc:
         t_idx = None if time_column == "auto" else t_idx
     groups = _groups(table)
-    if table.names is None and columns is None and acc and bare_group(table.path) != "acc":
+    named = bare_group(table.path)
+    if table.names is None and columns is None and acc and named != "acc":
         # Unnamed columns of a file whose name says another sensor (imu_tk's gyro_data.txt: t x y z).
-        groups[bare_group(table.path)], acc, guess = acc, [], None
+        groups[named], acc, guess = acc, [], None
     if table.skip_bad:
         table = _without_bad_rows(
             table, [*acc, *(j for g in groups.values() for j in g), *([t_idx] if t_idx is not None else [])]
@@ -792,8 +793,11 @@ def load_log(
     """
     kw = {"columns": columns, "time_column": time_column, "time_unit": time_unit, "rate_hz": rate_hz, "unit": unit}
     kw["mag_unit_given"] = mag_unit
+    from .text import check_bad_rows
+
+    skip_bad = check_bad_rows(bad_rows) == "skip"
     if hasattr(path, "columns") and hasattr(path, "iloc"):
-        return _log_from_table(_table_from_dataframe(path), **kw)  # type: ignore[arg-type]
+        return _log_from_table(replace(_table_from_dataframe(path), skip_bad=skip_bad), **kw)  # type: ignore[arg-type]
     try:
         p = os.fspath(path)
     except TypeError:

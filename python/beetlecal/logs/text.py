@@ -348,11 +348,21 @@ def _has_wide_line(body: str, delim: str | None, nfield: int) -> bool:
     return bool(per_line.max(initial=0) > nfield - 1)
 
 
+#: What ``bad_rows`` may be: refuse a bad row, or skip it with a warning.
+BAD_ROWS = ("raise", "skip")
+
+
+def check_bad_rows(bad_rows: str) -> str:
+    """``bad_rows`` itself, or a ValueError naming what it may be."""
+    if bad_rows not in BAD_ROWS:
+        raise ValueError(f"bad_rows: got {bad_rows!r}, expected 'raise' or 'skip'")
+    return bad_rows
+
+
 def read_text_table(path: str, delimiter: str | None = None, bad_rows: str = "raise") -> TextTable:
     """Read a text log's table (see the module's doc). ``bad_rows``: "raise" (default) or
     "skip" rows whose field count differs, with a warning naming their lines."""
-    if bad_rows not in ("raise", "skip"):
-        raise ValueError(f"bad_rows: got {bad_rows!r}, expected 'raise' or 'skip'")
+    check_bad_rows(bad_rows)
     text, complete = _decode_head(path)
     head = text[:_HEAD_CHARS].splitlines()[:_HEAD_LINES]  # the layout is read from the head only
     start, names, delim, decimal, nfield = _layout(head, delimiter, path)

@@ -115,9 +115,10 @@ pub(super) fn phase_len(rows: usize, data: DataType) -> usize {
 }
 
 /// One reused buffer for a table's phases, one column at a time. Each phase starts on a cache
-/// line: the kernels' 32-byte loads at multiples of 4 samples then never straddle two lines
-/// (1.00 : 0.95 in time for 10^7 x 3 samples, octave taus, one core, best of 6 alternating
-/// runs), whatever the offset at which the allocator placed the buffer.
+/// line: the kernels' 32-byte loads at multiples of 4 samples then never straddle two lines,
+/// whatever the offset at which the allocator placed the buffer (with it and the longer octave
+/// chains, which alone changed nothing: 0.163-0.169 s against 0.172-0.178 s for 10^7 x 3
+/// samples, octave taus, one core, best of 5 calls in each of 3 alternating runs).
 pub(super) struct PhaseBuffer {
     buffer: Vec<f64>,
 }

@@ -1001,7 +1001,7 @@ GRAVITY_SPREAD = 10.0
 #: fitted scale and bias by an amount its residuals cannot show (with 8 orientations at random,
 #: 42 % of the errors fell within one reported sigma against 68 %, the worst 12.7 sigma, for the
 #: simulator's sensors of up to 3 mrad per term; with this, 80 % and 2.4). The real ros-imu
-#: sensor's sums are 1-2 mrad (its imu_tk .calib files).
+#: sensor's sums are 0.1-1.6 mrad (the upper triangles of its three imu_tk .calib files).
 HELD_MISALIGNMENT_STD = 3e-3
 
 

@@ -87,3 +87,20 @@ def test_validate_command_and_one_line_errors(ms_log, tmp_path):
 def test_version():
     out = run("--version")
     assert out.returncode == 0 and out.stdout.startswith("beetlecal ")
+
+
+def test_no_drift_trim_keeps_the_ends_of_the_intervals(tmp_path):
+    """--no-drift-trim reaches detect_static: the short-hold log whose first interval runs into a
+    turn keeps that end, and the saved calibration records the longer interval."""
+    sim = bc.simulate_log(seed=1, holds=25, hold_s=(1.5, 3.5), turn_s=(1.0, 2.5), still_s=5.0, noise=0.04)
+    log = tmp_path / "log.csv"
+    sim.to_text(log)
+    spans = []
+    for extra in ((), ("--no-drift-trim",)):
+        cal = tmp_path / f"cal{len(extra)}.json"
+        out = run("calibrate", str(log), "--out", str(cal), *extra)
+        assert out.returncode == 0, out.stderr
+        used = bc.AccelCalibration.from_json(cal).intervals
+        spans.append(np.asarray(used.stop) - np.asarray(used.start))
+    trimmed, kept = spans
+    assert trimmed.shape == kept.shape and np.all(trimmed <= kept) and np.sum(kept - trimmed) > 0

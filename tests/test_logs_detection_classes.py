@@ -77,11 +77,10 @@ SHORT_HOLD_CLASSES = [
         dict(rate_hz=100.0, holds=25, hold_s=(1.5, 3.5), turn_s=(1.0, 2.5), still_s=5.0, noise=0.04),
     ),
 ]
-#: Measured defects, strict: in seed 1 the chosen candidate (imu_tk x5) runs 32 samples (0.32 s) into
-#: the slow start of two turns, and those intervals' means are 4.7 and 6.7 standard errors off their
-#: holds' (over seeds 1-12 of this class, 3 of 12 logs have such an interval, up to 8.1). The ends of
-#: the real data4's intervals run into its turns the same way (test_logs_imu_tk, IN_SAMPLE_LOSS).
-CONTAMINATED = {("100Hz-holds1.5-3.5s-noise0.04", 1)}
+#: Seeds of SHORT_HOLD_CLASSES over which no interval may span a motion: before the ends of intervals
+#: were trimmed where their mean drifts (detect_static's trim_drift), 3 of these 12 logs had an
+#: interval running 0.1-0.3 s into the slow start of a turn, 4.7-8.1 standard errors off its hold.
+SHORT_HOLD_SEEDS = tuple(range(1, 13))
 #: Seeds swept per class.
 SEEDS = (1, 2, 3)
 
@@ -128,8 +127,8 @@ def _imu_tk_choice(sim: bc.SimulatedLog, still_s: float) -> np.ndarray:
 def _cases():
     for name, kw in CLASSES + SHORT_HOLD_CLASSES:
         for seed in SEEDS:
-            known = (name, seed) in KNOWN | CONTAMINATED
-            marks = pytest.mark.xfail(strict=True, reason="see KNOWN and CONTAMINATED") if known else ()
+            known = (name, seed) in KNOWN
+            marks = pytest.mark.xfail(strict=True, reason="see KNOWN") if known else ()
             yield pytest.param(name, kw, seed, marks=marks, id=f"{name}-seed{seed}")
 
 
@@ -143,6 +142,49 @@ def test_default_detection_finds_what_imu_tk_finds_and_never_spans_a_motion(name
     min_len = int(round(sim.rate_hz))
     ours, theirs = _holds_found(rows, sim, min_len), _holds_found(_imu_tk_choice(sim, kw["still_s"]), sim, min_len)
     assert ours >= theirs, f"{name}: {ours} true holds found, imu_tk's sweep {theirs}"
+
+
+@pytest.mark.parametrize("seed", SHORT_HOLD_SEEDS)
+def test_short_holds_interval_ends_do_not_run_into_turns(seed):
+    """The slow start of a hand's turn, which the 1 s moving variance misses, is trimmed off the
+    intervals' ends; without the trim (trim_drift=False) the measured defect is back for seed 1."""
+    name, kw = SHORT_HOLD_CLASSES[0]
+    sim = bc.simulate_log(seed=seed, **kw)
+    iv = bc.detect_static(sim.samples, sim.rate_hz)
+    worst = max(_motion_se(sim.force, s, e, sim.noise) for s, e in zip(iv.start, iv.stop, strict=True))
+    assert worst <= MAX_SE, f"{name} seed {seed}: an interval is {worst:.1f} standard errors from a static force"
+    assert np.all(iv.stop - iv.start >= int(round(sim.rate_hz)))
+    if seed == 1:
+        raw = bc.detect_static(sim.samples, sim.rate_hz, trim_drift=False)
+        assert max(_motion_se(sim.force, s, e, sim.noise) for s, e in zip(raw.start, raw.stop, strict=True)) > MAX_SE
+        assert "ends trimmed where their mean drifts" in iv.threshold_source
+        assert "ends trimmed" not in raw.threshold_source
+
+
+def test_the_drift_trim_cuts_a_creeping_end_and_leaves_a_clean_interval():
+    """A hold of 3 s at 100 Hz between two motions: left whole when it is clean; when a slow turn
+    creeps x for its last second (0.4 t^2 m/s^2) before the motion, the untrimmed interval reaches
+    0.4 s into the creep, the trimmed one ends between the creep's start and that, the creep's share of
+    its mean less than half the untrimmed one's, and its head is untouched."""
+    rng = np.random.default_rng(7)
+    sigma, g = 0.02, np.array([0.0, 0.0, 9.81])
+    motion = lambda: rng.normal(scale=3.0, size=(200, 3))  # noqa: E731
+    for creeps in (False, True):
+        drift = np.zeros(800)
+        if creeps:
+            drift[500:600] = 0.4 * (np.arange(100) / 100.0) ** 2
+        padded = np.vstack([motion(), g + rng.normal(scale=sigma, size=(400, 3)), motion()])
+        padded[:, 0] += drift
+        whole = bc.detect_static(padded, 100.0, threshold=30 * sigma**2, trim_drift=False)
+        iv = bc.detect_static(padded, 100.0, threshold=30 * sigma**2)
+        assert len(iv) == len(whole) == 1 and iv.start[0] == whole.start[0]
+        if not creeps:
+            assert iv.stop[0] == whole.stop[0] and "ends trimmed" not in iv.threshold_source
+            continue
+        assert whole.stop[0] >= 200 + 340
+        assert 200 + 300 <= iv.stop[0] < whole.stop[0]
+        # the creep's share of each mean
+        assert drift[iv.start[0] : iv.stop[0]].mean() < 0.5 * drift[whole.start[0] : whole.stop[0]].mean()
 
 
 @pytest.mark.parametrize(("name", "seed"), sorted(KNOWN))

@@ -82,8 +82,11 @@ def ros():
 #: interval (a 3-axis CUSUM above 25, its white-noise 99.9 % point, over the log's own slow noise)
 #: wins data4 (0.96) and removes every contaminated interval of the simulated classes, but loses
 #: data2's fit on data3 at x10 (1.02), two mostly-moving classes to imu_tk, and the bag/text equality.
-#: The simulated class of these sessions shows the defect against the truth
-#: (test_logs_detection_classes, CONTAMINATED).
+#: The simulated class of these sessions showed the defect against the truth; the end trim
+#: (detect_static's trim_drift) removed it there (test_logs_detection_classes, SHORT_HOLD_SEEDS) and
+#: leaves data4 at 0.00219 against 0.00212 (1.03x). Its threshold, DRIFT_CHI2 = 50, is set from the
+#: real sessions' slow noise; at 40 this case would pass and at 30 a simulated one would lose to
+#: imu_tk: a knife edge within the judge's noise, not a reason to choose a threshold.
 IN_SAMPLE_LOSS = {("data4", "data4", 3)}
 
 

@@ -140,6 +140,7 @@ def _detect_options(args: argparse.Namespace) -> dict:
         "threshold": args.threshold,
         "min_duration_s": args.min_duration,
         "init_s": args.init,
+        "trim_drift": False if args.no_drift_trim else None,
     }
     return {k: v for k, v in options.items() if v is not None}
 
@@ -487,6 +488,11 @@ def _log_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--threshold", type=float, default=None, help="static detection: moving-variance threshold")
     p.add_argument("--min-duration", type=float, default=None, help="static detection: shortest interval, s")
     p.add_argument("--init", type=float, default=None, help="static detection: length of the still start, s")
+    p.add_argument(
+        "--no-drift-trim",
+        action="store_true",
+        help="static detection: keep the ends of intervals whose mean drifts (the slow start of a turn)",
+    )
 
 
 def _read_options(p: argparse.ArgumentParser) -> None:

@@ -56,6 +56,24 @@ MISALIGNMENT_F: float = 10.0
 #: static holds lie on a near-sphere whose crude axis-aligned start is already in the optimum's basin;
 #: the polish lands on the same optimum (the same residuals to ~1e-10 g) as the default 100.
 SCORE_SEARCH: int = 1
+#: The variance of one count's rounding (1/12): the least noise per axis of integer data.
+QUANTUM_VARIANCE: float = 1.0 / 12.0
+#: An end of an interval is trimmed where a segment of it departs from the interval's core (its
+#: middle half) by more than this chi-square (3 axes, each with the core's variance, at least
+#: QUANTUM_VARIANCE for integer data). The 1 s moving variance misses the slow start of a
+#: hand's turn: the gravity direction creeps for a few tenths of a second before the variance
+#: rises, and an interval's mean then lies 6.7-8.1 standard errors off its hold's (3 of 12 simulated
+#: logs of 1.5-3.5 s holds at 100 Hz, 0.04 m/s^2 of noise). 50 is twice chi2_3's 1.6e-5 point:
+#: on the real ROS sessions (data2-4) the variance of 0.1 s segment means reaches twice what
+#: that variance predicts (90 % quantile 1.6-2.3 per axis over their intervals), from slow noise.
+DRIFT_CHI2: float = 50.0
+#: Length of the segments an interval's ends are tested in, seconds (at least DRIFT_MIN_SEGMENT
+#: samples).
+DRIFT_SEGMENT_S: float = 0.1
+DRIFT_MIN_SEGMENT: int = 5
+#: Passes of the trim: each recomputes the core of what is left, so a drift that reached into the
+#: first core is cut too.
+DRIFT_PASSES: int = 6
 #: From this many orientations the built-in score fits the misalignment too (imu_tk's 9-parameter
 #: model; imu_tk asks for 12 intervals): 3 residual degrees of freedom per 9 parameters at least.
 MIN_MISALIGNMENT_ORIENTATIONS: int = 12
@@ -415,6 +433,127 @@ def _cluster_directions(means: np.ndarray, tol_deg: float = ORIENTATION_TOLERANC
     return _core.cluster_directions(u, math.cos(math.radians(tol_deg)))
 
 
+def _innermost_departing(
+    x: np.ndarray,
+    starts: np.ndarray,
+    owner: np.ndarray,
+    core_mean: np.ndarray,
+    core_var: np.ndarray,
+    segment: int,
+    k: int,
+) -> np.ndarray:
+    """Per interval (of ``k``), the index into ``starts`` of the last of its segments (``owner``
+    says whose; each interval's listed from its end inwards) whose mean departs from the core's,
+    or -1."""
+    if not starts.size:
+        return np.full(k, -1, np.int64)
+    means, _ = _core.interval_statistics(x, starts, starts + segment)
+    d = means - core_mean[owner]
+    chi2 = np.sum(d * d / core_var[owner], axis=1)
+    last = np.full(k, -1, np.int64)
+    bad = np.flatnonzero(chi2 > DRIFT_CHI2)
+    np.maximum.at(last, owner[bad], bad)
+    return last
+
+
+def _segments(lo: np.ndarray, hi: np.ndarray, segment: int, inward: int) -> tuple[np.ndarray, np.ndarray]:
+    """The starts of the ``segment``-long pieces of each interval's outer quarter [lo, hi), listed
+    from the end inwards (``inward`` +1: from lo up; -1: from hi - segment down), and their owner."""
+    count = np.maximum((hi - lo) // segment, 0)
+    owner = np.repeat(np.arange(lo.size), count)
+    step = np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)
+    starts = np.where(inward > 0, lo[owner] + step * segment, hi[owner] - (step + 1) * segment)
+    return starts, owner
+
+
+def _trim_pass(
+    x: np.ndarray, start: np.ndarray, stop: np.ndarray, segment: int, min_len: int, floor: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """One pass of the trim over the intervals [start, stop): each end cut at the innermost
+    segment of its outer quarter whose mean departs from the middle half's (chi-square over 3
+    axes above DRIFT_CHI2), never below ``min_len`` samples."""
+    n = stop - start
+    quarter = n // 4
+    core_lo, core_hi = start + quarter, stop - quarter
+    mean, var = _core.interval_statistics(x, core_lo, core_hi)
+    cn = (core_hi - core_lo).astype(np.float64)[:, None]
+    var = np.maximum(var * cn / np.maximum(cn - 1.0, 1.0), floor) * (1.0 / segment + 1.0 / cn)
+    k = start.size
+    new_start, new_stop = start.copy(), stop.copy()
+    tails, owner = _segments(stop - quarter, stop, segment, -1)
+    last = _innermost_departing(x, tails, owner, mean, var, segment, k)
+    cut = last >= 0
+    at = np.where(cut, tails[np.maximum(last, 0)], stop)
+    keep = cut & (at - start >= min_len)
+    new_stop[keep] = at[keep]
+    heads, owner = _segments(start, start + quarter, segment, 1)
+    last = _innermost_departing(x, heads, owner, mean, var, segment, k)
+    cut = last >= 0
+    at = np.where(cut, heads[np.maximum(last, 0)] + segment, start)
+    keep = cut & (new_stop - at >= min_len)
+    new_start[keep] = at[keep]
+    return new_start, new_stop
+
+
+def _trim_drifting_ends(x: np.ndarray, iv: StaticIntervals, min_len: int, floor: float) -> StaticIntervals:
+    """``iv`` with the ends of its intervals trimmed where the mean drifts off the interval's core
+    (:data:`DRIFT_CHI2`), the statistics and orientations recomputed; the source says how much.
+    ``floor``: the least per-axis variance of a sample (the quantisation of integer data)."""
+    if not len(iv):
+        return iv
+    segment = max(DRIFT_MIN_SEGMENT, int(round(DRIFT_SEGMENT_S * iv.rate_hz)))
+    start, stop = iv.start.copy(), iv.stop.copy()
+    active = np.flatnonzero(stop - start >= 2 * segment)
+    for _ in range(DRIFT_PASSES):
+        if not active.size:
+            break
+        s, e = _trim_pass(x, start[active], stop[active], segment, min_len, floor)
+        moved = (s != start[active]) | (e != stop[active])
+        start[active], stop[active] = s, e
+        active = active[moved & (e - s >= 2 * segment)]
+    cut = int(np.sum(iv.stop - iv.start) - np.sum(stop - start))
+    if cut == 0:
+        return iv
+    trimmed = int(np.count_nonzero((start != iv.start) | (stop != iv.stop)))
+    source = (
+        f"{iv.threshold_source}; ends trimmed where their mean drifts (chi2_3 > {DRIFT_CHI2:g} in "
+        f"{segment}-sample segments): {trimmed} intervals, {cut} samples"
+    )
+    return _measured(x, start, stop, iv.threshold, source, iv.dropped, iv.rate_hz)
+
+
+def _measured(
+    x: np.ndarray,
+    start: np.ndarray,
+    stop: np.ndarray,
+    threshold: float,
+    source: str,
+    dropped: int,
+    rate_hz: float,
+) -> StaticIntervals:
+    """The intervals [start, stop) of ``x`` with their statistics and orientations."""
+    if start.size:
+        means, var = _core.interval_statistics(x, start, stop)
+        cnt = (stop - start).astype(np.float64)
+        std = np.sqrt(var * (cnt / np.maximum(cnt - 1.0, 1.0))[:, None])
+    else:
+        cnt, means, std = np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3))
+    labels = _cluster_directions(means)
+    return StaticIntervals(
+        start=start,
+        stop=stop,
+        means=means,
+        counts=cnt.astype(np.int64),
+        std=std,
+        threshold=threshold,
+        threshold_source=source,
+        dropped=dropped,
+        orientations=int(labels.max()) + 1 if labels.size else 0,
+        orientation_labels=labels,
+        rate_hz=rate_hz,
+    )
+
+
 def _intervals(
     x: np.ndarray,
     mvar: np.ndarray,
@@ -431,26 +570,7 @@ def _intervals(
     key = start.tobytes() + b"|" + stop.tobytes()
     if seen is not None and key in seen:
         return replace(seen[key], threshold=threshold, threshold_source=source, dropped=dropped)
-    if start.size:
-        means, var = _core.interval_statistics(x, start, stop)
-        cnt = (stop - start).astype(np.float64)
-        std = np.sqrt(var * (cnt / np.maximum(cnt - 1.0, 1.0))[:, None])
-    else:
-        cnt, means, std = np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3))
-    labels = _cluster_directions(means)
-    iv = StaticIntervals(
-        start=start,
-        stop=stop,
-        means=means,
-        counts=cnt.astype(np.int64),
-        std=std,
-        threshold=threshold,
-        threshold_source=source,
-        dropped=dropped,
-        orientations=int(labels.max()) + 1 if labels.size else 0,
-        orientation_labels=labels,
-        rate_hz=rate_hz,
-    )
+    iv = _measured(x, start, stop, threshold, source, dropped, rate_hz)
     if seen is not None:
         seen[key] = iv
     return iv
@@ -588,6 +708,7 @@ def detect_static(
     gyro: Any = "auto",
     imu_tk_sweep: bool = True,
     noise: Any = None,
+    trim_drift: bool = True,
 ) -> StaticIntervals:
     """Find the intervals in which the sensor is held still.
 
@@ -644,6 +765,13 @@ def detect_static(
         noise N per axis at this log's rate, ``sum N^2 rate_hz`` over the first three columns)
         or a white-noise figure sigma per axis and sample in the samples' unit (``3 sigma^2``).
         Not with ``init_s``.
+    trim_drift : bool
+        Trim each interval's ends where their mean drifts off the interval's core: the slow
+        start of a hand's turn creeps the gravity direction before the moving variance rises.
+        An end is cut at the innermost segment (``DRIFT_SEGMENT_S``) of its outer quarter whose
+        mean departs from the middle half's by chi-square > ``DRIFT_CHI2`` (3 axes), repeated on
+        what is left; never below ``min_duration_s``. ``threshold_source`` says how much was cut.
+        Default True.
 
     Automatic threshold
     -------------------
@@ -694,14 +822,18 @@ def detect_static(
 
     if threshold is not None:
         thr = _check_positive("threshold", threshold)
-        return _intervals(x, mvar, thr, min_len, rate, f"given: threshold={thr:.6g}")
+        given = _intervals(x, mvar, thr, min_len, rate, f"given: threshold={thr:.6g}")
+        return (
+            _trim_drifting_ends(x, given, min_len, QUANTUM_VARIANCE if _is_whole(x) else 0.0) if trim_drift else given
+        )
 
     # ---- automatic choice -------------------------------------------------------------
     mults = sorted(set(_positive_numbers(multiples, "multiples")))
     noise_var, how, still = _reference_variance(x, mvar, w, rate, init_s, noise)
     noise = noise_var
-    quantum_var = 3.0 / 12.0  # one count / sqrt(12) per axis: the floor of integer data's noise
-    if noise < quantum_var and np.any(mvar > 0) and _is_whole(x):
+    quantum_var = 3.0 * QUANTUM_VARIANCE  # the floor of integer data's noise, summed over the axes
+    whole = bool(_is_whole(x))
+    if noise < quantum_var and np.any(mvar > 0) and whole:
         noise = quantum_var
         how += " (raised to the quantisation floor of integer samples, 3 x 1/12)"
     if not noise > 0:
@@ -779,4 +911,5 @@ def detect_static(
         else f"{win_c[4]}: threshold {win_c[1].threshold:.4g} on imu_tk's statistic, beside noise variance {noise:.4g}"
     )
     source = f"auto: {chosen} ({how}); {why}; {score_name} per candidate [{table}]"
-    return replace(win_c[1], threshold_source=source)
+    found = replace(win_c[1], threshold_source=source)
+    return _trim_drifting_ends(x, found, min_len, QUANTUM_VARIANCE if whole else 0.0) if trim_drift else found

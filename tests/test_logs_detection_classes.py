@@ -187,6 +187,18 @@ def test_the_drift_trim_cuts_a_creeping_end_and_leaves_a_clean_interval():
         assert drift[iv.start[0] : iv.stop[0]].mean() < 0.5 * drift[whole.start[0] : whole.stop[0]].mean()
 
 
+@pytest.mark.parametrize("seed", (1, 2, 3, 4))
+def test_the_drift_trim_leaves_a_wobbling_hand_its_intervals(seed):
+    """A hand's wobble (slow noise inside every hold) is not a turn: the trim measures a segment
+    mean's variance from the interval's own core, so it cuts a few per cent of the samples (with
+    white noise's variance alone, 55 % were cut and the calibration got worse)."""
+    sim = bc.simulate_log(seed=seed, rate_hz=200.0, holds=30, unit="g", wobble=0.02, bias_walk=1e-3, noise=0.01)
+    raw = bc.detect_static(sim.samples, sim.rate_hz, trim_drift=False)
+    iv = bc.detect_static(sim.samples, sim.rate_hz)
+    assert len(iv) == len(raw)
+    assert np.sum(iv.stop - iv.start) >= 0.85 * np.sum(raw.stop - raw.start)
+
+
 @pytest.mark.parametrize(("name", "seed"), sorted(KNOWN))
 def test_the_known_intervals_have_the_mean_force_of_their_hold(name, seed):
     """What KNOWN says of its intervals: every one the motion check flags has the mean true force of

@@ -59,14 +59,16 @@ SCORE_SEARCH: int = 1
 #: The variance of one count's rounding (1/12): the least noise per axis of integer data.
 QUANTUM_VARIANCE: float = 1.0 / 12.0
 #: An end of an interval is trimmed where a segment of it departs from the interval's core (its
-#: middle half) by more than this chi-square (3 axes, each with the core's variance, at least
-#: QUANTUM_VARIANCE for integer data). The 1 s moving variance misses the slow start of a
-#: hand's turn: the gravity direction creeps for a few tenths of a second before the variance
+#: middle half) by more than this chi-square (3 axes). The 1 s moving variance misses the slow start
+#: of a hand's turn: the gravity direction creeps for a few tenths of a second before the variance
 #: rises, and an interval's mean then lies 6.7-8.1 standard errors off its hold's (3 of 12 simulated
-#: logs of 1.5-3.5 s holds at 100 Hz, 0.04 m/s^2 of noise). 50 is twice chi2_3's 1.6e-5 point:
-#: on the real ROS sessions (data2-4) the variance of 0.1 s segment means reaches twice what
-#: that variance predicts (90 % quantile 1.6-2.3 per axis over their intervals), from slow noise.
-DRIFT_CHI2: float = 50.0
+#: logs of 1.5-3.5 s holds at 100 Hz, 0.04 m/s^2 of noise). A segment mean's variance is measured:
+#: the scatter of the core's own segment means, never below white noise's (at least
+#: QUANTUM_VARIANCE per sample for integer data). Taken as white noise's alone, a hand's wobble
+#: (simulate_log(wobble=0.02)) had 55 % of the samples cut at a threshold of 50, and the
+#: calibration's error grew by 16 %.
+#: 25 is chi2_3's 1.6e-5 point.
+DRIFT_CHI2: float = 25.0
 #: Length of the segments an interval's ends are tested in, seconds (at least DRIFT_MIN_SEGMENT
 #: samples).
 DRIFT_SEGMENT_S: float = 0.1
@@ -466,6 +468,25 @@ def _segments(lo: np.ndarray, hi: np.ndarray, segment: int, inward: int) -> tupl
     return starts, owner
 
 
+def _segment_mean_variance(
+    x: np.ndarray, lo: np.ndarray, hi: np.ndarray, mean: np.ndarray, var: np.ndarray, segment: int
+) -> np.ndarray:
+    """Per core [lo, hi) (mean, per-axis sample variance ``var``), the variance of a segment's mean
+    about the core's: the scatter of the core's own segment means, which slow noise (a hand's
+    wobble, bias drift) raises above white noise's var / segment (never below that), times
+    1 + 1/k for the core mean's own error (k segments)."""
+    starts, owner = _segments(lo, hi, segment, 1)
+    k = np.bincount(owner, minlength=lo.size).astype(np.float64)[:, None]
+    white = var / segment
+    if not starts.size:
+        return white * 2.0
+    means, _ = _core.interval_statistics(x, starts, starts + segment)
+    d2 = np.zeros_like(mean)
+    np.add.at(d2, owner, (means - mean[owner]) ** 2)
+    scatter = np.where(k >= 2, d2 / np.maximum(k - 1.0, 1.0), white)
+    return np.maximum(scatter, white) * (1.0 + 1.0 / np.maximum(k, 1.0))
+
+
 def _trim_pass(
     x: np.ndarray, start: np.ndarray, stop: np.ndarray, segment: int, min_len: int, floor: float
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -476,8 +497,7 @@ def _trim_pass(
     quarter = n // 4
     core_lo, core_hi = start + quarter, stop - quarter
     mean, var = _core.interval_statistics(x, core_lo, core_hi)
-    cn = (core_hi - core_lo).astype(np.float64)[:, None]
-    var = np.maximum(var * cn / np.maximum(cn - 1.0, 1.0), floor) * (1.0 / segment + 1.0 / cn)
+    var = _segment_mean_variance(x, core_lo, core_hi, mean, np.maximum(var, floor), segment)
     k = start.size
     new_start, new_stop = start.copy(), stop.copy()
     tails, owner = _segments(stop - quarter, stop, segment, -1)

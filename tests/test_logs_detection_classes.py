@@ -15,6 +15,8 @@ error for an accelerometer calibration.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -185,6 +187,42 @@ def test_the_drift_trim_cuts_a_creeping_end_and_leaves_a_clean_interval():
         assert 200 + 300 <= iv.stop[0] < whole.stop[0]
         # the creep's share of each mean
         assert drift[iv.start[0] : iv.stop[0]].mean() < 0.5 * drift[whole.start[0] : whole.stop[0]].mean()
+
+
+def test_the_drift_trim_leaves_intervals_too_short_to_test():
+    """Holds of 2 s at 10 Hz: an outer quarter shorter than one segment (5 samples) is not
+    tested, and the intervals come back as found (it once raised an IndexError)."""
+    rng = np.random.default_rng(0)
+    parts = []
+    for _ in range(6):
+        parts += [np.array([0.0, 0.0, 9.81]) + rng.normal(scale=0.02, size=(20, 3)), rng.normal(scale=3, size=(10, 3))]
+    x = np.vstack(parts)
+    settings = dict(threshold=0.01, window_s=0.5, min_duration_s=0.5)
+    iv = bc.detect_static(x, 10.0, **settings)
+    raw = bc.detect_static(x, 10.0, trim_drift=False, **settings)
+    assert len(iv) == 6 and np.array_equal(iv.start, raw.start) and np.array_equal(iv.stop, raw.stop)
+
+
+def test_the_drift_trim_on_noise_free_data():
+    """Constant holds (no noise at all): no warning, nothing cut, and a step of 1e-3 in the last
+    0.6 s of one hold cut off its interval to within a segment (0.1 s) of the step (the rounding of
+    the mean is the only scale)."""
+    rng = np.random.default_rng(0)
+    parts = []
+    for _ in range(6):
+        parts += [np.full((200, 3), [0.0, 0.2, 9.81]), rng.normal(scale=3, size=(100, 3))]
+    settings = dict(threshold=0.01, min_duration_s=0.5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        clean = bc.detect_static(np.vstack(parts), 100.0, **settings)
+        parts[2] = parts[2].copy()
+        parts[2][-60:, 0] += 1e-3
+        stepped = bc.detect_static(np.vstack(parts), 100.0, **settings)
+    assert "ends trimmed" not in clean.threshold_source
+    assert np.array_equal(clean.start, stepped.start)
+    assert 300 + 140 - 10 <= stepped.stop[1] <= 300 + 140 and np.array_equal(
+        np.delete(clean.stop, 1), np.delete(stepped.stop, 1)
+    )
 
 
 @pytest.mark.parametrize("seed", (1, 2, 3, 4))

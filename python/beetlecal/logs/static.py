@@ -497,7 +497,9 @@ def _trim_pass(
     quarter = n // 4
     core_lo, core_hi = start + quarter, stop - quarter
     mean, var = _core.interval_statistics(x, core_lo, core_hi)
-    var = _segment_mean_variance(x, core_lo, core_hi, mean, np.maximum(var, floor), segment)
+    # Noise-free data (a constant core) still needs a scale: the rounding of its mean.
+    least = np.maximum(floor, np.maximum((4.0 * np.finfo(np.float64).eps * mean) ** 2, np.finfo(np.float64).tiny))
+    var = _segment_mean_variance(x, core_lo, core_hi, mean, np.maximum(var, least), segment)
     k = start.size
     new_start, new_stop = start.copy(), stop.copy()
     tails, owner = _segments(stop - quarter, stop, segment, -1)
@@ -523,14 +525,15 @@ def _trim_drifting_ends(x: np.ndarray, iv: StaticIntervals, min_len: int, floor:
         return iv
     segment = max(DRIFT_MIN_SEGMENT, int(round(DRIFT_SEGMENT_S * iv.rate_hz)))
     start, stop = iv.start.copy(), iv.stop.copy()
-    active = np.flatnonzero(stop - start >= 2 * segment)
+    # An interval is tested when each outer quarter holds a segment (and the core two).
+    active = np.flatnonzero(stop - start >= 4 * segment)
     for _ in range(DRIFT_PASSES):
         if not active.size:
             break
         s, e = _trim_pass(x, start[active], stop[active], segment, min_len, floor)
         moved = (s != start[active]) | (e != stop[active])
         start[active], stop[active] = s, e
-        active = active[moved & (e - s >= 2 * segment)]
+        active = active[moved & (e - s >= 4 * segment)]
     cut = int(np.sum(iv.stop - iv.start) - np.sum(stop - start))
     if cut == 0:
         return iv

@@ -21,6 +21,7 @@ import warnings
 import numpy as np
 
 import beetlecal as bc
+from beetlecal.testing.judges import motion_se as _motion_se
 
 CLASSES = {
     "100Hz-holds1.5-3.5s-noise0.04": dict(
@@ -37,16 +38,6 @@ CLASSES = {
         rate_hz=100.0, holds=30, hold_s=(1.0, 3.0), turn_s=(3.0, 8.0), still_s=5.0, noise=0.05, gyro=True
     ),
 }
-
-
-def _motion_se(force: np.ndarray, start: int, stop: int, sigma: float) -> float:
-    """How far the true force over [start, stop) is from one static force, in standard errors."""
-    f = force[start:stop]
-    half = (stop - start) // 2
-    se = sigma * np.sqrt(3.0 / (stop - start))
-    tail = np.linalg.norm(f.mean(axis=0) - np.median(f, axis=0))
-    split = np.linalg.norm(f[:half].mean(axis=0) - f[half:].mean(axis=0)) / 2.0
-    return float(max(tail, split) / se)
 
 
 def _one(sim: bc.SimulatedLog, trim: bool) -> tuple[float, float, float, int, float]:

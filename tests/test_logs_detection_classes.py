@@ -23,6 +23,7 @@ import pytest
 import beetlecal as bc
 from beetlecal.calibrate import MODELS
 from beetlecal.testing.imu_tk_detector import imu_tk_sweep, interval_means
+from beetlecal.testing.judges import motion_se as _motion_se
 
 MAX_SE = 3.0
 
@@ -85,16 +86,6 @@ SHORT_HOLD_CLASSES = [
 SHORT_HOLD_SEEDS = tuple(range(1, 13))
 #: Seeds swept per class.
 SEEDS = (1, 2, 3)
-
-
-def _motion_se(force: np.ndarray, start: int, stop: int, sigma: float) -> float:
-    """How far the true force over [start, stop) is from one static force, in standard errors."""
-    f = force[start:stop]
-    half = (stop - start) // 2
-    se = sigma * np.sqrt(3.0 / (stop - start))
-    tail = np.linalg.norm(f.mean(axis=0) - np.median(f, axis=0))
-    split = np.linalg.norm(f[:half].mean(axis=0) - f[half:].mean(axis=0)) / 2.0
-    return float(max(tail, split) / se)
 
 
 def _holds_found(rows: np.ndarray, sim: bc.SimulatedLog, min_len: int) -> int:

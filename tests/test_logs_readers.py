@@ -377,6 +377,47 @@ def test_ros2_bag_reads_like_its_text_export():
     )
 
 
+def _write_imu_bag(path, acc, gyro, stamps):
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    types = store.types
+    Imu, Header, Time = types["sensor_msgs/msg/Imu"], types["std_msgs/msg/Header"], types["builtin_interfaces/msg/Time"]
+    Quaternion, Vector3 = types["geometry_msgs/msg/Quaternion"], types["geometry_msgs/msg/Vector3"]
+    with Writer(path, version=8) as writer:
+        conn = writer.add_connection("/imu/data", Imu.__msgtype__, typestore=store)
+        for t, a, w in zip(stamps, acc, gyro, strict=True):
+            sec, nsec = int(t), round((t - int(t)) * 1e9)
+            msg = Imu(
+                Header(Time(sec, nsec), "imu"),
+                Quaternion(0.0, 0.0, 0.0, 1.0),
+                np.zeros(9),
+                Vector3(*w),
+                np.zeros(9),
+                Vector3(*a),
+                np.zeros(9),
+            )
+            writer.write(conn, sec * 10**9 + nsec, store.serialize_cdr(msg, Imu.__msgtype__))
+
+
+def test_a_bag_with_dropped_readings_is_refused_or_skipped_as_a_text_log_is(tmp_path):
+    """A driver that publishes NaN for a dropped reading: the bag is refused with the advice to
+    pass bad_rows='skip', and with it the messages are dropped as a gap (the advice once did
+    nothing for bags)."""
+    pytest.importorskip("rosbags", reason="the ros extra (rosbags) is not installed")
+    sim = bc.simulate_log(seed=3, holds=8, gyro=True)
+    acc = sim.samples.copy()
+    acc[[300, 301, 950]] = np.nan
+    _write_imu_bag(tmp_path / "bag", acc, sim.gyro, 50.0 + sim.time)
+    with pytest.raises(ValueError, match=r"3 row\(s\) of the acceleration columns .* pass bad_rows='skip'"):
+        bc.load_log(tmp_path / "bag")
+    with pytest.warns(UserWarning, match=r"skipped 3 row\(s\)"):
+        log = bc.load_log(tmp_path / "bag", bad_rows="skip")
+    assert len(log.samples) == len(acc) - 3 and np.all(np.isfinite(log.samples))
+    assert len(log.gaps) == 2 and log.gyro is not None and len(log.gyro) == len(log.samples)
+
+
 # ---- detection with a gyroscope -------------------------------------------------------------------
 
 

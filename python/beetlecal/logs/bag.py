@@ -83,11 +83,13 @@ def read_bag(
     rate_hz: float | None = None,
     unit: str | None = None,
     mag_unit: str | None = None,
+    bad_rows: str = "raise",
 ) -> Any:
     """A :class:`~beetlecal.LogData` of the bag's ``sensor_msgs/Imu`` messages and/or its
     ``sensor_msgs/MagneticField`` ones (in stamp order; tesla, read as microtesla). A bag with
     both has them in one log only when their stamps match; otherwise the IMU's is read, with a
-    warning naming the magnetometer's topic to pass."""
+    warning naming the magnetometer's topic to pass. ``bad_rows="skip"`` drops messages with a
+    non-finite value (a driver's dropped reading) as a gap, as for a text log."""
     import warnings
 
     from .io import _log_from_table, _Table
@@ -116,5 +118,5 @@ def read_bag(
         names += ["mag_x (uT)", "mag_y (uT)", "mag_z (uT)"]
         blocks.append(mag)
     data = np.column_stack([blocks[0][:, :1]] + [b[:, 1:] for b in blocks])
-    table = _Table(names, [data[:, j] for j in range(data.shape[1])], str(path))
+    table = _Table(names, [data[:, j] for j in range(data.shape[1])], str(path), skip_bad=bad_rows == "skip")
     return _log_from_table(table, None, "auto", "s", rate_hz, unit, mag_unit)

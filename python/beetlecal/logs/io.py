@@ -809,7 +809,7 @@ def load_log(
     from .bag import is_bag, read_bag
 
     if is_bag(p):
-        return read_bag(p, topic=topic, rate_hz=rate_hz, unit=unit, mag_unit=mag_unit)
+        return read_bag(p, topic=topic, rate_hz=rate_hz, unit=unit, mag_unit=mag_unit, bad_rows=bad_rows)
     if os.path.isdir(p):
         raise ValueError(f"path: {p!r} is a directory, expected a log file (or a ROS2 bag folder with metadata.yaml)")
     if not os.path.exists(p):

@@ -130,3 +130,12 @@ def test_a_moving_log_is_called_out_and_a_still_one_is_not(tmp_path, capsys) -> 
         still = _write(tmp_path / f"still{seed}.csv", np.column_stack([t, _still_force(seed)]), "t,ax,ay,az")
         assert main(["noise", still]) == 0
         assert "not still" not in capsys.readouterr().err
+
+
+def test_a_log_shorter_than_the_still_check_is_characterised(tmp_path, capsys) -> None:
+    """Half a second of samples: the check for motion (1 s windows) has nothing to compare and is
+    skipped, instead of failing on a detection setting (window_s) that noise does not have."""
+    force = _still_force()[:100]
+    path = _write(tmp_path / "short.csv", np.column_stack([np.arange(100) / RATE, force]), "t,ax,ay,az")
+    out = _run(capsys, path, "--unit", "m/s^2")
+    assert "100 samples at 200 Hz" in out and "white_noise_" in out

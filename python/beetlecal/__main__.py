@@ -375,10 +375,12 @@ STILL_MOVING_SHARE = 0.01
 def _warn_if_moving(sensor: str, data: np.ndarray, rate: float) -> None:
     """Warn when the log is not still: its noise terms would be the motion's, not the sensor's."""
     from ._checks import _is_whole
-    from .logs.static import moving_variance
+    from .logs.static import QUANTUM_VARIANCE, moving_variance
 
+    if data.shape[0] < 2 * max(2, round(rate)):  # under two windows there is no median to compare with
+        return
     mvar = moving_variance(data[:, :3], rate, window_s=1.0)
-    floor = 3.0 / 12.0 if _is_whole(data) else 0.0  # one count's quantisation per axis
+    floor = 3.0 * QUANTUM_VARIANCE if _is_whole(data) else 0.0  # one count's quantisation per axis
     typical = max(float(np.median(mvar)), floor)
     share = float(np.mean(mvar > STILL_WINDOW_RATIO * typical)) if typical > 0 else 0.0
     if share > STILL_MOVING_SHARE:

@@ -1,6 +1,7 @@
 """The command line on logs of other shapes: naming columns and units, time kept in its unit,
 validation, --version, one-line errors and a quiet broken pipe."""
 
+import re
 import subprocess
 import sys
 
@@ -47,6 +48,7 @@ def ms_log(tmp_path_factory):
 def test_calibrate_names_units_and_the_time_unit(ms_log):
     sim, _, cal, out = ms_log
     assert "data in g" in out.stdout and "time in ms (given)" in out.stdout
+    assert re.search(r"threshold [0-9.e+-]+ g\^2 \(", out.stdout)
     fitted = bc.AccelCalibration.from_json(cal)
     assert fitted.input_unit == "g" and fitted.model == 9
     assert np.allclose(fitted.invariants[6:9], sim.truth.invariants()[6:9], atol=1e-3)
@@ -100,6 +102,7 @@ def test_no_drift_trim_keeps_the_ends_of_the_intervals(tmp_path):
         cal = tmp_path / f"cal{len(extra)}.json"
         out = run("calibrate", str(log), "--out", str(cal), *extra)
         assert out.returncode == 0, out.stderr
+        assert re.search(r"threshold [0-9.e+-]+ \(m/s\^2\)\^2 \(", out.stdout)  # the square of the unit
         used = bc.AccelCalibration.from_json(cal).intervals
         spans.append(np.asarray(used.stop) - np.asarray(used.start))
     trimmed, kept = spans

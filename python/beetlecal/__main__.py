@@ -134,6 +134,11 @@ def _load(args: argparse.Namespace, path: str):  # -> LogData
     )
 
 
+def _squared(unit: str) -> str:
+    """The square of a unit as written: g^2, counts^2, (m/s^2)^2."""
+    return f"({unit})^2" if any(c in unit for c in "/^ ") else f"{unit}^2"
+
+
 def _detect_options(args: argparse.Namespace) -> dict:
     options = {
         "window_s": args.window,
@@ -169,7 +174,7 @@ def _calibrate(args: argparse.Namespace) -> None:
         print(f"  {note}")
     print(
         f"static intervals: {len(iv)} ({iv.orientations} distinct orientations, {iv.dropped} too short dropped); "
-        f"threshold {iv.threshold:.4g} {log.unit}^2 "
+        f"threshold {iv.threshold:.4g} {_squared(log.unit)} "
         f"({iv.threshold_source.splitlines()[0] if iv.threshold_source else ''})"
     )
     print(cal)

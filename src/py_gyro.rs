@@ -306,6 +306,8 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(gyro_rates, m)?)?;
     m.add("GYRO_NAMES", gyro::GYRO_NAMES.to_vec())?;
     m.add("GYRO_UNITS", gyro::GYRO_UNITS.to_vec())?;
+    m.add("RATE_UNITS", gyro::RATE_UNITS.to_vec())?;
+    m.add("RATE_UNIT_WORDS", gyro::RATE_UNIT_WORDS.to_vec())?;
     m.add("GYRO_MODELS", gyro::GYRO_MODELS.to_vec())?;
     m.add("GYRO_T_CELLS", gyro::T_CELLS.to_vec())?;
     m.add("GYRO_HUBER_C", gyro::HUBER_C)?;

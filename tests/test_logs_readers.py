@@ -416,6 +416,7 @@ def test_a_bag_with_dropped_readings_is_refused_or_skipped_as_a_text_log_is(tmp_
         log = bc.load_log(tmp_path / "bag", bad_rows="skip")
     assert len(log.samples) == len(acc) - 3 and np.all(np.isfinite(log.samples))
     assert len(log.gaps) == 2 and log.gyro is not None and len(log.gyro) == len(log.samples)
+    assert log.gyro_unit == "rad/s"  # sensor_msgs/Imu's angular velocity (REP 103)
 
 
 # ---- detection with a gyroscope -------------------------------------------------------------------

@@ -139,3 +139,43 @@ def test_a_log_shorter_than_the_still_check_is_characterised(tmp_path, capsys) -
     path = _write(tmp_path / "short.csv", np.column_stack([np.arange(100) / RATE, force]), "t,ax,ay,az")
     out = _run(capsys, path, "--unit", "m/s^2")
     assert "100 samples at 200 Hz" in out and "white_noise_" in out
+
+
+@pytest.mark.parametrize(
+    ("names", "unit"),
+    [
+        (["gx (deg/s)", "gy (deg/s)", "gz (deg/s)"], "deg/s"),
+        (["gyro_x_dps", "gyro_y_dps", "gyro_z_dps"], "deg/s"),
+        (["gyr_x[rad/s]", "gyr_y[rad/s]", "gyr_z[rad/s]"], "rad/s"),
+        (["wx_rads", "wy_rads", "wz_rads"], "rad/s"),
+        (["gx", "gy", "gz"], None),
+    ],
+)
+def test_a_gyro_unit_in_the_column_names_is_read_and_used(tmp_path, capsys, names, unit) -> None:
+    """The unit the gyroscope's column names state is the log's gyro_unit, and noise converts by
+    it: deg/s columns give the noise of the same rates logged in rad/s (they were read as rad/s,
+    57x too loud). Names that state no unit leave it None (noise then assumes rad/s, and says so)."""
+    force, rates = _still_force(), simulate_noise(N, RATE, white=2e-4, columns=3, seed=9)
+    logged = np.degrees(rates) if unit == "deg/s" else rates
+    path = _write(
+        tmp_path / "log.csv",
+        np.column_stack([np.arange(N) / RATE, force, logged]),
+        ",".join(["t", "ax", "ay", "az", *names]),
+    )
+    log = bc.load_log(path)
+    assert log.gyro_unit == unit and log.gyro is not None
+    out = _run(capsys, path)
+    how = "(from the column names)" if unit else "(assumed)"
+    assert f"in {unit or 'rad/s'} {how}, as rad/s" in out
+    reference = _run(
+        capsys,
+        _write(tmp_path / "rad.csv", np.column_stack([np.arange(N) / RATE, force, rates]), "t,ax,ay,az,gx,gy,gz"),
+    )
+    np.testing.assert_allclose(_white_noise(out, "gyroscope"), _white_noise(reference, "gyroscope"), rtol=1e-9)
+
+
+def test_gyro_columns_naming_different_units_are_refused(tmp_path) -> None:
+    table = np.column_stack([np.arange(N) / RATE, _still_force(), np.zeros((N, 3))])
+    path = _write(tmp_path / "log.csv", table, "t,ax,ay,az,gx (deg/s),gy (rad/s),gz (deg/s)")
+    with pytest.raises(ValueError, match=r"the gyroscope columns .* name different units \['deg/s', 'rad/s'\]"):
+        bc.load_log(path)

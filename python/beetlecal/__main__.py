@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 import time
@@ -28,7 +27,7 @@ from . import (
     positions,
     simulate_static,
 )
-from .logs.io import DATA_UNITS
+from .logs.io import DATA_UNITS, RATE_UNITS
 from .logs.text import BAD_ROWS
 from .paper.experiments import aged_preset
 from .params import INVARIANT_NAMES, SYMMETRIC_NAMES
@@ -315,11 +314,13 @@ def _gyro_series(args: argparse.Namespace, acc: Any, imu: Any) -> tuple[np.ndarr
         return imu.apply(acc, raw)[1], src.rate_hz, src.time, "calibrated by the given calibration", True, src
     raw = np.asarray(raw, dtype=np.float64)
     unit, how = args.gyro_unit, "given"
+    if unit is None and src.gyro_unit is not None:
+        unit, how = src.gyro_unit, "from the column names"
     if unit is None:
         unit, how = ("counts", "whole numbers") if _is_whole(raw) else ("rad/s", "assumed")
-    if unit == "counts":
+    scale = RATE_UNITS[unit]
+    if scale is None:
         return raw, src.rate_hz, src.time, f"in counts ({how})", False, src
-    scale = math.pi / 180.0 if unit == "deg/s" else 1.0
     return raw * scale, src.rate_hz, src.time, f"in {unit} ({how}), as rad/s", True, src
 
 
@@ -580,8 +581,8 @@ def _parser() -> argparse.ArgumentParser:
     noise.add_argument(
         "--gyro-unit",
         default=None,
-        choices=("rad/s", "deg/s", "counts"),
-        help="unit of the raw gyro data (default: counts if whole numbers, else rad/s)",
+        choices=tuple(RATE_UNITS),
+        help="unit of the raw gyro data (default: the column names', else counts if whole numbers, else rad/s)",
     )
     noise.add_argument(
         "--calibration",

@@ -79,6 +79,8 @@ __all__ = [
     "MAG_FLAG_SIGMAS",
     "MAG_UNITS",
     "MAG_UNIT_WORDS",
+    "RATE_UNITS",
+    "RATE_UNIT_WORDS",
     "allan_deviation",
     "fit_noise",
     "slope_line",
@@ -493,6 +495,10 @@ MAG_UNITS: list[tuple[str, float | None]]
 """(unit, microtesla per unit) of each unit a log's magnetometer data can be in (None: counts)."""
 MAG_UNIT_WORDS: list[tuple[str, str]]
 """(word, unit): the words a magnetometer column's name uses for its unit (lower case)."""
+RATE_UNITS: list[tuple[str, float | None]]
+"""(unit, rad/s per unit) of each unit a log's gyroscope data can be in (None: counts)."""
+RATE_UNIT_WORDS: list[tuple[str, str]]
+"""(word, unit): the words a gyroscope column's name uses for its unit (lower case)."""
 
 # --- noise ---
 

@@ -14,6 +14,7 @@ mod integrate;
 mod params;
 mod robust;
 mod search;
+mod units;
 
 #[cfg(test)]
 mod tests;
@@ -26,6 +27,7 @@ pub use params::{
 };
 pub use robust::HUBER_C;
 pub use search::GlobalStage;
+pub use units::{RATE_UNITS, RATE_UNIT_WORDS};
 
 use crate::calib::{levenberg_marquardt_cancellable, Linearize, Polished};
 use crate::error::{ensure_finite, Error, Result};

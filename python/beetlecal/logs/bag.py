@@ -103,7 +103,7 @@ def read_bag(
             raise ValueError(f"path: {path!r} has no {what} messages on {conns[0].topic!r}")
     names, blocks = ["t"], []
     if imu is not None:
-        names += ["acc_x", "acc_y", "acc_z", "gyr_x", "gyr_y", "gyr_z"]
+        names += ["acc_x", "acc_y", "acc_z", "gyr_x (rad/s)", "gyr_y (rad/s)", "gyr_z (rad/s)"]  # REP 103 units
         blocks.append(imu)
     if mag is not None and imu is not None and (len(mag) != len(imu) or np.any(mag[:, 0] != imu[:, 0])):
         warnings.warn(

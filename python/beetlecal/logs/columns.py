@@ -12,7 +12,15 @@ from typing import Any
 
 from .. import _core
 
-__all__ = ["DATA_UNIT_WORDS", "MAG_UNIT_WORDS", "TIME_UNIT_WORDS", "ColumnRole", "axis_groups", "column_role"]
+__all__ = [
+    "DATA_UNIT_WORDS",
+    "MAG_UNIT_WORDS",
+    "RATE_UNIT_WORDS",
+    "TIME_UNIT_WORDS",
+    "ColumnRole",
+    "axis_groups",
+    "column_role",
+]
 
 #: Words naming a time unit in a column name or its bracket, and the unit they mean.
 TIME_UNIT_WORDS: dict[str, str] = {
@@ -42,6 +50,8 @@ TIME_UNIT_WORDS: dict[str, str] = {
 DATA_UNIT_WORDS: dict[str, str] = dict(_core.DATA_UNIT_WORDS)
 #: Words naming a magnetometer data unit, and the unit they mean (``_core.MAG_UNIT_WORDS``).
 MAG_UNIT_WORDS: dict[str, str] = dict(_core.MAG_UNIT_WORDS)
+#: Words naming a gyroscope data unit, and the unit they mean (``_core.RATE_UNIT_WORDS``).
+RATE_UNIT_WORDS: dict[str, str] = dict(_core.RATE_UNIT_WORDS)
 _TIME_WORDS = {"t", "time", "times", "timestamp", "timestamps", "stamp", "clock", "elapsed", "seconds_elapsed"}
 _GROUP_WORDS = {
     "acc": {
@@ -73,6 +83,7 @@ _GROUP_WORDS = {
     },
     "mag": {"m", "mag", "magn", "magnetometer", "magnetic", "magnetic_field"},
 }
+_UNIT_WORDS = {*DATA_UNIT_WORDS, *MAG_UNIT_WORDS, *RATE_UNIT_WORDS}
 _TEMPERATURE_WORDS = {"temp", "temperature", "tmp", "celsius", "degc"}
 _COUNTER_WORDS = {"sample", "samples", "index", "idx", "counter", "count", "seq", "n", "frame", "packet"}
 #: Words of columns that are never a sensor axis although they end in x/y/z (quaternions, Euler angles).
@@ -87,7 +98,7 @@ class ColumnRole:
     """What one column name says: ``kind`` is "time", "acc", "gyro", "mag", "temperature",
     "counter", "label" or "other"; ``axis`` 0/1/2 for a sensor axis; ``unit`` the unit the
     name states (a time unit for time, a data unit for acc, a :data:`MAG_UNIT_WORDS` unit for
-    mag, the text for gyro), else None; ``base`` the bare name."""
+    mag, a :data:`RATE_UNIT_WORDS` unit for gyro), else None; ``base`` the bare name."""
 
     kind: str
     axis: int | None
@@ -148,8 +159,8 @@ def column_role(name: Any) -> ColumnRole:
     if any(w in _OTHER_WORDS for w in words[:-1]):
         return ColumnRole("other", None, None, base)
     axis = _axis_of(words)
-    if axis is None and len(words) >= 2 and unit_word is None and words[-1] in {*DATA_UNIT_WORDS, *MAG_UNIT_WORDS}:
-        # the unit as the name's last word: mx_nT, acc_x_g
+    if axis is None and len(words) >= 2 and unit_word is None and words[-1] in _UNIT_WORDS:
+        # the unit as the name's last word: mx_nT, acc_x_g, gx_dps
         axis, unit_word, words = _axis_of(words[:-1]), words[-1], words[:-1]
         base = "_".join(words)
     if axis is not None:
@@ -167,7 +178,7 @@ def _unit_of(group: str, word: str | None) -> str | None:
         return DATA_UNIT_WORDS.get(word or "")
     if group == "mag":
         return MAG_UNIT_WORDS.get(word or "")
-    return word
+    return RATE_UNIT_WORDS.get(word or "")
 
 
 #: Phone loggers' one-sensor files (Sensor Logger exports Gyroscope.csv, Magnetometer.csv, ... with

@@ -22,7 +22,7 @@ from .._imports import held_import
 from .columns import axis_groups, bare_group, column_role, file_letters
 from .timebase import SECONDS_PER, TimeBase, time_base
 
-__all__ = ["DATA_UNITS", "MAG_UNITS", "LogData", "data_unit", "load_log", "mag_unit"]
+__all__ = ["DATA_UNITS", "MAG_UNITS", "RATE_UNITS", "LogData", "data_unit", "load_log", "mag_unit"]
 
 #: Samples larger in magnitude are refused: the moving variance sums their squares.
 MAX_ABS_SAMPLE: float = 1e150
@@ -34,6 +34,8 @@ UNIT_TOLERANCE: float = 0.1
 #: The magnetometer units a log can be in, with microtesla per unit ("counts": the device's scale);
 #: the core's table (``_core.MAG_UNITS``).
 MAG_UNITS: dict[str, float | None] = dict(_core.MAG_UNITS)
+#: The units a log's gyroscope data can be in, and rad/s per unit (None: counts; ``_core.RATE_UNITS``).
+RATE_UNITS: dict[str, float | None] = dict(_core.RATE_UNITS)
 #: What each sensor's samples are called in messages, and the column names that would show them.
 _SENSOR_WORDS = {
     "acc": ("accelerometer", "acc_x/acc_y/acc_z (or ax/ay/az, or bare x/y/z)"),
@@ -81,6 +83,10 @@ class LogData:
         A text column of the log (e.g. imucal's ``part``), or None.
     gyro, mag : (n, 3) float64 or None
         Gyroscope (file unit, usually rad/s) and magnetometer columns when the log names them.
+    gyro_unit : str or None
+        The gyroscope's unit as its column names state it ("rad/s", "deg/s" or "counts",
+        ``RATE_UNITS``: ``gx (deg/s)``, ``gyr_x[rad/s]``, ``gyro_x_dps``; rad/s for a ROS bag's
+        ``sensor_msgs/Imu``), else None: the names do not say.
     mag_unit : str or None
         The magnetometer's unit ("uT", "nT", "mG", "gauss" or "counts", ``MAG_UNITS``): given,
         or from the column names (``mag_x (uT)``, ``Magnetic field x (µT)``, ``mx_nT``); "counts"
@@ -125,6 +131,7 @@ class LogData:
     notes: tuple[str, ...] = ()
     mag_unit: str | None = None
     names: tuple[str, ...] = ()
+    gyro_unit: str | None = None
 
     def __post_init__(self) -> None:
         if self.samples is not None:
@@ -192,8 +199,8 @@ class LogData:
     def __repr__(self) -> str:
         t = "no time column" if self.time is None else f"time in {self.time_unit}"
         lab = "" if self.labels is None else f", labels ({len(set(self.labels.tolist()))} distinct)"
-        extra = "".join(f", {n}" for n in ("gyro", "mag") if getattr(self, n) is not None)
-        extra += f" in {self.mag_unit}" if self.mag is not None else ""
+        extra = f", gyro{f' in {self.gyro_unit}' if self.gyro_unit else ''}" if self.gyro is not None else ""
+        extra += f", mag in {self.mag_unit}" if self.mag is not None else ""
         gaps = f", {len(self.gaps)} gap(s)" if len(self.gaps) else ""
         acc_unit = self.unit if self.samples is not None else "-"
         return (
@@ -546,16 +553,23 @@ def mag_unit(names: Sequence[str], declared: str | None = None) -> tuple[str, st
         if declared not in MAG_UNITS:
             raise ValueError(f"mag_unit: got {declared!r}, expected one of {', '.join(map(repr, MAG_UNITS))}")
         return declared, "given"
+    stated = _unit_stated(names, "mag_unit: the magnetometer", " (or pass mag_unit=...)")
+    if stated is not None:
+        return stated, "from the column names"
+    return "counts", f"no unit in the column names {list(names)} (one of {', '.join(MAG_UNITS)} would say)"
+
+
+def _unit_stated(names: Sequence[str], what: str, remedy: str = "") -> str | None:
+    """The one unit the names of a sensor's three columns state, None when they state none (or
+    not all of them do); refuses names that state different units."""
     units = [column_role(n).unit for n in names]
     stated = {u for u in units if u is not None}
-    if len(stated) == 1 and None not in units:
-        return stated.pop(), "from the column names"
     if len(stated) > 1:
         raise ValueError(
-            f"mag_unit: the magnetometer columns {list(names)} name different units {sorted(stated)}, "
-            "expected one unit for the three axes (or pass mag_unit=...)"
+            f"{what} columns {list(names)} name different units {sorted(stated)}, "
+            f"expected one unit for the three axes{remedy}"
         )
-    return "counts", f"no unit in the column names {list(names)} (one of {', '.join(MAG_UNITS)} would say)"
+    return stated.pop() if len(stated) == 1 and None not in units else None
 
 
 def _acc_unit(table: _Table, acc: list[int], samples: np.ndarray, unit: str | None) -> tuple[str, str]:
@@ -661,7 +675,7 @@ def _log_from_table(
         exported = _export_acc_unit(table, [names[j] for j in acc]) if unit is None else None
         unit_found, how = exported or _acc_unit(table, acc, samples, unit)
         notes.append(f"acceleration {[names[j] for j in acc]} in {unit_found} ({how})")
-    found_mag_unit = None
+    found_mag_unit = found_gyro_unit = None
     for kind, word in (("gyro", "gyroscope"), ("mag", "magnetometer")):
         if kind in groups:
             picked = [names[j] for j in groups[kind]]
@@ -670,7 +684,9 @@ def _log_from_table(
                 found_mag_unit, mag_how = exported or mag_unit(picked, mag_unit_given)
                 notes.append(f"{word} {picked} in {found_mag_unit} ({mag_how})")
             else:
-                notes.append(f"{word} {picked}")
+                found_gyro_unit = _unit_stated(picked, "the gyroscope")
+                stated = f" in {found_gyro_unit} (from the column names)" if found_gyro_unit else ""
+                notes.append(f"{word} {picked}{stated}")
     if guess:
         warnings.warn(guess, UserWarning, stacklevel=3)
         notes.append(guess)
@@ -694,6 +710,7 @@ def _log_from_table(
         notes=tuple(notes),
         mag_unit=found_mag_unit,
         names=tuple(names),
+        gyro_unit=found_gyro_unit,
     )
 
 

@@ -36,12 +36,6 @@ mod tests {
 
     #[test]
     fn every_word_means_a_unit_and_words_are_lower_case_and_distinct() {
-        let names: Vec<&str> = RATE_UNITS.iter().map(|(name, _)| *name).collect();
-        assert!(RATE_UNIT_WORDS.iter().all(|(_, unit)| names.contains(unit)));
-        assert!(RATE_UNIT_WORDS.iter().all(|(w, _)| w.to_lowercase() == *w));
-        let mut words: Vec<&str> = RATE_UNIT_WORDS.iter().map(|(w, _)| *w).collect();
-        words.sort_unstable();
-        words.dedup();
-        assert_eq!(words.len(), RATE_UNIT_WORDS.len());
+        crate::model::assert_unit_words(&RATE_UNITS, &RATE_UNIT_WORDS);
     }
 }

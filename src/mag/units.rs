@@ -41,12 +41,6 @@ mod tests {
 
     #[test]
     fn every_word_means_a_unit_and_words_are_lower_case_and_distinct() {
-        let names: Vec<&str> = MAG_UNITS.iter().map(|(name, _)| *name).collect();
-        assert!(MAG_UNIT_WORDS.iter().all(|(_, unit)| names.contains(unit)));
-        assert!(MAG_UNIT_WORDS.iter().all(|(w, _)| w.to_lowercase() == *w));
-        let mut words: Vec<&str> = MAG_UNIT_WORDS.iter().map(|(w, _)| *w).collect();
-        words.sort_unstable();
-        words.dedup();
-        assert_eq!(words.len(), MAG_UNIT_WORDS.len());
+        crate::model::assert_unit_words(&MAG_UNITS, &MAG_UNIT_WORDS);
     }
 }

@@ -20,6 +20,8 @@ pub use design::{
 };
 pub use params::{Params, NAMES, N_PARAMS, PAPER_TABLE_1};
 pub use sensor::{MatrixCache, Sensor};
+#[cfg(test)]
+pub(crate) use units::assert_unit_words;
 pub use units::{
     DATA_UNITS, DATA_UNIT_WORDS, DEFAULT_INPUT_UNIT, INPUT_UNITS, OUTPUT_UNIT, PARAMETER_UNITS,
 };

@@ -62,14 +62,27 @@ pub const DATA_UNIT_WORDS: [(&str, &str); 14] = [
     ("adc", "counts"),
 ];
 
+/// Checks a table of unit words against its units (`(name, scale)` pairs): every word means one
+/// of them, and the words are lower case and distinct (a header is matched in lower case).
+#[cfg(test)]
+pub(crate) fn assert_unit_words<T>(units: &[(&str, T)], words: &[(&str, &str)]) {
+    let names: Vec<&str> = units.iter().map(|(name, _)| *name).collect();
+    assert!(words.iter().all(|(_, unit)| names.contains(unit)));
+    assert!(words.iter().all(|(w, _)| w.to_lowercase() == *w));
+    let mut distinct: Vec<&str> = words.iter().map(|(w, _)| *w).collect();
+    distinct.sort_unstable();
+    distinct.dedup();
+    assert_eq!(distinct.len(), words.len());
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn every_word_means_a_data_unit_and_every_data_unit_is_an_input_unit() {
+        assert_unit_words(&DATA_UNITS, &DATA_UNIT_WORDS);
         let names: Vec<&str> = DATA_UNITS.iter().map(|(name, _)| *name).collect();
-        assert!(DATA_UNIT_WORDS.iter().all(|(_, unit)| names.contains(unit)));
         assert!(names.iter().all(|name| INPUT_UNITS.contains(name)));
         assert!(PARAMETER_UNITS
             .iter()

@@ -3,6 +3,7 @@ bound of its closure residuals, and bad input."""
 
 from __future__ import annotations
 
+import json
 import math
 import warnings
 
@@ -233,3 +234,31 @@ def test_cli_imu_calibrates_both_sensors_and_applies_them(tmp_path, capsys):
     assert csv.read_text().splitlines()[0] == "t_s,ax,ay,az,wx,wy,wz"
     np.testing.assert_allclose(table[:, 0], log.t, rtol=1e-9)  # the time column kept, in its unit
     assert main(["calibrate", str(acc_path), "--gyro", str(gyro_path), "--model", "9"]) == 0
+
+
+def test_the_raw_gyro_unit_is_recorded_and_a_log_in_another_is_refused(tmp_path):
+    """K takes the raw unit in (deg/s gives K ~ pi/180), so a calibration records the unit its gyro
+    log's columns stated, keeps it through JSON, and refuses a log stating another (57x off
+    otherwise). A file written before the unit was recorded reads as unknown and applies to any."""
+    sim = bc.simulate_log(seed=9, holds=20, gyro=True, rate_hz=200.0)
+    _, table = sim.table(["t", "ax", "ay", "az"])
+    header = dict(delimiter=",", comments="")
+    np.savetxt(tmp_path / "acc.csv", table, header="t,ax,ay,az", **header)
+    for unit, rates in (("deg/s", np.degrees(sim.gyro)), ("rad/s", sim.gyro)):
+        cols = ",".join(f"g{a} ({unit})" for a in "xyz")
+        np.savetxt(
+            tmp_path / f"gyro_{unit[:3]}.csv", np.column_stack([table[:, 0], rates]), header=f"t,{cols}", **header
+        )
+    acc, dps, rad = (bc.load_log(tmp_path / f) for f in ("acc.csv", "gyro_deg.csv", "gyro_rad.csv"))
+    assert (dps.gyro_unit, rad.gyro_unit) == ("deg/s", "rad/s")
+    cal = bc.calibrate_imu(acc, dps)
+    assert cal.gyro.input_unit == "deg/s" and abs(cal.gyro.params.scale[0] - np.pi / 180) < 1e-4
+    again = bc.ImuCalibration.from_json(cal.to_json())
+    assert again.gyro.input_unit == "deg/s"
+    np.testing.assert_allclose(again.apply(acc, dps)[1], cal.apply(acc, dps)[1])
+    with pytest.raises(ValueError, match=r"^gyro: the log's gyroscope columns are in rad/s, expected deg/s"):
+        again.apply(acc, rad)
+    d = json.loads(cal.to_json())
+    del d["gyro"]["input_unit"]
+    old = bc.ImuCalibration.from_json(json.dumps(d))
+    assert old.gyro.input_unit is None and old.apply(acc, rad)[1].shape == (len(rad), 3)

@@ -289,6 +289,9 @@ class GyroCalibration:
         (the mean of BSAS's three with ``global_stage="bsas"``); search_nfev : int, the closure-cost
         evaluations that search took.
     preset : GyroParams, where the polish started.
+    input_unit : str or None, the raw data's unit when its log stated it ("rad/s", "deg/s" or
+        "counts": the gyro LogData's ``gyro_unit``, recorded by :func:`calibrate_imu`), else None.
+        K absorbs the raw unit, so :meth:`ImuCalibration.apply` refuses a log stating another.
     gauge : str, what fixes the frame.
     nfev, nit : ints; elapsed : seconds.
     success : bool, scipy's meaning: False when the polish ended on its cap of Levenberg-Marquardt
@@ -349,6 +352,7 @@ class GyroCalibration:
             array.setflags(write=False)
             fields[name] = array
         fields["dropped"] = [(int(i), str(r)) for i, r in fields["dropped"]]
+        fields.setdefault("input_unit", None)
         object.__setattr__(self, "_fields", fields)
 
     def __getattr__(self, name: str) -> Any:
@@ -378,6 +382,7 @@ class GyroCalibration:
             "units": dict(zip(names, GYRO_UNITS, strict=False)),
             "params": f["params"].to_dict(),
             "preset": f["preset"].to_dict(),
+            "input_unit": f["input_unit"],
             "std": dict(zip(names, _plain(f["std"]), strict=False)),
             "covariance": _plain(f["covariance"]),
             "free": [n for n, v in zip(names, f["free"], strict=False) if v],
@@ -434,6 +439,7 @@ class GyroCalibration:
             searched_scale=d["searched_scale"],
             search_nfev=d.get("search_nfev", 0),
             preset=GyroParams.from_dict(d["preset"]),
+            input_unit=d.get("input_unit"),  # files written before it was recorded: unknown
             gauge=d["gauge"],
             nfev=d["nfev"],
             nit=d["nit"],
@@ -950,6 +956,11 @@ def _finish(job: _Job, out: _core._GyroFitDict) -> GyroCalibration:
     elapsed = time.perf_counter() - job.started
     fit = _result(out, job.how, bias_source, job.spans, job.used, job.dropped, elapsed)
     return fit if job.density is None else _with_noise_model(fit, out, job.density)
+
+
+def _with_input_unit(fit: GyroCalibration, unit: str | None) -> GyroCalibration:
+    """``fit`` recording the unit its raw data's log stated (None: it stated none)."""
+    return GyroCalibration(**{**fit.__dict__["_fields"], "input_unit": unit})
 
 
 def _with_noise_model(fit: GyroCalibration, out: _core._GyroFitDict, density: float) -> GyroCalibration:

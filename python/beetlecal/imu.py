@@ -19,7 +19,7 @@ from . import gyro as _gyro
 from ._checks import _brief
 from ._core import BeetlecalError
 from .calibrate import AccelCalibration, calibrate_from_log
-from .gyro import GyroCalibration, GyroParams, _read_text, _write_text, calibrate_gyroscope
+from .gyro import GyroCalibration, GyroParams, _read_text, _with_input_unit, _write_text, calibrate_gyroscope
 from .logs import LogData
 from .magnetometer import MagCalibration, calibrate_magnetometer
 from .model import STANDARD_GRAVITY
@@ -67,7 +67,7 @@ class ImuCalibration:
         field h (units of the calibration's field); for a g-sensitive gyro the two must be sampled
         together (the calibrated specific force of each row is used)."""
         a = acc.sensor("acc") if isinstance(acc, LogData) else acc
-        w = _gyro_rows(gyro) if isinstance(gyro, LogData) else gyro
+        w = self._gyro_rows_checked(gyro) if isinstance(gyro, LogData) else gyro
         force = self.accel.apply(a)
         omega = self.gyro.apply(w, force if self.gyro.model == 21 else None)
         if mag is None:
@@ -75,6 +75,18 @@ class ImuCalibration:
         if self.mag is None:
             raise ValueError("mag: got magnetometer samples, expected none (this calibration has no magnetometer)")
         return force, omega, self.mag.apply(_mag_rows(mag))
+
+    def _gyro_rows_checked(self, log: LogData) -> NDArray[np.float64]:
+        """A gyro log's rows, refused when its columns state a unit other than the calibration's
+        raw data's (K took that unit in: deg/s read by a rad/s calibration is 57x off)."""
+        recorded = self.gyro.input_unit
+        if log.gyro_unit is not None and recorded is not None and log.gyro_unit != recorded:
+            raise ValueError(
+                f"gyro: the log's gyroscope columns are in {log.gyro_unit}, expected {recorded} as the raw data "
+                "this calibration was made from (its scale maps that unit to rad/s); convert the log, or "
+                "calibrate from a log in this unit"
+            )
+        return _gyro_rows(log)
 
     def to_json(self, path: str | None = None) -> str:
         """The calibrations as one JSON document (format version, units inside each)."""
@@ -214,6 +226,8 @@ def calibrate_imu(
         noise=noise,
         **gyro_kwargs,
     )
+    if isinstance(gyro, LogData):
+        gyro_cal = _with_input_unit(gyro_cal, gyro.gyro_unit)
     mag_cal = None if mag is None else _calibrate_mag(mag, accel, acc_samples, dict(mag_options or {}))
     return ImuCalibration(accel, gyro_cal, mag_cal)
 

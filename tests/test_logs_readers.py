@@ -514,3 +514,16 @@ def test_unnamed_columns_belong_to_the_sensor_the_file_name_says(tmp_path):
         log = bc.load_log(tmp_path / name)
         np.testing.assert_array_equal(log.sensor(kind), rates)
         assert (log.samples is None) == (kind != "acc"), name
+
+
+def test_a_bare_gyro_file_takes_its_unit_from_gyro_unit(tmp_path):
+    """imu_tk's gyro_data.txt (t x y z, no header) states no unit: gyro_unit= declares it, given
+    wins over names, and an unknown unit is refused naming the choices."""
+    sim = bc.simulate_log(seed=2, holds=4, gyro=True)
+    path = tmp_path / "gyro_data.txt"
+    np.savetxt(path, np.column_stack([sim.time, np.degrees(sim.gyro)]))
+    assert bc.load_log(path).gyro_unit is None
+    log = bc.load_log(path, gyro_unit="deg/s")
+    assert log.gyro_unit == "deg/s" and "in deg/s (given)" in " ".join(log.notes)
+    with pytest.raises(ValueError, match=r"^gyro_unit: got 'rpm', expected one of 'rad/s', 'deg/s', 'counts' or None"):
+        bc.load_log(path, gyro_unit="rpm")

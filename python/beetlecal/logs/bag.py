@@ -84,6 +84,7 @@ def read_bag(
     unit: str | None = None,
     mag_unit: str | None = None,
     bad_rows: str = "raise",
+    gyro_unit: str | None = None,
 ) -> Any:
     """A :class:`~beetlecal.LogData` of the bag's ``sensor_msgs/Imu`` messages and/or its
     ``sensor_msgs/MagneticField`` ones (in stamp order; tesla, read as microtesla). A bag with
@@ -119,4 +120,4 @@ def read_bag(
         blocks.append(mag)
     data = np.column_stack([blocks[0][:, :1]] + [b[:, 1:] for b in blocks])
     table = _Table(names, [data[:, j] for j in range(data.shape[1])], str(path), skip_bad=bad_rows == "skip")
-    return _log_from_table(table, None, "auto", "s", rate_hz, unit, mag_unit)
+    return _log_from_table(table, None, "auto", "s", rate_hz, unit, mag_unit, gyro_unit)

@@ -645,6 +645,7 @@ def _log_from_table(
     rate_hz: float | None,
     unit: str | None,
     mag_unit_given: str | None = None,
+    gyro_unit_given: str | None = None,
 ) -> LogData:
     names = table.labels
     rate_given = _check_positive("rate_hz", rate_hz) if rate_hz is not None else None
@@ -684,8 +685,9 @@ def _log_from_table(
                 found_mag_unit, mag_how = exported or mag_unit(picked, mag_unit_given)
                 notes.append(f"{word} {picked} in {found_mag_unit} ({mag_how})")
             else:
-                found_gyro_unit = _unit_stated(picked, "the gyroscope")
-                stated = f" in {found_gyro_unit} (from the column names)" if found_gyro_unit else ""
+                found_gyro_unit = gyro_unit_given or _unit_stated(picked, "the gyroscope")
+                how = "given" if gyro_unit_given else "from the column names"
+                stated = f" in {found_gyro_unit} ({how})" if found_gyro_unit else ""
                 notes.append(f"{word} {picked}{stated}")
     if guess:
         warnings.warn(guess, UserWarning, stacklevel=3)
@@ -745,6 +747,7 @@ def load_log(
     bad_rows: str = "raise",
     topic: str | None = None,
     mag_unit: str | None = None,
+    gyro_unit: str | None = None,
 ) -> LogData:
     """Read a sensor log (accelerometer, gyroscope and magnetometer columns, any of them): a text
     file, a pandas DataFrame, or a ROS1/ROS2 bag. A log without accelerometer columns (a
@@ -786,6 +789,10 @@ def load_log(
     mag_unit : "uT", "nT", "mG", "gauss", "counts" or None
         The magnetometer's unit (``MAG_UNITS``). None: from the column names (``mag_x (uT)``,
         ``mx_nT``, ``Magnetic field x (µT)``; "mg" is milligauss there), else "counts".
+    gyro_unit : "rad/s", "deg/s", "counts" or None
+        The gyroscope's unit (``RATE_UNITS``), for columns whose names do not say (imu_tk's bare
+        ``gyro_data.txt``). None: from the column names (``gx (deg/s)``, ``gyro_x_dps``), else
+        unknown (``LogData.gyro_unit`` None).
 
     Returns
     -------
@@ -810,6 +817,9 @@ def load_log(
     """
     kw = {"columns": columns, "time_column": time_column, "time_unit": time_unit, "rate_hz": rate_hz, "unit": unit}
     kw["mag_unit_given"] = mag_unit
+    if gyro_unit is not None and gyro_unit not in RATE_UNITS:
+        raise ValueError(f"gyro_unit: got {gyro_unit!r}, expected one of {', '.join(map(repr, RATE_UNITS))} or None")
+    kw["gyro_unit_given"] = gyro_unit
     from .text import check_bad_rows
 
     skip_bad = check_bad_rows(bad_rows) == "skip"
@@ -826,7 +836,9 @@ def load_log(
     from .bag import is_bag, read_bag
 
     if is_bag(p):
-        return read_bag(p, topic=topic, rate_hz=rate_hz, unit=unit, mag_unit=mag_unit, bad_rows=bad_rows)
+        return read_bag(
+            p, topic=topic, rate_hz=rate_hz, unit=unit, mag_unit=mag_unit, bad_rows=bad_rows, gyro_unit=gyro_unit
+        )
     if os.path.isdir(p):
         raise ValueError(f"path: {p!r} is a directory, expected a log file (or a ROS2 bag folder with metadata.yaml)")
     if not os.path.exists(p):

@@ -98,6 +98,9 @@ def test_results_round_trip_and_imu_tk_files(tmp_path):
     cal = bc.calibrate_imu(log.acc, log.gyro, t=log.t, g=log.g)
     again = bc.ImuCalibration.from_json(cal.to_json())
     assert again.gyro == cal.gyro and again.gyro.params == cal.gyro.params
+    cal.to_json(tmp_path / "imu.json")  # a pathlib.Path reads back too (a str path always did)
+    assert bc.ImuCalibration.from_json(tmp_path / "imu.json").gyro == cal.gyro
+    assert bc.GyroCalibration.from_json(cal.gyro.to_json().encode()) == cal.gyro
     path = tmp_path / "gyro.calib"
     cal.gyro.to_imu_tk(path)
     read = bc.GyroParams.from_imu_tk(path)

@@ -130,13 +130,15 @@ def test_a_robust_loss_flags_a_disturbed_segment_and_is_not_dragged():
     assert err(excluded) < err(l2) / 5
 
 
-def test_apply_serialisation_and_printout():
+def test_apply_serialisation_and_printout(tmp_path):
     sim = _sim("ellipsoid", n=2000, seed=4)
     cal = calibrate_magnetometer(sim.mag, field=F)
     h = cal.apply(sim.mag)
     assert np.sqrt(np.mean((np.linalg.norm(h, axis=1) - F) ** 2)) < 0.3
     again = MagCalibration.from_json(cal.to_json())
     assert again == cal and pickle.loads(pickle.dumps(cal)) == cal
+    cal.to_json(tmp_path / "mag.json")
+    assert MagCalibration.from_json(tmp_path / "mag.json") == cal  # a pathlib.Path reads back
     np.testing.assert_array_equal(again.apply(sim.mag), h)
     with pytest.raises(AttributeError):
         cal.model = "hard"  # type: ignore[misc]

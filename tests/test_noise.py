@@ -165,7 +165,7 @@ def test_an_accumulator_fed_in_chunks_gives_exactly_one_call(tmp_path) -> None:
     assert "rows=20000" in repr(acc)
 
 
-def test_results_are_immutable_and_round_trip_through_json() -> None:
+def test_results_are_immutable_and_round_trip_through_json(tmp_path) -> None:
     dev = allan_deviation(_series("mixed", 5000, 2), RATE)
     with pytest.raises(ValueError):
         dev.adev[0, 0] = 1.0
@@ -174,6 +174,9 @@ def test_results_are_immutable_and_round_trip_through_json() -> None:
     assert AllanDeviation.from_json(dev.to_json()) == dev
     params = noise_parameters(dev)
     assert NoiseParameters.from_json(params.to_json()) == params
+    (tmp_path / "noise.json").write_text(params.to_json())
+    assert NoiseParameters.from_json(tmp_path / "noise.json") == params  # a pathlib.Path, as AccelCalibration's
+    assert AllanDeviation.from_json(dev.to_json().encode()) == dev
     assert "NoiseParameters" in repr(params) and "AllanDeviation" in repr(dev)
 
 

@@ -42,6 +42,14 @@ def units_for(input_unit: str) -> dict[str, str]:
     }
 
 
+def write_text(text: str, path: str | os.PathLike[str] | None) -> str:
+    """``text``, written (UTF-8) to ``path`` too when given: what every ``to_json`` returns."""
+    if path is not None:
+        with open(os.fspath(path), "w", encoding="utf-8") as f:
+            f.write(text)
+    return text
+
+
 def read_source(source: Any) -> str:
     """The JSON text of ``source``: a str that starts with ``{`` (after blanks) is JSON text; any
     other str, or an os.PathLike, is a path; bytes are UTF-8 JSON text."""

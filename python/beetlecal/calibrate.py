@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
-from ._calibration_schema import FORMAT, parse, read_source, units_for, validate
+from ._calibration_schema import FORMAT, parse, read_source, units_for, validate, write_text
 from ._checks import (
     _as_rows,
     _brief,
@@ -291,11 +291,7 @@ class AccelCalibration:
         units, the input unit (the data's) and output unit (m/s^2), errors, covariance, gauge,
         model, g, loss, residuals, the intervals used and the fit's diagnostics, with a format
         version. Round-trips exactly."""
-        text = json.dumps(self.to_dict(), indent=dumps.pop("indent", 1), **dumps)
-        if path is not None:
-            with open(os.fspath(path), "w", encoding="utf-8") as f:
-                f.write(text)
-        return text
+        return write_text(json.dumps(self.to_dict(), indent=dumps.pop("indent", 1), **dumps), path)
 
     @classmethod
     def from_json(cls, source: str | bytes | os.PathLike[str]) -> AccelCalibration:

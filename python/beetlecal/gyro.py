@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
+from ._calibration_schema import read_source, write_text
 from ._checks import _brief
 from .calibrate import AccelCalibration
 from .logs import StaticIntervals
@@ -59,20 +60,12 @@ MAX_MOTION_S = 30.0
 MIN_MOTION_SAMPLES = 3
 
 
-def _read_text(text_or_path: str) -> str:
-    """A JSON document given as text, or the text of the file it names."""
-    if text_or_path.lstrip().startswith("{"):
-        return text_or_path
-    with open(text_or_path, encoding="utf-8") as f:
-        return f.read()
+def _read_text(text_or_path: str | bytes | os.PathLike[str]) -> str:
+    """A JSON document given as text (or bytes), or the text of the file a str or PathLike names."""
+    return read_source(text_or_path)
 
 
-def _write_text(text: str, path: str | os.PathLike[str] | None) -> str:
-    """``text``, written to ``path`` too when given."""
-    if path is not None:
-        with open(path, "w", encoding="utf-8") as f:
-            f.write(text)
-    return text
+_write_text = write_text
 
 
 def _vector(value: ArrayLike, name: str, size: int) -> NDArray[np.float64]:
@@ -408,7 +401,7 @@ class GyroCalibration:
             "message": f["message"],
         }
 
-    def to_json(self, path: str | None = None, **dumps: Any) -> str:
+    def to_json(self, path: str | os.PathLike[str] | None = None, **dumps: Any) -> str:
         """The calibration as JSON (written to ``path`` too when given), with names, units and the
         format version. Round-trips exactly."""
         return _write_text(json.dumps(self.to_dict(), indent=dumps.pop("indent", 1), **dumps), path)
@@ -450,7 +443,7 @@ class GyroCalibration:
         )
 
     @classmethod
-    def from_json(cls, text_or_path: str) -> GyroCalibration:
+    def from_json(cls, text_or_path: str | bytes | os.PathLike[str]) -> GyroCalibration:
         """Reads what :meth:`to_json` wrote (a JSON string or a file path)."""
         return cls.from_dict(json.loads(_read_text(text_or_path)))
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import inspect
 import json
+import os
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -88,7 +89,7 @@ class ImuCalibration:
             )
         return _gyro_rows(log)
 
-    def to_json(self, path: str | None = None) -> str:
+    def to_json(self, path: str | os.PathLike[str] | None = None) -> str:
         """The calibrations as one JSON document (format version, units inside each)."""
         d = {"format": _FORMAT, "accel": self.accel.to_dict(), "gyro": self.gyro.to_dict()}
         if self.mag is not None:
@@ -96,7 +97,7 @@ class ImuCalibration:
         return _write_text(json.dumps(d, indent=1), path)
 
     @classmethod
-    def from_json(cls, text_or_path: str) -> ImuCalibration:
+    def from_json(cls, text_or_path: str | bytes | os.PathLike[str]) -> ImuCalibration:
         d = json.loads(_read_text(text_or_path))
         if d.get("format") != _FORMAT:
             raise ValueError(f"from_json: got format {d.get('format')!r}, expected {_FORMAT!r}")

@@ -10,6 +10,7 @@ samples, seen through the dip angle).
 from __future__ import annotations
 
 import json
+import os
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -19,6 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
+from ._calibration_schema import read_source, write_text
 from ._checks import _as_rows, _brief, _integer, _num, _real
 from ._imports import held_import
 from .logs.io import MAG_UNITS, LogData
@@ -289,22 +291,14 @@ class MagCalibration:
             "accel_covariance": self.accel_covariance.tolist(),
         }
 
-    def to_json(self, path: str | None = None, **dumps: Any) -> str:
+    def to_json(self, path: str | os.PathLike[str] | None = None, **dumps: Any) -> str:
         """The calibration as JSON (written to ``path`` too when given); round-trips exactly."""
-        text = json.dumps(self.to_dict(), indent=dumps.pop("indent", 1), **dumps)
-        if path is not None:
-            with open(path, "w", encoding="utf-8") as f:
-                f.write(text)
-        return text
+        return write_text(json.dumps(self.to_dict(), indent=dumps.pop("indent", 1), **dumps), path)
 
     @classmethod
-    def from_json(cls, text_or_path: str) -> MagCalibration:
-        """Reads what :meth:`to_json` wrote (a JSON string or a file path)."""
-        text = text_or_path
-        if not text_or_path.lstrip().startswith("{"):
-            with open(text_or_path, encoding="utf-8") as f:
-                text = f.read()
-        d = json.loads(text)
+    def from_json(cls, text_or_path: str | bytes | os.PathLike[str]) -> MagCalibration:
+        """Reads what :meth:`to_json` wrote (a JSON string or bytes, or a file path or PathLike)."""
+        d = json.loads(read_source(text_or_path))
         if d.get("format") != _FORMAT:
             raise ValueError(f"from_json: got format {d.get('format')!r}, expected {_FORMAT!r}")
         nan = lambda v: np.nan if v is None else v

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -29,6 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
+from ._calibration_schema import read_source, write_text
 from ._checks import _brief, _num
 
 __all__ = [
@@ -128,12 +130,12 @@ class AllanDeviation:
             d[name] = getattr(self, name)
         return d
 
-    def to_json(self, path: str | None = None) -> str:
+    def to_json(self, path: str | os.PathLike[str] | None = None) -> str:
         """The deviation as JSON (written to ``path`` too when given); round-trips exactly."""
         return _dump_json(self.to_dict(), path)
 
     @classmethod
-    def from_json(cls, text_or_path: str) -> AllanDeviation:
+    def from_json(cls, text_or_path: str | bytes | os.PathLike[str]) -> AllanDeviation:
         """Reads what :meth:`to_json` wrote (a JSON string or a file path)."""
         d = _load_json(text_or_path, _DEV_FORMAT)
         ints = {"factors", "n_terms"}
@@ -165,20 +167,12 @@ class AllanDeviation:
         return "\n".join(rows)
 
 
-def _dump_json(d: dict[str, Any], path: str | None) -> str:
-    text = json.dumps(d)
-    if path is not None:
-        with open(path, "w", encoding="utf-8") as f:
-            f.write(text)
-    return text
+def _dump_json(d: dict[str, Any], path: str | os.PathLike[str] | None) -> str:
+    return write_text(json.dumps(d), path)
 
 
-def _load_json(text_or_path: str, fmt: str) -> dict[str, Any]:
-    text = text_or_path
-    if not text_or_path.lstrip().startswith("{"):
-        with open(text_or_path, encoding="utf-8") as f:
-            text = f.read()
-    d = json.loads(text)
+def _load_json(text_or_path: str | bytes | os.PathLike[str], fmt: str) -> dict[str, Any]:
+    d = json.loads(read_source(text_or_path))
     if d.get("format") != fmt:
         raise ValueError(f"from_json: got format {d.get('format')!r}, expected {fmt!r}")
     return d
@@ -564,12 +558,12 @@ class NoiseParameters:
             "rate_hz": self.rate_hz,
         }
 
-    def to_json(self, path: str | None = None) -> str:
+    def to_json(self, path: str | os.PathLike[str] | None = None) -> str:
         """The terms as JSON (written to ``path`` too when given); round-trips exactly."""
         return _dump_json(self.to_dict(), path)
 
     @classmethod
-    def from_json(cls, text_or_path: str) -> NoiseParameters:
+    def from_json(cls, text_or_path: str | bytes | os.PathLike[str]) -> NoiseParameters:
         """Reads what :meth:`to_json` wrote (a JSON string or a file path)."""
         d = _load_json(text_or_path, _PARAM_FORMAT)
         arr = lambda v: _frozen([math.nan if x is None else x for x in v])  # noqa: E731

@@ -107,3 +107,30 @@ def test_no_drift_trim_keeps_the_ends_of_the_intervals(tmp_path):
         spans.append(np.asarray(used.stop) - np.asarray(used.start))
     trimmed, kept = spans
     assert trimmed.shape == kept.shape and np.all(trimmed <= kept) and np.sum(kept - trimmed) > 0
+
+
+def test_gyro_unit_declared_on_the_command_line_is_recorded_and_checked(tmp_path):
+    """--gyro-unit declares a bare gyro file's unit: imu records it in the JSON, and apply refuses
+    a gyro log declared in another unit (the scale took the first in), in one line."""
+    sim = bc.simulate_log(seed=9, holds=20, gyro=True, rate_hz=200.0)
+    _, table = sim.table(["t", "ax", "ay", "az"])
+    np.savetxt(tmp_path / "acc.csv", table, delimiter=",", header="t,ax,ay,az", comments="")
+    np.savetxt(tmp_path / "gyro_data.txt", np.column_stack([table[:, 0], sim.gyro]))
+    cal = tmp_path / "imu.json"
+    out = run(
+        "imu",
+        str(tmp_path / "acc.csv"),
+        "--gyro",
+        str(tmp_path / "gyro_data.txt"),
+        "--gyro-unit",
+        "rad/s",
+        "--out",
+        str(cal),
+    )
+    assert out.returncode == 0, out.stderr
+    assert bc.ImuCalibration.from_json(cal).gyro.input_unit == "rad/s"
+    args = ("apply", str(cal), str(tmp_path / "acc.csv"), "--gyro", str(tmp_path / "gyro_data.txt"))
+    assert run(*args, "--gyro-unit", "rad/s").returncode == 0
+    refused = run(*args, "--gyro-unit", "deg/s")
+    assert refused.returncode == 2 and refused.stderr.count("\n") == 1
+    assert "gyroscope columns are in deg/s, expected rad/s" in refused.stderr

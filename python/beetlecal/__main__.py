@@ -189,7 +189,7 @@ def _imu(args: argparse.Namespace) -> None:
     from .imu import calibrate_imu
     from .logs import load_log
 
-    acc, gyro = load_log(args.log, rate_hz=args.rate), load_log(args.gyro, rate_hz=args.rate)
+    acc, gyro = load_log(args.log, rate_hz=args.rate), load_log(args.gyro, rate_hz=args.rate, gyro_unit=args.gyro_unit)
     cal = calibrate_imu(
         acc, gyro, g=args.g, accel_model=args.model, gyro_model=args.gyro_model, bias=args.bias, seed=args.seed
     )
@@ -240,7 +240,7 @@ def _apply_imu(args: argparse.Namespace) -> None:
     from .logs import load_log
 
     cal = ImuCalibration.from_json(args.calibration)
-    acc, gyro = _load(args, args.log), load_log(args.gyro, rate_hz=args.rate)
+    acc, gyro = _load(args, args.log), load_log(args.gyro, rate_hz=args.rate, gyro_unit=args.gyro_unit)
     if len(acc) != len(gyro):
         raise ValueError(
             f"gyro: got {len(gyro)} samples for {len(acc)} accelerometer samples, expected a log "
@@ -265,6 +265,16 @@ def _imu_arguments(parser: argparse.ArgumentParser, gyro_required: bool) -> None
         help="gyro bias: mean of the still start, of every static interval, or fitted",
     )
     parser.add_argument("--imu-tk-out", default=None, help="also write the gyro calibration as imu_tk's .calib")
+    _gyro_unit_option(parser)
+
+
+def _gyro_unit_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--gyro-unit",
+        default=None,
+        choices=tuple(RATE_UNITS),
+        help="unit of the raw gyro data (default: the column names', else counts if whole numbers, else rad/s)",
+    )
 
 
 def _calibration_for_noise(path: str | None) -> tuple[AccelCalibration | None, Any]:
@@ -300,7 +310,7 @@ def _gyro_series(args: argparse.Namespace, acc: Any, imu: Any) -> tuple[np.ndarr
     from ._checks import _is_whole
     from .logs import load_log
 
-    gyro_log = load_log(args.gyro, rate_hz=args.rate) if args.gyro else None
+    gyro_log = load_log(args.gyro, rate_hz=args.rate, gyro_unit=args.gyro_unit) if args.gyro else None
     raw = acc.gyro if gyro_log is None else (gyro_log.samples if gyro_log.gyro is None else gyro_log.gyro)
     if raw is None:
         return None
@@ -573,17 +583,13 @@ def _parser() -> argparse.ArgumentParser:
     _log_options(app)
     app.add_argument("--out", default=None, help="CSV to write (default: standard output)")
     app.add_argument("--gyro", default=None, help="a gyro log sampled with LOG: apply an ImuCalibration to both")
+    _gyro_unit_option(app)
     app.set_defaults(run=_apply)
     noise = sub.add_parser("noise", help="Allan deviation and IEEE 952 noise terms of a still log")
     noise.add_argument("log", help="a still log, read with load_log (its gyro columns too, when it has them)")
     _read_options(noise)
     noise.add_argument("--gyro", default=None, help="a gyroscope log of the same session, three columns")
-    noise.add_argument(
-        "--gyro-unit",
-        default=None,
-        choices=tuple(RATE_UNITS),
-        help="unit of the raw gyro data (default: the column names', else counts if whole numbers, else rad/s)",
-    )
+    _gyro_unit_option(noise)
     noise.add_argument(
         "--calibration",
         default=None,

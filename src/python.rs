@@ -963,6 +963,7 @@ fn add_constants(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("INPUT_UNITS", PyTuple::new(py, model::INPUT_UNITS)?)?;
     m.add("DATA_UNITS", model::DATA_UNITS.to_vec())?;
     m.add("DATA_UNIT_WORDS", model::DATA_UNIT_WORDS.to_vec())?;
+    m.add("COUNT_WORDS", model::COUNT_WORDS.to_vec())?;
     let statuses: Vec<(&str, i32, bool, &str)> = Termination::ALL
         .iter()
         .map(|t| (t.name(), t.status(), t.success(), t.message()))

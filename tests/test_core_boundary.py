@@ -189,7 +189,10 @@ def test_the_unit_tables_and_the_joint_budget_come_from_the_core() -> None:
     assert calibrate.JOINT_SEARCH_ITERATIONS == _core.JOINT_SEARCH_ITERATIONS
     assert (_core.LOSSES, _core.PROCEDURES, _core.GAUGES) == (("l1", "l2"), ("joint", "staged"), calibrate._GAUGES)
     assert logs.io.DATA_UNITS == dict(_core.DATA_UNITS)
-    assert logs.columns.DATA_UNIT_WORDS == dict(_core.DATA_UNIT_WORDS)
+    counts = dict.fromkeys(_core.COUNT_WORDS, "counts")
+    assert logs.columns.DATA_UNIT_WORDS == {**dict(_core.DATA_UNIT_WORDS), **counts}
+    assert logs.columns.MAG_UNIT_WORDS == {**dict(_core.MAG_UNIT_WORDS), **counts}
+    assert logs.columns.RATE_UNIT_WORDS == {**dict(_core.RATE_UNIT_WORDS), **counts}
     assert INPUT_UNITS == _core.INPUT_UNITS and bc.AccelParams.UNITS == _core.PARAMETER_UNITS
     assert set(logs.simulate.UNIT_PER_MS2) == {u for u, at_rest in _core.DATA_UNITS if at_rest is not None}
     assert units_for(_core.DEFAULT_INPUT_UNIT) == dict(zip(bc.AccelParams.NAMES, _core.PARAMETER_UNITS, strict=True))
@@ -203,7 +206,7 @@ def test_the_unit_tables_and_the_joint_budget_come_from_the_core() -> None:
 _CORE_LITERALS = {
     "JOINT_SEARCH_ITERATIONS = 1": "calib::JOINT_SEARCH_ITERATIONS",
     '"mps2"': "model::DATA_UNIT_WORDS",
-    '"lsb"': "model::DATA_UNIT_WORDS",
+    '"lsb"': "model::COUNT_WORDS",
     '"mg": 1000': "model::DATA_UNITS",
     '"pulses/(m/s^2)"': "model::PARAMETER_UNITS",
     '("pulses", "counts"': "model::INPUT_UNITS",

@@ -54,6 +54,7 @@ __all__ = [
     "INPUT_UNITS",
     "DATA_UNITS",
     "DATA_UNIT_WORDS",
+    "COUNT_WORDS",
     "STATUSES",
     "BeetlecalError",
     "InvalidArgumentError",
@@ -192,7 +193,9 @@ INPUT_UNITS: tuple[str, ...]
 DATA_UNITS: list[tuple[str, float | None]]
 """(unit, |a| at rest in it) of each unit a log's accelerometer data can be in (None: counts)."""
 DATA_UNIT_WORDS: list[tuple[str, str]]
-"""(word, unit) of the words a column header may use for a data unit."""
+"""(word, unit) of the words a column header may use for a physical data unit."""
+COUNT_WORDS: list[str]
+"""The words any sensor's column header may use for raw counts (lower case)."""
 STATUSES: list[tuple[str, int, bool, str]]
 """(name, status code, success, message) of every way a minimisation ends."""
 SYMMETRIC_PAIRS: list[tuple[int, int]]
@@ -494,11 +497,11 @@ MAG_FLAG_SIGMAS: float
 MAG_UNITS: list[tuple[str, float | None]]
 """(unit, microtesla per unit) of each unit a log's magnetometer data can be in (None: counts)."""
 MAG_UNIT_WORDS: list[tuple[str, str]]
-"""(word, unit): the words a magnetometer column's name uses for its unit (lower case)."""
+"""(word, unit): the words a magnetometer column's name uses for its physical unit (lower case)."""
 RATE_UNITS: list[tuple[str, float | None]]
 """(unit, rad/s per unit) of each unit a log's gyroscope data can be in (None: counts)."""
 RATE_UNIT_WORDS: list[tuple[str, str]]
-"""(word, unit): the words a gyroscope column's name uses for its unit (lower case)."""
+"""(word, unit): the words a gyroscope column's name uses for its physical unit (lower case)."""
 
 # --- noise ---
 

@@ -8,9 +8,9 @@ pub const RATE_UNITS: [(&str, Option<f64>); 3] = [
     ("counts", None),
 ];
 
-/// Words a gyroscope column's name may use for its unit (lower case, as in `gx (deg/s)`,
-/// `gyr_x[rad/s]` or `gyro_x_dps`), and the unit they mean.
-pub const RATE_UNIT_WORDS: [(&str, &str); 17] = [
+/// Words a gyroscope column's name may use for its physical unit (lower case, as in `gx (deg/s)`,
+/// `gyr_x[rad/s]` or `gyro_x_dps`), and the unit they mean. Counts: `model::COUNT_WORDS`.
+pub const RATE_UNIT_WORDS: [(&str, &str); 11] = [
     ("rad/s", "rad/s"),
     ("rad/sec", "rad/s"),
     ("rad s^-1", "rad/s"),
@@ -22,12 +22,6 @@ pub const RATE_UNIT_WORDS: [(&str, &str); 17] = [
     ("dps", "deg/s"),
     ("degs", "deg/s"),
     ("degps", "deg/s"),
-    ("counts", "counts"),
-    ("count", "counts"),
-    ("lsb", "counts"),
-    ("raw", "counts"),
-    ("adc", "counts"),
-    ("digits", "counts"),
 ];
 
 #[cfg(test)]

@@ -10,10 +10,10 @@ pub const MAG_UNITS: [(&str, Option<f64>); 5] = [
     ("counts", None),
 ];
 
-/// Words a magnetometer column's name may use for its unit (lower case, as in `mag_x (uT)` or
+/// Words a magnetometer column's name may use for its physical unit (lower case, as in `mag_x (uT)` or
 /// `Magnetic field x (µT)`), and the unit they mean. "mg" is milligauss here (a milli-g only in
-/// an accelerometer's column), "g" gauss.
-pub const MAG_UNIT_WORDS: [(&str, &str); 19] = [
+/// an accelerometer's column), "g" gauss. Counts: `model::COUNT_WORDS`.
+pub const MAG_UNIT_WORDS: [(&str, &str); 13] = [
     ("ut", "uT"),
     ("µt", "uT"),
     ("μt", "uT"),
@@ -26,12 +26,6 @@ pub const MAG_UNIT_WORDS: [(&str, &str); 19] = [
     ("g", "gauss"),
     ("gs", "gauss"),
     ("gauss", "gauss"),
-    ("counts", "counts"),
-    ("count", "counts"),
-    ("lsb", "counts"),
-    ("raw", "counts"),
-    ("adc", "counts"),
-    ("digits", "counts"),
     ("mgs", "mG"),
 ];
 

@@ -23,7 +23,8 @@ pub use sensor::{MatrixCache, Sensor};
 #[cfg(test)]
 pub(crate) use units::assert_unit_words;
 pub use units::{
-    DATA_UNITS, DATA_UNIT_WORDS, DEFAULT_INPUT_UNIT, INPUT_UNITS, OUTPUT_UNIT, PARAMETER_UNITS,
+    COUNT_WORDS, DATA_UNITS, DATA_UNIT_WORDS, DEFAULT_INPUT_UNIT, INPUT_UNITS, OUTPUT_UNIT,
+    PARAMETER_UNITS,
 };
 
 #[cfg(test)]

@@ -44,8 +44,13 @@ pub const DATA_UNITS: [(&str, Option<f64>); 4] = [
 /// The input units a saved calibration may name: the paper's pulses and the data units.
 pub const INPUT_UNITS: [&str; 5] = [DEFAULT_INPUT_UNIT, "counts", "m/s^2", "g", "mg"];
 
-/// Words a log's column header may use for a data unit (lower case), and the unit they mean.
-pub const DATA_UNIT_WORDS: [(&str, &str); 14] = [
+/// Words any sensor's column header may use for raw counts (lower case): every unit-word table
+/// below and in `mag` and `gyro` means "counts" by them, and holds none of them itself.
+pub const COUNT_WORDS: [&str; 7] = ["counts", "count", "lsb", "raw", "pulses", "adc", "digits"];
+
+/// Words a log's column header may use for a physical data unit (lower case), and the unit they
+/// mean (with [`COUNT_WORDS`] for counts).
+pub const DATA_UNIT_WORDS: [(&str, &str); 8] = [
     ("m/s^2", "m/s^2"),
     ("m/s2", "m/s^2"),
     ("m/s²", "m/s^2"),
@@ -54,19 +59,16 @@ pub const DATA_UNIT_WORDS: [(&str, &str); 14] = [
     ("mps2", "m/s^2"),
     ("g", "g"),
     ("mg", "mg"),
-    ("counts", "counts"),
-    ("count", "counts"),
-    ("lsb", "counts"),
-    ("raw", "counts"),
-    ("pulses", "counts"),
-    ("adc", "counts"),
 ];
 
 /// Checks a table of unit words against its units (`(name, scale)` pairs): every word means one
-/// of them, and the words are lower case and distinct (a header is matched in lower case).
+/// of them, the words are lower case and distinct (a header is matched in lower case), and none
+/// is a count word (those mean "counts", one of the units, for every sensor).
 #[cfg(test)]
 pub(crate) fn assert_unit_words<T>(units: &[(&str, T)], words: &[(&str, &str)]) {
     let names: Vec<&str> = units.iter().map(|(name, _)| *name).collect();
+    assert!(names.contains(&"counts"));
+    assert!(words.iter().all(|(w, _)| !COUNT_WORDS.contains(w)));
     assert!(words.iter().all(|(_, unit)| names.contains(unit)));
     assert!(words.iter().all(|(w, _)| w.to_lowercase() == *w));
     let mut distinct: Vec<&str> = words.iter().map(|(w, _)| *w).collect();

@@ -13,6 +13,7 @@ from typing import Any
 from .. import _core
 
 __all__ = [
+    "COUNT_WORDS",
     "DATA_UNIT_WORDS",
     "MAG_UNIT_WORDS",
     "RATE_UNIT_WORDS",
@@ -46,12 +47,21 @@ TIME_UNIT_WORDS: dict[str, str] = {
     "nanosecond": "ns",
     "nanoseconds": "ns",
 }
+#: Words naming raw counts in any sensor's column (``_core.COUNT_WORDS``).
+COUNT_WORDS: tuple[str, ...] = tuple(_core.COUNT_WORDS)
+
+
+def _with_counts(words: list[tuple[str, str]]) -> dict[str, str]:
+    """A sensor's unit words (the core's table of physical units) and the count words."""
+    return {**dict(words), **dict.fromkeys(COUNT_WORDS, "counts")}
+
+
 #: Words naming an accelerometer data unit, and the unit they mean (``_core.DATA_UNIT_WORDS``).
-DATA_UNIT_WORDS: dict[str, str] = dict(_core.DATA_UNIT_WORDS)
+DATA_UNIT_WORDS: dict[str, str] = _with_counts(_core.DATA_UNIT_WORDS)
 #: Words naming a magnetometer data unit, and the unit they mean (``_core.MAG_UNIT_WORDS``).
-MAG_UNIT_WORDS: dict[str, str] = dict(_core.MAG_UNIT_WORDS)
+MAG_UNIT_WORDS: dict[str, str] = _with_counts(_core.MAG_UNIT_WORDS)
 #: Words naming a gyroscope data unit, and the unit they mean (``_core.RATE_UNIT_WORDS``).
-RATE_UNIT_WORDS: dict[str, str] = dict(_core.RATE_UNIT_WORDS)
+RATE_UNIT_WORDS: dict[str, str] = _with_counts(_core.RATE_UNIT_WORDS)
 _TIME_WORDS = {"t", "time", "times", "timestamp", "timestamps", "stamp", "clock", "elapsed", "seconds_elapsed"}
 _GROUP_WORDS = {
     "acc": {

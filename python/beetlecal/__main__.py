@@ -281,11 +281,11 @@ def _calibration_for_noise(path: str | None) -> tuple[AccelCalibration | None, A
     """(accelerometer calibration, ImuCalibration or None) from an AccelCalibration or ImuCalibration JSON."""
     if path is None:
         return None, None
-    from .gyro import _read_text
+    from ._calibration_schema import read_source
     from .imu import _FORMAT as IMU_FORMAT
     from .imu import ImuCalibration
 
-    text = _read_text(path)  # read once: the format field says which class it is
+    text = read_source(path)  # read once: the format field says which class it is
     if json.loads(text).get("format") == IMU_FORMAT:
         imu = ImuCalibration.from_json(text)
         return imu.accel, imu

@@ -60,14 +60,6 @@ MAX_MOTION_S = 30.0
 MIN_MOTION_SAMPLES = 3
 
 
-def _read_text(text_or_path: str | bytes | os.PathLike[str]) -> str:
-    """A JSON document given as text (or bytes), or the text of the file a str or PathLike names."""
-    return read_source(text_or_path)
-
-
-_write_text = write_text
-
-
 def _vector(value: ArrayLike, name: str, size: int) -> NDArray[np.float64]:
     try:
         array = np.array(value, dtype=np.float64).reshape(-1)
@@ -215,7 +207,7 @@ class GyroParams:
         rows = [" ".join(f"{v:.10g}" for v in row) for row in self.T]
         rows += [""] + [" ".join(f"{v:.10g}" for v in row) for row in np.diag(self.scale)]
         rows += [""] + [f"{v:.10g}" for v in self.bias] + [""]
-        return _write_text("\n".join(rows) + "\n", path)
+        return write_text("\n".join(rows) + "\n", path)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, GyroParams):
@@ -404,7 +396,7 @@ class GyroCalibration:
     def to_json(self, path: str | os.PathLike[str] | None = None, **dumps: Any) -> str:
         """The calibration as JSON (written to ``path`` too when given), with names, units and the
         format version. Round-trips exactly."""
-        return _write_text(json.dumps(self.to_dict(), indent=dumps.pop("indent", 1), **dumps), path)
+        return write_text(json.dumps(self.to_dict(), indent=dumps.pop("indent", 1), **dumps), path)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> GyroCalibration:
@@ -445,7 +437,7 @@ class GyroCalibration:
     @classmethod
     def from_json(cls, text_or_path: str | bytes | os.PathLike[str]) -> GyroCalibration:
         """Reads what :meth:`to_json` wrote (a JSON string or a file path)."""
-        return cls.from_dict(json.loads(_read_text(text_or_path)))
+        return cls.from_dict(json.loads(read_source(text_or_path)))
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, GyroCalibration):

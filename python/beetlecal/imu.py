@@ -17,10 +17,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from . import gyro as _gyro
+from ._calibration_schema import read_source, write_text
 from ._checks import _brief
 from ._core import BeetlecalError
 from .calibrate import AccelCalibration, calibrate_from_log
-from .gyro import GyroCalibration, GyroParams, _read_text, _with_input_unit, _write_text, calibrate_gyroscope
+from .gyro import GyroCalibration, GyroParams, _with_input_unit, calibrate_gyroscope
 from .logs import LogData
 from .magnetometer import MagCalibration, calibrate_magnetometer
 from .model import STANDARD_GRAVITY
@@ -94,11 +95,11 @@ class ImuCalibration:
         d = {"format": _FORMAT, "accel": self.accel.to_dict(), "gyro": self.gyro.to_dict()}
         if self.mag is not None:
             d["mag"] = self.mag.to_dict()
-        return _write_text(json.dumps(d, indent=1), path)
+        return write_text(json.dumps(d, indent=1), path)
 
     @classmethod
     def from_json(cls, text_or_path: str | bytes | os.PathLike[str]) -> ImuCalibration:
-        d = json.loads(_read_text(text_or_path))
+        d = json.loads(read_source(text_or_path))
         if d.get("format") != _FORMAT:
             raise ValueError(f"from_json: got format {d.get('format')!r}, expected {_FORMAT!r}")
         mag = None if d.get("mag") is None else MagCalibration.from_json(json.dumps(d["mag"]))

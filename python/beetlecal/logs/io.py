@@ -84,9 +84,9 @@ class LogData:
     gyro, mag : (n, 3) float64 or None
         Gyroscope (file unit, usually rad/s) and magnetometer columns when the log names them.
     gyro_unit : str or None
-        The gyroscope's unit as its column names state it ("rad/s", "deg/s" or "counts",
-        ``RATE_UNITS``: ``gx (deg/s)``, ``gyr_x[rad/s]``, ``gyro_x_dps``; rad/s for a ROS bag's
-        ``sensor_msgs/Imu``), else None: the names do not say.
+        The gyroscope's unit ("rad/s", "deg/s" or "counts", ``RATE_UNITS``): given
+        (``load_log(gyro_unit=...)``), or as its column names state it (``gx (deg/s)``,
+        ``gyr_x[rad/s]``, ``gyro_x_dps``; rad/s for a ROS bag's ``sensor_msgs/Imu``), else None.
     mag_unit : str or None
         The magnetometer's unit ("uT", "nT", "mG", "gauss" or "counts", ``MAG_UNITS``): given,
         or from the column names (``mag_x (uT)``, ``Magnetic field x (µT)``, ``mx_nT``); "counts"
@@ -685,7 +685,7 @@ def _log_from_table(
                 found_mag_unit, mag_how = exported or mag_unit(picked, mag_unit_given)
                 notes.append(f"{word} {picked} in {found_mag_unit} ({mag_how})")
             else:
-                found_gyro_unit = gyro_unit_given or _unit_stated(picked, "the gyroscope")
+                found_gyro_unit = gyro_unit_given or _unit_stated(picked, "the gyroscope", " (or pass gyro_unit=...)")
                 how = "given" if gyro_unit_given else "from the column names"
                 stated = f" in {found_gyro_unit} ({how})" if found_gyro_unit else ""
                 notes.append(f"{word} {picked}{stated}")

@@ -501,20 +501,29 @@ def _trim_pass(
     least = np.maximum(floor, np.maximum((4.0 * np.finfo(np.float64).eps * mean) ** 2, np.finfo(np.float64).tiny))
     var = _segment_mean_variance(x, core_lo, core_hi, mean, np.maximum(var, least), segment)
     k = start.size
-    new_start, new_stop = start.copy(), stop.copy()
-    tails, owner = _segments(stop - quarter, stop, segment, -1)
-    last = _innermost_departing(x, tails, owner, mean, var, segment, k)
-    cut = last >= 0
-    at = np.where(cut, tails[np.maximum(last, 0)], stop)
-    keep = cut & (at - start >= min_len)
-    new_stop[keep] = at[keep]
-    heads, owner = _segments(start, start + quarter, segment, 1)
-    last = _innermost_departing(x, heads, owner, mean, var, segment, k)
-    cut = last >= 0
-    at = np.where(cut, heads[np.maximum(last, 0)] + segment, start)
-    keep = cut & (new_stop - at >= min_len)
-    new_start[keep] = at[keep]
+    tail = _innermost_cut(x, stop - quarter, stop, -1, mean, var, segment, k)
+    new_stop = np.where((tail >= 0) & (tail - start >= min_len), tail, stop)
+    head = _innermost_cut(x, start, start + quarter, 1, mean, var, segment, k)
+    new_start = np.where((head >= 0) & (new_stop - head >= min_len), head, start)
     return new_start, new_stop
+
+
+def _innermost_cut(
+    x: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    inward: int,
+    core_mean: np.ndarray,
+    core_var: np.ndarray,
+    segment: int,
+    k: int,
+) -> np.ndarray:
+    """Per interval, where its end's outer quarter [lo, hi) is cut: the inner edge of the innermost
+    segment whose mean departs from the core's (``inward`` as in :func:`_segments`), or -1."""
+    starts, owner = _segments(lo, hi, segment, inward)
+    last = _innermost_departing(x, starts, owner, core_mean, core_var, segment, k)
+    edge = starts[np.maximum(last, 0)] + (segment if inward > 0 else 0) if starts.size else np.zeros(k, np.int64)
+    return np.where(last >= 0, edge, -1)
 
 
 def _trim_drifting_ends(x: np.ndarray, iv: StaticIntervals, min_len: int, floor: float) -> StaticIntervals:
@@ -843,19 +852,20 @@ def detect_static(
     if isinstance(samples, LogData) and len(samples.gaps):
         _break_at_gaps(mvar, samples.gaps)
 
+    whole = bool(_is_whole(x))
+
+    def finish(found: StaticIntervals) -> StaticIntervals:
+        return _trim_drifting_ends(x, found, min_len, QUANTUM_VARIANCE if whole else 0.0) if trim_drift else found
+
     if threshold is not None:
         thr = _check_positive("threshold", threshold)
-        given = _intervals(x, mvar, thr, min_len, rate, f"given: threshold={thr:.6g}")
-        return (
-            _trim_drifting_ends(x, given, min_len, QUANTUM_VARIANCE if _is_whole(x) else 0.0) if trim_drift else given
-        )
+        return finish(_intervals(x, mvar, thr, min_len, rate, f"given: threshold={thr:.6g}"))
 
     # ---- automatic choice -------------------------------------------------------------
     mults = sorted(set(_positive_numbers(multiples, "multiples")))
     noise_var, how, still = _reference_variance(x, mvar, w, rate, init_s, noise)
     noise = noise_var
     quantum_var = 3.0 * QUANTUM_VARIANCE  # the floor of integer data's noise, summed over the axes
-    whole = bool(_is_whole(x))
     if noise < quantum_var and np.any(mvar > 0) and whole:
         noise = quantum_var
         how += " (raised to the quantisation floor of integer samples, 3 x 1/12)"
@@ -934,5 +944,4 @@ def detect_static(
         else f"{win_c[4]}: threshold {win_c[1].threshold:.4g} on imu_tk's statistic, beside noise variance {noise:.4g}"
     )
     source = f"auto: {chosen} ({how}); {why}; {score_name} per candidate [{table}]"
-    found = replace(win_c[1], threshold_source=source)
-    return _trim_drifting_ends(x, found, min_len, QUANTUM_VARIANCE if whole else 0.0) if trim_drift else found
+    return finish(replace(win_c[1], threshold_source=source))
